@@ -1,0 +1,562 @@
+"""Typed, documented, validated configuration (TOML).
+
+A *run file* combines a *line file* (the catenary), one or more *pantograph
+files*, a train speed and the solver settings. Every value is checked on load;
+an error names the file, the key, the value, what was expected and the unit.
+
+Each dataclass field documents itself through :func:`param`; ``describe()``
+renders that documentation (used by the README and ``taichi-ocl config-doc``).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import difflib
+import math
+import sys
+import typing
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover
+    import tomli as tomllib
+
+_REQUIRED = dataclasses.MISSING
+
+
+class ConfigError(ValueError):
+    """A configuration value is missing, of the wrong type or out of range."""
+
+
+def param(unit: str = "", doc: str = "", default: Any = _REQUIRED, *, lo: float | None = None,
+          hi: float | None = None, lo_open: bool = False, choices: tuple | None = None,
+          factory: Any = None) -> Any:
+    """A configuration field with its unit, meaning and admissible range."""
+    meta = {"unit": unit, "doc": doc, "lo": lo, "hi": hi, "lo_open": lo_open, "choices": choices}
+    if factory is not None:
+        return field(default_factory=factory, metadata=meta)
+    if default is _REQUIRED:
+        return field(metadata=meta)
+    return field(default=default, metadata=meta)
+
+
+def _fail(ctx: str, key: str, value: Any, expected: str, unit: str = "") -> ConfigError:
+    unit_txt = f" [{unit}]" if unit else ""
+    return ConfigError(f"{ctx}: key '{key}' = {value!r}: expected {expected}{unit_txt}")
+
+
+def _check_number(ctx: str, key: str, value: Any, kind: type, meta: dict) -> float | int:
+    unit = meta.get("unit", "")
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise _fail(ctx, key, value, f"a number ({kind.__name__})", unit)
+    if kind is int and not float(value).is_integer():
+        raise _fail(ctx, key, value, "a whole number", unit)
+    if not math.isfinite(value):
+        raise _fail(ctx, key, value, "a finite number", unit)
+    lo, hi = meta.get("lo"), meta.get("hi")
+    if lo is not None:
+        if meta.get("lo_open") and not value > lo:
+            raise _fail(ctx, key, value, f"a number > {lo}", unit)
+        if not meta.get("lo_open") and value < lo:
+            raise _fail(ctx, key, value, f"a number >= {lo}", unit)
+    if hi is not None and value > hi:
+        raise _fail(ctx, key, value, f"a number <= {hi}", unit)
+    return kind(value)
+
+
+def _convert(ctx: str, key: str, value: Any, tp: Any, meta: dict) -> Any:
+    origin = typing.get_origin(tp)
+    if origin is typing.Union or (sys.version_info >= (3, 10) and origin is __import__("types").UnionType):
+        args = [a for a in typing.get_args(tp) if a is not type(None)]
+        return _convert(ctx, key, value, args[0], meta)
+    if dataclasses.is_dataclass(tp):
+        if not isinstance(value, dict):
+            raise _fail(ctx, key, value, "a table", "")
+        return from_table(tp, value, ctx, key)
+    if origin in (list, tuple):
+        (item_tp, *_) = typing.get_args(tp) or (Any,)
+        if not isinstance(value, list):
+            raise _fail(ctx, key, value, "a list", meta.get("unit", ""))
+        items = [_convert(ctx, f"{key}[{i}]", v, item_tp, meta) for i, v in enumerate(value)]
+        return tuple(items)
+    if tp is float or tp is int:
+        return _check_number(ctx, key, value, tp, meta)
+    if tp is bool:
+        if not isinstance(value, bool):
+            raise _fail(ctx, key, value, "true or false")
+        return value
+    if tp is str:
+        if not isinstance(value, str):
+            raise _fail(ctx, key, value, "a string")
+        choices = meta.get("choices")
+        if choices and value not in choices:
+            raise _fail(ctx, key, value, "one of " + ", ".join(repr(c) for c in choices))
+        return value
+    return value
+
+
+def from_table(cls: type, table: dict, ctx: str, path: str = "") -> Any:
+    """Build dataclass ``cls`` from a TOML table, validating every key."""
+    hints = typing.get_type_hints(cls)
+    fields = {f.name: f for f in dataclasses.fields(cls) if f.init}
+    known = sorted(fields)
+    for key in table:
+        if key not in fields:
+            near = difflib.get_close_matches(key, known, n=1)
+            hint = f" (did you mean '{near[0]}'?)" if near else ""
+            where = f"{path}.{key}" if path else key
+            raise ConfigError(f"{ctx}: unknown key '{where}'{hint}; valid keys here: {', '.join(known)}")
+    values = {}
+    for name, f in fields.items():
+        where = f"{path}.{name}" if path else name
+        if name in table:
+            values[name] = _convert(ctx, where, table[name], hints[name], dict(f.metadata))
+        elif f.default is _REQUIRED and f.default_factory is _REQUIRED:
+            unit = f.metadata.get("unit", "")
+            unit_txt = f" [{unit}]" if unit else ""
+            raise ConfigError(f"{ctx}: missing key '{where}'{unit_txt}: {f.metadata.get('doc', '')}")
+    obj = cls(**values)
+    check = getattr(obj, "check", None)
+    if check is not None:
+        check(ctx, path)
+    return obj
+
+
+def to_dict(obj: Any) -> Any:
+    """Plain-data copy of a configuration (for HDF5 attributes and reproducibility)."""
+    if dataclasses.is_dataclass(obj):
+        return {f.name: to_dict(getattr(obj, f.name)) for f in dataclasses.fields(obj)}
+    if isinstance(obj, (list, tuple)):
+        return [to_dict(v) for v in obj]
+    return obj
+
+
+def describe(cls: type, prefix: str = "") -> list[str]:
+    """One documentation line per field: ``key [unit] (default): meaning``."""
+    lines = []
+    hints = typing.get_type_hints(cls)
+    for f in dataclasses.fields(cls):
+        key = f"{prefix}{f.name}"
+        tp = hints[f.name]
+        if dataclasses.is_dataclass(tp):
+            lines.append(f"[{key}] {f.metadata.get('doc', '')}")
+            lines += describe(tp, key + ".")
+            continue
+        unit = f" [{f.metadata['unit']}]" if f.metadata.get("unit") else ""
+        if f.default is not _REQUIRED:
+            dflt = f" (default {f.default!r})"
+        elif f.default_factory is not _REQUIRED:
+            dflt = f" (default {f.default_factory()!r})"
+        else:
+            dflt = " (required)"
+        lines.append(f"{key}{unit}{dflt}: {f.metadata.get('doc', '')}")
+    return lines
+
+
+# ----------------------------------------------------------------------------- catenary
+
+
+@dataclass(frozen=True, kw_only=True)
+class DampingConfig:
+    """Per-wire damping matrix ``C = a M + b K`` (Rayleigh)."""
+
+    model: str = param("", "'rayleigh' (give a, b) or 'modal' (ratio matched at two frequencies)",
+                       "modal", choices=("rayleigh", "modal"))
+    mass_coefficient: float = param("1/s", "Rayleigh a (model='rayleigh')", 0.0, lo=0.0)
+    stiffness_coefficient: float = param("s", "Rayleigh b (model='rayleigh')", 0.0, lo=0.0)
+    ratio: float = param("", "damping ratio (model='modal')", 0.0, lo=0.0, hi=1.0)
+    frequencies_Hz: tuple[float, ...] = param(
+        "Hz", "two frequencies where the modal ratio is matched exactly (model='modal')",
+        factory=lambda: (1.0, 20.0), lo=0.0, lo_open=True)
+
+    def check(self, ctx: str, path: str) -> None:
+        if self.model == "modal" and (len(self.frequencies_Hz) != 2
+                                      or self.frequencies_Hz[0] >= self.frequencies_Hz[1]):
+            raise _fail(ctx, f"{path}.frequencies_Hz", list(self.frequencies_Hz),
+                        "two increasing frequencies", "Hz")
+
+    def rayleigh(self) -> tuple[float, float]:
+        """Rayleigh coefficients ``(a, b)``; modal: ratio exact at both frequencies."""
+        if self.model == "rayleigh":
+            return self.mass_coefficient, self.stiffness_coefficient
+        w1, w2 = (2.0 * math.pi * f for f in self.frequencies_Hz)
+        return 2.0 * self.ratio * w1 * w2 / (w1 + w2), 2.0 * self.ratio / (w1 + w2)
+
+
+@dataclass(frozen=True, kw_only=True)
+class WireConfig:
+    """A tensioned wire modelled as an Euler-Bernoulli beam (seed Eq. 4, 5)."""
+
+    tension_N: float = param("N", "axial tension", lo=0.0, lo_open=True)
+    linear_density_kg_m: float = param("kg/m", "mass per unit length", lo=0.0, lo_open=True)
+    bending_stiffness_N_m2: float = param("N m^2", "flexural rigidity EI", lo=0.0)
+    distance_to_top_m: float = param("m", "neutral axis to upper surface (strain, Eq. 18b)",
+                                     0.006, lo=0.0)
+    damping: DampingConfig = param("", "damping model of this wire", factory=DampingConfig)
+
+    def wave_speed(self) -> float:
+        """Transverse wave speed sqrt(T/rho) (m/s)."""
+        return math.sqrt(self.tension_N / self.linear_density_kg_m)
+
+
+@dataclass(frozen=True, kw_only=True)
+class DropperConfig:
+    """Droppers: tension-only spring-damper between the wires (seed Sec. 2.4)."""
+
+    stiffness_N_m: float = param("N/m", "stiffness in tension (zero in compression: slack)",
+                                 lo=0.0, lo_open=True)
+    damping_N_s_m: float = param("N s/m", "viscous damping while taut", 0.0, lo=0.0)
+    mass_kg: float = param("kg", "dropper mass with clamps; half lumped on each wire", 0.0, lo=0.0)
+    contact_wire_clamp_mass_kg: float = param("kg", "extra clamp mass lumped on the contact wire",
+                                              0.0, lo=0.0)
+
+
+@dataclass(frozen=True, kw_only=True)
+class SupportConfig:
+    """Registration (steady) arms on the contact wire, brackets on the messenger wire."""
+
+    registration_arm_stiffness_N_m: float = param("N/m", "steady-arm vertical stiffness", lo=0.0)
+    registration_arm_mass_kg: float = param("kg", "steady-arm mass lumped on the contact wire",
+                                            0.0, lo=0.0)
+    bracket_stiffness_N_m: float = param("N/m", "bracket vertical stiffness on the messenger wire",
+                                         lo=0.0)
+
+
+@dataclass(frozen=True, kw_only=True)
+class LineConfig:
+    """A catenary: spans between supports, both wires anchored (pinned) at the line ends."""
+
+    name: str = param("", "description", "")
+    n_spans: int = param("", "number of spans", lo=1)
+    span_length_m: float = param("m", "span length (distance between supports)", lo=0.0,
+                                 lo_open=True)
+    dropper_positions_m: tuple[float, ...] = param(
+        "m", "dropper positions measured from the span's first support (same in every span)",
+        factory=tuple)
+    presag_ratio: float = param("", "contact-wire sag at mid-span / span length (e.g. 1/2000)",
+                                0.0, lo=0.0, hi=0.05)
+    system_height_m: float = param("m", "messenger-wire height above the contact wire at supports",
+                                   1.2, lo=0.0, lo_open=True)
+    gravity_m_s2: float = param("m/s^2", "gravitational acceleration (statics)", 9.81, lo=0.0)
+    contact_wire: WireConfig = param("", "the contact wire (CW)")
+    messenger_wire: WireConfig | None = param("", "the messenger wire (MW); omit for a single beam",
+                                              None)
+    droppers: DropperConfig | None = param("", "dropper properties (needed if there are droppers)",
+                                           None)
+    supports: SupportConfig | None = param("", "supports at the intermediate span ends", None)
+    provenance: dict | None = param("", "free-form source notes, copied into the output", None)
+
+    def check(self, ctx: str, path: str) -> None:
+        key = f"{path}.dropper_positions_m" if path else "dropper_positions_m"
+        pos = self.dropper_positions_m
+        for i, x in enumerate(pos):
+            if not 0.0 < x < self.span_length_m:
+                raise _fail(ctx, f"{key}[{i}]", x,
+                            f"a position strictly inside the span (0, {self.span_length_m})", "m")
+        if any(b <= a for a, b in zip(pos, pos[1:])):
+            raise _fail(ctx, key, list(pos), "strictly increasing positions", "m")
+        if pos and self.messenger_wire is None:
+            raise ConfigError(f"{ctx}: droppers are listed but there is no 'messenger_wire' table")
+        if pos and self.droppers is None:
+            raise ConfigError(f"{ctx}: droppers are listed but there is no 'droppers' table")
+        if self.n_spans > 1 and self.supports is None:
+            raise ConfigError(f"{ctx}: {self.n_spans} spans need a 'supports' table "
+                              "(registration arm and bracket stiffness)")
+
+    @property
+    def length_m(self) -> float:
+        return self.n_spans * self.span_length_m
+
+
+# ----------------------------------------------------------------------------- pantograph
+
+
+@dataclass(frozen=True, kw_only=True)
+class PantographConfig:
+    """Lumped mass-spring-damper pantograph of 1-3 levels, head first (seed Eq. 1-3)."""
+
+    name: str = param("", "description", "")
+    masses_kg: tuple[float, ...] = param("kg", "masses, head first", lo=0.0, lo_open=True)
+    stiffnesses_N_m: tuple[float, ...] = param(
+        "N/m", "spring below each mass (the last one connects to the roof)", lo=0.0)
+    dampings_N_s_m: tuple[float, ...] = param(
+        "N s/m", "damper below each mass; the last is the roof damper moving up", lo=0.0)
+    roof_damping_down_N_s_m: float | None = param(
+        "N s/m", "one-way roof damper while the lowest mass moves down (default: same as up)",
+        None, lo=0.0)
+    static_force_N: float = param("N", "static uplift P0 on the lowest mass", lo=0.0)
+    aero_level: int | None = param("", "level carrying the aerodynamic force (0 = head); "
+                                   "default 1 (upper frame), or 0 for one level", None, lo=0)
+    aero_coefficients: tuple[float, ...] = param(
+        "N, N h/km, N h^2/km^2", "aerodynamic force c0 + c1 v + c2 v^2, v in km/h",
+        factory=lambda: (0.0, 0.0, 0.0))
+    provenance: dict | None = param("", "free-form source notes", None)
+
+    def check(self, ctx: str, path: str) -> None:
+        n = len(self.masses_kg)
+        if not 1 <= n <= 3:
+            raise _fail(ctx, f"{path}.masses_kg" if path else "masses_kg", list(self.masses_kg),
+                        "1, 2 or 3 masses", "kg")
+        for key in ("stiffnesses_N_m", "dampings_N_s_m"):
+            if len(getattr(self, key)) != n:
+                raise _fail(ctx, f"{path}.{key}" if path else key, list(getattr(self, key)),
+                            f"{n} values, one per mass")
+        if self.aero_level is not None and self.aero_level >= n:
+            raise _fail(ctx, "aero_level", self.aero_level, f"a level index below {n}")
+        if len(self.aero_coefficients) != 3:
+            raise _fail(ctx, "aero_coefficients", list(self.aero_coefficients), "three values")
+
+    @property
+    def levels(self) -> int:
+        return len(self.masses_kg)
+
+    def aero_force(self, speed_km_h: float) -> float:
+        """Aerodynamic uplift at the given speed (N)."""
+        c0, c1, c2 = self.aero_coefficients
+        return c0 + c1 * speed_km_h + c2 * speed_km_h**2
+
+
+# ----------------------------------------------------------------------------- run
+
+
+@dataclass(frozen=True, kw_only=True)
+class PantographPlacement:
+    """One pantograph of the train."""
+
+    model: str = param("", "pantograph file (relative to the run file) or bundled name")
+    offset_m: float = param("m", "distance behind the leading pantograph", 0.0, lo=0.0)
+    static_force_N: float | None = param("N", "override of the model's static uplift", None, lo=0.0)
+
+
+@dataclass(frozen=True, kw_only=True)
+class TrainConfig:
+    """The train: one speed, pantographs at fixed spacing."""
+
+    speed_km_h: float = param("km/h", "running speed", lo=0.0)
+    start_position_m: float = param("m", "position of the leading pantograph at t = 0", 0.0)
+    pantographs: tuple[PantographPlacement, ...] = param("", "pantographs, leading first",
+                                                         factory=tuple)
+
+
+@dataclass(frozen=True, kw_only=True)
+class ContactConfig:
+    """Penalty contact (seed Eq. 6, EN 50318)."""
+
+    stiffness_N_m: float = param("N/m", "penalty stiffness kc", 50000.0, lo=0.0)
+    bilateral: bool = param("", "keep the penalty when the force is negative (seed Fig. 6 test)",
+                            False)
+
+
+@dataclass(frozen=True, kw_only=True)
+class SolverConfig:
+    """Discretisation and HHT-alpha settings (seed Sec. 2.5)."""
+
+    time_step_s: float = param("s", "time step", 0.001, lo=0.0, lo_open=True, hi=0.1)
+    hht_alpha: float = param("", "HHT alpha in [-1/3, 0]; 0 is the trapezoidal rule", -0.1,
+                             lo=-1.0 / 3.0, hi=0.0)
+    element_length_m: float = param("m", "largest element length", 0.5, lo=0.0, lo_open=True)
+    max_iterations: int = param("", "active-set iterations per step (dropper/contact/damper state)",
+                                50, lo=1)
+    backend: str = param("", "'taichi' (fast) or 'reference' (plain scipy)", "taichi",
+                         choices=("taichi", "reference"))
+    steps_per_launch: int = param("", "time steps advanced per kernel launch", 2000, lo=1)
+
+
+@dataclass(frozen=True, kw_only=True)
+class LoadConfig:
+    """An external point load, for verification runs."""
+
+    target: str = param("", "'contact', 'messenger' (wire) or 'pantograph'",
+                        choices=("contact", "messenger", "pantograph"))
+    x_m: float = param("m", "position on the wire (snapped to the nearest node)", 0.0)
+    pantograph: int = param("", "pantograph index (target='pantograph')", 0, lo=0)
+    level: int = param("", "pantograph level, 0 = head (target='pantograph')", 0, lo=0)
+    amplitude_N: float = param("N", "force amplitude, positive upwards")
+    kind: str = param("", "time law", "step",
+                      choices=("step", "sine", "gaussian", "half_sine", "ramped_sine"))
+    frequency_Hz: float = param("Hz", "frequency (sine, ramped_sine)", 0.0, lo=0.0)
+    start_s: float = param("s", "start time (step, sine, half_sine) or centre (gaussian)", 0.0)
+    duration_s: float = param("s", "pulse length (half_sine), std dev (gaussian), ramp "
+                              "(ramped_sine)", 0.0, lo=0.0)
+
+
+@dataclass(frozen=True, kw_only=True)
+class PointRequest:
+    """A wire point whose history is written to the output."""
+
+    wire: str = param("", "'contact' or 'messenger'", choices=("contact", "messenger"))
+    x_m: float = param("m", "position along the line")
+
+
+@dataclass(frozen=True, kw_only=True)
+class OutputConfig:
+    """What is written, and how often."""
+
+    sample_spacing_m: float = param("m", "sampling interval in distance travelled (EN 50318: 0.2)",
+                                    0.2, lo=0.0, lo_open=True)
+    every_step: bool = param("", "sample every time step instead", False)
+    points: tuple[PointRequest, ...] = param("", "wire points: displacement, velocity, acceleration",
+                                             factory=tuple)
+    droppers: tuple[int, ...] = param("", "dropper indices (0 = first of the line) to record",
+                                      factory=tuple, lo=0)
+    all_droppers: bool = param("", "record every dropper", False)
+    strain_points_m: tuple[float, ...] = param("m", "contact-wire points for Eq. 18b strain",
+                                               factory=tuple)
+
+
+@dataclass(frozen=True, kw_only=True)
+class AnalysisConfig:
+    """Contact-force statistics (EN 50317 / EN 50367)."""
+
+    section_start_m: float | None = param("m", "analysed section start (default: 2nd quarter "
+                                          "of the line rounded to spans)", None)
+    section_end_m: float | None = param("m", "analysed section end", None)
+    filter_cutoff_Hz: float = param("Hz", "low-pass cut-off of the contact force", 20.0,
+                                    lo=0.0, lo_open=True)
+    supply: str = param("", "supply system for the EN 50367 target mean force", "AC",
+                        choices=("AC", "DC3kV", "DC1.5kV"))
+
+
+@dataclass(frozen=True, kw_only=True)
+class RunConfig:
+    """A complete case."""
+
+    name: str = param("", "case name", "")
+    line: str = param("", "line file (relative to the run file) or bundled name")
+    train: TrainConfig = param("", "speed and pantographs", factory=lambda: TrainConfig(0.0))
+    contact: ContactConfig = param("", "contact law", factory=ContactConfig)
+    solver: SolverConfig = param("", "time integration", factory=SolverConfig)
+    duration_s: float | None = param("s", "simulated time (default: until the leading pantograph "
+                                     "reaches end_position_m)", None, lo=0.0, lo_open=True)
+    end_position_m: float | None = param("m", "stop when the leading pantograph reaches this "
+                                         "position (default: one span before the line end)", None)
+    loads: tuple[LoadConfig, ...] = param("", "external point loads", factory=tuple)
+    output: OutputConfig = param("", "output selection", factory=OutputConfig)
+    analysis: AnalysisConfig = param("", "statistics", factory=AnalysisConfig)
+
+
+@dataclass(frozen=True, kw_only=True)
+class Case:
+    """A fully resolved case: the run plus the line and pantographs it names."""
+
+    run: RunConfig
+    line: LineConfig
+    pantographs: tuple[PantographConfig, ...]
+    source: str = ""
+
+    def to_dict(self) -> dict:
+        return {"run": to_dict(self.run), "line": to_dict(self.line),
+                "pantographs": to_dict(self.pantographs), "source": self.source}
+
+
+# ----------------------------------------------------------------------------- loading
+
+BUNDLED = Path(__file__).parent / "configs"
+
+
+def _read_toml(path: Path) -> dict:
+    try:
+        with open(path, "rb") as fh:
+            return tomllib.load(fh)
+    except FileNotFoundError:
+        raise ConfigError(f"{path}: file not found") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"{path}: not valid TOML: {exc}") from None
+
+
+def _resolve(name: str, base: Path) -> Path:
+    for candidate in (base / name, BUNDLED / name, BUNDLED / f"{name}.toml"):
+        if candidate.is_file():
+            return candidate
+    return base / name
+
+
+def _single_table(data: dict, name: str, path: Path) -> dict:
+    if set(data) != {name}:
+        extra = sorted(set(data) - {name})
+        raise ConfigError(f"{path}: expected a single [{name}] table, found {extra or 'nothing'}")
+    return data[name]
+
+
+def load_line(path: str | Path) -> LineConfig:
+    path = Path(path)
+    return from_table(LineConfig, _single_table(_read_toml(path), "line", path), str(path), "line")
+
+
+def load_pantograph(path: str | Path) -> PantographConfig:
+    path = Path(path)
+    table = _single_table(_read_toml(path), "pantograph", path)
+    return from_table(PantographConfig, table, str(path), "pantograph")
+
+
+def load_case(path: str | Path, overrides: dict | None = None) -> Case:
+    """Load a run file and the line and pantograph files it names."""
+    path = Path(path)
+    data = _read_toml(path)
+    if overrides:
+        data = merge(data, overrides)
+    ctx = str(path)
+    run = from_table(RunConfig, data, ctx)
+    line = load_line(_resolve(run.line, path.parent))
+    pantos = []
+    for i, pl in enumerate(run.train.pantographs):
+        panto = load_pantograph(_resolve(pl.model, path.parent))
+        if pl.static_force_N is not None:
+            panto = dataclasses.replace(panto, static_force_N=pl.static_force_N)
+        pantos.append(panto)
+        if pl.offset_m < 0 or (i == 0 and pl.offset_m != 0.0):
+            raise _fail(ctx, f"train.pantographs[{i}].offset_m", pl.offset_m,
+                        "0 for the leading pantograph and >= 0 behind it", "m")
+    case = Case(run=run, line=line, pantographs=tuple(pantos), source=str(path))
+    check_case(case, ctx)
+    return case
+
+
+def merge(base: dict, overrides: dict) -> dict:
+    """Recursive dict update (overrides win)."""
+    out = dict(base)
+    for k, v in overrides.items():
+        out[k] = merge(out[k], v) if isinstance(v, dict) and isinstance(out.get(k), dict) else v
+    return out
+
+
+def check_case(case: Case, ctx: str) -> None:
+    """Checks that need the run and the line together."""
+    run, line = case.run, case.line
+    length = line.length_m
+    for i, pl in enumerate(run.train.pantographs):
+        x = run.train.start_position_m - pl.offset_m
+        if not 0.0 <= x <= length:
+            raise _fail(ctx, f"train.pantographs[{i}]", x,
+                        f"a start position on the line [0, {length}]", "m")
+    end = run.end_position_m
+    if end is not None and not run.train.start_position_m <= end <= length:
+        raise _fail(ctx, "end_position_m", end,
+                    f"a position between the start {run.train.start_position_m} and the line end "
+                    f"{length}", "m")
+    if run.duration_s is None and run.train.speed_km_h <= 0:
+        raise ConfigError(f"{ctx}: key 'duration_s' is required when train.speed_km_h is 0")
+    for i, ld in enumerate(run.loads):
+        if ld.target == "pantograph":
+            if ld.pantograph >= len(case.pantographs):
+                raise _fail(ctx, f"loads[{i}].pantograph", ld.pantograph,
+                            f"an index below {len(case.pantographs)}")
+            if ld.level >= case.pantographs[ld.pantograph].levels:
+                raise _fail(ctx, f"loads[{i}].level", ld.level, "an existing level index")
+        elif not 0.0 <= ld.x_m <= length:
+            raise _fail(ctx, f"loads[{i}].x_m", ld.x_m, f"a position in [0, {length}]", "m")
+        if ld.target == "messenger" and line.messenger_wire is None:
+            raise _fail(ctx, f"loads[{i}].target", ld.target, "'contact' (no messenger wire)")
+    for i, p in enumerate(run.output.points):
+        if not 0.0 <= p.x_m <= length:
+            raise _fail(ctx, f"output.points[{i}].x_m", p.x_m, f"a position in [0, {length}]", "m")
+    for i, x in enumerate(run.output.strain_points_m):
+        if not 0.0 <= x <= length:
+            raise _fail(ctx, f"output.strain_points_m[{i}]", x, f"a position in [0, {length}]", "m")
+    n_drop = len(line.dropper_positions_m) * line.n_spans
+    for i, d in enumerate(run.output.droppers):
+        if d >= n_drop:
+            raise _fail(ctx, f"output.droppers[{i}]", d, f"a dropper index below {n_drop}")

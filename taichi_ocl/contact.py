@@ -1,0 +1,29 @@
+"""Penalty contact between a pan-head and the contact wire (seed Eq. 6-9)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .elements import hermite_shape
+
+
+def penetration(head_height: float, wire_height: float) -> float:
+    """How far the pan-head is above the (statically sagged plus moving) wire (m)."""
+    return head_height - wire_height
+
+
+def contact_force(pen: float, stiffness: float, bilateral: bool = False) -> float:
+    """Seed Eq. 6: ``kc * penetration`` when positive, zero otherwise (unless bilateral)."""
+    if bilateral or pen > 0.0:
+        return stiffness * pen
+    return 0.0
+
+
+def wire_height_at(v_nodes: np.ndarray, theta_nodes: np.ndarray, x_stations: np.ndarray,
+                   element: int, xi: float) -> float:
+    """Hermite interpolation of a nodal field (v, theta) inside an element."""
+    h = x_stations[element + 1] - x_stations[element]
+    n = hermite_shape(xi, h)
+    ve = np.array([v_nodes[element], theta_nodes[element], v_nodes[element + 1],
+                   theta_nodes[element + 1]])
+    return float(n @ ve)

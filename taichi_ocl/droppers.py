@@ -1,0 +1,25 @@
+"""Droppers: tension-only spring-damper links from the messenger to the contact wire.
+
+Seed Eq. 11: ``f = f0 + kd (vm - vc) + cd (vm' - vc')``. A dropper whose force
+would be negative is slack and carries exactly zero force (NOTES.md: this is
+the physical statement behind seed Eq. 12-14).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def dropper_linear_force(f0, kd, cd, stretch, stretch_rate):
+    """Force of the dropper if it were taut (positive = tension), seed Eq. 11."""
+    return f0 + kd * stretch + cd * stretch_rate
+
+
+def dropper_force(f0, kd, cd, stretch, stretch_rate):
+    """Actual dropper tension: the Eq. 11 force when positive, zero when slack."""
+    return np.maximum(dropper_linear_force(f0, kd, cd, stretch, stretch_rate), 0.0)
+
+
+def is_slack(f0, kd, cd, stretch, stretch_rate):
+    """True where the dropper would have to push, i.e. it has gone slack."""
+    return dropper_linear_force(f0, kd, cd, stretch, stretch_rate) < 0.0

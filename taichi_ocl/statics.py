@@ -1,0 +1,123 @@
+"""Static equilibrium of the catenary before the dynamic run (seed Sec. 2.3-2.4).
+
+The contact wire, pinned at the supports, carries its weight, the clamp masses
+and the dropper forces; the dropper forces are chosen so that the contact wire
+passes through its pre-sag target at every dropper (a parabola of the given
+sag-to-span ratio). The messenger wire, pinned at the brackets at system
+height, carries its weight and the dropper forces. A dropper that would have
+to push, or a messenger wire that would sag below the contact wire, is an error.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sp
+import scipy.sparse.linalg as spla
+
+from .config import ConfigError, LineConfig
+from .mesh import CONTACT, MESSENGER, Stations, assemble_wire, dof, wire_weight_load
+
+
+@dataclass(frozen=True)
+class StaticState:
+    """Equilibrium of the catenary under gravity."""
+
+    contact_v: np.ndarray  #: CW height at each station, relative to the CW support level (m)
+    contact_theta: np.ndarray  #: CW slope at each station
+    messenger_v: np.ndarray  #: MW height at each station, same reference (m)
+    messenger_theta: np.ndarray  #: MW slope at each station
+    dropper_force: np.ndarray  #: static dropper tensions f0 (N)
+    contact_reaction: np.ndarray  #: vertical force of each support on the CW (N)
+    messenger_reaction: np.ndarray  #: vertical force of each support on the MW (N)
+    weight: float  #: total weight carried by the supports (N)
+
+
+def presag_target(x_in_span: np.ndarray, span: float, ratio: float) -> np.ndarray:
+    """Parabolic pre-sag of the contact wire: ``-4 s xi (1 - xi)``, s = ratio * span."""
+    xi = x_in_span / span
+    return -4.0 * ratio * span * xi * (1.0 - xi)
+
+
+def _pinned_solve(k: sp.csr_matrix, f: np.ndarray, fixed: list[int], values: np.ndarray):
+    """Solve K u = f with u[fixed] = values; return u and the reactions."""
+    n = k.shape[0]
+    free = np.setdiff1d(np.arange(n), fixed)
+    u = np.zeros(n)
+    u[fixed] = values
+    kff = k[free][:, free].tocsc()
+    u[free] = spla.spsolve(kff, f[free] - k[free][:, fixed] @ values)
+    return u, k @ u - f
+
+
+def solve_statics(line: LineConfig, st: Stations) -> StaticState:
+    g = line.gravity_m_s2
+    n_dof = 4 * st.n
+    cw = line.contact_wire
+    _, k_cw = assemble_wire(st.x, CONTACT, cw.tension_N, cw.linear_density_kg_m,
+                            cw.bending_stiffness_N_m2, n_dof)
+    cw_dofs = np.sort(np.concatenate([dof(np.arange(st.n), CONTACT),
+                                      dof(np.arange(st.n), CONTACT, True)]))
+    k_c = k_cw[cw_dofs][:, cw_dofs].tocsr()
+    f_c = wire_weight_load(st.x, CONTACT, cw.linear_density_kg_m * g, n_dof)[cw_dofs]
+    half = (line.droppers.mass_kg / 2.0) if line.droppers else 0.0
+    clamp = line.droppers.contact_wire_clamp_mass_kg if line.droppers else 0.0
+    f_c[2 * st.dropper] -= (half + clamp) * g
+    arm_mass = line.supports.registration_arm_mass_kg if line.supports else 0.0
+    f_c[2 * st.support[1:-1]] -= arm_mass * g
+    sup_c = list(2 * st.support)
+    nd = len(st.dropper)
+    # u = u_g + U f: response to gravity plus unit upward forces at the droppers
+    u_g, _ = _pinned_solve(k_c, f_c, sup_c, np.zeros(len(sup_c)))
+    if nd:
+        free = np.setdiff1d(np.arange(len(f_c)), sup_c)
+        lu = spla.splu(k_c[free][:, free].tocsc())
+        e = np.zeros((len(free), nd))
+        pos = np.searchsorted(free, 2 * st.dropper)
+        e[pos, np.arange(nd)] = 1.0
+        unit = np.zeros((len(f_c), nd))
+        unit[free] = lu.solve(e)
+        span = line.span_length_m
+        x_in = st.x[st.dropper] - st.dropper_span * span
+        target = presag_target(x_in, span, line.presag_ratio)
+        f0 = np.linalg.solve(unit[2 * st.dropper], target - u_g[2 * st.dropper])
+    else:
+        f0 = np.zeros(0)
+    f_c_total = f_c.copy()
+    f_c_total[2 * st.dropper] += f0
+    u_c, r_c = _pinned_solve(k_c, f_c_total, sup_c, np.zeros(len(sup_c)))
+    weight = cw.linear_density_kg_m * g * line.length_m + (half + clamp) * g * nd \
+        + arm_mass * g * (len(st.support) - 2)
+    contact_reaction = r_c[sup_c]
+
+    mw = line.messenger_wire
+    if mw is not None:
+        _, k_mw = assemble_wire(st.x, MESSENGER, mw.tension_N, mw.linear_density_kg_m,
+                                mw.bending_stiffness_N_m2, n_dof)
+        mw_dofs = np.sort(np.concatenate([dof(np.arange(st.n), MESSENGER),
+                                          dof(np.arange(st.n), MESSENGER, True)]))
+        k_m = k_mw[mw_dofs][:, mw_dofs].tocsr()
+        f_m = wire_weight_load(st.x, MESSENGER, mw.linear_density_kg_m * g, n_dof)[mw_dofs]
+        f_m[2 * st.dropper] -= half * g + f0
+        sup_m = list(2 * st.support)
+        u_m, r_m = _pinned_solve(k_m, f_m, sup_m, np.full(len(sup_m), line.system_height_m))
+        weight += mw.linear_density_kg_m * g * line.length_m + half * g * nd
+        messenger_reaction = r_m[sup_m]
+        m_v, m_t = u_m[0::2], u_m[1::2]
+    else:
+        messenger_reaction = np.zeros(len(st.support))
+        m_v = m_t = np.zeros(st.n)
+
+    c_v, c_t = u_c[0::2], u_c[1::2]
+    for i, (s, f) in enumerate(zip(st.dropper, f0)):
+        where = f"dropper {i} at x = {st.x[s]:.3f} m"
+        if f <= 0.0:
+            raise ConfigError(f"statics: {where} would need to push (static force {f:.2f} N): "
+                              "the pre-sag target cannot be held by tension-only droppers; "
+                              "reduce 'presag_ratio' or move the droppers")
+        if m_v[s] - c_v[s] <= 0.0:
+            raise ConfigError(f"statics: {where}: the messenger wire sags "
+                              f"{c_v[s] - m_v[s]:.3f} m below the contact wire; increase "
+                              "'system_height_m' or the messenger tension")
+    return StaticState(c_v, c_t, m_v, m_t, f0, contact_reaction, messenger_reaction, weight)
