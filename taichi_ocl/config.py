@@ -498,20 +498,43 @@ def load_case(path: str | Path, overrides: dict | None = None) -> Case:
     data = _read_toml(path)
     if overrides:
         data = merge(data, overrides)
-    ctx = str(path)
-    run = from_table(RunConfig, data, ctx)
+    run = from_table(RunConfig, data, str(path))
     line = load_line(_resolve(run.line, path.parent))
-    pantos = []
-    for i, pl in enumerate(run.train.pantographs):
-        panto = load_pantograph(_resolve(pl.model, path.parent))
+    pantos = [load_pantograph(_resolve(pl.model, path.parent)) for pl in run.train.pantographs]
+    return assemble_case(run, line, pantos, str(path))
+
+
+def build_case(run: dict, line: dict, pantographs: list[dict] | tuple = (),
+               source: str = "<dict>") -> Case:
+    """A case from plain tables (the [line] and [pantograph] contents), e.g. for tests."""
+    run = dict(run)
+    run.setdefault("line", "<inline>")
+    train = dict(run.get("train", {"speed_km_h": 0.0}))
+    if pantographs and "pantographs" not in train:
+        train["pantographs"] = [{"model": f"<inline {i}>"} for i in range(len(pantographs))]
+    run["train"] = train
+    run_cfg = from_table(RunConfig, run, source)
+    line_cfg = from_table(LineConfig, line, source, "line")
+    pantos = [from_table(PantographConfig, p, source, "pantograph") for p in pantographs]
+    return assemble_case(run_cfg, line_cfg, pantos, source)
+
+
+def assemble_case(run: RunConfig, line: LineConfig, pantos: list[PantographConfig],
+                  source: str) -> Case:
+    """Apply per-placement overrides and the checks that need run and line together."""
+    if len(pantos) != len(run.train.pantographs):
+        raise ConfigError(f"{source}: {len(run.train.pantographs)} pantograph placements but "
+                          f"{len(pantos)} pantograph models")
+    out = []
+    for i, (pl, panto) in enumerate(zip(run.train.pantographs, pantos)):
         if pl.static_force_N is not None:
             panto = dataclasses.replace(panto, static_force_N=pl.static_force_N)
-        pantos.append(panto)
-        if pl.offset_m < 0 or (i == 0 and pl.offset_m != 0.0):
-            raise _fail(ctx, f"train.pantographs[{i}].offset_m", pl.offset_m,
-                        "0 for the leading pantograph and >= 0 behind it", "m")
-    case = Case(run=run, line=line, pantographs=tuple(pantos), source=str(path))
-    check_case(case, ctx)
+        out.append(panto)
+        if i == 0 and pl.offset_m != 0.0:
+            raise _fail(source, "train.pantographs[0].offset_m", pl.offset_m,
+                        "0 for the leading pantograph", "m")
+    case = Case(run=run, line=line, pantographs=tuple(out), source=source)
+    check_case(case, source)
     return case
 
 

@@ -85,9 +85,14 @@ def dropper_stretch(model: Model, v: np.ndarray) -> np.ndarray:
     return v[model.dropper_mw] - v[model.dropper_cw]
 
 
+def dropper_linear_force_at(model: Model, v: np.ndarray, vd: np.ndarray) -> np.ndarray:
+    """Eq. 11 force of every dropper for the state (v, vd), as if all were taut."""
+    return dropper_linear_force(model.dropper_f0, model.dropper_kd, model.dropper_cd,
+                                dropper_stretch(model, v), dropper_stretch(model, vd))
+
+
 def evaluate_flags(model: Model, v: np.ndarray, vd: np.ndarray, t: float) -> Flags:
-    f = dropper_linear_force(model.dropper_f0, model.dropper_kd, model.dropper_cd,
-                             dropper_stretch(model, v), dropper_stretch(model, vd))
+    f = dropper_linear_force_at(model, v, vd)
     pen, pts = penetrations(model, v, t)
     on = np.array([cp.on_line for cp in pts], dtype=bool)
     contact = on & (pen > 0.0) if not model.bilateral else on

@@ -1,0 +1,66 @@
+"""Contact-force statistics (EN 50317 / EN 50367 quantities) and filtering."""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+
+import numpy as np
+from scipy import signal
+
+SUPPLY_OFFSET_N = {"AC": 70.0, "DC3kV": 110.0, "DC1.5kV": 140.0}
+
+
+def en50367_target_mean(speed_km_h: float, supply: str = "AC") -> float:
+    """EN 50367 target mean contact force ``0.00097 v^2 + c`` (N), v in km/h."""
+    return 0.00097 * speed_km_h**2 + SUPPLY_OFFSET_N[supply]
+
+
+def lowpass(x: np.ndarray, fs: float, cutoff: float, order: int = 4) -> np.ndarray:
+    """Zero-phase Butterworth low-pass (forward-backward, scipy.signal.sosfiltfilt)."""
+    if cutoff >= 0.5 * fs:
+        return np.asarray(x, dtype=float).copy()
+    sos = signal.butter(order, cutoff, btype="low", fs=fs, output="sos")
+    return signal.sosfiltfilt(sos, x, axis=0)
+
+
+@dataclass(frozen=True)
+class ContactStatistics:
+    """Statistics of one pantograph's contact force over the analysed section."""
+
+    mean_N: float
+    std_N: float
+    mean_plus_3std_N: float
+    mean_minus_3std_N: float
+    max_N: float  #: actual maximum of the filtered force
+    min_N: float  #: actual minimum of the filtered force
+    contact_loss_percent: float  #: share of time with zero (unfiltered) force
+    max_uplift_at_supports_mm: float  #: largest CW uplift at the steady arms in the section
+    target_mean_N: float  #: EN 50367 target for the speed and supply
+    samples: int
+
+    def as_dict(self) -> dict:
+        return asdict(self)
+
+
+def contact_statistics(position: np.ndarray, force: np.ndarray, fs: float,
+                       section: tuple[float, float], cutoff: float,
+                       support_x: np.ndarray, support_uplift: np.ndarray,
+                       speed_km_h: float, supply: str) -> ContactStatistics:
+    """Statistics of a force history sampled at ``fs`` (Hz), restricted to the section.
+
+    The filter is applied to the whole history before cutting the section, so the
+    section carries no filter edge effects.
+    """
+    filtered = lowpass(force, fs, cutoff)
+    inside = (position >= section[0]) & (position <= section[1])
+    if not np.any(inside):
+        raise ValueError(f"no sample of the pantograph lies in the analysed section {section}")
+    f = filtered[inside]
+    mean, std = float(f.mean()), float(f.std())
+    loss = 100.0 * float(np.mean(force[inside] <= 0.0))
+    sup = (support_x >= section[0]) & (support_x <= section[1])
+    uplift = float(support_uplift[:, sup].max()) * 1e3 if np.any(sup) and len(support_uplift) \
+        else float("nan")
+    return ContactStatistics(mean, std, mean + 3 * std, mean - 3 * std, float(f.max()),
+                             float(f.min()), loss, uplift, en50367_target_mean(speed_km_h, supply),
+                             int(inside.sum()))

@@ -1,0 +1,87 @@
+"""Command line: ``taichi-ocl run [CONFIG] [-o OUT.h5]`` and friends."""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import sys
+from pathlib import Path
+
+from .config import BUNDLED, ConfigError, RunConfig, describe, load_case
+
+DEFAULT_CASE = BUNDLED / "en50318_250.toml"
+
+
+def format_statistics(results) -> str:
+    m = results.model
+    lines = [f"Contact force over the analysed section {m.section[0]:g}-{m.section[1]:g} m "
+             f"(0-{m.case.run.analysis.filter_cutoff_Hz:g} Hz, zero phase), "
+             f"{m.case.run.train.speed_km_h:g} km/h:"]
+    head = (f"{'pantograph':<28}{'mean':>8}{'std':>8}{'m+3s':>8}{'m-3s':>8}{'max':>8}"
+            f"{'min':>8}{'loss%':>7}{'uplift':>8}{'target':>8}")
+    lines += [head, f"{'':<28}{'N':>8}{'N':>8}{'N':>8}{'N':>8}{'N':>8}{'N':>8}{'':>7}"
+              f"{'mm':>8}{'N':>8}"]
+    for p, s in enumerate(results.statistics()):
+        name = f"{p}: {m.case.pantographs[p].name}"[:27]
+        lines.append(f"{name:<28}{s.mean_N:8.1f}{s.std_N:8.1f}{s.mean_plus_3std_N:8.1f}"
+                     f"{s.mean_minus_3std_N:8.1f}{s.max_N:8.1f}{s.min_N:8.1f}"
+                     f"{s.contact_loss_percent:7.2f}{s.max_uplift_at_supports_mm:8.1f}"
+                     f"{s.target_mean_N:8.1f}")
+    return "\n".join(lines)
+
+
+def _cmd_run(args) -> int:
+    from .simulate import SimulationError, simulate
+
+    config = Path(args.config) if args.config else DEFAULT_CASE
+    case = load_case(config)
+    out = Path(args.output) if args.output else Path(f"{config.stem}.h5")
+    try:
+        results = simulate(case, output=out, backend=args.backend, progress=not args.quiet)
+    except SimulationError as exc:
+        print(f"taichi-ocl: run stopped: {exc}; what was computed is in {out}", file=sys.stderr)
+        return 3
+    m = results.model
+    print(f"{case.run.name or config.stem}: {m.n_total} DOFs, {m.n_steps} steps of "
+          f"{m.hht.dt * 1e3:g} ms, {results.wall_time_s:.1f} s wall "
+          f"({m.n_steps * m.hht.dt / results.wall_time_s:.2f}x real time)")
+    print(format_statistics(results))
+    print(f"written: {out}")
+    return 0
+
+
+def _cmd_config_doc(_args) -> int:
+    from .config import LineConfig, PantographConfig
+
+    for title, cls in (("run file", RunConfig), ("[line] file", LineConfig),
+                       ("[pantograph] file", PantographConfig)):
+        print(f"# {title}")
+        print("\n".join(describe(cls)))
+        print()
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="taichi-ocl", description=__doc__)
+    parser.add_argument("-v", "--verbose", action="store_true", help="debug logging")
+    sub = parser.add_subparsers(dest="command", required=True)
+    p_run = sub.add_parser("run", help="run a case (default: EN 50318 reference at 250 km/h)")
+    p_run.add_argument("config", nargs="?", help="run file (TOML)")
+    p_run.add_argument("-o", "--output", help="HDF5 output file (default: CONFIG-stem.h5)")
+    p_run.add_argument("--backend", choices=("taichi", "reference"), help="override the solver")
+    p_run.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
+    p_run.set_defaults(func=_cmd_run)
+    p_doc = sub.add_parser("config-doc", help="print every configuration key with unit and meaning")
+    p_doc.set_defaults(func=_cmd_config_doc)
+    args = parser.parse_args(argv)
+    logging.basicConfig(level=logging.DEBUG if args.verbose else logging.WARNING,
+                        format="%(levelname)s %(name)s: %(message)s")
+    try:
+        return args.func(args)
+    except ConfigError as exc:
+        print(f"taichi-ocl: configuration error: {exc}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

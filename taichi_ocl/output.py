@@ -1,0 +1,171 @@
+"""HDF5 output: one file per run, written in chunks and flushed as the run goes.
+
+Layout (n = samples, m = time steps + 1, P = pantographs)::
+
+    /                     attrs: format, code_version, backend, complete, message,
+                                 configuration (JSON of the resolved case), solver (JSON),
+                                 wall_time_s
+    /time                 (n,)        s
+    /pantographs/position (n, P)      m      contact_force (n, P) N
+                /head_height (n, P)   m      levels (n, P, 3) m (deviation from spring rest)
+                /step_time (m,)       s      step_contact_force (m, P) N (every step)
+                /statistics           attrs per pantograph: EN 50317/50367 quantities
+    /supports/x (s,)  /supports/uplift (n, s)  m  (contact wire at the steady arms)
+    /points/x, /points/wire, /points/displacement, velocity, acceleration (n, k)
+    /droppers/index, x, static_force, force (n, d) N, slack (n, d) 0/1, slack_count (n,)
+    /strain/x, /strain/upper_surface (n, j)   Eq. 18b, contact wire
+    /solver/iterations (n,)
+    /static/x, contact_height, messenger_height (stations), dropper_x, dropper_force
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import h5py
+import numpy as np
+
+from . import code_version
+from .model import Model
+from .pantograph import MAX_LEVELS
+
+FORMAT = "taichi-ocl/1"
+
+_SAMPLE_DATASETS = {
+    "time": "time",
+    "position": "pantographs/position",
+    "contact_force": "pantographs/contact_force",
+    "head_height": "pantographs/head_height",
+    "levels": "pantographs/levels",
+    "support_uplift": "supports/uplift",
+    "point_displacement": "points/displacement",
+    "point_velocity": "points/velocity",
+    "point_acceleration": "points/acceleration",
+    "dropper_force": "droppers/force",
+    "dropper_slack": "droppers/slack",
+    "strain": "strain/upper_surface",
+    "slack_count": "droppers/slack_count",
+    "iterations": "solver/iterations",
+}
+
+
+def _json_default(obj):
+    if isinstance(obj, (np.integer,)):
+        return int(obj)
+    if isinstance(obj, (np.floating,)):
+        return float(obj)
+    if isinstance(obj, np.ndarray):
+        return obj.tolist()
+    return str(obj)
+
+
+class Writer:
+    """Streams a run into an HDF5 file; the file is valid after every ``append``."""
+
+    def __init__(self, path: str | Path, model: Model, backend: str):
+        from .simulate import sample_columns
+
+        self.model = model
+        self.path = Path(path)
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self.f = h5py.File(self.path, "w")
+        f = self.f
+        f.attrs["format"] = FORMAT
+        f.attrs["code_version"] = code_version()
+        f.attrs["backend"] = backend
+        f.attrs["complete"] = False
+        f.attrs["message"] = "running"
+        f.attrs["configuration"] = json.dumps(model.case.to_dict(), default=_json_default)
+        f.attrs["solver"] = json.dumps({
+            "hht_alpha": model.hht.alpha, "hht_beta": model.hht.beta,
+            "hht_gamma": model.hht.gamma, "time_step_s": model.hht.dt,
+            "n_steps": model.n_steps, "sample_every_steps": model.sample_every,
+            "n_dofs": model.n_total, "max_iterations": model.max_iterations})
+        self.widths = sample_columns(model)
+        p = model.n_pantographs
+        for name, path_ in _SAMPLE_DATASETS.items():
+            w = self.widths[name]
+            if name == "levels":
+                shape, maxshape = (0, p, MAX_LEVELS), (None, p, MAX_LEVELS)
+            elif name in ("time", "slack_count", "iterations"):
+                shape, maxshape = (0,), (None,)
+            else:
+                shape, maxshape = (0, w), (None, w)
+            f.create_dataset(path_, shape=shape, maxshape=maxshape, dtype="f8",
+                             chunks=True)
+        f.create_dataset("pantographs/step_time", shape=(0,), maxshape=(None,), dtype="f8",
+                         chunks=True)
+        f.create_dataset("pantographs/step_contact_force", shape=(0, p), maxshape=(None, p),
+                         dtype="f8", chunks=True)
+        st = model.stations
+        f["supports/x"] = st.x[model.support_cw // 4]
+        f["points/x"] = np.array([pr.x for pr in model.probes], dtype=float)
+        f["points/wire"] = np.array([pr.wire for pr in model.probes], dtype=np.int64)
+        d = model.recorded_droppers
+        f["droppers/index"] = d
+        f["droppers/x"] = st.x[st.dropper[d]] if len(d) else np.zeros(0)
+        f["droppers/static_force"] = model.dropper_f0[d] if len(d) else np.zeros(0)
+        f["strain/x"] = np.array([pr.x for pr in model.strain_probes], dtype=float)
+        f["static/x"] = st.x
+        f["static/contact_height"] = model.static.contact_v
+        f["static/messenger_height"] = model.static.messenger_v
+        f["static/dropper_x"] = st.x[st.dropper]
+        f["static/dropper_force"] = model.static.dropper_force
+        self.n_steps_written = 0
+        f.flush()
+
+    def append(self, rows: np.ndarray, step_forces: np.ndarray) -> None:
+        col = 0
+        n = len(rows)
+        for name, path_ in _SAMPLE_DATASETS.items():
+            w = self.widths[name]
+            block = rows[:, col:col + w]
+            col += w
+            ds = self.f[path_]
+            old = ds.shape[0]
+            ds.resize(old + n, axis=0)
+            if name == "levels":
+                ds[old:] = block.reshape(n, self.model.n_pantographs, MAX_LEVELS)
+            elif ds.ndim == 1:
+                ds[old:] = block[:, 0] if n else block.reshape(0)
+            else:
+                ds[old:] = block
+        m = len(step_forces)
+        ds = self.f["pantographs/step_contact_force"]
+        ds.resize(self.n_steps_written + m, axis=0)
+        ds[self.n_steps_written:] = step_forces
+        ts = self.f["pantographs/step_time"]
+        ts.resize(self.n_steps_written + m, axis=0)
+        ts[self.n_steps_written:] = (np.arange(m) + self.n_steps_written) * self.model.hht.dt
+        self.n_steps_written += m
+        self.f.flush()
+
+    def close(self, complete: bool, message: str, statistics, wall_time_s: float) -> None:
+        f = self.f
+        f.attrs["complete"] = bool(complete)
+        f.attrs["message"] = message or "complete"
+        f.attrs["wall_time_s"] = float(wall_time_s)
+        if statistics:
+            g = f.require_group("pantographs/statistics")
+            for p, s in enumerate(statistics):
+                sub = g.require_group(str(p))
+                for k, val in s.as_dict().items():
+                    sub.attrs[k] = val
+            g.attrs["section_m"] = np.array(self.model.section)
+        f.close()
+
+
+def read(path: str | Path) -> dict:
+    """Load a result file into a nested dict of numpy arrays (attributes under 'attrs')."""
+    out: dict = {}
+    with h5py.File(path, "r") as f:
+        out["attrs"] = dict(f.attrs)
+
+        def visit(name, obj):
+            if isinstance(obj, h5py.Dataset):
+                out[name] = obj[()]
+            else:
+                out.setdefault("group_attrs", {})[name] = dict(obj.attrs)
+        f.visititems(visit)
+    return out

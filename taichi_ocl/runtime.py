@@ -1,0 +1,28 @@
+"""Taichi runtime initialisation: called by entry points, never at import."""
+
+import logging
+
+import taichi as ti
+
+log = logging.getLogger(__name__)
+_initialised = False
+
+
+def init(threads: int | None = None, offline_cache: bool = True) -> None:
+    """Start Taichi on the CPU in float64 (once per process)."""
+    global _initialised
+    if _initialised:
+        return
+    kwargs = {"arch": ti.cpu, "default_fp": ti.f64, "default_ip": ti.i32,
+              "log_level": ti.WARN, "offline_cache": offline_cache}
+    if threads:
+        kwargs["cpu_max_num_threads"] = threads
+    ti.init(**kwargs)
+    _initialised = True
+    log.debug("taichi initialised: %s", kwargs)
+
+
+def reset() -> None:
+    global _initialised
+    ti.reset()
+    _initialised = False

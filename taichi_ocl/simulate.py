@@ -1,0 +1,233 @@
+"""Run a case end to end: build the model, step it, stream the output, compute statistics."""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from . import reference
+from .analysis import ContactStatistics, contact_statistics
+from .config import Case, load_case
+from .elements import hermite_shape, hermite_shape_dx, hermite_shape_dxx
+from .model import Model, build_model
+from .pantograph import MAX_LEVELS
+
+log = logging.getLogger(__name__)
+
+
+class SimulationError(RuntimeError):
+    """The run stopped on numerical trouble; what was computed is kept."""
+
+
+def sample_columns(model: Model) -> dict[str, int]:
+    """Width of each recorded quantity (shared by both backends)."""
+    p = model.n_pantographs
+    return {"time": 1, "position": p, "contact_force": p, "head_height": p,
+            "levels": p * MAX_LEVELS, "support_uplift": len(model.support_cw),
+            "point_displacement": len(model.probes), "point_velocity": len(model.probes),
+            "point_acceleration": len(model.probes),
+            "dropper_force": len(model.recorded_droppers),
+            "dropper_slack": len(model.recorded_droppers),
+            "strain": len(model.strain_probes), "slack_count": 1, "iterations": 1}
+
+
+def sample_row(model: Model, state: reference.State) -> np.ndarray:
+    """One output sample computed from a state with plain numpy (reference recorder)."""
+    t = state.step * model.hht.dt
+    nc = model.n_catenary
+    v, vd, a = state.v, state.vd, state.a
+    parts = [[t], model.pantograph_positions(t),
+             reference.contact_forces(model, v, state.flags, t)]
+    heads = [model.head_base[p] + v[nc + MAX_LEVELS * p] for p in range(model.n_pantographs)]
+    parts += [heads, v[nc:nc + MAX_LEVELS * model.n_pantographs], v[model.support_cw]]
+    for vec in (v, vd, a):
+        parts.append([hermite_shape(pr.xi, pr.h) @ vec[pr.dofs()] for pr in model.probes])
+    d = model.recorded_droppers
+    force = reference.dropper_linear_force_at(model, v, vd)[d] if len(d) else np.zeros(0)
+    slack = state.flags.slack[d] if len(d) else np.zeros(0)
+    parts += [np.where(slack, 0.0, np.maximum(force, 0.0)), slack.astype(float)]
+    y = model.strain_distance
+    parts.append([-(hermite_shape_dxx(pr.xi, pr.h) @ v[pr.dofs()]) * y
+                  + 0.5 * (hermite_shape_dx(pr.xi, pr.h) @ v[pr.dofs()]) ** 2
+                  for pr in model.strain_probes])
+    parts += [[float(state.flags.slack.sum())], [float(state.iterations)]]
+    return np.concatenate([np.asarray(x, dtype=float).ravel() for x in parts])
+
+
+def split_samples(model: Model, rows: np.ndarray) -> dict[str, np.ndarray]:
+    out, col = {}, 0
+    for name, width in sample_columns(model).items():
+        out[name] = rows[:, col:col + width]
+        col += width
+    out["time"] = out["time"][:, 0]
+    out["slack_count"] = out["slack_count"][:, 0]
+    out["iterations"] = out["iterations"][:, 0]
+    out["levels"] = out["levels"].reshape(len(rows), model.n_pantographs, MAX_LEVELS)
+    return out
+
+
+@dataclass
+class Results:
+    """Histories of a run (samples at the output interval; contact force at every step)."""
+
+    model: Model
+    samples: dict[str, np.ndarray]
+    step_contact_force: np.ndarray  #: (n_steps + 1, P)
+    complete: bool = True
+    message: str = ""
+    wall_time_s: float = 0.0
+    extras: dict = field(default_factory=dict)
+
+    @property
+    def step_time(self) -> np.ndarray:
+        return np.arange(len(self.step_contact_force)) * self.model.hht.dt
+
+    def statistics(self) -> list[ContactStatistics]:
+        m = self.model
+        an = m.case.run.analysis
+        t = self.step_time
+        sup_x = m.stations.x[m.support_cw // 4]
+        out = []
+        for p in range(m.n_pantographs):
+            pos = m.start_position + m.speed * t - m.pantographs[p].offset_m
+            out.append(contact_statistics(pos, self.step_contact_force[:, p], 1.0 / m.hht.dt,
+                                          m.section, an.filter_cutoff_Hz, sup_x,
+                                          self.samples["support_uplift"],
+                                          m.case.run.train.speed_km_h, an.supply))
+        return out
+
+
+def _progress(total: int, enabled: bool):
+    if not enabled:
+        return None
+    from tqdm import tqdm
+    return tqdm(total=total, unit="step", desc="simulating", leave=True)
+
+
+def simulate(case: Case | Model | str | Path, *, output: str | Path | None = None,
+             backend: str | None = None, progress: bool = False,
+             chunk_steps: int | None = None) -> Results:
+    """Run a case; stream the histories to ``output`` (HDF5) if given."""
+    import time
+
+    if isinstance(case, (str, Path)):
+        case = load_case(case)
+    model = case if isinstance(case, Model) else build_model(case)
+    run = model.case.run
+    backend = backend or run.solver.backend
+    chunk = chunk_steps or run.solver.steps_per_launch
+    writer = None
+    if output is not None:
+        from .output import Writer
+        writer = Writer(output, model, backend)
+    bar = _progress(model.n_steps, progress)
+    t0 = time.perf_counter()
+    rows, forces, message, complete = [], [], "", True
+    try:
+        if backend == "taichi":
+            rows, forces, message = _run_taichi(model, chunk, writer, bar)
+        else:
+            rows, forces, message = _run_reference(model, chunk, writer, bar)
+        complete = not message
+    except KeyboardInterrupt:
+        complete, message = False, "interrupted"
+        raise
+    finally:
+        wall = time.perf_counter() - t0
+        if bar is not None:
+            bar.close()
+        results = Results(model, split_samples(model, np.concatenate(rows) if rows else
+                                               np.zeros((0, sum(sample_columns(model).values())))),
+                          np.concatenate(forces) if forces else np.zeros((0, model.n_pantographs)),
+                          complete, message, wall)
+        if writer is not None:
+            stats = None
+            if complete:
+                try:
+                    stats = results.statistics()
+                except ValueError as exc:
+                    log.warning("statistics not computed: %s", exc)
+            writer.close(complete, message, stats, wall)
+    if message:
+        raise SimulationError(message)
+    return results
+
+
+def _run_taichi(model: Model, chunk: int, writer, bar):
+    from . import runtime
+    from .taichi_solver import make_solver
+
+    runtime.init()
+    solver = make_solver(model, chunk)
+    rows, forces = [], []
+    first_rows, first_f = solver.initial_sample()
+    rows.append(first_rows)
+    forces.append(first_f)
+    if writer is not None:
+        writer.append(first_rows, first_f)
+    message = ""
+    remaining = model.n_steps
+    while remaining > 0:
+        n = min(chunk, remaining)
+        r, f = solver.advance(n)
+        rows.append(r)
+        forces.append(f)
+        if writer is not None:
+            writer.append(r, f)
+        remaining -= n
+        if bar is not None:
+            bar.update(len(f))
+        message = _check(model, solver.error, r, f)
+        if message:
+            break
+    return rows, forces, message
+
+
+def _run_reference(model: Model, chunk: int, writer, bar):
+    state = reference.initial_state(model)
+    rows = [sample_row(model, state)[None]]
+    forces = [reference.contact_forces(model, state.v, state.flags, 0.0)[None]]
+    if writer is not None:
+        writer.append(rows[0], forces[0])
+    buf_r, buf_f = [], []
+    message = ""
+    for _ in range(model.n_steps):
+        state = reference.step(model, state)
+        buf_f.append(reference.contact_forces(model, state.v, state.flags,
+                                              state.step * model.hht.dt))
+        if state.step % model.sample_every == 0:
+            buf_r.append(sample_row(model, state))
+        if len(buf_f) == chunk or state.step == model.n_steps:
+            r = np.array(buf_r).reshape(len(buf_r), -1)
+            f = np.array(buf_f).reshape(len(buf_f), -1)
+            rows.append(r)
+            forces.append(f)
+            if writer is not None:
+                writer.append(r, f)
+            if bar is not None:
+                bar.update(len(f))
+            buf_r, buf_f = [], []
+            message = _check(model, (0, -1), r, f)
+            if message:
+                break
+    return rows, forces, message
+
+
+def _check(model: Model, error: tuple[int, int], rows: np.ndarray, forces: np.ndarray) -> str:
+    """Message describing numerical trouble in the last chunk, or ''."""
+    code, step = error
+    if code == 1:
+        return (f"more than the supported number of simultaneously slack droppers at t = "
+                f"{step * model.hht.dt:.4f} s")
+    if code == 2:
+        t = step * model.hht.dt
+        x = model.start_position + model.speed * t
+        return (f"dropper/contact states did not settle within {model.max_iterations} iterations "
+                f"at t = {t:.4f} s, leading pantograph at x = {x:.2f} m; reduce the time step")
+    if not (np.all(np.isfinite(rows)) and np.all(np.isfinite(forces))):
+        bad = np.flatnonzero(~np.all(np.isfinite(forces), axis=1))
+        return f"non-finite values (NaN or overflow) in the solution near step {bad[:1]}"
+    return ""
