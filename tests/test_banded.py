@@ -1,0 +1,40 @@
+"""The banded Taichi kernels against numpy/scipy on a small random SPD band matrix."""
+
+import numpy as np
+import scipy.sparse as sp
+import taichi as ti
+
+from taichi_ocl import banded
+from taichi_ocl.banded import HB, PAD
+
+
+def _random_band(n, seed=1):
+    rng = np.random.default_rng(seed)
+    a = sp.diags([rng.uniform(-1, 1, n - k) for k in range(1, HB + 1)], list(range(1, HB + 1)),
+                 shape=(n, n))
+    a = a + a.T + sp.diags(np.full(n, 12.0))
+    return sp.csr_matrix(a)
+
+
+def test_banded_solve_and_matvec_kernels(taichi):
+    n = 23
+    a = _random_band(n)
+    rhs = np.random.default_rng(2).normal(size=n)
+    factor = banded.cholesky_band(a)
+    expected = np.linalg.solve(a.toarray(), rhs)
+    assert np.allclose(banded.solve_numpy(factor, rhs), expected, rtol=1e-12)
+    f = ti.field(ti.f64, shape=len(factor))
+    f.from_numpy(factor)
+    y = ti.field(ti.f64, shape=n + 2 * PAD)
+    buf = np.zeros(n + 2 * PAD)
+    buf[PAD:PAD + n] = rhs
+    y.from_numpy(buf)
+    banded.solve_kernel(f, y, n)
+    assert np.allclose(y.to_numpy()[PAD:PAD + n], expected, rtol=1e-12)
+    band = ti.field(ti.f64, shape=len(banded.full_band(a)))
+    band.from_numpy(banded.full_band(a))
+    x = ti.field(ti.f64, shape=n + 2 * PAD)
+    x.from_numpy(buf)
+    out = ti.field(ti.f64, shape=n + 2 * PAD)
+    banded.matvec_kernel(band, x, out, n)
+    assert np.allclose(out.to_numpy()[PAD:PAD + n], a @ rhs, rtol=1e-13)

@@ -1,0 +1,51 @@
+"""Static equilibrium: balance of weight, pre-sag targets, impossible geometry rejected."""
+
+import numpy as np
+import pytest
+
+from taichi_ocl.config import ConfigError
+from taichi_ocl.model import build_model
+from taichi_ocl.statics import presag_target
+
+from .cases import case, honam_line
+
+
+def _model(**line_kw):
+    return build_model(case({"duration_s": 0.1}, honam_line(4, **line_kw)))
+
+
+def test_droppers_and_supports_carry_the_total_weight():
+    m = _model()
+    s = m.static
+    g = 9.81
+    length = 200.0
+    cw = 0.987 * g * length + (0.2 * g) * m.n_droppers + 2.6 * g * 3
+    mw = 0.605 * g * length + (0.2 * g) * m.n_droppers
+    assert s.contact_reaction.sum() + s.dropper_force.sum() == pytest.approx(cw, rel=1e-9)
+    assert s.messenger_reaction.sum() == pytest.approx(mw + s.dropper_force.sum(), rel=1e-9)
+    assert s.contact_reaction.sum() + s.messenger_reaction.sum() == pytest.approx(s.weight)
+    assert np.all(s.dropper_force > 0)
+
+
+def test_contact_wire_passes_through_presag_targets():
+    m = _model()
+    st = m.stations
+    x_in = st.x[st.dropper] - st.dropper_span * 50.0
+    target = presag_target(x_in, 50.0, 0.0005)
+    assert np.allclose(m.static.contact_v[st.dropper], target, atol=1e-12)
+    assert target.min() == pytest.approx(-0.0247, abs=1e-4)  # 1:2000 of 50 m is 25 mm mid-span
+    assert np.allclose(m.static.contact_v[st.support], 0.0)
+    # between the droppers the wire sags under its own weight, below the chord of the targets
+    mid = (st.dropper[4] + st.dropper[5]) // 2
+    assert m.static.contact_v[mid] < m.static.contact_v[st.dropper[4]]
+
+
+def test_a_dropper_that_would_push_is_an_error():
+    # a pre-sag so deep that the droppers near the supports would have to push the wire down
+    with pytest.raises(ConfigError, match="would need to push"):
+        _model(presag_ratio=0.02)
+
+
+def test_messenger_below_contact_wire_is_an_error():
+    with pytest.raises(ConfigError, match="sags .* below the contact wire"):
+        _model(system_height_m=0.01)
