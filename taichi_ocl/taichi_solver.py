@@ -78,19 +78,18 @@ class TaichiSolver:
     """Owns the Taichi fields of one model and advances it."""
 
     def __init__(self, model: Model, chunk_steps: int):
-        self.model = model
-        h = model.hht
-        n = model.n_catenary
-        self.n = n
-        nd = model.n_droppers
-        npn = model.n_pantographs
+        self.key = structure_key(model, chunk_steps)
+        self._allocate(model, chunk_steps)
+        self.bind(model)
+
+    def _allocate(self, model: Model, chunk_steps: int) -> None:
+        """Fields sized for every model with the same structure key."""
+        n, nd, npn = model.n_catenary, model.n_droppers, model.n_pantographs
+        self.n, self.nd, self.np_ = n, nd, npn
         self.chunk_steps = chunk_steps
         self.layout = SampleLayout(model)
-        d0 = effective_matrix(model)
-        probe = [n // 2, n // 2 + 1, 4, 5]
-        if nd:
-            probe += [int(model.dropper_cw[nd // 2]), int(model.dropper_cw[0])]
-        self.half_width = min(window_half_width(d0, probe), n)
+        self.col = {name: sl.start for name, sl in self.layout.columns.items()}
+        self.half_width = self.key[-2]
         self.wlen = min(2 * self.half_width + 8, n)
         npad = n + 2 * PAD
         f64, i32 = ti.f64, ti.i32
@@ -98,56 +97,82 @@ class TaichiSolver:
         def vec(size):
             return ti.field(f64, shape=max(size, 1))
 
-        # catenary matrices and factor
+        def ivec(size):
+            return ti.field(i32, shape=max(size, 1))
+
+        # catenary matrices and factor, state and work vectors (padded)
         self.mband, self.kband, self.cband = vec(npad * BW), vec(npad * BW), vec(npad * BW)
         self.factor = vec(npad * W)
+        self.v, self.vd, self.a, self.g = vec(npad), vec(npad), vec(npad), vec(npad)
+        self.vt, self.vdt, self.x, self.wy = vec(npad), vec(npad), vec(npad), vec(npad)
+        self.fixed = ivec(npad)
+        ns = model.stations.n
+        self.xs, self.v0, self.th0 = vec(ns), vec(ns), vec(ns)
+        # droppers and their stored columns (slots nd.. are the pantographs' contact columns)
+        self.d_cw, self.d_mw, self.slack = ivec(nd), ivec(nd), ivec(nd)
+        self.d_kd, self.d_cd, self.d_f0 = vec(nd), vec(nd), vec(nd)
+        n_slots = max(nd + npn, 1)
+        self.zwin = ti.field(f64, shape=(n_slots, self.wlen))
+        self.zlo, self.zhi = ivec(n_slots), ivec(n_slots)
+        # pantographs
+        p1 = max(npn, 1)
+        self.pm, self.pk, self.pc = (ti.Matrix.field(3, 3, f64, shape=p1) for _ in range(3))
+        self.pload = ti.Vector.field(3, f64, shape=p1)
+        self.q, self.qd, self.qa, self.qg, self.qt, self.qdt, self.ap = (
+            ti.Vector.field(3, f64, shape=p1) for _ in range(7))
+        self.c_up, self.c_down, self.head_base, self.offset = vec(npn), vec(npn), vec(npn), vec(npn)
+        self.low, self.contact, self.down, self.elem = ivec(npn), ivec(npn), ivec(npn), ivec(npn)
+        self.fc_now = vec(npn)
+        # point loads
+        self.nl = len(model.load_dof)
+        self.l_dof, self.l_kind = ivec(self.nl), ivec(self.nl)
+        self.l_par = ti.Vector.field(4, f64, shape=max(self.nl, 1))
+        # active set scratch
+        self.act = ivec(MAX_ACTIVE)
+        self.cap = ti.field(f64, shape=(MAX_ACTIVE, MAX_ACTIVE + 1))
+        self.rho, self.mu, self.sinv = vec(MAX_ACTIVE), vec(MAX_ACTIVE), vec(MAX_ACTIVE)
+        # [step, error code, error step, max iterations, samples in buffer]
+        self.status = ivec(5)
+        # scalar parameters: alpha, dt, beta dt^2, gamma dt, beta, gamma, kc, speed, x_start,
+        # strain distance; and bilateral, sample_every, max_iterations
+        self.prm = vec(10)
+        self.iprm = ivec(3)
+        # output probes, recorded droppers, supports
+        self.n_points, self.n_strain = len(model.probes), len(model.strain_probes)
+        k = max(self.n_points + self.n_strain, 1)
+        self.pr_dof = ti.Vector.field(4, i32, shape=k)
+        self.pr_n, self.pr_nx, self.pr_nxx = (ti.Vector.field(4, f64, shape=k) for _ in range(3))
+        self.n_rec_drop = len(model.recorded_droppers)
+        self.rec_drop = ivec(self.n_rec_drop)
+        self.n_sup = len(model.support_cw)
+        self.sup = ivec(self.n_sup)
+        self.samples = ti.field(f64, shape=(chunk_steps + 1, self.layout.width))
+        self.fc_steps = ti.field(f64, shape=(chunk_steps + 1, p1))
+
+    def bind(self, model: Model) -> None:
+        """Load a model's data into the fields (the compiled kernels are reused)."""
+        if structure_key(model, self.chunk_steps) != self.key:
+            raise ValueError("model does not fit this solver's fields")
+        self.model = model
+        h = model.hht
+        d0 = effective_matrix(model)
         self.mband.from_numpy(banded.full_band(model.mass))
         self.kband.from_numpy(banded.full_band(model.stiffness))
         self.cband.from_numpy(banded.full_band(model.damping))
         self.factor.from_numpy(banded.cholesky_band(d0))
-        # catenary state and work vectors (padded)
-        self.v, self.vd, self.a, self.g = vec(npad), vec(npad), vec(npad), vec(npad)
-        self.vt, self.vdt, self.x, self.wy = vec(npad), vec(npad), vec(npad), vec(npad)
-        self.fixed = ti.field(i32, shape=npad)
-        fixed = np.zeros(npad, dtype=np.int32)
+        fixed = np.zeros(self.n + 2 * PAD, dtype=np.int32)
         fixed[model.fixed + PAD] = 1
         self.fixed.from_numpy(fixed)
-        # stations and static CW profile
-        ns = model.stations.n
-        self.xs = vec(ns)
         self.xs.from_numpy(model.stations.x)
-        self.v0, self.th0 = vec(ns), vec(ns)
         self.v0.from_numpy(model.static.contact_v)
         self.th0.from_numpy(model.static.contact_theta)
-        # droppers
-        self.nd = nd
-        self.d_cw, self.d_mw = ti.field(i32, max(nd, 1)), ti.field(i32, max(nd, 1))
-        self.d_kd, self.d_cd, self.d_f0 = vec(nd), vec(nd), vec(nd)
-        self.slack = ti.field(i32, max(nd, 1))
-        n_slots = nd + npn
-        self.zwin = ti.field(f64, shape=(max(n_slots, 1), self.wlen))
-        self.zlo, self.zhi = ti.field(i32, max(n_slots, 1)), ti.field(i32, max(n_slots, 1))
-        if nd:
+        if self.nd:
             self.d_cw.from_numpy(model.dropper_cw.astype(np.int32))
             self.d_mw.from_numpy(model.dropper_mw.astype(np.int32))
             self.d_kd.from_numpy(model.dropper_kd)
             self.d_cd.from_numpy(model.dropper_cd)
             self.d_f0.from_numpy(model.dropper_f0)
             self._dropper_columns(d0)
-        # pantographs
-        self.np_ = npn
-        self.pm = ti.Matrix.field(3, 3, f64, shape=max(npn, 1))
-        self.pk = ti.Matrix.field(3, 3, f64, shape=max(npn, 1))
-        self.pc = ti.Matrix.field(3, 3, f64, shape=max(npn, 1))
-        self.pload = ti.Vector.field(3, f64, shape=max(npn, 1))
-        self.q, self.qd, self.qa, self.qg, self.qt, self.qdt, self.ap = (
-            ti.Vector.field(3, f64, shape=max(npn, 1)) for _ in range(7))
-        self.c_up, self.c_down, self.head_base, self.offset = vec(npn), vec(npn), vec(npn), vec(npn)
-        self.low = ti.field(i32, max(npn, 1))
-        self.contact = ti.field(i32, max(npn, 1))
-        self.down = ti.field(i32, max(npn, 1))
-        self.elem = ti.field(i32, max(npn, 1))
-        self.fc_now = vec(npn)
         for i, p in enumerate(model.pantographs):
             self.pm[i] = p.mass.tolist()
             self.pk[i] = p.stiffness.tolist()
@@ -156,36 +181,16 @@ class TaichiSolver:
             self.c_up[i], self.c_down[i] = p.roof_damping_up, p.roof_damping_down
             self.head_base[i], self.offset[i] = model.head_base[i], p.offset_m
             self.low[i] = p.lowest
-        # point loads
-        nl = len(model.load_dof)
-        self.nl = nl
-        self.l_dof, self.l_kind = ti.field(i32, max(nl, 1)), ti.field(i32, max(nl, 1))
-        self.l_par = ti.Vector.field(4, f64, shape=max(nl, 1))
-        for i in range(nl):
+        for i in range(self.nl):
             self.l_dof[i] = int(model.load_dof[i])
             self.l_kind[i] = int(model.load_kind[i])
             self.l_par[i] = model.load_params[i].tolist()
-        # active set scratch
-        self.act = ti.field(i32, MAX_ACTIVE)
-        self.cap = ti.field(f64, shape=(MAX_ACTIVE, MAX_ACTIVE + 1))
-        self.rho, self.mu, self.sinv = vec(MAX_ACTIVE), vec(MAX_ACTIVE), vec(MAX_ACTIVE)
-        # [step, error code, error step, max iterations, samples in buffer]
-        self.status = ti.field(i32, 5)
-        # output probes: (element dofs, shape-function rows) for points and strains
+        self.prm.from_numpy(np.array([
+            h.alpha, h.dt, h.beta * h.dt**2, h.gamma * h.dt, h.beta, h.gamma,
+            model.contact_stiffness, model.speed, model.start_position, model.strain_distance]))
+        self.iprm.from_numpy(np.array([1 if model.bilateral else 0, model.sample_every,
+                                       model.max_iterations], dtype=np.int32))
         self._setup_probes()
-        self.samples = ti.field(f64, shape=(chunk_steps + 1, self.layout.width))
-        self.fc_steps = ti.field(f64, shape=(chunk_steps + 1, max(npn, 1)))
-        # constants
-        self.alpha, self.dt = h.alpha, h.dt
-        self.bb, self.gg = h.beta * h.dt**2, h.gamma * h.dt
-        self.b1, self.g1 = h.beta, h.gamma
-        self.kc = model.contact_stiffness
-        self.bilateral = 1 if model.bilateral else 0
-        self.speed, self.x_start = model.speed, model.start_position
-        self.sample_every = model.sample_every
-        self.max_iter = model.max_iterations
-        self.strain_y = model.strain_distance
-        self.col = {name: sl.start for name, sl in self.layout.columns.items()}
 
     # ------------------------------------------------------------------ setup helpers
 
@@ -211,27 +216,15 @@ class TaichiSolver:
 
     def _setup_probes(self) -> None:
         m = self.model
-        probes = list(m.probes) + list(m.strain_probes)
-        k = max(len(probes), 1)
-        self.pr_dof = ti.Vector.field(4, ti.i32, shape=k)
-        self.pr_n = ti.Vector.field(4, ti.f64, shape=k)
-        self.pr_nx = ti.Vector.field(4, ti.f64, shape=k)
-        self.pr_nxx = ti.Vector.field(4, ti.f64, shape=k)
-        for i, p in enumerate(probes):
+        for i, p in enumerate(list(m.probes) + list(m.strain_probes)):
             self.pr_dof[i] = [int(d) for d in p.dofs()]
             self.pr_n[i] = hermite_shape(p.xi, p.h).tolist()
             self.pr_nx[i] = hermite_shape_dx(p.xi, p.h).tolist()
             self.pr_nxx[i] = hermite_shape_dxx(p.xi, p.h).tolist()
-        self.n_points = len(m.probes)
-        self.n_strain = len(m.strain_probes)
-        self.rec_drop = ti.field(ti.i32, max(len(m.recorded_droppers), 1))
         for i, d in enumerate(m.recorded_droppers):
             self.rec_drop[i] = int(d)
-        self.n_rec_drop = len(m.recorded_droppers)
-        self.sup = ti.field(ti.i32, max(len(m.support_cw), 1))
         for i, d in enumerate(m.support_cw):
             self.sup[i] = int(d)
-        self.n_sup = len(m.support_cw)
 
     # ------------------------------------------------------------------ state transfer
 
@@ -288,7 +281,7 @@ class TaichiSolver:
     @ti.func
     def _shape(self, p: ti.i32, t: ti.f64) -> ti.math.vec4:
         """Hermite N at the contact point of pantograph p, zero on fixed DOFs."""
-        x = self.x_start + self.speed * t - self.offset[p]
+        x = self.prm[8] + self.prm[7] * t - self.offset[p]
         e = self.elem[p]
         h = self.xs[e + 1] - self.xs[e]
         xi = (x - self.xs[e]) / h
@@ -302,7 +295,7 @@ class TaichiSolver:
 
     @ti.func
     def _static_height(self, p: ti.i32, t: ti.f64) -> ti.f64:
-        x = self.x_start + self.speed * t - self.offset[p]
+        x = self.prm[8] + self.prm[7] * t - self.offset[p]
         e = self.elem[p]
         h = self.xs[e + 1] - self.xs[e]
         xi = (x - self.xs[e]) / h
@@ -313,12 +306,12 @@ class TaichiSolver:
 
     @ti.func
     def _on_line(self, p: ti.i32, t: ti.f64) -> ti.i32:
-        x = self.x_start + self.speed * t - self.offset[p]
+        x = self.prm[8] + self.prm[7] * t - self.offset[p]
         return 1 if (x >= self.xs[0] and x <= self.xs[self.xs.shape[0] - 1]) else 0
 
     @ti.func
     def _advance_element(self, p: ti.i32, t: ti.f64):
-        x = self.x_start + self.speed * t - self.offset[p]
+        x = self.prm[8] + self.prm[7] * t - self.offset[p]
         last = self.xs.shape[0] - 2
         while self.elem[p] < last and self.xs[self.elem[p] + 1] <= x:
             self.elem[p] += 1
@@ -462,20 +455,20 @@ class TaichiSolver:
     def _locate_all(self) -> None:
         for p in range(self.np_):
             self.elem[p] = 0
-        self._locate_kernel(float(self.status[0]) * self.dt)
+        self._locate_kernel(float(self.status[0]) * self.prm[1])
 
     # ------------------------------------------------------------------ the step
 
     @ti.func
     def _step(self):
         n = self.n
-        alpha, dt, bb, gg = self.alpha, self.dt, self.bb, self.gg
+        alpha, dt, bb, gg = self.prm[0], self.prm[1], self.prm[2], self.prm[3]
         step = self.status[0]
         t1 = (step + 1) * dt
         # predictors
         for i in range(PAD, PAD + n):
-            self.vt[i] = self.v[i] + dt * self.vd[i] + dt * dt * (0.5 - self.b1) * self.a[i]
-            self.vdt[i] = self.vd[i] + dt * (1.0 - self.g1) * self.a[i]
+            self.vt[i] = self.v[i] + dt * self.vd[i] + dt * dt * (0.5 - self.prm[4]) * self.a[i]
+            self.vdt[i] = self.vd[i] + dt * (1.0 - self.prm[5]) * self.a[i]
         # base right-hand side: alpha g - (1 + alpha)(K vt + C vdt - f_ext)
         for i in range(PAD, PAD + n):
             self.x[i] = alpha * self.g[i] - (1.0 + alpha) * (
@@ -488,17 +481,17 @@ class TaichiSolver:
         banded.backward(self.factor, self.x, PAD, PAD + n)
         # pantograph predictors and contact columns
         for p in range(self.np_):
-            self.qt[p] = self.q[p] + dt * self.qd[p] + dt * dt * (0.5 - self.b1) * self.qa[p]
-            self.qdt[p] = self.qd[p] + dt * (1.0 - self.g1) * self.qa[p]
+            self.qt[p] = self.q[p] + dt * self.qd[p] + dt * dt * (0.5 - self.prm[4]) * self.qa[p]
+            self.qdt[p] = self.qd[p] + dt * (1.0 - self.prm[5]) * self.qa[p]
             self._advance_element(p, t1)
-            if self._on_line(p, t1) == 1 and self.kc > 0.0:
+            if self._on_line(p, t1) == 1 and self.prm[6] > 0.0:
                 self._contact_column(p, t1)
-        kappa = (1.0 + alpha) * self.kc * bb
+        kappa = (1.0 + alpha) * self.prm[6] * bb
         # active-set iteration
         it = 0
         k = 0
         converged = 0
-        while converged == 0 and it < self.max_iter:
+        while converged == 0 and it < self.iprm[2]:
             it += 1
             # pantograph condensation for the current contact / damper states
             k = 0
@@ -528,7 +521,7 @@ class TaichiSolver:
                         wire += nv[kk] * self.vt[dofs[kk] + PAD]
                     delta_t = self.head_base[p] + self.qt[p][0] - wire
                     dp[0, 0] += kappa
-                    rp[0] -= (1.0 + alpha) * self.kc * delta_t
+                    rp[0] -= (1.0 + alpha) * self.prm[6] * delta_t
                 dinv = dp.inverse()
                 up = dinv @ rp
                 self.ap[p] = up
@@ -536,7 +529,7 @@ class TaichiSolver:
                     h0 = dinv[0, 0]
                     self.act[k] = self.nd + p
                     self.sinv[k] = 1.0 / (kappa * (1.0 - kappa * h0))
-                    self.rho[k] = (1.0 + alpha) * self.kc * delta_t + kappa * up[0]
+                    self.rho[k] = (1.0 + alpha) * self.prm[6] * delta_t + kappa * up[0]
                     # the coupling term kappa (N^T a) dinv[:, 0] is added after the solve
                     k += 1
             # capacitance system: (S^-1 + U^T Z) c = U^T x + U^T Z rho ; mu = rho - c
@@ -583,7 +576,7 @@ class TaichiSolver:
                 head = self.head_base[p] + self.qt[p][0] + bb * self.ap[p][0]
                 pen = head - wire
                 new_c = 0
-                if self._on_line(p, t1) == 1 and self.kc > 0.0 and (self.bilateral == 1
+                if self._on_line(p, t1) == 1 and self.prm[6] > 0.0 and (self.iprm[0] == 1
                                                                    or pen > 0.0):
                     new_c = 1
                 lo = self.low[p]
@@ -594,7 +587,7 @@ class TaichiSolver:
                     self.down[p] = new_d
                 self.fc_now[p] = 0.0
                 if new_c == 1:
-                    self.fc_now[p] = self.kc * pen
+                    self.fc_now[p] = self.prm[6] * pen
             if changed == 0:
                 converged = 1
         if converged == 0 and self.status[1] == 0:
@@ -623,10 +616,10 @@ class TaichiSolver:
 
     @ti.func
     def _record(self, row: ti.i32, iterations: ti.i32):
-        t = self.status[0] * self.dt
+        t = self.status[0] * self.prm[1]
         self.samples[row, ti.static(self.col["time"])] = t
         for p in range(self.np_):
-            self.samples[row, ti.static(self.col["position"]) + p] = self.x_start + self.speed * t - self.offset[p]
+            self.samples[row, ti.static(self.col["position"]) + p] = self.prm[8] + self.prm[7] * t - self.offset[p]
             self.samples[row, ti.static(self.col["contact_force"]) + p] = self.fc_now[p]
             self.samples[row, ti.static(self.col["head_height"]) + p] = self.head_base[p] + self.q[p][0]
             for lv in ti.static(range(3)):
@@ -658,7 +651,7 @@ class TaichiSolver:
             for k in ti.static(range(4)):
                 curv += self.pr_nxx[j][k] * self.v[dofs[k] + PAD]
                 slope += self.pr_nx[j][k] * self.v[dofs[k] + PAD]
-            self.samples[row, ti.static(self.col["strain"]) + i] = -curv * self.strain_y + 0.5 * slope * slope
+            self.samples[row, ti.static(self.col["strain"]) + i] = -curv * self.prm[9] + 0.5 * slope * slope
         count = 0
         for d in range(self.nd):
             count += self.slack[d]
@@ -675,7 +668,7 @@ class TaichiSolver:
                 it = self._step()
                 for p in range(self.np_):
                     self.fc_steps[k, p] = self.fc_now[p]
-                if self.status[0] % self.sample_every == 0:
+                if self.status[0] % self.iprm[1] == 0:
                     self._record(self.status[4], it)
                     self.status[4] += 1
         return self.status[4]
@@ -692,13 +685,13 @@ class TaichiSolver:
         for p in range(self.np_):
             self.fc_now[p] = 0.0
             if self.contact[p] == 1:
-                t = self.status[0] * self.dt
+                t = self.status[0] * self.prm[1]
                 nv = self._shape(p, t)
                 dofs = self._elem_dofs(self.elem[p])
                 wire = self._static_height(p, t)
                 for kk in ti.static(range(4)):
                     wire += nv[kk] * self.v[dofs[kk] + PAD]
-                self.fc_now[p] = self.kc * (self.head_base[p] + self.q[p][0] - wire)
+                self.fc_now[p] = self.prm[6] * (self.head_base[p] + self.q[p][0] - wire)
 
     # ------------------------------------------------------------------ public
 
@@ -727,7 +720,38 @@ class TaichiSolver:
         return int(self.status[0])
 
 
+def structure_key(model: Model, chunk_steps: int) -> tuple:
+    """Everything the compiled kernels depend on; models with equal keys share kernels."""
+    n, nd = model.n_catenary, model.n_droppers
+    if "window_half_width" not in model.extras:
+        probe = [n // 2, n // 2 + 1, 4, 5]
+        if nd:
+            probe += [int(model.dropper_cw[nd // 2]), int(model.dropper_cw[0])]
+        reach = window_half_width(effective_matrix(model), probe)
+        model.extras["window_half_width"] = min(-(-reach // 32) * 32, n)  # rounded: more reuse
+    half_width = model.extras["window_half_width"]
+    return (n, nd, model.n_pantographs, len(model.load_dof), len(model.probes),
+            len(model.strain_probes), len(model.recorded_droppers), len(model.support_cw),
+            model.stations.n, half_width, chunk_steps)
+
+
+_SOLVERS: dict[tuple, TaichiSolver] = {}
+_MAX_CACHED = 4
+
+
 def make_solver(model: Model, chunk_steps: int, state: State | None = None) -> TaichiSolver:
-    solver = TaichiSolver(model, chunk_steps)
+    """A solver for the model, reusing compiled kernels of an earlier model of equal structure.
+
+    A reused solver is re-bound, so at most one model per structure is live at a time.
+    """
+    key = structure_key(model, chunk_steps)
+    solver = _SOLVERS.get(key)
+    if solver is None:
+        solver = TaichiSolver(model, chunk_steps)
+        if len(_SOLVERS) >= _MAX_CACHED:
+            _SOLVERS.pop(next(iter(_SOLVERS)))
+        _SOLVERS[key] = solver
+    else:
+        solver.bind(model)
     solver.load_state(initial_state(model) if state is None else state)
     return solver
