@@ -227,7 +227,9 @@ def build_model(case: Case) -> Model:
         if duration <= 0:
             raise ConfigError(f"{case.source}: the leading pantograph starts at or beyond the end "
                               f"position {end} m; set 'end_position_m' or 'duration_s'")
-    n_steps = int(round(duration / hht.dt))
+    steps = duration / hht.dt
+    # a duration is rounded; a run to an end position never passes it
+    n_steps = int(round(steps)) if run.duration_s is not None else int(math.floor(steps + 1e-9))
     for i, p in enumerate(pantos):
         x_end = run.train.start_position_m + speed * n_steps * hht.dt - p.offset_m
         if x_end > length + 1e-9:
