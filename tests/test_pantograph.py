@@ -1,0 +1,57 @@
+"""Pantograph: Eq. 19 receptance, closed form against matrices and against the simulation."""
+
+import numpy as np
+import pytest
+
+from taichi_ocl.config import PantographConfig, from_table
+from taichi_ocl.pantograph import (build_pantograph, receptance, receptance_eq19,
+                                   static_displacements)
+from taichi_ocl.simulate import simulate
+
+from .cases import DSA380, EN_PANTOGRAPH, beam_line, case
+
+DSA = (7.12, 6.0, 5.8, 9430.0, 14100.0, 0.1, 70.0)  # m_u, m_m, m_l, k_u, k_m, k_l, c_l
+FREQS = np.array([1.5, 2.0, 3.0, 4.0, 5.0, 6.0, 8.0, 10.0, 12.0, 15.0, 20.0])
+
+
+def _model(table):
+    return build_pantograph(from_table(PantographConfig, table, "test"), 0.0, 0.0)
+
+
+def test_matrix_receptance_equals_eq19():
+    assert np.allclose(receptance(_model(DSA380), FREQS), receptance_eq19(*DSA, FREQS), rtol=1e-12)
+
+
+def test_static_equilibrium_passes_the_uplift_to_the_head():
+    for table in (DSA380, EN_PANTOGRAPH):
+        p = _model(table)
+        q = static_displacements(p)
+        f = p.load.copy()
+        f[0] -= p.static_contact_force
+        assert np.allclose(p.stiffness[:p.levels, :p.levels] @ q[:p.levels], f[:p.levels])
+
+
+def test_aero_force_on_upper_frame():
+    p = build_pantograph(from_table(PantographConfig, dict(DSA380, aero_coefficients=[0, 0, 1e-3]),
+                                    "test"), 300.0, 0.0)
+    assert p.load[1] == pytest.approx(90.0) and p.static_contact_force == pytest.approx(160.0)
+
+
+def test_simulated_receptance_matches_eq19(taichi):
+    # multi-sine force on the head, slowly ramped in; no contact, no static uplift
+    loads = [{"target": "pantograph", "amplitude_N": 1.0, "kind": "ramped_sine",
+              "frequency_Hz": f, "duration_s": 5.0} for f in FREQS]
+    run = {"duration_s": 20.0, "contact": {"stiffness_N_m": 0.0}, "loads": loads,
+           "train": {"speed_km_h": 0.0, "start_position_m": 10.0,
+                     "pantographs": [{"model": "dsa380", "static_force_N": 0.0}]},
+           "output": {"every_step": True}}
+    r = simulate(case(run, beam_line(20.0), [DSA380]))
+    t, y = r.samples["time"], r.samples["head_height"][:, 0]
+    w = t > 10.0
+    cols = [np.ones(w.sum()), t[w]]
+    for f in FREQS:
+        cols += [np.cos(2 * np.pi * f * t[w]), np.sin(2 * np.pi * f * t[w])]
+    coef = np.linalg.lstsq(np.column_stack(cols), y[w], rcond=None)[0]
+    measured = coef[3::2] + 1j * coef[2::2]  # force sin(wt) = Re(-j e^{jwt})
+    expected = receptance_eq19(*DSA, FREQS)
+    assert np.all(np.abs(measured - expected) / np.abs(expected) < 0.03)
