@@ -23,7 +23,7 @@ import scipy.sparse.linalg as spla
 import taichi as ti
 
 from . import banded
-from .banded import BW, PAD, W
+from .banded import BW, HB, PAD, W
 from .elements import hermite_shape, hermite_shape_dx, hermite_shape_dxx
 from .model import Model
 from .pantograph import MAX_LEVELS
@@ -102,9 +102,10 @@ class TaichiSolver:
 
         # catenary matrices and factor, state and work vectors (padded)
         self.mband, self.kband, self.cband = vec(npad * BW), vec(npad * BW), vec(npad * BW)
-        self.factor = vec(npad * W)
+        self.fwd, self.bwd = vec(npad * W), vec(npad * W)
         self.v, self.vd, self.a, self.g = vec(npad), vec(npad), vec(npad), vec(npad)
         self.vt, self.vdt, self.x, self.wy = vec(npad), vec(npad), vec(npad), vec(npad)
+        self.fx = vec(npad)  # external catenary loads of the step (only load DOFs nonzero)
         self.fixed = ivec(npad)
         ns = model.stations.n
         self.xs, self.v0, self.th0 = vec(ns), vec(ns), vec(ns)
@@ -159,7 +160,9 @@ class TaichiSolver:
         self.mband.from_numpy(banded.full_band(model.mass))
         self.kband.from_numpy(banded.full_band(model.stiffness))
         self.cband.from_numpy(banded.full_band(model.damping))
-        self.factor.from_numpy(banded.cholesky_band(d0))
+        fwd, bwd = banded.cholesky_band(d0)
+        self.fwd.from_numpy(fwd)
+        self.bwd.from_numpy(bwd)
         fixed = np.zeros(self.n + 2 * PAD, dtype=np.int32)
         fixed[model.fixed + PAD] = 1
         self.fixed.from_numpy(fixed)
@@ -410,8 +413,8 @@ class TaichiSolver:
                 self.wy[i + PAD] = 0.0
         for k in ti.static(range(4)):
             self.wy[dofs[k] + PAD] = nv[k]
-        banded.forward(self.factor, self.wy, r0 + PAD, hi + PAD)
-        banded.backward(self.factor, self.wy, lo + PAD, hi + PAD)
+        banded.forward(self.fwd, self.wy, r0 + PAD, hi + PAD)
+        banded.backward(self.fwd, self.bwd, self.wy, lo + PAD, hi + PAD)
         for i in range(lo, hi):
             self.zwin[slot, i - lo] = self.wy[i + PAD]
         self.zlo[slot] = lo
@@ -465,20 +468,32 @@ class TaichiSolver:
         alpha, dt, bb, gg = self.prm[0], self.prm[1], self.prm[2], self.prm[3]
         step = self.status[0]
         t1 = (step + 1) * dt
-        # predictors
-        for i in range(PAD, PAD + n):
-            self.vt[i] = self.v[i] + dt * self.vd[i] + dt * dt * (0.5 - self.prm[4]) * self.a[i]
-            self.vdt[i] = self.vd[i] + dt * (1.0 - self.prm[5]) * self.a[i]
-        # base right-hand side: alpha g - (1 + alpha)(K vt + C vdt - f_ext)
-        for i in range(PAD, PAD + n):
-            self.x[i] = alpha * self.g[i] - (1.0 + alpha) * (
-                banded.band_row(self.kband, self.vt, i) + banded.band_row(self.cband, self.vdt, i))
+        # one pass: predictors (HB rows ahead), base right-hand side
+        # r = alpha g - (1 + alpha)(K vt + C vdt - f_ext), and the forward sweep
         for i in range(self.nl):
             d = self.l_dof[i]
             if d < n:
-                self.x[d + PAD] += (1.0 + alpha) * self._load_value(i, t1)
-        banded.forward(self.factor, self.x, PAD, PAD + n)
-        banded.backward(self.factor, self.x, PAD, PAD + n)
+                self.fx[d + PAD] += (1.0 + alpha) * self._load_value(i, t1)
+        c_v = dt * dt * (0.5 - self.prm[4])
+        c_a = dt * (1.0 - self.prm[5])
+        for i in range(PAD, PAD + HB):
+            self.vt[i] = self.v[i] + dt * self.vd[i] + c_v * self.a[i]
+            self.vdt[i] = self.vd[i] + c_a * self.a[i]
+        y1 = 0.0
+        for i in range(PAD, PAD + n):
+            j = i + HB
+            if j < PAD + n:
+                self.vt[j] = self.v[j] + dt * self.vd[j] + c_v * self.a[j]
+                self.vdt[j] = self.vd[j] + c_a * self.a[j]
+            r = alpha * self.g[i] + self.fx[i] - (1.0 + alpha) * (
+                banded.band_row(self.kband, self.vt, i) + banded.band_row(self.cband, self.vdt, i))
+            y1 = banded.forward_row(self.fwd, self.x, i, r, y1)
+            self.x[i] = y1
+        for i in range(self.nl):
+            d = self.l_dof[i]
+            if d < n:
+                self.fx[d + PAD] = 0.0
+        banded.backward(self.fwd, self.bwd, self.x, PAD, PAD + n)
         # pantograph predictors and contact columns
         for p in range(self.np_):
             self.qt[p] = self.q[p] + dt * self.qd[p] + dt * dt * (0.5 - self.prm[4]) * self.qa[p]
@@ -600,12 +615,16 @@ class TaichiSolver:
             slot = self.act[j]
             for r in range(self.zlo[slot], self.zhi[slot]):
                 self.x[r + PAD] += self.mu[j] * self.zwin[slot, r - self.zlo[slot]]
-        for i in range(PAD, PAD + n):
-            self.a[i] = self.x[i]
-            self.v[i] = self.vt[i] + bb * self.x[i]
-            self.vd[i] = self.vdt[i] + gg * self.x[i]
-        for i in range(PAD, PAD + n):
-            self.g[i] = (alpha * self.g[i] - banded.band_row(self.mband, self.a, i)) / (1.0 + alpha)
+        # one pass: a, v, vd, and the history term g = (alpha g - M a) / (1 + alpha) HB rows behind
+        for i in range(PAD, PAD + n + HB):
+            if i < PAD + n:
+                self.a[i] = self.x[i]
+                self.v[i] = self.vt[i] + bb * self.x[i]
+                self.vd[i] = self.vdt[i] + gg * self.x[i]
+            j = i - HB
+            if j >= PAD:
+                self.g[j] = (alpha * self.g[j] - banded.band_row(self.mband, self.a, j)) \
+                    / (1.0 + alpha)
         for p in range(self.np_):
             self.q[p] = self.qt[p] + bb * self.ap[p]
             self.qd[p] = self.qdt[p] + gg * self.ap[p]

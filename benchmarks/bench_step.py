@@ -1,0 +1,128 @@
+"""Throughput of one HHT-alpha step on the EN 50318 reference case (issue: core simulator).
+
+Measures in one process, side by side: the Taichi step (JIT separately), the plain scipy
+reference step, one banded solve of the same system in Taichi, and scipy's banded
+Cholesky solve. Prints a table and writes benchmarks/results/bench_step.json.
+
+    python benchmarks/bench_step.py [--steps 3000] [--reference-steps 150]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import time
+from pathlib import Path
+
+import numpy as np
+
+
+def machine() -> dict:
+    cpu = "unknown"
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                cpu = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    return {"cpu": cpu, "cores": os.cpu_count(), "python": platform.python_version()}
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--case", default=None, help="run file (default: EN 50318 at 250 km/h)")
+    ap.add_argument("--steps", type=int, default=3000)
+    ap.add_argument("--reference-steps", type=int, default=150)
+    ap.add_argument("--threads", type=int, default=None)
+    args = ap.parse_args()
+
+    import scipy.linalg as sla
+    import taichi as ti
+
+    from taichi_ocl import banded, reference, runtime
+    from taichi_ocl.config import BUNDLED, load_case
+    from taichi_ocl.model import build_model
+    from taichi_ocl.taichi_solver import effective_matrix, make_solver
+
+    runtime.init(threads=args.threads, offline_cache=False)
+    case = load_case(args.case or BUNDLED / "en50318_250.toml")
+    t0 = time.perf_counter()
+    model = build_model(case)
+    t_model = time.perf_counter() - t0
+    dt = model.hht.dt
+    n = model.n_catenary
+
+    t0 = time.perf_counter()
+    solver = make_solver(model, args.steps)
+    t_setup = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    solver.advance(5)
+    t_jit = time.perf_counter() - t0
+    # warm: the first steps after the start include the pantograph's initial transient
+    solver.advance(200)
+    t0 = time.perf_counter()
+    solver.advance(args.steps)
+    ti.sync()
+    t_taichi = (time.perf_counter() - t0) / args.steps
+
+    state = reference.initial_state(model)
+    state = reference.step(model, state)
+    t0 = time.perf_counter()
+    for _ in range(args.reference_steps):
+        state = reference.step(model, state)
+    t_ref = (time.perf_counter() - t0) / args.reference_steps
+
+    d0 = effective_matrix(model)
+    fwd, bwd = banded.cholesky_band(d0)
+    g = ti.field(ti.f64, shape=len(fwd))
+    g.from_numpy(fwd)
+    h = ti.field(ti.f64, shape=len(bwd))
+    h.from_numpy(bwd)
+    y = ti.field(ti.f64, shape=n + 2 * banded.PAD)
+    y.from_numpy(np.r_[np.zeros(banded.PAD), np.random.default_rng(0).normal(size=n),
+                       np.zeros(banded.PAD)])
+    banded.solve_repeat_kernel(g, h, y, n, 1)
+    reps = 2000
+    t0 = time.perf_counter()
+    banded.solve_repeat_kernel(g, h, y, n, reps)
+    ti.sync()
+    t_solve = (time.perf_counter() - t0) / reps
+
+    ab = np.zeros((banded.HB + 1, n))
+    coo = d0.tocoo()
+    low = coo.row >= coo.col
+    np.add.at(ab, (coo.row[low] - coo.col[low], coo.col[low]), coo.data[low])
+    c = sla.cholesky_banded(ab, lower=True)
+    rhs = np.ones(n)
+    t0 = time.perf_counter()
+    for _ in range(500):
+        sla.cho_solve_banded((c, True), rhs)
+    t_lapack = (time.perf_counter() - t0) / 500
+
+    res = {
+        "case": case.run.name, "dofs": model.n_total, "time_step_s": dt,
+        "machine": machine(), "taichi_threads": args.threads or os.cpu_count(),
+        "model_build_s": t_model, "solver_setup_s": t_setup, "jit_s": t_jit,
+        "taichi_step_us": t_taichi * 1e6, "real_time_factor": dt / t_taichi,
+        "reference_step_us": t_ref * 1e6, "speedup_over_reference": t_ref / t_taichi,
+        "banded_solve_us": t_solve * 1e6, "step_over_solve": t_taichi / t_solve,
+        "lapack_banded_solve_us": t_lapack * 1e6, "lapack_over_taichi_solve": t_lapack / t_solve,
+        "max_iterations_seen": int(solver.status[3]),
+    }
+    out = Path(__file__).parent / "results"
+    out.mkdir(exist_ok=True)
+    (out / "bench_step.json").write_text(json.dumps(res, indent=2))
+    print(f"{res['case']}: {res['dofs']} DOFs, dt = {dt * 1e3:g} ms; {res['machine']['cpu']}, "
+          f"{res['machine']['cores']} cores")
+    print(f"  model build {t_model:.2f} s, solver setup {t_setup:.2f} s, JIT {t_jit:.2f} s")
+    print(f"  Taichi step          {t_taichi * 1e6:9.1f} us   real-time factor {dt / t_taichi:6.2f}x")
+    print(f"  scipy reference step {t_ref * 1e6:9.1f} us   Taichi is {t_ref / t_taichi:6.1f}x faster")
+    print(f"  one banded solve     {t_solve * 1e6:9.1f} us   a step costs {t_taichi / t_solve:5.2f} solves")
+    print(f"  LAPACK banded solve  {t_lapack * 1e6:9.1f} us   ({t_lapack / t_solve:4.2f}x the Taichi solve)")
+
+
+if __name__ == "__main__":
+    main()

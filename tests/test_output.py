@@ -1,0 +1,80 @@
+"""Output file: layout, recorded configuration and version, reproducibility; the CLI."""
+
+import json
+
+import h5py
+import numpy as np
+import pytest
+
+from taichi_ocl import cli
+from taichi_ocl.output import read
+from taichi_ocl.simulate import simulate
+
+from .cases import DSA380, case, honam_line
+
+RUN = {"name": "output test", "duration_s": 0.3,
+       "train": {"speed_km_h": 160.0, "start_position_m": 30.0},
+       "output": {"points": [{"wire": "contact", "x_m": 50.0}], "droppers": [9, 10],
+                  "strain_points_m": [50.0]}}
+
+
+def test_file_layout_and_attributes(taichi, tmp_path):
+    out = tmp_path / "run.h5"
+    r = simulate(case(RUN, honam_line(3), [DSA380]), output=out)
+    with h5py.File(out) as f:
+        assert f.attrs["complete"] and f.attrs["format"] == "taichi-ocl/1"
+        assert f.attrs["code_version"].startswith("0.1.0")
+        cfg = json.loads(f.attrs["configuration"])
+        assert cfg["run"]["train"]["speed_km_h"] == 160.0
+        assert cfg["line"]["contact_wire"]["tension_N"] == 12000.0
+        assert cfg["pantographs"][0]["masses_kg"] == [7.12, 6.0, 5.8]
+        solver = json.loads(f.attrs["solver"])
+        assert solver["hht_alpha"] == -0.1 and solver["time_step_s"] == 0.001
+        n = len(f["time"])
+        # default sampling every 0.2 m of travel: 160 km/h and 1 ms give every 4.5 -> 4 steps
+        assert r.model.sample_every == 4 and n == 300 // 4 + 1
+        assert f["pantographs/contact_force"].shape == (n, 1)
+        assert f["pantographs/levels"].shape == (n, 1, 3)
+        assert f["pantographs/step_contact_force"].shape == (301, 1)
+        assert f["supports/uplift"].shape == (n, 2)
+        assert np.allclose(f["supports/x"][()], [50.0, 100.0])
+        assert f["droppers/force"].shape == (n, 2) and f["droppers/slack"].shape == (n, 2)
+        assert f["strain/upper_surface"].shape == (n, 1)
+        assert f["static/contact_height"].shape == f["static/x"].shape
+        assert np.allclose(f["pantographs/contact_force"][()], r.samples["contact_force"])
+
+
+def test_same_input_same_output(taichi, tmp_path):
+    c = case(RUN, honam_line(3), [DSA380])
+    simulate(c, output=tmp_path / "a.h5")
+    simulate(c, output=tmp_path / "b.h5")
+    a, b = read(tmp_path / "a.h5"), read(tmp_path / "b.h5")
+    for key, val in a.items():
+        if key in ("attrs", "group_attrs"):
+            continue
+        assert np.array_equal(val, b[key]), key
+    assert a["attrs"]["configuration"] == b["attrs"]["configuration"]
+
+
+def test_cli_runs_a_case_and_prints_statistics(taichi, tmp_path, capsys):
+    run = tmp_path / "case.toml"
+    run.write_text(
+        'name = "cli"\nline = "honam.toml"\nend_position_m = 160.0\n'
+        '[train]\nspeed_km_h = 160.0\nstart_position_m = 40.0\n'
+        'pantographs = [{ model = "dsa380.toml" }]\n'
+        '[analysis]\nsection_start_m = 100.0\nsection_end_m = 150.0\n')
+    out = tmp_path / "cli.h5"
+    assert cli.main(["run", str(run), "-o", str(out), "-q"]) == 0
+    text = capsys.readouterr().out
+    assert "mean" in text and "DSA380" in text and "written:" in text
+    with h5py.File(out) as f:
+        stats = dict(f["pantographs/statistics/0"].attrs)
+    assert 40.0 < stats["mean_N"] < 110.0
+    assert stats["target_mean_N"] == pytest.approx(0.00097 * 160**2 + 70)
+
+
+def test_cli_reports_configuration_errors(tmp_path, capsys):
+    run = tmp_path / "bad.toml"
+    run.write_text('line = "honam.toml"\n[train]\nspeed_km_h = -5.0\n')
+    assert cli.main(["run", str(run), "-q"]) == 2
+    assert "speed_km_h' = -5.0" in capsys.readouterr().err
