@@ -42,9 +42,11 @@ def _cmd_run(args) -> int:
         print(f"taichi-ocl: run stopped: {exc}; what was computed is in {out}", file=sys.stderr)
         return 3
     m = results.model
+    simulated = m.n_steps * m.hht.dt
     print(f"{case.run.name or config.stem}: {m.n_total} DOFs, {m.n_steps} steps of "
-          f"{m.hht.dt * 1e3:g} ms, {results.wall_time_s:.1f} s wall "
-          f"({m.n_steps * m.hht.dt / results.wall_time_s:.2f}x real time)")
+          f"{m.hht.dt * 1e3:g} ms; stepping {results.stepping_time_s:.1f} s "
+          f"({simulated / max(results.stepping_time_s, 1e-9):.1f}x real time), "
+          f"{results.wall_time_s:.1f} s in all with setup and compilation")
     print(format_statistics(results))
     print(f"written: {out}")
     return 0

@@ -256,7 +256,7 @@ class LineConfig:
             if not 0.0 < x < self.span_length_m:
                 raise _fail(ctx, f"{key}[{i}]", x,
                             f"a position strictly inside the span (0, {self.span_length_m})", "m")
-        if any(b <= a for a, b in zip(pos, pos[1:])):
+        if any(b <= a for a, b in zip(pos, pos[1:], strict=False)):
             raise _fail(ctx, key, list(pos), "strictly increasing positions", "m")
         if pos and self.messenger_wire is None:
             raise ConfigError(f"{ctx}: droppers are listed but there is no 'messenger_wire' table")
@@ -411,8 +411,8 @@ class OutputConfig:
 class AnalysisConfig:
     """Contact-force statistics (EN 50317 / EN 50367)."""
 
-    section_start_m: float | None = param("m", "analysed section start (default: 2nd quarter "
-                                          "of the line rounded to spans)", None)
+    section_start_m: float | None = param("m", "analysed section start (default: the two "
+                                          "central spans, or the whole line below 4 spans)", None)
     section_end_m: float | None = param("m", "analysed section end", None)
     filter_cutoff_Hz: float = param("Hz", "low-pass cut-off of the contact force", 20.0,
                                     lo=0.0, lo_open=True)
@@ -526,7 +526,7 @@ def assemble_case(run: RunConfig, line: LineConfig, pantos: list[PantographConfi
         raise ConfigError(f"{source}: {len(run.train.pantographs)} pantograph placements but "
                           f"{len(pantos)} pantograph models")
     out = []
-    for i, (pl, panto) in enumerate(zip(run.train.pantographs, pantos)):
+    for i, (pl, panto) in enumerate(zip(run.train.pantographs, pantos, strict=True)):
         if pl.static_force_N is not None:
             panto = dataclasses.replace(panto, static_force_N=pl.static_force_N)
         out.append(panto)

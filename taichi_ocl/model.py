@@ -14,8 +14,7 @@ import scipy.sparse as sp
 
 from .config import Case, ConfigError
 from .contact import wire_height_at
-from .mesh import (CONTACT, DOFS_PER_STATION, MESSENGER, Stations, assemble_wire, build_stations,
-                   dof, locate)
+from .mesh import CONTACT, DOFS_PER_STATION, MESSENGER, Stations, assemble_wire, build_stations, dof, locate
 from .pantograph import MAX_LEVELS, PantographModel, build_pantograph, static_displacements
 from .statics import StaticState, solve_statics
 from .supports import anchor_dofs, support_masses, support_springs
@@ -203,7 +202,7 @@ def build_model(case: Case) -> Model:
 
     speed = run.train.speed_km_h / 3.6
     pantos = tuple(build_pantograph(cfg, run.train.speed_km_h, pl.offset_m)
-                   for cfg, pl in zip(case.pantographs, run.train.pantographs))
+                   for cfg, pl in zip(case.pantographs, run.train.pantographs, strict=True))
     kc = run.contact.stiffness_N_m
     q0 = np.zeros((len(pantos), MAX_LEVELS))
     head_base = np.zeros(len(pantos))

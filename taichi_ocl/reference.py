@@ -105,7 +105,7 @@ def evaluate_flags(model: Model, v: np.ndarray, vd: np.ndarray, t: float) -> Fla
 
 def external_force(model: Model, t: float) -> np.ndarray:
     f = np.zeros(model.n_total)
-    for d, k, prm in zip(model.load_dof, model.load_kind, model.load_params):
+    for d, k, prm in zip(model.load_dof, model.load_kind, model.load_params, strict=True):
         f[d] += load_time_function(int(k), prm, t)
     for p, pm in enumerate(model.pantographs):
         f[model.n_catenary + MAX_LEVELS * p: model.n_catenary + MAX_LEVELS * (p + 1)] += pm.load
@@ -219,7 +219,7 @@ def step(model: Model, state: State) -> State:
     mass = _base_blocks(model)[0]
     f_ext = external_force(model, t1)
     flags = state.flags
-    for it in range(1, model.max_iterations + 1):
+    for it in range(1, model.max_iterations + 1):  # noqa: B007 (it is reported after the loop)
         g_pred = internal_force(model, v_pred, vd_pred, flags, t1) - f_ext
         k, c = tangent(model, flags, t1)
         lhs = (mass + (1.0 + alpha) * (b * k + gm * c)).tocsc()

@@ -78,7 +78,8 @@ class Results:
     step_contact_force: np.ndarray  #: (n_steps + 1, P)
     complete: bool = True
     message: str = ""
-    wall_time_s: float = 0.0
+    wall_time_s: float = 0.0  #: whole run, setup and compilation included
+    stepping_time_s: float = 0.0  #: time stepping only
     extras: dict = field(default_factory=dict)
 
     @property
@@ -126,11 +127,12 @@ def simulate(case: Case | Model | str | Path, *, output: str | Path | None = Non
     bar = _progress(model.n_steps, progress)
     t0 = time.perf_counter()
     rows, forces, message, complete = [], [], "", True
+    timing = {"stepping": 0.0}
     try:
         if backend == "taichi":
-            rows, forces, message = _run_taichi(model, chunk, writer, bar)
+            rows, forces, message = _run_taichi(model, chunk, writer, bar, timing)
         else:
-            rows, forces, message = _run_reference(model, chunk, writer, bar)
+            rows, forces, message = _run_reference(model, chunk, writer, bar, timing)
         complete = not message
     except KeyboardInterrupt:
         complete, message = False, "interrupted"
@@ -142,7 +144,7 @@ def simulate(case: Case | Model | str | Path, *, output: str | Path | None = Non
         results = Results(model, split_samples(model, np.concatenate(rows) if rows else
                                                np.zeros((0, sum(sample_columns(model).values())))),
                           np.concatenate(forces) if forces else np.zeros((0, model.n_pantographs)),
-                          complete, message, wall)
+                          complete, message, wall, timing["stepping"])
         if writer is not None:
             stats = None
             if complete:
@@ -156,12 +158,15 @@ def simulate(case: Case | Model | str | Path, *, output: str | Path | None = Non
     return results
 
 
-def _run_taichi(model: Model, chunk: int, writer, bar):
+def _run_taichi(model: Model, chunk: int, writer, bar, timing: dict):
+    import time
+
     from . import runtime
     from .taichi_solver import make_solver
 
     runtime.init()
     solver = make_solver(model, chunk)
+    solver.advance(0)  # compiles the step kernel outside the timed stepping
     rows, forces = [], []
     first_rows, first_f = solver.initial_sample()
     rows.append(first_rows)
@@ -172,7 +177,9 @@ def _run_taichi(model: Model, chunk: int, writer, bar):
     remaining = model.n_steps
     while remaining > 0:
         n = min(chunk, remaining)
+        t0 = time.perf_counter()
         r, f = solver.advance(n)
+        timing["stepping"] += time.perf_counter() - t0
         rows.append(r)
         forces.append(f)
         if writer is not None:
@@ -186,7 +193,10 @@ def _run_taichi(model: Model, chunk: int, writer, bar):
     return rows, forces, message
 
 
-def _run_reference(model: Model, chunk: int, writer, bar):
+def _run_reference(model: Model, chunk: int, writer, bar, timing: dict):
+    import time
+
+    t0 = time.perf_counter()
     state = reference.initial_state(model)
     rows = [sample_row(model, state)[None]]
     forces = [reference.contact_forces(model, state.v, state.flags, 0.0)[None]]
@@ -213,6 +223,7 @@ def _run_reference(model: Model, chunk: int, writer, bar):
             message = _check(model, (0, -1), r, f)
             if message:
                 break
+    timing["stepping"] = time.perf_counter() - t0
     return rows, forces, message
 
 

@@ -110,7 +110,7 @@ def solve_statics(line: LineConfig, st: Stations) -> StaticState:
         m_v = m_t = np.zeros(st.n)
 
     c_v, c_t = u_c[0::2], u_c[1::2]
-    for i, (s, f) in enumerate(zip(st.dropper, f0)):
+    for i, (s, f) in enumerate(zip(st.dropper, f0, strict=True)):
         where = f"dropper {i} at x = {st.x[s]:.3f} m"
         if f <= 0.0:
             raise ConfigError(f"statics: {where} would need to push (static force {f:.2f} N): "

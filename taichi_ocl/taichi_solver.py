@@ -638,7 +638,8 @@ class TaichiSolver:
         t = self.status[0] * self.prm[1]
         self.samples[row, ti.static(self.col["time"])] = t
         for p in range(self.np_):
-            self.samples[row, ti.static(self.col["position"]) + p] = self.prm[8] + self.prm[7] * t - self.offset[p]
+            x = self.prm[8] + self.prm[7] * t - self.offset[p]
+            self.samples[row, ti.static(self.col["position"]) + p] = x
             self.samples[row, ti.static(self.col["contact_force"]) + p] = self.fc_now[p]
             self.samples[row, ti.static(self.col["head_height"]) + p] = self.head_base[p] + self.q[p][0]
             for lv in ti.static(range(3)):
@@ -661,7 +662,8 @@ class TaichiSolver:
             cw, mw = self.d_cw[d] + PAD, self.d_mw[d] + PAD
             fl = self.d_f0[d] + self.d_kd[d] * (self.v[mw] - self.v[cw]) \
                 + self.d_cd[d] * (self.vd[mw] - self.vd[cw])
-            self.samples[row, ti.static(self.col["dropper_force"]) + i] = ti.max(fl, 0.0) * (1 - self.slack[d])
+            taut = 1 - self.slack[d]
+            self.samples[row, ti.static(self.col["dropper_force"]) + i] = ti.max(fl, 0.0) * taut
             self.samples[row, ti.static(self.col["dropper_slack"]) + i] = self.slack[d]
         for i in range(self.n_strain):
             j = self.n_points + i

@@ -4,10 +4,19 @@ import numpy as np
 import pytest
 import scipy.linalg as sla
 
-from taichi_ocl.elements import (beam_bending_stiffness, beam_consistent_load, beam_mass,
-                                 beam_stiffness, beam_tension_stiffness, group_speed,
-                                 hermite_shape, hermite_shape_dx, hermite_shape_dxx,
-                                 pinned_beam_frequency, wave_speed)
+from taichi_ocl.elements import (
+    beam_bending_stiffness,
+    beam_consistent_load,
+    beam_mass,
+    beam_stiffness,
+    beam_tension_stiffness,
+    group_speed,
+    hermite_shape,
+    hermite_shape_dx,
+    hermite_shape_dxx,
+    pinned_beam_frequency,
+    wave_speed,
+)
 from taichi_ocl.model import build_model
 
 from .cases import beam_line, case
