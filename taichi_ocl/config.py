@@ -234,8 +234,10 @@ class LineConfig:
     span_length_m: float = param("m", "span length (distance between supports)", lo=0.0,
                                  lo_open=True)
     dropper_positions_m: tuple[float, ...] = param(
-        "m", "dropper positions measured from the span's first support (same in every span)",
+        "m", "dropper positions measured from the span's first support (every span)",
         factory=tuple)
+    span_dropper_positions_m: tuple[tuple[float, ...], ...] | None = param(
+        "m", "per-span dropper layouts (one list per span), replacing dropper_positions_m", None)
     presag_ratio: float = param("", "contact-wire sag at mid-span / span length (e.g. 1/2000)",
                                 0.0, lo=0.0, hi=0.05)
     system_height_m: float = param("m", "messenger-wire height above the contact wire at supports",
@@ -250,14 +252,21 @@ class LineConfig:
     provenance: dict | None = param("", "free-form source notes, copied into the output", None)
 
     def check(self, ctx: str, path: str) -> None:
-        key = f"{path}.dropper_positions_m" if path else "dropper_positions_m"
-        pos = self.dropper_positions_m
-        for i, x in enumerate(pos):
-            if not 0.0 < x < self.span_length_m:
-                raise _fail(ctx, f"{key}[{i}]", x,
-                            f"a position strictly inside the span (0, {self.span_length_m})", "m")
-        if any(b <= a for a, b in zip(pos, pos[1:], strict=False)):
-            raise _fail(ctx, key, list(pos), "strictly increasing positions", "m")
+        prefix = f"{path}." if path else ""
+        if self.span_dropper_positions_m is not None and \
+                len(self.span_dropper_positions_m) != self.n_spans:
+            raise _fail(ctx, f"{prefix}span_dropper_positions_m",
+                        len(self.span_dropper_positions_m), f"{self.n_spans} lists, one per span")
+        for s, pos in enumerate(self.layouts()):
+            key = (f"{prefix}span_dropper_positions_m[{s}]" if self.span_dropper_positions_m
+                   else f"{prefix}dropper_positions_m")
+            for i, x in enumerate(pos):
+                if not 0.0 < x < self.span_length_m:
+                    raise _fail(ctx, f"{key}[{i}]", x,
+                                f"a position strictly inside the span (0, {self.span_length_m})", "m")
+            if any(b <= a for a, b in zip(pos, pos[1:], strict=False)):
+                raise _fail(ctx, key, list(pos), "strictly increasing positions", "m")
+        pos = [x for layout in self.layouts() for x in layout]
         if pos and self.messenger_wire is None:
             raise ConfigError(f"{ctx}: droppers are listed but there is no 'messenger_wire' table")
         if pos and self.droppers is None:
@@ -269,6 +278,16 @@ class LineConfig:
     @property
     def length_m(self) -> float:
         return self.n_spans * self.span_length_m
+
+    def layouts(self) -> tuple[tuple[float, ...], ...]:
+        """Dropper positions of every span, measured from the span's first support."""
+        if self.span_dropper_positions_m is not None:
+            return self.span_dropper_positions_m
+        return (self.dropper_positions_m,) * self.n_spans
+
+    @property
+    def n_droppers(self) -> int:
+        return sum(len(layout) for layout in self.layouts())
 
 
 # ----------------------------------------------------------------------------- pantograph
@@ -579,7 +598,7 @@ def check_case(case: Case, ctx: str) -> None:
     for i, x in enumerate(run.output.strain_points_m):
         if not 0.0 <= x <= length:
             raise _fail(ctx, f"output.strain_points_m[{i}]", x, f"a position in [0, {length}]", "m")
-    n_drop = len(line.dropper_positions_m) * line.n_spans
+    n_drop = line.n_droppers
     for i, d in enumerate(run.output.droppers):
         if d >= n_drop:
             raise _fail(ctx, f"output.droppers[{i}]", d, f"a dropper index below {n_drop}")

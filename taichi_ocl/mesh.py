@@ -43,14 +43,18 @@ class Stations:
         return np.diff(self.x)
 
 
-def build_stations(n_spans: int, span_length: float, dropper_positions: tuple[float, ...],
-                   max_element_length: float) -> Stations:
-    """Nodes at every support and dropper; gaps split into equal elements <= max length."""
+def build_stations(n_spans: int, span_length: float,
+                   dropper_layouts: tuple[tuple[float, ...], ...], max_element_length: float
+                   ) -> Stations:
+    """Nodes at every support and dropper; gaps split into equal elements <= max length.
+
+    ``dropper_layouts[s]`` lists the droppers of span s from its first support.
+    """
     keys = []
     for s in range(n_spans):
         x0 = s * span_length
         keys.append((x0, "support", s))
-        keys += [(x0 + d, "dropper", s) for d in dropper_positions]
+        keys += [(x0 + d, "dropper", s) for d in dropper_layouts[s]]
     keys.append((n_spans * span_length, "support", n_spans - 1))
     xs, support, dropper, dspan = [], [], [], []
     for k, (xk, kind, span) in enumerate(keys):

@@ -145,7 +145,7 @@ def default_section(n_spans: int, span: float) -> tuple[float, float]:
 def build_model(case: Case) -> Model:
     """Mesh, statics and matrices of a case."""
     run, line = case.run, case.line
-    st = build_stations(line.n_spans, line.span_length_m, line.dropper_positions_m,
+    st = build_stations(line.n_spans, line.span_length_m, line.layouts(),
                         run.solver.element_length_m)
     static = solve_statics(line, st)
     n = DOFS_PER_STATION * st.n

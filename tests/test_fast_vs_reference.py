@@ -20,7 +20,9 @@ def small_case():
         "output": {"every_step": True, "all_droppers": True,
                    "points": [{"wire": "contact", "x_m": 52.5}, {"wire": "messenger", "x_m": 60.0}],
                    "strain_points_m": [57.5, 60.0]}}
-    return case(run, honam_line(3), [DSA380, EN_PANTOGRAPH])
+    one_way = dict(DSA380, roof_damping_down_N_s_m=140.0)  # one-way roof damper
+    aero = dict(EN_PANTOGRAPH, aero_coefficients=[0.0, 0.0, 4e-4])  # +16 N at 200 km/h
+    return case(run, honam_line(3), [one_way, aero])
 
 
 def test_taichi_matches_reference_on_a_small_catenary(taichi, small_case):

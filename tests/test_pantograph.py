@@ -54,3 +54,21 @@ def test_simulated_receptance_matches_eq19(taichi):
     measured = coef[3::2] + 1j * coef[2::2]  # force sin(wt) = Re(-j e^{jwt})
     expected = receptance_eq19(*DSA, FREQS)
     assert np.all(np.abs(measured - expected) / np.abs(expected) < 0.03)
+
+
+def test_one_way_roof_damper(taichi):
+    """The lowest mass is damped harder moving down than up (here 280 against 70 N s/m)."""
+    peaks = {}
+    for sign in (1.0, -1.0):
+        run = {"duration_s": 0.6, "contact": {"stiffness_N_m": 0.0},
+               "loads": [{"target": "pantograph", "level": 2, "amplitude_N": 50.0 * sign,
+                          "kind": "half_sine", "start_s": 0.01, "duration_s": 0.05}],
+               "train": {"speed_km_h": 0.0, "start_position_m": 10.0,
+                         "pantographs": [{"model": "dsa380", "static_force_N": 0.0}]},
+               "output": {"every_step": True}}
+        table = dict(DSA380, roof_damping_down_N_s_m=280.0)
+        r = simulate(case(run, beam_line(20.0), [table]))
+        low = r.samples["levels"][:, 0, 2]
+        peaks[sign] = np.abs(low).max()
+    # the same impulse moves the lowest mass much less downwards than upwards
+    assert peaks[-1.0] < 0.5 * peaks[1.0]

@@ -49,3 +49,16 @@ def test_a_dropper_that_would_push_is_an_error():
 def test_messenger_below_contact_wire_is_an_error():
     with pytest.raises(ConfigError, match="sags .* below the contact wire"):
         _model(system_height_m=0.01)
+
+
+def test_per_span_dropper_layouts():
+    layouts = [[5.0, 25.0, 45.0], [2.5, 12.5, 25.0, 37.5, 47.5], [10.0, 40.0], [25.0]]
+    m = _model(span_dropper_positions_m=layouts)
+    st = m.stations
+    expected = [50.0 * s + x for s, layout in enumerate(layouts) for x in layout]
+    assert np.allclose(st.x[st.dropper], expected)
+    assert np.array_equal(st.dropper_span, [s for s, lay in enumerate(layouts) for _ in lay])
+    x_in = st.x[st.dropper] - st.dropper_span * 50.0
+    assert np.allclose(m.static.contact_v[st.dropper], presag_target(x_in, 50.0, 0.0005))
+    with pytest.raises(ConfigError, match="4 lists, one per span"):
+        _model(span_dropper_positions_m=layouts[:3])
