@@ -29,6 +29,7 @@ import numpy as np
 from . import code_version
 from .model import Model
 from .pantograph import MAX_LEVELS
+from .recording import sample_columns
 
 FORMAT = "taichi-ocl/1"
 
@@ -64,7 +65,6 @@ class Writer:
     """Streams a run into an HDF5 file; the file is valid after every ``append``."""
 
     def __init__(self, path: str | Path, model: Model, backend: str):
-        from .simulate import sample_columns
 
         self.model = model
         self.path = Path(path)

@@ -51,59 +51,60 @@ def _pinned_solve(k: sp.csr_matrix, f: np.ndarray, fixed: list[int], values: np.
     return u, k @ u - f
 
 
+def _wire_system(st: Stations, wire: int, cfg, weight_per_length: float,
+                 n_dof: int) -> tuple[sp.csr_matrix, np.ndarray]:
+    """Stiffness and weight load of one wire on its own (v, theta) DOFs, station order."""
+    _, k = assemble_wire(st.x, wire, cfg.tension_N, cfg.linear_density_kg_m,
+                         cfg.bending_stiffness_N_m2, n_dof)
+    own = np.sort(np.concatenate([dof(np.arange(st.n), wire), dof(np.arange(st.n), wire, True)]))
+    return k[own][:, own].tocsr(), wire_weight_load(st.x, wire, weight_per_length, n_dof)[own]
+
+
+def _presag_solve(k: sp.csr_matrix, f: np.ndarray, supports: list[int], rows: np.ndarray,
+                  target: np.ndarray) -> np.ndarray:
+    """Dropper forces that put u[rows] on target: the saddle-point system
+    ``[K -E; E^T 0] [u; f0] = [f; target]`` on the free DOFs (E: unit loads at the droppers)."""
+    free = np.setdiff1d(np.arange(k.shape[0]), supports)
+    nf, nd = len(free), len(rows)
+    e = sp.csr_matrix((np.ones(nd), (np.searchsorted(free, rows), np.arange(nd))), shape=(nf, nd))
+    kkt = sp.bmat([[k[free][:, free], -e], [e.T, None]], format="csc")
+    sol = spla.spsolve(kkt, np.concatenate([f[free], target]))
+    return sol[nf:]
+
+
 def solve_statics(line: LineConfig, st: Stations) -> StaticState:
     g = line.gravity_m_s2
     n_dof = 4 * st.n
     cw = line.contact_wire
-    _, k_cw = assemble_wire(st.x, CONTACT, cw.tension_N, cw.linear_density_kg_m,
-                            cw.bending_stiffness_N_m2, n_dof)
-    cw_dofs = np.sort(np.concatenate([dof(np.arange(st.n), CONTACT),
-                                      dof(np.arange(st.n), CONTACT, True)]))
-    k_c = k_cw[cw_dofs][:, cw_dofs].tocsr()
-    f_c = wire_weight_load(st.x, CONTACT, cw.linear_density_kg_m * g, n_dof)[cw_dofs]
+    k_c, f_c = _wire_system(st, CONTACT, cw, cw.linear_density_kg_m * g, n_dof)
     half = (line.droppers.mass_kg / 2.0) if line.droppers else 0.0
     clamp = line.droppers.contact_wire_clamp_mass_kg if line.droppers else 0.0
     f_c[2 * st.dropper] -= (half + clamp) * g
     arm_mass = line.supports.registration_arm_mass_kg if line.supports else 0.0
     f_c[2 * st.support[1:-1]] -= arm_mass * g
-    sup_c = list(2 * st.support)
+    sup = list(2 * st.support)
     nd = len(st.dropper)
-    # u = u_g + U f: response to gravity plus unit upward forces at the droppers
-    u_g, _ = _pinned_solve(k_c, f_c, sup_c, np.zeros(len(sup_c)))
     if nd:
-        free = np.setdiff1d(np.arange(len(f_c)), sup_c)
-        lu = spla.splu(k_c[free][:, free].tocsc())
-        e = np.zeros((len(free), nd))
-        pos = np.searchsorted(free, 2 * st.dropper)
-        e[pos, np.arange(nd)] = 1.0
-        unit = np.zeros((len(f_c), nd))
-        unit[free] = lu.solve(e)
         span = line.span_length_m
         x_in = st.x[st.dropper] - st.dropper_span * span
         target = presag_target(x_in, span, line.presag_ratio)
-        f0 = np.linalg.solve(unit[2 * st.dropper], target - u_g[2 * st.dropper])
+        f0 = _presag_solve(k_c, f_c, sup, 2 * st.dropper, target)
     else:
         f0 = np.zeros(0)
     f_c_total = f_c.copy()
     f_c_total[2 * st.dropper] += f0
-    u_c, r_c = _pinned_solve(k_c, f_c_total, sup_c, np.zeros(len(sup_c)))
+    u_c, r_c = _pinned_solve(k_c, f_c_total, sup, np.zeros(len(sup)))
     weight = cw.linear_density_kg_m * g * line.length_m + (half + clamp) * g * nd \
         + arm_mass * g * (len(st.support) - 2)
-    contact_reaction = r_c[sup_c]
+    contact_reaction = r_c[sup]
 
     mw = line.messenger_wire
     if mw is not None:
-        _, k_mw = assemble_wire(st.x, MESSENGER, mw.tension_N, mw.linear_density_kg_m,
-                                mw.bending_stiffness_N_m2, n_dof)
-        mw_dofs = np.sort(np.concatenate([dof(np.arange(st.n), MESSENGER),
-                                          dof(np.arange(st.n), MESSENGER, True)]))
-        k_m = k_mw[mw_dofs][:, mw_dofs].tocsr()
-        f_m = wire_weight_load(st.x, MESSENGER, mw.linear_density_kg_m * g, n_dof)[mw_dofs]
+        k_m, f_m = _wire_system(st, MESSENGER, mw, mw.linear_density_kg_m * g, n_dof)
         f_m[2 * st.dropper] -= half * g + f0
-        sup_m = list(2 * st.support)
-        u_m, r_m = _pinned_solve(k_m, f_m, sup_m, np.full(len(sup_m), line.system_height_m))
+        u_m, r_m = _pinned_solve(k_m, f_m, sup, np.full(len(sup), line.system_height_m))
         weight += mw.linear_density_kg_m * g * line.length_m + half * g * nd
-        messenger_reaction = r_m[sup_m]
+        messenger_reaction = r_m[sup]
         m_v, m_t = u_m[0::2], u_m[1::2]
     else:
         messenger_reaction = np.zeros(len(st.support))

@@ -27,6 +27,7 @@ from .banded import BW, HB, PAD, W
 from .elements import hermite_shape, hermite_shape_dx, hermite_shape_dxx
 from .model import Model
 from .pantograph import MAX_LEVELS
+from .recording import sample_columns
 from .reference import State, initial_state
 
 MAX_ACTIVE = 96  #: slack droppers plus contacting pantographs handled in one step
@@ -54,20 +55,12 @@ def window_half_width(d0: sp.csr_matrix, probe_rows: list[int]) -> int:
 
 
 class SampleLayout:
-    """Column layout of the per-sample output buffer."""
+    """Column layout of the per-sample output buffer (see ``recording.sample_columns``)."""
 
     def __init__(self, model: Model):
-        p = model.n_pantographs
         self.columns: dict[str, slice] = {}
-        spec = [("time", 1), ("position", p), ("contact_force", p), ("head_height", p),
-                ("levels", p * MAX_LEVELS), ("support_uplift", len(model.support_cw)),
-                ("point_displacement", len(model.probes)), ("point_velocity", len(model.probes)),
-                ("point_acceleration", len(model.probes)),
-                ("dropper_force", len(model.recorded_droppers)),
-                ("dropper_slack", len(model.recorded_droppers)),
-                ("strain", len(model.strain_probes)), ("slack_count", 1), ("iterations", 1)]
         col = 0
-        for name, width in spec:
+        for name, width in sample_columns(model).items():
             self.columns[name] = slice(col, col + width)
             col += width
         self.width = max(col, 1)

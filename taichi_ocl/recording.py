@@ -1,0 +1,61 @@
+"""What a run records: the per-sample columns, shared by both backends.
+
+The Taichi kernel writes the same columns in the same order (``TaichiSolver._record``);
+``sample_row`` is the plain-numpy recorder used by the reference backend and the tests.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from . import reference
+from .elements import hermite_shape, hermite_shape_dx, hermite_shape_dxx
+from .model import Model
+from .pantograph import MAX_LEVELS
+
+
+def sample_columns(model: Model) -> dict[str, int]:
+    """Width of each recorded quantity (shared by both backends)."""
+    p = model.n_pantographs
+    return {"time": 1, "position": p, "contact_force": p, "head_height": p,
+            "levels": p * MAX_LEVELS, "support_uplift": len(model.support_cw),
+            "point_displacement": len(model.probes), "point_velocity": len(model.probes),
+            "point_acceleration": len(model.probes),
+            "dropper_force": len(model.recorded_droppers),
+            "dropper_slack": len(model.recorded_droppers),
+            "strain": len(model.strain_probes), "slack_count": 1, "iterations": 1}
+
+
+def sample_row(model: Model, state: reference.State) -> np.ndarray:
+    """One output sample computed from a state with plain numpy (reference recorder)."""
+    t = state.step * model.hht.dt
+    nc = model.n_catenary
+    v, vd, a = state.v, state.vd, state.a
+    parts = [[t], model.pantograph_positions(t),
+             reference.contact_forces(model, v, state.flags, t)]
+    heads = [model.head_base[p] + v[nc + MAX_LEVELS * p] for p in range(model.n_pantographs)]
+    parts += [heads, v[nc:nc + MAX_LEVELS * model.n_pantographs], v[model.support_cw]]
+    for vec in (v, vd, a):
+        parts.append([hermite_shape(pr.xi, pr.h) @ vec[pr.dofs()] for pr in model.probes])
+    d = model.recorded_droppers
+    force = reference.dropper_linear_force_at(model, v, vd)[d] if len(d) else np.zeros(0)
+    slack = state.flags.slack[d] if len(d) else np.zeros(0)
+    parts += [np.where(slack, 0.0, np.maximum(force, 0.0)), slack.astype(float)]
+    y = model.strain_distance
+    parts.append([-(hermite_shape_dxx(pr.xi, pr.h) @ v[pr.dofs()]) * y
+                  + 0.5 * (hermite_shape_dx(pr.xi, pr.h) @ v[pr.dofs()]) ** 2
+                  for pr in model.strain_probes])
+    parts += [[float(state.flags.slack.sum())], [float(state.iterations)]]
+    return np.concatenate([np.asarray(x, dtype=float).ravel() for x in parts])
+
+
+def split_samples(model: Model, rows: np.ndarray) -> dict[str, np.ndarray]:
+    out, col = {}, 0
+    for name, width in sample_columns(model).items():
+        out[name] = rows[:, col:col + width]
+        col += width
+    out["time"] = out["time"][:, 0]
+    out["slack_count"] = out["slack_count"][:, 0]
+    out["iterations"] = out["iterations"][:, 0]
+    out["levels"] = out["levels"].reshape(len(rows), model.n_pantographs, MAX_LEVELS)
+    return out
