@@ -68,32 +68,49 @@ def solve_numpy(factors: tuple[np.ndarray, np.ndarray], rhs: np.ndarray) -> np.n
 
 
 @ti.func
-def forward_row(g: ti.template(), y: ti.template(), i: ti.i32, r: ti.f64, y1: ti.f64) -> ti.f64:
-    """Row i of ``L^-1``: the new y[i] for right-hand side r, given y1 = y[i - 1]."""
-    o = i * W
-    p = (g[o + 2] * y[i - 2] + g[o + 3] * y[i - 3]) + (g[o + 4] * y[i - 4] + g[o + 5] * y[i - 5])
-    return (r * g[o] - p) - g[o + 1] * y1
-
-
-@ti.func
 def forward(g: ti.template(), y: ti.template(), i0: ti.i32, i1: ti.i32):
-    """Forward substitution ``y <- L^-1 y`` over padded rows [i0, i1)."""
-    y1 = y[i0 - 1]
+    """Forward substitution ``y <- L^-1 y`` over padded rows [i0, i1).
+
+    The last five results ride in registers (y1 = y[i-1], ..., y5 = y[i-5]).
+    """
+    y1, y2, y3, y4, y5 = y[i0 - 1], y[i0 - 2], y[i0 - 3], y[i0 - 4], y[i0 - 5]
     for i in range(i0, i1):
-        y1 = forward_row(g, y, i, y[i], y1)
-        y[i] = y1
+        o = i * W
+        p = (g[o + 2] * y2 + g[o + 3] * y3) + (g[o + 4] * y4 + g[o + 5] * y5)
+        yi = (y[i] * g[o] - p) - g[o + 1] * y1
+        y[i] = yi
+        y5, y4, y3, y2, y1 = y4, y3, y2, y1, yi
 
 
 @ti.func
 def backward(g: ti.template(), h: ti.template(), y: ti.template(), i0: ti.i32, i1: ti.i32):
     """Backward substitution ``y <- L^-T y`` over padded rows [i0, i1), last row first."""
-    y1 = y[i1]
+    y1, y2, y3, y4, y5 = y[i1], y[i1 + 1], y[i1 + 2], y[i1 + 3], y[i1 + 4]
     for r in range(i1 - i0):
         i = i1 - 1 - r
         o = i * W
-        p = (h[o + 2] * y[i + 2] + h[o + 3] * y[i + 3]) + (h[o + 4] * y[i + 4] + h[o + 5] * y[i + 5])
-        y1 = (y[i] * g[o] - p) - h[o + 1] * y1
-        y[i] = y1
+        p = (h[o + 2] * y2 + h[o + 3] * y3) + (h[o + 4] * y4 + h[o + 5] * y5)
+        yi = (y[i] * g[o] - p) - h[o + 1] * y1
+        y[i] = yi
+        y5, y4, y3, y2, y1 = y4, y3, y2, y1, yi
+
+
+@ti.func
+def window_row(a: ti.template(), i: ti.i32, w: ti.template()) -> ti.f64:
+    """Row i (padded) of ``A x`` with ``w[k] = x[i - HB + k]`` held in a register vector."""
+    o = i * BW
+    s0 = (a[o] * w[0] + a[o + 1] * w[1]) + (a[o + 2] * w[2] + a[o + 3] * w[3])
+    s1 = (a[o + 4] * w[4] + a[o + 5] * w[5]) + (a[o + 6] * w[6] + a[o + 7] * w[7])
+    s2 = (a[o + 8] * w[8] + a[o + 9] * w[9]) + a[o + 10] * w[10]
+    return (s0 + s1) + s2
+
+
+@ti.func
+def shift_in(w: ti.template(), value: ti.f64):
+    """Slide the register window one row on: drop w[0], append value."""
+    for k in ti.static(range(BW - 1)):
+        w[k] = w[k + 1]
+    w[BW - 1] = value
 
 
 @ti.func

@@ -469,19 +469,34 @@ class TaichiSolver:
                 self.fx[d + PAD] += (1.0 + alpha) * self._load_value(i, t1)
         c_v = dt * dt * (0.5 - self.prm[4])
         c_a = dt * (1.0 - self.prm[5])
-        for i in range(PAD, PAD + HB):
+        # register windows over rows i-HB..i+HB of the predictors, and the last forward results
+        wv = ti.Vector.zero(ti.f64, BW)
+        wd = ti.Vector.zero(ti.f64, BW)
+        for k in ti.static(range(HB)):
+            i = PAD + k
             self.vt[i] = self.v[i] + dt * self.vd[i] + c_v * self.a[i]
             self.vdt[i] = self.vd[i] + c_a * self.a[i]
-        y1 = 0.0
+            wv[HB + 1 + k] = self.vt[i]
+            wd[HB + 1 + k] = self.vdt[i]
+        y1, y2, y3, y4, y5 = 0.0, 0.0, 0.0, 0.0, 0.0
         for i in range(PAD, PAD + n):
             j = i + HB
+            pv, pd = 0.0, 0.0
             if j < PAD + n:
-                self.vt[j] = self.v[j] + dt * self.vd[j] + c_v * self.a[j]
-                self.vdt[j] = self.vd[j] + c_a * self.a[j]
+                pv = self.v[j] + dt * self.vd[j] + c_v * self.a[j]
+                pd = self.vd[j] + c_a * self.a[j]
+                self.vt[j] = pv
+                self.vdt[j] = pd
+            banded.shift_in(wv, pv)
+            banded.shift_in(wd, pd)
             r = alpha * self.g[i] + self.fx[i] - (1.0 + alpha) * (
-                banded.band_row(self.kband, self.vt, i) + banded.band_row(self.cband, self.vdt, i))
-            y1 = banded.forward_row(self.fwd, self.x, i, r, y1)
-            self.x[i] = y1
+                banded.window_row(self.kband, i, wv) + banded.window_row(self.cband, i, wd))
+            o = i * W
+            p = (self.fwd[o + 2] * y2 + self.fwd[o + 3] * y3) \
+                + (self.fwd[o + 4] * y4 + self.fwd[o + 5] * y5)
+            yi = (r * self.fwd[o] - p) - self.fwd[o + 1] * y1
+            self.x[i] = yi
+            y5, y4, y3, y2, y1 = y4, y3, y2, y1, yi
         for i in range(self.nl):
             d = self.l_dof[i]
             if d < n:
@@ -608,15 +623,20 @@ class TaichiSolver:
             slot = self.act[j]
             for r in range(self.zlo[slot], self.zhi[slot]):
                 self.x[r + PAD] += self.mu[j] * self.zwin[slot, r - self.zlo[slot]]
-        # one pass: a, v, vd, and the history term g = (alpha g - M a) / (1 + alpha) HB rows behind
+        # one pass: a, v, vd, and the history term g = (alpha g - M a) / (1 + alpha) HB rows
+        # behind, with the accelerations of rows j-HB..j+HB in a register window
+        wa = ti.Vector.zero(ti.f64, BW)
         for i in range(PAD, PAD + n + HB):
+            ai = 0.0
             if i < PAD + n:
-                self.a[i] = self.x[i]
-                self.v[i] = self.vt[i] + bb * self.x[i]
-                self.vd[i] = self.vdt[i] + gg * self.x[i]
+                ai = self.x[i]
+                self.a[i] = ai
+                self.v[i] = self.vt[i] + bb * ai
+                self.vd[i] = self.vdt[i] + gg * ai
+            banded.shift_in(wa, ai)
             j = i - HB
             if j >= PAD:
-                self.g[j] = (alpha * self.g[j] - banded.band_row(self.mband, self.a, j)) \
+                self.g[j] = (alpha * self.g[j] - banded.window_row(self.mband, j, wa)) \
                     / (1.0 + alpha)
         for p in range(self.np_):
             self.q[p] = self.qt[p] + bb * self.ap[p]
