@@ -78,3 +78,19 @@ def test_cli_reports_configuration_errors(tmp_path, capsys):
     run.write_text('line = "honam.toml"\n[train]\nspeed_km_h = -5.0\n')
     assert cli.main(["run", str(run), "-q"]) == 2
     assert "speed_km_h' = -5.0" in capsys.readouterr().err
+
+
+def test_numerical_trouble_stops_with_a_message_and_keeps_the_file(taichi, tmp_path):
+    from taichi_ocl.simulate import SimulationError
+
+    run = dict(RUN, solver={"max_iterations": 1, "steps_per_launch": 50}, duration_s=0.5,
+               train={"speed_km_h": 160.0, "start_position_m": 30.0,
+                      "pantographs": [{"model": "dsa", "static_force_N": 200.0}]})
+    out = tmp_path / "stopped.h5"
+    with pytest.raises(SimulationError, match=r"did not settle .* at t = .* s, leading pantograph "
+                                              r"at x = .* m"):
+        simulate(case(run, honam_line(3), [DSA380]), output=out)
+    with h5py.File(out) as f:
+        assert not f.attrs["complete"]
+        assert "did not settle" in f.attrs["message"]
+        assert len(f["time"]) > 1  # what was computed before the stop is kept
