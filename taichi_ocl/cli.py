@@ -52,6 +52,15 @@ def _cmd_run(args) -> int:
     return 0
 
 
+def _cmd_validate(args) -> int:
+    from .validation import validate_en50318
+
+    ok, report = validate_en50318(args.output, with_sensitivity=not args.no_sensitivity)
+    print(report.read_text())
+    print(f"report: {report}")
+    return 0 if ok else 1
+
+
 def _cmd_config_doc(_args) -> int:
     from .config import LineConfig, PantographConfig
 
@@ -73,6 +82,12 @@ def main(argv: list[str] | None = None) -> int:
     p_run.add_argument("--backend", choices=("taichi", "reference"), help="override the solver")
     p_run.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
     p_run.set_defaults(func=_cmd_run)
+    p_val = sub.add_parser("validate", help="validation against a standard (EN 50318)")
+    p_val.add_argument("standard", choices=("en50318",))
+    p_val.add_argument("-o", "--output", default="reports/en50318", help="report folder")
+    p_val.add_argument("--no-sensitivity", action="store_true",
+                       help="skip the sensitivity runs of the uncertain inputs")
+    p_val.set_defaults(func=_cmd_validate)
     p_doc = sub.add_parser("config-doc", help="print every configuration key with unit and meaning")
     p_doc.set_defaults(func=_cmd_config_doc)
     args = parser.parse_args(argv)

@@ -1,0 +1,197 @@
+"""EN 50318 validation: the reference case at 250 and 300 km/h against the acceptance ranges.
+
+``taichi-ocl validate en50318`` writes ``report.md`` with PNG plots and returns whether every
+quantity passed. Our copy of the reference data is partly reconstructed (NOTES.md), so the
+report also shows how each uncertain parameter moves each quantity (one at a time); nothing
+is tuned to pass.
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass
+from pathlib import Path
+
+from . import code_version
+from .analysis import lowpass
+from .config import BUNDLED, Case, load_case
+from .variants import with_values
+
+log = logging.getLogger(__name__)
+
+#: NOTES.md Sec. 2: acceptance ranges read from a paper's table reproducing EN 50318:2002
+RANGES = {
+    250.0: {"mean_N": (110, 120), "std_N": (26, 31), "mean_plus_3std_N": (190, 210),
+            "mean_minus_3std_N": (20, 40), "max_N": (175, 210), "min_N": (50, 75),
+            "max_uplift_at_supports_mm": (48, 55), "contact_loss_percent": (0, 0)},
+    300.0: {"mean_N": (110, 120), "std_N": (32, 40), "mean_plus_3std_N": (210, 230),
+            "mean_minus_3std_N": (-5, 20), "max_N": (190, 225), "min_N": (30, 55),
+            "max_uplift_at_supports_mm": (55, 65), "contact_loss_percent": (0, 0)},
+}
+LABELS = {"mean_N": "mean Fm (N)", "std_N": "std σ (N)", "mean_plus_3std_N": "Fm + 3σ (N)",
+          "mean_minus_3std_N": "Fm − 3σ (N)", "max_N": "actual max (N)",
+          "min_N": "actual min (N)", "max_uplift_at_supports_mm": "max uplift at support (mm)",
+          "contact_loss_percent": "contact loss (%)"}
+CASES = {250.0: "en50318_250.toml", 300.0: "en50318_300.toml"}
+
+#: uncertain inputs (NOTES.md Sec. 2: "less certain" / "unknown to us"), one alternative each
+SENSITIVITY = [
+    ("steady-arm mass 0 → 1 kg", {"line.supports.registration_arm_mass_kg": 1.0}),
+    ("steady-arm stiffness 300 → 150 N/m", {"line.supports.registration_arm_stiffness_N_m": 150.0}),
+    ("MW support stiffness 50 → 100 kN/m", {"line.supports.bracket_stiffness_N_m": 1.0e5}),
+    ("dropper + clamp mass 0 → 0.4 kg", {"line.droppers.mass_kg": 0.4}),
+    ("pre-sag 0 → 1:2000", {"line.presag_ratio": 0.0005}),
+    ("damping Rayleigh → modal ζ = 0.01 (1, 20 Hz)",
+     {"line.contact_wire.damping": {"model": "modal", "ratio": 0.01},
+      "line.messenger_wire.damping": {"model": "modal", "ratio": 0.01}}),
+    ("contact stiffness 50 → 100 kN/m", {"run.contact.stiffness_N_m": 1.0e5}),
+    ("analysed section spans 5–6 → 4–7", {"run.analysis.section_start_m": 180.0,
+                                          "run.analysis.section_end_m": 420.0}),
+]
+
+
+@dataclass
+class SpeedResult:
+    speed: float
+    stats: list  #: ContactStatistics per pantograph
+    results: object  #: simulate.Results
+
+    def passed(self) -> dict[str, bool]:
+        s = self.stats[0].as_dict()
+        return {k: lo <= s[k] <= hi for k, (lo, hi) in RANGES[self.speed].items()}
+
+
+def _simulate(case: Case, output: Path | None = None):
+    from .simulate import simulate
+
+    return simulate(case, output=output)
+
+
+def run_speed(speed: float, out_dir: Path | None = None, case: Case | None = None) -> SpeedResult:
+    case = case or load_case(BUNDLED / CASES[speed])
+    out = out_dir / f"en50318_{int(speed)}.h5" if out_dir is not None else None
+    r = _simulate(case, out)
+    return SpeedResult(speed, r.statistics(), r)
+
+
+def sensitivity(speed: float, baseline: SpeedResult) -> list[tuple[str, dict, dict]]:
+    """(label, change of each quantity, pass flags) for every uncertain input."""
+    base = baseline.stats[0].as_dict()
+    rows = []
+    case = load_case(BUNDLED / CASES[speed])
+    for label, changes in SENSITIVITY:
+        res = run_speed(speed, None, with_values(case, changes, label))
+        s = res.stats[0].as_dict()
+        rows.append((label, {k: s[k] - base[k] for k in RANGES[speed]}, res.passed()))
+    return rows
+
+
+def _plots(res: SpeedResult, out_dir: Path) -> list[str]:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    m = res.results.model
+    t = res.results.step_time
+    names = []
+    fig, ax = plt.subplots(figsize=(10, 4))
+    for p in range(m.n_pantographs):
+        x = m.start_position + m.speed * t - m.pantographs[p].offset_m
+        f = res.results.step_contact_force[:, p]
+        ax.plot(x, f, lw=0.4, alpha=0.5, label=f"pantograph {p}, unfiltered")
+        ax.plot(x, lowpass(f, 1.0 / m.hht.dt, m.case.run.analysis.filter_cutoff_Hz), lw=1.2,
+                label=f"pantograph {p}, 0–20 Hz")
+    ax.axvspan(*m.section, color="0.9", zorder=0, label="analysed section")
+    ax.set(xlabel="position (m)", ylabel="contact force (N)",
+           title=f"EN 50318 reference, {res.speed:g} km/h")
+    ax.legend(fontsize=8, loc="upper right")
+    name = f"contact_force_{int(res.speed)}.png"
+    fig.tight_layout()
+    fig.savefig(out_dir / name, dpi=110)
+    plt.close(fig)
+    names.append(name)
+
+    fig, (a1, a2) = plt.subplots(1, 2, figsize=(10, 3.6))
+    sx = m.stations.x[m.support_cw // 4]
+    up = res.results.samples["support_uplift"] * 1e3
+    a1.bar(sx, up.max(axis=0), width=20.0)
+    lo, hi = RANGES[res.speed]["max_uplift_at_supports_mm"]
+    a1.axhspan(lo, hi, color="g", alpha=0.15, label="EN 50318 range")
+    a1.axvspan(*m.section, color="0.9", zorder=0)
+    a1.set(xlabel="support position (m)", ylabel="max uplift (mm)", title="uplift at supports")
+    a1.legend(fontsize=8)
+    ts = res.results.samples["time"]
+    for i, x in enumerate(sx):
+        if m.section[0] <= x <= m.section[1]:
+            a2.plot(ts, up[:, i], label=f"support at {x:g} m")
+    a2.set(xlabel="time (s)", ylabel="uplift (mm)", title="supports in the analysed section")
+    a2.legend(fontsize=8)
+    name = f"uplift_{int(res.speed)}.png"
+    fig.tight_layout()
+    fig.savefig(out_dir / name, dpi=110)
+    plt.close(fig)
+    names.append(name)
+    return names
+
+
+def write_report(results: list[SpeedResult], sens: dict[float, list], out_dir: Path) -> Path:
+    """Markdown report with plots; returns its path."""
+    lines = ["# EN 50318 validation of taichi-ocl", "",
+             f"Code version `{code_version()}`. Reference case: `configs/en50318_catenary.toml`, "
+             "`configs/en50318_pantograph.toml`, runs `en50318_250.toml` and `en50318_300.toml`.",
+             "", "**Data provenance.** We do not hold the standard: the catenary and pantograph "
+             "data and the acceptance ranges are reconstructed from secondary sources "
+             "(shared/reference/NOTES.md Sec. 2). Reconstructed but agreed by several sources: "
+             "spans, dropper positions, wire masses, tensions and EI, dropper stiffness, "
+             "pantograph masses, springs and dampers. Less certain: steady-arm stiffness, MW "
+             "support stiffness, Rayleigh damping, static force. Unknown to us (assumed): "
+             "steady-arm, clamp and dropper masses (0), pre-sag (none), end conditions (pinned), "
+             "analysed section (spans 5–6). No value was tuned to pass.", ""]
+    all_pass = True
+    for res in results:
+        m = res.results.model
+        ok = res.passed()
+        all_pass &= all(ok.values())
+        lines += [f"## {res.speed:g} km/h", "",
+                  f"Analysed section {m.section[0]:g}–{m.section[1]:g} m, contact force filtered "
+                  f"0–{m.case.run.analysis.filter_cutoff_Hz:g} Hz (zero phase), Δt = "
+                  f"{m.hht.dt * 1e3:g} ms, α = {m.hht.alpha:g}, {m.n_total} DOFs.", "",
+                  "| quantity | simulated | EN 50318 range | |", "|---|---|---|---|"]
+        s = res.stats[0].as_dict()
+        for k, (lo, hi) in RANGES[res.speed].items():
+            lines.append(f"| {LABELS[k]} | {s[k]:.1f} | {lo}–{hi} | "
+                         f"{'pass' if ok[k] else '**FAIL**'} |")
+        for p, st in enumerate(res.stats):
+            lines.append("")
+            lines.append(f"Pantograph {p}: simulated mean {st.mean_N:.1f} N; EN 50367 target "
+                         f"mean for {m.case.run.analysis.supply} at {res.speed:g} km/h: "
+                         f"{st.target_mean_N:.1f} N.")
+        lines.append("")
+        for name in _plots(res, out_dir):
+            lines.append(f"![{name}]({name})")
+        lines.append("")
+        if res.speed in sens:
+            keys = list(RANGES[res.speed])
+            lines += [f"### Sensitivity at {res.speed:g} km/h (change from the baseline)", "",
+                      "| input changed | " + " | ".join(LABELS[k] for k in keys) + " | all pass |",
+                      "|---" * (len(keys) + 2) + "|"]
+            for label, delta, flags in sens[res.speed]:
+                cells = " | ".join(f"{delta[k]:+.1f}" for k in keys)
+                lines.append(f"| {label} | {cells} | {'yes' if all(flags.values()) else 'no'} |")
+            lines.append("")
+    lines.append(f"**Overall: {'all quantities pass' if all_pass else 'some quantities fail'}.**")
+    path = out_dir / "report.md"
+    path.write_text("\n".join(lines) + "\n")
+    return path
+
+
+def validate_en50318(out_dir: str | Path = "reports/en50318", with_sensitivity: bool = True,
+                     speeds: tuple[float, ...] = (250.0, 300.0)) -> tuple[bool, Path]:
+    """Run the validation; returns (all passed, report path)."""
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    results = [run_speed(v, out) for v in speeds]
+    sens = {res.speed: sensitivity(res.speed, res) for res in results} if with_sensitivity else {}
+    report = write_report(results, sens, out)
+    return all(all(r.passed().values()) for r in results), report
