@@ -61,6 +61,18 @@ def _cmd_validate(args) -> int:
     return 0 if ok else 1
 
 
+def _cmd_paper(args) -> int:
+    import json
+
+    from .paper import reproduce
+
+    numbers = reproduce(args.figure, args.output)
+    for name, nums in numbers.items():
+        print(f"{name}: {json.dumps(nums, default=float)[:2000]}")
+    print(f"written: {args.output}/")
+    return 0
+
+
 def _cmd_config_doc(_args) -> int:
     from .config import LineConfig, PantographConfig
 
@@ -88,6 +100,12 @@ def main(argv: list[str] | None = None) -> int:
     p_val.add_argument("--no-sensitivity", action="store_true",
                        help="skip the sensitivity runs of the uncertain inputs")
     p_val.set_defaults(func=_cmd_validate)
+    from .paper import STUDIES
+
+    p_pap = sub.add_parser("paper", help="reproduce a study of the seed paper (PNG + JSON)")
+    p_pap.add_argument("figure", choices=[*STUDIES, "all"])
+    p_pap.add_argument("-o", "--output", default="reports/paper", help="output folder")
+    p_pap.set_defaults(func=_cmd_paper)
     p_doc = sub.add_parser("config-doc", help="print every configuration key with unit and meaning")
     p_doc.set_defaults(func=_cmd_config_doc)
     args = parser.parse_args(argv)

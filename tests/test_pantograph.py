@@ -5,6 +5,7 @@ import pytest
 
 from taichi_ocl.config import PantographConfig, from_table
 from taichi_ocl.pantograph import build_pantograph, receptance, receptance_eq19, static_displacements
+from taichi_ocl.paper import simulated_receptance
 from taichi_ocl.simulate import simulate
 
 from .cases import DSA380, EN_PANTOGRAPH, beam_line, case
@@ -38,20 +39,7 @@ def test_aero_force_on_upper_frame():
 
 def test_simulated_receptance_matches_eq19(taichi):
     # multi-sine force on the head, slowly ramped in; no contact, no static uplift
-    loads = [{"target": "pantograph", "amplitude_N": 1.0, "kind": "ramped_sine",
-              "frequency_Hz": f, "duration_s": 5.0} for f in FREQS]
-    run = {"duration_s": 20.0, "contact": {"stiffness_N_m": 0.0}, "loads": loads,
-           "train": {"speed_km_h": 0.0, "start_position_m": 10.0,
-                     "pantographs": [{"model": "dsa380", "static_force_N": 0.0}]},
-           "output": {"every_step": True}}
-    r = simulate(case(run, beam_line(20.0), [DSA380]))
-    t, y = r.samples["time"], r.samples["head_height"][:, 0]
-    w = t > 10.0
-    cols = [np.ones(w.sum()), t[w]]
-    for f in FREQS:
-        cols += [np.cos(2 * np.pi * f * t[w]), np.sin(2 * np.pi * f * t[w])]
-    coef = np.linalg.lstsq(np.column_stack(cols), y[w], rcond=None)[0]
-    measured = coef[3::2] + 1j * coef[2::2]  # force sin(wt) = Re(-j e^{jwt})
+    measured = simulated_receptance(FREQS, head_damping=0.0)
     expected = receptance_eq19(*DSA, FREQS)
     assert np.all(np.abs(measured - expected) / np.abs(expected) < 0.03)
 
