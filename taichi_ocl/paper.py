@@ -142,11 +142,14 @@ def front_speed(t, xs, y, frequency: float) -> float:
     away (the speed of the front, i.e. of energy: the group speed)."""
     fs = 1.0 / (t[1] - t[0])
     sos = signal.butter(4, [0.7 * frequency, 1.3 * frequency], "bandpass", fs=fs, output="sos")
-    times = []
+    times, levels = [], []
     for col in (0, int(np.argmin(np.abs(xs - 140.0)))):
         env = np.abs(signal.hilbert(signal.sosfiltfilt(sos, y[:, col])))
         steady = np.median(env[(t > 0.9) & (t < 1.3)])
         times.append(t[np.argmax(env > 0.5 * steady)])
+        levels.append(steady)
+    if levels[1] < 0.01 * levels[0]:  # the seed: "the frequency component ... is too weak"
+        return float("nan")
     return float(40.0 / (times[1] - times[0]))
 
 
@@ -162,8 +165,11 @@ def table3(out: Path | None = None) -> dict:
                     front = front_speed(t, xs, y, f)
                 except (ValueError, ZeroDivisionError):
                     front = float("nan")
+                phase = phase_speed(t, xs, y, f)
+                if phase <= 0.0:  # no coherent wave train over 30-50 m: not measurable
+                    phase = float("nan")
                 rows[key] = {"frequency_Hz": f, "dt_s": dt, "alpha": alpha,
-                             "phase_speed": phase_speed(t, xs, y, f), "front_speed": front,
+                             "phase_speed": phase, "front_speed": front,
                              "eq16_phase_speed": wave_speed(f, BEAM_T, BEAM_RHO, BEAM_EI),
                              "group_speed": group_speed(f, BEAM_T, BEAM_RHO, BEAM_EI)}
     if out is not None:
@@ -666,6 +672,19 @@ STUDIES: dict[str, Callable[[Path | None], dict]] = {
 }
 
 
+def _finite(obj):
+    """Plain JSON: numpy scalars to floats, NaN (not measurable) to null."""
+    if isinstance(obj, dict):
+        return {str(k): _finite(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_finite(v) for v in obj]
+    if isinstance(obj, (float, np.floating)):
+        return None if not np.isfinite(obj) else float(obj)
+    if isinstance(obj, np.integer):
+        return int(obj)
+    return obj
+
+
 def reproduce(name: str, out_dir: str | Path = "reports/paper") -> dict:
     """Run one study (or 'all'), write its PNG and JSON; returns the numbers."""
     out = Path(out_dir)
@@ -677,6 +696,6 @@ def reproduce(name: str, out_dir: str | Path = "reports/paper") -> dict:
         log.info("study %s", n)
         nums = STUDIES[n](out)
         out.mkdir(parents=True, exist_ok=True)
-        (out / f"{n}.json").write_text(json.dumps(nums, indent=2, default=float))
+        (out / f"{n}.json").write_text(json.dumps(_finite(nums), indent=2))
         result[n] = nums
     return result

@@ -92,3 +92,11 @@ def test_3ms_reverses_the_dispersion_trend(trains):
     assert c50 < 0.95 * wave_speed(50.0, BEAM_T, BEAM_RHO, BEAM_EI)
     f20, f50 = (front_speed(*trains[(f, 0.003)], f) for f in (20.0, 50.0))
     assert f50 < f20
+
+
+def test_3ms_alpha_wave_at_100hz_is_too_weak_to_measure(taichi):
+    # seed Table 3: "the wave propagation speed cannot be obtained at 100 Hz because the
+    # frequency component in the measured beam is too weak" (alpha method, 3 ms)
+    assert np.isnan(front_speed(*wave_train(100.0, 0.003, -0.1), 100.0))
+    trapezoidal = front_speed(*wave_train(100.0, 0.003, 0.0), 100.0)
+    assert trapezoidal == pytest.approx(66.0, rel=0.15)  # the paper's 66 m/s
