@@ -137,16 +137,29 @@ def phase_speed(t, xs, y, frequency: float) -> float:
     return float(w / -np.polyfit(xs[1:], phase, 1)[0])
 
 
+def stft_magnitude(x: np.ndarray, fs: float, frequency: float, periods: float = 4.0) -> np.ndarray:
+    """Short-time Fourier transform magnitude at one frequency, hop of one sample.
+
+    A Hann window of ``periods`` periods slides over the signal (the seed's spectrogram at the
+    excitation frequency, Fig. 5b).
+    """
+    n = max(8, int(round(periods * fs / frequency)))
+    tau = np.arange(n) / fs
+    kernel = np.hanning(n) * np.exp(-2j * np.pi * frequency * tau)
+    return np.abs(np.convolve(x, kernel[::-1], mode="same")) / np.sum(np.hanning(n))
+
+
 def front_speed(t, xs, y, frequency: float) -> float:
-    """The seed's measure: delay of the band-passed envelope between source and a point 40 m
-    away (the speed of the front, i.e. of energy: the group speed)."""
+    """The seed's measure: band-pass both signals, take their STFT at the excitation
+    frequency, and time the rise of the spectrogram between the source and a point 40 m away
+    (the speed of the front, i.e. of energy: close to the group speed)."""
     fs = 1.0 / (t[1] - t[0])
     sos = signal.butter(4, [0.7 * frequency, 1.3 * frequency], "bandpass", fs=fs, output="sos")
     times, levels = [], []
     for col in (0, int(np.argmin(np.abs(xs - 140.0)))):
-        env = np.abs(signal.hilbert(signal.sosfiltfilt(sos, y[:, col])))
-        steady = np.median(env[(t > 0.9) & (t < 1.3)])
-        times.append(t[np.argmax(env > 0.5 * steady)])
+        mag = stft_magnitude(signal.sosfiltfilt(sos, y[:, col]), fs, frequency)
+        steady = np.median(mag[(t > 0.9) & (t < 1.3)])
+        times.append(t[np.argmax(mag > 0.5 * steady)])
         levels.append(steady)
     if levels[1] < 0.01 * levels[0]:  # the seed: "the frequency component ... is too weak"
         return float("nan")
@@ -514,6 +527,60 @@ def fig13(out: Path | None = None) -> dict:
     return nums
 
 
+HONAM_CW = {"tension_N": 12000.0, "linear_density_kg_m": 0.987, "bending_stiffness_N_m2": 130.0}
+
+
+def eq20(rho_m: float, tension_m: float, rho_c: float = 0.987, tension_c: float = 12000.0,
+         clamp_mass: float = 0.0, omega: float = 0.0) -> complex:
+    """Seed Eq. 20: reflection coefficient of a CW wave at a rigid dropper."""
+    zm, zc = np.sqrt(rho_m * tension_m), np.sqrt(rho_c * tension_c)
+    num = -(1j * omega * clamp_mass + 2 * zm)
+    return complex(num / (1j * omega * clamp_mass + 2 * zm + 2 * zc))
+
+
+def reflection_coefficient(rho_m: float, tension_m: float) -> float:
+    """Reflection of a velocity pulse on the CW at one stiff, massless dropper (simulated).
+
+    A 400 m two-wire line with one dropper at 200 m (kd = 1e8 N/m, no damping); a Gaussian
+    force pulse at 100 m; incident and reflected pulses 50 m before the dropper, compared by
+    energy (insensitive to the slight dispersion by bending stiffness).
+    """
+    line = {"n_spans": 1, "span_length_m": 400.0, "dropper_positions_m": [200.0],
+            "gravity_m_s2": 0.5, "system_height_m": 3.0,  # a long span: keep the statics sane
+            "contact_wire": dict(HONAM_CW, damping=NO_DAMPING),
+            "messenger_wire": {"tension_N": tension_m, "linear_density_kg_m": rho_m,
+                               "bending_stiffness_N_m2": 29.0, "damping": NO_DAMPING},
+            "droppers": {"stiffness_N_m": 1e8, "damping_N_s_m": 0.0, "mass_kg": 0.0}}
+    run = {"duration_s": 1.8,
+           "loads": [{"target": "contact", "x_m": 100.0, "amplitude_N": 10.0, "kind": "gaussian",
+                      "start_s": 0.2, "duration_s": 0.02}],
+           "output": {"every_step": True, "droppers": [0],
+                      "points": [{"wire": "contact", "x_m": 150.0}]}}
+    r = _simulate(build_case(run, line))
+    if r.samples["dropper_slack"].any():
+        raise RuntimeError("the dropper went slack: the pulse is too strong")
+    t, u = r.samples["time"], r.samples["point_velocity"][:, 0]
+    c = np.sqrt(HONAM_CW["tension_N"] / HONAM_CW["linear_density_kg_m"])
+    incident = np.abs(t - (0.2 + 50.0 / c)) < 0.15
+    reflected = np.abs(t - (0.2 + 150.0 / c)) < 0.15
+    sign = np.sign(u[reflected][np.argmax(np.abs(u[reflected]))]
+                   * u[incident][np.argmax(np.abs(u[incident]))])
+    return float(sign * np.sqrt(np.sum(u[reflected] ** 2) / np.sum(u[incident] ** 2)))
+
+
+def table4(out: Path | None = None) -> dict:
+    """Seed Table 4: MW impedance cases; Eq. 20 against the simulated reflection (m_cl = 0)."""
+    nums = {}
+    for case_no, (rho, tension, paper_r) in enumerate(((0.605, 12000.0, -0.4391),
+                                                        (0.968, 19200.0, -0.5561)), start=1):
+        nums[f"case{case_no}"] = {
+            "rho_m_kg_m": rho, "tension_m_N": tension,
+            "wave_speed_m_s": float(np.sqrt(tension / rho)),
+            "impedance": float(np.sqrt(rho * tension)), "table4_r": paper_r,
+            "eq20_r": eq20(rho, tension).real, "simulated_r": reflection_coefficient(rho, tension)}
+    return nums
+
+
 def fig15(out: Path | None = None) -> dict:
     """Force on the dropper next to a bracket at 220 km/h: clamp mass and MW impedance."""
     index = int(MID_SPAN_START / HONAM_SPAN) * 10
@@ -668,7 +735,8 @@ def honam_case(speed_km_h: float, static_force_N: float = 70.0, **changes) -> Ca
 
 STUDIES: dict[str, Callable[[Path | None], dict]] = {
     "fig4": fig4, "table3": table3, "fig6": fig6, "fig7": fig7, "fig8": fig8, "fig10": fig10, "fig11": fig11,
-    "fig12": fig12, "fig13": fig13, "fig14": fig14, "fig15": fig15, "fig16": fig16,
+    "fig12": fig12, "fig13": fig13, "fig14": fig14, "table4": table4, "fig15": fig15,
+    "fig16": fig16,
 }
 
 
