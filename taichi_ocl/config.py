@@ -528,9 +528,11 @@ def build_case(run: dict, line: dict, pantographs: list[dict] | tuple = (),
     """A case from plain tables (the [line] and [pantograph] contents), e.g. for tests."""
     run = dict(run)
     run.setdefault("line", "<inline>")
-    train = dict(run.get("train", {"speed_km_h": 0.0}))
-    if pantographs and "pantographs" not in train:
-        train["pantographs"] = [{"model": f"<inline {i}>"} for i in range(len(pantographs))]
+    train = run.get("train", {"speed_km_h": 0.0})
+    if isinstance(train, dict):  # anything else is reported by the validation below
+        train = dict(train)
+        if pantographs and "pantographs" not in train:
+            train["pantographs"] = [{"model": f"<inline {i}>"} for i in range(len(pantographs))]
     run["train"] = train
     run_cfg = from_table(RunConfig, run, source)
     line_cfg = from_table(LineConfig, line, source, "line")

@@ -280,6 +280,27 @@ def build_model(case: Case) -> Model:
     )
 
 
+def range_warnings(model: Model) -> list[str]:
+    """Where the case leaves the range in which the seed's model was shown to converge."""
+    out = []
+    run, line = model.case.run, model.case.line
+    c_wave = line.contact_wire.wave_speed()
+    if model.speed > 0.7 * c_wave:
+        out.append(f"speed {run.train.speed_km_h:g} km/h is {model.speed / c_wave:.0%} of the "
+                   f"contact-wire wave speed {c_wave * 3.6:.0f} km/h; EN 50119 asks for at most "
+                   "70 %, and the contact force grows without bound at 100 %")
+    if model.hht.dt > 0.001 + 1e-12:
+        out.append(f"time step {model.hht.dt * 1e3:g} ms is above 1 ms: the seed (Sec. 2.5) shows "
+                   "wrong-way dispersion with 3 ms")
+    h_max = float(np.diff(model.stations.x).max())
+    if h_max > 0.5 + 1e-9:
+        out.append(f"elements up to {h_max:g} m are longer than 0.5 m, the seed's converged size")
+    if model.speed > 0 and model.speed * model.hht.dt > 0.2 + 1e-12:
+        out.append(f"the pantograph moves {model.speed * model.hht.dt:.2f} m per step; EN 50119 "
+                   "asks for the contact force at least every 0.2 m")
+    return out
+
+
 def load_time_function(kind: int, params: np.ndarray, t: float) -> float:
     """Value of a point load at time t (N)."""
     amp, freq, start, dur = params

@@ -11,10 +11,13 @@ import numpy as np
 from . import reference
 from .analysis import ContactStatistics, contact_statistics
 from .config import Case, load_case
-from .model import Model, build_model
+from .model import Model, build_model, range_warnings
 from .recording import sample_columns, sample_row, split_samples
 
 log = logging.getLogger(__name__)
+
+
+CONTACT_LOSS_WARNING_PERCENT = 0.1  #: warn above this share of contact loss
 
 
 class SimulationError(RuntimeError):
@@ -69,6 +72,8 @@ def simulate(case: Case | Model | str | Path, *, output: str | Path | None = Non
     if isinstance(case, (str, Path)):
         case = load_case(case)
     model = case if isinstance(case, Model) else build_model(case)
+    for text in range_warnings(model):
+        log.warning("%s: %s", model.case.source, text)
     run = model.case.run
     backend = backend or run.solver.backend
     chunk = chunk_steps or run.solver.steps_per_launch
@@ -104,6 +109,10 @@ def simulate(case: Case | Model | str | Path, *, output: str | Path | None = Non
                     stats = results.statistics()
                 except ValueError as exc:
                     log.warning("statistics not computed: %s", exc)
+                for p, s in enumerate(stats or []):
+                    if s.contact_loss_percent > CONTACT_LOSS_WARNING_PERCENT:
+                        log.warning("pantograph %d loses contact %.2f %% of the time in the "
+                                    "analysed section", p, s.contact_loss_percent)
             writer.close(complete, message, stats, wall)
     if message:
         raise SimulationError(message)

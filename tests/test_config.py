@@ -23,7 +23,7 @@ def test_run_files_found():
 def _run(speed=100.0, **kw):
     run = {"train": {"speed_km_h": speed, "start_position_m": 5.0}, "duration_s": 0.1}
     run.update(kw)
-    return run
+    return {k: v for k, v in run.items() if v is not None}
 
 
 BAD = [
@@ -43,6 +43,55 @@ BAD = [
     ({"solver": {"time_step": 0.001}}, {}, {}, "did you mean 'time_step_s'"),
     ({"duration_s": 0.0}, {}, {}, "duration_s' = 0.0: expected a number > 0.0 [s]"),
     ({"contact": {"bilateral": "yes"}}, {}, {}, "bilateral' = 'yes': expected true or false"),
+    ({}, {"contact_wire": {"tension_N": 1.0, "linear_density_kg_m": 0.0,
+                           "bending_stiffness_N_m2": 1.0}}, {},
+     "linear_density_kg_m' = 0.0: expected a number > 0.0 [kg/m]"),
+    ({}, {"contact_wire": {"tension_N": 1.0, "linear_density_kg_m": 1.0,
+                           "bending_stiffness_N_m2": -5.0}}, {},
+     "bending_stiffness_N_m2' = -5.0: expected a number >= 0.0 [N m^2]"),
+    ({}, {"contact_wire": {"tension_N": 1.0, "linear_density_kg_m": 1.0,
+                           "bending_stiffness_N_m2": 1.0, "damping": {"model": "viscous"}}}, {},
+     "model' = 'viscous': expected one of 'rayleigh', 'modal'"),
+    ({}, {"contact_wire": {"tension_N": 1.0, "linear_density_kg_m": 1.0,
+                           "bending_stiffness_N_m2": 1.0, "damping": {"ratio": 1.5}}}, {},
+     "ratio' = 1.5: expected a number <= 1.0"),
+    ({}, {"contact_wire": {"tension_N": 1.0, "linear_density_kg_m": 1.0,
+                           "bending_stiffness_N_m2": 1.0,
+                           "damping": {"ratio": 0.01, "frequencies_Hz": [20.0, 1.0]}}}, {},
+     "two increasing frequencies"),
+    ({}, {"messenger_wire": None}, {}, "there is no 'messenger_wire' table"),
+    ({}, {"droppers": {"stiffness_N_m": 0.0}}, {},
+     "stiffness_N_m' = 0.0: expected a number > 0.0 [N/m]"),
+    ({}, {"presag_ratio": 0.1}, {}, "presag_ratio' = 0.1: expected a number <= 0.05"),
+    ({}, {"n_spans": 0}, {}, "n_spans' = 0: expected a number >= 1"),
+    ({}, {"supports": None}, {}, "3 spans need a 'supports' table"),
+    ({}, {"droppers": {"stiffness_N_m": 1e5, "mass_kg": "heavy"}}, {}, "mass_kg' = 'heavy'"),
+    ({}, {}, {"masses_kg": [1.0, 1.0, 1.0, 1.0], "stiffnesses_N_m": [1.0] * 4,
+              "dampings_N_s_m": [1.0] * 4}, "expected 1, 2 or 3 masses [kg]"),
+    ({}, {}, {"aero_level": 5}, "aero_level' = 5: expected a level index below 3"),
+    ({}, {}, {"aero_coefficients": [1.0, 2.0]}, "expected three values"),
+    ({}, {}, {"static_force_N": -70.0}, "static_force_N' = -70.0: expected a number >= 0.0 [N]"),
+    ({}, {}, {"dampings_N_s_m": "70"}, "dampings_N_s_m' = '70': expected a list [N s/m]"),
+    ({"solver": {"element_length_m": 0.0}}, {}, {}, "element_length_m' = 0.0: expected a number > 0.0 [m]"),
+    ({"solver": {"backend": "gpu"}}, {}, {}, "backend' = 'gpu': expected one of 'taichi', 'reference'"),
+    ({"end_position_m": 900.0}, {}, {}, "end_position_m' = 900.0: expected a position between"),
+    ({"loads": [{"target": "catenary", "amplitude_N": 1.0}]}, {}, {},
+     "target' = 'catenary': expected one of 'contact', 'messenger', 'pantograph'"),
+    ({"loads": [{"target": "contact", "x_m": -3.0, "amplitude_N": 1.0}]}, {}, {},
+     "loads[0].x_m' = -3.0: expected a position in [0, 150.0] [m]"),
+    ({"loads": [{"target": "contact", "x_m": 3.0}]}, {}, {}, "missing key 'loads[0].amplitude_N' [N]"),
+    ({"loads": [{"target": "pantograph", "pantograph": 2, "amplitude_N": 1.0}]}, {}, {},
+     "loads[0].pantograph' = 2: expected an index below 1"),
+    ({"output": {"points": [{"wire": "contact", "x_m": 400.0}]}}, {}, {},
+     "output.points[0].x_m' = 400.0"),
+    ({"output": {"droppers": [99]}}, {}, {}, "output.droppers[0]' = 99: expected a dropper index below 30"),
+    ({"output": {"strain_points_m": [-1.0]}}, {}, {}, "output.strain_points_m[0]' = -1.0"),
+    ({"train": {"speed_km_h": 100.0, "pantographs": [{"model": "x", "offset_m": 10.0}]}}, {}, {},
+     "0 for the leading pantograph"),
+    ({"train": {"speed_km_h": 0.0}, "duration_s": None}, {}, {}, "'duration_s' is required"),
+    ({"train": 5}, {}, {}, "train' = 5: expected a table"),
+    ({"analysis": {"supply": "DC750"}}, {}, {}, "supply' = 'DC750': expected one of 'AC'"),
+    ({"output": {"sample_spacing_m": -0.2}}, {}, {}, "sample_spacing_m' = -0.2: expected a number > 0.0 [m]"),
 ]
 
 
@@ -50,6 +99,7 @@ BAD = [
 def test_bad_input_messages(run_kw, line_kw, panto_kw, expected):
     line = honam_line(3)
     line.update(line_kw)
+    line = {k: v for k, v in line.items() if v is not None}
     with pytest.raises(ConfigError) as err:
         case(_run(**run_kw), line, [dict(DSA380, **panto_kw)])
     assert expected in str(err.value)
@@ -69,3 +119,50 @@ def test_modal_damping_is_exact_at_both_frequencies():
     for f in (1.0, 20.0):
         w = 2 * math.pi * f
         assert a / (2 * w) + b * w / 2 == pytest.approx(0.02)
+
+
+def test_range_warnings():
+    from taichi_ocl.model import build_model, range_warnings
+
+    fine = build_model(case(_run(speed=160.0), honam_line(3), [DSA380]))
+    assert range_warnings(fine) == []
+    fast = build_model(case(_run(speed=320.0, solver={"time_step_s": 0.003,
+                                                      "element_length_m": 1.0}),
+                            honam_line(3), [DSA380]))
+    text = " ".join(range_warnings(fast))
+    assert "of the contact-wire wave speed" in text and "above 1 ms" in text
+    assert "longer than 0.5 m" in text and "per step" in text
+
+
+FILE_FAULTS = [
+    # (files to write, run file name, expected text)
+    ({}, "absent.toml", "absent.toml: file not found"),
+    ({"run.toml": "line = \"honam.toml\"\n[train\nspeed_km_h = 1\n"}, "run.toml", "not valid TOML"),
+    ({"run.toml": "line = \"nowhere.toml\"\nduration_s = 1.0\n[train]\nspeed_km_h = 0.0\n"},
+     "run.toml", "nowhere.toml: file not found"),
+    ({"run.toml": "line = \"l.toml\"\nduration_s = 1.0\n[train]\nspeed_km_h = 0.0\n",
+      "l.toml": "[pantograph]\nmasses_kg = [1.0]\n"}, "run.toml", "expected a single [line] table"),
+    ({"run.toml": "line = \"honam.toml\"\nduration_s = 1.0\n[train]\nspeed_km_h = 10.0\n"
+                  "pantographs = [{ model = \"dsa380.toml\", offset_m = 0.0 },"
+                  " { model = \"dsa380.toml\", offset_m = 600.0 }]\n"},
+     "run.toml", "train.pantographs[1]' = -600.0: expected a start position on the line"),
+    ({"run.toml": "line = \"honam.toml\"\nduration_s = 60.0\n[train]\nspeed_km_h = 100.0\n"
+                  "pantographs = [{ model = \"dsa380.toml\" }]\n"}, "run.toml",
+     "pantograph 0 would leave the line"),
+]
+
+
+@pytest.mark.parametrize("files,run,expected", FILE_FAULTS)
+def test_file_faults_reach_the_user_as_one_line(tmp_path, capsys, files, run, expected):
+    from taichi_ocl import cli
+
+    for name, text in files.items():
+        (tmp_path / name).write_text(text)
+    assert cli.main(["run", str(tmp_path / run), "-q", "-o", str(tmp_path / "o.h5")]) == 2
+    err = capsys.readouterr().err
+    assert expected in err and "Traceback" not in err
+    assert str(tmp_path) in err or "statics" in err  # the message names the file
+
+
+def test_catalogue_has_at_least_30_faults():
+    assert len(BAD) + len(FILE_FAULTS) >= 30
