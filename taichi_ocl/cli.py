@@ -33,17 +33,23 @@ def format_statistics(results) -> str:
 def _cmd_run(args) -> int:
     from .simulate import SimulationError, simulate
 
-    config = Path(args.config) if args.config else DEFAULT_CASE
-    case = load_case(config)
-    out = Path(args.output) if args.output else Path(f"{config.stem}.h5")
+    if args.resume:
+        out = Path(args.resume)
+        config = out
+        case = None
+    else:
+        config = Path(args.config) if args.config else DEFAULT_CASE
+        case = load_case(config)
+        out = Path(args.output) if args.output else Path(f"{config.stem}.h5")
     try:
-        results = simulate(case, output=out, backend=args.backend, progress=not args.quiet)
+        results = simulate(case, output=out, backend=args.backend, progress=not args.quiet,
+                           resume=bool(args.resume))
     except SimulationError as exc:
         print(f"taichi-ocl: run stopped: {exc}; what was computed is in {out}", file=sys.stderr)
         return 3
     m = results.model
     simulated = m.n_steps * m.hht.dt
-    print(f"{case.run.name or config.stem}: {m.n_total} DOFs, {m.n_steps} steps of "
+    print(f"{m.case.run.name or config.stem}: {m.n_total} DOFs, {m.n_steps} steps of "
           f"{m.hht.dt * 1e3:g} ms; stepping {results.stepping_time_s:.1f} s "
           f"({simulated / max(results.stepping_time_s, 1e-9):.1f}x real time), "
           f"{results.wall_time_s:.1f} s in all with setup and compilation")
@@ -93,6 +99,8 @@ def main(argv: list[str] | None = None) -> int:
     p_run.add_argument("-o", "--output", help="HDF5 output file (default: CONFIG-stem.h5)")
     p_run.add_argument("--backend", choices=("taichi", "reference"), help="override the solver")
     p_run.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
+    p_run.add_argument("--resume", metavar="OUT.h5",
+                       help="continue an interrupted run from the last checkpoint in its file")
     p_run.set_defaults(func=_cmd_run)
     p_val = sub.add_parser("validate", help="validation against a standard (EN 50318)")
     p_val.add_argument("standard", choices=("en50318",))

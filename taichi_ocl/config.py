@@ -424,6 +424,9 @@ class OutputConfig:
     all_droppers: bool = param("", "record every dropper", False)
     strain_points_m: tuple[float, ...] = param("m", "contact-wire points for Eq. 18b strain",
                                                factory=tuple)
+    checkpoint_interval_s: float = param("s", "simulated time between checkpoints in the output "
+                                         "file (0: none); 'run --resume' continues from the last",
+                                         1.0, lo=0.0)
 
 
 @dataclass(frozen=True, kw_only=True)

@@ -141,6 +141,68 @@ class Writer:
         self.n_steps_written += m
         self.f.flush()
 
+    # ------------------------------------------------------------------ checkpoints
+
+    def checkpoint(self, state) -> None:
+        """Store the full state and how much history belongs to it (overwrites the last)."""
+        if "checkpoint" in self.f:
+            del self.f["checkpoint"]
+        g = self.f.create_group("checkpoint")
+        for name in ("v", "vd", "a", "g"):
+            g[name] = getattr(state, name)
+        g["slack"] = state.flags.slack.astype(np.int8)
+        g["contact"] = state.flags.contact.astype(np.int8)
+        g["damper_down"] = state.flags.damper_down.astype(np.int8)
+        g.attrs["step"] = state.step
+        g.attrs["samples"] = self.f["time"].shape[0]
+        g.attrs["steps_written"] = self.n_steps_written
+        self.f.flush()
+
+    @staticmethod
+    def stored_case(path: str | Path):
+        """The case (and backend) recorded in a result file."""
+        from .config import build_case
+        from .variants import _strip_none
+
+        with h5py.File(path, "r") as f:
+            cfg = json.loads(f.attrs["configuration"])
+            backend = str(f.attrs["backend"])
+        case = build_case(_strip_none(cfg["run"]), _strip_none(cfg["line"]),
+                          [_strip_none(p) for p in cfg["pantographs"]], cfg.get("source", str(path)))
+        return case, backend
+
+    @classmethod
+    def reopen(cls, path: str | Path, model: Model):
+        """Open a result file at its last checkpoint: (writer, state, (rows, step forces))."""
+        from .reference import Flags, State
+
+        self = cls.__new__(cls)
+        self.model = model
+        self.path = Path(path)
+        self.f = h5py.File(self.path, "r+")
+        self.widths = sample_columns(model)
+        if "checkpoint" not in self.f:
+            self.f.close()
+            raise ValueError(f"{path}: no checkpoint to resume from")
+        g = self.f["checkpoint"]
+        state = State(int(g.attrs["step"]), g["v"][()], g["vd"][()], g["a"][()], g["g"][()],
+                      Flags(g["slack"][()].astype(bool), g["contact"][()].astype(bool),
+                            g["damper_down"][()].astype(bool)))
+        n_samples, n_steps = int(g.attrs["samples"]), int(g.attrs["steps_written"])
+        for path_ in _SAMPLE_DATASETS.values():
+            self.f[path_].resize(n_samples, axis=0)
+        for path_ in ("pantographs/step_contact_force", "pantographs/step_time"):
+            self.f[path_].resize(n_steps, axis=0)
+        self.n_steps_written = n_steps
+        if "pantographs/statistics" in self.f:
+            del self.f["pantographs/statistics"]
+        self.f.attrs["complete"] = False
+        self.f.attrs["message"] = "resumed"
+        rows = np.concatenate([self.f[p][()].reshape(n_samples, -1)
+                               for p in _SAMPLE_DATASETS.values()], axis=1)
+        forces = self.f["pantographs/step_contact_force"][()]
+        return self, state, (rows, forces)
+
     def close(self, complete: bool, message: str, statistics, wall_time_s: float) -> None:
         f = self.f
         f.attrs["complete"] = bool(complete)

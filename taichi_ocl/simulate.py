@@ -65,10 +65,22 @@ def _progress(total: int, enabled: bool):
 
 def simulate(case: Case | Model | str | Path, *, output: str | Path | None = None,
              backend: str | None = None, progress: bool = False,
-             chunk_steps: int | None = None) -> Results:
-    """Run a case; stream the histories to ``output`` (HDF5) if given."""
+             chunk_steps: int | None = None, resume: bool = False) -> Results:
+    """Run a case; stream the histories to ``output`` (HDF5) if given.
+
+    With ``resume=True``, ``output`` is an existing result file: the case is rebuilt from the
+    configuration it records and the run continues from its last checkpoint.
+    """
     import time
 
+    from .output import Writer
+
+    state, earlier = None, None
+    if resume:
+        if output is None:
+            raise ValueError("resume needs the output file to continue")
+        case, backend_saved = Writer.stored_case(output)
+        backend = backend or backend_saved
     if isinstance(case, (str, Path)):
         case = load_case(case)
     model = case if isinstance(case, Model) else build_model(case)
@@ -78,18 +90,21 @@ def simulate(case: Case | Model | str | Path, *, output: str | Path | None = Non
     backend = backend or run.solver.backend
     chunk = chunk_steps or run.solver.steps_per_launch
     writer = None
-    if output is not None:
-        from .output import Writer
+    if resume:
+        writer, state, earlier = Writer.reopen(output, model)
+        log.info("resuming %s at step %d", output, state.step)
+    elif output is not None:
         writer = Writer(output, model, backend)
     bar = _progress(model.n_steps, progress)
+    if bar is not None and state is not None:
+        bar.update(state.step)
     t0 = time.perf_counter()
-    rows, forces, message, complete = [], [], "", True
+    rows, forces = ([earlier[0]], [earlier[1]]) if earlier is not None else ([], [])
+    message, complete = "", True
     timing = {"stepping": 0.0}
     try:
-        if backend == "taichi":
-            rows, forces, message = _run_taichi(model, chunk, writer, bar, timing)
-        else:
-            rows, forces, message = _run_reference(model, chunk, writer, bar, timing)
+        stepper = (TaichiStepper if backend == "taichi" else ReferenceStepper)(model, chunk, state)
+        message = _run(model, stepper, rows, forces, writer, bar, timing)
         complete = not message
     except KeyboardInterrupt:
         complete, message = False, "interrupted"
@@ -119,73 +134,102 @@ def simulate(case: Case | Model | str | Path, *, output: str | Path | None = Non
     return results
 
 
-def _run_taichi(model: Model, chunk: int, writer, bar, timing: dict):
+def _run(model: Model, stepper, rows: list, forces: list, writer, bar, timing: dict) -> str:
+    """The chunk loop shared by both backends: advance, stream, checkpoint, check."""
     import time
 
-    from . import runtime
-    from .taichi_solver import make_solver
-
-    runtime.init()
-    solver = make_solver(model, chunk)
-    solver.advance(0)  # compiles the step kernel outside the timed stepping
-    rows, forces = [], []
-    first_rows, first_f = solver.initial_sample()
-    rows.append(first_rows)
-    forces.append(first_f)
-    if writer is not None:
-        writer.append(first_rows, first_f)
-    message = ""
-    remaining = model.n_steps
-    while remaining > 0:
-        n = min(chunk, remaining)
-        t0 = time.perf_counter()
-        r, f = solver.advance(n)
-        timing["stepping"] += time.perf_counter() - t0
+    if stepper.step == 0:
+        r, f = stepper.initial_sample()
         rows.append(r)
         forces.append(f)
         if writer is not None:
             writer.append(r, f)
-        remaining -= n
+    interval = model.case.run.output.checkpoint_interval_s
+    every = max(1, int(round(interval / model.hht.dt))) if interval > 0 else 0
+    last_checkpoint = stepper.step
+    while stepper.step < model.n_steps:
+        n = min(stepper.chunk, model.n_steps - stepper.step)
+        t0 = time.perf_counter()
+        r, f = stepper.advance(n)
+        timing["stepping"] += time.perf_counter() - t0
+        rows.append(r)
+        forces.append(f)
         if bar is not None:
             bar.update(len(f))
-        message = _check(model, solver.error, r, f)
+        message = _check(model, stepper.error, r, f)
+        if writer is not None:
+            writer.append(r, f)
+            if every and not message and (stepper.step - last_checkpoint >= every
+                                          or stepper.step == model.n_steps):
+                writer.checkpoint(stepper.state())
+                last_checkpoint = stepper.step
         if message:
-            break
-    return rows, forces, message
+            return message
+    return ""
 
 
-def _run_reference(model: Model, chunk: int, writer, bar, timing: dict):
-    import time
+class TaichiStepper:
+    """The fast path behind the common stepper interface."""
 
-    t0 = time.perf_counter()
-    state = reference.initial_state(model)
-    rows = [sample_row(model, state)[None]]
-    forces = [reference.contact_forces(model, state.v, state.flags, 0.0)[None]]
-    if writer is not None:
-        writer.append(rows[0], forces[0])
-    buf_r, buf_f = [], []
-    message = ""
-    for _ in range(model.n_steps):
-        state = reference.step(model, state)
-        buf_f.append(reference.contact_forces(model, state.v, state.flags,
-                                              state.step * model.hht.dt))
-        if state.step % model.sample_every == 0:
-            buf_r.append(sample_row(model, state))
-        if len(buf_f) == chunk or state.step == model.n_steps:
-            r = np.array(buf_r).reshape(len(buf_r), -1)
-            f = np.array(buf_f).reshape(len(buf_f), -1)
-            rows.append(r)
-            forces.append(f)
-            if writer is not None:
-                writer.append(r, f)
-            if bar is not None:
-                bar.update(len(f))
-            buf_r, buf_f = [], []
-            message = _check(model, (0, -1), r, f)
-            if message:
-                break
-    timing["stepping"] = time.perf_counter() - t0
-    return rows, forces, message
+    def __init__(self, model: Model, chunk: int, state: reference.State | None):
+        from . import runtime
+        from .taichi_solver import make_solver
+
+        runtime.init()
+        self.solver = make_solver(model, chunk, state)
+        self.solver.advance(0)  # compiles the step kernel outside the timed stepping
+        self.chunk = chunk
+
+    @property
+    def step(self) -> int:
+        return self.solver.step_index
+
+    @property
+    def error(self) -> tuple[int, int]:
+        return self.solver.error
+
+    def initial_sample(self):
+        return self.solver.initial_sample()
+
+    def advance(self, n: int):
+        return self.solver.advance(n)
+
+    def state(self) -> reference.State:
+        return self.solver.state()
+
+
+class ReferenceStepper:
+    """The plain scipy path behind the common stepper interface."""
+
+    def __init__(self, model: Model, chunk: int, state: reference.State | None):
+        self.model, self.chunk = model, chunk
+        self._state = reference.initial_state(model) if state is None else state
+        self.error = (0, -1)
+
+    @property
+    def step(self) -> int:
+        return self._state.step
+
+    def initial_sample(self):
+        m, s = self.model, self._state
+        return (sample_row(m, s)[None],
+                reference.contact_forces(m, s.v, s.flags, s.step * m.hht.dt)[None])
+
+    def advance(self, n: int):
+        m = self.model
+        rows, forces = [], []
+        for _ in range(n):
+            self._state = reference.step(m, self._state)
+            s = self._state
+            forces.append(reference.contact_forces(m, s.v, s.flags, s.step * m.hht.dt))
+            if s.step % m.sample_every == 0:
+                rows.append(sample_row(m, s))
+        width = sum(sample_columns(m).values())
+        return (np.array(rows).reshape(len(rows), width),
+                np.array(forces).reshape(len(forces), m.n_pantographs))
+
+    def state(self) -> reference.State:
+        return self._state
 
 
 def _check(model: Model, error: tuple[int, int], rows: np.ndarray, forces: np.ndarray) -> str:

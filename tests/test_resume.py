@@ -1,0 +1,114 @@
+"""Runs that never lose work: interrupted runs leave valid files; resume is bit for bit."""
+
+import os
+import signal
+import subprocess
+import sys
+import textwrap
+import time
+
+import h5py
+import numpy as np
+import pytest
+
+from taichi_ocl import cli
+from taichi_ocl.output import read
+from taichi_ocl.simulate import TaichiStepper, simulate
+
+from .cases import DSA380, case, honam_line
+
+RUN = {"name": "resume test", "duration_s": 0.6,
+       "train": {"speed_km_h": 160.0, "start_position_m": 30.0},
+       "solver": {"steps_per_launch": 100},
+       "output": {"points": [{"wire": "contact", "x_m": 50.0}], "droppers": [9, 10],
+                  "strain_points_m": [50.0], "checkpoint_interval_s": 0.1}}
+
+
+def _interrupt_after(monkeypatch, n_calls):
+    original = TaichiStepper.advance
+    calls = {"n": 0}
+
+    def flaky(self, n):
+        calls["n"] += 1
+        if calls["n"] > n_calls:
+            raise KeyboardInterrupt
+        return original(self, n)
+
+    monkeypatch.setattr(TaichiStepper, "advance", flaky)
+    return original
+
+
+def _same_files(a, b):
+    da, db = read(a), read(b)
+    keys = [k for k in da if k not in ("attrs", "group_attrs")]
+    assert keys and set(keys) == {k for k in db if k not in ("attrs", "group_attrs")}
+    for k in keys:
+        assert np.array_equal(da[k], db[k]), k
+
+
+def test_interrupted_run_resumes_bit_for_bit(taichi, tmp_path, monkeypatch):
+    c = case(RUN, honam_line(3), [DSA380])
+    simulate(c, output=tmp_path / "full.h5")
+    original = _interrupt_after(monkeypatch, 3)
+    with pytest.raises(KeyboardInterrupt):
+        simulate(c, output=tmp_path / "part.h5")
+    with h5py.File(tmp_path / "part.h5") as f:
+        assert not f.attrs["complete"] and f.attrs["message"] == "interrupted"
+        assert f["checkpoint"].attrs["step"] == 300
+        assert len(f["pantographs/step_contact_force"]) == 301
+    monkeypatch.setattr(TaichiStepper, "advance", original)
+    r = simulate(None, output=tmp_path / "part.h5", resume=True)
+    assert r.complete and len(r.step_contact_force) == 601
+    with h5py.File(tmp_path / "part.h5") as f:
+        assert f.attrs["complete"]
+    _same_files(tmp_path / "full.h5", tmp_path / "part.h5")
+
+
+def test_cli_resume(taichi, tmp_path, monkeypatch):
+    c = case(RUN, honam_line(3), [DSA380])
+    simulate(c, output=tmp_path / "full.h5")
+    original = _interrupt_after(monkeypatch, 2)
+    with pytest.raises(KeyboardInterrupt):
+        simulate(c, output=tmp_path / "part.h5")
+    monkeypatch.setattr(TaichiStepper, "advance", original)
+    assert cli.main(["run", "--resume", str(tmp_path / "part.h5"), "-q"]) == 0
+    _same_files(tmp_path / "full.h5", tmp_path / "part.h5")
+
+
+def test_resume_without_checkpoint_is_refused(taichi, tmp_path):
+    run = dict(RUN, output=dict(RUN["output"], checkpoint_interval_s=0.0))
+    simulate(case(run, honam_line(3), [DSA380]), output=tmp_path / "a.h5")
+    with pytest.raises(ValueError, match="no checkpoint"):
+        simulate(None, output=tmp_path / "a.h5", resume=True)
+
+
+@pytest.mark.slow
+def test_killed_run_leaves_a_valid_file(tmp_path):
+    out = tmp_path / "killed.h5"
+    script = textwrap.dedent(f"""
+        from taichi_ocl.simulate import simulate
+        from tests.cases import DSA380, case, honam_line
+        run = {{"duration_s": 60.0, "train": {{"speed_km_h": 0.0, "start_position_m": 60.0}},
+               "solver": {{"steps_per_launch": 200}}}}
+        simulate(case(run, honam_line(3), [DSA380]), output={str(out)!r})
+    """)
+    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    proc = subprocess.Popen([sys.executable, "-c", script], cwd=root)
+    try:
+        deadline = time.time() + 120
+        while time.time() < deadline and proc.poll() is None and (
+                not out.exists() or out.stat().st_size < 200_000):
+            time.sleep(0.5)
+        time.sleep(1.0)
+        assert proc.poll() is None, "the run ended before it could be killed"
+        proc.send_signal(signal.SIGKILL)
+        proc.wait(timeout=30)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    with h5py.File(out, "r") as f:
+        assert not f.attrs["complete"]
+        n = len(f["time"])
+        assert n > 10
+        assert np.all(np.isfinite(f["pantographs/contact_force"][()]))
+        assert len(f["pantographs/step_contact_force"]) >= (n - 1)
