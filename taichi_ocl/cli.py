@@ -79,6 +79,18 @@ def _cmd_paper(args) -> int:
     return 0
 
 
+def _cmd_sweep(args) -> int:
+    from .sweep import load_sweep, run_sweep
+
+    sweep = load_sweep(args.sweep)
+    rows = run_sweep(sweep, scheduler=args.scheduler, n_workers=args.workers)
+    done = sum(1 for r in rows if r["skipped"])
+    print(f"{len(rows)} scenarios ({done} already finished, not rerun); summary: "
+          f"{sweep.output_dir / 'summary.csv'}, {sweep.output_dir / 'summary.h5'}, "
+          f"{sweep.output_dir / 'summary.png'}")
+    return 0
+
+
 def _cmd_config_doc(_args) -> int:
     from .config import LineConfig, PantographConfig
 
@@ -114,6 +126,11 @@ def main(argv: list[str] | None = None) -> int:
     p_pap.add_argument("figure", choices=[*STUDIES, "all"])
     p_pap.add_argument("-o", "--output", default="reports/paper", help="output folder")
     p_pap.set_defaults(func=_cmd_paper)
+    p_sw = sub.add_parser("sweep", help="parameter study on Dask (local cluster by default)")
+    p_sw.add_argument("sweep", help="sweep file (TOML)")
+    p_sw.add_argument("--scheduler", help="address of an existing Dask scheduler")
+    p_sw.add_argument("--workers", type=int, help="local cluster size (default: all cores)")
+    p_sw.set_defaults(func=_cmd_sweep)
     p_doc = sub.add_parser("config-doc", help="print every configuration key with unit and meaning")
     p_doc.set_defaults(func=_cmd_config_doc)
     args = parser.parse_args(argv)

@@ -149,6 +149,7 @@ def _run(model: Model, stepper, rows: list, forces: list, writer, bar, timing: d
     last_checkpoint = stepper.step
     while stepper.step < model.n_steps:
         n = min(stepper.chunk, model.n_steps - stepper.step)
+        first = stepper.step
         t0 = time.perf_counter()
         r, f = stepper.advance(n)
         timing["stepping"] += time.perf_counter() - t0
@@ -156,7 +157,7 @@ def _run(model: Model, stepper, rows: list, forces: list, writer, bar, timing: d
         forces.append(f)
         if bar is not None:
             bar.update(len(f))
-        message = _check(model, stepper.error, r, f)
+        message = _check(model, stepper.error, r, f, first)
         if writer is not None:
             writer.append(r, f)
             if every and not message and (stepper.step - last_checkpoint >= every
@@ -232,7 +233,8 @@ class ReferenceStepper:
         return self._state
 
 
-def _check(model: Model, error: tuple[int, int], rows: np.ndarray, forces: np.ndarray) -> str:
+def _check(model: Model, error: tuple[int, int], rows: np.ndarray, forces: np.ndarray,
+           first_step: int = 0) -> str:
     """Message describing numerical trouble in the last chunk, or ''."""
     code, step = error
     if code == 1:
@@ -245,5 +247,9 @@ def _check(model: Model, error: tuple[int, int], rows: np.ndarray, forces: np.nd
                 f"at t = {t:.4f} s, leading pantograph at x = {x:.2f} m; reduce the time step")
     if not (np.all(np.isfinite(rows)) and np.all(np.isfinite(forces))):
         bad = np.flatnonzero(~np.all(np.isfinite(forces), axis=1))
-        return f"non-finite values (NaN or overflow) in the solution near step {bad[:1]}"
+        step = first_step + (int(bad[0]) + 1 if len(bad) else len(forces))
+        t = step * model.hht.dt
+        x = model.start_position + model.speed * t
+        return (f"the solution diverged (NaN or overflow) by t = {t:.4f} s, leading pantograph "
+                f"at x = {x:.2f} m; check the loads, stiffnesses and the time step")
     return ""

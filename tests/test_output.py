@@ -94,3 +94,20 @@ def test_numerical_trouble_stops_with_a_message_and_keeps_the_file(taichi, tmp_p
         assert not f.attrs["complete"]
         assert "did not settle" in f.attrs["message"]
         assert len(f["time"]) > 1  # what was computed before the stop is kept
+
+
+def test_divergence_names_time_and_position(taichi, tmp_path):
+    from taichi_ocl.simulate import SimulationError
+
+    run = dict(RUN, loads=[{"target": "contact", "x_m": 50.0, "amplitude_N": float("inf"),
+                            "kind": "step", "start_s": 0.1}])
+    with pytest.raises(Exception) as err:
+        simulate(case(run, honam_line(3), [DSA380]), output=tmp_path / "nan.h5")
+    # an infinite load is refused on load; a NaN produced in the run is caught by the run
+    assert "finite" in str(err.value)
+    run = dict(RUN, loads=[{"target": "contact", "x_m": 50.0, "amplitude_N": 1e300,
+                            "kind": "step", "start_s": 0.1}], solver={"steps_per_launch": 40})
+    with pytest.raises(SimulationError, match=r"diverged .* by t = 0\.1\d* s, leading pantograph at"):
+        simulate(case(run, honam_line(3), [DSA380]), output=tmp_path / "nan.h5")
+    with h5py.File(tmp_path / "nan.h5") as f:
+        assert not f.attrs["complete"] and len(f["time"]) > 10

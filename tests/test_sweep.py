@@ -1,0 +1,82 @@
+"""Sweeps on a real local Dask cluster with 2 workers; restart skips finished scenarios."""
+
+import csv
+
+import h5py
+import pytest
+
+from taichi_ocl.config import ConfigError
+from taichi_ocl.sweep import load_sweep, run_sweep
+
+LINE = """[line]
+n_spans = 3
+span_length_m = 50.0
+dropper_positions_m = [2.5, 12.5, 25.0, 37.5, 47.5]
+presag_ratio = 0.0005
+contact_wire = { tension_N = 12000.0, linear_density_kg_m = 0.987, bending_stiffness_N_m2 = 130.0 }
+messenger_wire = { tension_N = 12000.0, linear_density_kg_m = 0.605, bending_stiffness_N_m2 = 29.0 }
+droppers = { stiffness_N_m = 1.0e5, damping_N_s_m = 5.0, mass_kg = 0.4 }
+[line.supports]
+registration_arm_stiffness_N_m = 213.0
+registration_arm_mass_kg = 2.6
+bracket_stiffness_N_m = 2.0e6
+"""
+RUN = """line = "line.toml"
+end_position_m = 110.0
+[train]
+speed_km_h = 160.0
+start_position_m = 20.0
+pantographs = [{ model = "dsa380.toml" }]
+[analysis]
+section_start_m = 50.0
+section_end_m = 100.0
+"""
+SWEEP = """base = "run.toml"
+output_dir = "out"
+[parameters]
+"run.train.speed_km_h" = [120.0, 160.0]
+"pantographs[0].static_force_N" = [70.0, 100.0]
+"""
+
+
+@pytest.fixture
+def sweep_file(tmp_path):
+    (tmp_path / "line.toml").write_text(LINE)
+    (tmp_path / "run.toml").write_text(RUN)
+    (tmp_path / "sweep.toml").write_text(SWEEP)
+    return tmp_path / "sweep.toml"
+
+
+@pytest.mark.slow
+def test_sweep_on_a_local_cluster_and_restart(sweep_file):
+    sweep = load_sweep(sweep_file)
+    assert len(sweep.scenarios) == 4
+    rows = run_sweep(sweep, n_workers=2)
+    assert len(rows) == 4 and not any(r["skipped"] for r in rows)
+    out = sweep_file.parent / "out"
+    with open(out / "summary.csv") as fh:
+        table = list(csv.DictReader(fh))
+    assert len(table) == 4 and "p0_std_N" in table[0] and "run.train.speed_km_h" in table[0]
+    with h5py.File(out / "summary.h5") as f:
+        assert len(f["p0_mean_N"]) == 4
+    assert (out / "summary.png").stat().st_size > 10_000
+    means = {(r["run.train.speed_km_h"], r["pantographs[0].static_force_N"]): r["p0_mean_N"]
+             for r in rows}
+    assert means[(160.0, 100.0)] > means[(160.0, 70.0)]  # more uplift, larger mean force
+    again = run_sweep(load_sweep(sweep_file), n_workers=2)
+    assert all(r["skipped"] for r in again)
+    assert [r["p0_std_N"] for r in again] == [r["p0_std_N"] for r in rows]
+
+
+def test_sweep_file_errors(tmp_path, sweep_file):
+    bad = tmp_path / "bad.toml"
+    bad.write_text('base = "run.toml"\n[parameters]\n"run.train.speed_km_h" = 160.0\n')
+    with pytest.raises(ConfigError, match="expected a non-empty list of values"):
+        load_sweep(bad)
+    bad.write_text('base = "run.toml"\n[parameters]\n"run.train.speed_km_h" = [-5.0]\n')
+    with pytest.raises(ConfigError,
+                       match=r"scenario 0 .*speed_km_h' = -5.0: expected a number >= 0.0 \[km/h\]"):
+        load_sweep(bad)
+    bad.write_text('base = "run.toml"\nmode = "random"\n')
+    with pytest.raises(ConfigError, match="expected 'grid' or 'list'"):
+        load_sweep(bad)
