@@ -4,7 +4,7 @@ Sweep file (TOML)::
 
     base = "en50318_250.toml"          # a run file (relative to the sweep file, or bundled)
     mode = "grid"                      # every combination; "list": the [[scenarios]] tables
-    output_dir = "sweep_speed"         # relative to the sweep file
+    output_dir = "sweep_speed"         # relative to the working directory
     [parameters]                       # any configuration key (see taichi_ocl.variants)
     "run.train.speed_km_h" = [200.0, 250.0, 300.0]
     "pantographs[0].static_force_N" = [100.0, 120.0]
@@ -75,7 +75,7 @@ def load_sweep(path: str | Path) -> Sweep:
             raise ConfigError(f"{path}: key 'scenarios': expected [[scenarios]] tables")
         keys = tuple(dict.fromkeys(k for s in listed for k in s))
         scenarios = tuple(dict(s) for s in listed)
-    out = path.parent / data.get("output_dir", path.stem)
+    out = Path(data.get("output_dir", path.stem))  # outputs go where the user works
     sweep = Sweep(base, scenarios, keys, out)
     case = load_case(base)
     from .variants import with_values

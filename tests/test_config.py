@@ -7,7 +7,8 @@ from taichi_ocl.config import BUNDLED, ConfigError, DampingConfig, load_case
 from .cases import DSA380, beam_line, case, honam_line
 
 RUNS = sorted(p.name for p in BUNDLED.glob("*.toml")
-              if "[line]" not in p.read_text() and "[pantograph]" not in p.read_text())
+              if "[line]" not in p.read_text() and "[pantograph]" not in p.read_text()
+              and not p.name.startswith("sweep_"))
 
 
 @pytest.mark.parametrize("name", RUNS)

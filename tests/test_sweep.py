@@ -48,7 +48,8 @@ def sweep_file(tmp_path):
 
 
 @pytest.mark.slow
-def test_sweep_on_a_local_cluster_and_restart(sweep_file):
+def test_sweep_on_a_local_cluster_and_restart(sweep_file, monkeypatch):
+    monkeypatch.chdir(sweep_file.parent)
     sweep = load_sweep(sweep_file)
     assert len(sweep.scenarios) == 4
     rows = run_sweep(sweep, n_workers=2)
