@@ -46,17 +46,22 @@ def _same_files(a, b):
         assert np.array_equal(da[k], db[k]), k
 
 
-def test_interrupted_run_resumes_bit_for_bit(taichi, tmp_path, monkeypatch):
+def _full_and_interrupted(tmp_path, monkeypatch, n_chunks):
+    """An uninterrupted run (full.h5) and one stopped by Ctrl-C after n_chunks (part.h5)."""
     c = case(RUN, honam_line(3), [DSA380])
     simulate(c, output=tmp_path / "full.h5")
-    original = _interrupt_after(monkeypatch, 3)
+    original = _interrupt_after(monkeypatch, n_chunks)
     with pytest.raises(KeyboardInterrupt):
         simulate(c, output=tmp_path / "part.h5")
+    monkeypatch.setattr(TaichiStepper, "advance", original)
+
+
+def test_interrupted_run_resumes_bit_for_bit(taichi, tmp_path, monkeypatch):
+    _full_and_interrupted(tmp_path, monkeypatch, 3)
     with h5py.File(tmp_path / "part.h5") as f:
         assert not f.attrs["complete"] and f.attrs["message"] == "interrupted"
         assert f["checkpoint"].attrs["step"] == 300
         assert len(f["pantographs/step_contact_force"]) == 301
-    monkeypatch.setattr(TaichiStepper, "advance", original)
     r = simulate(None, output=tmp_path / "part.h5", resume=True)
     assert r.complete and len(r.step_contact_force) == 601
     with h5py.File(tmp_path / "part.h5") as f:
@@ -65,12 +70,7 @@ def test_interrupted_run_resumes_bit_for_bit(taichi, tmp_path, monkeypatch):
 
 
 def test_cli_resume(taichi, tmp_path, monkeypatch):
-    c = case(RUN, honam_line(3), [DSA380])
-    simulate(c, output=tmp_path / "full.h5")
-    original = _interrupt_after(monkeypatch, 2)
-    with pytest.raises(KeyboardInterrupt):
-        simulate(c, output=tmp_path / "part.h5")
-    monkeypatch.setattr(TaichiStepper, "advance", original)
+    _full_and_interrupted(tmp_path, monkeypatch, 2)
     assert cli.main(["run", "--resume", str(tmp_path / "part.h5"), "-q"]) == 0
     _same_files(tmp_path / "full.h5", tmp_path / "part.h5")
 
