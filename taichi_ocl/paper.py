@@ -439,7 +439,6 @@ def fig16(out: Path | None = None) -> dict:
     case = honam_case(198.0, 100.0, **{"run.output": {
         "every_step": True, "strain_points_m": list(points.values())}})
     r = _simulate(case)
-    t = r.samples["time"]
     pos = r.samples["position"][:, 0]
     nums, hist = {}, {}
     for i, (name, x) in enumerate(points.items()):
@@ -458,7 +457,6 @@ def fig16(out: Path | None = None) -> dict:
             ax.set(ylabel="strain (µε)", title=name.replace("_", " "))
         axes[-1].set_xlabel("pantograph position relative to the point (m)")
         _save(fig, out, "fig16")
-    del t
     return nums
 
 
