@@ -81,9 +81,9 @@ def main() -> None:
     g.from_numpy(fwd)
     h = ti.field(ti.f64, shape=len(bwd))
     h.from_numpy(bwd)
-    y = ti.field(ti.f64, shape=n + 2 * banded.PAD)
+    y = ti.field(ti.f64, shape=(1, n + 2 * banded.PAD))
     y.from_numpy(np.r_[np.zeros(banded.PAD), np.random.default_rng(0).normal(size=n),
-                       np.zeros(banded.PAD)])
+                       np.zeros(banded.PAD)][None])
     banded.solve_repeat_kernel(g, h, y, n, 1)
     reps = 2000
     t0 = time.perf_counter()
@@ -110,7 +110,7 @@ def main() -> None:
         "reference_step_us": t_ref * 1e6, "speedup_over_reference": t_ref / t_taichi,
         "banded_solve_us": t_solve * 1e6, "step_over_solve": t_taichi / t_solve,
         "lapack_banded_solve_us": t_lapack * 1e6, "lapack_over_taichi_solve": t_lapack / t_solve,
-        "max_iterations_seen": int(solver.status[3]),
+        "max_iterations_seen": solver.max_iterations_seen,
     }
     out = Path(__file__).parent / "results"
     out.mkdir(exist_ok=True)

@@ -68,30 +68,34 @@ def solve_numpy(factors: tuple[np.ndarray, np.ndarray], rhs: np.ndarray) -> np.n
 
 
 @ti.func
-def forward(g: ti.template(), y: ti.template(), i0: ti.i32, i1: ti.i32):
-    """Forward substitution ``y <- L^-1 y`` over padded rows [i0, i1).
+def forward(g: ti.template(), y: ti.template(), lane: ti.i32, i0: ti.i32, i1: ti.i32):
+    """Forward substitution ``y[lane] <- L^-1 y[lane]`` over padded rows [i0, i1).
 
-    The last five results ride in registers (y1 = y[i-1], ..., y5 = y[i-5]).
+    ``y`` is a (lanes, padded rows) field; the factor is shared by every lane. The last
+    five results ride in registers (y1 = y[i-1], ..., y5 = y[i-5]).
     """
-    y1, y2, y3, y4, y5 = y[i0 - 1], y[i0 - 2], y[i0 - 3], y[i0 - 4], y[i0 - 5]
+    y1, y2, y3 = y[lane, i0 - 1], y[lane, i0 - 2], y[lane, i0 - 3]
+    y4, y5 = y[lane, i0 - 4], y[lane, i0 - 5]
     for i in range(i0, i1):
         o = i * W
         p = (g[o + 2] * y2 + g[o + 3] * y3) + (g[o + 4] * y4 + g[o + 5] * y5)
-        yi = (y[i] * g[o] - p) - g[o + 1] * y1
-        y[i] = yi
+        yi = (y[lane, i] * g[o] - p) - g[o + 1] * y1
+        y[lane, i] = yi
         y5, y4, y3, y2, y1 = y4, y3, y2, y1, yi
 
 
 @ti.func
-def backward(g: ti.template(), h: ti.template(), y: ti.template(), i0: ti.i32, i1: ti.i32):
-    """Backward substitution ``y <- L^-T y`` over padded rows [i0, i1), last row first."""
-    y1, y2, y3, y4, y5 = y[i1], y[i1 + 1], y[i1 + 2], y[i1 + 3], y[i1 + 4]
+def backward(g: ti.template(), h: ti.template(), y: ti.template(), lane: ti.i32, i0: ti.i32,
+             i1: ti.i32):
+    """Backward substitution ``y[lane] <- L^-T y[lane]`` over padded rows [i0, i1), last first."""
+    y1, y2, y3 = y[lane, i1], y[lane, i1 + 1], y[lane, i1 + 2]
+    y4, y5 = y[lane, i1 + 3], y[lane, i1 + 4]
     for r in range(i1 - i0):
         i = i1 - 1 - r
         o = i * W
         p = (h[o + 2] * y2 + h[o + 3] * y3) + (h[o + 4] * y4 + h[o + 5] * y5)
-        yi = (y[i] * g[o] - p) - h[o + 1] * y1
-        y[i] = yi
+        yi = (y[lane, i] * g[o] - p) - h[o + 1] * y1
+        y[lane, i] = yi
         y5, y4, y3, y2, y1 = y4, y3, y2, y1, yi
 
 
@@ -125,11 +129,10 @@ def band_row(a: ti.template(), x: ti.template(), i: ti.i32) -> ti.f64:
 
 @ti.kernel
 def solve_kernel(g: ti.template(), h: ti.template(), y: ti.template(), n: ti.i32):
-    """Solve ``A y = y`` in place on a padded field (test entry point)."""
-    ti.loop_config(serialize=True)
-    for _ in range(1):
-        forward(g, y, PAD, PAD + n)
-        backward(g, h, y, PAD, PAD + n)
+    """Solve ``A y = y`` in place for every lane of a (lanes, padded rows) field."""
+    for lane in range(y.shape[0]):
+        forward(g, y, lane, PAD, PAD + n)
+        backward(g, h, y, lane, PAD, PAD + n)
 
 
 @ti.kernel
@@ -142,8 +145,8 @@ def matvec_kernel(a: ti.template(), x: ti.template(), y: ti.template(), n: ti.i3
 @ti.kernel
 def solve_repeat_kernel(g: ti.template(), h: ti.template(), y: ti.template(), n: ti.i32,
                         repeats: ti.i32):
-    """``repeats`` solves in one launch (benchmark: the cost of a solve without launch overhead)."""
-    ti.loop_config(serialize=True)
-    for _ in range(repeats):
-        forward(g, y, PAD, PAD + n)
-        backward(g, h, y, PAD, PAD + n)
+    """``repeats`` solves of every lane in one launch (benchmark: a solve without launch cost)."""
+    for lane in range(y.shape[0]):
+        for _ in range(repeats):
+            forward(g, y, lane, PAD, PAD + n)
+            backward(g, h, y, lane, PAD, PAD + n)

@@ -83,7 +83,7 @@ def _cmd_sweep(args) -> int:
     from .sweep import load_sweep, run_sweep
 
     sweep = load_sweep(args.sweep)
-    rows = run_sweep(sweep, scheduler=args.scheduler, n_workers=args.workers)
+    rows = run_sweep(sweep, scheduler=args.scheduler, n_workers=args.workers, lanes=args.lanes)
     done = sum(1 for r in rows if r["skipped"])
     print(f"{len(rows)} scenarios ({done} already finished, not rerun); summary: "
           f"{sweep.output_dir / 'summary.csv'}, {sweep.output_dir / 'summary.h5'}, "
@@ -130,6 +130,8 @@ def main(argv: list[str] | None = None) -> int:
     p_sw.add_argument("sweep", help="sweep file (TOML)")
     p_sw.add_argument("--scheduler", help="address of an existing Dask scheduler")
     p_sw.add_argument("--workers", type=int, help="local cluster size (default: all cores)")
+    p_sw.add_argument("--lanes", type=int, help="scenarios per kernel (default: the scenarios "
+                      "sharing a catenary split evenly over the workers; 1 = one at a time)")
     p_sw.set_defaults(func=_cmd_sweep)
     p_doc = sub.add_parser("config-doc", help="print every configuration key with unit and meaning")
     p_doc.set_defaults(func=_cmd_config_doc)

@@ -100,37 +100,145 @@ def simulate(case: Case | Model | str | Path, *, output: str | Path | None = Non
         bar.update(state.step)
     t0 = time.perf_counter()
     rows, forces = ([earlier[0]], [earlier[1]]) if earlier is not None else ([], [])
-    message, complete = "", True
+    message, complete = "stopped by an unexpected error", False
     timing = {"stepping": 0.0}
     try:
         stepper = (TaichiStepper if backend == "taichi" else ReferenceStepper)(model, chunk, state)
         message = _run(model, stepper, rows, forces, writer, bar, timing)
         complete = not message
     except KeyboardInterrupt:
-        complete, message = False, "interrupted"
+        message = "interrupted"
+        raise
+    finally:
+        results = _finish(model, rows, forces, complete, message, time.perf_counter() - t0,
+                          timing["stepping"], writer, bar)
+    if message:
+        raise SimulationError(message)
+    return results
+
+
+def _finish(model: Model, rows: list, forces: list, complete: bool, message: str, wall: float,
+            stepping: float, writer, bar=None) -> Results:
+    """Results of a run (complete or not); statistics and the closing of its output file."""
+    if bar is not None:
+        bar.close()
+    results = Results(model, split_samples(model, np.concatenate(rows) if rows else
+                                           np.zeros((0, sum(sample_columns(model).values())))),
+                      np.concatenate(forces) if forces else np.zeros((0, model.n_pantographs)),
+                      complete, message, wall, stepping)
+    if writer is not None:
+        stats = None
+        if complete:
+            try:
+                stats = results.statistics()
+            except ValueError as exc:
+                log.warning("statistics not computed: %s", exc)
+            for p, s in enumerate(stats or []):
+                if s.contact_loss_percent > CONTACT_LOSS_WARNING_PERCENT:
+                    log.warning("%s: pantograph %d loses contact %.2f %% of the time in the "
+                                "analysed section", model.case.source, p, s.contact_loss_percent)
+        writer.close(complete, message, stats, wall)
+    return results
+
+
+@dataclass
+class _Lane:
+    """Bookkeeping of one lane of a batched run."""
+
+    model: Model
+    writer: object
+    rows: list = field(default_factory=list)
+    forces: list = field(default_factory=list)
+    message: str = ""
+    last_checkpoint: int = 0
+
+    @property
+    def every(self) -> int:
+        interval = self.model.case.run.output.checkpoint_interval_s
+        return max(1, int(round(interval / self.model.hht.dt))) if interval > 0 else 0
+
+
+def simulate_batch(cases: list[Case | Model | str | Path], *,
+                   outputs: list[str | Path | None] | None = None, chunk_steps: int | None = None,
+                   progress: bool = False) -> list[Results]:
+    """Run cases that share the catenary and the time step as lanes of one Taichi kernel.
+
+    The lanes share D0's factor and the dropper columns and run on the CPU's threads. Each
+    lane has its own output file, checkpoints and end; a lane stopped by numerical trouble
+    keeps what it computed (its ``Results.message`` says why) and the others go on.
+    """
+    import time
+
+    from . import runtime
+    from .output import Writer
+    from .taichi_solver import make_solver, shared_signature
+
+    models = [c if isinstance(c, Model) else build_model(load_case(c) if isinstance(c, (str, Path))
+                                                          else c) for c in cases]
+    if not models:
+        return []
+    sig = shared_signature(models[0])
+    for i, m in enumerate(models[1:], 1):
+        if shared_signature(m) != sig:
+            raise ValueError(f"case {i} ({m.case.source}) does not share the catenary, time step "
+                             f"and outputs of case 0 ({models[0].case.source}); run it apart")
+    outputs = list(outputs) if outputs is not None else [None] * len(models)
+    if len(outputs) != len(models):
+        raise ValueError(f"{len(outputs)} outputs for {len(models)} cases")
+    for m in models:
+        for text in range_warnings(m):
+            log.warning("%s: %s", m.case.source, text)
+    chunk = chunk_steps or models[0].case.run.solver.steps_per_launch
+    lanes = [_Lane(m, Writer(o, m, "taichi") if o is not None else None)
+             for m, o in zip(models, outputs, strict=True)]
+    bar = _progress(sum(m.n_steps for m in models), progress)
+    t0 = time.perf_counter()
+    stepping = 0.0
+    try:
+        runtime.init()
+        solver = make_solver(models, chunk)
+        solver.advance_lanes(0)  # compiles the step kernel outside the timed stepping
+        for lane, (r, f) in zip(lanes, solver.initial_samples(), strict=True):
+            lane.rows.append(r)
+            lane.forces.append(f)
+            if lane.writer is not None:
+                lane.writer.append(r, f)
+        while any(not ln.message and solver.lane_step(i) < ln.model.n_steps
+                  for i, ln in enumerate(lanes)):
+            first = [solver.lane_step(i) for i in range(len(lanes))]
+            t1 = time.perf_counter()
+            chunks = solver.advance_lanes(chunk)
+            stepping += time.perf_counter() - t1
+            for i, (lane, (r, f)) in enumerate(zip(lanes, chunks, strict=True)):
+                if lane.message or (len(f) == 0 and len(r) == 0):
+                    continue
+                lane.rows.append(r)
+                lane.forces.append(f)
+                if bar is not None:
+                    bar.update(len(f))
+                lane.message = _check(lane.model, solver.lane_error(i), r, f, first[i])
+                if lane.message:
+                    solver.stop_lane(i)
+                step = solver.lane_step(i)
+                if lane.writer is not None:
+                    lane.writer.append(r, f)
+                    if lane.every and not lane.message and (
+                            step - lane.last_checkpoint >= lane.every or step == lane.model.n_steps):
+                        lane.writer.checkpoint(solver.state(i))
+                        lane.last_checkpoint = step
+    except BaseException:
+        for lane in lanes:
+            lane.message = lane.message or "interrupted"
         raise
     finally:
         wall = time.perf_counter() - t0
         if bar is not None:
             bar.close()
-        results = Results(model, split_samples(model, np.concatenate(rows) if rows else
-                                               np.zeros((0, sum(sample_columns(model).values())))),
-                          np.concatenate(forces) if forces else np.zeros((0, model.n_pantographs)),
-                          complete, message, wall, timing["stepping"])
-        if writer is not None:
-            stats = None
-            if complete:
-                try:
-                    stats = results.statistics()
-                except ValueError as exc:
-                    log.warning("statistics not computed: %s", exc)
-                for p, s in enumerate(stats or []):
-                    if s.contact_loss_percent > CONTACT_LOSS_WARNING_PERCENT:
-                        log.warning("pantograph %d loses contact %.2f %% of the time in the "
-                                    "analysed section", p, s.contact_loss_percent)
-            writer.close(complete, message, stats, wall)
-    if message:
-        raise SimulationError(message)
+        results = [_finish(ln.model, ln.rows, ln.forces, not ln.message, ln.message, wall, stepping,
+                           ln.writer) for ln in lanes]
+    for r in results:
+        if r.message:
+            log.error("%s: %s", r.model.case.source, r.message)
     return results
 
 

@@ -27,7 +27,7 @@ from typing import Any
 
 import numpy as np
 
-from .config import ConfigError, _read_toml, _resolve, load_case
+from .config import ConfigError, _read_toml, _resolve, load_case, to_dict
 
 log = logging.getLogger(__name__)
 
@@ -104,52 +104,126 @@ def _finished(path: Path, config_json: str) -> bool:
         return False
 
 
-def run_scenario(base: str, changes: dict[str, Any], out: str) -> dict:
-    """Run one scenario (on a worker); returns its summary row. Skips a finished file."""
+def _summary_row(path: Path, changes: dict[str, Any], n_pantographs: int, skipped: bool) -> dict:
     import h5py
 
-    from .output import _json_default
-    from .simulate import simulate
-    from .variants import with_values
-
-    case = with_values(load_case(base), changes, label=json.dumps(changes, default=str))
-    config_json = json.dumps(case.to_dict(), default=_json_default)
-    path = Path(out)
-    skipped = _finished(path, config_json)
-    if not skipped:
-        simulate(case, output=path)
     row: dict[str, Any] = {"scenario": path.stem, "file": path.name, "skipped": skipped}
     row.update({k: v for k, v in changes.items()})
     with h5py.File(path, "r") as f:
-        for p in range(len(case.pantographs)):
-            attrs = dict(f[f"pantographs/statistics/{p}"].attrs)
+        complete = bool(f.attrs.get("complete"))
+        row["complete"] = complete
+        row["message"] = str(f.attrs.get("message", ""))
+        for p in range(n_pantographs):
+            group = f.get(f"pantographs/statistics/{p}")
+            attrs = dict(group.attrs) if group is not None else {}
             for q in QUANTITIES:
-                row[f"p{p}_{q}"] = float(attrs[q])
+                row[f"p{p}_{q}"] = float(attrs.get(q, np.nan))
     return row
 
 
-def run_sweep(sweep: Sweep, scheduler: str | None = None, n_workers: int | None = None) -> list[dict]:
-    """Run every scenario on Dask; write summary.csv, summary.h5 and plots; return the rows."""
+def run_scenario(base: str, changes: dict[str, Any], out: str) -> dict:
+    """Run one scenario (on a worker); returns its summary row. Skips a finished file."""
+    return run_batch(base, [changes], [out], lanes=1)[0]
+
+
+def catenary_key(case) -> str:
+    """What lanes of one kernel must share, from the configuration (the solver checks again)."""
+    run = case.run
+    return json.dumps([to_dict(case.line), to_dict(run.solver), to_dict(run.output),
+                       len(case.pantographs)], sort_keys=True, default=str)
+
+
+def run_batch(base: str, changes: list[dict[str, Any]], outs: list[str], lanes: int | None = None,
+              threads: int | None = None) -> list[dict]:
+    """Run scenarios on one worker: those sharing a catenary and time step as lanes of one
+    kernel (at most ``lanes`` per kernel), each into its own file; finished files are skipped.
+    Returns the summary rows in the order given."""
+    from . import runtime
+    from .model import build_model
+    from .output import _json_default
+    from .simulate import simulate, simulate_batch
+    from .taichi_solver import shared_signature
+    from .variants import with_values
+
+    runtime.init(threads=threads)
+    base_case = load_case(base)
+    todo, skipped, cases = [], [], []
+    for i, (ch, out) in enumerate(zip(changes, outs, strict=True)):
+        case = with_values(base_case, ch, label=json.dumps(ch, default=str))
+        cases.append(case)
+        config_json = json.dumps(case.to_dict(), default=_json_default)
+        if _finished(Path(out), config_json):
+            skipped.append(i)
+        else:
+            todo.append(i)
+    if lanes == 1 or cases[0].run.solver.backend != "taichi":
+        for i in todo:
+            try:
+                simulate(cases[i], output=outs[i])
+            except Exception as exc:  # the file keeps what was computed and says why
+                log.error("scenario %s: %s", Path(outs[i]).stem, exc)
+    else:
+        groups: dict[str, list] = {}
+        models = {}
+        for i in todo:
+            models[i] = build_model(cases[i])
+            groups.setdefault(shared_signature(models[i]), []).append(i)
+        for members in groups.values():
+            size = lanes or len(members)
+            for k in range(0, len(members), size):
+                part = members[k:k + size]
+                simulate_batch([models[i] for i in part], outputs=[outs[i] for i in part])
+    return [_summary_row(Path(out), ch, len(c.pantographs), i in skipped)
+            for i, (ch, out, c) in enumerate(zip(changes, outs, cases, strict=True))]
+
+
+def run_sweep(sweep: Sweep, scheduler: str | None = None, n_workers: int | None = None,
+              lanes: int | None = None) -> list[dict]:
+    """Run every scenario on Dask; write summary.csv, summary.h5 and plots; return the rows.
+
+    Scenarios that share a catenary and time step are batched: each Dask task runs up to
+    ``lanes`` of them as lanes of one kernel (default: the group split evenly over the
+    workers); ``lanes=1`` runs them one at a time.
+    """
+    import os
+
     from dask.distributed import Client, LocalCluster
 
     sweep.output_dir.mkdir(parents=True, exist_ok=True)
     cluster = None
+    cores = os.cpu_count() or 1
     if scheduler is None:
-        import os
-        cluster = LocalCluster(n_workers=n_workers or os.cpu_count() or 1, threads_per_worker=1,
-                               processes=True, dashboard_address=None)
+        n_workers = n_workers or cores
+        cluster = LocalCluster(n_workers=n_workers, threads_per_worker=1, processes=True,
+                               dashboard_address=None)
         client = Client(cluster)
     else:
         client = Client(scheduler)
+        n_workers = n_workers or max(1, len(client.scheduler_info().get("workers", {})))
+    threads = max(1, cores // n_workers) if scheduler is None else None
+    from .variants import with_values
+    base_case = load_case(sweep.base)
+    outs = [str(sweep.output_dir / f"scenario_{scenario_id(s)}.h5") for s in sweep.scenarios]
+    groups: dict[str, list[int]] = {}
+    for i, s in enumerate(sweep.scenarios):
+        groups.setdefault(catenary_key(with_values(base_case, s)), []).append(i)
+    tasks = []
+    for members in groups.values():
+        size = lanes or max(1, -(-len(members) // n_workers))
+        tasks += [members[k:k + size] for k in range(0, len(members), size)]
     try:
-        futures = [client.submit(run_scenario, str(sweep.base), s,
-                                 str(sweep.output_dir / f"scenario_{scenario_id(s)}.h5"),
-                                 pure=False) for s in sweep.scenarios]
-        rows = client.gather(futures)
+        futures = [client.submit(run_batch, str(sweep.base), [sweep.scenarios[i] for i in t],
+                                 [outs[i] for i in t], lanes=1 if lanes == 1 else None,
+                                 threads=threads,
+                                 pure=False) for t in tasks]
+        parts = client.gather(futures)
     finally:
         client.close()
         if cluster is not None:
             cluster.close()
+    by_index = {i: row for t, rows in zip(tasks, parts, strict=True)
+                for i, row in zip(t, rows, strict=True)}
+    rows = [by_index[i] for i in range(len(sweep.scenarios))]
     write_summary(sweep, rows)
     return rows
 

@@ -32,6 +32,7 @@ from .reference import State, initial_state
 
 MAX_ACTIVE = 96  #: slack droppers plus contacting pantographs handled in one step
 WINDOW_TOL = 1e-18  #: relative size below which a column entry is dropped
+CPU_BLOCK = 512  #: iterations per task of a parallel loop on Taichi 1.7's CPU backend (measured)
 
 
 def effective_matrix(model: Model) -> sp.csr_matrix:
@@ -68,24 +69,32 @@ class SampleLayout:
 
 @ti.data_oriented
 class TaichiSolver:
-    """Owns the Taichi fields of one model and advances it."""
+    """Owns the Taichi fields of one model, or of a batch of models in lanes, and advances them.
 
-    def __init__(self, model: Model, chunk_steps: int):
-        self.key = structure_key(model, chunk_steps)
-        self._allocate(model, chunk_steps)
-        self.bind(model)
+    Lanes are models that share the catenary and the time step (``shared_signature``): the
+    catenary matrices, D0's factor and the dropper columns are stored once; every lane has its
+    own state, pantographs, speed, loads and active set. The outermost loop of the step kernel
+    runs over the lanes, so Taichi spreads them over the CPU's threads.
+    """
 
-    def _allocate(self, model: Model, chunk_steps: int) -> None:
-        """Fields sized for every model with the same structure key."""
+    def __init__(self, models: Model | list[Model], chunk_steps: int):
+        models = [models] if isinstance(models, Model) else list(models)
+        self.key = structure_key(models[0], chunk_steps) + (len(models),)
+        self._allocate(models[0], chunk_steps, len(models))
+        self.bind(models)
+
+    def _allocate(self, model: Model, chunk_steps: int, lanes: int) -> None:
+        """Fields sized for every batch of models with the same structure key."""
         n, nd, npn = model.n_catenary, model.n_droppers, model.n_pantographs
-        self.n, self.nd, self.np_ = n, nd, npn
+        self.n, self.nd, self.np_, self.lanes = n, nd, npn, lanes
         self.chunk_steps = chunk_steps
         self.layout = SampleLayout(model)
         self.col = {name: sl.start for name, sl in self.layout.columns.items()}
-        self.half_width = self.key[-2]
+        self.half_width = self.key[-3]
         self.wlen = min(2 * self.half_width + 8, n)
         npad = n + 2 * PAD
         f64, i32 = ti.f64, ti.i32
+        nl_ = lanes
 
         def vec(size):
             return ti.field(f64, shape=max(size, 1))
@@ -93,45 +102,57 @@ class TaichiSolver:
         def ivec(size):
             return ti.field(i32, shape=max(size, 1))
 
-        # catenary matrices and factor, state and work vectors (padded)
+        def lvec(size):
+            return ti.field(f64, shape=(nl_, max(size, 1)))
+
+        def livec(size):
+            return ti.field(i32, shape=(nl_, max(size, 1)))
+
+        # shared: catenary matrices and factor
         self.mband, self.kband, self.cband = vec(npad * BW), vec(npad * BW), vec(npad * BW)
         self.fwd, self.bwd = vec(npad * W), vec(npad * W)
-        self.v, self.vd, self.a, self.g = vec(npad), vec(npad), vec(npad), vec(npad)
-        self.vt, self.vdt, self.x, self.wy = vec(npad), vec(npad), vec(npad), vec(npad)
-        self.fx = vec(npad)  # external catenary loads of the step (only load DOFs nonzero)
         self.fixed = ivec(npad)
         ns = model.stations.n
         self.xs, self.v0, self.th0 = vec(ns), vec(ns), vec(ns)
-        # droppers and their stored columns (slots nd.. are the pantographs' contact columns)
-        self.d_cw, self.d_mw, self.slack = ivec(nd), ivec(nd), ivec(nd)
+        # per lane: state and work vectors (padded)
+        self.v, self.vd, self.a, self.g = lvec(npad), lvec(npad), lvec(npad), lvec(npad)
+        self.vt, self.vdt, self.x, self.wy = lvec(npad), lvec(npad), lvec(npad), lvec(npad)
+        self.fx = lvec(npad)  # external catenary loads of the step (only load DOFs nonzero)
+        # droppers (shared) and their stored columns; slack states per lane
+        self.d_cw, self.d_mw = ivec(nd), ivec(nd)
         self.d_kd, self.d_cd, self.d_f0 = vec(nd), vec(nd), vec(nd)
-        n_slots = max(nd + npn, 1)
-        self.zwin = ti.field(f64, shape=(n_slots, self.wlen))
-        self.zlo, self.zhi = ivec(n_slots), ivec(n_slots)
-        # pantographs
+        self.slack = livec(nd)
+        self.dwin = ti.field(f64, shape=(max(nd, 1), self.wlen))
+        self.dlo, self.dhi = ivec(nd), ivec(nd)
+        # per lane: pantographs and their contact columns
         p1 = max(npn, 1)
-        self.pm, self.pk, self.pc = (ti.Matrix.field(3, 3, f64, shape=p1) for _ in range(3))
-        self.pload = ti.Vector.field(3, f64, shape=p1)
+        self.cwin = ti.field(f64, shape=(nl_, p1, self.wlen))
+        self.clo, self.chi = livec(p1), livec(p1)
+        self.pm, self.pk, self.pc = (ti.Matrix.field(3, 3, f64, shape=(nl_, p1)) for _ in range(3))
+        self.pload = ti.Vector.field(3, f64, shape=(nl_, p1))
         self.q, self.qd, self.qa, self.qg, self.qt, self.qdt, self.ap = (
-            ti.Vector.field(3, f64, shape=p1) for _ in range(7))
-        self.c_up, self.c_down, self.head_base, self.offset = vec(npn), vec(npn), vec(npn), vec(npn)
-        self.low, self.contact, self.down, self.elem = ivec(npn), ivec(npn), ivec(npn), ivec(npn)
-        self.fc_now = vec(npn)
-        # point loads
+            ti.Vector.field(3, f64, shape=(nl_, p1)) for _ in range(7))
+        self.c_up, self.c_down, self.head_base, self.offset = lvec(npn), lvec(npn), lvec(npn), lvec(npn)
+        self.low, self.contact, self.down, self.elem = livec(npn), livec(npn), livec(npn), livec(npn)
+        self.fc_now = lvec(npn)
+        # point loads: DOFs and kinds shared, parameters per lane
         self.nl = len(model.load_dof)
         self.l_dof, self.l_kind = ivec(self.nl), ivec(self.nl)
-        self.l_par = ti.Vector.field(4, f64, shape=max(self.nl, 1))
-        # active set scratch
-        self.act = ivec(MAX_ACTIVE)
-        self.cap = ti.field(f64, shape=(MAX_ACTIVE, MAX_ACTIVE + 1))
-        self.rho, self.mu, self.sinv = vec(MAX_ACTIVE), vec(MAX_ACTIVE), vec(MAX_ACTIVE)
-        # [step, error code, error step, max iterations, samples in buffer]
-        self.status = ivec(5)
-        # scalar parameters: alpha, dt, beta dt^2, gamma dt, beta, gamma, kc, speed, x_start,
-        # strain distance; and bilateral, sample_every, max_iterations
-        self.prm = vec(10)
-        self.iprm = ivec(3)
-        # output probes, recorded droppers, supports
+        self.l_par = ti.Vector.field(4, f64, shape=(nl_, max(self.nl, 1)))
+        # active set scratch, per lane
+        self.act = livec(MAX_ACTIVE)
+        self.cap = ti.field(f64, shape=(nl_, MAX_ACTIVE, MAX_ACTIVE + 1))
+        self.rho, self.mu, self.sinv = lvec(MAX_ACTIVE), lvec(MAX_ACTIVE), lvec(MAX_ACTIVE)
+        # per lane: [step, error code, error step, max iterations, samples in buffer]
+        self.status = livec(5)
+        # shared scalars: alpha, dt, beta dt^2, gamma dt, beta, gamma, strain distance;
+        # max_iterations
+        self.prm = vec(7)
+        self.iprm = ivec(1)
+        # per lane scalars: kc, speed, x_start; bilateral, sample_every, n_steps
+        self.lprm = lvec(3)
+        self.liprm = livec(3)
+        # output probes, recorded droppers, supports (shared)
         self.n_points, self.n_strain = len(model.probes), len(model.strain_probes)
         k = max(self.n_points + self.n_strain, 1)
         self.pr_dof = ti.Vector.field(4, i32, shape=k)
@@ -140,14 +161,21 @@ class TaichiSolver:
         self.rec_drop = ivec(self.n_rec_drop)
         self.n_sup = len(model.support_cw)
         self.sup = ivec(self.n_sup)
-        self.samples = ti.field(f64, shape=(chunk_steps + 1, self.layout.width))
-        self.fc_steps = ti.field(f64, shape=(chunk_steps + 1, p1))
+        self.samples = ti.field(f64, shape=(nl_, chunk_steps + 1, self.layout.width))
+        self.fc_steps = ti.field(f64, shape=(nl_, chunk_steps + 1, p1))
 
-    def bind(self, model: Model) -> None:
-        """Load a model's data into the fields (the compiled kernels are reused)."""
-        if structure_key(model, self.chunk_steps) != self.key:
-            raise ValueError("model does not fit this solver's fields")
-        self.model = model
+    def bind(self, models: Model | list[Model]) -> None:
+        """Load the models' data into the fields (the compiled kernels are reused)."""
+        models = [models] if isinstance(models, Model) else list(models)
+        if (structure_key(models[0], self.chunk_steps) + (len(models),)) != self.key:
+            raise ValueError("models do not fit this solver's fields")
+        sig = shared_signature(models[0])
+        for i, m in enumerate(models[1:], 1):
+            if shared_signature(m) != sig:
+                raise ValueError(f"lane {i} ({m.case.source}) does not share the catenary, time "
+                                 "step and outputs of lane 0, so it cannot join the batch")
+        self.models = models
+        self.model = model = models[0]
         h = model.hht
         d0 = effective_matrix(model)
         self.mband.from_numpy(banded.full_band(model.mass))
@@ -169,23 +197,29 @@ class TaichiSolver:
             self.d_cd.from_numpy(model.dropper_cd)
             self.d_f0.from_numpy(model.dropper_f0)
             self._dropper_columns(d0)
-        for i, p in enumerate(model.pantographs):
-            self.pm[i] = p.mass.tolist()
-            self.pk[i] = p.stiffness.tolist()
-            self.pc[i] = p.damping.tolist()
-            self.pload[i] = p.load.tolist()
-            self.c_up[i], self.c_down[i] = p.roof_damping_up, p.roof_damping_down
-            self.head_base[i], self.offset[i] = model.head_base[i], p.offset_m
-            self.low[i] = p.lowest
         for i in range(self.nl):
             self.l_dof[i] = int(model.load_dof[i])
             self.l_kind[i] = int(model.load_kind[i])
-            self.l_par[i] = model.load_params[i].tolist()
-        self.prm.from_numpy(np.array([
-            h.alpha, h.dt, h.beta * h.dt**2, h.gamma * h.dt, h.beta, h.gamma,
-            model.contact_stiffness, model.speed, model.start_position, model.strain_distance]))
-        self.iprm.from_numpy(np.array([1 if model.bilateral else 0, model.sample_every,
-                                       model.max_iterations], dtype=np.int32))
+        self.prm.from_numpy(np.array([h.alpha, h.dt, h.beta * h.dt**2, h.gamma * h.dt, h.beta,
+                                      h.gamma, model.strain_distance]))
+        self.iprm.from_numpy(np.array([model.max_iterations], dtype=np.int32))
+        lprm = np.zeros((self.lanes, 3))
+        liprm = np.zeros((self.lanes, 3), dtype=np.int32)
+        for lane, m in enumerate(models):
+            for i, p in enumerate(m.pantographs):
+                self.pm[lane, i] = p.mass.tolist()
+                self.pk[lane, i] = p.stiffness.tolist()
+                self.pc[lane, i] = p.damping.tolist()
+                self.pload[lane, i] = p.load.tolist()
+                self.c_up[lane, i], self.c_down[lane, i] = p.roof_damping_up, p.roof_damping_down
+                self.head_base[lane, i], self.offset[lane, i] = m.head_base[i], p.offset_m
+                self.low[lane, i] = p.lowest
+            for i in range(self.nl):
+                self.l_par[lane, i] = m.load_params[i].tolist()
+            lprm[lane] = m.contact_stiffness, m.speed, m.start_position
+            liprm[lane] = 1 if m.bilateral else 0, m.sample_every, m.n_steps
+        self.lprm.from_numpy(lprm)
+        self.liprm.from_numpy(liprm)
         self._setup_probes()
 
     # ------------------------------------------------------------------ setup helpers
@@ -198,17 +232,15 @@ class TaichiSolver:
         rhs[m.dropper_mw, np.arange(nd)] = 1.0
         rhs[m.dropper_cw, np.arange(nd)] = -1.0
         z = lu.solve(rhs)
-        win = np.zeros((nd + self.model.n_pantographs, wl))
-        lo = np.zeros(nd + self.model.n_pantographs, dtype=np.int32)
-        hi = np.zeros_like(lo)
+        win = np.zeros((nd, wl))
+        lo = np.zeros(nd, dtype=np.int32)
         for d in range(nd):
             r0 = int(min(m.dropper_cw[d], m.dropper_mw[d]))
             lo[d] = max(0, min(r0 - hw, n - wl))
-            hi[d] = lo[d] + wl
-            win[d] = z[lo[d]:hi[d], d]
-        self.zwin.from_numpy(win)
-        self.zlo.from_numpy(lo)
-        self.zhi.from_numpy(hi)
+            win[d] = z[lo[d]:lo[d] + wl, d]
+        self.dwin.from_numpy(win)
+        self.dlo.from_numpy(lo)
+        self.dhi.from_numpy(lo + wl)
 
     def _setup_probes(self) -> None:
         m = self.model
@@ -224,50 +256,66 @@ class TaichiSolver:
 
     # ------------------------------------------------------------------ state transfer
 
-    def load_state(self, state: State) -> None:
-        n, pad = self.n, PAD
-        for field, vec in ((self.v, state.v), (self.vd, state.vd), (self.a, state.a),
-                           (self.g, state.g)):
-            buf = np.zeros(n + 2 * pad)
-            buf[pad:pad + n] = vec[:n]
+    def load_state(self, state: State | list[State]) -> None:
+        """Set the state of every lane (one State per lane, or one for a single lane)."""
+        states = [state] if isinstance(state, State) else list(state)
+        if len(states) != self.lanes:
+            raise ValueError(f"{len(states)} states for {self.lanes} lanes")
+        n, pad, L = self.n, PAD, self.lanes
+        for field, name in ((self.v, "v"), (self.vd, "vd"), (self.a, "a"), (self.g, "g")):
+            buf = np.zeros((L, n + 2 * pad))
+            for lane, s in enumerate(states):
+                buf[lane, pad:pad + n] = getattr(s, name)[:n]
             field.from_numpy(buf)
-        for p in range(self.np_):
-            sl = slice(n + MAX_LEVELS * p, n + MAX_LEVELS * (p + 1))
-            self.q[p] = state.v[sl].tolist()
-            self.qd[p] = state.vd[sl].tolist()
-            self.qa[p] = state.a[sl].tolist()
-            self.qg[p] = state.g[sl].tolist()
-            self.contact[p] = int(state.flags.contact[p])
-            self.down[p] = int(state.flags.damper_down[p])
-        if self.nd:
-            self.slack.from_numpy(state.flags.slack.astype(np.int32))
-        self.status.from_numpy(np.array([state.step, 0, -1, 0, 0], dtype=np.int32))
+        slack = np.zeros((L, max(self.nd, 1)), dtype=np.int32)
+        status = np.zeros((L, 5), dtype=np.int32)
+        for lane, s in enumerate(states):
+            for p in range(self.np_):
+                sl = slice(n + MAX_LEVELS * p, n + MAX_LEVELS * (p + 1))
+                self.q[lane, p] = s.v[sl].tolist()
+                self.qd[lane, p] = s.vd[sl].tolist()
+                self.qa[lane, p] = s.a[sl].tolist()
+                self.qg[lane, p] = s.g[sl].tolist()
+                self.contact[lane, p] = int(s.flags.contact[p])
+                self.down[lane, p] = int(s.flags.damper_down[p])
+            slack[lane, : self.nd] = s.flags.slack.astype(np.int32)
+            status[lane] = s.step, 0, -1, 0, 0
+        self.slack.from_numpy(slack)
+        self.status.from_numpy(status)
+        self.fx.from_numpy(np.zeros((L, n + 2 * pad)))
         self._locate_all()
 
-    def state(self) -> State:
-        """Copy the current state back to numpy (for checks and checkpoints)."""
+    def state(self, lane: int = 0) -> State:
+        """Copy one lane's current state back to numpy (for checks and checkpoints)."""
         from .reference import Flags
-        n = self.n
+        n, npn = self.n, self.np_
         sl = slice(PAD, PAD + n)
-        q = self.q.to_numpy()[: self.np_].ravel()
-        qd = self.qd.to_numpy()[: self.np_].ravel()
-        qa = self.qa.to_numpy()[: self.np_].ravel()
-        qg = self.qg.to_numpy()[: self.np_].ravel()
-        flags = Flags(self.slack.to_numpy()[: self.nd].astype(bool),
-                      self.contact.to_numpy()[: self.np_].astype(bool),
-                      self.down.to_numpy()[: self.np_].astype(bool))
-        return State(int(self.status[0]), np.concatenate([self.v.to_numpy()[sl], q]),
-                     np.concatenate([self.vd.to_numpy()[sl], qd]),
-                     np.concatenate([self.a.to_numpy()[sl], qa]),
-                     np.concatenate([self.g.to_numpy()[sl], qg]), flags)
+
+        def panto(field):
+            return field.to_numpy()[lane, :npn].ravel()
+
+        flags = Flags(self.slack.to_numpy()[lane, : self.nd].astype(bool),
+                      self.contact.to_numpy()[lane, :npn].astype(bool),
+                      self.down.to_numpy()[lane, :npn].astype(bool))
+        return State(int(self.status[lane, 0]),
+                     *(np.concatenate([f.to_numpy()[lane, sl], panto(q)])
+                       for f, q in ((self.v, self.q), (self.vd, self.qd), (self.a, self.qa),
+                                    (self.g, self.qg))),
+                     flags)
 
     # ------------------------------------------------------------------ kernel helpers
 
     @ti.func
-    def _zget(self, slot: ti.i32, row: ti.i32) -> ti.f64:
+    def _zget(self, lane: ti.i32, slot: ti.i32, row: ti.i32) -> ti.f64:
+        """Entry ``row`` of stored column ``slot``: droppers (shared) first, then pantographs."""
         val = 0.0
-        if row >= self.zlo[slot] and row < self.zhi[slot]:
-            val = self.zwin[slot, row - self.zlo[slot]]
+        if slot < self.nd:
+            if row >= self.dlo[slot] and row < self.dhi[slot]:
+                val = self.dwin[slot, row - self.dlo[slot]]
+        else:
+            p = slot - self.nd
+            if row >= self.clo[lane, p] and row < self.chi[lane, p]:
+                val = self.cwin[lane, p, row - self.clo[lane, p]]
         return val
 
     @ti.func
@@ -275,10 +323,14 @@ class TaichiSolver:
         return ti.math.ivec4(4 * e, 4 * e + 1, 4 * e + 4, 4 * e + 5)
 
     @ti.func
-    def _shape(self, p: ti.i32, t: ti.f64) -> ti.math.vec4:
+    def _x_of(self, lane: ti.i32, p: ti.i32, t: ti.f64) -> ti.f64:
+        return self.lprm[lane, 2] + self.lprm[lane, 1] * t - self.offset[lane, p]
+
+    @ti.func
+    def _shape(self, lane: ti.i32, p: ti.i32, t: ti.f64) -> ti.math.vec4:
         """Hermite N at the contact point of pantograph p, zero on fixed DOFs."""
-        x = self.prm[8] + self.prm[7] * t - self.offset[p]
-        e = self.elem[p]
+        x = self._x_of(lane, p, t)
+        e = self.elem[lane, p]
         h = self.xs[e + 1] - self.xs[e]
         xi = (x - self.xs[e]) / h
         nvec = ti.math.vec4(1.0 - 3.0 * xi**2 + 2.0 * xi**3, h * (xi - 2.0 * xi**2 + xi**3),
@@ -290,9 +342,9 @@ class TaichiSolver:
         return nvec
 
     @ti.func
-    def _static_height(self, p: ti.i32, t: ti.f64) -> ti.f64:
-        x = self.prm[8] + self.prm[7] * t - self.offset[p]
-        e = self.elem[p]
+    def _static_height(self, lane: ti.i32, p: ti.i32, t: ti.f64) -> ti.f64:
+        x = self._x_of(lane, p, t)
+        e = self.elem[lane, p]
         h = self.xs[e + 1] - self.xs[e]
         xi = (x - self.xs[e]) / h
         return ((1.0 - 3.0 * xi**2 + 2.0 * xi**3) * self.v0[e]
@@ -301,20 +353,30 @@ class TaichiSolver:
                 + h * (-(xi**2) + xi**3) * self.th0[e + 1])
 
     @ti.func
-    def _on_line(self, p: ti.i32, t: ti.f64) -> ti.i32:
-        x = self.prm[8] + self.prm[7] * t - self.offset[p]
+    def _wire_height(self, lane: ti.i32, p: ti.i32, t: ti.f64, vec: ti.template()) -> ti.f64:
+        """Absolute CW height under pantograph p: static shape plus the displacement ``vec``."""
+        nv = self._shape(lane, p, t)
+        dofs = self._elem_dofs(self.elem[lane, p])
+        wire = self._static_height(lane, p, t)
+        for kk in ti.static(range(4)):
+            wire += nv[kk] * vec[lane, dofs[kk] + PAD]
+        return wire
+
+    @ti.func
+    def _on_line(self, lane: ti.i32, p: ti.i32, t: ti.f64) -> ti.i32:
+        x = self._x_of(lane, p, t)
         return 1 if (x >= self.xs[0] and x <= self.xs[self.xs.shape[0] - 1]) else 0
 
     @ti.func
-    def _advance_element(self, p: ti.i32, t: ti.f64):
-        x = self.prm[8] + self.prm[7] * t - self.offset[p]
+    def _advance_element(self, lane: ti.i32, p: ti.i32, t: ti.f64):
+        x = self._x_of(lane, p, t)
         last = self.xs.shape[0] - 2
-        while self.elem[p] < last and self.xs[self.elem[p] + 1] <= x:
-            self.elem[p] += 1
+        while self.elem[lane, p] < last and self.xs[self.elem[lane, p] + 1] <= x:
+            self.elem[lane, p] += 1
 
     @ti.func
-    def _load_value(self, i: ti.i32, t: ti.f64) -> ti.f64:
-        par = self.l_par[i]
+    def _load_value(self, lane: ti.i32, i: ti.i32, t: ti.f64) -> ti.f64:
+        par = self.l_par[lane, i]
         amp, freq, start, dur = par[0], par[1], par[2], par[3]
         kind = self.l_kind[i]
         val = 0.0
@@ -337,136 +399,132 @@ class TaichiSolver:
         return val
 
     @ti.func
-    def _panto_load(self, p: ti.i32, t: ti.f64) -> ti.math.vec3:
-        f = self.pload[p]
+    def _panto_load(self, lane: ti.i32, p: ti.i32, t: ti.f64) -> ti.math.vec3:
+        f = self.pload[lane, p]
         nc = self.n
         for i in range(self.nl):
             d = self.l_dof[i]
             if nc + 3 * p <= d < nc + 3 * p + 3:
-                f[d - nc - 3 * p] += self._load_value(i, t)
+                f[d - nc - 3 * p] += self._load_value(lane, i, t)
         return f
 
     @ti.func
-    def _roof(self, p: ti.i32, down: ti.i32) -> ti.math.mat3:
-        c = self.pc[p]
-        cl = self.c_up[p]
+    def _roof(self, lane: ti.i32, p: ti.i32, down: ti.i32) -> ti.math.mat3:
+        c = self.pc[lane, p]
+        cl = self.c_up[lane, p]
         if down == 1:
-            cl = self.c_down[p]
-        lo = self.low[p]
+            cl = self.c_down[lane, p]
+        lo = self.low[lane, p]
         c[lo, lo] += cl
         return c
 
     @ti.func
-    def _u_dot_x(self, slot: ti.i32, t1: ti.f64) -> ti.f64:
+    def _u_dot_x(self, lane: ti.i32, slot: ti.i32, t1: ti.f64) -> ti.f64:
         """u_slot^T x for the solution vector x."""
         s = 0.0
         if slot < self.nd:
-            s = self.x[self.d_mw[slot] + PAD] - self.x[self.d_cw[slot] + PAD]
+            s = self.x[lane, self.d_mw[slot] + PAD] - self.x[lane, self.d_cw[slot] + PAD]
         else:
             p = slot - self.nd
-            nv = self._shape(p, t1)
-            dofs = self._elem_dofs(self.elem[p])
+            nv = self._shape(lane, p, t1)
+            dofs = self._elem_dofs(self.elem[lane, p])
             for k in ti.static(range(4)):
-                s += nv[k] * self.x[dofs[k] + PAD]
+                s += nv[k] * self.x[lane, dofs[k] + PAD]
         return s
 
     @ti.func
-    def _u_dot_z(self, slot_i: ti.i32, slot_j: ti.i32, t1: ti.f64) -> ti.f64:
+    def _u_dot_z(self, lane: ti.i32, slot_i: ti.i32, slot_j: ti.i32, t1: ti.f64) -> ti.f64:
         """u_i^T z_j for the stored column j."""
         s = 0.0
         if slot_i < self.nd:
-            s = self._zget(slot_j, self.d_mw[slot_i]) - self._zget(slot_j, self.d_cw[slot_i])
+            s = self._zget(lane, slot_j, self.d_mw[slot_i]) - self._zget(lane, slot_j,
+                                                                         self.d_cw[slot_i])
         else:
             p = slot_i - self.nd
-            nv = self._shape(p, t1)
-            dofs = self._elem_dofs(self.elem[p])
+            nv = self._shape(lane, p, t1)
+            dofs = self._elem_dofs(self.elem[lane, p])
             for k in ti.static(range(4)):
-                s += nv[k] * self._zget(slot_j, dofs[k])
+                s += nv[k] * self._zget(lane, slot_j, dofs[k])
         return s
 
     @ti.func
-    def _a_at(self, row: ti.i32, k: ti.i32) -> ti.f64:
+    def _a_at(self, lane: ti.i32, row: ti.i32, k: ti.i32) -> ti.f64:
         """Catenary acceleration at a row for the current active set of size k."""
-        s = self.x[row + PAD]
+        s = self.x[lane, row + PAD]
         for j in range(k):
-            s += self.mu[j] * self._zget(self.act[j], row)
+            s += self.mu[lane, j] * self._zget(lane, self.act[lane, j], row)
         return s
 
     @ti.func
-    def _contact_column(self, p: ti.i32, t1: ti.f64):
+    def _contact_column(self, lane: ti.i32, p: ti.i32, t1: ti.f64):
         """z_p = D0^-1 N_p on a window around the contact element."""
-        slot = self.nd + p
-        nv = self._shape(p, t1)
-        dofs = self._elem_dofs(self.elem[p])
+        nv = self._shape(lane, p, t1)
+        dofs = self._elem_dofs(self.elem[lane, p])
         r0 = dofs[0]
         lo = ti.max(0, ti.min(r0 - self.half_width, self.n - self.wlen))
         hi = lo + self.wlen
         for i in range(lo - PAD, hi + PAD):
             if i + PAD >= 0 and i + PAD < self.n + 2 * PAD:
-                self.wy[i + PAD] = 0.0
+                self.wy[lane, i + PAD] = 0.0
         for k in ti.static(range(4)):
-            self.wy[dofs[k] + PAD] = nv[k]
-        banded.forward(self.fwd, self.wy, r0 + PAD, hi + PAD)
-        banded.backward(self.fwd, self.bwd, self.wy, lo + PAD, hi + PAD)
+            self.wy[lane, dofs[k] + PAD] = nv[k]
+        banded.forward(self.fwd, self.wy, lane, r0 + PAD, hi + PAD)
+        banded.backward(self.fwd, self.bwd, self.wy, lane, lo + PAD, hi + PAD)
         for i in range(lo, hi):
-            self.zwin[slot, i - lo] = self.wy[i + PAD]
-        self.zlo[slot] = lo
-        self.zhi[slot] = hi
+            self.cwin[lane, p, i - lo] = self.wy[lane, i + PAD]
+        self.clo[lane, p] = lo
+        self.chi[lane, p] = hi
 
     @ti.func
-    def _solve_capacitance(self, k: ti.i32):
+    def _solve_capacitance(self, lane: ti.i32, k: ti.i32):
         """Gaussian elimination with partial pivoting on cap[:k, :k+1]; solution in mu."""
         for c in range(k):
             piv = c
             for r in range(c + 1, k):
-                if ti.abs(self.cap[r, c]) > ti.abs(self.cap[piv, c]):
+                if ti.abs(self.cap[lane, r, c]) > ti.abs(self.cap[lane, piv, c]):
                     piv = r
             if piv != c:
                 for j in range(c, k + 1):
-                    tmp = self.cap[c, j]
-                    self.cap[c, j] = self.cap[piv, j]
-                    self.cap[piv, j] = tmp
+                    tmp = self.cap[lane, c, j]
+                    self.cap[lane, c, j] = self.cap[lane, piv, j]
+                    self.cap[lane, piv, j] = tmp
             for r in range(c + 1, k):
-                fct = self.cap[r, c] / self.cap[c, c]
+                fct = self.cap[lane, r, c] / self.cap[lane, c, c]
                 for j in range(c, k + 1):
-                    self.cap[r, j] -= fct * self.cap[c, j]
+                    self.cap[lane, r, j] -= fct * self.cap[lane, c, j]
         for rr in range(k):
             r = k - 1 - rr
-            s = self.cap[r, k]
+            s = self.cap[lane, r, k]
             for j in range(r + 1, k):
-                s -= self.cap[r, j] * self.mu[j]
-            self.mu[r] = s / self.cap[r, r]
-
-    @ti.func
-    def _locate(self, t: ti.f64):
-        for p in range(self.np_):
-            self._advance_element(p, t)
+                s -= self.cap[lane, r, j] * self.mu[lane, j]
+            self.mu[lane, r] = s / self.cap[lane, r, r]
 
     @ti.kernel
-    def _locate_kernel(self, t: ti.f64):
-        ti.loop_config(serialize=True)
-        for _ in range(1):
-            self._locate(t)
+    def _locate_kernel(self):
+        for lane in range(self.lanes):
+            t = self.status[lane, 0] * self.prm[1]
+            for p in range(self.np_):
+                self.elem[lane, p] = 0
+                self._advance_element(lane, p, t)
 
     def _locate_all(self) -> None:
-        for p in range(self.np_):
-            self.elem[p] = 0
-        self._locate_kernel(float(self.status[0]) * self.prm[1])
+        self._locate_kernel()
 
     # ------------------------------------------------------------------ the step
 
     @ti.func
-    def _step(self):
+    def _step(self, lane: ti.i32):
         n = self.n
         alpha, dt, bb, gg = self.prm[0], self.prm[1], self.prm[2], self.prm[3]
-        step = self.status[0]
+        kc = self.lprm[lane, 0]
+        step = self.status[lane, 0]
         t1 = (step + 1) * dt
         # one pass: predictors (HB rows ahead), base right-hand side
         # r = alpha g - (1 + alpha)(K vt + C vdt - f_ext), and the forward sweep
         for i in range(self.nl):
             d = self.l_dof[i]
             if d < n:
-                self.fx[d + PAD] += (1.0 + alpha) * self._load_value(i, t1)
+                self.fx[lane, d + PAD] += (1.0 + alpha) * self._load_value(lane, i, t1)
         c_v = dt * dt * (0.5 - self.prm[4])
         c_a = dt * (1.0 - self.prm[5])
         # register windows over rows i-HB..i+HB of the predictors, and the last forward results
@@ -474,284 +532,322 @@ class TaichiSolver:
         wd = ti.Vector.zero(ti.f64, BW)
         for k in ti.static(range(HB)):
             i = PAD + k
-            self.vt[i] = self.v[i] + dt * self.vd[i] + c_v * self.a[i]
-            self.vdt[i] = self.vd[i] + c_a * self.a[i]
-            wv[HB + 1 + k] = self.vt[i]
-            wd[HB + 1 + k] = self.vdt[i]
+            self.vt[lane, i] = self.v[lane, i] + dt * self.vd[lane, i] + c_v * self.a[lane, i]
+            self.vdt[lane, i] = self.vd[lane, i] + c_a * self.a[lane, i]
+            wv[HB + 1 + k] = self.vt[lane, i]
+            wd[HB + 1 + k] = self.vdt[lane, i]
         y1, y2, y3, y4, y5 = 0.0, 0.0, 0.0, 0.0, 0.0
         for i in range(PAD, PAD + n):
             j = i + HB
             pv, pd = 0.0, 0.0
             if j < PAD + n:
-                pv = self.v[j] + dt * self.vd[j] + c_v * self.a[j]
-                pd = self.vd[j] + c_a * self.a[j]
-                self.vt[j] = pv
-                self.vdt[j] = pd
+                pv = self.v[lane, j] + dt * self.vd[lane, j] + c_v * self.a[lane, j]
+                pd = self.vd[lane, j] + c_a * self.a[lane, j]
+                self.vt[lane, j] = pv
+                self.vdt[lane, j] = pd
             banded.shift_in(wv, pv)
             banded.shift_in(wd, pd)
-            r = alpha * self.g[i] + self.fx[i] - (1.0 + alpha) * (
+            r = alpha * self.g[lane, i] + self.fx[lane, i] - (1.0 + alpha) * (
                 banded.window_row(self.kband, i, wv) + banded.window_row(self.cband, i, wd))
             o = i * W
             p = (self.fwd[o + 2] * y2 + self.fwd[o + 3] * y3) \
                 + (self.fwd[o + 4] * y4 + self.fwd[o + 5] * y5)
             yi = (r * self.fwd[o] - p) - self.fwd[o + 1] * y1
-            self.x[i] = yi
+            self.x[lane, i] = yi
             y5, y4, y3, y2, y1 = y4, y3, y2, y1, yi
         for i in range(self.nl):
             d = self.l_dof[i]
             if d < n:
-                self.fx[d + PAD] = 0.0
-        banded.backward(self.fwd, self.bwd, self.x, PAD, PAD + n)
+                self.fx[lane, d + PAD] = 0.0
+        banded.backward(self.fwd, self.bwd, self.x, lane, PAD, PAD + n)
         # pantograph predictors and contact columns
         for p in range(self.np_):
-            self.qt[p] = self.q[p] + dt * self.qd[p] + dt * dt * (0.5 - self.prm[4]) * self.qa[p]
-            self.qdt[p] = self.qd[p] + dt * (1.0 - self.prm[5]) * self.qa[p]
-            self._advance_element(p, t1)
-            if self._on_line(p, t1) == 1 and self.prm[6] > 0.0:
-                self._contact_column(p, t1)
-        kappa = (1.0 + alpha) * self.prm[6] * bb
+            self.qt[lane, p] = self.q[lane, p] + dt * self.qd[lane, p] \
+                + dt * dt * (0.5 - self.prm[4]) * self.qa[lane, p]
+            self.qdt[lane, p] = self.qd[lane, p] + dt * (1.0 - self.prm[5]) * self.qa[lane, p]
+            self._advance_element(lane, p, t1)
+            if self._on_line(lane, p, t1) == 1 and kc > 0.0:
+                self._contact_column(lane, p, t1)
+        kappa = (1.0 + alpha) * kc * bb
         # active-set iteration
         it = 0
         k = 0
         converged = 0
-        while converged == 0 and it < self.iprm[2]:
+        while converged == 0 and it < self.iprm[0]:
             it += 1
             # pantograph condensation for the current contact / damper states
             k = 0
             for d in range(self.nd):
-                if self.slack[d] == 1 and k < MAX_ACTIVE:
-                    self.act[k] = d
+                if self.slack[lane, d] == 1 and k < MAX_ACTIVE:
+                    self.act[lane, k] = d
                     sd = (1.0 + alpha) * (self.d_kd[d] * bb + self.d_cd[d] * gg)
-                    self.sinv[k] = -1.0 / sd
-                    fl = self.d_f0[d] + self.d_kd[d] * (
-                        self.vt[self.d_mw[d] + PAD] - self.vt[self.d_cw[d] + PAD]) \
-                        + self.d_cd[d] * (self.vdt[self.d_mw[d] + PAD] - self.vdt[self.d_cw[d] + PAD])
-                    self.rho[k] = (1.0 + alpha) * fl
+                    self.sinv[lane, k] = -1.0 / sd
+                    mw, cw = self.d_mw[d] + PAD, self.d_cw[d] + PAD
+                    fl = self.d_f0[d] + self.d_kd[d] * (self.vt[lane, mw] - self.vt[lane, cw]) \
+                        + self.d_cd[d] * (self.vdt[lane, mw] - self.vdt[lane, cw])
+                    self.rho[lane, k] = (1.0 + alpha) * fl
                     k += 1
-                elif self.slack[d] == 1:
-                    self.status[1] = 1
+                elif self.slack[lane, d] == 1:
+                    self.status[lane, 1] = 1
             for p in range(self.np_):
-                cmat = self._roof(p, self.down[p])
-                dp = self.pm[p] + (1.0 + alpha) * (bb * self.pk[p] + gg * cmat)
-                rp = alpha * self.qg[p] - (1.0 + alpha) * (self.pk[p] @ self.qt[p] + cmat @ self.qdt[p]
-                                                           - self._panto_load(p, t1))
+                cmat = self._roof(lane, p, self.down[lane, p])
+                dp = self.pm[lane, p] + (1.0 + alpha) * (bb * self.pk[lane, p] + gg * cmat)
+                rp = alpha * self.qg[lane, p] - (1.0 + alpha) * (
+                    self.pk[lane, p] @ self.qt[lane, p] + cmat @ self.qdt[lane, p]
+                    - self._panto_load(lane, p, t1))
                 delta_t = 0.0
-                if self.contact[p] == 1:
-                    nv = self._shape(p, t1)
-                    dofs = self._elem_dofs(self.elem[p])
-                    wire = self._static_height(p, t1)
-                    for kk in ti.static(range(4)):
-                        wire += nv[kk] * self.vt[dofs[kk] + PAD]
-                    delta_t = self.head_base[p] + self.qt[p][0] - wire
+                if self.contact[lane, p] == 1:
+                    wire = self._wire_height(lane, p, t1, self.vt)
+                    delta_t = self.head_base[lane, p] + self.qt[lane, p][0] - wire
                     dp[0, 0] += kappa
-                    rp[0] -= (1.0 + alpha) * self.prm[6] * delta_t
+                    rp[0] -= (1.0 + alpha) * kc * delta_t
                 dinv = dp.inverse()
                 up = dinv @ rp
-                self.ap[p] = up
-                if self.contact[p] == 1 and k < MAX_ACTIVE:
+                self.ap[lane, p] = up
+                if self.contact[lane, p] == 1 and k < MAX_ACTIVE:
                     h0 = dinv[0, 0]
-                    self.act[k] = self.nd + p
-                    self.sinv[k] = 1.0 / (kappa * (1.0 - kappa * h0))
-                    self.rho[k] = (1.0 + alpha) * self.prm[6] * delta_t + kappa * up[0]
+                    self.act[lane, k] = self.nd + p
+                    self.sinv[lane, k] = 1.0 / (kappa * (1.0 - kappa * h0))
+                    self.rho[lane, k] = (1.0 + alpha) * kc * delta_t + kappa * up[0]
                     # the coupling term kappa (N^T a) dinv[:, 0] is added after the solve
                     k += 1
             # capacitance system: (S^-1 + U^T Z) c = U^T x + U^T Z rho ; mu = rho - c
             for i in range(k):
-                si = self.act[i]
-                y = self._u_dot_x(si, t1)
+                si = self.act[lane, i]
+                y = self._u_dot_x(lane, si, t1)
                 for j in range(k):
-                    uz = self._u_dot_z(si, self.act[j], t1)
-                    self.cap[i, j] = uz
-                    y += uz * self.rho[j]
-                self.cap[i, i] += self.sinv[i]
-                self.cap[i, k] = y
-            self._solve_capacitance(k)
+                    uz = self._u_dot_z(lane, si, self.act[lane, j], t1)
+                    self.cap[lane, i, j] = uz
+                    y += uz * self.rho[lane, j]
+                self.cap[lane, i, i] += self.sinv[lane, i]
+                self.cap[lane, i, k] = y
+            self._solve_capacitance(lane, k)
             for j in range(k):
-                self.mu[j] = self.rho[j] - self.mu[j]
+                self.mu[lane, j] = self.rho[lane, j] - self.mu[lane, j]
             # new states at the candidate solution
             changed = 0
             for d in range(self.nd):
                 cw, mw = self.d_cw[d], self.d_mw[d]
-                acw, amw = self._a_at(cw, k), self._a_at(mw, k)
-                stretch = (self.vt[mw + PAD] + bb * amw) - (self.vt[cw + PAD] + bb * acw)
-                rate = (self.vdt[mw + PAD] + gg * amw) - (self.vdt[cw + PAD] + gg * acw)
+                acw, amw = self._a_at(lane, cw, k), self._a_at(lane, mw, k)
+                stretch = (self.vt[lane, mw + PAD] + bb * amw) - (self.vt[lane, cw + PAD] + bb * acw)
+                rate = (self.vdt[lane, mw + PAD] + gg * amw) - (self.vdt[lane, cw + PAD] + gg * acw)
                 fl = self.d_f0[d] + self.d_kd[d] * stretch + self.d_cd[d] * rate
                 new = 1 if fl < 0.0 else 0
-                if new != self.slack[d]:
+                if new != self.slack[lane, d]:
                     changed = 1
-                    self.slack[d] = new
+                    self.slack[lane, d] = new
             for p in range(self.np_):
-                nv = self._shape(p, t1)
-                dofs = self._elem_dofs(self.elem[p])
+                nv = self._shape(lane, p, t1)
+                dofs = self._elem_dofs(self.elem[lane, p])
                 na = 0.0
-                wire = self._static_height(p, t1)
+                wire = self._static_height(lane, p, t1)
                 for kk in ti.static(range(4)):
-                    ar = self._a_at(dofs[kk], k)
+                    ar = self._a_at(lane, dofs[kk], k)
                     na += nv[kk] * ar
-                    wire += nv[kk] * (self.vt[dofs[kk] + PAD] + bb * ar)
-                if self.contact[p] == 1:
-                    cmat = self._roof(p, self.down[p])
-                    dp = self.pm[p] + (1.0 + alpha) * (bb * self.pk[p] + gg * cmat)
+                    wire += nv[kk] * (self.vt[lane, dofs[kk] + PAD] + bb * ar)
+                if self.contact[lane, p] == 1:
+                    cmat = self._roof(lane, p, self.down[lane, p])
+                    dp = self.pm[lane, p] + (1.0 + alpha) * (bb * self.pk[lane, p] + gg * cmat)
                     dp[0, 0] += kappa
                     col = dp.inverse()
                     for lv in ti.static(range(3)):
-                        self.ap[p][lv] += kappa * na * col[lv, 0]
-                head = self.head_base[p] + self.qt[p][0] + bb * self.ap[p][0]
+                        self.ap[lane, p][lv] += kappa * na * col[lv, 0]
+                head = self.head_base[lane, p] + self.qt[lane, p][0] + bb * self.ap[lane, p][0]
                 pen = head - wire
                 new_c = 0
-                if self._on_line(p, t1) == 1 and self.prm[6] > 0.0 and (self.iprm[0] == 1
-                                                                   or pen > 0.0):
+                if self._on_line(lane, p, t1) == 1 and kc > 0.0 and (self.liprm[lane, 0] == 1
+                                                                    or pen > 0.0):
                     new_c = 1
-                lo = self.low[p]
-                new_d = 1 if (self.qdt[p][lo] + gg * self.ap[p][lo]) < 0.0 else 0
-                if new_c != self.contact[p] or new_d != self.down[p]:
+                lo = self.low[lane, p]
+                new_d = 1 if (self.qdt[lane, p][lo] + gg * self.ap[lane, p][lo]) < 0.0 else 0
+                if new_c != self.contact[lane, p] or new_d != self.down[lane, p]:
                     changed = 1
-                    self.contact[p] = new_c
-                    self.down[p] = new_d
-                self.fc_now[p] = 0.0
+                    self.contact[lane, p] = new_c
+                    self.down[lane, p] = new_d
+                self.fc_now[lane, p] = 0.0
                 if new_c == 1:
-                    self.fc_now[p] = self.prm[6] * pen
+                    self.fc_now[lane, p] = kc * pen
             if changed == 0:
                 converged = 1
-        if converged == 0 and self.status[1] == 0:
-            self.status[1] = 2
-            self.status[2] = step + 1
-        if it > self.status[3]:
-            self.status[3] = it
+        if converged == 0 and self.status[lane, 1] == 0:
+            self.status[lane, 1] = 2
+            self.status[lane, 2] = step + 1
+        if it > self.status[lane, 3]:
+            self.status[lane, 3] = it
         # final update: a = x + Z mu, then v, vd, g
         for j in range(k):
-            slot = self.act[j]
-            for r in range(self.zlo[slot], self.zhi[slot]):
-                self.x[r + PAD] += self.mu[j] * self.zwin[slot, r - self.zlo[slot]]
+            slot = self.act[lane, j]
+            if slot < self.nd:
+                for r in range(self.dlo[slot], self.dhi[slot]):
+                    self.x[lane, r + PAD] += self.mu[lane, j] * self.dwin[slot, r - self.dlo[slot]]
+            else:
+                p = slot - self.nd
+                for r in range(self.clo[lane, p], self.chi[lane, p]):
+                    self.x[lane, r + PAD] += self.mu[lane, j] * self.cwin[lane, p,
+                                                                          r - self.clo[lane, p]]
         # one pass: a, v, vd, and the history term g = (alpha g - M a) / (1 + alpha) HB rows
         # behind, with the accelerations of rows j-HB..j+HB in a register window
         wa = ti.Vector.zero(ti.f64, BW)
         for i in range(PAD, PAD + n + HB):
             ai = 0.0
             if i < PAD + n:
-                ai = self.x[i]
-                self.a[i] = ai
-                self.v[i] = self.vt[i] + bb * ai
-                self.vd[i] = self.vdt[i] + gg * ai
+                ai = self.x[lane, i]
+                self.a[lane, i] = ai
+                self.v[lane, i] = self.vt[lane, i] + bb * ai
+                self.vd[lane, i] = self.vdt[lane, i] + gg * ai
             banded.shift_in(wa, ai)
             j = i - HB
             if j >= PAD:
-                self.g[j] = (alpha * self.g[j] - banded.window_row(self.mband, j, wa)) \
+                self.g[lane, j] = (alpha * self.g[lane, j] - banded.window_row(self.mband, j, wa)) \
                     / (1.0 + alpha)
         for p in range(self.np_):
-            self.q[p] = self.qt[p] + bb * self.ap[p]
-            self.qd[p] = self.qdt[p] + gg * self.ap[p]
-            self.qa[p] = self.ap[p]
-            self.qg[p] = (alpha * self.qg[p] - self.pm[p] @ self.ap[p]) / (1.0 + alpha)
-        self.status[0] = step + 1
+            self.q[lane, p] = self.qt[lane, p] + bb * self.ap[lane, p]
+            self.qd[lane, p] = self.qdt[lane, p] + gg * self.ap[lane, p]
+            self.qa[lane, p] = self.ap[lane, p]
+            self.qg[lane, p] = (alpha * self.qg[lane, p] - self.pm[lane, p] @ self.ap[lane, p]) \
+                / (1.0 + alpha)
+        self.status[lane, 0] = step + 1
         return it
 
     @ti.func
-    def _record(self, row: ti.i32, iterations: ti.i32):
-        t = self.status[0] * self.prm[1]
-        self.samples[row, ti.static(self.col["time"])] = t
+    def _record(self, lane: ti.i32, row: ti.i32, iterations: ti.i32):
+        t = self.status[lane, 0] * self.prm[1]
+        self.samples[lane, row, ti.static(self.col["time"])] = t
         for p in range(self.np_):
-            x = self.prm[8] + self.prm[7] * t - self.offset[p]
-            self.samples[row, ti.static(self.col["position"]) + p] = x
-            self.samples[row, ti.static(self.col["contact_force"]) + p] = self.fc_now[p]
-            self.samples[row, ti.static(self.col["head_height"]) + p] = self.head_base[p] + self.q[p][0]
+            self.samples[lane, row, ti.static(self.col["position"]) + p] = self._x_of(lane, p, t)
+            self.samples[lane, row, ti.static(self.col["contact_force"]) + p] = self.fc_now[lane, p]
+            self.samples[lane, row, ti.static(self.col["head_height"]) + p] = self.head_base[lane, p] \
+                + self.q[lane, p][0]
             for lv in ti.static(range(3)):
-                self.samples[row, ti.static(self.col["levels"]) + 3 * p + lv] = self.q[p][lv]
+                self.samples[lane, row, ti.static(self.col["levels"]) + 3 * p + lv] = self.q[lane, p][lv]
         for i in range(self.n_sup):
-            self.samples[row, ti.static(self.col["support_uplift"]) + i] = self.v[self.sup[i] + PAD]
+            uplift = self.v[lane, self.sup[i] + PAD]
+            self.samples[lane, row, ti.static(self.col["support_uplift"]) + i] = uplift
         for i in range(self.n_points):
             dofs = self.pr_dof[i]
             nv = self.pr_n[i]
             dsp, vel, acc = 0.0, 0.0, 0.0
             for k in ti.static(range(4)):
-                dsp += nv[k] * self.v[dofs[k] + PAD]
-                vel += nv[k] * self.vd[dofs[k] + PAD]
-                acc += nv[k] * self.a[dofs[k] + PAD]
-            self.samples[row, ti.static(self.col["point_displacement"]) + i] = dsp
-            self.samples[row, ti.static(self.col["point_velocity"]) + i] = vel
-            self.samples[row, ti.static(self.col["point_acceleration"]) + i] = acc
+                dsp += nv[k] * self.v[lane, dofs[k] + PAD]
+                vel += nv[k] * self.vd[lane, dofs[k] + PAD]
+                acc += nv[k] * self.a[lane, dofs[k] + PAD]
+            self.samples[lane, row, ti.static(self.col["point_displacement"]) + i] = dsp
+            self.samples[lane, row, ti.static(self.col["point_velocity"]) + i] = vel
+            self.samples[lane, row, ti.static(self.col["point_acceleration"]) + i] = acc
         for i in range(self.n_rec_drop):
             d = self.rec_drop[i]
             cw, mw = self.d_cw[d] + PAD, self.d_mw[d] + PAD
-            fl = self.d_f0[d] + self.d_kd[d] * (self.v[mw] - self.v[cw]) \
-                + self.d_cd[d] * (self.vd[mw] - self.vd[cw])
-            taut = 1 - self.slack[d]
-            self.samples[row, ti.static(self.col["dropper_force"]) + i] = ti.max(fl, 0.0) * taut
-            self.samples[row, ti.static(self.col["dropper_slack"]) + i] = self.slack[d]
+            fl = self.d_f0[d] + self.d_kd[d] * (self.v[lane, mw] - self.v[lane, cw]) \
+                + self.d_cd[d] * (self.vd[lane, mw] - self.vd[lane, cw])
+            taut = 1 - self.slack[lane, d]
+            self.samples[lane, row, ti.static(self.col["dropper_force"]) + i] = ti.max(fl, 0.0) * taut
+            self.samples[lane, row, ti.static(self.col["dropper_slack"]) + i] = self.slack[lane, d]
         for i in range(self.n_strain):
             j = self.n_points + i
             dofs = self.pr_dof[j]
             curv, slope = 0.0, 0.0
             for k in ti.static(range(4)):
-                curv += self.pr_nxx[j][k] * self.v[dofs[k] + PAD]
-                slope += self.pr_nx[j][k] * self.v[dofs[k] + PAD]
-            self.samples[row, ti.static(self.col["strain"]) + i] = -curv * self.prm[9] + 0.5 * slope * slope
+                curv += self.pr_nxx[j][k] * self.v[lane, dofs[k] + PAD]
+                slope += self.pr_nx[j][k] * self.v[lane, dofs[k] + PAD]
+            strain = -curv * self.prm[6] + 0.5 * slope * slope
+            self.samples[lane, row, ti.static(self.col["strain"]) + i] = strain
         count = 0
         for d in range(self.nd):
-            count += self.slack[d]
-        self.samples[row, ti.static(self.col["slack_count"])] = count
-        self.samples[row, ti.static(self.col["iterations"])] = iterations
+            count += self.slack[lane, d]
+        self.samples[lane, row, ti.static(self.col["slack_count"])] = count
+        self.samples[lane, row, ti.static(self.col["iterations"])] = iterations
 
     @ti.kernel
-    def _advance(self, n_steps: ti.i32) -> ti.i32:
-        """Advance n_steps; returns the number of samples written to the buffer."""
-        self.status[4] = 0
-        ti.loop_config(serialize=True)
-        for k in range(n_steps):
-            if self.status[1] == 0:
-                it = self._step()
-                for p in range(self.np_):
-                    self.fc_steps[k, p] = self.fc_now[p]
-                if self.status[0] % self.iprm[1] == 0:
-                    self._record(self.status[4], it)
-                    self.status[4] += 1
-        return self.status[4]
+    def _advance(self, n_steps: ti.i32):
+        """Advance every lane up to n_steps (a lane stops at its own end or on an error)."""
+        # Taichi's CPU backend hands a parallel loop out in blocks of CPU_BLOCK iterations
+        # (loop_config(block_dim) is not honoured there), so lane l is iteration l * CPU_BLOCK:
+        # one lane per block, the blocks spread over the threads.
+        for task in range(self.lanes * CPU_BLOCK):
+            if task % CPU_BLOCK == 0:
+                lane = task // CPU_BLOCK
+                self.status[lane, 4] = 0
+                for k in range(n_steps):
+                    if self.status[lane, 1] == 0 and self.status[lane, 0] < self.liprm[lane, 2]:
+                        it = self._step(lane)
+                        for p in range(self.np_):
+                            self.fc_steps[lane, k, p] = self.fc_now[lane, p]
+                        if self.status[lane, 0] % self.liprm[lane, 1] == 0:
+                            self._record(lane, self.status[lane, 4], it)
+                            self.status[lane, 4] += 1
 
     @ti.kernel
     def _record_now(self):
-        ti.loop_config(serialize=True)
-        for _ in range(1):
-            self._record(0, 0)
+        for lane in range(self.lanes):
+            self._record(lane, 0, 0)
 
     @ti.kernel
     def _contact_force_now(self):
-        ti.loop_config(serialize=True)
-        for p in range(self.np_):
-            self.fc_now[p] = 0.0
-            if self.contact[p] == 1:
-                t = self.status[0] * self.prm[1]
-                nv = self._shape(p, t)
-                dofs = self._elem_dofs(self.elem[p])
-                wire = self._static_height(p, t)
-                for kk in ti.static(range(4)):
-                    wire += nv[kk] * self.v[dofs[kk] + PAD]
-                self.fc_now[p] = self.prm[6] * (self.head_base[p] + self.q[p][0] - wire)
+        for lane in range(self.lanes):
+            for p in range(self.np_):
+                self.fc_now[lane, p] = 0.0
+                if self.contact[lane, p] == 1:
+                    t = self.status[lane, 0] * self.prm[1]
+                    wire = self._wire_height(lane, p, t, self.v)
+                    self.fc_now[lane, p] = self.lprm[lane, 0] * (
+                        self.head_base[lane, p] + self.q[lane, p][0] - wire)
 
     # ------------------------------------------------------------------ public
 
-    def initial_sample(self) -> tuple[np.ndarray, np.ndarray]:
+    def initial_sample(self, lane: int = 0) -> tuple[np.ndarray, np.ndarray]:
+        return self.initial_samples()[lane]
+
+    def initial_samples(self) -> list[tuple[np.ndarray, np.ndarray]]:
+        """(first sample row, contact forces) of every lane at its current step."""
         self._contact_force_now()
         self._record_now()
-        return self.samples.to_numpy()[:1].copy(), self.fc_now.to_numpy()[None, : self.np_]
+        samples, fc = self.samples.to_numpy(), self.fc_now.to_numpy()
+        return [(samples[lane, :1].copy(), fc[lane, None, : self.np_].copy())
+                for lane in range(self.lanes)]
 
     def advance(self, n_steps: int) -> tuple[np.ndarray, np.ndarray]:
-        """Advance up to chunk_steps steps; returns (samples, per-step contact forces)."""
+        """Advance up to chunk_steps steps; returns lane 0's (samples, per-step contact forces)."""
+        return self.advance_lanes(n_steps)[0]
+
+    def advance_lanes(self, n_steps: int) -> list[tuple[np.ndarray, np.ndarray]]:
+        """Advance every lane up to n_steps; (samples, per-step contact forces) of each lane."""
         if n_steps > self.chunk_steps:
             raise ValueError("n_steps exceeds the buffer")
-        start = int(self.status[0])
-        n_samples = self._advance(n_steps)
-        done = int(self.status[0]) - start
-        return (self.samples.to_numpy()[:n_samples].copy(),
-                self.fc_steps.to_numpy()[:done, : self.np_].copy())
+        start = self.status.to_numpy()[:, 0].copy()
+        self._advance(n_steps)
+        status = self.status.to_numpy()
+        samples, fc = self.samples.to_numpy(), self.fc_steps.to_numpy()
+        out = []
+        for lane in range(self.lanes):
+            done = int(status[lane, 0] - start[lane])
+            out.append((samples[lane, : status[lane, 4]].copy(),
+                        fc[lane, :done, : self.np_].copy()))
+        return out
+
+    def lane_error(self, lane: int) -> tuple[int, int]:
+        """(code, step): 1 = too many active constraints, 2 = states did not settle."""
+        return int(self.status[lane, 1]), int(self.status[lane, 2])
 
     @property
     def error(self) -> tuple[int, int]:
-        """(code, step): 1 = too many active constraints, 2 = states did not settle."""
-        return int(self.status[1]), int(self.status[2])
+        return self.lane_error(0)
+
+    def stop_lane(self, lane: int) -> None:
+        """Stop stepping a lane (code 3): its trouble was found outside the kernel."""
+        if int(self.status[lane, 1]) == 0:
+            self.status[lane, 1] = 3
+            self.status[lane, 2] = int(self.status[lane, 0])
+
+    def lane_step(self, lane: int) -> int:
+        return int(self.status[lane, 0])
 
     @property
     def step_index(self) -> int:
-        return int(self.status[0])
+        return self.lane_step(0)
+
+    @property
+    def max_iterations_seen(self) -> int:
+        return int(self.status.to_numpy()[:, 3].max())
 
 
 def structure_key(model: Model, chunk_steps: int) -> tuple:
@@ -769,23 +865,51 @@ def structure_key(model: Model, chunk_steps: int) -> tuple:
             model.stations.n, half_width, chunk_steps)
 
 
+def shared_signature(model: Model) -> str:
+    """A digest of what lanes of one batch share: catenary, statics, time step, outputs.
+
+    Models with equal signatures may differ in speed, start, pantographs, contact stiffness,
+    load amplitudes and duration.
+    """
+    import hashlib
+
+    h = hashlib.sha1()
+    for a in (model.mass, model.stiffness, model.damping):
+        csr = sp.csr_matrix(a)
+        for part in (csr.indptr, csr.indices, csr.data):
+            h.update(np.ascontiguousarray(part).tobytes())
+    arrays = [model.fixed, model.stations.x, model.static.contact_v, model.static.contact_theta,
+              model.dropper_cw, model.dropper_mw, model.dropper_kd, model.dropper_cd,
+              model.dropper_f0, model.support_cw, model.load_dof, model.load_kind,
+              model.recorded_droppers]
+    for a in arrays:
+        h.update(np.ascontiguousarray(a).tobytes())
+    h.update(repr((model.hht, model.probes, model.strain_probes, model.strain_distance,
+                   model.max_iterations, model.n_pantographs)).encode())
+    return h.hexdigest()
+
+
 _SOLVERS: dict[tuple, TaichiSolver] = {}
 _MAX_CACHED = 4
 
 
-def make_solver(model: Model, chunk_steps: int, state: State | None = None) -> TaichiSolver:
-    """A solver for the model, reusing compiled kernels of an earlier model of equal structure.
+def make_solver(model: Model | list[Model], chunk_steps: int,
+                state: State | list[State] | None = None) -> TaichiSolver:
+    """A solver for a model (or a batch of lanes), reusing compiled kernels of equal structure.
 
-    A reused solver is re-bound, so at most one model per structure is live at a time.
+    A reused solver is re-bound, so at most one model (batch) per structure is live at a time.
     """
-    key = structure_key(model, chunk_steps)
+    models = [model] if isinstance(model, Model) else list(model)
+    key = structure_key(models[0], chunk_steps) + (len(models),)
     solver = _SOLVERS.get(key)
     if solver is None:
-        solver = TaichiSolver(model, chunk_steps)
+        solver = TaichiSolver(models, chunk_steps)
         if len(_SOLVERS) >= _MAX_CACHED:
             _SOLVERS.pop(next(iter(_SOLVERS)))
         _SOLVERS[key] = solver
     else:
-        solver.bind(model)
-    solver.load_state(initial_state(model) if state is None else state)
+        solver.bind(models)
+    if state is None:
+        state = [initial_state(m) for m in models]
+    solver.load_state(state)
     return solver

@@ -27,12 +27,16 @@ def test_banded_solve_and_matvec_kernels(taichi):
     g.from_numpy(fwd)
     h = ti.field(ti.f64, shape=len(bwd))
     h.from_numpy(bwd)
-    y = ti.field(ti.f64, shape=n + 2 * PAD)
-    buf = np.zeros(n + 2 * PAD)
-    buf[PAD:PAD + n] = rhs
+    y = ti.field(ti.f64, shape=(2, n + 2 * PAD))  # two lanes share the factor
+    buf = np.zeros((2, n + 2 * PAD))
+    buf[0, PAD:PAD + n] = rhs
+    buf[1, PAD:PAD + n] = 2.0 * rhs[::-1]
     y.from_numpy(buf)
     banded.solve_kernel(g, h, y, n)
-    assert np.allclose(y.to_numpy()[PAD:PAD + n], expected, rtol=1e-12)
+    assert np.allclose(y.to_numpy()[0, PAD:PAD + n], expected, rtol=1e-12)
+    second = np.linalg.solve(a.toarray(), 2.0 * rhs[::-1])
+    assert np.allclose(y.to_numpy()[1, PAD:PAD + n], second, rtol=1e-12)
+    buf = buf[0]
     band = ti.field(ti.f64, shape=len(banded.full_band(a)))
     band.from_numpy(banded.full_band(a))
     x = ti.field(ti.f64, shape=n + 2 * PAD)

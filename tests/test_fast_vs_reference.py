@@ -60,8 +60,8 @@ def test_window_columns_equal_full_solves(taichi, small_case):
     solver = make_solver(model, 2000)
     d0 = effective_matrix(model).tocsc()
     lu = spla.splu(d0)
-    win = solver.zwin.to_numpy()
-    lo, hi = solver.zlo.to_numpy(), solver.zhi.to_numpy()
+    win = solver.dwin.to_numpy()
+    lo, hi = solver.dlo.to_numpy(), solver.dhi.to_numpy()
     for d in (0, model.n_droppers // 2, model.n_droppers - 1):
         e = np.zeros(model.n_catenary)
         e[model.dropper_mw[d]], e[model.dropper_cw[d]] = 1.0, -1.0

@@ -1,6 +1,7 @@
 """Sweeps on a real local Dask cluster with 2 workers; restart skips finished scenarios."""
 
 import csv
+import dataclasses
 
 import h5py
 import pytest
@@ -67,6 +68,11 @@ def test_sweep_on_a_local_cluster_and_restart(sweep_file, monkeypatch):
     again = run_sweep(load_sweep(sweep_file), n_workers=2)
     assert all(r["skipped"] for r in again)
     assert [r["p0_std_N"] for r in again] == [r["p0_std_N"] for r in rows]
+    # the default run batched 2 scenarios per kernel on each worker; one at a time agrees
+    single = run_sweep(dataclasses.replace(sweep, output_dir=sweep_file.parent / "single"),
+                       n_workers=2, lanes=1)
+    for q in ("p0_mean_N", "p0_std_N", "p0_max_N", "p0_max_uplift_at_supports_mm"):
+        assert [r[q] for r in single] == [r[q] for r in rows], q
 
 
 def test_sweep_file_errors(tmp_path, sweep_file):

@@ -1,0 +1,74 @@
+"""Scenarios per hour for the 24-point EN 50318 speed sweep: batched lanes against one at a time.
+
+Runs the bundled sweep (configs/sweep_en50318_speed.toml, 160-344 km/h) on a local Dask
+cluster, in one process, side by side:
+
+* ``one-at-a-time``: 2 workers, each scenario its own kernel (``--lanes 1``);
+* ``batched-2x12``: 2 workers, each running 12 scenarios as lanes of one kernel (the default);
+* ``batched-1x24``: 1 worker with 2 Taichi threads, all 24 scenarios as lanes of one kernel.
+
+Every mode starts from empty output directories and includes everything a user waits for
+(cluster start, model build, compilation, stepping, files, summary). Writes
+benchmarks/results/bench_sweep.json.
+
+    python benchmarks/bench_sweep.py [--modes one-at-a-time,batched-2x12,batched-1x24]
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import shutil
+import tempfile
+import time
+from pathlib import Path
+
+from bench_step import machine
+
+MODES = {"one-at-a-time": (2, 1), "batched-2x12": (2, None), "batched-1x24": (1, None)}
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--modes", default=",".join(MODES))
+    ap.add_argument("--sweep", default=None, help="sweep file (default: the bundled speed sweep)")
+    args = ap.parse_args()
+
+    from taichi_ocl.config import BUNDLED
+    from taichi_ocl.sweep import load_sweep, run_sweep
+
+    sweep = load_sweep(args.sweep or BUNDLED / "sweep_en50318_speed.toml")
+    n = len(sweep.scenarios)
+    res = {"sweep": str(sweep.base), "scenarios": n, "machine": machine(), "modes": {}}
+    reference_rows = None
+    for mode in args.modes.split(","):
+        workers, lanes = MODES[mode]
+        tmp = Path(tempfile.mkdtemp(prefix=f"bench_sweep_{mode}_"))
+        t0 = time.perf_counter()
+        rows = run_sweep(dataclasses.replace(sweep, output_dir=tmp), n_workers=workers,
+                         lanes=lanes)
+        wall = time.perf_counter() - t0
+        shutil.rmtree(tmp, ignore_errors=True)
+        assert all(r["complete"] for r in rows), [r["message"] for r in rows if not r["complete"]]
+        means = [r["p0_mean_N"] for r in rows]
+        if reference_rows is None:
+            reference_rows = means
+        res["modes"][mode] = {"workers": workers, "lanes_per_kernel": lanes or -(-n // workers),
+                              "wall_s": wall, "scenarios_per_hour": n * 3600.0 / wall,
+                              "same_results_as_first_mode": means == reference_rows}
+        print(f"{mode:14s} {workers} worker(s): {wall:7.1f} s, {n * 3600.0 / wall:7.0f} "
+              f"scenarios/hour, results equal to the first mode: {means == reference_rows}",
+              flush=True)
+    base = res["modes"].get("one-at-a-time")
+    if base:
+        for mode, r in res["modes"].items():
+            r["speedup_over_one_at_a_time"] = base["wall_s"] / r["wall_s"]
+            print(f"{mode:14s} {r['speedup_over_one_at_a_time']:.2f}x one at a time")
+    out = Path(__file__).parent / "results"
+    out.mkdir(exist_ok=True)
+    (out / "bench_sweep.json").write_text(json.dumps(res, indent=2))
+
+
+if __name__ == "__main__":
+    main()
