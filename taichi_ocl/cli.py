@@ -12,21 +12,51 @@ from .config import BUNDLED, ConfigError, RunConfig, describe, load_case
 DEFAULT_CASE = BUNDLED / "en50318_250.toml"
 
 
+def _role(m, p: int) -> str:
+    """'leading' / 'trailing' within its train (EN 50367 multiple operation)."""
+    same = [q for q in range(m.n_pantographs) if m.panto_train[q] == m.panto_train[p]]
+    if len(same) == 1:
+        return ""
+    return "leading" if p == same[0] else "trailing"
+
+
+def _stat_row(name: str, s) -> str:
+    return (f"{name[:27]:<28}{s.mean_N:8.1f}{s.std_N:8.1f}{s.mean_plus_3std_N:8.1f}"
+            f"{s.mean_minus_3std_N:8.1f}{s.max_N:8.1f}{s.min_N:8.1f}"
+            f"{s.contact_loss_percent:7.2f}{s.max_uplift_at_supports_mm:8.1f}"
+            f"{s.target_mean_N:8.1f}")
+
+
 def format_statistics(results) -> str:
     m = results.model
+    trains = m.case.run.all_trains()
+    speeds = ", ".join(f"{t.speed_km_h:g}" for t in trains)
     lines = [f"Contact force over the analysed section {m.section[0]:g}-{m.section[1]:g} m "
-             f"(0-{m.case.run.analysis.filter_cutoff_Hz:g} Hz, zero phase), "
-             f"{m.case.run.train.speed_km_h:g} km/h:"]
+             f"(0-{m.case.run.analysis.filter_cutoff_Hz:g} Hz, zero phase), {speeds} km/h:"]
     head = (f"{'pantograph':<28}{'mean':>8}{'std':>8}{'m+3s':>8}{'m-3s':>8}{'max':>8}"
             f"{'min':>8}{'loss%':>7}{'uplift':>8}{'target':>8}")
-    lines += [head, f"{'':<28}{'N':>8}{'N':>8}{'N':>8}{'N':>8}{'N':>8}{'N':>8}{'':>7}"
-              f"{'mm':>8}{'N':>8}"]
+    units = (f"{'':<28}{'N':>8}{'N':>8}{'N':>8}{'N':>8}{'N':>8}{'N':>8}{'':>7}"
+             f"{'mm':>8}{'N':>8}")
+    lines += [head, units]
+
+    def label(p):
+        role = _role(m, p)
+        train = f"t{m.panto_train[p]} " if len(trains) > 1 else ""
+        return f"{p}: {train}{role + ' ' if role else ''}{m.case.pantographs[p].name}"
+
     for p, s in enumerate(results.statistics()):
-        name = f"{p}: {m.case.pantographs[p].name}"[:27]
-        lines.append(f"{name:<28}{s.mean_N:8.1f}{s.std_N:8.1f}{s.mean_plus_3std_N:8.1f}"
-                     f"{s.mean_minus_3std_N:8.1f}{s.max_N:8.1f}{s.min_N:8.1f}"
-                     f"{s.contact_loss_percent:7.2f}{s.max_uplift_at_supports_mm:8.1f}"
-                     f"{s.target_mean_N:8.1f}")
+        lines.append(_stat_row(label(p), s))
+    if len(m.sections) > 1:
+        lines.append("Per tension section (its running stretch inside the analysed section):")
+        for k, row in enumerate(results.section_statistics()):
+            for p, s in enumerate(row):
+                if s is not None:
+                    lines.append(_stat_row(f"  section {k}, pantograph {p}", s))
+        frozen = results.extras.get("frozen_sections", {})
+        steps = results.extras.get("section_steps")
+        if steps is not None and m.n_steps:
+            lines.append(f"Scheduling: {steps / m.n_steps:.2f} of {len(m.sections)} sections "
+                         f"stepped on average; {len(frozen)} frozen after the train left")
     return "\n".join(lines)
 
 
@@ -43,7 +73,7 @@ def _cmd_run(args) -> int:
         out = Path(args.output) if args.output else Path(f"{config.stem}.h5")
     try:
         results = simulate(case, output=out, backend=args.backend, progress=not args.quiet,
-                           resume=bool(args.resume))
+                           resume=bool(args.resume), keep_samples=False)
     except SimulationError as exc:
         print(f"taichi-ocl: run stopped: {exc}; what was computed is in {out}", file=sys.stderr)
         return 3

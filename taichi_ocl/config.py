@@ -238,6 +238,12 @@ class LineConfig:
         factory=tuple)
     span_dropper_positions_m: tuple[tuple[float, ...], ...] | None = param(
         "m", "per-span dropper layouts (one list per span), replacing dropper_positions_m", None)
+    span_pattern_m: tuple[float, ...] | None = param(
+        "m", "span lengths repeated cyclically over the spans, replacing span_length_m for the "
+        "lengths (span_length_m stays the nominal span)", None, lo=0.0, lo_open=True)
+    dropper_pattern_m: tuple[tuple[float, ...], ...] | None = param(
+        "m", "dropper layouts repeated cyclically over the spans (the i-th layout goes with the "
+        "i-th span of span_pattern_m), replacing dropper_positions_m", None)
     presag_ratio: float = param("", "contact-wire sag at mid-span / span length (e.g. 1/2000)",
                                 0.0, lo=0.0, hi=0.05)
     system_height_m: float = param("m", "messenger-wire height above the contact wire at supports",
@@ -257,13 +263,25 @@ class LineConfig:
                 len(self.span_dropper_positions_m) != self.n_spans:
             raise _fail(ctx, f"{prefix}span_dropper_positions_m",
                         len(self.span_dropper_positions_m), f"{self.n_spans} lists, one per span")
+        if self.span_dropper_positions_m is not None and self.dropper_pattern_m is not None:
+            raise ConfigError(f"{ctx}: give either '{prefix}span_dropper_positions_m' or "
+                              f"'{prefix}dropper_pattern_m', not both")
+        if self.dropper_pattern_m is not None and not self.dropper_pattern_m:
+            raise _fail(ctx, f"{prefix}dropper_pattern_m", [], "at least one layout", "m")
+        if self.span_pattern_m is not None and not self.span_pattern_m:
+            raise _fail(ctx, f"{prefix}span_pattern_m", [], "at least one span length", "m")
+        lengths = self.span_lengths()
         for s, pos in enumerate(self.layouts()):
-            key = (f"{prefix}span_dropper_positions_m[{s}]" if self.span_dropper_positions_m
-                   else f"{prefix}dropper_positions_m")
+            if self.span_dropper_positions_m:
+                key = f"{prefix}span_dropper_positions_m[{s}]"
+            elif self.dropper_pattern_m:
+                key = f"{prefix}dropper_pattern_m[{s % len(self.dropper_pattern_m)}]"
+            else:
+                key = f"{prefix}dropper_positions_m"
             for i, x in enumerate(pos):
-                if not 0.0 < x < self.span_length_m:
+                if not 0.0 < x < lengths[s]:
                     raise _fail(ctx, f"{key}[{i}]", x,
-                                f"a position strictly inside the span (0, {self.span_length_m})", "m")
+                                f"a position strictly inside span {s} (0, {lengths[s]})", "m")
             if any(b <= a for a, b in zip(pos, pos[1:], strict=False)):
                 raise _fail(ctx, key, list(pos), "strictly increasing positions", "m")
         pos = [x for layout in self.layouts() for x in layout]
@@ -277,17 +295,121 @@ class LineConfig:
 
     @property
     def length_m(self) -> float:
-        return self.n_spans * self.span_length_m
+        return float(sum(self.span_lengths()))
+
+    def span_lengths(self) -> tuple[float, ...]:
+        """Length of every span (the pattern cycled, or span_length_m throughout)."""
+        if self.span_pattern_m is not None:
+            pat = self.span_pattern_m
+            return tuple(pat[s % len(pat)] for s in range(self.n_spans))
+        return (self.span_length_m,) * self.n_spans
+
+    def span_starts(self) -> tuple[float, ...]:
+        """Position of every span's first support, from the line start (m)."""
+        out, x = [], 0.0
+        for length in self.span_lengths():
+            out.append(x)
+            x += length
+        return tuple(out)
 
     def layouts(self) -> tuple[tuple[float, ...], ...]:
         """Dropper positions of every span, measured from the span's first support."""
         if self.span_dropper_positions_m is not None:
             return self.span_dropper_positions_m
+        if self.dropper_pattern_m is not None:
+            pat = self.dropper_pattern_m
+            return tuple(pat[s % len(pat)] for s in range(self.n_spans))
         return (self.dropper_positions_m,) * self.n_spans
+
+    # a line of one tension section (see SectionedLine)
+    def section_list(self) -> tuple[LineConfig, ...]:
+        return (self,)
+
+    def section_starts(self) -> tuple[float, ...]:
+        return (0.0,)
+
+    @property
+    def overlap_spans(self) -> int:
+        return 0
 
     @property
     def n_droppers(self) -> int:
         return sum(len(layout) for layout in self.layouts())
+
+
+@dataclass(frozen=True, kw_only=True)
+class SectionedLine:
+    """A line of tension sections joined by overlaps.
+
+    Section k + 1 starts ``overlap_spans`` spans before section k ends: those spans (their
+    supports are shared) carry both contact wires. The wire leaving service rises smoothly from
+    the overlap's middle to ``overlap_rise_m`` at its anchor support; the wire taking over
+    falls from ``overlap_rise_m`` at its own anchor support to running height at the middle.
+    The rise is geometric (shorter droppers, higher registration): it changes the static
+    height under the pantograph, not the wires' stiffness.
+    """
+
+    name: str = param("", "description", "")
+    sections: tuple[LineConfig, ...] = param("", "the tension sections, in line order")
+    overlap_spans: int = param("", "spans shared by consecutive sections", 3, lo=1)
+    overlap_rise_m: float = param("m", "height of the out-of-running contact wire at its anchor "
+                                  "support above the running wire", 0.3, lo=0.0)
+    provenance: dict | None = param("", "free-form source notes, copied into the output", None)
+
+    def check(self, ctx: str, path: str) -> None:
+        prefix = f"{path}." if path else ""
+        if len(self.sections) < 1:
+            raise _fail(ctx, f"{prefix}sections", [], "at least one section")
+        for k, sec in enumerate(self.sections):
+            if len(self.sections) > 1 and sec.n_spans < 2 * self.overlap_spans:
+                raise _fail(ctx, f"{prefix}sections[{k}].n_spans", sec.n_spans,
+                            f"at least 2 x overlap_spans = {2 * self.overlap_spans} spans, so "
+                            "that overlaps do not overlap each other")
+        for k in range(len(self.sections) - 1):
+            a, b = self.sections[k], self.sections[k + 1]
+            tail = a.span_lengths()[-self.overlap_spans:]
+            head = b.span_lengths()[: self.overlap_spans]
+            if any(abs(x - y) > 1e-9 for x, y in zip(tail, head, strict=True)):
+                raise _fail(ctx, f"{prefix}sections[{k + 1}]", list(head),
+                            f"overlap spans equal to the last {self.overlap_spans} spans of "
+                            f"section {k} {list(tail)} (the supports are shared)", "m")
+
+    def section_list(self) -> tuple[LineConfig, ...]:
+        return self.sections
+
+    def section_starts(self) -> tuple[float, ...]:
+        """Position of every section's first support along the line (m)."""
+        out, x = [0.0], 0.0
+        for k in range(len(self.sections) - 1):
+            starts = self.sections[k].span_starts()
+            x += starts[len(starts) - self.overlap_spans]
+            out.append(x)
+        return tuple(out)
+
+    # summary properties, so that code written for one section reads a whole line
+    @property
+    def length_m(self) -> float:
+        return self.section_starts()[-1] + self.sections[-1].length_m
+
+    @property
+    def n_spans(self) -> int:
+        return sum(s.n_spans for s in self.sections) - self.overlap_spans * (len(self.sections) - 1)
+
+    @property
+    def span_length_m(self) -> float:
+        return self.sections[-1].span_lengths()[-1]
+
+    @property
+    def n_droppers(self) -> int:
+        return sum(s.n_droppers for s in self.sections)
+
+    @property
+    def contact_wire(self) -> WireConfig:
+        return min((s.contact_wire for s in self.sections), key=lambda w: w.wave_speed())
+
+    @property
+    def messenger_wire(self) -> WireConfig | None:
+        return self.sections[0].messenger_wire
 
 
 # ----------------------------------------------------------------------------- pantograph
@@ -382,6 +504,18 @@ class SolverConfig:
     backend: str = param("", "'taichi' (fast) or 'reference' (plain scipy)", "taichi",
                          choices=("taichi", "reference"))
     steps_per_launch: int = param("", "time steps advanced per kernel launch", 2000, lo=1)
+    schedule_sections: bool = param(
+        "", "step only the tension sections a pantograph has reached and whose motion has not "
+        "decayed (false: step every section every step)", True)
+    freeze_displacement_m: float = param(
+        "m", "a section no pantograph is on stops being stepped once every wire displacement "
+        "is below this ...", 1e-4, lo=0.0)
+    freeze_velocity_m_s: float = param("m/s", "... and every wire velocity below this", 1e-3,
+                                       lo=0.0)
+    freeze_behind_m: float | None = param(
+        "m", "also freeze a section once every pantograph is this far past its end, whatever its "
+        "motion (its histories then stop; the pantographs never feel it again, so their contact "
+        "forces are unchanged). Default: only the motion criterion", None, lo=0.0)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -448,7 +582,10 @@ class RunConfig:
 
     name: str = param("", "case name", "")
     line: str = param("", "line file (relative to the run file) or bundled name")
-    train: TrainConfig = param("", "speed and pantographs", factory=lambda: TrainConfig(0.0))
+    train: TrainConfig = param("", "speed and pantographs", factory=lambda: TrainConfig(speed_km_h=0.0))
+    trains: tuple[TrainConfig, ...] = param(
+        "", "several trains, each with its own speed, start and pantographs ([[trains]]), "
+        "instead of 'train'; pantographs are numbered train by train", factory=tuple)
     contact: ContactConfig = param("", "contact law", factory=ContactConfig)
     solver: SolverConfig = param("", "time integration", factory=SolverConfig)
     duration_s: float | None = param("s", "simulated time (default: until the leading pantograph "
@@ -458,6 +595,17 @@ class RunConfig:
     loads: tuple[LoadConfig, ...] = param("", "external point loads", factory=tuple)
     output: OutputConfig = param("", "output selection", factory=OutputConfig)
     analysis: AnalysisConfig = param("", "statistics", factory=AnalysisConfig)
+
+    def check(self, ctx: str, path: str) -> None:
+        if self.trains and self.train.pantographs:
+            raise ConfigError(f"{ctx}: give either 'train' or 'trains', not both")
+
+    def all_trains(self) -> tuple[TrainConfig, ...]:
+        return self.trains if self.trains else (self.train,)
+
+    def placements(self) -> list[tuple[int, PantographPlacement]]:
+        """(train index, placement) of every pantograph, in pantograph order."""
+        return [(t, pl) for t, tr in enumerate(self.all_trains()) for pl in tr.pantographs]
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -503,9 +651,58 @@ def _single_table(data: dict, name: str, path: Path) -> dict:
     return data[name]
 
 
-def load_line(path: str | Path) -> LineConfig:
+def load_line(path: str | Path) -> LineConfig | SectionedLine:
     path = Path(path)
-    return from_table(LineConfig, _single_table(_read_toml(path), "line", path), str(path), "line")
+    return line_from_table(_single_table(_read_toml(path), "line", path), str(path), path.parent)
+
+
+def line_from_table(table: dict, ctx: str, base: Path | None = None
+                    ) -> LineConfig | SectionedLine:
+    """A [line] table: one tension section, or ``sections = [...]`` joined by overlaps.
+
+    A section entry is a table of [line] keys, optionally ``catenary = "file"`` (a [line] file
+    whose keys the entry's keys override, nested tables merged) and ``repeat = N`` (N equal
+    sections in a row).
+    """
+    if not isinstance(table, dict) or "sections" not in table:
+        return from_table(LineConfig, table, ctx, "line")
+    entries = table["sections"]
+    if not isinstance(entries, list) or not entries or not all(isinstance(e, dict)
+                                                               for e in entries):
+        raise _fail(ctx, "line.sections", entries, "a list of section tables ([[line.sections]])")
+    sections = []
+    for k, entry in enumerate(entries):
+        where = f"line.sections[{k}]"
+        entry = dict(entry)
+        repeat = entry.pop("repeat", 1)
+        if isinstance(repeat, bool) or not isinstance(repeat, int) or repeat < 1:
+            raise _fail(ctx, f"{where}.repeat", repeat, "a whole number >= 1")
+        catenary = entry.pop("catenary", None)
+        if catenary is not None:
+            if not isinstance(catenary, str):
+                raise _fail(ctx, f"{where}.catenary", catenary, "a [line] file name")
+            file = _resolve(catenary, base or Path("."))
+            inner = _single_table(_read_toml(file), "line", file)
+            if "sections" in inner:
+                raise _fail(ctx, f"{where}.catenary", catenary, "a file of one tension section")
+            entry = merge(inner, entry)
+        sec = from_table(LineConfig, entry, ctx, where)
+        sections += [sec] * repeat
+    values = {}
+    fields = {f.name: f for f in dataclasses.fields(SectionedLine)}
+    hints = typing.get_type_hints(SectionedLine)
+    for key, value in table.items():
+        if key == "sections":
+            continue
+        if key not in fields:
+            near = difflib.get_close_matches(key, sorted(fields), n=1)
+            hint = f" (did you mean '{near[0]}'?)" if near else ""
+            raise ConfigError(f"{ctx}: unknown key 'line.{key}'{hint}; valid keys here: "
+                              f"{', '.join(sorted(fields))}")
+        values[key] = _convert(ctx, f"line.{key}", value, hints[key], dict(fields[key].metadata))
+    line = SectionedLine(sections=tuple(sections), **values)
+    line.check(ctx, "line")
+    return line
 
 
 def load_pantograph(path: str | Path) -> PantographConfig:
@@ -522,7 +719,7 @@ def load_case(path: str | Path, overrides: dict | None = None) -> Case:
         data = merge(data, overrides)
     run = from_table(RunConfig, data, str(path))
     line = load_line(_resolve(run.line, path.parent))
-    pantos = [load_pantograph(_resolve(pl.model, path.parent)) for pl in run.train.pantographs]
+    pantos = [load_pantograph(_resolve(pl.model, path.parent)) for _, pl in run.placements()]
     return assemble_case(run, line, pantos, str(path))
 
 
@@ -531,14 +728,15 @@ def build_case(run: dict, line: dict, pantographs: list[dict] | tuple = (),
     """A case from plain tables (the [line] and [pantograph] contents), e.g. for tests."""
     run = dict(run)
     run.setdefault("line", "<inline>")
-    train = run.get("train", {"speed_km_h": 0.0})
-    if isinstance(train, dict):  # anything else is reported by the validation below
-        train = dict(train)
-        if pantographs and "pantographs" not in train:
-            train["pantographs"] = [{"model": f"<inline {i}>"} for i in range(len(pantographs))]
-    run["train"] = train
+    if "trains" not in run:
+        train = run.get("train", {"speed_km_h": 0.0})
+        if isinstance(train, dict):  # anything else is reported by the validation below
+            train = dict(train)
+            if pantographs and "pantographs" not in train:
+                train["pantographs"] = [{"model": f"<inline {i}>"} for i in range(len(pantographs))]
+        run["train"] = train
     run_cfg = from_table(RunConfig, run, source)
-    line_cfg = from_table(LineConfig, line, source, "line")
+    line_cfg = line_from_table(line, source)
     pantos = [from_table(PantographConfig, p, source, "pantograph") for p in pantographs]
     return assemble_case(run_cfg, line_cfg, pantos, source)
 
@@ -546,16 +744,19 @@ def build_case(run: dict, line: dict, pantographs: list[dict] | tuple = (),
 def assemble_case(run: RunConfig, line: LineConfig, pantos: list[PantographConfig],
                   source: str) -> Case:
     """Apply per-placement overrides and the checks that need run and line together."""
-    if len(pantos) != len(run.train.pantographs):
-        raise ConfigError(f"{source}: {len(run.train.pantographs)} pantograph placements but "
+    placements = run.placements()
+    if len(pantos) != len(placements):
+        raise ConfigError(f"{source}: {len(placements)} pantograph placements but "
                           f"{len(pantos)} pantograph models")
     out = []
-    for i, (pl, panto) in enumerate(zip(run.train.pantographs, pantos, strict=True)):
+    for (_, pl), panto in zip(placements, pantos, strict=True):
         if pl.static_force_N is not None:
             panto = dataclasses.replace(panto, static_force_N=pl.static_force_N)
         out.append(panto)
-        if i == 0 and pl.offset_m != 0.0:
-            raise _fail(source, "train.pantographs[0].offset_m", pl.offset_m,
+    for t, tr in enumerate(run.all_trains()):
+        key = f"trains[{t}]" if run.trains else "train"
+        if tr.pantographs and tr.pantographs[0].offset_m != 0.0:
+            raise _fail(source, f"{key}.pantographs[0].offset_m", tr.pantographs[0].offset_m,
                         "0 for the leading pantograph", "m")
     case = Case(run=run, line=line, pantographs=tuple(out), source=source)
     check_case(case, source)
@@ -574,18 +775,23 @@ def check_case(case: Case, ctx: str) -> None:
     """Checks that need the run and the line together."""
     run, line = case.run, case.line
     length = line.length_m
-    for i, pl in enumerate(run.train.pantographs):
-        x = run.train.start_position_m - pl.offset_m
-        if not 0.0 <= x <= length:
-            raise _fail(ctx, f"train.pantographs[{i}]", x,
-                        f"a start position on the line [0, {length}]", "m")
+    trains = run.all_trains()
+    for t, tr in enumerate(trains):
+        key = f"trains[{t}]" if run.trains else "train"
+        for i, pl in enumerate(tr.pantographs):
+            x = tr.start_position_m - pl.offset_m
+            if not 0.0 <= x <= length:
+                raise _fail(ctx, f"{key}.pantographs[{i}]", x,
+                            f"a start position on the line [0, {length}]", "m")
+    lead = trains[0]
     end = run.end_position_m
-    if end is not None and not run.train.start_position_m <= end <= length:
+    if end is not None and not lead.start_position_m <= end <= length:
         raise _fail(ctx, "end_position_m", end,
-                    f"a position between the start {run.train.start_position_m} and the line end "
+                    f"a position between the start {lead.start_position_m} and the line end "
                     f"{length}", "m")
-    if run.duration_s is None and run.train.speed_km_h <= 0:
-        raise ConfigError(f"{ctx}: key 'duration_s' is required when train.speed_km_h is 0")
+    if run.duration_s is None and lead.speed_km_h <= 0:
+        raise ConfigError(f"{ctx}: key 'duration_s' is required when the (first) train's "
+                          "speed_km_h is 0")
     for i, ld in enumerate(run.loads):
         if ld.target == "pantograph":
             if ld.pantograph >= len(case.pantographs):

@@ -43,7 +43,7 @@ class Stations:
         return np.diff(self.x)
 
 
-def build_stations(n_spans: int, span_length: float,
+def build_stations(span_lengths: tuple[float, ...],
                    dropper_layouts: tuple[tuple[float, ...], ...], max_element_length: float
                    ) -> Stations:
     """Nodes at every support and dropper; gaps split into equal elements <= max length.
@@ -51,11 +51,12 @@ def build_stations(n_spans: int, span_length: float,
     ``dropper_layouts[s]`` lists the droppers of span s from its first support.
     """
     keys = []
-    for s in range(n_spans):
-        x0 = s * span_length
+    x0 = 0.0
+    for s, length in enumerate(span_lengths):
         keys.append((x0, "support", s))
         keys += [(x0 + d, "dropper", s) for d in dropper_layouts[s]]
-    keys.append((n_spans * span_length, "support", n_spans - 1))
+        x0 += length
+    keys.append((x0, "support", len(span_lengths) - 1))
     xs, support, dropper, dspan = [], [], [], []
     for k, (xk, kind, span) in enumerate(keys):
         if k > 0:

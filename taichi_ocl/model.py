@@ -55,12 +55,47 @@ class Probe:
 
 
 @dataclass(frozen=True)
-class Model:
+class _LineGeometry:
+    """Stations, static shape and tension sections, with the lookups along the line."""
+
+    stations: Stations
+    static: StaticState
+    sections: tuple  #: tuple[Section, ...], line order
+
+    def service_section(self, x: float):
+        """The section whose contact wire is the running wire at x."""
+        for sec in self.sections:
+            if x <= sec.service[1]:
+                return sec
+        return self.sections[-1]
+
+    def contact_sections(self, x: float) -> list:
+        """Sections whose contact wire spans x (two in an overlap)."""
+        return [sec for sec in self.sections if sec.contains(x)]
+
+    def locate(self, x: float, section=None) -> tuple[int, float]:
+        """Global element index and xi of x on a section's wire (default: the running wire)."""
+        sec = section if section is not None else self.service_section(x)
+        s0, s1 = sec.stations
+        e, xi = locate(self.stations.x[s0:s1], x)
+        return e + s0, xi
+
+    def static_height(self, x: float, section=None) -> float:
+        """Static CW height v0 at x (seed Eq. 6), overlap rise included."""
+        e, xi = self.locate(x, section)
+        return wire_height_at(self.static.contact_v, self.static.contact_theta, self.stations.x,
+                              e, xi)
+
+    def probe(self, wire: int, x: float) -> Probe:
+        e, xi = self.locate(x)
+        return Probe(wire, e, xi, float(self.stations.x[e + 1] - self.stations.x[e]), float(x))
+
+
+@dataclass(frozen=True)
+class Model(_LineGeometry):
     """What does not change during a run."""
 
     case: Case
-    stations: Stations
-    static: StaticState
     n_catenary: int  #: catenary DOFs
     mass: sp.csr_matrix  #: catenary mass (droppers, arms, clamps lumped; fixed DOFs unit)
     stiffness: sp.csr_matrix  #: catenary stiffness, every dropper taut
@@ -75,8 +110,8 @@ class Model:
     pantographs: tuple[PantographModel, ...]
     pantograph_q0: np.ndarray  #: (P, 3) initial level displacements
     head_base: np.ndarray  #: (P,) absolute head height minus head displacement (m)
-    speed: float  #: m/s
-    start_position: float  #: leading pantograph at t = 0 (m)
+    speed: float  #: m/s, the first train
+    start_position: float  #: the first train's leading pantograph at t = 0 (m)
     contact_stiffness: float
     bilateral: bool
     load_dof: np.ndarray  #: full-vector DOF of each point load
@@ -90,7 +125,10 @@ class Model:
     strain_probes: tuple[Probe, ...]
     strain_distance: float
     recorded_droppers: np.ndarray
-    section: tuple[float, float]
+    section: tuple[float, float]  #: analysed stretch (m)
+    panto_x0: np.ndarray  #: (P,) position of each pantograph at t = 0 (m)
+    panto_speed: np.ndarray  #: (P,) speed of each pantograph (m/s)
+    panto_train: np.ndarray  #: (P,) train of each pantograph
     extras: dict = field(default_factory=dict)
 
     @property
@@ -107,17 +145,10 @@ class Model:
 
     @property
     def length(self) -> float:
-        return float(self.stations.x[-1])
+        return float(self.sections[-1].x1)
 
     def pantograph_positions(self, t: float) -> np.ndarray:
-        return np.array([self.start_position + self.speed * t - p.offset_m
-                         for p in self.pantographs])
-
-    def static_height(self, x: float) -> float:
-        """Static CW height v0 at x (seed Eq. 6)."""
-        e, xi = locate(self.stations.x, x)
-        return wire_height_at(self.static.contact_v, self.static.contact_theta, self.stations.x,
-                              e, xi)
+        return self.panto_x0 + self.panto_speed * t
 
     def full_mass(self) -> sp.csr_matrix:
         blocks = [self.mass] + [sp.csr_matrix(p.mass) for p in self.pantographs]
@@ -129,24 +160,53 @@ def _rayleigh(wire_cfg, m: sp.csr_matrix, k: sp.csr_matrix) -> sp.csr_matrix:
     return a * m + b * k
 
 
-def _probe(x_stations: np.ndarray, wire: int, x: float) -> Probe:
-    e, xi = locate(x_stations, x)
-    return Probe(wire, e, xi, float(x_stations[e + 1] - x_stations[e]), float(x))
+@dataclass(frozen=True)
+class Section:
+    """A tension section's place in the model (global numbering, absolute positions)."""
+
+    index: int
+    x0: float  #: first anchor support (m)
+    x1: float  #: last anchor support (m)
+    service: tuple[float, float]  #: where its contact wire is the running wire (m)
+    stations: tuple[int, int]  #: global station range [s0, s1)
+    rows: tuple[int, int]  #: catenary DOF range
+    droppers: tuple[int, int]  #: dropper range
+    supports: tuple[int, int]  #: range in Model.support_cw (intermediate supports)
+
+    def contains(self, x: float) -> bool:
+        return self.x0 <= x <= self.x1
 
 
-def default_section(n_spans: int, span: float) -> tuple[float, float]:
-    """The two central spans (EN 50318 practice for the 10-span model), or the whole line."""
-    if n_spans < 4:
-        return 0.0, n_spans * span
-    s = (n_spans - 1) // 2
-    return s * span, (s + 2) * span
+@dataclass(frozen=True)
+class _Parts:
+    """One tension section assembled on its own (local numbering, x from its first support)."""
+
+    stations: Stations
+    static: StaticState
+    mass: sp.csr_matrix
+    stiffness: sp.csr_matrix
+    damping: sp.csr_matrix
+    fixed: np.ndarray
+    dropper_cw: np.ndarray
+    dropper_mw: np.ndarray
+    dropper_kd: np.ndarray
+    dropper_cd: np.ndarray
+    support_cw: np.ndarray
 
 
-def build_model(case: Case) -> Model:
-    """Mesh, statics and matrices of a case."""
-    run, line = case.run, case.line
-    st = build_stations(line.n_spans, line.span_length_m, line.layouts(),
-                        run.solver.element_length_m)
+_PARTS_CACHE: dict[str, _Parts] = {}
+
+
+def _section_parts(line, h: float) -> _Parts:
+    """Mesh, statics and matrices of one tension section (cached: sweeps and repeated sections
+    rebuild the same catenary many times)."""
+    import json
+
+    from .config import to_dict
+    key = json.dumps([to_dict(line), h], sort_keys=True, default=str)
+    if key in _PARTS_CACHE:
+        return _PARTS_CACHE[key]
+    st = build_stations(line.span_lengths(), line.layouts(), h)
     static = solve_statics(line, st)
     n = DOFS_PER_STATION * st.n
     cw, mw = line.contact_wire, line.messenger_wire
@@ -199,84 +259,204 @@ def build_model(case: Case) -> Model:
     damping = (mask @ damping @ mask).tocsr()
     for a in (mass, stiffness, damping):
         a.eliminate_zeros()
+    parts = _Parts(st, static, mass, stiffness, damping, fixed,
+                   np.asarray(d_cw, dtype=np.int64), np.asarray(d_mw, dtype=np.int64), kd, cd,
+                   np.asarray(dof(st.support[1:-1], CONTACT), dtype=np.int64))
+    if len(_PARTS_CACHE) > 16:
+        _PARTS_CACHE.pop(next(iter(_PARTS_CACHE)))
+    _PARTS_CACHE[key] = parts
+    return parts
 
-    speed = run.train.speed_km_h / 3.6
-    pantos = tuple(build_pantograph(cfg, run.train.speed_km_h, pl.offset_m)
-                   for cfg, pl in zip(case.pantographs, run.train.pantographs, strict=True))
+
+def _smooth_rise(s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """C1 ramp 3 s^2 - 2 s^3 on [0, 1] and its derivative."""
+    s = np.clip(s, 0.0, 1.0)
+    return 3.0 * s**2 - 2.0 * s**3, 6.0 * s - 6.0 * s**2
+
+
+def overlap_rise(line, sections: list[tuple[float, float]], k: int, x: np.ndarray
+                 ) -> tuple[np.ndarray, np.ndarray]:
+    """Height offset and slope of section k's contact wire at positions x (overlap geometry)."""
+    rise = getattr(line, "overlap_rise_m", 0.0)
+    off, slope = np.zeros_like(x), np.zeros_like(x)
+    if rise == 0.0:
+        return off, slope
+    if k + 1 < len(sections):  # leaving service: rises from the middle to its last anchor
+        xa, xb = sections[k + 1][0], sections[k][1]
+        mid = 0.5 * (xa + xb)
+        r, dr = _smooth_rise((x - mid) / (xb - mid))
+        off += rise * r
+        slope += rise * dr / (xb - mid)
+    if k > 0:  # taking over: falls from its first anchor to the middle
+        xa, xb = sections[k][0], sections[k - 1][1]
+        mid = 0.5 * (xa + xb)
+        r, dr = _smooth_rise((mid - x) / (mid - xa))
+        off += rise * r
+        slope -= rise * dr / (mid - xa)
+    return off, slope
+
+
+def default_section(n_spans: int, span: float) -> tuple[float, float]:
+    """The two central spans (EN 50318 practice for the 10-span model), or the whole line."""
+    if n_spans < 4:
+        return 0.0, n_spans * span
+    s = (n_spans - 1) // 2
+    return s * span, (s + 2) * span
+
+
+def build_model(case: Case) -> Model:
+    """Mesh, statics and matrices of a case: every tension section, the trains."""
+    run, line = case.run, case.line
+    h_el = run.solver.element_length_m
+    cfgs = line.section_list()
+    starts = line.section_starts()
+    parts = [_section_parts(sec, h_el) for sec in cfgs]
+    extents = [(x0, x0 + sec.length_m) for x0, sec in zip(starts, cfgs, strict=True)]
+    mids = [0.5 * (extents[k + 1][0] + extents[k][1]) for k in range(len(cfgs) - 1)]
+    service = [(mids[k - 1] if k > 0 else extents[0][0],
+                mids[k] if k < len(mids) else extents[-1][1]) for k in range(len(cfgs))]
+    xs, sup_st, drp_st, drp_span = [], [], [], []
+    cv, ct, mv, mt, f0, rc, rm = [], [], [], [], [], [], []
+    fixed, d_cw, d_mw, kd, cd, sup_cw = [], [], [], [], [], []
+    sections = []
+    n_st = n_dof = n_drop = n_sup = span0 = 0
+    weight = 0.0
+    for k, (p, x0) in enumerate(zip(parts, starts, strict=True)):
+        st = p.stations
+        x_abs = st.x + x0
+        off, slope = overlap_rise(line, extents, k, x_abs)
+        xs.append(x_abs)
+        sup_st.append(st.support + n_st)
+        drp_st.append(st.dropper + n_st)
+        drp_span.append(st.dropper_span + span0)
+        cv.append(p.static.contact_v + off)
+        ct.append(p.static.contact_theta + slope)
+        mv.append(p.static.messenger_v + off)
+        mt.append(p.static.messenger_theta + slope)
+        f0.append(p.static.dropper_force)
+        rc.append(p.static.contact_reaction)
+        rm.append(p.static.messenger_reaction)
+        weight += p.static.weight
+        fixed.append(p.fixed + n_dof)
+        d_cw.append(p.dropper_cw + n_dof)
+        d_mw.append(p.dropper_mw + n_dof)
+        kd.append(p.dropper_kd)
+        cd.append(p.dropper_cd)
+        sup_cw.append(p.support_cw + n_dof)
+        n = DOFS_PER_STATION * st.n
+        sections.append(Section(k, float(extents[k][0]), float(extents[k][1]),
+                                (float(service[k][0]), float(service[k][1])),
+                                (n_st, n_st + st.n), (n_dof, n_dof + n),
+                                (n_drop, n_drop + len(st.dropper)),
+                                (n_sup, n_sup + len(p.support_cw))))
+        n_st += st.n
+        n_dof += n
+        n_drop += len(st.dropper)
+        n_sup += len(p.support_cw)
+        span0 += cfgs[k].n_spans
+    cat = np.concatenate
+    stations = Stations(cat(xs), cat(sup_st), cat(drp_st), cat(drp_span))
+    static = StaticState(cat(cv), cat(ct), cat(mv), cat(mt), cat(f0), cat(rc), cat(rm), weight)
+    mass = sp.block_diag([p.mass for p in parts], format="csr")
+    stiffness = sp.block_diag([p.stiffness for p in parts], format="csr")
+    damping = sp.block_diag([p.damping for p in parts], format="csr")
+    fixed = cat(fixed)
+    n = n_dof
+    sections = tuple(sections)
+
+    trains = run.all_trains()
     kc = run.contact.stiffness_N_m
+    pantos, x0s, speeds, train_of = [], [], [], []
+    for (t, pl), cfg in zip(run.placements(), case.pantographs, strict=True):
+        tr = trains[t]
+        pantos.append(build_pantograph(cfg, tr.speed_km_h, pl.offset_m))
+        x0s.append(tr.start_position_m - pl.offset_m)
+        speeds.append(tr.speed_km_h / 3.6)
+        train_of.append(t)
+    pantos = tuple(pantos)
+    x0s, speeds = np.array(x0s, dtype=float), np.array(speeds, dtype=float)
     q0 = np.zeros((len(pantos), MAX_LEVELS))
     head_base = np.zeros(len(pantos))
+    partial = _LineGeometry(stations, static, sections)
     for i, p in enumerate(pantos):
         q0[i] = static_displacements(p)
-        x = run.train.start_position_m - p.offset_m
-        e, xi = locate(st.x, x)
-        v0 = wire_height_at(static.contact_v, static.contact_theta, st.x, e, xi)
+        v0 = partial.static_height(x0s[i])
         pen = p.static_contact_force / kc if kc > 0 else 0.0
         head_base[i] = v0 + pen - q0[i, 0]
 
     hht = HHT(run.solver.hht_alpha, run.solver.time_step_s)
     length = line.length_m
+    lead = trains[0]
+    speed = lead.speed_km_h / 3.6
     if run.duration_s is not None:
         duration = run.duration_s
     else:
         end = run.end_position_m
         if end is None:
             end = length - line.span_length_m if line.n_spans > 1 else length
-        duration = (end - run.train.start_position_m) / speed
+        duration = (end - lead.start_position_m) / speed
         if duration <= 0:
             raise ConfigError(f"{case.source}: the leading pantograph starts at or beyond the end "
                               f"position {end} m; set 'end_position_m' or 'duration_s'")
     steps = duration / hht.dt
     # a duration is rounded; a run to an end position never passes it
     n_steps = int(round(steps)) if run.duration_s is not None else int(math.floor(steps + 1e-9))
-    for i, p in enumerate(pantos):
-        x_end = run.train.start_position_m + speed * n_steps * hht.dt - p.offset_m
+    for i in range(len(pantos)):
+        x_end = x0s[i] + speeds[i] * n_steps * hht.dt
         if x_end > length + 1e-9:
             raise ConfigError(f"{case.source}: pantograph {i} would leave the line (x = "
                               f"{x_end:.1f} m > {length} m) before the run ends; shorten "
                               "'duration_s' or 'end_position_m'")
     out = run.output
-    if out.every_step or speed == 0:
+    fastest = float(speeds.max()) if len(speeds) else speed
+    if out.every_step or fastest == 0:
         sample_every = 1
     else:
-        sample_every = max(1, int(round(out.sample_spacing_m / (speed * hht.dt))))
+        sample_every = max(1, int(round(out.sample_spacing_m / (fastest * hht.dt))))
 
+    fixed_set = set(fixed.tolist())
     load_dof, load_kind, load_params = [], [], []
     for ld in run.loads:
         if ld.target == "pantograph":
             load_dof.append(n + MAX_LEVELS * ld.pantograph + ld.level)
         else:
-            s = int(np.argmin(np.abs(st.x - ld.x_m)))
+            sec = partial.service_section(ld.x_m)
+            s0, s1 = sec.stations
+            s = s0 + int(np.argmin(np.abs(stations.x[s0:s1] - ld.x_m)))
             d = int(dof(s, CONTACT if ld.target == "contact" else MESSENGER))
-            if d in set(fixed.tolist()):
+            if d in fixed_set:
                 raise ConfigError(f"{case.source}: load at x = {ld.x_m} m falls on an anchored "
                                   "node, where it would do nothing; move it inside the line")
             load_dof.append(d)
         load_kind.append(LOAD_KINDS.index(ld.kind))
         load_params.append([ld.amplitude_N, ld.frequency_Hz, ld.start_s, ld.duration_s])
 
-    probes = tuple(_probe(st.x, CONTACT if p.wire == "contact" else MESSENGER, p.x_m)
+    probes = tuple(partial.probe(CONTACT if p.wire == "contact" else MESSENGER, p.x_m)
                    for p in out.points)
-    strain_probes = tuple(_probe(st.x, CONTACT, x) for x in out.strain_points_m)
-    recorded = np.arange(nd) if out.all_droppers else np.array(out.droppers, dtype=np.int64)
+    strain_probes = tuple(partial.probe(CONTACT, x) for x in out.strain_points_m)
+    recorded = np.arange(n_drop) if out.all_droppers else np.array(out.droppers, dtype=np.int64)
     an = run.analysis
-    s0, s1 = default_section(line.n_spans, line.span_length_m)
+    if len(sections) == 1:
+        s0, s1 = default_section(line.n_spans, line.span_length_m)
+    else:  # a long line: from one span after the start to the end of the run
+        s0 = lead.start_position_m + line.span_length_m
+        s1 = lead.start_position_m + speed * n_steps * hht.dt
     section = (s0 if an.section_start_m is None else an.section_start_m,
                s1 if an.section_end_m is None else an.section_end_m)
+    cw = cfgs[0].contact_wire
     return Model(
-        case=case, stations=st, static=static, n_catenary=n, mass=mass, stiffness=stiffness,
-        damping=damping, fixed=fixed, dropper_cw=np.asarray(d_cw, dtype=np.int64),
-        dropper_mw=np.asarray(d_mw, dtype=np.int64), dropper_kd=kd, dropper_cd=cd,
-        dropper_f0=static.dropper_force, support_cw=np.asarray(dof(st.support[1:-1], CONTACT),
-                                                               dtype=np.int64),
-        pantographs=pantos, pantograph_q0=q0, head_base=head_base, speed=speed,
-        start_position=run.train.start_position_m, contact_stiffness=kc,
+        case=case, stations=stations, static=static, n_catenary=n, mass=mass, stiffness=stiffness,
+        damping=damping, fixed=fixed, dropper_cw=cat(d_cw), dropper_mw=cat(d_mw),
+        dropper_kd=cat(kd), dropper_cd=cat(cd), dropper_f0=static.dropper_force,
+        support_cw=cat(sup_cw), pantographs=pantos, pantograph_q0=q0, head_base=head_base,
+        speed=speed, start_position=lead.start_position_m, contact_stiffness=kc,
         bilateral=run.contact.bilateral, load_dof=np.array(load_dof, dtype=np.int64),
         load_kind=np.array(load_kind, dtype=np.int64),
         load_params=np.array(load_params, dtype=float).reshape(-1, 4), hht=hht, n_steps=n_steps,
         sample_every=sample_every, max_iterations=run.solver.max_iterations, probes=probes,
         strain_probes=strain_probes, strain_distance=cw.distance_to_top_m,
-        recorded_droppers=recorded, section=section,
+        recorded_droppers=recorded, section=section, sections=sections, panto_x0=x0s,
+        panto_speed=speeds, panto_train=np.array(train_of, dtype=np.int64),
     )
 
 
@@ -285,18 +465,22 @@ def range_warnings(model: Model) -> list[str]:
     out = []
     run, line = model.case.run, model.case.line
     c_wave = line.contact_wire.wave_speed()
-    if model.speed > 0.7 * c_wave:
-        out.append(f"speed {run.train.speed_km_h:g} km/h is {model.speed / c_wave:.0%} of the "
-                   f"contact-wire wave speed {c_wave * 3.6:.0f} km/h; EN 50119 asks for at most "
-                   "70 %, and the contact force grows without bound at 100 %")
+    for t, tr in enumerate(run.all_trains()):
+        v = tr.speed_km_h / 3.6
+        if v > 0.7 * c_wave:
+            who = f"train {t} " if len(run.all_trains()) > 1 else ""
+            out.append(f"{who}speed {tr.speed_km_h:g} km/h is {v / c_wave:.0%} of the "
+                       f"contact-wire wave speed {c_wave * 3.6:.0f} km/h; EN 50119 asks for at "
+                       "most 70 %, and the contact force grows without bound at 100 %")
     if model.hht.dt > 0.001 + 1e-12:
         out.append(f"time step {model.hht.dt * 1e3:g} ms is above 1 ms: the seed (Sec. 2.5) shows "
                    "wrong-way dispersion with 3 ms")
     h_max = float(np.diff(model.stations.x).max())
     if h_max > 0.5 + 1e-9:
         out.append(f"elements up to {h_max:g} m are longer than 0.5 m, the seed's converged size")
-    if model.speed > 0 and model.speed * model.hht.dt > 0.2 + 1e-12:
-        out.append(f"the pantograph moves {model.speed * model.hht.dt:.2f} m per step; EN 50119 "
+    fastest = float(model.panto_speed.max()) if model.n_pantographs else 0.0
+    if fastest * model.hht.dt > 0.2 + 1e-12:
+        out.append(f"the pantograph moves {fastest * model.hht.dt:.2f} m per step; EN 50119 "
                    "asks for the contact force at least every 0.2 m")
     return out
 

@@ -6,7 +6,9 @@ Layout (n = samples, m = time steps + 1, P = pantographs)::
                                  configuration (JSON of the resolved case), solver (JSON),
                                  wall_time_s
     /time                 (n,)        s
-    /pantographs/position (n, P)      m      contact_force (n, P) N
+    /pantographs/position (n, P)      m      contact_force (n, P) N (all wires)
+                /channel_force (n, P, 2) N, channel_section (n, P, 2): force on each contact
+                 wire touched (section k is channel k % 2; section -1: none)
                 /head_height (n, P)   m      levels (n, P, 3) m (deviation from spring rest)
                 /step_time (m,)       s      step_contact_force (m, P) N (every step)
                 /statistics           attrs per pantograph: EN 50317/50367 quantities
@@ -16,6 +18,7 @@ Layout (n = samples, m = time steps + 1, P = pantographs)::
     /strain/x, /strain/upper_surface (n, j)   Eq. 18b, contact wire
     /solver/iterations (n,)
     /static/x, contact_height, messenger_height (stations), dropper_x, dropper_force
+    /sections/x_start, x_end, service_start, service_end, support_range (tension sections)
 """
 
 from __future__ import annotations
@@ -30,6 +33,7 @@ from . import code_version
 from .model import Model
 from .pantograph import MAX_LEVELS
 from .recording import sample_columns
+from .reference import MAX_CHANNELS
 
 FORMAT = "taichi-ocl/1"
 
@@ -37,6 +41,8 @@ _SAMPLE_DATASETS = {
     "time": "time",
     "position": "pantographs/position",
     "contact_force": "pantographs/contact_force",
+    "channel_force": "pantographs/channel_force",
+    "channel_section": "pantographs/channel_section",
     "head_height": "pantographs/head_height",
     "levels": "pantographs/levels",
     "support_uplift": "supports/uplift",
@@ -49,6 +55,10 @@ _SAMPLE_DATASETS = {
     "slack_count": "droppers/slack_count",
     "iterations": "solver/iterations",
 }
+
+
+_PER_PANTOGRAPH = {"levels": MAX_LEVELS, "channel_force": MAX_CHANNELS,
+                   "channel_section": MAX_CHANNELS}  #: (samples, P, depth) datasets
 
 
 def _json_default(obj):
@@ -86,8 +96,9 @@ class Writer:
         p = model.n_pantographs
         for name, path_ in _SAMPLE_DATASETS.items():
             w = self.widths[name]
-            if name == "levels":
-                shape, maxshape = (0, p, MAX_LEVELS), (None, p, MAX_LEVELS)
+            if name in _PER_PANTOGRAPH:
+                depth = _PER_PANTOGRAPH[name]
+                shape, maxshape = (0, p, depth), (None, p, depth)
             elif name in ("time", "slack_count", "iterations"):
                 shape, maxshape = (0,), (None,)
             else:
@@ -112,6 +123,12 @@ class Writer:
         f["static/messenger_height"] = model.static.messenger_v
         f["static/dropper_x"] = st.x[st.dropper]
         f["static/dropper_force"] = model.static.dropper_force
+        secs = model.sections
+        f["sections/x_start"] = np.array([sec.x0 for sec in secs])
+        f["sections/x_end"] = np.array([sec.x1 for sec in secs])
+        f["sections/service_start"] = np.array([sec.service[0] for sec in secs])
+        f["sections/service_end"] = np.array([sec.service[1] for sec in secs])
+        f["sections/support_range"] = np.array([sec.supports for sec in secs], dtype=np.int64)
         self.n_steps_written = 0
         f.flush()
 
@@ -125,8 +142,8 @@ class Writer:
             ds = self.f[path_]
             old = ds.shape[0]
             ds.resize(old + n, axis=0)
-            if name == "levels":
-                ds[old:] = block.reshape(n, self.model.n_pantographs, MAX_LEVELS)
+            if name in _PER_PANTOGRAPH:
+                ds[old:] = block.reshape(n, self.model.n_pantographs, _PER_PANTOGRAPH[name])
             elif ds.ndim == 1:
                 ds[old:] = block[:, 0] if n else block.reshape(0)
             else:
@@ -203,7 +220,10 @@ class Writer:
         forces = self.f["pantographs/step_contact_force"][()]
         return self, state, (rows, forces)
 
-    def close(self, complete: bool, message: str, statistics, wall_time_s: float) -> None:
+    def close(self, complete: bool, message: str, statistics, wall_time_s: float,
+              per_section=None) -> None:
+        """Mark the file complete (or not) and write the statistics: per pantograph over the
+        analysed stretch, and per tension section in ``sections/statistics/{k}/{p}``."""
         f = self.f
         f.attrs["complete"] = bool(complete)
         f.attrs["message"] = message or "complete"
@@ -215,6 +235,12 @@ class Writer:
                 for k, val in s.as_dict().items():
                     sub.attrs[k] = val
             g.attrs["section_m"] = np.array(self.model.section)
+        for k, row in enumerate(per_section or []):
+            for p, s in enumerate(row):
+                if s is not None:
+                    sub = f.require_group(f"sections/statistics/{k}/{p}")
+                    for key, val in s.as_dict().items():
+                        sub.attrs[key] = val
         f.close()
 
 

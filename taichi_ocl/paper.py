@@ -372,7 +372,7 @@ def static_uplift(model, x: float, force: float, max_iter: int = 50) -> float:
 
     from .reference import Flags, contact_point, tangent
 
-    cp = contact_point(model, x)
+    cp = contact_point(model, x, model.service_section(x))
     f_ext = np.zeros(model.n_total)
     f_ext[cp.dofs] = force * cp.shape
     w = np.zeros((model.n_total, model.n_droppers))
@@ -380,7 +380,7 @@ def static_uplift(model, x: float, force: float, max_iter: int = 50) -> float:
     w[model.dropper_cw, np.arange(model.n_droppers)] = -1.0
     slack = np.zeros(model.n_droppers, dtype=bool)
     for _ in range(max_iter):
-        flags = Flags(slack, np.zeros(0, dtype=bool), np.zeros(0, dtype=bool))
+        flags = Flags(slack, np.zeros((0, 2), dtype=bool), np.zeros(0, dtype=bool))
         k, _ = tangent(model, flags, 0.0)
         k = k + _fixed_unit(model)
         u = spla.spsolve(k.tocsc(), f_ext + w[:, slack] @ model.dropper_f0[slack])

@@ -17,7 +17,9 @@ from .pantograph import MAX_LEVELS
 def sample_columns(model: Model) -> dict[str, int]:
     """Width of each recorded quantity (shared by both backends)."""
     p = model.n_pantographs
-    return {"time": 1, "position": p, "contact_force": p, "head_height": p,
+    return {"time": 1, "position": p, "contact_force": p,
+            "channel_force": p * reference.MAX_CHANNELS, "channel_section": p * reference.MAX_CHANNELS,
+            "head_height": p,
             "levels": p * MAX_LEVELS, "support_uplift": len(model.support_cw),
             "point_displacement": len(model.probes), "point_velocity": len(model.probes),
             "point_acceleration": len(model.probes),
@@ -31,8 +33,10 @@ def sample_row(model: Model, state: reference.State) -> np.ndarray:
     t = state.step * model.hht.dt
     nc = model.n_catenary
     v, vd, a = state.v, state.vd, state.a
-    parts = [[t], model.pantograph_positions(t),
-             reference.contact_forces(model, v, state.flags, t)]
+    x = model.pantograph_positions(t)
+    chan = reference.channel_forces(model, v, state.flags, t)
+    sections = [[cp.section for cp in reference.contact_points(model, xp)] for xp in x]
+    parts = [[t], x, chan.sum(axis=1), chan, sections]
     heads = [model.head_base[p] + v[nc + MAX_LEVELS * p] for p in range(model.n_pantographs)]
     parts += [heads, v[nc:nc + MAX_LEVELS * model.n_pantographs], v[model.support_cw]]
     for vec in (v, vd, a):
@@ -58,4 +62,6 @@ def split_samples(model: Model, rows: np.ndarray) -> dict[str, np.ndarray]:
     out["slack_count"] = out["slack_count"][:, 0]
     out["iterations"] = out["iterations"][:, 0]
     out["levels"] = out["levels"].reshape(len(rows), model.n_pantographs, MAX_LEVELS)
+    for name in ("channel_force", "channel_section"):
+        out[name] = out[name].reshape(len(rows), model.n_pantographs, reference.MAX_CHANNELS)
     return out

@@ -17,7 +17,6 @@ import scipy.sparse.linalg as spla
 
 from .droppers import dropper_linear_force
 from .elements import hermite_shape
-from .mesh import locate
 from .model import Model, load_time_function
 from .pantograph import MAX_LEVELS
 
@@ -27,7 +26,7 @@ class Flags:
     """The piecewise-linear states of a step."""
 
     slack: np.ndarray  #: dropper slack
-    contact: np.ndarray  #: pantograph in contact (penalty active)
+    contact: np.ndarray  #: (P, channels) pantograph in contact with a wire (penalty active)
     damper_down: np.ndarray  #: lowest pantograph mass moving down
 
     def same(self, other: Flags) -> bool:
@@ -49,19 +48,24 @@ class State:
     iterations: int = 0
 
 
+MAX_CHANNELS = 2  #: contact wires one pantograph can touch at once (two in an overlap)
+
+
 @dataclass(frozen=True)
 class ContactPoint:
     on_line: bool
     dofs: np.ndarray  #: 4 CW DOFs of the element in contact
     shape: np.ndarray  #: Hermite N(xi), zero on fixed DOFs
     static_height: float
+    section: int = -1  #: tension section of the wire
 
 
-def contact_point(model: Model, x: float) -> ContactPoint:
+_OFF = ContactPoint(False, np.zeros(4, dtype=np.int64), np.zeros(4), 0.0)
+
+
+def contact_point(model: Model, x: float, section) -> ContactPoint:
     st = model.stations
-    if not st.x[0] <= x <= st.x[-1]:
-        return ContactPoint(False, np.zeros(4, dtype=np.int64), np.zeros(4), 0.0)
-    e, xi = locate(st.x, x)
+    e, xi = model.locate(x, section)
     h = st.x[e + 1] - st.x[e]
     dofs = np.array([4 * e, 4 * e + 1, 4 * e + 4, 4 * e + 5])
     n = hermite_shape(xi, h)
@@ -69,15 +73,28 @@ def contact_point(model: Model, x: float) -> ContactPoint:
     v0 = float(hermite_shape(xi, h) @ np.array([
         model.static.contact_v[e], model.static.contact_theta[e],
         model.static.contact_v[e + 1], model.static.contact_theta[e + 1]]))
-    return ContactPoint(True, dofs, n, v0)
+    return ContactPoint(True, dofs, n, v0, section.index)
 
 
-def penetrations(model: Model, v: np.ndarray, t: float) -> tuple[np.ndarray, list[ContactPoint]]:
-    pts = [contact_point(model, x) for x in model.pantograph_positions(t)]
-    pen = np.zeros(model.n_pantographs)
-    for p, cp in enumerate(pts):
+def contact_points(model: Model, x: float) -> list[ContactPoint]:
+    """The contact channels of a pantograph at x: the wire of section k is channel k % 2 (an
+    overlap joins consecutive sections, so its two wires never share a channel)."""
+    pts = [_OFF] * MAX_CHANNELS
+    for sec in model.contact_sections(x):
+        pts[sec.index % MAX_CHANNELS] = contact_point(model, x, sec)
+    return pts
+
+
+def penetrations(model: Model, v: np.ndarray, t: float
+                 ) -> tuple[np.ndarray, list[list[ContactPoint]]]:
+    """Penetration (P, channels) of every pantograph into each wire it may touch."""
+    pts = [contact_points(model, x) for x in model.pantograph_positions(t)]
+    pen = np.full((model.n_pantographs, MAX_CHANNELS), -np.inf)
+    for p, chans in enumerate(pts):
         head = model.head_base[p] + v[model.n_catenary + MAX_LEVELS * p]
-        pen[p] = head - (cp.static_height + cp.shape @ v[cp.dofs]) if cp.on_line else -np.inf
+        for c, cp in enumerate(chans):
+            if cp.on_line:
+                pen[p, c] = head - (cp.static_height + cp.shape @ v[cp.dofs])
     return pen, pts
 
 
@@ -94,7 +111,8 @@ def dropper_linear_force_at(model: Model, v: np.ndarray, vd: np.ndarray) -> np.n
 def evaluate_flags(model: Model, v: np.ndarray, vd: np.ndarray, t: float) -> Flags:
     f = dropper_linear_force_at(model, v, vd)
     pen, pts = penetrations(model, v, t)
-    on = np.array([cp.on_line for cp in pts], dtype=bool)
+    on = np.array([[cp.on_line for cp in chans] for chans in pts], dtype=bool
+                  ).reshape(model.n_pantographs, MAX_CHANNELS)
     contact = on & (pen > 0.0) if not model.bilateral else on
     if model.contact_stiffness == 0.0:
         contact = np.zeros_like(contact)
@@ -134,16 +152,23 @@ def internal_force(model: Model, v: np.ndarray, vd: np.ndarray, flags: Flags,
         f[sl] += pm.stiffness @ v[sl] + pm.damping @ vd[sl]
         low = sl.start + pm.lowest
         f[low] += _roof_damping(pm, flags.damper_down[p]) * vd[low]
-        if flags.contact[p]:
-            fc = model.contact_stiffness * pen[p]
-            f[pts[p].dofs] -= fc * pts[p].shape
-            f[sl.start] += fc
+        for c in range(MAX_CHANNELS):
+            if flags.contact[p, c]:
+                fc = model.contact_stiffness * pen[p, c]
+                f[pts[p][c].dofs] -= fc * pts[p][c].shape
+                f[sl.start] += fc
     return f
 
 
-def contact_forces(model: Model, v: np.ndarray, flags: Flags, t: float) -> np.ndarray:
+def channel_forces(model: Model, v: np.ndarray, flags: Flags, t: float) -> np.ndarray:
+    """Contact force (P, channels) on each wire a pantograph touches (N)."""
     pen, _ = penetrations(model, v, t)
     return np.where(flags.contact, model.contact_stiffness * pen, 0.0)
+
+
+def contact_forces(model: Model, v: np.ndarray, flags: Flags, t: float) -> np.ndarray:
+    """Total contact force of every pantograph (N)."""
+    return channel_forces(model, v, flags, t).sum(axis=1)
 
 
 def _base_blocks(model: Model) -> tuple[sp.csr_matrix, sp.csr_matrix, sp.csr_matrix]:
@@ -175,9 +200,9 @@ def tangent(model: Model, flags: Flags, t: float) -> tuple[sp.csr_matrix, sp.csr
         cc.append(low)
         cv.append(_roof_damping(pm, flags.damper_down[p]))
     _, pts = penetrations(model, np.zeros(n), t)
-    for p in np.flatnonzero(flags.contact):
+    for p, c in zip(*np.nonzero(flags.contact), strict=True):
         u = np.zeros(n)
-        u[pts[p].dofs] = -pts[p].shape
+        u[pts[p][c].dofs] = -pts[p][c].shape
         u[nc + MAX_LEVELS * p] = 1.0
         nz = np.flatnonzero(u)
         rr, cc2 = np.meshgrid(nz, nz, indexing="ij")

@@ -36,24 +36,88 @@ class Results:
     wall_time_s: float = 0.0  #: whole run, setup and compilation included
     stepping_time_s: float = 0.0  #: time stepping only
     extras: dict = field(default_factory=dict)
+    support_uplift_max: np.ndarray | None = None  #: largest uplift of every support (m)
 
     @property
     def step_time(self) -> np.ndarray:
         return np.arange(len(self.step_contact_force)) * self.model.hht.dt
 
-    def statistics(self) -> list[ContactStatistics]:
+    def _uplift(self) -> np.ndarray:
+        if self.support_uplift_max is not None:
+            return self.support_uplift_max[None, :]
+        return self.samples["support_uplift"]
+
+    def statistics(self, section: tuple[float, float] | None = None,
+                   supports: slice | None = None) -> list[ContactStatistics]:
+        """EN 50317 / EN 50367 statistics of every pantograph over the analysed stretch (or
+        ``section``), uplift over the supports in it (or the ``supports`` range)."""
         m = self.model
         an = m.case.run.analysis
         t = self.step_time
         sup_x = m.stations.x[m.support_cw // 4]
+        uplift = self._uplift()
+        if supports is not None:
+            mask = np.zeros(len(sup_x), dtype=bool)
+            mask[supports] = True
+            sup_x = np.where(mask, sup_x, np.nan)
         out = []
         for p in range(m.n_pantographs):
-            pos = m.start_position + m.speed * t - m.pantographs[p].offset_m
+            pos = m.panto_x0[p] + m.panto_speed[p] * t
             out.append(contact_statistics(pos, self.step_contact_force[:, p], 1.0 / m.hht.dt,
-                                          m.section, an.filter_cutoff_Hz, sup_x,
-                                          self.samples["support_uplift"],
-                                          m.case.run.train.speed_km_h, an.supply))
+                                          section or m.section, an.filter_cutoff_Hz, sup_x,
+                                          uplift, m.panto_speed[p] * 3.6, an.supply))
         return out
+
+    def section_statistics(self) -> list[list[ContactStatistics | None]]:
+        """Statistics per tension section (its running stretch within the analysed one) for
+        every pantograph: ``[section][pantograph]``, None where a pantograph has no sample."""
+        m = self.model
+        out = []
+        for sec in m.sections:
+            lo, hi = max(sec.service[0], m.section[0]), min(sec.service[1], m.section[1])
+            row: list[ContactStatistics | None] = [None] * m.n_pantographs
+            if hi > lo:
+                for p in range(m.n_pantographs):
+                    try:
+                        row[p] = self.statistics((lo, hi), slice(*sec.supports))[p]
+                    except ValueError:
+                        row[p] = None
+            out.append(row)
+        return out
+
+
+class _Recorder:
+    """What a run keeps in memory: the samples (unless streaming only), the contact force of
+    every step (needed by the statistics) and the running largest uplift of every support."""
+
+    def __init__(self, model: Model, keep_samples: bool = True):
+        self.model, self.keep = model, keep_samples
+        self.rows: list[np.ndarray] = []
+        self.forces: list[np.ndarray] = []
+        cols = sample_columns(model)
+        start = 0
+        for name, width in cols.items():
+            if name == "support_uplift":
+                self.uplift = slice(start, start + width)
+            start += width
+        self.width = start
+        self.uplift_max = np.full(len(model.support_cw), -np.inf)
+        self.extras: dict = {}
+
+    def add(self, rows: np.ndarray, forces: np.ndarray) -> None:
+        if self.keep:
+            self.rows.append(rows)
+        self.forces.append(forces)
+        if len(rows) and len(self.uplift_max):
+            self.uplift_max = np.maximum(self.uplift_max, rows[:, self.uplift].max(axis=0))
+
+    def results(self, complete: bool, message: str, wall: float, stepping: float) -> Results:
+        m = self.model
+        rows = np.concatenate(self.rows) if self.rows else np.zeros((0, self.width))
+        forces = np.concatenate(self.forces) if self.forces else np.zeros((0, m.n_pantographs))
+        return Results(m, split_samples(m, rows), forces, complete, message, wall, stepping,
+                       extras=dict(self.extras),
+                       support_uplift_max=None if self.keep else self.uplift_max)
 
 
 def _progress(total: int, enabled: bool):
@@ -65,11 +129,14 @@ def _progress(total: int, enabled: bool):
 
 def simulate(case: Case | Model | str | Path, *, output: str | Path | None = None,
              backend: str | None = None, progress: bool = False,
-             chunk_steps: int | None = None, resume: bool = False) -> Results:
+             chunk_steps: int | None = None, resume: bool = False,
+             keep_samples: bool = True) -> Results:
     """Run a case; stream the histories to ``output`` (HDF5) if given.
 
     With ``resume=True``, ``output`` is an existing result file: the case is rebuilt from the
-    configuration it records and the run continues from its last checkpoint.
+    configuration it records and the run continues from its last checkpoint. With
+    ``keep_samples=False`` the samples go to the file only (memory does not grow with the
+    line or the run: ``Results.samples`` is empty, the statistics are still computed).
     """
     import time
 
@@ -99,45 +166,47 @@ def simulate(case: Case | Model | str | Path, *, output: str | Path | None = Non
     if bar is not None and state is not None:
         bar.update(state.step)
     t0 = time.perf_counter()
-    rows, forces = ([earlier[0]], [earlier[1]]) if earlier is not None else ([], [])
+    rec = _Recorder(model, keep_samples or output is None)
+    if earlier is not None:
+        rec.add(*earlier)
     message, complete = "stopped by an unexpected error", False
     timing = {"stepping": 0.0}
     try:
         stepper = (TaichiStepper if backend == "taichi" else ReferenceStepper)(model, chunk, state)
-        message = _run(model, stepper, rows, forces, writer, bar, timing)
+        message = _run(model, stepper, rec, writer, bar, timing)
         complete = not message
+        rec.extras.update(stepper.report())
     except KeyboardInterrupt:
         message = "interrupted"
         raise
     finally:
-        results = _finish(model, rows, forces, complete, message, time.perf_counter() - t0,
-                          timing["stepping"], writer, bar)
+        results = _finish(rec, complete, message, time.perf_counter() - t0, timing["stepping"],
+                          writer, bar)
     if message:
         raise SimulationError(message)
     return results
 
 
-def _finish(model: Model, rows: list, forces: list, complete: bool, message: str, wall: float,
-            stepping: float, writer, bar=None) -> Results:
+def _finish(rec: _Recorder, complete: bool, message: str, wall: float, stepping: float, writer,
+            bar=None) -> Results:
     """Results of a run (complete or not); statistics and the closing of its output file."""
     if bar is not None:
         bar.close()
-    results = Results(model, split_samples(model, np.concatenate(rows) if rows else
-                                           np.zeros((0, sum(sample_columns(model).values())))),
-                      np.concatenate(forces) if forces else np.zeros((0, model.n_pantographs)),
-                      complete, message, wall, stepping)
+    results = rec.results(complete, message, wall, stepping)
+    model = rec.model
     if writer is not None:
-        stats = None
+        stats, per_section = None, None
         if complete:
             try:
                 stats = results.statistics()
+                per_section = results.section_statistics() if len(model.sections) > 1 else None
             except ValueError as exc:
                 log.warning("statistics not computed: %s", exc)
             for p, s in enumerate(stats or []):
                 if s.contact_loss_percent > CONTACT_LOSS_WARNING_PERCENT:
                     log.warning("%s: pantograph %d loses contact %.2f %% of the time in the "
                                 "analysed section", model.case.source, p, s.contact_loss_percent)
-        writer.close(complete, message, stats, wall)
+        writer.close(complete, message, stats, wall, per_section)
     return results
 
 
@@ -147,8 +216,7 @@ class _Lane:
 
     model: Model
     writer: object
-    rows: list = field(default_factory=list)
-    forces: list = field(default_factory=list)
+    rec: _Recorder
     message: str = ""
     last_checkpoint: int = 0
 
@@ -160,7 +228,7 @@ class _Lane:
 
 def simulate_batch(cases: list[Case | Model | str | Path], *,
                    outputs: list[str | Path | None] | None = None, chunk_steps: int | None = None,
-                   progress: bool = False) -> list[Results]:
+                   progress: bool = False, keep_samples: bool = True) -> list[Results]:
     """Run cases that share the catenary and the time step as lanes of one Taichi kernel.
 
     The lanes share D0's factor and the dropper columns and run on the CPU's threads. Each
@@ -189,7 +257,8 @@ def simulate_batch(cases: list[Case | Model | str | Path], *,
         for text in range_warnings(m):
             log.warning("%s: %s", m.case.source, text)
     chunk = chunk_steps or models[0].case.run.solver.steps_per_launch
-    lanes = [_Lane(m, Writer(o, m, "taichi") if o is not None else None)
+    lanes = [_Lane(m, Writer(o, m, "taichi") if o is not None else None,
+                   _Recorder(m, keep_samples or o is None))
              for m, o in zip(models, outputs, strict=True)]
     bar = _progress(sum(m.n_steps for m in models), progress)
     t0 = time.perf_counter()
@@ -199,8 +268,7 @@ def simulate_batch(cases: list[Case | Model | str | Path], *,
         solver = make_solver(models, chunk)
         solver.advance_lanes(0)  # compiles the step kernel outside the timed stepping
         for lane, (r, f) in zip(lanes, solver.initial_samples(), strict=True):
-            lane.rows.append(r)
-            lane.forces.append(f)
+            lane.rec.add(r, f)
             if lane.writer is not None:
                 lane.writer.append(r, f)
         while any(not ln.message and solver.lane_step(i) < ln.model.n_steps
@@ -212,8 +280,7 @@ def simulate_batch(cases: list[Case | Model | str | Path], *,
             for i, (lane, (r, f)) in enumerate(zip(lanes, chunks, strict=True)):
                 if lane.message or (len(f) == 0 and len(r) == 0):
                     continue
-                lane.rows.append(r)
-                lane.forces.append(f)
+                lane.rec.add(r, f)
                 if bar is not None:
                     bar.update(len(f))
                 lane.message = _check(lane.model, solver.lane_error(i), r, f, first[i])
@@ -234,22 +301,21 @@ def simulate_batch(cases: list[Case | Model | str | Path], *,
         wall = time.perf_counter() - t0
         if bar is not None:
             bar.close()
-        results = [_finish(ln.model, ln.rows, ln.forces, not ln.message, ln.message, wall, stepping,
-                           ln.writer) for ln in lanes]
+        results = [_finish(ln.rec, not ln.message, ln.message, wall, stepping, ln.writer)
+                   for ln in lanes]
     for r in results:
         if r.message:
             log.error("%s: %s", r.model.case.source, r.message)
     return results
 
 
-def _run(model: Model, stepper, rows: list, forces: list, writer, bar, timing: dict) -> str:
+def _run(model: Model, stepper, rec: _Recorder, writer, bar, timing: dict) -> str:
     """The chunk loop shared by both backends: advance, stream, checkpoint, check."""
     import time
 
     if stepper.step == 0:
         r, f = stepper.initial_sample()
-        rows.append(r)
-        forces.append(f)
+        rec.add(r, f)
         if writer is not None:
             writer.append(r, f)
     interval = model.case.run.output.checkpoint_interval_s
@@ -261,8 +327,7 @@ def _run(model: Model, stepper, rows: list, forces: list, writer, bar, timing: d
         t0 = time.perf_counter()
         r, f = stepper.advance(n)
         timing["stepping"] += time.perf_counter() - t0
-        rows.append(r)
-        forces.append(f)
+        rec.add(r, f)
         if bar is not None:
             bar.update(len(f))
         message = _check(model, stepper.error, r, f, first)
@@ -306,6 +371,11 @@ class TaichiStepper:
     def state(self) -> reference.State:
         return self.solver.state()
 
+    def report(self) -> dict:
+        """How the sections were scheduled: frozen sections and section-steps done."""
+        return {"frozen_sections": self.solver.frozen_sections(),
+                "section_steps": self.solver.section_steps()}
+
 
 class ReferenceStepper:
     """The plain scipy path behind the common stepper interface."""
@@ -339,6 +409,10 @@ class ReferenceStepper:
 
     def state(self) -> reference.State:
         return self._state
+
+    def report(self) -> dict:
+        n = len(self.model.sections)
+        return {"frozen_sections": {}, "section_steps": n * self._state.step}
 
 
 def _check(model: Model, error: tuple[int, int], rows: np.ndarray, forces: np.ndarray,

@@ -85,8 +85,8 @@ def solve_statics(line: LineConfig, st: Stations) -> StaticState:
     sup = list(2 * st.support)
     nd = len(st.dropper)
     if nd:
-        span = line.span_length_m
-        x_in = st.x[st.dropper] - st.dropper_span * span
+        span = np.array(line.span_lengths())[st.dropper_span]
+        x_in = st.x[st.dropper] - np.array(line.span_starts())[st.dropper_span]
         target = presag_target(x_in, span, line.presag_ratio)
         f0 = _presag_solve(k_c, f_c, sup, 2 * st.dropper, target)
     else:

@@ -14,6 +14,14 @@ columns are computed once; a pantograph's column is recomputed each step.
 The dropper / contact / one-way-damper states are iterated to consistency with
 the step's solution. The history term uses ``g_{n+1} = (alpha g_n - M a) / (1 + alpha)``,
 which is Eq. 15a itself.
+
+A line of several tension sections is one block-diagonal D0 (the sections are mechanically
+separate); every pass runs section by section over the *active* sections only. A section
+becomes active when a pantograph comes within ACTIVATION_MARGIN of it (before that it is
+exactly at rest: zero state, zero load) and, with scheduling on, is frozen again once no
+pantograph is on it and its motion is below the freeze tolerances. A pantograph touches up
+to two contact wires (an overlap): the wire of section k is its channel k % 2; with both in
+contact the condensed pantograph couples the two corrections through a 2 x 2 block.
 """
 
 
@@ -30,7 +38,9 @@ from .pantograph import MAX_LEVELS
 from .recording import sample_columns
 from .reference import State, initial_state
 
-MAX_ACTIVE = 96  #: slack droppers plus contacting pantographs handled in one step
+MAX_ACTIVE = 96  #: slack droppers plus contacting pantograph channels handled in one step
+NCH = 2  #: contact channels per pantograph (two wires in an overlap)
+ACTIVATION_MARGIN = 1.0  #: m; a section is stepped from when a pantograph is this close
 WINDOW_TOL = 1e-18  #: relative size below which a column entry is dropped
 CPU_BLOCK = 512  #: iterations per task of a parallel loop on Taichi 1.7's CPU backend (measured)
 
@@ -73,8 +83,8 @@ class TaichiSolver:
 
     Lanes are models that share the catenary and the time step (``shared_signature``): the
     catenary matrices, D0's factor and the dropper columns are stored once; every lane has its
-    own state, pantographs, speed, loads and active set. The outermost loop of the step kernel
-    runs over the lanes, so Taichi spreads them over the CPU's threads.
+    own state, pantographs, speeds, loads, active set and active sections. The outermost loop
+    of the step kernel runs over the lanes, so Taichi spreads them over the CPU's threads.
     """
 
     def __init__(self, models: Model | list[Model], chunk_steps: int):
@@ -87,6 +97,7 @@ class TaichiSolver:
         """Fields sized for every batch of models with the same structure key."""
         n, nd, npn = model.n_catenary, model.n_droppers, model.n_pantographs
         self.n, self.nd, self.np_, self.lanes = n, nd, npn, lanes
+        self.nsec = len(model.sections)
         self.chunk_steps = chunk_steps
         self.layout = SampleLayout(model)
         self.col = {name: sl.start for name, sl in self.layout.columns.items()}
@@ -114,6 +125,16 @@ class TaichiSolver:
         self.fixed = ivec(npad)
         ns = model.stations.n
         self.xs, self.v0, self.th0 = vec(ns), vec(ns), vec(ns)
+        # shared: tension sections (rows, stations, droppers: [start, end); x extent)
+        self.sec_r = ti.Vector.field(2, i32, shape=self.nsec)
+        self.sec_st = ti.Vector.field(2, i32, shape=self.nsec)
+        self.sec_d = ti.Vector.field(2, i32, shape=self.nsec)
+        self.sec_x = ti.Vector.field(2, f64, shape=self.nsec)
+        self.sec_always = ivec(self.nsec)  # carries a point load: always stepped
+        # per lane: active sections and their largest motion in the last step
+        self.active = livec(self.nsec)
+        self.sec_vmax, self.sec_vdmax = lvec(self.nsec), lvec(self.nsec)
+        self.frozen_at = livec(self.nsec)  # step of the last freeze, -1: never frozen
         # per lane: state and work vectors (padded)
         self.v, self.vd, self.a, self.g = lvec(npad), lvec(npad), lvec(npad), lvec(npad)
         self.vt, self.vdt, self.x, self.wy = lvec(npad), lvec(npad), lvec(npad), lvec(npad)
@@ -124,33 +145,38 @@ class TaichiSolver:
         self.slack = livec(nd)
         self.dwin = ti.field(f64, shape=(max(nd, 1), self.wlen))
         self.dlo, self.dhi = ivec(nd), ivec(nd)
-        # per lane: pantographs and their contact columns
+        # per lane: pantographs; per pantograph channel: section, element, contact, column
         p1 = max(npn, 1)
-        self.cwin = ti.field(f64, shape=(nl_, p1, self.wlen))
-        self.clo, self.chi = livec(p1), livec(p1)
+        self.cwin = ti.field(f64, shape=(nl_, p1 * NCH, self.wlen))
+        self.clo, self.chi = livec(p1 * NCH), livec(p1 * NCH)
         self.pm, self.pk, self.pc = (ti.Matrix.field(3, 3, f64, shape=(nl_, p1)) for _ in range(3))
         self.pload = ti.Vector.field(3, f64, shape=(nl_, p1))
         self.q, self.qd, self.qa, self.qg, self.qt, self.qdt, self.ap = (
             ti.Vector.field(3, f64, shape=(nl_, p1)) for _ in range(7))
-        self.c_up, self.c_down, self.head_base, self.offset = lvec(npn), lvec(npn), lvec(npn), lvec(npn)
-        self.low, self.contact, self.down, self.elem = livec(npn), livec(npn), livec(npn), livec(npn)
-        self.fc_now = lvec(npn)
+        self.c_up, self.c_down, self.head_base = lvec(npn), lvec(npn), lvec(npn)
+        self.px0, self.pvel = lvec(npn), lvec(npn)
+        self.low, self.down, self.first = livec(npn), livec(npn), livec(npn)
+        self.csec, self.elem, self.contact = livec(p1 * NCH), livec(p1 * NCH), livec(p1 * NCH)
+        self.fc_ch = lvec(p1 * NCH)
         # point loads: DOFs and kinds shared, parameters per lane
         self.nl = len(model.load_dof)
         self.l_dof, self.l_kind = ivec(self.nl), ivec(self.nl)
         self.l_par = ti.Vector.field(4, f64, shape=(nl_, max(self.nl, 1)))
-        # active set scratch, per lane
-        self.act = livec(MAX_ACTIVE)
+        # active set scratch, per lane (spair: the other channel of the same pantograph)
+        self.act, self.spair = livec(MAX_ACTIVE), livec(MAX_ACTIVE)
         self.cap = ti.field(f64, shape=(nl_, MAX_ACTIVE, MAX_ACTIVE + 1))
         self.rho, self.mu, self.sinv = lvec(MAX_ACTIVE), lvec(MAX_ACTIVE), lvec(MAX_ACTIVE)
-        # per lane: [step, error code, error step, max iterations, samples in buffer]
-        self.status = livec(5)
-        # shared scalars: alpha, dt, beta dt^2, gamma dt, beta, gamma, strain distance;
-        # max_iterations
-        self.prm = vec(7)
-        self.iprm = ivec(1)
-        # per lane scalars: kc, speed, x_start; bilateral, sample_every, n_steps
-        self.lprm = lvec(3)
+        self.soff = lvec(MAX_ACTIVE)
+        # per lane: [step, error code, error step, max iterations, samples in buffer,
+        #            section-steps done]
+        self.status = livec(6)
+        # shared scalars: alpha, dt, beta dt^2, gamma dt, beta, gamma, strain distance,
+        # freeze displacement, freeze velocity, freeze distance behind (-1: off);
+        # max_iterations, schedule
+        self.prm = vec(10)
+        self.iprm = ivec(2)
+        # per lane scalars: kc; bilateral, sample_every, n_steps
+        self.lprm = lvec(1)
         self.liprm = livec(3)
         # output probes, recorded droppers, supports (shared)
         self.n_points, self.n_strain = len(model.probes), len(model.strain_probes)
@@ -190,6 +216,17 @@ class TaichiSolver:
         self.xs.from_numpy(model.stations.x)
         self.v0.from_numpy(model.static.contact_v)
         self.th0.from_numpy(model.static.contact_theta)
+        secs = model.sections
+        self.sec_r.from_numpy(np.array([sec.rows for sec in secs], dtype=np.int32))
+        self.sec_st.from_numpy(np.array([sec.stations for sec in secs], dtype=np.int32))
+        self.sec_d.from_numpy(np.array([sec.droppers for sec in secs], dtype=np.int32))
+        self.sec_x.from_numpy(np.array([(sec.x0, sec.x1) for sec in secs], dtype=float))
+        always = np.zeros(self.nsec, dtype=np.int32)
+        for d in model.load_dof:
+            for sec in secs:
+                if sec.rows[0] <= d < sec.rows[1]:
+                    always[sec.index] = 1
+        self.sec_always.from_numpy(always)
         if self.nd:
             self.d_cw.from_numpy(model.dropper_cw.astype(np.int32))
             self.d_mw.from_numpy(model.dropper_mw.astype(np.int32))
@@ -200,11 +237,17 @@ class TaichiSolver:
         for i in range(self.nl):
             self.l_dof[i] = int(model.load_dof[i])
             self.l_kind[i] = int(model.load_kind[i])
+        sol = model.case.run.solver
         self.prm.from_numpy(np.array([h.alpha, h.dt, h.beta * h.dt**2, h.gamma * h.dt, h.beta,
-                                      h.gamma, model.strain_distance]))
-        self.iprm.from_numpy(np.array([model.max_iterations], dtype=np.int32))
-        lprm = np.zeros((self.lanes, 3))
+                                      h.gamma, model.strain_distance, sol.freeze_displacement_m,
+                                      sol.freeze_velocity_m_s,
+                                      -1.0 if sol.freeze_behind_m is None else sol.freeze_behind_m]))
+        self.iprm.from_numpy(np.array([model.max_iterations, 1 if sol.schedule_sections else 0],
+                                      dtype=np.int32))
+        lprm = np.zeros((self.lanes, 1))
         liprm = np.zeros((self.lanes, 3), dtype=np.int32)
+        p1 = max(self.np_, 1)
+        px0, pvel = np.zeros((self.lanes, p1)), np.zeros((self.lanes, p1))
         for lane, m in enumerate(models):
             for i, p in enumerate(m.pantographs):
                 self.pm[lane, i] = p.mass.tolist()
@@ -212,12 +255,16 @@ class TaichiSolver:
                 self.pc[lane, i] = p.damping.tolist()
                 self.pload[lane, i] = p.load.tolist()
                 self.c_up[lane, i], self.c_down[lane, i] = p.roof_damping_up, p.roof_damping_down
-                self.head_base[lane, i], self.offset[lane, i] = m.head_base[i], p.offset_m
+                self.head_base[lane, i] = m.head_base[i]
                 self.low[lane, i] = p.lowest
+            px0[lane, : self.np_] = m.panto_x0
+            pvel[lane, : self.np_] = m.panto_speed
             for i in range(self.nl):
                 self.l_par[lane, i] = m.load_params[i].tolist()
-            lprm[lane] = m.contact_stiffness, m.speed, m.start_position
+            lprm[lane] = m.contact_stiffness
             liprm[lane] = 1 if m.bilateral else 0, m.sample_every, m.n_steps
+        self.px0.from_numpy(px0)
+        self.pvel.from_numpy(pvel)
         self.lprm.from_numpy(lprm)
         self.liprm.from_numpy(liprm)
         self._setup_probes()
@@ -225,19 +272,29 @@ class TaichiSolver:
     # ------------------------------------------------------------------ setup helpers
 
     def _dropper_columns(self, d0: sp.csr_matrix) -> None:
+        """D0^-1 w_d on a window around every dropper, section by section (D0 is block
+        diagonal, so each section's droppers are solved with its own block)."""
         m = self.model
-        lu = spla.splu(d0.tocsc())
         nd, n, hw, wl = m.n_droppers, self.n, self.half_width, self.wlen
-        rhs = np.zeros((n, nd))
-        rhs[m.dropper_mw, np.arange(nd)] = 1.0
-        rhs[m.dropper_cw, np.arange(nd)] = -1.0
-        z = lu.solve(rhs)
         win = np.zeros((nd, wl))
         lo = np.zeros(nd, dtype=np.int32)
-        for d in range(nd):
-            r0 = int(min(m.dropper_cw[d], m.dropper_mw[d]))
-            lo[d] = max(0, min(r0 - hw, n - wl))
-            win[d] = z[lo[d]:lo[d] + wl, d]
+        d0 = d0.tocsr()
+        for sec in m.sections:
+            (r0, r1), (a, b) = sec.rows, sec.droppers
+            if a == b:
+                continue
+            lu = spla.splu(d0[r0:r1, r0:r1].tocsc())
+            for c0 in range(a, b, 256):  # blocks of columns bound the memory
+                idx = np.arange(c0, min(b, c0 + 256))
+                rhs = np.zeros((r1 - r0, len(idx)))
+                rhs[m.dropper_mw[idx] - r0, np.arange(len(idx))] = 1.0
+                rhs[m.dropper_cw[idx] - r0, np.arange(len(idx))] = -1.0
+                z = lu.solve(rhs)
+                for j, d in enumerate(idx):
+                    row = int(min(m.dropper_cw[d], m.dropper_mw[d]))
+                    lo[d] = max(0, min(row - hw, n - wl))
+                    g0, g1 = max(lo[d], r0), min(lo[d] + wl, r1)  # the rest is exactly zero
+                    win[d, g0 - lo[d]:g1 - lo[d]] = z[g0 - r0:g1 - r0, j]
         self.dwin.from_numpy(win)
         self.dlo.from_numpy(lo)
         self.dhi.from_numpy(lo + wl)
@@ -268,7 +325,10 @@ class TaichiSolver:
                 buf[lane, pad:pad + n] = getattr(s, name)[:n]
             field.from_numpy(buf)
         slack = np.zeros((L, max(self.nd, 1)), dtype=np.int32)
-        status = np.zeros((L, 5), dtype=np.int32)
+        status = np.zeros((L, 6), dtype=np.int32)
+        p1 = max(self.np_, 1)
+        contact = np.zeros((L, p1 * NCH), dtype=np.int32)
+        active = np.zeros((L, self.nsec), dtype=np.int32)
         for lane, s in enumerate(states):
             for p in range(self.np_):
                 sl = slice(n + MAX_LEVELS * p, n + MAX_LEVELS * (p + 1))
@@ -276,12 +336,21 @@ class TaichiSolver:
                 self.qd[lane, p] = s.vd[sl].tolist()
                 self.qa[lane, p] = s.a[sl].tolist()
                 self.qg[lane, p] = s.g[sl].tolist()
-                self.contact[lane, p] = int(s.flags.contact[p])
                 self.down[lane, p] = int(s.flags.damper_down[p])
+            contact[lane, : self.np_ * NCH] = s.flags.contact.reshape(-1).astype(np.int32)
             slack[lane, : self.nd] = s.flags.slack.astype(np.int32)
-            status[lane] = s.step, 0, -1, 0, 0
+            status[lane] = s.step, 0, -1, 0, 0, 0
+            # a section in motion is active; the kernel activates the others when a
+            # pantograph comes near, and freezes them when they come to rest
+            for sec in self.model.sections:
+                r0, r1 = sec.rows
+                if np.any(s.v[r0:r1]) or np.any(s.vd[r0:r1]) or np.any(s.a[r0:r1]):
+                    active[lane, sec.index] = 1
         self.slack.from_numpy(slack)
         self.status.from_numpy(status)
+        self.contact.from_numpy(contact)
+        self.active.from_numpy(active)
+        self.frozen_at.from_numpy(np.full((L, self.nsec), -1, dtype=np.int32))
         self.fx.from_numpy(np.zeros((L, n + 2 * pad)))
         self._locate_all()
 
@@ -295,7 +364,7 @@ class TaichiSolver:
             return field.to_numpy()[lane, :npn].ravel()
 
         flags = Flags(self.slack.to_numpy()[lane, : self.nd].astype(bool),
-                      self.contact.to_numpy()[lane, :npn].astype(bool),
+                      self.contact.to_numpy()[lane, : npn * NCH].reshape(npn, NCH).astype(bool),
                       self.down.to_numpy()[lane, :npn].astype(bool))
         return State(int(self.status[lane, 0]),
                      *(np.concatenate([f.to_numpy()[lane, sl], panto(q)])
@@ -303,19 +372,33 @@ class TaichiSolver:
                                     (self.g, self.qg))),
                      flags)
 
+    def active_sections(self, lane: int = 0) -> np.ndarray:
+        """Which sections are being stepped (0/1 per section)."""
+        return self.active.to_numpy()[lane, : self.nsec].copy()
+
+    def frozen_sections(self, lane: int = 0) -> dict[int, int]:
+        """{section: step of its last freeze} for the sections frozen since the state was loaded
+        (a frozen section a later train reaches is stepped again)."""
+        at = self.frozen_at.to_numpy()[lane, : self.nsec]
+        return {int(k): int(v) for k, v in enumerate(at) if v >= 0}
+
+    def section_steps(self, lane: int = 0) -> int:
+        """Section-steps done since the state was loaded (the measure of the scheduling)."""
+        return int(self.status[lane, 5])
+
     # ------------------------------------------------------------------ kernel helpers
 
     @ti.func
     def _zget(self, lane: ti.i32, slot: ti.i32, row: ti.i32) -> ti.f64:
-        """Entry ``row`` of stored column ``slot``: droppers (shared) first, then pantographs."""
+        """Entry ``row`` of stored column ``slot``: droppers (shared) first, then channels."""
         val = 0.0
         if slot < self.nd:
             if row >= self.dlo[slot] and row < self.dhi[slot]:
                 val = self.dwin[slot, row - self.dlo[slot]]
         else:
-            p = slot - self.nd
-            if row >= self.clo[lane, p] and row < self.chi[lane, p]:
-                val = self.cwin[lane, p, row - self.clo[lane, p]]
+            ch = slot - self.nd
+            if row >= self.clo[lane, ch] and row < self.chi[lane, ch]:
+                val = self.cwin[lane, ch, row - self.clo[lane, ch]]
         return val
 
     @ti.func
@@ -324,55 +407,75 @@ class TaichiSolver:
 
     @ti.func
     def _x_of(self, lane: ti.i32, p: ti.i32, t: ti.f64) -> ti.f64:
-        return self.lprm[lane, 2] + self.lprm[lane, 1] * t - self.offset[lane, p]
+        return self.px0[lane, p] + self.pvel[lane, p] * t
 
     @ti.func
-    def _shape(self, lane: ti.i32, p: ti.i32, t: ti.f64) -> ti.math.vec4:
-        """Hermite N at the contact point of pantograph p, zero on fixed DOFs."""
-        x = self._x_of(lane, p, t)
-        e = self.elem[lane, p]
+    def _xi(self, lane: ti.i32, ch: ti.i32, t: ti.f64) -> ti.math.vec2:
+        """(element length, xi) of channel ch's contact point."""
+        x = self._x_of(lane, ch // NCH, t)
+        e = self.elem[lane, ch]
         h = self.xs[e + 1] - self.xs[e]
-        xi = (x - self.xs[e]) / h
+        return ti.math.vec2(h, (x - self.xs[e]) / h)
+
+    @ti.func
+    def _shape(self, lane: ti.i32, ch: ti.i32, t: ti.f64) -> ti.math.vec4:
+        """Hermite N at channel ch's contact point, zero on fixed DOFs."""
+        hx = self._xi(lane, ch, t)
+        h, xi = hx[0], hx[1]
         nvec = ti.math.vec4(1.0 - 3.0 * xi**2 + 2.0 * xi**3, h * (xi - 2.0 * xi**2 + xi**3),
                             3.0 * xi**2 - 2.0 * xi**3, h * (-(xi**2) + xi**3))
-        dofs = self._elem_dofs(e)
+        dofs = self._elem_dofs(self.elem[lane, ch])
         for k in ti.static(range(4)):
             if self.fixed[dofs[k] + PAD] == 1:
                 nvec[k] = 0.0
         return nvec
 
     @ti.func
-    def _static_height(self, lane: ti.i32, p: ti.i32, t: ti.f64) -> ti.f64:
-        x = self._x_of(lane, p, t)
-        e = self.elem[lane, p]
-        h = self.xs[e + 1] - self.xs[e]
-        xi = (x - self.xs[e]) / h
+    def _static_height(self, lane: ti.i32, ch: ti.i32, t: ti.f64) -> ti.f64:
+        hx = self._xi(lane, ch, t)
+        h, xi = hx[0], hx[1]
+        e = self.elem[lane, ch]
         return ((1.0 - 3.0 * xi**2 + 2.0 * xi**3) * self.v0[e]
                 + h * (xi - 2.0 * xi**2 + xi**3) * self.th0[e]
                 + (3.0 * xi**2 - 2.0 * xi**3) * self.v0[e + 1]
                 + h * (-(xi**2) + xi**3) * self.th0[e + 1])
 
     @ti.func
-    def _wire_height(self, lane: ti.i32, p: ti.i32, t: ti.f64, vec: ti.template()) -> ti.f64:
-        """Absolute CW height under pantograph p: static shape plus the displacement ``vec``."""
-        nv = self._shape(lane, p, t)
-        dofs = self._elem_dofs(self.elem[lane, p])
-        wire = self._static_height(lane, p, t)
+    def _wire_height(self, lane: ti.i32, ch: ti.i32, t: ti.f64, vec: ti.template()) -> ti.f64:
+        """Absolute CW height under channel ch: static shape plus the displacement ``vec``."""
+        nv = self._shape(lane, ch, t)
+        dofs = self._elem_dofs(self.elem[lane, ch])
+        wire = self._static_height(lane, ch, t)
         for kk in ti.static(range(4)):
             wire += nv[kk] * vec[lane, dofs[kk] + PAD]
         return wire
 
     @ti.func
-    def _on_line(self, lane: ti.i32, p: ti.i32, t: ti.f64) -> ti.i32:
+    def _update_channels(self, lane: ti.i32, p: ti.i32, t: ti.f64):
+        """Sections under pantograph p at time t (channel c: the one with index % 2 == c)."""
         x = self._x_of(lane, p, t)
-        return 1 if (x >= self.xs[0] and x <= self.xs[self.xs.shape[0] - 1]) else 0
-
-    @ti.func
-    def _advance_element(self, lane: ti.i32, p: ti.i32, t: ti.f64):
-        x = self._x_of(lane, p, t)
-        last = self.xs.shape[0] - 2
-        while self.elem[lane, p] < last and self.xs[self.elem[lane, p] + 1] <= x:
-            self.elem[lane, p] += 1
+        while self.first[lane, p] < self.nsec - 1 and x > self.sec_x[self.first[lane, p]][1]:
+            self.first[lane, p] += 1
+        f = self.first[lane, p]
+        for c in ti.static(range(NCH)):
+            ch = p * NCH + c
+            s = f
+            if f % NCH != c:
+                s = f + 1
+            on = 0
+            if s < self.nsec:
+                if x >= self.sec_x[s][0] and x <= self.sec_x[s][1]:
+                    on = 1
+            if on == 1:
+                if self.csec[lane, ch] != s:
+                    self.csec[lane, ch] = s
+                    self.elem[lane, ch] = self.sec_st[s][0]
+                last = self.sec_st[s][1] - 2
+                while self.elem[lane, ch] < last and self.xs[self.elem[lane, ch] + 1] <= x:
+                    self.elem[lane, ch] += 1
+            else:
+                self.csec[lane, ch] = -1
+                self.contact[lane, ch] = 0
 
     @ti.func
     def _load_value(self, lane: ti.i32, i: ti.i32, t: ti.f64) -> ti.f64:
@@ -425,9 +528,9 @@ class TaichiSolver:
         if slot < self.nd:
             s = self.x[lane, self.d_mw[slot] + PAD] - self.x[lane, self.d_cw[slot] + PAD]
         else:
-            p = slot - self.nd
-            nv = self._shape(lane, p, t1)
-            dofs = self._elem_dofs(self.elem[lane, p])
+            ch = slot - self.nd
+            nv = self._shape(lane, ch, t1)
+            dofs = self._elem_dofs(self.elem[lane, ch])
             for k in ti.static(range(4)):
                 s += nv[k] * self.x[lane, dofs[k] + PAD]
         return s
@@ -440,9 +543,9 @@ class TaichiSolver:
             s = self._zget(lane, slot_j, self.d_mw[slot_i]) - self._zget(lane, slot_j,
                                                                          self.d_cw[slot_i])
         else:
-            p = slot_i - self.nd
-            nv = self._shape(lane, p, t1)
-            dofs = self._elem_dofs(self.elem[lane, p])
+            ch = slot_i - self.nd
+            nv = self._shape(lane, ch, t1)
+            dofs = self._elem_dofs(self.elem[lane, ch])
             for k in ti.static(range(4)):
                 s += nv[k] * self._zget(lane, slot_j, dofs[k])
         return s
@@ -456,10 +559,10 @@ class TaichiSolver:
         return s
 
     @ti.func
-    def _contact_column(self, lane: ti.i32, p: ti.i32, t1: ti.f64):
-        """z_p = D0^-1 N_p on a window around the contact element."""
-        nv = self._shape(lane, p, t1)
-        dofs = self._elem_dofs(self.elem[lane, p])
+    def _contact_column(self, lane: ti.i32, ch: ti.i32, t1: ti.f64):
+        """z = D0^-1 N for channel ch on a window around the contact element."""
+        nv = self._shape(lane, ch, t1)
+        dofs = self._elem_dofs(self.elem[lane, ch])
         r0 = dofs[0]
         lo = ti.max(0, ti.min(r0 - self.half_width, self.n - self.wlen))
         hi = lo + self.wlen
@@ -471,9 +574,9 @@ class TaichiSolver:
         banded.forward(self.fwd, self.wy, lane, r0 + PAD, hi + PAD)
         banded.backward(self.fwd, self.bwd, self.wy, lane, lo + PAD, hi + PAD)
         for i in range(lo, hi):
-            self.cwin[lane, p, i - lo] = self.wy[lane, i + PAD]
-        self.clo[lane, p] = lo
-        self.chi[lane, p] = hi
+            self.cwin[lane, ch, i - lo] = self.wy[lane, i + PAD]
+        self.clo[lane, ch] = lo
+        self.chi[lane, ch] = hi
 
     @ti.func
     def _solve_capacitance(self, lane: ti.i32, k: ti.i32):
@@ -499,13 +602,45 @@ class TaichiSolver:
                 s -= self.cap[lane, r, j] * self.mu[lane, j]
             self.mu[lane, r] = s / self.cap[lane, r, r]
 
+    @ti.func
+    def _near(self, lane: ti.i32, s: ti.i32, t: ti.f64) -> ti.i32:
+        """1 if a pantograph is on section s or within ACTIVATION_MARGIN of it at time t."""
+        near = 0
+        for p in range(self.np_):
+            x = self._x_of(lane, p, t)
+            if x >= self.sec_x[s][0] - ACTIVATION_MARGIN and x <= self.sec_x[s][1] + ACTIVATION_MARGIN:
+                near = 1
+        return near
+
+    @ti.func
+    def _behind(self, lane: ti.i32, s: ti.i32, t: ti.f64) -> ti.i32:
+        """1 if every pantograph is more than freeze_behind_m past the end of section s."""
+        behind = 1
+        for p in range(self.np_):
+            if self._x_of(lane, p, t) <= self.sec_x[s][1] + self.prm[9]:
+                behind = 0
+        return behind
+
     @ti.kernel
     def _locate_kernel(self):
         for lane in range(self.lanes):
             t = self.status[lane, 0] * self.prm[1]
             for p in range(self.np_):
-                self.elem[lane, p] = 0
-                self._advance_element(lane, p, t)
+                self.first[lane, p] = 0
+                for c in ti.static(range(NCH)):
+                    self.csec[lane, p * NCH + c] = -1
+                    self.elem[lane, p * NCH + c] = 0
+                contact0 = self.contact[lane, p * NCH]
+                contact1 = self.contact[lane, p * NCH + 1]
+                self._update_channels(lane, p, t)
+                # the stored contact flags stand where the channel is on a wire
+                if self.csec[lane, p * NCH] >= 0:
+                    self.contact[lane, p * NCH] = contact0
+                if self.csec[lane, p * NCH + 1] >= 0:
+                    self.contact[lane, p * NCH + 1] = contact1
+            for s in range(self.nsec):
+                if self.iprm[1] == 0 or self.sec_always[s] == 1 or self._near(lane, s, t) == 1:
+                    self.active[lane, s] = 1
 
     def _locate_all(self) -> None:
         self._locate_kernel()
@@ -513,34 +648,25 @@ class TaichiSolver:
     # ------------------------------------------------------------------ the step
 
     @ti.func
-    def _step(self, lane: ti.i32):
-        n = self.n
-        alpha, dt, bb, gg = self.prm[0], self.prm[1], self.prm[2], self.prm[3]
-        kc = self.lprm[lane, 0]
-        step = self.status[lane, 0]
-        t1 = (step + 1) * dt
-        # one pass: predictors (HB rows ahead), base right-hand side
-        # r = alpha g - (1 + alpha)(K vt + C vdt - f_ext), and the forward sweep
-        for i in range(self.nl):
-            d = self.l_dof[i]
-            if d < n:
-                self.fx[lane, d + PAD] += (1.0 + alpha) * self._load_value(lane, i, t1)
-        c_v = dt * dt * (0.5 - self.prm[4])
-        c_a = dt * (1.0 - self.prm[5])
+    def _forward_pass(self, lane: ti.i32, a: ti.i32, b: ti.i32, c_v: ti.f64, c_a: ti.f64):
+        """Padded rows [a, b) of one section in one pass: predictors (HB rows ahead), base
+        right-hand side r = alpha g - (1 + alpha)(K vt + C vdt - f_ext), forward sweep."""
+        alpha, dt = self.prm[0], self.prm[1]
         # register windows over rows i-HB..i+HB of the predictors, and the last forward results
         wv = ti.Vector.zero(ti.f64, BW)
         wd = ti.Vector.zero(ti.f64, BW)
         for k in ti.static(range(HB)):
-            i = PAD + k
-            self.vt[lane, i] = self.v[lane, i] + dt * self.vd[lane, i] + c_v * self.a[lane, i]
-            self.vdt[lane, i] = self.vd[lane, i] + c_a * self.a[lane, i]
-            wv[HB + 1 + k] = self.vt[lane, i]
-            wd[HB + 1 + k] = self.vdt[lane, i]
+            i = a + k
+            if i < b:
+                self.vt[lane, i] = self.v[lane, i] + dt * self.vd[lane, i] + c_v * self.a[lane, i]
+                self.vdt[lane, i] = self.vd[lane, i] + c_a * self.a[lane, i]
+                wv[HB + 1 + k] = self.vt[lane, i]
+                wd[HB + 1 + k] = self.vdt[lane, i]
         y1, y2, y3, y4, y5 = 0.0, 0.0, 0.0, 0.0, 0.0
-        for i in range(PAD, PAD + n):
+        for i in range(a, b):
             j = i + HB
             pv, pd = 0.0, 0.0
-            if j < PAD + n:
+            if j < b:
                 pv = self.v[lane, j] + dt * self.vd[lane, j] + c_v * self.a[lane, j]
                 pd = self.vd[lane, j] + c_a * self.a[lane, j]
                 self.vt[lane, j] = pv
@@ -555,19 +681,73 @@ class TaichiSolver:
             yi = (r * self.fwd[o] - p) - self.fwd[o + 1] * y1
             self.x[lane, i] = yi
             y5, y4, y3, y2, y1 = y4, y3, y2, y1, yi
+
+    @ti.func
+    def _update_pass(self, lane: ti.i32, s: ti.i32, a: ti.i32, b: ti.i32):
+        """Rows [a, b): a, v, vd, and the history term g = (alpha g - M a) / (1 + alpha) HB rows
+        behind, with the accelerations of rows j-HB..j+HB in a register window; the section's
+        largest displacement and velocity are kept for the freeze test."""
+        alpha, bb, gg = self.prm[0], self.prm[2], self.prm[3]
+        wa = ti.Vector.zero(ti.f64, BW)
+        vmax, vdmax = 0.0, 0.0
+        for i in range(a, b + HB):
+            ai = 0.0
+            if i < b:
+                ai = self.x[lane, i]
+                self.a[lane, i] = ai
+                vi = self.vt[lane, i] + bb * ai
+                vdi = self.vdt[lane, i] + gg * ai
+                self.v[lane, i] = vi
+                self.vd[lane, i] = vdi
+                if ((i - PAD) & 1) == 0:  # displacement DOFs (the others are rotations)
+                    vmax = ti.max(vmax, ti.abs(vi))
+                    vdmax = ti.max(vdmax, ti.abs(vdi))
+            banded.shift_in(wa, ai)
+            j = i - HB
+            if j >= a:
+                self.g[lane, j] = (alpha * self.g[lane, j]
+                                   - banded.window_row(self.mband, j, wa)) / (1.0 + alpha)
+        self.sec_vmax[lane, s] = vmax
+        self.sec_vdmax[lane, s] = vdmax
+
+    @ti.func
+    def _step(self, lane: ti.i32):
+        n = self.n
+        alpha, dt, bb, gg = self.prm[0], self.prm[1], self.prm[2], self.prm[3]
+        kc = self.lprm[lane, 0]
+        step = self.status[lane, 0]
+        t1 = (step + 1) * dt
+        # sections a pantograph reaches in this step start moving now (they were at rest)
+        for s in range(self.nsec):
+            if self.active[lane, s] == 0 and self._near(lane, s, t1) == 1:
+                self.active[lane, s] = 1
+        for i in range(self.nl):
+            d = self.l_dof[i]
+            if d < n:
+                self.fx[lane, d + PAD] += (1.0 + alpha) * self._load_value(lane, i, t1)
+        c_v = dt * dt * (0.5 - self.prm[4])
+        c_a = dt * (1.0 - self.prm[5])
+        for s in range(self.nsec):
+            if self.active[lane, s] == 1:
+                self._forward_pass(lane, self.sec_r[s][0] + PAD, self.sec_r[s][1] + PAD, c_v, c_a)
         for i in range(self.nl):
             d = self.l_dof[i]
             if d < n:
                 self.fx[lane, d + PAD] = 0.0
-        banded.backward(self.fwd, self.bwd, self.x, lane, PAD, PAD + n)
-        # pantograph predictors and contact columns
+        for s in range(self.nsec):
+            if self.active[lane, s] == 1:
+                banded.backward(self.fwd, self.bwd, self.x, lane, self.sec_r[s][0] + PAD,
+                                self.sec_r[s][1] + PAD)
+                self.status[lane, 5] += 1
+        # pantograph predictors, the wires under them, their contact columns
         for p in range(self.np_):
             self.qt[lane, p] = self.q[lane, p] + dt * self.qd[lane, p] \
                 + dt * dt * (0.5 - self.prm[4]) * self.qa[lane, p]
             self.qdt[lane, p] = self.qd[lane, p] + dt * (1.0 - self.prm[5]) * self.qa[lane, p]
-            self._advance_element(lane, p, t1)
-            if self._on_line(lane, p, t1) == 1 and kc > 0.0:
-                self._contact_column(lane, p, t1)
+            self._update_channels(lane, p, t1)
+            for c in ti.static(range(NCH)):
+                if self.csec[lane, p * NCH + c] >= 0 and kc > 0.0:
+                    self._contact_column(lane, p * NCH + c, t1)
         kappa = (1.0 + alpha) * kc * bb
         # active-set iteration
         it = 0
@@ -575,42 +755,62 @@ class TaichiSolver:
         converged = 0
         while converged == 0 and it < self.iprm[0]:
             it += 1
-            # pantograph condensation for the current contact / damper states
+            # slack droppers of the stepped sections
             k = 0
-            for d in range(self.nd):
-                if self.slack[lane, d] == 1 and k < MAX_ACTIVE:
-                    self.act[lane, k] = d
-                    sd = (1.0 + alpha) * (self.d_kd[d] * bb + self.d_cd[d] * gg)
-                    self.sinv[lane, k] = -1.0 / sd
-                    mw, cw = self.d_mw[d] + PAD, self.d_cw[d] + PAD
-                    fl = self.d_f0[d] + self.d_kd[d] * (self.vt[lane, mw] - self.vt[lane, cw]) \
-                        + self.d_cd[d] * (self.vdt[lane, mw] - self.vdt[lane, cw])
-                    self.rho[lane, k] = (1.0 + alpha) * fl
-                    k += 1
-                elif self.slack[lane, d] == 1:
-                    self.status[lane, 1] = 1
+            for s in range(self.nsec):
+                if self.active[lane, s] == 1:
+                    for d in range(self.sec_d[s][0], self.sec_d[s][1]):
+                        if self.slack[lane, d] == 1 and k < MAX_ACTIVE:
+                            self.act[lane, k] = d
+                            self.spair[lane, k] = -1
+                            sd = (1.0 + alpha) * (self.d_kd[d] * bb + self.d_cd[d] * gg)
+                            self.sinv[lane, k] = -1.0 / sd
+                            mw, cw = self.d_mw[d] + PAD, self.d_cw[d] + PAD
+                            fl = self.d_f0[d] + self.d_kd[d] * (self.vt[lane, mw] - self.vt[lane, cw]) \
+                                + self.d_cd[d] * (self.vdt[lane, mw] - self.vdt[lane, cw])
+                            self.rho[lane, k] = (1.0 + alpha) * fl
+                            k += 1
+                        elif self.slack[lane, d] == 1:
+                            self.status[lane, 1] = 1
+            # pantograph condensation for the current contact / damper states
             for p in range(self.np_):
                 cmat = self._roof(lane, p, self.down[lane, p])
                 dp = self.pm[lane, p] + (1.0 + alpha) * (bb * self.pk[lane, p] + gg * cmat)
                 rp = alpha * self.qg[lane, p] - (1.0 + alpha) * (
                     self.pk[lane, p] @ self.qt[lane, p] + cmat @ self.qdt[lane, p]
                     - self._panto_load(lane, p, t1))
-                delta_t = 0.0
-                if self.contact[lane, p] == 1:
-                    wire = self._wire_height(lane, p, t1, self.vt)
-                    delta_t = self.head_base[lane, p] + self.qt[lane, p][0] - wire
-                    dp[0, 0] += kappa
-                    rp[0] -= (1.0 + alpha) * kc * delta_t
+                delta = ti.math.vec2(0.0, 0.0)
+                m = 0
+                for c in ti.static(range(NCH)):
+                    if self.contact[lane, p * NCH + c] == 1:
+                        wire = self._wire_height(lane, p * NCH + c, t1, self.vt)
+                        delta[c] = self.head_base[lane, p] + self.qt[lane, p][0] - wire
+                        dp[0, 0] += kappa
+                        rp[0] -= (1.0 + alpha) * kc * delta[c]
+                        m += 1
                 dinv = dp.inverse()
                 up = dinv @ rp
                 self.ap[lane, p] = up
-                if self.contact[lane, p] == 1 and k < MAX_ACTIVE:
+                if m > 0 and k + m <= MAX_ACTIVE:
+                    # S = kappa I - kappa^2 h0 1 1^T over the m channels (Sherman-Morrison):
+                    # S^-1 = (I + gam 1 1^T) / kappa, gam = kappa h0 / (1 - m kappa h0)
                     h0 = dinv[0, 0]
-                    self.act[lane, k] = self.nd + p
-                    self.sinv[lane, k] = 1.0 / (kappa * (1.0 - kappa * h0))
-                    self.rho[lane, k] = (1.0 + alpha) * kc * delta_t + kappa * up[0]
-                    # the coupling term kappa (N^T a) dinv[:, 0] is added after the solve
-                    k += 1
+                    gam = kappa * h0 / (1.0 - m * kappa * h0)
+                    k0 = k
+                    for c in ti.static(range(NCH)):
+                        if self.contact[lane, p * NCH + c] == 1:
+                            self.act[lane, k] = self.nd + p * NCH + c
+                            self.sinv[lane, k] = (1.0 + gam) / kappa
+                            self.spair[lane, k] = -1
+                            self.soff[lane, k] = gam / kappa
+                            self.rho[lane, k] = (1.0 + alpha) * kc * delta[c] + kappa * up[0]
+                            # the coupling term kappa (N^T a) dinv[:, 0] is added after the solve
+                            k += 1
+                    if m == 2:
+                        self.spair[lane, k0] = k0 + 1
+                        self.spair[lane, k0 + 1] = k0
+                elif m > 0:
+                    self.status[lane, 1] = 1
             # capacitance system: (S^-1 + U^T Z) c = U^T x + U^T Z rho ; mu = rho - c
             for i in range(k):
                 si = self.act[lane, i]
@@ -620,53 +820,73 @@ class TaichiSolver:
                     self.cap[lane, i, j] = uz
                     y += uz * self.rho[lane, j]
                 self.cap[lane, i, i] += self.sinv[lane, i]
+                if self.spair[lane, i] >= 0:
+                    self.cap[lane, i, self.spair[lane, i]] += self.soff[lane, i]
                 self.cap[lane, i, k] = y
             self._solve_capacitance(lane, k)
             for j in range(k):
                 self.mu[lane, j] = self.rho[lane, j] - self.mu[lane, j]
             # new states at the candidate solution
             changed = 0
-            for d in range(self.nd):
-                cw, mw = self.d_cw[d], self.d_mw[d]
-                acw, amw = self._a_at(lane, cw, k), self._a_at(lane, mw, k)
-                stretch = (self.vt[lane, mw + PAD] + bb * amw) - (self.vt[lane, cw + PAD] + bb * acw)
-                rate = (self.vdt[lane, mw + PAD] + gg * amw) - (self.vdt[lane, cw + PAD] + gg * acw)
-                fl = self.d_f0[d] + self.d_kd[d] * stretch + self.d_cd[d] * rate
-                new = 1 if fl < 0.0 else 0
-                if new != self.slack[lane, d]:
-                    changed = 1
-                    self.slack[lane, d] = new
+            for s in range(self.nsec):
+                if self.active[lane, s] == 1:
+                    for d in range(self.sec_d[s][0], self.sec_d[s][1]):
+                        cw, mw = self.d_cw[d], self.d_mw[d]
+                        acw, amw = self._a_at(lane, cw, k), self._a_at(lane, mw, k)
+                        stretch = (self.vt[lane, mw + PAD] + bb * amw) \
+                            - (self.vt[lane, cw + PAD] + bb * acw)
+                        rate = (self.vdt[lane, mw + PAD] + gg * amw) \
+                            - (self.vdt[lane, cw + PAD] + gg * acw)
+                        fl = self.d_f0[d] + self.d_kd[d] * stretch + self.d_cd[d] * rate
+                        new = 1 if fl < 0.0 else 0
+                        if new != self.slack[lane, d]:
+                            changed = 1
+                            self.slack[lane, d] = new
             for p in range(self.np_):
-                nv = self._shape(lane, p, t1)
-                dofs = self._elem_dofs(self.elem[lane, p])
                 na = 0.0
-                wire = self._static_height(lane, p, t1)
-                for kk in ti.static(range(4)):
-                    ar = self._a_at(lane, dofs[kk], k)
-                    na += nv[kk] * ar
-                    wire += nv[kk] * (self.vt[lane, dofs[kk] + PAD] + bb * ar)
-                if self.contact[lane, p] == 1:
+                m = 0
+                wires = ti.math.vec2(0.0, 0.0)
+                for c in ti.static(range(NCH)):
+                    ch = p * NCH + c
+                    if self.csec[lane, ch] >= 0:
+                        nv = self._shape(lane, ch, t1)
+                        dofs = self._elem_dofs(self.elem[lane, ch])
+                        wire = self._static_height(lane, ch, t1)
+                        nac = 0.0
+                        for kk in ti.static(range(4)):
+                            ar = self._a_at(lane, dofs[kk], k)
+                            nac += nv[kk] * ar
+                            wire += nv[kk] * (self.vt[lane, dofs[kk] + PAD] + bb * ar)
+                        wires[c] = wire
+                        if self.contact[lane, ch] == 1:
+                            na += nac
+                            m += 1
+                if m > 0:
                     cmat = self._roof(lane, p, self.down[lane, p])
                     dp = self.pm[lane, p] + (1.0 + alpha) * (bb * self.pk[lane, p] + gg * cmat)
-                    dp[0, 0] += kappa
+                    dp[0, 0] += m * kappa
                     col = dp.inverse()
                     for lv in ti.static(range(3)):
                         self.ap[lane, p][lv] += kappa * na * col[lv, 0]
                 head = self.head_base[lane, p] + self.qt[lane, p][0] + bb * self.ap[lane, p][0]
-                pen = head - wire
-                new_c = 0
-                if self._on_line(lane, p, t1) == 1 and kc > 0.0 and (self.liprm[lane, 0] == 1
-                                                                    or pen > 0.0):
-                    new_c = 1
+                for c in ti.static(range(NCH)):
+                    ch = p * NCH + c
+                    new_c = 0
+                    pen = head - wires[c]
+                    if self.csec[lane, ch] >= 0 and kc > 0.0 and (self.liprm[lane, 0] == 1
+                                                                  or pen > 0.0):
+                        new_c = 1
+                    if new_c != self.contact[lane, ch]:
+                        changed = 1
+                        self.contact[lane, ch] = new_c
+                    self.fc_ch[lane, ch] = 0.0
+                    if new_c == 1:
+                        self.fc_ch[lane, ch] = kc * pen
                 lo = self.low[lane, p]
                 new_d = 1 if (self.qdt[lane, p][lo] + gg * self.ap[lane, p][lo]) < 0.0 else 0
-                if new_c != self.contact[lane, p] or new_d != self.down[lane, p]:
+                if new_d != self.down[lane, p]:
                     changed = 1
-                    self.contact[lane, p] = new_c
                     self.down[lane, p] = new_d
-                self.fc_now[lane, p] = 0.0
-                if new_c == 1:
-                    self.fc_now[lane, p] = kc * pen
             if changed == 0:
                 converged = 1
         if converged == 0 and self.status[lane, 1] == 0:
@@ -674,32 +894,27 @@ class TaichiSolver:
             self.status[lane, 2] = step + 1
         if it > self.status[lane, 3]:
             self.status[lane, 3] = it
-        # final update: a = x + Z mu, then v, vd, g
+        # final update: a = x + Z mu, then v, vd, g section by section
         for j in range(k):
             slot = self.act[lane, j]
             if slot < self.nd:
                 for r in range(self.dlo[slot], self.dhi[slot]):
                     self.x[lane, r + PAD] += self.mu[lane, j] * self.dwin[slot, r - self.dlo[slot]]
             else:
-                p = slot - self.nd
-                for r in range(self.clo[lane, p], self.chi[lane, p]):
-                    self.x[lane, r + PAD] += self.mu[lane, j] * self.cwin[lane, p,
-                                                                          r - self.clo[lane, p]]
-        # one pass: a, v, vd, and the history term g = (alpha g - M a) / (1 + alpha) HB rows
-        # behind, with the accelerations of rows j-HB..j+HB in a register window
-        wa = ti.Vector.zero(ti.f64, BW)
-        for i in range(PAD, PAD + n + HB):
-            ai = 0.0
-            if i < PAD + n:
-                ai = self.x[lane, i]
-                self.a[lane, i] = ai
-                self.v[lane, i] = self.vt[lane, i] + bb * ai
-                self.vd[lane, i] = self.vdt[lane, i] + gg * ai
-            banded.shift_in(wa, ai)
-            j = i - HB
-            if j >= PAD:
-                self.g[lane, j] = (alpha * self.g[lane, j] - banded.window_row(self.mband, j, wa)) \
-                    / (1.0 + alpha)
+                ch = slot - self.nd
+                for r in range(self.clo[lane, ch], self.chi[lane, ch]):
+                    self.x[lane, r + PAD] += self.mu[lane, j] * self.cwin[lane, ch,
+                                                                          r - self.clo[lane, ch]]
+        for s in range(self.nsec):
+            if self.active[lane, s] == 1:
+                self._update_pass(lane, s, self.sec_r[s][0] + PAD, self.sec_r[s][1] + PAD)
+                # a section no pantograph is on is frozen once its motion has decayed (or, if
+                # asked, once every pantograph is freeze_behind_m past its end)
+                if self.iprm[1] == 1 and self.sec_always[s] == 0 and self._near(lane, s, t1) == 0:
+                    if (self.sec_vmax[lane, s] < self.prm[7] and self.sec_vdmax[lane, s] < self.prm[8]) \
+                            or (self.prm[9] >= 0.0 and self._behind(lane, s, t1) == 1):
+                        self.active[lane, s] = 0
+                        self.frozen_at[lane, s] = step + 1
         for p in range(self.np_):
             self.q[lane, p] = self.qt[lane, p] + bb * self.ap[lane, p]
             self.qd[lane, p] = self.qdt[lane, p] + gg * self.ap[lane, p]
@@ -715,11 +930,20 @@ class TaichiSolver:
         self.samples[lane, row, ti.static(self.col["time"])] = t
         for p in range(self.np_):
             self.samples[lane, row, ti.static(self.col["position"]) + p] = self._x_of(lane, p, t)
-            self.samples[lane, row, ti.static(self.col["contact_force"]) + p] = self.fc_now[lane, p]
-            self.samples[lane, row, ti.static(self.col["head_height"]) + p] = self.head_base[lane, p] \
-                + self.q[lane, p][0]
+            total = 0.0
+            for c in ti.static(range(NCH)):
+                ch = p * NCH + c
+                total += self.fc_ch[lane, ch]
+                self.samples[lane, row, ti.static(self.col["channel_force"]) + ch] = \
+                    self.fc_ch[lane, ch]
+                self.samples[lane, row, ti.static(self.col["channel_section"]) + ch] = \
+                    self.csec[lane, ch]
+            self.samples[lane, row, ti.static(self.col["contact_force"]) + p] = total
+            self.samples[lane, row, ti.static(self.col["head_height"]) + p] = \
+                self.head_base[lane, p] + self.q[lane, p][0]
             for lv in ti.static(range(3)):
-                self.samples[lane, row, ti.static(self.col["levels"]) + 3 * p + lv] = self.q[lane, p][lv]
+                self.samples[lane, row, ti.static(self.col["levels"]) + 3 * p + lv] = \
+                    self.q[lane, p][lv]
         for i in range(self.n_sup):
             uplift = self.v[lane, self.sup[i] + PAD]
             self.samples[lane, row, ti.static(self.col["support_uplift"]) + i] = uplift
@@ -757,6 +981,13 @@ class TaichiSolver:
         self.samples[lane, row, ti.static(self.col["slack_count"])] = count
         self.samples[lane, row, ti.static(self.col["iterations"])] = iterations
 
+    @ti.func
+    def _step_force(self, lane: ti.i32, p: ti.i32) -> ti.f64:
+        total = 0.0
+        for c in ti.static(range(NCH)):
+            total += self.fc_ch[lane, p * NCH + c]
+        return total
+
     @ti.kernel
     def _advance(self, n_steps: ti.i32):
         """Advance every lane up to n_steps (a lane stops at its own end or on an error)."""
@@ -771,7 +1002,7 @@ class TaichiSolver:
                     if self.status[lane, 1] == 0 and self.status[lane, 0] < self.liprm[lane, 2]:
                         it = self._step(lane)
                         for p in range(self.np_):
-                            self.fc_steps[lane, k, p] = self.fc_now[lane, p]
+                            self.fc_steps[lane, k, p] = self._step_force(lane, p)
                         if self.status[lane, 0] % self.liprm[lane, 1] == 0:
                             self._record(lane, self.status[lane, 4], it)
                             self.status[lane, 4] += 1
@@ -784,13 +1015,16 @@ class TaichiSolver:
     @ti.kernel
     def _contact_force_now(self):
         for lane in range(self.lanes):
+            t = self.status[lane, 0] * self.prm[1]
             for p in range(self.np_):
-                self.fc_now[lane, p] = 0.0
-                if self.contact[lane, p] == 1:
-                    t = self.status[lane, 0] * self.prm[1]
-                    wire = self._wire_height(lane, p, t, self.v)
-                    self.fc_now[lane, p] = self.lprm[lane, 0] * (
-                        self.head_base[lane, p] + self.q[lane, p][0] - wire)
+                for c in ti.static(range(NCH)):
+                    ch = p * NCH + c
+                    self.fc_ch[lane, ch] = 0.0
+                    if self.contact[lane, ch] == 1 and self.csec[lane, ch] >= 0:
+                        wire = self._wire_height(lane, ch, t, self.v)
+                        self.fc_ch[lane, ch] = self.lprm[lane, 0] * (
+                            self.head_base[lane, p] + self.q[lane, p][0] - wire)
+                self.fc_steps[lane, 0, p] = self._step_force(lane, p)
 
     # ------------------------------------------------------------------ public
 
@@ -801,8 +1035,8 @@ class TaichiSolver:
         """(first sample row, contact forces) of every lane at its current step."""
         self._contact_force_now()
         self._record_now()
-        samples, fc = self.samples.to_numpy(), self.fc_now.to_numpy()
-        return [(samples[lane, :1].copy(), fc[lane, None, : self.np_].copy())
+        samples, fc = self.samples.to_numpy(), self.fc_steps.to_numpy()
+        return [(samples[lane, :1].copy(), fc[lane, :1, : self.np_].copy())
                 for lane in range(self.lanes)]
 
     def advance(self, n_steps: int) -> tuple[np.ndarray, np.ndarray]:
@@ -862,7 +1096,7 @@ def structure_key(model: Model, chunk_steps: int) -> tuple:
     half_width = model.extras["window_half_width"]
     return (n, nd, model.n_pantographs, len(model.load_dof), len(model.probes),
             len(model.strain_probes), len(model.recorded_droppers), len(model.support_cw),
-            model.stations.n, half_width, chunk_steps)
+            model.stations.n, len(model.sections), half_width, chunk_steps)
 
 
 def shared_signature(model: Model) -> str:
@@ -885,7 +1119,8 @@ def shared_signature(model: Model) -> str:
     for a in arrays:
         h.update(np.ascontiguousarray(a).tobytes())
     h.update(repr((model.hht, model.probes, model.strain_probes, model.strain_distance,
-                   model.max_iterations, model.n_pantographs)).encode())
+                   model.max_iterations, model.n_pantographs, model.sections,
+                   model.case.run.solver)).encode())
     return h.hexdigest()
 
 

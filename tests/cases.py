@@ -42,3 +42,10 @@ def honam_line(n_spans=3, damping=True, **overrides):
 
 def case(run, line, pantographs=()):
     return build_case(run, line, list(pantographs))
+
+
+def sectioned_line(n_sections=2, spans=6, overlap=3, rise=0.3, **section_overrides):
+    """Honam tension sections joined by overlaps (a SectionedLine table)."""
+    sec = honam_line(spans, **section_overrides)
+    return {"name": "test line", "overlap_spans": overlap, "overlap_rise_m": rise,
+            "sections": [dict(sec, repeat=n_sections)]}

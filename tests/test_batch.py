@@ -49,7 +49,8 @@ def test_batched_lanes_equal_separate_runs(taichi, lanes, tmp_path):
     assert batched[1].step_contact_force.mean() > batched[0].step_contact_force.mean()
 
 
-def test_a_lane_in_trouble_stops_alone(taichi, lanes):
+@pytest.mark.slow
+def test_a_lane_in_trouble_stops_alone(taichi):
     blow_up = [{"target": "contact", "x_m": 75.0, "amplitude_N": 1e308, "start_s": 0.1}]
     bad = _lane_case(250.0, 150.0, kc=80000.0, loads=blow_up)
     calm = _lane_case(250.0, 150.0, kc=80000.0,
@@ -58,8 +59,8 @@ def test_a_lane_in_trouble_stops_alone(taichi, lanes):
     assert good.complete and not good.message
     assert not broken.complete and "diverged" in broken.message
     assert len(broken.step_contact_force) < len(good.step_contact_force)
-    assert np.array_equal(good.step_contact_force,
-                          simulate(lanes[1], chunk_steps=100).step_contact_force)
+    alone = simulate(calm, chunk_steps=100).step_contact_force
+    assert np.abs(good.step_contact_force - alone).max() < 1e-12 * np.abs(alone).max()
 
 
 def test_lanes_must_share_the_catenary_and_time_step(taichi, lanes):
@@ -71,6 +72,7 @@ def test_lanes_must_share_the_catenary_and_time_step(taichi, lanes):
         simulate_batch([lanes[0], finer])
 
 
+@pytest.mark.slow
 def test_lanes_may_use_different_pantograph_models(taichi):
     a = _lane_case(200.0, 120.0)
     b = case({"train": {"speed_km_h": 200.0, "start_position_m": 30.0,

@@ -1,0 +1,322 @@
+"""Long lines: tension sections, overlaps, several trains, section scheduling, streaming."""
+
+import numpy as np
+import pytest
+
+from taichi_ocl.config import ConfigError, build_case
+from taichi_ocl.model import build_model
+from taichi_ocl.simulate import simulate
+from taichi_ocl.taichi_solver import make_solver
+
+from .cases import DSA380, EN_PANTOGRAPH, case, honam_line, sectioned_line
+
+SPEED = 200.0  # km/h
+OUT = {"every_step": True, "checkpoint_interval_s": 0.0}
+
+
+def _run(start, end=None, duration=None, pantographs=None, **solver):
+    run = {"train": {"speed_km_h": SPEED, "start_position_m": start,
+                     "pantographs": pantographs or [{"model": "a", "static_force_N": 120.0}]},
+           "output": OUT, "solver": solver}
+    if duration is not None:
+        run["duration_s"] = duration
+    else:
+        run["end_position_m"] = end
+    return run
+
+
+# ----------------------------------------------------------------------------- configuration
+
+def test_sections_repeat_override_and_check():
+    line = sectioned_line(3, 6, 3)
+    line["sections"] = [dict(honam_line(6), repeat=2),
+                        dict(honam_line(6), presag_ratio=0.001, n_spans=8)]
+    c = case(_run(20.0, duration=0.1), line, [DSA380])
+    secs = c.line.section_list()
+    assert len(secs) == 3 and secs[2].n_spans == 8 and secs[2].presag_ratio == 0.001
+    assert c.line.section_starts() == (0.0, 150.0, 300.0)
+    assert c.line.length_m == 300.0 + 400.0
+    assert c.line.n_spans == 6 + 6 + 8 - 2 * 3
+    short = sectioned_line(2, 5, 3)
+    with pytest.raises(ConfigError, match=r"sections\[0\].n_spans' = 5: expected at least 2 x "
+                                          "overlap_spans = 6 spans"):
+        case(_run(20.0, duration=0.1), short, [DSA380])
+    odd = sectioned_line(2, 6, 3)
+    odd["sections"] = [honam_line(6), dict(honam_line(6), span_pattern_m=[50.0, 45.0],
+                                           dropper_pattern_m=[[10.0, 40.0], [10.0, 35.0]])]
+    with pytest.raises(ConfigError, match="overlap spans equal to the last 3 spans"):
+        case(_run(20.0, duration=0.1), odd, [DSA380])
+    typo = dict(sectioned_line(2, 6, 3), overlap_span=2)
+    with pytest.raises(ConfigError, match="did you mean 'overlap_spans'"):
+        case(_run(20.0, duration=0.1), typo, [DSA380])
+
+
+def test_sections_from_a_catenary_file_with_overrides(tmp_path):
+    (tmp_path / "cat.toml").write_text(
+        "[line]\nn_spans = 4\nspan_length_m = 50.0\n"
+        "contact_wire = { tension_N = 12000.0, linear_density_kg_m = 0.987, "
+        "bending_stiffness_N_m2 = 130.0 }\n"
+        "supports = { registration_arm_stiffness_N_m = 213.0, bracket_stiffness_N_m = 2.0e6 }\n")
+    (tmp_path / "line.toml").write_text(
+        "[line]\noverlap_spans = 2\n[[line.sections]]\ncatenary = \"cat.toml\"\nrepeat = 2\n"
+        "[[line.sections]]\ncatenary = \"cat.toml\"\nn_spans = 6\n"
+        "contact_wire = { tension_N = 15000.0 }\n"
+        "[line.sections.supports]\nregistration_arm_stiffness_N_m = 200.0\n"
+        "bracket_stiffness_N_m = 1.0e6\n")
+    from taichi_ocl.config import load_line
+    line = load_line(tmp_path / "line.toml")
+    assert [s.n_spans for s in line.sections] == [4, 4, 6]
+    assert line.sections[2].contact_wire.tension_N == 15000.0
+    assert line.sections[2].contact_wire.linear_density_kg_m == 0.987  # merged, not replaced
+    assert line.section_starts() == (0.0, 100.0, 200.0)
+    assert line.sections[2].supports.registration_arm_stiffness_N_m == 200.0
+    assert line.sections[0].supports.registration_arm_stiffness_N_m == 213.0
+
+
+def test_span_patterns():
+    line = honam_line(5, span_pattern_m=[50.0, 40.0], dropper_pattern_m=[[5.0, 25.0, 45.0],
+                                                                          [10.0, 30.0]])
+    c = case(_run(20.0, duration=0.05), line, [DSA380])
+    assert c.line.span_lengths() == (50.0, 40.0, 50.0, 40.0, 50.0)
+    assert c.line.length_m == 230.0
+    m = build_model(c)
+    assert np.allclose(m.stations.x[m.stations.support], [0, 50, 90, 140, 180, 230])
+    assert np.allclose(m.stations.x[m.stations.dropper][:5], [5, 25, 45, 60, 80])
+    with pytest.raises(ConfigError, match=r"dropper_pattern_m\[1\]\[1\]' = 45.0: expected a "
+                                          r"position strictly inside span 1 \(0, 40.0\)"):
+        case(_run(20.0, duration=0.05),
+             honam_line(5, span_pattern_m=[50.0, 40.0], dropper_pattern_m=[[5.0], [10.0, 45.0]]),
+             [DSA380])
+
+
+def test_trains_config():
+    run = {"trains": [{"speed_km_h": 200.0, "start_position_m": 120.0,
+                       "pantographs": [{"model": "a"}, {"model": "a", "offset_m": 20.0}]},
+                      {"speed_km_h": 100.0, "start_position_m": 40.0,
+                       "pantographs": [{"model": "b"}]}],
+           "duration_s": 0.5, "output": OUT}
+    c = build_case(run, honam_line(8), [DSA380, DSA380, EN_PANTOGRAPH])
+    m = build_model(c)
+    assert np.allclose(m.panto_x0, [120.0, 100.0, 40.0])
+    assert np.allclose(m.panto_speed * 3.6, [200.0, 200.0, 100.0])
+    assert list(m.panto_train) == [0, 0, 1]
+    both = dict(run, train={"speed_km_h": 10.0, "pantographs": [{"model": "a"}]})
+    with pytest.raises(ConfigError, match="either 'train' or 'trains'"):
+        build_case(both, honam_line(8), [DSA380] * 4)
+    bad = {**run, "trains": [run["trains"][0], dict(run["trains"][1], start_position_m=900.0)]}
+    with pytest.raises(ConfigError, match=r"trains\[1\].pantographs\[0\]' = 900.0: expected a "
+                                          r"start position on the line \[0, 400.0\]"):
+        build_case(bad, honam_line(8), [DSA380] * 3)
+
+
+@pytest.mark.slow
+def test_two_trains_run_at_their_own_speeds(taichi):
+    run = {"trains": [{"speed_km_h": 200.0, "start_position_m": 200.0,
+                       "pantographs": [{"model": "a"}]},
+                      {"speed_km_h": 90.0, "start_position_m": 40.0,
+                       "pantographs": [{"model": "b"}]}],
+           "duration_s": 0.6, "output": OUT}
+    r = simulate(build_case(run, honam_line(8), [DSA380, EN_PANTOGRAPH]))
+    t = r.samples["time"]
+    assert np.allclose(r.samples["position"], np.c_[200.0 + t * 200 / 3.6, 40.0 + t * 90 / 3.6])
+    assert r.step_contact_force.mean(axis=0).min() > 50.0
+
+
+# ----------------------------------------------------------------------------- overlap
+
+def test_overlap_geometry():
+    c = case(_run(20.0, duration=0.1), sectioned_line(2, 6, 3, rise=0.3), [DSA380])
+    m = build_model(c)
+    a, b = m.sections
+    assert (a.x0, a.x1, b.x0, b.x1) == (0.0, 300.0, 150.0, 450.0)
+    assert a.service == (0.0, 225.0) and b.service == (225.0, 450.0)
+    # at the anchors of the overlap each wire is raised by the rise, at its middle by nothing
+    assert m.static_height(300.0, a) == pytest.approx(0.3, abs=1e-12)
+    assert m.static_height(150.0, b) == pytest.approx(0.3, abs=1e-12)
+    assert m.static_height(225.0, a) == pytest.approx(m.static_height(225.0, b), abs=2e-4)
+    assert m.static_height(100.0) == pytest.approx(0.0, abs=1e-12)  # a support, no rise
+    # the leaving wire rises monotonically towards its anchor (at the supports)
+    sup = [m.static_height(x, a) for x in (200.0, 250.0, 300.0)]
+    assert sup[0] < sup[1] < sup[2]
+    assert m.contact_sections(160.0) == [a, b] and m.contact_sections(100.0) == [a]
+
+
+@pytest.fixture(scope="module")
+def through_overlap(taichi):
+    """One pantograph through the overlap of two sections."""
+    c = case(_run(150.0, end=300.0), sectioned_line(2, 6, 3, rise=0.15), [DSA380])
+    return simulate(c)
+
+
+def test_overlap_handover(through_overlap):
+    r = through_overlap
+    x = r.samples["position"][:, 0]
+    f_ch = r.samples["channel_force"][:, 0]  # channel c: section c here
+    both = (f_ch[:, 0] > 0) & (f_ch[:, 1] > 0)
+    assert both.sum() > 50, "both wires must carry force during the transition"
+    x_both = x[both]
+    assert 150.0 < x_both.min() < 225.0 < x_both.max() < 300.0  # inside the overlap
+    # before the handover only the first wire, after it only the second
+    assert np.all(f_ch[x < x_both.min() - 1.0, 1] == 0.0)
+    assert np.all(f_ch[x > x_both.max() + 1.0, 0] == 0.0)
+    total = r.step_contact_force[:, 0]
+    assert np.allclose(r.samples["contact_force"][:, 0], f_ch.sum(axis=1))
+    # the total force stays continuous: a wire starts and stops carrying force from ~0 N (no
+    # step), so where a channel switches the total changes by little
+    switch = np.flatnonzero(np.any((f_ch[1:] > 0) != (f_ch[:-1] > 0), axis=1)) + 1
+    assert len(switch) >= 2
+    for i in switch:
+        on = f_ch[i] > 0
+        came = on & ~(f_ch[i - 1] > 0)
+        went = ~on & (f_ch[i - 1] > 0)
+        assert np.all(f_ch[i][came] < 10.0) and np.all(f_ch[i - 1][went] < 10.0)
+        assert abs(total[i] - total[i - 1]) < 0.2 * total.mean()
+    assert np.abs(np.diff(total)).max() < 40.0  # N per 1 ms step: a finite rate, never a jump
+
+
+def test_overlap_matches_reference(taichi):
+    """Both backends through the handover (two channels condensed together)."""
+    c = case(_run(208.0, duration=0.35, pantographs=[{"model": "a", "static_force_N": 120.0},
+                                                     {"model": "a", "offset_m": 8.0}]),
+             sectioned_line(2, 6, 3, rise=0.15), [DSA380, DSA380])
+    fast = simulate(c, backend="taichi")
+    ref = simulate(c, backend="reference")
+    f_ch = ref.samples["channel_force"]
+    assert ((f_ch[:, :, 0] > 0) & (f_ch[:, :, 1] > 0)).sum() > 100
+    scale = np.abs(ref.step_contact_force).max()
+    assert np.abs(fast.step_contact_force - ref.step_contact_force).max() < 1e-9 * scale
+    for name in ("channel_force", "support_uplift", "head_height"):
+        tol = 1e-9 * np.abs(ref.samples[name]).max()
+        assert np.abs(fast.samples[name] - ref.samples[name]).max() <= tol, name
+    assert np.array_equal(fast.samples["channel_section"], ref.samples["channel_section"])
+
+
+# ----------------------------------------------------------------------------- scheduling
+
+DAMPED = {"model": "modal", "ratio": 0.3, "frequencies_Hz": [0.5, 20.0]}
+
+
+def _three_sections(schedule, end=560.0, **kw):
+    """Three sections; the pantograph runs from section 0 through section 1 into section 2.
+    The wires are strongly damped so that section 0 comes to rest after the pantograph left."""
+    line = sectioned_line(3, 6, 3, rise=0.15)
+    sec = line["sections"][0]
+    for wire in ("contact_wire", "messenger_wire"):
+        sec[wire] = dict(sec[wire], damping=DAMPED)
+    kw = {"freeze_displacement_m": 5e-4, "freeze_velocity_m_s": 5e-3, **kw}
+    return case(_run(40.0, end=end, schedule_sections=schedule, **kw), line, [DSA380])
+
+
+@pytest.fixture(scope="module")
+def scheduled_pair(taichi):
+    every = simulate(_three_sections(False))
+    sched = simulate(_three_sections(True))
+    return every, sched
+
+
+def test_section_far_ahead_stays_exactly_at_rest(taichi):
+    c = _three_sections(False, end=260.0)
+    m = build_model(c)
+    solver = make_solver(m, 2000)
+    solver.advance(2000)  # the pantograph stays on section 0 (40 -> 151 m)
+    s = solver.state()
+    r0, r1 = m.sections[2].rows
+    assert np.abs(s.v[: m.sections[0].rows[1]]).max() > 1e-3  # section 0 moves
+    assert np.all(s.v[r0:r1] == 0.0) and np.all(s.vd[r0:r1] == 0.0) and np.all(s.a[r0:r1] == 0.0)
+    sched = make_solver(build_model(_three_sections(True, end=260.0)), 2000)
+    sched.advance(2000)
+    assert list(sched.active_sections()) == [1, 1, 0]  # the pantograph has reached section 1
+
+
+def test_scheduling_equivalence(scheduled_pair):
+    every, sched = scheduled_pair
+    frozen = sched.extras["frozen_sections"]
+    assert 0 in frozen, "section 0 must come to rest and be frozen"
+    # what the pantographs feel is the same: a section is only left alone at rest or decayed
+    assert np.abs(sched.step_contact_force - every.step_contact_force).max() < 1e-9 * \
+        np.abs(every.step_contact_force).max()
+    # a frozen section's histories differ by its residual motion: below the displacement
+    # tolerance plus the amplitude the velocity tolerance allows at the lowest frequency
+    sol = build_model(_three_sections(True)).case.run.solver
+    bound = sol.freeze_displacement_m + sol.freeze_velocity_m_s / (2 * np.pi * 0.5)
+    diff = np.abs(sched.samples["support_uplift"] - every.samples["support_uplift"]).max()
+    assert 0.0 < diff <= bound
+
+
+@pytest.mark.slow
+def test_scheduling_saves_section_steps(taichi):
+    m = build_model(_three_sections(True))
+    solver = make_solver(m, m.n_steps)
+    solver.advance(m.n_steps)
+    assert solver.section_steps() < 0.75 * 3 * m.n_steps
+    every = make_solver(build_model(_three_sections(False)), m.n_steps)
+    every.advance(m.n_steps)
+    assert every.section_steps() == 3 * m.n_steps
+
+
+def test_freeze_behind_leaves_the_contact_forces_unchanged(taichi, scheduled_pair):
+    every, _ = scheduled_pair
+    behind = simulate(_three_sections(True, freeze_behind_m=20.0, freeze_displacement_m=0.0,
+                                      freeze_velocity_m_s=0.0))
+    assert 0 in behind.extras["frozen_sections"]
+    assert np.abs(behind.step_contact_force - every.step_contact_force).max() < 1e-9 * \
+        np.abs(every.step_contact_force).max()
+
+
+# ----------------------------------------------------------------------------- trains
+
+@pytest.mark.slow
+def test_trailing_pantograph_converges_to_single_as_spacing_grows(taichi):
+    """The trailing pantograph rides on the leading one's waves; far behind it does not."""
+    line = honam_line(16)
+    lo, hi = 420.0, 520.0
+    single = simulate(case(_run(410.0, duration=2.3), line, [DSA380]))
+
+    def force_on_stretch(r, p):
+        x = r.model.panto_x0[p] + r.model.panto_speed[p] * r.step_time
+        inside = (x >= lo) & (x <= hi)
+        return np.interp(np.linspace(lo, hi, 400), x[inside], r.step_contact_force[inside, p])
+
+    ref = force_on_stretch(single, 0)
+    errors = []
+    for spacing in (10.0, 60.0, 200.0):
+        start = 410.0 + spacing  # the trailing pantograph starts where the single one did
+        pantos = [{"model": "a", "static_force_N": 120.0},
+                  {"model": "a", "static_force_N": 120.0, "offset_m": spacing}]
+        r = simulate(case(_run(start, duration=2.3, pantographs=pantos), line,
+                          [DSA380, DSA380]))
+        trail = force_on_stretch(r, 1)
+        errors.append(np.sqrt(np.mean((trail - ref) ** 2)))
+    assert errors[0] > 3.0  # close behind, the trailing force differs from the leading one's
+    assert errors[0] > errors[1] > errors[2]
+    assert errors[2] < 0.25 * errors[0]
+
+
+# ----------------------------------------------------------------------------- streaming
+
+@pytest.mark.slow
+def test_streaming_memory_does_not_grow_with_the_run(taichi, tmp_path):
+    import tracemalloc
+
+    import h5py
+
+    def peak(duration):
+        c = case(_run(30.0, duration=duration) | {"output": {"all_droppers": True,
+                                                             "sample_spacing_m": 0.2}},
+                 sectioned_line(2, 6, 3), [DSA380])
+        tracemalloc.start()
+        r = simulate(c, output=tmp_path / f"run_{duration}.h5", keep_samples=False,
+                     chunk_steps=250)
+        _, top = tracemalloc.get_traced_memory()
+        tracemalloc.stop()
+        with h5py.File(tmp_path / f"run_{duration}.h5") as f:
+            n = f["droppers/force"].shape[0]
+            assert f.attrs["complete"] and n == r.model.n_steps // r.model.sample_every + 1
+        assert len(r.samples["time"]) == 0 and r.statistics()[0].samples > 0
+        return top, n
+
+    short, n_short = peak(1.0)
+    long_, n_long = peak(4.0)
+    assert n_long > 3.5 * n_short
+    # the samples of the long run alone would take (n_long - n_short) rows of ~350 doubles
+    assert long_ - short < 0.2 * (n_long - n_short) * 350 * 8
