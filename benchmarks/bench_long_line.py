@@ -51,7 +51,8 @@ def one(spec: dict) -> dict:
     section = base.to_dict()["line"]["sections"][0]
     changes = {"line.sections": [section] * spec["sections"],
                "run.solver.schedule_sections": spec.get("schedule", True),
-               "run.analysis.section_start_m": 300.0, "run.analysis.section_end_m": 400.0}
+               "run.analysis.section_start_m": 300.0, "run.analysis.section_end_m": 400.0,
+               "run.output.points": []}
     length = (spec["sections"] - 1) * SECTION_STEP_M + 1200.0
     pantos = base.to_dict()["run"]["train"]["pantographs"]
     if "pantographs" in spec:
@@ -65,7 +66,7 @@ def one(spec: dict) -> dict:
         changes["run.end_position_m"] = None
     else:
         changes["run.end_position_m"] = length - 300.0
-    case = with_values(base, changes)
+    case = with_values(base, changes, label=json.dumps(spec))
     t0 = time.perf_counter()
     model = build_model(case)
     chunk = 2000

@@ -142,10 +142,29 @@ def test_overlap_geometry():
 
 
 @pytest.fixture(scope="module")
-def through_overlap(taichi):
-    """One pantograph through the overlap of two sections."""
+def through_overlap(taichi, tmp_path_factory):
+    """One pantograph through the overlap of two sections (with its output file)."""
     c = case(_run(150.0, end=300.0), sectioned_line(2, 6, 3, rise=0.15), [DSA380])
-    return simulate(c)
+    out = tmp_path_factory.mktemp("overlap") / "overlap.h5"
+    r = simulate(c, output=out)
+    r.extras["file"] = out
+    return r
+
+
+def test_statistics_per_section_in_the_file_and_the_report(through_overlap):
+    import h5py
+
+    from taichi_ocl.cli import format_statistics
+    r = through_overlap
+    per = r.section_statistics()
+    assert len(per) == 2 and per[0][0].samples > 0 and per[1][0].samples > 0
+    assert abs(per[0][0].samples + per[1][0].samples - r.statistics()[0].samples) <= 1
+    with h5py.File(r.extras["file"]) as f:
+        assert f["sections/statistics/1/0"].attrs["mean_N"] == pytest.approx(per[1][0].mean_N)
+        assert list(f["sections/x_start"][()]) == [0.0, 150.0]
+        assert f["pantographs/channel_force"].shape[1:] == (1, 2)
+    text = format_statistics(r)
+    assert "Per tension section" in text and "section 1, pantograph 0" in text
 
 
 def test_overlap_handover(through_overlap):
