@@ -613,6 +613,22 @@ class TaichiSolver:
         return near
 
     @ti.func
+    def _row0(self, s: ti.i32) -> ti.i32:
+        """First padded row of section s (a compile-time constant for a one-section line, which
+        lets LLVM optimise the passes as it did before sections existed: measured 1.5x)."""
+        r = PAD
+        if ti.static(self.nsec > 1):
+            r = self.sec_r[s][0] + PAD
+        return r
+
+    @ti.func
+    def _row1(self, s: ti.i32) -> ti.i32:
+        r = PAD + self.n
+        if ti.static(self.nsec > 1):
+            r = self.sec_r[s][1] + PAD
+        return r
+
+    @ti.func
     def _behind(self, lane: ti.i32, s: ti.i32, t: ti.f64) -> ti.i32:
         """1 if every pantograph is more than freeze_behind_m past the end of section s."""
         behind = 1
@@ -650,27 +666,28 @@ class TaichiSolver:
     @ti.func
     def _forward_pass(self, lane: ti.i32, a: ti.i32, b: ti.i32, c_v: ti.f64, c_a: ti.f64):
         """Padded rows [a, b) of one section in one pass: predictors (HB rows ahead), base
-        right-hand side r = alpha g - (1 + alpha)(K vt + C vdt - f_ext), forward sweep."""
+        right-hand side r = alpha g - (1 + alpha)(K vt + C vdt - f_ext), forward sweep.
+
+        Branch-free: the predictors of the HB rows after the section (the next section's, or
+        the zero padding) enter the register window too, where K and C are exactly zero (D0 is
+        block diagonal); they are recomputed, unchanged, when that section is stepped."""
         alpha, dt = self.prm[0], self.prm[1]
         # register windows over rows i-HB..i+HB of the predictors, and the last forward results
         wv = ti.Vector.zero(ti.f64, BW)
         wd = ti.Vector.zero(ti.f64, BW)
         for k in ti.static(range(HB)):
             i = a + k
-            if i < b:
-                self.vt[lane, i] = self.v[lane, i] + dt * self.vd[lane, i] + c_v * self.a[lane, i]
-                self.vdt[lane, i] = self.vd[lane, i] + c_a * self.a[lane, i]
-                wv[HB + 1 + k] = self.vt[lane, i]
-                wd[HB + 1 + k] = self.vdt[lane, i]
+            self.vt[lane, i] = self.v[lane, i] + dt * self.vd[lane, i] + c_v * self.a[lane, i]
+            self.vdt[lane, i] = self.vd[lane, i] + c_a * self.a[lane, i]
+            wv[HB + 1 + k] = self.vt[lane, i]
+            wd[HB + 1 + k] = self.vdt[lane, i]
         y1, y2, y3, y4, y5 = 0.0, 0.0, 0.0, 0.0, 0.0
         for i in range(a, b):
             j = i + HB
-            pv, pd = 0.0, 0.0
-            if j < b:
-                pv = self.v[lane, j] + dt * self.vd[lane, j] + c_v * self.a[lane, j]
-                pd = self.vd[lane, j] + c_a * self.a[lane, j]
-                self.vt[lane, j] = pv
-                self.vdt[lane, j] = pd
+            pv = self.v[lane, j] + dt * self.vd[lane, j] + c_v * self.a[lane, j]
+            pd = self.vd[lane, j] + c_a * self.a[lane, j]
+            self.vt[lane, j] = pv
+            self.vdt[lane, j] = pd
             banded.shift_in(wv, pv)
             banded.shift_in(wd, pd)
             r = alpha * self.g[lane, i] + self.fx[lane, i] - (1.0 + alpha) * (
@@ -686,27 +703,31 @@ class TaichiSolver:
     def _update_pass(self, lane: ti.i32, s: ti.i32, a: ti.i32, b: ti.i32):
         """Rows [a, b): a, v, vd, and the history term g = (alpha g - M a) / (1 + alpha) HB rows
         behind, with the accelerations of rows j-HB..j+HB in a register window; the section's
-        largest displacement and velocity are kept for the freeze test."""
+        largest displacement and velocity are kept for the freeze test. Three branch-free
+        loops: the first HB rows, the body, and the last HB history rows."""
         alpha, bb, gg = self.prm[0], self.prm[2], self.prm[3]
         wa = ti.Vector.zero(ti.f64, BW)
         vmax, vdmax = 0.0, 0.0
-        for i in range(a, b + HB):
-            ai = 0.0
-            if i < b:
-                ai = self.x[lane, i]
-                self.a[lane, i] = ai
-                vi = self.vt[lane, i] + bb * ai
-                vdi = self.vdt[lane, i] + gg * ai
-                self.v[lane, i] = vi
-                self.vd[lane, i] = vdi
-                if ((i - PAD) & 1) == 0:  # displacement DOFs (the others are rotations)
-                    vmax = ti.max(vmax, ti.abs(vi))
-                    vdmax = ti.max(vdmax, ti.abs(vdi))
+        for i in range(a, b):
+            ai = self.x[lane, i]
+            self.a[lane, i] = ai
+            vi = self.vt[lane, i] + bb * ai
+            vdi = self.vdt[lane, i] + gg * ai
+            self.v[lane, i] = vi
+            self.vd[lane, i] = vdi
+            even = 1.0 - ((i - PAD) & 1)  # displacement DOFs (the others are rotations)
+            vmax = ti.max(vmax, even * ti.abs(vi))
+            vdmax = ti.max(vdmax, even * ti.abs(vdi))
             banded.shift_in(wa, ai)
-            j = i - HB
-            if j >= a:
-                self.g[lane, j] = (alpha * self.g[lane, j]
-                                   - banded.window_row(self.mband, j, wa)) / (1.0 + alpha)
+            j = ti.max(i - HB, a)  # the first HB rows rewrite row a's history until the body
+            gj = (alpha * self.g[lane, j] - banded.window_row(self.mband, j, wa)) / (1.0 + alpha)
+            if i - HB >= a:
+                self.g[lane, j] = gj
+        for k in ti.static(range(HB)):
+            banded.shift_in(wa, 0.0)
+            j = b - HB + k
+            self.g[lane, j] = (alpha * self.g[lane, j]
+                               - banded.window_row(self.mband, j, wa)) / (1.0 + alpha)
         self.sec_vmax[lane, s] = vmax
         self.sec_vdmax[lane, s] = vdmax
 
@@ -729,15 +750,14 @@ class TaichiSolver:
         c_a = dt * (1.0 - self.prm[5])
         for s in range(self.nsec):
             if self.active[lane, s] == 1:
-                self._forward_pass(lane, self.sec_r[s][0] + PAD, self.sec_r[s][1] + PAD, c_v, c_a)
+                self._forward_pass(lane, self._row0(s), self._row1(s), c_v, c_a)
         for i in range(self.nl):
             d = self.l_dof[i]
             if d < n:
                 self.fx[lane, d + PAD] = 0.0
         for s in range(self.nsec):
             if self.active[lane, s] == 1:
-                banded.backward(self.fwd, self.bwd, self.x, lane, self.sec_r[s][0] + PAD,
-                                self.sec_r[s][1] + PAD)
+                banded.backward(self.fwd, self.bwd, self.x, lane, self._row0(s), self._row1(s))
                 self.status[lane, 5] += 1
         # pantograph predictors, the wires under them, their contact columns
         for p in range(self.np_):
@@ -907,7 +927,7 @@ class TaichiSolver:
                                                                           r - self.clo[lane, ch]]
         for s in range(self.nsec):
             if self.active[lane, s] == 1:
-                self._update_pass(lane, s, self.sec_r[s][0] + PAD, self.sec_r[s][1] + PAD)
+                self._update_pass(lane, s, self._row0(s), self._row1(s))
                 # a section no pantograph is on is frozen once its motion has decayed (or, if
                 # asked, once every pantograph is freeze_behind_m past its end)
                 if self.iprm[1] == 1 and self.sec_always[s] == 0 and self._near(lane, s, t1) == 0:
