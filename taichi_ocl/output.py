@@ -18,7 +18,8 @@ Layout (n = samples, m = time steps + 1, P = pantographs)::
     /strain/x, /strain/upper_surface (n, j)   Eq. 18b, contact wire
     /solver/iterations (n,)
     /static/x, contact_height, messenger_height (stations), dropper_x, dropper_force
-    /sections/x_start, x_end, service_start, service_end, support_range (tension sections)
+    /sections/x_start, x_end, service_start, service_end, support_range (tension sections),
+             frozen_at_s (last freeze, -1: stepped to the end), attrs section_steps
 """
 
 from __future__ import annotations

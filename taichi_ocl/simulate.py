@@ -206,6 +206,13 @@ def _finish(rec: _Recorder, complete: bool, message: str, wall: float, stepping:
                 if s.contact_loss_percent > CONTACT_LOSS_WARNING_PERCENT:
                     log.warning("%s: pantograph %d loses contact %.2f %% of the time in the "
                                 "analysed section", model.case.source, p, s.contact_loss_percent)
+        frozen = rec.extras.get("frozen_sections")
+        if frozen is not None:  # when each section was last frozen (-1: stepped to the end)
+            at = np.full(len(model.sections), -1.0)
+            for k, step in frozen.items():
+                at[k] = step * model.hht.dt
+            writer.f["sections/frozen_at_s"] = at
+            writer.f["sections"].attrs["section_steps"] = int(rec.extras["section_steps"])
         writer.close(complete, message, stats, wall, per_section)
     return results
 

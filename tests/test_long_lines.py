@@ -273,11 +273,18 @@ def test_scheduling_saves_section_steps(taichi):
     assert every.section_steps() == 3 * m.n_steps
 
 
-def test_freeze_behind_leaves_the_contact_forces_unchanged(taichi, scheduled_pair):
+def test_freeze_behind_leaves_the_contact_forces_unchanged(taichi, scheduled_pair, tmp_path):
+    import h5py
+
     every, _ = scheduled_pair
     behind = simulate(_three_sections(True, freeze_behind_m=20.0, freeze_displacement_m=0.0,
-                                      freeze_velocity_m_s=0.0))
+                                      freeze_velocity_m_s=0.0), output=tmp_path / "b.h5")
     assert 0 in behind.extras["frozen_sections"]
+    with h5py.File(tmp_path / "b.h5") as f:
+        at = f["sections/frozen_at_s"][()]
+        # section 0 ends at 300 m: frozen when the pantograph (from 40 m) is 20 m past it
+        assert at[0] == pytest.approx((320.0 - 40.0) / (SPEED / 3.6), abs=2e-3)
+        assert at[2] == -1.0
     assert np.abs(behind.step_contact_force - every.step_contact_force).max() < 1e-9 * \
         np.abs(every.step_contact_force).max()
 
