@@ -121,11 +121,6 @@ def _summary_row(path: Path, changes: dict[str, Any], n_pantographs: int, skippe
     return row
 
 
-def run_scenario(base: str, changes: dict[str, Any], out: str) -> dict:
-    """Run one scenario (on a worker); returns its summary row. Skips a finished file."""
-    return run_batch(base, [changes], [out], lanes=1)[0]
-
-
 def catenary_key(case) -> str:
     """What lanes of one kernel must share, from the configuration (the solver checks again)."""
     run = case.run
@@ -159,7 +154,7 @@ def run_batch(base: str, changes: list[dict[str, Any]], outs: list[str], lanes: 
     if lanes == 1 or cases[0].run.solver.backend != "taichi":
         for i in todo:
             try:
-                simulate(cases[i], output=outs[i])
+                simulate(cases[i], output=outs[i], keep_samples=False)
             except Exception as exc:  # the file keeps what was computed and says why
                 log.error("scenario %s: %s", Path(outs[i]).stem, exc)
     else:
@@ -172,7 +167,8 @@ def run_batch(base: str, changes: list[dict[str, Any]], outs: list[str], lanes: 
             size = lanes or len(members)
             for k in range(0, len(members), size):
                 part = members[k:k + size]
-                simulate_batch([models[i] for i in part], outputs=[outs[i] for i in part])
+                simulate_batch([models[i] for i in part], outputs=[outs[i] for i in part],
+                               keep_samples=False)
     return [_summary_row(Path(out), ch, len(c.pantographs), i in skipped)
             for i, (ch, out, c) in enumerate(zip(changes, outs, cases, strict=True))]
 
