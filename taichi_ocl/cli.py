@@ -122,9 +122,12 @@ def _cmd_sweep(args) -> int:
 
 
 def _cmd_config_doc(_args) -> int:
-    from .config import LineConfig, PantographConfig
+    from .config import LineConfig, PantographConfig, SectionedLine
 
     for title, cls in (("run file", RunConfig), ("[line] file", LineConfig),
+                       ("[line] file of tension sections (each entry: [line] keys, or "
+                        "catenary = FILE plus keys that override it, and repeat = N)",
+                        SectionedLine),
                        ("[pantograph] file", PantographConfig)):
         print(f"# {title}")
         print("\n".join(describe(cls)))
