@@ -11,6 +11,16 @@ The sweeps are latency-bound: each row's sum is split into independent partial
 sums and the previous row's value is carried in a register, so only one
 multiply-add per row waits for the row before (measured 1.7x faster than the
 unscaled form with a memory round trip).
+
+Twisted (two-sided) factorisation, for two threads on one block ``[r0, r1)``: the block is cut at
+``m`` into a top part ``A = [r0, m)``, an interface ``S = [m, m + HB)`` and a bottom part
+``C = [m + HB, r1)``; A and C do not touch (S is as wide as the band). With the order A, C
+reversed, S, the factor is ``L_A`` (the leading rows of the ordinary factor), ``L_C`` (the
+ordinary factor of C taken bottom-up, stored by original row in ``RF``/``RB`` with the roles of
+``i - k`` and ``i + k`` swapped), the couplings ``P = L_SA`` and ``Q = L_SC`` (HB x HB each) and
+the interface Schur complement ``S~ = D_SS - P P^T - Q Q^T``. A solve sweeps A down and C up
+(independently), solves ``S~ x_S = r_S - P y_A - Q y_C`` and sweeps A up and C down
+(independently again): the two halves run on two threads with two meeting points per solve.
 """
 
 
@@ -37,14 +47,23 @@ def full_band(a: sp.spmatrix) -> np.ndarray:
     return out.ravel()
 
 
-def cholesky_band(a: sp.spmatrix) -> tuple[np.ndarray, np.ndarray]:
-    """Flat padded scaled Cholesky factors (forward, backward) of an SPD banded matrix."""
+def _cholesky_lower(a: sp.spmatrix) -> np.ndarray:
+    """LAPACK's banded Cholesky factor in lower form: ``c[k, j] = L[j + k, j]``."""
     n = a.shape[0]
     dense_band = np.zeros((HB + 1, n))  # scipy lower form: ab[k, j] = A[j + k, j]
     coo = sp.coo_matrix(a)
     low = coo.row >= coo.col
     np.add.at(dense_band, (coo.row[low] - coo.col[low], coo.col[low]), coo.data[low])
-    c = sla.cholesky_banded(dense_band, lower=True)  # c[k, j] = L[j + k, j]
+    return sla.cholesky_banded(dense_band, lower=True)
+
+
+def cholesky_band(a: sp.spmatrix) -> tuple[np.ndarray, np.ndarray]:
+    """Flat padded scaled Cholesky factors (forward, backward) of an SPD banded matrix."""
+    return _scaled(_cholesky_lower(a))
+
+
+def _scaled(c: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    n = c.shape[1]
     fwd = np.zeros((n + 2 * PAD, W))
     bwd = np.zeros((n + 2 * PAD, W))
     fwd[PAD:PAD + n, 0] = bwd[PAD:PAD + n, 0] = 1.0 / c[0]
@@ -52,6 +71,77 @@ def cholesky_band(a: sp.spmatrix) -> tuple[np.ndarray, np.ndarray]:
         fwd[PAD + k:PAD + n, k] = c[k, : n - k] / c[0, k:]  # L[i, i-k] / L[i, i]
         bwd[PAD:PAD + n - k, k] = c[k, : n - k] / c[0, : n - k]  # L[i+k, i] / L[i, i]
     return fwd.ravel(), bwd.ravel()
+
+
+def twisted_split(r0: int, r1: int) -> int:
+    """First interface row m of block [r0, r1): the two sides get equal rows."""
+    if r1 - r0 < 6 * HB:
+        raise ValueError(f"a block of {r1 - r0} rows is too short to split (at least {6 * HB})")
+    return r0 + (r1 - r0 - HB) // 2
+
+
+def twisted_factor(a: sp.spmatrix, blocks: list[tuple[int, int]]
+                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The bottom-up factors and interfaces of every block of a block-diagonal SPD band matrix.
+
+    Returns ``(rf, rb, iface, mids)``: flat padded ``RF``/``RB`` (rows of each C part),
+    ``iface[b] = (P, Q, S~^-1)`` (shape (blocks, 3, HB, HB)) and the interface rows ``m``.
+    The top parts use the ordinary factor (``cholesky_band``) unchanged.
+    """
+    a = sp.csr_matrix(a)
+    n = a.shape[0]
+    c = _cholesky_lower(a)
+    rf = np.zeros((n + 2 * PAD, W))
+    rb = np.zeros((n + 2 * PAD, W))
+    iface = np.zeros((len(blocks), 3, HB, HB))
+    mids = np.zeros(len(blocks), dtype=np.int64)
+    for b, (r0, r1) in enumerate(blocks):
+        m = twisted_split(r0, r1)
+        mids[b] = m
+        length = r1 - m
+        sub = a[m:r1, m:r1][::-1, ::-1]  # S and C, bottom-up
+        cr = _cholesky_lower(sub)
+        f, g = (x.reshape(-1, W) for x in _scaled(cr))
+        orig = m + length - 1 - np.arange(length)  # original row of reversed row i'
+        rf[orig + PAD] = f[PAD:PAD + length]
+        rb[orig + PAD] = g[PAD:PAD + length]
+        p_ = np.zeros((HB, HB))
+        q_ = np.zeros((HB, HB))
+        for j in range(HB):
+            for i in range(HB):
+                if i >= j:  # P[j, i] = L[m + j, m - HB + i]
+                    p_[j, i] = c[HB + j - i, m - HB + i]
+                if i <= j:  # Q[j, i] = L_rev[S row j, C row m + HB + i]
+                    q_[j, i] = cr[HB + i - j, length - 1 - HB - i]
+        d_ss = a[m:m + HB, m:m + HB].toarray()
+        iface[b] = p_, q_, np.linalg.inv(d_ss - p_ @ p_.T - q_ @ q_.T)
+    return rf.ravel(), rb.ravel(), iface, mids
+
+
+def solve_twisted_numpy(factors: tuple[np.ndarray, np.ndarray],
+                        twisted: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray],
+                        blocks: list[tuple[int, int]], rhs: np.ndarray) -> np.ndarray:
+    """Plain-numpy two-sided solve (the reference for the kernels' two-thread passes)."""
+    n = len(rhs)
+    g, h = (f.reshape(-1, W) for f in factors)
+    rf, rb, iface, mids = twisted
+    rf, rb = rf.reshape(-1, W), rb.reshape(-1, W)
+    y = np.zeros(n + 2 * PAD)
+    y[PAD:PAD + n] = rhs
+    for (r0, r1), m, (p_, q_, sinv) in zip(blocks, mids, iface, strict=True):
+        a0, mp, c0, b1 = r0 + PAD, m + PAD, m + HB + PAD, r1 + PAD
+        for i in range(a0, mp):  # A down (rows before r0 are another block: no coupling)
+            y[i] = y[i] * g[i, 0] - sum(g[i, k] * y[i - k] for k in range(1, HB + 1) if i - k >= a0)
+        for i in range(b1 - 1, c0 - 1, -1):  # C up
+            y[i] = y[i] * rf[i, 0] - sum(rf[i, k] * y[i + k] for k in range(1, HB + 1)
+                                         if i + k < b1)
+        t = y[mp:mp + HB] - p_ @ y[mp - HB:mp] - q_ @ y[c0:c0 + HB]
+        y[mp:mp + HB] = sinv @ t
+        for i in range(mp - 1, a0 - 1, -1):  # A up, from the interface
+            y[i] = y[i] * g[i, 0] - sum(h[i, k] * y[i + k] for k in range(1, HB + 1))
+        for i in range(c0, b1):  # C down, from the interface
+            y[i] = y[i] * rf[i, 0] - sum(rb[i, k] * y[i - k] for k in range(1, HB + 1))
+    return y[PAD:PAD + n]
 
 
 def solve_numpy(factors: tuple[np.ndarray, np.ndarray], rhs: np.ndarray) -> np.ndarray:
@@ -68,35 +158,50 @@ def solve_numpy(factors: tuple[np.ndarray, np.ndarray], rhs: np.ndarray) -> np.n
 
 
 @ti.func
-def forward(g: ti.template(), y: ti.template(), lane: ti.i32, i0: ti.i32, i1: ti.i32):
-    """Forward substitution ``y[lane] <- L^-1 y[lane]`` over padded rows [i0, i1).
+def sweep_row(diag: ti.template(), off: ti.template(), i: ti.i32, r: ti.f64,
+              regs: ti.template()) -> ti.f64:
+    """One row of a triangular sweep: ``y_i = r diag[i] - sum_k off[i, k] y_(i -+ k)``, the
+    last HB results in the register vector ``regs`` (regs[0] the row before), which slides on."""
+    o = i * W
+    p = (off[o + 2] * regs[1] + off[o + 3] * regs[2]) + (off[o + 4] * regs[3] + off[o + 5] * regs[4])
+    yi = (r * diag[o] - p) - off[o + 1] * regs[0]
+    for k in ti.static(range(HB - 1)):
+        regs[HB - 1 - k] = regs[HB - 2 - k]
+    regs[0] = yi
+    return yi
 
-    ``y`` is a (lanes, padded rows) field; the factor is shared by every lane. The last
-    five results ride in registers (y1 = y[i-1], ..., y5 = y[i-5]).
-    """
-    y1, y2, y3 = y[lane, i0 - 1], y[lane, i0 - 2], y[lane, i0 - 3]
-    y4, y5 = y[lane, i0 - 4], y[lane, i0 - 5]
-    for i in range(i0, i1):
-        o = i * W
-        p = (g[o + 2] * y2 + g[o + 3] * y3) + (g[o + 4] * y4 + g[o + 5] * y5)
-        yi = (y[lane, i] * g[o] - p) - g[o + 1] * y1
-        y[lane, i] = yi
-        y5, y4, y3, y2, y1 = y4, y3, y2, y1, yi
+
+@ti.func
+def sweep(diag: ti.template(), off: ti.template(), y: ti.template(), lane: ti.i32, start: ti.i32,
+          count: ti.i32, step: ti.template()):
+    """``count`` rows of a triangular sweep on ``y[lane]`` from padded row ``start`` in direction
+    ``step`` (+1 / -1), from the values already in the HB rows before ``start``. The factor is
+    shared by every lane."""
+    regs = ti.Vector([y[lane, start - step * (k + 1)] for k in ti.static(range(HB))], dt=ti.f64)
+    for r in range(count):
+        i = start + step * r
+        y[lane, i] = sweep_row(diag, off, i, y[lane, i], regs)
+
+
+@ti.func
+def forward(g: ti.template(), y: ti.template(), lane: ti.i32, i0: ti.i32, i1: ti.i32):
+    """Forward substitution ``y[lane] <- L^-1 y[lane]`` over padded rows [i0, i1)."""
+    sweep(g, g, y, lane, i0, i1 - i0, 1)
 
 
 @ti.func
 def backward(g: ti.template(), h: ti.template(), y: ti.template(), lane: ti.i32, i0: ti.i32,
              i1: ti.i32):
     """Backward substitution ``y[lane] <- L^-T y[lane]`` over padded rows [i0, i1), last first."""
-    y1, y2, y3 = y[lane, i1], y[lane, i1 + 1], y[lane, i1 + 2]
-    y4, y5 = y[lane, i1 + 3], y[lane, i1 + 4]
-    for r in range(i1 - i0):
-        i = i1 - 1 - r
-        o = i * W
-        p = (h[o + 2] * y2 + h[o + 3] * y3) + (h[o + 4] * y4 + h[o + 5] * y5)
-        yi = (y[lane, i] * g[o] - p) - h[o + 1] * y1
-        y[lane, i] = yi
-        y5, y4, y3, y2, y1 = y4, y3, y2, y1, yi
+    sweep(g, h, y, lane, i1 - 1, i1 - i0, -1)
+
+
+@ti.func
+def backward_up(rf: ti.template(), rb: ti.template(), y: ti.template(), lane: ti.i32, i0: ti.i32,
+                i1: ti.i32):
+    """The bottom-up factor's ``L_C^-T`` sweep over padded rows [i0, i1), first row first, from
+    the values already in the HB rows before i0 (the interface)."""
+    sweep(rf, rb, y, lane, i0, i1 - i0, 1)
 
 
 @ti.func
@@ -150,3 +255,11 @@ def solve_repeat_kernel(g: ti.template(), h: ti.template(), y: ti.template(), n:
         for _ in range(repeats):
             forward(g, y, lane, PAD, PAD + n)
             backward(g, h, y, lane, PAD, PAD + n)
+
+
+@ti.func
+def shift_in_front(w: ti.template(), value: ti.f64):
+    """Slide the register window one row back: drop w[BW - 1], put value in front."""
+    for k in ti.static(range(BW - 1)):
+        w[BW - 1 - k] = w[BW - 2 - k]
+    w[0] = value

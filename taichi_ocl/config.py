@@ -516,6 +516,11 @@ class SolverConfig:
         "m", "also freeze a section once every pantograph is this far past its end, whatever its "
         "motion (its histories then stop; the pantographs never feel it again, so their contact "
         "forces are unchanged). Default: only the motion criterion", None, lo=0.0)
+    threads: int | None = param(
+        "", "CPU threads for one run's time step: with 2, the two halves of every stepped tension "
+        "section are swept at once (a twisted factorisation; the results are the same as with "
+        "1). More than 2 are not used by one run. Default: what the Taichi runtime has", None,
+        lo=1)
 
 
 @dataclass(frozen=True, kw_only=True)

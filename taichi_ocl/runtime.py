@@ -1,16 +1,18 @@
 """Taichi runtime initialisation: called by entry points, never at import."""
 
 import logging
+import os
 
 import taichi as ti
 
 log = logging.getLogger(__name__)
 _initialised = False
+_threads = 1
 
 
 def init(threads: int | None = None, offline_cache: bool = True) -> None:
     """Start Taichi on the CPU in float64 (once per process)."""
-    global _initialised
+    global _initialised, _threads
     if _initialised:
         return
     # Taichi's advanced (IR-level) optimisation triples the compile time of the step kernel
@@ -21,8 +23,14 @@ def init(threads: int | None = None, offline_cache: bool = True) -> None:
     if threads:
         kwargs["cpu_max_num_threads"] = threads
     ti.init(**kwargs)
+    _threads = threads or os.cpu_count() or 1
     _initialised = True
     log.debug("taichi initialised: %s", kwargs)
+
+
+def threads() -> int:
+    """CPU threads of the Taichi runtime (1 before it is started)."""
+    return _threads if _initialised else 1
 
 
 def reset() -> None:

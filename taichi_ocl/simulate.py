@@ -213,6 +213,8 @@ def _finish(rec: _Recorder, complete: bool, message: str, wall: float, stepping:
                 at[k] = step * model.hht.dt
             writer.f["sections/frozen_at_s"] = at
             writer.f["sections"].attrs["section_steps"] = int(rec.extras["section_steps"])
+        if "threads" in rec.extras:
+            writer.f.attrs["step_threads"] = int(rec.extras["threads"])
         writer.close(complete, message, stats, wall, per_section)
     return results
 
@@ -379,9 +381,11 @@ class TaichiStepper:
         return self.solver.state()
 
     def report(self) -> dict:
-        """How the sections were scheduled: frozen sections and section-steps done."""
+        """How the sections were scheduled (frozen sections, section-steps done) and how many
+        threads swept each step."""
         return {"frozen_sections": self.solver.frozen_sections(),
-                "section_steps": self.solver.section_steps()}
+                "section_steps": self.solver.section_steps(),
+                "threads": 2 if self.solver.split else 1}
 
 
 class ReferenceStepper:
@@ -419,7 +423,7 @@ class ReferenceStepper:
 
     def report(self) -> dict:
         n = len(self.model.sections)
-        return {"frozen_sections": {}, "section_steps": n * self._state.step}
+        return {"frozen_sections": {}, "section_steps": n * self._state.step, "threads": 1}
 
 
 def _check(model: Model, error: tuple[int, int], rows: np.ndarray, forces: np.ndarray,

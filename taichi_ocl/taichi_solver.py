@@ -122,6 +122,7 @@ class TaichiSolver:
         # shared: catenary matrices and factor
         self.mband, self.kband, self.cband = vec(npad * BW), vec(npad * BW), vec(npad * BW)
         self.fwd, self.bwd = vec(npad * W), vec(npad * W)
+        self.rf, self.rb = vec(npad * W), vec(npad * W)  # bottom-up factors of the lower halves
         self.fixed = ivec(npad)
         ns = model.stations.n
         self.xs, self.v0, self.th0 = vec(ns), vec(ns), vec(ns)
@@ -131,9 +132,12 @@ class TaichiSolver:
         self.sec_d = ti.Vector.field(2, i32, shape=self.nsec)
         self.sec_x = ti.Vector.field(2, f64, shape=self.nsec)
         self.sec_always = ivec(self.nsec)  # carries a point load: always stepped
+        self.sec_m = ivec(self.nsec)  # first interface row of the twisted factor
+        self.tw = ti.field(f64, shape=(self.nsec, 3, HB, HB))  # P, Q, S~^-1 per section
+        self.mid0 = banded.twisted_split(0, n)  # the interface of a one-section line
         # per lane: active sections and their largest motion in the last step
         self.active = livec(self.nsec)
-        self.sec_vmax, self.sec_vdmax = lvec(self.nsec), lvec(self.nsec)
+        self.sec_vmax, self.sec_vdmax = lvec(2 * self.nsec), lvec(2 * self.nsec)  # per half
         self.frozen_at = livec(self.nsec)  # step of the last freeze, -1: never frozen
         # per lane: state and work vectors (padded)
         self.v, self.vd, self.a, self.g = lvec(npad), lvec(npad), lvec(npad), lvec(npad)
@@ -170,11 +174,13 @@ class TaichiSolver:
         # per lane: [step, error code, error step, max iterations, samples in buffer,
         #            section-steps done]
         self.status = livec(6)
+        self.go = ivec(lanes)  # thread 0's word to thread 1: step (1) or not (0)
+        self.bar = ivec(1)  # the barrier counter of a split step
         # shared scalars: alpha, dt, beta dt^2, gamma dt, beta, gamma, strain distance,
         # freeze displacement, freeze velocity, freeze distance behind (-1: off);
-        # max_iterations, schedule
+        # max_iterations, schedule, split (two threads per step)
         self.prm = vec(10)
-        self.iprm = ivec(2)
+        self.iprm = ivec(3)
         # per lane scalars: kc; bilateral, sample_every, n_steps
         self.lprm = lvec(1)
         self.liprm = livec(3)
@@ -210,6 +216,11 @@ class TaichiSolver:
         fwd, bwd = banded.cholesky_band(d0)
         self.fwd.from_numpy(fwd)
         self.bwd.from_numpy(bwd)
+        rf, rb, iface, mids = banded.twisted_factor(d0, [sec.rows for sec in model.sections])
+        self.rf.from_numpy(rf)
+        self.rb.from_numpy(rb)
+        self.tw.from_numpy(iface)
+        self.sec_m.from_numpy(mids.astype(np.int32))
         fixed = np.zeros(self.n + 2 * PAD, dtype=np.int32)
         fixed[model.fixed + PAD] = 1
         self.fixed.from_numpy(fixed)
@@ -242,8 +253,9 @@ class TaichiSolver:
                                       h.gamma, model.strain_distance, sol.freeze_displacement_m,
                                       sol.freeze_velocity_m_s,
                                       -1.0 if sol.freeze_behind_m is None else sol.freeze_behind_m]))
-        self.iprm.from_numpy(np.array([model.max_iterations, 1 if sol.schedule_sections else 0],
-                                      dtype=np.int32))
+        self.split = split_step(self.lanes, sol.threads)
+        self.iprm.from_numpy(np.array([model.max_iterations, 1 if sol.schedule_sections else 0,
+                                       1 if self.split else 0], dtype=np.int32))
         lprm = np.zeros((self.lanes, 1))
         liprm = np.zeros((self.lanes, 3), dtype=np.int32)
         p1 = max(self.np_, 1)
@@ -664,52 +676,121 @@ class TaichiSolver:
     # ------------------------------------------------------------------ the step
 
     @ti.func
-    def _forward_pass(self, lane: ti.i32, a: ti.i32, b: ti.i32, c_v: ti.f64, c_a: ti.f64):
-        """Padded rows [a, b) of one section in one pass: predictors (HB rows ahead), base
-        right-hand side r = alpha g - (1 + alpha)(K vt + C vdt - f_ext), forward sweep.
+    def _mid(self, s: ti.i32) -> ti.i32:
+        """First padded interface row of section s (where its two halves meet)."""
+        m = self.mid0 + PAD
+        if ti.static(self.nsec > 1):
+            m = self.sec_m[s] + PAD
+        return m
 
-        Branch-free: the predictors of the HB rows after the section (the next section's, or
-        the zero padding) enter the register window too, where K and C are exactly zero (D0 is
-        block diagonal); they are recomputed, unchanged, when that section is stepped."""
-        alpha, dt = self.prm[0], self.prm[1]
-        # register windows over rows i-HB..i+HB of the predictors, and the last forward results
+    @ti.func
+    def _predict(self, lane: ti.i32, j: ti.i32, c_v: ti.f64, c_a: ti.f64) -> ti.math.vec2:
+        """Predictors (v~, vd~) of row j from the state of the last step."""
+        dt = self.prm[1]
+        return ti.math.vec2(self.v[lane, j] + dt * self.vd[lane, j] + c_v * self.a[lane, j],
+                            self.vd[lane, j] + c_a * self.a[lane, j])
+
+    @ti.func
+    def _rhs(self, lane: ti.i32, i: ti.i32, wv: ti.template(), wd: ti.template()) -> ti.f64:
+        """Base right-hand side r = alpha g - (1 + alpha)(K v~ + C vd~ - f_ext) of row i."""
+        alpha = self.prm[0]
+        return alpha * self.g[lane, i] + self.fx[lane, i] - (1.0 + alpha) * (
+            banded.window_row(self.kband, i, wv) + banded.window_row(self.cband, i, wd))
+
+    @ti.func
+    def _forward_top(self, lane: ti.i32, a: ti.i32, m: ti.i32, c_v: ti.f64, c_a: ti.f64):
+        """Top half of a section, padded rows [a, m), in one pass: predictors (HB rows ahead,
+        stored for rows [a, m + HB)), right-hand side, forward sweep; then the raw right-hand
+        side of the interface rows [m, m + HB) (their predictors ahead are the bottom half's,
+        recomputed here in registers, not stored).
+
+        Branch-free: rows before the section enter the window as zeros, where K and C are
+        exactly zero (D0 is block diagonal)."""
         wv = ti.Vector.zero(ti.f64, BW)
         wd = ti.Vector.zero(ti.f64, BW)
         for k in ti.static(range(HB)):
-            i = a + k
-            self.vt[lane, i] = self.v[lane, i] + dt * self.vd[lane, i] + c_v * self.a[lane, i]
-            self.vdt[lane, i] = self.vd[lane, i] + c_a * self.a[lane, i]
-            wv[HB + 1 + k] = self.vt[lane, i]
-            wd[HB + 1 + k] = self.vdt[lane, i]
-        y1, y2, y3, y4, y5 = 0.0, 0.0, 0.0, 0.0, 0.0
-        for i in range(a, b):
-            j = i + HB
-            pv = self.v[lane, j] + dt * self.vd[lane, j] + c_v * self.a[lane, j]
-            pd = self.vd[lane, j] + c_a * self.a[lane, j]
-            self.vt[lane, j] = pv
-            self.vdt[lane, j] = pd
-            banded.shift_in(wv, pv)
-            banded.shift_in(wd, pd)
-            r = alpha * self.g[lane, i] + self.fx[lane, i] - (1.0 + alpha) * (
-                banded.window_row(self.kband, i, wv) + banded.window_row(self.cband, i, wd))
-            o = i * W
-            p = (self.fwd[o + 2] * y2 + self.fwd[o + 3] * y3) \
-                + (self.fwd[o + 4] * y4 + self.fwd[o + 5] * y5)
-            yi = (r * self.fwd[o] - p) - self.fwd[o + 1] * y1
-            self.x[lane, i] = yi
-            y5, y4, y3, y2, y1 = y4, y3, y2, y1, yi
+            pr = self._predict(lane, a + k, c_v, c_a)
+            self.vt[lane, a + k] = pr[0]
+            self.vdt[lane, a + k] = pr[1]
+            wv[HB + 1 + k] = pr[0]
+            wd[HB + 1 + k] = pr[1]
+        regs = ti.Vector.zero(ti.f64, HB)
+        for i in range(a, m):
+            pr = self._predict(lane, i + HB, c_v, c_a)
+            self.vt[lane, i + HB] = pr[0]
+            self.vdt[lane, i + HB] = pr[1]
+            banded.shift_in(wv, pr[0])
+            banded.shift_in(wd, pr[1])
+            self.x[lane, i] = banded.sweep_row(self.fwd, self.fwd, i, self._rhs(lane, i, wv, wd),
+                                               regs)
+        for k in ti.static(range(HB)):
+            pr = self._predict(lane, m + k + HB, c_v, c_a)
+            banded.shift_in(wv, pr[0])
+            banded.shift_in(wd, pr[1])
+            self.x[lane, m + k] = self._rhs(lane, m + k, wv, wd)
 
     @ti.func
-    def _update_pass(self, lane: ti.i32, s: ti.i32, a: ti.i32, b: ti.i32):
-        """Rows [a, b): a, v, vd, and the history term g = (alpha g - M a) / (1 + alpha) HB rows
-        behind, with the accelerations of rows j-HB..j+HB in a register window; the section's
-        largest displacement and velocity are kept for the freeze test. Three branch-free
-        loops: the first HB rows, the body, and the last HB history rows."""
+    def _forward_bottom(self, lane: ti.i32, c0: ti.i32, b: ti.i32, c_v: ti.f64, c_a: ti.f64):
+        """Bottom half, padded rows [c0, b), last row first, with the bottom-up factor:
+        predictors HB rows behind (stored for rows [c0, b)), right-hand side, sweep. Rows after
+        the section enter the window as zeros."""
+        wv = ti.Vector.zero(ti.f64, BW)
+        wd = ti.Vector.zero(ti.f64, BW)
+        for k in ti.static(range(HB)):
+            pr = self._predict(lane, b - HB + k, c_v, c_a)
+            self.vt[lane, b - HB + k] = pr[0]
+            self.vdt[lane, b - HB + k] = pr[1]
+            wv[k] = pr[0]
+            wd[k] = pr[1]
+        regs = ti.Vector.zero(ti.f64, HB)
+        for rr in range(b - c0 - HB):
+            self._bottom_row(lane, b - 1 - rr, 1, c_v, c_a, wv, wd, regs)
+        for k in ti.static(range(HB)):  # the last HB rows: predictors behind are the interface's
+            self._bottom_row(lane, c0 + HB - 1 - k, 0, c_v, c_a, wv, wd, regs)
+
+    @ti.func
+    def _bottom_row(self, lane: ti.i32, i: ti.i32, store: ti.template(), c_v: ti.f64, c_a: ti.f64,
+                    wv: ti.template(), wd: ti.template(), regs: ti.template()):
+        """Row i of the bottom pass; the predictors of row i - HB are stored if ``store``."""
+        pr = self._predict(lane, i - HB, c_v, c_a)
+        if ti.static(store):
+            self.vt[lane, i - HB] = pr[0]
+            self.vdt[lane, i - HB] = pr[1]
+        banded.shift_in_front(wv, pr[0])
+        banded.shift_in_front(wd, pr[1])
+        self.x[lane, i] = banded.sweep_row(self.rf, self.rf, i, self._rhs(lane, i, wv, wd), regs)
+
+    @ti.func
+    def _interface(self, lane: ti.i32, s: ti.i32):
+        """x_S = S~^-1 (r_S - P y_A - Q y_C) on section s's interface rows."""
+        m = self._mid(s)
+        t = ti.Vector.zero(ti.f64, HB)
+        for j in ti.static(range(HB)):
+            acc = self.x[lane, m + j]
+            for i in ti.static(range(HB)):
+                acc -= self.tw[s, 0, j, i] * self.x[lane, m - HB + i] \
+                    + self.tw[s, 1, j, i] * self.x[lane, m + HB + i]
+            t[j] = acc
+        for j in ti.static(range(HB)):
+            acc = 0.0
+            for i in ti.static(range(HB)):
+                acc += self.tw[s, 2, j, i] * t[i]
+            self.x[lane, m + j] = acc
+
+    @ti.func
+    def _update_rows(self, lane: ti.i32, slot: ti.i32, a: ti.i32, b: ti.i32):
+        """Padded rows [a, b): a, v, vd and the history term g = (alpha g - M a) / (1 + alpha),
+        with the accelerations of rows i-HB..i+HB in a register window (the solution x is final
+        everywhere, so the window may reach into the other half; M is zero across sections).
+        The largest displacement and velocity go to ``sec_vmax[slot]`` for the freeze test."""
         alpha, bb, gg = self.prm[0], self.prm[2], self.prm[3]
         wa = ti.Vector.zero(ti.f64, BW)
+        for k in ti.static(range(BW)):
+            wa[k] = self.x[lane, a - 1 - HB + k]
         vmax, vdmax = 0.0, 0.0
         for i in range(a, b):
-            ai = self.x[lane, i]
+            banded.shift_in(wa, self.x[lane, i + HB])
+            ai = wa[HB]
             self.a[lane, i] = ai
             vi = self.vt[lane, i] + bb * ai
             vdi = self.vdt[lane, i] + gg * ai
@@ -718,27 +799,55 @@ class TaichiSolver:
             even = 1.0 - ((i - PAD) & 1)  # displacement DOFs (the others are rotations)
             vmax = ti.max(vmax, even * ti.abs(vi))
             vdmax = ti.max(vdmax, even * ti.abs(vdi))
-            banded.shift_in(wa, ai)
-            j = ti.max(i - HB, a)  # the first HB rows rewrite row a's history until the body
-            gj = (alpha * self.g[lane, j] - banded.window_row(self.mband, j, wa)) / (1.0 + alpha)
-            if i - HB >= a:
-                self.g[lane, j] = gj
-        for k in ti.static(range(HB)):
-            banded.shift_in(wa, 0.0)
-            j = b - HB + k
-            self.g[lane, j] = (alpha * self.g[lane, j]
-                               - banded.window_row(self.mband, j, wa)) / (1.0 + alpha)
-        self.sec_vmax[lane, s] = vmax
-        self.sec_vdmax[lane, s] = vdmax
+            self.g[lane, i] = (alpha * self.g[lane, i]
+                               - banded.window_row(self.mband, i, wa)) / (1.0 + alpha)
+        self.sec_vmax[lane, slot] = vmax
+        self.sec_vdmax[lane, slot] = vdmax
 
     @ti.func
-    def _step(self, lane: ti.i32):
+    def _sweep_coefficients(self) -> ti.math.vec2:
+        dt = self.prm[1]
+        return ti.math.vec2(dt * dt * (0.5 - self.prm[4]), dt * (1.0 - self.prm[5]))
+
+    @ti.func
+    def _forward_half(self, lane: ti.i32, half: ti.i32):
+        """Forward passes of one half (0: top, 1: bottom) of every stepped section."""
+        cf = self._sweep_coefficients()
+        for s in range(self.nsec):
+            if self.active[lane, s] == 1:
+                m = self._mid(s)
+                if half == 0:
+                    self._forward_top(lane, self._row0(s), m, cf[0], cf[1])
+                else:
+                    self._forward_bottom(lane, m + HB, self._row1(s), cf[0], cf[1])
+
+    @ti.func
+    def _backward_half(self, lane: ti.i32, half: ti.i32):
+        for s in range(self.nsec):
+            if self.active[lane, s] == 1:
+                m = self._mid(s)
+                if half == 0:
+                    banded.backward(self.fwd, self.bwd, self.x, lane, self._row0(s), m)
+                else:
+                    banded.backward_up(self.rf, self.rb, self.x, lane, m + HB, self._row1(s))
+
+    @ti.func
+    def _update_half(self, lane: ti.i32, half: ti.i32):
+        for s in range(self.nsec):
+            if self.active[lane, s] == 1:
+                m = self._mid(s)
+                if half == 0:
+                    self._update_rows(lane, 2 * s, self._row0(s), m + HB)
+                else:
+                    self._update_rows(lane, 2 * s + 1, m + HB, self._row1(s))
+
+    @ti.func
+    def _prologue(self, lane: ti.i32):
+        """Sections a pantograph reaches in this step start moving now (they were at rest);
+        the step's point loads."""
         n = self.n
-        alpha, dt, bb, gg = self.prm[0], self.prm[1], self.prm[2], self.prm[3]
-        kc = self.lprm[lane, 0]
-        step = self.status[lane, 0]
-        t1 = (step + 1) * dt
-        # sections a pantograph reaches in this step start moving now (they were at rest)
+        alpha, dt = self.prm[0], self.prm[1]
+        t1 = (self.status[lane, 0] + 1) * dt
         for s in range(self.nsec):
             if self.active[lane, s] == 0 and self._near(lane, s, t1) == 1:
                 self.active[lane, s] = 1
@@ -746,19 +855,27 @@ class TaichiSolver:
             d = self.l_dof[i]
             if d < n:
                 self.fx[lane, d + PAD] += (1.0 + alpha) * self._load_value(lane, i, t1)
-        c_v = dt * dt * (0.5 - self.prm[4])
-        c_a = dt * (1.0 - self.prm[5])
-        for s in range(self.nsec):
-            if self.active[lane, s] == 1:
-                self._forward_pass(lane, self._row0(s), self._row1(s), c_v, c_a)
+
+    @ti.func
+    def _middle(self, lane: ti.i32):
+        """Between the forward sweeps: loads cleared, the interfaces solved."""
         for i in range(self.nl):
             d = self.l_dof[i]
-            if d < n:
+            if d < self.n:
                 self.fx[lane, d + PAD] = 0.0
         for s in range(self.nsec):
             if self.active[lane, s] == 1:
-                banded.backward(self.fwd, self.bwd, self.x, lane, self._row0(s), self._row1(s))
+                self._interface(lane, s)
                 self.status[lane, 5] += 1
+
+    @ti.func
+    def _constraints(self, lane: ti.i32) -> ti.i32:
+        """Pantographs, contact and slack droppers: the active-set iteration on the base solution
+        x, then x += Z mu. Returns the iterations taken."""
+        alpha, dt, bb, gg = self.prm[0], self.prm[1], self.prm[2], self.prm[3]
+        kc = self.lprm[lane, 0]
+        step = self.status[lane, 0]
+        t1 = (step + 1) * dt
         # pantograph predictors, the wires under them, their contact columns
         for p in range(self.np_):
             self.qt[lane, p] = self.q[lane, p] + dt * self.qd[lane, p] \
@@ -925,16 +1042,25 @@ class TaichiSolver:
                 for r in range(self.clo[lane, ch], self.chi[lane, ch]):
                     self.x[lane, r + PAD] += self.mu[lane, j] * self.cwin[lane, ch,
                                                                           r - self.clo[lane, ch]]
+        return it
+
+    @ti.func
+    def _epilogue(self, lane: ti.i32):
+        """After the update passes: freezes, the pantographs' update, the step count."""
+        alpha, dt, bb, gg = self.prm[0], self.prm[1], self.prm[2], self.prm[3]
+        step = self.status[lane, 0]
+        t1 = (step + 1) * dt
         for s in range(self.nsec):
-            if self.active[lane, s] == 1:
-                self._update_pass(lane, s, self._row0(s), self._row1(s))
-                # a section no pantograph is on is frozen once its motion has decayed (or, if
-                # asked, once every pantograph is freeze_behind_m past its end)
-                if self.iprm[1] == 1 and self.sec_always[s] == 0 and self._near(lane, s, t1) == 0:
-                    if (self.sec_vmax[lane, s] < self.prm[7] and self.sec_vdmax[lane, s] < self.prm[8]) \
-                            or (self.prm[9] >= 0.0 and self._behind(lane, s, t1) == 1):
-                        self.active[lane, s] = 0
-                        self.frozen_at[lane, s] = step + 1
+            # a section no pantograph is on is frozen once its motion has decayed (or, if
+            # asked, once every pantograph is freeze_behind_m past its end)
+            if self.active[lane, s] == 1 and self.iprm[1] == 1 and self.sec_always[s] == 0 \
+                    and self._near(lane, s, t1) == 0:
+                vmax = ti.max(self.sec_vmax[lane, 2 * s], self.sec_vmax[lane, 2 * s + 1])
+                vdmax = ti.max(self.sec_vdmax[lane, 2 * s], self.sec_vdmax[lane, 2 * s + 1])
+                if (vmax < self.prm[7] and vdmax < self.prm[8]) \
+                        or (self.prm[9] >= 0.0 and self._behind(lane, s, t1) == 1):
+                    self.active[lane, s] = 0
+                    self.frozen_at[lane, s] = step + 1
         for p in range(self.np_):
             self.q[lane, p] = self.qt[lane, p] + bb * self.ap[lane, p]
             self.qd[lane, p] = self.qdt[lane, p] + gg * self.ap[lane, p]
@@ -942,7 +1068,6 @@ class TaichiSolver:
             self.qg[lane, p] = (alpha * self.qg[lane, p] - self.pm[lane, p] @ self.ap[lane, p]) \
                 / (1.0 + alpha)
         self.status[lane, 0] = step + 1
-        return it
 
     @ti.func
     def _record(self, lane: ti.i32, row: ti.i32, iterations: ti.i32):
@@ -1008,24 +1133,89 @@ class TaichiSolver:
             total += self.fc_ch[lane, p * NCH + c]
         return total
 
+    @ti.func
+    def _sync(self, split: ti.i32, count: ti.i32) -> ti.i32:
+        """Barrier of the two threads of a split step (a spin on an atomic counter; Taichi has no
+        barrier in CPU kernels). Returns the barriers passed. No-op when not split."""
+        out = count
+        if split == 1:
+            ti.atomic_add(self.bar[0], 1)
+            target = 2 * (count + 1)
+            while ti.atomic_add(self.bar[0], 0) < target:
+                pass
+            out = count + 1
+        return out
+
+    @ti.func
+    def _halves(self, lane: ti.i32, me: ti.i32, split: ti.i32, phase: ti.template()):
+        """Phase 0 (forward), 1 (backward) or 2 (update) of this thread's half, or of both halves
+        in turn when the step is not split."""
+        for half in range(2):
+            if split == 0 or half == me:
+                if ti.static(phase == 0):
+                    self._forward_half(lane, half)
+                if ti.static(phase == 1):
+                    self._backward_half(lane, half)
+                if ti.static(phase == 2):
+                    self._update_half(lane, half)
+
+    @ti.func
+    def _run(self, lane: ti.i32, me: ti.i32, split: ti.i32, n_steps: ti.i32):
+        """Up to n_steps steps of one lane by thread ``me`` of 1 (split = 0) or 2 (split = 1).
+
+        Split: each thread sweeps its half of every stepped section (the twisted factor); thread
+        0 alone does the serial parts (loads, interfaces, the constraints, freezes, output)
+        between barriers. Unsplit, thread 0 does both halves in turn: same arithmetic, so the
+        results do not depend on the number of threads."""
+        nb = 0
+        it = 0
+        if me == 0:
+            self.status[lane, 4] = 0
+        for k in range(n_steps):
+            if me == 0:
+                go = 0
+                if self.status[lane, 1] == 0 and self.status[lane, 0] < self.liprm[lane, 2]:
+                    go = 1
+                    self._prologue(lane)
+                self.go[lane] = go
+            nb = self._sync(split, nb)
+            if self.go[lane] == 1:
+                self._halves(lane, me, split, 0)
+                nb = self._sync(split, nb)
+                if me == 0:
+                    self._middle(lane)
+                nb = self._sync(split, nb)
+                self._halves(lane, me, split, 1)
+                nb = self._sync(split, nb)
+                if me == 0:
+                    it = self._constraints(lane)
+                nb = self._sync(split, nb)
+                self._halves(lane, me, split, 2)
+                nb = self._sync(split, nb)
+                if me == 0:
+                    self._epilogue(lane)
+                    for p in range(self.np_):
+                        self.fc_steps[lane, k, p] = self._step_force(lane, p)
+                    if self.status[lane, 0] % self.liprm[lane, 1] == 0:
+                        self._record(lane, self.status[lane, 4], it)
+                        self.status[lane, 4] += 1
+
     @ti.kernel
     def _advance(self, n_steps: ti.i32):
         """Advance every lane up to n_steps (a lane stops at its own end or on an error)."""
         # Taichi's CPU backend hands a parallel loop out in blocks of CPU_BLOCK iterations
-        # (loop_config(block_dim) is not honoured there), so lane l is iteration l * CPU_BLOCK:
-        # one lane per block, the blocks spread over the threads.
-        for task in range(self.lanes * CPU_BLOCK):
+        # (loop_config(block_dim) is not honoured there), so worker w is iteration w * CPU_BLOCK:
+        # one per block, the blocks spread over the threads. Several lanes: a worker per lane.
+        # One lane: two workers, the halves of a split step (the second idles unless split).
+        for task in range(ti.static(max(self.lanes, 2)) * CPU_BLOCK):
             if task % CPU_BLOCK == 0:
-                lane = task // CPU_BLOCK
-                self.status[lane, 4] = 0
-                for k in range(n_steps):
-                    if self.status[lane, 1] == 0 and self.status[lane, 0] < self.liprm[lane, 2]:
-                        it = self._step(lane)
-                        for p in range(self.np_):
-                            self.fc_steps[lane, k, p] = self._step_force(lane, p)
-                        if self.status[lane, 0] % self.liprm[lane, 1] == 0:
-                            self._record(lane, self.status[lane, 4], it)
-                            self.status[lane, 4] += 1
+                w = task // CPU_BLOCK
+                lane, me = w, 0
+                if ti.static(self.lanes == 1):
+                    lane, me = 0, w
+                split = self.iprm[2]
+                if me == 0 or split == 1:
+                    self._run(lane, me, split, n_steps)
 
     @ti.kernel
     def _record_now(self):
@@ -1068,6 +1258,8 @@ class TaichiSolver:
         if n_steps > self.chunk_steps:
             raise ValueError("n_steps exceeds the buffer")
         start = self.status.to_numpy()[:, 0].copy()
+        if self.split:
+            self.bar[0] = 0
         self._advance(n_steps)
         status = self.status.to_numpy()
         samples, fc = self.samples.to_numpy(), self.fc_steps.to_numpy()
@@ -1102,6 +1294,17 @@ class TaichiSolver:
     @property
     def max_iterations_seen(self) -> int:
         return int(self.status.to_numpy()[:, 3].max())
+
+
+def split_step(lanes: int, threads: int | None) -> bool:
+    """Whether one lane's step runs on two threads (the halves of every section).
+
+    Only for a single lane (lanes already spread over the threads) and when the Taichi runtime
+    has at least two threads; ``threads`` (``run.solver.threads``) may ask for one."""
+    from . import runtime
+
+    wanted = runtime.threads() if threads is None else threads
+    return lanes == 1 and wanted >= 2 and runtime.threads() >= 2
 
 
 def structure_key(model: Model, chunk_steps: int) -> tuple:

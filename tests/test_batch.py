@@ -32,7 +32,7 @@ def test_batched_lanes_equal_separate_runs(taichi, lanes, tmp_path):
     outs = [tmp_path / f"lane{i}.h5" for i in range(len(lanes))]
     batched = simulate_batch(lanes, outputs=outs, chunk_steps=250)
     for c, b, out in zip(lanes, batched, outs, strict=True):
-        alone = simulate(c, chunk_steps=250)
+        alone = simulate(c, chunk_steps=250)  # a split step when there are two threads
         assert b.complete and not b.message
         assert b.step_contact_force.shape == alone.step_contact_force.shape
         assert np.array_equal(b.step_contact_force, alone.step_contact_force)

@@ -1,0 +1,61 @@
+"""The two-thread step: the twisted factorisation and the split sweeps against one thread."""
+
+import numpy as np
+import pytest
+import scipy.sparse as sp
+
+from taichi_ocl import banded, runtime
+from taichi_ocl.banded import HB
+from taichi_ocl.simulate import simulate
+
+from .cases import DSA380, case, sectioned_line
+
+
+def _block_band(sizes, seed=3):
+    rng = np.random.default_rng(seed)
+    blocks = []
+    for n in sizes:
+        a = sp.diags([rng.uniform(-1, 1, n - k) for k in range(1, HB + 1)],
+                     list(range(1, HB + 1)), shape=(n, n))
+        blocks.append(a + a.T + sp.diags(np.full(n, 6.0)))
+    edges = np.cumsum([0, *sizes])
+    return sp.block_diag(blocks, format="csr"), list(zip(edges[:-1], edges[1:], strict=True))
+
+
+def test_twisted_solve_matches_a_dense_solve():
+    a, blocks = _block_band([37, 30, 64])
+    rhs = np.random.default_rng(4).normal(size=a.shape[0])
+    x = banded.solve_twisted_numpy(banded.cholesky_band(a), banded.twisted_factor(a, blocks),
+                                   blocks, rhs)
+    assert np.allclose(x, np.linalg.solve(a.toarray(), rhs), rtol=0, atol=1e-13)
+    mids = banded.twisted_factor(a, blocks)[3]
+    for (r0, r1), m in zip(blocks, mids, strict=True):  # two halves of (nearly) equal rows
+        assert abs((m - r0) - (r1 - m - HB)) <= 1
+    with pytest.raises(ValueError, match="29 rows is too short to split"):
+        banded.twisted_split(0, 29)
+
+
+def _handover(threads):
+    run = {"train": {"speed_km_h": 200.0, "start_position_m": 200.0,
+                     "pantographs": [{"model": "a", "static_force_N": 120.0},
+                                     {"model": "a", "offset_m": 30.0}]},
+           "duration_s": 1.2,
+           "output": {"every_step": True, "checkpoint_interval_s": 0.0, "all_droppers": True},
+           "solver": {"threads": threads, "steps_per_launch": 300}}
+    return simulate(case(run, sectioned_line(2, 6, 3, rise=0.15), [DSA380, DSA380]))
+
+
+def test_split_step_equals_one_thread(taichi):
+    """Two pantographs through an overlap (two sections stepped, both wires in contact): the
+    halves swept on two threads give the one-thread results bit for bit (both run the same
+    compiled passes), so a run's results do not depend on the threads it had."""
+    if runtime.threads() < 2:
+        pytest.skip("the Taichi runtime has one thread")
+    one, two = _handover(1), _handover(2)
+    assert one.extras["threads"] == 1 and two.extras["threads"] == 2
+    f_ch = one.samples["channel_force"]
+    assert ((f_ch[:, :, 0] > 0) & (f_ch[:, :, 1] > 0)).sum() > 100  # the handover is in it
+    assert np.array_equal(two.step_contact_force, one.step_contact_force)
+    for name, values in one.samples.items():
+        assert np.array_equal(two.samples[name], values), name
+    assert one.samples["dropper_slack"].any()  # slack droppers are in it too
