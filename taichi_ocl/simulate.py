@@ -438,6 +438,10 @@ def _check(model: Model, error: tuple[int, int], rows: np.ndarray, forces: np.nd
         x = model.start_position + model.speed * t
         return (f"dropper/contact states did not settle within {model.max_iterations} iterations "
                 f"at t = {t:.4f} s, leading pantograph at x = {x:.2f} m; reduce the time step")
+    if code == 4:
+        return (f"a pantograph touched the contact wire of a tension section that was not being "
+                f"stepped at t = {step * model.hht.dt:.4f} s (its head rose more than the reach "
+                f"margin in one step); run with run.solver.schedule_sections = false")
     if not (np.all(np.isfinite(rows)) and np.all(np.isfinite(forces))):
         bad = np.flatnonzero(~np.all(np.isfinite(forces), axis=1))
         step = first_step + (int(bad[0]) + 1 if len(bad) else len(forces))

@@ -17,11 +17,13 @@ which is Eq. 15a itself.
 
 A line of several tension sections is one block-diagonal D0 (the sections are mechanically
 separate); every pass runs section by section over the *active* sections only. A section
-becomes active when a pantograph comes within ACTIVATION_MARGIN of it (before that it is
-exactly at rest: zero state, zero load) and, with scheduling on, is frozen again once no
-pantograph is on it and its motion is below the freeze tolerances. A pantograph touches up
-to two contact wires (an overlap): the wire of section k is its channel k % 2; with both in
-contact the condensed pantograph couples the two corrections through a 2 x 2 block.
+becomes active in the step in which a pantograph on it could touch its contact wire (head
+within REACH_MARGIN of the wire's static height; before that the section is exactly at rest:
+zero state, zero load, and a contact with it stops the run as an error) and, with scheduling
+on, is frozen again once no pantograph is on it and its motion is below the freeze tolerances.
+A pantograph touches up to two contact wires (an overlap): the wire of section k is its
+channel k % 2; with both in contact the condensed pantograph couples the two corrections
+through a 2 x 2 block.
 """
 
 
@@ -40,7 +42,8 @@ from .reference import State, initial_state
 
 MAX_ACTIVE = 96  #: slack droppers plus contacting pantograph channels handled in one step
 NCH = 2  #: contact channels per pantograph (two wires in an overlap)
-ACTIVATION_MARGIN = 1.0  #: m; a section is stepped from when a pantograph is this close
+ACTIVATION_MARGIN = 1.0  #: m; a pantograph this close to a section counts as on it
+REACH_MARGIN = 0.1  #: m; a section is stepped from when a head on it is this close to its wire
 WINDOW_TOL = 1e-18  #: relative size below which a column entry is dropped
 CPU_BLOCK = 512  #: iterations per task of a parallel loop on Taichi 1.7's CPU backend (measured)
 
@@ -625,6 +628,21 @@ class TaichiSolver:
         return near
 
     @ti.func
+    def _reachable(self, lane: ti.i32, s: ti.i32, t: ti.f64) -> ti.i32:
+        """1 if a pantograph head on section s is within REACH_MARGIN of (or above) its contact
+        wire's static height at time t (or the contact is bilateral): it may touch the wire."""
+        out = 0
+        for p in range(self.np_):
+            head = self.head_base[lane, p] + self.q[lane, p][0]
+            for c in ti.static(range(NCH)):
+                ch = p * NCH + c
+                if self.csec[lane, ch] == s and self.lprm[lane, 0] > 0.0:
+                    if self.liprm[lane, 0] == 1 \
+                            or head + REACH_MARGIN >= self._static_height(lane, ch, t):
+                        out = 1
+        return out
+
+    @ti.func
     def _row0(self, s: ti.i32) -> ti.i32:
         """First padded row of section s (a compile-time constant for a one-section line, which
         lets LLVM optimise the passes as it did before sections existed: measured 1.5x)."""
@@ -848,8 +866,10 @@ class TaichiSolver:
         n = self.n
         alpha, dt = self.prm[0], self.prm[1]
         t1 = (self.status[lane, 0] + 1) * dt
+        for p in range(self.np_):
+            self._update_channels(lane, p, t1)
         for s in range(self.nsec):
-            if self.active[lane, s] == 0 and self._near(lane, s, t1) == 1:
+            if self.active[lane, s] == 0 and self._reachable(lane, s, t1) == 1:
                 self.active[lane, s] = 1
         for i in range(self.nl):
             d = self.l_dof[i]
@@ -881,7 +901,6 @@ class TaichiSolver:
             self.qt[lane, p] = self.q[lane, p] + dt * self.qd[lane, p] \
                 + dt * dt * (0.5 - self.prm[4]) * self.qa[lane, p]
             self.qdt[lane, p] = self.qd[lane, p] + dt * (1.0 - self.prm[5]) * self.qa[lane, p]
-            self._update_channels(lane, p, t1)
             for c in ti.static(range(NCH)):
                 if self.csec[lane, p * NCH + c] >= 0 and kc > 0.0:
                     self._contact_column(lane, p * NCH + c, t1)
@@ -1029,6 +1048,12 @@ class TaichiSolver:
         if converged == 0 and self.status[lane, 1] == 0:
             self.status[lane, 1] = 2
             self.status[lane, 2] = step + 1
+        for ch in range(self.np_ * NCH):  # the sections not stepped were out of reach
+            if self.contact[lane, ch] == 1 and self.csec[lane, ch] >= 0 \
+                    and self.status[lane, 1] == 0:
+                if self.active[lane, self.csec[lane, ch]] == 0:
+                    self.status[lane, 1] = 4
+                    self.status[lane, 2] = step + 1
         if it > self.status[lane, 3]:
             self.status[lane, 3] = it
         # final update: a = x + Z mu, then v, vd, g section by section
@@ -1271,7 +1296,8 @@ class TaichiSolver:
         return out
 
     def lane_error(self, lane: int) -> tuple[int, int]:
-        """(code, step): 1 = too many active constraints, 2 = states did not settle."""
+        """(code, step): 1 = too many active constraints, 2 = states did not settle, 3 = stopped
+        from outside, 4 = contact with a section that was not being stepped."""
         return int(self.status[lane, 1]), int(self.status[lane, 2])
 
     @property

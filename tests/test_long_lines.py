@@ -247,6 +247,30 @@ def test_section_far_ahead_stays_exactly_at_rest(taichi):
     assert list(sched.active_sections()) == [1, 1, 0]  # the pantograph has reached section 1
 
 
+def test_entering_section_is_stepped_from_when_its_wire_is_within_reach(taichi):
+    """The incoming wire of an overlap is 0.4 m up at its anchor: its section stays at rest
+    (not stepped) until the wire comes down to within REACH_MARGIN of the head."""
+    from taichi_ocl.taichi_solver import REACH_MARGIN
+
+    c = case(_run(100.0, end=290.0), sectioned_line(2, 6, 3, rise=0.4), [DSA380])
+    m = build_model(c)
+    solver = make_solver(m, 4000)
+    speed = SPEED / 3.6
+    solver.advance(round(60.0 / speed / m.hht.dt))  # 10 m into the overlap (150 - 300 m)
+    assert list(solver.active_sections()) == [1, 0]
+    reached = None
+    for _ in range(120):  # 0.5 m a chunk, until section 1 is stepped
+        solver.advance(9)
+        if solver.active_sections()[1]:
+            reached = m.panto_x0[0] + speed * solver.step_index * m.hht.dt
+            break
+    assert reached is not None and 160.0 < reached < 225.0
+    # there the incoming wire is just within reach of the head
+    head = m.head_base[0] + solver.state().v[m.n_catenary]
+    wire = m.static_height(reached, m.sections[1])
+    assert head + REACH_MARGIN - 0.02 < wire < head + REACH_MARGIN + 0.02
+
+
 def test_scheduling_equivalence(scheduled_pair):
     every, sched = scheduled_pair
     frozen = sched.extras["frozen_sections"]
