@@ -9,7 +9,9 @@ the other on this machine:
   apart), 0.5 m elements, dt = 1 ms, from 300 m to 300 m before the line end;
 * pantographs: 1, 2 and 6 EN 50318 pantographs (50 m apart) on one tension section, 8 s;
 * scheduling: the 10 km line with every section stepped all the time, over the first 20 s,
-  beside the scheduled run over the same 20 s.
+  beside the scheduled run over the same 20 s;
+* threads: the whole 10 km run with the step on one thread and on two (the halves of every
+  stepped section swept at once), side by side. Every other row uses two threads.
 
 Writes benchmarks/results/bench_long_line.json and .png.
 
@@ -51,6 +53,7 @@ def one(spec: dict) -> dict:
     section = base.to_dict()["line"]["sections"][0]
     changes = {"line.sections": [section] * spec["sections"],
                "run.solver.schedule_sections": spec.get("schedule", True),
+               "run.solver.threads": spec.get("threads", 2),
                "run.analysis.section_start_m": 300.0, "run.analysis.section_end_m": 400.0,
                "run.output.points": []}
     length = (spec["sections"] - 1) * SECTION_STEP_M + 1200.0
@@ -88,6 +91,7 @@ def one(spec: dict) -> dict:
             "ns_per_dof_step": wall / (steps * model.n_total) * 1e9,
             "ns_per_stepped_dof_step": wall / stepped * 1e9,
             "sections_stepped_on_average": solver.section_steps() / solver.step_index,
+            "step_threads": 2 if solver.split else 1,
             "peak_rss_MiB": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0,
             "error": solver.error}
 
@@ -109,6 +113,8 @@ def main() -> None:
     n10 = sections_for(10)
     specs += [{"study": "scheduling", "sections": n10, "schedule": sched, "duration_s": window}
               for sched in (True, False)]
+    if not args.quick:
+        specs += [{"study": "threads", "sections": n10, "threads": t} for t in (1, 2)]
     rows = []
     for spec in specs:
         out = subprocess.run([sys.executable, __file__, "--one", json.dumps(spec)],
@@ -118,13 +124,14 @@ def main() -> None:
         row = json.loads(out.stdout.strip().splitlines()[-1])
         rows.append(row)
         print(f"{row['study']:12s} {row['length_km']:6.2f} km {row.get('pantographs', 2)} panto "
-              f"sched={row.get('schedule', True)!s:5s}: {row['simulated_s']:6.1f} s simulated in "
+              f"sched={row.get('schedule', True)!s:5s} threads={row['step_threads']}: "
+              f"{row['simulated_s']:6.1f} s simulated in "
               f"{row['wall_s']:6.1f} s = {row['real_time_factor']:5.2f}x real time, "
               f"{row['ns_per_dof_step']:6.1f} ns/DOF-step ({row['ns_per_stepped_dof_step']:5.1f} "
               f"per stepped), {row['sections_stepped_on_average']:4.2f} sections stepped, "
               f"peak {row['peak_rss_MiB']:6.0f} MiB", flush=True)
-    res = {"machine": machine(), "threads": "Taichi CPU; the step loop is serial (one core)",
-           "rows": rows}
+    res = {"machine": machine(), "threads": "Taichi CPU, 2 threads: each step's sweeps split over "
+           "both (step_threads per row)", "rows": rows}
     (HERE / "results").mkdir(exist_ok=True)
     (HERE / "results" / "bench_long_line.json").write_text(json.dumps(res, indent=2))
     _plot(rows, HERE / "results" / "bench_long_line.png")

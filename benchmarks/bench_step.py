@@ -1,8 +1,9 @@
 """Throughput of one HHT-alpha step on the EN 50318 reference case (issue: core simulator).
 
-Measures in one process, side by side: the Taichi step (JIT separately), the plain scipy
-reference step, one banded solve of the same system in Taichi, and scipy's banded
-Cholesky solve. Prints a table and writes benchmarks/results/bench_step.json.
+Measures in one process, side by side: the Taichi step (JIT separately) on two threads (the
+halves of the section swept at once) and on one, alternating, the plain scipy reference step,
+one banded solve of the same system in Taichi, and scipy's banded Cholesky solve. Prints a
+table and writes benchmarks/results/bench_step.json.
 
     python benchmarks/bench_step.py [--steps 3000] [--reference-steps 150]
 """
@@ -63,10 +64,22 @@ def main() -> None:
     t_jit = time.perf_counter() - t0
     # warm: the first steps after the start include the pantograph's initial transient
     solver.advance(200)
-    t0 = time.perf_counter()
-    solver.advance(args.steps)
-    ti.sync()
-    t_taichi = (time.perf_counter() - t0) / args.steps
+    # the same run on two threads and on one, in alternating blocks (the machine is shared)
+    from taichi_ocl.variants import with_values
+    block = max(args.steps // 6, 1)
+    one = with_values(case, {"run.solver.threads": 1}, label="one thread")
+    times = {1: 0.0, 2: 0.0}
+    for _ in range(3):
+        for threads in (2, 1):
+            solver.bind(build_model(one) if threads == 1 else model)
+            t0 = time.perf_counter()
+            solver.advance(block)
+            ti.sync()
+            times[threads] += time.perf_counter() - t0
+    t_taichi = times[2] / (3 * block)
+    t_one = times[1] / (3 * block)
+    solver.bind(model)
+    split = solver.split
 
     state = reference.initial_state(model)
     state = reference.step(model, state)
@@ -107,6 +120,8 @@ def main() -> None:
         "machine": machine(), "taichi_threads": args.threads or os.cpu_count(),
         "model_build_s": t_model, "solver_setup_s": t_setup, "jit_s": t_jit,
         "taichi_step_us": t_taichi * 1e6, "real_time_factor": dt / t_taichi,
+        "taichi_step_one_thread_us": t_one * 1e6, "two_threads_speedup": t_one / t_taichi,
+        "step_split_over_two_threads": split,
         "reference_step_us": t_ref * 1e6, "speedup_over_reference": t_ref / t_taichi,
         "banded_solve_us": t_solve * 1e6, "step_over_solve": t_taichi / t_solve,
         "lapack_banded_solve_us": t_lapack * 1e6, "lapack_over_taichi_solve": t_lapack / t_solve,
@@ -118,7 +133,8 @@ def main() -> None:
     print(f"{res['case']}: {res['dofs']} DOFs, dt = {dt * 1e3:g} ms; {res['machine']['cpu']}, "
           f"{res['machine']['cores']} cores")
     print(f"  model build {t_model:.2f} s, solver setup {t_setup:.2f} s, JIT {t_jit:.2f} s")
-    print(f"  Taichi step          {t_taichi * 1e6:9.1f} us   real-time factor {dt / t_taichi:6.2f}x")
+    print(f"  Taichi step          {t_taichi * 1e6:9.1f} us   real-time factor {dt / t_taichi:6.2f}x"
+          f" (two threads; one thread {t_one * 1e6:.1f} us, {t_one / t_taichi:4.2f}x slower)")
     print(f"  scipy reference step {t_ref * 1e6:9.1f} us   Taichi is {t_ref / t_taichi:6.1f}x faster")
     print(f"  one banded solve     {t_solve * 1e6:9.1f} us   a step costs {t_taichi / t_solve:5.2f} solves")
     print(f"  LAPACK banded solve  {t_lapack * 1e6:9.1f} us   ({t_lapack / t_solve:4.2f}x the Taichi solve)")

@@ -2,7 +2,9 @@
 
 Storage (``PAD`` zero rows before and after, so no branch tests the ends):
 
-* full band: ``A[(i + PAD) * BW + k + HB] = A[i, i + k]`` for ``k = -HB..HB``;
+* symmetric band (upper half): ``U[(i + PAD) * W + k] = A[i, i + k]`` for ``k = 0..HB``; row i of
+  ``A x`` reads ``A[i, i - k]`` as ``U[(i - k) * W + k]``, from rows a sweep has just read
+  (measured: the step is memory-bound, and this halves the matrices' traffic);
 * Cholesky factor ``A = L L^T``, scaled by the diagonal, in two arrays:
   forward ``G[(i + PAD) * W + k] = L[i, i - k] / L[i, i]`` (k = 1..HB), ``G[(i + PAD) * W] = 1 / L[i, i]``;
   backward ``H[(i + PAD) * W + k] = L[i + k, i] / L[i, i]``.
@@ -35,15 +37,19 @@ W = HB + 1  #: factor row width
 PAD = HB + 1  #: zero rows before and after
 
 
-def full_band(a: sp.spmatrix) -> np.ndarray:
-    """Flat padded full-band storage of a (symmetric) sparse matrix."""
+def sym_band(a: sp.spmatrix) -> np.ndarray:
+    """Flat padded upper-band storage of a symmetric sparse matrix."""
     coo = sp.coo_matrix(a)
     n = a.shape[0]
     k = coo.col - coo.row
     if np.any(np.abs(k) > HB):
         raise ValueError(f"matrix bandwidth exceeds {HB}")
-    out = np.zeros((n + 2 * PAD, BW))
-    np.add.at(out, (coo.row + PAD, k + HB), coo.data)
+    asym = abs(a - a.T)
+    if asym.nnz and asym.max() > 1e-12 * abs(a).max():
+        raise ValueError("matrix is not symmetric")
+    up = k >= 0
+    out = np.zeros((n + 2 * PAD, W))
+    np.add.at(out, (coo.row[up] + PAD, k[up]), coo.data[up])
     return out.ravel()
 
 
@@ -205,12 +211,13 @@ def backward_up(rf: ti.template(), rb: ti.template(), y: ti.template(), lane: ti
 
 
 @ti.func
-def window_row(a: ti.template(), i: ti.i32, w: ti.template()) -> ti.f64:
-    """Row i (padded) of ``A x`` with ``w[k] = x[i - HB + k]`` held in a register vector."""
-    o = i * BW
-    s0 = (a[o] * w[0] + a[o + 1] * w[1]) + (a[o + 2] * w[2] + a[o + 3] * w[3])
-    s1 = (a[o + 4] * w[4] + a[o + 5] * w[5]) + (a[o + 6] * w[6] + a[o + 7] * w[7])
-    s2 = (a[o + 8] * w[8] + a[o + 9] * w[9]) + a[o + 10] * w[10]
+def window_row(u: ti.template(), i: ti.i32, w: ti.template()) -> ti.f64:
+    """Row i (padded) of ``A x`` (symmetric band ``u``) with ``w[k] = x[i - HB + k]`` held in a
+    register vector."""
+    o = i * W
+    s0 = (u[o] * w[5] + u[o + 1] * w[6]) + (u[o + 2] * w[7] + u[o + 3] * w[8])
+    s1 = (u[o + 4] * w[9] + u[o + 5] * w[10]) + (u[o - 5] * w[4] + u[o - 10] * w[3])
+    s2 = (u[o - 15] * w[2] + u[o - 20] * w[1]) + u[o - 25] * w[0]
     return (s0 + s1) + s2
 
 
@@ -223,13 +230,10 @@ def shift_in(w: ti.template(), value: ti.f64):
 
 
 @ti.func
-def band_row(a: ti.template(), x: ti.template(), i: ti.i32) -> ti.f64:
-    """Row i (padded) of the full-band product ``A x``."""
-    o = i * BW + HB
-    s0 = a[o] * x[i] + (a[o - 1] * x[i - 1] + a[o + 1] * x[i + 1])
-    s1 = (a[o - 2] * x[i - 2] + a[o + 2] * x[i + 2]) + (a[o - 3] * x[i - 3] + a[o + 3] * x[i + 3])
-    s2 = (a[o - 4] * x[i - 4] + a[o + 4] * x[i + 4]) + (a[o - 5] * x[i - 5] + a[o + 5] * x[i + 5])
-    return (s0 + s1) + s2
+def band_row(u: ti.template(), x: ti.template(), i: ti.i32) -> ti.f64:
+    """Row i (padded) of the symmetric-band product ``A x``."""
+    w = ti.Vector([x[i - HB + k] for k in ti.static(range(BW))], dt=ti.f64)
+    return window_row(u, i, w)
 
 
 @ti.kernel

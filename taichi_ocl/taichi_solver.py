@@ -123,7 +123,7 @@ class TaichiSolver:
             return ti.field(i32, shape=(nl_, max(size, 1)))
 
         # shared: catenary matrices and factor
-        self.mband, self.kband, self.cband = vec(npad * BW), vec(npad * BW), vec(npad * BW)
+        self.mband, self.kband, self.cband = vec(npad * W), vec(npad * W), vec(npad * W)
         self.fwd, self.bwd = vec(npad * W), vec(npad * W)
         self.rf, self.rb = vec(npad * W), vec(npad * W)  # bottom-up factors of the lower halves
         self.fixed = ivec(npad)
@@ -213,9 +213,9 @@ class TaichiSolver:
         self.model = model = models[0]
         h = model.hht
         d0 = effective_matrix(model)
-        self.mband.from_numpy(banded.full_band(model.mass))
-        self.kband.from_numpy(banded.full_band(model.stiffness))
-        self.cband.from_numpy(banded.full_band(model.damping))
+        self.mband.from_numpy(banded.sym_band(model.mass))
+        self.kband.from_numpy(banded.sym_band(model.stiffness))
+        self.cband.from_numpy(banded.sym_band(model.damping))
         fwd, bwd = banded.cholesky_band(d0)
         self.fwd.from_numpy(fwd)
         self.bwd.from_numpy(bwd)

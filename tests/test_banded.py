@@ -37,8 +37,8 @@ def test_banded_solve_and_matvec_kernels(taichi):
     second = np.linalg.solve(a.toarray(), 2.0 * rhs[::-1])
     assert np.allclose(y.to_numpy()[1, PAD:PAD + n], second, rtol=1e-12)
     buf = buf[0]
-    band = ti.field(ti.f64, shape=len(banded.full_band(a)))
-    band.from_numpy(banded.full_band(a))
+    band = ti.field(ti.f64, shape=len(banded.sym_band(a)))
+    band.from_numpy(banded.sym_band(a))
     x = ti.field(ti.f64, shape=n + 2 * PAD)
     x.from_numpy(buf)
     out = ti.field(ti.f64, shape=n + 2 * PAD)
