@@ -92,6 +92,7 @@ def one(spec: dict) -> dict:
             "ns_per_stepped_dof_step": wall / stepped * 1e9,
             "sections_stepped_on_average": solver.section_steps() / solver.step_index,
             "step_threads": 2 if solver.split else 1,
+            "sections_sharing_matrices": solver.shared_sections,
             "peak_rss_MiB": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0,
             "error": solver.error}
 

@@ -124,6 +124,37 @@ def twisted_factor(a: sp.spmatrix, blocks: list[tuple[int, int]]
     return rf.ravel(), rb.ravel(), iface, mids
 
 
+def pack_sections(arrays: list[np.ndarray], blocks: list[tuple[int, int]]
+                  ) -> tuple[list[np.ndarray], np.ndarray]:
+    """Store the rows of identical diagonal blocks once.
+
+    ``arrays`` are flat padded row-band arrays (rows of width ``W``) of a block-diagonal matrix
+    and its factors; a block whose rows equal, in every array and bit for bit, those of an earlier
+    block reads that block's rows. Returns the packed arrays (same size, rows after the packed
+    ones zero) and per block the shift ``s`` with ``packed[i + s] = array[i]`` (padded rows of the
+    block). Rows of different blocks never couple, so a read past a block's first row finds zeros
+    in either storage. Measured: the ten identical sections of the bundled 10 km line then share
+    one copy, and two stepped sections fit the cores' L2 caches.
+    """
+    rows = [a.reshape(-1, W) for a in arrays]
+    packed = [np.zeros_like(r) for r in rows]
+    shifts = np.zeros(len(blocks), dtype=np.int64)
+    placed: list[tuple[int, int]] = []  # (block index, packed first padded row)
+    nxt = PAD
+    for b, (r0, r1) in enumerate(blocks):
+        same = next((q for c, q in placed if blocks[c][1] - blocks[c][0] == r1 - r0
+                     and all(np.array_equal(r[blocks[c][0] + PAD:blocks[c][1] + PAD],
+                                            r[r0 + PAD:r1 + PAD]) for r in rows)), None)
+        if same is None:
+            same = nxt
+            for r, out in zip(rows, packed, strict=True):
+                out[nxt:nxt + r1 - r0] = r[r0 + PAD:r1 + PAD]
+            placed.append((b, nxt))
+            nxt += r1 - r0
+        shifts[b] = same - (r0 + PAD)
+    return [x.ravel() for x in packed], shifts
+
+
 def solve_twisted_numpy(factors: tuple[np.ndarray, np.ndarray],
                         twisted: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray],
                         blocks: list[tuple[int, int]], rhs: np.ndarray) -> np.ndarray:
@@ -167,7 +198,8 @@ def solve_numpy(factors: tuple[np.ndarray, np.ndarray], rhs: np.ndarray) -> np.n
 def sweep_row(diag: ti.template(), off: ti.template(), i: ti.i32, r: ti.f64,
               regs: ti.template()) -> ti.f64:
     """One row of a triangular sweep: ``y_i = r diag[i] - sum_k off[i, k] y_(i -+ k)``, the
-    last HB results in the register vector ``regs`` (regs[0] the row before), which slides on."""
+    last HB results in the register vector ``regs`` (regs[0] the row before), which slides on.
+    ``i`` is the factor's (padded) row, which may differ from the vector's (``pack_sections``)."""
     o = i * W
     p = (off[o + 2] * regs[1] + off[o + 3] * regs[2]) + (off[o + 4] * regs[3] + off[o + 5] * regs[4])
     yi = (r * diag[o] - p) - off[o + 1] * regs[0]
@@ -179,35 +211,36 @@ def sweep_row(diag: ti.template(), off: ti.template(), i: ti.i32, r: ti.f64,
 
 @ti.func
 def sweep(diag: ti.template(), off: ti.template(), y: ti.template(), lane: ti.i32, start: ti.i32,
-          count: ti.i32, step: ti.template()):
+          count: ti.i32, step: ti.template(), shift: ti.i32):
     """``count`` rows of a triangular sweep on ``y[lane]`` from padded row ``start`` in direction
     ``step`` (+1 / -1), from the values already in the HB rows before ``start``. The factor is
-    shared by every lane."""
+    shared by every lane; row i of ``y`` uses its row ``i + shift``."""
     regs = ti.Vector([y[lane, start - step * (k + 1)] for k in ti.static(range(HB))], dt=ti.f64)
     for r in range(count):
         i = start + step * r
-        y[lane, i] = sweep_row(diag, off, i, y[lane, i], regs)
+        y[lane, i] = sweep_row(diag, off, i + shift, y[lane, i], regs)
 
 
 @ti.func
-def forward(g: ti.template(), y: ti.template(), lane: ti.i32, i0: ti.i32, i1: ti.i32):
+def forward(g: ti.template(), y: ti.template(), lane: ti.i32, i0: ti.i32, i1: ti.i32,
+            shift: ti.i32):
     """Forward substitution ``y[lane] <- L^-1 y[lane]`` over padded rows [i0, i1)."""
-    sweep(g, g, y, lane, i0, i1 - i0, 1)
+    sweep(g, g, y, lane, i0, i1 - i0, 1, shift)
 
 
 @ti.func
 def backward(g: ti.template(), h: ti.template(), y: ti.template(), lane: ti.i32, i0: ti.i32,
-             i1: ti.i32):
+             i1: ti.i32, shift: ti.i32):
     """Backward substitution ``y[lane] <- L^-T y[lane]`` over padded rows [i0, i1), last first."""
-    sweep(g, h, y, lane, i1 - 1, i1 - i0, -1)
+    sweep(g, h, y, lane, i1 - 1, i1 - i0, -1, shift)
 
 
 @ti.func
 def backward_up(rf: ti.template(), rb: ti.template(), y: ti.template(), lane: ti.i32, i0: ti.i32,
-                i1: ti.i32):
+                i1: ti.i32, shift: ti.i32):
     """The bottom-up factor's ``L_C^-T`` sweep over padded rows [i0, i1), first row first, from
     the values already in the HB rows before i0 (the interface)."""
-    sweep(rf, rb, y, lane, i0, i1 - i0, 1)
+    sweep(rf, rb, y, lane, i0, i1 - i0, 1, shift)
 
 
 @ti.func
@@ -240,8 +273,8 @@ def band_row(u: ti.template(), x: ti.template(), i: ti.i32) -> ti.f64:
 def solve_kernel(g: ti.template(), h: ti.template(), y: ti.template(), n: ti.i32):
     """Solve ``A y = y`` in place for every lane of a (lanes, padded rows) field."""
     for lane in range(y.shape[0]):
-        forward(g, y, lane, PAD, PAD + n)
-        backward(g, h, y, lane, PAD, PAD + n)
+        forward(g, y, lane, PAD, PAD + n, 0)
+        backward(g, h, y, lane, PAD, PAD + n, 0)
 
 
 @ti.kernel
@@ -257,8 +290,8 @@ def solve_repeat_kernel(g: ti.template(), h: ti.template(), y: ti.template(), n:
     """``repeats`` solves of every lane in one launch (benchmark: a solve without launch cost)."""
     for lane in range(y.shape[0]):
         for _ in range(repeats):
-            forward(g, y, lane, PAD, PAD + n)
-            backward(g, h, y, lane, PAD, PAD + n)
+            forward(g, y, lane, PAD, PAD + n, 0)
+            backward(g, h, y, lane, PAD, PAD + n, 0)
 
 
 @ti.func

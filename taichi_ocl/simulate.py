@@ -381,11 +381,12 @@ class TaichiStepper:
         return self.solver.state()
 
     def report(self) -> dict:
-        """How the sections were scheduled (frozen sections, section-steps done) and how many
-        threads swept each step."""
+        """How the sections were scheduled (frozen sections, section-steps done), how many
+        threads swept each step and how many sections read an identical one's matrices."""
         return {"frozen_sections": self.solver.frozen_sections(),
                 "section_steps": self.solver.section_steps(),
-                "threads": 2 if self.solver.split else 1}
+                "threads": 2 if self.solver.split else 1,
+                "shared_sections": self.solver.shared_sections}
 
 
 class ReferenceStepper:
@@ -423,7 +424,8 @@ class ReferenceStepper:
 
     def report(self) -> dict:
         n = len(self.model.sections)
-        return {"frozen_sections": {}, "section_steps": n * self._state.step, "threads": 1}
+        return {"frozen_sections": {}, "section_steps": n * self._state.step, "threads": 1,
+                "shared_sections": 0}
 
 
 def _check(model: Model, error: tuple[int, int], rows: np.ndarray, forces: np.ndarray,

@@ -136,6 +136,7 @@ class TaichiSolver:
         self.sec_x = ti.Vector.field(2, f64, shape=self.nsec)
         self.sec_always = ivec(self.nsec)  # carries a point load: always stepped
         self.sec_m = ivec(self.nsec)  # first interface row of the twisted factor
+        self.mshift = ivec(self.nsec)  # matrix row of state row i: i + shift (identical sections)
         self.tw = ti.field(f64, shape=(self.nsec, 3, HB, HB))  # P, Q, S~^-1 per section
         self.mid0 = banded.twisted_split(0, n)  # the interface of a one-section line
         # per lane: active sections and their largest motion in the last step
@@ -213,15 +214,17 @@ class TaichiSolver:
         self.model = model = models[0]
         h = model.hht
         d0 = effective_matrix(model)
-        self.mband.from_numpy(banded.sym_band(model.mass))
-        self.kband.from_numpy(banded.sym_band(model.stiffness))
-        self.cband.from_numpy(banded.sym_band(model.damping))
+        blocks = [sec.rows for sec in model.sections]
         fwd, bwd = banded.cholesky_band(d0)
-        self.fwd.from_numpy(fwd)
-        self.bwd.from_numpy(bwd)
-        rf, rb, iface, mids = banded.twisted_factor(d0, [sec.rows for sec in model.sections])
-        self.rf.from_numpy(rf)
-        self.rb.from_numpy(rb)
+        rf, rb, iface, mids = banded.twisted_factor(d0, blocks)
+        bands = [banded.sym_band(model.mass), banded.sym_band(model.stiffness),
+                 banded.sym_band(model.damping), fwd, bwd, rf, rb]
+        packed, shifts = banded.pack_sections(bands, blocks)
+        for field, arr in zip((self.mband, self.kband, self.cband, self.fwd, self.bwd, self.rf,
+                               self.rb), packed, strict=True):
+            field.from_numpy(arr)
+        self.mshift.from_numpy(shifts.astype(np.int32))
+        self.shared_sections = len(blocks) - len(set(shifts + np.array([b[0] for b in blocks])))
         self.tw.from_numpy(iface)
         self.sec_m.from_numpy(mids.astype(np.int32))
         fixed = np.zeros(self.n + 2 * PAD, dtype=np.int32)
@@ -586,8 +589,12 @@ class TaichiSolver:
                 self.wy[lane, i + PAD] = 0.0
         for k in ti.static(range(4)):
             self.wy[lane, dofs[k] + PAD] = nv[k]
-        banded.forward(self.fwd, self.wy, lane, r0 + PAD, hi + PAD)
-        banded.backward(self.fwd, self.bwd, self.wy, lane, lo + PAD, hi + PAD)
+        # D0 is block diagonal: outside the section the column is exactly zero
+        s = self.csec[lane, ch]
+        g0, g1 = ti.max(lo + PAD, self._row0(s)), ti.min(hi + PAD, self._row1(s))
+        sh = self._shift(s)
+        banded.forward(self.fwd, self.wy, lane, r0 + PAD, g1, sh)
+        banded.backward(self.fwd, self.bwd, self.wy, lane, g0, g1, sh)
         for i in range(lo, hi):
             self.cwin[lane, ch, i - lo] = self.wy[lane, i + PAD]
         self.clo[lane, ch] = lo
@@ -652,6 +659,14 @@ class TaichiSolver:
         return r
 
     @ti.func
+    def _shift(self, s: ti.i32) -> ti.i32:
+        """Matrix row of state row i of section s is i + shift (``banded.pack_sections``)."""
+        sh = 0
+        if ti.static(self.nsec > 1):
+            sh = self.mshift[s]
+        return sh
+
+    @ti.func
     def _row1(self, s: ti.i32) -> ti.i32:
         r = PAD + self.n
         if ti.static(self.nsec > 1):
@@ -709,14 +724,17 @@ class TaichiSolver:
                             self.vd[lane, j] + c_a * self.a[lane, j])
 
     @ti.func
-    def _rhs(self, lane: ti.i32, i: ti.i32, wv: ti.template(), wd: ti.template()) -> ti.f64:
-        """Base right-hand side r = alpha g - (1 + alpha)(K v~ + C vd~ - f_ext) of row i."""
+    def _rhs(self, lane: ti.i32, i: ti.i32, mi: ti.i32, wv: ti.template(), wd: ti.template()
+             ) -> ti.f64:
+        """Base right-hand side r = alpha g - (1 + alpha)(K v~ + C vd~ - f_ext) of row i (matrix
+        row mi)."""
         alpha = self.prm[0]
         return alpha * self.g[lane, i] + self.fx[lane, i] - (1.0 + alpha) * (
-            banded.window_row(self.kband, i, wv) + banded.window_row(self.cband, i, wd))
+            banded.window_row(self.kband, mi, wv) + banded.window_row(self.cband, mi, wd))
 
     @ti.func
-    def _forward_top(self, lane: ti.i32, a: ti.i32, m: ti.i32, c_v: ti.f64, c_a: ti.f64):
+    def _forward_top(self, lane: ti.i32, a: ti.i32, m: ti.i32, sh: ti.i32, c_v: ti.f64,
+                     c_a: ti.f64):
         """Top half of a section, padded rows [a, m), in one pass: predictors (HB rows ahead,
         stored for rows [a, m + HB)), right-hand side, forward sweep; then the raw right-hand
         side of the interface rows [m, m + HB) (their predictors ahead are the bottom half's,
@@ -739,16 +757,17 @@ class TaichiSolver:
             self.vdt[lane, i + HB] = pr[1]
             banded.shift_in(wv, pr[0])
             banded.shift_in(wd, pr[1])
-            self.x[lane, i] = banded.sweep_row(self.fwd, self.fwd, i, self._rhs(lane, i, wv, wd),
-                                               regs)
+            self.x[lane, i] = banded.sweep_row(self.fwd, self.fwd, i + sh,
+                                               self._rhs(lane, i, i + sh, wv, wd), regs)
         for k in ti.static(range(HB)):
             pr = self._predict(lane, m + k + HB, c_v, c_a)
             banded.shift_in(wv, pr[0])
             banded.shift_in(wd, pr[1])
-            self.x[lane, m + k] = self._rhs(lane, m + k, wv, wd)
+            self.x[lane, m + k] = self._rhs(lane, m + k, m + k + sh, wv, wd)
 
     @ti.func
-    def _forward_bottom(self, lane: ti.i32, c0: ti.i32, b: ti.i32, c_v: ti.f64, c_a: ti.f64):
+    def _forward_bottom(self, lane: ti.i32, c0: ti.i32, b: ti.i32, sh: ti.i32, c_v: ti.f64,
+                        c_a: ti.f64):
         """Bottom half, padded rows [c0, b), last row first, with the bottom-up factor:
         predictors HB rows behind (stored for rows [c0, b)), right-hand side, sweep. Rows after
         the section enter the window as zeros."""
@@ -762,13 +781,13 @@ class TaichiSolver:
             wd[k] = pr[1]
         regs = ti.Vector.zero(ti.f64, HB)
         for rr in range(b - c0 - HB):
-            self._bottom_row(lane, b - 1 - rr, 1, c_v, c_a, wv, wd, regs)
+            self._bottom_row(lane, b - 1 - rr, 1, sh, c_v, c_a, wv, wd, regs)
         for k in ti.static(range(HB)):  # the last HB rows: predictors behind are the interface's
-            self._bottom_row(lane, c0 + HB - 1 - k, 0, c_v, c_a, wv, wd, regs)
+            self._bottom_row(lane, c0 + HB - 1 - k, 0, sh, c_v, c_a, wv, wd, regs)
 
     @ti.func
-    def _bottom_row(self, lane: ti.i32, i: ti.i32, store: ti.template(), c_v: ti.f64, c_a: ti.f64,
-                    wv: ti.template(), wd: ti.template(), regs: ti.template()):
+    def _bottom_row(self, lane: ti.i32, i: ti.i32, store: ti.template(), sh: ti.i32, c_v: ti.f64,
+                    c_a: ti.f64, wv: ti.template(), wd: ti.template(), regs: ti.template()):
         """Row i of the bottom pass; the predictors of row i - HB are stored if ``store``."""
         pr = self._predict(lane, i - HB, c_v, c_a)
         if ti.static(store):
@@ -776,7 +795,8 @@ class TaichiSolver:
             self.vdt[lane, i - HB] = pr[1]
         banded.shift_in_front(wv, pr[0])
         banded.shift_in_front(wd, pr[1])
-        self.x[lane, i] = banded.sweep_row(self.rf, self.rf, i, self._rhs(lane, i, wv, wd), regs)
+        self.x[lane, i] = banded.sweep_row(self.rf, self.rf, i + sh,
+                                           self._rhs(lane, i, i + sh, wv, wd), regs)
 
     @ti.func
     def _interface(self, lane: ti.i32, s: ti.i32):
@@ -796,7 +816,7 @@ class TaichiSolver:
             self.x[lane, m + j] = acc
 
     @ti.func
-    def _update_rows(self, lane: ti.i32, slot: ti.i32, a: ti.i32, b: ti.i32):
+    def _update_rows(self, lane: ti.i32, slot: ti.i32, a: ti.i32, b: ti.i32, sh: ti.i32):
         """Padded rows [a, b): a, v, vd and the history term g = (alpha g - M a) / (1 + alpha),
         with the accelerations of rows i-HB..i+HB in a register window (the solution x is final
         everywhere, so the window may reach into the other half; M is zero across sections).
@@ -818,7 +838,7 @@ class TaichiSolver:
             vmax = ti.max(vmax, even * ti.abs(vi))
             vdmax = ti.max(vdmax, even * ti.abs(vdi))
             self.g[lane, i] = (alpha * self.g[lane, i]
-                               - banded.window_row(self.mband, i, wa)) / (1.0 + alpha)
+                               - banded.window_row(self.mband, i + sh, wa)) / (1.0 + alpha)
         self.sec_vmax[lane, slot] = vmax
         self.sec_vdmax[lane, slot] = vdmax
 
@@ -835,9 +855,9 @@ class TaichiSolver:
             if self.active[lane, s] == 1:
                 m = self._mid(s)
                 if half == 0:
-                    self._forward_top(lane, self._row0(s), m, cf[0], cf[1])
+                    self._forward_top(lane, self._row0(s), m, self._shift(s), cf[0], cf[1])
                 else:
-                    self._forward_bottom(lane, m + HB, self._row1(s), cf[0], cf[1])
+                    self._forward_bottom(lane, m + HB, self._row1(s), self._shift(s), cf[0], cf[1])
 
     @ti.func
     def _backward_half(self, lane: ti.i32, half: ti.i32):
@@ -845,9 +865,11 @@ class TaichiSolver:
             if self.active[lane, s] == 1:
                 m = self._mid(s)
                 if half == 0:
-                    banded.backward(self.fwd, self.bwd, self.x, lane, self._row0(s), m)
+                    banded.backward(self.fwd, self.bwd, self.x, lane, self._row0(s), m,
+                                    self._shift(s))
                 else:
-                    banded.backward_up(self.rf, self.rb, self.x, lane, m + HB, self._row1(s))
+                    banded.backward_up(self.rf, self.rb, self.x, lane, m + HB, self._row1(s),
+                                       self._shift(s))
 
     @ti.func
     def _update_half(self, lane: ti.i32, half: ti.i32):
@@ -855,9 +877,9 @@ class TaichiSolver:
             if self.active[lane, s] == 1:
                 m = self._mid(s)
                 if half == 0:
-                    self._update_rows(lane, 2 * s, self._row0(s), m + HB)
+                    self._update_rows(lane, 2 * s, self._row0(s), m + HB, self._shift(s))
                 else:
-                    self._update_rows(lane, 2 * s + 1, m + HB, self._row1(s))
+                    self._update_rows(lane, 2 * s + 1, m + HB, self._row1(s), self._shift(s))
 
     @ti.func
     def _prologue(self, lane: ti.i32):

@@ -193,11 +193,20 @@ def test_overlap_handover(through_overlap):
     assert np.abs(np.diff(total)).max() < 40.0  # N per 1 ms step: a finite rate, never a jump
 
 
-def test_overlap_matches_reference(taichi):
-    """Both backends through the handover (two channels condensed together)."""
+@pytest.mark.parametrize("sections", ["identical", "different"])
+def test_overlap_matches_reference(taichi, sections):
+    """Both backends through the handover (two channels condensed together), with sections
+    that share their matrix storage (identical) and with two sections of their own."""
+    line = sectioned_line(2, 6, 3, rise=0.15)
+    if sections == "different":
+        sec = dict(line["sections"][0], repeat=1)
+        other = dict(sec, contact_wire=dict(sec["contact_wire"], tension_N=15000.0))
+        line["sections"] = [sec, other]
     c = case(_run(208.0, duration=0.35, pantographs=[{"model": "a", "static_force_N": 120.0},
                                                      {"model": "a", "offset_m": 8.0}]),
-             sectioned_line(2, 6, 3, rise=0.15), [DSA380, DSA380])
+             line, [DSA380, DSA380])
+    solver = make_solver(build_model(c), 10)
+    assert solver.shared_sections == (1 if sections == "identical" else 0)
     fast = simulate(c, backend="taichi")
     ref = simulate(c, backend="reference")
     f_ch = ref.samples["channel_force"]

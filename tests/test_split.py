@@ -5,7 +5,7 @@ import pytest
 import scipy.sparse as sp
 
 from taichi_ocl import banded, runtime
-from taichi_ocl.banded import HB
+from taichi_ocl.banded import HB, PAD, W
 from taichi_ocl.simulate import simulate
 
 from .cases import DSA380, case, sectioned_line
@@ -33,6 +33,28 @@ def test_twisted_solve_matches_a_dense_solve():
         assert abs((m - r0) - (r1 - m - HB)) <= 1
     with pytest.raises(ValueError, match="29 rows is too short to split"):
         banded.twisted_split(0, 29)
+
+
+def test_identical_sections_share_their_band_rows():
+    """pack_sections: blocks equal to an earlier one read its rows; every block's rows come back
+    bit for bit through its shift; distinct blocks keep their own rows."""
+    a, _ = _block_band([37, 30])
+    b, _ = _block_band([37], seed=9)
+    blocks_a = a[:37, :37]
+    full = sp.block_diag([blocks_a, a[37:, 37:], blocks_a, b, blocks_a], format="csr")
+    edges = np.cumsum([0, 37, 30, 37, 37, 37])
+    blocks = list(zip(edges[:-1], edges[1:], strict=True))
+    arrays = [banded.sym_band(full), *banded.cholesky_band(full)]
+    packed, shifts = banded.pack_sections(arrays, blocks)
+    first = shifts + edges[:-1]  # packed first row of each block
+    assert first[2] == first[4] == first[0] and len(set(first)) == 3  # blocks 0, 2, 4 share
+    used = PAD + 37 + 30 + 37
+    for arr, pk in zip(arrays, packed, strict=True):
+        arr, pk = arr.reshape(-1, W), pk.reshape(-1, W)
+        for (r0, r1), sh in zip(blocks, shifts, strict=True):
+            rows = np.arange(r0, r1) + PAD
+            assert np.array_equal(pk[rows + sh], arr[rows])
+        assert not pk[used:].any() and not pk[:PAD].any()
 
 
 def _handover(threads):
