@@ -148,18 +148,22 @@ def _plot(rows: list[dict], path: Path) -> None:
     lr = [r for r in rows if r["study"] == "length"]
     km = [r["length_km"] for r in lr]
     axes[0].plot(km, [r["real_time_factor"] for r in lr], "o-")
+    axes[0].axhline(5.0, color="0.5", ls=":", label="target for 10 km: 5x")
     axes[0].set(xlabel="line length (km)", ylabel="real-time factor", title="2 pantographs, 300 km/h")
+    axes[0].legend(loc="lower right", fontsize=8)
     axes[1].plot(km, [r["wall_per_simulated_s"] for r in lr], "o-", label="wall s per simulated s")
     ax2 = axes[1].twinx()
     ax2.plot(km, [r["ns_per_dof_step"] for r in lr], "s--", color="C1", label="ns per DOF-step")
     axes[1].set(xlabel="line length (km)", ylabel="wall s / simulated s")
     ax2.set_ylabel("ns per DOF-step (all DOFs)")
-    axes[1].legend(loc="upper left", fontsize=8)
-    ax2.legend(loc="upper right", fontsize=8)
+    axes[1].legend(loc="lower left", fontsize=8)
+    ax2.legend(loc="lower right", fontsize=8)
     pr = [r for r in rows if r["study"] == "pantographs"]
     axes[2].plot([r["pantographs"] for r in pr], [r["real_time_factor"] for r in pr], "o-")
     axes[2].set(xlabel="pantographs on one section", ylabel="real-time factor",
                 title="one 1.2 km section")
+    for ax in (axes[0], axes[1], ax2, axes[2]):
+        ax.set_ylim(bottom=0.0)
     fig.tight_layout()
     fig.savefig(path, dpi=100)
     plt.close(fig)
