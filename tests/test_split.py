@@ -71,8 +71,7 @@ def test_split_step_equals_one_thread(taichi):
     """Two pantographs through an overlap (two sections stepped, both wires in contact): the
     halves swept on two threads give the one-thread results bit for bit (both run the same
     compiled passes), so a run's results do not depend on the threads it had."""
-    if runtime.threads() < 2:
-        pytest.skip("the Taichi runtime has one thread")
+    assert runtime.threads() >= 2  # the session fixture asks for two
     one, two = _handover(1), _handover(2)
     assert one.extras["threads"] == 1 and two.extras["threads"] == 2
     f_ch = one.samples["channel_force"]
