@@ -224,7 +224,8 @@ class TaichiSolver:
                                self.rb), packed, strict=True):
             field.from_numpy(arr)
         self.mshift.from_numpy(shifts.astype(np.int32))
-        self.shared_sections = len(blocks) - len(set(shifts + np.array([b[0] for b in blocks])))
+        first = shifts + np.array([r0 for r0, _ in blocks])  # packed first row of each section
+        self.shared_sections = len(blocks) - len(np.unique(first))  # read another's rows
         self.tw.from_numpy(iface)
         self.sec_m.from_numpy(mids.astype(np.int32))
         fixed = np.zeros(self.n + 2 * PAD, dtype=np.int32)
