@@ -83,7 +83,7 @@ def one(spec: dict) -> dict:
     steps = solver.step_index - 1
     sim = steps * model.hht.dt
     sec_dofs = [sec.rows[1] - sec.rows[0] for sec in model.sections]
-    stepped = solver.section_steps() * (sum(sec_dofs) / len(sec_dofs))
+    stepped = solver.row_steps()  # DOF-steps actually stepped (entering sections: part of their rows)
     return {**spec, "length_km": length / 1000.0, "dofs": model.n_total, "steps": steps,
             "simulated_s": sim, "wall_s": wall, "setup_s": setup,
             "real_time_factor": sim / wall,
@@ -91,6 +91,7 @@ def one(spec: dict) -> dict:
             "ns_per_dof_step": wall / (steps * model.n_total) * 1e9,
             "ns_per_stepped_dof_step": wall / stepped * 1e9,
             "sections_stepped_on_average": solver.section_steps() / solver.step_index,
+            "section_rows_stepped_on_average": stepped / solver.step_index / (sum(sec_dofs) / len(sec_dofs)),
             "step_threads": 2 if solver.split else 1,
             "sections_sharing_matrices": solver.shared_sections,
             "peak_rss_MiB": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0,
@@ -129,7 +130,8 @@ def main() -> None:
               f"{row['simulated_s']:6.1f} s simulated in "
               f"{row['wall_s']:6.1f} s = {row['real_time_factor']:5.2f}x real time, "
               f"{row['ns_per_dof_step']:6.1f} ns/DOF-step ({row['ns_per_stepped_dof_step']:5.1f} "
-              f"per stepped), {row['sections_stepped_on_average']:4.2f} sections stepped, "
+              f"per stepped), {row['sections_stepped_on_average']:4.2f} sections stepped "
+              f"({row['section_rows_stepped_on_average']:4.2f} in rows), "
               f"peak {row['peak_rss_MiB']:6.0f} MiB", flush=True)
     res = {"machine": machine(), "threads": "Taichi CPU, 2 threads: each step's sweeps split over "
            "both (step_threads per row)", "rows": rows}

@@ -54,9 +54,13 @@ def format_statistics(results) -> str:
                     lines.append(_stat_row(f"  section {k}, pantograph {p}", s))
         frozen = results.extras.get("frozen_sections", {})
         steps = results.extras.get("section_steps")
+        rows = results.extras.get("row_steps")
         if steps is not None and m.n_steps:
-            lines.append(f"Scheduling: {steps / m.n_steps:.2f} of {len(m.sections)} sections "
-                         f"stepped on average; {len(frozen)} frozen after the train left")
+            line = f"Scheduling: {steps / m.n_steps:.2f} of {len(m.sections)} sections stepped on average"
+            if rows is not None:
+                line += (f" ({rows / m.n_steps / (m.n_catenary / len(m.sections)):.2f} counting only "
+                         "the rows stepped of entering sections)")
+            lines.append(f"{line}; {len(frozen)} frozen after the train left")
     return "\n".join(lines)
 
 

@@ -19,7 +19,8 @@ Layout (n = samples, m = time steps + 1, P = pantographs)::
     /solver/iterations (n,)
     /static/x, contact_height, messenger_height (stations), dropper_x, dropper_force
     /sections/x_start, x_end, service_start, service_end, support_range (tension sections),
-             frozen_at_s (last freeze, -1: stepped to the end), attrs section_steps
+             frozen_at_s (last freeze, -1: stepped to the end), attrs section_steps,
+             row_steps (an entering section counts the rows it was stepped on)
 """
 
 from __future__ import annotations

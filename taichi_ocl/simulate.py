@@ -213,6 +213,7 @@ def _finish(rec: _Recorder, complete: bool, message: str, wall: float, stepping:
                 at[k] = step * model.hht.dt
             writer.f["sections/frozen_at_s"] = at
             writer.f["sections"].attrs["section_steps"] = int(rec.extras["section_steps"])
+            writer.f["sections"].attrs["row_steps"] = float(rec.extras["row_steps"])
         if "threads" in rec.extras:
             writer.f.attrs["step_threads"] = int(rec.extras["threads"])
         writer.close(complete, message, stats, wall, per_section)
@@ -381,10 +382,11 @@ class TaichiStepper:
         return self.solver.state()
 
     def report(self) -> dict:
-        """How the sections were scheduled (frozen sections, section-steps done), how many
+        """How the sections were scheduled (frozen sections, section-steps and row-steps done), how many
         threads swept each step and how many sections read an identical one's matrices."""
         return {"frozen_sections": self.solver.frozen_sections(),
                 "section_steps": self.solver.section_steps(),
+                "row_steps": self.solver.row_steps(),
                 "threads": 2 if self.solver.split else 1,
                 "shared_sections": self.solver.shared_sections}
 
@@ -424,7 +426,8 @@ class ReferenceStepper:
 
     def report(self) -> dict:
         n = len(self.model.sections)
-        return {"frozen_sections": {}, "section_steps": n * self._state.step, "threads": 1,
+        return {"frozen_sections": {}, "section_steps": n * self._state.step,
+                "row_steps": float(self.model.n_catenary * self._state.step), "threads": 1,
                 "shared_sections": 0}
 
 

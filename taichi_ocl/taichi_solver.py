@@ -21,6 +21,14 @@ becomes active in the step in which a pantograph on it could touch its contact w
 within REACH_MARGIN of the wire's static height; before that the section is exactly at rest:
 zero state, zero load, and a contact with it stops the run as an error) and, with scheduling
 on, is frozen again once no pantograph is on it and its motion is below the freeze tolerances.
+A section entered from rest is stepped only on its rows up to a front: ``front_margin`` rows
+(256, 32 m of line) ahead of its last row moving more than FRONT_TOL, of every head on it and of
+every column window in use. The rows ahead stay exactly at rest, as the truncated system (the
+leading rows of the ordinary factor) assumes; D0's inverse falls by 1e-18 over
+``window_half_width`` rows (96 on the bundled lines), so by about 1e-48 over the margin, and
+the neglected coupling is far below rounding. The front only advances; once it reaches the
+section's interface every row is stepped again (the twisted step). An entering section's rows
+are swept by the second thread, beside the other sections' bottom halves.
 A pantograph touches up to two contact wires (an overlap): the wire of section k is its
 channel k % 2; with both in contact the condensed pantograph couples the two corrections
 through a 2 x 2 block.
@@ -46,6 +54,8 @@ ACTIVATION_MARGIN = 1.0  #: m; a pantograph this close to a section counts as on
 REACH_MARGIN = 0.1  #: m; a section is stepped from when a head on it is this close to its wire
 WINDOW_TOL = 1e-18  #: relative size below which a column entry is dropped
 CPU_BLOCK = 512  #: iterations per task of a parallel loop on Taichi 1.7's CPU backend (measured)
+FRONT_TOL = 1e-15  #: m, m/s, m/s^2; motion below this counts as rest when an entering section's
+#: wave front is tracked (see ``_update_rows``)
 
 
 def effective_matrix(model: Model) -> sp.csr_matrix:
@@ -143,6 +153,11 @@ class TaichiSolver:
         self.active = livec(self.nsec)
         self.sec_vmax, self.sec_vdmax = lvec(2 * self.nsec), lvec(2 * self.nsec)  # per half
         self.frozen_at = livec(self.nsec)  # step of the last freeze, -1: never frozen
+        # an entering section is stepped on its rows [start, front) only, ahead of which it is
+        # at rest (0: every row); fresh = at rest since the state was loaded
+        self.front, self.front_next, self.fresh = livec(self.nsec), livec(self.nsec), livec(self.nsec)
+        self.front_margin = max(256, 2 * self.half_width + 64)  # rows stepped ahead of the motion
+        self.srows = lvec(1)  # row-steps done (the measure of the scheduling)
         # per lane: state and work vectors (padded)
         self.v, self.vd, self.a, self.g = lvec(npad), lvec(npad), lvec(npad), lvec(npad)
         self.vt, self.vdt, self.x, self.wy = lvec(npad), lvec(npad), lvec(npad), lvec(npad)
@@ -150,6 +165,7 @@ class TaichiSolver:
         # droppers (shared) and their stored columns; slack states per lane
         self.d_cw, self.d_mw = ivec(nd), ivec(nd)
         self.d_kd, self.d_cd, self.d_f0 = vec(nd), vec(nd), vec(nd)
+        self.d_sec = ivec(nd)  # section of each dropper
         self.slack = livec(nd)
         self.dwin = ti.field(f64, shape=(max(nd, 1), self.wlen))
         self.dlo, self.dhi = ivec(nd), ivec(nd)
@@ -251,6 +267,10 @@ class TaichiSolver:
             self.d_kd.from_numpy(model.dropper_kd)
             self.d_cd.from_numpy(model.dropper_cd)
             self.d_f0.from_numpy(model.dropper_f0)
+            d_sec = np.zeros(self.nd, dtype=np.int32)
+            for sec in secs:
+                d_sec[sec.droppers[0]:sec.droppers[1]] = sec.index
+            self.d_sec.from_numpy(d_sec)
             self._dropper_columns(d0)
         for i in range(self.nl):
             self.l_dof[i] = int(model.load_dof[i])
@@ -369,8 +389,13 @@ class TaichiSolver:
         self.status.from_numpy(status)
         self.contact.from_numpy(contact)
         self.active.from_numpy(active)
+        self.fresh.from_numpy((1 - active).astype(np.int32))
+        self.front.from_numpy(np.zeros((L, self.nsec), dtype=np.int32))
+        self.front_next.from_numpy(np.zeros((L, self.nsec), dtype=np.int32))
+        self.srows.from_numpy(np.zeros((L, 1)))
         self.frozen_at.from_numpy(np.full((L, self.nsec), -1, dtype=np.int32))
-        self.fx.from_numpy(np.zeros((L, n + 2 * pad)))
+        for field in (self.fx, self.x, self.vt, self.vdt):  # a fresh section's rows read zeros
+            field.from_numpy(np.zeros((L, n + 2 * pad)))
         self._locate_all()
 
     def state(self, lane: int = 0) -> State:
@@ -401,9 +426,21 @@ class TaichiSolver:
         at = self.frozen_at.to_numpy()[lane, : self.nsec]
         return {int(k): int(v) for k, v in enumerate(at) if v >= 0}
 
+    def fronts(self, lane: int = 0) -> np.ndarray:
+        """Per section: how many of its rows an entering section is stepped on (0: all rows)."""
+        front = self.front.to_numpy()[lane, : self.nsec]
+        first = np.array([sec.rows[0] for sec in self.model.sections]) + PAD
+        return np.where(front > 0, front - first, 0)
+
     def section_steps(self, lane: int = 0) -> int:
-        """Section-steps done since the state was loaded (the measure of the scheduling)."""
+        """Section-steps done since the state was loaded (an entering section stepped on part
+        of its rows counts as one)."""
         return int(self.status[lane, 5])
+
+    def row_steps(self, lane: int = 0) -> float:
+        """Row-steps done since the state was loaded (the measure of the scheduling: an entering
+        section counts only the rows it was stepped on)."""
+        return float(self.srows[lane, 0])
 
     # ------------------------------------------------------------------ kernel helpers
 
@@ -703,6 +740,7 @@ class TaichiSolver:
             for s in range(self.nsec):
                 if self.iprm[1] == 0 or self.sec_always[s] == 1 or self._near(lane, s, t) == 1:
                     self.active[lane, s] = 1
+                    self.fresh[lane, s] = 0
 
     def _locate_all(self) -> None:
         self._locate_kernel()
@@ -735,11 +773,12 @@ class TaichiSolver:
 
     @ti.func
     def _forward_top(self, lane: ti.i32, a: ti.i32, m: ti.i32, sh: ti.i32, c_v: ti.f64,
-                     c_a: ti.f64):
+                     c_a: ti.f64, tail: ti.template()):
         """Top half of a section, padded rows [a, m), in one pass: predictors (HB rows ahead,
         stored for rows [a, m + HB)), right-hand side, forward sweep; then the raw right-hand
         side of the interface rows [m, m + HB) (their predictors ahead are the bottom half's,
-        recomputed here in registers, not stored).
+        recomputed here in registers, not stored), if ``tail``. Without the tail it is the
+        forward pass of an entering section's rows [a, m) (x is left zero from m on).
 
         Branch-free: rows before the section enter the window as zeros, where K and C are
         exactly zero (D0 is block diagonal)."""
@@ -760,11 +799,12 @@ class TaichiSolver:
             banded.shift_in(wd, pr[1])
             self.x[lane, i] = banded.sweep_row(self.fwd, self.fwd, i + sh,
                                                self._rhs(lane, i, i + sh, wv, wd), regs)
-        for k in ti.static(range(HB)):
-            pr = self._predict(lane, m + k + HB, c_v, c_a)
-            banded.shift_in(wv, pr[0])
-            banded.shift_in(wd, pr[1])
-            self.x[lane, m + k] = self._rhs(lane, m + k, m + k + sh, wv, wd)
+        if ti.static(tail):
+            for k in ti.static(range(HB)):
+                pr = self._predict(lane, m + k + HB, c_v, c_a)
+                banded.shift_in(wv, pr[0])
+                banded.shift_in(wd, pr[1])
+                self.x[lane, m + k] = self._rhs(lane, m + k, m + k + sh, wv, wd)
 
     @ti.func
     def _forward_bottom(self, lane: ti.i32, c0: ti.i32, b: ti.i32, sh: ti.i32, c_v: ti.f64,
@@ -817,16 +857,19 @@ class TaichiSolver:
             self.x[lane, m + j] = acc
 
     @ti.func
-    def _update_rows(self, lane: ti.i32, slot: ti.i32, a: ti.i32, b: ti.i32, sh: ti.i32):
+    def _update_rows(self, lane: ti.i32, slot: ti.i32, a: ti.i32, b: ti.i32, sh: ti.i32,
+                     track: ti.template()) -> ti.i32:
         """Padded rows [a, b): a, v, vd and the history term g = (alpha g - M a) / (1 + alpha),
         with the accelerations of rows i-HB..i+HB in a register window (the solution x is final
         everywhere, so the window may reach into the other half; M is zero across sections).
-        The largest displacement and velocity go to ``sec_vmax[slot]`` for the freeze test."""
+        The largest displacement and velocity go to ``sec_vmax[slot]`` for the freeze test.
+        Returns the last row whose a, v or vd exceeds FRONT_TOL if ``track`` (else a - 1)."""
         alpha, bb, gg = self.prm[0], self.prm[2], self.prm[3]
         wa = ti.Vector.zero(ti.f64, BW)
         for k in ti.static(range(BW)):
             wa[k] = self.x[lane, a - 1 - HB + k]
         vmax, vdmax = 0.0, 0.0
+        last = a - 1
         for i in range(a, b):
             banded.shift_in(wa, self.x[lane, i + HB])
             ai = wa[HB]
@@ -835,6 +878,9 @@ class TaichiSolver:
             vdi = self.vdt[lane, i] + gg * ai
             self.v[lane, i] = vi
             self.vd[lane, i] = vdi
+            if ti.static(track):
+                if ti.max(ti.abs(ai), ti.abs(vi), ti.abs(vdi)) > FRONT_TOL:
+                    last = i
             even = 1.0 - ((i - PAD) & 1)  # displacement DOFs (the others are rotations)
             vmax = ti.max(vmax, even * ti.abs(vi))
             vdmax = ti.max(vdmax, even * ti.abs(vdi))
@@ -842,6 +888,7 @@ class TaichiSolver:
                                - banded.window_row(self.mband, i + sh, wa)) / (1.0 + alpha)
         self.sec_vmax[lane, slot] = vmax
         self.sec_vdmax[lane, slot] = vdmax
+        return last
 
     @ti.func
     def _sweep_coefficients(self) -> ti.math.vec2:
@@ -855,8 +902,13 @@ class TaichiSolver:
         for s in range(self.nsec):
             if self.active[lane, s] == 1:
                 m = self._mid(s)
-                if half == 0:
-                    self._forward_top(lane, self._row0(s), m, self._shift(s), cf[0], cf[1])
+                f = self.front[lane, s]
+                if f > 0:  # an entering section: its rows up to the front, on the second thread
+                    if half == 1:
+                        self._forward_top(lane, self._row0(s), f, self._shift(s), cf[0], cf[1],
+                                          False)
+                elif half == 0:
+                    self._forward_top(lane, self._row0(s), m, self._shift(s), cf[0], cf[1], True)
                 else:
                     self._forward_bottom(lane, m + HB, self._row1(s), self._shift(s), cf[0], cf[1])
 
@@ -865,7 +917,12 @@ class TaichiSolver:
         for s in range(self.nsec):
             if self.active[lane, s] == 1:
                 m = self._mid(s)
-                if half == 0:
+                f = self.front[lane, s]
+                if f > 0:
+                    if half == 1:  # x is zero from the front on: the truncated system's solution
+                        banded.backward(self.fwd, self.bwd, self.x, lane, self._row0(s), f,
+                                        self._shift(s))
+                elif half == 0:
                     banded.backward(self.fwd, self.bwd, self.x, lane, self._row0(s), m,
                                     self._shift(s))
                 else:
@@ -877,10 +934,29 @@ class TaichiSolver:
         for s in range(self.nsec):
             if self.active[lane, s] == 1:
                 m = self._mid(s)
-                if half == 0:
-                    self._update_rows(lane, 2 * s, self._row0(s), m + HB, self._shift(s))
+                f = self.front[lane, s]
+                if f > 0:
+                    if half == 1:
+                        last = self._update_rows(lane, 2 * s, self._row0(s), f, self._shift(s),
+                                                 True)
+                        self.sec_vmax[lane, 2 * s + 1] = 0.0
+                        self.sec_vdmax[lane, 2 * s + 1] = 0.0
+                        self.front_next[lane, s] = self._front_rows(s, ti.max(f, last + 1
+                                                                            + self.front_margin))
+                elif half == 0:
+                    self._update_rows(lane, 2 * s, self._row0(s), m + HB, self._shift(s), False)
                 else:
-                    self._update_rows(lane, 2 * s + 1, m + HB, self._row1(s), self._shift(s))
+                    self._update_rows(lane, 2 * s + 1, m + HB, self._row1(s), self._shift(s),
+                                      False)
+
+    @ti.func
+    def _front_rows(self, s: ti.i32, f: ti.i32) -> ti.i32:
+        """The front to step an entering section s up to: f, or 0 (every row, the twisted step)
+        once f reaches its interface."""
+        out = f
+        if f + HB > self._mid(s):
+            out = 0
+        return out
 
     @ti.func
     def _prologue(self, lane: ti.i32):
@@ -894,6 +970,17 @@ class TaichiSolver:
         for s in range(self.nsec):
             if self.active[lane, s] == 0 and self._reachable(lane, s, t1) == 1:
                 self.active[lane, s] = 1
+                if self.fresh[lane, s] == 1:  # at rest: stepped up to a front ahead of the heads
+                    self.fresh[lane, s] = 0
+                    self.front[lane, s] = self._row0(s) + 1
+        # an entering section's front stays a margin ahead of every head on it
+        for ch in range(self.np_ * NCH):
+            s = self.csec[lane, ch]
+            if s >= 0:
+                if self.front[lane, s] > 0:
+                    dofs = self._elem_dofs(self.elem[lane, ch])
+                    self.front[lane, s] = self._front_rows(
+                        s, ti.max(self.front[lane, s], dofs.max() + 1 + PAD + self.front_margin))
         for i in range(self.nl):
             d = self.l_dof[i]
             if d < n:
@@ -908,7 +995,12 @@ class TaichiSolver:
                 self.fx[lane, d + PAD] = 0.0
         for s in range(self.nsec):
             if self.active[lane, s] == 1:
-                self._interface(lane, s)
+                f = self.front[lane, s]
+                if f > 0:
+                    self.srows[lane, 0] += ti.cast(f - self._row0(s), ti.f64)
+                else:
+                    self._interface(lane, s)
+                    self.srows[lane, 0] += ti.cast(self._row1(s) - self._row0(s), ti.f64)
                 self.status[lane, 5] += 1
 
     @ti.func
@@ -1082,6 +1174,14 @@ class TaichiSolver:
         # final update: a = x + Z mu, then v, vd, g section by section
         for j in range(k):
             slot = self.act[lane, j]
+            # an entering section is stepped up to at least the end of its columns' windows
+            s, hi = 0, 0
+            if slot < self.nd:
+                s, hi = self.d_sec[slot], self.dhi[slot]
+            else:
+                s, hi = self.csec[lane, slot - self.nd], self.chi[lane, slot - self.nd]
+            if self.front[lane, s] > 0:
+                self.front[lane, s] = ti.max(self.front[lane, s], hi + PAD + HB)
             if slot < self.nd:
                 for r in range(self.dlo[slot], self.dhi[slot]):
                     self.x[lane, r + PAD] += self.mu[lane, j] * self.dwin[slot, r - self.dlo[slot]]
@@ -1109,6 +1209,9 @@ class TaichiSolver:
                         or (self.prm[9] >= 0.0 and self._behind(lane, s, t1) == 1):
                     self.active[lane, s] = 0
                     self.frozen_at[lane, s] = step + 1
+                    self.front_next[lane, s] = 0
+            if self.front[lane, s] > 0:
+                self.front[lane, s] = self.front_next[lane, s]
         for p in range(self.np_):
             self.q[lane, p] = self.qt[lane, p] + bb * self.ap[lane, p]
             self.qd[lane, p] = self.qdt[lane, p] + gg * self.ap[lane, p]

@@ -280,6 +280,36 @@ def test_entering_section_is_stepped_from_when_its_wire_is_within_reach(taichi):
     assert head + REACH_MARGIN - 0.02 < wire < head + REACH_MARGIN + 0.02
 
 
+def test_entering_section_is_stepped_up_to_its_wave_front(taichi):
+    """A section entered from rest is stepped only on its rows up to a margin ahead of its
+    moving part (rows ahead of it stay exactly at rest) until the front reaches its middle;
+    its motion equals stepping every row of every section."""
+    from taichi_ocl.taichi_solver import FRONT_TOL
+
+    m = build_model(_three_sections(True, end=300.0))
+    every = make_solver(build_model(_three_sections(False, end=300.0)), 200)
+    solver = make_solver(m, 200)
+    r0, r1 = m.sections[1].rows
+    seen, moved = [], 0.0
+    while solver.step_index < m.n_steps:
+        solver.advance(min(200, m.n_steps - solver.step_index))
+        every.advance(min(200, m.n_steps - every.step_index))
+        front = solver.fronts()[1]
+        s, e = solver.state(), every.state()
+        if solver.active_sections()[1] and front > 0:
+            seen.append(front)
+            v = s.v[r0:r1]
+            assert np.all(v[front:] == 0.0) and np.all(s.a[r0 + front:r1] == 0.0)
+            assert np.abs(v[front - solver.front_margin + 1:front]).max() <= FRONT_TOL
+            moved = max(moved, np.abs(v).max())
+        assert np.abs(s.v[:r1] - e.v[:r1]).max() <= 1e-12 * np.abs(e.v[:r1]).max()
+        assert np.abs(s.a[:r1] - e.a[:r1]).max() <= 1e-12 * np.abs(e.a[:r1]).max()
+    assert len(seen) >= 3 and seen == sorted(seen)  # the front only advances
+    assert moved > 1e-3  # the section moves behind its front
+    assert solver.fronts()[1] == 0  # then every row is stepped
+    assert solver.row_steps() < solver.section_steps() * (r1 - r0)
+
+
 def test_scheduling_equivalence(scheduled_pair):
     every, sched = scheduled_pair
     frozen = sched.extras["frozen_sections"]
