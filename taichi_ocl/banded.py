@@ -23,6 +23,10 @@ ordinary factor of C taken bottom-up, stored by original row in ``RF``/``RB`` wi
 the interface Schur complement ``S~ = D_SS - P P^T - Q Q^T``. A solve sweeps A down and C up
 (independently), solves ``S~ x_S = r_S - P y_A - Q y_C`` and sweeps A up and C down
 (independently again): the two halves run on two threads with two meeting points per solve.
+``L_A`` is the leading rows of the ordinary factor and ``L_C`` the trailing rows of the whole
+block's factor taken bottom-up, whatever the cut, so one pair of factors serves every cut;
+only P, Q and S~ belong to a cut (``CUTS``: the solver moves the cut of a section to balance
+the threads when the second one also sweeps an entering section's rows).
 """
 
 
@@ -79,19 +83,25 @@ def _scaled(c: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return fwd.ravel(), bwd.ravel()
 
 
-def twisted_split(r0: int, r1: int) -> int:
-    """First interface row m of block [r0, r1): the two sides get equal rows."""
+CUTS = (0.5, 0.55, 0.6, 0.65, 0.7, 0.75, 0.8)  #: share of a block's rows above each cut
+
+
+def twisted_split(r0: int, r1: int, share: float = 0.5) -> int:
+    """First interface row m of block [r0, r1), with ``share`` of the rows above it (one half:
+    the two sides get equal rows)."""
     if r1 - r0 < 6 * HB:
         raise ValueError(f"a block of {r1 - r0} rows is too short to split (at least {6 * HB})")
-    return r0 + (r1 - r0 - HB) // 2
+    return r0 + min(max(int((r1 - r0 - HB) * share), HB), r1 - r0 - 2 * HB)
 
 
-def twisted_factor(a: sp.spmatrix, blocks: list[tuple[int, int]]
+def twisted_factor(a: sp.spmatrix, blocks: list[tuple[int, int]], cuts: tuple = (0.5,)
                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """The bottom-up factors and interfaces of every block of a block-diagonal SPD band matrix.
 
-    Returns ``(rf, rb, iface, mids)``: flat padded ``RF``/``RB`` (rows of each C part),
-    ``iface[b] = (P, Q, S~^-1)`` (shape (blocks, 3, HB, HB)) and the interface rows ``m``.
+    Returns ``(rf, rb, iface, mids)``: flat padded ``RF``/``RB`` (every row of each block: the
+    ordinary factor of the whole block taken bottom-up, whose rows from any cut on are the C part's
+    own factor), ``iface[b, j] = (P, Q, S~^-1)`` (shape (blocks, cuts, 3, HB, HB)) and the
+    interface rows ``mids[b, j]``, one per cut in ``cuts`` (the share of the rows above it).
     The top parts use the ordinary factor (``cholesky_band``) unchanged.
     """
     a = sp.csr_matrix(a)
@@ -99,28 +109,28 @@ def twisted_factor(a: sp.spmatrix, blocks: list[tuple[int, int]]
     c = _cholesky_lower(a)
     rf = np.zeros((n + 2 * PAD, W))
     rb = np.zeros((n + 2 * PAD, W))
-    iface = np.zeros((len(blocks), 3, HB, HB))
-    mids = np.zeros(len(blocks), dtype=np.int64)
+    iface = np.zeros((len(blocks), len(cuts), 3, HB, HB))
+    mids = np.zeros((len(blocks), len(cuts)), dtype=np.int64)
     for b, (r0, r1) in enumerate(blocks):
-        m = twisted_split(r0, r1)
-        mids[b] = m
-        length = r1 - m
-        sub = a[m:r1, m:r1][::-1, ::-1]  # S and C, bottom-up
-        cr = _cholesky_lower(sub)
+        length = r1 - r0
+        cr = _cholesky_lower(a[r0:r1, r0:r1][::-1, ::-1])  # the whole block, bottom-up
         f, g = (x.reshape(-1, W) for x in _scaled(cr))
-        orig = m + length - 1 - np.arange(length)  # original row of reversed row i'
+        orig = r0 + length - 1 - np.arange(length)  # original row of reversed row i'
         rf[orig + PAD] = f[PAD:PAD + length]
         rb[orig + PAD] = g[PAD:PAD + length]
-        p_ = np.zeros((HB, HB))
-        q_ = np.zeros((HB, HB))
-        for j in range(HB):
-            for i in range(HB):
-                if i >= j:  # P[j, i] = L[m + j, m - HB + i]
-                    p_[j, i] = c[HB + j - i, m - HB + i]
-                if i <= j:  # Q[j, i] = L_rev[S row j, C row m + HB + i]
-                    q_[j, i] = cr[HB + i - j, length - 1 - HB - i]
-        d_ss = a[m:m + HB, m:m + HB].toarray()
-        iface[b] = p_, q_, np.linalg.inv(d_ss - p_ @ p_.T - q_ @ q_.T)
+        for j, share in enumerate(cuts):
+            m = twisted_split(r0, r1, share)
+            mids[b, j] = m
+            p_ = np.zeros((HB, HB))
+            q_ = np.zeros((HB, HB))
+            for jj in range(HB):
+                for i in range(HB):
+                    if i >= jj:  # P[j, i] = L[m + j, m - HB + i]
+                        p_[jj, i] = c[HB + jj - i, m - HB + i]
+                    if i <= jj:  # Q[j, i] = L_rev[S row j, C row m + HB + i]
+                        q_[jj, i] = cr[HB + i - jj, r1 - 1 - (m + HB + i)]
+            d_ss = a[m:m + HB, m:m + HB].toarray()
+            iface[b, j] = p_, q_, np.linalg.inv(d_ss - p_ @ p_.T - q_ @ q_.T)
     return rf.ravel(), rb.ravel(), iface, mids
 
 
@@ -157,15 +167,16 @@ def pack_sections(arrays: list[np.ndarray], blocks: list[tuple[int, int]]
 
 def solve_twisted_numpy(factors: tuple[np.ndarray, np.ndarray],
                         twisted: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray],
-                        blocks: list[tuple[int, int]], rhs: np.ndarray) -> np.ndarray:
-    """Plain-numpy two-sided solve (the reference for the kernels' two-thread passes)."""
+                        blocks: list[tuple[int, int]], rhs: np.ndarray, cut: int = 0) -> np.ndarray:
+    """Plain-numpy two-sided solve at cut ``cut`` of ``twisted_factor`` (the reference for the
+    kernels' two-thread passes)."""
     n = len(rhs)
     g, h = (f.reshape(-1, W) for f in factors)
     rf, rb, iface, mids = twisted
     rf, rb = rf.reshape(-1, W), rb.reshape(-1, W)
     y = np.zeros(n + 2 * PAD)
     y[PAD:PAD + n] = rhs
-    for (r0, r1), m, (p_, q_, sinv) in zip(blocks, mids, iface, strict=True):
+    for (r0, r1), m, (p_, q_, sinv) in zip(blocks, mids[:, cut], iface[:, cut], strict=True):
         a0, mp, c0, b1 = r0 + PAD, m + PAD, m + HB + PAD, r1 + PAD
         for i in range(a0, mp):  # A down (rows before r0 are another block: no coupling)
             y[i] = y[i] * g[i, 0] - sum(g[i, k] * y[i - k] for k in range(1, HB + 1) if i - k >= a0)

@@ -54,6 +54,7 @@ ACTIVATION_MARGIN = 1.0  #: m; a pantograph this close to a section counts as on
 REACH_MARGIN = 0.1  #: m; a section is stepped from when a head on it is this close to its wire
 WINDOW_TOL = 1e-18  #: relative size below which a column entry is dropped
 CPU_BLOCK = 512  #: iterations per task of a parallel loop on Taichi 1.7's CPU backend (measured)
+CUT_STEP = banded.CUTS[1] - banded.CUTS[0]  #: the cuts are evenly spaced from the middle
 FRONT_TOL = 1e-15  #: m, m/s, m/s^2; motion below this counts as rest when an entering section's
 #: wave front is tracked (see ``_update_rows``)
 
@@ -145,9 +146,14 @@ class TaichiSolver:
         self.sec_d = ti.Vector.field(2, i32, shape=self.nsec)
         self.sec_x = ti.Vector.field(2, f64, shape=self.nsec)
         self.sec_always = ivec(self.nsec)  # carries a point load: always stepped
-        self.sec_m = ivec(self.nsec)  # first interface row of the twisted factor
+        # the twisted factor's interfaces: one per cut (banded.CUTS) of every section, the cut in
+        # use chosen each step per lane (the middle, or lower while an entering section's rows
+        # load the second thread); a one-section line has its middle only
+        self.cuts = banded.CUTS if self.nsec > 1 else (0.5,)
+        self.sec_m = ti.field(i32, shape=(self.nsec, len(self.cuts)))  # first interface rows
         self.mshift = ivec(self.nsec)  # matrix row of state row i: i + shift (identical sections)
-        self.tw = ti.field(f64, shape=(self.nsec, 3, HB, HB))  # P, Q, S~^-1 per section
+        self.tw = ti.field(f64, shape=(self.nsec, len(self.cuts), 3, HB, HB))  # P, Q, S~^-1
+        self.cut = livec(self.nsec)
         self.mid0 = banded.twisted_split(0, n)  # the interface of a one-section line
         # per lane: active sections and their largest motion in the last step
         self.active = livec(self.nsec)
@@ -232,7 +238,7 @@ class TaichiSolver:
         d0 = effective_matrix(model)
         blocks = [sec.rows for sec in model.sections]
         fwd, bwd = banded.cholesky_band(d0)
-        rf, rb, iface, mids = banded.twisted_factor(d0, blocks)
+        rf, rb, iface, mids = banded.twisted_factor(d0, blocks, self.cuts)
         bands = [banded.sym_band(model.mass), banded.sym_band(model.stiffness),
                  banded.sym_band(model.damping), fwd, bwd, rf, rb]
         packed, shifts = banded.pack_sections(bands, blocks)
@@ -392,6 +398,7 @@ class TaichiSolver:
         self.fresh.from_numpy((1 - active).astype(np.int32))
         self.front.from_numpy(np.zeros((L, self.nsec), dtype=np.int32))
         self.front_next.from_numpy(np.zeros((L, self.nsec), dtype=np.int32))
+        self.cut.from_numpy(np.zeros((L, self.nsec), dtype=np.int32))
         self.srows.from_numpy(np.zeros((L, 1)))
         self.frozen_at.from_numpy(np.full((L, self.nsec), -1, dtype=np.int32))
         for field in (self.fx, self.x, self.vt, self.vdt):  # a fresh section's rows read zeros
@@ -431,6 +438,10 @@ class TaichiSolver:
         front = self.front.to_numpy()[lane, : self.nsec]
         first = np.array([sec.rows[0] for sec in self.model.sections]) + PAD
         return np.where(front > 0, front - first, 0)
+
+    def cut_shares(self, lane: int = 0) -> np.ndarray:
+        """Per section: the share of its rows above the interface of the cut in use."""
+        return np.asarray(self.cuts)[self.cut.to_numpy()[lane, : self.nsec]]
 
     def section_steps(self, lane: int = 0) -> int:
         """Section-steps done since the state was loaded (an entering section stepped on part
@@ -748,12 +759,39 @@ class TaichiSolver:
     # ------------------------------------------------------------------ the step
 
     @ti.func
-    def _mid(self, s: ti.i32) -> ti.i32:
-        """First padded interface row of section s (where its two halves meet)."""
+    def _mid(self, lane: ti.i32, s: ti.i32) -> ti.i32:
+        """First padded interface row of section s at the cut in use (where its halves meet)."""
         m = self.mid0 + PAD
         if ti.static(self.nsec > 1):
-            m = self.sec_m[s] + PAD
+            m = self.sec_m[s, self.cut[lane, s]] + PAD
         return m
+
+    @ti.func
+    def _middle_row(self, s: ti.i32) -> ti.i32:
+        """First padded interface row of section s's middle cut."""
+        m = self.mid0 + PAD
+        if ti.static(self.nsec > 1):
+            m = self.sec_m[s, 0] + PAD
+        return m
+
+    @ti.func
+    def _choose_cuts(self, lane: ti.i32):
+        """Balance the two threads: the second sweeps the entering sections' rows besides the
+        bottom parts of the others, so those are cut lower (the nearest of banded.CUTS)."""
+        full, part = 0, 0
+        for s in range(self.nsec):
+            if self.active[lane, s] == 1:
+                f = self.front[lane, s]
+                if f > 0:
+                    part += f - self._row0(s)
+                else:
+                    full += self._row1(s) - self._row0(s)
+        k = 0
+        if full > 0 and part > 0:  # the share above the cut: 1/2 + part / (2 full)
+            share = 0.5 + 0.5 * ti.cast(part, ti.f64) / ti.cast(full, ti.f64)
+            k = ti.min(ti.cast((share - 0.5) / CUT_STEP + 0.5, ti.i32), ti.static(len(self.cuts) - 1))
+        for s in range(self.nsec):
+            self.cut[lane, s] = k
 
     @ti.func
     def _predict(self, lane: ti.i32, j: ti.i32, c_v: ti.f64, c_a: ti.f64) -> ti.math.vec2:
@@ -842,18 +880,21 @@ class TaichiSolver:
     @ti.func
     def _interface(self, lane: ti.i32, s: ti.i32):
         """x_S = S~^-1 (r_S - P y_A - Q y_C) on section s's interface rows."""
-        m = self._mid(s)
+        m = self._mid(lane, s)
+        c = 0
+        if ti.static(self.nsec > 1):
+            c = self.cut[lane, s]
         t = ti.Vector.zero(ti.f64, HB)
         for j in ti.static(range(HB)):
             acc = self.x[lane, m + j]
             for i in ti.static(range(HB)):
-                acc -= self.tw[s, 0, j, i] * self.x[lane, m - HB + i] \
-                    + self.tw[s, 1, j, i] * self.x[lane, m + HB + i]
+                acc -= self.tw[s, c, 0, j, i] * self.x[lane, m - HB + i] \
+                    + self.tw[s, c, 1, j, i] * self.x[lane, m + HB + i]
             t[j] = acc
         for j in ti.static(range(HB)):
             acc = 0.0
             for i in ti.static(range(HB)):
-                acc += self.tw[s, 2, j, i] * t[i]
+                acc += self.tw[s, c, 2, j, i] * t[i]
             self.x[lane, m + j] = acc
 
     @ti.func
@@ -901,7 +942,7 @@ class TaichiSolver:
         cf = self._sweep_coefficients()
         for s in range(self.nsec):
             if self.active[lane, s] == 1:
-                m = self._mid(s)
+                m = self._mid(lane, s)
                 f = self.front[lane, s]
                 if f > 0:  # an entering section: its rows up to the front, on the second thread
                     if half == 1:
@@ -916,7 +957,7 @@ class TaichiSolver:
     def _backward_half(self, lane: ti.i32, half: ti.i32):
         for s in range(self.nsec):
             if self.active[lane, s] == 1:
-                m = self._mid(s)
+                m = self._mid(lane, s)
                 f = self.front[lane, s]
                 if f > 0:
                     if half == 1:  # x is zero from the front on: the truncated system's solution
@@ -933,7 +974,7 @@ class TaichiSolver:
     def _update_half(self, lane: ti.i32, half: ti.i32):
         for s in range(self.nsec):
             if self.active[lane, s] == 1:
-                m = self._mid(s)
+                m = self._mid(lane, s)
                 f = self.front[lane, s]
                 if f > 0:
                     if half == 1:
@@ -954,7 +995,7 @@ class TaichiSolver:
         """The front to step an entering section s up to: f, or 0 (every row, the twisted step)
         once f reaches its interface."""
         out = f
-        if f + HB > self._mid(s):
+        if f + HB > self._middle_row(s):
             out = 0
         return out
 
@@ -981,6 +1022,8 @@ class TaichiSolver:
                     dofs = self._elem_dofs(self.elem[lane, ch])
                     self.front[lane, s] = self._front_rows(
                         s, ti.max(self.front[lane, s], dofs.max() + 1 + PAD + self.front_margin))
+        if ti.static(self.nsec > 1):
+            self._choose_cuts(lane)
         for i in range(self.nl):
             d = self.l_dof[i]
             if d < n:

@@ -6,7 +6,9 @@ import scipy.sparse as sp
 
 from taichi_ocl import banded, runtime
 from taichi_ocl.banded import HB, PAD, W
+from taichi_ocl.model import build_model
 from taichi_ocl.simulate import simulate
+from taichi_ocl.taichi_solver import make_solver
 
 from .cases import DSA380, case, sectioned_line
 
@@ -23,12 +25,16 @@ def _block_band(sizes, seed=3):
 
 
 def test_twisted_solve_matches_a_dense_solve():
+    """At every cut (the share of each block's rows above its interface)."""
     a, blocks = _block_band([37, 30, 64])
     rhs = np.random.default_rng(4).normal(size=a.shape[0])
-    x = banded.solve_twisted_numpy(banded.cholesky_band(a), banded.twisted_factor(a, blocks),
-                                   blocks, rhs)
-    assert np.allclose(x, np.linalg.solve(a.toarray(), rhs), rtol=0, atol=1e-13)
-    mids = banded.twisted_factor(a, blocks)[3]
+    twisted = banded.twisted_factor(a, blocks, banded.CUTS)
+    for cut, share in enumerate(banded.CUTS):
+        x = banded.solve_twisted_numpy(banded.cholesky_band(a), twisted, blocks, rhs, cut)
+        assert np.allclose(x, np.linalg.solve(a.toarray(), rhs), rtol=0, atol=1e-13), share
+        for (r0, r1), m in zip(blocks, twisted[3][:, cut], strict=True):  # rows above the cut
+            assert abs((m - r0) - share * (r1 - r0 - HB)) <= 1
+    mids = banded.twisted_factor(a, blocks)[3][:, 0]
     for (r0, r1), m in zip(blocks, mids, strict=True):  # two halves of (nearly) equal rows
         assert abs((m - r0) - (r1 - m - HB)) <= 1
     with pytest.raises(ValueError, match="29 rows is too short to split"):
@@ -58,13 +64,38 @@ def test_identical_sections_share_their_band_rows():
 
 
 def _handover(threads):
-    run = {"train": {"speed_km_h": 200.0, "start_position_m": 200.0,
+    run = {"train": {"speed_km_h": 200.0, "start_position_m": 120.0,
                      "pantographs": [{"model": "a", "static_force_N": 120.0},
                                      {"model": "a", "offset_m": 30.0}]},
-           "duration_s": 1.2,
+           "duration_s": 2.2,
            "output": {"every_step": True, "checkpoint_interval_s": 0.0, "all_droppers": True},
            "solver": {"threads": threads, "steps_per_launch": 300}}
     return simulate(case(run, sectioned_line(2, 6, 3, rise=0.15), [DSA380, DSA380]))
+
+
+def test_an_entering_section_moves_the_other_sections_cut(taichi):
+    """While the second thread sweeps an entering section's rows (up to its front), the stepped
+    section beside it is cut lower, so the first thread takes more of its rows: the share above
+    the cut is the nearest cut to 1/2 + (entering rows) / (2 x full rows)."""
+    run = {"train": {"speed_km_h": 200.0, "start_position_m": 120.0,
+                     "pantographs": [{"model": "a", "static_force_N": 120.0},
+                                     {"model": "a", "offset_m": 30.0}]},
+           "duration_s": 2.2, "solver": {"threads": 2}}
+    m = build_model(case(run, sectioned_line(2, 6, 3, rise=0.15), [DSA380, DSA380]))
+    solver = make_solver(m, 20)
+    (a0, a1), (b0, b1) = (sec.rows for sec in m.sections)
+    seen = []
+    while solver.step_index < m.n_steps:
+        solver.advance(min(20, m.n_steps - solver.step_index))
+        active, front, share = solver.active_sections(), solver.fronts(), solver.cut_shares()
+        if active.all() and front[1] > 0 and solver.step_index < m.n_steps:
+            want = 0.5 + 0.5 * front[1] / (a1 - a0)
+            assert abs(share[0] - want) <= 0.5 * (banded.CUTS[1] - banded.CUTS[0]) + 1e-12 \
+                or share[0] == banded.CUTS[-1]
+            seen.append(share[0])
+        elif active.all():
+            assert np.all(share == 0.5)
+    assert len(seen) >= 3 and max(seen) > 0.5
 
 
 def test_split_step_equals_one_thread(taichi):
@@ -80,3 +111,6 @@ def test_split_step_equals_one_thread(taichi):
     for name, values in one.samples.items():
         assert np.array_equal(two.samples[name], values), name
     assert one.samples["dropper_slack"].any()  # slack droppers are in it too
+    rows = one.model.sections[1].rows[1] - one.model.sections[1].rows[0]
+    assert 0 < one.extras["row_steps"] < one.extras["section_steps"] * rows  # and
+    # an entering section stepped up to its front (cutting the other lower, as tested above)
