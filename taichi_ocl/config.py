@@ -516,6 +516,12 @@ class SolverConfig:
         "m", "also freeze a section once every pantograph is this far past its end, whatever its "
         "motion (its histories then stop; the pantographs never feel it again, so their contact "
         "forces are unchanged). Default: only the motion criterion", None, lo=0.0)
+    freeze_out_of_service: bool = param(
+        "", "also freeze a section once every pantograph has passed the end of its service (the "
+        "middle of the overlap after it) and none can reach its contact wire (every head more than "
+        "the reach margin, 0.1 m, below it), whatever its motion: from there the wire rises to its "
+        "anchor, so the pantographs never touch it again and their contact forces are unchanged "
+        "(its histories stop; a head that comes within reach again steps it again)", False)
     threads: int | None = param(
         "", "CPU threads for one run's time step: with 2, the two halves of every stepped tension "
         "section are swept at once (a twisted factorisation; the results are the same as with "

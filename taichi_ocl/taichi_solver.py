@@ -145,6 +145,7 @@ class TaichiSolver:
         self.sec_st = ti.Vector.field(2, i32, shape=self.nsec)
         self.sec_d = ti.Vector.field(2, i32, shape=self.nsec)
         self.sec_x = ti.Vector.field(2, f64, shape=self.nsec)
+        self.sec_service_end = vec(self.nsec)  # where its wire stops being the running wire
         self.sec_always = ivec(self.nsec)  # carries a point load: always stepped
         # the twisted factor's interfaces: one per cut (banded.CUTS) of every section, the cut in
         # use chosen each step per lane (the middle, or lower while an entering section's rows
@@ -204,9 +205,9 @@ class TaichiSolver:
         self.bar = ivec(1)  # the barrier counter of a split step
         # shared scalars: alpha, dt, beta dt^2, gamma dt, beta, gamma, strain distance,
         # freeze displacement, freeze velocity, freeze distance behind (-1: off);
-        # max_iterations, schedule, split (two threads per step)
+        # max_iterations, schedule, split (two threads per step), freeze out of service
         self.prm = vec(10)
-        self.iprm = ivec(3)
+        self.iprm = ivec(4)
         # per lane scalars: kc; bilateral, sample_every, n_steps
         self.lprm = lvec(1)
         self.liprm = livec(3)
@@ -261,6 +262,7 @@ class TaichiSolver:
         self.sec_st.from_numpy(np.array([sec.stations for sec in secs], dtype=np.int32))
         self.sec_d.from_numpy(np.array([sec.droppers for sec in secs], dtype=np.int32))
         self.sec_x.from_numpy(np.array([(sec.x0, sec.x1) for sec in secs], dtype=float))
+        self.sec_service_end.from_numpy(np.array([sec.service[1] for sec in secs], dtype=float))
         always = np.zeros(self.nsec, dtype=np.int32)
         for d in model.load_dof:
             for sec in secs:
@@ -288,7 +290,8 @@ class TaichiSolver:
                                       -1.0 if sol.freeze_behind_m is None else sol.freeze_behind_m]))
         self.split = split_step(self.lanes, sol.threads)
         self.iprm.from_numpy(np.array([model.max_iterations, 1 if sol.schedule_sections else 0,
-                                       1 if self.split else 0], dtype=np.int32))
+                                       1 if self.split else 0,
+                                       1 if sol.freeze_out_of_service else 0], dtype=np.int32))
         lprm = np.zeros((self.lanes, 1))
         liprm = np.zeros((self.lanes, 3), dtype=np.int32)
         p1 = max(self.np_, 1)
@@ -730,6 +733,18 @@ class TaichiSolver:
             if self._x_of(lane, p, t) <= self.sec_x[s][1] + self.prm[9]:
                 behind = 0
         return behind
+
+    @ti.func
+    def _out_of_service(self, lane: ti.i32, s: ti.i32, t: ti.f64) -> ti.i32:
+        """1 if every pantograph is past the end of section s's service and none can reach its
+        wire (it rises to its anchor from there: the leaving wire of an overlap)."""
+        out = 1
+        for p in range(self.np_):
+            if self._x_of(lane, p, t) <= self.sec_service_end[s]:
+                out = 0
+        if out == 1 and self._reachable(lane, s, t) == 1:
+            out = 0
+        return out
 
     @ti.kernel
     def _locate_kernel(self):
@@ -1237,30 +1252,34 @@ class TaichiSolver:
 
     @ti.func
     def _epilogue(self, lane: ti.i32):
-        """After the update passes: freezes, the pantographs' update, the step count."""
+        """After the update passes: the pantographs' update, freezes, the step count."""
         alpha, dt, bb, gg = self.prm[0], self.prm[1], self.prm[2], self.prm[3]
         step = self.status[lane, 0]
         t1 = (step + 1) * dt
-        for s in range(self.nsec):
-            # a section no pantograph is on is frozen once its motion has decayed (or, if
-            # asked, once every pantograph is freeze_behind_m past its end)
-            if self.active[lane, s] == 1 and self.iprm[1] == 1 and self.sec_always[s] == 0 \
-                    and self._near(lane, s, t1) == 0:
-                vmax = ti.max(self.sec_vmax[lane, 2 * s], self.sec_vmax[lane, 2 * s + 1])
-                vdmax = ti.max(self.sec_vdmax[lane, 2 * s], self.sec_vdmax[lane, 2 * s + 1])
-                if (vmax < self.prm[7] and vdmax < self.prm[8]) \
-                        or (self.prm[9] >= 0.0 and self._behind(lane, s, t1) == 1):
-                    self.active[lane, s] = 0
-                    self.frozen_at[lane, s] = step + 1
-                    self.front_next[lane, s] = 0
-            if self.front[lane, s] > 0:
-                self.front[lane, s] = self.front_next[lane, s]
         for p in range(self.np_):
             self.q[lane, p] = self.qt[lane, p] + bb * self.ap[lane, p]
             self.qd[lane, p] = self.qdt[lane, p] + gg * self.ap[lane, p]
             self.qa[lane, p] = self.ap[lane, p]
             self.qg[lane, p] = (alpha * self.qg[lane, p] - self.pm[lane, p] @ self.ap[lane, p]) \
                 / (1.0 + alpha)
+        for s in range(self.nsec):
+            # a section no pantograph is on is frozen once its motion has decayed (or, if
+            # asked, once every pantograph is freeze_behind_m past its end, or has left its
+            # service and cannot reach its wire)
+            if self.active[lane, s] == 1 and self.iprm[1] == 1 and self.sec_always[s] == 0:
+                gone = 0
+                if self.iprm[3] == 1:
+                    gone = self._out_of_service(lane, s, t1)
+                if gone == 1 or self._near(lane, s, t1) == 0:
+                    vmax = ti.max(self.sec_vmax[lane, 2 * s], self.sec_vmax[lane, 2 * s + 1])
+                    vdmax = ti.max(self.sec_vdmax[lane, 2 * s], self.sec_vdmax[lane, 2 * s + 1])
+                    if gone == 1 or (vmax < self.prm[7] and vdmax < self.prm[8]) \
+                            or (self.prm[9] >= 0.0 and self._behind(lane, s, t1) == 1):
+                        self.active[lane, s] = 0
+                        self.frozen_at[lane, s] = step + 1
+                        self.front_next[lane, s] = 0
+            if self.front[lane, s] > 0:
+                self.front[lane, s] = self.front_next[lane, s]
         self.status[lane, 0] = step + 1
 
     @ti.func

@@ -352,6 +352,30 @@ def test_freeze_behind_leaves_the_contact_forces_unchanged(taichi, scheduled_pai
         np.abs(every.step_contact_force).max()
 
 
+def test_freeze_out_of_service_leaves_the_contact_forces_unchanged(taichi, scheduled_pair):
+    """A section is frozen once the pantograph has left its service (the overlap's middle) and
+    its rising wire is out of the head's reach, before its anchor; the contact forces are those
+    of stepping every section."""
+    from taichi_ocl.taichi_solver import REACH_MARGIN
+
+    every, _ = scheduled_pair
+    c = _three_sections(True, freeze_out_of_service=True, freeze_displacement_m=0.0,
+                        freeze_velocity_m_s=0.0)
+    m = build_model(c)
+    gone = simulate(c)
+    frozen = gone.extras["frozen_sections"]
+    assert set(frozen) == {0, 1}  # both sections the pantograph left, not the last one
+    sec = m.sections[0]
+    x = m.panto_x0[0] + SPEED / 3.6 * frozen[0] * m.hht.dt
+    assert sec.service[1] < x < sec.x1
+    pos, head = gone.samples["position"][:, 0], gone.samples["head_height"][:, 0]
+    i, j = (int(np.argmin(np.abs(pos - y))) for y in (x, x - 2.0))
+    assert m.static_height(pos[i], sec) > head[i] + REACH_MARGIN - 1e-3  # out of reach there
+    assert m.static_height(pos[j], sec) < head[j] + REACH_MARGIN + 1e-3  # not before
+    assert np.abs(gone.step_contact_force - every.step_contact_force).max() < 1e-9 * \
+        np.abs(every.step_contact_force).max()
+
+
 # ----------------------------------------------------------------------------- trains
 
 @pytest.mark.slow
