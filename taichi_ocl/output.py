@@ -172,6 +172,9 @@ class Writer:
         g["slack"] = state.flags.slack.astype(np.int8)
         g["contact"] = state.flags.contact.astype(np.int8)
         g["damper_down"] = state.flags.damper_down.astype(np.int8)
+        if state.schedule is not None:
+            for key, value in state.schedule.items():
+                g[f"schedule/{key}"] = value
         g.attrs["step"] = state.step
         g.attrs["samples"] = self.f["time"].shape[0]
         g.attrs["steps_written"] = self.n_steps_written
@@ -204,9 +207,11 @@ class Writer:
             self.f.close()
             raise ValueError(f"{path}: no checkpoint to resume from")
         g = self.f["checkpoint"]
+        schedule = ({key: ds[()] for key, ds in g["schedule"].items()} if "schedule" in g
+                    else None)
         state = State(int(g.attrs["step"]), g["v"][()], g["vd"][()], g["a"][()], g["g"][()],
                       Flags(g["slack"][()].astype(bool), g["contact"][()].astype(bool),
-                            g["damper_down"][()].astype(bool)))
+                            g["damper_down"][()].astype(bool)), schedule=schedule)
         n_samples, n_steps = int(g.attrs["samples"]), int(g.attrs["steps_written"])
         for path_ in _SAMPLE_DATASETS.values():
             self.f[path_].resize(n_samples, axis=0)

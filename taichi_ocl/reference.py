@@ -46,6 +46,11 @@ class State:
     g: np.ndarray  #: residual force f_int - f_ext at this step (HHT history term)
     flags: Flags
     iterations: int = 0
+    #: the fast backend's section scheduling, so that a resumed run steps exactly as the
+    #: uninterrupted one: per section ``active``, ``fresh`` (at rest since the start), ``front``
+    #: (rows an entering section is stepped on, 0: all) and ``frozen_at`` (step, -1: never), and
+    #: the counters ``section_steps``, ``row_steps``; None: derived from the motion on loading
+    schedule: dict | None = None
 
 
 MAX_CHANNELS = 2  #: contact wires one pantograph can touch at once (two in an overlap)

@@ -164,6 +164,7 @@ class TaichiSolver:
         # at rest (0: every row); fresh = at rest since the state was loaded
         self.front, self.front_next, self.fresh = livec(self.nsec), livec(self.nsec), livec(self.nsec)
         self.front_margin = max(256, 2 * self.half_width + 64)  # rows stepped ahead of the motion
+        self.restored = ivec(lanes)  # 1: the lane's scheduling was loaded with its state
         self.srows = lvec(1)  # row-steps done (the measure of the scheduling)
         # per lane: state and work vectors (padded)
         self.v, self.vd, self.a, self.g = lvec(npad), lvec(npad), lvec(npad), lvec(npad)
@@ -395,17 +396,33 @@ class TaichiSolver:
                 if np.any(s.v[r0:r1]) or np.any(s.vd[r0:r1]) or np.any(s.a[r0:r1]):
                     active[lane, sec.index] = 1
         self.slack.from_numpy(slack)
-        self.status.from_numpy(status)
         self.contact.from_numpy(contact)
+        fresh = (1 - active).astype(np.int32)
+        front = np.zeros((L, self.nsec), dtype=np.int32)
+        frozen_at = np.full((L, self.nsec), -1, dtype=np.int32)
+        srows = np.zeros((L, 1))
+        first = np.array([sec.rows[0] for sec in self.model.sections]) + PAD
+        restored = np.zeros(L, dtype=np.int32)  # the scheduling comes with the state
+        for lane, s in enumerate(states):
+            if s.schedule is not None and len(s.schedule["active"]) == self.nsec:
+                sch = s.schedule
+                active[lane], fresh[lane] = sch["active"], sch["fresh"]
+                front[lane] = np.where(sch["front"] > 0, sch["front"] + first, 0)
+                frozen_at[lane] = sch["frozen_at"]
+                status[lane, 5] = int(sch["section_steps"])
+                srows[lane] = float(sch["row_steps"])
+                restored[lane] = 1
+        self.status.from_numpy(status)
         self.active.from_numpy(active)
-        self.fresh.from_numpy((1 - active).astype(np.int32))
-        self.front.from_numpy(np.zeros((L, self.nsec), dtype=np.int32))
-        self.front_next.from_numpy(np.zeros((L, self.nsec), dtype=np.int32))
+        self.fresh.from_numpy(fresh)
+        self.front.from_numpy(front)
+        self.front_next.from_numpy(front)
         self.cut.from_numpy(np.zeros((L, self.nsec), dtype=np.int32))
-        self.srows.from_numpy(np.zeros((L, 1)))
-        self.frozen_at.from_numpy(np.full((L, self.nsec), -1, dtype=np.int32))
+        self.srows.from_numpy(srows)
+        self.frozen_at.from_numpy(frozen_at)
         for field in (self.fx, self.x, self.vt, self.vdt):  # a fresh section's rows read zeros
             field.from_numpy(np.zeros((L, n + 2 * pad)))
+        self.restored.from_numpy(restored)
         self._locate_all()
 
     def state(self, lane: int = 0) -> State:
@@ -420,11 +437,17 @@ class TaichiSolver:
         flags = Flags(self.slack.to_numpy()[lane, : self.nd].astype(bool),
                       self.contact.to_numpy()[lane, : npn * NCH].reshape(npn, NCH).astype(bool),
                       self.down.to_numpy()[lane, :npn].astype(bool))
+        ns = self.nsec
+        schedule = {"active": self.active.to_numpy()[lane, :ns].copy(),
+                    "fresh": self.fresh.to_numpy()[lane, :ns].copy(),
+                    "front": self.fronts(lane), "frozen_at": self.frozen_at.to_numpy()[lane, :ns].copy(),
+                    "section_steps": np.int64(self.section_steps(lane)),
+                    "row_steps": np.float64(self.row_steps(lane))}
         return State(int(self.status[lane, 0]),
                      *(np.concatenate([f.to_numpy()[lane, sl], panto(q)])
                        for f, q in ((self.v, self.q), (self.vd, self.qd), (self.a, self.qa),
                                     (self.g, self.qg))),
-                     flags)
+                     flags, schedule=schedule)
 
     def active_sections(self, lane: int = 0) -> np.ndarray:
         """Which sections are being stepped (0/1 per section)."""
@@ -764,7 +787,8 @@ class TaichiSolver:
                 if self.csec[lane, p * NCH + 1] >= 0:
                     self.contact[lane, p * NCH + 1] = contact1
             for s in range(self.nsec):
-                if self.iprm[1] == 0 or self.sec_always[s] == 1 or self._near(lane, s, t) == 1:
+                if self.restored[lane] == 0 and (self.iprm[1] == 0 or self.sec_always[s] == 1
+                                                 or self._near(lane, s, t) == 1):
                     self.active[lane, s] = 1
                     self.fresh[lane, s] = 0
 
@@ -821,8 +845,11 @@ class TaichiSolver:
         """Base right-hand side r = alpha g - (1 + alpha)(K v~ + C vd~ - f_ext) of row i (matrix
         row mi)."""
         alpha = self.prm[0]
-        return alpha * self.g[lane, i] + self.fx[lane, i] - (1.0 + alpha) * (
+        r = alpha * self.g[lane, i] - (1.0 + alpha) * (
             banded.window_row(self.kband, mi, wv) + banded.window_row(self.cband, mi, wd))
+        if ti.static(self.nl > 0):  # point loads (a line without them reads no load vector)
+            r += self.fx[lane, i]
+        return r
 
     @ti.func
     def _forward_top(self, lane: ti.i32, a: ti.i32, m: ti.i32, sh: ti.i32, c_v: ti.f64,

@@ -15,7 +15,7 @@ from taichi_ocl import cli
 from taichi_ocl.output import read
 from taichi_ocl.simulate import TaichiStepper, simulate
 
-from .cases import DSA380, case, honam_line
+from .cases import DSA380, case, honam_line, sectioned_line
 
 RUN = {"name": "resume test", "duration_s": 0.6,
        "train": {"speed_km_h": 160.0, "start_position_m": 30.0},
@@ -46,9 +46,9 @@ def _same_files(a, b):
         assert np.array_equal(da[k], db[k]), k
 
 
-def _full_and_interrupted(tmp_path, monkeypatch, n_chunks):
+def _full_and_interrupted(tmp_path, monkeypatch, n_chunks, c=None):
     """An uninterrupted run (full.h5) and one stopped by Ctrl-C after n_chunks (part.h5)."""
-    c = case(RUN, honam_line(3), [DSA380])
+    c = case(RUN, honam_line(3), [DSA380]) if c is None else c
     simulate(c, output=tmp_path / "full.h5")
     original = _interrupt_after(monkeypatch, n_chunks)
     with pytest.raises(KeyboardInterrupt):
@@ -67,6 +67,26 @@ def test_interrupted_run_resumes_bit_for_bit(taichi, tmp_path, monkeypatch):
     with h5py.File(tmp_path / "part.h5") as f:
         assert f.attrs["complete"]
     _same_files(tmp_path / "full.h5", tmp_path / "part.h5")
+
+
+def test_sectioned_run_resumes_bit_for_bit(taichi, tmp_path, monkeypatch):
+    """Stopped while an entering section is stepped up to its front (and the section beside it
+    is cut lower): the checkpoint carries the scheduling, so the resumed run steps the same
+    rows and gives the uninterrupted results bit for bit."""
+    run = {"duration_s": 3.4, "train": {"speed_km_h": 200.0, "start_position_m": 120.0},
+           "solver": {"steps_per_launch": 100, "freeze_out_of_service": True},
+           "output": {"checkpoint_interval_s": 0.1}}
+    c = case(run, sectioned_line(3, 6, 3, rise=0.15), [DSA380])
+    _full_and_interrupted(tmp_path, monkeypatch, 12, c)
+    with h5py.File(tmp_path / "part.h5") as f:
+        sch = f["checkpoint/schedule"]
+        assert list(sch["active"][()]) == [1, 1, 0] and sch["front"][1] > 0  # mid-entry
+    r = simulate(None, output=tmp_path / "part.h5", resume=True)
+    assert r.complete and 0 in r.extras["frozen_sections"]
+    _same_files(tmp_path / "full.h5", tmp_path / "part.h5")
+    with h5py.File(tmp_path / "full.h5") as f, h5py.File(tmp_path / "part.h5") as g:
+        for key in ("section_steps", "row_steps"):
+            assert f["sections"].attrs[key] == g["sections"].attrs[key]
 
 
 def test_cli_resume(taichi, tmp_path, monkeypatch):
