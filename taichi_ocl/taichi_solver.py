@@ -1089,6 +1089,17 @@ class TaichiSolver:
                 self.status[lane, 5] += 1
 
     @ti.func
+    def _contact_columns(self, lane: ti.i32):
+        """The contact column of every pantograph channel on a wire this step (they depend on
+        the positions only, so the second thread computes them while the first solves the
+        interfaces)."""
+        t1 = (self.status[lane, 0] + 1) * self.prm[1]
+        for p in range(self.np_):
+            for c in ti.static(range(NCH)):
+                if self.csec[lane, p * NCH + c] >= 0 and self.lprm[lane, 0] > 0.0:
+                    self._contact_column(lane, p * NCH + c, t1)
+
+    @ti.func
     def _constraints(self, lane: ti.i32) -> ti.i32:
         """Pantographs, contact and slack droppers: the active-set iteration on the base solution
         x, then x += Z mu. Returns the iterations taken."""
@@ -1096,14 +1107,11 @@ class TaichiSolver:
         kc = self.lprm[lane, 0]
         step = self.status[lane, 0]
         t1 = (step + 1) * dt
-        # pantograph predictors, the wires under them, their contact columns
+        # pantograph predictors (their contact columns are ready: ``_contact_columns``)
         for p in range(self.np_):
             self.qt[lane, p] = self.q[lane, p] + dt * self.qd[lane, p] \
                 + dt * dt * (0.5 - self.prm[4]) * self.qa[lane, p]
             self.qdt[lane, p] = self.qd[lane, p] + dt * (1.0 - self.prm[5]) * self.qa[lane, p]
-            for c in ti.static(range(NCH)):
-                if self.csec[lane, p * NCH + c] >= 0 and kc > 0.0:
-                    self._contact_column(lane, p * NCH + c, t1)
         kappa = (1.0 + alpha) * kc * bb
         # active-set iteration
         it = 0
@@ -1424,6 +1432,8 @@ class TaichiSolver:
                 nb = self._sync(split, nb)
                 if me == 0:
                     self._middle(lane)
+                if me == split:  # the second thread, or the only one
+                    self._contact_columns(lane)
                 nb = self._sync(split, nb)
                 self._halves(lane, me, split, 1)
                 nb = self._sync(split, nb)
