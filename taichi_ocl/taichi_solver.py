@@ -264,6 +264,7 @@ class TaichiSolver:
         self.sec_d.from_numpy(np.array([sec.droppers for sec in secs], dtype=np.int32))
         self.sec_x.from_numpy(np.array([(sec.x0, sec.x1) for sec in secs], dtype=float))
         self.sec_service_end.from_numpy(np.array([sec.service[1] for sec in secs], dtype=float))
+        self.sec_first = np.array([sec.rows[0] for sec in secs]) + PAD  # first padded rows
         always = np.zeros(self.nsec, dtype=np.int32)
         for d in model.load_dof:
             for sec in secs:
@@ -401,13 +402,12 @@ class TaichiSolver:
         front = np.zeros((L, self.nsec), dtype=np.int32)
         frozen_at = np.full((L, self.nsec), -1, dtype=np.int32)
         srows = np.zeros((L, 1))
-        first = np.array([sec.rows[0] for sec in self.model.sections]) + PAD
         restored = np.zeros(L, dtype=np.int32)  # the scheduling comes with the state
         for lane, s in enumerate(states):
             if s.schedule is not None and len(s.schedule["active"]) == self.nsec:
                 sch = s.schedule
                 active[lane], fresh[lane] = sch["active"], sch["fresh"]
-                front[lane] = np.where(sch["front"] > 0, sch["front"] + first, 0)
+                front[lane] = np.where(sch["front"] > 0, sch["front"] + self.sec_first, 0)
                 frozen_at[lane] = sch["frozen_at"]
                 status[lane, 5] = int(sch["section_steps"])
                 srows[lane] = float(sch["row_steps"])
@@ -462,8 +462,7 @@ class TaichiSolver:
     def fronts(self, lane: int = 0) -> np.ndarray:
         """Per section: how many of its rows an entering section is stepped on (0: all rows)."""
         front = self.front.to_numpy()[lane, : self.nsec]
-        first = np.array([sec.rows[0] for sec in self.model.sections]) + PAD
-        return np.where(front > 0, front - first, 0)
+        return np.where(front > 0, front - self.sec_first, 0)
 
     def cut_shares(self, lane: int = 0) -> np.ndarray:
         """Per section: the share of its rows above the interface of the cut in use."""
