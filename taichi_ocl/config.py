@@ -527,6 +527,12 @@ class SolverConfig:
         "section are swept at once (a twisted factorisation; the results are the same as with "
         "1). More than 2 are not used by one run. Default: what the Taichi runtime has", None,
         lo=1)
+    adaptive_threads: bool = param(
+        "", "with two threads, choose one or two launch by launch (about every 0.04 s) from the "
+        "measured step times and the load other processes put on the cores: two threads wait "
+        "for each other at spin barriers, which collapses when another process wants a core "
+        "(the results are the same either way). false: always the two threads (benchmarks)",
+        True)
 
 
 @dataclass(frozen=True, kw_only=True)

@@ -4,7 +4,9 @@ Layout (n = samples, m = time steps + 1, P = pantographs)::
 
     /                     attrs: format, code_version, backend, complete, message,
                                  configuration (JSON of the resolved case), solver (JSON),
-                                 wall_time_s, step_threads (1, or 2: a split step)
+                                 wall_time_s, step_threads (1, or 2: a split step),
+                                 steps_one_thread, steps_two_threads, two_thread_yields
+                                 (how the launches were run: machine load, not results)
     /time                 (n,)        s
     /pantographs/position (n, P)      m      contact_force (n, P) N (all wires)
                 /channel_force (n, P, 2) N, channel_section (n, P, 2): force on each contact

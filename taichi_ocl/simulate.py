@@ -216,6 +216,9 @@ def _finish(rec: _Recorder, complete: bool, message: str, wall: float, stepping:
             writer.f["sections"].attrs["row_steps"] = float(rec.extras["row_steps"])
         if "threads" in rec.extras:
             writer.f.attrs["step_threads"] = int(rec.extras["threads"])
+        for key in ("steps_one_thread", "steps_two_threads", "two_thread_yields"):
+            if key in rec.extras:
+                writer.f.attrs[key] = int(rec.extras[key])
         writer.close(complete, message, stats, wall, per_section)
     return results
 
@@ -383,11 +386,13 @@ class TaichiStepper:
 
     def report(self) -> dict:
         """How the sections were scheduled (frozen sections, section-steps and row-steps done), how many
-        threads swept each step and how many sections read an identical one's matrices."""
+        threads the step could use, how many steps ran on one and on two (``threads`` module) and
+        how many sections read an identical one's matrices."""
         return {"frozen_sections": self.solver.frozen_sections(),
                 "section_steps": self.solver.section_steps(),
                 "row_steps": self.solver.row_steps(),
                 "threads": 2 if self.solver.split else 1,
+                **self.solver.thread_choice.report(),
                 "shared_sections": self.solver.shared_sections}
 
 

@@ -35,6 +35,8 @@ through a 2 x 2 block.
 """
 
 
+import time
+
 import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
@@ -47,6 +49,8 @@ from .model import Model
 from .pantograph import MAX_LEVELS
 from .recording import sample_columns
 from .reference import State, initial_state
+from .threads import SPIN_YIELD, ThreadChoice
+from .transfer import FieldTransfer
 
 MAX_ACTIVE = 96  #: slack droppers plus contacting pantograph channels handled in one step
 NCH = 2  #: contact channels per pantograph (two wires in an overlap)
@@ -200,15 +204,15 @@ class TaichiSolver:
         self.rho, self.mu, self.sinv = lvec(MAX_ACTIVE), lvec(MAX_ACTIVE), lvec(MAX_ACTIVE)
         self.soff = lvec(MAX_ACTIVE)
         # per lane: [step, error code, error step, max iterations, samples in buffer,
-        #            section-steps done]
-        self.status = livec(6)
-        self.go = ivec(lanes)  # thread 0's word to thread 1: step (1) or not (0)
-        self.bar = ivec(1)  # the barrier counter of a split step
+        #            section-steps done, the launch ended early: two threads gave up]
+        self.status = livec(7)
+        self.go = ivec(lanes)  # thread 0's word to thread 1: step (1), not (0), give up (2)
+        self.bar = ivec(2)  # a split step's barrier counter; 1 once a barrier spun too long
         # shared scalars: alpha, dt, beta dt^2, gamma dt, beta, gamma, strain distance,
         # freeze displacement, freeze velocity, freeze distance behind (-1: off);
-        # max_iterations, schedule, split (two threads per step), freeze out of service
+        # max_iterations, schedule, freeze out of service
         self.prm = vec(10)
-        self.iprm = ivec(4)
+        self.iprm = ivec(3)
         # per lane scalars: kc; bilateral, sample_every, n_steps
         self.lprm = lvec(1)
         self.liprm = livec(3)
@@ -223,6 +227,16 @@ class TaichiSolver:
         self.sup = ivec(self.n_sup)
         self.samples = ti.field(f64, shape=(nl_, chunk_steps + 1, self.layout.width))
         self.fc_steps = ti.field(f64, shape=(nl_, chunk_steps + 1, p1))
+        # one launch for all set-up data, one each way for the states, one for a chunk's output
+        self._catenary_io = self._lanes_io = None  # made on the first bind, from what it sets
+        self._catenary = None  # the shared_signature of the catenary data in the fields
+        states = self._state_fields()
+        self._state_io = FieldTransfer(list(states.values()))
+        self._state_shapes = {name: (s.shape, np.float64 if s.is_float else np.int32)
+                              for name, s in zip(states, self._state_io.slots, strict=True)}
+        self._output_io = FieldTransfer([self.samples, self.fc_steps])
+        self._status_io = FieldTransfer([self.status])
+        self._status = np.zeros((nl_, 7), dtype=np.int32)  # as of the last launch
 
     def bind(self, models: Model | list[Model]) -> None:
         """Load the models' data into the fields (the compiled kernels are reused)."""
@@ -236,6 +250,21 @@ class TaichiSolver:
                                  "step and outputs of lane 0, so it cannot join the batch")
         self.models = models
         self.model = model = models[0]
+        sol = model.case.run.solver
+        self.split = split_step(self.lanes, sol.threads)
+        self.thread_choice = ThreadChoice(self.split, sol.adaptive_threads)
+        self.spin_yield = SPIN_YIELD
+        if sig != self._catenary:  # a speed sweep, say, keeps the catenary's factor and columns
+            self._bind_catenary(model)
+            self._catenary = sig
+        up = self._lane_parameters(models)
+        if self._lanes_io is None:
+            self._lanes_io = FieldTransfer(list(up))
+        self._lanes_io.upload([up[f] for f in self._lanes_io.fields])
+
+    def _bind_catenary(self, model: Model) -> None:
+        """What the lanes share: the operators' bands and factors, the sections, the droppers
+        and their columns, the output probes and the solver settings (one launch)."""
         h = model.hht
         d0 = effective_matrix(model)
         blocks = [sec.rows for sec in model.sections]
@@ -244,90 +273,92 @@ class TaichiSolver:
         bands = [banded.sym_band(model.mass), banded.sym_band(model.stiffness),
                  banded.sym_band(model.damping), fwd, bwd, rf, rb]
         packed, shifts = banded.pack_sections(bands, blocks)
+        up = {}  # field -> its array, all uploaded in one launch (``transfer``)
         for field, arr in zip((self.mband, self.kband, self.cband, self.fwd, self.bwd, self.rf,
                                self.rb), packed, strict=True):
-            field.from_numpy(arr)
-        self.mshift.from_numpy(shifts.astype(np.int32))
+            up[field] = arr
+        up[self.mshift] = shifts
         first = shifts + np.array([r0 for r0, _ in blocks])  # packed first row of each section
         self.shared_sections = len(blocks) - len(np.unique(first))  # read another's rows
-        self.tw.from_numpy(iface)
-        self.sec_m.from_numpy(mids.astype(np.int32))
+        up[self.tw], up[self.sec_m] = iface, mids
         fixed = np.zeros(self.n + 2 * PAD, dtype=np.int32)
         fixed[model.fixed + PAD] = 1
-        self.fixed.from_numpy(fixed)
-        self.xs.from_numpy(model.stations.x)
-        self.v0.from_numpy(model.static.contact_v)
-        self.th0.from_numpy(model.static.contact_theta)
+        up[self.fixed] = fixed
+        up[self.xs], up[self.v0] = model.stations.x, model.static.contact_v
+        up[self.th0] = model.static.contact_theta
         secs = model.sections
-        self.sec_r.from_numpy(np.array([sec.rows for sec in secs], dtype=np.int32))
-        self.sec_st.from_numpy(np.array([sec.stations for sec in secs], dtype=np.int32))
-        self.sec_d.from_numpy(np.array([sec.droppers for sec in secs], dtype=np.int32))
-        self.sec_x.from_numpy(np.array([(sec.x0, sec.x1) for sec in secs], dtype=float))
-        self.sec_service_end.from_numpy(np.array([sec.service[1] for sec in secs], dtype=float))
+        up[self.sec_r] = np.array([sec.rows for sec in secs])
+        up[self.sec_st] = np.array([sec.stations for sec in secs])
+        up[self.sec_d] = np.array([sec.droppers for sec in secs])
+        up[self.sec_x] = np.array([(sec.x0, sec.x1) for sec in secs], dtype=float)
+        up[self.sec_service_end] = np.array([sec.service[1] for sec in secs], dtype=float)
         self.sec_first = np.array([sec.rows[0] for sec in secs]) + PAD  # first padded rows
         always = np.zeros(self.nsec, dtype=np.int32)
         for d in model.load_dof:
             for sec in secs:
                 if sec.rows[0] <= d < sec.rows[1]:
                     always[sec.index] = 1
-        self.sec_always.from_numpy(always)
-        if self.nd:
-            self.d_cw.from_numpy(model.dropper_cw.astype(np.int32))
-            self.d_mw.from_numpy(model.dropper_mw.astype(np.int32))
-            self.d_kd.from_numpy(model.dropper_kd)
-            self.d_cd.from_numpy(model.dropper_cd)
-            self.d_f0.from_numpy(model.dropper_f0)
-            d_sec = np.zeros(self.nd, dtype=np.int32)
-            for sec in secs:
-                d_sec[sec.droppers[0]:sec.droppers[1]] = sec.index
-            self.d_sec.from_numpy(d_sec)
-            self._dropper_columns(d0)
-        for i in range(self.nl):
-            self.l_dof[i] = int(model.load_dof[i])
-            self.l_kind[i] = int(model.load_kind[i])
+        up[self.sec_always] = always
+        nd1 = max(self.nd, 1)
+        d_sec = np.zeros(nd1, dtype=np.int32)
+        for sec in secs:
+            d_sec[sec.droppers[0]:sec.droppers[1]] = sec.index
+        up[self.d_sec] = d_sec
+        for field, arr in ((self.d_cw, model.dropper_cw), (self.d_mw, model.dropper_mw),
+                           (self.d_kd, model.dropper_kd), (self.d_cd, model.dropper_cd),
+                           (self.d_f0, model.dropper_f0)):
+            up[field] = _padded(arr, (nd1,))
+        up[self.dwin], up[self.dlo], up[self.dhi] = self._dropper_columns(d0)
+        nl1 = max(self.nl, 1)
+        up[self.l_dof] = _padded(model.load_dof, (nl1,))
+        up[self.l_kind] = _padded(model.load_kind, (nl1,))
         sol = model.case.run.solver
-        self.prm.from_numpy(np.array([h.alpha, h.dt, h.beta * h.dt**2, h.gamma * h.dt, h.beta,
-                                      h.gamma, model.strain_distance, sol.freeze_displacement_m,
-                                      sol.freeze_velocity_m_s,
-                                      -1.0 if sol.freeze_behind_m is None else sol.freeze_behind_m]))
-        self.split = split_step(self.lanes, sol.threads)
-        self.iprm.from_numpy(np.array([model.max_iterations, 1 if sol.schedule_sections else 0,
-                                       1 if self.split else 0,
-                                       1 if sol.freeze_out_of_service else 0], dtype=np.int32))
-        lprm = np.zeros((self.lanes, 1))
-        liprm = np.zeros((self.lanes, 3), dtype=np.int32)
-        p1 = max(self.np_, 1)
-        px0, pvel = np.zeros((self.lanes, p1)), np.zeros((self.lanes, p1))
+        up[self.prm] = np.array([h.alpha, h.dt, h.beta * h.dt**2, h.gamma * h.dt, h.beta, h.gamma,
+                                 model.strain_distance, sol.freeze_displacement_m,
+                                 sol.freeze_velocity_m_s,
+                                 -1.0 if sol.freeze_behind_m is None else sol.freeze_behind_m])
+        up[self.iprm] = np.array([model.max_iterations, 1 if sol.schedule_sections else 0,
+                                  1 if sol.freeze_out_of_service else 0])
+        up.update(self._probes())
+        if self._catenary_io is None:
+            self._catenary_io = FieldTransfer(list(up))
+        self._catenary_io.upload([up[f] for f in self._catenary_io.fields])
+
+    def _lane_parameters(self, models: list[Model]) -> dict:
+        """Per lane: pantographs, speeds, load parameters, contact stiffness, counters."""
+        L, p1, nl1 = self.lanes, max(self.np_, 1), max(self.nl, 1)
+        mats = {f: np.zeros((L, p1, 3, 3)) for f in (self.pm, self.pk, self.pc)}
+        up = {**mats, self.pload: np.zeros((L, p1, 3)), self.l_par: np.zeros((L, nl1, 4)),
+              self.low: np.zeros((L, p1), dtype=np.int32), self.lprm: np.zeros((L, 1)),
+              self.liprm: np.zeros((L, 3), dtype=np.int32)}
+        for f in (self.c_up, self.c_down, self.head_base, self.px0, self.pvel):
+            up[f] = np.zeros((L, p1))
         for lane, m in enumerate(models):
             for i, p in enumerate(m.pantographs):
-                self.pm[lane, i] = p.mass.tolist()
-                self.pk[lane, i] = p.stiffness.tolist()
-                self.pc[lane, i] = p.damping.tolist()
-                self.pload[lane, i] = p.load.tolist()
-                self.c_up[lane, i], self.c_down[lane, i] = p.roof_damping_up, p.roof_damping_down
-                self.head_base[lane, i] = m.head_base[i]
-                self.low[lane, i] = p.lowest
-            px0[lane, : self.np_] = m.panto_x0
-            pvel[lane, : self.np_] = m.panto_speed
+                up[self.pm][lane, i], up[self.pk][lane, i] = p.mass, p.stiffness
+                up[self.pc][lane, i], up[self.pload][lane, i] = p.damping, p.load
+                up[self.c_up][lane, i] = p.roof_damping_up
+                up[self.c_down][lane, i] = p.roof_damping_down
+                up[self.head_base][lane, i] = m.head_base[i]
+                up[self.low][lane, i] = p.lowest
+            up[self.px0][lane, : self.np_] = m.panto_x0
+            up[self.pvel][lane, : self.np_] = m.panto_speed
             for i in range(self.nl):
-                self.l_par[lane, i] = m.load_params[i].tolist()
-            lprm[lane] = m.contact_stiffness
-            liprm[lane] = 1 if m.bilateral else 0, m.sample_every, m.n_steps
-        self.px0.from_numpy(px0)
-        self.pvel.from_numpy(pvel)
-        self.lprm.from_numpy(lprm)
-        self.liprm.from_numpy(liprm)
-        self._setup_probes()
+                up[self.l_par][lane, i] = m.load_params[i]
+            up[self.lprm][lane] = m.contact_stiffness
+            up[self.liprm][lane] = 1 if m.bilateral else 0, m.sample_every, m.n_steps
+        return up
 
     # ------------------------------------------------------------------ setup helpers
 
-    def _dropper_columns(self, d0: sp.csr_matrix) -> None:
+    def _dropper_columns(self, d0: sp.csr_matrix) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """D0^-1 w_d on a window around every dropper, section by section (D0 is block
-        diagonal, so each section's droppers are solved with its own block)."""
+        diagonal, so each section's droppers are solved with its own block): the windows and
+        their first and last rows."""
         m = self.model
         nd, n, hw, wl = m.n_droppers, self.n, self.half_width, self.wlen
-        win = np.zeros((nd, wl))
-        lo = np.zeros(nd, dtype=np.int32)
+        win = np.zeros((max(nd, 1), wl))
+        lo = np.zeros(max(nd, 1), dtype=np.int32)
         d0 = d0.tocsr()
         for sec in m.sections:
             (r0, r1), (a, b) = sec.rows, sec.droppers
@@ -345,138 +376,132 @@ class TaichiSolver:
                     lo[d] = max(0, min(row - hw, n - wl))
                     g0, g1 = max(lo[d], r0), min(lo[d] + wl, r1)  # the rest is exactly zero
                     win[d, g0 - lo[d]:g1 - lo[d]] = z[g0 - r0:g1 - r0, j]
-        self.dwin.from_numpy(win)
-        self.dlo.from_numpy(lo)
-        self.dhi.from_numpy(lo + wl)
+        return win, lo, lo + wl
 
-    def _setup_probes(self) -> None:
+    def _probes(self) -> dict:
+        """Output points and strain points (DOFs and Hermite shape values), recorded droppers
+        and supports."""
         m = self.model
-        for i, p in enumerate(list(m.probes) + list(m.strain_probes)):
-            self.pr_dof[i] = [int(d) for d in p.dofs()]
-            self.pr_n[i] = hermite_shape(p.xi, p.h).tolist()
-            self.pr_nx[i] = hermite_shape_dx(p.xi, p.h).tolist()
-            self.pr_nxx[i] = hermite_shape_dxx(p.xi, p.h).tolist()
-        for i, d in enumerate(m.recorded_droppers):
-            self.rec_drop[i] = int(d)
-        for i, d in enumerate(m.support_cw):
-            self.sup[i] = int(d)
+        probes = list(m.probes) + list(m.strain_probes)
+        k = max(len(probes), 1)
+        up = {self.pr_dof: np.zeros((k, 4), dtype=np.int32)}
+        for f in (self.pr_n, self.pr_nx, self.pr_nxx):
+            up[f] = np.zeros((k, 4))
+        for i, p in enumerate(probes):
+            up[self.pr_dof][i] = p.dofs()
+            up[self.pr_n][i] = hermite_shape(p.xi, p.h)
+            up[self.pr_nx][i] = hermite_shape_dx(p.xi, p.h)
+            up[self.pr_nxx][i] = hermite_shape_dxx(p.xi, p.h)
+        up[self.rec_drop] = _padded(m.recorded_droppers, (max(self.n_rec_drop, 1),))
+        up[self.sup] = _padded(m.support_cw, (max(self.n_sup, 1),))
+        return up
 
     # ------------------------------------------------------------------ state transfer
+
+    def _state_fields(self) -> dict:
+        """The fields that hold the lanes' states and scheduling, by name (one transfer)."""
+        return {"v": self.v, "vd": self.vd, "a": self.a, "g": self.g, "q": self.q,
+                "qd": self.qd, "qa": self.qa, "qg": self.qg, "down": self.down,
+                "slack": self.slack, "contact": self.contact, "status": self.status,
+                "active": self.active, "fresh": self.fresh, "front": self.front,
+                "front_next": self.front_next, "cut": self.cut, "srows": self.srows,
+                "frozen_at": self.frozen_at, "fx": self.fx, "x": self.x, "vt": self.vt,
+                "vdt": self.vdt, "restored": self.restored}
 
     def load_state(self, state: State | list[State]) -> None:
         """Set the state of every lane (one State per lane, or one for a single lane)."""
         states = [state] if isinstance(state, State) else list(state)
         if len(states) != self.lanes:
             raise ValueError(f"{len(states)} states for {self.lanes} lanes")
-        n, pad, L = self.n, PAD, self.lanes
-        for field, name in ((self.v, "v"), (self.vd, "vd"), (self.a, "a"), (self.g, "g")):
-            buf = np.zeros((L, n + 2 * pad))
-            for lane, s in enumerate(states):
-                buf[lane, pad:pad + n] = getattr(s, name)[:n]
-            field.from_numpy(buf)
-        slack = np.zeros((L, max(self.nd, 1)), dtype=np.int32)
-        status = np.zeros((L, 6), dtype=np.int32)
-        p1 = max(self.np_, 1)
-        contact = np.zeros((L, p1 * NCH), dtype=np.int32)
-        active = np.zeros((L, self.nsec), dtype=np.int32)
+        n, pad = self.n, PAD
+        names = self._state_fields()
+        # zeros where nothing is set: a fresh section's rows read zeros
+        up = {name: np.zeros(shape) if np.issubdtype(dtype, np.floating)
+              else np.zeros(shape, dtype=np.int32)
+              for name, (shape, dtype) in self._state_shapes.items()}
+        up["frozen_at"][:] = -1
         for lane, s in enumerate(states):
-            for p in range(self.np_):
-                sl = slice(n + MAX_LEVELS * p, n + MAX_LEVELS * (p + 1))
-                self.q[lane, p] = s.v[sl].tolist()
-                self.qd[lane, p] = s.vd[sl].tolist()
-                self.qa[lane, p] = s.a[sl].tolist()
-                self.qg[lane, p] = s.g[sl].tolist()
-                self.down[lane, p] = int(s.flags.damper_down[p])
-            contact[lane, : self.np_ * NCH] = s.flags.contact.reshape(-1).astype(np.int32)
-            slack[lane, : self.nd] = s.flags.slack.astype(np.int32)
-            status[lane] = s.step, 0, -1, 0, 0, 0
+            for name, q in (("v", "q"), ("vd", "qd"), ("a", "qa"), ("g", "qg")):
+                up[name][lane, pad:pad + n] = getattr(s, name)[:n]  # catenary, then pantographs
+                up[q][lane, : self.np_] = getattr(s, name)[n:n + MAX_LEVELS * self.np_].reshape(
+                    self.np_, MAX_LEVELS)
+            up["down"][lane, : self.np_] = s.flags.damper_down
+            up["contact"][lane, : self.np_ * NCH] = s.flags.contact.reshape(-1)
+            up["slack"][lane, : self.nd] = s.flags.slack
+            up["status"][lane] = s.step, 0, -1, 0, 0, 0, 0
             # a section in motion is active; the kernel activates the others when a
             # pantograph comes near, and freezes them when they come to rest
             for sec in self.model.sections:
                 r0, r1 = sec.rows
                 if np.any(s.v[r0:r1]) or np.any(s.vd[r0:r1]) or np.any(s.a[r0:r1]):
-                    active[lane, sec.index] = 1
-        self.slack.from_numpy(slack)
-        self.contact.from_numpy(contact)
-        fresh = (1 - active).astype(np.int32)
-        front = np.zeros((L, self.nsec), dtype=np.int32)
-        frozen_at = np.full((L, self.nsec), -1, dtype=np.int32)
-        srows = np.zeros((L, 1))
-        restored = np.zeros(L, dtype=np.int32)  # the scheduling comes with the state
-        for lane, s in enumerate(states):
+                    up["active"][lane, sec.index] = 1
+            up["fresh"][lane] = 1 - up["active"][lane]
             if s.schedule is not None and len(s.schedule["active"]) == self.nsec:
-                sch = s.schedule
-                active[lane], fresh[lane] = sch["active"], sch["fresh"]
-                front[lane] = np.where(sch["front"] > 0, sch["front"] + self.sec_first, 0)
-                frozen_at[lane] = sch["frozen_at"]
-                status[lane, 5] = int(sch["section_steps"])
-                srows[lane] = float(sch["row_steps"])
-                restored[lane] = 1
-        self.status.from_numpy(status)
-        self.active.from_numpy(active)
-        self.fresh.from_numpy(fresh)
-        self.front.from_numpy(front)
-        self.front_next.from_numpy(front)
-        self.cut.from_numpy(np.zeros((L, self.nsec), dtype=np.int32))
-        self.srows.from_numpy(srows)
-        self.frozen_at.from_numpy(frozen_at)
-        for field in (self.fx, self.x, self.vt, self.vdt):  # a fresh section's rows read zeros
-            field.from_numpy(np.zeros((L, n + 2 * pad)))
-        self.restored.from_numpy(restored)
+                sch = s.schedule  # the scheduling comes with the state
+                up["active"][lane], up["fresh"][lane] = sch["active"], sch["fresh"]
+                up["front"][lane] = np.where(sch["front"] > 0, sch["front"] + self.sec_first, 0)
+                up["frozen_at"][lane] = sch["frozen_at"]
+                up["status"][lane, 5] = int(sch["section_steps"])
+                up["srows"][lane] = float(sch["row_steps"])
+                up["restored"][lane] = 1
+        up["front_next"] = up["front"].copy()
+        self._state_io.upload([up[name] for name in names])
+        self._status = up["status"].copy()
         self._locate_all()
+
+    def _lane_state(self) -> dict:
+        """Every lane's state and scheduling arrays, by name (one launch)."""
+        return dict(zip(self._state_fields(), self._state_io.download(), strict=True))
 
     def state(self, lane: int = 0) -> State:
         """Copy one lane's current state back to numpy (for checks and checkpoints)."""
         from .reference import Flags
-        n, npn = self.n, self.np_
+        n, npn, ns = self.n, self.np_, self.nsec
         sl = slice(PAD, PAD + n)
-
-        def panto(field):
-            return field.to_numpy()[lane, :npn].ravel()
-
-        flags = Flags(self.slack.to_numpy()[lane, : self.nd].astype(bool),
-                      self.contact.to_numpy()[lane, : npn * NCH].reshape(npn, NCH).astype(bool),
-                      self.down.to_numpy()[lane, :npn].astype(bool))
-        ns = self.nsec
-        schedule = {"active": self.active.to_numpy()[lane, :ns].copy(),
-                    "fresh": self.fresh.to_numpy()[lane, :ns].copy(),
-                    "front": self.fronts(lane), "frozen_at": self.frozen_at.to_numpy()[lane, :ns].copy(),
-                    "section_steps": np.int64(self.section_steps(lane)),
-                    "row_steps": np.float64(self.row_steps(lane))}
-        return State(int(self.status[lane, 0]),
-                     *(np.concatenate([f.to_numpy()[lane, sl], panto(q)])
-                       for f, q in ((self.v, self.q), (self.vd, self.qd), (self.a, self.qa),
-                                    (self.g, self.qg))),
+        arr = self._lane_state()
+        flags = Flags(arr["slack"][lane, : self.nd].astype(bool),
+                      arr["contact"][lane, : npn * NCH].reshape(npn, NCH).astype(bool),
+                      arr["down"][lane, :npn].astype(bool))
+        front = arr["front"][lane, :ns]
+        schedule = {"active": arr["active"][lane, :ns].copy(),
+                    "fresh": arr["fresh"][lane, :ns].copy(),
+                    "front": np.where(front > 0, front - self.sec_first, 0),
+                    "frozen_at": arr["frozen_at"][lane, :ns].copy(),
+                    "section_steps": np.int64(arr["status"][lane, 5]),
+                    "row_steps": np.float64(arr["srows"][lane, 0])}
+        return State(int(arr["status"][lane, 0]),
+                     *(np.concatenate([arr[name][lane, sl], arr[q][lane, :npn].ravel()])
+                       for name, q in (("v", "q"), ("vd", "qd"), ("a", "qa"), ("g", "qg"))),
                      flags, schedule=schedule)
 
     def active_sections(self, lane: int = 0) -> np.ndarray:
         """Which sections are being stepped (0/1 per section)."""
-        return self.active.to_numpy()[lane, : self.nsec].copy()
+        return self._lane_state()["active"][lane, : self.nsec].copy()
 
     def frozen_sections(self, lane: int = 0) -> dict[int, int]:
         """{section: step of its last freeze} for the sections frozen since the state was loaded
         (a frozen section a later train reaches is stepped again)."""
-        at = self.frozen_at.to_numpy()[lane, : self.nsec]
+        at = self._lane_state()["frozen_at"][lane, : self.nsec]
         return {int(k): int(v) for k, v in enumerate(at) if v >= 0}
 
     def fronts(self, lane: int = 0) -> np.ndarray:
         """Per section: how many of its rows an entering section is stepped on (0: all rows)."""
-        front = self.front.to_numpy()[lane, : self.nsec]
+        front = self._lane_state()["front"][lane, : self.nsec]
         return np.where(front > 0, front - self.sec_first, 0)
 
     def cut_shares(self, lane: int = 0) -> np.ndarray:
         """Per section: the share of its rows above the interface of the cut in use."""
-        return np.asarray(self.cuts)[self.cut.to_numpy()[lane, : self.nsec]]
+        return np.asarray(self.cuts)[self._lane_state()["cut"][lane, : self.nsec]]
 
     def section_steps(self, lane: int = 0) -> int:
         """Section-steps done since the state was loaded (an entering section stepped on part
         of its rows counts as one)."""
-        return int(self.status[lane, 5])
+        return int(self._status[lane, 5])
 
     def row_steps(self, lane: int = 0) -> float:
         """Row-steps done since the state was loaded (the measure of the scheduling: an entering
         section counts only the rows it was stepped on)."""
-        return float(self.srows[lane, 0])
+        return float(self._lane_state()["srows"][lane, 0])
 
     # ------------------------------------------------------------------ kernel helpers
 
@@ -1302,7 +1327,7 @@ class TaichiSolver:
             # service and cannot reach its wire)
             if self.active[lane, s] == 1 and self.iprm[1] == 1 and self.sec_always[s] == 0:
                 gone = 0
-                if self.iprm[3] == 1:
+                if self.iprm[2] == 1:
                     gone = self._out_of_service(lane, s, t1)
                 if gone == 1 or self._near(lane, s, t1) == 0:
                     vmax = ti.max(self.sec_vmax[lane, 2 * s], self.sec_vmax[lane, 2 * s + 1])
@@ -1381,15 +1406,20 @@ class TaichiSolver:
         return total
 
     @ti.func
-    def _sync(self, split: ti.i32, count: ti.i32) -> ti.i32:
+    def _sync(self, split: ti.i32, count: ti.i32, spin_yield: ti.i32) -> ti.i32:
         """Barrier of the two threads of a split step (a spin on an atomic counter; Taichi has no
-        barrier in CPU kernels). Returns the barriers passed. No-op when not split."""
+        barrier in CPU kernels). Returns the barriers passed. No-op when not split. A wait of
+        more than ``spin_yield`` polls (SPIN_YIELD) means the partner thread lost its core to
+        another process: the flag makes thread 0 end the launch at the next step (``threads``)."""
         out = count
         if split == 1:
             ti.atomic_add(self.bar[0], 1)
             target = 2 * (count + 1)
+            polls = 0
             while ti.atomic_add(self.bar[0], 0) < target:
-                pass
+                polls += 1
+                if polls == spin_yield:
+                    self.bar[1] = 1
             out = count + 1
         return out
 
@@ -1407,8 +1437,11 @@ class TaichiSolver:
                     self._update_half(lane, half)
 
     @ti.func
-    def _run(self, lane: ti.i32, me: ti.i32, split: ti.i32, n_steps: ti.i32):
-        """Up to n_steps steps of one lane by thread ``me`` of 1 (split = 0) or 2 (split = 1).
+    def _run(self, lane: ti.i32, me: ti.i32, split: ti.i32, k0: ti.i32, n_steps: ti.i32,
+             spin_yield: ti.i32):
+        """Steps k0 .. n_steps - 1 of the launch's buffer, of one lane, by thread ``me`` of 1
+        (split = 0) or 2 (split = 1); two threads stop early, at a step boundary, once a barrier
+        spun too long (status column 6 says so).
 
         Split: each thread sweeps its half of every stepped section (the twisted factor); thread
         0 alone does the serial parts (loads, interfaces, the constraints, freezes, output)
@@ -1417,30 +1450,38 @@ class TaichiSolver:
         nb = 0
         it = 0
         if me == 0:
-            self.status[lane, 4] = 0
-        for k in range(n_steps):
+            self.status[lane, 6] = 0
+            if k0 == 0:
+                self.status[lane, 4] = 0
+        for k in range(k0, n_steps):
             if me == 0:
                 go = 0
                 if self.status[lane, 1] == 0 and self.status[lane, 0] < self.liprm[lane, 2]:
                     go = 1
-                    self._prologue(lane)
+                    if split == 1 and self.bar[1] == 1:
+                        go = 2
+                        self.status[lane, 6] = 1
+                    else:
+                        self._prologue(lane)
                 self.go[lane] = go
-            nb = self._sync(split, nb)
+            nb = self._sync(split, nb, spin_yield)
+            if self.go[lane] == 2:
+                break
             if self.go[lane] == 1:
                 self._halves(lane, me, split, 0)
-                nb = self._sync(split, nb)
+                nb = self._sync(split, nb, spin_yield)
                 if me == 0:
                     self._middle(lane)
                 if me == split:  # the second thread, or the only one
                     self._contact_columns(lane)
-                nb = self._sync(split, nb)
+                nb = self._sync(split, nb, spin_yield)
                 self._halves(lane, me, split, 1)
-                nb = self._sync(split, nb)
+                nb = self._sync(split, nb, spin_yield)
                 if me == 0:
                     it = self._constraints(lane)
-                nb = self._sync(split, nb)
+                nb = self._sync(split, nb, spin_yield)
                 self._halves(lane, me, split, 2)
-                nb = self._sync(split, nb)
+                nb = self._sync(split, nb, spin_yield)
                 if me == 0:
                     self._epilogue(lane)
                     for p in range(self.np_):
@@ -1450,8 +1491,9 @@ class TaichiSolver:
                         self.status[lane, 4] += 1
 
     @ti.kernel
-    def _advance(self, n_steps: ti.i32):
-        """Advance every lane up to n_steps (a lane stops at its own end or on an error)."""
+    def _advance(self, k0: ti.i32, n_steps: ti.i32, split: ti.i32, spin_yield: ti.i32):
+        """Advance every lane by the launch buffer's steps k0 .. n_steps - 1 (a lane stops at its
+        own end or on an error); ``split``: one lane's step on two threads."""
         # Taichi's CPU backend hands a parallel loop out in blocks of CPU_BLOCK iterations
         # (loop_config(block_dim) is not honoured there), so worker w is iteration w * CPU_BLOCK:
         # one per block, the blocks spread over the threads. Several lanes: a worker per lane.
@@ -1462,9 +1504,8 @@ class TaichiSolver:
                 lane, me = w, 0
                 if ti.static(self.lanes == 1):
                     lane, me = 0, w
-                split = self.iprm[2]
                 if me == 0 or split == 1:
-                    self._run(lane, me, split, n_steps)
+                    self._run(lane, me, split, k0, n_steps, spin_yield)
 
     @ti.kernel
     def _record_now(self):
@@ -1494,7 +1535,7 @@ class TaichiSolver:
         """(first sample row, contact forces) of every lane at its current step."""
         self._contact_force_now()
         self._record_now()
-        samples, fc = self.samples.to_numpy(), self.fc_steps.to_numpy()
+        samples, fc = self._output_io.download()
         return [(samples[lane, :1].copy(), fc[lane, :1, : self.np_].copy())
                 for lane in range(self.lanes)]
 
@@ -1506,12 +1547,26 @@ class TaichiSolver:
         """Advance every lane up to n_steps; (samples, per-step contact forces) of each lane."""
         if n_steps > self.chunk_steps:
             raise ValueError("n_steps exceeds the buffer")
-        start = self.status.to_numpy()[:, 0].copy()
-        if self.split:
-            self.bar[0] = 0
-        self._advance(n_steps)
-        status = self.status.to_numpy()
-        samples, fc = self.samples.to_numpy(), self.fc_steps.to_numpy()
+        status = self._status
+        start = status[:, 0].copy()
+        choice, k = self.thread_choice, 0
+        while True:  # launches on one thread or two, chosen by measured times (bit for bit alike)
+            threads, m = choice.launch(n_steps - k)
+            if threads == 2:
+                self.bar.fill(0)
+            t0 = time.perf_counter()
+            self._advance(k, k + m, 1 if threads == 2 else 0, self.spin_yield)
+            seconds = time.perf_counter() - t0
+            before, status = status, self._status_io.download()[0]
+            self._status = status
+            gave_up = bool(status[0, 6])
+            done = int(status[0, 0] - before[0, 0])
+            choice.record(threads, done, seconds, gave_up)
+            k = k + done if gave_up else k + m
+            stopped = status[0, 1] != 0 or status[0, 0] >= self.models[0].n_steps
+            if k >= n_steps or (self.lanes == 1 and stopped):
+                break
+        samples, fc = self._output_io.download()
         out = []
         for lane in range(self.lanes):
             done = int(status[lane, 0] - start[lane])
@@ -1522,7 +1577,7 @@ class TaichiSolver:
     def lane_error(self, lane: int) -> tuple[int, int]:
         """(code, step): 1 = too many active constraints, 2 = states did not settle, 3 = stopped
         from outside, 4 = contact with a section that was not being stepped."""
-        return int(self.status[lane, 1]), int(self.status[lane, 2])
+        return int(self._status[lane, 1]), int(self._status[lane, 2])
 
     @property
     def error(self) -> tuple[int, int]:
@@ -1530,12 +1585,12 @@ class TaichiSolver:
 
     def stop_lane(self, lane: int) -> None:
         """Stop stepping a lane (code 3): its trouble was found outside the kernel."""
-        if int(self.status[lane, 1]) == 0:
-            self.status[lane, 1] = 3
-            self.status[lane, 2] = int(self.status[lane, 0])
+        if int(self._status[lane, 1]) == 0:
+            self._status[lane, 1:3] = 3, self._status[lane, 0]
+            self._status_io.upload([self._status])
 
     def lane_step(self, lane: int) -> int:
-        return int(self.status[lane, 0])
+        return int(self._status[lane, 0])
 
     @property
     def step_index(self) -> int:
@@ -1543,7 +1598,14 @@ class TaichiSolver:
 
     @property
     def max_iterations_seen(self) -> int:
-        return int(self.status.to_numpy()[:, 3].max())
+        return int(self._status[:, 3].max())
+
+
+def _padded(values, shape: tuple) -> np.ndarray:
+    """``values`` in the leading entries of an array of ``shape`` (fields are never empty)."""
+    out = np.zeros(shape, dtype=np.asarray(values).dtype if len(values) else float)
+    out[: len(values)] = values
+    return out
 
 
 def split_step(lanes: int, threads: int | None) -> bool:

@@ -4,11 +4,12 @@ import numpy as np
 import pytest
 import scipy.sparse as sp
 
-from taichi_ocl import banded, runtime
+from taichi_ocl import banded, runtime, taichi_solver
 from taichi_ocl.banded import HB, PAD, W
 from taichi_ocl.model import build_model
 from taichi_ocl.simulate import simulate
 from taichi_ocl.taichi_solver import make_solver
+from taichi_ocl.threads import ThreadChoice
 
 from .cases import DSA380, case, sectioned_line
 
@@ -63,13 +64,14 @@ def test_identical_sections_share_their_band_rows():
         assert not pk[used:].any() and not pk[:PAD].any()
 
 
-def _handover(threads):
+def _handover(threads, adaptive=False):
     run = {"train": {"speed_km_h": 200.0, "start_position_m": 120.0,
                      "pantographs": [{"model": "a", "static_force_N": 120.0},
                                      {"model": "a", "offset_m": 30.0}]},
            "duration_s": 2.2,
            "output": {"every_step": True, "checkpoint_interval_s": 0.0, "all_droppers": True},
-           "solver": {"threads": threads, "steps_per_launch": 300}}
+           "solver": {"threads": threads, "steps_per_launch": 300,
+                      "adaptive_threads": adaptive}}
     return simulate(case(run, sectioned_line(2, 6, 3, rise=0.15), [DSA380, DSA380]))
 
 
@@ -105,6 +107,7 @@ def test_split_step_equals_one_thread(taichi):
     assert runtime.threads() >= 2  # the session fixture asks for two
     one, two = _handover(1), _handover(2)
     assert one.extras["threads"] == 1 and two.extras["threads"] == 2
+    assert two.extras["steps_two_threads"] == two.model.n_steps  # not adaptive: every step
     f_ch = one.samples["channel_force"]
     assert ((f_ch[:, :, 0] > 0) & (f_ch[:, :, 1] > 0)).sum() > 100  # the handover is in it
     assert np.array_equal(two.step_contact_force, one.step_contact_force)
@@ -114,3 +117,31 @@ def test_split_step_equals_one_thread(taichi):
     rows = one.model.sections[1].rows[1] - one.model.sections[1].rows[0]
     assert 0 < one.extras["row_steps"] < one.extras["section_steps"] * rows  # and
     # an entering section stepped up to its front (cutting the other lower, as tested above)
+
+
+class _Alternating(ThreadChoice):
+    """Two threads and one in turn, a few steps a launch, as a loaded machine makes the choice."""
+
+    turn = 0
+
+    def launch(self, remaining):
+        self.turn += 1
+        return (2 if self.turn % 2 else 1), min(remaining, 3 + self.turn % 7)
+
+
+def test_threads_changed_between_launches_and_given_up_change_nothing(taichi, monkeypatch):
+    """The adaptive choice (``threads`` module) may change the threads between any two steps,
+    and two threads give up mid-launch when a barrier spins too long: both are exact. Here the
+    threads alternate every few steps and every barrier wait counts as too long, so almost every
+    two-thread launch gives up after its first step; the run equals the one-thread run bit for
+    bit through the overlap handover, slack droppers and an entering section."""
+    one = _handover(1)
+    monkeypatch.setattr(taichi_solver, "ThreadChoice", _Alternating)
+    monkeypatch.setattr(taichi_solver, "SPIN_YIELD", 1)
+    mixed = _handover(2, adaptive=True)
+    ex = mixed.extras
+    assert ex["two_thread_yields"] > 20 and ex["steps_two_threads"] > 100
+    assert ex["steps_one_thread"] + ex["steps_two_threads"] == mixed.model.n_steps
+    assert np.array_equal(mixed.step_contact_force, one.step_contact_force)
+    for name, values in one.samples.items():
+        assert np.array_equal(mixed.samples[name], values), name

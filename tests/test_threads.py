@@ -1,0 +1,93 @@
+"""The choice of one or two threads per launch (``threads``), on a clock and a load we set."""
+
+import os
+import time
+
+from taichi_ocl.threads import BACKOFF_S, BUSY_CORES, FIRST_STEPS, LAUNCH_S, REFRESH_S, CoreLoad, ThreadChoice
+
+
+class Clock:
+    def __init__(self):
+        self.now = 100.0
+
+    def __call__(self):
+        return self.now
+
+
+class Load:
+    """Other processes' busy cores, as set by the test."""
+
+    def __init__(self, cores=0.0):
+        self.cores = cores
+
+    def others_busy_cores(self):
+        return self.cores
+
+
+def run(choice, clock, per_step, launches, gave_up=lambda threads: False):
+    """Launches with a step time per thread count; returns the threads of each launch."""
+    used = []
+    for _ in range(launches):
+        threads, steps = choice.launch(10**6)
+        clock.now += steps * per_step[threads]
+        choice.record(threads, steps, steps * per_step[threads], gave_up(threads))
+        used.append(threads)
+    return used
+
+
+def test_an_idle_machine_keeps_two_threads_and_checks_one_now_and_then():
+    clock = Clock()
+    choice = ThreadChoice(True, clock=clock, load=Load(0.0))
+    used = run(choice, clock, {1: 140e-6, 2: 95e-6}, 200)
+    assert used[:2] == [2, 1]  # two tried first, one timed to compare
+    assert choice.mode == 2 and used.count(1) <= 2 + 200 * LAUNCH_S / REFRESH_S
+    threads, steps = choice.launch(10**6)
+    assert threads == 2 and steps == int(LAUNCH_S / 95e-6)  # launches of about LAUNCH_S
+
+
+def test_two_threads_slower_than_one_are_dropped():
+    clock = Clock()
+    choice = ThreadChoice(True, clock=clock, load=Load(0.0))
+    used = run(choice, clock, {1: 100e-6, 2: 99e-6}, 100)  # not 5 % faster
+    assert choice.mode == 1 and used.count(2) < 10
+
+
+def test_a_launch_given_up_falls_back_and_tries_again_later_with_a_longer_backoff():
+    clock = Clock()
+    choice = ThreadChoice(True, clock=clock, load=Load(0.0))
+    used = run(choice, clock, {1: 140e-6, 2: 3e-3}, 300, gave_up=lambda t: t == 2)
+    assert choice.mode == 1 and choice.yields == used.count(2)
+    assert choice.backoff == BACKOFF_S[1]  # doubled up to the longest
+    # over the run (about 5.6 s of one-thread launches) the tries grow rare: 0.2, 0.4, ... 3.2 s
+    assert 4 <= used.count(2) <= 7
+    choice.record(2, 100, 100 * 95e-6, False)  # a try that succeeds resets the back-off
+    assert choice.mode == 2 and choice.backoff == BACKOFF_S[0]
+
+
+def test_no_second_thread_while_other_processes_keep_a_core_busy():
+    clock, load = Clock(), Load(1.0)
+    choice = ThreadChoice(True, clock=clock, load=load)
+    assert run(choice, clock, {1: 140e-6, 2: 95e-6}, 100) == [1] * 100
+    load.cores = BUSY_CORES / 2  # the neighbour finished
+    clock.now += BACKOFF_S[0]
+    assert 2 in run(choice, clock, {1: 140e-6, 2: 95e-6}, 3)
+
+
+def test_one_thread_when_two_are_not_allowed_and_two_when_not_adaptive():
+    clock = Clock()
+    assert ThreadChoice(False, clock=clock).launch(500) == (1, 500)
+    fixed = ThreadChoice(True, adaptive=False, clock=clock)
+    assert fixed.launch(500) == (2, 500)
+    fixed.record(2, 500, 1.0, True)
+    assert fixed.launch(7) == (2, 7) and fixed.report()["steps_two_threads"] == 500
+    assert ThreadChoice(True, clock=clock, load=Load()).launch(10) == (2, min(10, FIRST_STEPS))
+
+
+def test_core_load_does_not_count_our_own_work():
+    """A busy loop of this process is not another process's load (Linux /proc/stat)."""
+    load = CoreLoad()
+    t0 = time.perf_counter()
+    while time.perf_counter() - t0 < 0.5:
+        pass
+    busy = load.others_busy_cores()
+    assert 0.0 <= busy <= (os.cpu_count() or 1) - 0.5  # our whole core is not in it
