@@ -15,6 +15,8 @@ def init(threads: int | None = None, offline_cache: bool = True) -> None:
     global _initialised, _threads
     if _initialised:
         return
+    if os.environ.get("TAICHI_OCL_FULL_DEBUG_INFO", "") in ("", "0"):
+        _lean_front_end()
     # Taichi's advanced (IR-level) optimisation triples the compile time of the step kernel
     # (10.5 s -> 3.1 s measured) without changing its speed: LLVM still optimises.
     kwargs = {"arch": ti.cpu, "default_fp": ti.f64, "default_ip": ti.i32,
@@ -26,6 +28,43 @@ def init(threads: int | None = None, offline_cache: bool = True) -> None:
     _threads = threads or os.cpu_count() or 1
     _initialised = True
     log.debug("taichi initialised: %s", kwargs)
+
+
+def _lean_front_end() -> None:
+    """Make Taichi's Python front end cheaper; it runs in every process, even when the offline
+    cache holds the compiled kernels (Taichi 1.7 hashes the IR the front end builds).
+
+    Two things cost half of the front end's 1.8 s for the step kernel (measured): the position
+    text of every AST node (Taichi renders the source line with a caret under the node, for
+    the message of a compile error, on every node whether or not an error comes), and reading
+    every ``ti.func``'s source again at each of its call sites. Here a node's position is its
+    file, line and function (an error still says where), and a function's source lines are read
+    once per process. Neither is part of the cache key, so the cache still hits. Set
+    ``TAICHI_OCL_FULL_DEBUG_INFO=1`` for Taichi's own behaviour.
+    """
+    import functools
+
+    from taichi.lang import kernel_impl
+    from taichi.lang.ast import ast_transformer_utils
+
+    context = getattr(ast_transformer_utils, "ASTTransformerContext", None)
+    if context is None or not hasattr(kernel_impl, "getsourcelines"):
+        log.debug("Taichi %s: front-end shortcuts not applied", ti.__version__)
+        return
+
+    def position(self, node) -> str:
+        return (f'File "{self.file}", line {node.lineno + self.lineno_offset}, '
+                f"in {self.func.func.__name__}:\n")
+
+    context.get_pos_info = position
+    read = kernel_impl.getsourcelines
+    cached = functools.lru_cache(maxsize=None)(lambda func: read(func))
+
+    def source_lines(func):
+        lines, start = cached(func)
+        return list(lines), start
+
+    kernel_impl.getsourcelines = source_lines
 
 
 def threads() -> int:
