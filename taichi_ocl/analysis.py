@@ -5,22 +5,18 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass
 
 import numpy as np
-from scipy import signal
+
+from .filters import lowpass
 
 SUPPLY_OFFSET_N = {"AC": 70.0, "DC3kV": 110.0, "DC1.5kV": 140.0}
+
+
+__all__ = ["ContactStatistics", "contact_statistics", "en50367_target_mean", "lowpass"]
 
 
 def en50367_target_mean(speed_km_h: float, supply: str = "AC") -> float:
     """EN 50367 target mean contact force ``0.00097 v^2 + c`` (N), v in km/h."""
     return 0.00097 * speed_km_h**2 + SUPPLY_OFFSET_N[supply]
-
-
-def lowpass(x: np.ndarray, fs: float, cutoff: float, order: int = 4) -> np.ndarray:
-    """Zero-phase Butterworth low-pass (forward-backward, scipy.signal.sosfiltfilt)."""
-    if cutoff >= 0.5 * fs:
-        return np.asarray(x, dtype=float).copy()
-    sos = signal.butter(order, cutoff, btype="low", fs=fs, output="sos")
-    return signal.sosfiltfilt(sos, x, axis=0)
 
 
 @dataclass(frozen=True)

@@ -17,7 +17,6 @@ from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
-from scipy import signal
 
 from .analysis import lowpass
 from .config import BUNDLED, Case, build_case, load_case
@@ -153,6 +152,8 @@ def front_speed(t, xs, y, frequency: float) -> float:
     """The seed's measure: band-pass both signals, take their STFT at the excitation
     frequency, and time the rise of the spectrogram between the source and a point 40 m away
     (the speed of the front, i.e. of energy: close to the group speed)."""
+    from scipy import signal  # imported here: 0.45 s, for studies only
+
     fs = 1.0 / (t[1] - t[0])
     sos = signal.butter(4, [0.7 * frequency, 1.3 * frequency], "bandpass", fs=fs, output="sos")
     times, levels = [], []
@@ -222,6 +223,8 @@ def moving_mass_run(speed_km_h: float, dt: float, element: float = 0.5):
 
 def reflection_peaks(x: np.ndarray, f: np.ndarray, n: int = 2) -> list[float]:
     """Positions of the n largest contact-force peaks beyond 20 m (the reflected waves)."""
+    from scipy import signal  # imported here: 0.45 s, for studies only
+
     dx = x[1] - x[0]
     peaks, _ = signal.find_peaks(f, distance=max(1, int(4.0 / dx)), prominence=20.0)
     peaks = peaks[x[peaks] > 20.0]
@@ -663,6 +666,8 @@ def in_pass_band(bands: np.ndarray, f: np.ndarray) -> np.ndarray:
 
 def fig10(out: Path | None = None) -> dict:
     """Acceleration PSD (Welch, 1024 samples at 200 Hz) after an impact on the Honam CW."""
+    from scipy import signal  # imported here: 0.45 s, for studies only
+
     line = _strip(honam_case(160.0).line)
     impact, points = MID_SPAN_START + 10.0, (MID_SPAN_START + 15.0, MID_SPAN_START + 30.0)
     run = {"duration_s": 20.0,
