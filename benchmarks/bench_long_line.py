@@ -54,6 +54,8 @@ def one(spec: dict) -> dict:
     changes = {"line.sections": [section] * spec["sections"],
                "run.solver.schedule_sections": spec.get("schedule", True),
                "run.solver.threads": spec.get("threads", 2),
+               # the threads study times each path alone; every other row runs as users do
+               "run.solver.adaptive_threads": spec.get("study") != "threads",
                "run.analysis.section_start_m": 300.0, "run.analysis.section_end_m": 400.0,
                "run.output.points": []}
     length = (spec["sections"] - 1) * SECTION_STEP_M + 1200.0
@@ -93,6 +95,7 @@ def one(spec: dict) -> dict:
             "sections_stepped_on_average": solver.section_steps() / solver.step_index,
             "section_rows_stepped_on_average": stepped / solver.step_index / (sum(sec_dofs) / len(sec_dofs)),
             "step_threads": 2 if solver.split else 1,
+            **solver.thread_choice.report(),
             "sections_sharing_matrices": solver.shared_sections,
             "peak_rss_MiB": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0,
             "error": solver.error}

@@ -49,7 +49,10 @@ def main() -> None:
     from taichi_ocl.taichi_solver import effective_matrix, make_solver
 
     runtime.init(threads=args.threads, offline_cache=False)
-    case = load_case(args.case or BUNDLED / "en50318_250.toml")
+    from taichi_ocl.variants import with_values
+    # each path timed alone: two threads always (no adaptive choice), then one
+    case = with_values(load_case(args.case or BUNDLED / "en50318_250.toml"),
+                       {"run.solver.adaptive_threads": False}, label="two threads")
     t0 = time.perf_counter()
     model = build_model(case)
     t_model = time.perf_counter() - t0
@@ -65,7 +68,6 @@ def main() -> None:
     # warm: the first steps after the start include the pantograph's initial transient
     solver.advance(200)
     # the same run on two threads and on one, in alternating blocks (the machine is shared)
-    from taichi_ocl.variants import with_values
     block = max(args.steps // 6, 1)
     one = with_values(case, {"run.solver.threads": 1}, label="one thread")
     times = {1: 0.0, 2: 0.0}

@@ -1,0 +1,196 @@
+"""Speed where users run it: the EN 50318 case idle and beside other work, side by side.
+
+Every run is its own process, as a user starts it. Situations (one benchmark run, in turn):
+
+* ``idle``: one run, default settings; ``idle-1thread``: one run with ``run.solver.threads = 1``
+  (the "lone one-thread rate" the targets are relative to);
+* ``busy``: one run beside one busy process at normal priority (a Python spin loop);
+* ``pair``: two runs started at once (each is reported);
+* ``sweep``: one run while ``taichi-ocl sweep`` of the bundled 24-point speed sweep runs on 2
+  workers.
+
+Each run process steps the case ``--repeats`` times (the kernels compile once; the later runs
+start in a fraction of a second), so that the stepping of runs started together overlaps. The
+rate is simulated seconds per stepping second (x real time), taken from the middle repeat.
+Target (issue "speed under load"): each run >= 0.8 x (lone one-thread rate) x min(1, cores /
+busy processes). With ``--compare REV`` the same situations are measured with the code of a
+git revision (a temporary worktree), alternating, so both are measured in the same minutes.
+
+Also: the whole process of ``taichi-ocl run`` (Python start, imports, set-up, compilation from
+the offline cache, stepping, statistics, file) idle, ``--whole N`` times each.
+
+    python benchmarks/bench_load.py [--compare d6209fb] [--repeats 3] [--whole 3]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+from bench_step import machine
+
+ROOT = Path(__file__).resolve().parents[1]
+CASE = "en50318_250.toml"
+CHILD = r"""
+import json, sys, time
+from taichi_ocl import runtime
+from taichi_ocl.config import BUNDLED, load_case
+from taichi_ocl.simulate import simulate
+from taichi_ocl.variants import with_values
+runtime.init()
+case = load_case(BUNDLED / sys.argv[1])
+over = json.loads(sys.argv[2])
+if over:
+    case = with_values(case, over, label="bench")
+out = []
+for _ in range(int(sys.argv[3])):
+    r = simulate(case)
+    m = r.model
+    out.append({"stepping_s": r.stepping_time_s, "wall_s": r.wall_time_s,
+                "rate": m.n_steps * m.hht.dt / r.stepping_time_s,
+                **{k: int(v) for k, v in r.extras.items() if k.startswith(("steps_", "two_"))}})
+print("RESULT " + json.dumps(out))
+"""
+BUSY = "import time\nt = time.time() + float(__import__('sys').argv[1])\nwhile time.time() < t: pass"
+
+
+def child_env(code: Path) -> dict:
+    env = dict(os.environ)
+    env["PYTHONPATH"] = str(code)
+    return env
+
+
+def start_run(code: Path, over: dict, repeats: int) -> subprocess.Popen:
+    return subprocess.Popen([sys.executable, "-c", CHILD, CASE, json.dumps(over), str(repeats)],
+                            env=child_env(code), stdout=subprocess.PIPE,
+                            stderr=subprocess.DEVNULL, text=True, cwd=tempfile.gettempdir())
+
+
+def result(proc: subprocess.Popen) -> dict:
+    out, _ = proc.communicate()
+    lines = [ln for ln in out.splitlines() if ln.startswith("RESULT ")]
+    if not lines:
+        raise RuntimeError(f"a run failed (exit {proc.returncode})")
+    runs = json.loads(lines[-1][7:])
+    mid = runs[len(runs) // 2]
+    mid["rates"] = [r["rate"] for r in runs]
+    return mid
+
+
+def situation(name: str, code: Path, repeats: int, tmp: Path) -> list[dict]:
+    """The runs of one situation with the code at ``code``."""
+    if name == "idle":
+        return [result(start_run(code, {}, repeats))]
+    if name == "idle-1thread":
+        return [result(start_run(code, {"run.solver.threads": 1}, repeats))]
+    if name == "busy":
+        busy = subprocess.Popen([sys.executable, "-c", BUSY, "600"])
+        try:
+            time.sleep(0.5)
+            return [result(start_run(code, {}, repeats))]
+        finally:
+            busy.kill()
+            busy.wait()
+    if name == "pair":
+        procs = [start_run(code, {}, repeats) for _ in range(2)]
+        return [result(p) for p in procs]
+    if name == "sweep":
+        out = tmp / f"sweep-{time.monotonic_ns()}"  # a fresh directory: nothing to skip
+        out.mkdir()
+        sweep = subprocess.Popen(
+            [sys.executable, "-c", "from taichi_ocl.cli import main; import sys; "
+             "sys.exit(main(sys.argv[1:]))", "sweep",
+             str(ROOT / "taichi_ocl/configs/sweep_en50318_speed.toml"), "--workers", "2"],
+            env=child_env(code), cwd=out, stdout=subprocess.DEVNULL,
+            stderr=subprocess.DEVNULL)
+        try:
+            time.sleep(6.0)  # the cluster is up and its workers compile and step
+            return [result(start_run(code, {}, repeats))]
+        finally:
+            sweep.kill()
+            sweep.wait()
+    raise ValueError(name)
+
+
+BUSY_PROCESSES = {"idle": 1, "idle-1thread": 1, "busy": 2, "pair": 2, "sweep": 3}
+
+
+def whole_process(code: Path, n: int, tmp: Path) -> list[float]:
+    times = []
+    for i in range(n):
+        t0 = time.perf_counter()
+        subprocess.run([sys.executable, "-c", "from taichi_ocl.cli import main; import sys; "
+                        "sys.exit(main(sys.argv[1:]))", "run", "-q", "-o", str(tmp / f"w{i}.h5")],
+                       env=child_env(code), check=True, stdout=subprocess.DEVNULL,
+                       stderr=subprocess.DEVNULL, cwd=tmp)
+        times.append(time.perf_counter() - t0)
+    return times
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--compare", default=None, help="git revision measured beside this tree")
+    ap.add_argument("--situations", default="idle,idle-1thread,busy,pair,sweep")
+    ap.add_argument("--repeats", type=int, default=3, help="runs of the case in each process")
+    ap.add_argument("--rounds", type=int, default=2, help="times each situation is measured")
+    ap.add_argument("--whole", type=int, default=3, help="whole-process runs of taichi-ocl run")
+    args = ap.parse_args()
+    tmp = Path(tempfile.mkdtemp(prefix="bench_load_"))
+    codes = {"this tree": ROOT}
+    if args.compare:
+        old = tmp / "compare"
+        subprocess.run(["git", "-C", str(ROOT), "worktree", "add", "-q", "--detach", str(old),
+                        args.compare], check=True)
+        codes[args.compare] = old
+    cores = os.cpu_count() or 1
+    res = {"machine": machine(), "case": CASE, "repeats": args.repeats, "versions": {}}
+    try:
+        for code in codes.values():  # compile into the offline cache first
+            whole_process(code, 1, tmp)
+        rows: dict = {label: {} for label in codes}
+        for rnd in range(args.rounds):
+            for name in args.situations.split(","):
+                for label, code in codes.items():
+                    runs = situation(name, code, args.repeats, tmp)
+                    rows[label].setdefault(name, []).extend(runs)
+                    print(f"round {rnd} {name:12s} {label:12s} "
+                          + ", ".join(f"{r['rate']:5.1f}x" for r in runs), flush=True)
+        for label, code in codes.items():
+            whole = whole_process(code, args.whole, tmp)
+            lone = statistics.median(r["rate"] for r in rows[label].get("idle-1thread", [{}])
+                                     if "rate" in r) if "idle-1thread" in rows[label] else None
+            summary = {}
+            for name, runs in rows[label].items():
+                rates = [r["rate"] for r in runs]
+                target = (0.8 * lone * min(1.0, cores / BUSY_PROCESSES[name])) if lone else None
+                summary[name] = {"rates_x_real_time": rates, "median": statistics.median(rates),
+                                 "worst": min(rates), "target": target,
+                                 "worst_over_lone_1thread": min(rates) / lone if lone else None,
+                                 "meets_target": (min(rates) >= target) if target else None,
+                                 "threads": [{k: v for k, v in r.items() if k.startswith(
+                                     ("steps_", "two_"))} for r in runs]}
+            res["versions"][label] = {"situations": summary, "whole_process_s": whole,
+                                      "lone_one_thread_rate": lone}
+            print(f"{label}: whole process {', '.join(f'{t:.2f}' for t in whole)} s")
+            for name, s in summary.items():
+                print(f"  {name:12s} median {s['median']:5.1f}x worst {s['worst']:5.1f}x "
+                      f"target {s['target'] or 0:5.1f}x "
+                      f"{'' if s['meets_target'] is None else ('met' if s['meets_target'] else 'MISSED')}")
+    finally:
+        if args.compare:
+            subprocess.run(["git", "-C", str(ROOT), "worktree", "remove", "--force",
+                            str(tmp / "compare")], check=False)
+    out = Path(__file__).parent / "results"
+    out.mkdir(exist_ok=True)
+    (out / "bench_load.json").write_text(json.dumps(res, indent=2))
+
+
+if __name__ == "__main__":
+    main()
