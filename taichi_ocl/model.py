@@ -14,12 +14,13 @@ import scipy.sparse as sp
 
 from .config import Case, ConfigError
 from .contact import wire_height_at
+from .kinds import LoadKind
 from .mesh import CONTACT, DOFS_PER_STATION, MESSENGER, Stations, assemble_wire, build_stations, dof, locate
 from .pantograph import MAX_LEVELS, PantographModel, build_pantograph, static_displacements
 from .statics import StaticState, solve_statics
 from .supports import anchor_dofs, support_masses, support_springs
 
-LOAD_KINDS = ("step", "sine", "gaussian", "half_sine", "ramped_sine")
+LOAD_KINDS = tuple(kind.key for kind in LoadKind)  #: configuration names, by code
 
 
 @dataclass(frozen=True)
@@ -486,19 +487,19 @@ def range_warnings(model: Model) -> list[str]:
 
 
 def load_time_function(kind: int, params: np.ndarray, t: float) -> float:
-    """Value of a point load at time t (N)."""
+    """Value of a point load at time t (N); ``kind`` a LoadKind (the kernel's twin is
+    ``TaichiSolver._load_value``)."""
     amp, freq, start, dur = params
-    name = LOAD_KINDS[kind]
-    if name == "gaussian":
+    if kind == LoadKind.GAUSSIAN:
         return amp * math.exp(-0.5 * ((t - start) / dur) ** 2)
     if t < start:
         return 0.0
     tau = t - start
-    if name == "step":
+    if kind == LoadKind.STEP:
         return amp
-    if name == "sine":
+    if kind == LoadKind.SINE:
         return amp * math.sin(2.0 * math.pi * freq * tau)
-    if name == "half_sine":
+    if kind == LoadKind.HALF_SINE:
         return amp * math.sin(math.pi * tau / dur) if tau <= dur else 0.0
     ramp = math.sin(0.5 * math.pi * tau / dur) ** 2 if tau < dur else 1.0
     return amp * ramp * math.sin(2.0 * math.pi * freq * tau)

@@ -11,6 +11,7 @@ import numpy as np
 from . import reference
 from .analysis import ContactStatistics, contact_statistics
 from .config import Case, load_case
+from .kinds import MAX_ACTIVE, StepError
 from .model import Model, build_model, range_warnings
 from .recording import sample_columns, sample_row, split_samples
 
@@ -372,7 +373,7 @@ class TaichiStepper:
         return self.solver.step_index
 
     @property
-    def error(self) -> tuple[int, int]:
+    def error(self) -> tuple[StepError, int]:
         return self.solver.error
 
     def initial_sample(self):
@@ -402,7 +403,7 @@ class ReferenceStepper:
     def __init__(self, model: Model, chunk: int, state: reference.State | None):
         self.model, self.chunk = model, chunk
         self._state = reference.initial_state(model) if state is None else state
-        self.error = (0, -1)
+        self.error = (StepError.NONE, -1)
 
     @property
     def step(self) -> int:
@@ -436,19 +437,21 @@ class ReferenceStepper:
                 "shared_sections": 0}
 
 
-def _check(model: Model, error: tuple[int, int], rows: np.ndarray, forces: np.ndarray,
+def _check(model: Model, error: tuple[StepError, int], rows: np.ndarray, forces: np.ndarray,
            first_step: int = 0) -> str:
     """Message describing numerical trouble in the last chunk, or ''."""
     code, step = error
-    if code == 1:
-        return (f"more than the supported number of simultaneously slack droppers at t = "
-                f"{step * model.hht.dt:.4f} s")
-    if code == 2:
+    if code in (StepError.TOO_MANY_SLACK, StepError.TOO_MANY_CONTACTS):
+        what = ("slack droppers" if code == StepError.TOO_MANY_SLACK
+                else "contacting pantograph channels (beside the slack droppers)")
+        return (f"more {what} at once than the fast solver's active set holds ({MAX_ACTIVE} "
+                f"in all) at t = {step * model.hht.dt:.4f} s; run with --backend reference")
+    if code == StepError.NOT_SETTLED:
         t = step * model.hht.dt
         x = model.start_position + model.speed * t
         return (f"dropper/contact states did not settle within {model.max_iterations} iterations "
                 f"at t = {t:.4f} s, leading pantograph at x = {x:.2f} m; reduce the time step")
-    if code == 4:
+    if code == StepError.UNSTEPPED_CONTACT:
         return (f"a pantograph touched the contact wire of a tension section that was not being "
                 f"stepped at t = {step * model.hht.dt:.4f} s (its head rose more than the reach "
                 f"margin in one step); run with run.solver.schedule_sections = false")

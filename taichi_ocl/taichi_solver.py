@@ -45,6 +45,7 @@ import taichi as ti
 from . import banded
 from .banded import BW, HB, PAD, W
 from .elements import hermite_shape, hermite_shape_dx, hermite_shape_dxx
+from .kinds import MAX_ACTIVE, STATUS_COLUMNS, LoadKind, Status, StepError
 from .model import Model
 from .pantograph import MAX_LEVELS
 from .recording import sample_columns
@@ -52,7 +53,6 @@ from .reference import State, initial_state
 from .threads import SPIN_YIELD, ThreadChoice
 from .transfer import FieldTransfer
 
-MAX_ACTIVE = 96  #: slack droppers plus contacting pantograph channels handled in one step
 NCH = 2  #: contact channels per pantograph (two wires in an overlap)
 ACTIVATION_MARGIN = 1.0  #: m; a pantograph this close to a section counts as on it
 REACH_MARGIN = 0.1  #: m; a section is stepped from when a head on it is this close to its wire
@@ -205,7 +205,7 @@ class TaichiSolver:
         self.soff = lvec(MAX_ACTIVE)
         # per lane: [step, error code, error step, max iterations, samples in buffer,
         #            section-steps done, the launch ended early: two threads gave up]
-        self.status = livec(7)
+        self.status = livec(STATUS_COLUMNS)
         self.go = ivec(lanes)  # thread 0's word to thread 1: step (1), not (0), give up (2)
         self.bar = ivec(2)  # a split step's barrier counter; 1 once a barrier spun too long
         # shared scalars: alpha, dt, beta dt^2, gamma dt, beta, gamma, strain distance,
@@ -236,7 +236,7 @@ class TaichiSolver:
                               for name, s in zip(states, self._state_io.slots, strict=True)}
         self._output_io = FieldTransfer([self.samples, self.fc_steps])
         self._status_io = FieldTransfer([self.status])
-        self._status = np.zeros((nl_, 7), dtype=np.int32)  # as of the last launch
+        self._status = np.zeros((nl_, STATUS_COLUMNS), dtype=np.int32)  # as of the last launch
 
     def bind(self, models: Model | list[Model]) -> None:
         """Load the models' data into the fields (the compiled kernels are reused)."""
@@ -428,7 +428,8 @@ class TaichiSolver:
             up["down"][lane, : self.np_] = s.flags.damper_down
             up["contact"][lane, : self.np_ * NCH] = s.flags.contact.reshape(-1)
             up["slack"][lane, : self.nd] = s.flags.slack
-            up["status"][lane] = s.step, 0, -1, 0, 0, 0, 0
+            up["status"][lane] = 0
+            up["status"][lane, Status.STEP], up["status"][lane, Status.ERROR_STEP] = s.step, -1
             # a section in motion is active; the kernel activates the others when a
             # pantograph comes near, and freezes them when they come to rest
             for sec in self.model.sections:
@@ -441,7 +442,7 @@ class TaichiSolver:
                 up["active"][lane], up["fresh"][lane] = sch["active"], sch["fresh"]
                 up["front"][lane] = np.where(sch["front"] > 0, sch["front"] + self.sec_first, 0)
                 up["frozen_at"][lane] = sch["frozen_at"]
-                up["status"][lane, 5] = int(sch["section_steps"])
+                up["status"][lane, Status.SECTION_STEPS] = int(sch["section_steps"])
                 up["srows"][lane] = float(sch["row_steps"])
                 up["restored"][lane] = 1
         up["front_next"] = up["front"].copy()
@@ -467,9 +468,9 @@ class TaichiSolver:
                     "fresh": arr["fresh"][lane, :ns].copy(),
                     "front": np.where(front > 0, front - self.sec_first, 0),
                     "frozen_at": arr["frozen_at"][lane, :ns].copy(),
-                    "section_steps": np.int64(arr["status"][lane, 5]),
+                    "section_steps": np.int64(arr["status"][lane, Status.SECTION_STEPS]),
                     "row_steps": np.float64(arr["srows"][lane, 0])}
-        return State(int(arr["status"][lane, 0]),
+        return State(int(arr["status"][lane, Status.STEP]),
                      *(np.concatenate([arr[name][lane, sl], arr[q][lane, :npn].ravel()])
                        for name, q in (("v", "q"), ("vd", "qd"), ("a", "qa"), ("g", "qg"))),
                      flags, schedule=schedule)
@@ -496,7 +497,7 @@ class TaichiSolver:
     def section_steps(self, lane: int = 0) -> int:
         """Section-steps done since the state was loaded (an entering section stepped on part
         of its rows counts as one)."""
-        return int(self._status[lane, 5])
+        return int(self._status[lane, Status.SECTION_STEPS])
 
     def row_steps(self, lane: int = 0) -> float:
         """Row-steps done since the state was loaded (the measure of the scheduling: an entering
@@ -601,14 +602,14 @@ class TaichiSolver:
         kind = self.l_kind[i]
         val = 0.0
         tau = t - start
-        if kind == 2:
+        if kind == LoadKind.GAUSSIAN:
             val = amp * ti.exp(-0.5 * (tau / dur) ** 2)
         elif tau >= 0.0:
-            if kind == 0:
+            if kind == LoadKind.STEP:
                 val = amp
-            elif kind == 1:
+            elif kind == LoadKind.SINE:
                 val = amp * ti.sin(2.0 * ti.math.pi * freq * tau)
-            elif kind == 3:
+            elif kind == LoadKind.HALF_SINE:
                 if tau <= dur:
                     val = amp * ti.sin(ti.math.pi * tau / dur)
             else:
@@ -796,7 +797,7 @@ class TaichiSolver:
     @ti.kernel
     def _locate_kernel(self):
         for lane in range(self.lanes):
-            t = self.status[lane, 0] * self.prm[1]
+            t = self.status[lane, Status.STEP] * self.prm[1]
             for p in range(self.np_):
                 self.first[lane, p] = 0
                 for c in ti.static(range(NCH)):
@@ -1071,7 +1072,7 @@ class TaichiSolver:
         the step's point loads."""
         n = self.n
         alpha, dt = self.prm[0], self.prm[1]
-        t1 = (self.status[lane, 0] + 1) * dt
+        t1 = (self.status[lane, Status.STEP] + 1) * dt
         for p in range(self.np_):
             self._update_channels(lane, p, t1)
         for s in range(self.nsec):
@@ -1110,14 +1111,14 @@ class TaichiSolver:
                 else:
                     self._interface(lane, s)
                     self.srows[lane, 0] += ti.cast(self._row1(s) - self._row0(s), ti.f64)
-                self.status[lane, 5] += 1
+                self.status[lane, Status.SECTION_STEPS] += 1
 
     @ti.func
     def _contact_columns(self, lane: ti.i32):
         """The contact column of every pantograph channel on a wire this step (they depend on
         the positions only, so the second thread computes them while the first solves the
         interfaces)."""
-        t1 = (self.status[lane, 0] + 1) * self.prm[1]
+        t1 = (self.status[lane, Status.STEP] + 1) * self.prm[1]
         for p in range(self.np_):
             for c in ti.static(range(NCH)):
                 if self.csec[lane, p * NCH + c] >= 0 and self.lprm[lane, 0] > 0.0:
@@ -1129,7 +1130,7 @@ class TaichiSolver:
         x, then x += Z mu. Returns the iterations taken."""
         alpha, dt, bb, gg = self.prm[0], self.prm[1], self.prm[2], self.prm[3]
         kc = self.lprm[lane, 0]
-        step = self.status[lane, 0]
+        step = self.status[lane, Status.STEP]
         t1 = (step + 1) * dt
         # pantograph predictors (their contact columns are ready: ``_contact_columns``)
         for p in range(self.np_):
@@ -1159,7 +1160,7 @@ class TaichiSolver:
                             self.rho[lane, k] = (1.0 + alpha) * fl
                             k += 1
                         elif self.slack[lane, d] == 1:
-                            self.status[lane, 1] = 1
+                            self.status[lane, Status.ERROR] = StepError.TOO_MANY_SLACK
             # pantograph condensation for the current contact / damper states
             for p in range(self.np_):
                 cmat = self._roof(lane, p, self.down[lane, p])
@@ -1198,7 +1199,7 @@ class TaichiSolver:
                         self.spair[lane, k0] = k0 + 1
                         self.spair[lane, k0 + 1] = k0
                 elif m > 0:
-                    self.status[lane, 1] = 1
+                    self.status[lane, Status.ERROR] = StepError.TOO_MANY_CONTACTS
             # capacitance system: (S^-1 + U^T Z) c = U^T x + U^T Z rho ; mu = rho - c
             for i in range(k):
                 si = self.act[lane, i]
@@ -1277,17 +1278,17 @@ class TaichiSolver:
                     self.down[lane, p] = new_d
             if changed == 0:
                 converged = 1
-        if converged == 0 and self.status[lane, 1] == 0:
-            self.status[lane, 1] = 2
-            self.status[lane, 2] = step + 1
+        if converged == 0 and self.status[lane, Status.ERROR] == StepError.NONE:
+            self.status[lane, Status.ERROR] = StepError.NOT_SETTLED
+            self.status[lane, Status.ERROR_STEP] = step + 1
         for ch in range(self.np_ * NCH):  # the sections not stepped were out of reach
             if self.contact[lane, ch] == 1 and self.csec[lane, ch] >= 0 \
-                    and self.status[lane, 1] == 0:
+                    and self.status[lane, Status.ERROR] == StepError.NONE:
                 if self.active[lane, self.csec[lane, ch]] == 0:
-                    self.status[lane, 1] = 4
-                    self.status[lane, 2] = step + 1
-        if it > self.status[lane, 3]:
-            self.status[lane, 3] = it
+                    self.status[lane, Status.ERROR] = StepError.UNSTEPPED_CONTACT
+                    self.status[lane, Status.ERROR_STEP] = step + 1
+        if it > self.status[lane, Status.MAX_ITERATIONS]:
+            self.status[lane, Status.MAX_ITERATIONS] = it
         # final update: a = x + Z mu, then v, vd, g section by section
         for j in range(k):
             slot = self.act[lane, j]
@@ -1313,7 +1314,7 @@ class TaichiSolver:
     def _epilogue(self, lane: ti.i32):
         """After the update passes: the pantographs' update, freezes, the step count."""
         alpha, dt, bb, gg = self.prm[0], self.prm[1], self.prm[2], self.prm[3]
-        step = self.status[lane, 0]
+        step = self.status[lane, Status.STEP]
         t1 = (step + 1) * dt
         for p in range(self.np_):
             self.q[lane, p] = self.qt[lane, p] + bb * self.ap[lane, p]
@@ -1339,11 +1340,11 @@ class TaichiSolver:
                         self.front_next[lane, s] = 0
             if self.front[lane, s] > 0:
                 self.front[lane, s] = self.front_next[lane, s]
-        self.status[lane, 0] = step + 1
+        self.status[lane, Status.STEP] = step + 1
 
     @ti.func
     def _record(self, lane: ti.i32, row: ti.i32, iterations: ti.i32):
-        t = self.status[lane, 0] * self.prm[1]
+        t = self.status[lane, Status.STEP] * self.prm[1]
         self.samples[lane, row, ti.static(self.col["time"])] = t
         for p in range(self.np_):
             self.samples[lane, row, ti.static(self.col["position"]) + p] = self._x_of(lane, p, t)
@@ -1450,17 +1451,18 @@ class TaichiSolver:
         nb = 0
         it = 0
         if me == 0:
-            self.status[lane, 6] = 0
+            self.status[lane, Status.GAVE_UP] = 0
             if k0 == 0:
-                self.status[lane, 4] = 0
+                self.status[lane, Status.SAMPLES] = 0
         for k in range(k0, n_steps):
             if me == 0:
                 go = 0
-                if self.status[lane, 1] == 0 and self.status[lane, 0] < self.liprm[lane, 2]:
+                if self.status[lane, Status.ERROR] == StepError.NONE \
+                        and self.status[lane, Status.STEP] < self.liprm[lane, 2]:
                     go = 1
                     if split == 1 and self.bar[1] == 1:
                         go = 2
-                        self.status[lane, 6] = 1
+                        self.status[lane, Status.GAVE_UP] = 1
                     else:
                         self._prologue(lane)
                 self.go[lane] = go
@@ -1486,9 +1488,9 @@ class TaichiSolver:
                     self._epilogue(lane)
                     for p in range(self.np_):
                         self.fc_steps[lane, k, p] = self._step_force(lane, p)
-                    if self.status[lane, 0] % self.liprm[lane, 1] == 0:
-                        self._record(lane, self.status[lane, 4], it)
-                        self.status[lane, 4] += 1
+                    if self.status[lane, Status.STEP] % self.liprm[lane, 1] == 0:
+                        self._record(lane, self.status[lane, Status.SAMPLES], it)
+                        self.status[lane, Status.SAMPLES] += 1
 
     @ti.kernel
     def _advance(self, k0: ti.i32, n_steps: ti.i32, split: ti.i32, spin_yield: ti.i32):
@@ -1515,7 +1517,7 @@ class TaichiSolver:
     @ti.kernel
     def _contact_force_now(self):
         for lane in range(self.lanes):
-            t = self.status[lane, 0] * self.prm[1]
+            t = self.status[lane, Status.STEP] * self.prm[1]
             for p in range(self.np_):
                 for c in ti.static(range(NCH)):
                     ch = p * NCH + c
@@ -1548,7 +1550,7 @@ class TaichiSolver:
         if n_steps > self.chunk_steps:
             raise ValueError("n_steps exceeds the buffer")
         status = self._status
-        start = status[:, 0].copy()
+        start = status[:, Status.STEP].copy()
         choice, k = self.thread_choice, 0
         while True:  # launches on one thread or two, chosen by measured times (bit for bit alike)
             threads, m = choice.launch(n_steps - k)
@@ -1559,25 +1561,26 @@ class TaichiSolver:
             seconds = time.perf_counter() - t0
             before, status = status, self._status_io.download()[0]
             self._status = status
-            gave_up = bool(status[0, 6])
-            done = int(status[0, 0] - before[0, 0])
+            gave_up = bool(status[0, Status.GAVE_UP])
+            done = int(status[0, Status.STEP] - before[0, Status.STEP])
             choice.record(threads, done, seconds, gave_up)
             k = k + done if gave_up else k + m
-            stopped = status[0, 1] != 0 or status[0, 0] >= self.models[0].n_steps
+            stopped = (status[0, Status.ERROR] != StepError.NONE
+                       or status[0, Status.STEP] >= self.models[0].n_steps)
             if k >= n_steps or (self.lanes == 1 and stopped):
                 break
         samples, fc = self._output_io.download()
         out = []
         for lane in range(self.lanes):
-            done = int(status[lane, 0] - start[lane])
-            out.append((samples[lane, : status[lane, 4]].copy(),
+            done = int(status[lane, Status.STEP] - start[lane])
+            out.append((samples[lane, : status[lane, Status.SAMPLES]].copy(),
                         fc[lane, :done, : self.np_].copy()))
         return out
 
-    def lane_error(self, lane: int) -> tuple[int, int]:
-        """(code, step): 1 = too many active constraints, 2 = states did not settle, 3 = stopped
-        from outside, 4 = contact with a section that was not being stepped."""
-        return int(self._status[lane, 1]), int(self._status[lane, 2])
+    def lane_error(self, lane: int) -> tuple[StepError, int]:
+        """(why the lane stopped stepping, the step it happened in; -1: none)."""
+        return (StepError(int(self._status[lane, Status.ERROR])),
+                int(self._status[lane, Status.ERROR_STEP]))
 
     @property
     def error(self) -> tuple[int, int]:
@@ -1585,12 +1588,13 @@ class TaichiSolver:
 
     def stop_lane(self, lane: int) -> None:
         """Stop stepping a lane (code 3): its trouble was found outside the kernel."""
-        if int(self._status[lane, 1]) == 0:
-            self._status[lane, 1:3] = 3, self._status[lane, 0]
+        if int(self._status[lane, Status.ERROR]) == StepError.NONE:
+            self._status[lane, Status.ERROR] = StepError.STOPPED
+            self._status[lane, Status.ERROR_STEP] = self._status[lane, Status.STEP]
             self._status_io.upload([self._status])
 
     def lane_step(self, lane: int) -> int:
-        return int(self._status[lane, 0])
+        return int(self._status[lane, Status.STEP])
 
     @property
     def step_index(self) -> int:
@@ -1598,7 +1602,7 @@ class TaichiSolver:
 
     @property
     def max_iterations_seen(self) -> int:
-        return int(self._status[:, 3].max())
+        return int(self._status[:, Status.MAX_ITERATIONS].max())
 
 
 def _padded(values, shape: tuple) -> np.ndarray:
