@@ -175,7 +175,7 @@ class Writer:
         g["contact"] = state.flags.contact.astype(np.int8)
         g["damper_down"] = state.flags.damper_down.astype(np.int8)
         if state.schedule is not None:
-            for key, value in state.schedule.items():
+            for key, value in state.schedule.as_dict().items():
                 g[f"schedule/{key}"] = value
         g.attrs["step"] = state.step
         g.attrs["samples"] = self.f["time"].shape[0]
@@ -198,7 +198,7 @@ class Writer:
     @classmethod
     def reopen(cls, path: str | Path, model: Model):
         """Open a result file at its last checkpoint: (writer, state, (rows, step forces))."""
-        from .reference import Flags, State
+        from .state import Flags, Schedule, State
 
         self = cls.__new__(cls)
         self.model = model
@@ -209,8 +209,8 @@ class Writer:
             self.f.close()
             raise ValueError(f"{path}: no checkpoint to resume from")
         g = self.f["checkpoint"]
-        schedule = ({key: ds[()] for key, ds in g["schedule"].items()} if "schedule" in g
-                    else None)
+        schedule = (Schedule(**{key: ds[()] for key, ds in g["schedule"].items()})
+                    if "schedule" in g else None)
         state = State(int(g.attrs["step"]), g["v"][()], g["vd"][()], g["a"][()], g["g"][()],
                       Flags(g["slack"][()].astype(bool), g["contact"][()].astype(bool),
                             g["damper_down"][()].astype(bool)), schedule=schedule)

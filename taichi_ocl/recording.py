@@ -12,6 +12,7 @@ from . import reference
 from .elements import hermite_shape, hermite_shape_dx, hermite_shape_dxx
 from .model import Model
 from .pantograph import MAX_LEVELS
+from .state import State
 
 
 def sample_columns(model: Model) -> dict[str, int]:
@@ -28,7 +29,7 @@ def sample_columns(model: Model) -> dict[str, int]:
             "strain": len(model.strain_probes), "slack_count": 1, "iterations": 1}
 
 
-def sample_row(model: Model, state: reference.State) -> np.ndarray:
+def sample_row(model: Model, state: State) -> np.ndarray:
     """One output sample computed from a state with plain numpy (reference recorder)."""
     t = state.step * model.hht.dt
     nc = model.n_catenary

@@ -19,39 +19,7 @@ from .droppers import dropper_linear_force
 from .elements import hermite_shape
 from .model import Model, load_time_function
 from .pantograph import MAX_LEVELS
-
-
-@dataclass(frozen=True)
-class Flags:
-    """The piecewise-linear states of a step."""
-
-    slack: np.ndarray  #: dropper slack
-    contact: np.ndarray  #: (P, channels) pantograph in contact with a wire (penalty active)
-    damper_down: np.ndarray  #: lowest pantograph mass moving down
-
-    def same(self, other: Flags) -> bool:
-        return (np.array_equal(self.slack, other.slack)
-                and np.array_equal(self.contact, other.contact)
-                and np.array_equal(self.damper_down, other.damper_down))
-
-
-@dataclass(frozen=True)
-class State:
-    """What changes during a run."""
-
-    step: int
-    v: np.ndarray  #: displacements (deviation from statics)
-    vd: np.ndarray  #: velocities
-    a: np.ndarray  #: accelerations
-    g: np.ndarray  #: residual force f_int - f_ext at this step (HHT history term)
-    flags: Flags
-    iterations: int = 0
-    #: the fast backend's section scheduling, so that a resumed run steps exactly as the
-    #: uninterrupted one: per section ``active``, ``fresh`` (at rest since the start), ``front``
-    #: (rows an entering section is stepped on, 0: all) and ``frozen_at`` (step, -1: never), and
-    #: the counters ``section_steps``, ``row_steps``; None: derived from the motion on loading
-    schedule: dict | None = None
-
+from .state import Flags, State
 
 MAX_CHANNELS = 2  #: contact wires one pantograph can touch at once (two in an overlap)
 

@@ -14,6 +14,7 @@ from .config import Case, load_case
 from .kinds import MAX_ACTIVE, StepError
 from .model import Model, build_model, range_warnings
 from .recording import sample_columns, sample_row, split_samples
+from .state import State
 
 log = logging.getLogger(__name__)
 
@@ -359,7 +360,7 @@ def _run(model: Model, stepper, rec: _Recorder, writer, bar, timing: dict) -> st
 class TaichiStepper:
     """The fast path behind the common stepper interface."""
 
-    def __init__(self, model: Model, chunk: int, state: reference.State | None):
+    def __init__(self, model: Model, chunk: int, state: State | None):
         from . import runtime
         from .taichi_solver import make_solver
 
@@ -382,7 +383,7 @@ class TaichiStepper:
     def advance(self, n: int):
         return self.solver.advance(n)
 
-    def state(self) -> reference.State:
+    def state(self) -> State:
         return self.solver.state()
 
     def report(self) -> dict:
@@ -400,7 +401,7 @@ class TaichiStepper:
 class ReferenceStepper:
     """The plain scipy path behind the common stepper interface."""
 
-    def __init__(self, model: Model, chunk: int, state: reference.State | None):
+    def __init__(self, model: Model, chunk: int, state: State | None):
         self.model, self.chunk = model, chunk
         self._state = reference.initial_state(model) if state is None else state
         self.error = (StepError.NONE, -1)
@@ -427,7 +428,7 @@ class ReferenceStepper:
         return (np.array(rows).reshape(len(rows), width),
                 np.array(forces).reshape(len(forces), m.n_pantographs))
 
-    def state(self) -> reference.State:
+    def state(self) -> State:
         return self._state
 
     def report(self) -> dict:

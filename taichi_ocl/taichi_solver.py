@@ -49,7 +49,8 @@ from .kinds import MAX_ACTIVE, STATUS_COLUMNS, LoadKind, Status, StepError
 from .model import Model
 from .pantograph import MAX_LEVELS
 from .recording import sample_columns
-from .reference import State, initial_state
+from .reference import initial_state
+from .state import Flags, Schedule, State
 from .threads import SPIN_YIELD, ThreadChoice
 from .transfer import FieldTransfer
 
@@ -437,13 +438,13 @@ class TaichiSolver:
                 if np.any(s.v[r0:r1]) or np.any(s.vd[r0:r1]) or np.any(s.a[r0:r1]):
                     up["active"][lane, sec.index] = 1
             up["fresh"][lane] = 1 - up["active"][lane]
-            if s.schedule is not None and len(s.schedule["active"]) == self.nsec:
+            if s.schedule is not None and len(s.schedule.active) == self.nsec:
                 sch = s.schedule  # the scheduling comes with the state
-                up["active"][lane], up["fresh"][lane] = sch["active"], sch["fresh"]
-                up["front"][lane] = np.where(sch["front"] > 0, sch["front"] + self.sec_first, 0)
-                up["frozen_at"][lane] = sch["frozen_at"]
-                up["status"][lane, Status.SECTION_STEPS] = int(sch["section_steps"])
-                up["srows"][lane] = float(sch["row_steps"])
+                up["active"][lane], up["fresh"][lane] = sch.active, sch.fresh
+                up["front"][lane] = np.where(sch.front > 0, sch.front + self.sec_first, 0)
+                up["frozen_at"][lane] = sch.frozen_at
+                up["status"][lane, Status.SECTION_STEPS] = int(sch.section_steps)
+                up["srows"][lane] = float(sch.row_steps)
                 up["restored"][lane] = 1
         up["front_next"] = up["front"].copy()
         self._state_io.upload([up[name] for name in names])
@@ -456,7 +457,6 @@ class TaichiSolver:
 
     def state(self, lane: int = 0) -> State:
         """Copy one lane's current state back to numpy (for checks and checkpoints)."""
-        from .reference import Flags
         n, npn, ns = self.n, self.np_, self.nsec
         sl = slice(PAD, PAD + n)
         arr = self._lane_state()
@@ -464,12 +464,11 @@ class TaichiSolver:
                       arr["contact"][lane, : npn * NCH].reshape(npn, NCH).astype(bool),
                       arr["down"][lane, :npn].astype(bool))
         front = arr["front"][lane, :ns]
-        schedule = {"active": arr["active"][lane, :ns].copy(),
-                    "fresh": arr["fresh"][lane, :ns].copy(),
-                    "front": np.where(front > 0, front - self.sec_first, 0),
-                    "frozen_at": arr["frozen_at"][lane, :ns].copy(),
-                    "section_steps": np.int64(arr["status"][lane, Status.SECTION_STEPS]),
-                    "row_steps": np.float64(arr["srows"][lane, 0])}
+        schedule = Schedule(arr["active"][lane, :ns].copy(), arr["fresh"][lane, :ns].copy(),
+                            np.where(front > 0, front - self.sec_first, 0),
+                            arr["frozen_at"][lane, :ns].copy(),
+                            np.int64(arr["status"][lane, Status.SECTION_STEPS]),
+                            np.float64(arr["srows"][lane, 0]))
         return State(int(arr["status"][lane, Status.STEP]),
                      *(np.concatenate([arr[name][lane, sl], arr[q][lane, :npn].ravel()])
                        for name, q in (("v", "q"), ("vd", "qd"), ("a", "qa"), ("g", "qg"))),
