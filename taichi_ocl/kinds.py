@@ -46,3 +46,35 @@ class Status(IntEnum):
 
 STATUS_COLUMNS = len(Status)
 MAX_ACTIVE = 96  #: slack droppers plus contacting pantograph channels one step of the fast path holds
+
+
+class Setting(IntEnum):
+    """The fast solver's shared float settings (its ``prm`` field)."""
+
+    ALPHA = 0  #: HHT alpha
+    DT = 1  #: time step (s)
+    BETA_DT2 = 2  #: beta dt^2
+    GAMMA_DT = 3  #: gamma dt
+    BETA = 4
+    GAMMA = 5
+    STRAIN_DISTANCE = 6  #: neutral axis to the contact wire's upper surface (m)
+    FREEZE_DISPLACEMENT = 7  #: m
+    FREEZE_VELOCITY = 8  #: m/s
+    FREEZE_BEHIND = 9  #: m behind the last pantograph (-1: off)
+
+
+class Switch(IntEnum):
+    """The fast solver's shared integer settings (its ``iprm`` field)."""
+
+    MAX_ITERATIONS = 0  #: active-set iterations per step
+    SCHEDULE = 1  #: 1: step only the sections that need it
+    FREEZE_OUT_OF_SERVICE = 2  #: 1: freeze a section once out of service and out of reach
+
+
+class LaneSetting(IntEnum):
+    """Per-lane integer settings (the ``liprm`` field); the lane's float one, the contact
+    stiffness, is ``lprm[lane, 0]``."""
+
+    BILATERAL = 0  #: 1: the penalty also pulls
+    SAMPLE_EVERY = 1  #: steps between samples
+    N_STEPS = 2  #: the lane's last step

@@ -45,7 +45,7 @@ import taichi as ti
 from . import banded
 from .banded import BW, HB, PAD, W
 from .elements import hermite_shape, hermite_shape_dx, hermite_shape_dxx
-from .kinds import MAX_ACTIVE, STATUS_COLUMNS, LoadKind, Status, StepError
+from .kinds import MAX_ACTIVE, STATUS_COLUMNS, LaneSetting, LoadKind, Setting, Status, StepError, Switch
 from .model import Model
 from .pantograph import MAX_LEVELS
 from .recording import sample_columns
@@ -60,6 +60,7 @@ REACH_MARGIN = 0.1  #: m; a section is stepped from when a head on it is this cl
 WINDOW_TOL = 1e-18  #: relative size below which a column entry is dropped
 CPU_BLOCK = 512  #: iterations per task of a parallel loop on Taichi 1.7's CPU backend (measured)
 CUT_STEP = banded.CUTS[1] - banded.CUTS[0]  #: the cuts are evenly spaced from the middle
+CONTACT_STIFFNESS = 0  #: the per-lane float setting (``lprm[lane, 0]``)
 FRONT_TOL = 1e-15  #: m, m/s, m/s^2; motion below this counts as rest when an entering section's
 #: wave front is tracked (see ``_update_rows``)
 
@@ -209,14 +210,12 @@ class TaichiSolver:
         self.status = livec(STATUS_COLUMNS)
         self.go = ivec(lanes)  # thread 0's word to thread 1: step (1), not (0), give up (2)
         self.bar = ivec(2)  # a split step's barrier counter; 1 once a barrier spun too long
-        # shared scalars: alpha, dt, beta dt^2, gamma dt, beta, gamma, strain distance,
-        # freeze displacement, freeze velocity, freeze distance behind (-1: off);
-        # max_iterations, schedule, freeze out of service
-        self.prm = vec(10)
-        self.iprm = ivec(3)
-        # per lane scalars: kc; bilateral, sample_every, n_steps
+        # shared settings (indexed by kinds.Setting and kinds.Switch), per lane ones (the
+        # contact stiffness; kinds.LaneSetting)
+        self.prm = vec(len(Setting))
+        self.iprm = ivec(len(Switch))
         self.lprm = lvec(1)
-        self.liprm = livec(3)
+        self.liprm = livec(len(LaneSetting))
         # output probes, recorded droppers, supports (shared)
         self.n_points, self.n_strain = len(model.probes), len(model.strain_probes)
         k = max(self.n_points + self.n_strain, 1)
@@ -314,12 +313,18 @@ class TaichiSolver:
         up[self.l_dof] = _padded(model.load_dof, (nl1,))
         up[self.l_kind] = _padded(model.load_kind, (nl1,))
         sol = model.case.run.solver
-        up[self.prm] = np.array([h.alpha, h.dt, h.beta * h.dt**2, h.gamma * h.dt, h.beta, h.gamma,
-                                 model.strain_distance, sol.freeze_displacement_m,
-                                 sol.freeze_velocity_m_s,
-                                 -1.0 if sol.freeze_behind_m is None else sol.freeze_behind_m])
-        up[self.iprm] = np.array([model.max_iterations, 1 if sol.schedule_sections else 0,
-                                  1 if sol.freeze_out_of_service else 0])
+        settings = {Setting.ALPHA: h.alpha, Setting.DT: h.dt, Setting.BETA_DT2: h.beta * h.dt**2,
+                    Setting.GAMMA_DT: h.gamma * h.dt, Setting.BETA: h.beta, Setting.GAMMA: h.gamma,
+                    Setting.STRAIN_DISTANCE: model.strain_distance,
+                    Setting.FREEZE_DISPLACEMENT: sol.freeze_displacement_m,
+                    Setting.FREEZE_VELOCITY: sol.freeze_velocity_m_s,
+                    Setting.FREEZE_BEHIND: -1.0 if sol.freeze_behind_m is None
+                    else sol.freeze_behind_m}
+        up[self.prm] = np.array([settings[k] for k in Setting])
+        switches = {Switch.MAX_ITERATIONS: model.max_iterations,
+                    Switch.SCHEDULE: sol.schedule_sections,
+                    Switch.FREEZE_OUT_OF_SERVICE: sol.freeze_out_of_service}
+        up[self.iprm] = np.array([int(switches[k]) for k in Switch])
         up.update(self._probes())
         if self._catenary_io is None:
             self._catenary_io = FieldTransfer(list(up))
@@ -346,8 +351,11 @@ class TaichiSolver:
             up[self.pvel][lane, : self.np_] = m.panto_speed
             for i in range(self.nl):
                 up[self.l_par][lane, i] = m.load_params[i]
-            up[self.lprm][lane] = m.contact_stiffness
-            up[self.liprm][lane] = 1 if m.bilateral else 0, m.sample_every, m.n_steps
+            up[self.lprm][lane, CONTACT_STIFFNESS] = m.contact_stiffness
+            lane_settings = {LaneSetting.BILATERAL: int(m.bilateral),
+                             LaneSetting.SAMPLE_EVERY: m.sample_every,
+                             LaneSetting.N_STEPS: m.n_steps}
+            up[self.liprm][lane] = [lane_settings[k] for k in LaneSetting]
         return up
 
     # ------------------------------------------------------------------ setup helpers
@@ -742,8 +750,8 @@ class TaichiSolver:
             head = self.head_base[lane, p] + self.q[lane, p][0]
             for c in ti.static(range(NCH)):
                 ch = p * NCH + c
-                if self.csec[lane, ch] == s and self.lprm[lane, 0] > 0.0:
-                    if self.liprm[lane, 0] == 1 \
+                if self.csec[lane, ch] == s and self.lprm[lane, CONTACT_STIFFNESS] > 0.0:
+                    if self.liprm[lane, LaneSetting.BILATERAL] == 1 \
                             or head + REACH_MARGIN >= self._static_height(lane, ch, t):
                         out = 1
         return out
@@ -777,7 +785,7 @@ class TaichiSolver:
         """1 if every pantograph is more than freeze_behind_m past the end of section s."""
         behind = 1
         for p in range(self.np_):
-            if self._x_of(lane, p, t) <= self.sec_x[s][1] + self.prm[9]:
+            if self._x_of(lane, p, t) <= self.sec_x[s][1] + self.prm[Setting.FREEZE_BEHIND]:
                 behind = 0
         return behind
 
@@ -796,7 +804,7 @@ class TaichiSolver:
     @ti.kernel
     def _locate_kernel(self):
         for lane in range(self.lanes):
-            t = self.status[lane, Status.STEP] * self.prm[1]
+            t = self.status[lane, Status.STEP] * self.prm[Setting.DT]
             for p in range(self.np_):
                 self.first[lane, p] = 0
                 for c in ti.static(range(NCH)):
@@ -811,7 +819,7 @@ class TaichiSolver:
                 if self.csec[lane, p * NCH + 1] >= 0:
                     self.contact[lane, p * NCH + 1] = contact1
             for s in range(self.nsec):
-                if self.restored[lane] == 0 and (self.iprm[1] == 0 or self.sec_always[s] == 1
+                if self.restored[lane] == 0 and (self.iprm[Switch.SCHEDULE] == 0 or self.sec_always[s] == 1
                                                  or self._near(lane, s, t) == 1):
                     self.active[lane, s] = 1
                     self.fresh[lane, s] = 0
@@ -859,7 +867,7 @@ class TaichiSolver:
     @ti.func
     def _predict(self, lane: ti.i32, j: ti.i32, c_v: ti.f64, c_a: ti.f64) -> ti.math.vec2:
         """Predictors (v~, vd~) of row j from the state of the last step."""
-        dt = self.prm[1]
+        dt = self.prm[Setting.DT]
         return ti.math.vec2(self.v[lane, j] + dt * self.vd[lane, j] + c_v * self.a[lane, j],
                             self.vd[lane, j] + c_a * self.a[lane, j])
 
@@ -868,7 +876,7 @@ class TaichiSolver:
              ) -> ti.f64:
         """Base right-hand side r = alpha g - (1 + alpha)(K v~ + C vd~ - f_ext) of row i (matrix
         row mi)."""
-        alpha = self.prm[0]
+        alpha = self.prm[Setting.ALPHA]
         r = alpha * self.g[lane, i] - (1.0 + alpha) * (
             banded.window_row(self.kband, mi, wv) + banded.window_row(self.cband, mi, wd))
         if ti.static(self.nl > 0):  # point loads (a line without them reads no load vector)
@@ -971,7 +979,7 @@ class TaichiSolver:
         everywhere, so the window may reach into the other half; M is zero across sections).
         The largest displacement and velocity go to ``sec_vmax[slot]`` for the freeze test.
         Returns the last row whose a, v or vd exceeds FRONT_TOL if ``track`` (else a - 1)."""
-        alpha, bb, gg = self.prm[0], self.prm[2], self.prm[3]
+        alpha, bb, gg = self.prm[Setting.ALPHA], self.prm[Setting.BETA_DT2], self.prm[Setting.GAMMA_DT]
         wa = ti.Vector.zero(ti.f64, BW)
         for k in ti.static(range(BW)):
             wa[k] = self.x[lane, a - 1 - HB + k]
@@ -999,8 +1007,8 @@ class TaichiSolver:
 
     @ti.func
     def _sweep_coefficients(self) -> ti.math.vec2:
-        dt = self.prm[1]
-        return ti.math.vec2(dt * dt * (0.5 - self.prm[4]), dt * (1.0 - self.prm[5]))
+        dt = self.prm[Setting.DT]
+        return ti.math.vec2(dt * dt * (0.5 - self.prm[Setting.BETA]), dt * (1.0 - self.prm[Setting.GAMMA]))
 
     @ti.func
     def _forward_half(self, lane: ti.i32, half: ti.i32):
@@ -1070,7 +1078,7 @@ class TaichiSolver:
         """Sections a pantograph reaches in this step start moving now (they were at rest);
         the step's point loads."""
         n = self.n
-        alpha, dt = self.prm[0], self.prm[1]
+        alpha, dt = self.prm[Setting.ALPHA], self.prm[Setting.DT]
         t1 = (self.status[lane, Status.STEP] + 1) * dt
         for p in range(self.np_):
             self._update_channels(lane, p, t1)
@@ -1117,31 +1125,32 @@ class TaichiSolver:
         """The contact column of every pantograph channel on a wire this step (they depend on
         the positions only, so the second thread computes them while the first solves the
         interfaces)."""
-        t1 = (self.status[lane, Status.STEP] + 1) * self.prm[1]
+        t1 = (self.status[lane, Status.STEP] + 1) * self.prm[Setting.DT]
         for p in range(self.np_):
             for c in ti.static(range(NCH)):
-                if self.csec[lane, p * NCH + c] >= 0 and self.lprm[lane, 0] > 0.0:
+                if self.csec[lane, p * NCH + c] >= 0 and self.lprm[lane, CONTACT_STIFFNESS] > 0.0:
                     self._contact_column(lane, p * NCH + c, t1)
 
     @ti.func
     def _constraints(self, lane: ti.i32) -> ti.i32:
         """Pantographs, contact and slack droppers: the active-set iteration on the base solution
         x, then x += Z mu. Returns the iterations taken."""
-        alpha, dt, bb, gg = self.prm[0], self.prm[1], self.prm[2], self.prm[3]
-        kc = self.lprm[lane, 0]
+        alpha, dt = self.prm[Setting.ALPHA], self.prm[Setting.DT]
+        bb, gg = self.prm[Setting.BETA_DT2], self.prm[Setting.GAMMA_DT]
+        kc = self.lprm[lane, CONTACT_STIFFNESS]
         step = self.status[lane, Status.STEP]
         t1 = (step + 1) * dt
         # pantograph predictors (their contact columns are ready: ``_contact_columns``)
         for p in range(self.np_):
             self.qt[lane, p] = self.q[lane, p] + dt * self.qd[lane, p] \
-                + dt * dt * (0.5 - self.prm[4]) * self.qa[lane, p]
-            self.qdt[lane, p] = self.qd[lane, p] + dt * (1.0 - self.prm[5]) * self.qa[lane, p]
+                + dt * dt * (0.5 - self.prm[Setting.BETA]) * self.qa[lane, p]
+            self.qdt[lane, p] = self.qd[lane, p] + dt * (1.0 - self.prm[Setting.GAMMA]) * self.qa[lane, p]
         kappa = (1.0 + alpha) * kc * bb
         # active-set iteration
         it = 0
         k = 0
         converged = 0
-        while converged == 0 and it < self.iprm[0]:
+        while converged == 0 and it < self.iprm[Switch.MAX_ITERATIONS]:
             it += 1
             # slack droppers of the stepped sections
             k = 0
@@ -1261,7 +1270,7 @@ class TaichiSolver:
                     ch = p * NCH + c
                     new_c = 0
                     pen = head - wires[c]
-                    if self.csec[lane, ch] >= 0 and kc > 0.0 and (self.liprm[lane, 0] == 1
+                    if self.csec[lane, ch] >= 0 and kc > 0.0 and (self.liprm[lane, LaneSetting.BILATERAL] == 1
                                                                   or pen > 0.0):
                         new_c = 1
                     if new_c != self.contact[lane, ch]:
@@ -1312,7 +1321,8 @@ class TaichiSolver:
     @ti.func
     def _epilogue(self, lane: ti.i32):
         """After the update passes: the pantographs' update, freezes, the step count."""
-        alpha, dt, bb, gg = self.prm[0], self.prm[1], self.prm[2], self.prm[3]
+        alpha, dt = self.prm[Setting.ALPHA], self.prm[Setting.DT]
+        bb, gg = self.prm[Setting.BETA_DT2], self.prm[Setting.GAMMA_DT]
         step = self.status[lane, Status.STEP]
         t1 = (step + 1) * dt
         for p in range(self.np_):
@@ -1325,15 +1335,17 @@ class TaichiSolver:
             # a section no pantograph is on is frozen once its motion has decayed (or, if
             # asked, once every pantograph is freeze_behind_m past its end, or has left its
             # service and cannot reach its wire)
-            if self.active[lane, s] == 1 and self.iprm[1] == 1 and self.sec_always[s] == 0:
+            if self.active[lane, s] == 1 and self.iprm[Switch.SCHEDULE] == 1 and self.sec_always[s] == 0:
                 gone = 0
-                if self.iprm[2] == 1:
+                if self.iprm[Switch.FREEZE_OUT_OF_SERVICE] == 1:
                     gone = self._out_of_service(lane, s, t1)
                 if gone == 1 or self._near(lane, s, t1) == 0:
                     vmax = ti.max(self.sec_vmax[lane, 2 * s], self.sec_vmax[lane, 2 * s + 1])
                     vdmax = ti.max(self.sec_vdmax[lane, 2 * s], self.sec_vdmax[lane, 2 * s + 1])
-                    if gone == 1 or (vmax < self.prm[7] and vdmax < self.prm[8]) \
-                            or (self.prm[9] >= 0.0 and self._behind(lane, s, t1) == 1):
+                    at_rest = vmax < self.prm[Setting.FREEZE_DISPLACEMENT] \
+                        and vdmax < self.prm[Setting.FREEZE_VELOCITY]
+                    if gone == 1 or at_rest \
+                            or (self.prm[Setting.FREEZE_BEHIND] >= 0.0 and self._behind(lane, s, t1) == 1):
                         self.active[lane, s] = 0
                         self.frozen_at[lane, s] = step + 1
                         self.front_next[lane, s] = 0
@@ -1343,7 +1355,7 @@ class TaichiSolver:
 
     @ti.func
     def _record(self, lane: ti.i32, row: ti.i32, iterations: ti.i32):
-        t = self.status[lane, Status.STEP] * self.prm[1]
+        t = self.status[lane, Status.STEP] * self.prm[Setting.DT]
         self.samples[lane, row, ti.static(self.col["time"])] = t
         for p in range(self.np_):
             self.samples[lane, row, ti.static(self.col["position"]) + p] = self._x_of(lane, p, t)
@@ -1390,7 +1402,7 @@ class TaichiSolver:
             for k in ti.static(range(4)):
                 curv += self.pr_nxx[j][k] * self.v[lane, dofs[k] + PAD]
                 slope += self.pr_nx[j][k] * self.v[lane, dofs[k] + PAD]
-            strain = -curv * self.prm[6] + 0.5 * slope * slope
+            strain = -curv * self.prm[Setting.STRAIN_DISTANCE] + 0.5 * slope * slope
             self.samples[lane, row, ti.static(self.col["strain"]) + i] = strain
         count = 0
         for d in range(self.nd):
@@ -1457,7 +1469,7 @@ class TaichiSolver:
             if me == 0:
                 go = 0
                 if self.status[lane, Status.ERROR] == StepError.NONE \
-                        and self.status[lane, Status.STEP] < self.liprm[lane, 2]:
+                        and self.status[lane, Status.STEP] < self.liprm[lane, LaneSetting.N_STEPS]:
                     go = 1
                     if split == 1 and self.bar[1] == 1:
                         go = 2
@@ -1487,7 +1499,7 @@ class TaichiSolver:
                     self._epilogue(lane)
                     for p in range(self.np_):
                         self.fc_steps[lane, k, p] = self._step_force(lane, p)
-                    if self.status[lane, Status.STEP] % self.liprm[lane, 1] == 0:
+                    if self.status[lane, Status.STEP] % self.liprm[lane, LaneSetting.SAMPLE_EVERY] == 0:
                         self._record(lane, self.status[lane, Status.SAMPLES], it)
                         self.status[lane, Status.SAMPLES] += 1
 
@@ -1516,14 +1528,14 @@ class TaichiSolver:
     @ti.kernel
     def _contact_force_now(self):
         for lane in range(self.lanes):
-            t = self.status[lane, Status.STEP] * self.prm[1]
+            t = self.status[lane, Status.STEP] * self.prm[Setting.DT]
             for p in range(self.np_):
                 for c in ti.static(range(NCH)):
                     ch = p * NCH + c
                     self.fc_ch[lane, ch] = 0.0
                     if self.contact[lane, ch] == 1 and self.csec[lane, ch] >= 0:
                         wire = self._wire_height(lane, ch, t, self.v)
-                        self.fc_ch[lane, ch] = self.lprm[lane, 0] * (
+                        self.fc_ch[lane, ch] = self.lprm[lane, CONTACT_STIFFNESS] * (
                             self.head_base[lane, p] + self.q[lane, p][0] - wire)
                 self.fc_steps[lane, 0, p] = self._step_force(lane, p)
 
