@@ -7,7 +7,7 @@ import logging
 import sys
 from pathlib import Path
 
-from .config import BUNDLED, ConfigError, RunConfig, describe, load_case
+from .config import BUNDLED, ConfigError, load_case
 
 DEFAULT_CASE = BUNDLED / "en50318_250.toml"
 
@@ -125,17 +125,10 @@ def _cmd_sweep(args) -> int:
     return 0
 
 
-def _cmd_config_doc(_args) -> int:
-    from .config import LineConfig, PantographConfig, SectionedLine
+def _cmd_config_doc(args) -> int:
+    from .config_doc import markdown, text
 
-    for title, cls in (("run file", RunConfig), ("[line] file", LineConfig),
-                       ("[line] file of tension sections (each entry: [line] keys, or "
-                        "catenary = FILE plus keys that override it, and repeat = N)",
-                        SectionedLine),
-                       ("[pantograph] file", PantographConfig)):
-        print(f"# {title}")
-        print("\n".join(describe(cls)))
-        print()
+    print(markdown() if args.markdown else text())
     return 0
 
 
@@ -171,6 +164,7 @@ def main(argv: list[str] | None = None) -> int:
                       "sharing a catenary split evenly over the workers; 1 = one at a time)")
     p_sw.set_defaults(func=_cmd_sweep)
     p_doc = sub.add_parser("config-doc", help="print every configuration key with unit and meaning")
+    p_doc.add_argument("--markdown", action="store_true", help="as Markdown (docs/configuration.md)")
     p_doc.set_defaults(func=_cmd_config_doc)
     args = parser.parse_args(argv)
     logging.basicConfig(level=logging.DEBUG if args.verbose else logging.WARNING,

@@ -4,8 +4,8 @@ A *run file* combines a *line file* (the catenary), one or more *pantograph
 files*, a train speed and the solver settings. Every value is checked on load;
 an error names the file, the key, the value, what was expected and the unit.
 
-Each dataclass field documents itself through :func:`param`; ``describe()``
-renders that documentation (used by the README and ``taichi-ocl config-doc``).
+Each dataclass field documents itself through :func:`param`; ``config_doc`` renders that
+documentation (``taichi-ocl config-doc``, ``docs/configuration.md``).
 """
 
 from __future__ import annotations
@@ -33,9 +33,14 @@ class ConfigError(ValueError):
 
 def param(unit: str = "", doc: str = "", default: Any = _REQUIRED, *, lo: float | None = None,
           hi: float | None = None, lo_open: bool = False, choices: tuple | None = None,
-          factory: Any = None) -> Any:
-    """A configuration field with its unit, meaning and admissible range."""
-    meta = {"unit": unit, "doc": doc, "lo": lo, "hi": hi, "lo_open": lo_open, "choices": choices}
+          factory: Any = None, physics: str = "") -> Any:
+    """A configuration field with its unit, meaning and admissible range.
+
+    ``physics`` says what the default means for the results when leaving the key out changes
+    the physics (a mass or a damping that defaults to zero); ``config-doc`` flags it.
+    """
+    meta = {"unit": unit, "doc": doc, "lo": lo, "hi": hi, "lo_open": lo_open, "choices": choices,
+            "physics": physics}
     if factory is not None:
         return field(default_factory=factory, metadata=meta)
     if default is _REQUIRED:
@@ -134,28 +139,6 @@ def to_dict(obj: Any) -> Any:
     return obj
 
 
-def describe(cls: type, prefix: str = "") -> list[str]:
-    """One documentation line per field: ``key [unit] (default): meaning``."""
-    lines = []
-    hints = typing.get_type_hints(cls)
-    for f in dataclasses.fields(cls):
-        key = f"{prefix}{f.name}"
-        tp = hints[f.name]
-        if dataclasses.is_dataclass(tp):
-            lines.append(f"[{key}] {f.metadata.get('doc', '')}")
-            lines += describe(tp, key + ".")
-            continue
-        unit = f" [{f.metadata['unit']}]" if f.metadata.get("unit") else ""
-        if f.default is not _REQUIRED:
-            dflt = f" (default {f.default!r})"
-        elif f.default_factory is not _REQUIRED:
-            dflt = f" (default {f.default_factory()!r})"
-        else:
-            dflt = " (required)"
-        lines.append(f"{key}{unit}{dflt}: {f.metadata.get('doc', '')}")
-    return lines
-
-
 # ----------------------------------------------------------------------------- catenary
 
 
@@ -165,9 +148,12 @@ class DampingConfig:
 
     model: str = param("", "'rayleigh' (give a, b) or 'modal' (ratio matched at two frequencies)",
                        "modal", choices=("rayleigh", "modal"))
-    mass_coefficient: float = param("1/s", "Rayleigh a (model='rayleigh')", 0.0, lo=0.0)
-    stiffness_coefficient: float = param("s", "Rayleigh b (model='rayleigh')", 0.0, lo=0.0)
-    ratio: float = param("", "damping ratio (model='modal')", 0.0, lo=0.0, hi=1.0)
+    mass_coefficient: float = param("1/s", "Rayleigh a (model='rayleigh')", 0.0, lo=0.0,
+                                    physics="0: no mass-proportional damping")
+    stiffness_coefficient: float = param("s", "Rayleigh b (model='rayleigh')", 0.0, lo=0.0,
+                                         physics="0: no stiffness-proportional damping")
+    ratio: float = param("", "damping ratio (model='modal')", 0.0, lo=0.0, hi=1.0,
+                         physics="0: the wire is undamped (only HHT-alpha's numerical damping)")
     frequencies_Hz: tuple[float, ...] = param(
         "Hz", "two frequencies where the modal ratio is matched exactly (model='modal')",
         factory=lambda: (1.0, 20.0), lo=0.0, lo_open=True)
@@ -195,7 +181,8 @@ class WireConfig:
     bending_stiffness_N_m2: float = param("N m^2", "flexural rigidity EI", lo=0.0)
     distance_to_top_m: float = param("m", "neutral axis to upper surface (strain, Eq. 18b)",
                                      0.006, lo=0.0)
-    damping: DampingConfig = param("", "damping model of this wire", factory=DampingConfig)
+    damping: DampingConfig = param("", "damping model of this wire", factory=DampingConfig,
+                                   physics="left out: modal, ratio 0, an undamped wire")
 
     def wave_speed(self) -> float:
         """Transverse wave speed sqrt(T/rho) (m/s)."""
@@ -208,10 +195,16 @@ class DropperConfig:
 
     stiffness_N_m: float = param("N/m", "stiffness in tension (zero in compression: slack)",
                                  lo=0.0, lo_open=True)
-    damping_N_s_m: float = param("N s/m", "viscous damping while taut", 0.0, lo=0.0)
-    mass_kg: float = param("kg", "dropper mass with clamps; half lumped on each wire", 0.0, lo=0.0)
-    contact_wire_clamp_mass_kg: float = param("kg", "extra clamp mass lumped on the contact wire",
-                                              0.0, lo=0.0)
+    damping_N_s_m: float = param("N s/m", "viscous damping while taut", 0.0, lo=0.0,
+                                 physics="0: undamped droppers")
+    mass_kg: float = param("kg", "dropper mass with clamps; half lumped on each wire", 0.0, lo=0.0,
+                           physics="0: massless droppers")
+    contact_wire_clamp_mass_kg: float = param("kg", "extra clamp mass lumped on the contact wire "
+                                              "at each dropper", 0.0, lo=0.0,
+                                              physics="0: no contact-wire clamp mass")
+    messenger_wire_clamp_mass_kg: float = param("kg", "extra clamp mass lumped on the messenger "
+                                                "wire at each dropper", 0.0, lo=0.0,
+                                                physics="0: no messenger-wire clamp mass")
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -220,7 +213,7 @@ class SupportConfig:
 
     registration_arm_stiffness_N_m: float = param("N/m", "steady-arm vertical stiffness", lo=0.0)
     registration_arm_mass_kg: float = param("kg", "steady-arm mass lumped on the contact wire",
-                                            0.0, lo=0.0)
+                                            0.0, lo=0.0, physics="0: massless steady arms")
     bracket_stiffness_N_m: float = param("N/m", "bracket vertical stiffness on the messenger wire",
                                          lo=0.0)
 
@@ -245,7 +238,7 @@ class LineConfig:
         "m", "dropper layouts repeated cyclically over the spans (the i-th layout goes with the "
         "i-th span of span_pattern_m), replacing dropper_positions_m", None)
     presag_ratio: float = param("", "contact-wire sag at mid-span / span length (e.g. 1/2000)",
-                                0.0, lo=0.0, hi=0.05)
+                                0.0, lo=0.0, hi=0.05, physics="0: a level contact wire (no pre-sag)")
     system_height_m: float = param("m", "messenger-wire height above the contact wire at supports",
                                    1.2, lo=0.0, lo_open=True)
     gravity_m_s2: float = param("m/s^2", "gravitational acceleration (statics)", 9.81, lo=0.0)
@@ -254,7 +247,8 @@ class LineConfig:
                                               None)
     droppers: DropperConfig | None = param("", "dropper properties (needed if there are droppers)",
                                            None)
-    supports: SupportConfig | None = param("", "supports at the intermediate span ends", None)
+    supports: SupportConfig | None = param("", "supports at the intermediate span ends "
+                                           "(needed with more than one span)", None)
     provenance: dict | None = param("", "free-form source notes, copied into the output", None)
 
     def check(self, ctx: str, path: str) -> None:
@@ -427,13 +421,13 @@ class PantographConfig:
         "N s/m", "damper below each mass; the last is the roof damper moving up", lo=0.0)
     roof_damping_down_N_s_m: float | None = param(
         "N s/m", "one-way roof damper while the lowest mass moves down (default: same as up)",
-        None, lo=0.0)
+        None, lo=0.0, physics="left out: the roof damper is symmetric")
     static_force_N: float = param("N", "static uplift P0 on the lowest mass", lo=0.0)
     aero_level: int | None = param("", "level carrying the aerodynamic force (0 = head); "
                                    "default 1 (upper frame), or 0 for one level", None, lo=0)
     aero_coefficients: tuple[float, ...] = param(
         "N, N h/km, N h^2/km^2", "aerodynamic force c0 + c1 v + c2 v^2, v in km/h",
-        factory=lambda: (0.0, 0.0, 0.0))
+        factory=lambda: (0.0, 0.0, 0.0), physics="(0, 0, 0): no aerodynamic uplift")
     provenance: dict | None = param("", "free-form source notes", None)
 
     def check(self, ctx: str, path: str) -> None:
@@ -486,7 +480,8 @@ class TrainConfig:
 class ContactConfig:
     """Penalty contact (seed Eq. 6, EN 50318)."""
 
-    stiffness_N_m: float = param("N/m", "penalty stiffness kc", 50000.0, lo=0.0)
+    stiffness_N_m: float = param("N/m", "penalty stiffness kc", 50000.0, lo=0.0,
+                                 physics="50 000 N/m, the EN 50318 value")
     bilateral: bool = param("", "keep the penalty when the force is negative (seed Fig. 6 test)",
                             False)
 
@@ -497,7 +492,9 @@ class SolverConfig:
 
     time_step_s: float = param("s", "time step", 0.001, lo=0.0, lo_open=True, hi=0.1)
     hht_alpha: float = param("", "HHT alpha in [-1/3, 0]; 0 is the trapezoidal rule", -0.1,
-                             lo=-1.0 / 3.0, hi=0.0)
+                             lo=-1.0 / 3.0, hi=0.0,
+                             physics="-0.1: numerical damping of the high frequencies (seed "
+                             "Sec. 2.5)")
     element_length_m: float = param("m", "largest element length", 0.5, lo=0.0, lo_open=True)
     max_iterations: int = param("", "active-set iterations per step (dropper/contact/damper state)",
                                 50, lo=1)

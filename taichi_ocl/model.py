@@ -227,7 +227,7 @@ def _section_parts(line, h: float) -> _Parts:
     if nd:
         drp = line.droppers
         np.add.at(lumped, d_cw, drp.mass_kg / 2.0 + drp.contact_wire_clamp_mass_kg)
-        np.add.at(lumped, d_mw, drp.mass_kg / 2.0)
+        np.add.at(lumped, d_mw, drp.mass_kg / 2.0 + drp.messenger_wire_clamp_mass_kg)
         kd = np.full(nd, drp.stiffness_N_m)
         cd = np.full(nd, drp.damping_N_s_m)
         rows = np.concatenate([d_cw, d_mw, d_cw, d_mw])

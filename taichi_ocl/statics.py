@@ -79,6 +79,7 @@ def solve_statics(line: LineConfig, st: Stations) -> StaticState:
     k_c, f_c = _wire_system(st, CONTACT, cw, cw.linear_density_kg_m * g, n_dof)
     half = (line.droppers.mass_kg / 2.0) if line.droppers else 0.0
     clamp = line.droppers.contact_wire_clamp_mass_kg if line.droppers else 0.0
+    mw_clamp = line.droppers.messenger_wire_clamp_mass_kg if line.droppers else 0.0
     f_c[2 * st.dropper] -= (half + clamp) * g
     arm_mass = line.supports.registration_arm_mass_kg if line.supports else 0.0
     f_c[2 * st.support[1:-1]] -= arm_mass * g
@@ -101,9 +102,9 @@ def solve_statics(line: LineConfig, st: Stations) -> StaticState:
     mw = line.messenger_wire
     if mw is not None:
         k_m, f_m = _wire_system(st, MESSENGER, mw, mw.linear_density_kg_m * g, n_dof)
-        f_m[2 * st.dropper] -= half * g + f0
+        f_m[2 * st.dropper] -= (half + mw_clamp) * g + f0
         u_m, r_m = _pinned_solve(k_m, f_m, sup, np.full(len(sup), line.system_height_m))
-        weight += mw.linear_density_kg_m * g * line.length_m + half * g * nd
+        weight += mw.linear_density_kg_m * g * line.length_m + (half + mw_clamp) * g * nd
         messenger_reaction = r_m[sup]
         m_v, m_t = u_m[0::2], u_m[1::2]
     else:
