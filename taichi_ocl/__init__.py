@@ -1,9 +1,55 @@
-"""taichi-ocl: pantograph-overhead contact line dynamics (Cho 2008 model) on Taichi."""
+"""taichi-ocl: pantograph-overhead contact line dynamics (Cho 2008 model) on Taichi.
 
+The Python API (everything is imported on first use, so ``import taichi_ocl`` is quick)::
+
+    import taichi_ocl as ocl
+
+    case = ocl.load_case("en50318_250.toml", overrides={"train.speed_km_h": 230.0})
+    results = ocl.simulate(case, output="run.h5")       # a Results
+    stats = results.statistics()                          # EN 50317 quantities per pantograph
+    faster = ocl.with_values(case, {"train.speed_km_h": 280.0})
+    batch = ocl.simulate_batch([case, faster])            # lanes of one kernel
+    again = ocl.read_results("run.h5")                    # the same Results, from the file
+
+Overrides and variants take one key syntax, shared with sweep files: dotted run-file keys
+(``"train.speed_km_h"``, same as ``"run.train.speed_km_h"``), line keys
+(``"line.droppers.mass_kg"``), pantograph keys (``"pantographs[0].static_force_N"``), or
+nested dicts. ``docs/configuration.md`` lists every key.
+"""
+
+from __future__ import annotations
+
+import importlib
 import subprocess
 from pathlib import Path
+from typing import Any
 
 __version__ = "0.1.0"
+
+#: public name -> module that defines it (imported when the name is first used)
+_API = {
+    "load_case": "config", "build_case": "config", "Case": "config", "ConfigError": "config",
+    "with_values": "variants",
+    "simulate": "simulate", "simulate_batch": "simulate", "Results": "simulate",
+    "SimulationError": "simulate",
+    "read_results": "result_file",
+    "ContactStatistics": "analysis",
+}
+
+__all__ = [*_API, "code_version", "__version__"]
+
+
+def __getattr__(name: str) -> Any:
+    module = _API.get(name)
+    if module is None:
+        raise AttributeError(f"module 'taichi_ocl' has no attribute {name!r}")
+    value = getattr(importlib.import_module(f".{module}", __name__), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(_API))
 
 
 def code_version() -> str:

@@ -13,6 +13,7 @@ from __future__ import annotations
 import dataclasses
 import difflib
 import math
+import re
 import sys
 import typing
 from dataclasses import dataclass, field
@@ -629,6 +630,13 @@ class Case:
         return {"run": to_dict(self.run), "line": to_dict(self.line),
                 "pantographs": to_dict(self.pantographs), "source": self.source}
 
+    def __repr__(self) -> str:
+        speeds = "/".join(f"{t.speed_km_h:g}" for t in self.run.all_trains())
+        line = self.line.name or "line"
+        return (f"Case({self.run.name or self.source!r}: {line}, {self.line.n_spans} spans, "
+                f"{self.line.length_m:g} m; {len(self.pantographs)} pantograph(s) at {speeds} "
+                "km/h)")
+
 
 # ----------------------------------------------------------------------------- loading
 
@@ -719,16 +727,108 @@ def load_pantograph(path: str | Path) -> PantographConfig:
     return from_table(PantographConfig, table, str(path), "pantograph")
 
 
+def find_run_file(name: str | Path, kind: str = "run") -> Path:
+    """A run file (``kind="sweep"``: a sweep file) by path, or by the name of a bundled file
+    (``honam_dsa380_160.toml``, with or without ``.toml``)."""
+    path = Path(name)
+    if path.is_file():
+        return path
+    bundled = _resolve(path.name, BUNDLED) if path.parent == Path(".") else path
+    if bundled.is_file():
+        return bundled
+    key = "base" if kind == "sweep" else "line"  # a run file names its line, a sweep its base
+    names = ", ".join(sorted(p.name for p in BUNDLED.glob("*.toml")
+                             if isinstance(_read_toml(p).get(key), str)))
+    raise ConfigError(f"{path}: file not found (nor a bundled {kind} file: {names})")
+
+
+_PART = re.compile(r"^(\w+)(?:\[(\d+)\])?$")
+
+
+def set_key(tree: dict, key: str, value: Any, ctx: str = "override") -> None:
+    """Set the dotted ``key`` (``a.b[2].c``) in a nested dict/list tree; missing tables are
+    created (the validation that follows names a misspelt key), a dict merges into a table."""
+    node: Any = tree
+    parts = key.split(".")
+    for depth, part in enumerate(parts):
+        m = _PART.match(part)
+        if m is None:
+            raise ConfigError(f"{ctx}: key '{key}' is not a dotted path (a.b[0].c)")
+        name, index = m.group(1), m.group(2)
+        if not isinstance(node, dict):
+            raise ConfigError(f"{ctx}: key '{key}': '{name}' is inside a value, not a table")
+        if depth == len(parts) - 1 and index is None:
+            old = node.get(name)
+            node[name] = merge(old, value) if isinstance(old, dict) and isinstance(value, dict) \
+                else value
+            return
+        if node.get(name) is None:
+            node[name] = {}
+        node = node[name]
+        if index is not None:
+            if not isinstance(node, list) or int(index) >= len(node):
+                raise ConfigError(f"{ctx}: key '{key}': no element [{index}]")
+            if depth == len(parts) - 1:
+                node[int(index)] = value
+                return
+            node = node[int(index)]
+
+
+#: first parts of a dotted key that address the resolved case rather than the run file
+CASE_PARTS = ("run", "line", "pantographs")
+
+
+def case_key(key: str) -> str:
+    """The one override syntax: a run-file key (``train.speed_km_h``) is the same as the case
+    key ``run.train.speed_km_h``; ``line.…`` and ``pantographs[i].…`` address the line and the
+    pantograph files. Returns the case key."""
+    head = _PART.match(key.split(".", 1)[0])
+    first = head.group(1) if head else ""
+    if first == "line" and "." not in key:
+        return "run.line"  # the run file's line file name
+    return key if first in CASE_PARTS else f"run.{key}"
+
+
+def flatten(overrides: dict, prefix: str = "") -> dict[str, Any]:
+    """Dotted keys of a (possibly nested) override dict: ``{"train": {"speed_km_h": 300}}``
+    is ``{"train.speed_km_h": 300}``."""
+    out: dict[str, Any] = {}
+    for k, v in overrides.items():
+        if isinstance(v, dict) and v:
+            out.update(flatten(v, f"{prefix}{k}."))
+        else:
+            out[f"{prefix}{k}"] = v
+    return out
+
+
 def load_case(path: str | Path, overrides: dict | None = None) -> Case:
-    """Load a run file and the line and pantograph files it names."""
-    path = Path(path)
+    """Load a run file (a path or a bundled name) and the line and pantograph files it names.
+
+    ``overrides`` change keys before validation, in the syntax of sweeps: dotted keys of the
+    run file (``"train.speed_km_h"``, same as ``"run.train.speed_km_h"``), of the line
+    (``"line.droppers.mass_kg"``) or of a pantograph (``"pantographs[0].static_force_N"``), or
+    nested dicts of run-file keys (``{"train": {"speed_km_h": 300.0}}``).
+    """
+    path = find_run_file(path)
     data = _read_toml(path)
-    if overrides:
-        data = merge(data, overrides)
+    run_keys, case_keys = {}, {}
+    for key, value in flatten(overrides or {}).items():
+        full = case_key(key)
+        if full.startswith("run."):
+            run_keys[full[4:]] = value
+        else:
+            case_keys[full] = value
+    for key, value in run_keys.items():
+        set_key(data, key, value, str(path))
     run = from_table(RunConfig, data, str(path))
     line = load_line(_resolve(run.line, path.parent))
     pantos = [load_pantograph(_resolve(pl.model, path.parent)) for _, pl in run.placements()]
-    return assemble_case(run, line, pantos, str(path))
+    case = assemble_case(run, line, pantos, str(path))
+    if case_keys:
+        from .variants import with_values
+
+        case = with_values(case, case_keys, source=str(path))
+    return case
 
 
 def build_case(run: dict, line: dict, pantographs: list[dict] | tuple = (),

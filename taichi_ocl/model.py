@@ -131,6 +131,11 @@ class Model(_LineGeometry):
     panto_train: np.ndarray  #: (P,) train of each pantograph
     extras: dict = field(default_factory=dict)
 
+    def __repr__(self) -> str:  # the matrices are not worth printing
+        return (f"Model({self.case.run.name or self.case.source!r}: {self.n_total} DOFs, "
+                f"{self.n_droppers} droppers, {self.n_pantographs} pantograph(s), "
+                f"{self.n_steps} steps of {self.hht.dt * 1e3:g} ms)")
+
     @property
     def n_pantographs(self) -> int:
         return len(self.pantographs)

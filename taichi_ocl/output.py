@@ -11,6 +11,8 @@ Layout (n = samples, m = time steps + 1, P = pantographs)::
                  wire touched (section k is channel k % 2; section -1: none)
                 /head_height (n, P)   m      levels (n, P, 3) m (deviation from spring rest)
                 /step_time (m,)       s      step_contact_force (m, P) N (every step)
+                /step_contact_force_filtered (m, P) N (0-cut-off Hz, zero phase: the
+                 force the statistics are computed from; complete runs)
                 /statistics           attrs per pantograph: EN 50317/50367 quantities
     /supports/x (s,)  /supports/uplift (n, s)  m  (contact wire at the steady arms)
     /points/x, /points/wire, /points/displacement, velocity, acceleration (n, k)
@@ -21,6 +23,8 @@ Layout (n = samples, m = time steps + 1, P = pantographs)::
     /sections/x_start, x_end, service_start, service_end, support_range (tension sections),
              frozen_at_s (last freeze, -1: stepped to the end), attrs section_steps,
              row_steps (an entering section counts the rows it was stepped on)
+
+Every dataset carries its unit in the attribute "unit" ("1": counts, indices, flags, strain).
 """
 
 from __future__ import annotations
@@ -57,6 +61,35 @@ _SAMPLE_DATASETS = {
     "slack_count": "droppers/slack_count",
     "iterations": "solver/iterations",
 }
+
+
+#: unit of every dataset ("1": a count, an index, a flag or a strain); set as its "unit" attribute
+UNITS = {
+    "time": "s", "pantographs/position": "m", "pantographs/contact_force": "N",
+    "pantographs/channel_force": "N", "pantographs/channel_section": "1",
+    "pantographs/head_height": "m", "pantographs/levels": "m", "pantographs/step_time": "s",
+    "pantographs/step_contact_force": "N", "pantographs/step_contact_force_filtered": "N",
+    "supports/x": "m", "supports/uplift": "m",
+    "points/x": "m", "points/wire": "1", "points/displacement": "m", "points/velocity": "m/s",
+    "points/acceleration": "m/s^2",
+    "droppers/index": "1", "droppers/x": "m", "droppers/static_force": "N", "droppers/force": "N",
+    "droppers/slack": "1", "droppers/slack_count": "1",
+    "strain/x": "m", "strain/upper_surface": "1", "solver/iterations": "1",
+    "static/x": "m", "static/contact_height": "m", "static/messenger_height": "m",
+    "static/dropper_x": "m", "static/dropper_force": "N",
+    "sections/x_start": "m", "sections/x_end": "m", "sections/service_start": "m",
+    "sections/service_end": "m", "sections/support_range": "1", "sections/frozen_at_s": "s",
+    "checkpoint/v": "m, rad (per DOF)", "checkpoint/vd": "m/s, rad/s (per DOF)",
+    "checkpoint/a": "m/s^2, rad/s^2 (per DOF)", "checkpoint/g": "N, N m (per DOF)",
+}
+
+
+def label_units(f: h5py.File) -> None:
+    """Set the "unit" attribute of every dataset of a result file (flags and counters: "1")."""
+    def visit(name, obj):
+        if isinstance(obj, h5py.Dataset):
+            obj.attrs["unit"] = UNITS.get(name, "1")
+    f.visititems(visit)
 
 
 _PER_PANTOGRAPH = {"levels": MAX_LEVELS, "channel_force": MAX_CHANNELS,
@@ -132,6 +165,7 @@ class Writer:
         f["sections/service_end"] = np.array([sec.service[1] for sec in secs])
         f["sections/support_range"] = np.array([sec.supports for sec in secs], dtype=np.int64)
         self.n_steps_written = 0
+        label_units(f)
         f.flush()
 
     def append(self, rows: np.ndarray, step_forces: np.ndarray) -> None:
@@ -248,6 +282,7 @@ class Writer:
                     sub = f.require_group(f"sections/statistics/{k}/{p}")
                     for key, val in s.as_dict().items():
                         sub.attrs[key] = val
+        label_units(f)
         f.close()
 
 

@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 
 from . import reference
-from .analysis import ContactStatistics, contact_statistics
+from .analysis import ContactStatistics, contact_statistics, lowpass
 from .config import Case, load_case
 from .model import Model, build_model, range_warnings
 from .recording import sample_columns, sample_row, split_samples
@@ -32,15 +32,33 @@ class Results:
     samples: dict[str, np.ndarray]
     step_contact_force: np.ndarray  #: (n_steps + 1, P)
     complete: bool = True
-    message: str = ""
+    message: str = "complete"  #: as in the result file: "complete", or why the run stopped
     wall_time_s: float = 0.0  #: whole run, setup and compilation included
     stepping_time_s: float = 0.0  #: time stepping only
     extras: dict = field(default_factory=dict)
     support_uplift_max: np.ndarray | None = None  #: largest uplift of every support (m)
 
+    def __repr__(self) -> str:  # short: the model and the histories are not printed
+        m = self.model
+        state = "complete" if self.complete else f"incomplete: {self.message}"
+        return (f"Results({m.case.run.name or m.case.source!r}: {m.n_pantographs} pantograph(s), "
+                f"{len(self.step_contact_force)} steps of {m.hht.dt * 1e3:g} ms, "
+                f"{len(self.samples.get('time', ()))} samples; {state})")
+
     @property
     def step_time(self) -> np.ndarray:
         return np.arange(len(self.step_contact_force)) * self.model.hht.dt
+
+    def filtered_contact_force(self) -> np.ndarray:
+        """Contact force of every step low-passed as the statistics are (0 to the analysis
+        cut-off, zero phase, over the whole history): (n_steps + 1, P) N."""
+        m = self.model
+        cutoff = m.case.run.analysis.filter_cutoff_Hz
+        force = self.step_contact_force
+        out = np.empty_like(force)
+        for p in range(force.shape[1]):
+            out[:, p] = lowpass(force[:, p], 1.0 / m.hht.dt, cutoff)
+        return out
 
     def _uplift(self) -> np.ndarray:
         if self.support_uplift_max is not None:
@@ -115,6 +133,7 @@ class _Recorder:
         m = self.model
         rows = np.concatenate(self.rows) if self.rows else np.zeros((0, self.width))
         forces = np.concatenate(self.forces) if self.forces else np.zeros((0, m.n_pantographs))
+        message = message or ("complete" if complete else "stopped")  # as in the result file
         return Results(m, split_samples(m, rows), forces, complete, message, wall, stepping,
                        extras=dict(self.extras),
                        support_uplift_max=None if self.keep else self.uplift_max)
@@ -202,6 +221,11 @@ def _finish(rec: _Recorder, complete: bool, message: str, wall: float, stepping:
                 per_section = results.section_statistics() if len(model.sections) > 1 else None
             except ValueError as exc:
                 log.warning("statistics not computed: %s", exc)
+            try:  # the force the statistics are computed from, for plots and exports
+                writer.f["pantographs/step_contact_force_filtered"] = \
+                    results.filtered_contact_force()
+            except ValueError as exc:  # a history too short to filter
+                log.warning("filtered contact force not stored: %s", exc)
             for p, s in enumerate(stats or []):
                 if s.contact_loss_percent > CONTACT_LOSS_WARNING_PERCENT:
                     log.warning("%s: pantograph %d loses contact %.2f %% of the time in the "
@@ -314,7 +338,7 @@ def simulate_batch(cases: list[Case | Model | str | Path], *,
         results = [_finish(ln.rec, not ln.message, ln.message, wall, stepping, ln.writer)
                    for ln in lanes]
     for r in results:
-        if r.message:
+        if not r.complete:
             log.error("%s: %s", r.model.case.source, r.message)
     return results
 

@@ -1,17 +1,15 @@
 """Variants of a resolved case: change any configuration key, re-validate.
 
 Keys are dotted paths into ``Case.to_dict()``: ``line.supports.registration_arm_mass_kg``,
-``run.contact.stiffness_N_m``, ``pantographs[0].static_force_N``, ``run.train.speed_km_h``.
+``run.contact.stiffness_N_m`` (or ``contact.stiffness_N_m``: a key that is not ``line.…`` or
+``pantographs[i].…`` is a run-file key), ``pantographs[0].static_force_N``.
 """
 
 from __future__ import annotations
 
-import re
 from typing import Any
 
-from .config import Case, ConfigError, build_case
-
-_PART = re.compile(r"^(\w+)(?:\[(\d+)\])?$")
+from .config import Case, build_case, case_key, flatten, set_key
 
 
 def _strip_none(obj: Any) -> Any:
@@ -22,37 +20,16 @@ def _strip_none(obj: Any) -> Any:
     return obj
 
 
-def _set(tree: dict, key: str, value: Any) -> None:
-    node: Any = tree
-    parts = key.split(".")
-    for depth, part in enumerate(parts):
-        m = _PART.match(part)
-        if m is None:
-            raise ConfigError(f"variant: key '{key}' is not a dotted path")
-        name, index = m.group(1), m.group(2)
-        last = depth == len(parts) - 1 and index is None
-        if not isinstance(node, dict) or (name not in node and not last):
-            raise ConfigError(f"variant: key '{key}': '{name}' does not exist here")
-        if last:
-            node[name] = value
-            return
-        if node[name] is None:
-            node[name] = {}
-        node = node[name]
-        if index is not None:
-            if not isinstance(node, list) or int(index) >= len(node):
-                raise ConfigError(f"variant: key '{key}': no element [{index}]")
-            if depth == len(parts) - 1:
-                node[int(index)] = value
-                return
-            node = node[int(index)]
-
-
-def with_values(case: Case, changes: dict[str, Any], label: str = "") -> Case:
-    """A new, validated case with the given keys changed."""
+def with_values(case: Case, changes: dict[str, Any], label: str = "",
+                source: str | None = None) -> Case:
+    """A new, validated case with the given keys changed (the syntax of ``load_case``'s
+    overrides: ``"train.speed_km_h"`` or ``"run.train.speed_km_h"``, ``"line.…"``,
+    ``"pantographs[0].…"``, or nested dicts). ``source`` names the case (default: the base
+    case's source and the changes)."""
     tree = case.to_dict()
-    for key, value in changes.items():
-        _set(tree, key, value)
-    source = f"{case.source} [{label or ', '.join(f'{k}={v}' for k, v in changes.items())}]"
+    for key, value in flatten(changes).items():
+        set_key(tree, case_key(key), value, "variant")
+    if source is None:
+        source = f"{case.source} [{label or ', '.join(f'{k}={v}' for k, v in changes.items())}]"
     return build_case(_strip_none(tree["run"]), _strip_none(tree["line"]),
                       [_strip_none(p) for p in tree["pantographs"]], source)

@@ -33,7 +33,7 @@ def test_batched_lanes_equal_separate_runs(taichi, lanes, tmp_path):
     batched = simulate_batch(lanes, outputs=outs, chunk_steps=250)
     for c, b, out in zip(lanes, batched, outs, strict=True):
         alone = simulate(c, chunk_steps=250)  # a split step when there are two threads
-        assert b.complete and not b.message
+        assert b.complete and b.message == "complete"
         assert b.step_contact_force.shape == alone.step_contact_force.shape
         assert np.array_equal(b.step_contact_force, alone.step_contact_force)
         for name, values in alone.samples.items():
@@ -56,7 +56,7 @@ def test_a_lane_in_trouble_stops_alone(taichi):
     calm = _lane_case(250.0, 150.0, kc=80000.0,
                       loads=[{"target": "contact", "x_m": 75.0, "amplitude_N": 0.0}])
     good, broken = simulate_batch([calm, bad], chunk_steps=100)
-    assert good.complete and not good.message
+    assert good.complete and good.message == "complete"
     assert not broken.complete and "diverged" in broken.message
     assert len(broken.step_contact_force) < len(good.step_contact_force)
     alone = simulate(calm, chunk_steps=100).step_contact_force

@@ -1,0 +1,77 @@
+"""The public API: lazy imports, one override syntax, short reprs, results read back."""
+
+import subprocess
+import sys
+
+import h5py
+import numpy as np
+import pytest
+
+import taichi_ocl as ocl
+from taichi_ocl.analysis import lowpass
+
+from .cases import DSA380, case, honam_line
+
+RUN = {"name": "api test", "duration_s": 0.3,
+       "train": {"speed_km_h": 160.0, "start_position_m": 30.0},
+       "output": {"points": [{"wire": "contact", "x_m": 50.0}], "droppers": [9, 10]}}
+
+
+def test_import_is_light():
+    code = ("import sys, taichi_ocl as o; c = o.load_case('honam_dsa380_160.toml'); "
+            "print(','.join(m for m in ('taichi', 'scipy.signal', 'matplotlib', 'dask') "
+            "if m in sys.modules))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == ""
+
+
+def test_one_override_syntax():
+    variants = [{"run.train.speed_km_h": 230.0}, {"train.speed_km_h": 230.0},
+                {"train": {"speed_km_h": 230.0}}]
+    cases = [ocl.load_case("en50318_250.toml", overrides=v) for v in variants]
+    assert all(c.to_dict()["run"] == cases[0].to_dict()["run"] for c in cases)
+    assert cases[0].run.train.speed_km_h == 230.0
+    c = ocl.load_case("en50318_250.toml", overrides={"line.droppers.mass_kg": 0.3,
+                                                     "pantographs[0].static_force_N": 110.0})
+    assert c.line.droppers.mass_kg == 0.3 and c.pantographs[0].static_force_N == 110.0
+    base = ocl.load_case("en50318_250.toml")
+    for key in ("train.speed_km_h", "run.train.speed_km_h"):  # sweeps: the same keys
+        assert ocl.with_values(base, {key: 230.0}).to_dict()["run"] == cases[0].to_dict()["run"]
+    with pytest.raises(ocl.ConfigError, match="did you mean 'train'"):
+        ocl.load_case("en50318_250.toml", overrides={"trian.speed_km_h": 1.0})
+
+
+def test_reprs_are_short_and_the_message_matches_the_file(taichi, tmp_path):
+    out = tmp_path / "run.h5"
+    c = case(RUN, honam_line(3), [DSA380])
+    r = ocl.simulate(c, output=out)
+    for obj in (c, r, r.model):
+        assert len(repr(obj)) < 200, repr(obj)
+    assert "api test" in repr(r) and "complete" in repr(r)
+    with h5py.File(out) as f:
+        assert r.message == f.attrs["message"] == "complete"
+
+
+def test_result_file_reads_back_into_the_same_results(taichi, tmp_path):
+    out = tmp_path / "run.h5"
+    r = ocl.simulate(case(RUN, honam_line(3), [DSA380]), output=out)
+    back = ocl.read_results(out)
+    assert isinstance(back, ocl.Results) and back.complete and back.message == r.message
+    assert np.array_equal(back.step_contact_force, r.step_contact_force)
+    for name, value in r.samples.items():
+        assert np.array_equal(back.samples[name], value), name
+    assert back.statistics() == r.statistics()
+
+
+def test_every_dataset_has_a_unit_and_the_filtered_force_is_stored(taichi, tmp_path):
+    out = tmp_path / "run.h5"
+    r = ocl.simulate(case(RUN, honam_line(3), [DSA380]), output=out)
+    with h5py.File(out) as f:
+        names = []
+        f.visititems(lambda n, o: names.append(n) if isinstance(o, h5py.Dataset) else None)
+        assert names and all("unit" in f[n].attrs for n in names)
+        assert f["pantographs/contact_force"].attrs["unit"] == "N"
+        assert f["points/acceleration"].attrs["unit"] == "m/s^2"
+        filtered = f["pantographs/step_contact_force_filtered"][()]
+    expected = lowpass(r.step_contact_force[:, 0], 1000.0, 20.0)
+    assert np.array_equal(filtered[:, 0], expected)
