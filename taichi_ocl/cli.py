@@ -3,11 +3,14 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import logging
+import os
 import sys
 from pathlib import Path
 
-from .config import BUNDLED, ConfigError, load_case
+from . import code_version
+from .config import BUNDLED, ConfigError, find_run_file, load_case
 
 DEFAULT_CASE = BUNDLED / "en50318_250.toml"
 
@@ -20,46 +23,63 @@ def _role(m, p: int) -> str:
     return "leading" if p == same[0] else "trailing"
 
 
-def _stat_row(name: str, s) -> str:
-    return (f"{name[:27]:<28}{s.mean_N:8.1f}{s.std_N:8.1f}{s.mean_plus_3std_N:8.1f}"
-            f"{s.mean_minus_3std_N:8.1f}{s.max_N:8.1f}{s.min_N:8.1f}"
-            f"{s.contact_loss_percent:7.2f}{s.max_uplift_at_supports_mm:8.1f}"
-            f"{s.target_mean_N:8.1f}")
+_COLUMNS = (("mean", "mean_N", 8, 1), ("std", "std_N", 8, 1), ("m+3s", "mean_plus_3std_N", 8, 1),
+            ("m-3s", "mean_minus_3std_N", 8, 1), ("max", "max_N", 8, 1), ("min", "min_N", 8, 1),
+            ("loss%", "contact_loss_percent", 7, 2), ("target", "target_mean_N", 8, 1))
+_UNITS = {"loss%": ""}
+
+
+def _uplift_text(s) -> str:
+    """The largest uplift is the line's (the same for every pantograph on the stretch)."""
+    return f"{s.max_uplift_at_supports_mm:.1f} mm" if s is not None else "-"
+
+
+def _table(rows: list[tuple[str, object]]) -> list[str]:
+    """Statistics rows, the name column as wide as the longest name."""
+    width = max([len("pantograph")] + [len(name) for name, _ in rows]) + 2
+    head = f"{'pantograph':<{width}}" + "".join(f"{c:>{w}}" for c, _, w, _ in _COLUMNS)
+    units = f"{'':<{width}}" + "".join(f"{_UNITS.get(c, 'N'):>{w}}" for c, _, w, _ in _COLUMNS)
+    lines = [head, units]
+    for name, s in rows:
+        lines.append(f"{name:<{width}}" + "".join(f"{getattr(s, key):{w}.{d}f}"
+                                                   for _, key, w, d in _COLUMNS))
+    return lines
 
 
 def format_statistics(results) -> str:
     m = results.model
     trains = m.case.run.all_trains()
     speeds = ", ".join(f"{t.speed_km_h:g}" for t in trains)
+    stats = results.statistics()
     lines = [f"Contact force over the analysed section {m.section[0]:g}-{m.section[1]:g} m "
              f"(0-{m.case.run.analysis.filter_cutoff_Hz:g} Hz, zero phase), {speeds} km/h:"]
-    head = (f"{'pantograph':<28}{'mean':>8}{'std':>8}{'m+3s':>8}{'m-3s':>8}{'max':>8}"
-            f"{'min':>8}{'loss%':>7}{'uplift':>8}{'target':>8}")
-    units = (f"{'':<28}{'N':>8}{'N':>8}{'N':>8}{'N':>8}{'N':>8}{'N':>8}{'':>7}"
-             f"{'mm':>8}{'N':>8}")
-    lines += [head, units]
 
     def label(p):
         role = _role(m, p)
         train = f"t{m.panto_train[p]} " if len(trains) > 1 else ""
         return f"{p}: {train}{role + ' ' if role else ''}{m.case.pantographs[p].name}"
 
-    for p, s in enumerate(results.statistics()):
-        lines.append(_stat_row(label(p), s))
+    lines += _table([(label(p), s) for p, s in enumerate(stats)])
+    lines.append("Largest uplift of the contact wire at the supports of the analysed section: "
+                 f"{_uplift_text(stats[0] if stats else None)}")
     if len(m.sections) > 1:
         lines.append("Per tension section (its running stretch inside the analysed section):")
+        rows, uplifts = [], []
         for k, row in enumerate(results.section_statistics()):
-            for p, s in enumerate(row):
-                if s is not None:
-                    lines.append(_stat_row(f"  section {k}, pantograph {p}", s))
+            present = [(p, s) for p, s in enumerate(row) if s is not None]
+            rows += [(f"  section {k}, pantograph {p}", s) for p, s in present]
+            if present:
+                uplifts.append(f"section {k} {_uplift_text(present[0][1])}")
+        lines += _table(rows)
+        lines.append("Largest uplift at the supports per section: " + ", ".join(uplifts))
         frozen = results.extras.get("frozen_sections", {})
         steps = results.extras.get("section_steps")
-        rows = results.extras.get("row_steps")
+        rows_stepped = results.extras.get("row_steps")
         if steps is not None and m.n_steps:
             line = f"Scheduling: {steps / m.n_steps:.2f} of {len(m.sections)} sections stepped on average"
-            if rows is not None:
-                line += (f" ({rows / m.n_steps / (m.n_catenary / len(m.sections)):.2f} counting only "
-                         "the rows stepped of entering sections)")
+            if rows_stepped is not None:
+                line += (f" ({rows_stepped / m.n_steps / (m.n_catenary / len(m.sections)):.2f} "
+                         "counting only the rows stepped of entering sections)")
             lines.append(f"{line}; {len(frozen)} frozen after the train left")
     return "\n".join(lines)
 
@@ -102,21 +122,47 @@ def _cmd_validate(args) -> int:
 
 
 def _cmd_paper(args) -> int:
-    import json
-
-    from .paper import reproduce
+    from .paper import reproduce, summary
 
     numbers = reproduce(args.figure, args.output)
     for name, nums in numbers.items():
-        print(f"{name}: {json.dumps(nums, default=float)[:2000]}")
-    print(f"written: {args.output}/")
+        print(summary(name, nums))
+    print(f"written: {args.output}/ (PNG and the numbers in JSON)")
+    return 0
+
+
+def _cmd_plot(args) -> int:
+    from .plotting import plot_file
+
+    for path in plot_file(args.result, args.output):
+        print(f"written: {path}")
+    return 0
+
+
+def _cmd_export(args) -> int:
+    from .export import export_csv
+
+    for path in export_csv(args.result, args.output):
+        print(f"written: {path}")
+    return 0
+
+
+def _cmd_compare(args) -> int:
+    from .compare import compare
+
+    table, paths = compare(args.results, args.output)
+    print(table)
+    for path in paths:
+        print(f"written: {path}")
     return 0
 
 
 def _cmd_sweep(args) -> int:
     from .sweep import load_sweep, run_sweep
 
-    sweep = load_sweep(args.sweep)
+    sweep = load_sweep(find_run_file(args.sweep, "sweep"))
+    if args.output:
+        sweep = dataclasses.replace(sweep, output_dir=Path(args.output))
     rows = run_sweep(sweep, scheduler=args.scheduler, n_workers=args.workers, lanes=args.lanes)
     done = sum(1 for r in rows if r["skipped"])
     print(f"{len(rows)} scenarios ({done} already finished, not rerun); summary: "
@@ -135,12 +181,14 @@ def _cmd_config_doc(args) -> int:
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="taichi-ocl", description=__doc__)
     parser.add_argument("-v", "--verbose", action="store_true", help="debug logging")
+    parser.add_argument("--version", action="version", version=f"taichi-ocl {code_version()}")
     sub = parser.add_subparsers(dest="command", required=True)
     p_run = sub.add_parser("run", help="run a case (default: EN 50318 reference at 250 km/h)")
-    p_run.add_argument("config", nargs="?", help="run file (TOML)")
+    p_run.add_argument("config", nargs="?", help="run file (TOML), or the name of a bundled one")
     p_run.add_argument("-o", "--output", help="HDF5 output file (default: CONFIG-stem.h5)")
     p_run.add_argument("--backend", choices=("taichi", "reference"), help="override the solver")
-    p_run.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
+    p_run.add_argument("-q", "--quiet", action="store_true",
+                       help="no progress bar, no Taichi banner")
     p_run.add_argument("--resume", metavar="OUT.h5",
                        help="continue an interrupted run from the last checkpoint in its file")
     p_run.set_defaults(func=_cmd_run)
@@ -157,7 +205,9 @@ def main(argv: list[str] | None = None) -> int:
     p_pap.add_argument("-o", "--output", default="reports/paper", help="output folder")
     p_pap.set_defaults(func=_cmd_paper)
     p_sw = sub.add_parser("sweep", help="parameter study on Dask (local cluster by default)")
-    p_sw.add_argument("sweep", help="sweep file (TOML)")
+    p_sw.add_argument("sweep", help="sweep file (TOML), or the name of a bundled one")
+    p_sw.add_argument("-o", "--output", help="output folder (default: the file's output_dir)")
+    p_sw.add_argument("-q", "--quiet", action="store_true", help="no Taichi banner")
     p_sw.add_argument("--scheduler", help="address of an existing Dask scheduler")
     p_sw.add_argument("--workers", type=int, help="local cluster size (default: all cores)")
     p_sw.add_argument("--lanes", type=int, help="scenarios per kernel (default: the scenarios "
@@ -166,7 +216,24 @@ def main(argv: list[str] | None = None) -> int:
     p_doc = sub.add_parser("config-doc", help="print every configuration key with unit and meaning")
     p_doc.add_argument("--markdown", action="store_true", help="as Markdown (docs/configuration.md)")
     p_doc.set_defaults(func=_cmd_config_doc)
+    p_plot = sub.add_parser("plot", help="plot a result file: contact force, uplift, spectrum (PNG)")
+    p_plot.add_argument("result", help="result file (HDF5)")
+    p_plot.add_argument("-o", "--output", help="folder for the PNGs (default: the file's)")
+    p_plot.set_defaults(func=_cmd_plot)
+    p_exp = sub.add_parser("export", help="export a result file: time series and statistics")
+    p_exp.add_argument("result", help="result file (HDF5)")
+    p_exp.add_argument("--csv", action="store_true", required=True, help="as CSV files")
+    p_exp.add_argument("-o", "--output", help="folder for the CSV files (default: the file's)")
+    p_exp.set_defaults(func=_cmd_export)
+    p_cmp = sub.add_parser("compare", help="overlay runs and tabulate their statistics")
+    p_cmp.add_argument("results", nargs="+", help="result files (HDF5)")
+    p_cmp.add_argument("-o", "--output", default=".", help="folder for compare.png/.csv")
+    p_cmp.set_defaults(func=_cmd_compare)
+    for p in (p_val, p_pap):
+        p.add_argument("-q", "--quiet", action="store_true", help="no Taichi banner")
     args = parser.parse_args(argv)
+    if getattr(args, "quiet", False):  # read when taichi is imported, so set it first
+        os.environ.setdefault("ENABLE_TAICHI_HEADER_PRINT", "0")
     logging.basicConfig(level=logging.DEBUG if args.verbose else logging.WARNING,
                         format="%(levelname)s %(name)s: %(message)s")
     try:

@@ -886,9 +886,17 @@ def check_case(case: Case, ctx: str) -> None:
     trains = run.all_trains()
     for t, tr in enumerate(trains):
         key = f"trains[{t}]" if run.trains else "train"
+        last = max((pl.offset_m for pl in tr.pantographs), default=0.0)
         for i, pl in enumerate(tr.pantographs):
             x = tr.start_position_m - pl.offset_m
-            if not 0.0 <= x <= length:
+            if x < 0.0:
+                raise ConfigError(
+                    f"{ctx}: key '{key}.pantographs[{i}].offset_m' = {pl.offset_m!r} [m]: this "
+                    f"pantograph runs {pl.offset_m:g} m behind the leading one, which starts at "
+                    f"'{key}.start_position_m' = {tr.start_position_m:g} m, so it would start at "
+                    f"{x:g} m, before the line's start (0 m). Set '{key}.start_position_m' to at "
+                    f"least {last:g} m (the largest offset), or shorten the offset")
+            if x > length:
                 raise _fail(ctx, f"{key}.pantographs[{i}]", x,
                             f"a start position on the line [0, {length}]", "m")
     lead = trains[0]

@@ -67,7 +67,7 @@ def step_load_run(dt: float, alpha: float, load: float = 100.0, duration: float 
     run = {"duration_s": duration, "solver": {"time_step_s": dt, "hht_alpha": alpha},
            "loads": [{"target": "contact", "x_m": L1, "amplitude_N": load, "kind": "step"}],
            "output": {"every_step": True, "points": [{"wire": "contact", "x_m": L1 + L2}]}}
-    r = _simulate(build_case(run, beam_line(L1 + L2 + L3)))
+    r = _simulate(build_case(run, beam_line(L1 + L2 + L3), source=_source("step-loaded beam (Fig. 4)")))
     return r.samples["time"], r.samples["point_acceleration"][:, 0]
 
 
@@ -121,7 +121,7 @@ def wave_train(frequency: float, dt: float, alpha: float = -0.1):
            "loads": [{"target": "contact", "x_m": 100.0, "amplitude_N": 10.0,
                       "kind": "sine", "frequency_Hz": frequency}],
            "output": {"every_step": True, "points": [{"wire": "contact", "x_m": x} for x in xs]}}
-    r = _simulate(build_case(run, beam_line(400.0)))
+    r = _simulate(build_case(run, beam_line(400.0), source=_source("wave train (Table 3)")))
     return r.samples["time"], xs, r.samples["point_displacement"]
 
 
@@ -216,7 +216,7 @@ def moving_mass_run(speed_km_h: float, dt: float, element: float = 0.5):
            "end_position_m": 50.0, "contact": {"bilateral": True},
            "solver": {"time_step_s": dt, "element_length_m": element},
            "output": {"every_step": True}}
-    r = _simulate(build_case(run, beam_line(50.0), [MOVING_MASS]))
+    r = _simulate(build_case(run, beam_line(50.0), [MOVING_MASS], source=_source("moving mass (Fig. 6)")))
     return r.samples["position"][:, 0], r.samples["contact_force"][:, 0]
 
 
@@ -266,7 +266,7 @@ def simulated_receptance(frequencies: np.ndarray, head_damping: float = 0.0) -> 
     run = {"duration_s": 20.0, "contact": {"stiffness_N_m": 0.0}, "loads": loads,
            "train": {"speed_km_h": 0.0, "start_position_m": 10.0},
            "output": {"every_step": True}}
-    r = _simulate(build_case(run, beam_line(20.0), [table]))
+    r = _simulate(build_case(run, beam_line(20.0), [table], source=_source("receptance (Fig. 7)")))
     t, y = r.samples["time"], r.samples["head_height"][:, 0]
     w = t > 10.0
     cols = [np.ones(w.sum()), t[w]]
@@ -404,7 +404,7 @@ def fig14(out: Path | None = None) -> dict:
     from .model import build_model
 
     base = honam_case(160.0)
-    case = build_case({"duration_s": 0.1}, _strip(base.line))
+    case = build_case({"duration_s": 0.1}, _strip(base.line), source=base.source)
     model = build_model(case)
     xs = MID_SPAN_START + np.arange(0.0, HONAM_SPAN + 0.01, 0.5)
     nums, curves = {}, {}
@@ -554,7 +554,7 @@ def reflection_coefficient(rho_m: float, tension_m: float) -> float:
                       "start_s": 0.2, "duration_s": 0.02}],
            "output": {"every_step": True, "droppers": [0],
                       "points": [{"wire": "contact", "x_m": 150.0}]}}
-    r = _simulate(build_case(run, line))
+    r = _simulate(build_case(run, line, source=_source("reflection at a dropper (Table 4)")))
     if r.samples["dropper_slack"].any():
         raise RuntimeError("the dropper went slack: the pulse is too strong")
     t, u = r.samples["time"], r.samples["point_velocity"][:, 0]
@@ -670,7 +670,7 @@ def fig10(out: Path | None = None) -> dict:
                       "kind": "gaussian", "start_s": 0.02, "duration_s": 0.002}],
            "output": {"every_step": True,
                       "points": [{"wire": "contact", "x_m": x} for x in points]}}
-    r = _simulate(build_case(run, line))
+    r = _simulate(build_case(run, line, source=_source("impact on a catenary (Fig. 10)")))
     bands = bloch_bands(r.model.case.line)
     step = int(round(1.0 / (200.0 * r.model.hht.dt)))
     nums, spectra = {"impact_x_m": impact}, {}
@@ -749,6 +749,31 @@ def _finite(obj):
     if isinstance(obj, np.integer):
         return int(obj)
     return obj
+
+
+def _brief(value, depth: int = 0) -> str:
+    """A number, a short list or a nested dict, readable in a terminal."""
+    if isinstance(value, dict):
+        pad = "  " * (depth + 1)
+        return "".join(f"\n{pad}{k}:{'' if isinstance(v, dict) else ' '}{_brief(v, depth + 1)}"
+                       for k, v in value.items())
+    if isinstance(value, (list, tuple)):
+        if len(value) <= 6 and all(not isinstance(v, (list, dict)) for v in value):
+            return "[" + ", ".join(_brief(v) for v in value) + "]"
+        return f"{len(value)} values (in the JSON)"
+    if isinstance(value, (float, np.floating)):
+        return f"{value:.4g}"
+    return str(value)
+
+
+def summary(name: str, numbers: dict) -> str:
+    """The numbers of a study as indented lines (the JSON holds them in full)."""
+    return f"{name}:{_brief(numbers)}"
+
+
+def _source(study: str) -> str:
+    """What a study's cases are called in messages and result files."""
+    return f"{Path(__file__).name}: {study}"
 
 
 def reproduce(name: str, out_dir: str | Path = "reports/paper") -> dict:

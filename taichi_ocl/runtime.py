@@ -1,9 +1,13 @@
 """Taichi runtime initialisation: called by entry points, never at import."""
 
+import contextlib
+import io
 import logging
 import os
 
 import taichi as ti
+
+BANNER_VARIABLE = "ENABLE_TAICHI_HEADER_PRINT"  #: read by taichi when it is imported
 
 log = logging.getLogger(__name__)
 _initialised = False
@@ -22,10 +26,20 @@ def init(threads: int | None = None, offline_cache: bool = True) -> None:
               "advanced_optimization": False}
     if threads:
         kwargs["cpu_max_num_threads"] = threads
-    ti.init(**kwargs)
+    if banner_hidden():  # Taichi prints "[Taichi] Starting on arch=..." itself
+        with contextlib.redirect_stdout(io.StringIO()):
+            ti.init(**kwargs)
+    else:
+        ti.init(**kwargs)
     _threads = threads or os.cpu_count() or 1
     _initialised = True
     log.debug("taichi initialised: %s", kwargs)
+
+
+def banner_hidden() -> bool:
+    """Taichi's own switch for its header at import (``ENABLE_TAICHI_HEADER_PRINT=0``, set by
+    ``taichi-ocl -q``) also hides its start-up line."""
+    return os.environ.get(BANNER_VARIABLE, "True").lower() in ("false", "0", "f")
 
 
 def threads() -> int:

@@ -21,6 +21,7 @@ import hashlib
 import itertools
 import json
 import logging
+import re
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -87,9 +88,46 @@ def load_sweep(path: str | Path) -> Sweep:
     return sweep
 
 
-def scenario_id(changes: dict[str, Any]) -> str:
-    text = json.dumps(changes, sort_keys=True, default=str)
-    return hashlib.sha1(text.encode()).hexdigest()[:10]
+def _short_keys(keys: tuple[str, ...]) -> dict[str, str]:
+    """The shortest tail of each dotted key that no other key of the sweep ends with."""
+    out = {}
+    for key in keys:
+        parts = key.split(".")
+        for n in range(1, len(parts) + 1):
+            tail = ".".join(parts[-n:])
+            if not any(k != key and (k == tail or k.endswith("." + tail)) for k in keys):
+                break
+        out[key] = tail
+    return out
+
+
+def _value_text(value: Any) -> str:
+    if isinstance(value, float):
+        return f"{value:g}"
+    if isinstance(value, (int, str, bool)):
+        return str(value)
+    text = json.dumps(value, sort_keys=True, default=str)
+    return hashlib.sha1(text.encode()).hexdigest()[:8]  # a table or a list: too long to read
+
+
+def scenario_names(sweep_keys: tuple[str, ...], scenarios: tuple[dict[str, Any], ...]) -> list[str]:
+    """File stems named after the varied values (``speed_km_h=200_static_force_N=70``),
+    stable from one start of the sweep to the next (finished files are found again)."""
+    short = _short_keys(sweep_keys)
+    names = []
+    for changes in scenarios:
+        text = "_".join(f"{short.get(k, k)}={_value_text(v)}" for k, v in changes.items())
+        text = re.sub(r"\[(\d+)\]", r"\1", text)  # pantographs[0] -> pantographs0
+        text = re.sub(r"[^\w.=+-]+", "-", text).strip("-") or "base"
+        if len(text) > 120:
+            text = text[:100] + "-" + hashlib.sha1(text.encode()).hexdigest()[:8]
+        names.append(text)
+    seen: dict[str, int] = {}
+    unique = []
+    for name in names:  # equal values listed twice: number them
+        seen[name] = seen.get(name, 0) + 1
+        unique.append(f"{name}_{seen[name]}" if names.count(name) > 1 else name)
+    return unique
 
 
 def _finished(path: Path, config_json: str) -> bool:
@@ -186,12 +224,14 @@ def run_sweep(sweep: Sweep, scheduler: str | None = None, n_workers: int | None 
     from dask.distributed import Client, LocalCluster
 
     sweep.output_dir.mkdir(parents=True, exist_ok=True)
+    # Dask logs every start and stop of its scheduler and workers at INFO: keep the warnings
+    logging.getLogger("distributed").setLevel(logging.WARNING)
     cluster = None
     cores = os.cpu_count() or 1
     if scheduler is None:
         n_workers = n_workers or cores
         cluster = LocalCluster(n_workers=n_workers, threads_per_worker=1, processes=True,
-                               dashboard_address=None)
+                               dashboard_address=None, silence_logs=logging.WARNING)
         client = Client(cluster)
     else:
         client = Client(scheduler)
@@ -199,7 +239,8 @@ def run_sweep(sweep: Sweep, scheduler: str | None = None, n_workers: int | None 
     threads = max(1, cores // n_workers) if scheduler is None else None
     from .variants import with_values
     base_case = load_case(sweep.base)
-    outs = [str(sweep.output_dir / f"scenario_{scenario_id(s)}.h5") for s in sweep.scenarios]
+    outs = [str(sweep.output_dir / f"{name}.h5")
+            for name in scenario_names(sweep.keys, sweep.scenarios)]
     groups: dict[str, list[int]] = {}
     for i, s in enumerate(sweep.scenarios):
         groups.setdefault(catenary_key(with_values(base_case, s)), []).append(i)
@@ -244,6 +285,61 @@ def write_summary(sweep: Sweep, rows: list[dict]) -> None:
     _plots(sweep, rows)
 
 
+#: unit suffixes of configuration keys, longest first
+_KEY_UNITS = (("_N_s_m", "N s/m"), ("_N_m2", "N m²"), ("_kg_m", "kg/m"), ("_km_h", "km/h"),
+              ("_m_s2", "m/s²"), ("_m_s", "m/s"), ("_N_m", "N/m"), ("_Hz", "Hz"), ("_kg", "kg"),
+              ("_mm", "mm"), ("_N", "N"), ("_s", "s"), ("_m", "m"))
+
+#: the summary panels: title, unit, [(quantity, label, style)]
+_PANELS = (
+    ("mean contact force Fm", "N", [("mean_N", "Fm", "o-"), ("target_mean_N", "EN 50367 target",
+                                                              "k--")]),
+    ("standard deviation σ", "N", [("std_N", "σ", "o-")]),
+    ("statistical extremes Fm ± 3σ", "N", [("mean_plus_3std_N", "Fm + 3σ", "o-"),
+                                           ("mean_minus_3std_N", "Fm − 3σ", "s-")]),
+    ("actual extremes (0–20 Hz)", "N", [("max_N", "max", "o-"), ("min_N", "min", "s-")]),
+    ("contact loss", "%", [("contact_loss_percent", "loss", "o-")]),
+    ("largest uplift at the supports", "mm", [("max_uplift_at_supports_mm", "uplift", "o-")]),
+)
+_MIN_SPAN = {"N": 20.0, "mm": 10.0, "%": 1.0}  #: smallest y range shown, so noise looks small
+
+
+def _key_words(key: str) -> tuple[str, str]:
+    """``run.train.speed_km_h`` -> ``("train speed", "km/h")``."""
+    parts = [p for p in key.split(".") if p != "run"]
+    leaf, unit = parts[-1], ""
+    for suffix, name in _KEY_UNITS:
+        if leaf.endswith(suffix):
+            leaf, unit = leaf[: -len(suffix)], name
+            break
+    return " ".join(parts[:-1] + [leaf]).replace("_", " "), unit
+
+
+def key_label(key: str) -> str:
+    """An axis label: ``train speed (km/h)``."""
+    words, unit = _key_words(key)
+    return f"{words} ({unit})" if unit else words
+
+
+def key_value_label(key: str, value: Any) -> str:
+    """A legend entry: ``pantographs[0] static force = 70 N``."""
+    words, unit = _key_words(key)
+    return f"{words} = {_value_text(value)}{' ' + unit if unit else ''}"
+
+
+def _y_limits(ax, values: list[float], unit: str) -> None:
+    vals = [v for v in values if np.isfinite(v)]
+    if not vals:
+        return
+    lo, hi = min(vals), max(vals)
+    span = max(hi - lo, _MIN_SPAN.get(unit, 0.0), 0.1 * max(abs(lo), abs(hi)))
+    mid = 0.5 * (lo + hi)
+    bottom = mid - 0.6 * span
+    if unit in ("%", "mm") or (lo >= 0 and bottom < 0):
+        bottom = max(bottom, 0.0) if lo >= 0 else bottom
+    ax.set_ylim(bottom, bottom + 1.2 * span)
+
+
 def _plots(sweep: Sweep, rows: list[dict]) -> None:
     import matplotlib
 
@@ -256,21 +352,33 @@ def _plots(sweep: Sweep, rows: list[dict]) -> None:
     x_key, others = numeric[0], [k for k in sweep.keys if k != numeric[0]]
     groups: dict[tuple, list[dict]] = {}
     for r in rows:
-        groups.setdefault(tuple(r[k] for k in others), []).append(r)
+        groups.setdefault(tuple(r.get(k) for k in others), []).append(r)
     pantos = sorted({int(c.split("_")[0][1:]) for r in rows for c in r if c.startswith("p")
                      and c.split("_")[0][1:].isdigit()})
-    fig, axes = plt.subplots(3, 3, figsize=(12, 10))
-    for ax, q in zip(axes.ravel(), QUANTITIES, strict=True):
-        for g, members in groups.items():
+    fig, axes = plt.subplots(2, 3, figsize=(14, 8))
+    for ax, (title, unit, lines) in zip(axes.ravel(), _PANELS, strict=True):
+        values: list[float] = []
+        for colour, (g, members) in enumerate(groups.items()):
             members = sorted(members, key=lambda r: r[x_key])
+            xs = [m[x_key] for m in members]
             for p in pantos:
-                label = ", ".join(f"{k}={v}" for k, v in zip(others, g, strict=True))
-                ax.plot([m[x_key] for m in members], [m[f"p{p}_{q}"] for m in members], "o-",
-                        label=f"p{p} {label}".strip())
-        ax.set(xlabel=x_key, title=q)
-    axes.ravel()[0].legend(fontsize=7)
+                label = ", ".join(key_value_label(k, v) for k, v in zip(others, g, strict=True))
+                who = f"pantograph {p}" if len(pantos) > 1 else ""
+                for q, name, style in lines:
+                    target = q == "target_mean_N"
+                    if target and (p != pantos[0] or colour > 0):
+                        continue  # the target depends on the speed and supply only: drawn once
+                    ys = [m[f"p{p}_{q}"] for m in members]
+                    values += ys
+                    text = name if target else "; ".join(t for t in (name, who, label) if t)
+                    colour_of = {} if style.startswith("k") else \
+                        {"color": f"C{(colour * len(pantos) + pantos.index(p)) % 10}"}
+                    ax.plot(xs, ys, style, ms=3, lw=1.2, label=text, **colour_of)
+        _y_limits(ax, values, unit)
+        ax.set(title=title, xlabel=key_label(x_key), ylabel=f"{title.split(' (')[0]} ({unit})")
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7, loc="best")
+    fig.suptitle(f"sweep of {sweep.base.name}: contact-force statistics over the analysed section")
     fig.tight_layout()
     fig.savefig(sweep.output_dir / "summary.png", dpi=100)
     plt.close(fig)
-
-

@@ -13,7 +13,6 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from . import code_version
-from .analysis import lowpass
 from .config import BUNDLED, Case, load_case
 from .variants import with_values
 
@@ -87,46 +86,36 @@ def sensitivity(speed: float, baseline: SpeedResult) -> list[tuple[str, dict, di
 
 
 def _plots(res: SpeedResult, out_dir: Path) -> list[str]:
-    import matplotlib
+    """Contact force (mean, ±3σ, supports, acceptance ranges) and uplift at the supports."""
+    from .plotting import contact_force_panel, pyplot, uplift_panel
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
+    plt = pyplot()
     m = res.results.model
-    t = res.results.step_time
+    band = RANGES[res.speed]
     names = []
-    fig, ax = plt.subplots(figsize=(10, 4))
+    fig, ax = plt.subplots(figsize=(11, 4.2))
     for p in range(m.n_pantographs):
-        x = m.start_position + m.speed * t - m.pantographs[p].offset_m
-        f = res.results.step_contact_force[:, p]
-        ax.plot(x, f, lw=0.4, alpha=0.5, label=f"pantograph {p}, unfiltered")
-        ax.plot(x, lowpass(f, 1.0 / m.hht.dt, m.case.run.analysis.filter_cutoff_Hz), lw=1.2,
-                label=f"pantograph {p}, 0–20 Hz")
-    ax.axvspan(*m.section, color="0.9", zorder=0, label="analysed section")
-    ax.set(xlabel="position (m)", ylabel="contact force (N)",
-           title=f"EN 50318 reference, {res.speed:g} km/h")
-    ax.legend(fontsize=8, loc="upper right")
+        contact_force_panel(ax, res.results, p, res.stats[p], band=band)
+    ax.set_title(f"EN 50318 reference, {res.speed:g} km/h: contact force, the statistics over "
+                 "the analysed stretch and the EN 50318 ranges of Fm and Fm ± 3σ", fontsize=10)
     name = f"contact_force_{int(res.speed)}.png"
     fig.tight_layout()
     fig.savefig(out_dir / name, dpi=110)
     plt.close(fig)
     names.append(name)
 
-    fig, (a1, a2) = plt.subplots(1, 2, figsize=(10, 3.6))
+    fig, (a1, a2) = plt.subplots(1, 2, figsize=(11, 3.8))
+    uplift_panel(a1, res.results, band["max_uplift_at_supports_mm"])
     sx = m.stations.x[m.support_cw // 4]
     up = res.results.samples["support_uplift"] * 1e3
-    a1.bar(sx, up.max(axis=0), width=20.0)
-    lo, hi = RANGES[res.speed]["max_uplift_at_supports_mm"]
-    a1.axhspan(lo, hi, color="g", alpha=0.15, label="EN 50318 range")
-    a1.axvspan(*m.section, color="0.9", zorder=0)
-    a1.set(xlabel="support position (m)", ylabel="max uplift (mm)", title="uplift at supports")
-    a1.legend(fontsize=8)
     ts = res.results.samples["time"]
     for i, x in enumerate(sx):
         if m.section[0] <= x <= m.section[1]:
             a2.plot(ts, up[:, i], label=f"support at {x:g} m")
+    a2.axhspan(*band["max_uplift_at_supports_mm"], color="C2", alpha=0.2,
+               label="EN 50318 range of the largest uplift")
     a2.set(xlabel="time (s)", ylabel="uplift (mm)", title="supports in the analysed section")
-    a2.legend(fontsize=8)
+    a2.legend(fontsize=7)
     name = f"uplift_{int(res.speed)}.png"
     fig.tight_layout()
     fig.savefig(out_dir / name, dpi=110)

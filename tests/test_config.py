@@ -146,7 +146,10 @@ FILE_FAULTS = [
     ({"run.toml": "line = \"honam.toml\"\nduration_s = 1.0\n[train]\nspeed_km_h = 10.0\n"
                   "pantographs = [{ model = \"dsa380.toml\", offset_m = 0.0 },"
                   " { model = \"dsa380.toml\", offset_m = 600.0 }]\n"},
-     "run.toml", "train.pantographs[1]' = -600.0: expected a start position on the line"),
+     "run.toml", "train.pantographs[1].offset_m' = 600.0 [m]: this pantograph runs 600 m behind "
+                 "the leading one, which starts at 'train.start_position_m' = 0 m, so it would "
+                 "start at -600 m, before the line's start (0 m). Set 'train.start_position_m' "
+                 "to at least 600 m"),
     ({"run.toml": "line = \"honam.toml\"\nduration_s = 60.0\n[train]\nspeed_km_h = 100.0\n"
                   "pantographs = [{ model = \"dsa380.toml\" }]\n"}, "run.toml",
      "pantograph 0 would leave the line"),

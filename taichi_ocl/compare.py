@@ -1,0 +1,95 @@
+"""Several runs side by side: their contact forces overlaid, their statistics tabulated.
+
+``taichi-ocl compare A.h5 B.h5 ...`` prints the table and writes ``compare.png`` (and
+``compare.csv``) into ``-o DIR`` (default: the working directory).
+"""
+
+from __future__ import annotations
+
+import csv
+from pathlib import Path
+
+import numpy as np
+
+from .plotting import positions, pyplot, statistics_or_none, support_positions, title
+
+#: (attribute of ContactStatistics, label, unit)
+QUANTITIES = (("mean_N", "mean", "N"), ("std_N", "std", "N"), ("mean_plus_3std_N", "mean+3σ", "N"),
+              ("mean_minus_3std_N", "mean-3σ", "N"), ("max_N", "max", "N"), ("min_N", "min", "N"),
+              ("contact_loss_percent", "contact loss", "%"),
+              ("max_uplift_at_supports_mm", "max uplift at supports", "mm"),
+              ("target_mean_N", "EN 50367 target mean", "N"))
+
+
+def _label(path: Path, results) -> str:
+    return f"{path.stem} ({title(results)})"
+
+
+def statistics_table(paths: list[Path], runs: list) -> tuple[list[str], list[list[str]]]:
+    """Header and rows: one row per quantity and pantograph, one column per run."""
+    stats = [statistics_or_none(r) or [] for r in runs]
+    header = ["quantity", "unit"] + [p.stem for p in paths]
+    rows = []
+    n_panto = max((len(s) for s in stats), default=0)
+    for p in range(n_panto):
+        for key, label, unit in QUANTITIES:
+            cells = [f"{getattr(s[p], key):.1f}" if p < len(s) else "-" for s in stats]
+            rows.append([f"p{p} {label}" if n_panto > 1 else label, unit, *cells])
+    return header, rows
+
+
+def format_table(header: list[str], rows: list[list[str]]) -> str:
+    widths = [max(len(str(row[i])) for row in [header, *rows]) for i in range(len(header))]
+    lines = ["  ".join(str(c).ljust(w) if i < 2 else str(c).rjust(w)
+                       for i, (c, w) in enumerate(zip(row, widths, strict=True)))
+             for row in [header, *rows]]
+    lines.insert(1, "-" * len(lines[0]))
+    return "\n".join(lines)
+
+
+def compare(paths: list[str | Path], out_dir: str | Path = ".") -> tuple[str, list[Path]]:
+    """Overlay the runs and tabulate their statistics; returns (table text, files written)."""
+    from .result_file import read_results
+
+    paths = [Path(p) for p in paths]
+    runs = [read_results(p) for p in paths]
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    header, rows = statistics_table(paths, runs)
+    with open(out_dir / "compare.csv", "w", newline="") as fh:
+        csv.writer(fh).writerows([header, *rows])
+
+    plt = pyplot()
+    n_panto = max(r.model.n_pantographs for r in runs)
+    fig, axes = plt.subplots(n_panto + 1, 1, figsize=(11, 3.2 * (n_panto + 1)), squeeze=False)
+    for p in range(n_panto):
+        ax = axes[p, 0]
+        for i, (path, r) in enumerate(zip(paths, runs, strict=True)):
+            if p >= r.model.n_pantographs:
+                continue
+            ax.plot(positions(r, p), r.filtered_contact_force()[:, p], lw=0.9, color=f"C{i}",
+                    label=_label(path, r))
+            lo, hi = r.model.section
+            ax.axvspan(lo, hi, color="0.95", zorder=0)
+        cutoff = runs[0].model.case.run.analysis.filter_cutoff_Hz
+        ax.set(xlabel="position of the pantograph (m)",
+               ylabel=f"contact force 0–{cutoff:g} Hz (N)",
+               title=f"pantograph {p} (analysed stretches shaded)")
+        ax.legend(fontsize=7, loc="upper right")
+    ax = axes[n_panto, 0]
+    width = 0.8 / len(runs)
+    for i, (path, r) in enumerate(zip(paths, runs, strict=True)):
+        sx = support_positions(r)
+        up = r._uplift()
+        if len(sx) and len(up):
+            spacing = float(np.min(np.diff(sx))) if len(sx) > 1 else 10.0
+            ax.bar(sx + (i - (len(runs) - 1) / 2) * width * spacing, up.max(axis=0) * 1e3,
+                   width=width * spacing, color=f"C{i}", label=_label(path, r))
+    ax.set(xlabel="support position (m)", ylabel="largest uplift (mm)",
+           title="uplift of the contact wire at the supports")
+    ax.legend(fontsize=7, loc="upper right")
+    fig.tight_layout()
+    png = out_dir / "compare.png"
+    fig.savefig(png, dpi=110)
+    plt.close(fig)
+    return format_table(header, rows), [out_dir / "compare.csv", png]

@@ -1,0 +1,78 @@
+"""CSV export of a result file: the contact-force time series and the statistics.
+
+``taichi-ocl export OUT.h5 --csv`` writes, next to the file (or into ``-o DIR``):
+
+- ``OUT_contact_force.csv``: every time step: time, then per pantograph its position, the
+  contact force and the filtered contact force (the one the statistics use);
+- ``OUT_samples.csv``: every output sample: time, then every recorded quantity (pantograph
+  heads and levels, uplift at the supports, wire points, droppers, strains), one column per
+  component, the unit in the header;
+- ``OUT_statistics.csv``: one row per pantograph, the EN 50317 / EN 50367 quantities.
+"""
+
+from __future__ import annotations
+
+import csv
+from pathlib import Path
+
+import numpy as np
+
+from .output import _SAMPLE_DATASETS, UNITS
+
+
+def _header(name: str, unit: str) -> str:
+    return f"{name} [{unit}]" if unit and unit != "1" else name
+
+
+def _write(path: Path, header: list[str], columns: list[np.ndarray]) -> Path:
+    with open(path, "w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(header)
+        if columns:
+            w.writerows(np.column_stack(columns).tolist())
+    return path
+
+
+def export_csv(path: str | Path, out_dir: str | Path | None = None) -> list[Path]:
+    """Write the three CSV files of a result file; returns their paths."""
+    from .result_file import read_results
+
+    path = Path(path)
+    out_dir = Path(out_dir or path.parent)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    r = read_results(path)
+    m = r.model
+    written = []
+    header, cols = ["time [s]"], [r.step_time]
+    filtered = r.filtered_contact_force()
+    for p in range(m.n_pantographs):
+        header += [f"p{p} position [m]", f"p{p} contact force [N]",
+                   f"p{p} contact force 0-{m.case.run.analysis.filter_cutoff_Hz:g} Hz [N]"]
+        cols += [m.panto_x0[p] + m.panto_speed[p] * r.step_time, r.step_contact_force[:, p],
+                 filtered[:, p]]
+    written.append(_write(out_dir / f"{path.stem}_contact_force.csv", header, cols))
+
+    header, cols = [], []
+    for name, where in _SAMPLE_DATASETS.items():
+        data = np.asarray(r.samples[name], dtype=float)
+        flat = data.reshape(len(data), -1)
+        unit = UNITS.get(where, "1")
+        if flat.shape[1] == 1 and data.ndim == 1:
+            header.append(_header(where, unit))
+        else:
+            idx = np.ndindex(*data.shape[1:])
+            header += [_header(f"{where}[{','.join(map(str, i))}]", unit) for i in idx]
+        cols += list(flat.T)
+    written.append(_write(out_dir / f"{path.stem}_samples.csv", header, cols))
+
+    stats = r.statistics() if r.complete else []
+    rows = [dict(pantograph=p, name=m.case.pantographs[p].name, **s.as_dict())
+            for p, s in enumerate(stats)]
+    target = out_dir / f"{path.stem}_statistics.csv"
+    with open(target, "w", newline="") as fh:
+        if rows:
+            w = csv.DictWriter(fh, fieldnames=list(rows[0]))
+            w.writeheader()
+            w.writerows(rows)
+    written.append(target)
+    return written

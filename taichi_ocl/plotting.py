@@ -1,0 +1,207 @@
+"""Plots of one run: contact force along the line, uplift at the supports, force spectrum.
+
+``taichi-ocl plot OUT.h5`` writes three PNGs next to the file (or into ``-o DIR``). The panels
+are functions of a ``Results`` and an axes, so the validation report and ``compare`` draw the
+same pictures. matplotlib is imported only here, with the Agg backend.
+"""
+
+from __future__ import annotations
+
+import logging
+from pathlib import Path
+
+import numpy as np
+
+log = logging.getLogger(__name__)
+
+RAW_COLOUR, FILTERED_COLOUR, STAT_COLOUR = "0.6", "C0", "C3"
+
+
+def pyplot():
+    """matplotlib.pyplot on the Agg backend (files only, no display needed)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def positions(results, p: int) -> np.ndarray:
+    """Position of pantograph ``p`` at every time step (m)."""
+    m = results.model
+    return m.panto_x0[p] + m.panto_speed[p] * results.step_time
+
+
+def support_positions(results) -> np.ndarray:
+    m = results.model
+    return m.stations.x[m.support_cw // 4]
+
+
+def statistics_or_none(results) -> list | None:
+    try:
+        return results.statistics()
+    except ValueError as exc:  # an incomplete run that never reached the analysed section
+        log.warning("no statistics: %s", exc)
+        return None
+
+
+def pantograph_label(results, p: int) -> str:
+    name = results.model.case.pantographs[p].name
+    return f"pantograph {p}" + (f" ({name})" if name else "")
+
+
+def contact_force_panel(ax, results, p: int, stats=None, filtered: np.ndarray | None = None,
+                        band: dict | None = None) -> None:
+    """Raw and filtered contact force of pantograph ``p`` against its position: the analysed
+    stretch shaded, supports dotted, mean and mean ± 3σ over the stretch; ``band`` (EN 50318
+    ranges, keys of ``ContactStatistics``) shades the acceptance ranges of those lines."""
+    m = results.model
+    x = positions(results, p)
+    raw = results.step_contact_force[:, p]
+    filtered = results.filtered_contact_force()[:, p] if filtered is None else filtered
+    cutoff = m.case.run.analysis.filter_cutoff_Hz
+    lo, hi = m.section
+    ax.axvspan(lo, hi, color="0.93", zorder=0, label="analysed stretch")
+    for i, xs in enumerate(support_positions(results)):
+        ax.axvline(xs, color="0.75", lw=0.6, ls=":", zorder=1,
+                   label="supports" if i == 0 else None)
+    ax.plot(x, raw, color=RAW_COLOUR, lw=0.4, label="unfiltered")
+    ax.plot(x, filtered, color=FILTERED_COLOUR, lw=1.1, label=f"0–{cutoff:g} Hz")
+    if stats is not None:
+        for value, style, label in ((stats.mean_N, "-", f"mean {stats.mean_N:.1f} N"),
+                                    (stats.mean_plus_3std_N, "--",
+                                     f"mean ± 3σ ({stats.mean_minus_3std_N:.1f}, "
+                                     f"{stats.mean_plus_3std_N:.1f} N)"),
+                                    (stats.mean_minus_3std_N, "--", None)):
+            ax.hlines(value, lo, hi, color=STAT_COLOUR, ls=style, lw=1.2, zorder=3, label=label)
+    if band:
+        for key, alpha in (("mean_N", 0.25), ("mean_plus_3std_N", 0.15),
+                           ("mean_minus_3std_N", 0.15)):
+            if key in band:
+                b_lo, b_hi = band[key]
+                ax.fill_between([lo, hi], b_lo, b_hi, color="C2", alpha=alpha, lw=0, zorder=2,
+                                label="EN 50318 ranges" if key == "mean_N" else None)
+    ax.set(xlabel="position of the pantograph (m)", ylabel="contact force (N)",
+           xlim=(x.min(), x.max()) if len(x) else None)
+    ax.legend(fontsize=7, loc="upper right", ncol=2)
+
+
+def uplift_panel(ax, results, band: tuple[float, float] | None = None) -> None:
+    """Largest contact-wire uplift at every support (mm), the analysed stretch shaded."""
+    m = results.model
+    sx = support_positions(results)
+    up = results._uplift()
+    peak = up.max(axis=0) * 1e3 if len(up) else np.zeros(len(sx))
+    spacing = float(np.median(np.diff(sx))) if len(sx) > 1 else 10.0
+    ax.axvspan(*m.section, color="0.93", zorder=0, label="analysed stretch")
+    bars = ax.bar(sx, peak, width=0.4 * spacing, color="C0", label="largest uplift")
+    ax.bar_label(bars, fmt="%.1f", fontsize=7)
+    ax.set_xlim(0.0, m.length)
+    top = max([float(np.nanmax(peak)) if len(peak) else 0.0] + list(band or []))
+    if top > 0:
+        ax.set_ylim(0.0, 1.4 * top)  # room for the legend above the bars
+    if band is not None:
+        ax.axhspan(*band, color="C2", alpha=0.2, label="EN 50318 range")
+    ax.set(xlabel="support position (m)", ylabel="largest uplift (mm)",
+           title="uplift of the contact wire at the supports")
+    ax.legend(fontsize=7, loc="upper right")
+
+
+def passing_frequencies(results) -> tuple[float, float]:
+    """Span-passing and dropper-passing frequencies of the first train (Hz)."""
+    m = results.model
+    v = float(m.panto_speed[0]) if m.n_pantographs else m.speed
+    sx = support_positions(results)
+    span = float(np.median(np.diff(sx))) if len(sx) > 1 else m.case.line.span_length_m
+    dx = np.diff(np.sort(m.stations.x[m.stations.dropper])) if m.n_droppers > 1 else np.array([])
+    dx = dx[dx < 0.9 * span]  # spacing inside a span, not across a support
+    dropper = float(np.median(dx)) if len(dx) else float("nan")
+    return v / span, v / dropper
+
+
+def spectrum_panel(ax, results) -> None:
+    """Amplitude spectrum of each pantograph's contact force while it runs between the first
+    and the last support (the end spans left out), with the span-passing frequency and its
+    harmonics and the dropper-passing frequency marked."""
+    m = results.model
+    fs = 1.0 / m.hht.dt
+    sx = support_positions(results)
+    lo, hi = (sx[0], sx[-1]) if len(sx) > 1 else m.section
+    peak = 0.0
+    for p in range(m.n_pantographs):
+        x = positions(results, p)
+        f = results.step_contact_force[(x >= lo) & (x <= hi), p]
+        if len(f) < 16:
+            continue
+        window = np.hanning(len(f))
+        amp = 2.0 * np.abs(np.fft.rfft((f - f.mean()) * window)) / window.sum()
+        freq = np.fft.rfftfreq(len(f), 1.0 / fs)
+        ax.semilogy(freq[1:], amp[1:], lw=0.9, label=pantograph_label(results, p))
+        peak = max(peak, float(amp[1:].max()))
+    f_span, f_drop = passing_frequencies(results)
+    cutoff = m.case.run.analysis.filter_cutoff_Hz
+    top = min(fs / 2, max(1.5 * cutoff, 1.3 * f_drop if np.isfinite(f_drop) else 0.0))
+    for k in range(1, int(cutoff / f_span) + 1):
+        ax.axvline(k * f_span, color="C1", lw=1.0 if k == 1 else 0.4, ls="--", zorder=0,
+                   label=f"span passing {f_span:.2f} Hz and its harmonics" if k == 1 else None)
+    if np.isfinite(f_drop):
+        ax.axvline(f_drop, color="C3", lw=1.4, label=f"dropper passing {f_drop:.2f} Hz")
+    ax.axvline(cutoff, color="k", lw=0.8, ls=":", label=f"filter cut-off {cutoff:g} Hz")
+    ax.set(xlim=(0, top), xlabel="frequency (Hz)", ylabel="amplitude (N)",
+           title=f"contact-force spectrum (unfiltered), {lo:g}–{hi:g} m")
+    if peak > 0:
+        ax.set_ylim(peak * 1e-3, peak * 3)
+    ax.legend(fontsize=7, loc="upper right", framealpha=0.9)
+
+
+def title(results) -> str:
+    """The run's name, or its file and speed."""
+    m = results.model
+    if m.case.run.name:
+        return m.case.run.name
+    speeds = "/".join(f"{t.speed_km_h:g}" for t in m.case.run.all_trains())
+    return f"{m.case.source}, {speeds} km/h"
+
+
+def plot_run(results, out_dir: str | Path, stem: str) -> list[Path]:
+    """Write ``{stem}_contact_force.png``, ``{stem}_uplift.png``, ``{stem}_spectrum.png``."""
+    plt = pyplot()
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    m = results.model
+    stats = statistics_or_none(results)
+    filtered = results.filtered_contact_force()
+    paths = []
+    n = m.n_pantographs
+    fig, axes = plt.subplots(n, 1, figsize=(11, 3.4 * n), squeeze=False)
+    for p, ax in enumerate(axes[:, 0]):
+        contact_force_panel(ax, results, p, stats[p] if stats else None, filtered[:, p])
+        ax.set_title(f"{pantograph_label(results, p)}: {title(results)}", fontsize=10)
+    fig.tight_layout()
+    paths.append(_save(fig, out_dir / f"{stem}_contact_force.png"))
+    fig, ax = plt.subplots(figsize=(11, 3.6))
+    uplift_panel(ax, results)
+    ax.set_title(f"uplift of the contact wire at the supports: {title(results)}", fontsize=10)
+    fig.tight_layout()
+    paths.append(_save(fig, out_dir / f"{stem}_uplift.png"))
+    fig, ax = plt.subplots(figsize=(11, 3.8))
+    spectrum_panel(ax, results)
+    ax.set_title(f"{ax.get_title()}: {title(results)}", fontsize=10)
+    fig.tight_layout()
+    paths.append(_save(fig, out_dir / f"{stem}_spectrum.png"))
+    return paths
+
+
+def _save(fig, path: Path) -> Path:
+    fig.savefig(path, dpi=110)
+    pyplot().close(fig)
+    return path
+
+
+def plot_file(path: str | Path, out_dir: str | Path | None = None) -> list[Path]:
+    """The plots of a result file (``taichi-ocl plot``)."""
+    from .result_file import read_results
+
+    path = Path(path)
+    return plot_run(read_results(path), out_dir or path.parent, path.stem)

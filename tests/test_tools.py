@@ -1,0 +1,143 @@
+"""plot, export and compare of result files; the CLI's smaller points; the sweep summary."""
+
+import csv
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import h5py
+import numpy as np
+import pytest
+
+from taichi_ocl import cli
+from taichi_ocl.config import BUNDLED, find_run_file
+from taichi_ocl.paper import summary
+from taichi_ocl.simulate import simulate
+from taichi_ocl.sweep import Sweep, _plots, _y_limits, scenario_names
+
+from .cases import DSA380, case, honam_line
+
+LONG_NAME = "DSA380 3-mass model with a name longer than thirty characters"
+RUN = {"name": "tools test", "duration_s": 0.4,
+       "train": {"speed_km_h": 160.0, "start_position_m": 30.0,
+                 "pantographs": [{"model": "a"}, {"model": "b", "offset_m": 20.0}]}}
+
+
+@pytest.fixture(scope="module")
+def runs(taichi, tmp_path_factory):
+    """Two small runs of two pantographs (3 spans of 50 m), their result files."""
+    folder = tmp_path_factory.mktemp("runs")
+    panto = dict(DSA380, name=LONG_NAME)
+    out = []
+    for speed in (160.0, 180.0):
+        run = dict(RUN, train=dict(RUN["train"], speed_km_h=speed))
+        path = folder / f"v{int(speed)}.h5"
+        out.append((simulate(case(run, honam_line(3), [panto, DSA380]), output=path), path))
+    return out
+
+
+def test_plot_writes_the_three_figures(runs, capsys):
+    _, path = runs[0]
+    assert cli.main(["plot", str(path)]) == 0
+    for kind in ("contact_force", "uplift", "spectrum"):
+        png = path.parent / f"{path.stem}_{kind}.png"
+        assert png.stat().st_size > 20_000, png
+    assert "written:" in capsys.readouterr().out
+
+
+def test_export_csv_has_the_time_series_and_the_statistics(runs):
+    results, path = runs[0]
+    out = path.parent / "csv"
+    assert cli.main(["export", str(path), "--csv", "-o", str(out)]) == 0
+    with open(out / f"{path.stem}_contact_force.csv") as fh:
+        rows = list(csv.reader(fh))
+    assert rows[0][:4] == ["time [s]", "p0 position [m]", "p0 contact force [N]",
+                           "p0 contact force 0-20 Hz [N]"]
+    assert len(rows) - 1 == len(results.step_contact_force)
+    assert np.allclose([float(r[2]) for r in rows[1:]], results.step_contact_force[:, 0])
+    with h5py.File(path) as f:
+        filtered = f["pantographs/step_contact_force_filtered"][:, 1]
+    assert np.allclose([float(r[6]) for r in rows[1:]], filtered)
+    with open(out / f"{path.stem}_statistics.csv") as fh:
+        stats = list(csv.DictReader(fh))
+    assert len(stats) == 2 and stats[0]["name"] == LONG_NAME
+    assert float(stats[1]["mean_N"]) == pytest.approx(results.statistics()[1].mean_N)
+    with open(out / f"{path.stem}_samples.csv") as fh:
+        header = next(csv.reader(fh))
+    assert "supports/uplift[0] [m]" in header and "pantographs/levels[1,2] [m]" in header
+
+
+def test_compare_tabulates_the_runs_side_by_side(runs, capsys, tmp_path):
+    paths = [str(p) for _, p in runs]
+    assert cli.main(["compare", *paths, "-o", str(tmp_path)]) == 0
+    text = capsys.readouterr().out
+    assert "v160" in text and "v180" in text and "p1 mean" in text
+    assert (tmp_path / "compare.png").stat().st_size > 20_000
+    with open(tmp_path / "compare.csv") as fh:
+        table = list(csv.reader(fh))
+    mean = next(r for r in table if r[0] == "p0 mean")
+    assert float(mean[2]) == pytest.approx(runs[0][0].statistics()[0].mean_N, abs=0.05)
+
+
+def test_statistics_table_keeps_long_names_and_shows_the_uplift_once(runs):
+    text = cli.format_statistics(runs[0][0])
+    assert LONG_NAME in text
+    assert "uplift" not in text.splitlines()[1]  # not a per-pantograph column
+    assert text.count("Largest uplift of the contact wire") == 1
+
+
+def test_version_bundled_names_and_quiet(tmp_path, capsys, monkeypatch):
+    with pytest.raises(SystemExit) as stop:
+        cli.main(["--version"])
+    assert stop.value.code == 0 and capsys.readouterr().out.startswith("taichi-ocl 0.1.0")
+    assert find_run_file("honam_dsa380_160.toml") == BUNDLED / "honam_dsa380_160.toml"
+    assert find_run_file("sweep_en50318_speed", "sweep").parent == BUNDLED
+    monkeypatch.delenv("ENABLE_TAICHI_HEADER_PRINT", raising=False)
+    assert cli.main(["run", "-q", str(tmp_path / "absent.toml")]) == 2
+    assert "bundled run file: en50318_250.toml" in capsys.readouterr().err
+    assert os.environ["ENABLE_TAICHI_HEADER_PRINT"] == "0"
+
+
+def test_quiet_runtime_prints_no_banner():
+    code = "from taichi_ocl import runtime; runtime.init(threads=1)"
+    env = dict(os.environ, ENABLE_TAICHI_HEADER_PRINT="0")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         env=env, check=True)
+    assert "Taichi" not in out.stdout + out.stderr
+
+
+def test_paper_summary_is_readable():
+    text = summary("fig8", {"min_force_N": 1.23456, "slack_intervals_s": [[0.1, 0.2]] * 9,
+                            "case": {"std_N": 12.0}})
+    assert text == ("fig8:\n  min_force_N: 1.235\n  slack_intervals_s: 9 values (in the JSON)"
+                    "\n  case:\n    std_N: 12")
+
+
+def test_sweep_files_are_named_after_their_values():
+    keys = ("run.train.speed_km_h", "pantographs[0].static_force_N")
+    names = scenario_names(keys, ({keys[0]: 200.0, keys[1]: 70.0},
+                                  {keys[0]: 250.0, keys[1]: 70.0}))
+    assert names == ["speed_km_h=200_static_force_N=70", "speed_km_h=250_static_force_N=70"]
+    both = ("pantographs[0].static_force_N", "pantographs[1].static_force_N")
+    assert scenario_names(both, ({both[0]: 1.0, both[1]: 2.0},)) == [
+        "pantographs0.static_force_N=1_pantographs1.static_force_N=2"]
+
+
+def test_sweep_summary_plot(tmp_path):
+    from taichi_ocl.plotting import pyplot
+
+    rows = []
+    for v in (200.0, 250.0, 300.0):
+        row = {"run.train.speed_km_h": v}
+        row.update({f"p0_{q}": 100.0 + v / 100 for q in (
+            "mean_N", "std_N", "mean_plus_3std_N", "mean_minus_3std_N", "max_N", "min_N",
+            "contact_loss_percent", "max_uplift_at_supports_mm", "target_mean_N")})
+        rows.append(row)
+    _plots(Sweep(Path("base.toml"), (), ("run.train.speed_km_h",), tmp_path), rows)
+    assert (tmp_path / "summary.png").stat().st_size > 30_000
+    fig, ax = pyplot().subplots()
+    _y_limits(ax, [117.0, 118.7], "N")  # 1.7 N of change must not fill the panel
+    lo, hi = ax.get_ylim()
+    assert hi - lo >= 20.0 and lo < 117.0 and hi > 118.7
+    pyplot().close(fig)
