@@ -1,8 +1,8 @@
 """Droppers: tension-only spring-damper links from the messenger to the contact wire.
 
 Seed Eq. 11: ``f = f0 + kd (vm - vc) + cd (vm' - vc')``. A dropper whose force
-would be negative is slack and carries exactly zero force (NOTES.md: this is
-the physical statement behind seed Eq. 12-14).
+would be negative is slack and carries exactly zero force (this is the
+physical statement behind seed Eq. 12-14: Eq. 14 removes the dropper's terms at f = 0).
 """
 
 from __future__ import annotations

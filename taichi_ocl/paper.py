@@ -5,7 +5,7 @@
 numbers, so the tests check the same computation the report shows.
 
 The seed does not publish its Korean tilting pantograph: the studies on the Honam line use
-the DSA380 3-mass pantograph (NOTES.md Sec. 2) instead, so forces and displacements are
+the DSA380 3-mass pantograph (docs/provenance.md) instead, so forces and displacements are
 compared by trend and feature (peak positions, slack intervals, orderings), not by value.
 """
 

@@ -1,7 +1,7 @@
 """EN 50318 validation: the reference case at 250 and 300 km/h against the acceptance ranges.
 
 ``taichi-ocl validate en50318`` writes ``report.md`` with PNG plots and returns whether every
-quantity passed. Our copy of the reference data is partly reconstructed (NOTES.md), so the
+quantity passed. Our copy of the reference model is reconstructed (docs/provenance.md), so the
 report also shows how each uncertain parameter moves each quantity (one at a time); nothing
 is tuned to pass.
 """
@@ -18,7 +18,7 @@ from .variants import with_values
 
 log = logging.getLogger(__name__)
 
-#: NOTES.md Sec. 2: acceptance ranges read from a paper's table reproducing EN 50318:2002
+#: acceptance ranges of EN 50318:2002, as reproduced in a peer-reviewed paper's table
 RANGES = {
     250.0: {"mean_N": (110, 120), "std_N": (26, 31), "mean_plus_3std_N": (190, 210),
             "mean_minus_3std_N": (20, 40), "max_N": (175, 210), "min_N": (50, 75),
@@ -33,7 +33,20 @@ LABELS = {"mean_N": "mean Fm (N)", "std_N": "std σ (N)", "mean_plus_3std_N": "F
           "contact_loss_percent": "contact loss (%)"}
 CASES = {250.0: "en50318_250.toml", 300.0: "en50318_300.toml"}
 
-#: uncertain inputs (NOTES.md Sec. 2: "less certain" / "unknown to us"), one alternative each
+PROVENANCE = (
+    "**Data provenance** (docs/provenance.md). We do not hold the standard. The acceptance "
+    "ranges and the two speeds are confirmed: a peer-reviewed paper reproduces the standard's "
+    "table. The model values (catenary and pantograph) are reconstructed: the secondary sources "
+    "we found agree on spans, dropper positions, wire masses, tensions and EI, dropper "
+    "stiffness and the pantograph's masses, springs and dampers, but they trace only to public "
+    "code that cites no primary source, so they are not traceable to the standard. Less "
+    "certain: steady-arm stiffness, MW support stiffness, Rayleigh damping, static force. "
+    "Unknown to us (assumed): steady-arm, clamp and dropper masses (0), pre-sag (none), end "
+    "conditions (pinned), analysed section (spans 5–6). No value was tuned to pass; passing "
+    "shows that this reconstruction behaves as the reference should, not a validation against "
+    "the standard's own model.")
+
+#: uncertain inputs ("less certain" / "unknown to us", docs/provenance.md), one alternative each
 SENSITIVITY = [
     ("steady-arm mass 0 → 1 kg", {"line.supports.registration_arm_mass_kg": 1.0}),
     ("steady-arm stiffness 300 → 150 N/m", {"line.supports.registration_arm_stiffness_N_m": 150.0}),
@@ -129,14 +142,7 @@ def write_report(results: list[SpeedResult], sens: dict[float, list], out_dir: P
     lines = ["# EN 50318 validation of taichi-ocl", "",
              f"Code version `{code_version()}`. Reference case: `configs/en50318_catenary.toml`, "
              "`configs/en50318_pantograph.toml`, runs `en50318_250.toml` and `en50318_300.toml`.",
-             "", "**Data provenance.** We do not hold the standard: the catenary and pantograph "
-             "data and the acceptance ranges are reconstructed from secondary sources "
-             "(shared/reference/NOTES.md Sec. 2). Reconstructed but agreed by several sources: "
-             "spans, dropper positions, wire masses, tensions and EI, dropper stiffness, "
-             "pantograph masses, springs and dampers. Less certain: steady-arm stiffness, MW "
-             "support stiffness, Rayleigh damping, static force. Unknown to us (assumed): "
-             "steady-arm, clamp and dropper masses (0), pre-sag (none), end conditions (pinned), "
-             "analysed section (spans 5–6). No value was tuned to pass.", ""]
+             "", PROVENANCE, ""]
     all_pass = True
     for res in results:
         m = res.results.model

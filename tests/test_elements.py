@@ -57,7 +57,8 @@ def test_mass_matrix_carries_element_mass_and_stiffness_has_rigid_modes():
 
 
 def test_eq16_wave_speeds_of_notes():
-    # NOTES.md: T = 12 kN, rho = 0.987, EI = 130 give 111.0, 115, 125 m/s at 20, 50, 100 Hz
+    # seed Table 3 (its columns are m/s): T = 12 kN, rho = 0.987, EI = 130 give 111.0, 115,
+    # 125 m/s at 20, 50, 100 Hz
     for f, c in ((20, 111.0), (50, 115.0), (100, 125.0)):
         assert wave_speed(f, 12000.0, 0.987, 130.0) == pytest.approx(c, abs=0.6)
     assert wave_speed(0.0, 12000.0, 0.987, 130.0) == pytest.approx(np.sqrt(12000 / 0.987))

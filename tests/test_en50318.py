@@ -1,4 +1,5 @@
-"""EN 50318:2002 reference case (reconstructed data): the acceptance ranges of NOTES.md Sec. 2."""
+"""EN 50318:2002 reference case (reconstructed data): the acceptance ranges
+(docs/provenance.md)."""
 
 import pytest
 
