@@ -222,8 +222,10 @@ def _finish(rec: _Recorder, complete: bool, message: str, wall: float, stepping:
             except ValueError as exc:
                 log.warning("statistics not computed: %s", exc)
             try:  # the force the statistics are computed from, for plots and exports
-                writer.f["pantographs/step_contact_force_filtered"] = \
-                    results.filtered_contact_force()
+                filtered = results.filtered_contact_force()
+                if "pantographs/step_contact_force_filtered" in writer.f:  # a resumed file
+                    del writer.f["pantographs/step_contact_force_filtered"]
+                writer.f["pantographs/step_contact_force_filtered"] = filtered
             except ValueError as exc:  # a history too short to filter
                 log.warning("filtered contact force not stored: %s", exc)
             for p, s in enumerate(stats or []):

@@ -24,8 +24,8 @@ def with_values(case: Case, changes: dict[str, Any], label: str = "",
                 source: str | None = None) -> Case:
     """A new, validated case with the given keys changed (the syntax of ``load_case``'s
     overrides: ``"train.speed_km_h"`` or ``"run.train.speed_km_h"``, ``"line.…"``,
-    ``"pantographs[0].…"``, or nested dicts). ``source`` names the case (default: the base
-    case's source and the changes)."""
+    ``"pantographs[0].…"``; a dict value merges into the table it names). ``source`` names
+    the case (default: the base case's source and the changes)."""
     tree = case.to_dict()
     for key, value in flatten(changes).items():
         set_key(tree, case_key(key), value, "variant")

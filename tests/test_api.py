@@ -25,6 +25,13 @@ def test_import_is_light():
     assert out.stdout.strip() == ""
 
 
+def test_simulate_is_the_function_once_its_module_is_imported():
+    import taichi_ocl.simulate  # noqa: F401  (the submodule of the same name)
+
+    assert callable(ocl.simulate) and ocl.simulate.__module__ == "taichi_ocl.simulate"
+    assert "simulate" in dir(ocl) and "read_results" in ocl.__all__
+
+
 def test_one_override_syntax():
     variants = [{"run.train.speed_km_h": 230.0}, {"train.speed_km_h": 230.0},
                 {"train": {"speed_km_h": 230.0}}]
