@@ -128,7 +128,8 @@ def _plots(res: SpeedResult, out_dir: Path) -> list[str]:
     a2.axhspan(*band["max_uplift_at_supports_mm"], color="C2", alpha=0.2,
                label="EN 50318 range of the largest uplift")
     a2.set(xlabel="time (s)", ylabel="uplift (mm)", title="supports in the analysed section")
-    a2.legend(fontsize=7)
+    a2.set_ylim(top=1.6 * band["max_uplift_at_supports_mm"][1])  # room for the legend
+    a2.legend(fontsize=7, loc="upper left", ncol=2)
     name = f"uplift_{int(res.speed)}.png"
     fig.tight_layout()
     fig.savefig(out_dir / name, dpi=110)
