@@ -143,6 +143,16 @@ SECTION_ENTRY_KEYS = (
 )
 
 
+OVERRIDES = (
+    "`load_case(path, overrides=...)` in Python and a sweep's `[parameters]` take the same keys: "
+    "dotted paths such as `\"train.speed_km_h\"` or `\"run.train.speed_km_h\"` (run-file keys, "
+    "with or without `run.`), `\"line.droppers.mass_kg\"` (the line file), "
+    "`\"pantographs[0].static_force_N\"` (a pantograph file, by placement index), or nested "
+    "dicts (merged into the tables they name). A sweep file has `base` (a run file), `mode` "
+    "(`\"grid\"`: every combination of `[parameters]`, or `\"list\"`: the `[[scenarios]]` "
+    "tables) and `output_dir`.")
+
+
 @dataclass(frozen=True)
 class FileDoc:
     title: str
@@ -212,7 +222,8 @@ def text() -> str:
             if k.physics:
                 lines.append(f"    default changes the physics: {k.physics}")
         lines.append("")
-    return "\n".join(lines).replace("`", "'")
+    lines += ["# Overrides and sweep files", OVERRIDES, ""]
+    return "\n".join(lines).replace('`"', '"').replace('"`', '"').replace("`", "'")
 
 
 def _cell(s: str) -> str:
@@ -240,13 +251,5 @@ def markdown() -> str:
             doc = k.doc + (f" ⚠ *default changes the physics: {k.physics}*" if k.physics else "")
             lines.append(f"| {key} | {_cell(_detail(k))} | {_cell(default)} | {_cell(doc)} |")
         lines.append("")
-    lines += ["## Overrides and sweeps", "",
-              "`load_case(path, overrides=...)` in Python and a sweep's `[parameters]` take the "
-              "same keys: dotted paths such as `\"train.speed_km_h\"` or "
-              "`\"run.train.speed_km_h\"` (run-file keys, with or without `run.`), "
-              "`\"line.droppers.mass_kg\"` (the line file), `\"pantographs[0].static_force_N\"` "
-              "(a pantograph file, by placement index); `load_case` also takes nested dicts of "
-              "run-file keys. A sweep file has `base` (a run file), `mode` (`\"grid\"`: every "
-              "combination of `[parameters]`, or `\"list\"`: the `[[scenarios]]` tables) and "
-              "`output_dir`. See [sweeps](sweeps.md).", ""]
+    lines += ["## Overrides and sweeps", "", OVERRIDES + " See [sweeps](sweeps.md).", ""]
     return "\n".join(lines)
