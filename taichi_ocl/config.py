@@ -4,8 +4,8 @@ A *run file* combines a *line file* (the catenary), one or more *pantograph
 files*, a train speed and the solver settings. Every value is checked on load;
 an error names the file, the key, the value, what was expected and the unit.
 
-Each dataclass field documents itself through :func:`param`; ``describe()``
-renders that documentation (used by the README and ``taichi-ocl config-doc``).
+Each dataclass field documents itself through :func:`param`; ``config_doc`` renders that
+documentation (``taichi-ocl config-doc``, ``docs/configuration.md``).
 """
 
 from __future__ import annotations
@@ -13,6 +13,7 @@ from __future__ import annotations
 import dataclasses
 import difflib
 import math
+import re
 import sys
 import typing
 from dataclasses import dataclass, field
@@ -33,9 +34,14 @@ class ConfigError(ValueError):
 
 def param(unit: str = "", doc: str = "", default: Any = _REQUIRED, *, lo: float | None = None,
           hi: float | None = None, lo_open: bool = False, choices: tuple | None = None,
-          factory: Any = None) -> Any:
-    """A configuration field with its unit, meaning and admissible range."""
-    meta = {"unit": unit, "doc": doc, "lo": lo, "hi": hi, "lo_open": lo_open, "choices": choices}
+          factory: Any = None, physics: str = "") -> Any:
+    """A configuration field with its unit, meaning and admissible range.
+
+    ``physics`` says what the default means for the results when leaving the key out changes
+    the physics (a mass or a damping that defaults to zero); ``config-doc`` flags it.
+    """
+    meta = {"unit": unit, "doc": doc, "lo": lo, "hi": hi, "lo_open": lo_open, "choices": choices,
+            "physics": physics}
     if factory is not None:
         return field(default_factory=factory, metadata=meta)
     if default is _REQUIRED:
@@ -134,28 +140,6 @@ def to_dict(obj: Any) -> Any:
     return obj
 
 
-def describe(cls: type, prefix: str = "") -> list[str]:
-    """One documentation line per field: ``key [unit] (default): meaning``."""
-    lines = []
-    hints = typing.get_type_hints(cls)
-    for f in dataclasses.fields(cls):
-        key = f"{prefix}{f.name}"
-        tp = hints[f.name]
-        if dataclasses.is_dataclass(tp):
-            lines.append(f"[{key}] {f.metadata.get('doc', '')}")
-            lines += describe(tp, key + ".")
-            continue
-        unit = f" [{f.metadata['unit']}]" if f.metadata.get("unit") else ""
-        if f.default is not _REQUIRED:
-            dflt = f" (default {f.default!r})"
-        elif f.default_factory is not _REQUIRED:
-            dflt = f" (default {f.default_factory()!r})"
-        else:
-            dflt = " (required)"
-        lines.append(f"{key}{unit}{dflt}: {f.metadata.get('doc', '')}")
-    return lines
-
-
 # ----------------------------------------------------------------------------- catenary
 
 
@@ -165,9 +149,12 @@ class DampingConfig:
 
     model: str = param("", "'rayleigh' (give a, b) or 'modal' (ratio matched at two frequencies)",
                        "modal", choices=("rayleigh", "modal"))
-    mass_coefficient: float = param("1/s", "Rayleigh a (model='rayleigh')", 0.0, lo=0.0)
-    stiffness_coefficient: float = param("s", "Rayleigh b (model='rayleigh')", 0.0, lo=0.0)
-    ratio: float = param("", "damping ratio (model='modal')", 0.0, lo=0.0, hi=1.0)
+    mass_coefficient: float = param("1/s", "Rayleigh a (model='rayleigh')", 0.0, lo=0.0,
+                                    physics="0: no mass-proportional damping")
+    stiffness_coefficient: float = param("s", "Rayleigh b (model='rayleigh')", 0.0, lo=0.0,
+                                         physics="0: no stiffness-proportional damping")
+    ratio: float = param("", "damping ratio (model='modal')", 0.0, lo=0.0, hi=1.0,
+                         physics="0: the wire is undamped (only HHT-alpha's numerical damping)")
     frequencies_Hz: tuple[float, ...] = param(
         "Hz", "two frequencies where the modal ratio is matched exactly (model='modal')",
         factory=lambda: (1.0, 20.0), lo=0.0, lo_open=True)
@@ -195,7 +182,8 @@ class WireConfig:
     bending_stiffness_N_m2: float = param("N m^2", "flexural rigidity EI", lo=0.0)
     distance_to_top_m: float = param("m", "neutral axis to upper surface (strain, Eq. 18b)",
                                      0.006, lo=0.0)
-    damping: DampingConfig = param("", "damping model of this wire", factory=DampingConfig)
+    damping: DampingConfig = param("", "damping model of this wire", factory=DampingConfig,
+                                   physics="left out: modal, ratio 0, an undamped wire")
 
     def wave_speed(self) -> float:
         """Transverse wave speed sqrt(T/rho) (m/s)."""
@@ -208,10 +196,16 @@ class DropperConfig:
 
     stiffness_N_m: float = param("N/m", "stiffness in tension (zero in compression: slack)",
                                  lo=0.0, lo_open=True)
-    damping_N_s_m: float = param("N s/m", "viscous damping while taut", 0.0, lo=0.0)
-    mass_kg: float = param("kg", "dropper mass with clamps; half lumped on each wire", 0.0, lo=0.0)
-    contact_wire_clamp_mass_kg: float = param("kg", "extra clamp mass lumped on the contact wire",
-                                              0.0, lo=0.0)
+    damping_N_s_m: float = param("N s/m", "viscous damping while taut", 0.0, lo=0.0,
+                                 physics="0: undamped droppers")
+    mass_kg: float = param("kg", "dropper mass with clamps; half lumped on each wire", 0.0, lo=0.0,
+                           physics="0: massless droppers")
+    contact_wire_clamp_mass_kg: float = param("kg", "extra clamp mass lumped on the contact wire "
+                                              "at each dropper", 0.0, lo=0.0,
+                                              physics="0: no contact-wire clamp mass")
+    messenger_wire_clamp_mass_kg: float = param("kg", "extra clamp mass lumped on the messenger "
+                                                "wire at each dropper", 0.0, lo=0.0,
+                                                physics="0: no messenger-wire clamp mass")
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -220,7 +214,7 @@ class SupportConfig:
 
     registration_arm_stiffness_N_m: float = param("N/m", "steady-arm vertical stiffness", lo=0.0)
     registration_arm_mass_kg: float = param("kg", "steady-arm mass lumped on the contact wire",
-                                            0.0, lo=0.0)
+                                            0.0, lo=0.0, physics="0: massless steady arms")
     bracket_stiffness_N_m: float = param("N/m", "bracket vertical stiffness on the messenger wire",
                                          lo=0.0)
 
@@ -245,7 +239,7 @@ class LineConfig:
         "m", "dropper layouts repeated cyclically over the spans (the i-th layout goes with the "
         "i-th span of span_pattern_m), replacing dropper_positions_m", None)
     presag_ratio: float = param("", "contact-wire sag at mid-span / span length (e.g. 1/2000)",
-                                0.0, lo=0.0, hi=0.05)
+                                0.0, lo=0.0, hi=0.05, physics="0: a level contact wire (no pre-sag)")
     system_height_m: float = param("m", "messenger-wire height above the contact wire at supports",
                                    1.2, lo=0.0, lo_open=True)
     gravity_m_s2: float = param("m/s^2", "gravitational acceleration (statics)", 9.81, lo=0.0)
@@ -254,7 +248,8 @@ class LineConfig:
                                               None)
     droppers: DropperConfig | None = param("", "dropper properties (needed if there are droppers)",
                                            None)
-    supports: SupportConfig | None = param("", "supports at the intermediate span ends", None)
+    supports: SupportConfig | None = param("", "supports at the intermediate span ends "
+                                           "(needed with more than one span)", None)
     provenance: dict | None = param("", "free-form source notes, copied into the output", None)
 
     def check(self, ctx: str, path: str) -> None:
@@ -427,13 +422,13 @@ class PantographConfig:
         "N s/m", "damper below each mass; the last is the roof damper moving up", lo=0.0)
     roof_damping_down_N_s_m: float | None = param(
         "N s/m", "one-way roof damper while the lowest mass moves down (default: same as up)",
-        None, lo=0.0)
+        None, lo=0.0, physics="left out: the roof damper is symmetric")
     static_force_N: float = param("N", "static uplift P0 on the lowest mass", lo=0.0)
     aero_level: int | None = param("", "level carrying the aerodynamic force (0 = head); "
                                    "default 1 (upper frame), or 0 for one level", None, lo=0)
     aero_coefficients: tuple[float, ...] = param(
         "N, N h/km, N h^2/km^2", "aerodynamic force c0 + c1 v + c2 v^2, v in km/h",
-        factory=lambda: (0.0, 0.0, 0.0))
+        factory=lambda: (0.0, 0.0, 0.0), physics="(0, 0, 0): no aerodynamic uplift")
     provenance: dict | None = param("", "free-form source notes", None)
 
     def check(self, ctx: str, path: str) -> None:
@@ -486,7 +481,8 @@ class TrainConfig:
 class ContactConfig:
     """Penalty contact (seed Eq. 6, EN 50318)."""
 
-    stiffness_N_m: float = param("N/m", "penalty stiffness kc", 50000.0, lo=0.0)
+    stiffness_N_m: float = param("N/m", "penalty stiffness kc", 50000.0, lo=0.0,
+                                 physics="50 000 N/m, the EN 50318 value")
     bilateral: bool = param("", "keep the penalty when the force is negative (seed Fig. 6 test)",
                             False)
 
@@ -497,7 +493,9 @@ class SolverConfig:
 
     time_step_s: float = param("s", "time step", 0.001, lo=0.0, lo_open=True, hi=0.1)
     hht_alpha: float = param("", "HHT alpha in [-1/3, 0]; 0 is the trapezoidal rule", -0.1,
-                             lo=-1.0 / 3.0, hi=0.0)
+                             lo=-1.0 / 3.0, hi=0.0,
+                             physics="-0.1: numerical damping of the high frequencies (seed "
+                             "Sec. 2.5)")
     element_length_m: float = param("m", "largest element length", 0.5, lo=0.0, lo_open=True)
     max_iterations: int = param("", "active-set iterations per step (dropper/contact/damper state)",
                                 50, lo=1)
@@ -638,6 +636,13 @@ class Case:
         return {"run": to_dict(self.run), "line": to_dict(self.line),
                 "pantographs": to_dict(self.pantographs), "source": self.source}
 
+    def __repr__(self) -> str:
+        speeds = "/".join(f"{t.speed_km_h:g}" for t in self.run.all_trains())
+        line = self.line.name or "line"
+        return (f"Case({self.run.name or self.source!r}: {line}, {self.line.n_spans} spans, "
+                f"{self.line.length_m:g} m; {len(self.pantographs)} pantograph(s) at {speeds} "
+                "km/h)")
+
 
 # ----------------------------------------------------------------------------- loading
 
@@ -728,16 +733,108 @@ def load_pantograph(path: str | Path) -> PantographConfig:
     return from_table(PantographConfig, table, str(path), "pantograph")
 
 
+def find_run_file(name: str | Path, kind: str = "run") -> Path:
+    """A run file (``kind="sweep"``: a sweep file) by path, or by the name of a bundled file
+    (``honam_dsa380_160.toml``, with or without ``.toml``)."""
+    path = Path(name)
+    if path.is_file():
+        return path
+    bundled = _resolve(path.name, BUNDLED) if path.parent == Path(".") else path
+    if bundled.is_file():
+        return bundled
+    key = "base" if kind == "sweep" else "line"  # a run file names its line, a sweep its base
+    names = ", ".join(sorted(p.name for p in BUNDLED.glob("*.toml")
+                             if isinstance(_read_toml(p).get(key), str)))
+    raise ConfigError(f"{path}: file not found (nor a bundled {kind} file: {names})")
+
+
+_PART = re.compile(r"^(\w+)(?:\[(\d+)\])?$")
+
+
+def set_key(tree: dict, key: str, value: Any, ctx: str = "override") -> None:
+    """Set the dotted ``key`` (``a.b[2].c``) in a nested dict/list tree; missing tables are
+    created (the validation that follows names a misspelt key), a dict merges into a table."""
+    node: Any = tree
+    parts = key.split(".")
+    for depth, part in enumerate(parts):
+        m = _PART.match(part)
+        if m is None:
+            raise ConfigError(f"{ctx}: key '{key}' is not a dotted path (a.b[0].c)")
+        name, index = m.group(1), m.group(2)
+        if not isinstance(node, dict):
+            raise ConfigError(f"{ctx}: key '{key}': '{name}' is inside a value, not a table")
+        if depth == len(parts) - 1 and index is None:
+            old = node.get(name)
+            node[name] = merge(old, value) if isinstance(old, dict) and isinstance(value, dict) \
+                else value
+            return
+        if node.get(name) is None:
+            node[name] = {}
+        node = node[name]
+        if index is not None:
+            if not isinstance(node, list) or int(index) >= len(node):
+                raise ConfigError(f"{ctx}: key '{key}': no element [{index}]")
+            if depth == len(parts) - 1:
+                node[int(index)] = value
+                return
+            node = node[int(index)]
+
+
+#: first parts of a dotted key that address the resolved case rather than the run file
+CASE_PARTS = ("run", "line", "pantographs")
+
+
+def case_key(key: str) -> str:
+    """The one override syntax: a run-file key (``train.speed_km_h``) is the same as the case
+    key ``run.train.speed_km_h``; ``line.…`` and ``pantographs[i].…`` address the line and the
+    pantograph files. Returns the case key."""
+    head = _PART.match(key.split(".", 1)[0])
+    first = head.group(1) if head else ""
+    if first == "line" and "." not in key:
+        return "run.line"  # the run file's line file name
+    return key if first in CASE_PARTS else f"run.{key}"
+
+
+def flatten(overrides: dict, prefix: str = "") -> dict[str, Any]:
+    """Dotted keys of a (possibly nested) override dict: ``{"train": {"speed_km_h": 300}}``
+    is ``{"train.speed_km_h": 300}``."""
+    out: dict[str, Any] = {}
+    for k, v in overrides.items():
+        if isinstance(v, dict) and v:
+            out.update(flatten(v, f"{prefix}{k}."))
+        else:
+            out[f"{prefix}{k}"] = v
+    return out
+
+
 def load_case(path: str | Path, overrides: dict | None = None) -> Case:
-    """Load a run file and the line and pantograph files it names."""
-    path = Path(path)
+    """Load a run file (a path or a bundled name) and the line and pantograph files it names.
+
+    ``overrides`` change keys before validation, in the syntax of sweeps: dotted keys of the
+    run file (``"train.speed_km_h"``, same as ``"run.train.speed_km_h"``), of the line
+    (``"line.droppers.mass_kg"``) or of a pantograph (``"pantographs[0].static_force_N"``), or
+    nested dicts of run-file keys (``{"train": {"speed_km_h": 300.0}}``).
+    """
+    path = find_run_file(path)
     data = _read_toml(path)
-    if overrides:
-        data = merge(data, overrides)
+    run_keys, case_keys = {}, {}
+    for key, value in flatten(overrides or {}).items():
+        full = case_key(key)
+        if full.startswith("run."):
+            run_keys[full[4:]] = value
+        else:
+            case_keys[full] = value
+    for key, value in run_keys.items():
+        set_key(data, key, value, str(path))
     run = from_table(RunConfig, data, str(path))
     line = load_line(_resolve(run.line, path.parent))
     pantos = [load_pantograph(_resolve(pl.model, path.parent)) for _, pl in run.placements()]
-    return assemble_case(run, line, pantos, str(path))
+    case = assemble_case(run, line, pantos, str(path))
+    if case_keys:
+        from .variants import with_values
+
+        case = with_values(case, case_keys, source=str(path))
+    return case
 
 
 def build_case(run: dict, line: dict, pantographs: list[dict] | tuple = (),
@@ -795,9 +892,17 @@ def check_case(case: Case, ctx: str) -> None:
     trains = run.all_trains()
     for t, tr in enumerate(trains):
         key = f"trains[{t}]" if run.trains else "train"
+        last = max((pl.offset_m for pl in tr.pantographs), default=0.0)
         for i, pl in enumerate(tr.pantographs):
             x = tr.start_position_m - pl.offset_m
-            if not 0.0 <= x <= length:
+            if x < 0.0:
+                raise ConfigError(
+                    f"{ctx}: key '{key}.pantographs[{i}].offset_m' = {pl.offset_m!r} [m]: this "
+                    f"pantograph runs {pl.offset_m:g} m behind the leading one, which starts at "
+                    f"'{key}.start_position_m' = {tr.start_position_m:g} m, so it would start at "
+                    f"{x:g} m, before the line's start (0 m). Set '{key}.start_position_m' to at "
+                    f"least {last:g} m (the largest offset), or shorten the offset")
+            if x > length:
                 raise _fail(ctx, f"{key}.pantographs[{i}]", x,
                             f"a start position on the line [0, {length}]", "m")
     lead = trains[0]

@@ -132,6 +132,11 @@ class Model(_LineGeometry):
     panto_train: np.ndarray  #: (P,) train of each pantograph
     extras: dict = field(default_factory=dict)
 
+    def __repr__(self) -> str:  # the matrices are not worth printing
+        return (f"Model({self.case.run.name or self.case.source!r}: {self.n_total} DOFs, "
+                f"{self.n_droppers} droppers, {self.n_pantographs} pantograph(s), "
+                f"{self.n_steps} steps of {self.hht.dt * 1e3:g} ms)")
+
     @property
     def n_pantographs(self) -> int:
         return len(self.pantographs)
@@ -228,7 +233,7 @@ def _section_parts(line, h: float) -> _Parts:
     if nd:
         drp = line.droppers
         np.add.at(lumped, d_cw, drp.mass_kg / 2.0 + drp.contact_wire_clamp_mass_kg)
-        np.add.at(lumped, d_mw, drp.mass_kg / 2.0)
+        np.add.at(lumped, d_mw, drp.mass_kg / 2.0 + drp.messenger_wire_clamp_mass_kg)
         kd = np.full(nd, drp.stiffness_N_m)
         cd = np.full(nd, drp.damping_N_s_m)
         rows = np.concatenate([d_cw, d_mw, d_cw, d_mw])

@@ -1,7 +1,7 @@
 """EN 50318 validation: the reference case at 250 and 300 km/h against the acceptance ranges.
 
 ``taichi-ocl validate en50318`` writes ``report.md`` with PNG plots and returns whether every
-quantity passed. Our copy of the reference data is partly reconstructed (NOTES.md), so the
+quantity passed. Our copy of the reference model is reconstructed (docs/provenance.md), so the
 report also shows how each uncertain parameter moves each quantity (one at a time); nothing
 is tuned to pass.
 """
@@ -13,13 +13,12 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from . import code_version
-from .analysis import lowpass
 from .config import BUNDLED, Case, load_case
 from .variants import with_values
 
 log = logging.getLogger(__name__)
 
-#: NOTES.md Sec. 2: acceptance ranges read from a paper's table reproducing EN 50318:2002
+#: acceptance ranges of EN 50318:2002, as reproduced in a peer-reviewed paper's table
 RANGES = {
     250.0: {"mean_N": (110, 120), "std_N": (26, 31), "mean_plus_3std_N": (190, 210),
             "mean_minus_3std_N": (20, 40), "max_N": (175, 210), "min_N": (50, 75),
@@ -34,7 +33,20 @@ LABELS = {"mean_N": "mean Fm (N)", "std_N": "std σ (N)", "mean_plus_3std_N": "F
           "contact_loss_percent": "contact loss (%)"}
 CASES = {250.0: "en50318_250.toml", 300.0: "en50318_300.toml"}
 
-#: uncertain inputs (NOTES.md Sec. 2: "less certain" / "unknown to us"), one alternative each
+PROVENANCE = (
+    "**Data provenance** (docs/provenance.md). We do not hold the standard. The acceptance "
+    "ranges and the two speeds are confirmed: a peer-reviewed paper reproduces the standard's "
+    "table. The model values (catenary and pantograph) are reconstructed: the secondary sources "
+    "we found agree on spans, dropper positions, wire masses, tensions and EI, dropper "
+    "stiffness and the pantograph's masses, springs and dampers, but they trace only to public "
+    "code that cites no primary source, so they are not traceable to the standard. Less "
+    "certain: steady-arm stiffness, MW support stiffness, Rayleigh damping, static force. "
+    "Unknown to us (assumed): steady-arm, clamp and dropper masses (0), pre-sag (none), end "
+    "conditions (pinned), analysed section (spans 5–6). No value was tuned to pass; passing "
+    "shows that this reconstruction behaves as the reference should, not a validation against "
+    "the standard's own model.")
+
+#: uncertain inputs ("less certain" / "unknown to us", docs/provenance.md), one alternative each
 SENSITIVITY = [
     ("steady-arm mass 0 → 1 kg", {"line.supports.registration_arm_mass_kg": 1.0}),
     ("steady-arm stiffness 300 → 150 N/m", {"line.supports.registration_arm_stiffness_N_m": 150.0}),
@@ -87,46 +99,37 @@ def sensitivity(speed: float, baseline: SpeedResult) -> list[tuple[str, dict, di
 
 
 def _plots(res: SpeedResult, out_dir: Path) -> list[str]:
-    import matplotlib
+    """Contact force (mean, ±3σ, supports, acceptance ranges) and uplift at the supports."""
+    from .plotting import contact_force_panel, pyplot, uplift_panel
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
+    plt = pyplot()
     m = res.results.model
-    t = res.results.step_time
+    band = RANGES[res.speed]
     names = []
-    fig, ax = plt.subplots(figsize=(10, 4))
+    fig, ax = plt.subplots(figsize=(11, 4.2))
     for p in range(m.n_pantographs):
-        x = m.start_position + m.speed * t - m.pantographs[p].offset_m
-        f = res.results.step_contact_force[:, p]
-        ax.plot(x, f, lw=0.4, alpha=0.5, label=f"pantograph {p}, unfiltered")
-        ax.plot(x, lowpass(f, 1.0 / m.hht.dt, m.case.run.analysis.filter_cutoff_Hz), lw=1.2,
-                label=f"pantograph {p}, 0–20 Hz")
-    ax.axvspan(*m.section, color="0.9", zorder=0, label="analysed section")
-    ax.set(xlabel="position (m)", ylabel="contact force (N)",
-           title=f"EN 50318 reference, {res.speed:g} km/h")
-    ax.legend(fontsize=8, loc="upper right")
+        contact_force_panel(ax, res.results, p, res.stats[p], band=band)
+    ax.set_title(f"EN 50318 reference, {res.speed:g} km/h: contact force, the statistics over "
+                 "the analysed stretch and the EN 50318 ranges of Fm and Fm ± 3σ", fontsize=10)
     name = f"contact_force_{int(res.speed)}.png"
     fig.tight_layout()
     fig.savefig(out_dir / name, dpi=110)
     plt.close(fig)
     names.append(name)
 
-    fig, (a1, a2) = plt.subplots(1, 2, figsize=(10, 3.6))
+    fig, (a1, a2) = plt.subplots(1, 2, figsize=(11, 3.8))
+    uplift_panel(a1, res.results, band["max_uplift_at_supports_mm"])
     sx = m.stations.x[m.support_cw // 4]
     up = res.results.samples["support_uplift"] * 1e3
-    a1.bar(sx, up.max(axis=0), width=20.0)
-    lo, hi = RANGES[res.speed]["max_uplift_at_supports_mm"]
-    a1.axhspan(lo, hi, color="g", alpha=0.15, label="EN 50318 range")
-    a1.axvspan(*m.section, color="0.9", zorder=0)
-    a1.set(xlabel="support position (m)", ylabel="max uplift (mm)", title="uplift at supports")
-    a1.legend(fontsize=8)
     ts = res.results.samples["time"]
     for i, x in enumerate(sx):
         if m.section[0] <= x <= m.section[1]:
             a2.plot(ts, up[:, i], label=f"support at {x:g} m")
+    a2.axhspan(*band["max_uplift_at_supports_mm"], color="C2", alpha=0.2,
+               label="EN 50318 range of the largest uplift")
     a2.set(xlabel="time (s)", ylabel="uplift (mm)", title="supports in the analysed section")
-    a2.legend(fontsize=8)
+    a2.set_ylim(top=1.6 * band["max_uplift_at_supports_mm"][1])  # room for the legend
+    a2.legend(fontsize=7, loc="upper left", ncol=2)
     name = f"uplift_{int(res.speed)}.png"
     fig.tight_layout()
     fig.savefig(out_dir / name, dpi=110)
@@ -140,14 +143,7 @@ def write_report(results: list[SpeedResult], sens: dict[float, list], out_dir: P
     lines = ["# EN 50318 validation of taichi-ocl", "",
              f"Code version `{code_version()}`. Reference case: `configs/en50318_catenary.toml`, "
              "`configs/en50318_pantograph.toml`, runs `en50318_250.toml` and `en50318_300.toml`.",
-             "", "**Data provenance.** We do not hold the standard: the catenary and pantograph "
-             "data and the acceptance ranges are reconstructed from secondary sources "
-             "(shared/reference/NOTES.md Sec. 2). Reconstructed but agreed by several sources: "
-             "spans, dropper positions, wire masses, tensions and EI, dropper stiffness, "
-             "pantograph masses, springs and dampers. Less certain: steady-arm stiffness, MW "
-             "support stiffness, Rayleigh damping, static force. Unknown to us (assumed): "
-             "steady-arm, clamp and dropper masses (0), pre-sag (none), end conditions (pinned), "
-             "analysed section (spans 5–6). No value was tuned to pass.", ""]
+             "", PROVENANCE, ""]
     all_pass = True
     for res in results:
         m = res.results.model
