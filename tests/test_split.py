@@ -4,10 +4,11 @@ import numpy as np
 import pytest
 import scipy.sparse as sp
 
-from taichi_ocl import banded, runtime, taichi_solver
+from taichi_ocl import banded, runtime
 from taichi_ocl.banded import HB, PAD, W
 from taichi_ocl.model import build_model
 from taichi_ocl.simulate import simulate
+from taichi_ocl.solvers.fast import binding
 from taichi_ocl.taichi_solver import make_solver
 from taichi_ocl.threads import ThreadChoice
 
@@ -136,8 +137,8 @@ def test_threads_changed_between_launches_and_given_up_change_nothing(taichi, mo
     two-thread launch gives up after its first step; the run equals the one-thread run bit for
     bit through the overlap handover, slack droppers and an entering section."""
     one = _handover(1)
-    monkeypatch.setattr(taichi_solver, "ThreadChoice", _Alternating)
-    monkeypatch.setattr(taichi_solver, "SPIN_YIELD", 1)
+    monkeypatch.setattr(binding, "ThreadChoice", _Alternating)
+    monkeypatch.setattr(binding, "SPIN_YIELD", 1)
     mixed = _handover(2, adaptive=True)
     ex = mixed.extras
     assert ex["two_thread_yields"] > 20 and ex["steps_two_threads"] > 100

@@ -1,0 +1,1 @@
+"""The steppers: ``fast``, the Taichi kernel (the plain scipy reference is ``taichi_ocl.reference``)."""

@@ -1,0 +1,257 @@
+"""Loading a model (or a batch of lanes) into the fields: the shared catenary data once per
+catenary, the lanes' parameters every time."""
+
+
+import numpy as np
+import scipy.sparse as sp
+import scipy.sparse.linalg as spla
+
+from ... import banded
+from ...banded import PAD
+from ...elements import hermite_shape, hermite_shape_dx, hermite_shape_dxx
+from ...kinds import LaneSetting, Setting, Switch
+from ...model import Model
+from ...threads import SPIN_YIELD, ThreadChoice
+from ...transfer import FieldTransfer
+from .layout import CONTACT_STIFFNESS, WINDOW_TOL, padded
+
+
+class Binding:
+    """Part of ``TaichiSolver`` (``solver``): loading a model (or a batch of lanes) into the
+    fields: the shared catenary data once per catenary, the lanes' parameters every time."""
+
+    def bind(self, models: Model | list[Model]) -> None:
+        """Load the models' data into the fields (the compiled kernels are reused)."""
+        models = [models] if isinstance(models, Model) else list(models)
+        if (structure_key(models[0], self.chunk_steps) + (len(models),)) != self.key:
+            raise ValueError("models do not fit this solver's fields")
+        sig = shared_signature(models[0])
+        for i, m in enumerate(models[1:], 1):
+            if shared_signature(m) != sig:
+                raise ValueError(f"lane {i} ({m.case.source}) does not share the catenary, time "
+                                 "step and outputs of lane 0, so it cannot join the batch")
+        self.models = models
+        self.model = model = models[0]
+        sol = model.case.run.solver
+        self.split = split_step(self.lanes, sol.threads)
+        self.thread_choice = ThreadChoice(self.split, sol.adaptive_threads)
+        self.spin_yield = SPIN_YIELD
+        if sig != self._catenary:  # a speed sweep, say, keeps the catenary's factor and columns
+            self._bind_catenary(model)
+            self._catenary = sig
+        up = self._lane_parameters(models)
+        if self._lanes_io is None:
+            self._lanes_io = FieldTransfer(list(up))
+        self._lanes_io.upload([up[f] for f in self._lanes_io.fields])
+
+    def _bind_catenary(self, model: Model) -> None:
+        """What the lanes share: the operators' bands and factors, the sections, the droppers
+        and their columns, the output probes and the solver settings (one launch)."""
+        h = model.hht
+        d0 = effective_matrix(model)
+        blocks = [sec.rows for sec in model.sections]
+        fwd, bwd = banded.cholesky_band(d0)
+        rf, rb, iface, mids = banded.twisted_factor(d0, blocks, self.cuts)
+        bands = [banded.sym_band(model.mass), banded.sym_band(model.stiffness),
+                 banded.sym_band(model.damping), fwd, bwd, rf, rb]
+        packed, shifts = banded.pack_sections(bands, blocks)
+        up = {}  # field -> its array, all uploaded in one launch (``transfer``)
+        for field, arr in zip((self.mband, self.kband, self.cband, self.fwd, self.bwd, self.rf,
+                               self.rb), packed, strict=True):
+            up[field] = arr
+        up[self.mshift] = shifts
+        first = shifts + np.array([r0 for r0, _ in blocks])  # packed first row of each section
+        self.shared_sections = len(blocks) - len(np.unique(first))  # read another's rows
+        up[self.tw], up[self.sec_m] = iface, mids
+        fixed = np.zeros(self.n + 2 * PAD, dtype=np.int32)
+        fixed[model.fixed + PAD] = 1
+        up[self.fixed] = fixed
+        up[self.xs], up[self.v0] = model.stations.x, model.static.contact_v
+        up[self.th0] = model.static.contact_theta
+        secs = model.sections
+        up[self.sec_r] = np.array([sec.rows for sec in secs])
+        up[self.sec_st] = np.array([sec.stations for sec in secs])
+        up[self.sec_d] = np.array([sec.droppers for sec in secs])
+        up[self.sec_x] = np.array([(sec.x0, sec.x1) for sec in secs], dtype=float)
+        up[self.sec_service_end] = np.array([sec.service[1] for sec in secs], dtype=float)
+        self.sec_first = np.array([sec.rows[0] for sec in secs]) + PAD  # first padded rows
+        always = np.zeros(self.nsec, dtype=np.int32)
+        for d in model.load_dof:
+            for sec in secs:
+                if sec.rows[0] <= d < sec.rows[1]:
+                    always[sec.index] = 1
+        up[self.sec_always] = always
+        nd1 = max(self.nd, 1)
+        d_sec = np.zeros(nd1, dtype=np.int32)
+        for sec in secs:
+            d_sec[sec.droppers[0]:sec.droppers[1]] = sec.index
+        up[self.d_sec] = d_sec
+        for field, arr in ((self.d_cw, model.dropper_cw), (self.d_mw, model.dropper_mw),
+                           (self.d_kd, model.dropper_kd), (self.d_cd, model.dropper_cd),
+                           (self.d_f0, model.dropper_f0)):
+            up[field] = padded(arr, (nd1,))
+        up[self.dwin], up[self.dlo], up[self.dhi] = self._dropper_columns(d0)
+        nl1 = max(self.nl, 1)
+        up[self.l_dof] = padded(model.load_dof, (nl1,))
+        up[self.l_kind] = padded(model.load_kind, (nl1,))
+        sol = model.case.run.solver
+        settings = {Setting.ALPHA: h.alpha, Setting.DT: h.dt, Setting.BETA_DT2: h.beta * h.dt**2,
+                    Setting.GAMMA_DT: h.gamma * h.dt, Setting.BETA: h.beta, Setting.GAMMA: h.gamma,
+                    Setting.STRAIN_DISTANCE: model.strain_distance,
+                    Setting.FREEZE_DISPLACEMENT: sol.freeze_displacement_m,
+                    Setting.FREEZE_VELOCITY: sol.freeze_velocity_m_s,
+                    Setting.FREEZE_BEHIND: -1.0 if sol.freeze_behind_m is None
+                    else sol.freeze_behind_m}
+        up[self.prm] = np.array([settings[k] for k in Setting])
+        switches = {Switch.MAX_ITERATIONS: model.max_iterations,
+                    Switch.SCHEDULE: sol.schedule_sections,
+                    Switch.FREEZE_OUT_OF_SERVICE: sol.freeze_out_of_service}
+        up[self.iprm] = np.array([int(switches[k]) for k in Switch])
+        up.update(self._probes())
+        if self._catenary_io is None:
+            self._catenary_io = FieldTransfer(list(up))
+        self._catenary_io.upload([up[f] for f in self._catenary_io.fields])
+
+    def _lane_parameters(self, models: list[Model]) -> dict:
+        """Per lane: pantographs, speeds, load parameters, contact stiffness, counters."""
+        L, p1, nl1 = self.lanes, max(self.np_, 1), max(self.nl, 1)
+        mats = {f: np.zeros((L, p1, 3, 3)) for f in (self.pm, self.pk, self.pc)}
+        up = {**mats, self.pload: np.zeros((L, p1, 3)), self.l_par: np.zeros((L, nl1, 4)),
+              self.low: np.zeros((L, p1), dtype=np.int32), self.lprm: np.zeros((L, 1)),
+              self.liprm: np.zeros((L, 3), dtype=np.int32)}
+        for f in (self.c_up, self.c_down, self.head_base, self.px0, self.pvel):
+            up[f] = np.zeros((L, p1))
+        for lane, m in enumerate(models):
+            for i, p in enumerate(m.pantographs):
+                up[self.pm][lane, i], up[self.pk][lane, i] = p.mass, p.stiffness
+                up[self.pc][lane, i], up[self.pload][lane, i] = p.damping, p.load
+                up[self.c_up][lane, i] = p.roof_damping_up
+                up[self.c_down][lane, i] = p.roof_damping_down
+                up[self.head_base][lane, i] = m.head_base[i]
+                up[self.low][lane, i] = p.lowest
+            up[self.px0][lane, : self.np_] = m.panto_x0
+            up[self.pvel][lane, : self.np_] = m.panto_speed
+            for i in range(self.nl):
+                up[self.l_par][lane, i] = m.load_params[i]
+            up[self.lprm][lane, CONTACT_STIFFNESS] = m.contact_stiffness
+            lane_settings = {LaneSetting.BILATERAL: int(m.bilateral),
+                             LaneSetting.SAMPLE_EVERY: m.sample_every,
+                             LaneSetting.N_STEPS: m.n_steps}
+            up[self.liprm][lane] = [lane_settings[k] for k in LaneSetting]
+        return up
+
+    def _dropper_columns(self, d0: sp.csr_matrix) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """D0^-1 w_d on a window around every dropper, section by section (D0 is block
+        diagonal, so each section's droppers are solved with its own block): the windows and
+        their first and last rows."""
+        m = self.model
+        nd, n, hw, wl = m.n_droppers, self.n, self.half_width, self.wlen
+        win = np.zeros((max(nd, 1), wl))
+        lo = np.zeros(max(nd, 1), dtype=np.int32)
+        d0 = d0.tocsr()
+        for sec in m.sections:
+            (r0, r1), (a, b) = sec.rows, sec.droppers
+            if a == b:
+                continue
+            lu = spla.splu(d0[r0:r1, r0:r1].tocsc())
+            for c0 in range(a, b, 256):  # blocks of columns bound the memory
+                idx = np.arange(c0, min(b, c0 + 256))
+                rhs = np.zeros((r1 - r0, len(idx)))
+                rhs[m.dropper_mw[idx] - r0, np.arange(len(idx))] = 1.0
+                rhs[m.dropper_cw[idx] - r0, np.arange(len(idx))] = -1.0
+                z = lu.solve(rhs)
+                for j, d in enumerate(idx):
+                    row = int(min(m.dropper_cw[d], m.dropper_mw[d]))
+                    lo[d] = max(0, min(row - hw, n - wl))
+                    g0, g1 = max(lo[d], r0), min(lo[d] + wl, r1)  # the rest is exactly zero
+                    win[d, g0 - lo[d]:g1 - lo[d]] = z[g0 - r0:g1 - r0, j]
+        return win, lo, lo + wl
+
+    def _probes(self) -> dict:
+        """Output points and strain points (DOFs and Hermite shape values), recorded droppers
+        and supports."""
+        m = self.model
+        probes = list(m.probes) + list(m.strain_probes)
+        k = max(len(probes), 1)
+        up = {self.pr_dof: np.zeros((k, 4), dtype=np.int32)}
+        for f in (self.pr_n, self.pr_nx, self.pr_nxx):
+            up[f] = np.zeros((k, 4))
+        for i, p in enumerate(probes):
+            up[self.pr_dof][i] = p.dofs()
+            up[self.pr_n][i] = hermite_shape(p.xi, p.h)
+            up[self.pr_nx][i] = hermite_shape_dx(p.xi, p.h)
+            up[self.pr_nxx][i] = hermite_shape_dxx(p.xi, p.h)
+        up[self.rec_drop] = padded(m.recorded_droppers, (max(self.n_rec_drop, 1),))
+        up[self.sup] = padded(m.support_cw, (max(self.n_sup, 1),))
+        return up
+
+
+def effective_matrix(model: Model) -> sp.csr_matrix:
+    """D0: the catenary's HHT effective matrix, droppers taut, no contact."""
+    h = model.hht
+    return (model.mass + (1.0 + h.alpha) * (h.beta * h.dt**2 * model.stiffness
+                                            + h.gamma * h.dt * model.damping)).tocsr()
+
+
+def window_half_width(d0: sp.csr_matrix, probe_rows: list[int]) -> int:
+    """Rows either side of a unit load beyond which ``D0^-1 e`` is below WINDOW_TOL."""
+    lu = spla.splu(d0.tocsc())
+    reach = 0
+    for r in probe_rows:
+        e = np.zeros(d0.shape[0])
+        e[r] = 1.0
+        z = np.abs(lu.solve(e))
+        big = np.flatnonzero(z > WINDOW_TOL * z.max())
+        reach = max(reach, r - big.min(), big.max() - r)
+    return int(reach) + 8
+
+
+def split_step(lanes: int, threads: int | None) -> bool:
+    """Whether one lane's step runs on two threads (the halves of every section).
+
+    Only for a single lane (lanes already spread over the threads) and when the Taichi runtime
+    has at least two threads; ``threads`` (``run.solver.threads``) may ask for one."""
+    from ... import runtime
+
+    wanted = runtime.threads() if threads is None else threads
+    return lanes == 1 and wanted >= 2 and runtime.threads() >= 2
+
+
+def structure_key(model: Model, chunk_steps: int) -> tuple:
+    """Everything the compiled kernels depend on; models with equal keys share kernels."""
+    n, nd = model.n_catenary, model.n_droppers
+    if "window_half_width" not in model.extras:
+        probe = [n // 2, n // 2 + 1, 4, 5]
+        if nd:
+            probe += [int(model.dropper_cw[nd // 2]), int(model.dropper_cw[0])]
+        reach = window_half_width(effective_matrix(model), probe)
+        model.extras["window_half_width"] = min(-(-reach // 32) * 32, n)  # rounded: more reuse
+    half_width = model.extras["window_half_width"]
+    return (n, nd, model.n_pantographs, len(model.load_dof), len(model.probes),
+            len(model.strain_probes), len(model.recorded_droppers), len(model.support_cw),
+            model.stations.n, len(model.sections), half_width, chunk_steps)
+
+
+def shared_signature(model: Model) -> str:
+    """A digest of what lanes of one batch share: catenary, statics, time step, outputs.
+
+    Models with equal signatures may differ in speed, start, pantographs, contact stiffness,
+    load amplitudes and duration.
+    """
+    import hashlib
+
+    h = hashlib.sha1()
+    for a in (model.mass, model.stiffness, model.damping):
+        csr = sp.csr_matrix(a)
+        for part in (csr.indptr, csr.indices, csr.data):
+            h.update(np.ascontiguousarray(part).tobytes())
+    arrays = [model.fixed, model.stations.x, model.static.contact_v, model.static.contact_theta,
+              model.dropper_cw, model.dropper_mw, model.dropper_kd, model.dropper_cd,
+              model.dropper_f0, model.support_cw, model.load_dof, model.load_kind,
+              model.recorded_droppers]
+    for a in arrays:
+        h.update(np.ascontiguousarray(a).tobytes())
+    h.update(repr((model.hht, model.probes, model.strain_probes, model.strain_distance,
+                   model.max_iterations, model.n_pantographs, model.sections,
+                   model.case.run.solver)).encode())
+    return h.hexdigest()

@@ -1,0 +1,266 @@
+"""The step as a recipe of named sub-steps inside one kernel launch (prologue, forward halves,
+interfaces, backward halves, constraints, update, epilogue), the barriers of the two-thread
+step, and the launches."""
+
+import time
+
+import numpy as np
+import taichi as ti
+
+from ...banded import PAD
+from ...kinds import LaneSetting, Setting, Status, StepError, Switch
+from .layout import CPU_BLOCK, NCH
+
+
+class Stepping:
+    """Part of ``TaichiSolver`` (``solver``): the step as a recipe of named sub-steps inside one
+    kernel launch (prologue, forward halves, interfaces, backward halves, constraints, update,
+    epilogue), the barriers of the two-thread step, and the launches."""
+
+    @ti.func
+    def _prologue(self, lane: ti.i32):
+        """Sections a pantograph reaches in this step start moving now (they were at rest);
+        the step's point loads."""
+        n = self.n
+        alpha, dt = self.prm[Setting.ALPHA], self.prm[Setting.DT]
+        t1 = (self.status[lane, Status.STEP] + 1) * dt
+        for p in range(self.np_):
+            self._update_channels(lane, p, t1)
+        for s in range(self.nsec):
+            if self.active[lane, s] == 0 and self._reachable(lane, s, t1) == 1:
+                self.active[lane, s] = 1
+                if self.fresh[lane, s] == 1:  # at rest: stepped up to a front ahead of the heads
+                    self.fresh[lane, s] = 0
+                    self.front[lane, s] = self._row0(s) + 1
+        # an entering section's front stays a margin ahead of every head on it
+        for ch in range(self.np_ * NCH):
+            s = self.csec[lane, ch]
+            if s >= 0:
+                if self.front[lane, s] > 0:
+                    dofs = self._elem_dofs(self.elem[lane, ch])
+                    self.front[lane, s] = self._front_rows(
+                        s, ti.max(self.front[lane, s], dofs.max() + 1 + PAD + self.front_margin))
+        if ti.static(self.nsec > 1):
+            self._choose_cuts(lane)
+        for i in range(self.nl):
+            d = self.l_dof[i]
+            if d < n:
+                self.fx[lane, d + PAD] += (1.0 + alpha) * self._load_value(lane, i, t1)
+
+    @ti.func
+    def _middle(self, lane: ti.i32):
+        """Between the forward sweeps: loads cleared, the interfaces solved."""
+        for i in range(self.nl):
+            d = self.l_dof[i]
+            if d < self.n:
+                self.fx[lane, d + PAD] = 0.0
+        for s in range(self.nsec):
+            if self.active[lane, s] == 1:
+                f = self.front[lane, s]
+                if f > 0:
+                    self.srows[lane, 0] += ti.cast(f - self._row0(s), ti.f64)
+                else:
+                    self._interface(lane, s)
+                    self.srows[lane, 0] += ti.cast(self._row1(s) - self._row0(s), ti.f64)
+                self.status[lane, Status.SECTION_STEPS] += 1
+
+    @ti.func
+    def _epilogue(self, lane: ti.i32):
+        """After the update passes: the pantographs' update, freezes, the step count."""
+        alpha, dt = self.prm[Setting.ALPHA], self.prm[Setting.DT]
+        bb, gg = self.prm[Setting.BETA_DT2], self.prm[Setting.GAMMA_DT]
+        step = self.status[lane, Status.STEP]
+        t1 = (step + 1) * dt
+        for p in range(self.np_):
+            self.q[lane, p] = self.qt[lane, p] + bb * self.ap[lane, p]
+            self.qd[lane, p] = self.qdt[lane, p] + gg * self.ap[lane, p]
+            self.qa[lane, p] = self.ap[lane, p]
+            self.qg[lane, p] = (alpha * self.qg[lane, p] - self.pm[lane, p] @ self.ap[lane, p]) \
+                / (1.0 + alpha)
+        for s in range(self.nsec):
+            # a section no pantograph is on is frozen once its motion has decayed (or, if
+            # asked, once every pantograph is freeze_behind_m past its end, or has left its
+            # service and cannot reach its wire)
+            if self.active[lane, s] == 1 and self.iprm[Switch.SCHEDULE] == 1 and self.sec_always[s] == 0:
+                gone = 0
+                if self.iprm[Switch.FREEZE_OUT_OF_SERVICE] == 1:
+                    gone = self._out_of_service(lane, s, t1)
+                if gone == 1 or self._near(lane, s, t1) == 0:
+                    vmax = ti.max(self.sec_vmax[lane, 2 * s], self.sec_vmax[lane, 2 * s + 1])
+                    vdmax = ti.max(self.sec_vdmax[lane, 2 * s], self.sec_vdmax[lane, 2 * s + 1])
+                    at_rest = vmax < self.prm[Setting.FREEZE_DISPLACEMENT] \
+                        and vdmax < self.prm[Setting.FREEZE_VELOCITY]
+                    if gone == 1 or at_rest \
+                            or (self.prm[Setting.FREEZE_BEHIND] >= 0.0 and self._behind(lane, s, t1) == 1):
+                        self.active[lane, s] = 0
+                        self.frozen_at[lane, s] = step + 1
+                        self.front_next[lane, s] = 0
+            if self.front[lane, s] > 0:
+                self.front[lane, s] = self.front_next[lane, s]
+        self.status[lane, Status.STEP] = step + 1
+
+    @ti.func
+    def _sync(self, split: ti.i32, count: ti.i32, spin_yield: ti.i32) -> ti.i32:
+        """Barrier of the two threads of a split step (a spin on an atomic counter; Taichi has no
+        barrier in CPU kernels). Returns the barriers passed. No-op when not split. A wait of
+        more than ``spin_yield`` polls (SPIN_YIELD) means the partner thread lost its core to
+        another process: the flag makes thread 0 end the launch at the next step (``threads``)."""
+        out = count
+        if split == 1:
+            ti.atomic_add(self.bar[0], 1)
+            target = 2 * (count + 1)
+            polls = 0
+            while ti.atomic_add(self.bar[0], 0) < target:
+                polls += 1
+                if polls == spin_yield:
+                    self.bar[1] = 1
+            out = count + 1
+        return out
+
+    @ti.func
+    def _halves(self, lane: ti.i32, me: ti.i32, split: ti.i32, phase: ti.template()):
+        """Phase 0 (forward), 1 (backward) or 2 (update) of this thread's half, or of both halves
+        in turn when the step is not split."""
+        for half in range(2):
+            if split == 0 or half == me:
+                if ti.static(phase == 0):
+                    self._forward_half(lane, half)
+                if ti.static(phase == 1):
+                    self._backward_half(lane, half)
+                if ti.static(phase == 2):
+                    self._update_half(lane, half)
+
+    @ti.func
+    def _run(self, lane: ti.i32, me: ti.i32, split: ti.i32, k0: ti.i32, n_steps: ti.i32,
+             spin_yield: ti.i32):
+        """Steps k0 .. n_steps - 1 of the launch's buffer, of one lane, by thread ``me`` of 1
+        (split = 0) or 2 (split = 1); two threads stop early, at a step boundary, once a barrier
+        spun too long (status column 6 says so).
+
+        Split: each thread sweeps its half of every stepped section (the twisted factor); thread
+        0 alone does the serial parts (loads, interfaces, the constraints, freezes, output)
+        between barriers. Unsplit, thread 0 does both halves in turn: same arithmetic, so the
+        results do not depend on the number of threads."""
+        nb = 0
+        it = 0
+        if me == 0:
+            self.status[lane, Status.GAVE_UP] = 0
+            if k0 == 0:
+                self.status[lane, Status.SAMPLES] = 0
+        for k in range(k0, n_steps):
+            if me == 0:
+                go = 0
+                if self.status[lane, Status.ERROR] == StepError.NONE \
+                        and self.status[lane, Status.STEP] < self.liprm[lane, LaneSetting.N_STEPS]:
+                    go = 1
+                    if split == 1 and self.bar[1] == 1:
+                        go = 2
+                        self.status[lane, Status.GAVE_UP] = 1
+                    else:
+                        self._prologue(lane)
+                self.go[lane] = go
+            nb = self._sync(split, nb, spin_yield)
+            if self.go[lane] == 2:
+                break
+            if self.go[lane] == 1:
+                self._halves(lane, me, split, 0)
+                nb = self._sync(split, nb, spin_yield)
+                if me == 0:
+                    self._middle(lane)
+                if me == split:  # the second thread, or the only one
+                    self._contact_columns(lane)
+                nb = self._sync(split, nb, spin_yield)
+                self._halves(lane, me, split, 1)
+                nb = self._sync(split, nb, spin_yield)
+                if me == 0:
+                    it = self._constraints(lane)
+                nb = self._sync(split, nb, spin_yield)
+                self._halves(lane, me, split, 2)
+                nb = self._sync(split, nb, spin_yield)
+                if me == 0:
+                    self._epilogue(lane)
+                    for p in range(self.np_):
+                        self.fc_steps[lane, k, p] = self._step_force(lane, p)
+                    if self.status[lane, Status.STEP] % self.liprm[lane, LaneSetting.SAMPLE_EVERY] == 0:
+                        self._record(lane, self.status[lane, Status.SAMPLES], it)
+                        self.status[lane, Status.SAMPLES] += 1
+
+    @ti.kernel
+    def _advance(self, k0: ti.i32, n_steps: ti.i32, split: ti.i32, spin_yield: ti.i32):
+        """Advance every lane by the launch buffer's steps k0 .. n_steps - 1 (a lane stops at its
+        own end or on an error); ``split``: one lane's step on two threads."""
+        # Taichi's CPU backend hands a parallel loop out in blocks of CPU_BLOCK iterations
+        # (loop_config(block_dim) is not honoured there), so worker w is iteration w * CPU_BLOCK:
+        # one per block, the blocks spread over the threads. Several lanes: a worker per lane.
+        # One lane: two workers, the halves of a split step (the second idles unless split).
+        for task in range(ti.static(max(self.lanes, 2)) * CPU_BLOCK):
+            if task % CPU_BLOCK == 0:
+                w = task // CPU_BLOCK
+                lane, me = w, 0
+                if ti.static(self.lanes == 1):
+                    lane, me = 0, w
+                if me == 0 or split == 1:
+                    self._run(lane, me, split, k0, n_steps, spin_yield)
+
+    def advance(self, n_steps: int) -> tuple[np.ndarray, np.ndarray]:
+        """Advance up to chunk_steps steps; returns lane 0's (samples, per-step contact forces)."""
+        return self.advance_lanes(n_steps)[0]
+
+    def advance_lanes(self, n_steps: int) -> list[tuple[np.ndarray, np.ndarray]]:
+        """Advance every lane up to n_steps; (samples, per-step contact forces) of each lane."""
+        if n_steps > self.chunk_steps:
+            raise ValueError("n_steps exceeds the buffer")
+        status = self._status
+        start = status[:, Status.STEP].copy()
+        choice, k = self.thread_choice, 0
+        while True:  # launches on one thread or two, chosen by measured times (bit for bit alike)
+            threads, m = choice.launch(n_steps - k)
+            if threads == 2:
+                self.bar.fill(0)
+            t0 = time.perf_counter()
+            self._advance(k, k + m, 1 if threads == 2 else 0, self.spin_yield)
+            seconds = time.perf_counter() - t0
+            before, status = status, self._status_io.download()[0]
+            self._status = status
+            gave_up = bool(status[0, Status.GAVE_UP])
+            done = int(status[0, Status.STEP] - before[0, Status.STEP])
+            choice.record(threads, done, seconds, gave_up)
+            k = k + done if gave_up else k + m
+            stopped = (status[0, Status.ERROR] != StepError.NONE
+                       or status[0, Status.STEP] >= self.models[0].n_steps)
+            if k >= n_steps or (self.lanes == 1 and stopped):
+                break
+        samples, fc = self._output_io.download()
+        out = []
+        for lane in range(self.lanes):
+            done = int(status[lane, Status.STEP] - start[lane])
+            out.append((samples[lane, : status[lane, Status.SAMPLES]].copy(),
+                        fc[lane, :done, : self.np_].copy()))
+        return out
+
+    def lane_error(self, lane: int) -> tuple[StepError, int]:
+        """(why the lane stopped stepping, the step it happened in; -1: none)."""
+        return (StepError(int(self._status[lane, Status.ERROR])),
+                int(self._status[lane, Status.ERROR_STEP]))
+
+    @property
+    def error(self) -> tuple[int, int]:
+        return self.lane_error(0)
+
+    def stop_lane(self, lane: int) -> None:
+        """Stop stepping a lane (code 3): its trouble was found outside the kernel."""
+        if int(self._status[lane, Status.ERROR]) == StepError.NONE:
+            self._status[lane, Status.ERROR] = StepError.STOPPED
+            self._status[lane, Status.ERROR_STEP] = self._status[lane, Status.STEP]
+            self._status_io.upload([self._status])
+
+    def lane_step(self, lane: int) -> int:
+        return int(self._status[lane, Status.STEP])
+
+    @property
+    def step_index(self) -> int:
+        return self.lane_step(0)
+
+    @property
+    def max_iterations_seen(self) -> int:
+        return int(self._status[:, Status.MAX_ITERATIONS].max())
