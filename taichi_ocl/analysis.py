@@ -7,8 +7,9 @@ from dataclasses import asdict, dataclass
 import numpy as np
 
 from .filters import lowpass
+from .kinds import Supply
 
-SUPPLY_OFFSET_N = {"AC": 70.0, "DC3kV": 110.0, "DC1.5kV": 140.0}
+SUPPLY_OFFSET_N = {Supply.AC: 70.0, Supply.DC_3KV: 110.0, Supply.DC_1_5KV: 140.0}
 
 
 __all__ = ["ContactStatistics", "contact_statistics", "en50367_target_mean", "lowpass"]

@@ -20,6 +20,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from .kinds import Supply
+
 if sys.version_info >= (3, 11):
     import tomllib
 else:  # pragma: no cover
@@ -588,7 +590,7 @@ class AnalysisConfig:
     filter_cutoff_Hz: float = param("Hz", "low-pass cut-off of the contact force", 20.0,
                                     lo=0.0, lo_open=True)
     supply: str = param("", "supply system for the EN 50367 target mean force", "AC",
-                        choices=("AC", "DC3kV", "DC1.5kV"))
+                        choices=tuple(s.value for s in Supply))
 
 
 @dataclass(frozen=True, kw_only=True)

@@ -1,8 +1,7 @@
 """Penalty contact between a pan-head and the contact wire (seed Eq. 6-9)."""
 
-from __future__ import annotations
-
 import numpy as np
+import taichi as ti
 
 from .elements import hermite_shape
 
@@ -17,6 +16,15 @@ def contact_force(pen: float, stiffness: float, bilateral: bool = False) -> floa
     if bilateral or pen > 0.0:
         return stiffness * pen
     return 0.0
+
+
+@ti.func
+def contact_force_ti(pen: ti.f64, stiffness: ti.f64, bilateral: ti.i32) -> ti.f64:
+    """``contact_force`` in a kernel."""
+    force = 0.0
+    if bilateral == 1 or pen > 0.0:
+        force = stiffness * pen
+    return force
 
 
 def wire_height_at(v_nodes: np.ndarray, theta_nodes: np.ndarray, x_stations: np.ndarray,

@@ -5,13 +5,19 @@ would be negative is slack and carries exactly zero force (this is the
 physical statement behind seed Eq. 12-14: Eq. 14 removes the dropper's terms at f = 0).
 """
 
-from __future__ import annotations
-
 import numpy as np
+import taichi as ti
 
 
 def dropper_linear_force(f0, kd, cd, stretch, stretch_rate):
     """Force of the dropper if it were taut (positive = tension), seed Eq. 11."""
+    return f0 + kd * stretch + cd * stretch_rate
+
+
+@ti.func
+def dropper_linear_force_ti(f0: ti.f64, kd: ti.f64, cd: ti.f64, stretch: ti.f64,
+                            stretch_rate: ti.f64) -> ti.f64:
+    """``dropper_linear_force`` in a kernel (the same arithmetic, so the same bits)."""
     return f0 + kd * stretch + cd * stretch_rate
 
 

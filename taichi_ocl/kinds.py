@@ -4,7 +4,7 @@ The kernel reads them as compile-time constants (an ``IntEnum`` member is an int
 so a code means one thing everywhere and the message for it is written once.
 """
 
-from enum import IntEnum
+from enum import Enum, IntEnum
 
 
 class LoadKind(IntEnum):
@@ -19,6 +19,14 @@ class LoadKind(IntEnum):
     @property
     def key(self) -> str:
         return self.name.lower()
+
+
+class Supply(str, Enum):
+    """Supply system (``analysis.supply``), which sets the EN 50367 target mean force."""
+
+    AC = "AC"
+    DC_3KV = "DC3kV"
+    DC_1_5KV = "DC1.5kV"
 
 
 class StepError(IntEnum):

@@ -5,6 +5,8 @@ capacitance (Woodbury) system and the active-set iteration."""
 import taichi as ti
 
 from ...banded import HB, PAD
+from ...contact import contact_force_ti
+from ...droppers import dropper_linear_force_ti
 from ...kinds import MAX_ACTIVE, LaneSetting, Setting, Status, StepError, Switch
 from .layout import CONTACT_STIFFNESS, NCH
 
@@ -120,8 +122,10 @@ class ActiveSet:
                             sd = (1.0 + alpha) * (self.d_kd[d] * bb + self.d_cd[d] * gg)
                             self.sinv[lane, k] = -1.0 / sd
                             mw, cw = self.d_mw[d] + PAD, self.d_cw[d] + PAD
-                            fl = self.d_f0[d] + self.d_kd[d] * (self.vt[lane, mw] - self.vt[lane, cw]) \
-                                + self.d_cd[d] * (self.vdt[lane, mw] - self.vdt[lane, cw])
+                            fl = dropper_linear_force_ti(
+                                self.d_f0[d], self.d_kd[d], self.d_cd[d],
+                                self.vt[lane, mw] - self.vt[lane, cw],
+                                self.vdt[lane, mw] - self.vdt[lane, cw])
                             self.rho[lane, k] = (1.0 + alpha) * fl
                             k += 1
                         elif self.slack[lane, d] == 1:
@@ -191,7 +195,8 @@ class ActiveSet:
                             - (self.vt[lane, cw + PAD] + bb * acw)
                         rate = (self.vdt[lane, mw + PAD] + gg * amw) \
                             - (self.vdt[lane, cw + PAD] + gg * acw)
-                        fl = self.d_f0[d] + self.d_kd[d] * stretch + self.d_cd[d] * rate
+                        fl = dropper_linear_force_ti(self.d_f0[d], self.d_kd[d], self.d_cd[d],
+                                                     stretch, rate)
                         new = 1 if fl < 0.0 else 0
                         if new != self.slack[lane, d]:
                             changed = 1
@@ -235,7 +240,8 @@ class ActiveSet:
                         self.contact[lane, ch] = new_c
                     self.fc_ch[lane, ch] = 0.0
                     if new_c == 1:
-                        self.fc_ch[lane, ch] = kc * pen
+                        self.fc_ch[lane, ch] = contact_force_ti(
+                            pen, kc, self.liprm[lane, LaneSetting.BILATERAL])
                 lo = self.low[lane, p]
                 new_d = 1 if (self.qdt[lane, p][lo] + gg * self.ap[lane, p][lo]) < 0.0 else 0
                 if new_d != self.down[lane, p]:

@@ -6,6 +6,7 @@ import numpy as np
 import taichi as ti
 
 from ...banded import PAD
+from ...droppers import dropper_linear_force_ti
 from ...kinds import Setting, Status
 from .layout import CONTACT_STIFFNESS, NCH
 
@@ -51,8 +52,9 @@ class Recording:
         for i in range(self.n_rec_drop):
             d = self.rec_drop[i]
             cw, mw = self.d_cw[d] + PAD, self.d_mw[d] + PAD
-            fl = self.d_f0[d] + self.d_kd[d] * (self.v[lane, mw] - self.v[lane, cw]) \
-                + self.d_cd[d] * (self.vd[lane, mw] - self.vd[lane, cw])
+            fl = dropper_linear_force_ti(self.d_f0[d], self.d_kd[d], self.d_cd[d],
+                                         self.v[lane, mw] - self.v[lane, cw],
+                                         self.vd[lane, mw] - self.vd[lane, cw])
             taut = 1 - self.slack[lane, d]
             self.samples[lane, row, ti.static(self.col["dropper_force"]) + i] = ti.max(fl, 0.0) * taut
             self.samples[lane, row, ti.static(self.col["dropper_slack"]) + i] = self.slack[lane, d]
