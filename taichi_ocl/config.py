@@ -270,8 +270,8 @@ class LineConfig:
             raise _fail(ctx, f"{prefix}dropper_pattern_m", [], "at least one layout", "m")
         if self.span_pattern_m is not None and not self.span_pattern_m:
             raise _fail(ctx, f"{prefix}span_pattern_m", [], "at least one span length", "m")
-        lengths = self.span_lengths()
-        for s, pos in enumerate(self.layouts()):
+        lengths = self.span_lengths(self._cycle())
+        for s, pos in enumerate(self.layouts(self._cycle())):
             if self.span_dropper_positions_m:
                 key = f"{prefix}span_dropper_positions_m[{s}]"
             elif self.dropper_pattern_m:
@@ -284,7 +284,7 @@ class LineConfig:
                                 f"a position strictly inside span {s} (0, {lengths[s]})", "m")
             if any(b <= a for a, b in zip(pos, pos[1:], strict=False)):
                 raise _fail(ctx, key, list(pos), "strictly increasing positions", "m")
-        pos = [x for layout in self.layouts() for x in layout]
+        pos = [x for layout in self.layouts(self._cycle()) for x in layout]
         if pos and self.messenger_wire is None:
             raise ConfigError(f"{ctx}: droppers are listed but there is no 'messenger_wire' table")
         if pos and self.droppers is None:
@@ -293,16 +293,32 @@ class LineConfig:
             raise ConfigError(f"{ctx}: {self.n_spans} spans need a 'supports' table "
                               "(registration arm and bracket stiffness)")
 
+    def _cycle(self) -> int:
+        """Spans after which lengths and dropper layouts repeat (checks look at one cycle, so a
+        line of millions of spans is checked, and refused for its size, at once)."""
+        if self.span_dropper_positions_m is not None:
+            return self.n_spans
+        spans = len(self.span_pattern_m) if self.span_pattern_m else 1
+        layouts = len(self.dropper_pattern_m) if self.dropper_pattern_m else 1
+        return min(self.n_spans, math.lcm(spans, layouts))
+
+    def _per_cycle(self, per_span: list[float]) -> float:
+        """Sum over every span of a quantity given for the spans of one cycle."""
+        whole, rest = divmod(self.n_spans, len(per_span))
+        return whole * math.fsum(per_span) + math.fsum(per_span[:rest])
+
     @property
     def length_m(self) -> float:
         return float(sum(self.span_lengths()))
 
-    def span_lengths(self) -> tuple[float, ...]:
-        """Length of every span (the pattern cycled, or span_length_m throughout)."""
+    def span_lengths(self, n: int | None = None) -> tuple[float, ...]:
+        """Length of every span (the pattern cycled, or span_length_m throughout); of the
+        first ``n`` spans if given."""
+        n = self.n_spans if n is None else n
         if self.span_pattern_m is not None:
             pat = self.span_pattern_m
-            return tuple(pat[s % len(pat)] for s in range(self.n_spans))
-        return (self.span_length_m,) * self.n_spans
+            return tuple(pat[s % len(pat)] for s in range(n))
+        return (self.span_length_m,) * n
 
     def span_starts(self) -> tuple[float, ...]:
         """Position of every span's first support, from the line start (m)."""
@@ -312,14 +328,16 @@ class LineConfig:
             x += length
         return tuple(out)
 
-    def layouts(self) -> tuple[tuple[float, ...], ...]:
-        """Dropper positions of every span, measured from the span's first support."""
+    def layouts(self, n: int | None = None) -> tuple[tuple[float, ...], ...]:
+        """Dropper positions of every span (of the first ``n`` if given), measured from the
+        span's first support."""
+        n = self.n_spans if n is None else n
         if self.span_dropper_positions_m is not None:
-            return self.span_dropper_positions_m
+            return self.span_dropper_positions_m[:n]
         if self.dropper_pattern_m is not None:
             pat = self.dropper_pattern_m
-            return tuple(pat[s % len(pat)] for s in range(self.n_spans))
-        return (self.dropper_positions_m,) * self.n_spans
+            return tuple(pat[s % len(pat)] for s in range(n))
+        return (self.dropper_positions_m,) * n
 
     # a line of one tension section (see SectionedLine)
     def section_list(self) -> tuple[LineConfig, ...]:
@@ -334,7 +352,7 @@ class LineConfig:
 
     @property
     def n_droppers(self) -> int:
-        return sum(len(layout) for layout in self.layouts())
+        return int(self._per_cycle([len(layout) for layout in self.layouts(self._cycle())]))
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -367,8 +385,9 @@ class SectionedLine:
                             "that overlaps do not overlap each other")
         for k in range(len(self.sections) - 1):
             a, b = self.sections[k], self.sections[k + 1]
-            tail = a.span_lengths()[-self.overlap_spans:]
-            head = b.span_lengths()[: self.overlap_spans]
+            cycle = a.span_lengths(a._cycle())
+            tail = [cycle[s % len(cycle)] for s in range(a.n_spans - self.overlap_spans, a.n_spans)]
+            head = list(b.span_lengths(min(self.overlap_spans, b.n_spans)))
             if any(abs(x - y) > 1e-9 for x, y in zip(tail, head, strict=True)):
                 raise _fail(ctx, f"{prefix}sections[{k + 1}]", list(head),
                             f"overlap spans equal to the last {self.overlap_spans} spans of "
@@ -644,8 +663,18 @@ def _read_toml(path: Path) -> dict:
             return tomllib.load(fh)
     except FileNotFoundError:
         raise ConfigError(f"{path}: file not found") from None
+    except IsADirectoryError:
+        raise ConfigError(f"{path}: is a directory; expected a TOML file") from None
+    except UnicodeDecodeError as exc:
+        what = "UTF-16 text" if exc.object[:2] in (b"\xff\xfe", b"\xfe\xff") else "binary data"
+        raise ConfigError(f"{path}: not UTF-8 text (byte {exc.object[exc.start]:#04x} at offset "
+                          f"{exc.start}; it looks like {what}): expected a TOML file in "
+                          "UTF-8") from None
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"{path}: not valid TOML: {exc}") from None
+    except OSError as exc:
+        raise ConfigError(f"{path}: cannot be read ({exc.strerror}); expected a readable TOML "
+                          "file") from None
 
 
 def _resolve(name: str, base: Path) -> Path:
@@ -731,6 +760,10 @@ def load_case(path: str | Path, overrides: dict | None = None) -> Case:
     run = from_table(RunConfig, data, str(path))
     line = load_line(_resolve(run.line, path.parent))
     pantos = [load_pantograph(_resolve(pl.model, path.parent)) for _, pl in run.placements()]
+    if not pantos and not run.loads:  # (a state set up in Python may still move: build_case)
+        key = "trains[0].pantographs" if run.trains else "train.pantographs"
+        raise ConfigError(f"{path}: key '{key}' = []: expected at least one pantograph (a run "
+                          "file with neither pantographs nor 'loads' leaves the line at rest)")
     return assemble_case(run, line, pantos, str(path))
 
 
@@ -783,7 +816,11 @@ def merge(base: dict, overrides: dict) -> dict:
 
 
 def check_case(case: Case, ctx: str) -> None:
-    """Checks that need the run and the line together."""
+    """Checks that need the run and the line together (the mesh size first: it guards the
+    cost of the others)."""
+    from . import preflight
+
+    preflight.check_size(case, ctx)
     run, line = case.run, case.line
     length = line.length_m
     trains = run.all_trains()
@@ -824,3 +861,40 @@ def check_case(case: Case, ctx: str) -> None:
     for i, d in enumerate(run.output.droppers):
         if d >= n_drop:
             raise _fail(ctx, f"output.droppers[{i}]", d, f"a dropper index below {n_drop}")
+    _check_pantographs(case, ctx)
+    nyquist = 0.5 / run.solver.time_step_s
+    if run.analysis.filter_cutoff_Hz >= nyquist:
+        raise _fail(ctx, "analysis.filter_cutoff_Hz", run.analysis.filter_cutoff_Hz,
+                    f"a frequency below the Nyquist frequency 1/(2 solver.time_step_s) = "
+                    f"{nyquist:g} (else the force is not filtered at all)", "Hz")
+    preflight.check_travel(case, ctx)
+
+
+def _check_pantographs(case: Case, ctx: str) -> None:
+    """Something excites the line; pantographs press on the wire, each at its own place."""
+    run = case.run
+    on_pantograph = any(ld.target == "pantograph" for ld in run.loads)
+    if case.pantographs and run.contact.stiffness_N_m == 0.0 and not on_pantograph:
+        raise _fail(ctx, "contact.stiffness_N_m", 0.0, "a number > 0 (0 decouples the "
+                    "pantographs from the wire: allowed only with a load on a pantograph, for "
+                    "verification)", "N/m")
+    places: dict[tuple[float, float], int] = {}
+    pantos = iter(enumerate(case.pantographs))
+    for t, tr in enumerate(run.all_trains()):
+        key = f"trains[{t}]" if run.trains else "train"
+        for j, pl in enumerate(tr.pantographs):
+            i, panto = next(pantos)
+            aero = panto.aero_force(tr.speed_km_h)
+            if panto.static_force_N + aero < 0.0:
+                raise ConfigError(
+                    f"{ctx}: pantograph {i} ({panto.name or pl.model}): aero_coefficients = "
+                    f"{list(panto.aero_coefficients)} give {aero:g} N at {tr.speed_km_h:g} km/h, "
+                    f"which with the static uplift {panto.static_force_N:g} N pulls the "
+                    f"pantograph down from the wire ({panto.static_force_N + aero:g} N): expected "
+                    "a static contact force >= 0 [N]")
+            place = (tr.start_position_m - pl.offset_m, tr.speed_km_h)
+            if place in places:
+                raise _fail(ctx, f"{key}.pantographs[{j}].offset_m", pl.offset_m,
+                            f"a place of its own (pantograph {i} would run at the same position "
+                            f"and speed as pantograph {places[place]})", "m")
+            places[place] = i

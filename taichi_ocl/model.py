@@ -16,6 +16,7 @@ from .config import Case, ConfigError
 from .contact import wire_height_at
 from .mesh import CONTACT, DOFS_PER_STATION, MESSENGER, Stations, assemble_wire, build_stations, dof, locate
 from .pantograph import MAX_LEVELS, PantographModel, build_pantograph, static_displacements
+from .preflight import analysed_section, run_steps
 from .statics import StaticState, solve_statics
 from .supports import anchor_dofs, support_masses, support_springs
 
@@ -296,14 +297,6 @@ def overlap_rise(line, sections: list[tuple[float, float]], k: int, x: np.ndarra
     return off, slope
 
 
-def default_section(n_spans: int, span: float) -> tuple[float, float]:
-    """The two central spans (EN 50318 practice for the 10-span model), or the whole line."""
-    if n_spans < 4:
-        return 0.0, n_spans * span
-    s = (n_spans - 1) // 2
-    return s * span, (s + 2) * span
-
-
 def build_model(case: Case) -> Model:
     """Mesh, statics and matrices of a case: every tension section, the trains."""
     run, line = case.run, case.line
@@ -385,28 +378,8 @@ def build_model(case: Case) -> Model:
         head_base[i] = v0 + pen - q0[i, 0]
 
     hht = HHT(run.solver.hht_alpha, run.solver.time_step_s)
-    length = line.length_m
-    lead = trains[0]
-    speed = lead.speed_km_h / 3.6
-    if run.duration_s is not None:
-        duration = run.duration_s
-    else:
-        end = run.end_position_m
-        if end is None:
-            end = length - line.span_length_m if line.n_spans > 1 else length
-        duration = (end - lead.start_position_m) / speed
-        if duration <= 0:
-            raise ConfigError(f"{case.source}: the leading pantograph starts at or beyond the end "
-                              f"position {end} m; set 'end_position_m' or 'duration_s'")
-    steps = duration / hht.dt
-    # a duration is rounded; a run to an end position never passes it
-    n_steps = int(round(steps)) if run.duration_s is not None else int(math.floor(steps + 1e-9))
-    for i in range(len(pantos)):
-        x_end = x0s[i] + speeds[i] * n_steps * hht.dt
-        if x_end > length + 1e-9:
-            raise ConfigError(f"{case.source}: pantograph {i} would leave the line (x = "
-                              f"{x_end:.1f} m > {length} m) before the run ends; shorten "
-                              "'duration_s' or 'end_position_m'")
+    speed = trains[0].speed_km_h / 3.6
+    n_steps = run_steps(case)  # the pantographs stay on the line: checked on load
     out = run.output
     fastest = float(speeds.max()) if len(speeds) else speed
     if out.every_step or fastest == 0:
@@ -435,21 +408,14 @@ def build_model(case: Case) -> Model:
                    for p in out.points)
     strain_probes = tuple(partial.probe(CONTACT, x) for x in out.strain_points_m)
     recorded = np.arange(n_drop) if out.all_droppers else np.array(out.droppers, dtype=np.int64)
-    an = run.analysis
-    if len(sections) == 1:
-        s0, s1 = default_section(line.n_spans, line.span_length_m)
-    else:  # a long line: from one span after the start to the end of the run
-        s0 = lead.start_position_m + line.span_length_m
-        s1 = lead.start_position_m + speed * n_steps * hht.dt
-    section = (s0 if an.section_start_m is None else an.section_start_m,
-               s1 if an.section_end_m is None else an.section_end_m)
+    section = analysed_section(case, n_steps)
     cw = cfgs[0].contact_wire
     return Model(
         case=case, stations=stations, static=static, n_catenary=n, mass=mass, stiffness=stiffness,
         damping=damping, fixed=fixed, dropper_cw=cat(d_cw), dropper_mw=cat(d_mw),
         dropper_kd=cat(kd), dropper_cd=cat(cd), dropper_f0=static.dropper_force,
         support_cw=cat(sup_cw), pantographs=pantos, pantograph_q0=q0, head_base=head_base,
-        speed=speed, start_position=lead.start_position_m, contact_stiffness=kc,
+        speed=speed, start_position=trains[0].start_position_m, contact_stiffness=kc,
         bilateral=run.contact.bilateral, load_dof=np.array(load_dof, dtype=np.int64),
         load_kind=np.array(load_kind, dtype=np.int64),
         load_params=np.array(load_params, dtype=float).reshape(-1, 4), hht=hht, n_steps=n_steps,
@@ -482,6 +448,52 @@ def range_warnings(model: Model) -> list[str]:
     if fastest * model.hht.dt > 0.2 + 1e-12:
         out.append(f"the pantograph moves {fastest * model.hht.dt:.2f} m per step; EN 50119 "
                    "asks for the contact force at least every 0.2 m")
+    t_end = model.n_steps * model.hht.dt
+    for p in range(model.n_pantographs):
+        x0 = model.panto_x0[p]
+        x1 = x0 + model.panto_speed[p] * t_end
+        if x1 < model.section[0] or x0 > model.section[1]:
+            out.append(f"pantograph {p} travels {x0:g}-{x1:g} m and never reaches the analysed "
+                       f"section {model.section[0]:g}-{model.section[1]:g} m: its statistics "
+                       "will not be computed (set analysis.section_start_m / section_end_m)")
+    return out + stiffness_warnings(model.case)
+
+
+def _two_masses(m1: float, m2: float) -> float:
+    """Reduced mass of two masses joined by a spring (kg)."""
+    return m1 * m2 / (m1 + m2)
+
+
+def stiffness_warnings(case: Case) -> list[str]:
+    """Springs whose frequency sqrt(k/m) the time step cannot follow (omega * dt > 1: fewer
+    than 2 pi steps per period). The mass is the reduced mass of what the spring joins; a
+    wire contributes its mass over one element of element_length_m, so the estimate is a
+    lower bound of the frequency. HHT-alpha stays stable, but such a mode is not resolved:
+    a penalty contact that stiff chatters (contact loss, force spikes)."""
+    run, dt = case.run, case.run.solver.time_step_s
+    h = run.solver.element_length_m
+    springs = []  # (what, k, m)
+    cw = case.line.contact_wire
+    heads = {(p.name, p.masses_kg[0]) for p in case.pantographs}
+    for name, head in sorted(heads, key=lambda hm: hm[1]):
+        springs.append((f"contact.stiffness_N_m (pantograph {name!r})", run.contact.stiffness_N_m,
+                        _two_masses(head, cw.linear_density_kg_m * h)))
+    for k, sec in enumerate(case.line.section_list()):
+        drp, mw = sec.droppers, sec.messenger_wire
+        if drp is None or mw is None or not sec.n_droppers:
+            continue
+        where = f"section {k} " if len(case.line.section_list()) > 1 else ""
+        m_cw = sec.contact_wire.linear_density_kg_m * h + drp.mass_kg / 2 + drp.contact_wire_clamp_mass_kg
+        springs.append((f"{where}droppers.stiffness_N_m", drp.stiffness_N_m,
+                        _two_masses(m_cw, mw.linear_density_kg_m * h + drp.mass_kg / 2)))
+    out = []
+    for what, k, m in springs:
+        omega = math.sqrt(k / m)
+        if omega * dt > 1.0:
+            out.append(f"{what} = {k:g} N/m on about {m:.3g} kg gives sqrt(k/m) = {omega:.3g} "
+                       f"rad/s, above 1/dt = {1 / dt:.3g} 1/s: the time step cannot resolve it "
+                       f"(expect chatter and force spikes); lower the stiffness below "
+                       f"{m / dt**2:.3g} N/m or the time step below {1 / omega:.2g} s")
     return out
 
 

@@ -93,6 +93,21 @@ BAD = [
     ({"train": 5}, {}, {}, "train' = 5: expected a table"),
     ({"analysis": {"supply": "DC750"}}, {}, {}, "supply' = 'DC750': expected one of 'AC'"),
     ({"output": {"sample_spacing_m": -0.2}}, {}, {}, "sample_spacing_m' = -0.2: expected a number > 0.0 [m]"),
+    # nonsense that used to be accepted silently
+    ({"contact": {"stiffness_N_m": 0.0}}, {}, {},
+     "contact.stiffness_N_m' = 0.0: expected a number > 0 (0 decouples the pantographs"),
+    ({}, {}, {"aero_coefficients": [0.0, 0.0, -0.02]},
+     "give -200 N at 100 km/h, which with the static uplift 70 N pulls the pantograph down"),
+    ({"analysis": {"filter_cutoff_Hz": 600.0}}, {}, {},
+     "filter_cutoff_Hz' = 600.0: expected a frequency below the Nyquist frequency"),
+    ({"analysis": {"section_start_m": -10.0, "section_end_m": 50.0}}, {}, {},
+     "section_start_m' = -10.0: expected a position on the line [0, 150.0] [m]"),
+    ({"analysis": {"section_start_m": 100.0, "section_end_m": 50.0}}, {}, {},
+     "analysed section 100-50 m: expected analysis.section_start_m < analysis.section_end_m"),
+    ({"analysis": {"section_start_m": 100.0, "section_end_m": 140.0}}, {}, {},
+     "pantograph 0 travels only 5-7.77778 m during the run and never reaches it"),
+    ({}, {"n_spans": 10_000_000}, {}, "the mesh would have 1e+09 stations"),
+    ({"solver": {"element_length_m": 1e-5}}, {}, {}, "the mesh would have 1.5e+07 stations"),
 ]
 
 
@@ -150,6 +165,25 @@ FILE_FAULTS = [
     ({"run.toml": "line = \"honam.toml\"\nduration_s = 60.0\n[train]\nspeed_km_h = 100.0\n"
                   "pantographs = [{ model = \"dsa380.toml\" }]\n"}, "run.toml",
      "pantograph 0 would leave the line"),
+    ({"run.toml": "line = \"honam.toml\"\nduration_s = 1.0\n[train]\nspeed_km_h = 10.0\n"},
+     "run.toml", "key 'train.pantographs' = []: expected at least one pantograph"),
+    ({"run.toml": "line = \"honam.toml\"\nduration_s = 1.0\n[train]\nspeed_km_h = 10.0\n"
+                  "start_position_m = 60.0\npantographs = [{ model = \"dsa380.toml\" },"
+                  " { model = \"dsa380.toml\", offset_m = 0.0 }]\n"},
+     "run.toml", "train.pantographs[1].offset_m' = 0.0: expected a place of its own (pantograph 1 "
+     "would run at the same position and speed as pantograph 0) [m]"),
+    ({"run.toml": b"\x89HDF\r\n\x1a\n\x00\x00\x00\xff"}, "run.toml",
+     "run.toml: not UTF-8 text (byte 0x89 at offset 0; it looks like binary data)"),
+    ({"run.toml": "line = \"honam.toml\"\n".encode("utf-16")}, "run.toml",
+     "it looks like UTF-16 text): expected a TOML file in UTF-8"),
+    ({"run.toml/x": ""}, "run.toml", "run.toml: is a directory; expected a TOML file"),
+    ({"run.toml": "line = \"l.toml\"\nduration_s = 1.0\n[train]\nspeed_km_h = 0.0\n",
+      "l.toml": "[line]\nn_spans = 1\n".encode("utf-16")}, "run.toml", "l.toml: not UTF-8 text"),
+    ({"run.toml": "line = \"l.toml\"\nduration_s = 1.0\n[train]\nspeed_km_h = 0.0\n",
+      "l.toml/x": ""}, "run.toml", "l.toml: is a directory; expected a TOML file"),
+    ({"run.toml": "line = \"honam.toml\"\nduration_s = 1.0\n[train]\nspeed_km_h = 0.0\n"
+                  "pantographs = [{ model = \"p.toml\" }]\n", "p.toml": b"\x00\xff\xfe\x01"},
+     "run.toml", "p.toml: not UTF-8 text"),
 ]
 
 
@@ -158,11 +192,40 @@ def test_file_faults_reach_the_user_as_one_line(tmp_path, capsys, files, run, ex
     from taichi_ocl import cli
 
     for name, text in files.items():
-        (tmp_path / name).write_text(text)
+        path = tmp_path / name
+        path.parent.mkdir(exist_ok=True)
+        if isinstance(text, bytes):
+            path.write_bytes(text)
+        else:
+            path.write_text(text)
     assert cli.main(["run", str(tmp_path / run), "-q", "-o", str(tmp_path / "o.h5")]) == 2
     err = capsys.readouterr().err
     assert expected in err and "Traceback" not in err
     assert str(tmp_path) in err or "statics" in err  # the message names the file
+
+
+def test_springs_the_time_step_cannot_resolve_are_warned():
+    """sqrt(k/m) against 1/dt: the EN 50318 penalty and the Honam droppers are resolved, a
+    contact stiffness of 1e12 N/m or a dropper of 1e14 N/m is not (the issue's runs: 22 %
+    contact loss and 600 N spikes without a word)."""
+    from taichi_ocl.model import stiffness_warnings
+
+    assert stiffness_warnings(case(_run(), honam_line(3), [DSA380])) == []
+    stiff = case(_run(contact={"stiffness_N_m": 1e12}),
+                 honam_line(3, droppers={"stiffness_N_m": 1e14}), [DSA380])
+    contact, dropper = stiffness_warnings(stiff)
+    assert contact.startswith("contact.stiffness_N_m (pantograph 'DSA380') = 1e+12 N/m")
+    assert "sqrt(k/m) = 1.47e+06 rad/s, above 1/dt = 1e+03 1/s" in contact
+    assert dropper.startswith("droppers.stiffness_N_m = 1e+14 N/m") and "cannot resolve" in dropper
+
+
+def test_a_line_of_ten_million_spans_is_refused_at_once():
+    import time
+
+    t0 = time.perf_counter()
+    with pytest.raises(ConfigError, match=r"need about 1\.5\de\+04 GiB; .* GiB are available"):
+        case(_run(), honam_line(10_000_000), [DSA380])
+    assert time.perf_counter() - t0 < 2.0
 
 
 def test_catalogue_has_at_least_30_faults():

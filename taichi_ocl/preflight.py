@@ -1,0 +1,160 @@
+"""Checks of a resolved case that need no mesh: its length in time steps, the size of the mesh
+it asks for, and whether the run's travel covers the analysed section.
+
+They run on load (``config.check_case``), so a case that cannot run, or would exhaust the
+memory, is refused with the estimate before any long work starts.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import os
+
+from .config import Case, ConfigError, _fail
+from .mesh import DOFS_PER_STATION
+
+log = logging.getLogger(__name__)
+
+#: memory a run needs per DOF: the model's sparse matrices and statics (about 0.8 kB measured
+#: on build_model) plus the fast stepper's band factors, columns and state (about 3 kB in all
+#: measured on the 10 km line)
+BYTES_PER_DOF = 4096
+
+
+def run_steps(case: Case) -> int:
+    """Time steps of the run: its duration, or until the leading pantograph reaches the end
+    position (a run to an end position never passes it)."""
+    run, line = case.run, case.line
+    dt = run.solver.time_step_s
+    lead = run.all_trains()[0]
+    if run.duration_s is not None:
+        return int(round(run.duration_s / dt))
+    end = run.end_position_m
+    if end is None:
+        end = line.length_m - line.span_length_m if line.n_spans > 1 else line.length_m
+    duration = (end - lead.start_position_m) / (lead.speed_km_h / 3.6)
+    if duration <= 0:
+        raise ConfigError(f"{case.source}: the leading pantograph starts at or beyond the end "
+                          f"position {end} m; set 'end_position_m' or 'duration_s'")
+    return int(math.floor(duration / dt + 1e-9))
+
+
+def _span_stations(length: float, layout: tuple[float, ...], h: float) -> int:
+    """Stations of one span without its last support (as ``mesh.build_stations`` places them)."""
+    points = (0.0, *layout, length)
+    return sum(max(1, math.ceil((b - a) / h - 1e-9)) for a, b in zip(points, points[1:],
+                                                                       strict=False))
+
+
+def mesh_size(case: Case) -> int:
+    """Stations of the mesh, counted on one cycle of each section's span and dropper patterns
+    (so that a line of millions of spans is measured at once)."""
+    h = case.run.solver.element_length_m
+    total = 0
+    for sec in case.line.section_list():
+        cycle = sec._cycle()
+        per_span = [_span_stations(length, layout, h)
+                    for length, layout in zip(sec.span_lengths(cycle), sec.layouts(cycle),
+                                              strict=True)]
+        total += int(sec._per_cycle(per_span)) + 1
+    return total
+
+
+def available_memory() -> int:
+    """Bytes of memory available to a new allocation (MemAvailable), or the physical memory."""
+    try:
+        with open("/proc/meminfo") as fh:
+            for line in fh:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except OSError:
+        pass
+    try:
+        return os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
+    except (ValueError, OSError, AttributeError):
+        return 1 << 62
+
+
+def check_size(case: Case, ctx: str, memory: int | None = None) -> None:
+    """Refuse a mesh whose estimated memory exceeds what the machine has available."""
+    stations = mesh_size(case)
+    dofs = DOFS_PER_STATION * stations
+    need = dofs * BYTES_PER_DOF
+    memory = available_memory() if memory is None else memory
+    if need > memory:
+        raise ConfigError(
+            f"{ctx}: the mesh would have {stations:.3g} stations ({dofs:.3g} DOFs, "
+            f"{case.line.n_spans} spans, elements of at most "
+            f"{case.run.solver.element_length_m:g} m) and need about {need / 2**30:.3g} GiB; "
+            f"{memory / 2**30:.3g} GiB are available: shorten the line or lengthen "
+            "'solver.element_length_m'")
+
+
+def check_travel(case: Case, ctx: str) -> None:
+    """Every pantograph stays on the line, and the analysed section is ordered, on the line and
+    passed by every pantograph during the run (else its statistics cannot be computed)."""
+    run, line = case.run, case.line
+    length = line.length_m
+    dt = run.solver.time_step_s
+    n_steps = run_steps(case)
+    travels = []
+    for i, (t, pl) in enumerate(run.placements()):
+        tr = run.all_trains()[t]
+        x0, speed = tr.start_position_m - pl.offset_m, tr.speed_km_h / 3.6
+        x_end = x0 + speed * n_steps * dt
+        if x_end > length + 1e-9:
+            raise ConfigError(f"{ctx}: pantograph {i} would leave the line (x = {x_end:.1f} m > "
+                              f"{length} m) before the run ends; shorten 'duration_s' or "
+                              "'end_position_m'")
+        travels.append((x0, x_end))
+    s0, s1 = analysed_section(case, n_steps)
+    an = run.analysis
+    keys = [key for key, x in (("analysis.section_start_m", an.section_start_m),
+                               ("analysis.section_end_m", an.section_end_m)) if x is not None]
+    if not keys:
+        return  # the default section: range_warnings says if the run does not cover it
+    for key, x in zip(("analysis.section_start_m", "analysis.section_end_m"), (s0, s1),
+                      strict=True):
+        if key in keys and not 0.0 <= x <= length:
+            raise _fail(ctx, key, x, f"a position on the line [0, {length}]", "m")
+    if not s0 < s1:
+        defaults = "" if len(keys) == 2 else " (the other end is its default)"
+        raise ConfigError(f"{ctx}: analysed section {s0:g}-{s1:g} m{defaults}: expected "
+                          "analysis.section_start_m < analysis.section_end_m [m]")
+    for i, (x0, x1) in enumerate(travels):
+        if x1 < s0 or x0 > s1:
+            raise ConfigError(
+                f"{ctx}: analysed section {s0:g}-{s1:g} m ({' and '.join(keys)}): pantograph {i} "
+                f"travels only {x0:g}-{x1:g} m during the run and never reaches it; expected a "
+                "section every pantograph passes [m] (or a longer 'duration_s' / "
+                "'end_position_m')")
+
+
+def default_section(n_spans: int, span: float) -> tuple[float, float]:
+    """The two central spans (EN 50318 practice for the 10-span model), or the whole line."""
+    if n_spans < 4:
+        return 0.0, n_spans * span
+    s = (n_spans - 1) // 2
+    return s * span, (s + 2) * span
+
+
+def analysed_section(case: Case, n_steps: int) -> tuple[float, float]:
+    """The stretch the statistics cover: the keys given, else the two central spans of one
+    tension section, or from one span after the start to the end of the run on a long line."""
+    run, line = case.run, case.line
+    if len(line.section_list()) == 1:
+        s0, s1 = default_section(line.n_spans, line.span_length_m)
+    else:
+        lead = run.all_trains()[0]
+        s0 = lead.start_position_m + line.span_length_m
+        s1 = lead.start_position_m + lead.speed_km_h / 3.6 * n_steps * run.solver.time_step_s
+    an = run.analysis
+    return (s0 if an.section_start_m is None else an.section_start_m,
+            s1 if an.section_end_m is None else an.section_end_m)
+
+
+def check(case: Case, ctx: str) -> None:
+    """All the checks above, the size first (it guards the others' cost)."""
+    check_size(case, ctx)
+    check_travel(case, ctx)
