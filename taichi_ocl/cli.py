@@ -4,10 +4,11 @@ from __future__ import annotations
 
 import argparse
 import logging
+import signal
 import sys
 from pathlib import Path
 
-from .config import BUNDLED, ConfigError, RunConfig, describe, load_case
+from .config import BUNDLED, ConfigError, InputError, RunConfig, _resolve, describe, load_case
 
 DEFAULT_CASE = BUNDLED / "en50318_250.toml"
 
@@ -44,7 +45,11 @@ def format_statistics(results) -> str:
         train = f"t{m.panto_train[p]} " if len(trains) > 1 else ""
         return f"{p}: {train}{role + ' ' if role else ''}{m.case.pantographs[p].name}"
 
-    for p, s in enumerate(results.statistics()):
+    try:
+        stats = results.statistics()
+    except ValueError as exc:  # the default section lies beyond the run (warned on load)
+        return f"No contact-force statistics: {exc}"
+    for p, s in enumerate(stats):
         lines.append(_stat_row(label(p), s))
     if len(m.sections) > 1:
         lines.append("Per tension section (its running stretch inside the analysed section):")
@@ -64,23 +69,48 @@ def format_statistics(results) -> str:
     return "\n".join(lines)
 
 
+def _inputs(config: Path, case) -> list[Path]:
+    """The files a run reads: the run file, its line file and pantograph files."""
+    names = [case.run.line] + [pl.model for _, pl in case.run.placements()]
+    return [config] + [_resolve(name, config.parent) for name in names]
+
+
 def _cmd_run(args) -> int:
-    from .simulate import SimulationError, simulate
+    from .output import check_output, inspect, is_finished, partial_path
+    from .simulate import Interrupted, SimulationError, simulate, stop_on_signals
 
     if args.resume:
+        if args.config or args.output:
+            raise InputError("--resume continues OUT.h5 with the configuration stored in it; "
+                             f"expected no run file and no -o (got {args.config or args.output})")
         out = Path(args.resume)
+        if inspect(out).complete:
+            print(f"taichi-ocl: {out}: the run is already complete; nothing to resume (the file "
+                  "is left as it is)")
+            return 0
         config = out
         case = None
     else:
         config = Path(args.config) if args.config else DEFAULT_CASE
         case = load_case(config)
         out = Path(args.output) if args.output else Path(f"{config.stem}.h5")
+        check_output(out, _inputs(config, case), args.overwrite)
+    # replacing a finished result (--overwrite): the run goes beside it until it completes
+    written = partial_path(out) if not args.resume and is_finished(out) else out
     try:
-        results = simulate(case, output=out, backend=args.backend, progress=not args.quiet,
-                           resume=bool(args.resume), keep_samples=False)
+        with stop_on_signals() as stop:
+            results = simulate(case, output=out, backend=args.backend, progress=not args.quiet,
+                               resume=bool(args.resume), keep_samples=False, stop=stop)
     except SimulationError as exc:
-        print(f"taichi-ocl: run stopped: {exc}; what was computed is in {out}", file=sys.stderr)
+        print(f"taichi-ocl: run stopped: {exc}; what was computed is in {written}",
+              file=sys.stderr)
         return 3
+    except KeyboardInterrupt as exc:
+        signum = exc.signum if isinstance(exc, Interrupted) else int(signal.SIGINT)
+        kept = (f"{written} holds the run up to its last flush, continue it with: taichi-ocl "
+                f"run --resume {written}" if written.exists() else "nothing was written")
+        print(f"taichi-ocl: interrupted by {signal.Signals(signum).name}; {kept}", file=sys.stderr)
+        return 128 + signum
     m = results.model
     simulated = m.n_steps * m.hht.dt
     print(f"{m.case.run.name or config.stem}: {m.n_total} DOFs, {m.n_steps} steps of "
@@ -139,6 +169,17 @@ def _cmd_config_doc(_args) -> int:
     return 0
 
 
+def _positive(text: str) -> int:
+    """A whole number >= 1 (argparse type)."""
+    try:
+        value = int(text)
+    except ValueError:
+        value = 0
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"{text!r}: expected a whole number >= 1")
+    return value
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="taichi-ocl", description=__doc__)
     parser.add_argument("-v", "--verbose", action="store_true", help="debug logging")
@@ -150,6 +191,9 @@ def main(argv: list[str] | None = None) -> int:
     p_run.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
     p_run.add_argument("--resume", metavar="OUT.h5",
                        help="continue an interrupted run from the last checkpoint in its file")
+    p_run.add_argument("--overwrite", action="store_true",
+                       help="replace an existing output file (a finished one only once the new "
+                       "run is complete)")
     p_run.set_defaults(func=_cmd_run)
     p_val = sub.add_parser("validate", help="validation against a standard (EN 50318)")
     p_val.add_argument("standard", choices=("en50318",))
@@ -166,8 +210,8 @@ def main(argv: list[str] | None = None) -> int:
     p_sw = sub.add_parser("sweep", help="parameter study on Dask (local cluster by default)")
     p_sw.add_argument("sweep", help="sweep file (TOML)")
     p_sw.add_argument("--scheduler", help="address of an existing Dask scheduler")
-    p_sw.add_argument("--workers", type=int, help="local cluster size (default: all cores)")
-    p_sw.add_argument("--lanes", type=int, help="scenarios per kernel (default: the scenarios "
+    p_sw.add_argument("--workers", type=_positive, help="local cluster size (default: all cores)")
+    p_sw.add_argument("--lanes", type=_positive, help="scenarios per kernel (default: the scenarios "
                       "sharing a catenary split evenly over the workers; 1 = one at a time)")
     p_sw.set_defaults(func=_cmd_sweep)
     p_doc = sub.add_parser("config-doc", help="print every configuration key with unit and meaning")
@@ -180,6 +224,12 @@ def main(argv: list[str] | None = None) -> int:
     except ConfigError as exc:
         print(f"taichi-ocl: configuration error: {exc}", file=sys.stderr)
         return 2
+    except InputError as exc:
+        print(f"taichi-ocl: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:  # Ctrl-C outside a run (a run reports its own)
+        print("taichi-ocl: interrupted by SIGINT", file=sys.stderr)
+        return 128 + signal.SIGINT
 
 
 if __name__ == "__main__":

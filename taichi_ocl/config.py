@@ -31,6 +31,10 @@ class ConfigError(ValueError):
     """A configuration value is missing, of the wrong type or out of range."""
 
 
+class InputError(ValueError):
+    """A file or path the user named cannot be used (a result to resume, an output path)."""
+
+
 def param(unit: str = "", doc: str = "", default: Any = _REQUIRED, *, lo: float | None = None,
           hi: float | None = None, lo_open: bool = False, choices: tuple | None = None,
           factory: Any = None) -> Any:

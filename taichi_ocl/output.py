@@ -26,18 +26,112 @@ Layout (n = samples, m = time steps + 1, P = pantographs)::
 from __future__ import annotations
 
 import json
+import logging
+import os
+import tempfile
+from dataclasses import dataclass
 from pathlib import Path
 
 import h5py
 import numpy as np
 
 from . import code_version
+from .config import InputError
 from .model import Model
 from .pantograph import MAX_LEVELS
 from .recording import sample_columns
 from .reference import MAX_CHANNELS
 
 FORMAT = "taichi-ocl/1"
+
+log = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class ResultInfo:
+    """What a result file holds, read without changing it."""
+
+    complete: bool
+    message: str  #: 'running', 'complete', why it stopped
+    checkpoint_step: int | None  #: step of the last checkpoint (None: none written yet)
+
+
+def inspect(path: str | Path) -> ResultInfo:
+    """Read the state of a result file; InputError if the path is not one."""
+    path = Path(path)
+    if path.is_dir():
+        raise InputError(f"{path}: is a directory; expected a taichi-ocl result file (.h5)")
+    if not path.exists():
+        raise InputError(f"{path}: file not found; expected a taichi-ocl result file (.h5)")
+    if path.stat().st_size == 0:
+        raise InputError(f"{path}: the file is empty; expected a taichi-ocl result file (.h5)")
+    if not h5py.is_hdf5(path):
+        raise InputError(f"{path}: not an HDF5 file; expected a taichi-ocl result file (.h5)")
+    try:
+        with h5py.File(path, "r") as f:
+            fmt = f.attrs.get("format")
+            if fmt != FORMAT or "configuration" not in f.attrs:
+                raise InputError(f"{path}: an HDF5 file but not a taichi-ocl result (attribute "
+                                 f"'format' = {fmt!r}; expected {FORMAT!r} and a stored "
+                                 "configuration)")
+            step = f["checkpoint"].attrs.get("step") if "checkpoint" in f else None
+            return ResultInfo(bool(f.attrs.get("complete", False)),
+                              str(f.attrs.get("message", "")),
+                              None if step is None else int(step))
+    except OSError as exc:
+        raise InputError(f"{path}: cannot be read as HDF5 ({exc}); the file is truncated or "
+                         "damaged") from None
+
+
+def partial_path(path: str | Path) -> Path:
+    """Where a run replacing the finished result ``path`` is written until it completes."""
+    path = Path(path)
+    return path.with_name(f"{path.stem}.partial{path.suffix}")
+
+
+def is_finished(path: str | Path) -> bool:
+    """Whether ``path`` is a complete taichi-ocl result."""
+    try:
+        return inspect(path).complete
+    except InputError:
+        return False
+
+
+def check_output(path: str | Path, inputs=(), overwrite: bool = False) -> None:
+    """Refuse an output path that is an input, a directory, unwritable, or (unless
+    ``overwrite``) an existing file: InputError naming the path and what to do."""
+    path = Path(path)
+    for inp in inputs:
+        if Path(inp).exists() and path.exists() and path.resolve() == Path(inp).resolve():
+            raise InputError(f"{path}: the output would overwrite the input file {inp}; "
+                             "expected another output path (-o)")
+    if path.is_dir():
+        raise InputError(f"{path}: the output path is a directory; expected a file name "
+                         "(-o OUT.h5)")
+    parent = path.parent
+    while not parent.exists() and parent != parent.parent:
+        parent = parent.parent
+    if not parent.is_dir():
+        raise InputError(f"{path}: the output's folder {parent} is a file; expected a directory")
+    try:  # a real write: permission bits do not tell for root or a read-only file system
+        with tempfile.NamedTemporaryFile(dir=parent, prefix=".taichi-ocl-probe-"):
+            pass
+    except OSError as exc:
+        raise InputError(f"{path}: cannot write in {parent} ({(exc.strerror or str(exc)).lower()}); "
+                         "expected a writable directory (-o)") from None
+    if path.exists() and not overwrite:
+        what = ("a finished result" if is_finished(path) else
+                "an unfinished result (continue it with --resume)" if _is_result(path) else
+                "an existing file")
+        raise InputError(f"{path}: is {what}; not overwritten without --overwrite")
+
+
+def _is_result(path: Path) -> bool:
+    try:
+        inspect(path)
+        return True
+    except InputError:
+        return False
 
 _SAMPLE_DATASETS = {
     "time": "time",
@@ -77,12 +171,15 @@ class Writer:
     """Streams a run into an HDF5 file; the file is valid after every ``append``."""
 
     def __init__(self, path: str | Path, model: Model, backend: str):
-
         self.model = model
-        self.path = Path(path)
+        self.final = Path(path)
+        # a finished result is replaced only once the new run is complete
+        self.path = partial_path(self.final) if is_finished(self.final) else self.final
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self.f = h5py.File(self.path, "w")
         f = self.f
+        if self.path != self.final:
+            f.attrs["replaces"] = self.final.name
         f.attrs["format"] = FORMAT
         f.attrs["code_version"] = code_version()
         f.attrs["backend"] = backend
@@ -183,14 +280,22 @@ class Writer:
     @staticmethod
     def stored_case(path: str | Path):
         """The case (and backend) recorded in a result file."""
-        from .config import build_case
+        from .config import ConfigError, build_case
         from .variants import _strip_none
 
+        inspect(path)
         with h5py.File(path, "r") as f:
-            cfg = json.loads(f.attrs["configuration"])
-            backend = str(f.attrs["backend"])
-        case = build_case(_strip_none(cfg["run"]), _strip_none(cfg["line"]),
-                          [_strip_none(p) for p in cfg["pantographs"]], cfg.get("source", str(path)))
+            text = f.attrs["configuration"]
+            backend = str(f.attrs.get("backend", "taichi"))
+        try:
+            cfg = json.loads(text)
+            case = build_case(_strip_none(cfg["run"]), _strip_none(cfg["line"]),
+                              [_strip_none(p) for p in cfg["pantographs"]],
+                              cfg.get("source", str(path)))
+        except (ValueError, KeyError, TypeError) as exc:  # ConfigError is a ValueError
+            why = exc if isinstance(exc, ConfigError) else f"{type(exc).__name__}: {exc}"
+            raise InputError(f"{path}: the configuration stored in the file cannot be rebuilt "
+                             f"({why})") from None
         return case, backend
 
     @classmethod
@@ -202,10 +307,12 @@ class Writer:
         self.model = model
         self.path = Path(path)
         self.f = h5py.File(self.path, "r+")
+        replaces = self.f.attrs.get("replaces")
+        self.final = self.path.with_name(str(replaces)) if replaces else self.path
         self.widths = sample_columns(model)
         if "checkpoint" not in self.f:
             self.f.close()
-            raise ValueError(f"{path}: no checkpoint to resume from")
+            raise InputError(f"{path}: no checkpoint to resume from")
         g = self.f["checkpoint"]
         schedule = ({key: ds[()] for key, ds in g["schedule"].items()} if "schedule" in g
                     else None)
@@ -248,7 +355,16 @@ class Writer:
                     sub = f.require_group(f"sections/statistics/{k}/{p}")
                     for key, val in s.as_dict().items():
                         sub.attrs[key] = val
+        if complete and self.path != self.final:
+            del f.attrs["replaces"]
         f.close()
+        if self.path != self.final:
+            if complete:
+                os.replace(self.path, self.final)
+                self.path = self.final
+            else:
+                log.warning("%s is kept; this run is in %s (resume it with 'taichi-ocl run "
+                            "--resume %s')", self.final, self.path, self.path)
 
 
 def read(path: str | Path) -> dict:

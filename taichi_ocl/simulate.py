@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import logging
+import signal
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -21,7 +23,60 @@ CONTACT_LOSS_WARNING_PERCENT = 0.1  #: warn above this share of contact loss
 
 
 class SimulationError(RuntimeError):
-    """The run stopped on numerical trouble; what was computed is kept."""
+    """The run stopped on numerical trouble (or its file could not be written); what was
+    computed is kept."""
+
+
+class Interrupted(KeyboardInterrupt):
+    """The run was stopped by a signal (SIGINT, SIGTERM); its file is flushed and marked."""
+
+    def __init__(self, signum: int = signal.SIGINT):
+        super().__init__(signum)
+        self.signum = int(signum)
+
+    @property
+    def signal_name(self) -> str:
+        return signal.Signals(self.signum).name
+
+
+@dataclass
+class StopRequest:
+    """Set by a signal handler; the chunk loop stops before its next chunk."""
+
+    signum: int = 0
+
+
+@contextmanager
+def stop_on_signals(signums=(signal.SIGINT, signal.SIGTERM)):
+    """Within the block, SIGINT and SIGTERM ask a run given the yielded ``StopRequest`` to stop
+    at the end of the chunk it is stepping (it then flushes, marks its file interrupted and
+    raises ``Interrupted``); a second signal raises ``Interrupted`` at once."""
+    request = StopRequest()
+
+    def handler(signum, _frame):
+        if request.signum:
+            raise Interrupted(signum)
+        request.signum = signum
+
+    previous = {s: signal.signal(s, handler) for s in signums}
+    try:
+        yield request
+    finally:
+        for s, h in previous.items():
+            signal.signal(s, h)
+
+
+def checkpoint_every(model: Model) -> int:
+    """Steps between checkpoints (0: none); checkpoints fall on multiples of it."""
+    interval = model.case.run.output.checkpoint_interval_s
+    return max(1, int(round(interval / model.hht.dt))) if interval > 0 else 0
+
+
+def chunk_end(step: int, chunk: int, n_steps: int, every: int) -> int:
+    """Where a chunk starting at ``step`` ends: after ``chunk`` steps, at the run's end or at
+    the next checkpoint, whichever comes first."""
+    end = min(step + chunk, n_steps)
+    return min(end, (step // every + 1) * every) if every else end
 
 
 @dataclass
@@ -130,24 +185,30 @@ def _progress(total: int, enabled: bool):
 def simulate(case: Case | Model | str | Path, *, output: str | Path | None = None,
              backend: str | None = None, progress: bool = False,
              chunk_steps: int | None = None, resume: bool = False,
-             keep_samples: bool = True) -> Results:
+             keep_samples: bool = True, stop: StopRequest | None = None) -> Results:
     """Run a case; stream the histories to ``output`` (HDF5) if given.
 
-    With ``resume=True``, ``output`` is an existing result file: the case is rebuilt from the
-    configuration it records and the run continues from its last checkpoint. With
-    ``keep_samples=False`` the samples go to the file only (memory does not grow with the
-    line or the run: ``Results.samples`` is empty, the statistics are still computed).
+    With ``resume=True``, ``output`` is an existing, unfinished result file: the case is rebuilt
+    from the configuration it records and the run continues from its last checkpoint (from step
+    0 if it stopped before the first). With ``keep_samples=False`` the samples go to the file
+    only (memory does not grow with the line or the run: ``Results.samples`` is empty, the
+    statistics are still computed). A ``stop`` request (``stop_on_signals``) ends the run at
+    the end of a chunk with ``Interrupted``.
     """
     import time
 
-    from .output import Writer
+    from .output import InputError, Writer, inspect
 
-    state, earlier = None, None
+    state, earlier, restart = None, None, False
     if resume:
         if output is None:
             raise ValueError("resume needs the output file to continue")
+        info = inspect(output)
+        if info.complete:
+            raise InputError(f"{output}: the run is already complete; nothing to resume")
         case, backend_saved = Writer.stored_case(output)
         backend = backend or backend_saved
+        restart = info.checkpoint_step is None
     if isinstance(case, (str, Path)):
         case = load_case(case)
     model = case if isinstance(case, Model) else build_model(case)
@@ -157,10 +218,13 @@ def simulate(case: Case | Model | str | Path, *, output: str | Path | None = Non
     backend = backend or run.solver.backend
     chunk = chunk_steps or run.solver.steps_per_launch
     writer = None
-    if resume:
+    if resume and not restart:
         writer, state, earlier = Writer.reopen(output, model)
         log.info("resuming %s at step %d", output, state.step)
     elif output is not None:
+        if restart:
+            log.warning("%s: no checkpoint yet (the run stopped before its first one): running it "
+                        "again from step 0 with the configuration stored in the file", output)
         writer = Writer(output, model, backend)
     bar = _progress(model.n_steps, progress)
     if bar is not None and state is not None:
@@ -173,12 +237,16 @@ def simulate(case: Case | Model | str | Path, *, output: str | Path | None = Non
     timing = {"stepping": 0.0}
     try:
         stepper = (TaichiStepper if backend == "taichi" else ReferenceStepper)(model, chunk, state)
-        message = _run(model, stepper, rec, writer, bar, timing)
+        message = _run(model, stepper, rec, writer, bar, timing, stop)
         complete = not message
         rec.extras.update(stepper.report())
-    except KeyboardInterrupt:
-        message = "interrupted"
+    except KeyboardInterrupt as exc:
+        name = exc.signal_name if isinstance(exc, Interrupted) else "SIGINT"
+        message = f"interrupted by {name}"
         raise
+    except OSError as exc:  # the disk is full, the file system went away, ...
+        message = f"could not write {output}: {exc.strerror or exc}"
+        raise SimulationError(message) from None
     finally:
         results = _finish(rec, complete, message, time.perf_counter() - t0, timing["stepping"],
                           writer, bar)
@@ -193,31 +261,41 @@ def _finish(rec: _Recorder, complete: bool, message: str, wall: float, stepping:
     if bar is not None:
         bar.close()
     results = rec.results(complete, message, wall, stepping)
-    model = rec.model
     if writer is not None:
-        stats, per_section = None, None
-        if complete:
-            try:
-                stats = results.statistics()
-                per_section = results.section_statistics() if len(model.sections) > 1 else None
-            except ValueError as exc:
-                log.warning("statistics not computed: %s", exc)
-            for p, s in enumerate(stats or []):
-                if s.contact_loss_percent > CONTACT_LOSS_WARNING_PERCENT:
-                    log.warning("%s: pantograph %d loses contact %.2f %% of the time in the "
-                                "analysed section", model.case.source, p, s.contact_loss_percent)
-        frozen = rec.extras.get("frozen_sections")
-        if frozen is not None:  # when each section was last frozen (-1: stepped to the end)
-            at = np.full(len(model.sections), -1.0)
-            for k, step in frozen.items():
-                at[k] = step * model.hht.dt
-            writer.f["sections/frozen_at_s"] = at
-            writer.f["sections"].attrs["section_steps"] = int(rec.extras["section_steps"])
-            writer.f["sections"].attrs["row_steps"] = float(rec.extras["row_steps"])
-        if "threads" in rec.extras:
-            writer.f.attrs["step_threads"] = int(rec.extras["threads"])
-        writer.close(complete, message, stats, wall, per_section)
+        try:
+            _close_output(rec, results, complete, message, wall, writer)
+        except OSError as exc:  # e.g. the disk is still full: what was flushed stays valid
+            log.error("%s could not be closed cleanly (%s); it holds every step up to the last "
+                      "flush", writer.path, exc)
     return results
+
+
+def _close_output(rec: _Recorder, results: Results, complete: bool, message: str, wall: float,
+                  writer) -> None:
+    """Statistics, scheduling report and the final marks of a run's output file."""
+    model = rec.model
+    stats, per_section = None, None
+    if complete:
+        try:
+            stats = results.statistics()
+            per_section = results.section_statistics() if len(model.sections) > 1 else None
+        except ValueError as exc:
+            log.warning("statistics not computed: %s", exc)
+        for p, s in enumerate(stats or []):
+            if s.contact_loss_percent > CONTACT_LOSS_WARNING_PERCENT:
+                log.warning("%s: pantograph %d loses contact %.2f %% of the time in the "
+                            "analysed section", model.case.source, p, s.contact_loss_percent)
+    frozen = rec.extras.get("frozen_sections")
+    if frozen is not None:  # when each section was last frozen (-1: stepped to the end)
+        at = np.full(len(model.sections), -1.0)
+        for k, step in frozen.items():
+            at[k] = step * model.hht.dt
+        writer.f["sections/frozen_at_s"] = at
+        writer.f["sections"].attrs["section_steps"] = int(rec.extras["section_steps"])
+        writer.f["sections"].attrs["row_steps"] = float(rec.extras["row_steps"])
+    if "threads" in rec.extras:
+        writer.f.attrs["step_threads"] = int(rec.extras["threads"])
+    writer.close(complete, message, stats, wall, per_section)
 
 
 @dataclass
@@ -228,12 +306,10 @@ class _Lane:
     writer: object
     rec: _Recorder
     message: str = ""
-    last_checkpoint: int = 0
 
     @property
     def every(self) -> int:
-        interval = self.model.case.run.output.checkpoint_interval_s
-        return max(1, int(round(interval / self.model.hht.dt))) if interval > 0 else 0
+        return checkpoint_every(self.model)
 
 
 def simulate_batch(cases: list[Case | Model | str | Path], *,
@@ -284,8 +360,11 @@ def simulate_batch(cases: list[Case | Model | str | Path], *,
         while any(not ln.message and solver.lane_step(i) < ln.model.n_steps
                   for i, ln in enumerate(lanes)):
             first = [solver.lane_step(i) for i in range(len(lanes))]
+            n = min(chunk_end(first[i], chunk, ln.model.n_steps, ln.every) - first[i]
+                    for i, ln in enumerate(lanes)
+                    if not ln.message and first[i] < ln.model.n_steps)
             t1 = time.perf_counter()
-            chunks = solver.advance_lanes(chunk)
+            chunks = solver.advance_lanes(n)
             stepping += time.perf_counter() - t1
             for i, (lane, (r, f)) in enumerate(zip(lanes, chunks, strict=True)):
                 if lane.message or (len(f) == 0 and len(r) == 0):
@@ -300,9 +379,8 @@ def simulate_batch(cases: list[Case | Model | str | Path], *,
                 if lane.writer is not None:
                     lane.writer.append(r, f)
                     if lane.every and not lane.message and (
-                            step - lane.last_checkpoint >= lane.every or step == lane.model.n_steps):
+                            step % lane.every == 0 or step == lane.model.n_steps):
                         lane.writer.checkpoint(solver.state(i))
-                        lane.last_checkpoint = step
     except BaseException:
         for lane in lanes:
             lane.message = lane.message or "interrupted"
@@ -319,8 +397,10 @@ def simulate_batch(cases: list[Case | Model | str | Path], *,
     return results
 
 
-def _run(model: Model, stepper, rec: _Recorder, writer, bar, timing: dict) -> str:
-    """The chunk loop shared by both backends: advance, stream, checkpoint, check."""
+def _run(model: Model, stepper, rec: _Recorder, writer, bar, timing: dict,
+         stop: StopRequest | None = None) -> str:
+    """The chunk loop shared by both backends: advance, stream, checkpoint, check. Chunks end
+    at checkpoint times, so checkpoints follow output.checkpoint_interval_s exactly."""
     import time
 
     if stepper.step == 0:
@@ -328,12 +408,12 @@ def _run(model: Model, stepper, rec: _Recorder, writer, bar, timing: dict) -> st
         rec.add(r, f)
         if writer is not None:
             writer.append(r, f)
-    interval = model.case.run.output.checkpoint_interval_s
-    every = max(1, int(round(interval / model.hht.dt))) if interval > 0 else 0
-    last_checkpoint = stepper.step
+    every = checkpoint_every(model)
     while stepper.step < model.n_steps:
-        n = min(stepper.chunk, model.n_steps - stepper.step)
+        if stop is not None and stop.signum:
+            raise Interrupted(stop.signum)
         first = stepper.step
+        n = chunk_end(first, stepper.chunk, model.n_steps, every) - first
         t0 = time.perf_counter()
         r, f = stepper.advance(n)
         timing["stepping"] += time.perf_counter() - t0
@@ -343,10 +423,9 @@ def _run(model: Model, stepper, rec: _Recorder, writer, bar, timing: dict) -> st
         message = _check(model, stepper.error, r, f, first)
         if writer is not None:
             writer.append(r, f)
-            if every and not message and (stepper.step - last_checkpoint >= every
+            if every and not message and (stepper.step % every == 0
                                           or stepper.step == model.n_steps):
                 writer.checkpoint(stepper.state())
-                last_checkpoint = stepper.step
         if message:
             return message
     return ""

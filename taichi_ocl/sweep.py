@@ -57,6 +57,12 @@ def load_sweep(path: str | Path) -> Sweep:
     if mode not in ("grid", "list"):
         raise ConfigError(f"{path}: key 'mode' = {mode!r}: expected 'grid' or 'list'")
     base = _resolve(data["base"], path.parent)
+    unused = {"grid": "scenarios", "list": "parameters"}[mode]
+    if unused in data:
+        table = "[[scenarios]] tables" if unused == "scenarios" else "a [parameters] table"
+        raise ConfigError(f"{path}: mode = {mode!r} with {table}, which that mode would ignore; "
+                          f"expected mode = {'list' if mode == 'grid' else 'grid'!r} or no "
+                          f"'{unused}'")
     if mode == "grid":
         params = data.get("parameters")
         if not isinstance(params, dict) or not params:
@@ -75,7 +81,13 @@ def load_sweep(path: str | Path) -> Sweep:
             raise ConfigError(f"{path}: key 'scenarios': expected [[scenarios]] tables")
         keys = tuple(dict.fromkeys(k for s in listed for k in s))
         scenarios = tuple(dict(s) for s in listed)
-    out = Path(data.get("output_dir", path.stem))  # outputs go where the user works
+    out_dir = data.get("output_dir", path.stem)
+    if not isinstance(out_dir, str) or not out_dir:
+        raise ConfigError(f"{path}: key 'output_dir' = {out_dir!r}: expected a directory name")
+    out = Path(out_dir)  # outputs go where the user works
+    if out.exists() and not out.is_dir():
+        raise ConfigError(f"{path}: key 'output_dir' = {str(out)!r} is a file; expected a "
+                          "directory (or a path to create)")
     sweep = Sweep(base, scenarios, keys, out)
     case = load_case(base)
     from .variants import with_values

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from taichi_ocl import cli
-from taichi_ocl.output import read
+from taichi_ocl.output import InputError, read
 from taichi_ocl.simulate import TaichiStepper, simulate
 
 from .cases import DSA380, case, honam_line, sectioned_line
@@ -59,7 +59,7 @@ def _full_and_interrupted(tmp_path, monkeypatch, n_chunks, c=None):
 def test_interrupted_run_resumes_bit_for_bit(taichi, tmp_path, monkeypatch):
     _full_and_interrupted(tmp_path, monkeypatch, 3)
     with h5py.File(tmp_path / "part.h5") as f:
-        assert not f.attrs["complete"] and f.attrs["message"] == "interrupted"
+        assert not f.attrs["complete"] and f.attrs["message"] == "interrupted by SIGINT"
         assert f["checkpoint"].attrs["step"] == 300
         assert len(f["pantographs/step_contact_force"]) == 301
     r = simulate(None, output=tmp_path / "part.h5", resume=True)
@@ -95,10 +95,10 @@ def test_cli_resume(taichi, tmp_path, monkeypatch):
     _same_files(tmp_path / "full.h5", tmp_path / "part.h5")
 
 
-def test_resume_without_checkpoint_is_refused(taichi, tmp_path):
+def test_resume_of_a_complete_run_is_refused(taichi, tmp_path):
     run = dict(RUN, output=dict(RUN["output"], checkpoint_interval_s=0.0))
     simulate(case(run, honam_line(3), [DSA380]), output=tmp_path / "a.h5")
-    with pytest.raises(ValueError, match="no checkpoint"):
+    with pytest.raises(InputError, match="the run is already complete; nothing to resume"):
         simulate(None, output=tmp_path / "a.h5", resume=True)
 
 

@@ -1,0 +1,351 @@
+"""Faults a hostile user can provoke through the command line, and interruptions.
+
+Every fault ends with exit status 2 and one message naming the path, the value and what was
+expected, without a traceback and before any long work; nothing is overwritten unless asked;
+an interrupted run is resumed to the uninterrupted file, bit for bit. (Faults of the
+configuration values themselves are catalogued in test_config.py.)
+"""
+
+import errno
+import os
+import random
+import signal
+import subprocess
+import sys
+import textwrap
+
+import h5py
+import pytest
+
+from taichi_ocl import cli
+from taichi_ocl.config import load_case
+from taichi_ocl.output import Writer
+from taichi_ocl.simulate import TaichiStepper, simulate
+
+from .test_resume import _interrupt_after, _same_files
+
+LINE = 'line = "honam.toml"\n'
+PANTO = 'pantographs = [{ model = "dsa380.toml" }]\n'
+RUN = (f'name = "faults"\n{LINE}duration_s = 0.3\n[train]\nspeed_km_h = 160.0\n'
+       f'start_position_m = 30.0\n{PANTO}[solver]\nsteps_per_launch = 100\n'
+       '[output]\ncheckpoint_interval_s = 0.1\n[analysis]\nsection_start_m = 30.0\n'
+       'section_end_m = 40.0\n')
+SWEEP = 'base = "run.toml"\noutput_dir = "out"\n'
+GRID = '[parameters]\n"run.train.speed_km_h" = [150.0, 160.0]\n'
+
+
+def _cli(capsys, argv):
+    """Exit status and stderr of the command line run in this process."""
+    try:
+        code = cli.main(argv)
+    except SystemExit as exc:  # argparse
+        code = exc.code
+    return code, capsys.readouterr().err
+
+
+def _one_message(err: str) -> str:
+    """The single 'taichi-ocl:' / argparse message on stderr; no traceback."""
+    assert "Traceback" not in err, err
+    lines = [ln for ln in err.splitlines() if ln.startswith(("taichi-ocl:", "taichi-ocl run:",
+                                                             "taichi-ocl sweep:"))]
+    assert len(lines) == 1, err
+    return lines[0]
+
+
+def _hdf5_foreign(path):
+    with h5py.File(path, "w") as f:
+        f["data"] = [1.0, 2.0]
+
+
+def _truncated(path):
+    full = path.parent / "whole.h5"
+    _hdf5_foreign(full)
+    data = full.read_bytes()
+    path.write_bytes(data[: len(data) // 2])
+
+
+# (what to prepare in tmp_path, argv with {d} for tmp_path, texts expected in the message)
+FAULTS = [
+    ({"run.toml": RUN}, ["run", "{d}/run.toml", "-o", "{d}/run.toml"],
+     ["{d}/run.toml: the output would overwrite the input file", "expected another output path"]),
+    ({"run.toml": RUN, "out.h5/": None}, ["run", "{d}/run.toml", "-o", "{d}/out.h5"],
+     ["{d}/out.h5: the output path is a directory; expected a file name"]),
+    ({"run.toml": RUN, "file": "x"}, ["run", "{d}/run.toml", "-o", "{d}/file/out.h5"],
+     ["the output's folder {d}/file is a file; expected a directory"]),
+    ({"run.toml": RUN}, ["run", "{d}/run.toml", "-o", "/sys/taichi-ocl-test/out.h5"],
+     ["cannot write in /sys (permission denied); expected a writable directory"]),
+    ({"run.toml": RUN, "old.txt": "notes"}, ["run", "{d}/run.toml", "-o", "{d}/old.txt"],
+     ["{d}/old.txt: is an existing file; not overwritten without --overwrite"]),
+    ({}, ["run", "--resume", "{d}/absent.h5"], ["{d}/absent.h5: file not found"]),
+    ({"dir.h5/": None}, ["run", "--resume", "{d}/dir.h5"], ["{d}/dir.h5: is a directory"]),
+    ({"empty.h5": ""}, ["run", "--resume", "{d}/empty.h5"], ["{d}/empty.h5: the file is empty"]),
+    ({"text.h5": "hello"}, ["run", "--resume", "{d}/text.h5"],
+     ["{d}/text.h5: not an HDF5 file; expected a taichi-ocl result file"]),
+    ({"cut.h5": _truncated}, ["run", "--resume", "{d}/cut.h5"],
+     ["{d}/cut.h5: cannot be read as HDF5", "truncated or damaged"]),
+    ({"other.h5": _hdf5_foreign}, ["run", "--resume", "{d}/other.h5"],
+     ["{d}/other.h5: an HDF5 file but not a taichi-ocl result (attribute 'format' = None"]),
+    ({"run.toml": RUN}, ["run", "{d}/run.toml", "--resume", "{d}/x.h5"],
+     ["--resume continues OUT.h5 with the configuration stored in it; expected no run file"]),
+    ({"run.toml": RUN, "sw.toml": SWEEP + '[[scenarios]]\n"run.train.speed_km_h" = 1.0\n' + GRID},
+     ["sweep", "{d}/sw.toml"], ["mode = 'grid' with [[scenarios]] tables, which that mode would "
+                                "ignore; expected mode = 'list'"]),
+    ({"run.toml": RUN, "sw.toml": SWEEP.replace('"out"', '"{d}/out"') + GRID, "out": "x"},
+     ["sweep", "{d}/sw.toml"], ["key 'output_dir' = '{d}/out' is a file; expected a directory"]),
+    ({"run.toml": RUN, "sw.toml": SWEEP + GRID}, ["sweep", "{d}/sw.toml", "--lanes", "0"],
+     ["argument --lanes: '0': expected a whole number >= 1"]),
+    ({"run.toml": RUN, "sw.toml": SWEEP + GRID}, ["sweep", "{d}/sw.toml", "--workers", "0"],
+     ["argument --workers: '0': expected a whole number >= 1"]),
+]
+
+
+def _prepare(tmp_path, files):
+    for name, content in files.items():
+        path = tmp_path / name.rstrip("/")
+        if name.endswith("/"):
+            path.mkdir()
+        elif callable(content):
+            content(path)
+        else:
+            path.write_text(content.replace("{d}", str(tmp_path)))
+
+
+@pytest.mark.parametrize("files,argv,expected", FAULTS,
+                         ids=[" ".join(a).replace("{d}/", "") for _, a, _ in FAULTS])
+def test_fault_gives_one_message_and_exit_status_2(tmp_path, capsys, monkeypatch, files, argv,
+                                                   expected):
+    monkeypatch.chdir(tmp_path)
+    _prepare(tmp_path, files)
+    before = {p: p.read_bytes() for p in tmp_path.rglob("*") if p.is_file()}
+    code, err = _cli(capsys, [a.replace("{d}", str(tmp_path)) for a in argv])
+    assert code == 2, err
+    message = _one_message(err)
+    for text in expected:
+        assert text.replace("{d}", str(tmp_path)) in message
+    assert {p: p.read_bytes() for p in tmp_path.rglob("*") if p.is_file()} == before
+
+
+@pytest.mark.skipif(os.geteuid() == 0, reason="root writes into read-only directories")
+def test_output_in_a_read_only_directory(tmp_path, capsys):
+    (tmp_path / "run.toml").write_text(RUN)
+    ro = tmp_path / "ro"
+    ro.mkdir()
+    ro.chmod(0o555)
+    code, err = _cli(capsys, ["run", str(tmp_path / "run.toml"), "-o", str(ro / "o.h5")])
+    assert code == 2 and f"cannot write in {ro} (permission denied)" in _one_message(err)
+
+
+@pytest.fixture(scope="module")
+def finished(taichi, tmp_path_factory):
+    """A run file and its finished result."""
+    d = tmp_path_factory.mktemp("finished")
+    (d / "run.toml").write_text(RUN)
+    assert cli.main(["run", str(d / "run.toml"), "-o", str(d / "done.h5"), "-q"]) == 0
+    return d
+
+
+def test_a_finished_result_is_not_overwritten_unless_asked(finished, tmp_path, capsys):
+    done = tmp_path / "done.h5"
+    done.write_bytes((finished / "done.h5").read_bytes())
+    code, err = _cli(capsys, ["run", str(finished / "run.toml"), "-o", str(done), "-q"])
+    assert code == 2
+    assert f"{done}: is a finished result; not overwritten without --overwrite" in _one_message(err)
+    assert done.read_bytes() == (finished / "done.h5").read_bytes()
+    code, err = _cli(capsys, ["run", str(finished / "run.toml"), "-o", str(done), "-q",
+                              "--overwrite"])
+    assert code == 0 and not (tmp_path / "done.partial.h5").exists()
+    _same_files(done, finished / "done.h5")
+
+
+def test_overwrite_keeps_the_finished_file_until_the_new_run_is_complete(
+        finished, tmp_path, capsys, monkeypatch):
+    done = tmp_path / "done.h5"
+    done.write_bytes((finished / "done.h5").read_bytes())
+    _interrupt_after(monkeypatch, 1)
+    code, err = _cli(capsys, ["run", str(finished / "run.toml"), "-o", str(done), "-q",
+                              "--overwrite"])
+    assert code == 130
+    partial = tmp_path / "done.partial.h5"
+    assert f"continue it with: taichi-ocl run --resume {partial}" in _one_message(err)
+    assert done.read_bytes() == (finished / "done.h5").read_bytes()
+    monkeypatch.undo()
+    assert cli.main(["run", "--resume", str(partial), "-q"]) == 0
+    assert not partial.exists()  # moved into place once complete
+    _same_files(done, finished / "done.h5")
+
+
+def test_resume_of_a_complete_file_leaves_it_untouched(finished, capsys):
+    done = finished / "done.h5"
+    before = done.read_bytes(), done.stat().st_mtime_ns
+    code, out = cli.main(["run", "--resume", str(done), "-q"]), capsys.readouterr().out
+    assert code == 0 and "the run is already complete; nothing to resume" in out
+    assert (done.read_bytes(), done.stat().st_mtime_ns) == before
+    with h5py.File(done) as f:
+        assert f.attrs["complete"] and "pantographs/statistics/0" in f
+
+
+def test_an_unfinished_result_points_to_resume(finished, tmp_path, capsys, monkeypatch):
+    _interrupt_after(monkeypatch, 1)
+    _cli(capsys, ["run", str(finished / "run.toml"), "-o", str(tmp_path / "part.h5"), "-q"])
+    monkeypatch.undo()
+    code, err = _cli(capsys, ["run", str(finished / "run.toml"), "-o", str(tmp_path / "part.h5")])
+    assert code == 2 and "is an unfinished result (continue it with --resume)" in _one_message(err)
+
+
+@pytest.mark.parametrize("interval,chunks", [(0.0, 1), (0.2, 1)],
+                         ids=["written without checkpoints", "before the first checkpoint"])
+def test_resume_without_a_checkpoint_restarts_from_step_0(finished, tmp_path, capsys,
+                                                          monkeypatch, interval, chunks):
+    run = tmp_path / "run.toml"
+    run.write_text(RUN.replace("checkpoint_interval_s = 0.1", f"checkpoint_interval_s = {interval}"))
+    simulate(load_case(run), output=tmp_path / "full.h5")
+    _interrupt_after(monkeypatch, chunks)
+    code, _ = _cli(capsys, ["run", str(run), "-o", str(tmp_path / "part.h5"), "-q"])
+    monkeypatch.undo()
+    with h5py.File(tmp_path / "part.h5") as f:
+        assert code == 130 and "checkpoint" not in f and len(f["time"]) > 1
+        assert f.attrs["message"] == "interrupted by SIGINT"
+    assert cli.main(["run", "--resume", str(tmp_path / "part.h5"), "-q"]) == 0
+    _same_files(tmp_path / "full.h5", tmp_path / "part.h5")
+
+
+def test_checkpoints_follow_the_asked_interval(finished, tmp_path, monkeypatch):
+    """0.15 s = 150 steps with 100-step launches: chunks end at the checkpoint times (they
+    came at the end of a launch, 200 and 300)."""
+    steps = []
+    original = Writer.checkpoint
+
+    def record(self, state):
+        steps.append(state.step)
+        original(self, state)
+
+    monkeypatch.setattr(Writer, "checkpoint", record)
+    run = tmp_path / "run.toml"
+    run.write_text(RUN.replace("checkpoint_interval_s = 0.1", "checkpoint_interval_s = 0.15"))
+    simulate(load_case(run), output=tmp_path / "a.h5")
+    assert steps == [150, 300]
+
+
+def test_a_full_disk_stops_the_run_with_one_message(finished, tmp_path, capsys, monkeypatch):
+    original, calls = Writer.append, []
+
+    def full(self, rows, forces):
+        calls.append(len(forces))
+        if len(calls) > 2:
+            raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+        original(self, rows, forces)
+
+    monkeypatch.setattr(Writer, "append", full)
+    code, err = _cli(capsys, ["run", str(finished / "run.toml"), "-o", str(tmp_path / "o.h5")])
+    assert code == 3
+    message = _one_message(err)
+    assert f"could not write {tmp_path / 'o.h5'}: No space left on device" in message
+    with h5py.File(tmp_path / "o.h5") as f:
+        assert not f.attrs["complete"] and len(f["pantographs/step_contact_force"]) == 101
+
+
+def test_sigterm_stops_at_the_end_of_the_chunk_and_exits_143(finished, tmp_path, capsys,
+                                                             monkeypatch):
+    """The handler of this process: the chunk running when SIGTERM comes is finished, written
+    and checkpointed, the file is marked, one line is printed; the resumed run is the
+    uninterrupted one."""
+    original, calls = TaichiStepper.advance, []
+
+    def advance(self, n):
+        calls.append(n)
+        if len(calls) == 2:
+            os.kill(os.getpid(), signal.SIGTERM)
+        return original(self, n)
+
+    monkeypatch.setattr(TaichiStepper, "advance", advance)
+    out = tmp_path / "part.h5"
+    code, err = _cli(capsys, ["run", str(finished / "run.toml"), "-o", str(out), "-q"])
+    assert code == 128 + signal.SIGTERM
+    assert f"interrupted by SIGTERM; {out} holds the run up to its last flush" in _one_message(err)
+    with h5py.File(out) as f:
+        assert f.attrs["message"] == "interrupted by SIGTERM" and not f.attrs["complete"]
+        assert len(f["pantographs/step_time"]) == 201 and f["checkpoint"].attrs["step"] == 200
+    assert signal.getsignal(signal.SIGTERM) is signal.SIG_DFL  # the handler is removed
+    monkeypatch.undo()
+    assert cli.main(["run", "--resume", str(out), "-q"]) == 0
+    _same_files(finished / "done.h5", out)
+
+
+# ----------------------------------------------------------------------------- real signals
+
+# the run, slowed down by a pause before every chunk so that a signal lands inside it; every
+# chunk start is announced on stderr ('step N')
+SLOW_CLI = textwrap.dedent("""
+    import sys, time
+    from taichi_ocl import cli, simulate
+    advance = simulate.TaichiStepper.advance
+    def slow(self, n):
+        print("step", self.step, file=sys.stderr, flush=True)
+        time.sleep(0.03)
+        return advance(self, n)
+    simulate.TaichiStepper.advance = slow
+    sys.exit(cli.main(sys.argv[1:]))
+""")
+
+TWO_SECTIONS = ('[line]\noverlap_spans = 3\noverlap_rise_m = 0.15\n[[line.sections]]\n'
+                'catenary = "honam.toml"\nn_spans = 6\nrepeat = 2\n')
+LINES = {  # a run through the overlap handover of the two-section line
+    "one section": (RUN.replace("duration_s = 0.3", "duration_s = 0.6")
+                    .replace("steps_per_launch = 100", "steps_per_launch = 20"), None),
+    "two sections": (RUN.replace(LINE, 'line = "two.toml"\n')
+                     .replace("duration_s = 0.3", "duration_s = 1.2")
+                     .replace("speed_km_h = 160.0", "speed_km_h = 200.0")
+                     .replace("start_position_m = 30.0", "start_position_m = 180.0")
+                     .replace("= 30.0\nsection_end_m = 40.0", "= 190.0\nsection_end_m = 240.0")
+                     .replace("steps_per_launch = 100", "steps_per_launch = 40"), TWO_SECTIONS),
+}
+
+
+@pytest.fixture(scope="module", params=sorted(LINES))
+def uninterrupted(request, taichi, tmp_path_factory):
+    d = tmp_path_factory.mktemp(request.param.replace(" ", "_"))
+    run, line = LINES[request.param]
+    (d / "run.toml").write_text(run)
+    if line:
+        (d / "two.toml").write_text(line)
+    simulate(load_case(d / "run.toml"), output=d / "full.h5")
+    with h5py.File(d / "full.h5") as f:
+        n_steps = len(f["pantographs/step_time"]) - 1
+    return d, n_steps
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("signum", [signal.SIGTERM, signal.SIGINT, signal.SIGKILL],
+                         ids=["SIGTERM", "SIGINT", "kill -9"])
+def test_signal_at_a_random_step_then_resume_is_bit_for_bit(uninterrupted, tmp_path, signum):
+    d, n_steps = uninterrupted
+    out = tmp_path / "part.h5"
+    at = random.Random().randrange(1, n_steps // 2)  # a chunk start before half the run
+    proc = subprocess.Popen([sys.executable, "-c", SLOW_CLI, "run", str(d / "run.toml"), "-o",
+                             str(out), "-q"], stderr=subprocess.PIPE, text=True)
+    err = []
+    try:
+        for line in proc.stderr:
+            err.append(line)
+            if line.startswith("step ") and int(line.split()[1]) >= at:
+                proc.send_signal(signum)
+                break
+        err.append(proc.communicate(timeout=120)[1])
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    err = "".join(err)
+    assert "Traceback" not in err, err
+    with h5py.File(out) as f:
+        assert not f.attrs["complete"], f"signal at step {at} came after the end"
+        stopped = len(f["pantographs/step_time"]) - 1
+        message = f.attrs["message"]
+    if signum == signal.SIGKILL:
+        assert proc.returncode == -signal.SIGKILL and message == "running"
+    else:
+        name = signal.Signals(signum).name
+        assert proc.returncode == 128 + signum, err
+        assert f"taichi-ocl: interrupted by {name}; {out} holds the run" in _one_message(err)
+        assert message == f"interrupted by {name}" and at <= stopped < n_steps
+    assert cli.main(["run", "--resume", str(out), "-q"]) == 0
+    _same_files(d / "full.h5", out)
