@@ -387,8 +387,12 @@ class SectionedLine:
                 raise _fail(ctx, f"{prefix}sections[{k}].n_spans", sec.n_spans,
                             f"at least 2 x overlap_spans = {2 * self.overlap_spans} spans, so "
                             "that overlaps do not overlap each other")
+        pairs = set()  # repeated sections are one object: each pair of them is checked once
         for k in range(len(self.sections) - 1):
             a, b = self.sections[k], self.sections[k + 1]
+            if (id(a), id(b)) in pairs:
+                continue
+            pairs.add((id(a), id(b)))
             cycle = a.span_lengths(a._cycle())
             tail = [cycle[s % len(cycle)] for s in range(a.n_spans - self.overlap_spans, a.n_spans)]
             head = list(b.span_lengths(min(self.overlap_spans, b.n_spans)))
@@ -700,6 +704,9 @@ def load_line(path: str | Path) -> LineConfig | SectionedLine:
     return line_from_table(_single_table(_read_toml(path), "line", path), str(path), path.parent)
 
 
+MAX_SECTIONS = 100_000  #: tension sections of one line (a mesh of more does not fit in memory)
+
+
 def line_from_table(table: dict, ctx: str, base: Path | None = None
                     ) -> LineConfig | SectionedLine:
     """A [line] table: one tension section, or ``sections = [...]`` joined by overlaps.
@@ -731,6 +738,9 @@ def line_from_table(table: dict, ctx: str, base: Path | None = None
                 raise _fail(ctx, f"{where}.catenary", catenary, "a file of one tension section")
             entry = merge(inner, entry)
         sec = from_table(LineConfig, entry, ctx, where)
+        if len(sections) + repeat > MAX_SECTIONS:
+            raise _fail(ctx, f"{where}.repeat", repeat, f"at most {MAX_SECTIONS} tension sections "
+                        "in all (more would not fit in memory as a mesh)")
         sections += [sec] * repeat
     values = {}
     fields = {f.name: f for f in dataclasses.fields(SectionedLine)}

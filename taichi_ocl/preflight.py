@@ -51,13 +51,16 @@ def mesh_size(case: Case) -> int:
     """Stations of the mesh, counted on one cycle of each section's span and dropper patterns
     (so that a line of millions of spans is measured at once)."""
     h = case.run.solver.element_length_m
+    counted: dict[int, int] = {}  # a repeated section is one object: counted once
     total = 0
     for sec in case.line.section_list():
-        cycle = sec._cycle()
-        per_span = [_span_stations(length, layout, h)
-                    for length, layout in zip(sec.span_lengths(cycle), sec.layouts(cycle),
-                                              strict=True)]
-        total += int(sec._per_cycle(per_span)) + 1
+        if id(sec) not in counted:
+            cycle = sec._cycle()
+            per_span = [_span_stations(length, layout, h)
+                        for length, layout in zip(sec.span_lengths(cycle), sec.layouts(cycle),
+                                                  strict=True)]
+            counted[id(sec)] = int(sec._per_cycle(per_span)) + 1
+        total += counted[id(sec)]
     return total
 
 

@@ -228,5 +228,13 @@ def test_a_line_of_ten_million_spans_is_refused_at_once():
     assert time.perf_counter() - t0 < 2.0
 
 
+def test_a_line_of_a_billion_tension_sections_is_refused_before_it_is_built():
+    from .cases import sectioned_line
+
+    with pytest.raises(ConfigError, match=r"sections\[0\].repeat' = 1000000000: expected at "
+                                          "most 100000 tension sections"):
+        case(_run(), sectioned_line(10**9, 6, 3), [DSA380])
+
+
 def test_catalogue_has_at_least_30_faults():
     assert len(BAD) + len(FILE_FAULTS) >= 30
