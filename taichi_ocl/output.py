@@ -54,6 +54,7 @@ class ResultInfo:
     complete: bool
     message: str  #: 'running', 'complete', why it stopped
     checkpoint_step: int | None  #: step of the last checkpoint (None: none written yet)
+    replaces: str | None = None  #: the finished result this run replaces once complete
 
 
 def inspect(path: str | Path) -> ResultInfo:
@@ -75,9 +76,11 @@ def inspect(path: str | Path) -> ResultInfo:
                                  f"'format' = {fmt!r}; expected {FORMAT!r} and a stored "
                                  "configuration)")
             step = f["checkpoint"].attrs.get("step") if "checkpoint" in f else None
+            replaces = f.attrs.get("replaces")
             return ResultInfo(bool(f.attrs.get("complete", False)),
                               str(f.attrs.get("message", "")),
-                              None if step is None else int(step))
+                              None if step is None else int(step),
+                              None if replaces is None else str(replaces))
     except OSError as exc:
         raise InputError(f"{path}: cannot be read as HDF5 ({exc}); the file is truncated or "
                          "damaged") from None
@@ -170,11 +173,15 @@ def _json_default(obj):
 class Writer:
     """Streams a run into an HDF5 file; the file is valid after every ``append``."""
 
-    def __init__(self, path: str | Path, model: Model, backend: str):
+    def __init__(self, path: str | Path, model: Model, backend: str, replaces: str | None = None):
+        """``replaces``: the name of the finished result beside ``path`` that this run replaces
+        once complete (a restarted OUT.partial.h5)."""
         self.model = model
         self.final = Path(path)
         # a finished result is replaced only once the new run is complete
         self.path = partial_path(self.final) if is_finished(self.final) else self.final
+        if replaces:
+            self.final = self.path.with_name(replaces)
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self.f = h5py.File(self.path, "w")
         f = self.f

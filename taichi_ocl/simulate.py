@@ -199,7 +199,7 @@ def simulate(case: Case | Model | str | Path, *, output: str | Path | None = Non
 
     from .output import InputError, Writer, inspect
 
-    state, earlier, restart = None, None, False
+    state, earlier, restart, info = None, None, False, None
     if resume:
         if output is None:
             raise ValueError("resume needs the output file to continue")
@@ -225,7 +225,7 @@ def simulate(case: Case | Model | str | Path, *, output: str | Path | None = Non
         if restart:
             log.warning("%s: no checkpoint yet (the run stopped before its first one): running it "
                         "again from step 0 with the configuration stored in the file", output)
-        writer = Writer(output, model, backend)
+        writer = Writer(output, model, backend, replaces=info.replaces if restart else None)
     bar = _progress(model.n_steps, progress)
     if bar is not None and state is not None:
         bar.update(state.step)

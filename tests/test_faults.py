@@ -157,13 +157,15 @@ def test_a_finished_result_is_not_overwritten_unless_asked(finished, tmp_path, c
     _same_files(done, finished / "done.h5")
 
 
+@pytest.mark.parametrize("interval", [0.1, 0.2], ids=["after a checkpoint", "before the first"])
 def test_overwrite_keeps_the_finished_file_until_the_new_run_is_complete(
-        finished, tmp_path, capsys, monkeypatch):
+        finished, tmp_path, capsys, monkeypatch, interval):
     done = tmp_path / "done.h5"
     done.write_bytes((finished / "done.h5").read_bytes())
+    run = tmp_path / "run.toml"
+    run.write_text(RUN.replace("checkpoint_interval_s = 0.1", f"checkpoint_interval_s = {interval}"))
     _interrupt_after(monkeypatch, 1)
-    code, err = _cli(capsys, ["run", str(finished / "run.toml"), "-o", str(done), "-q",
-                              "--overwrite"])
+    code, err = _cli(capsys, ["run", str(run), "-o", str(done), "-q", "--overwrite"])
     assert code == 130
     partial = tmp_path / "done.partial.h5"
     assert f"continue it with: taichi-ocl run --resume {partial}" in _one_message(err)
