@@ -77,6 +77,7 @@ def _inputs(config: Path, case) -> list[Path]:
 
 def _cmd_run(args) -> int:
     from .output import check_output, inspect, is_finished, partial_path
+    from .preflight import disk_warning
     from .simulate import Interrupted, SimulationError, simulate, stop_on_signals
 
     if args.resume:
@@ -95,6 +96,9 @@ def _cmd_run(args) -> int:
         case = load_case(config)
         out = Path(args.output) if args.output else Path(f"{config.stem}.h5")
         check_output(out, _inputs(config, case), args.overwrite)
+        warning = disk_warning(case, out)
+        if warning:
+            logging.getLogger(__name__).warning("%s", warning)
     # replacing a finished result (--overwrite): the run goes beside it until it completes
     written = partial_path(out) if not args.resume and is_finished(out) else out
     try:

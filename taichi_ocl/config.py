@@ -851,9 +851,6 @@ def check_case(case: Case, ctx: str) -> None:
         raise _fail(ctx, "end_position_m", end,
                     f"a position between the start {lead.start_position_m} and the line end "
                     f"{length}", "m")
-    if run.duration_s is None and lead.speed_km_h <= 0:
-        raise ConfigError(f"{ctx}: key 'duration_s' is required when the (first) train's "
-                          "speed_km_h is 0")
     for i, ld in enumerate(run.loads):
         if ld.target == "pantograph":
             if ld.pantograph >= len(case.pantographs):

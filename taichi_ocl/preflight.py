@@ -7,14 +7,13 @@ memory, is refused with the estimate before any long work starts.
 
 from __future__ import annotations
 
-import logging
 import math
 import os
+import shutil
+from pathlib import Path
 
 from .config import Case, ConfigError, _fail
 from .mesh import DOFS_PER_STATION
-
-log = logging.getLogger(__name__)
 
 #: memory a run needs per DOF: the model's sparse matrices and statics (about 0.8 kB measured
 #: on build_model) plus the fast stepper's band factors, columns and state (about 3 kB in all
@@ -30,6 +29,9 @@ def run_steps(case: Case) -> int:
     lead = run.all_trains()[0]
     if run.duration_s is not None:
         return int(round(run.duration_s / dt))
+    if lead.speed_km_h <= 0:
+        raise ConfigError(f"{case.source}: key 'duration_s' is required when the (first) train's "
+                          "speed_km_h is 0")
     end = run.end_position_m
     if end is None:
         end = line.length_m - line.span_length_m if line.n_spans > 1 else line.length_m
@@ -79,19 +81,72 @@ def available_memory() -> int:
         return 1 << 62
 
 
+def sample_width(case: Case) -> int:
+    """Values in one output sample (as ``recording.sample_columns`` counts them, from the
+    configuration)."""
+    out = case.run.output
+    p = max(1, len(case.pantographs))
+    recorded = case.line.n_droppers if out.all_droppers else len(out.droppers)
+    return (3 + 10 * p + case.line.n_spans + 3 * len(out.points) + 2 * recorded
+            + len(out.strain_points_m))
+
+
+def memory_parts(case: Case, stations: int, n_steps: int) -> dict[str, int]:
+    """Bytes a run needs: the mesh, the kernel's launch buffers (a sample row and the contact
+    forces of every step of a launch, copied out twice) and every step's contact force, which
+    the statistics keep in memory."""
+    run = case.run
+    p = max(1, len(case.pantographs))
+    width = sample_width(case)
+    return {"mesh": DOFS_PER_STATION * stations * BYTES_PER_DOF,
+            "launch buffers (solver.steps_per_launch)":
+                3 * 8 * (run.solver.steps_per_launch + 1) * (width + p),
+            "contact-force history (duration)": 2 * 8 * (n_steps + 1) * p}
+
+
+def output_bytes(case: Case) -> int:
+    """Size of the result file: the samples and every step's contact force and time."""
+    run, out = case.run, case.run.output
+    n_steps = run_steps(case)
+    p = max(1, len(case.pantographs))
+    fastest = max((tr.speed_km_h / 3.6 for tr in run.all_trains()), default=0.0)
+    dt = run.solver.time_step_s
+    every = 1 if out.every_step or fastest == 0 else max(1, round(out.sample_spacing_m
+                                                                  / (fastest * dt)))
+    width = sample_width(case)
+    return 8 * (n_steps + 1) * (p + 1) + 8 * (n_steps // every + 1) * width
+
+
+def disk_warning(case: Case, output: str | Path) -> str:
+    """A warning if the result file would not fit on the output's file system, or ''."""
+    need = output_bytes(case)
+    folder = Path(output).resolve().parent
+    while not folder.exists():
+        folder = folder.parent
+    free = shutil.disk_usage(folder).free
+    if need <= free:
+        return ""
+    return (f"{output}: the result file will need about {need / 2**30:.3g} GiB and {folder} has "
+            f"{free / 2**30:.3g} GiB free: the run will stop when the disk is full (it can then "
+            "be resumed); raise output.sample_spacing_m or free space")
+
+
 def check_size(case: Case, ctx: str, memory: int | None = None) -> None:
-    """Refuse a mesh whose estimated memory exceeds what the machine has available."""
+    """Refuse a run whose estimated memory exceeds what the machine has available."""
     stations = mesh_size(case)
-    dofs = DOFS_PER_STATION * stations
-    need = dofs * BYTES_PER_DOF
+    n_steps = run_steps(case)
+    parts = memory_parts(case, stations, n_steps)
+    need = sum(parts.values())
     memory = available_memory() if memory is None else memory
     if need > memory:
+        gib = ", ".join(f"{name} {b / 2**30:.3g}" for name, b in parts.items())
         raise ConfigError(
-            f"{ctx}: the mesh would have {stations:.3g} stations ({dofs:.3g} DOFs, "
-            f"{case.line.n_spans} spans, elements of at most "
-            f"{case.run.solver.element_length_m:g} m) and need about {need / 2**30:.3g} GiB; "
-            f"{memory / 2**30:.3g} GiB are available: shorten the line or lengthen "
-            "'solver.element_length_m'")
+            f"{ctx}: the run would need about {need / 2**30:.3g} GiB ({gib}) and "
+            f"{memory / 2**30:.3g} GiB are available; the mesh would have {stations:.3g} "
+            f"stations ({DOFS_PER_STATION * stations:.3g} DOFs: {case.line.n_spans} spans, elements "
+            f"of at most {case.run.solver.element_length_m:g} m), the run {n_steps:.3g} steps: "
+            "shorten the line or the run, lengthen 'solver.element_length_m' or lower "
+            "'solver.steps_per_launch'")
 
 
 def check_travel(case: Case, ctx: str) -> None:

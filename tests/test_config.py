@@ -108,6 +108,8 @@ BAD = [
      "pantograph 0 travels only 5-7.77778 m during the run and never reaches it"),
     ({}, {"n_spans": 10_000_000}, {}, "the mesh would have 1e+09 stations"),
     ({"solver": {"element_length_m": 1e-5}}, {}, {}, "the mesh would have 1.5e+07 stations"),
+    ({"duration_s": 1e9}, {}, {}, "contact-force history (duration) 1.49e+04"),
+    ({"solver": {"steps_per_launch": 10**9}}, {}, {}, "launch buffers (solver.steps_per_launch) 380"),
 ]
 
 
@@ -223,7 +225,7 @@ def test_a_line_of_ten_million_spans_is_refused_at_once():
     import time
 
     t0 = time.perf_counter()
-    with pytest.raises(ConfigError, match=r"need about 1\.5\de\+04 GiB; .* GiB are available"):
+    with pytest.raises(ConfigError, match=r"need about 1\.5\de\+04 GiB \(mesh .*\) and .* GiB are available"):
         case(_run(), honam_line(10_000_000), [DSA380])
     assert time.perf_counter() - t0 < 2.0
 

@@ -13,6 +13,7 @@ import signal
 import subprocess
 import sys
 import textwrap
+from types import SimpleNamespace
 
 import h5py
 import pytest
@@ -271,6 +272,17 @@ def test_sigterm_stops_at_the_end_of_the_chunk_and_exits_143(finished, tmp_path,
     monkeypatch.undo()
     assert cli.main(["run", "--resume", str(out), "-q"]) == 0
     _same_files(finished / "done.h5", out)
+
+
+def test_a_result_that_will_not_fit_on_the_disk_is_warned_before_the_run(tmp_path, monkeypatch):
+    from taichi_ocl import preflight
+
+    (tmp_path / "run.toml").write_text(RUN)
+    case = load_case(tmp_path / "run.toml")
+    assert preflight.disk_warning(case, tmp_path / "o.h5") == ""
+    monkeypatch.setattr(preflight.shutil, "disk_usage", lambda _: SimpleNamespace(free=0))
+    assert preflight.disk_warning(case, tmp_path / "new/o.h5").startswith(
+        f"{tmp_path / 'new/o.h5'}: the result file will need about ")
 
 
 # ----------------------------------------------------------------------------- real signals
