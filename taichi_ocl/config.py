@@ -882,7 +882,8 @@ def check_case(case: Case, ctx: str) -> None:
 
 
 def _check_pantographs(case: Case, ctx: str) -> None:
-    """Something excites the line; pantographs press on the wire, each at its own place."""
+    """Pantographs press on the wire (contact stiffness > 0, static contact force >= 0), each
+    at a place of its own."""
     run = case.run
     on_pantograph = any(ld.target == "pantograph" for ld in run.loads)
     if case.pantographs and run.contact.stiffness_N_m == 0.0 and not on_pantograph:
