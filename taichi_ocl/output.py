@@ -2,9 +2,12 @@
 
 Layout (n = samples, m = time steps + 1, P = pantographs)::
 
-    /                     attrs: format, code_version, backend, complete, message,
+    /                     attrs: format, code_version, backend, complete, message (running,
+                                 complete, interrupted by SIGINT / SIGTERM, why it stopped),
                                  configuration (JSON of the resolved case), solver (JSON),
-                                 wall_time_s, step_threads (1, or 2: a split step)
+                                 wall_time_s, step_threads (1, or 2: a split step),
+                                 replaces (only in OUT.partial.h5: the finished file it
+                                 replaces once complete)
     /time                 (n,)        s
     /pantographs/position (n, P)      m      contact_force (n, P) N (all wires)
                 /channel_force (n, P, 2) N, channel_section (n, P, 2): force on each contact
