@@ -7,11 +7,15 @@ slices, and the step becomes 10-45x slower. Both paths give the same results bit
 the choice can change between any two steps; this module makes it.
 
 * The step kernel gives up two threads by itself: a barrier that spins for longer than
-  ``SPIN_YIELD`` polls (about 0.4 ms here, far more than any wait between the halves of a
-  step, far less than a time slice) makes the kernel return at the next step boundary.
-* ``ThreadChoice`` then runs on one thread and tries two again after a back-off that doubles
-  while the tries fail, and only once the other processes leave a core free
-  (``others_busy_cores``: the machine's busy time from ``/proc/stat`` less our own).
+  ``SPIN_YIELD`` polls (about 1.7 ms here: far more than any wait between the halves of a
+  step, less than the time slices a partner loses its core for) makes the kernel return at
+  the next step boundary.
+* ``ThreadChoice`` then runs on one thread if other processes keep a core busy
+  (``CoreLoad``: the machine's busy time from ``/proc/stat`` less our own), or after
+  ``STALLS`` launches given up in a row, and tries two again after a back-off that doubles
+  while the tries fail, and only once the other processes leave a core free. A launch given
+  up on an otherwise idle machine (a stall of the host, measured a few times a minute here)
+  is simply run again on two threads.
 * While two threads run, one launch in every ``REFRESH_S`` runs on one thread, so the two rates
   are compared on the work of the moment; two threads are kept only while they are faster.
 
@@ -25,13 +29,19 @@ import os
 import time
 from dataclasses import dataclass, field
 
-SPIN_YIELD = 1 << 15  #: barrier polls (13 ns each, measured) after which two threads give up
-LAUNCH_S = 0.04  #: wall time aimed at per kernel launch
-FIRST_STEPS = 32  #: steps of the first launch in a mode, before any timing
+SPIN_YIELD = 1 << 17  #: barrier polls (13 ns each, measured: 1.7 ms) before two threads give up,
+#: from the second step of a launch on
+LAUNCH_S = {1: 0.05, 2: 0.2}  #: wall time aimed at per launch on one thread, on two: a launch
+#: on two threads after a pause of the second starts with a stall of 10-20 ms (the idle core's
+#: wake-up, measured on this virtual machine), which a longer launch makes small
+FIRST_STEPS = 128  #: steps of the first launch on one thread, before any timing
+SPEEDUP_GUESS = 1.5  #: two threads' speed-up assumed for the length of their first launch
 BACKOFF_S = (0.2, 3.2)  #: first and longest wait before two threads are tried again
-REFRESH_S = 2.0  #: with two threads, a one-thread launch this often keeps the comparison fresh
-FASTER = 0.95  #: two threads are kept while their step takes less than this share of one's
+REFRESH_S = 3.0  #: with two threads, a one-thread launch this often keeps the comparison fresh
+FASTER = 1.0  #: two threads are kept while their step is faster than one thread's
 BUSY_CORES = 0.5  #: other processes using more than this leave no core for a second thread
+LOAD_WINDOW_S = 0.2  #: the other processes' load is averaged over windows this long
+STALLS = 2  #: launches given up in a row on an otherwise idle machine before one thread is used
 
 
 def _cpu_busy_seconds() -> float | None:
@@ -54,23 +64,44 @@ def _own_cpu_seconds() -> float:
 
 @dataclass
 class CoreLoad:
-    """The cores other processes kept busy since the last reading (steal time included)."""
+    """The cores other processes keep busy (steal time included), over windows of at least
+    ``window_s`` (``/proc/stat`` counts in 10 ms ticks, so shorter windows are too coarse)."""
 
+    window_s: float = LOAD_WINDOW_S
     _last: tuple[float, float, float] | None = None
+    _value: float = 0.0
 
     def __post_init__(self) -> None:
-        self.others_busy_cores()
+        self._last = self._reading()
+
+    @staticmethod
+    def _reading() -> tuple[float, float, float] | None:
+        busy = _cpu_busy_seconds()
+        return None if busy is None else (time.perf_counter(), busy, _own_cpu_seconds())
 
     def others_busy_cores(self) -> float:
-        """Average cores busy with other processes since the last call (0 where unknown)."""
-        busy = _cpu_busy_seconds()
-        if busy is None:
+        """Average cores busy with other processes over the last full window (0 where
+        unknown); a window is closed, and the next begun, once ``window_s`` has passed."""
+        now = self._reading()
+        if now is None or self._last is None:
             return 0.0
-        now = (time.perf_counter(), busy, _own_cpu_seconds())
-        last, self._last = self._last, now
-        if last is None or now[0] - last[0] <= 0.0:
-            return 0.0
-        return max(0.0, ((now[1] - last[1]) - (now[2] - last[2])) / (now[0] - last[0]))
+        span = now[0] - self._last[0]
+        if span >= self.window_s:
+            self._value = max(0.0, ((now[1] - self._last[1]) - (now[2] - self._last[2])) / span)
+            self._last = now
+        return self._value
+
+
+_PROCESS_LOAD: CoreLoad | None = None
+
+
+def process_load() -> CoreLoad:
+    """The process's one ``CoreLoad``: its windows run on across runs, so a run started right
+    after another (a sweep, a script) knows the load from its first launch."""
+    global _PROCESS_LOAD
+    if _PROCESS_LOAD is None:
+        _PROCESS_LOAD = CoreLoad()
+    return _PROCESS_LOAD
 
 
 @dataclass
@@ -92,10 +123,11 @@ class ThreadChoice:
     backoff: float = BACKOFF_S[0]
     steps: dict = field(default_factory=lambda: {1: 0, 2: 0})  #: steps done on 1 and 2 threads
     yields: int = 0  #: launches two threads gave up (a partner thread lost its core)
+    stalls: int = 0  #: of them, in a row
 
     def __post_init__(self) -> None:
         if self.allowed and self.adaptive and self.load is None:
-            self.load = CoreLoad()
+            self.load = process_load()
 
     def launch(self, remaining: int) -> tuple[int, int]:
         """(threads, steps) of the next launch, at most ``remaining`` steps."""
@@ -113,7 +145,11 @@ class ThreadChoice:
             else:  # the other processes take a core: look again later
                 self.next_try = now + self.backoff
         per_step = self.step_s.get(threads, (None, 0.0))[0]
-        steps = FIRST_STEPS if per_step is None else max(FIRST_STEPS, int(LAUNCH_S / per_step))
+        one = self.step_s.get(1, (None, 0.0))[0]
+        if per_step is None and threads == 2 and one is not None:
+            per_step = one / SPEEDUP_GUESS
+        steps = FIRST_STEPS if per_step is None else max(FIRST_STEPS,
+                                                         int(LAUNCH_S[threads] / per_step))
         return threads, min(remaining, steps)
 
     def record(self, threads: int, steps: int, seconds: float, gave_up: bool) -> None:
@@ -123,10 +159,14 @@ class ThreadChoice:
         if not (self.allowed and self.adaptive):
             return
         now = self.clock()
+        busy = self.load.others_busy_cores() if self.load is not None else 0.0
         if gave_up:
             self.yields += 1
-            self._fall_back(now)
-            return
+            self.stalls += 1
+            if busy >= BUSY_CORES or self.stalls >= STALLS:
+                self._fall_back(now)  # another process holds a core: one thread, try later
+            return  # else a stall of an idle machine (the host's own work): two threads again
+        self.stalls = 0
         if steps > 0:
             self.step_s[threads] = (seconds / steps, now)
         one, two = self.step_s.get(1), self.step_s.get(2)
@@ -143,8 +183,6 @@ class ThreadChoice:
             self.backoff = min(2.0 * self.backoff, BACKOFF_S[1])
         self.mode = 1
         self.next_try = now + self.backoff
-        if self.load is not None:
-            self.load.others_busy_cores()  # the next look at the load covers the time from now
 
     def report(self) -> dict:
         """Steps done on one and on two threads, and the launches two threads gave up."""

@@ -3,7 +3,16 @@
 import os
 import time
 
-from taichi_ocl.threads import BACKOFF_S, BUSY_CORES, FIRST_STEPS, LAUNCH_S, REFRESH_S, CoreLoad, ThreadChoice
+from taichi_ocl.threads import (
+    BACKOFF_S,
+    BUSY_CORES,
+    FIRST_STEPS,
+    LAUNCH_S,
+    REFRESH_S,
+    STALLS,
+    CoreLoad,
+    ThreadChoice,
+)
 
 
 class Clock:
@@ -38,30 +47,49 @@ def run(choice, clock, per_step, launches, gave_up=lambda threads: False):
 def test_an_idle_machine_keeps_two_threads_and_checks_one_now_and_then():
     clock = Clock()
     choice = ThreadChoice(True, clock=clock, load=Load(0.0))
-    used = run(choice, clock, {1: 140e-6, 2: 95e-6}, 200)
+    used = run(choice, clock, {1: 140e-6, 2: 95e-6}, 200)  # about 40 s of stepping
     assert used[:2] == [2, 1]  # two tried first, one timed to compare
-    assert choice.mode == 2 and used.count(1) <= 2 + 200 * LAUNCH_S / REFRESH_S
+    assert choice.mode == 2 and used.count(1) <= 2 + 40 / REFRESH_S
     threads, steps = choice.launch(10**6)
-    assert threads == 2 and steps == int(LAUNCH_S / 95e-6)  # launches of about LAUNCH_S
+    assert threads == 2 and steps == int(LAUNCH_S[2] / 95e-6)  # launches of about LAUNCH_S
 
 
-def test_two_threads_slower_than_one_are_dropped():
+def test_two_threads_no_faster_than_one_are_dropped():
     clock = Clock()
     choice = ThreadChoice(True, clock=clock, load=Load(0.0))
-    used = run(choice, clock, {1: 100e-6, 2: 99e-6}, 100)  # not 5 % faster
+    used = run(choice, clock, {1: 100e-6, 2: 101e-6}, 100)
     assert choice.mode == 1 and used.count(2) < 10
 
 
-def test_a_launch_given_up_falls_back_and_tries_again_later_with_a_longer_backoff():
+def test_given_up_on_a_busy_machine_falls_back_and_tries_again_with_a_longer_backoff():
     clock = Clock()
-    choice = ThreadChoice(True, clock=clock, load=Load(0.0))
+    load = Load(0.0)
+    choice = ThreadChoice(True, clock=clock, load=load)
+    run(choice, clock, {1: 140e-6, 2: 95e-6}, 3)
+    assert choice.mode == 2
+    load.cores = 1.0  # a neighbour starts: the next launch gives up, one thread from there
+    used = run(choice, clock, {1: 140e-6, 2: 3e-3}, 1, gave_up=lambda t: t == 2)
+    assert used == [2] and choice.mode == 1 and choice.yields == 1
+    used = run(choice, clock, {1: 140e-6, 2: 3e-3}, 200, gave_up=lambda t: t == 2)
+    assert used == [1] * 200  # never tried while the neighbour keeps its core busy
+    load.cores = 0.0  # it stops; tries come back, fail (say the host is busy), back off
     used = run(choice, clock, {1: 140e-6, 2: 3e-3}, 300, gave_up=lambda t: t == 2)
-    assert choice.mode == 1 and choice.yields == used.count(2)
-    assert choice.backoff == BACKOFF_S[1]  # doubled up to the longest
-    # over the run (about 5.6 s of one-thread launches) the tries grow rare: 0.2, 0.4, ... 3.2 s
-    assert 4 <= used.count(2) <= 7
+    assert choice.backoff == BACKOFF_S[1] and 4 <= used.count(2) <= 2 * 8
     choice.record(2, 100, 100 * 95e-6, False)  # a try that succeeds resets the back-off
     assert choice.mode == 2 and choice.backoff == BACKOFF_S[0]
+
+
+def test_a_stall_of_an_idle_machine_keeps_two_threads():
+    """A launch given up while no other process is busy (the host's own work) is run again on
+    two threads; only STALLS in a row fall back."""
+    clock = Clock()
+    choice = ThreadChoice(True, clock=clock, load=Load(0.0))
+    run(choice, clock, {1: 140e-6, 2: 95e-6}, 3)
+    choice.record(2, 3, 0.01, True)
+    assert choice.mode == 2 and choice.launch(10**6)[0] == 2
+    for _ in range(STALLS - 1):
+        choice.record(2, 3, 0.01, True)
+    assert choice.mode == 1
 
 
 def test_no_second_thread_while_other_processes_keep_a_core_busy():
@@ -87,7 +115,7 @@ def test_core_load_does_not_count_our_own_work():
     """A busy loop of this process is not another process's load (Linux /proc/stat)."""
     load = CoreLoad()
     t0 = time.perf_counter()
-    while time.perf_counter() - t0 < 0.5:
+    while time.perf_counter() - t0 < 0.5:  # longer than a window
         pass
     busy = load.others_busy_cores()
     assert 0.0 <= busy <= (os.cpu_count() or 1) - 0.5  # our whole core is not in it

@@ -11,6 +11,8 @@ from ...banded import PAD
 from ...kinds import LaneSetting, Setting, Status, StepError, Switch
 from .layout import CPU_BLOCK, NCH
 
+SYNCS_PER_STEP = 6  #: barriers in a step of a split lane (``_run``)
+
 
 class Stepping:
     """Part of ``TaichiSolver`` (``solver``): the step as a recipe of named sub-steps inside one
@@ -112,8 +114,8 @@ class Stepping:
             polls = 0
             while ti.atomic_add(self.bar[0], 0) < target:
                 polls += 1
-                if polls == spin_yield:
-                    self.bar[1] = 1
+                if polls == spin_yield and count >= SYNCS_PER_STEP:  # (the first step: the
+                    self.bar[1] = 1  # partner thread's wake-up, 10-20 ms after a pause)
             out = count + 1
         return out
 
