@@ -35,7 +35,8 @@ class Binding:
         sol = model.case.run.solver
         self.split = split_step(self.lanes, sol.threads)
         self.thread_choice = ThreadChoice(self.split, sol.adaptive_threads)
-        self.spin_yield = SPIN_YIELD
+        # adaptive_threads = false: two threads whatever the waits (they never give up)
+        self.spin_yield = SPIN_YIELD if sol.adaptive_threads else 2**31 - 1
         if sig != self._catenary:  # a speed sweep, say, keeps the catenary's factor and columns
             self._bind_catenary(model)
             self._catenary = sig
