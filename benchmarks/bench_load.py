@@ -127,7 +127,8 @@ def whole_process(code: Path, n: int, tmp: Path) -> list[float]:
     for i in range(n):
         t0 = time.perf_counter()
         subprocess.run([sys.executable, "-c", "from taichi_ocl.cli import main; import sys; "
-                        "sys.exit(main(sys.argv[1:]))", "run", "-q", "-o", str(tmp / f"w{i}.h5")],
+                        "sys.exit(main(sys.argv[1:]))", "run", "-q", "-o",
+                        str(tmp / f"w{time.monotonic_ns()}.h5")],
                        env=child_env(code), check=True, stdout=subprocess.DEVNULL,
                        stderr=subprocess.DEVNULL, cwd=tmp)
         times.append(time.perf_counter() - t0)
