@@ -42,7 +42,10 @@ CHILD = r"""
 import json, sys, time
 from taichi_ocl import runtime
 from taichi_ocl.config import BUNDLED, load_case
-from taichi_ocl.simulate import simulate
+try:
+    from taichi_ocl.driver import simulate
+except ImportError:  # the code before the driver module had its name
+    from taichi_ocl.simulate import simulate
 from taichi_ocl.variants import with_values
 runtime.init()
 case = load_case(BUNDLED / sys.argv[1])
@@ -124,7 +127,7 @@ BUSY_PROCESSES = {"idle": 1, "idle-1thread": 1, "busy": 2, "pair": 2, "sweep": 3
 
 def whole_process(code: Path, n: int, tmp: Path) -> list[float]:
     times = []
-    for i in range(n):
+    for _ in range(n):
         t0 = time.perf_counter()
         subprocess.run([sys.executable, "-c", "from taichi_ocl.cli import main; import sys; "
                         "sys.exit(main(sys.argv[1:]))", "run", "-q", "-o",

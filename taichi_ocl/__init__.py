@@ -21,8 +21,6 @@ from __future__ import annotations
 
 import importlib
 import subprocess
-import sys
-import types
 from pathlib import Path
 from typing import Any
 
@@ -32,13 +30,13 @@ __version__ = "0.1.0"
 _API = {
     "load_case": "config", "build_case": "config", "Case": "config", "ConfigError": "config",
     "with_values": "variants",
-    "simulate_batch": "simulate", "Results": "simulate",
-    "SimulationError": "simulate",
+    "simulate": "driver", "simulate_batch": "driver", "Results": "driver",
+    "SimulationError": "driver",
     "read_results": "result_file",
     "ContactStatistics": "analysis",
 }
 
-__all__ = [*_API, "simulate", "code_version", "__version__"]
+__all__ = [*_API, "code_version", "__version__"]
 
 
 def __getattr__(name: str) -> Any:
@@ -54,23 +52,6 @@ def __dir__() -> list[str]:
     return sorted(set(globals()) | set(__all__))
 
 
-class _Package(types.ModuleType):
-    """``taichi_ocl.simulate`` is the function: the submodule of the same name, once imported,
-    is reached through ``sys.modules`` or ``from taichi_ocl.simulate import ...`` (the import
-    system's attempt to store it as the package attribute is ignored)."""
-
-    @property
-    def simulate(self):
-        from .simulate import simulate
-
-        return simulate
-
-    @simulate.setter
-    def simulate(self, _submodule) -> None:
-        pass
-
-
-sys.modules[__name__].__class__ = _Package
 
 
 def code_version() -> str:

@@ -95,9 +95,9 @@ def _inputs(config: Path, case) -> list[Path]:
 
 
 def _cmd_run(args) -> int:
+    from .driver import Interrupted, SimulationError, simulate, stop_on_signals
     from .output import check_output, inspect, is_finished, partial_path
     from .preflight import disk_warning
-    from .simulate import Interrupted, SimulationError, simulate, stop_on_signals
 
     if args.resume:
         if args.config or args.output:

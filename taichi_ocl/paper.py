@@ -34,7 +34,7 @@ DSA380 = (7.12, 6.0, 5.8, 9430.0, 14100.0, 0.1, 70.0)  # m_u, m_m, m_l, k_u, k_m
 
 
 def _simulate(case: Case):
-    from .simulate import simulate
+    from .driver import simulate
 
     return simulate(case)
 

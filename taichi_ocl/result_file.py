@@ -6,9 +6,9 @@ from pathlib import Path
 
 import h5py
 
+from .driver import Results
 from .model import build_model
 from .output import _SAMPLE_DATASETS, Writer
-from .simulate import Results
 
 
 def read_results(path: str | Path) -> Results:

@@ -184,9 +184,9 @@ def run_batch(base: str, changes: list[dict[str, Any]], outs: list[str], lanes: 
     kernel (at most ``lanes`` per kernel), each into its own file; finished files are skipped.
     Returns the summary rows in the order given."""
     from . import runtime
+    from .driver import simulate, simulate_batch
     from .model import build_model
     from .output import _json_default
-    from .simulate import simulate, simulate_batch
     from .taichi_solver import shared_signature
     from .variants import with_values
 

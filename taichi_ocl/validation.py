@@ -74,7 +74,7 @@ class SpeedResult:
 
 
 def _simulate(case: Case, output: Path | None = None):
-    from .simulate import simulate
+    from .driver import simulate
 
     return simulate(case, output=output)
 

@@ -25,10 +25,10 @@ def test_import_is_light():
     assert out.stdout.strip() == ""
 
 
-def test_simulate_is_the_function_once_its_module_is_imported():
-    import taichi_ocl.simulate  # noqa: F401  (the submodule of the same name)
+def test_simulate_is_the_function():
+    import taichi_ocl.driver  # noqa: F401  (the module that defines it)
 
-    assert callable(ocl.simulate) and ocl.simulate.__module__ == "taichi_ocl.simulate"
+    assert callable(ocl.simulate) and ocl.simulate.__module__ == "taichi_ocl.driver"
     assert "simulate" in dir(ocl) and "read_results" in ocl.__all__
 
 

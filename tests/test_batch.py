@@ -4,7 +4,7 @@ import h5py
 import numpy as np
 import pytest
 
-from taichi_ocl.simulate import simulate, simulate_batch
+from taichi_ocl.driver import simulate, simulate_batch
 
 from .cases import DSA380, EN_PANTOGRAPH, case, honam_line
 

@@ -2,8 +2,8 @@
 
 import numpy as np
 
+from taichi_ocl.driver import simulate
 from taichi_ocl.droppers import dropper_force, is_slack
-from taichi_ocl.simulate import simulate
 
 from .cases import case, honam_line
 

@@ -4,7 +4,7 @@
 import pytest
 
 from taichi_ocl.config import BUNDLED, load_case
-from taichi_ocl.simulate import simulate
+from taichi_ocl.driver import simulate
 from taichi_ocl.validation import RANGES
 
 

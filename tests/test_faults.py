@@ -21,8 +21,8 @@ import pytest
 
 from taichi_ocl import cli
 from taichi_ocl.config import load_case
+from taichi_ocl.driver import TaichiStepper, simulate
 from taichi_ocl.output import Writer
-from taichi_ocl.simulate import TaichiStepper, simulate
 
 from .test_resume import _interrupt_after, _same_files
 
@@ -256,7 +256,7 @@ def test_sigterm_stops_at_the_end_of_the_chunk_and_exits_143(finished, tmp_path,
     """The handler of this process: the chunk running when SIGTERM comes is finished, written
     and checkpointed, the file is marked, one line is printed; the resumed run is the
     uninterrupted one."""
-    original, calls = TaichiStepper.advance, []
+    original, calls = TaichiStepper.advance_lanes, []
 
     def advance(self, n):
         calls.append(n)
@@ -264,7 +264,7 @@ def test_sigterm_stops_at_the_end_of_the_chunk_and_exits_143(finished, tmp_path,
             os.kill(os.getpid(), signal.SIGTERM)
         return original(self, n)
 
-    monkeypatch.setattr(TaichiStepper, "advance", advance)
+    monkeypatch.setattr(TaichiStepper, "advance_lanes", advance)
     out = tmp_path / "part.h5"
     code, err = _cli(capsys, ["run", str(finished / "run.toml"), "-o", str(out), "-q"])
     assert code == 128 + signal.SIGTERM
@@ -295,13 +295,13 @@ def test_a_result_that_will_not_fit_on_the_disk_is_warned_before_the_run(tmp_pat
 # chunk start is announced on stderr ('step N')
 SLOW_CLI = textwrap.dedent("""
     import sys, time
-    from taichi_ocl import cli, simulate
-    advance = simulate.TaichiStepper.advance
+    from taichi_ocl import cli, driver
+    advance = driver.TaichiStepper.advance_lanes
     def slow(self, n):
-        print("step", self.step, file=sys.stderr, flush=True)
+        print("step", self.lane_step(0), file=sys.stderr, flush=True)
         time.sleep(0.03)
         return advance(self, n)
-    simulate.TaichiStepper.advance = slow
+    driver.TaichiStepper.advance_lanes = slow
     sys.exit(cli.main(sys.argv[1:]))
 """)
 

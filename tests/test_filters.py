@@ -47,7 +47,7 @@ def test_bad_filters_and_short_signals_are_refused():
 
 def test_a_run_does_not_import_scipy_signal():
     """Its import costs about 0.45 s of every run's start-up (see ``filters``)."""
-    code = ("import sys, taichi_ocl.cli, taichi_ocl.simulate, taichi_ocl.taichi_solver, "
+    code = ("import sys, taichi_ocl.cli, taichi_ocl.driver, taichi_ocl.taichi_solver, "
             "taichi_ocl.output; print(sorted(m for m in ('scipy.signal', 'scipy.stats', "
             "'matplotlib') if m in sys.modules))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)

@@ -3,9 +3,9 @@
 import numpy as np
 
 from taichi_ocl.config import LoadConfig
+from taichi_ocl.driver import _check
 from taichi_ocl.kinds import MAX_ACTIVE, LoadKind, StepError
 from taichi_ocl.model import LOAD_KINDS, build_model, load_time_function
-from taichi_ocl.simulate import _check
 
 from .cases import DSA380, case, honam_line
 

@@ -4,8 +4,8 @@ import numpy as np
 import pytest
 
 from taichi_ocl.config import ConfigError, build_case
+from taichi_ocl.driver import simulate
 from taichi_ocl.model import build_model
-from taichi_ocl.simulate import simulate
 from taichi_ocl.taichi_solver import make_solver
 
 from .cases import DSA380, EN_PANTOGRAPH, case, honam_line, sectioned_line

@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 
 from taichi_ocl import cli
+from taichi_ocl.driver import simulate
 from taichi_ocl.output import read
-from taichi_ocl.simulate import simulate
 
 from .cases import DSA380, case, honam_line
 
@@ -81,7 +81,7 @@ def test_cli_reports_configuration_errors(tmp_path, capsys):
 
 
 def test_numerical_trouble_stops_with_a_message_and_keeps_the_file(taichi, tmp_path):
-    from taichi_ocl.simulate import SimulationError
+    from taichi_ocl.driver import SimulationError
 
     run = dict(RUN, solver={"max_iterations": 1, "steps_per_launch": 50}, duration_s=0.5,
                train={"speed_km_h": 160.0, "start_position_m": 30.0,
@@ -97,7 +97,7 @@ def test_numerical_trouble_stops_with_a_message_and_keeps_the_file(taichi, tmp_p
 
 
 def test_divergence_names_time_and_position(taichi, tmp_path):
-    from taichi_ocl.simulate import SimulationError
+    from taichi_ocl.driver import SimulationError
 
     run = dict(RUN, loads=[{"target": "contact", "x_m": 50.0, "amplitude_N": float("inf"),
                             "kind": "step", "start_s": 0.1}])

@@ -4,9 +4,9 @@ import numpy as np
 import pytest
 
 from taichi_ocl.config import PantographConfig, from_table
+from taichi_ocl.driver import simulate
 from taichi_ocl.pantograph import build_pantograph, receptance, receptance_eq19, static_displacements
 from taichi_ocl.paper import simulated_receptance
-from taichi_ocl.simulate import simulate
 
 from .cases import DSA380, EN_PANTOGRAPH, beam_line, case
 

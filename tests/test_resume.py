@@ -12,8 +12,8 @@ import numpy as np
 import pytest
 
 from taichi_ocl import cli
+from taichi_ocl.driver import TaichiStepper, simulate
 from taichi_ocl.output import InputError, read
-from taichi_ocl.simulate import TaichiStepper, simulate
 
 from .cases import DSA380, case, honam_line, sectioned_line
 
@@ -25,7 +25,7 @@ RUN = {"name": "resume test", "duration_s": 0.6,
 
 
 def _interrupt_after(monkeypatch, n_calls):
-    original = TaichiStepper.advance
+    original = TaichiStepper.advance_lanes
     calls = {"n": 0}
 
     def flaky(self, n):
@@ -34,7 +34,7 @@ def _interrupt_after(monkeypatch, n_calls):
             raise KeyboardInterrupt
         return original(self, n)
 
-    monkeypatch.setattr(TaichiStepper, "advance", flaky)
+    monkeypatch.setattr(TaichiStepper, "advance_lanes", flaky)
     return original
 
 
@@ -53,7 +53,7 @@ def _full_and_interrupted(tmp_path, monkeypatch, n_chunks, c=None):
     original = _interrupt_after(monkeypatch, n_chunks)
     with pytest.raises(KeyboardInterrupt):
         simulate(c, output=tmp_path / "part.h5")
-    monkeypatch.setattr(TaichiStepper, "advance", original)
+    monkeypatch.setattr(TaichiStepper, "advance_lanes", original)
 
 
 def test_interrupted_run_resumes_bit_for_bit(taichi, tmp_path, monkeypatch):
@@ -106,7 +106,7 @@ def test_resume_of_a_complete_run_is_refused(taichi, tmp_path):
 def test_killed_run_leaves_a_valid_file(tmp_path):
     out = tmp_path / "killed.h5"
     script = textwrap.dedent(f"""
-        from taichi_ocl.simulate import simulate
+        from taichi_ocl.driver import simulate
         from tests.cases import DSA380, case, honam_line
         run = {{"duration_s": 60.0, "train": {{"speed_km_h": 0.0, "start_position_m": 60.0}},
                "solver": {{"steps_per_launch": 200}}}}

@@ -6,8 +6,8 @@ import scipy.sparse as sp
 
 from taichi_ocl import banded, runtime
 from taichi_ocl.banded import HB, PAD, W
+from taichi_ocl.driver import simulate
 from taichi_ocl.model import build_model
-from taichi_ocl.simulate import simulate
 from taichi_ocl.solvers.fast import binding
 from taichi_ocl.taichi_solver import make_solver
 from taichi_ocl.threads import ThreadChoice

@@ -12,8 +12,8 @@ import pytest
 
 from taichi_ocl import cli
 from taichi_ocl.config import BUNDLED, find_run_file
+from taichi_ocl.driver import simulate
 from taichi_ocl.paper import summary
-from taichi_ocl.simulate import simulate
 from taichi_ocl.sweep import Sweep, _plots, _y_limits, scenario_names
 
 from .cases import DSA380, case, honam_line

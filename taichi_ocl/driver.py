@@ -7,6 +7,7 @@ import signal
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Protocol
 
 import numpy as np
 
@@ -257,9 +258,11 @@ def simulate(case: Case | Model | str | Path, *, output: str | Path | None = Non
     message, complete = "stopped by an unexpected error", False
     timing = {"stepping": 0.0}
     try:
-        stepper = (TaichiStepper if backend == "taichi" else ReferenceStepper)(model, chunk, state)
-        message = _run(model, stepper, rec, writer, bar, timing, stop)
-        complete = not message
+        stepper = (TaichiStepper if backend == "taichi" else ReferenceStepper)(
+            [model], chunk, None if state is None else [state])
+        lane = _Lane(model, writer, rec)
+        _run(stepper, [lane], bar, timing, stop)
+        message, complete = lane.message, not lane.message
         rec.extras.update(stepper.report())
     except KeyboardInterrupt as exc:
         name = exc.signal_name if isinstance(exc, Interrupted) else "SIGINT"
@@ -354,9 +357,8 @@ def simulate_batch(cases: list[Case | Model | str | Path], *,
     """
     import time
 
-    from . import runtime
     from .output import Writer
-    from .taichi_solver import make_solver, shared_signature
+    from .taichi_solver import shared_signature
 
     models = [c if isinstance(c, Model) else build_model(load_case(c) if isinstance(c, (str, Path))
                                                           else c) for c in cases]
@@ -379,39 +381,12 @@ def simulate_batch(cases: list[Case | Model | str | Path], *,
              for m, o in zip(models, outputs, strict=True)]
     bar = _progress(sum(m.n_steps for m in models), progress)
     t0 = time.perf_counter()
-    stepping = 0.0
+    timing = {"stepping": 0.0}
     try:
-        runtime.init()
-        solver = make_solver(models, chunk)
-        solver.advance_lanes(0)  # compiles the step kernel outside the timed stepping
-        for lane, (r, f) in zip(lanes, solver.initial_samples(), strict=True):
-            lane.rec.add(r, f)
-            if lane.writer is not None:
-                lane.writer.append(r, f)
-        while any(not ln.message and solver.lane_step(i) < ln.model.n_steps
-                  for i, ln in enumerate(lanes)):
-            first = [solver.lane_step(i) for i in range(len(lanes))]
-            n = min(chunk_end(first[i], chunk, ln.model.n_steps, ln.every) - first[i]
-                    for i, ln in enumerate(lanes)
-                    if not ln.message and first[i] < ln.model.n_steps)
-            t1 = time.perf_counter()
-            chunks = solver.advance_lanes(n)
-            stepping += time.perf_counter() - t1
-            for i, (lane, (r, f)) in enumerate(zip(lanes, chunks, strict=True)):
-                if lane.message or (len(f) == 0 and len(r) == 0):
-                    continue
-                lane.rec.add(r, f)
-                if bar is not None:
-                    bar.update(len(f))
-                lane.message = _check(lane.model, solver.lane_error(i), r, f, first[i])
-                if lane.message:
-                    solver.stop_lane(i)
-                step = solver.lane_step(i)
-                if lane.writer is not None:
-                    lane.writer.append(r, f)
-                    if lane.every and not lane.message and (
-                            step % lane.every == 0 or step == lane.model.n_steps):
-                        lane.writer.checkpoint(solver.state(i))
+        stepper = TaichiStepper(models, chunk, None)
+        _run(stepper, lanes, bar, timing)
+        for i, lane in enumerate(lanes):
+            lane.rec.extras.update(stepper.report(i))
     except BaseException:
         for lane in lanes:
             lane.message = lane.message or "interrupted"
@@ -420,107 +395,145 @@ def simulate_batch(cases: list[Case | Model | str | Path], *,
         wall = time.perf_counter() - t0
         if bar is not None:
             bar.close()
-        results = [_finish(ln.rec, not ln.message, ln.message, wall, stepping, ln.writer)
-                   for ln in lanes]
+        results = [_finish(ln.rec, not ln.message, ln.message, wall, timing["stepping"],
+                           ln.writer) for ln in lanes]
     for r in results:
         if not r.complete:
             log.error("%s: %s", r.model.case.source, r.message)
     return results
 
 
-def _run(model: Model, stepper, rec: _Recorder, writer, bar, timing: dict,
-         stop: StopRequest | None = None) -> str:
-    """The chunk loop shared by both backends: advance, stream, checkpoint, check. Chunks end
-    at checkpoint times, so checkpoints follow output.checkpoint_interval_s exactly."""
+class Stepper(Protocol):
+    """What the chunk loop asks of a stepper of one lane or many: ``TaichiStepper`` (the fast
+    kernel, any number of lanes) and ``ReferenceStepper`` (the plain scipy path, one lane)."""
+
+    chunk: int  #: most steps one call advances
+
+    def lane_step(self, lane: int) -> int: ...
+
+    def lane_error(self, lane: int) -> tuple[StepError, int]: ...
+
+    def stop_lane(self, lane: int) -> None: ...
+
+    def initial_samples(self) -> list[tuple[np.ndarray, np.ndarray]]: ...
+
+    def advance_lanes(self, n: int) -> list[tuple[np.ndarray, np.ndarray]]: ...
+
+    def state(self, lane: int = 0) -> State: ...
+
+    def report(self, lane: int = 0) -> dict: ...
+
+
+def _run(stepper: Stepper, lanes: list[_Lane], bar, timing: dict,
+         stop: StopRequest | None = None) -> None:
+    """The one chunk loop, for one lane and for many, on either stepper: advance, stream,
+    checkpoint, check. A lane in trouble stops alone (its ``message`` says why). Chunks end at
+    every lane's checkpoint times, so checkpoints follow output.checkpoint_interval_s exactly."""
     import time
 
-    if stepper.step == 0:
-        r, f = stepper.initial_sample()
-        rec.add(r, f)
-        if writer is not None:
-            writer.append(r, f)
-    every = checkpoint_every(model)
-    while stepper.step < model.n_steps:
+    if any(stepper.lane_step(i) == 0 for i in range(len(lanes))):
+        for i, (lane, (r, f)) in enumerate(zip(lanes, stepper.initial_samples(), strict=True)):
+            if stepper.lane_step(i) == 0:
+                lane.rec.add(r, f)
+                if lane.writer is not None:
+                    lane.writer.append(r, f)
+
+    def running(i: int) -> bool:
+        return not lanes[i].message and stepper.lane_step(i) < lanes[i].model.n_steps
+
+    while any(running(i) for i in range(len(lanes))):
         if stop is not None and stop.signum:
             raise Interrupted(stop.signum)
-        first = stepper.step
-        n = chunk_end(first, stepper.chunk, model.n_steps, every) - first
+        first = [stepper.lane_step(i) for i in range(len(lanes))]
+        n = min(chunk_end(first[i], stepper.chunk, ln.model.n_steps, ln.every) - first[i]
+                for i, ln in enumerate(lanes) if running(i))
         t0 = time.perf_counter()
-        r, f = stepper.advance(n)
+        chunks = stepper.advance_lanes(n)
         timing["stepping"] += time.perf_counter() - t0
-        rec.add(r, f)
-        if bar is not None:
-            bar.update(len(f))
-        message = _check(model, stepper.error, r, f, first)
-        if writer is not None:
-            writer.append(r, f)
-            if every and not message and (stepper.step % every == 0
-                                          or stepper.step == model.n_steps):
-                writer.checkpoint(stepper.state())
-        if message:
-            return message
-    return ""
+        for i, (lane, (r, f)) in enumerate(zip(lanes, chunks, strict=True)):
+            if lane.message or (len(f) == 0 and len(r) == 0):
+                continue
+            lane.rec.add(r, f)
+            if bar is not None:
+                bar.update(len(f))
+            lane.message = _check(lane.model, stepper.lane_error(i), r, f, first[i])
+            if lane.message:
+                stepper.stop_lane(i)
+            step = stepper.lane_step(i)
+            if lane.writer is not None:
+                lane.writer.append(r, f)
+                if lane.every and not lane.message and (
+                        step % lane.every == 0 or step == lane.model.n_steps):
+                    lane.writer.checkpoint(stepper.state(i))
 
 
 class TaichiStepper:
-    """The fast path behind the common stepper interface."""
+    """The fast path, for one lane or a batch of lanes that share the catenary."""
 
-    def __init__(self, model: Model, chunk: int, state: State | None):
+    def __init__(self, models: list[Model], chunk: int, states: list[State] | None):
         from . import runtime
         from .taichi_solver import make_solver
 
         runtime.init()
-        self.solver = make_solver(model, chunk, state)
-        self.solver.advance(0)  # compiles the step kernel outside the timed stepping
+        self.solver = make_solver(models, chunk, states)
+        self.solver.advance_lanes(0)  # compiles the step kernel outside the timed stepping
         self.chunk = chunk
 
-    @property
-    def step(self) -> int:
-        return self.solver.step_index
+    def lane_step(self, lane: int) -> int:
+        return self.solver.lane_step(lane)
 
-    @property
-    def error(self) -> tuple[StepError, int]:
-        return self.solver.error
+    def lane_error(self, lane: int) -> tuple[StepError, int]:
+        return self.solver.lane_error(lane)
 
-    def initial_sample(self):
-        return self.solver.initial_sample()
+    def stop_lane(self, lane: int) -> None:
+        self.solver.stop_lane(lane)
 
-    def advance(self, n: int):
-        return self.solver.advance(n)
+    def initial_samples(self):
+        return self.solver.initial_samples()
 
-    def state(self) -> State:
-        return self.solver.state()
+    def advance_lanes(self, n: int):
+        return self.solver.advance_lanes(n)
 
-    def report(self) -> dict:
-        """How the sections were scheduled (frozen sections, section-steps and row-steps done), how many
-        threads the step could use, how many steps ran on one and on two (``threads`` module) and
-        how many sections read an identical one's matrices."""
-        return {"frozen_sections": self.solver.frozen_sections(),
-                "section_steps": self.solver.section_steps(),
-                "row_steps": self.solver.row_steps(),
+    def state(self, lane: int = 0) -> State:
+        return self.solver.state(lane)
+
+    def report(self, lane: int = 0) -> dict:
+        """How the sections were scheduled (frozen sections, section-steps and row-steps done),
+        how many threads the step could use, how many steps ran on one and on two (``threads``
+        module) and how many sections read an identical one's matrices."""
+        return {"frozen_sections": self.solver.frozen_sections(lane),
+                "section_steps": self.solver.section_steps(lane),
+                "row_steps": self.solver.row_steps(lane),
                 "threads": 2 if self.solver.split else 1,
                 **self.solver.thread_choice.report(),
                 "shared_sections": self.solver.shared_sections}
 
 
 class ReferenceStepper:
-    """The plain scipy path behind the common stepper interface."""
+    """The plain scipy path: one lane."""
 
-    def __init__(self, model: Model, chunk: int, state: State | None):
-        self.model, self.chunk = model, chunk
-        self._state = reference.initial_state(model) if state is None else state
-        self.error = (StepError.NONE, -1)
+    def __init__(self, models: list[Model], chunk: int, states: list[State] | None):
+        if len(models) != 1:
+            raise ValueError("the reference stepper runs one case at a time")
+        self.model, self.chunk = models[0], chunk
+        self._state = reference.initial_state(self.model) if states is None else states[0]
+        self._error = (StepError.NONE, -1)
 
-    @property
-    def step(self) -> int:
+    def lane_step(self, lane: int = 0) -> int:
         return self._state.step
 
-    def initial_sample(self):
-        m, s = self.model, self._state
-        return (sample_row(m, s)[None],
-                reference.contact_forces(m, s.v, s.flags, s.step * m.hht.dt)[None])
+    def lane_error(self, lane: int = 0) -> tuple[StepError, int]:
+        return self._error
 
-    def advance(self, n: int):
+    def stop_lane(self, lane: int = 0) -> None:
+        self._error = (StepError.STOPPED, self._state.step)
+
+    def initial_samples(self):
+        m, s = self.model, self._state
+        return [(sample_row(m, s)[None],
+                 reference.contact_forces(m, s.v, s.flags, s.step * m.hht.dt)[None])]
+
+    def advance_lanes(self, n: int):
         m = self.model
         rows, forces = [], []
         for _ in range(n):
@@ -530,13 +543,13 @@ class ReferenceStepper:
             if s.step % m.sample_every == 0:
                 rows.append(sample_row(m, s))
         width = sum(sample_columns(m).values())
-        return (np.array(rows).reshape(len(rows), width),
-                np.array(forces).reshape(len(forces), m.n_pantographs))
+        return [(np.array(rows).reshape(len(rows), width),
+                 np.array(forces).reshape(len(forces), m.n_pantographs))]
 
-    def state(self) -> State:
+    def state(self, lane: int = 0) -> State:
         return self._state
 
-    def report(self) -> dict:
+    def report(self, lane: int = 0) -> dict:
         n = len(self.model.sections)
         return {"frozen_sections": {}, "section_steps": n * self._state.step,
                 "row_steps": float(self.model.n_catenary * self._state.step), "threads": 1,
