@@ -137,8 +137,9 @@ class Results:
             mask[supports] = True
             sup_x = np.where(mask, sup_x, np.nan)
         out = []
+        positions = m.pantograph_positions(t)
         for p in range(m.n_pantographs):
-            pos = m.panto_x0[p] + m.panto_speed[p] * t
+            pos = positions[:, p]
             out.append(contact_statistics(pos, self.step_contact_force[:, p], 1.0 / m.hht.dt,
                                           section or m.section, an.filter_cutoff_Hz, sup_x,
                                           uplift, m.panto_speed[p] * 3.6, an.supply))
@@ -567,7 +568,7 @@ def _check(model: Model, error: tuple[StepError, int], rows: np.ndarray, forces:
                 f"in all) at t = {step * model.hht.dt:.4f} s; run with --backend reference")
     if code == StepError.NOT_SETTLED:
         t = step * model.hht.dt
-        x = model.start_position + model.speed * t
+        x = model.pantograph_positions(t)[0]
         return (f"dropper/contact states did not settle within {model.max_iterations} iterations "
                 f"at t = {t:.4f} s, leading pantograph at x = {x:.2f} m; reduce the time step")
     if code == StepError.UNSTEPPED_CONTACT:
@@ -578,7 +579,7 @@ def _check(model: Model, error: tuple[StepError, int], rows: np.ndarray, forces:
         bad = np.flatnonzero(~np.all(np.isfinite(forces), axis=1))
         step = first_step + (int(bad[0]) + 1 if len(bad) else len(forces))
         t = step * model.hht.dt
-        x = model.start_position + model.speed * t
+        x = model.pantograph_positions(t)[0]
         return (f"the solution diverged (NaN or overflow) by t = {t:.4f} s, leading pantograph "
                 f"at x = {x:.2f} m; check the loads, stiffnesses and the time step")
     return ""

@@ -48,7 +48,7 @@ def export_csv(path: str | Path, out_dir: str | Path | None = None) -> list[Path
     for p in range(m.n_pantographs):
         header += [f"p{p} position [m]", f"p{p} contact force [N]",
                    f"p{p} contact force 0-{m.case.run.analysis.filter_cutoff_Hz:g} Hz [N]"]
-        cols += [m.panto_x0[p] + m.panto_speed[p] * r.step_time, r.step_contact_force[:, p],
+        cols += [m.pantograph_positions(r.step_time)[:, p], r.step_contact_force[:, p],
                  filtered[:, p]]
     written.append(_write(out_dir / f"{path.stem}_contact_force.csv", header, cols))
 

@@ -154,8 +154,10 @@ class Model(_LineGeometry):
     def length(self) -> float:
         return float(self.sections[-1].x1)
 
-    def pantograph_positions(self, t: float) -> np.ndarray:
-        return self.panto_x0 + self.panto_speed * t
+    def pantograph_positions(self, t) -> np.ndarray:
+        """Where every pantograph is at time t (s): (P,) for a time, (n, P) for n times. The
+        kernel's twin is ``Channels._x_of``."""
+        return self.panto_x0 + self.panto_speed * np.asarray(t, dtype=float)[..., None]
 
     def full_mass(self) -> sp.csr_matrix:
         blocks = [self.mass] + [sp.csr_matrix(p.mass) for p in self.pantographs]

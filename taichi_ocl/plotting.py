@@ -30,7 +30,7 @@ def pyplot():
 def positions(results, p: int) -> np.ndarray:
     """Position of pantograph ``p`` at every time step (m)."""
     m = results.model
-    return m.panto_x0[p] + m.panto_speed[p] * results.step_time
+    return m.pantograph_positions(results.step_time)[:, p]
 
 
 def support_positions(results) -> np.ndarray:
