@@ -1,0 +1,108 @@
+"""The seed paper's studies (Cho 2008), each reproduced by one function.
+
+``taichi-ocl paper FIGURE`` (or ``all``) writes ``reports/paper/<figure>.png`` and
+``<figure>.json`` (the numbers behind the plot). Each study function returns that dict of
+numbers, so the tests check the same computation the report shows.
+
+The seed does not publish its Korean tilting pantograph: the studies on the Honam line use
+the DSA380 3-mass pantograph (docs/provenance.md) instead, so forces and displacements are
+compared by trend and feature (peak positions, slack intervals, orderings), not by value.
+
+One module per topic: ``waves``, ``moving_mass``, ``pantograph``, ``catenary``,
+``reflection``, ``stop_bands``; what they share is in ``common``.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+
+from .catenary import fig8, fig11, fig12, fig13, fig14, fig16, static_uplift
+from .common import BEAM_EI, BEAM_RHO, BEAM_T, DSA380, L1, L2, L3, NO_DAMPING, beam_line, honam_case
+from .moving_mass import MOVING_MASS, fig6, moving_mass_run, reflection_peaks
+from .pantograph import fig7, simulated_receptance
+from .reflection import eq20, fig15, reflection_coefficient, table4
+from .stop_bands import bloch_bands, fig10, in_pass_band
+from .waves import (
+    fig4,
+    front_speed,
+    modal_acceleration,
+    onset,
+    phase_speed,
+    step_load_run,
+    stft_magnitude,
+    table3,
+    wave_train,
+)
+
+log = logging.getLogger(__name__)
+
+__all__ = [
+    "BEAM_EI", "BEAM_RHO", "BEAM_T", "DSA380", "L1", "L2", "L3", "MOVING_MASS", "NO_DAMPING",
+    "STUDIES", "beam_line", "bloch_bands", "eq20", "fig10", "fig11", "fig12", "fig13", "fig14",
+    "fig15", "fig16", "fig4", "fig6", "fig7", "fig8", "front_speed", "honam_case",
+    "in_pass_band", "modal_acceleration", "moving_mass_run", "onset", "phase_speed",
+    "reflection_coefficient", "reflection_peaks", "reproduce", "simulated_receptance",
+    "static_uplift", "step_load_run", "stft_magnitude", "summary", "table3", "table4",
+    "wave_train"
+]
+
+
+STUDIES: dict[str, Callable[[Path | None], dict]] = {
+    "fig4": fig4, "table3": table3, "fig6": fig6, "fig7": fig7, "fig8": fig8, "fig10": fig10, "fig11": fig11,
+    "fig12": fig12, "fig13": fig13, "fig14": fig14, "table4": table4, "fig15": fig15,
+    "fig16": fig16,
+}
+
+
+def _finite(obj):
+    """Plain JSON: numpy scalars to floats, NaN (not measurable) to null."""
+    if isinstance(obj, dict):
+        return {str(k): _finite(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_finite(v) for v in obj]
+    if isinstance(obj, (float, np.floating)):
+        return None if not np.isfinite(obj) else float(obj)
+    if isinstance(obj, np.integer):
+        return int(obj)
+    return obj
+
+
+def _brief(value, depth: int = 0) -> str:
+    """A number, a short list or a nested dict, readable in a terminal."""
+    if isinstance(value, dict):
+        pad = "  " * (depth + 1)
+        return "".join(f"\n{pad}{k}:{'' if isinstance(v, dict) else ' '}{_brief(v, depth + 1)}"
+                       for k, v in value.items())
+    if isinstance(value, (list, tuple)):
+        if len(value) <= 6 and all(not isinstance(v, (list, dict)) for v in value):
+            return "[" + ", ".join(_brief(v) for v in value) + "]"
+        return f"{len(value)} values (in the JSON)"
+    if isinstance(value, (float, np.floating)):
+        return f"{value:.4g}"
+    return str(value)
+
+
+def summary(name: str, numbers: dict) -> str:
+    """The numbers of a study as indented lines (the JSON holds them in full)."""
+    return f"{name}:{_brief(numbers)}"
+
+
+def reproduce(name: str, out_dir: str | Path = "reports/paper") -> dict:
+    """Run one study (or 'all'), write its PNG and JSON; returns the numbers."""
+    out = Path(out_dir)
+    names = list(STUDIES) if name == "all" else [name]
+    result = {}
+    for n in names:
+        if n not in STUDIES:
+            raise KeyError(f"unknown study '{n}'; choose one of {', '.join(STUDIES)} or 'all'")
+        log.info("study %s", n)
+        nums = STUDIES[n](out)
+        out.mkdir(parents=True, exist_ok=True)
+        (out / f"{n}.json").write_text(json.dumps(_finite(nums), indent=2))
+        result[n] = nums
+    return result

@@ -1,0 +1,222 @@
+"""The catenary's response: slack droppers (Fig. 8), sag (Fig. 11), several pantographs
+(Fig. 12, 13), static uplift (Fig. 14), strain (Fig. 16)."""
+
+from __future__ import annotations
+
+import logging
+from pathlib import Path
+
+import numpy as np
+
+from ..analysis import lowpass
+from ..config import build_case
+from ..variants import with_values
+from .common import (
+    HONAM_SPAN,
+    MID_SPAN_START,
+    _fixed_unit,
+    _intervals,
+    _pyplot,
+    _save,
+    _simulate,
+    _strip,
+    honam_case,
+)
+
+log = logging.getLogger(__name__)
+
+
+def fig8(out: Path | None = None) -> dict:
+    """Force on the dropper next to a support during a passage at 160 km/h (Honam, DSA380)."""
+    index = int(MID_SPAN_START / HONAM_SPAN) * 10  # first dropper of the studied span, 2.5 m
+    case = with_values(honam_case(160.0), {"run.output": {"every_step": True,
+                                                          "droppers": [index]}})
+    r = _simulate(case)
+    t, f = r.samples["time"], r.samples["dropper_force"][:, 0]
+    slack = r.samples["dropper_slack"][:, 0] > 0
+    x_drop = MID_SPAN_START + 2.5
+    t_pass = (x_drop - r.model.start_position) / r.model.speed
+    spans = _intervals(slack, t)
+    after = t > (spans[0][1] if spans else t_pass)
+    nums = {"dropper_x_m": x_drop, "static_force_N": float(r.model.dropper_f0[index]),
+            "passage_time_s": t_pass, "slack_intervals_s": spans,
+            "min_force_N": float(f.min()), "peak_after_retension_N": float(f[after].max())
+            if np.any(after) else float("nan")}
+    if out is not None:
+        plt = _pyplot()
+        fig, ax = plt.subplots(figsize=(8, 3.5))
+        w = np.abs(t - t_pass) < 0.6
+        ax.plot(t[w] - t_pass, f[w], "k", lw=0.8)
+        ax.set(xlabel="time from passage (s)", ylabel="dropper force (N)",
+               title=f"Fig. 8: dropper at {x_drop:g} m (next to the support), 160 km/h")
+        for a, b in spans:
+            ax.axvspan(a - t_pass, b - t_pass, color="r", alpha=0.15)
+        _save(fig, out, "fig8")
+    return nums
+
+
+def fig11(out: Path | None = None) -> dict:
+    """CW displacement at a registration arm at 160 km/h for sag-to-span 1:2000 and 1:20 000."""
+    nums, hist = {}, {}
+    for ratio, tag in ((0.0005, "1:2000"), (0.00005, "1:20000")):
+        r = _simulate(honam_case(160.0, **{"line.presag_ratio": ratio}))
+        sx = r.model.stations.x[r.model.support_cw // 4]
+        col = int(np.argmin(np.abs(sx - MID_SPAN_START)))
+        up = r.samples["support_uplift"][:, col]
+        nums[tag] = {"support_x_m": float(sx[col]), "max_uplift_mm": float(up.max() * 1e3)}
+        hist[tag] = (r.samples["time"], up)
+    if out is not None:
+        plt = _pyplot()
+        fig, ax = plt.subplots(figsize=(8, 3.5))
+        for tag, (t, up) in hist.items():
+            ax.plot(t, up * 1e3, lw=0.9, label=f"sag-to-span {tag}")
+        ax.set(xlabel="time (s)", ylabel="uplift (mm)",
+               title=f"Fig. 11: registration arm at {MID_SPAN_START:g} m, 160 km/h")
+        ax.legend(fontsize=8)
+        _save(fig, out, "fig11")
+    return nums
+
+
+def static_uplift(model, x: float, force: float, max_iter: int = 50) -> float:
+    """Static CW uplift under an upward force at x, droppers allowed to go slack (m)."""
+    import scipy.sparse.linalg as spla
+
+    from ..reference import contact_point, tangent
+    from ..state import Flags
+
+    cp = contact_point(model, x, model.service_section(x))
+    f_ext = np.zeros(model.n_total)
+    f_ext[cp.dofs] = force * cp.shape
+    w = np.zeros((model.n_total, model.n_droppers))
+    w[model.dropper_mw, np.arange(model.n_droppers)] = 1.0
+    w[model.dropper_cw, np.arange(model.n_droppers)] = -1.0
+    slack = np.zeros(model.n_droppers, dtype=bool)
+    for _ in range(max_iter):
+        flags = Flags(slack, np.zeros((0, 2), dtype=bool), np.zeros(0, dtype=bool))
+        k, _ = tangent(model, flags, 0.0)
+        k = k + _fixed_unit(model)
+        u = spla.spsolve(k.tocsc(), f_ext + w[:, slack] @ model.dropper_f0[slack])
+        new = model.dropper_f0 + model.dropper_kd * (w.T @ u) < 0.0
+        if np.array_equal(new, slack):
+            return float(cp.shape @ u[cp.dofs])
+        slack = new
+    raise RuntimeError(f"static dropper states did not settle at x = {x} m")
+
+
+def fig14(out: Path | None = None) -> dict:
+    """Static stiffness along a span for uplift 50, 100, 170 N, droppers slackening."""
+    from ..model import build_model
+
+    base = honam_case(160.0)
+    case = build_case({"duration_s": 0.1}, _strip(base.line), source=base.source)
+    model = build_model(case)
+    xs = MID_SPAN_START + np.arange(0.0, HONAM_SPAN + 0.01, 0.5)
+    nums, curves = {}, {}
+    for force in (50.0, 100.0, 170.0):
+        k = np.array([force / static_uplift(model, x, force) for x in xs])
+        curves[force] = k
+        nums[f"{force:g}N"] = {"min_N_m": float(k.min()), "max_N_m": float(k.max()),
+                               "mean_N_m": float(k.mean()),
+                               "variation": float((k.max() - k.min()) / (k.max() + k.min()))}
+    if out is not None:
+        plt = _pyplot()
+        fig, ax = plt.subplots(figsize=(8, 3.5))
+        for force, style in ((170.0, "-"), (100.0, "--"), (50.0, ":")):
+            ax.plot(xs - MID_SPAN_START, curves[force], style, label=f"{force:g} N")
+        ax.set(xlabel="position in span (m)", ylabel="static stiffness (N/m)",
+               title="Fig. 14: stiffness along a span (slackening droppers)")
+        ax.legend(fontsize=8)
+        _save(fig, out, "fig14")
+    return nums
+
+
+def fig16(out: Path | None = None) -> dict:
+    """Upper-surface CW strain at mid-dropper and at the dropper next to the bracket, 198 km/h."""
+    points = {"mid_dropper": MID_SPAN_START + 25.0, "dropper_next_to_bracket": MID_SPAN_START + 2.5}
+    case = honam_case(198.0, 100.0, **{"run.output": {
+        "every_step": True, "strain_points_m": list(points.values())}})
+    r = _simulate(case)
+    pos = r.samples["position"][:, 0]
+    nums, hist = {}, {}
+    for i, (name, x) in enumerate(points.items()):
+        eps = r.samples["strain"][:, i]
+        before = (pos > x - 5.0) & (pos < x - 0.5)
+        at = np.abs(pos - x) < 0.5
+        nums[name] = {"x_m": x, "min_before_passage": float(eps[before].min()),
+                      "max_at_passage": float(eps[at].max())}
+        hist[name] = (pos - x, eps)
+    if out is not None:
+        plt = _pyplot()
+        fig, axes = plt.subplots(2, 1, figsize=(8, 5), sharex=True)
+        for ax, (name, (d, eps)) in zip(axes, hist.items(), strict=True):
+            w = np.abs(d) < 25.0
+            ax.plot(d[w], eps[w] * 1e6, "k", lw=0.8)
+            ax.set(ylabel="strain (µε)", title=name.replace("_", " "))
+        axes[-1].set_xlabel("pantograph position relative to the point (m)")
+        _save(fig, out, "fig16")
+    return nums
+
+
+def fig12(out: Path | None = None, spacing_m: float = 40.0) -> dict:
+    """Six pantographs at 91 km/h passing a registration arm: CW upper-surface strain.
+
+    The seed's Korean Metro line and its pantograph spacing are not published: the Honam
+    line and a 40 m spacing (pantographs on every other 20 m car) stand in.
+    """
+    x_arm = MID_SPAN_START
+    from ..config import to_dict
+
+    pantos = [{"model": "dsa380.toml", "offset_m": spacing_m * i} for i in range(6)]
+    dsa = to_dict(honam_case(91.0).pantographs[0])
+    case = honam_case(91.0, **{"run.train.pantographs": pantos, "pantographs": [dsa] * 6,
+                               "run.train.start_position_m": x_arm - 45.0,
+                               "run.end_position_m": x_arm + 10.0 + 5 * spacing_m,
+                               "run.output": {"every_step": True, "strain_points_m": [x_arm]}})
+    r = _simulate(case)
+    t, eps = r.samples["time"], r.samples["strain"][:, 0]
+    m = r.model
+    passages = [(x_arm - (m.start_position - p.offset_m)) / m.speed for p in m.pantographs]
+    peaks = [float(eps[np.abs(t - tp) < 0.1].max()) for tp in passages]
+    nums = {"passage_times_s": passages, "peak_strain_at_passages": peaks,
+            "strain_between_passages_abs_max": float(np.abs(eps[np.all(
+                [np.abs(t - tp) > 0.3 for tp in passages], axis=0)]).max()),
+            "spacing_m": spacing_m}
+    if out is not None:
+        plt = _pyplot()
+        fig, ax = plt.subplots(figsize=(8, 3.5))
+        ax.plot(t, eps * 1e6, "k", lw=0.7)
+        for tp in passages:
+            ax.axvline(tp, color="r", lw=0.5, alpha=0.5)
+        ax.set(xlabel="time (s)", ylabel="strain (µε)",
+               title=f"Fig. 12: six pantographs at 91 km/h, registration arm at {x_arm:g} m")
+        _save(fig, out, "fig12")
+    return nums
+
+
+def fig13(out: Path | None = None) -> dict:
+    """Contact force for uplift 100 and 170 N at 198 and 278 km/h (section 200-300 m)."""
+    nums, hist = {}, {}
+    for speed in (198.0, 278.0):
+        for force in (100.0, 170.0):
+            r = _simulate(honam_case(speed, force))
+            s = r.statistics()[0]
+            nums[f"{speed:g}kmh_{force:g}N"] = {"std_N": s.std_N, "max_N": s.max_N,
+                                                "min_N": s.min_N,
+                                                "contact_loss_percent": s.contact_loss_percent,
+                                                "std_over_mean": s.std_N / s.mean_N}
+            m = r.model
+            hist[(speed, force)] = (m.start_position + m.speed * r.step_time,
+                                    lowpass(r.step_contact_force[:, 0], 1.0 / m.hht.dt, 20.0))
+    if out is not None:
+        plt = _pyplot()
+        fig, axes = plt.subplots(2, 1, figsize=(8, 6))
+        for ax, speed in zip(axes, (198.0, 278.0), strict=True):
+            for force, style in ((170.0, "-"), (100.0, "--")):
+                x, f = hist[(speed, force)]
+                w = (x >= 200.0) & (x <= 300.0)
+                ax.plot(x[w], f[w], style, lw=0.9, label=f"uplift {force:g} N")
+            ax.set(xlabel="position (m)", ylabel="contact force (N), 0-20 Hz",
+                   title=f"Fig. 13: {speed:g} km/h")
+            ax.legend(fontsize=8)
+        _save(fig, out, "fig13")
+    return nums
