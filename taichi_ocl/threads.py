@@ -19,8 +19,9 @@ the choice can change between any two steps; this module makes it.
 * While two threads run, one launch in every ``REFRESH_S`` runs on one thread, so the two rates
   are compared on the work of the moment; two threads are kept only while they are faster.
 
-Launches last about ``LAUNCH_S`` so that the choice follows the load within a fraction of a
-second; a launch costs some 0.1 ms, so that is 0.3 % of the stepping.
+Launches last about ``LAUNCH_S`` (0.2 s on two threads, 0.05 s on one), so the choice follows
+the load within a fraction of a second; a launch costs some 0.1 ms of Python and kernel calls,
+and a launch given up costs its first step. ``adaptive = False`` keeps two threads always.
 """
 
 from __future__ import annotations
