@@ -99,10 +99,10 @@ def main() -> None:
     y = ti.field(ti.f64, shape=(1, n + 2 * banded.PAD))
     y.from_numpy(np.r_[np.zeros(banded.PAD), np.random.default_rng(0).normal(size=n),
                        np.zeros(banded.PAD)][None])
-    banded.solve_repeat_kernel(g, h, y, n, 1)
+    banded.solve_repeat_kernel(g, h, y, n, 1, banded.HB)
     reps = 2000
     t0 = time.perf_counter()
-    banded.solve_repeat_kernel(g, h, y, n, reps)
+    banded.solve_repeat_kernel(g, h, y, n, reps, banded.HB)
     ti.sync()
     t_solve = (time.perf_counter() - t0) / reps
 

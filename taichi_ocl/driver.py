@@ -13,7 +13,7 @@ import numpy as np
 
 from . import reference
 from .analysis import ContactStatistics, contact_statistics, lowpass
-from .config import Case, ConfigError, load_case
+from .config import Case, load_case
 from .kinds import MAX_ACTIVE, StepError
 from .model import Model, build_model, range_warnings
 from .recording import sample_columns, sample_row, split_samples
@@ -476,11 +476,6 @@ class TaichiStepper:
         from . import runtime
         from .taichi_solver import make_solver
 
-        if any(s.stitch_wire is not None for m in models for s in m.case.line.sections):
-            raise ConfigError(
-                f"{models[0].case.source}: the line has a stitch wire, which the Taichi backend "
-                "does not step yet (its DOFs would widen the band); expected "
-                "solver.backend = \"reference\" in the run file, or --backend reference")
         runtime.init()
         self.solver = make_solver(models, chunk, states)
         self.solver.advance_lanes(0)  # compiles the step kernel outside the timed stepping

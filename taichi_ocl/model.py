@@ -139,6 +139,10 @@ class Model(_LineGeometry):
     panto_x0: np.ndarray  #: (P,) position of each pantograph at t = 0 (m)
     panto_speed: np.ndarray  #: (P,) speed of each pantograph (m/s)
     panto_train: np.ndarray  #: (P,) train of each pantograph
+    #: the catenary DOFs in an order along the line in which the matrices are banded (row r holds
+    #: DOF band_order[r]; None: their own order is, with half-bandwidth 5): stitch wires
+    band_order: np.ndarray | None = None
+    dof_rotation: np.ndarray | None = None  #: which catenary DOFs are rotations
     extras: dict = field(default_factory=dict)
 
     def __repr__(self) -> str:  # the matrices are not worth printing
@@ -209,6 +213,8 @@ class _Parts:
     dropper_kd: np.ndarray
     dropper_cd: np.ndarray
     support_cw: np.ndarray
+    band_order: np.ndarray  #: the DOFs in an order along the line (``stitch.band_order``)
+    rotation: np.ndarray  #: which DOFs are rotations
 
 
 _PARTS_CACHE: dict[str, _Parts] = {}
@@ -287,9 +293,11 @@ def _section_parts(line, h: float, rise: OverlapRise | None = None,
     damping = (mask @ damping @ mask).tocsr()
     for a in (mass, stiffness, damping):
         a.eliminate_zeros()
+    order = np.arange(n) if lay is None else stitch.band_order(lay, st.n)
     parts = _Parts(st, static, mass, stiffness, damping, fixed,
                    np.asarray(d_cw, dtype=np.int64), np.asarray(d_mw, dtype=np.int64), kd, cd,
-                   np.asarray(dof(st.support[1:-1], CONTACT), dtype=np.int64))
+                   np.asarray(dof(st.support[1:-1], CONTACT), dtype=np.int64), order,
+                   stitch.rotations(lay, st.n))
     if len(_PARTS_CACHE) > 16:
         _PARTS_CACHE.pop(next(iter(_PARTS_CACHE)))
     _PARTS_CACHE[key] = parts
@@ -329,7 +337,7 @@ def build_model(case: Case) -> Model:
                 mids[k] if k < len(mids) else extents[-1][1]) for k in range(len(cfgs))]
     xs, sup_st, drp_st, drp_span = [], [], [], []
     cv, ct, mv, mt, f0, rc, rm = [], [], [], [], [], [], []
-    fixed, d_cw, d_mw, kd, cd, sup_cw = [], [], [], [], [], []
+    fixed, d_cw, d_mw, kd, cd, sup_cw, order = [], [], [], [], [], [], []
     sections = []
     n_st = n_dof = n_drop = n_sup = span0 = 0
     weight = 0.0
@@ -354,6 +362,7 @@ def build_model(case: Case) -> Model:
         kd.append(p.dropper_kd)
         cd.append(p.dropper_cd)
         sup_cw.append(p.support_cw + n_dof)
+        order.append(p.band_order + n_dof)
         n = p.mass.shape[0]  # 4 per station, and the stitch wires' DOFs
         sections.append(Section(k, float(extents[k][0]), float(extents[k][1]),
                                 (float(service[k][0]), float(service[k][1])),
@@ -448,6 +457,8 @@ def build_model(case: Case) -> Model:
         strain_probes=strain_probes, strain_distance=cw.distance_to_top_m,
         recorded_droppers=recorded, stretch=stretch, sections=sections, panto_x0=x0s,
         panto_speed=speeds, panto_train=np.array(train_of, dtype=np.int64),
+        band_order=cat(order) if any(p.static.stitch_v is not None for p in parts) else None,
+        dof_rotation=cat([p.rotation for p in parts]),
     )
 
 

@@ -27,7 +27,9 @@ class StitchLayout:
     elements: np.ndarray  #: (n_elements, 4) DOFs of every stitch element (v, th, v, th)
     lengths: np.ndarray  #: (n_elements,) element lengths (m)
     node_v: np.ndarray  #: displacement DOF of every stitch node (clamps: the messenger's)
+    node_th: np.ndarray  #: rotation DOF of every stitch node
     node_station: np.ndarray  #: station of every stitch node
+    left_clamps: np.ndarray  #: station of every stitch wire's first clamp
     upper: np.ndarray  #: upper-end DOF of every dropper (the messenger's, or the stitch's)
 
 
@@ -51,12 +53,13 @@ def layout(section, st: Stations) -> StitchLayout | None:
     base = DOFS_PER_STATION * st.n
     half = 0.5 * sw.length_m
     nxt = base
-    elements, lengths, node_v, node_station = [], [], [], []
+    elements, lengths, node_v, node_th, node_station, left = [], [], [], [], [], []
     for s in st.support[1:-1]:
         xs = st.x[s]
         a = int(np.argmin(np.abs(st.x - (xs - half))))
         b = int(np.argmin(np.abs(st.x - (xs + half))))
         v, th = {}, {}
+        left.append(a)
         for j in range(a, b + 1):
             if j in (a, b):
                 v[j] = dof(j, MESSENGER)
@@ -64,15 +67,49 @@ def layout(section, st: Stations) -> StitchLayout | None:
                 v[j], nxt = nxt, nxt + 1
             th[j], nxt = nxt, nxt + 1
             node_v.append(v[j])
+            node_th.append(th[j])
             node_station.append(j)
         for j in range(a, b):
             elements.append((v[j], th[j], v[j + 1], th[j + 1]))
             lengths.append(st.x[j + 1] - st.x[j])
         hanging = (st.dropper > a) & (st.dropper < b)
         upper[hanging] = [v[int(j)] for j in st.dropper[hanging]]
+    ints = [np.array(x, dtype=np.int64) for x in (node_v, node_th, node_station, left)]
     return StitchLayout(nxt - base, np.array(elements, dtype=np.int64), np.array(lengths),
-                        np.array(node_v, dtype=np.int64), np.array(node_station, dtype=np.int64),
-                        upper)
+                        *ints[:3], ints[3], upper)
+
+
+def band_order(lay: StitchLayout, n_stations: int) -> np.ndarray:
+    """The section's DOFs in an order along the line (row r holds DOF ``order[r]``) in which its
+    matrices are banded with half-bandwidth 7 (``banded.STITCHED_HB``) (numbered as above, the
+    stitch wires' DOFs come after every station's and the band is the whole section).
+
+    Station by station: contact wire (v, th), messenger wire (v, th), then the stitch wire's own
+    DOFs there (v, th; a clamp has th only). At a stitch wire's first clamp the messenger's th
+    comes before its v: the stitch wire's first element joins that v to the next node's stitch
+    DOFs, which are then 7 rows on (8 the other way round)."""
+    base = DOFS_PER_STATION * n_stations
+    station = np.concatenate([np.repeat(np.arange(n_stations), DOFS_PER_STATION),
+                              np.zeros(lay.n_extra, dtype=np.int64)])
+    rank = np.concatenate([np.tile(np.arange(DOFS_PER_STATION), n_stations),
+                           np.zeros(lay.n_extra, dtype=np.int64)])
+    first = lay.left_clamps
+    mv, mt = dof(first, MESSENGER), dof(first, MESSENGER, rotation=True)
+    rank[mv], rank[mt] = 3, 2
+    own = lay.node_v >= base  # the nodes between the clamps have a displacement of their own
+    station[lay.node_v[own]], rank[lay.node_v[own]] = lay.node_station[own], 4
+    station[lay.node_th], rank[lay.node_th] = lay.node_station, 5
+    return np.lexsort((rank, station))
+
+
+def rotations(lay: StitchLayout | None, n_stations: int) -> np.ndarray:
+    """Which of the section's DOFs are rotations."""
+    rot = np.tile([False, True], 2 * n_stations)
+    if lay is None:
+        return rot
+    extra = np.zeros(lay.n_extra, dtype=bool)
+    extra[lay.node_th - DOFS_PER_STATION * n_stations] = True
+    return np.concatenate([rot, extra])
 
 
 def assemble(lay: StitchLayout, sw, n_dof: int) -> tuple[sp.csr_matrix, sp.csr_matrix]:

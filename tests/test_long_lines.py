@@ -243,11 +243,14 @@ def test_overlap_handover(through_overlap):
     assert np.abs(np.diff(total)).max() < 40.0  # N per 1 ms step: a finite rate, never a jump
 
 
-@pytest.mark.parametrize("sections", ["identical", "different"])
+@pytest.mark.parametrize("sections", ["identical", "different", "stitched"])
 def test_overlap_matches_reference(taichi, sections):
     """Both backends through the handover (two channels condensed together), with sections
-    that share their matrix storage (identical) and with two sections of their own."""
-    line = sectioned_line(2, 6, 3, rise=0.15)
+    that share their matrix storage (identical), with two sections of their own, and with
+    stitch wires at every intermediate support (the wider band)."""
+    stitch = {"stitch_wire": {"length_m": 12.0, "tension_N": 2000.0, "linear_density_kg_m": 0.3,
+                              "bending_stiffness_N_m2": 5.0}} if sections == "stitched" else {}
+    line = sectioned_line(2, 6, 3, rise=0.15, **stitch)
     if sections == "different":
         sec = dict(line["sections"][0], repeat=1)
         other = dict(sec, contact_wire=dict(sec["contact_wire"], tension_N=15000.0))
@@ -256,7 +259,8 @@ def test_overlap_matches_reference(taichi, sections):
                                                      {"model": "a", "offset_m": 8.0}]),
              line, [DSA380, DSA380])
     solver = make_solver(build_model(c), 10)
-    assert solver.shared_sections == (1 if sections == "identical" else 0)
+    assert solver.shared_sections == (0 if sections == "different" else 1)
+    assert solver.hb == (7 if sections == "stitched" else 5)
     fast = simulate(c, backend="taichi")
     ref = simulate(c, backend="reference")
     f_ch = ref.samples["channel_force"]

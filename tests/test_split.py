@@ -15,32 +15,34 @@ from taichi_ocl.threads import ThreadChoice
 from .cases import DSA380, case, sectioned_line
 
 
-def _block_band(sizes, seed=3):
+def _block_band(sizes, seed=3, hb=HB):
     rng = np.random.default_rng(seed)
     blocks = []
     for n in sizes:
-        a = sp.diags([rng.uniform(-1, 1, n - k) for k in range(1, HB + 1)],
-                     list(range(1, HB + 1)), shape=(n, n))
+        a = sp.diags([rng.uniform(-1, 1, n - k) for k in range(1, hb + 1)],
+                     list(range(1, hb + 1)), shape=(n, n))
         blocks.append(a + a.T + sp.diags(np.full(n, 6.0)))
     edges = np.cumsum([0, *sizes])
     return sp.block_diag(blocks, format="csr"), list(zip(edges[:-1], edges[1:], strict=True))
 
 
-def test_twisted_solve_matches_a_dense_solve():
-    """At every cut (the share of each block's rows above its interface)."""
-    a, blocks = _block_band([37, 30, 64])
+@pytest.mark.parametrize("hb", [HB, banded.STITCHED_HB])
+def test_twisted_solve_matches_a_dense_solve(hb):
+    """At every cut (the share of each block's rows above its interface), for the two-wire band
+    and the stitched one."""
+    a, blocks = _block_band([43, 44, 64], hb=hb)
     rhs = np.random.default_rng(4).normal(size=a.shape[0])
-    twisted = banded.twisted_factor(a, blocks, banded.CUTS)
+    twisted = banded.twisted_factor(a, blocks, banded.CUTS, hb)
     for cut, share in enumerate(banded.CUTS):
-        x = banded.solve_twisted_numpy(banded.cholesky_band(a), twisted, blocks, rhs, cut)
+        x = banded.solve_twisted_numpy(banded.cholesky_band(a, hb), twisted, blocks, rhs, cut, hb)
         assert np.allclose(x, np.linalg.solve(a.toarray(), rhs), rtol=0, atol=1e-13), share
         for (r0, r1), m in zip(blocks, twisted[3][:, cut], strict=True):  # rows above the cut
-            assert abs((m - r0) - share * (r1 - r0 - HB)) <= 1
-    mids = banded.twisted_factor(a, blocks)[3][:, 0]
+            assert abs((m - r0) - share * (r1 - r0 - hb)) <= 1
+    mids = banded.twisted_factor(a, blocks, hb=hb)[3][:, 0]
     for (r0, r1), m in zip(blocks, mids, strict=True):  # two halves of (nearly) equal rows
-        assert abs((m - r0) - (r1 - m - HB)) <= 1
-    with pytest.raises(ValueError, match="29 rows is too short to split"):
-        banded.twisted_split(0, 29)
+        assert abs((m - r0) - (r1 - m - hb)) <= 1
+    with pytest.raises(ValueError, match=f"{6 * hb - 1} rows is too short to split"):
+        banded.twisted_split(0, 6 * hb - 1, hb=hb)
 
 
 def test_identical_sections_share_their_band_rows():

@@ -1,15 +1,17 @@
 """Stitch wires: the known evening of the elasticity, statics that balance with the stitch
-wire's weight and droppers, a run through slackening stitch droppers (reference backend), and
-the errors."""
+wire's weight and droppers, runs through slackening stitch droppers (both backends equal), the
+band the fast backend stores, and the errors."""
 
 import numpy as np
 import pytest
 
+from taichi_ocl import reference
 from taichi_ocl.config import ConfigError
 from taichi_ocl.driver import simulate
 from taichi_ocl.elasticity import elasticity
 from taichi_ocl.model import build_model
 from taichi_ocl.statics import dropper_lengths
+from taichi_ocl.taichi_solver import make_solver
 
 from .cases import DSA380, case, honam_line
 
@@ -69,10 +71,64 @@ def test_a_run_through_slackening_stitch_droppers_on_the_reference_backend():
     assert slack[:, on_stitch].any(), "a stitch dropper must go slack under the pantograph"
     f = r.step_contact_force
     assert 0.6 * 160.0 < f.mean() < 1.4 * 160.0 and f.min() > 0.0  # contact kept (start transient)
-    with pytest.raises(ConfigError, match="stitch wire, which the Taichi backend does not step "
-                                          "yet.*solver.backend = \"reference\""):
-        simulate(case(dict(run, solver={"backend": "taichi"}),
-                      dict(honam_line(5), stitch_wire=STITCH), [DSA380]))
+
+
+@pytest.mark.parametrize("threads", [1, 2])
+def test_the_fast_backend_equals_the_reference_through_slackening_stitch_droppers(taichi,
+                                                                                  threads):
+    """The Taichi backend steps the stitch wire in its band (its DOFs between the stations'),
+    on one thread and on two (the twisted factor)."""
+    run = {"duration_s": 0.35, "solver": {"backend": "reference"},
+           "train": {"speed_km_h": 200.0, "start_position_m": 88.0,
+                     "pantographs": [{"model": "a", "static_force_N": 160.0}]},
+           "output": {"every_step": True, "all_droppers": True,
+                      "points": [{"wire": "contact", "x_m": 100.0},
+                                 {"wire": "messenger", "x_m": 101.0}],
+                      "strain_points_m": [97.5]}}
+    line = dict(honam_line(5), stitch_wire=STITCH)
+    ref = simulate(case(run, line, [DSA380]))
+    fast = simulate(case(dict(run, solver={"backend": "taichi", "threads": threads}), line,
+                         [DSA380]))
+    m = ref.model
+    on_stitch = m.dropper_mw >= 4 * m.stations.n
+    slack = ref.samples["dropper_slack"] > 0
+    assert slack[:, on_stitch].any() and slack[:, ~on_stitch].any()
+    assert np.array_equal(fast.samples["dropper_slack"], ref.samples["dropper_slack"])
+    scale = np.abs(ref.step_contact_force).max()
+    assert np.abs(fast.step_contact_force - ref.step_contact_force).max() < 1e-9 * scale
+    for name, values in ref.samples.items():
+        if name != "iterations":
+            tol = 1e-9 * max(np.abs(values).max(), 1e-30)
+            assert np.abs(fast.samples[name] - values).max() <= tol, name
+    # the whole state, stitch wire included, in the model's numbering
+    solver = make_solver(m, 200)
+    solver.advance(200)
+    got, want = solver.state(), reference.run(m, 200)
+    for name in ("v", "vd", "a", "g"):
+        a, b = getattr(got, name), getattr(want, name)
+        assert np.abs(a - b).max() <= 1e-9 * np.abs(b).max(), name
+
+
+def test_the_band_order_puts_the_stitch_wire_between_the_stations():
+    """Half-bandwidth 7 in the fields' order (5 without the stitch wire), from the stations'
+    order of the DOFs (which would be a band as wide as the section)."""
+    from taichi_ocl import banded
+    from taichi_ocl.solvers.fast.binding import half_bandwidth, in_band_order
+
+    plain = _model(honam_line(5))
+    assert plain.band_order is None and half_bandwidth(plain) == banded.HB
+    m = _model(dict(honam_line(5), stitch_wire=STITCH))
+    assert sorted(m.band_order) == list(range(m.n_catenary))
+    assert half_bandwidth(m) == banded.STITCHED_HB
+    for a in (m.mass, m.stiffness, m.damping):
+        coo = in_band_order(m, a).tocoo()
+        assert np.abs(coo.row - coo.col).max() == banded.STITCHED_HB
+        coo = a.tocoo()
+        assert np.abs(coo.row - coo.col).max() > 100
+    # a clamp has the stitch wire's rotation only: two more rotations than displacements a support
+    rot = m.dof_rotation[m.band_order]
+    assert rot.sum() - (~rot).sum() == 2 * 4
+    assert not rot[0] and rot[1]  # the first station's contact-wire v and th
 
 
 @pytest.mark.parametrize("change,expected", [

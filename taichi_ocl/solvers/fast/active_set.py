@@ -4,7 +4,6 @@ capacitance (Woodbury) system and the active-set iteration."""
 
 import taichi as ti
 
-from ...banded import HB, PAD
 from ...contact import contact_force_ti
 from ...droppers import dropper_linear_force_ti
 from ...kinds import MAX_ACTIVE, LaneSetting, Setting, Status, StepError, Switch
@@ -34,13 +33,13 @@ class ActiveSet:
         """u_slot^T x for the solution vector x."""
         s = 0.0
         if slot < self.nd:
-            s = self.x[lane, self.d_mw[slot] + PAD] - self.x[lane, self.d_cw[slot] + PAD]
+            s = self.x[lane, self.d_mw[slot] + self.pad] - self.x[lane, self.d_cw[slot] + self.pad]
         else:
             ch = slot - self.nd
             nv = self._shape(lane, ch, t1)
             dofs = self._elem_dofs(self.elem[lane, ch])
             for k in ti.static(range(4)):
-                s += nv[k] * self.x[lane, dofs[k] + PAD]
+                s += nv[k] * self.x[lane, dofs[k] + self.pad]
         return s
 
     @ti.func
@@ -61,7 +60,7 @@ class ActiveSet:
     @ti.func
     def _a_at(self, lane: ti.i32, row: ti.i32, k: ti.i32) -> ti.f64:
         """Catenary acceleration at a row for the current active set of size k."""
-        s = self.x[lane, row + PAD]
+        s = self.x[lane, row + self.pad]
         for j in range(k):
             s += self.mu[lane, j] * self._zget(lane, self.act[lane, j], row)
         return s
@@ -121,7 +120,7 @@ class ActiveSet:
                             self.spair[lane, k] = -1
                             sd = (1.0 + alpha) * (self.d_kd[d] * bb + self.d_cd[d] * gg)
                             self.sinv[lane, k] = -1.0 / sd
-                            mw, cw = self.d_mw[d] + PAD, self.d_cw[d] + PAD
+                            mw, cw = self.d_mw[d] + self.pad, self.d_cw[d] + self.pad
                             fl = dropper_linear_force_ti(
                                 self.d_f0[d], self.d_kd[d], self.d_cd[d],
                                 self.vt[lane, mw] - self.vt[lane, cw],
@@ -191,10 +190,10 @@ class ActiveSet:
                     for d in range(self.sec_d[s][0], self.sec_d[s][1]):
                         cw, mw = self.d_cw[d], self.d_mw[d]
                         acw, amw = self._a_at(lane, cw, k), self._a_at(lane, mw, k)
-                        stretch = (self.vt[lane, mw + PAD] + bb * amw) \
-                            - (self.vt[lane, cw + PAD] + bb * acw)
-                        rate = (self.vdt[lane, mw + PAD] + gg * amw) \
-                            - (self.vdt[lane, cw + PAD] + gg * acw)
+                        stretch = (self.vt[lane, mw + self.pad] + bb * amw) \
+                            - (self.vt[lane, cw + self.pad] + bb * acw)
+                        rate = (self.vdt[lane, mw + self.pad] + gg * amw) \
+                            - (self.vdt[lane, cw + self.pad] + gg * acw)
                         fl = dropper_linear_force_ti(self.d_f0[d], self.d_kd[d], self.d_cd[d],
                                                      stretch, rate)
                         new = 1 if fl < 0.0 else 0
@@ -215,7 +214,7 @@ class ActiveSet:
                         for kk in ti.static(range(4)):
                             ar = self._a_at(lane, dofs[kk], k)
                             nac += nv[kk] * ar
-                            wire += nv[kk] * (self.vt[lane, dofs[kk] + PAD] + bb * ar)
+                            wire += nv[kk] * (self.vt[lane, dofs[kk] + self.pad] + bb * ar)
                         wires[c] = wire
                         if self.contact[lane, ch] == 1:
                             na += nac
@@ -270,13 +269,13 @@ class ActiveSet:
             else:
                 s, hi = self.csec[lane, slot - self.nd], self.chi[lane, slot - self.nd]
             if self.front[lane, s] > 0:
-                self.front[lane, s] = ti.max(self.front[lane, s], hi + PAD + HB)
+                self.front[lane, s] = ti.max(self.front[lane, s], hi + self.pad + self.hb)
             if slot < self.nd:
                 for r in range(self.dlo[slot], self.dhi[slot]):
-                    self.x[lane, r + PAD] += self.mu[lane, j] * self.dwin[slot, r - self.dlo[slot]]
+                    self.x[lane, r + self.pad] += self.mu[lane, j] * self.dwin[slot, r - self.dlo[slot]]
             else:
                 ch = slot - self.nd
                 for r in range(self.clo[lane, ch], self.chi[lane, ch]):
-                    self.x[lane, r + PAD] += self.mu[lane, j] * self.cwin[lane, ch,
+                    self.x[lane, r + self.pad] += self.mu[lane, j] * self.cwin[lane, ch,
                                                                           r - self.clo[lane, ch]]
         return it

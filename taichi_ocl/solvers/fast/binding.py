@@ -7,9 +7,9 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
 from ... import banded
-from ...banded import PAD
 from ...elements import hermite_shape, hermite_shape_dx, hermite_shape_dxx
 from ...kinds import LaneSetting, Setting, Switch
+from ...mesh import CONTACT, dof
 from ...model import Model
 from ...threads import SPIN_YIELD, ThreadChoice
 from ...transfer import FieldTransfer
@@ -48,14 +48,15 @@ class Binding:
     def _bind_catenary(self, model: Model) -> None:
         """What the lanes share: the operators' bands and factors, the sections, the droppers
         and their columns, the output probes and the solver settings (one launch)."""
-        h = model.hht
-        d0 = effective_matrix(model)
+        h, hb = model.hht, self.hb
+        d0 = in_band_order(model, effective_matrix(model))
+        rows = band_rows(model)  # the row of every catenary DOF
         blocks = [sec.rows for sec in model.sections]
-        fwd, bwd = banded.cholesky_band(d0)
-        rf, rb, iface, mids = banded.twisted_factor(d0, blocks, self.cuts)
-        bands = [banded.sym_band(model.mass), banded.sym_band(model.stiffness),
-                 banded.sym_band(model.damping), fwd, bwd, rf, rb]
-        packed, shifts = banded.pack_sections(bands, blocks)
+        fwd, bwd = banded.cholesky_band(d0, hb)
+        rf, rb, iface, mids = banded.twisted_factor(d0, blocks, self.cuts, hb)
+        bands = [banded.sym_band(in_band_order(model, a), hb)
+                 for a in (model.mass, model.stiffness, model.damping)] + [fwd, bwd, rf, rb]
+        packed, shifts = banded.pack_sections(bands, blocks, hb)
         up = {}  # field -> its array, all uploaded in one launch (``transfer``)
         for field, arr in zip((self.mband, self.kband, self.cband, self.fwd, self.bwd, self.rf,
                                self.rb), packed, strict=True):
@@ -64,9 +65,14 @@ class Binding:
         first = shifts + np.array([r0 for r0, _ in blocks])  # packed first row of each section
         self.shared_sections = len(blocks) - len(np.unique(first))  # read another's rows
         up[self.tw], up[self.sec_m] = iface, mids
-        fixed = np.zeros(self.n + 2 * PAD, dtype=np.int32)
-        fixed[model.fixed + PAD] = 1
+        fixed = np.zeros(self.n + 2 * self.pad, dtype=np.int32)
+        fixed[rows[model.fixed] + self.pad] = 1
         up[self.fixed] = fixed
+        if self.stitched:  # where each station's rows start; which rows are displacements
+            up[self.srow] = rows[dof(np.arange(model.stations.n), CONTACT)]
+            disp = np.zeros(self.n + 2 * self.pad)
+            disp[rows + self.pad] = ~model.dof_rotation
+            up[self.dispw] = disp
         up[self.xs], up[self.v0] = model.stations.x, model.static.contact_v
         up[self.th0] = model.static.contact_theta
         secs = model.sections
@@ -75,9 +81,10 @@ class Binding:
         up[self.sec_d] = np.array([sec.droppers for sec in secs])
         up[self.sec_x] = np.array([(sec.x0, sec.x1) for sec in secs], dtype=float)
         up[self.sec_service_end] = np.array([sec.service[1] for sec in secs], dtype=float)
-        self.sec_first = np.array([sec.rows[0] for sec in secs]) + PAD  # first padded rows
+        self.sec_first = np.array([sec.rows[0] for sec in secs]) + self.pad  # first padded rows
         always = np.zeros(self.nsec, dtype=np.int32)
-        for d in model.load_dof:
+        load_rows = catenary_rows(model, model.load_dof)
+        for d in load_rows:
             for sec in secs:
                 if sec.rows[0] <= d < sec.rows[1]:
                     always[sec.index] = 1
@@ -87,13 +94,13 @@ class Binding:
         for sec in secs:
             d_sec[sec.droppers[0]:sec.droppers[1]] = sec.index
         up[self.d_sec] = d_sec
-        for field, arr in ((self.d_cw, model.dropper_cw), (self.d_mw, model.dropper_mw),
+        for field, arr in ((self.d_cw, rows[model.dropper_cw]), (self.d_mw, rows[model.dropper_mw]),
                            (self.d_kd, model.dropper_kd), (self.d_cd, model.dropper_cd),
                            (self.d_f0, model.dropper_f0)):
             up[field] = padded(arr, (nd1,))
         up[self.dwin], up[self.dlo], up[self.dhi] = self._dropper_columns(d0)
         nl1 = max(self.nl, 1)
-        up[self.l_dof] = padded(model.load_dof, (nl1,))
+        up[self.l_dof] = padded(load_rows, (nl1,))
         up[self.l_kind] = padded(model.load_kind, (nl1,))
         sol = model.case.run.solver
         settings = {Setting.ALPHA: h.alpha, Setting.DT: h.dt, Setting.BETA_DT2: h.beta * h.dt**2,
@@ -150,6 +157,8 @@ class Binding:
         their first and last rows."""
         m = self.model
         nd, n, hw, wl = m.n_droppers, self.n, self.half_width, self.wlen
+        rows = band_rows(m)
+        cw, mw = rows[m.dropper_cw], rows[m.dropper_mw]
         win = np.zeros((max(nd, 1), wl))
         lo = np.zeros(max(nd, 1), dtype=np.int32)
         d0 = d0.tocsr()
@@ -161,11 +170,11 @@ class Binding:
             for c0 in range(a, b, 256):  # blocks of columns bound the memory
                 idx = np.arange(c0, min(b, c0 + 256))
                 rhs = np.zeros((r1 - r0, len(idx)))
-                rhs[m.dropper_mw[idx] - r0, np.arange(len(idx))] = 1.0
-                rhs[m.dropper_cw[idx] - r0, np.arange(len(idx))] = -1.0
+                rhs[mw[idx] - r0, np.arange(len(idx))] = 1.0
+                rhs[cw[idx] - r0, np.arange(len(idx))] = -1.0
                 z = lu.solve(rhs)
                 for j, d in enumerate(idx):
-                    row = int(min(m.dropper_cw[d], m.dropper_mw[d]))
+                    row = int(min(cw[d], mw[d]))
                     lo[d] = max(0, min(row - hw, n - wl))
                     g0, g1 = max(lo[d], r0), min(lo[d] + wl, r1)  # the rest is exactly zero
                     win[d, g0 - lo[d]:g1 - lo[d]] = z[g0 - r0:g1 - r0, j]
@@ -180,13 +189,14 @@ class Binding:
         up = {self.pr_dof: np.zeros((k, 4), dtype=np.int32)}
         for f in (self.pr_n, self.pr_nx, self.pr_nxx):
             up[f] = np.zeros((k, 4))
+        rows = band_rows(m)
         for i, p in enumerate(probes):
-            up[self.pr_dof][i] = p.dofs()
+            up[self.pr_dof][i] = rows[p.dofs()]
             up[self.pr_n][i] = hermite_shape(p.xi, p.h)
             up[self.pr_nx][i] = hermite_shape_dx(p.xi, p.h)
             up[self.pr_nxx][i] = hermite_shape_dxx(p.xi, p.h)
         up[self.rec_drop] = padded(m.recorded_droppers, (max(self.n_rec_drop, 1),))
-        up[self.sup] = padded(m.support_cw, (max(self.n_sup, 1),))
+        up[self.sup] = padded(rows[m.support_cw], (max(self.n_sup, 1),))
         return up
 
 
@@ -195,6 +205,37 @@ def effective_matrix(model: Model) -> sp.csr_matrix:
     h = model.hht
     return (model.mass + (1.0 + h.alpha) * (h.beta * h.dt**2 * model.stiffness
                                             + h.gamma * h.dt * model.damping)).tocsr()
+
+
+def band_rows(model: Model) -> np.ndarray:
+    """The row of every catenary DOF in the fields (``Model.band_order``; a stitch wire's DOFs
+    come between the stations', otherwise the rows are the DOFs)."""
+    n = model.n_catenary
+    if model.band_order is None:
+        return np.arange(n)
+    rows = np.empty(n, dtype=np.int64)
+    rows[model.band_order] = np.arange(n)
+    return rows
+
+
+def catenary_rows(model: Model, dofs: np.ndarray) -> np.ndarray:
+    """Rows of full-vector DOFs: catenary DOFs mapped (``band_rows``), pantograph ones kept."""
+    dofs = np.asarray(dofs, dtype=np.int64)
+    n = model.n_catenary
+    return np.where(dofs < n, band_rows(model)[np.minimum(dofs, n - 1)], dofs)
+
+
+def in_band_order(model: Model, a: sp.spmatrix) -> sp.csr_matrix:
+    """A catenary matrix with its rows and columns in the fields' order (``band_rows``)."""
+    if model.band_order is None:
+        return sp.csr_matrix(a)
+    o = model.band_order
+    return sp.csr_matrix(a)[o][:, o]
+
+
+def half_bandwidth(model: Model) -> int:
+    """The half-bandwidth the fields store (``banded.STITCHED_HB`` with a stitch wire)."""
+    return banded.HB if model.band_order is None else banded.STITCHED_HB
 
 
 def window_half_width(d0: sp.csr_matrix, probe_rows: list[int]) -> int:
@@ -228,13 +269,14 @@ def structure_key(model: Model, chunk_steps: int) -> tuple:
         probe = [n // 2, n // 2 + 1, 4, 5]
         if nd:
             probe += [int(model.dropper_cw[nd // 2]), int(model.dropper_cw[0])]
-        reach = window_half_width(effective_matrix(model), probe)
+        probe = [int(r) for r in band_rows(model)[probe]]
+        reach = window_half_width(in_band_order(model, effective_matrix(model)), probe)
         model.extras["window_half_width"] = min(-(-reach // 32) * 32, n)  # rounded: more reuse
     half_width = model.extras["window_half_width"]
     return (n, nd, model.n_pantographs, len(model.load_dof), len(model.probes),
             len(model.strain_probes), len(model.recorded_droppers), len(model.support_cw),
-            model.stations.n, len(model.sections), model.case.run.irregularity.any, half_width,
-            chunk_steps)
+            model.stations.n, len(model.sections), model.case.run.irregularity.any,
+            half_bandwidth(model), half_width, chunk_steps)
 
 
 def shared_signature(model: Model) -> str:
@@ -253,7 +295,7 @@ def shared_signature(model: Model) -> str:
     arrays = [model.fixed, model.stations.x, model.static.contact_v, model.static.contact_theta,
               model.dropper_cw, model.dropper_mw, model.dropper_kd, model.dropper_cd,
               model.dropper_f0, model.support_cw, model.load_dof, model.load_kind,
-              model.recorded_droppers]
+              model.recorded_droppers, band_rows(model)]
     for a in arrays:
         h.update(np.ascontiguousarray(a).tobytes())
     h.update(repr((model.hht, model.probes, model.strain_probes, model.strain_distance,

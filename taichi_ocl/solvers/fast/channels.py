@@ -5,7 +5,6 @@ wire height, and the contact columns."""
 import taichi as ti
 
 from ... import banded
-from ...banded import PAD
 from ...kinds import Setting, Status, Switch
 from .layout import CONTACT_STIFFNESS, NCH
 
@@ -16,7 +15,12 @@ class Channels:
 
     @ti.func
     def _elem_dofs(self, e: ti.i32) -> ti.math.ivec4:
-        return ti.math.ivec4(4 * e, 4 * e + 1, 4 * e + 4, 4 * e + 5)
+        """Rows of contact-wire element e's (v, th, v, th)."""
+        out = ti.math.ivec4(4 * e, 4 * e + 1, 4 * e + 4, 4 * e + 5)
+        if ti.static(self.stitched):  # a stitch wire's rows come between some stations'
+            r0, r1 = self.srow[e], self.srow[e + 1]
+            out = ti.math.ivec4(r0, r0 + 1, r1, r1 + 1)
+        return out
 
     @ti.func
     def _x_of(self, lane: ti.i32, p: ti.i32, t: ti.f64) -> ti.f64:
@@ -39,7 +43,7 @@ class Channels:
                             3.0 * xi**2 - 2.0 * xi**3, h * (-(xi**2) + xi**3))
         dofs = self._elem_dofs(self.elem[lane, ch])
         for k in ti.static(range(4)):
-            if self.fixed[dofs[k] + PAD] == 1:
+            if self.fixed[dofs[k] + self.pad] == 1:
                 nvec[k] = 0.0
         return nvec
 
@@ -66,7 +70,7 @@ class Channels:
         dofs = self._elem_dofs(self.elem[lane, ch])
         wire = self._static_height(lane, ch, t)
         for kk in ti.static(range(4)):
-            wire += nv[kk] * vec[lane, dofs[kk] + PAD]
+            wire += nv[kk] * vec[lane, dofs[kk] + self.pad]
         return wire
 
     @ti.func
@@ -104,19 +108,19 @@ class Channels:
         r0 = dofs[0]
         lo = ti.max(0, ti.min(r0 - self.half_width, self.n - self.wlen))
         hi = lo + self.wlen
-        for i in range(lo - PAD, hi + PAD):
-            if i + PAD >= 0 and i + PAD < self.n + 2 * PAD:
-                self.wy[lane, i + PAD] = 0.0
+        for i in range(lo - self.pad, hi + self.pad):
+            if i + self.pad >= 0 and i + self.pad < self.n + 2 * self.pad:
+                self.wy[lane, i + self.pad] = 0.0
         for k in ti.static(range(4)):
-            self.wy[lane, dofs[k] + PAD] = nv[k]
+            self.wy[lane, dofs[k] + self.pad] = nv[k]
         # D0 is block diagonal: outside the section the column is exactly zero
         s = self.csec[lane, ch]
-        g0, g1 = ti.max(lo + PAD, self._row0(s)), ti.min(hi + PAD, self._row1(s))
+        g0, g1 = ti.max(lo + self.pad, self._row0(s)), ti.min(hi + self.pad, self._row1(s))
         sh = self._shift(s)
-        banded.forward(self.fwd, self.wy, lane, r0 + PAD, g1, sh)
-        banded.backward(self.fwd, self.bwd, self.wy, lane, g0, g1, sh)
+        banded.forward(self.fwd, self.wy, lane, r0 + self.pad, g1, sh, self.hb)
+        banded.backward(self.fwd, self.bwd, self.wy, lane, g0, g1, sh, self.hb)
         for i in range(lo, hi):
-            self.cwin[lane, ch, i - lo] = self.wy[lane, i + PAD]
+            self.cwin[lane, ch, i - lo] = self.wy[lane, i + self.pad]
         self.clo[lane, ch] = lo
         self.chi[lane, ch] = hi
 

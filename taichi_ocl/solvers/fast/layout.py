@@ -5,7 +5,6 @@ import numpy as np
 import taichi as ti
 
 from ... import banded
-from ...banded import HB, PAD, W
 from ...kinds import MAX_ACTIVE, STATUS_COLUMNS, LaneSetting, Setting, Switch
 from ...model import Model
 from ...recording import sample_columns
@@ -54,8 +53,13 @@ class Fields:
         self.layout = SampleLayout(model)
         self.col = {name: sl.start for name, sl in self.layout.columns.items()}
         self.half_width = self.key[-3]
+        # the band: a stitch wire's DOFs come between the stations' (``binding.band_rows``)
+        self.stitched = model.band_order is not None
+        self.hb = self.key[-4]  #: half-bandwidth (``banded``)
+        self.w = self.pad = self.hb + 1  #: a band row's width; zero rows before and after
+        self.bw = 2 * self.hb + 1
         self.wlen = min(2 * self.half_width + 8, n)
-        npad = n + 2 * PAD
+        npad = n + 2 * self.pad
         f64, i32 = ti.f64, ti.i32
         nl_ = lanes
 
@@ -72,12 +76,15 @@ class Fields:
             return ti.field(i32, shape=(nl_, max(size, 1)))
 
         # shared: catenary matrices and factor
-        self.mband, self.kband, self.cband = vec(npad * W), vec(npad * W), vec(npad * W)
-        self.fwd, self.bwd = vec(npad * W), vec(npad * W)
-        self.rf, self.rb = vec(npad * W), vec(npad * W)  # bottom-up factors of the lower halves
+        self.mband, self.kband, self.cband = vec(npad * self.w), vec(npad * self.w), vec(npad * self.w)
+        self.fwd, self.bwd = vec(npad * self.w), vec(npad * self.w)
+        self.rf, self.rb = vec(npad * self.w), vec(npad * self.w)  # bottom-up factors of the lower halves
         self.fixed = ivec(npad)
         ns = model.stations.n
         self.xs, self.v0, self.th0 = vec(ns), vec(ns), vec(ns)
+        # stitched: the row of each station's contact-wire v; 1.0 on displacement rows
+        self.srow = ivec(ns if self.stitched else 1)
+        self.dispw = vec(npad if self.stitched else 1)
         # per lane: the contact-wire height deviation and its slope at the stations (compiled
         # in only for cases with an [irregularity])
         self.deviated = bool(model.case.run.irregularity.any)
@@ -95,9 +102,9 @@ class Fields:
         self.cuts = banded.CUTS if self.nsec > 1 else (0.5,)
         self.sec_m = ti.field(i32, shape=(self.nsec, len(self.cuts)))  # first interface rows
         self.mshift = ivec(self.nsec)  # matrix row of state row i: i + shift (identical sections)
-        self.tw = ti.field(f64, shape=(self.nsec, len(self.cuts), 3, HB, HB))  # P, Q, S~^-1
+        self.tw = ti.field(f64, shape=(self.nsec, len(self.cuts), 3, self.hb, self.hb))  # P, Q, S~^-1
         self.cut = livec(self.nsec)
-        self.mid0 = banded.twisted_split(0, n)  # the interface of a one-section line
+        self.mid0 = banded.twisted_split(0, n, hb=self.hb)  # the interface of a one-section line
         # per lane: active sections and their largest motion in the last step
         self.active = livec(self.nsec)
         self.sec_vmax, self.sec_vdmax = lvec(2 * self.nsec), lvec(2 * self.nsec)  # per half

@@ -5,7 +5,6 @@ step."""
 import numpy as np
 import taichi as ti
 
-from ...banded import PAD
 from ...contact import contact_force_ti
 from ...droppers import dropper_linear_force_ti
 from ...kinds import LaneSetting, Setting, Status
@@ -38,22 +37,22 @@ class Recording:
                 self.samples[lane, row, ti.static(self.col["levels"]) + 3 * p + lv] = \
                     self.q[lane, p][lv]
         for i in range(self.n_sup):
-            uplift = self.v[lane, self.sup[i] + PAD]
+            uplift = self.v[lane, self.sup[i] + self.pad]
             self.samples[lane, row, ti.static(self.col["support_uplift"]) + i] = uplift
         for i in range(self.n_points):
             dofs = self.pr_dof[i]
             nv = self.pr_n[i]
             dsp, vel, acc = 0.0, 0.0, 0.0
             for k in ti.static(range(4)):
-                dsp += nv[k] * self.v[lane, dofs[k] + PAD]
-                vel += nv[k] * self.vd[lane, dofs[k] + PAD]
-                acc += nv[k] * self.a[lane, dofs[k] + PAD]
+                dsp += nv[k] * self.v[lane, dofs[k] + self.pad]
+                vel += nv[k] * self.vd[lane, dofs[k] + self.pad]
+                acc += nv[k] * self.a[lane, dofs[k] + self.pad]
             self.samples[lane, row, ti.static(self.col["point_displacement"]) + i] = dsp
             self.samples[lane, row, ti.static(self.col["point_velocity"]) + i] = vel
             self.samples[lane, row, ti.static(self.col["point_acceleration"]) + i] = acc
         for i in range(self.n_rec_drop):
             d = self.rec_drop[i]
-            cw, mw = self.d_cw[d] + PAD, self.d_mw[d] + PAD
+            cw, mw = self.d_cw[d] + self.pad, self.d_mw[d] + self.pad
             fl = dropper_linear_force_ti(self.d_f0[d], self.d_kd[d], self.d_cd[d],
                                          self.v[lane, mw] - self.v[lane, cw],
                                          self.vd[lane, mw] - self.vd[lane, cw])
@@ -65,8 +64,8 @@ class Recording:
             dofs = self.pr_dof[j]
             curv, slope = 0.0, 0.0
             for k in ti.static(range(4)):
-                curv += self.pr_nxx[j][k] * self.v[lane, dofs[k] + PAD]
-                slope += self.pr_nx[j][k] * self.v[lane, dofs[k] + PAD]
+                curv += self.pr_nxx[j][k] * self.v[lane, dofs[k] + self.pad]
+                slope += self.pr_nx[j][k] * self.v[lane, dofs[k] + self.pad]
             self.samples[lane, row, ti.static(self.col["strain"]) + i] = surface_strain_ti(
                 curv, slope, self.prm[Setting.STRAIN_DISTANCE])
         count = 0

@@ -4,7 +4,6 @@
 
 import taichi as ti
 
-from ...banded import HB, PAD
 from ...kinds import LaneSetting, Setting
 from .layout import ACTIVATION_MARGIN, CONTACT_STIFFNESS, CUT_STEP, NCH, REACH_MARGIN
 
@@ -42,9 +41,9 @@ class Scheduling:
     def _row0(self, s: ti.i32) -> ti.i32:
         """First padded row of section s (a compile-time constant for a one-section line, which
         lets LLVM optimise the passes as it did before sections existed: measured 1.5x)."""
-        r = PAD
+        r = self.pad
         if ti.static(self.nsec > 1):
-            r = self.sec_r[s][0] + PAD
+            r = self.sec_r[s][0] + self.pad
         return r
 
     @ti.func
@@ -57,9 +56,9 @@ class Scheduling:
 
     @ti.func
     def _row1(self, s: ti.i32) -> ti.i32:
-        r = PAD + self.n
+        r = self.pad + self.n
         if ti.static(self.nsec > 1):
-            r = self.sec_r[s][1] + PAD
+            r = self.sec_r[s][1] + self.pad
         return r
 
     @ti.func
@@ -86,17 +85,17 @@ class Scheduling:
     @ti.func
     def _mid(self, lane: ti.i32, s: ti.i32) -> ti.i32:
         """First padded interface row of section s at the cut in use (where its halves meet)."""
-        m = self.mid0 + PAD
+        m = self.mid0 + self.pad
         if ti.static(self.nsec > 1):
-            m = self.sec_m[s, self.cut[lane, s]] + PAD
+            m = self.sec_m[s, self.cut[lane, s]] + self.pad
         return m
 
     @ti.func
     def _middle_row(self, s: ti.i32) -> ti.i32:
         """First padded interface row of section s's middle cut."""
-        m = self.mid0 + PAD
+        m = self.mid0 + self.pad
         if ti.static(self.nsec > 1):
-            m = self.sec_m[s, 0] + PAD
+            m = self.sec_m[s, 0] + self.pad
         return m
 
     @ti.func
@@ -123,6 +122,6 @@ class Scheduling:
         """The front to step an entering section s up to: f, or 0 (every row, the twisted step)
         once f reaches its interface."""
         out = f
-        if f + HB > self._middle_row(s):
+        if f + self.hb > self._middle_row(s):
             out = 0
         return out

@@ -4,7 +4,6 @@ caller may ask of them."""
 
 import numpy as np
 
-from ...banded import PAD
 from ...kinds import Status
 from ...pantograph import MAX_LEVELS
 from ...state import Flags, Schedule, State
@@ -30,16 +29,18 @@ class StateTransfer:
         states = [state] if isinstance(state, State) else list(state)
         if len(states) != self.lanes:
             raise ValueError(f"{len(states)} states for {self.lanes} lanes")
-        n, pad = self.n, PAD
+        n, pad = self.n, self.pad
         names = self._state_fields()
         # zeros where nothing is set: a fresh section's rows read zeros
         up = {name: np.zeros(shape) if np.issubdtype(dtype, np.floating)
               else np.zeros(shape, dtype=np.int32)
               for name, (shape, dtype) in self._state_shapes.items()}
         up["frozen_at"][:] = -1
+        order = self.model.band_order  # the fields' row r holds DOF order[r]
         for lane, s in enumerate(states):
             for name, q in (("v", "q"), ("vd", "qd"), ("a", "qa"), ("g", "qg")):
-                up[name][lane, pad:pad + n] = getattr(s, name)[:n]  # catenary, then pantographs
+                cat = getattr(s, name)[:n]  # catenary, then pantographs
+                up[name][lane, pad:pad + n] = cat if order is None else cat[order]
                 up[q][lane, : self.np_] = getattr(s, name)[n:n + MAX_LEVELS * self.np_].reshape(
                     self.np_, MAX_LEVELS)
             up["down"][lane, : self.np_] = s.flags.damper_down
@@ -74,19 +75,28 @@ class StateTransfer:
     def state(self, lane: int = 0) -> State:
         """Copy one lane's current state back to numpy (for checks and checkpoints)."""
         n, npn, ns = self.n, self.np_, self.nsec
-        sl = slice(PAD, PAD + n)
+        sl = slice(self.pad, self.pad + n)
         arr = self._lane_state()
         flags = Flags(arr["slack"][lane, : self.nd].astype(bool),
                       arr["contact"][lane, : npn * NCH].reshape(npn, NCH).astype(bool),
                       arr["down"][lane, :npn].astype(bool))
         front = arr["front"][lane, :ns]
+        order = self.model.band_order
+
+        def catenary(rows: np.ndarray) -> np.ndarray:  # in the model's numbering
+            if order is None:
+                return rows
+            out = np.empty_like(rows)
+            out[order] = rows
+            return out
+
         schedule = Schedule(arr["active"][lane, :ns].copy(), arr["fresh"][lane, :ns].copy(),
                             np.where(front > 0, front - self.sec_first, 0),
                             arr["frozen_at"][lane, :ns].copy(),
                             np.int64(arr["status"][lane, Status.SECTION_STEPS]),
                             np.float64(arr["srows"][lane, 0]))
         return State(int(arr["status"][lane, Status.STEP]),
-                     *(np.concatenate([arr[name][lane, sl], arr[q][lane, :npn].ravel()])
+                     *(np.concatenate([catenary(arr[name][lane, sl]), arr[q][lane, :npn].ravel()])
                        for name, q in (("v", "q"), ("vd", "qd"), ("a", "qa"), ("g", "qg"))),
                      flags, schedule=schedule)
 

@@ -7,7 +7,6 @@ import time
 import numpy as np
 import taichi as ti
 
-from ...banded import PAD
 from ...kinds import LaneSetting, Setting, Status, StepError, Switch
 from .layout import CPU_BLOCK, NCH
 
@@ -41,13 +40,13 @@ class Stepping:
                 if self.front[lane, s] > 0:
                     dofs = self._elem_dofs(self.elem[lane, ch])
                     self.front[lane, s] = self._front_rows(
-                        s, ti.max(self.front[lane, s], dofs.max() + 1 + PAD + self.front_margin))
+                        s, ti.max(self.front[lane, s], dofs.max() + 1 + self.pad + self.front_margin))
         if ti.static(self.nsec > 1):
             self._choose_cuts(lane)
         for i in range(self.nl):
             d = self.l_dof[i]
             if d < n:
-                self.fx[lane, d + PAD] += (1.0 + alpha) * self._load_value(lane, i, t1)
+                self.fx[lane, d + self.pad] += (1.0 + alpha) * self._load_value(lane, i, t1)
 
     @ti.func
     def _middle(self, lane: ti.i32):
@@ -55,7 +54,7 @@ class Stepping:
         for i in range(self.nl):
             d = self.l_dof[i]
             if d < self.n:
-                self.fx[lane, d + PAD] = 0.0
+                self.fx[lane, d + self.pad] = 0.0
         for s in range(self.nsec):
             if self.active[lane, s] == 1:
                 f = self.front[lane, s]

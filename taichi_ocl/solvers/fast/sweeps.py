@@ -5,7 +5,6 @@ interfaces of the twisted factor, the backward sweep and the update."""
 import taichi as ti
 
 from ... import banded
-from ...banded import BW, HB, PAD
 from ...kinds import Setting
 from .layout import FRONT_TOL
 
@@ -37,34 +36,34 @@ class Sweeps:
     @ti.func
     def _forward_top(self, lane: ti.i32, a: ti.i32, m: ti.i32, sh: ti.i32, c_v: ti.f64,
                      c_a: ti.f64, tail: ti.template()):
-        """Top half of a section, padded rows [a, m), in one pass: predictors (HB rows ahead,
-        stored for rows [a, m + HB)), right-hand side, forward sweep; then the raw right-hand
-        side of the interface rows [m, m + HB) (their predictors ahead are the bottom half's,
+        """Top half of a section, padded rows [a, m), in one pass: predictors (hb rows ahead,
+        stored for rows [a, m + hb)), right-hand side, forward sweep; then the raw right-hand
+        side of the interface rows [m, m + hb) (their predictors ahead are the bottom half's,
         recomputed here in registers, not stored), if ``tail``. Without the tail it is the
         forward pass of an entering section's rows [a, m) (x is left zero from m on).
 
         Branch-free: rows before the section enter the window as zeros, where K and C are
         exactly zero (D0 is block diagonal)."""
-        wv = ti.Vector.zero(ti.f64, BW)
-        wd = ti.Vector.zero(ti.f64, BW)
-        for k in ti.static(range(HB)):
+        wv = ti.Vector.zero(ti.f64, self.bw)
+        wd = ti.Vector.zero(ti.f64, self.bw)
+        for k in ti.static(range(self.hb)):
             pr = self._predict(lane, a + k, c_v, c_a)
             self.vt[lane, a + k] = pr[0]
             self.vdt[lane, a + k] = pr[1]
-            wv[HB + 1 + k] = pr[0]
-            wd[HB + 1 + k] = pr[1]
-        regs = ti.Vector.zero(ti.f64, HB)
+            wv[self.hb + 1 + k] = pr[0]
+            wd[self.hb + 1 + k] = pr[1]
+        regs = ti.Vector.zero(ti.f64, self.hb)
         for i in range(a, m):
-            pr = self._predict(lane, i + HB, c_v, c_a)
-            self.vt[lane, i + HB] = pr[0]
-            self.vdt[lane, i + HB] = pr[1]
+            pr = self._predict(lane, i + self.hb, c_v, c_a)
+            self.vt[lane, i + self.hb] = pr[0]
+            self.vdt[lane, i + self.hb] = pr[1]
             banded.shift_in(wv, pr[0])
             banded.shift_in(wd, pr[1])
             self.x[lane, i] = banded.sweep_row(self.fwd, self.fwd, i + sh,
                                                self._rhs(lane, i, i + sh, wv, wd), regs)
         if ti.static(tail):
-            for k in ti.static(range(HB)):
-                pr = self._predict(lane, m + k + HB, c_v, c_a)
+            for k in ti.static(range(self.hb)):
+                pr = self._predict(lane, m + k + self.hb, c_v, c_a)
                 banded.shift_in(wv, pr[0])
                 banded.shift_in(wd, pr[1])
                 self.x[lane, m + k] = self._rhs(lane, m + k, m + k + sh, wv, wd)
@@ -73,30 +72,30 @@ class Sweeps:
     def _forward_bottom(self, lane: ti.i32, c0: ti.i32, b: ti.i32, sh: ti.i32, c_v: ti.f64,
                         c_a: ti.f64):
         """Bottom half, padded rows [c0, b), last row first, with the bottom-up factor:
-        predictors HB rows behind (stored for rows [c0, b)), right-hand side, sweep. Rows after
+        predictors hb rows behind (stored for rows [c0, b)), right-hand side, sweep. Rows after
         the section enter the window as zeros."""
-        wv = ti.Vector.zero(ti.f64, BW)
-        wd = ti.Vector.zero(ti.f64, BW)
-        for k in ti.static(range(HB)):
-            pr = self._predict(lane, b - HB + k, c_v, c_a)
-            self.vt[lane, b - HB + k] = pr[0]
-            self.vdt[lane, b - HB + k] = pr[1]
+        wv = ti.Vector.zero(ti.f64, self.bw)
+        wd = ti.Vector.zero(ti.f64, self.bw)
+        for k in ti.static(range(self.hb)):
+            pr = self._predict(lane, b - self.hb + k, c_v, c_a)
+            self.vt[lane, b - self.hb + k] = pr[0]
+            self.vdt[lane, b - self.hb + k] = pr[1]
             wv[k] = pr[0]
             wd[k] = pr[1]
-        regs = ti.Vector.zero(ti.f64, HB)
-        for rr in range(b - c0 - HB):
+        regs = ti.Vector.zero(ti.f64, self.hb)
+        for rr in range(b - c0 - self.hb):
             self._bottom_row(lane, b - 1 - rr, 1, sh, c_v, c_a, wv, wd, regs)
-        for k in ti.static(range(HB)):  # the last HB rows: predictors behind are the interface's
-            self._bottom_row(lane, c0 + HB - 1 - k, 0, sh, c_v, c_a, wv, wd, regs)
+        for k in ti.static(range(self.hb)):  # the last hb rows: predictors behind are the interface's
+            self._bottom_row(lane, c0 + self.hb - 1 - k, 0, sh, c_v, c_a, wv, wd, regs)
 
     @ti.func
     def _bottom_row(self, lane: ti.i32, i: ti.i32, store: ti.template(), sh: ti.i32, c_v: ti.f64,
                     c_a: ti.f64, wv: ti.template(), wd: ti.template(), regs: ti.template()):
-        """Row i of the bottom pass; the predictors of row i - HB are stored if ``store``."""
-        pr = self._predict(lane, i - HB, c_v, c_a)
+        """Row i of the bottom pass; the predictors of row i - hb are stored if ``store``."""
+        pr = self._predict(lane, i - self.hb, c_v, c_a)
         if ti.static(store):
-            self.vt[lane, i - HB] = pr[0]
-            self.vdt[lane, i - HB] = pr[1]
+            self.vt[lane, i - self.hb] = pr[0]
+            self.vdt[lane, i - self.hb] = pr[1]
         banded.shift_in_front(wv, pr[0])
         banded.shift_in_front(wd, pr[1])
         self.x[lane, i] = banded.sweep_row(self.rf, self.rf, i + sh,
@@ -109,16 +108,16 @@ class Sweeps:
         c = 0
         if ti.static(self.nsec > 1):
             c = self.cut[lane, s]
-        t = ti.Vector.zero(ti.f64, HB)
-        for j in ti.static(range(HB)):
+        t = ti.Vector.zero(ti.f64, self.hb)
+        for j in ti.static(range(self.hb)):
             acc = self.x[lane, m + j]
-            for i in ti.static(range(HB)):
-                acc -= self.tw[s, c, 0, j, i] * self.x[lane, m - HB + i] \
-                    + self.tw[s, c, 1, j, i] * self.x[lane, m + HB + i]
+            for i in ti.static(range(self.hb)):
+                acc -= self.tw[s, c, 0, j, i] * self.x[lane, m - self.hb + i] \
+                    + self.tw[s, c, 1, j, i] * self.x[lane, m + self.hb + i]
             t[j] = acc
-        for j in ti.static(range(HB)):
+        for j in ti.static(range(self.hb)):
             acc = 0.0
-            for i in ti.static(range(HB)):
+            for i in ti.static(range(self.hb)):
                 acc += self.tw[s, c, 2, j, i] * t[i]
             self.x[lane, m + j] = acc
 
@@ -126,19 +125,19 @@ class Sweeps:
     def _update_rows(self, lane: ti.i32, slot: ti.i32, a: ti.i32, b: ti.i32, sh: ti.i32,
                      track: ti.template()) -> ti.i32:
         """Padded rows [a, b): a, v, vd and the history term g = (alpha g - M a) / (1 + alpha),
-        with the accelerations of rows i-HB..i+HB in a register window (the solution x is final
+        with the accelerations of rows i-hb..i+hb in a register window (the solution x is final
         everywhere, so the window may reach into the other half; M is zero across sections).
         The largest displacement and velocity go to ``sec_vmax[slot]`` for the freeze test.
         Returns the last row whose a, v or vd exceeds FRONT_TOL if ``track`` (else a - 1)."""
         alpha, bb, gg = self.prm[Setting.ALPHA], self.prm[Setting.BETA_DT2], self.prm[Setting.GAMMA_DT]
-        wa = ti.Vector.zero(ti.f64, BW)
-        for k in ti.static(range(BW)):
-            wa[k] = self.x[lane, a - 1 - HB + k]
+        wa = ti.Vector.zero(ti.f64, self.bw)
+        for k in ti.static(range(self.bw)):
+            wa[k] = self.x[lane, a - 1 - self.hb + k]
         vmax, vdmax = 0.0, 0.0
         last = a - 1
         for i in range(a, b):
-            banded.shift_in(wa, self.x[lane, i + HB])
-            ai = wa[HB]
+            banded.shift_in(wa, self.x[lane, i + self.hb])
+            ai = wa[self.hb]
             self.a[lane, i] = ai
             vi = self.vt[lane, i] + bb * ai
             vdi = self.vdt[lane, i] + gg * ai
@@ -147,7 +146,9 @@ class Sweeps:
             if ti.static(track):
                 if ti.max(ti.abs(ai), ti.abs(vi), ti.abs(vdi)) > FRONT_TOL:
                     last = i
-            even = 1.0 - ((i - PAD) & 1)  # displacement DOFs (the others are rotations)
+            even = 1.0 - ((i - self.pad) & 1)  # displacement DOFs (the others are rotations)
+            if ti.static(self.stitched):
+                even = self.dispw[i]
             vmax = ti.max(vmax, even * ti.abs(vi))
             vdmax = ti.max(vdmax, even * ti.abs(vdi))
             self.g[lane, i] = (alpha * self.g[lane, i]
@@ -176,7 +177,7 @@ class Sweeps:
                 elif half == 0:
                     self._forward_top(lane, self._row0(s), m, self._shift(s), cf[0], cf[1], True)
                 else:
-                    self._forward_bottom(lane, m + HB, self._row1(s), self._shift(s), cf[0], cf[1])
+                    self._forward_bottom(lane, m + self.hb, self._row1(s), self._shift(s), cf[0], cf[1])
 
     @ti.func
     def _backward_half(self, lane: ti.i32, half: ti.i32):
@@ -187,13 +188,13 @@ class Sweeps:
                 if f > 0:
                     if half == 1:  # x is zero from the front on: the truncated system's solution
                         banded.backward(self.fwd, self.bwd, self.x, lane, self._row0(s), f,
-                                        self._shift(s))
+                                        self._shift(s), self.hb)
                 elif half == 0:
                     banded.backward(self.fwd, self.bwd, self.x, lane, self._row0(s), m,
-                                    self._shift(s))
+                                    self._shift(s), self.hb)
                 else:
-                    banded.backward_up(self.rf, self.rb, self.x, lane, m + HB, self._row1(s),
-                                       self._shift(s))
+                    banded.backward_up(self.rf, self.rb, self.x, lane, m + self.hb, self._row1(s),
+                                       self._shift(s), self.hb)
 
     @ti.func
     def _update_half(self, lane: ti.i32, half: ti.i32):
@@ -210,7 +211,7 @@ class Sweeps:
                         self.front_next[lane, s] = self._front_rows(s, ti.max(f, last + 1
                                                                             + self.front_margin))
                 elif half == 0:
-                    self._update_rows(lane, 2 * s, self._row0(s), m + HB, self._shift(s), False)
+                    self._update_rows(lane, 2 * s, self._row0(s), m + self.hb, self._shift(s), False)
                 else:
-                    self._update_rows(lane, 2 * s + 1, m + HB, self._row1(s), self._shift(s),
+                    self._update_rows(lane, 2 * s + 1, m + self.hb, self._row1(s), self._shift(s),
                                       False)
