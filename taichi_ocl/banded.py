@@ -219,13 +219,14 @@ def solve_numpy(factors: tuple[np.ndarray, np.ndarray], rhs: np.ndarray, hb: int
 
 @ti.func
 def sweep_row(diag: ti.template(), off: ti.template(), i: ti.i32, r: ti.f64,
-              regs: ti.template()) -> ti.f64:
+              regs: ti.template(), w: ti.template()) -> ti.f64:
     """One row of a triangular sweep: ``y_i = r diag[i] - sum_k off[i, k] y_(i -+ k)``, the
     last hb results in the register vector ``regs`` (regs[0] the row before; its size is the
-    half-bandwidth), which slides on. ``i`` is the factor's (padded) row, which may differ from
-    the vector's (``pack_sections``)."""
+    half-bandwidth hb of this row), which slides on. The storage's rows are ``w`` wide (at
+    least hb + 1: a row of a narrow part of a wider band). ``i`` is the factor's (padded) row,
+    which may differ from the vector's (``pack_sections``)."""
     hb = ti.static(regs.n)
-    o = i * (hb + 1)
+    o = i * w
     p = 0.0
     if ti.static(hb == HB):  # the two-wire band as it was first written and measured
         p = (off[o + 2] * regs[1] + off[o + 3] * regs[2]) + (off[o + 4] * regs[3] + off[o + 5] * regs[4])
@@ -246,28 +247,30 @@ def sweep_row(diag: ti.template(), off: ti.template(), i: ti.i32, r: ti.f64,
 
 @ti.func
 def sweep(diag: ti.template(), off: ti.template(), y: ti.template(), lane: ti.i32, start: ti.i32,
-          count: ti.i32, step: ti.template(), shift: ti.i32, hb: ti.template()):
+          count: ti.i32, step: ti.template(), shift: ti.i32, hb: ti.template(),
+          w: ti.template()):
     """``count`` rows of a triangular sweep on ``y[lane]`` from padded row ``start`` in direction
-    ``step`` (+1 / -1), from the values already in the hb rows before ``start``. The factor is
-    shared by every lane; row i of ``y`` uses its row ``i + shift``."""
+    ``step`` (+1 / -1), from the values already in the hb rows before ``start``, on storage
+    rows ``w`` wide. The factor is shared by every lane; row i of ``y`` uses its row
+    ``i + shift``."""
     regs = ti.Vector([y[lane, start - step * (k + 1)] for k in ti.static(range(hb))], dt=ti.f64)
     for r in range(count):
         i = start + step * r
-        y[lane, i] = sweep_row(diag, off, i + shift, y[lane, i], regs)
+        y[lane, i] = sweep_row(diag, off, i + shift, y[lane, i], regs, w)
 
 
 @ti.func
 def forward(g: ti.template(), y: ti.template(), lane: ti.i32, i0: ti.i32, i1: ti.i32,
             shift: ti.i32, hb: ti.template()):
     """Forward substitution ``y[lane] <- L^-1 y[lane]`` over padded rows [i0, i1)."""
-    sweep(g, g, y, lane, i0, i1 - i0, 1, shift, hb)
+    sweep(g, g, y, lane, i0, i1 - i0, 1, shift, hb, hb + 1)
 
 
 @ti.func
 def backward(g: ti.template(), h: ti.template(), y: ti.template(), lane: ti.i32, i0: ti.i32,
              i1: ti.i32, shift: ti.i32, hb: ti.template()):
     """Backward substitution ``y[lane] <- L^-T y[lane]`` over padded rows [i0, i1), last first."""
-    sweep(g, h, y, lane, i1 - 1, i1 - i0, -1, shift, hb)
+    sweep(g, h, y, lane, i1 - 1, i1 - i0, -1, shift, hb, hb + 1)
 
 
 @ti.func
@@ -275,27 +278,27 @@ def backward_up(rf: ti.template(), rb: ti.template(), y: ti.template(), lane: ti
                 i1: ti.i32, shift: ti.i32, hb: ti.template()):
     """The bottom-up factor's ``L_C^-T`` sweep over padded rows [i0, i1), first row first, from
     the values already in the hb rows before i0 (the interface)."""
-    sweep(rf, rb, y, lane, i0, i1 - i0, 1, shift, hb)
+    sweep(rf, rb, y, lane, i0, i1 - i0, 1, shift, hb, hb + 1)
 
 
 @ti.func
-def window_row(u: ti.template(), i: ti.i32, w: ti.template()) -> ti.f64:
-    """Row i (padded) of ``A x`` (symmetric band ``u``) with ``w[k] = x[i - hb + k]`` held in a
-    register vector of 2 hb + 1 entries."""
+def window_row(u: ti.template(), i: ti.i32, w: ti.template(), width: ti.template()) -> ti.f64:
+    """Row i (padded) of ``A x`` (symmetric band ``u``, storage rows ``width`` wide, at least
+    hb + 1) with ``w[k] = x[i - hb + k]`` held in a register vector of 2 hb + 1 entries."""
     hb = ti.static((w.n - 1) // 2)
-    o = i * (hb + 1)
+    o = i * width
     out = 0.0
-    if ti.static(hb == HB):  # the two-wire band as it was first written and measured
+    if ti.static(hb == HB and width == HB + 1):  # the two-wire band as first written, measured
         s0 = (u[o] * w[5] + u[o + 1] * w[6]) + (u[o + 2] * w[7] + u[o + 3] * w[8])
         s1 = (u[o + 4] * w[9] + u[o + 5] * w[10]) + (u[o - 5] * w[4] + u[o - 10] * w[3])
         s2 = (u[o - 15] * w[2] + u[o - 20] * w[1]) + u[o - 25] * w[0]
         out = (s0 + s1) + s2
-    else:  # A[i, i + k] = u[i, k]; A[i, i - k] = u[i - k, k], at o - k hb
+    else:  # A[i, i + k] = u[i, k]; A[i, i - k] = u[i - k, k], at o - k (width - 1)
         acc = ti.Vector.zero(ti.f64, 4)  # four chains of partial sums, as above
         for k in ti.static(range(hb + 1)):
             acc[k % 4] += u[o + k] * w[hb + k]
         for k in ti.static(range(1, hb + 1)):
-            acc[(k + 1) % 4] += u[o - k * hb] * w[hb - k]
+            acc[(k + 1) % 4] += u[o - k * (width - 1)] * w[hb - k]
         out = (acc[0] + acc[1]) + (acc[2] + acc[3])
     return out
 
@@ -312,7 +315,7 @@ def shift_in(w: ti.template(), value: ti.f64):
 def band_row(u: ti.template(), x: ti.template(), i: ti.i32, hb: ti.template()) -> ti.f64:
     """Row i (padded) of the symmetric-band product ``A x``."""
     w = ti.Vector([x[i - hb + k] for k in ti.static(range(2 * hb + 1))], dt=ti.f64)
-    return window_row(u, i, w)
+    return window_row(u, i, w, hb + 1)
 
 
 @ti.kernel

@@ -49,6 +49,7 @@ class Binding:
         """What the lanes share: the operators' bands and factors, the sections, the droppers
         and their columns, the output probes and the solver settings (one launch)."""
         h, hb = model.hht, self.hb
+        up = {}  # field -> its array, all uploaded in one launch (``transfer``)
         d0 = in_band_order(model, effective_matrix(model))
         rows = band_rows(model)  # the row of every catenary DOF
         blocks = [sec.rows for sec in model.sections]
@@ -57,7 +58,8 @@ class Binding:
         bands = [banded.sym_band(in_band_order(model, a), hb)
                  for a in (model.mass, model.stiffness, model.damping)] + [fwd, bwd, rf, rb]
         packed, shifts = banded.pack_sections(bands, blocks, hb)
-        up = {}  # field -> its array, all uploaded in one launch (``transfer``)
+        if self.stitched:
+            up[self.runs], up[self.sec_runs] = band_runs(bands, blocks, hb, self.n + 1)
         for field, arr in zip((self.mband, self.kband, self.cband, self.fwd, self.bwd, self.rf,
                                self.rb), packed, strict=True):
             up[field] = arr
@@ -231,6 +233,38 @@ def in_band_order(model: Model, a: sp.spmatrix) -> sp.csr_matrix:
         return sp.csr_matrix(a)
     o = model.band_order
     return sp.csr_matrix(a)[o][:, o]
+
+
+def band_runs(bands: list[np.ndarray], blocks: list[tuple[int, int]], hb: int, capacity: int
+              ) -> tuple[np.ndarray, np.ndarray]:
+    """The rows of a band of half-width hb in runs that are narrow (every array's row reaches
+    at most ``banded.HB`` rows either way) or wide, section by section.
+
+    ``bands`` are the flat padded symmetric bands (``sym_band``: row i holds A[i, i + k], and
+    A[i, i - k] is row i - k's) and the factors (row i holds what row i's sweep reads). Where a
+    stitch wire's DOFs come between the stations' the rows are wide; elsewhere the band is the
+    two-wire one and the sweeps run with its shorter sums. Returns ``(runs, sec_runs)``:
+    (first, end, wide) in padded rows, ``capacity`` entries, and each block's runs [first, end).
+    """
+    pad, narrow = hb + 1, banded.HB
+    n = blocks[-1][1]
+    rows = [a.reshape(-1, hb + 1)[pad:pad + n] for a in bands]
+    wide = np.zeros(n, dtype=bool)
+    for r in rows:
+        wide |= np.any(r[:, narrow + 1:] != 0.0, axis=1)
+    for a in rows[:3]:  # the matrices: A[i, i - k] = row i - k's entry k
+        for k in range(narrow + 1, hb + 1):
+            wide[k:] |= a[: n - k, k] != 0.0
+    runs, sec_runs = [], []
+    for r0, r1 in blocks:
+        first = len(runs)
+        cuts = r0 + 1 + np.flatnonzero(wide[r0 + 1:r1] != wide[r0:r1 - 1])
+        for lo, hi in zip([r0, *cuts], [*cuts, r1], strict=True):
+            runs.append((lo + pad, hi + pad, int(wide[lo])))
+        sec_runs.append((first, len(runs)))
+    out = np.zeros((capacity, 3), dtype=np.int32)
+    out[: len(runs)] = runs
+    return out, np.array(sec_runs, dtype=np.int32)
 
 
 def half_bandwidth(model: Model) -> int:

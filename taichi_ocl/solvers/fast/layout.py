@@ -85,6 +85,10 @@ class Fields:
         # stitched: the row of each station's contact-wire v; 1.0 on displacement rows
         self.srow = ivec(ns if self.stitched else 1)
         self.dispw = vec(npad if self.stitched else 1)
+        # stitched: the band in runs of rows, narrow (half-bandwidth 5) or wide: (first, end,
+        # wide) in padded rows, and each section's runs [first, end) (``binding.band_runs``)
+        self.runs = ti.Vector.field(3, i32, shape=n + 1 if self.stitched else 1)
+        self.sec_runs = ti.Vector.field(2, i32, shape=self.nsec)
         # per lane: the contact-wire height deviation and its slope at the stations (compiled
         # in only for cases with an [irregularity])
         self.deviated = bool(model.case.run.irregularity.any)

@@ -28,78 +28,147 @@ class Sweeps:
         row mi)."""
         alpha = self.prm[Setting.ALPHA]
         r = alpha * self.g[lane, i] - (1.0 + alpha) * (
-            banded.window_row(self.kband, mi, wv) + banded.window_row(self.cband, mi, wd))
+            banded.window_row(self.kband, mi, wv, self.w) + banded.window_row(self.cband, mi, wd,
+                                                                              self.w))
         if ti.static(self.nl > 0):  # point loads (a line without them reads no load vector)
             r += self.fx[lane, i]
         return r
 
     @ti.func
-    def _forward_top(self, lane: ti.i32, a: ti.i32, m: ti.i32, sh: ti.i32, c_v: ti.f64,
-                     c_a: ti.f64, tail: ti.template()):
-        """Top half of a section, padded rows [a, m), in one pass: predictors (hb rows ahead,
-        stored for rows [a, m + hb)), right-hand side, forward sweep; then the raw right-hand
-        side of the interface rows [m, m + hb) (their predictors ahead are the bottom half's,
-        recomputed here in registers, not stored), if ``tail``. Without the tail it is the
-        forward pass of an entering section's rows [a, m) (x is left zero from m on).
+    def _top_run(self, lane: ti.i32, a: ti.i32, lo: ti.i32, hi: ti.i32, sh: ti.i32, c_v: ti.f64,
+                 c_a: ti.f64, hb: ti.template()):
+        """Rows [lo, hi) of a top pass that starts at padded row a, in one pass with
+        half-bandwidth hb (the whole band, or a narrow run of a stitched one: ``_runs``):
+        predictors (hb rows ahead, stored), right-hand side, forward sweep. The rows before lo
+        are done: their predictors and solutions enter the windows from the fields.
 
-        Branch-free: rows before the section enter the window as zeros, where K and C are
-        exactly zero (D0 is block diagonal)."""
-        wv = ti.Vector.zero(ti.f64, self.bw)
-        wd = ti.Vector.zero(ti.f64, self.bw)
-        for k in ti.static(range(self.hb)):
-            pr = self._predict(lane, a + k, c_v, c_a)
-            self.vt[lane, a + k] = pr[0]
-            self.vdt[lane, a + k] = pr[1]
-            wv[self.hb + 1 + k] = pr[0]
-            wd[self.hb + 1 + k] = pr[1]
-        regs = ti.Vector.zero(ti.f64, self.hb)
-        for i in range(a, m):
-            pr = self._predict(lane, i + self.hb, c_v, c_a)
-            self.vt[lane, i + self.hb] = pr[0]
-            self.vdt[lane, i + self.hb] = pr[1]
+        Branch-free in the rows: rows before the section (a) enter the window as zeros, where K
+        and C are exactly zero (D0 is block diagonal)."""
+        wv = ti.Vector.zero(ti.f64, 2 * hb + 1)
+        wd = ti.Vector.zero(ti.f64, 2 * hb + 1)
+        regs = ti.Vector.zero(ti.f64, hb)
+        for k in ti.static(range(2 * hb)):  # rows lo - 1 - hb .. lo - 2 + hb (the last one shifts in)
+            r = lo - hb + k
+            if r >= lo:
+                pr = self._predict(lane, r, c_v, c_a)
+                self.vt[lane, r] = pr[0]
+                self.vdt[lane, r] = pr[1]
+                wv[k + 1] = pr[0]
+                wd[k + 1] = pr[1]
+            elif r >= a:
+                wv[k + 1] = self.vt[lane, r]
+                wd[k + 1] = self.vdt[lane, r]
+        for k in ti.static(range(hb)):
+            if lo - 1 - k >= a:
+                regs[k] = self.x[lane, lo - 1 - k]
+        for i in range(lo, hi):
+            pr = self._predict(lane, i + hb, c_v, c_a)
+            self.vt[lane, i + hb] = pr[0]
+            self.vdt[lane, i + hb] = pr[1]
             banded.shift_in(wv, pr[0])
             banded.shift_in(wd, pr[1])
             self.x[lane, i] = banded.sweep_row(self.fwd, self.fwd, i + sh,
-                                               self._rhs(lane, i, i + sh, wv, wd), regs)
+                                               self._rhs(lane, i, i + sh, wv, wd), regs, self.w)
+
+    @ti.func
+    def _forward_top(self, lane: ti.i32, s: ti.i32, a: ti.i32, m: ti.i32, sh: ti.i32,
+                     c_v: ti.f64, c_a: ti.f64, tail: ti.template()):
+        """Top half of section s, padded rows [a, m) (``_top_run``, run by run in a stitched
+        band); then the raw right-hand side of the interface rows [m, m + hb) (their
+        predictors ahead are the bottom half's, recomputed here in registers, not stored), if
+        ``tail``. Without the tail it is the forward pass of an entering section's rows [a, m)
+        (x is left zero from m on)."""
+        if ti.static(self.stitched):
+            for q in range(self.sec_runs[s][0], self.sec_runs[s][1]):
+                lo, hi = ti.max(self.runs[q][0], a), ti.min(self.runs[q][1], m)
+                if lo < hi:
+                    if self.runs[q][2] == 1:
+                        self._top_run(lane, a, lo, hi, sh, c_v, c_a, self.hb)
+                    else:
+                        self._top_run(lane, a, lo, hi, sh, c_v, c_a, banded.HB)
+        else:
+            self._top_run(lane, a, a, m, sh, c_v, c_a, self.hb)
         if ti.static(tail):
-            for k in ti.static(range(self.hb)):
-                pr = self._predict(lane, m + k + self.hb, c_v, c_a)
+            hb = ti.static(self.hb)
+            wv = ti.Vector.zero(ti.f64, 2 * hb + 1)
+            wd = ti.Vector.zero(ti.f64, 2 * hb + 1)
+            for k in ti.static(range(2 * hb)):  # rows m - hb .. m + hb - 1
+                if ti.static(k < hb):
+                    wv[k + 1] = self.vt[lane, m - hb + k]
+                    wd[k + 1] = self.vdt[lane, m - hb + k]
+                else:  # the interface rows' predictors: the top half stores them
+                    pr = self._predict(lane, m - hb + k, c_v, c_a)
+                    self.vt[lane, m - hb + k] = pr[0]
+                    self.vdt[lane, m - hb + k] = pr[1]
+                    wv[k + 1] = pr[0]
+                    wd[k + 1] = pr[1]
+            for k in ti.static(range(hb)):
+                pr = self._predict(lane, m + k + hb, c_v, c_a)
                 banded.shift_in(wv, pr[0])
                 banded.shift_in(wd, pr[1])
                 self.x[lane, m + k] = self._rhs(lane, m + k, m + k + sh, wv, wd)
 
     @ti.func
-    def _forward_bottom(self, lane: ti.i32, c0: ti.i32, b: ti.i32, sh: ti.i32, c_v: ti.f64,
-                        c_a: ti.f64):
-        """Bottom half, padded rows [c0, b), last row first, with the bottom-up factor:
-        predictors hb rows behind (stored for rows [c0, b)), right-hand side, sweep. Rows after
-        the section enter the window as zeros."""
-        wv = ti.Vector.zero(ti.f64, self.bw)
-        wd = ti.Vector.zero(ti.f64, self.bw)
-        for k in ti.static(range(self.hb)):
-            pr = self._predict(lane, b - self.hb + k, c_v, c_a)
-            self.vt[lane, b - self.hb + k] = pr[0]
-            self.vdt[lane, b - self.hb + k] = pr[1]
-            wv[k] = pr[0]
-            wd[k] = pr[1]
-        regs = ti.Vector.zero(ti.f64, self.hb)
-        for rr in range(b - c0 - self.hb):
-            self._bottom_row(lane, b - 1 - rr, 1, sh, c_v, c_a, wv, wd, regs)
-        for k in ti.static(range(self.hb)):  # the last hb rows: predictors behind are the interface's
-            self._bottom_row(lane, c0 + self.hb - 1 - k, 0, sh, c_v, c_a, wv, wd, regs)
+    def _bottom_run(self, lane: ti.i32, c0: ti.i32, b: ti.i32, lo: ti.i32, hi: ti.i32, sh: ti.i32,
+                    c_v: ti.f64, c_a: ti.f64, hb: ti.template()):
+        """Rows [lo, hi) of the bottom pass over padded rows [c0, b), last row first, with the
+        bottom-up factor and half-bandwidth hb: predictors hb rows behind (stored for rows
+        [c0, b); the interface's are the top half's), right-hand side, sweep. The rows from hi
+        on are done; rows after the section (b) enter the window as zeros."""
+        wv = ti.Vector.zero(ti.f64, 2 * hb + 1)
+        wd = ti.Vector.zero(ti.f64, 2 * hb + 1)
+        regs = ti.Vector.zero(ti.f64, hb)
+        for k in ti.static(range(2 * hb)):  # rows hi - hb .. hi + hb - 1 (row hi - hb - 1 shifts in)
+            r = hi - hb + k
+            if r < hi:
+                pr = self._predict(lane, r, c_v, c_a)
+                if r >= c0:
+                    self.vt[lane, r] = pr[0]
+                    self.vdt[lane, r] = pr[1]
+                wv[k] = pr[0]
+                wd[k] = pr[1]
+            elif r < b:
+                wv[k] = self.vt[lane, r]
+                wd[k] = self.vdt[lane, r]
+        for k in ti.static(range(hb)):
+            if hi + k < b:
+                regs[k] = self.x[lane, hi + k]
+        stored = ti.max(lo, c0 + hb)  # rows [stored, hi) store the predictors behind them
+        for rr in range(hi - stored):
+            self._bottom_row(lane, hi - 1 - rr, 1, sh, c_v, c_a, wv, wd, regs, hb)
+        for rr in range(stored - lo):  # the last hb rows: predictors behind are the interface's
+            self._bottom_row(lane, stored - 1 - rr, 0, sh, c_v, c_a, wv, wd, regs, hb)
+
+    @ti.func
+    def _forward_bottom(self, lane: ti.i32, s: ti.i32, c0: ti.i32, b: ti.i32, sh: ti.i32,
+                        c_v: ti.f64, c_a: ti.f64):
+        """Bottom half of section s, padded rows [c0, b), last row first (``_bottom_run``, run
+        by run in a stitched band)."""
+        if ti.static(self.stitched):
+            for qq in range(self.sec_runs[s][1] - self.sec_runs[s][0]):
+                q = self.sec_runs[s][1] - 1 - qq
+                lo, hi = ti.max(self.runs[q][0], c0), ti.min(self.runs[q][1], b)
+                if lo < hi:
+                    if self.runs[q][2] == 1:
+                        self._bottom_run(lane, c0, b, lo, hi, sh, c_v, c_a, self.hb)
+                    else:
+                        self._bottom_run(lane, c0, b, lo, hi, sh, c_v, c_a, banded.HB)
+        else:
+            self._bottom_run(lane, c0, b, c0, b, sh, c_v, c_a, self.hb)
 
     @ti.func
     def _bottom_row(self, lane: ti.i32, i: ti.i32, store: ti.template(), sh: ti.i32, c_v: ti.f64,
-                    c_a: ti.f64, wv: ti.template(), wd: ti.template(), regs: ti.template()):
+                    c_a: ti.f64, wv: ti.template(), wd: ti.template(), regs: ti.template(),
+                    hb: ti.template()):
         """Row i of the bottom pass; the predictors of row i - hb are stored if ``store``."""
-        pr = self._predict(lane, i - self.hb, c_v, c_a)
+        pr = self._predict(lane, i - hb, c_v, c_a)
         if ti.static(store):
-            self.vt[lane, i - self.hb] = pr[0]
-            self.vdt[lane, i - self.hb] = pr[1]
+            self.vt[lane, i - hb] = pr[0]
+            self.vdt[lane, i - hb] = pr[1]
         banded.shift_in_front(wv, pr[0])
         banded.shift_in_front(wd, pr[1])
         self.x[lane, i] = banded.sweep_row(self.rf, self.rf, i + sh,
-                                           self._rhs(lane, i, i + sh, wv, wd), regs)
+                                           self._rhs(lane, i, i + sh, wv, wd), regs, self.w)
 
     @ti.func
     def _interface(self, lane: ti.i32, s: ti.i32):
@@ -122,22 +191,42 @@ class Sweeps:
             self.x[lane, m + j] = acc
 
     @ti.func
-    def _update_rows(self, lane: ti.i32, slot: ti.i32, a: ti.i32, b: ti.i32, sh: ti.i32,
-                     track: ti.template()) -> ti.i32:
-        """Padded rows [a, b): a, v, vd and the history term g = (alpha g - M a) / (1 + alpha),
-        with the accelerations of rows i-hb..i+hb in a register window (the solution x is final
-        everywhere, so the window may reach into the other half; M is zero across sections).
+    def _update_rows(self, lane: ti.i32, s: ti.i32, slot: ti.i32, a: ti.i32, b: ti.i32,
+                     sh: ti.i32, track: ti.template()) -> ti.i32:
+        """Padded rows [a, b) of section s: a, v, vd and the history term
+        g = (alpha g - M a) / (1 + alpha) (``_update_run``, run by run in a stitched band).
         The largest displacement and velocity go to ``sec_vmax[slot]`` for the freeze test.
         Returns the last row whose a, v or vd exceeds FRONT_TOL if ``track`` (else a - 1)."""
+        acc = ti.math.vec3(0.0, 0.0, ti.cast(a - 1, ti.f64))  # vmax, vdmax, last
+        if ti.static(self.stitched):
+            for q in range(self.sec_runs[s][0], self.sec_runs[s][1]):
+                lo, hi = ti.max(self.runs[q][0], a), ti.min(self.runs[q][1], b)
+                if lo < hi:
+                    if self.runs[q][2] == 1:
+                        self._update_run(lane, lo, hi, sh, track, acc, self.hb)
+                    else:
+                        self._update_run(lane, lo, hi, sh, track, acc, banded.HB)
+        else:
+            self._update_run(lane, a, b, sh, track, acc, self.hb)
+        self.sec_vmax[lane, slot] = acc[0]
+        self.sec_vdmax[lane, slot] = acc[1]
+        return ti.cast(acc[2], ti.i32)
+
+    @ti.func
+    def _update_run(self, lane: ti.i32, lo: ti.i32, hi: ti.i32, sh: ti.i32, track: ti.template(),
+                    acc: ti.template(), hb: ti.template()):
+        """Padded rows [lo, hi) of the update, with the accelerations of rows i-hb..i+hb in a
+        register window (the solution x is final everywhere, so the window may reach into the
+        other half; M is zero across sections); ``acc`` gathers (vmax, vdmax, last)."""
         alpha, bb, gg = self.prm[Setting.ALPHA], self.prm[Setting.BETA_DT2], self.prm[Setting.GAMMA_DT]
-        wa = ti.Vector.zero(ti.f64, self.bw)
-        for k in ti.static(range(self.bw)):
-            wa[k] = self.x[lane, a - 1 - self.hb + k]
-        vmax, vdmax = 0.0, 0.0
-        last = a - 1
-        for i in range(a, b):
-            banded.shift_in(wa, self.x[lane, i + self.hb])
-            ai = wa[self.hb]
+        wa = ti.Vector.zero(ti.f64, 2 * hb + 1)
+        for k in ti.static(range(2 * hb + 1)):
+            wa[k] = self.x[lane, lo - 1 - hb + k]
+        vmax, vdmax = acc[0], acc[1]
+        last = ti.cast(acc[2], ti.i32)
+        for i in range(lo, hi):
+            banded.shift_in(wa, self.x[lane, i + hb])
+            ai = wa[hb]
             self.a[lane, i] = ai
             vi = self.vt[lane, i] + bb * ai
             vdi = self.vdt[lane, i] + gg * ai
@@ -152,10 +241,10 @@ class Sweeps:
             vmax = ti.max(vmax, even * ti.abs(vi))
             vdmax = ti.max(vdmax, even * ti.abs(vdi))
             self.g[lane, i] = (alpha * self.g[lane, i]
-                               - banded.window_row(self.mband, i + sh, wa)) / (1.0 + alpha)
-        self.sec_vmax[lane, slot] = vmax
-        self.sec_vdmax[lane, slot] = vdmax
-        return last
+                               - banded.window_row(self.mband, i + sh, wa, self.w)) / (1.0 + alpha)
+        acc[0] = vmax
+        acc[1] = vdmax
+        acc[2] = ti.cast(last, ti.f64)
 
     @ti.func
     def _sweep_coefficients(self) -> ti.math.vec2:
@@ -172,12 +261,14 @@ class Sweeps:
                 f = self.front[lane, s]
                 if f > 0:  # an entering section: its rows up to the front, on the second thread
                     if half == 1:
-                        self._forward_top(lane, self._row0(s), f, self._shift(s), cf[0], cf[1],
+                        self._forward_top(lane, s, self._row0(s), f, self._shift(s), cf[0], cf[1],
                                           False)
                 elif half == 0:
-                    self._forward_top(lane, self._row0(s), m, self._shift(s), cf[0], cf[1], True)
+                    self._forward_top(lane, s, self._row0(s), m, self._shift(s), cf[0], cf[1],
+                                      True)
                 else:
-                    self._forward_bottom(lane, m + self.hb, self._row1(s), self._shift(s), cf[0], cf[1])
+                    self._forward_bottom(lane, s, m + self.hb, self._row1(s), self._shift(s),
+                                         cf[0], cf[1])
 
     @ti.func
     def _backward_half(self, lane: ti.i32, half: ti.i32):
@@ -187,14 +278,46 @@ class Sweeps:
                 f = self.front[lane, s]
                 if f > 0:
                     if half == 1:  # x is zero from the front on: the truncated system's solution
-                        banded.backward(self.fwd, self.bwd, self.x, lane, self._row0(s), f,
-                                        self._shift(s), self.hb)
+                        self._backward_top(lane, s, self._row0(s), f)
                 elif half == 0:
-                    banded.backward(self.fwd, self.bwd, self.x, lane, self._row0(s), m,
-                                    self._shift(s), self.hb)
+                    self._backward_top(lane, s, self._row0(s), m)
                 else:
-                    banded.backward_up(self.rf, self.rb, self.x, lane, m + self.hb, self._row1(s),
-                                       self._shift(s), self.hb)
+                    self._backward_bottom(lane, s, m + self.hb, self._row1(s))
+
+    @ti.func
+    def _backward_top(self, lane: ti.i32, s: ti.i32, a: ti.i32, m: ti.i32):
+        """``L^-T`` on padded rows [a, m) of section s, last first (run by run in a stitched
+        band: each run's sweep starts from the rows after it, final already)."""
+        if ti.static(self.stitched):
+            for qq in range(self.sec_runs[s][1] - self.sec_runs[s][0]):
+                q = self.sec_runs[s][1] - 1 - qq
+                lo, hi = ti.max(self.runs[q][0], a), ti.min(self.runs[q][1], m)
+                if lo < hi:
+                    if self.runs[q][2] == 1:
+                        banded.sweep(self.fwd, self.bwd, self.x, lane, hi - 1, hi - lo, -1,
+                                     self._shift(s), self.hb, self.w)
+                    else:
+                        banded.sweep(self.fwd, self.bwd, self.x, lane, hi - 1, hi - lo, -1,
+                                     self._shift(s), banded.HB, self.w)
+        else:
+            banded.backward(self.fwd, self.bwd, self.x, lane, a, m, self._shift(s), self.hb)
+
+    @ti.func
+    def _backward_bottom(self, lane: ti.i32, s: ti.i32, c0: ti.i32, b: ti.i32):
+        """The bottom-up factor's ``L_C^-T`` on padded rows [c0, b) of section s, first row
+        first (run by run in a stitched band)."""
+        if ti.static(self.stitched):
+            for q in range(self.sec_runs[s][0], self.sec_runs[s][1]):
+                lo, hi = ti.max(self.runs[q][0], c0), ti.min(self.runs[q][1], b)
+                if lo < hi:
+                    if self.runs[q][2] == 1:
+                        banded.sweep(self.rf, self.rb, self.x, lane, lo, hi - lo, 1,
+                                     self._shift(s), self.hb, self.w)
+                    else:
+                        banded.sweep(self.rf, self.rb, self.x, lane, lo, hi - lo, 1,
+                                     self._shift(s), banded.HB, self.w)
+        else:
+            banded.backward_up(self.rf, self.rb, self.x, lane, c0, b, self._shift(s), self.hb)
 
     @ti.func
     def _update_half(self, lane: ti.i32, half: ti.i32):
@@ -204,14 +327,15 @@ class Sweeps:
                 f = self.front[lane, s]
                 if f > 0:
                     if half == 1:
-                        last = self._update_rows(lane, 2 * s, self._row0(s), f, self._shift(s),
-                                                 True)
+                        last = self._update_rows(lane, s, 2 * s, self._row0(s), f,
+                                                 self._shift(s), True)
                         self.sec_vmax[lane, 2 * s + 1] = 0.0
                         self.sec_vdmax[lane, 2 * s + 1] = 0.0
                         self.front_next[lane, s] = self._front_rows(s, ti.max(f, last + 1
                                                                             + self.front_margin))
                 elif half == 0:
-                    self._update_rows(lane, 2 * s, self._row0(s), m + self.hb, self._shift(s), False)
-                else:
-                    self._update_rows(lane, 2 * s + 1, m + self.hb, self._row1(s), self._shift(s),
+                    self._update_rows(lane, s, 2 * s, self._row0(s), m + self.hb, self._shift(s),
                                       False)
+                else:
+                    self._update_rows(lane, s, 2 * s + 1, m + self.hb, self._row1(s),
+                                      self._shift(s), False)
