@@ -13,7 +13,7 @@ from ...mesh import CONTACT, dof
 from ...model import Model
 from ...threads import SPIN_YIELD, ThreadChoice
 from ...transfer import FieldTransfer
-from .layout import CONTACT_STIFFNESS, WINDOW_TOL, padded
+from .layout import CONTACT_STIFFNESS, MIN_NARROW_RUN, WINDOW_TOL, padded, run_capacity
 
 
 class Binding:
@@ -58,8 +58,9 @@ class Binding:
         bands = [banded.sym_band(in_band_order(model, a), hb)
                  for a in (model.mass, model.stiffness, model.damping)] + [fwd, bwd, rf, rb]
         packed, shifts = banded.pack_sections(bands, blocks, hb)
-        if self.stitched:
-            up[self.runs], up[self.sec_runs] = band_runs(bands, blocks, hb, self.n + 1)
+        if self.stitched:  # stored run by run, narrow rows narrower
+            packed, up[self.runs], up[self.sec_runs] = band_runs(
+                bands, blocks, hb, mids, run_capacity(self.n, self.nsec))
         for field, arr in zip((self.mband, self.kband, self.cband, self.fwd, self.bwd, self.rf,
                                self.rb), packed, strict=True):
             up[field] = arr
@@ -235,36 +236,84 @@ def in_band_order(model: Model, a: sp.spmatrix) -> sp.csr_matrix:
     return sp.csr_matrix(a)[o][:, o]
 
 
-def band_runs(bands: list[np.ndarray], blocks: list[tuple[int, int]], hb: int, capacity: int
-              ) -> tuple[np.ndarray, np.ndarray]:
-    """The rows of a band of half-width hb in runs that are narrow (every array's row reaches
-    at most ``banded.HB`` rows either way) or wide, section by section.
+def band_runs(bands: list[np.ndarray], blocks: list[tuple[int, int]], hb: int,
+              interfaces: np.ndarray, capacity: tuple[int, int]
+              ) -> tuple[list[np.ndarray], np.ndarray, np.ndarray]:
+    """A stitched band stored run by run: rows where every array reaches at most
+    ``banded.HB`` rows either way (narrow) in rows ``HB + 1`` wide, the others (wide: where a
+    stitch wire's DOFs come between the stations') ``hb + 1`` wide.
 
-    ``bands`` are the flat padded symmetric bands (``sym_band``: row i holds A[i, i + k], and
-    A[i, i - k] is row i - k's) and the factors (row i holds what row i's sweep reads). Where a
-    stitch wire's DOFs come between the stations' the rows are wide; elsewhere the band is the
-    two-wire one and the sweeps run with its shorter sums. Returns ``(runs, sec_runs)``:
-    (first, end, wide) in padded rows, ``capacity`` entries, and each block's runs [first, end).
+    ``bands`` are the flat padded symmetric bands (``sym_band``: row i holds A[i, i + k]; A[i,
+    i - k] is row i - k's entry k) and the factors (row i holds what row i's sweep reads), all
+    ``hb + 1`` wide. The rows around every interface (``interfaces``: first rows, per block and
+    cut) are wide, so that one run holds an interface, and a narrow run shorter than
+    MIN_NARROW_RUN is wide (its storage would cost more than it saves). A run's storage starts
+    with copies of the hb rows before it (zeros before its block), cut to its width, where the
+    matrix rows read their entries left of the diagonal; it starts at a multiple of both widths,
+    so row i of a run is stored at row ``i + shift`` of a storage as wide as the run. A block
+    equal to an earlier one reads that one's runs (``pack_sections``).
+
+    Returns the stored arrays (``capacity[1]`` entries each), the runs (first, end, wide, shift;
+    padded rows; ``capacity[0]`` of them) and each block's runs [first, end).
     """
     pad, narrow = hb + 1, banded.HB
     n = blocks[-1][1]
-    rows = [a.reshape(-1, hb + 1)[pad:pad + n] for a in bands]
+    rows = [a.reshape(-1, hb + 1) for a in bands]
     wide = np.zeros(n, dtype=bool)
     for r in rows:
-        wide |= np.any(r[:, narrow + 1:] != 0.0, axis=1)
+        wide |= np.any(r[pad:pad + n, narrow + 1:] != 0.0, axis=1)
     for a in rows[:3]:  # the matrices: A[i, i - k] = row i - k's entry k
         for k in range(narrow + 1, hb + 1):
-            wide[k:] |= a[: n - k, k] != 0.0
-    runs, sec_runs = [], []
+            wide[k:] |= a[pad:pad + n - k, k] != 0.0
+    for m in np.asarray(interfaces).ravel():
+        wide[max(m - hb, 0):m + 2 * hb] = True
+    spans = []  # per block: its runs (first, end, wide), state rows
     for r0, r1 in blocks:
-        first = len(runs)
         cuts = r0 + 1 + np.flatnonzero(wide[r0 + 1:r1] != wide[r0:r1 - 1])
-        for lo, hi in zip([r0, *cuts], [*cuts, r1], strict=True):
-            runs.append((lo + pad, hi + pad, int(wide[lo])))
-        sec_runs.append((first, len(runs)))
-    out = np.zeros((capacity, 3), dtype=np.int32)
-    out[: len(runs)] = runs
-    return out, np.array(sec_runs, dtype=np.int32)
+        runs = [[lo, hi, bool(wide[lo])] for lo, hi in zip([r0, *cuts], [*cuts, r1], strict=True)]
+        for run in runs:
+            if not run[2] and run[1] - run[0] < MIN_NARROW_RUN:
+                run[2] = True
+        merged = [runs[0]]
+        for run in runs[1:]:
+            if run[2] == merged[-1][2]:
+                merged[-1][1] = run[1]
+            else:
+                merged.append(run)
+        spans.append(merged)
+    out = [np.zeros(capacity[1]) for _ in bands]
+    table, sec_runs, placed = [], [], []  # placed: (block, its first run in the table)
+    fill = 0
+    for b, (r0, r1) in enumerate(blocks):
+        same = next((q for c, q in placed if blocks[c][1] - blocks[c][0] == r1 - r0
+                     and all(np.array_equal(r[blocks[c][0] + pad:blocks[c][1] + pad],
+                                            r[r0 + pad:r1 + pad]) for r in rows)), None)
+        first = len(table)
+        if same is not None:  # an equal block: its runs, shifted to this block's rows
+            delta = blocks[b][0] - table[same][0] + pad
+            for lo, hi, w, sh in table[same:same + len(spans[b])]:
+                table.append((lo + delta, hi + delta, w, sh - delta))
+        else:
+            placed.append((b, first))
+            for lo, hi, w in spans[b]:
+                width = hb + 1 if w else narrow + 1
+                ghost = width - 1
+                start = -(-fill // 24) * 24  # a multiple of both widths
+                src = np.arange(lo - ghost, hi) + pad
+                keep = np.arange(lo - ghost, hi) >= r0  # rows before the block read zeros
+                for r, o in zip(rows, out, strict=True):
+                    block = np.zeros((hi - lo + ghost, width))
+                    block[keep] = r[src[keep], :width]
+                    o[start:start + block.size] = block.ravel()
+                fill = start + (hi - lo + ghost) * width
+                table.append((lo + pad, hi + pad, int(w), start // width + ghost - (lo + pad)))
+        sec_runs.append((first, len(table)))
+    if len(table) > capacity[0] or fill > capacity[1]:
+        raise RuntimeError(f"stitched band of {len(table)} runs and {fill} entries does not fit "
+                           f"the fields ({capacity}); run_capacity is wrong")
+    runs = np.zeros((capacity[0], 4), dtype=np.int32)
+    runs[: len(table)] = table
+    return out, runs, np.array(sec_runs, dtype=np.int32)
 
 
 def half_bandwidth(model: Model) -> int:

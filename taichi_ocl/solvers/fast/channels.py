@@ -117,8 +117,12 @@ class Channels:
         s = self.csec[lane, ch]
         g0, g1 = ti.max(lo + self.pad, self._row0(s)), ti.min(hi + self.pad, self._row1(s))
         sh = self._shift(s)
-        banded.forward(self.fwd, self.wy, lane, r0 + self.pad, g1, sh, self.hb)
-        banded.backward(self.fwd, self.bwd, self.wy, lane, g0, g1, sh, self.hb)
+        if ti.static(self.stitched):
+            self._sweep_runs(self.fwd, self.fwd, self.wy, lane, s, r0 + self.pad, g1, 1)
+            self._sweep_runs(self.fwd, self.bwd, self.wy, lane, s, g0, g1, -1)
+        else:
+            banded.forward(self.fwd, self.wy, lane, r0 + self.pad, g1, sh, self.hb)
+            banded.backward(self.fwd, self.bwd, self.wy, lane, g0, g1, sh, self.hb)
         for i in range(lo, hi):
             self.cwin[lane, ch, i - lo] = self.wy[lane, i + self.pad]
         self.clo[lane, ch] = lo

@@ -21,6 +21,17 @@ FRONT_TOL = 1e-15  #: m, m/s, m/s^2; motion below this counts as rest when an en
 #: wave front is tracked (see ``_update_rows``)
 
 
+MIN_NARROW_RUN = 48  #: rows; a shorter narrow run is stored and swept as wide
+
+
+def run_capacity(n: int, n_sections: int) -> tuple[int, int]:
+    """(runs, band entries) the fields hold for a stitched band of n rows: at most one narrow
+    run per MIN_NARROW_RUN rows, each between two wide ones, and each run's ghost rows and
+    alignment besides the rows (``binding.band_runs``)."""
+    runs = 2 * (n // MIN_NARROW_RUN + n_sections) + 8
+    return runs, (n + 2 * (banded.STITCHED_HB + 1)) * (banded.STITCHED_HB + 1) + 80 * runs
+
+
 class SampleLayout:
     """Column layout of the per-sample output buffer (see ``recording.sample_columns``)."""
 
@@ -76,9 +87,10 @@ class Fields:
             return ti.field(i32, shape=(nl_, max(size, 1)))
 
         # shared: catenary matrices and factor
-        self.mband, self.kband, self.cband = vec(npad * self.w), vec(npad * self.w), vec(npad * self.w)
-        self.fwd, self.bwd = vec(npad * self.w), vec(npad * self.w)
-        self.rf, self.rb = vec(npad * self.w), vec(npad * self.w)  # bottom-up factors of the lower halves
+        n_runs, band = run_capacity(n, self.nsec) if self.stitched else (1, npad * self.w)
+        self.mband, self.kband, self.cband = vec(band), vec(band), vec(band)
+        self.fwd, self.bwd = vec(band), vec(band)
+        self.rf, self.rb = vec(band), vec(band)  # bottom-up factors of the lower halves
         self.fixed = ivec(npad)
         ns = model.stations.n
         self.xs, self.v0, self.th0 = vec(ns), vec(ns), vec(ns)
@@ -86,8 +98,9 @@ class Fields:
         self.srow = ivec(ns if self.stitched else 1)
         self.dispw = vec(npad if self.stitched else 1)
         # stitched: the band in runs of rows, narrow (half-bandwidth 5) or wide: (first, end,
-        # wide) in padded rows, and each section's runs [first, end) (``binding.band_runs``)
-        self.runs = ti.Vector.field(3, i32, shape=n + 1 if self.stitched else 1)
+        # wide, storage shift) in padded rows, and each section's runs [first, end)
+        # (``binding.band_runs``)
+        self.runs = ti.Vector.field(4, i32, shape=n_runs)
         self.sec_runs = ti.Vector.field(2, i32, shape=self.nsec)
         # per lane: the contact-wire height deviation and its slope at the stations (compiled
         # in only for cases with an [irregularity])

@@ -28,8 +28,8 @@ class Sweeps:
         row mi)."""
         alpha = self.prm[Setting.ALPHA]
         r = alpha * self.g[lane, i] - (1.0 + alpha) * (
-            banded.window_row(self.kband, mi, wv, self.w) + banded.window_row(self.cband, mi, wd,
-                                                                              self.w))
+            banded.window_row(self.kband, mi, wv, (wv.n + 1) // 2)
+            + banded.window_row(self.cband, mi, wd, (wd.n + 1) // 2))
         if ti.static(self.nl > 0):  # point loads (a line without them reads no load vector)
             r += self.fx[lane, i]
         return r
@@ -68,7 +68,7 @@ class Sweeps:
             banded.shift_in(wv, pr[0])
             banded.shift_in(wd, pr[1])
             self.x[lane, i] = banded.sweep_row(self.fwd, self.fwd, i + sh,
-                                               self._rhs(lane, i, i + sh, wv, wd), regs, self.w)
+                                               self._rhs(lane, i, i + sh, wv, wd), regs, hb + 1)
 
     @ti.func
     def _forward_top(self, lane: ti.i32, s: ti.i32, a: ti.i32, m: ti.i32, sh: ti.i32,
@@ -83,13 +83,15 @@ class Sweeps:
                 lo, hi = ti.max(self.runs[q][0], a), ti.min(self.runs[q][1], m)
                 if lo < hi:
                     if self.runs[q][2] == 1:
-                        self._top_run(lane, a, lo, hi, sh, c_v, c_a, self.hb)
+                        self._top_run(lane, a, lo, hi, self.runs[q][3], c_v, c_a, self.hb)
                     else:
-                        self._top_run(lane, a, lo, hi, sh, c_v, c_a, banded.HB)
+                        self._top_run(lane, a, lo, hi, self.runs[q][3], c_v, c_a, banded.HB)
         else:
             self._top_run(lane, a, a, m, sh, c_v, c_a, self.hb)
         if ti.static(tail):
             hb = ti.static(self.hb)
+            if ti.static(self.stitched):  # the interface rows lie in one wide run (band_runs)
+                sh = self._run_shift(s, m)
             wv = ti.Vector.zero(ti.f64, 2 * hb + 1)
             wd = ti.Vector.zero(ti.f64, 2 * hb + 1)
             for k in ti.static(range(2 * hb)):  # rows m - hb .. m + hb - 1
@@ -107,6 +109,37 @@ class Sweeps:
                 banded.shift_in(wv, pr[0])
                 banded.shift_in(wd, pr[1])
                 self.x[lane, m + k] = self._rhs(lane, m + k, m + k + sh, wv, wd)
+
+    @ti.func
+    def _run_shift(self, s: ti.i32, i: ti.i32) -> ti.i32:
+        """Matrix row shift of the run of section s that holds padded row i (stitched)."""
+        sh = 0
+        for q in range(self.sec_runs[s][0], self.sec_runs[s][1]):
+            if self.runs[q][0] <= i and i < self.runs[q][1]:
+                sh = self.runs[q][3]
+        return sh
+
+    @ti.func
+    def _sweep_runs(self, diag: ti.template(), off: ti.template(), y: ti.template(), lane: ti.i32,
+                    s: ti.i32, i0: ti.i32, i1: ti.i32, step: ti.template()):
+        """A triangular sweep of padded rows [i0, i1) of section s in direction ``step``, run by
+        run of a stitched band (each run's rows with its half-bandwidth and storage)."""
+        count = self.sec_runs[s][1] - self.sec_runs[s][0]
+        for qq in range(count):
+            q = self.sec_runs[s][0] + qq
+            if ti.static(step < 0):
+                q = self.sec_runs[s][1] - 1 - qq
+            lo, hi = ti.max(self.runs[q][0], i0), ti.min(self.runs[q][1], i1)
+            if lo < hi:
+                start = lo
+                if ti.static(step < 0):
+                    start = hi - 1
+                if self.runs[q][2] == 1:
+                    banded.sweep(diag, off, y, lane, start, hi - lo, step, self.runs[q][3],
+                                 self.hb, self.hb + 1)
+                else:
+                    banded.sweep(diag, off, y, lane, start, hi - lo, step, self.runs[q][3],
+                                 banded.HB, banded.HB + 1)
 
     @ti.func
     def _bottom_run(self, lane: ti.i32, c0: ti.i32, b: ti.i32, lo: ti.i32, hi: ti.i32, sh: ti.i32,
@@ -150,9 +183,10 @@ class Sweeps:
                 lo, hi = ti.max(self.runs[q][0], c0), ti.min(self.runs[q][1], b)
                 if lo < hi:
                     if self.runs[q][2] == 1:
-                        self._bottom_run(lane, c0, b, lo, hi, sh, c_v, c_a, self.hb)
+                        self._bottom_run(lane, c0, b, lo, hi, self.runs[q][3], c_v, c_a, self.hb)
                     else:
-                        self._bottom_run(lane, c0, b, lo, hi, sh, c_v, c_a, banded.HB)
+                        self._bottom_run(lane, c0, b, lo, hi, self.runs[q][3], c_v, c_a,
+                                         banded.HB)
         else:
             self._bottom_run(lane, c0, b, c0, b, sh, c_v, c_a, self.hb)
 
@@ -168,7 +202,7 @@ class Sweeps:
         banded.shift_in_front(wv, pr[0])
         banded.shift_in_front(wd, pr[1])
         self.x[lane, i] = banded.sweep_row(self.rf, self.rf, i + sh,
-                                           self._rhs(lane, i, i + sh, wv, wd), regs, self.w)
+                                           self._rhs(lane, i, i + sh, wv, wd), regs, hb + 1)
 
     @ti.func
     def _interface(self, lane: ti.i32, s: ti.i32):
@@ -203,9 +237,9 @@ class Sweeps:
                 lo, hi = ti.max(self.runs[q][0], a), ti.min(self.runs[q][1], b)
                 if lo < hi:
                     if self.runs[q][2] == 1:
-                        self._update_run(lane, lo, hi, sh, track, acc, self.hb)
+                        self._update_run(lane, lo, hi, self.runs[q][3], track, acc, self.hb)
                     else:
-                        self._update_run(lane, lo, hi, sh, track, acc, banded.HB)
+                        self._update_run(lane, lo, hi, self.runs[q][3], track, acc, banded.HB)
         else:
             self._update_run(lane, a, b, sh, track, acc, self.hb)
         self.sec_vmax[lane, slot] = acc[0]
@@ -241,7 +275,7 @@ class Sweeps:
             vmax = ti.max(vmax, even * ti.abs(vi))
             vdmax = ti.max(vdmax, even * ti.abs(vdi))
             self.g[lane, i] = (alpha * self.g[lane, i]
-                               - banded.window_row(self.mband, i + sh, wa, self.w)) / (1.0 + alpha)
+                               - banded.window_row(self.mband, i + sh, wa, hb + 1)) / (1.0 + alpha)
         acc[0] = vmax
         acc[1] = vdmax
         acc[2] = ti.cast(last, ti.f64)
@@ -289,16 +323,7 @@ class Sweeps:
         """``L^-T`` on padded rows [a, m) of section s, last first (run by run in a stitched
         band: each run's sweep starts from the rows after it, final already)."""
         if ti.static(self.stitched):
-            for qq in range(self.sec_runs[s][1] - self.sec_runs[s][0]):
-                q = self.sec_runs[s][1] - 1 - qq
-                lo, hi = ti.max(self.runs[q][0], a), ti.min(self.runs[q][1], m)
-                if lo < hi:
-                    if self.runs[q][2] == 1:
-                        banded.sweep(self.fwd, self.bwd, self.x, lane, hi - 1, hi - lo, -1,
-                                     self._shift(s), self.hb, self.w)
-                    else:
-                        banded.sweep(self.fwd, self.bwd, self.x, lane, hi - 1, hi - lo, -1,
-                                     self._shift(s), banded.HB, self.w)
+            self._sweep_runs(self.fwd, self.bwd, self.x, lane, s, a, m, -1)
         else:
             banded.backward(self.fwd, self.bwd, self.x, lane, a, m, self._shift(s), self.hb)
 
@@ -307,15 +332,7 @@ class Sweeps:
         """The bottom-up factor's ``L_C^-T`` on padded rows [c0, b) of section s, first row
         first (run by run in a stitched band)."""
         if ti.static(self.stitched):
-            for q in range(self.sec_runs[s][0], self.sec_runs[s][1]):
-                lo, hi = ti.max(self.runs[q][0], c0), ti.min(self.runs[q][1], b)
-                if lo < hi:
-                    if self.runs[q][2] == 1:
-                        banded.sweep(self.rf, self.rb, self.x, lane, lo, hi - lo, 1,
-                                     self._shift(s), self.hb, self.w)
-                    else:
-                        banded.sweep(self.rf, self.rb, self.x, lane, lo, hi - lo, 1,
-                                     self._shift(s), banded.HB, self.w)
+            self._sweep_runs(self.rf, self.rb, self.x, lane, s, c0, b, 1)
         else:
             banded.backward_up(self.rf, self.rb, self.x, lane, c0, b, self._shift(s), self.hb)
 
