@@ -349,8 +349,7 @@ def main(argv: list[str] | None = None) -> int:
     p_val.add_argument("--no-sensitivity", action="store_true",
                        help="skip the sensitivity runs of the uncertain inputs")
     p_val.add_argument("--no-stitched", action="store_true",
-                       help="en50318-2018: skip the cases with stitch wire (they run on the "
-                       "reference backend, minutes each)")
+                       help="en50318-2018: skip the cases with stitch wire")
     p_val.set_defaults(func=_cmd_validate)
     p_pap = sub.add_parser("paper", help="reproduce a study of the seed paper (PNG + JSON)")
     p_pap.add_argument("figure", choices=[*STUDY_NAMES, "all"])

@@ -6,8 +6,7 @@ plots. The acceptance ranges of the 2018 edition are not known to us, so this is
 validation and nothing passes or fails: the report gives every EN 50318 quantity per
 pantograph beside the EN 50367 target mean, and how the assumptions the sources leave open
 move them. The stitched catenary's stitch wire is assumed from practice (its data are not
-known to us) and runs on the reference backend (the Taichi one does not step stitch wires
-yet), which takes minutes per case. Our copy of the reference model is reconstructed and
+known to us). Our copy of the reference model is reconstructed and
 partly assumed (docs/provenance.md).
 """
 
@@ -27,8 +26,7 @@ from .variants import with_values
 log = logging.getLogger(__name__)
 
 NO_STITCH, STITCH = "without stitch wire", "with stitch wire"
-SKIPPED_STITCHED = ("not run: --no-stitched (the stitched cases run on the reference backend, "
-                    "minutes each)")
+SKIPPED_STITCHED = "not run: --no-stitched"
 REPORT = "report_2018.md"
 
 
@@ -48,8 +46,7 @@ class ReferenceCase:
         return f"{self.catenary}, {self.speed:g} km/h, {who}"
 
 
-#: the edition's reference cases (two catenaries at 275 and 320 km/h, one and two pantographs);
-#: the stitched catenary's run files use the reference backend (minutes per case)
+#: the edition's reference cases (two catenaries at 275 and 320 km/h, one and two pantographs)
 CASES = tuple(
     [ReferenceCase(NO_STITCH, v, n, f"en50318_2018_{v:g}{'_2panto' if n == 2 else ''}.toml")
      for n in (1, 2) for v in (275.0, 320.0)]
@@ -329,9 +326,8 @@ def validate_en50318_2018(out_dir: str | Path = "reports/en50318_2018",
                else CaseResult(ref, error=SKIPPED_STITCHED) for ref in CASES]
     sens = {}
     if with_sensitivity:
-        # the open assumptions' effect, on the cases without stitch wire (the stitched ones
-        # run on the reference backend: four more runs each would take half an hour)
+        # the open assumptions' effect, on every single-pantograph case
         sens = {res.case.run_file: sensitivity(res) for res in results
-                if res.ran and res.case.n_pantographs == 1 and res.case.catenary == NO_STITCH}
+                if res.ran and res.case.n_pantographs == 1}
     report = write_report(results, sens, out)
     return all(res.ran for res in results if res.error != SKIPPED_STITCHED), report

@@ -49,7 +49,7 @@ def _short_2018(n_panto: int):
 
 def test_report_2018_of_a_short_run(taichi, tmp_path):
     """The 2018 report's machinery on a short two-pantograph run: every statistic per
-    pantograph, the uplift split between the pantographs, the stitched variants as not yet run,
+    pantograph, the uplift split between the pantographs, the stitched variants as skipped,
     and no pass or fail anywhere."""
     from taichi_ocl import validation_2018 as v18
 
@@ -112,10 +112,14 @@ def test_validation_report_2018(taichi, tmp_path):
                 assert (tmp_path / name).stat().st_size > 10_000 and f"]({name})" in text
 
 
-def test_a_stitched_2018_case_runs_on_the_reference_backend(taichi, tmp_path):
-    """The stitched 2018 catenary, cut to 8 spans and 0.6 s: the stitch droppers carry the
-    droppers nearest every support, the run keeps contact, and its elasticity is evener."""
+def test_a_stitched_2018_case_runs_on_the_taichi_backend(taichi, tmp_path):
+    """The stitched 2018 run file, cut to 8 spans and 0.6 s, on its own backend (Taichi): the
+    stitch droppers carry the droppers nearest every support, the run keeps contact, its
+    contact force equals the reference backend's to 1e-9, and its elasticity is evener."""
+    import numpy as np
+
     from taichi_ocl import validation_2018 as v18
+    from taichi_ocl.driver import simulate
     from taichi_ocl.elasticity import elasticity
     from taichi_ocl.model import build_model
 
@@ -124,9 +128,13 @@ def test_a_stitched_2018_case_runs_on_the_reference_backend(taichi, tmp_path):
             "output": {"points": [], "droppers": []},
             "analysis": {"stretch_start_m": 10.0, "stretch_end_m": 40.0}}
     case = load_case(BUNDLED / ref.run_file, overrides=over)
-    assert case.run.solver.backend == "reference"
+    assert case.run.solver.backend == "taichi"
     res = v18.run_case(ref, tmp_path, case)
     assert res.ran and res.results.step_contact_force.min() > 0.0
+    slow = simulate(load_case(BUNDLED / ref.run_file,
+                              overrides={**over, "solver.backend": "reference"}))
+    f, g = res.results.step_contact_force, slow.step_contact_force
+    assert np.abs(f - g).max() <= 1e-9 * np.abs(g).max()
     m = res.results.model
     assert (m.dropper_mw >= 4 * m.stations.n).sum() == 2 * 7  # one each side of 7 supports
     plain = build_model(load_case(BUNDLED / "en50318_2018_275.toml", overrides=over))

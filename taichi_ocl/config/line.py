@@ -193,8 +193,7 @@ class TensionSection:
     supports: SupportConfig | None = param("", "supports at the intermediate span ends "
                                            "(needed with more than one span)", None)
     stitch_wire: StitchWireConfig | None = param(
-        "", "a stitch wire at every intermediate support (none at the anchors; Taichi backend: "
-        "not yet, run with solver.backend = 'reference')", None)
+        "", "a stitch wire at every intermediate support (none at the anchors)", None)
     provenance: dict | None = param("", "free-form source notes, copied into the output", None)
 
     def check(self, ctx: str, path: str) -> None:
