@@ -33,6 +33,15 @@ A pantograph touches up to two contact wires (an overlap): the wire of section k
 channel k % 2; with both in contact the condensed pantograph couples the two corrections
 through a 2 x 2 block.
 
+A line with stitch wires keeps one band: its rows hold the DOFs in ``Model.band_order`` (at
+every station the contact wire's v, theta, the messenger wire's, then those of a stitch-wire
+node beside it), so a stitch wire's elements and droppers reach at most 7 rows from the diagonal
+(``banded.STITCHED_HB``) instead of 5 (``banded.HB``). The half-bandwidth is a compile-time
+constant of each solver; a stitched band is stored and swept in runs (``binding.band_runs``):
+rows that no entry beyond 5 reaches (narrow) with the two-wire sums and 6 entries a row, the
+others (where a stitch wire runs, and around every interface) with 7 and 8. States and outputs
+are permuted between DOF order and band order at the boundary (``states``, ``binding``).
+
 The parts, one file each: ``layout`` (the fields), ``binding`` (a model into them),
 ``states`` (states to and from numpy), ``channels`` (where the pantographs touch which wire),
 ``forces`` (loads, roof damper), ``scheduling`` (which sections, rows and cuts are stepped),
