@@ -37,6 +37,7 @@ import taichi as ti
 
 HB = 5  #: half-bandwidth of a catenary of two wires (4 DOFs per station)
 STITCHED_HB = 7  #: half-bandwidth where a stitch wire's DOFs come between the stations' (6 per station)
+ROW_BITS = 26  #: rows of a band (padded, all sections) must be below 2**ROW_BITS (``row``)
 BW = 2 * HB + 1  #: full band width
 W = HB + 1  #: factor row width
 PAD = HB + 1  #: zero rows before and after
@@ -218,6 +219,17 @@ def solve_numpy(factors: tuple[np.ndarray, np.ndarray], rhs: np.ndarray, hb: int
 
 
 @ti.func
+def row(i: ti.i32) -> ti.i32:
+    """Row i itself (0 <= i < 2**ROW_BITS), masked so that LLVM knows its range.
+
+    Taichi's i32 index arithmetic carries no no-overflow flags, so with a row or shift known
+    only at run time every ``u[(i + shift) * w + k]`` of a pass needed its own address
+    (add, sign extension, shift: measured 1.5x slower than with compile-time bounds). The mask
+    bounds i, the offsets of every access of the row then fold into one address."""
+    return i & ((1 << ROW_BITS) - 1)
+
+
+@ti.func
 def sweep_row(diag: ti.template(), off: ti.template(), i: ti.i32, r: ti.f64,
               regs: ti.template(), w: ti.template()) -> ti.f64:
     """One row of a triangular sweep: ``y_i = r diag[i] - sum_k off[i, k] y_(i -+ k)``, the
@@ -248,37 +260,42 @@ def sweep_row(diag: ti.template(), off: ti.template(), i: ti.i32, r: ti.f64,
 @ti.func
 def sweep(diag: ti.template(), off: ti.template(), y: ti.template(), lane: ti.i32, start: ti.i32,
           count: ti.i32, step: ti.template(), shift: ti.i32, hb: ti.template(),
-          w: ti.template()):
+          w: ti.template(), bounded: ti.template()):
     """``count`` rows of a triangular sweep on ``y[lane]`` from padded row ``start`` in direction
     ``step`` (+1 / -1), from the values already in the hb rows before ``start``, on storage
     rows ``w`` wide. The factor is shared by every lane; row i of ``y`` uses its row
-    ``i + shift``."""
+    ``i + shift``. ``bounded``: the rows pass through ``row`` (start or shift known only at
+    run time)."""
     regs = ti.Vector([y[lane, start - step * (k + 1)] for k in ti.static(range(hb))], dt=ti.f64)
     for r in range(count):
         i = start + step * r
-        y[lane, i] = sweep_row(diag, off, i + shift, y[lane, i], regs, w)
+        mi = i + shift
+        if ti.static(bounded):
+            i = row(i)
+            mi = row(mi)
+        y[lane, i] = sweep_row(diag, off, mi, y[lane, i], regs, w)
 
 
 @ti.func
 def forward(g: ti.template(), y: ti.template(), lane: ti.i32, i0: ti.i32, i1: ti.i32,
-            shift: ti.i32, hb: ti.template()):
+            shift: ti.i32, hb: ti.template(), bounded: ti.template()):
     """Forward substitution ``y[lane] <- L^-1 y[lane]`` over padded rows [i0, i1)."""
-    sweep(g, g, y, lane, i0, i1 - i0, 1, shift, hb, hb + 1)
+    sweep(g, g, y, lane, i0, i1 - i0, 1, shift, hb, hb + 1, bounded)
 
 
 @ti.func
 def backward(g: ti.template(), h: ti.template(), y: ti.template(), lane: ti.i32, i0: ti.i32,
-             i1: ti.i32, shift: ti.i32, hb: ti.template()):
+             i1: ti.i32, shift: ti.i32, hb: ti.template(), bounded: ti.template()):
     """Backward substitution ``y[lane] <- L^-T y[lane]`` over padded rows [i0, i1), last first."""
-    sweep(g, h, y, lane, i1 - 1, i1 - i0, -1, shift, hb, hb + 1)
+    sweep(g, h, y, lane, i1 - 1, i1 - i0, -1, shift, hb, hb + 1, bounded)
 
 
 @ti.func
 def backward_up(rf: ti.template(), rb: ti.template(), y: ti.template(), lane: ti.i32, i0: ti.i32,
-                i1: ti.i32, shift: ti.i32, hb: ti.template()):
+                i1: ti.i32, shift: ti.i32, hb: ti.template(), bounded: ti.template()):
     """The bottom-up factor's ``L_C^-T`` sweep over padded rows [i0, i1), first row first, from
     the values already in the hb rows before i0 (the interface)."""
-    sweep(rf, rb, y, lane, i0, i1 - i0, 1, shift, hb, hb + 1)
+    sweep(rf, rb, y, lane, i0, i1 - i0, 1, shift, hb, hb + 1, bounded)
 
 
 @ti.func
@@ -323,8 +340,8 @@ def solve_kernel(g: ti.template(), h: ti.template(), y: ti.template(), n: ti.i32
                  hb: ti.template()):
     """Solve ``A y = y`` in place for every lane of a (lanes, padded rows) field."""
     for lane in range(y.shape[0]):
-        forward(g, y, lane, hb + 1, hb + 1 + n, 0, hb)
-        backward(g, h, y, lane, hb + 1, hb + 1 + n, 0, hb)
+        forward(g, y, lane, hb + 1, hb + 1 + n, 0, hb, False)
+        backward(g, h, y, lane, hb + 1, hb + 1 + n, 0, hb, False)
 
 
 @ti.kernel
@@ -341,8 +358,8 @@ def solve_repeat_kernel(g: ti.template(), h: ti.template(), y: ti.template(), n:
     """``repeats`` solves of every lane in one launch (benchmark: a solve without launch cost)."""
     for lane in range(y.shape[0]):
         for _ in range(repeats):
-            forward(g, y, lane, hb + 1, hb + 1 + n, 0, hb)
-            backward(g, h, y, lane, hb + 1, hb + 1 + n, 0, hb)
+            forward(g, y, lane, hb + 1, hb + 1 + n, 0, hb, False)
+            backward(g, h, y, lane, hb + 1, hb + 1 + n, 0, hb, False)
 
 
 @ti.func

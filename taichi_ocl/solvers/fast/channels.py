@@ -121,8 +121,8 @@ class Channels:
             self._sweep_runs(self.fwd, self.fwd, self.wy, lane, s, r0 + self.pad, g1, 1)
             self._sweep_runs(self.fwd, self.bwd, self.wy, lane, s, g0, g1, -1)
         else:
-            banded.forward(self.fwd, self.wy, lane, r0 + self.pad, g1, sh, self.hb)
-            banded.backward(self.fwd, self.bwd, self.wy, lane, g0, g1, sh, self.hb)
+            banded.forward(self.fwd, self.wy, lane, r0 + self.pad, g1, sh, self.hb, self.bounded)
+            banded.backward(self.fwd, self.bwd, self.wy, lane, g0, g1, sh, self.hb, self.bounded)
         for i in range(lo, hi):
             self.cwin[lane, ch, i - lo] = self.wy[lane, i + self.pad]
         self.clo[lane, ch] = lo

@@ -66,6 +66,9 @@ class Fields:
         self.half_width = self.key[-3]
         # the band: a stitch wire's DOFs come between the stations' (``binding.band_rows``)
         self.stitched = model.band_order is not None
+        # rows and shifts known only at run time (a stitched band's runs, several sections):
+        # the passes bound their row indices (``banded.row``)
+        self.bounded = self.stitched or self.nsec > 1
         self.hb = self.key[-4]  #: half-bandwidth (``banded``)
         self.w = self.pad = self.hb + 1  #: a band row's width; zero rows before and after
         self.bw = 2 * self.hb + 1
@@ -88,6 +91,10 @@ class Fields:
 
         # shared: catenary matrices and factor
         n_runs, band = run_capacity(n, self.nsec) if self.stitched else (1, npad * self.w)
+        if band >= (1 << banded.ROW_BITS):  # every row index must pass banded.row unchanged
+            raise ValueError(f"a band of {n} rows ({band} stored entries) exceeds the fast path's "
+                             f"{1 << banded.ROW_BITS} entries; expected a shorter line, or run "
+                             "it on the reference backend (solver.backend = 'reference')")
         self.mband, self.kband, self.cband = vec(band), vec(band), vec(band)
         self.fwd, self.bwd = vec(band), vec(band)
         self.rf, self.rb = vec(band), vec(band)  # bottom-up factors of the lower halves

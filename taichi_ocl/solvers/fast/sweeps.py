@@ -15,6 +15,15 @@ class Sweeps:
     and the update."""
 
     @ti.func
+    def _bound(self, i: ti.i32) -> ti.i32:
+        """Row i through ``banded.row`` where rows and shifts are known only at run time
+        (``bounded``: a stitched band's runs, a line of several sections)."""
+        out = i
+        if ti.static(self.bounded):
+            out = banded.row(i)
+        return out
+
+    @ti.func
     def _predict(self, lane: ti.i32, j: ti.i32, c_v: ti.f64, c_a: ti.f64) -> ti.math.vec2:
         """Predictors (v~, vd~) of row j from the state of the last step."""
         dt = self.prm[Setting.DT]
@@ -61,14 +70,15 @@ class Sweeps:
         for k in ti.static(range(hb)):
             if lo - 1 - k >= a:
                 regs[k] = self.x[lane, lo - 1 - k]
-        for i in range(lo, hi):
+        for i0 in range(lo, hi):
+            i, mi = self._bound(i0), self._bound(i0 + sh)
             pr = self._predict(lane, i + hb, c_v, c_a)
             self.vt[lane, i + hb] = pr[0]
             self.vdt[lane, i + hb] = pr[1]
             banded.shift_in(wv, pr[0])
             banded.shift_in(wd, pr[1])
-            self.x[lane, i] = banded.sweep_row(self.fwd, self.fwd, i + sh,
-                                               self._rhs(lane, i, i + sh, wv, wd), regs, hb + 1)
+            self.x[lane, i] = banded.sweep_row(self.fwd, self.fwd, mi,
+                                               self._rhs(lane, i, mi, wv, wd), regs, hb + 1)
 
     @ti.func
     def _forward_top(self, lane: ti.i32, s: ti.i32, a: ti.i32, m: ti.i32, sh: ti.i32,
@@ -136,10 +146,10 @@ class Sweeps:
                     start = hi - 1
                 if self.runs[q][2] == 1:
                     banded.sweep(diag, off, y, lane, start, hi - lo, step, self.runs[q][3],
-                                 self.hb, self.hb + 1)
+                                 self.hb, self.hb + 1, True)
                 else:
                     banded.sweep(diag, off, y, lane, start, hi - lo, step, self.runs[q][3],
-                                 banded.HB, banded.HB + 1)
+                                 banded.HB, banded.HB + 1, True)
 
     @ti.func
     def _bottom_run(self, lane: ti.i32, c0: ti.i32, b: ti.i32, lo: ti.i32, hi: ti.i32, sh: ti.i32,
@@ -191,18 +201,19 @@ class Sweeps:
             self._bottom_run(lane, c0, b, c0, b, sh, c_v, c_a, self.hb)
 
     @ti.func
-    def _bottom_row(self, lane: ti.i32, i: ti.i32, store: ti.template(), sh: ti.i32, c_v: ti.f64,
+    def _bottom_row(self, lane: ti.i32, i0: ti.i32, store: ti.template(), sh: ti.i32, c_v: ti.f64,
                     c_a: ti.f64, wv: ti.template(), wd: ti.template(), regs: ti.template(),
                     hb: ti.template()):
-        """Row i of the bottom pass; the predictors of row i - hb are stored if ``store``."""
+        """Row i0 of the bottom pass; the predictors of row i0 - hb are stored if ``store``."""
+        i, mi = self._bound(i0), self._bound(i0 + sh)
         pr = self._predict(lane, i - hb, c_v, c_a)
         if ti.static(store):
             self.vt[lane, i - hb] = pr[0]
             self.vdt[lane, i - hb] = pr[1]
         banded.shift_in_front(wv, pr[0])
         banded.shift_in_front(wd, pr[1])
-        self.x[lane, i] = banded.sweep_row(self.rf, self.rf, i + sh,
-                                           self._rhs(lane, i, i + sh, wv, wd), regs, hb + 1)
+        self.x[lane, i] = banded.sweep_row(self.rf, self.rf, mi,
+                                           self._rhs(lane, i, mi, wv, wd), regs, hb + 1)
 
     @ti.func
     def _interface(self, lane: ti.i32, s: ti.i32):
@@ -258,7 +269,8 @@ class Sweeps:
             wa[k] = self.x[lane, lo - 1 - hb + k]
         vmax, vdmax = acc[0], acc[1]
         last = ti.cast(acc[2], ti.i32)
-        for i in range(lo, hi):
+        for i0 in range(lo, hi):
+            i = self._bound(i0)
             banded.shift_in(wa, self.x[lane, i + hb])
             ai = wa[hb]
             self.a[lane, i] = ai
@@ -275,7 +287,8 @@ class Sweeps:
             vmax = ti.max(vmax, even * ti.abs(vi))
             vdmax = ti.max(vdmax, even * ti.abs(vdi))
             self.g[lane, i] = (alpha * self.g[lane, i]
-                               - banded.window_row(self.mband, i + sh, wa, hb + 1)) / (1.0 + alpha)
+                               - banded.window_row(self.mband, self._bound(i + sh), wa, hb + 1)
+                               ) / (1.0 + alpha)
         acc[0] = vmax
         acc[1] = vdmax
         acc[2] = ti.cast(last, ti.f64)
@@ -325,7 +338,8 @@ class Sweeps:
         if ti.static(self.stitched):
             self._sweep_runs(self.fwd, self.bwd, self.x, lane, s, a, m, -1)
         else:
-            banded.backward(self.fwd, self.bwd, self.x, lane, a, m, self._shift(s), self.hb)
+            banded.backward(self.fwd, self.bwd, self.x, lane, a, m, self._shift(s), self.hb,
+                            self.bounded)
 
     @ti.func
     def _backward_bottom(self, lane: ti.i32, s: ti.i32, c0: ti.i32, b: ti.i32):
@@ -334,7 +348,8 @@ class Sweeps:
         if ti.static(self.stitched):
             self._sweep_runs(self.rf, self.rb, self.x, lane, s, c0, b, 1)
         else:
-            banded.backward_up(self.rf, self.rb, self.x, lane, c0, b, self._shift(s), self.hb)
+            banded.backward_up(self.rf, self.rb, self.x, lane, c0, b, self._shift(s), self.hb,
+                               self.bounded)
 
     @ti.func
     def _update_half(self, lane: ti.i32, half: ti.i32):
