@@ -70,8 +70,8 @@ def child_env(code: Path) -> dict:
     return env
 
 
-def start_run(code: Path, over: dict, repeats: int) -> subprocess.Popen:
-    return subprocess.Popen([sys.executable, "-c", CHILD, CASE, json.dumps(over), str(repeats)],
+def start_run(code: Path, over: dict, repeats: int, case: str = CASE) -> subprocess.Popen:
+    return subprocess.Popen([sys.executable, "-c", CHILD, case, json.dumps(over), str(repeats)],
                             env=child_env(code), stdout=subprocess.PIPE,
                             stderr=subprocess.DEVNULL, text=True, cwd=tempfile.gettempdir())
 
@@ -87,22 +87,22 @@ def result(proc: subprocess.Popen) -> dict:
     return mid
 
 
-def situation(name: str, code: Path, repeats: int, tmp: Path) -> list[dict]:
-    """The runs of one situation with the code at ``code``."""
+def situation(name: str, code: Path, repeats: int, tmp: Path, case: str = CASE) -> list[dict]:
+    """The runs of one situation with the code at ``code`` (of the bundled run file ``case``)."""
     if name == "idle":
-        return [result(start_run(code, {}, repeats))]
+        return [result(start_run(code, {}, repeats, case))]
     if name == "idle-1thread":
-        return [result(start_run(code, {"run.solver.threads": 1}, repeats))]
+        return [result(start_run(code, {"run.solver.threads": 1}, repeats, case))]
     if name == "busy":
         busy = subprocess.Popen([sys.executable, "-c", BUSY, "600"])
         try:
             time.sleep(0.5)
-            return [result(start_run(code, {}, repeats))]
+            return [result(start_run(code, {}, repeats, case))]
         finally:
             busy.kill()
             busy.wait()
     if name == "pair":
-        procs = [start_run(code, {}, repeats) for _ in range(2)]
+        procs = [start_run(code, {}, repeats, case) for _ in range(2)]
         return [result(p) for p in procs]
     if name == "sweep":
         out = tmp / f"sweep-{time.monotonic_ns()}"  # a fresh directory: nothing to skip
@@ -115,7 +115,7 @@ def situation(name: str, code: Path, repeats: int, tmp: Path) -> list[dict]:
             stderr=subprocess.DEVNULL)
         try:
             time.sleep(6.0)  # the cluster is up and its workers compile and step
-            return [result(start_run(code, {}, repeats))]
+            return [result(start_run(code, {}, repeats, case))]
         finally:
             sweep.kill()
             sweep.wait()
