@@ -13,6 +13,12 @@ log = logging.getLogger(__name__)
 _initialised = False
 _threads = 1
 
+#: the offline cache's size limit. Taichi's default, 100 MiB, holds about 80 step kernels
+#: (1.3 MB each): a few cases' variants and the test suite overflow it, and then every process
+#: that ends deletes the least recently used quarter, so kernels compile again and again (a
+#: warm suite went from about 4 to 8 minutes and more, measured). One GiB keeps them.
+CACHE_LIMIT_BYTES = 1 << 30
+
 
 def init(threads: int | None = None, offline_cache: bool = True) -> None:
     """Start Taichi on the CPU in float64 (once per process)."""
@@ -25,7 +31,8 @@ def init(threads: int | None = None, offline_cache: bool = True) -> None:
     # (10.5 s -> 3.1 s measured) without changing its speed: LLVM still optimises.
     kwargs = {"arch": ti.cpu, "default_fp": ti.f64, "default_ip": ti.i32,
               "log_level": ti.WARN, "offline_cache": offline_cache,
-              "advanced_optimization": False}
+              "advanced_optimization": False,
+              "offline_cache_max_size_of_files": CACHE_LIMIT_BYTES}
     if threads:
         kwargs["cpu_max_num_threads"] = threads
     if banner_hidden():  # Taichi prints "[Taichi] Starting on arch=..." itself
