@@ -108,6 +108,18 @@ def test_quiet_runtime_prints_no_banner():
     assert "Taichi" not in out.stdout + out.stderr
 
 
+def test_the_offline_cache_keeps_a_gigabyte_of_kernels():
+    # Taichi's default (100 MiB) overflows with the suite's kernels and then deletes a quarter
+    # of them at the end of every process, so they compile again and again
+    import taichi as ti
+
+    from taichi_ocl import runtime
+
+    cfg = ti.lang.impl.current_cfg()
+    assert cfg.offline_cache and cfg.offline_cache_max_size_of_files == runtime.CACHE_LIMIT_BYTES
+    assert runtime.CACHE_LIMIT_BYTES >= 1 << 30
+
+
 def test_paper_summary_is_readable():
     text = summary("fig8", {"min_force_N": 1.23456, "slack_intervals_s": [[0.1, 0.2]] * 9,
                             "case": {"std_N": 12.0}})
