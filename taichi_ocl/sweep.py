@@ -36,6 +36,7 @@ from typing import Any
 import numpy as np
 
 from .config import ConfigError, _read_toml, _resolve, load_case, to_dict
+from .preflight import run_steps
 
 log = logging.getLogger(__name__)
 
@@ -258,6 +259,25 @@ def run_batch(base: str, changes: list[dict[str, Any]], outs: list[str], lanes: 
             for i, (ch, out, c) in enumerate(zip(changes, outs, cases, strict=True))]
 
 
+def balanced_tasks(members: list[int], steps: dict[int, int], size: int) -> list[list[int]]:
+    """Split scenarios into tasks of at most ``size`` lanes with about equal time steps each.
+
+    A lane stops at its own end, so a task's work is the sum of its lanes' steps: a speed sweep
+    cut in order gives one worker all the slow (long) runs. Longest first, each to the task
+    with the fewest steps that still has room; every task keeps ``size`` lanes but the last ones
+    (one kernel size for all workers). Each task lists its scenarios in sweep order."""
+    n_tasks = -(-len(members) // size)
+    room = [size] * n_tasks
+    room[-1] = len(members) - size * (n_tasks - 1)
+    tasks: list[list[int]] = [[] for _ in range(n_tasks)]
+    load = [0] * n_tasks
+    for i in sorted(members, key=lambda i: (-steps[i], i)):
+        t = min((t for t in range(n_tasks) if len(tasks[t]) < room[t]), key=lambda t: load[t])
+        tasks[t].append(i)
+        load[t] += steps[i]
+    return [sorted(t) for t in tasks]
+
+
 def run_sweep(sweep: Sweep, scheduler: str | None = None, n_workers: int | None = None,
               lanes: int | None = None) -> list[dict]:
     """Run every scenario on Dask; write summary.csv, summary.h5 and plots; return the rows.
@@ -289,12 +309,16 @@ def run_sweep(sweep: Sweep, scheduler: str | None = None, n_workers: int | None 
     outs = [str(sweep.output_dir / f"{name}.h5")
             for name in scenario_names(sweep.keys, sweep.scenarios)]
     groups: dict[str, list[int]] = {}
+    steps: dict[int, int] = {}
     for i, s in enumerate(sweep.scenarios):
-        groups.setdefault(catenary_key(with_values(base_case, s)), []).append(i)
+        case = with_values(base_case, s)
+        groups.setdefault(catenary_key(case), []).append(i)
+        steps[i] = run_steps(case)
     tasks = []
     for members in groups.values():
         size = lanes or max(1, -(-len(members) // n_workers))
-        tasks += [members[k:k + size] for k in range(0, len(members), size)]
+        tasks += balanced_tasks(members, steps, size)
+    tasks.sort(key=lambda t: -sum(steps[i] for i in t))  # the longest first
     try:
         futures = [client.submit(run_batch, str(sweep.base), [sweep.scenarios[i] for i in t],
                                  [outs[i] for i in t], lanes=1 if lanes == 1 else None,

@@ -7,7 +7,7 @@ import h5py
 import pytest
 
 from taichi_ocl.config import ConfigError
-from taichi_ocl.sweep import load_sweep, run_sweep
+from taichi_ocl.sweep import balanced_tasks, load_sweep, run_sweep
 
 LINE = """[line]
 n_spans = 3
@@ -73,6 +73,30 @@ def test_sweep_on_a_local_cluster_and_restart(sweep_file, monkeypatch):
                        n_workers=2, lanes=1)
     for q in ("p0_mean_N", "p0_std_N", "p0_max_N", "p0_max_uplift_at_supports_mm"):
         assert [r[q] for r in single] == [r[q] for r in rows], q
+
+
+def test_tasks_of_a_speed_sweep_share_its_steps_evenly():
+    # the bundled 24-point sweep: cut in order, one worker would get 116 517 of the 193 940
+    # steps (60 %); balanced, each task has 12 lanes and within 0.1 % of half the steps
+    from taichi_ocl.config import load_case
+    from taichi_ocl.config.files import BUNDLED
+    from taichi_ocl.preflight import run_steps
+    from taichi_ocl.variants import with_values
+
+    sweep = load_sweep(BUNDLED / "sweep_en50318_speed.toml")
+    base = load_case(sweep.base)
+    steps = {i: run_steps(with_values(base, s)) for i, s in enumerate(sweep.scenarios)}
+    tasks = balanced_tasks(list(steps), steps, 12)
+    assert sorted(i for t in tasks for i in t) == list(range(24))
+    assert [len(t) for t in tasks] == [12, 12] and all(t == sorted(t) for t in tasks)
+    loads = [sum(steps[i] for i in t) for t in tasks]
+    assert sum(steps[i] for i in range(12)) / sum(loads) > 0.59
+    assert max(loads) / (sum(loads) / 2) < 1.001
+    # uneven counts: every task full but the last, no scenario lost or repeated
+    tasks = balanced_tasks([3, 5, 7, 8, 9], {3: 10, 5: 50, 7: 20, 8: 40, 9: 30}, 2)
+    assert [len(t) for t in tasks] == [2, 2, 1]
+    assert sorted(i for t in tasks for i in t) == [3, 5, 7, 8, 9]
+    assert balanced_tasks([4], {4: 1}, 12) == [[4]]
 
 
 def test_sweep_file_errors(tmp_path, sweep_file):
