@@ -167,6 +167,7 @@ _SAMPLE_DATASETS = {
     "slack_count": "droppers/slack_count",
     "iterations": "solver/iterations",
 }
+_STEP_DATASETS = ("pantographs/step_contact_force", "pantographs/step_time")  #: one row a step
 
 
 #: unit of every dataset ("1": a count, an index, a flag or a strain); set as its "unit" attribute
@@ -285,7 +286,14 @@ class Writer:
         f["sections/support_range"] = np.array([sec.supports for sec in secs], dtype=np.int64)
         self.n_steps_written = 0
         label_units(f)
+        self._open_series()
         f.flush()
+
+    def _open_series(self) -> None:
+        """Keep the appended datasets' handles: looking one up by name costs as much as
+        writing to it (an append of 20 datasets: 5.6 ms by name, 3.0 ms by handle, measured)."""
+        self.series = {path_: self.f[path_] for path_ in (*_SAMPLE_DATASETS.values(),
+                                                           *_STEP_DATASETS)}
 
     def append(self, rows: np.ndarray, step_forces: np.ndarray) -> None:
         col = 0
@@ -294,7 +302,7 @@ class Writer:
             w = self.widths[name]
             block = rows[:, col:col + w]
             col += w
-            ds = self.f[path_]
+            ds = self.series[path_]
             old = ds.shape[0]
             ds.resize(old + n, axis=0)
             if name in _PER_PANTOGRAPH:
@@ -304,10 +312,10 @@ class Writer:
             else:
                 ds[old:] = block
         m = len(step_forces)
-        ds = self.f["pantographs/step_contact_force"]
+        ds = self.series["pantographs/step_contact_force"]
         ds.resize(self.n_steps_written + m, axis=0)
         ds[self.n_steps_written:] = step_forces
-        ts = self.f["pantographs/step_time"]
+        ts = self.series["pantographs/step_time"]
         ts.resize(self.n_steps_written + m, axis=0)
         ts[self.n_steps_written:] = (np.arange(m) + self.n_steps_written) * self.model.hht.dt
         self.n_steps_written += m
@@ -378,9 +386,10 @@ class Writer:
         n_samples, n_steps = int(g.attrs["samples"]), int(g.attrs["steps_written"])
         for path_ in _SAMPLE_DATASETS.values():
             self.f[path_].resize(n_samples, axis=0)
-        for path_ in ("pantographs/step_contact_force", "pantographs/step_time"):
+        for path_ in _STEP_DATASETS:
             self.f[path_].resize(n_steps, axis=0)
         self.n_steps_written = n_steps
+        self._open_series()
         if "pantographs/statistics" in self.f:
             del self.f["pantographs/statistics"]
         self.f.attrs["complete"] = False
