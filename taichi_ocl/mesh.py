@@ -79,18 +79,21 @@ def build_stations(span_lengths: tuple[float, ...],
 
 def assemble_wire(x: np.ndarray, wire: int, tension: float, linear_density: float,
                   bending_stiffness: float, n_dof: int) -> tuple[sp.csr_matrix, sp.csr_matrix]:
-    """Mass and stiffness of one wire over all elements, in global numbering."""
-    rows, cols, mvals, kvals = [], [], [], []
-    for e, h in enumerate(np.diff(x)):
-        idx = [dof(e, wire), dof(e, wire, True), dof(e + 1, wire), dof(e + 1, wire, True)]
-        me = beam_mass(linear_density, h)
-        ke = beam_stiffness(tension, bending_stiffness, h)
-        for a in range(4):
-            for b in range(4):
-                rows.append(idx[a])
-                cols.append(idx[b])
-                mvals.append(me[a, b])
-                kvals.append(ke[a, b])
+    """Mass and stiffness of one wire over all elements, in global numbering.
+
+    A mesh has few distinct element lengths: each element matrix is computed once per length
+    (the same values as element by element) and the entries listed element by element, row by
+    row, as the element loop listed them."""
+    lengths, which = np.unique(np.diff(x), return_inverse=True)
+    me = np.array([beam_mass(linear_density, h) for h in lengths]).reshape(-1, 4, 4)
+    ke = np.array([beam_stiffness(tension, bending_stiffness, h) for h in lengths]
+                  ).reshape(-1, 4, 4)
+    e = np.arange(len(which))
+    idx = np.stack([dof(e, wire), dof(e, wire, True), dof(e + 1, wire), dof(e + 1, wire, True)],
+                   axis=1)
+    rows = np.repeat(idx, 4, axis=1).ravel()
+    cols = np.tile(idx, (1, 4)).ravel()
+    mvals, kvals = me[which].ravel(), ke[which].ravel()
     shape = (n_dof, n_dof)
     m = sp.coo_matrix((mvals, (rows, cols)), shape=shape).tocsr()
     k = sp.coo_matrix((kvals, (rows, cols)), shape=shape).tocsr()
@@ -100,9 +103,12 @@ def assemble_wire(x: np.ndarray, wire: int, tension: float, linear_density: floa
 def wire_weight_load(x: np.ndarray, wire: int, weight_per_length: float, n_dof: int) -> np.ndarray:
     """Consistent nodal loads of a uniform downward weight (N/m) on one wire."""
     f = np.zeros(n_dof)
-    for e, h in enumerate(np.diff(x)):
-        idx = [dof(e, wire), dof(e, wire, True), dof(e + 1, wire), dof(e + 1, wire, True)]
-        f[idx] += beam_consistent_load(-weight_per_length, h)
+    lengths, which = np.unique(np.diff(x), return_inverse=True)  # once per element length
+    load = np.array([beam_consistent_load(-weight_per_length, h) for h in lengths]).reshape(-1, 4)
+    e = np.arange(len(which))
+    idx = np.stack([dof(e, wire), dof(e, wire, True), dof(e + 1, wire), dof(e + 1, wire, True)],
+                   axis=1)
+    np.add.at(f, idx.ravel(), load[which].ravel())  # element by element, as a loop adds
     return f
 
 

@@ -97,3 +97,31 @@ def test_frequency_convergence_rates():
     assert 3.8 < _rate(1e-6, 130.0) < 4.2
     assert 5.5 < _rate(12000.0, 0.0) < 6.3
     assert 4.0 < _rate(12000.0, 130.0) < 6.0
+
+
+def test_wire_assembly_equals_the_element_by_element_loop():
+    """assemble_wire and wire_weight_load compute each element length's matrices once; on an
+    uneven mesh they give exactly (bit for bit) what a plain loop over the elements gives."""
+    import scipy.sparse as sp
+
+    from taichi_ocl.mesh import assemble_wire, dof, wire_weight_load
+
+    x = np.concatenate([np.arange(0.0, 10.0, 0.5), [10.2, 10.7, 11.0], 11.0 + np.arange(1, 9) * 0.45])
+    n = 4 * len(x)
+    rows, cols, mv, kv, f = [], [], [], [], np.zeros(n)
+    for e, h in enumerate(np.diff(x)):
+        idx = [dof(e, 1), dof(e, 1, True), dof(e + 1, 1), dof(e + 1, 1, True)]
+        me, ke = beam_mass(1.35, h), beam_stiffness(20000.0, 195.0, h)
+        for a in range(4):
+            for b in range(4):
+                rows.append(idx[a])
+                cols.append(idx[b])
+                mv.append(me[a, b])
+                kv.append(ke[a, b])
+        f[idx] += beam_consistent_load(-13.2, h)
+    m, k = assemble_wire(x, 1, 20000.0, 1.35, 195.0, n)
+    for got, vals in ((m, mv), (k, kv)):
+        want = sp.coo_matrix((vals, (rows, cols)), shape=(n, n)).tocsr()
+        assert np.array_equal(got.indptr, want.indptr) and np.array_equal(got.indices, want.indices)
+        assert np.array_equal(got.data, want.data)
+    assert np.array_equal(wire_weight_load(x, 1, 13.2, n), f)
