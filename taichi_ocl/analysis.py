@@ -42,14 +42,17 @@ class ContactStatistics:
 def contact_statistics(position: np.ndarray, force: np.ndarray, fs: float,
                        stretch: tuple[float, float], cutoff: float,
                        support_x: np.ndarray, support_uplift: np.ndarray,
-                       speed_km_h: float, supply: str) -> ContactStatistics:
+                       speed_km_h: float, supply: str,
+                       filtered: np.ndarray | None = None) -> ContactStatistics:
     """Statistics of a force history sampled at ``fs`` (Hz), restricted to the analysed
     stretch (from-to, m).
 
     The filter is applied to the whole history before cutting the stretch, so the
-    stretch carries no filter edge effects.
+    stretch carries no filter edge effects; ``filtered``: that filtered history, if the
+    caller has it already.
     """
-    filtered = lowpass(force, fs, cutoff)
+    if filtered is None:
+        filtered = lowpass(force, fs, cutoff)
     inside = (position >= stretch[0]) & (position <= stretch[1])
     if not np.any(inside):
         raise ValueError(f"no sample of the pantograph lies in the analysed stretch {stretch}")

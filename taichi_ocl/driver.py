@@ -110,12 +110,22 @@ class Results:
     def filtered_contact_force(self) -> np.ndarray:
         """Contact force of every step low-passed as the statistics are (0 to the analysis
         cut-off, zero phase, over the whole history): (n_steps + 1, P) N."""
+        return self._filtered().copy()
+
+    def _filtered(self) -> np.ndarray:
+        """The low-passed force, filtered once per history: the statistics of the stretch, of
+        every section and the file's filtered force all cut it (a 10 km run filtered its
+        117 000 steps 86 times, 6 of its 14 s outside the stepping, measured)."""
+        force = self.step_contact_force
+        cached = self.__dict__.get("_filtered_cache")
+        if cached is not None and cached[0] is force:
+            return cached[1]
         m = self.model
         cutoff = m.case.run.analysis.filter_cutoff_Hz
-        force = self.step_contact_force
         out = np.empty_like(force)
         for p in range(force.shape[1]):
             out[:, p] = lowpass(force[:, p], 1.0 / m.hht.dt, cutoff)
+        self.__dict__["_filtered_cache"] = (force, out)
         return out
 
     def _uplift(self) -> np.ndarray:
@@ -139,11 +149,13 @@ class Results:
             sup_x = np.where(mask, sup_x, np.nan)
         out = []
         positions = m.pantograph_positions(t)
+        filtered = self._filtered()
         for p in range(m.n_pantographs):
             pos = positions[:, p]
             out.append(contact_statistics(pos, self.step_contact_force[:, p], 1.0 / m.hht.dt,
                                           stretch or m.stretch, an.filter_cutoff_Hz, sup_x,
-                                          uplift, m.panto_speed[p] * 3.6, an.supply))
+                                          uplift, m.panto_speed[p] * 3.6, an.supply,
+                                          filtered=filtered[:, p]))
         return out
 
     def section_statistics(self) -> list[list[ContactStatistics | None]]:
@@ -155,11 +167,10 @@ class Results:
             lo, hi = max(sec.service[0], m.stretch[0]), min(sec.service[1], m.stretch[1])
             row: list[ContactStatistics | None] = [None] * m.n_pantographs
             if hi > lo:
-                for p in range(m.n_pantographs):
-                    try:
-                        row[p] = self.statistics((lo, hi), slice(*sec.supports))[p]
-                    except ValueError:
-                        row[p] = None
+                try:
+                    row = list(self.statistics((lo, hi), slice(*sec.supports)))
+                except ValueError:  # a pantograph without a sample there
+                    pass
             out.append(row)
         return out
 

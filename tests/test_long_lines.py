@@ -214,6 +214,34 @@ def test_statistics_per_section_in_the_file_and_the_report(through_overlap):
     assert "Per tension section" in text and "section 1, pantograph 0" in text
 
 
+def test_the_force_is_filtered_once_for_every_statistic(through_overlap, monkeypatch):
+    """Section and stretch statistics cut one filtered history (filtered once per Results);
+    each equals the statistics of its stretch computed from the raw force, filter and all."""
+    import dataclasses
+
+    from taichi_ocl import driver
+    from taichi_ocl.analysis import contact_statistics
+
+    r = dataclasses.replace(through_overlap)  # a fresh Results: nothing filtered yet
+    calls = []
+    real = driver.lowpass
+    monkeypatch.setattr(driver, "lowpass", lambda *a, **k: calls.append(1) or real(*a, **k))
+    per, whole = r.section_statistics(), r.statistics()
+    assert len(calls) == r.model.n_pantographs
+    assert np.array_equal(r.filtered_contact_force(), r._filtered())
+    m, an = r.model, r.model.case.run.analysis
+    sec = m.sections[1]
+    lo, hi = max(sec.service[0], m.stretch[0]), min(sec.service[1], m.stretch[1])
+    sup_x = m.stations.x[m.support_cw // 4]
+    mask = np.zeros(len(sup_x), dtype=bool)
+    mask[slice(*sec.supports)] = True
+    alone = contact_statistics(m.pantograph_positions(r.step_time)[:, 0], r.step_contact_force[:, 0],
+                               1.0 / m.hht.dt, (lo, hi), an.filter_cutoff_Hz,
+                               np.where(mask, sup_x, np.nan), r._uplift(), m.panto_speed[0] * 3.6,
+                               an.supply)
+    assert per[1][0] == alone and whole[0].samples > alone.samples
+
+
 def test_overlap_handover(through_overlap):
     r = through_overlap
     x = r.samples["position"][:, 0]
