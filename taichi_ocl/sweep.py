@@ -264,7 +264,7 @@ def balanced_tasks(members: list[int], steps: dict[int, int], size: int) -> list
 
     A lane stops at its own end, so a task's work is the sum of its lanes' steps: a speed sweep
     cut in order gives one worker all the slow (long) runs. Longest first, each to the task
-    with the fewest steps that still has room; every task keeps ``size`` lanes but the last ones
+    with the fewest steps that still has room; every task keeps ``size`` lanes but the last
     (one kernel size for all workers). Each task lists its scenarios in sweep order."""
     n_tasks = -(-len(members) // size)
     room = [size] * n_tasks
