@@ -1,9 +1,11 @@
 """Taichi runtime initialisation: called by entry points, never at import."""
 
+import atexit
 import contextlib
 import io
 import logging
 import os
+import time
 
 import taichi as ti
 
@@ -35,6 +37,12 @@ def init(threads: int | None = None, offline_cache: bool = True) -> None:
               "offline_cache_max_size_of_files": CACHE_LIMIT_BYTES}
     if threads:
         kwargs["cpu_max_num_threads"] = threads
+    if offline_cache:
+        cache = os.environ.get("TI_OFFLINE_CACHE_FILE_PATH") \
+            or ti.lang.impl.default_cfg().offline_cache_file_path
+        with _cache_turn(cache):
+            _remove_stale_lock(cache)
+        atexit.register(_save_kernels_in_turn, cache)
     if banner_hidden():  # Taichi prints "[Taichi] Starting on arch=..." itself
         with contextlib.redirect_stdout(io.StringIO()):
             ti.init(**kwargs)
@@ -43,6 +51,55 @@ def init(threads: int | None = None, offline_cache: bool = True) -> None:
     _threads = threads or os.cpu_count() or 1
     _initialised = True
     log.debug("taichi initialised: %s", kwargs)
+
+
+#: Taichi's offline-cache lock file, and the age beyond which no live process holds it
+#: (Taichi holds it while it reads or writes the cache's index: well under a second)
+TAICHI_CACHE_LOCK, STALE_LOCK_S = "ticache.lock", 60.0
+
+
+@contextlib.contextmanager
+def _cache_turn(cache: str):
+    """This process's turn at the offline cache among taichi-ocl processes (an advisory lock
+    of ours beside Taichi's; nothing where ``fcntl`` is missing)."""
+    try:
+        import fcntl
+    except ImportError:  # not POSIX: Taichi's own lock only
+        yield
+        return
+    try:
+        os.makedirs(cache, exist_ok=True)
+        fh = open(os.path.join(cache, "taichi_ocl.lock"), "a")  # noqa: SIM115 (held to the end)
+    except OSError:
+        yield
+        return
+    with fh:
+        fcntl.flock(fh, fcntl.LOCK_EX)
+        yield
+
+
+def _remove_stale_lock(cache: str) -> None:
+    """Taichi locks its cache by creating a file and gives up after 0.25 s if it exists; a
+    process killed while holding it leaves the file, and from then on every process compiles
+    all its kernels and saves none ("Lock ... failed", seen here). An old lock is removed."""
+    path = os.path.join(cache, TAICHI_CACHE_LOCK)
+    try:
+        age = time.time() - os.path.getmtime(path)
+    except OSError:
+        return
+    if age > STALE_LOCK_S:
+        with contextlib.suppress(OSError):
+            os.remove(path)
+            log.warning("removed a stale lock of Taichi's offline cache (%s, %.0f s old)", path,
+                        age)
+
+
+def _save_kernels_in_turn(cache: str) -> None:
+    """At exit: Taichi writes what it compiled to the cache under its lock, and drops it if
+    another process holds the lock (processes that end together: a sweep's workers, test
+    processes). taichi-ocl processes take turns."""
+    with _cache_turn(cache):
+        ti.reset()
 
 
 def _lean_front_end() -> None:

@@ -120,6 +120,40 @@ def test_the_offline_cache_keeps_a_gigabyte_of_kernels():
     assert runtime.CACHE_LIMIT_BYTES >= 1 << 30
 
 
+STALE_LOCK_SCRIPT = """
+from taichi_ocl import runtime
+runtime.init(threads=1)
+import taichi as ti
+x = ti.field(ti.f64, shape=4)
+@ti.kernel
+def fill():
+    for i in x:
+        x[i] = 2.0
+fill()
+"""
+
+
+def test_a_stale_cache_lock_is_removed_and_the_kernels_are_saved(tmp_path):
+    # a process killed while it held Taichi's lock file leaves it behind; Taichi then neither
+    # reads nor writes its cache in any later process ("Lock ... failed"), so all compiles
+    script = tmp_path / "fill.py"
+    script.write_text(STALE_LOCK_SCRIPT)
+    cache = tmp_path / "cache"
+    cache.mkdir()
+    lock = cache / "ticache.lock"
+    lock.touch()
+    os.utime(lock, (1.0e9, 1.0e9))  # 2001: nobody holds it
+    env = dict(os.environ, TI_OFFLINE_CACHE_FILE_PATH=str(cache), ENABLE_TAICHI_HEADER_PRINT="0")
+    out = subprocess.run([sys.executable, str(script)], capture_output=True, text=True, env=env,
+                         check=True, cwd=tmp_path)
+    assert "removed a stale lock" in out.stderr and "Lock" not in out.stdout + out.stderr
+    assert not lock.exists() and list(cache.glob("*.tic")), "the kernel went to the cache"
+    lock.touch()  # a lock taken just now is somebody's: kept
+    out = subprocess.run([sys.executable, str(script)], capture_output=True, text=True, env=env,
+                         check=True, cwd=tmp_path)
+    assert lock.exists() and "removed" not in out.stderr
+
+
 def test_paper_summary_is_readable():
     text = summary("fig8", {"min_force_N": 1.23456, "slack_intervals_s": [[0.1, 0.2]] * 9,
                             "case": {"std_N": 12.0}})
