@@ -20,6 +20,9 @@ Also: the whole process of ``taichi-ocl run`` (Python start, imports, set-up, co
 the offline cache, stepping, statistics, file) idle, ``--whole N`` times each.
 
     python benchmarks/bench_load.py [--compare d6209fb] [--repeats 3] [--whole 3]
+
+The results (benchmarks/results/bench_load.json, with the date, the commit and the machine) are
+the README's speed table: ``python tools/perf_table.py`` writes it from them.
 """
 
 from __future__ import annotations
@@ -154,7 +157,11 @@ def main() -> None:
                         args.compare], check=True)
         codes[args.compare] = old
     cores = os.cpu_count() or 1
-    res = {"machine": machine(), "case": CASE, "repeats": args.repeats, "versions": {}}
+    res = {"machine": machine(), "case": CASE, "repeats": args.repeats, "rounds": args.rounds,
+           "date": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()),
+           "commit": subprocess.run(["git", "-C", str(ROOT), "describe", "--always", "--dirty"],
+                                    capture_output=True, text=True).stdout.strip(),
+           "versions": {}}
     try:
         for code in codes.values():  # compile into the offline cache first
             whole_process(code, 1, tmp)

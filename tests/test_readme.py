@@ -29,3 +29,41 @@ def test_readme_layout_names_every_module():
     missing = [str(p.relative_to(root)) for p in modules
                if p.name not in layout and f" {p.stem}" not in layout]
     assert not missing, f"README Layout does not name {missing}"
+
+
+def _perf_table():
+    import importlib.util
+    spec = importlib.util.spec_from_file_location(
+        "perf_table", Path(__file__).parent.parent / "tools" / "perf_table.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def test_readme_speed_table_is_the_load_benchmarks_last_run():
+    """The README's speed figures are those of one bench_load run, the committed one, idle and
+    loaded, with the date, commit and machine (``tools/perf_table.py`` writes them)."""
+    tool = _perf_table()
+    assert tool.main(["--check"]) == 0, "run python tools/perf_table.py"
+    import json
+    res = json.loads(tool.RESULTS.read_text())
+    table = tool.render(res)
+    for name in ("idle", "idle-1thread", "busy", "pair"):  # idle and loaded, side by side
+        s = res["versions"]["this tree"]["situations"][name]
+        assert f"{s['median']:.1f}× ({s['worst']:.1f}×)" in table
+    assert res["machine"]["cpu"] in table and f"{res['machine']['cores']} cores" in table
+
+
+def test_speed_table_says_where_a_target_is_missed():
+    tool = _perf_table()
+    res = {"machine": {"cpu": "cpu X", "cores": 2}, "date": "d", "commit": "c", "rounds": 1,
+           "versions": {"this tree": {"whole_process_s": [3.0], "situations": {
+               "idle": {"median": 9.0, "worst": 8.0, "target": 8.5, "meets_target": False},
+               "idle-1thread": {"median": 10.0, "worst": 10.0, "target": 8.0,
+                                "meets_target": True}}}}}
+    table = tool.render(res)
+    assert "| idle, default settings | 9.0× (8.0×) | 8.5× | **no** |" in table
+    assert "(the lone one-thread speed) | 10.0× (10.0×) | — | — |" in table
+    assert "| 3.0–3.0 s | 1.55 s | **no** |" in table and "busy" not in table
+    text = f"a\n{tool.BEGIN}\nold\n{tool.END}\nb\n"
+    assert tool.replace_table(text, table) == f"a\n{table}\nb\n"

@@ -1,0 +1,91 @@
+"""Write the README's speed table from the last load benchmark (benchmarks/results/bench_load.json).
+
+The table says what ``python benchmarks/bench_load.py`` measured in one run: the EN 50318 case
+idle and beside other work, on the machine and at the commit the file records. Run it after the
+benchmark so that the README never shows figures of different runs side by side.
+
+    python tools/perf_table.py           # (re)write the table in README.md
+    python tools/perf_table.py --check   # exit 1 if the README's table is not the file's
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+README = ROOT / "README.md"
+RESULTS = ROOT / "benchmarks" / "results" / "bench_load.json"
+BEGIN = "<!-- speed table: written by tools/perf_table.py from benchmarks/results/bench_load.json -->"
+END = "<!-- end of the speed table -->"
+
+#: situation of bench_load -> its row in the table
+SITUATIONS = {"idle": "idle, default settings",
+              "idle-1thread": "idle, `run.solver.threads = 1` (the lone one-thread speed)",
+              "busy": "beside one busy process (normal priority)",
+              "pair": "two runs started at once (each)",
+              "sweep": "beside `taichi-ocl sweep` on 2 workers"}
+
+
+def render(res: dict) -> str:
+    """The table (with its markers) for the results of one ``bench_load`` run."""
+    tree = res["versions"]["this tree"]
+    rows = tree["situations"]
+    mach = res["machine"]
+    when = res.get("date", "an unrecorded date")
+    commit = f" at commit `{res['commit']}`" if res.get("commit") else ""
+    lines = [BEGIN,
+             f"Measured by `python benchmarks/bench_load.py` on {when}{commit}: {mach['cpu']}, "
+             f"{mach['cores']} cores; the bundled EN 50318 case (7.776 s simulated), every run its "
+             f"own process, {res.get('rounds', 2)} rounds. Stepping speed in × real time, median "
+             "(slowest run); target: 0.8 × the lone one-thread speed × the share of the cores "
+             "left to the run.",
+             "",
+             "| situation | stepping speed | target | met |",
+             "|---|---|---|---|"]
+    for name, label in SITUATIONS.items():
+        if name not in rows:
+            continue
+        s = rows[name]
+        target = "—" if name == "idle-1thread" or s["target"] is None else f"{s['target']:.1f}×"
+        met = "—" if target == "—" else ("yes" if s["meets_target"] else "**no**")
+        lines.append(f"| {label} | {s['median']:.1f}× ({s['worst']:.1f}×) | {target} | {met} |")
+    whole = tree.get("whole_process_s") or []
+    if whole:
+        lines.append(f"| whole `taichi-ocl run -q` process, idle, warm cache (Python start "
+                     f"included) | {min(whole):.1f}–{max(whole):.1f} s | 1.55 s | "
+                     f"{'yes' if max(whole) <= 1.55 else '**no**'} |")
+    lines.append(END)
+    return "\n".join(lines) + "\n"
+
+
+def replace_table(text: str, table: str) -> str:
+    """README text with its speed table replaced (the markers must be there)."""
+    if BEGIN not in text or END not in text:
+        raise ValueError(f"{README.name} has no speed table markers ({BEGIN!r} ... {END!r})")
+    head, rest = text.split(BEGIN, 1)
+    tail = rest.split(END, 1)[1].lstrip("\n")
+    return head + table + "\n" + tail
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--check", action="store_true", help="only check that it is up to date")
+    args = parser.parse_args(argv)
+    text = README.read_text(encoding="utf-8")
+    new = replace_table(text, render(json.loads(RESULTS.read_text(encoding="utf-8"))))
+    if args.check:
+        if new != text:
+            sys.stderr.write(f"{README} shows other figures than {RESULTS}: run python "
+                             "tools/perf_table.py\n")
+            return 1
+        return 0
+    README.write_text(new, encoding="utf-8")
+    sys.stdout.write(f"written: the speed table of {README}\n")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
