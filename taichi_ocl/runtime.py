@@ -111,8 +111,8 @@ def _lean_front_end() -> None:
     the message of a compile error, on every node whether or not an error comes), and reading
     every ``ti.func``'s source again at each of its call sites. Here a node's position is its
     file, line and function (an error still says where), and a function's source lines are read
-    once per process. Neither is part of the cache key, so the cache still hits. Set
-    ``TAICHI_OCL_FULL_DEBUG_INFO=1`` for Taichi's own behaviour.
+    and parsed once per process (``_parse_once``). None of it is part of the cache key, so the
+    cache still hits. Set ``TAICHI_OCL_FULL_DEBUG_INFO=1`` for Taichi's own behaviour.
     """
     import functools
 
@@ -137,6 +137,54 @@ def _lean_front_end() -> None:
         return list(lines), start
 
     kernel_impl.getsourcelines = source_lines
+    _parse_once(kernel_impl)
+
+
+def _parse_once(kernel_impl) -> None:
+    """Parse every inlined ``ti.func`` once per process, not at each of its call sites.
+
+    Taichi 1.7 re-wraps the source lines and parses them again for every call it inlines (678
+    calls for the EN 50318 case's kernels: about a third of the front end's CPU time, measured).
+    The tree is reused: the front end only writes the ``ptr`` of a node (the expression it built)
+    and always builds a node before it reads that, so a tree serves every call site; kernels
+    and real functions (whose parameters the front end removes from the tree) are parsed as
+    Taichi does.
+    """
+    import ast
+    import inspect
+    import textwrap
+
+    from taichi.lang.ast.ast_transformer_utils import ASTTransformerContext
+
+    taichis = getattr(kernel_impl, "_get_tree_and_ctx", None)
+    expected = ["self", "excluded_parameters", "is_kernel", "arg_features", "args", "ast_builder",
+                "is_real_function"]
+    if taichis is None or list(inspect.signature(taichis).parameters) != expected \
+            or not all(hasattr(kernel_impl, n) for n in ("_get_global_vars", "getsourcefile")):
+        log.debug("Taichi %s: functions parsed at every call site", ti.__version__)
+        return
+    parsed: dict = {}
+
+    def tree_and_ctx(self, excluded_parameters=(), is_kernel=True, arg_features=None, args=None,
+                     ast_builder=None, is_real_function=False):
+        if is_kernel or is_real_function:
+            return taichis(self, excluded_parameters, is_kernel, arg_features, args, ast_builder,
+                           is_real_function)
+        entry = parsed.get(self.func)
+        if entry is None:  # what Taichi does, once
+            src, start = kernel_impl.getsourcelines(self.func)
+            src = [textwrap.fill(line, tabsize=4, width=9999) for line in src]
+            tree = ast.parse(textwrap.dedent("\n".join(src)))
+            tree.body[0].decorator_list = []
+            entry = parsed[self.func] = (kernel_impl.getsourcefile(self.func), src, start, tree)
+        file, src, start, tree = entry
+        return tree, ASTTransformerContext(
+            excluded_parameters=excluded_parameters, is_kernel=False, func=self,
+            arg_features=arg_features, global_vars=kernel_impl._get_global_vars(self.func),
+            argument_data=args, src=src, start_lineno=start, file=file, ast_builder=ast_builder,
+            is_real_function=False)
+
+    kernel_impl._get_tree_and_ctx = tree_and_ctx
 
 
 def banner_hidden() -> bool:
