@@ -426,7 +426,12 @@ def main(argv: list[str] | None = None) -> int:
     logging.basicConfig(level=logging.DEBUG if args.verbose else logging.WARNING,
                         format="%(levelname)s %(name)s: %(message)s")
     try:
-        return args.func(args)
+        status = args.func(args)
+        sys.stdout.flush()  # a reader that went away shows here, where it is handled
+        return status
+    except BrokenPipeError:  # `taichi-ocl run | head`: the results are written already
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())  # no error at exit
+        return 128 + signal.SIGPIPE
     except ConfigError as exc:
         print(f"taichi-ocl: configuration error: {exc}", file=sys.stderr)
         return 2

@@ -120,6 +120,44 @@ def test_the_offline_cache_keeps_a_gigabyte_of_kernels():
     assert runtime.CACHE_LIMIT_BYTES >= 1 << 30
 
 
+def test_a_function_is_parsed_once_and_right_at_every_call_site(taichi, monkeypatch):
+    """runtime._parse_once: an inlined ti.func's tree serves all its call sites (the front end
+    parsed it again at each); every site still gets its own template arguments and values."""
+    import ast
+
+    import taichi as ti
+    from taichi.lang import kernel_impl
+
+    if os.environ.get("TAICHI_OCL_FULL_DEBUG_INFO", "") not in ("", "0"):
+        pytest.skip("Taichi's own front end asked for")
+    assert kernel_impl._get_tree_and_ctx.__name__ == "tree_and_ctx"
+
+    @ti.func
+    def scaled(x, k: ti.template()):
+        out = x
+        if ti.static(k > 1):
+            out = x * k
+        return out
+
+    y = ti.field(ti.f64, shape=4)
+
+    @ti.kernel
+    def sites(a: ti.f64):
+        y[0] = scaled(a, 1)
+        y[1] = scaled(a, 3)
+        y[2] = scaled(scaled(a, 2), 5)  # a site inside another's arguments
+        for i in range(1):
+            y[3] = scaled(a + i, 7)
+
+    parse, parses = ast.parse, []
+    monkeypatch.setattr(ast, "parse", lambda *a, **k: parses.append(1) or parse(*a, **k))
+    sites(2.0)
+    assert len(parses) == 2, "the kernel once and the function once (not at each of 5 sites)"
+    assert y.to_numpy().tolist() == [2.0, 6.0, 20.0, 14.0]
+    sites(-1.0)  # compiled: the same kernel again
+    assert y.to_numpy().tolist() == [-1.0, -3.0, -10.0, -7.0]
+
+
 STALE_LOCK_SCRIPT = """
 from taichi_ocl import runtime
 runtime.init(threads=1)
@@ -210,6 +248,17 @@ def test_resume_given_twice_is_refused(capsys):
         main(["run", "--resume", "a.h5", "--resume", "b.h5"])
     assert exc.value.code == 2
     assert "--resume given twice (a.h5 and b.h5)" in capsys.readouterr().err
+
+
+def test_a_reader_that_goes_away_ends_the_command_quietly():
+    # `taichi-ocl config-doc | head -1`: the pipe closes while the command writes; no traceback
+    env = dict(os.environ, ENABLE_TAICHI_HEADER_PRINT="0")
+    proc = subprocess.Popen([sys.executable, "-c", "import sys; from taichi_ocl.cli import main; "
+                             "sys.exit(main(['config-doc']))"], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, env=env)
+    proc.stdout.close()  # the reader is gone before the first line
+    err = proc.stderr.read().decode()
+    assert proc.wait() == 128 + 13 and "Traceback" not in err and "Exception" not in err, err
 
 
 def test_a_result_file_another_process_writes_is_in_use_not_damaged(tmp_path):
