@@ -17,7 +17,8 @@ busy processes). With ``--compare REV`` the same situations are measured with th
 git revision (a temporary worktree), alternating, so both are measured in the same minutes.
 
 Also: the whole process of ``taichi-ocl run`` (Python start, imports, set-up, compilation from
-the offline cache, stepping, statistics, file) idle, ``--whole N`` times each.
+the offline cache, stepping, statistics, file) idle, ``--whole N`` times each, and once with an
+empty offline cache (every kernel compiled, as the first run after installing).
 
     python benchmarks/bench_load.py [--compare d6209fb] [--repeats 3] [--whole 3]
 
@@ -128,14 +129,19 @@ def situation(name: str, code: Path, repeats: int, tmp: Path, case: str = CASE) 
 BUSY_PROCESSES = {"idle": 1, "idle-1thread": 1, "busy": 2, "pair": 2, "sweep": 3}
 
 
-def whole_process(code: Path, n: int, tmp: Path) -> list[float]:
+def whole_process(code: Path, n: int, tmp: Path, cold: bool = False) -> list[float]:
+    """Seconds of ``n`` whole ``taichi-ocl run -q`` processes; ``cold``: each with an empty
+    offline cache of its own (every kernel compiles), as the first run after installing."""
     times = []
     for _ in range(n):
+        env = child_env(code)
+        if cold:
+            env["TI_OFFLINE_CACHE_FILE_PATH"] = tempfile.mkdtemp(prefix="cold_cache_", dir=tmp)
         t0 = time.perf_counter()
         subprocess.run([sys.executable, "-c", "from taichi_ocl.cli import main; import sys; "
                         "sys.exit(main(sys.argv[1:]))", "run", "-q", "-o",
                         str(tmp / f"w{time.monotonic_ns()}.h5")],
-                       env=child_env(code), check=True, stdout=subprocess.DEVNULL,
+                       env=env, check=True, stdout=subprocess.DEVNULL,
                        stderr=subprocess.DEVNULL, cwd=tmp)
         times.append(time.perf_counter() - t0)
     return times
@@ -175,6 +181,7 @@ def main() -> None:
                           + ", ".join(f"{r['rate']:5.1f}x" for r in runs), flush=True)
         for label, code in codes.items():
             whole = whole_process(code, args.whole, tmp)
+            cold = whole_process(code, 1, tmp, cold=True) if args.whole else []
             lone = statistics.median(r["rate"] for r in rows[label].get("idle-1thread", [{}])
                                      if "rate" in r) if "idle-1thread" in rows[label] else None
             summary = {}
@@ -188,8 +195,10 @@ def main() -> None:
                                  "threads": [{k: v for k, v in r.items() if k.startswith(
                                      ("steps_", "two_"))} for r in runs]}
             res["versions"][label] = {"situations": summary, "whole_process_s": whole,
+                                      "whole_process_cold_cache_s": cold,
                                       "lone_one_thread_rate": lone}
-            print(f"{label}: whole process {', '.join(f'{t:.2f}' for t in whole)} s")
+            print(f"{label}: whole process {', '.join(f'{t:.2f}' for t in whole)} s; cold "
+                  f"cache {', '.join(f'{t:.2f}' for t in cold)} s")
             for name, s in summary.items():
                 print(f"  {name:12s} median {s['median']:5.1f}x worst {s['worst']:5.1f}x "
                       f"target {s['target'] or 0:5.1f}x "

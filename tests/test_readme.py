@@ -57,7 +57,8 @@ def test_readme_speed_table_is_the_load_benchmarks_last_run():
 def test_speed_table_says_where_a_target_is_missed():
     tool = _perf_table()
     res = {"machine": {"cpu": "cpu X", "cores": 2}, "date": "d", "commit": "c", "rounds": 1,
-           "versions": {"this tree": {"whole_process_s": [3.0], "situations": {
+           "versions": {"this tree": {"whole_process_s": [3.0], "whole_process_cold_cache_s":
+                                      [12.34], "situations": {
                "idle": {"median": 9.0, "worst": 8.0, "target": 8.5, "meets_target": False},
                "idle-1thread": {"median": 10.0, "worst": 10.0, "target": 8.0,
                                 "meets_target": True}}}}}
@@ -65,5 +66,6 @@ def test_speed_table_says_where_a_target_is_missed():
     assert "| idle, default settings | 9.0× (8.0×) | 8.5× | **no** |" in table
     assert "(the lone one-thread speed) | 10.0× (10.0×) | — | — |" in table
     assert "| 3.0–3.0 s | 1.55 s | **no** |" in table and "busy" not in table
+    assert "every kernel compiles) | 12.3 s | — | — |" in table
     text = f"a\n{tool.BEGIN}\nold\n{tool.END}\nb\n"
     assert tool.replace_table(text, table) == f"a\n{table}\nb\n"

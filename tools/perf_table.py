@@ -57,6 +57,10 @@ def render(res: dict) -> str:
         lines.append(f"| whole `taichi-ocl run -q` process, idle, warm cache (Python start "
                      f"included) | {min(whole):.1f}–{max(whole):.1f} s | 1.55 s | "
                      f"{'yes' if max(whole) <= 1.55 else '**no**'} |")
+    cold = tree.get("whole_process_cold_cache_s") or []
+    if cold:
+        lines.append(f"| the same with an empty offline cache (the first run after installing: "
+                     f"every kernel compiles) | {', '.join(f'{t:.1f}' for t in cold)} s | — | — |")
     lines.append(END)
     return "\n".join(lines) + "\n"
 
