@@ -393,7 +393,7 @@ class Writer:
         if "pantographs/statistics" in self.f:
             del self.f["pantographs/statistics"]
         self.f.attrs["complete"] = False
-        self.f.attrs["message"] = "resumed"
+        self.f.attrs["message"] = f"running (resumed at step {state.step})"
         rows = np.concatenate([self.f[p][()].reshape(n_samples, -1)
                                for p in _SAMPLE_DATASETS.values()], axis=1)
         forces = self.f["pantographs/step_contact_force"][()]

@@ -69,3 +69,21 @@ def test_speed_table_says_where_a_target_is_missed():
     assert "every kernel compiles) | 12.3 s | — | — |" in table
     text = f"a\n{tool.BEGIN}\nold\n{tool.END}\nb\n"
     assert tool.replace_table(text, table) == f"a\n{table}\nb\n"
+
+
+def test_readme_states_the_en50318_acceptance_ranges_of_both_speeds():
+    from taichi_ocl.validation import RANGES
+
+    text = " ".join(README.read_text().split())
+
+    def span(lo, hi, unit):
+        return f"{lo:g}–{hi:g} {unit}".replace("-", "−")
+
+    for speed, r in RANGES.items():
+        stated = ", ".join([f"mean {span(*r['mean_N'], 'N')}", f"σ {span(*r['std_N'], 'N')}",
+                            f"Fm+3σ {span(*r['mean_plus_3std_N'], 'N')}",
+                            f"Fm−3σ {span(*r['mean_minus_3std_N'], 'N')}",
+                            f"max {span(*r['max_N'], 'N')}", f"min {span(*r['min_N'], 'N')}",
+                            f"uplift {span(*r['max_uplift_at_supports_mm'], 'mm')}",
+                            "no contact loss"])
+        assert stated in text, f"the README's ranges at {speed:g} km/h: {stated}"

@@ -62,6 +62,12 @@ def test_interrupted_run_resumes_bit_for_bit(taichi, tmp_path, monkeypatch):
         assert not f.attrs["complete"] and f.attrs["message"] == "interrupted by SIGINT"
         assert f["checkpoint"].attrs["step"] == 300
         assert len(f["pantographs/step_contact_force"]) == 301
+    from taichi_ocl.model import build_model
+    from taichi_ocl.output import Writer
+    stored = Writer.stored_case(tmp_path / "part.h5")[0]
+    reopened = Writer.reopen(tmp_path / "part.h5", build_model(stored))[0]  # (a kill -9 now)
+    assert reopened.f.attrs["message"] == "running (resumed at step 300)"
+    reopened.f.close()
     r = simulate(None, output=tmp_path / "part.h5", resume=True)
     assert r.complete and len(r.step_contact_force) == 601
     with h5py.File(tmp_path / "part.h5") as f:
