@@ -6,6 +6,7 @@ import argparse
 import dataclasses
 import logging
 import os
+import re
 import signal
 import sys
 from pathlib import Path
@@ -322,12 +323,37 @@ def _positive(text: str) -> int:
     return value
 
 
+class _Parser(argparse.ArgumentParser):
+    """A parser whose closing text (``epilog_text``, a function) is made when its help is shown."""
+
+    epilog_text = None
+
+    def format_help(self) -> str:
+        if self.epilog_text is not None:
+            self.epilog = self.epilog_text()
+        return super().format_help()
+
+
+def _study_list() -> str:
+    from .paper import STUDIES
+
+    lines = ["studies:"]
+    for name, study in STUDIES.items():
+        doc = " ".join((study.__doc__ or "").strip().split("\n\n")[0].split()).replace("``", "")
+        title = re.split(r"[.]\s+(?=[A-Z])", doc)[0].rstrip(".")  # its first sentence
+        lines.append(f"  {name:7s} {title}")
+    return "\n".join(lines)
+
+
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="taichi-ocl", description=__doc__)
+    parser = argparse.ArgumentParser(
+        prog="taichi-ocl", description="Pantograph-catenary dynamics: contact force, contact "
+        "loss, uplift, dropper forces and strains (EN 50317 / EN 50367 quantities; EN 50318 "
+        "validation). 'taichi-ocl COMMAND --help' tells more of each command.")
     parser.add_argument("-v", "--verbose", action="store_true", help="debug logging")
     parser.add_argument("--version", action="version",
                         version=f"taichi-ocl {code_version()} (Taichi {_taichi_version()})")
-    sub = parser.add_subparsers(dest="command", required=True)
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
     p_run = sub.add_parser("run", help="run a case (default: EN 50318 reference at 250 km/h)")
     p_run.add_argument("config", nargs="?", help="run file (TOML), or the name of a bundled one")
     p_run.add_argument("-o", "--output", help="HDF5 output file (default: CONFIG-stem.h5)")
@@ -343,7 +369,10 @@ def main(argv: list[str] | None = None) -> int:
     p_val = sub.add_parser("validate", help="validation against a standard (EN 50318:2002; "
                            "en50318-2018: the 2018 reference cases without and with stitch wire, whose "
                            "acceptance ranges are not known to us: a report, not a validation)")
-    p_val.add_argument("standard", choices=tuple(VALIDATE_OUTPUT))
+    p_val.add_argument("standard", choices=tuple(VALIDATE_OUTPUT),
+                       help="en50318: the EN 50318:2002 reference case at 250 and 300 km/h "
+                       "against its acceptance ranges (exit status 0: all pass); en50318-2018: "
+                       "the 2018 cases, a report (exit status 0: all ran)")
     p_val.add_argument("-o", "--output", help="report folder (default: reports/en50318, "
                        "reports/en50318_2018)")
     p_val.add_argument("--no-sensitivity", action="store_true",
@@ -351,8 +380,11 @@ def main(argv: list[str] | None = None) -> int:
     p_val.add_argument("--no-stitched", action="store_true",
                        help="en50318-2018: skip the cases with stitch wire")
     p_val.set_defaults(func=_cmd_validate)
-    p_pap = sub.add_parser("paper", help="reproduce a study of the seed paper (PNG + JSON)")
-    p_pap.add_argument("figure", choices=[*STUDY_NAMES, "all"])
+    p_pap = sub.add_parser("paper", help="reproduce a study of the seed paper (PNG + JSON)",
+                           formatter_class=argparse.RawDescriptionHelpFormatter)
+    p_pap.epilog_text = _study_list  # (imports the studies only when the help is shown)
+    p_pap.add_argument("figure", choices=[*STUDY_NAMES, "all"],
+                       help="a figure or table of the seed paper (listed below), or all")
     p_pap.add_argument("-o", "--output", default="reports/paper", help="output folder")
     p_pap.set_defaults(func=_cmd_paper)
     p_sw = sub.add_parser("sweep", help="parameter study on Dask (local cluster by default)")
@@ -378,7 +410,8 @@ def main(argv: list[str] | None = None) -> int:
     p_el.add_argument("--to", dest="to_m", type=float, help="stretch end (m)")
     p_el.add_argument("--element-length", type=_positive_float,
                       help="element length (m; default: the run file's, else 0.5)")
-    p_el.add_argument("-o", "--output", default=".", help="folder for the CSV and PNG")
+    p_el.add_argument("-o", "--output", default=".", help="folder for the CSV and PNG (default: "
+                      "the current folder)")
     p_el.set_defaults(func=_cmd_elasticity)
     p_doc = sub.add_parser("config-doc", help="print every configuration key with unit and meaning")
     p_doc.add_argument("--markdown", action="store_true", help="as Markdown (docs/configuration.md)")
@@ -389,12 +422,14 @@ def main(argv: list[str] | None = None) -> int:
     p_plot.set_defaults(func=_cmd_plot)
     p_exp = sub.add_parser("export", help="export a result file: time series and statistics")
     p_exp.add_argument("result", help="result file (HDF5)")
-    p_exp.add_argument("--csv", action="store_true", required=True, help="as CSV files")
+    p_exp.add_argument("--csv", action="store_true", help="as CSV files (the only format; "
+                       "the default)")
     p_exp.add_argument("-o", "--output", help="folder for the CSV files (default: the file's)")
     p_exp.set_defaults(func=_cmd_export)
     p_cmp = sub.add_parser("compare", help="overlay runs and tabulate their statistics")
     p_cmp.add_argument("results", nargs="+", help="result files (HDF5)")
-    p_cmp.add_argument("-o", "--output", default=".", help="folder for compare.png/.csv")
+    p_cmp.add_argument("-o", "--output", default=".", help="folder for compare.png and "
+                       "compare.csv (default: the current folder)")
     p_cmp.set_defaults(func=_cmd_compare)
     p_mea = sub.add_parser("measured", help="a measured contact force (CSV) filtered, its "
                            "statistics, beside a run's (EN 50317)")
@@ -402,7 +437,8 @@ def main(argv: list[str] | None = None) -> int:
                        "(docs/output.md)")
     p_mea.add_argument("--against", metavar="OUT.h5", help="a result file of taichi-ocl run: "
                        "its cut-off, supply and analysed stretch apply")
-    p_mea.add_argument("-o", "--output", default=".", help="folder for STEM_measured.png/.csv")
+    p_mea.add_argument("-o", "--output", default=".", help="folder for STEM_measured.png and "
+                       ".csv (default: the current folder)")
     p_mea.add_argument("--cutoff", type=float, metavar="HZ",
                        help="low-pass cut-off (default 20 Hz; with --against the run's)")
     p_mea.add_argument("--speed", type=float, metavar="KM_H", help="speed of the measurement "

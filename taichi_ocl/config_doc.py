@@ -15,6 +15,7 @@ import typing
 from dataclasses import dataclass
 
 from . import config as cfg
+from .config.schema import bound_text
 
 
 @dataclass(frozen=True)
@@ -94,7 +95,8 @@ def _range(meta: dict) -> str:
     if meta.get("choices"):
         return "one of " + ", ".join(f'"{c}"' for c in meta["choices"])
     lo, hi = meta.get("lo"), meta.get("hi")
-    fmt = "{:.4g}".format
+    def fmt(x):
+        return bound_text(x, "{:.4g}".format)
     if lo is not None and hi is not None:
         return f"{'(' if meta.get('lo_open') else '['}{fmt(lo)}, {fmt(hi)}]"
     if lo is not None:

@@ -31,7 +31,7 @@ def test_nested_tables_are_listed_down_to_their_leaves():
                 "line.sections[].repeat"):
         assert key in keys, key
     assert keys["line.supports.registration_arm_stiffness_N_m"].default == "required"
-    assert keys["solver.hht_alpha"].range == "[-0.3333, 0]"
+    assert keys["solver.hht_alpha"].range == "[-1/3, 0]"
     for key in ("line.droppers.mass_kg", "line.droppers.damping_N_s_m",
                 "line.droppers.messenger_wire_clamp_mass_kg",
                 "line.supports.registration_arm_mass_kg", "line.contact_wire.damping.ratio"):

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import dataclasses
 import difflib
+import fractions
 import logging
 import math
 import sys
@@ -57,12 +58,21 @@ def _check_number(ctx: str, key: str, value: Any, kind: type, meta: dict) -> flo
     lo, hi = meta.get("lo"), meta.get("hi")
     if lo is not None:
         if meta.get("lo_open") and not value > lo:
-            raise _fail(ctx, key, value, f"a number > {lo}", unit)
+            raise _fail(ctx, key, value, f"a number > {bound_text(lo)}", unit)
         if not meta.get("lo_open") and value < lo:
-            raise _fail(ctx, key, value, f"a number >= {lo}", unit)
+            raise _fail(ctx, key, value, f"a number >= {bound_text(lo)}", unit)
     if hi is not None and value > hi:
-        raise _fail(ctx, key, value, f"a number <= {hi}", unit)
+        raise _fail(ctx, key, value, f"a number <= {bound_text(hi)}", unit)
     return kind(value)
+
+
+def bound_text(x: float, fmt=str) -> str:
+    """A range's bound as a reader writes it: ``-1/3``, not ``-0.3333333333333333`` (a
+    fraction where the decimals would run on; else ``fmt(x)``)."""
+    frac = fractions.Fraction(x).limit_denominator(1000)
+    if frac.denominator > 1 and float(frac) == x and len(str(x)) > 8:
+        return f"{frac.numerator}/{frac.denominator}"
+    return fmt(x)
 
 
 def _convert(ctx: str, key: str, value: Any, tp: Any, meta: dict) -> Any:
