@@ -10,6 +10,7 @@ from __future__ import annotations
 from typing import Any
 
 from .config import Case, build_case, case_key, flatten, set_key
+from .config.files import _speeds, follow_speeds
 
 
 def _strip_none(obj: Any) -> Any:
@@ -27,8 +28,10 @@ def with_values(case: Case, changes: dict[str, Any], label: str = "",
     ``"pantographs[0].…"``; a dict value merges into the table it names). ``source`` names
     the case (default: the base case's source and the changes)."""
     tree = case.to_dict()
+    before = _speeds(tree["run"])
     for key, value in flatten(changes).items():
         set_key(tree, case_key(key), value, "variant")
+    follow_speeds(tree["run"], before)
     if source is None:
         source = f"{case.source} [{label or ', '.join(f'{k}={v}' for k, v in changes.items())}]"
     return build_case(_strip_none(tree["run"]), _strip_none(tree["line"]),

@@ -40,7 +40,7 @@ BAD = [
     ({}, {}, {"stiffnesses_N_m": [1.0]}, "3 values, one per mass"),
     ({"train": {"speed_km_h": 100.0, "start_position_m": 500.0}}, {}, {},
      "a start position on the line [0, 150.0] [m]"),
-    ({"solver": {"hht_alpha": -0.5}}, {}, {}, "hht_alpha' = -0.5: expected a number >= -0.333"),
+    ({"solver": {"hht_alpha": -0.5}}, {}, {}, "hht_alpha' = -0.5: expected a number >= -1/3"),
     ({"solver": {"time_step": 0.001}}, {}, {}, "did you mean 'time_step_s'"),
     ({"duration_s": 0.0}, {}, {}, "duration_s' = 0.0: expected a number > 0.0 [s]"),
     ({"contact": {"bilateral": "yes"}}, {}, {}, "bilateral' = 'yes': expected true or false"),
@@ -290,3 +290,34 @@ def test_a_line_of_a_billion_tension_sections_is_refused_before_it_is_built():
 
 def test_catalogue_has_at_least_30_faults():
     assert len(BAD) + len(FILE_FAULTS) >= 30
+
+
+def test_a_name_follows_a_changed_speed_and_a_stale_one_is_told(tmp_path, caplog):
+    from taichi_ocl.config import load_case
+    from taichi_ocl.variants import with_values
+
+    c = load_case("en50318_250.toml", overrides={"train.speed_km_h": 230.0})
+    assert c.run.name == "EN 50318 reference, 230 km/h"
+    assert with_values(c, {"train.speed_km_h": 262.5}).run.name == "EN 50318 reference, 262.5 km/h"
+    assert with_values(c, {"train.pantographs[0].static_force_N": 100.0}).run.name == c.run.name
+    run = (BUNDLED / "en50318_250.toml").read_text().replace("speed_km_h = 250.0",
+                                                             "speed_km_h = 260.0")
+    (tmp_path / "copy.toml").write_text(run.replace('"en50318_', f'"{BUNDLED}/en50318_'))
+    with caplog.at_level("WARNING"):
+        copied = load_case(tmp_path / "copy.toml")  # edited speed, name left as it was
+    assert copied.run.name == "EN 50318 reference, 250 km/h"  # the user's name is theirs
+    assert "says 250 km/h, but the train runs at 260 km/h (key 'train.speed_km_h')" in caplog.text
+    caplog.clear()
+    with caplog.at_level("WARNING"):
+        load_case("en50318_250.toml")
+    assert "says" not in caplog.text
+
+
+def test_a_speed_above_the_contact_wire_wave_speed_is_refused():
+    # 2 500 km/h ran before with only warnings (a 0.69 m step, a 6 kN "target"); a speed above
+    # sqrt(T/rho) of the contact wire is no catenary's case
+    for speed in (2500.0, 2.5e6):
+        with pytest.raises(ConfigError, match=r"key 'train.speed_km_h' = .*: expected a speed "
+                           r"below the contact-wire wave speed sqrt\(T/rho\) = 438 .*\[km/h\]"):
+            load_case("en50318_250.toml", overrides={"train.speed_km_h": speed})
+    assert load_case("en50318_250.toml", overrides={"train.speed_km_h": 430.0})  # warned only

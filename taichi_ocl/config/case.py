@@ -118,6 +118,13 @@ def check_case(case: Case, ctx: str) -> None:
         raise _fail(ctx, "analysis.filter_cutoff_Hz", run.analysis.filter_cutoff_Hz,
                     f"a frequency below the Nyquist frequency 1/(2 solver.time_step_s) = "
                     f"{nyquist:g} (else the force is not filtered at all)", "Hz")
+    c_wave = case.line.slowest_contact_wire().wave_speed()
+    for t, tr in enumerate(run.all_trains()):
+        if tr.speed_km_h / 3.6 > c_wave * (1.0 + 1e-9):  # supercritical: not a catenary's case
+            raise _fail(ctx, f"trains[{t}].speed_km_h" if run.trains else "train.speed_km_h",
+                        tr.speed_km_h, f"a speed below the contact-wire wave speed sqrt(T/rho) = "
+                        f"{c_wave * 3.6:.0f} (the critical speed, at which the contact force "
+                        "grows without bound; EN 50119 asks for at most 70 % of it)", "km/h")
     preflight.check_travel(case, ctx)
 
 

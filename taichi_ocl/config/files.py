@@ -232,6 +232,42 @@ def _not_a_run_file(data: dict, path: Path) -> None:
         raise ConfigError(f"{path}: this is {what[0]}, not a run file: expected {what[1]}")
 
 
+_SPEED_IN_NAME = re.compile(r"(?<![\d.])(\d+(?:\.\d+)?) km/h")
+
+
+def _speeds(run: dict) -> list:
+    """The trains' speeds of a run table (None where not given)."""
+    trains = run.get("trains") or [run.get("train") or {}]
+    return [t.get("speed_km_h") if isinstance(t, dict) else None for t in trains]
+
+
+def follow_speeds(run: dict, before: list) -> None:
+    """A run table's name follows a change of its trains' speeds: "EN 50318 reference, 250 km/h"
+    run at 230 km/h is named "..., 230 km/h" (a speed the name gives once, changed)."""
+    name = run.get("name")
+    if not isinstance(name, str):
+        return
+    for old, new in zip(before, _speeds(run), strict=False):
+        if isinstance(old, (int, float)) and isinstance(new, (int, float)) and old != new:
+            text = f"{old:.10g} km/h"
+            if [m.group(0) for m in _SPEED_IN_NAME.finditer(name)].count(text) == 1:
+                name = _SPEED_IN_NAME.sub(lambda m, t=text, v=new: f"{v:.10g} km/h"
+                                          if m.group(0) == t else m.group(0), name)
+    run["name"] = name
+
+
+def _warn_if_the_name_says_another_speed(run: RunConfig, path: Path) -> None:
+    """A copied run file whose speed was edited but not its name says so at once."""
+    said = {float(m.group(1)) for m in _SPEED_IN_NAME.finditer(run.name)}
+    speeds = {float(t.speed_km_h) for t in run.all_trains()}
+    if said and not said & speeds:
+        key = "trains[i].speed_km_h" if run.trains else "train.speed_km_h"
+        log.warning("%s: the name %r says %s km/h, but the train runs at %s km/h (key '%s'); "
+                    "results and plots carry the name", path, run.name,
+                    "/".join(f"{v:g}" for v in sorted(said)),
+                    "/".join(f"{v:g}" for v in sorted(speeds)), key)
+
+
 def load_case(path: str | Path, overrides: dict | None = None) -> Case:
     """Load a run file (a path or a bundled name) and the line and pantograph files it names.
 
@@ -249,10 +285,13 @@ def load_case(path: str | Path, overrides: dict | None = None) -> Case:
             run_keys[full[4:]] = value
         else:
             case_keys[full] = value
+    before = _speeds(data)
     for key, value in run_keys.items():
         set_key(data, key, value, str(path))
+    follow_speeds(data, before)
     _not_a_run_file(data, path)
     run = from_table(RunConfig, data, str(path))
+    _warn_if_the_name_says_another_speed(run, path)
     csv = run.irregularity.measured_csv
     if csv is not None and not Path(csv).is_absolute():  # relative to the run file, recorded
         run = dataclasses.replace(run, irregularity=dataclasses.replace(
