@@ -214,7 +214,29 @@ def _progress(total: int, enabled: bool):
     if not enabled:
         return None
     from tqdm import tqdm
-    return tqdm(total=total, unit="step", desc="simulating", leave=True)
+    # until the first chunk is done the kernels compile (a first run: 5-15 s) or load
+    return tqdm(total=total, unit="step", desc=STARTING, leave=True)
+
+
+STARTING = "compiling or loading kernels"  #: the progress bar's text before the first chunk
+
+#: one line per run of the commands that make many (validate): INFO, shown by the command line
+#: unless -q
+progress_log = logging.getLogger("taichi_ocl.progress")
+
+
+def simulate_noted(case: Case, output: str | Path | None = None) -> Results:
+    """``simulate``, with a line on ``progress_log`` when the run is done (its name, any variant
+    label, the time taken)."""
+    import time
+
+    t0 = time.perf_counter()
+    results = simulate(case, output=output)
+    label = case.run.name or Path(case.source).stem
+    if case.source.endswith("]") and " [" in case.source:  # a variant: with_values' label
+        label += " [" + case.source.rsplit(" [", 1)[1]
+    progress_log.info("  ran %s: %.1f s", label, time.perf_counter() - t0)
+    return results
 
 
 def simulate(case: Case | Model | str | Path, *, output: str | Path | None = None,
@@ -468,6 +490,8 @@ def _run(stepper: Stepper, lanes: list[_Lane], bar, timing: dict,
                 continue
             lane.rec.add(r, f)
             if bar is not None:
+                if bar.desc == STARTING:
+                    bar.set_description("simulating", refresh=False)
                 bar.update(len(f))
             lane.message = _check(lane.model, stepper.lane_error(i), r, f, first[i])
             if lane.message:
