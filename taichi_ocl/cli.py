@@ -245,6 +245,9 @@ def _cmd_sweep(args) -> int:
               f"{out / 'summary.csv'}, {out / 'summary.h5'}; distributions: "
               f"{out / 'montecarlo.csv'}, {out / 'montecarlo.png'}")
         return 0
+    from .sweep import format_grid
+
+    print(format_grid(rows))
     print(f"{len(rows)} scenarios ({done} already finished, not rerun); summary: "
           f"{out / 'summary.csv'}, {out / 'summary.h5'}, {out / 'summary.png'}")
     return 0
@@ -343,6 +346,20 @@ def _study_list() -> str:
         title = re.split(r"[.]\s+(?=[A-Z])", doc)[0].rstrip(".")  # its first sentence
         lines.append(f"  {name:7s} {title}")
     return "\n".join(lines)
+
+
+def _progress_lines(shown: bool) -> None:
+    """The lines of ``taichi_ocl.progress`` (a line per run of validate, per task of a sweep)
+    on stderr, plain, unless -q."""
+    progress = logging.getLogger("taichi_ocl.progress")
+    for h in [h for h in progress.handlers if getattr(h, "taichi_ocl", False)]:
+        progress.removeHandler(h)  # (main called again in one process)
+    progress.propagate = False
+    progress.setLevel(logging.INFO if shown else logging.WARNING)
+    note = logging.StreamHandler(sys.stderr)
+    note.setFormatter(logging.Formatter("%(message)s"))
+    note.taichi_ocl = True
+    progress.addHandler(note)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -461,6 +478,7 @@ def main(argv: list[str] | None = None) -> int:
         os.environ.setdefault("ENABLE_TAICHI_HEADER_PRINT", "0")
     logging.basicConfig(level=logging.DEBUG if args.verbose else logging.WARNING,
                         format="%(levelname)s %(name)s: %(message)s")
+    _progress_lines(not getattr(args, "quiet", False))
     try:
         status = args.func(args)
         sys.stdout.flush()  # a reader that went away shows here, where it is handled

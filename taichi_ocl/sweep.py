@@ -29,6 +29,7 @@ import itertools
 import json
 import logging
 import re
+import time
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -319,11 +320,24 @@ def run_sweep(sweep: Sweep, scheduler: str | None = None, n_workers: int | None 
         size = lanes or max(1, -(-len(members) // n_workers))
         tasks += balanced_tasks(members, steps, size)
     tasks.sort(key=lambda t: -sum(steps[i] for i in t))  # the longest first
+    from distributed import as_completed
+
+    from .driver import progress_log
+
+    progress_log.info("%d scenarios in %d task%s on %d worker%s", len(sweep.scenarios), len(tasks),
+                      "s" * (len(tasks) != 1), n_workers, "s" * (n_workers != 1))
+    t0 = time.perf_counter()
     try:
         futures = [client.submit(run_batch, str(sweep.base), [sweep.scenarios[i] for i in t],
                                  [outs[i] for i in t], lanes=1 if lanes == 1 else None,
                                  threads=threads,
                                  pure=False) for t in tasks]
+        done = 0
+        for fut in as_completed(futures):  # a line as each task ends (errors raise in gather)
+            if fut.status == "finished":
+                done += len(tasks[futures.index(fut)])
+                progress_log.info("  %d of %d scenarios done (%.0f s)", done,
+                                  len(sweep.scenarios), time.perf_counter() - t0)
         parts = client.gather(futures)
     finally:
         client.close()
@@ -415,6 +429,24 @@ def write_montecarlo(sweep: Sweep, rows: list[dict]) -> list[dict]:
         w.writerows(out)
     _histograms(sweep, rows, pantos)
     return out
+
+
+def format_grid(rows: list[dict]) -> str:
+    """Every scenario's contact-force statistics as a terminal table (per pantograph)."""
+    cols = (("mean", "mean_N", 1), ("std", "std_N", 1), ("m+3s", "mean_plus_3std_N", 1),
+            ("m-3s", "mean_minus_3std_N", 1), ("max", "max_N", 1), ("min", "min_N", 1),
+            ("loss%", "contact_loss_percent", 2), ("uplift", "max_uplift_at_supports_mm", 1))
+    pantos = sorted({int(c.split("_")[0][1:]) for r in rows for c in r
+                     if c.startswith("p") and c.split("_")[0][1:].isdigit()})
+    width = max([len("scenario"), *(len(r["scenario"]) for r in rows)])
+    lines = [f"{'scenario':<{width}}  p" + "".join(f"{h:>8}" for h, _, _ in cols),
+             f"{'':<{width}}   " + "".join(f"{u:>8}" for u in ["N"] * 6 + ["", "mm"])]
+    for r in rows:
+        for p in pantos:
+            cells = "".join(f"{r.get(f'p{p}_{q}', np.nan):8.{d}f}" for _, q, d in cols)
+            note = "" if r.get("complete", True) else f"  (not complete: {r.get('message', '')})"
+            lines.append(f"{r['scenario']:<{width}} {p:2d}{cells}{note}")
+    return "\n".join(lines)
 
 
 def format_montecarlo(sweep: Sweep, rows: list[dict]) -> str:

@@ -74,9 +74,9 @@ class SpeedResult:
 
 
 def _simulate(case: Case, output: Path | None = None):
-    from .driver import simulate
+    from .driver import simulate_noted
 
-    return simulate(case, output=output)
+    return simulate_noted(case, output)
 
 
 def run_speed(speed: float, out_dir: Path | None = None, case: Case | None = None) -> SpeedResult:
@@ -185,8 +185,14 @@ def write_report(results: list[SpeedResult], sens: dict[float, list], out_dir: P
 def validate_en50318(out_dir: str | Path = "reports/en50318", with_sensitivity: bool = True,
                      speeds: tuple[float, ...] = (250.0, 300.0)) -> tuple[bool, Path]:
     """Run the validation; returns (all passed, report path)."""
+    from .driver import progress_log
+
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
+    runs = len(speeds) * (1 + (len(SENSITIVITY) if with_sensitivity else 0))
+    progress_log.info("EN 50318:2002 validation: %d runs (the reference case at %s km/h%s)", runs,
+                      " and ".join(f"{v:g}" for v in speeds), f", each with {len(SENSITIVITY)} "
+                      "uncertain inputs changed" if with_sensitivity else "")
     results = [run_speed(v, out) for v in speeds]
     sens = {res.speed: sensitivity(res.speed, res) for res in results} if with_sensitivity else {}
     report = write_report(results, sens, out)

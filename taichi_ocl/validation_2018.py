@@ -151,9 +151,9 @@ def uplift_by_pantograph(results) -> list[float]:
 
 
 def _simulate(case, output: Path | None = None):
-    from .driver import simulate
+    from .driver import simulate_noted
 
-    return simulate(case, output=output)
+    return simulate_noted(case, output)
 
 
 def run_case(ref: ReferenceCase, out_dir: Path | None = None, case=None) -> CaseResult:
@@ -320,8 +320,15 @@ def validate_en50318_2018(out_dir: str | Path = "reports/en50318_2018",
                           ) -> tuple[bool, Path]:
     """Run the reference cases (``stitched=False``: those without stitch wire only) and write
     the report; returns (all that were asked for ran to the end, report path)."""
+    from .driver import progress_log
+
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
+    asked = [ref for ref in CASES if ref.run_file and (stitched or ref.catenary == NO_STITCH)]
+    single = sum(1 for ref in asked if ref.n_pantographs == 1)
+    progress_log.info("EN 50318:2018 report: %d cases%s", len(asked),
+                      f" and {single * len(SENSITIVITY)} sensitivity runs" if with_sensitivity
+                      else "")
     results = [run_case(ref, out) if stitched or ref.catenary == NO_STITCH
                else CaseResult(ref, error=SKIPPED_STITCHED) for ref in CASES]
     sens = {}

@@ -176,3 +176,28 @@ def test_montecarlo_sweep_file_errors(tmp_path, sweep_file, text, expected):
     (tmp_path / "bad.toml").write_text(body)
     with pytest.raises(ConfigError, match=expected.replace("(", r"\(").replace(")", r"\)")):
         load_sweep(tmp_path / "bad.toml")
+
+
+def test_a_grid_sweep_says_how_far_it_is_and_tabulates_its_scenarios(tmp_path, sweep_file,
+                                                                        capsys):
+    # it ran 25 s in silence and then printed file names only (a newcomer's finding)
+    from taichi_ocl.cli import main
+
+    grid = tmp_path / "grid.toml"
+    grid.write_text('base = "run.toml"\noutput_dir = "g"\n[parameters]\n'
+                    '"run.train.speed_km_h" = [120.0, 150.0]\n')
+    out = ["-o", str(tmp_path / "g")]
+    assert main(["sweep", str(grid), "--workers", "1", "--lanes", "1", *out]) == 0
+    captured = capsys.readouterr()
+    assert "2 scenarios in 2 tasks on 1 worker" in captured.err
+    assert "1 of 2 scenarios done" in captured.err and "2 of 2 scenarios done" in captured.err
+    lines = captured.out.splitlines()
+    assert lines[0].split() == ["scenario", "p", "mean", "std", "m+3s", "m-3s", "max", "min",
+                                "loss%", "uplift"]
+    with open(tmp_path / "g" / "summary.csv") as fh:
+        table = list(csv.DictReader(fh))
+    for row, line in zip(table, lines[2:4], strict=True):
+        assert line.split()[0] == row["scenario"]
+        assert line.split()[2] == f"{float(row['p0_mean_N']):.1f}"  # the summary's figures
+    assert main(["sweep", str(grid), "--workers", "1", "-q", *out]) == 0  # quiet: no lines
+    assert "scenarios done" not in capsys.readouterr().err
