@@ -145,10 +145,11 @@ def _parse_once(kernel_impl) -> None:
 
     Taichi 1.7 re-wraps the source lines and parses them again for every call it inlines (678
     calls for the EN 50318 case's kernels: about a third of the front end's CPU time, measured).
-    The tree is reused: the front end only writes the ``ptr`` of a node (the expression it built)
-    and always builds a node before it reads that, so a tree serves every call site; kernels
-    and real functions (whose parameters the front end removes from the tree) are parsed as
-    Taichi does.
+    The tree is reused: the front end writes only a node's ``ptr`` (the expression it built,
+    always built before it is read) and, on an attribute, ``caller`` (only for a matrix
+    method: cleared before each reuse). A function whose tree is being transformed (a call of
+    itself, directly or not) gets a fresh tree, as Taichi does it. Kernels and real functions
+    (whose parameters the front end removes from the tree) are parsed as Taichi does.
     """
     import ast
     import inspect
@@ -157,13 +158,24 @@ def _parse_once(kernel_impl) -> None:
     from taichi.lang.ast.ast_transformer_utils import ASTTransformerContext
 
     taichis = getattr(kernel_impl, "_get_tree_and_ctx", None)
+    transform = getattr(kernel_impl, "transform_tree", None)
     expected = ["self", "excluded_parameters", "is_kernel", "arg_features", "args", "ast_builder",
                 "is_real_function"]
-    if taichis is None or list(inspect.signature(taichis).parameters) != expected \
+    if taichis is None or transform is None \
+            or list(inspect.signature(taichis).parameters) != expected \
             or not all(hasattr(kernel_impl, n) for n in ("_get_global_vars", "getsourcefile")):
         log.debug("Taichi %s: functions parsed at every call site", ti.__version__)
         return
-    parsed: dict = {}
+    parsed: dict = {}  # function -> (file, source lines, first line, tree, its attribute nodes)
+    busy: set[int] = set()  # the trees being transformed now
+
+    def parse(func):
+        src, start = kernel_impl.getsourcelines(func)
+        src = [textwrap.fill(line, tabsize=4, width=9999) for line in src]
+        tree = ast.parse(textwrap.dedent("\n".join(src)))
+        tree.body[0].decorator_list = []
+        attributes = [n for n in ast.walk(tree) if isinstance(n, ast.Attribute)]
+        return kernel_impl.getsourcefile(func), src, start, tree, attributes
 
     def tree_and_ctx(self, excluded_parameters=(), is_kernel=True, arg_features=None, args=None,
                      ast_builder=None, is_real_function=False):
@@ -171,20 +183,29 @@ def _parse_once(kernel_impl) -> None:
             return taichis(self, excluded_parameters, is_kernel, arg_features, args, ast_builder,
                            is_real_function)
         entry = parsed.get(self.func)
-        if entry is None:  # what Taichi does, once
-            src, start = kernel_impl.getsourcelines(self.func)
-            src = [textwrap.fill(line, tabsize=4, width=9999) for line in src]
-            tree = ast.parse(textwrap.dedent("\n".join(src)))
-            tree.body[0].decorator_list = []
-            entry = parsed[self.func] = (kernel_impl.getsourcefile(self.func), src, start, tree)
-        file, src, start, tree = entry
+        if entry is None:
+            entry = parsed[self.func] = parse(self.func)
+        elif id(entry[3]) in busy:  # called inside its own transformation: a tree of its own
+            entry = parse(self.func)
+        else:
+            for node in entry[4]:
+                node.__dict__.pop("caller", None)
+        file, src, start, tree, _ = entry
         return tree, ASTTransformerContext(
             excluded_parameters=excluded_parameters, is_kernel=False, func=self,
             arg_features=arg_features, global_vars=kernel_impl._get_global_vars(self.func),
             argument_data=args, src=src, start_lineno=start, file=file, ast_builder=ast_builder,
             is_real_function=False)
 
+    def transform_tree(tree, ctx):
+        busy.add(id(tree))
+        try:
+            return transform(tree, ctx)
+        finally:
+            busy.discard(id(tree))
+
     kernel_impl._get_tree_and_ctx = tree_and_ctx
+    kernel_impl.transform_tree = transform_tree
 
 
 def banner_hidden() -> bool:

@@ -158,6 +158,56 @@ def test_a_function_is_parsed_once_and_right_at_every_call_site(taichi, monkeypa
     assert y.to_numpy().tolist() == [-1.0, -3.0, -10.0, -7.0]
 
 
+@pytest.mark.filterwarnings("ignore:.*Calling non-taichi function")
+def test_a_reused_tree_serves_recursion_and_methods_of_other_objects(taichi):
+    """runtime._parse_once: a function called inside its own transformation gets a tree of its
+    own (one tree for both gave 4 instead of 10), and a method's ``caller`` left by a vector at
+    one call site does not reach a Python object at the next (found in review)."""
+    import taichi as ti
+
+    @ti.func
+    def triangle(n: ti.template()):
+        r = 0
+        if ti.static(n > 0):
+            r = n + triangle(n - 1)
+        return r
+
+    @ti.func
+    def plus(a, b):
+        return a + b
+
+    @ti.func
+    def triangle2(n: ti.template()):
+        r = 0
+        if ti.static(n > 0):
+            r = plus(n, triangle2(n - 1))
+        return r
+
+    class Scale:  # a Python helper passed as a template argument
+        def __init__(self, s):
+            self.s = s
+
+        def dot(self, v):
+            return self.s
+
+    @ti.func
+    def project(a: ti.template(), v):
+        return a.dot(v)
+
+    y = ti.field(ti.f64, shape=4)
+
+    @ti.kernel
+    def sites():
+        y[0] = triangle(4)
+        y[1] = triangle2(4)
+        v = ti.Vector([2.0, 1.0])
+        y[2] = project(ti.Vector([1.0, 1.0]), v)
+        y[3] = project(Scale(10.0), v)
+
+    sites()
+    assert y.to_numpy().tolist() == [10.0, 10.0, 3.0, 10.0]
+
+
 STALE_LOCK_SCRIPT = """
 from taichi_ocl import runtime
 runtime.init(threads=1)
