@@ -355,7 +355,7 @@ class Writer:
             cfg = json.loads(text)
             case = build_case(_strip_none(cfg["run"]), _strip_none(cfg["line"]),
                               [_strip_none(p) for p in cfg["pantographs"]],
-                              cfg.get("source", str(path)))
+                              cfg.get("source", str(path)), stored=True)
         except (ValueError, KeyError, TypeError) as exc:  # ConfigError is a ValueError
             why = exc if isinstance(exc, ConfigError) else f"{type(exc).__name__}: {exc}"
             raise InputError(f"{path}: the configuration stored in the file cannot be rebuilt "

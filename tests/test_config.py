@@ -318,6 +318,36 @@ def test_a_speed_above_the_contact_wire_wave_speed_is_refused():
     # sqrt(T/rho) of the contact wire is no catenary's case
     for speed in (2500.0, 2.5e6):
         with pytest.raises(ConfigError, match=r"key 'train.speed_km_h' = .*: expected a speed "
-                           r"below the contact-wire wave speed sqrt\(T/rho\) = 438 .*\[km/h\]"):
+                           r"below the contact-wire wave speed sqrt\(T/rho\) = 438.2 .*\[km/h\]"):
             load_case("en50318_250.toml", overrides={"train.speed_km_h": speed})
     assert load_case("en50318_250.toml", overrides={"train.speed_km_h": 430.0})  # warned only
+    # a result file written before the check still opens (plot, export, resume rebuild it)
+    from taichi_ocl.config import build_case
+    from taichi_ocl.variants import _strip_none
+
+    tree = load_case("en50318_250.toml").to_dict()
+    tree["run"]["train"]["speed_km_h"] = 2500.0
+    parts = (_strip_none(tree["run"]), _strip_none(tree["line"]),
+             [_strip_none(p) for p in tree["pantographs"]])
+    with pytest.raises(ConfigError, match="wave speed"):
+        build_case(*parts)
+    assert build_case(*parts, stored=True).run.train.speed_km_h == 2500.0
+
+
+def test_a_name_follows_each_train_it_names():
+    import numpy as np
+
+    from taichi_ocl.config.files import follow_speeds
+
+    def renamed(name, before, after):
+        run = {"name": name, "trains": [{"speed_km_h": v} for v in after]}
+        follow_speeds(run, before)
+        return run["name"]
+
+    assert renamed("A 250 km/h vs B 300 km/h", [250, 300], [300, 320]) == "A 300 km/h vs B 320 km/h"
+    assert renamed("A 250 km/h vs B 300 km/h", [250, 300], [300, 250]) == "A 300 km/h vs B 250 km/h"
+    assert renamed("both at 250 km/h", [250, 250], [230, 250]) == "both at 250 km/h"  # one kept
+    assert renamed("both at 250 km/h", [250, 250], [230, 230]) == "both at 230 km/h"
+    assert renamed("at 250.0 km/h", [250.0], [np.int64(230)]) == "at 230 km/h"
+    assert renamed("250 km/h, then 250 km/h", [250.0], [230.0]) == "250 km/h, then 250 km/h"
+    assert renamed("no speed", [250.0], [262.5]) == "no speed"

@@ -33,8 +33,9 @@ class Case:
 
 
 def assemble_case(run: RunConfig, line: Line, pantos: list[PantographConfig],
-                  source: str) -> Case:
-    """Apply per-placement overrides and the checks that need run and line together."""
+                  source: str, stored: bool = False) -> Case:
+    """Apply per-placement overrides and the checks that need run and line together
+    (``stored``: a case a result file recorded, not refused by checks newer than the file)."""
     placements = run.placements()
     if len(pantos) != len(placements):
         raise ConfigError(f"{source}: {len(placements)} pantograph placements but "
@@ -50,11 +51,11 @@ def assemble_case(run: RunConfig, line: Line, pantos: list[PantographConfig],
             raise _fail(source, f"{key}.pantographs[0].offset_m", tr.pantographs[0].offset_m,
                         "0 for the leading pantograph", "m")
     case = Case(run=run, line=line, pantographs=tuple(out), source=source)
-    check_case(case, source)
+    check_case(case, source, stored)
     return case
 
 
-def check_case(case: Case, ctx: str) -> None:
+def check_case(case: Case, ctx: str, stored: bool = False) -> None:
     """Checks that need the run and the line together (the mesh size first: it guards the
     cost of the others)."""
     from .. import preflight
@@ -120,10 +121,11 @@ def check_case(case: Case, ctx: str) -> None:
                     f"{nyquist:g} (else the force is not filtered at all)", "Hz")
     c_wave = case.line.slowest_contact_wire().wave_speed()
     for t, tr in enumerate(run.all_trains()):
-        if tr.speed_km_h / 3.6 > c_wave * (1.0 + 1e-9):  # supercritical: not a catenary's case
+        # supercritical: not a catenary's case (a file written before this check still opens)
+        if not stored and tr.speed_km_h / 3.6 > c_wave * (1.0 + 1e-9):
             raise _fail(ctx, f"trains[{t}].speed_km_h" if run.trains else "train.speed_km_h",
                         tr.speed_km_h, f"a speed below the contact-wire wave speed sqrt(T/rho) = "
-                        f"{c_wave * 3.6:.0f} (the critical speed, at which the contact force "
+                        f"{c_wave * 3.6:.1f} (the critical speed, at which the contact force "
                         "grows without bound; EN 50119 asks for at most 70 % of it)", "km/h")
     preflight.check_travel(case, ctx)
 

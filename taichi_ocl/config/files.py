@@ -5,6 +5,7 @@ from __future__ import annotations
 import dataclasses
 import difflib
 import logging
+import numbers
 import re
 import sys
 import typing
@@ -243,17 +244,31 @@ def _speeds(run: dict) -> list:
 
 def follow_speeds(run: dict, before: list) -> None:
     """A run table's name follows a change of its trains' speeds: "EN 50318 reference, 250 km/h"
-    run at 230 km/h is named "..., 230 km/h" (a speed the name gives once, changed)."""
+    run at 230 km/h is named "..., 230 km/h". A speed the name gives once is changed if every
+    train that ran at it now runs at one new speed (another train kept at it: left alone)."""
     name = run.get("name")
     if not isinstance(name, str):
         return
+
+    def real(x) -> bool:
+        return isinstance(x, numbers.Real) and not isinstance(x, bool)
+
+    news: dict[float, set[float]] = {}
+    kept = set()
     for old, new in zip(before, _speeds(run), strict=False):
-        if isinstance(old, (int, float)) and isinstance(new, (int, float)) and old != new:
-            text = f"{old:.10g} km/h"
-            if [m.group(0) for m in _SPEED_IN_NAME.finditer(name)].count(text) == 1:
-                name = _SPEED_IN_NAME.sub(lambda m, t=text, v=new: f"{v:.10g} km/h"
-                                          if m.group(0) == t else m.group(0), name)
-    run["name"] = name
+        if real(old) and real(new):
+            if float(old) == float(new):
+                kept.add(float(old))
+            else:
+                news.setdefault(float(old), set()).add(float(new))
+    mapping = {old: next(iter(to)) for old, to in news.items() if len(to) == 1 and old not in kept}
+    said = [float(m.group(1)) for m in _SPEED_IN_NAME.finditer(name)]
+
+    def follow(m) -> str:  # every match against the original name, in one pass
+        v = float(m.group(1))
+        return f"{mapping[v]:.10g} km/h" if v in mapping and said.count(v) == 1 else m.group(0)
+
+    run["name"] = _SPEED_IN_NAME.sub(follow, name)
 
 
 def _warn_if_the_name_says_another_speed(run: RunConfig, path: Path) -> None:
@@ -311,8 +326,9 @@ def load_case(path: str | Path, overrides: dict | None = None) -> Case:
 
 
 def build_case(run: dict, line: dict, pantographs: list[dict] | tuple = (),
-               source: str = "<dict>") -> Case:
-    """A case from plain tables (the [line] and [pantograph] contents), e.g. for tests."""
+               source: str = "<dict>", stored: bool = False) -> Case:
+    """A case from plain tables (the [line] and [pantograph] contents), e.g. for tests;
+    ``stored``: one a result file recorded (``assemble_case``)."""
     run = dict(run)
     run.setdefault("line", "<inline>")
     if "trains" not in run:
@@ -325,7 +341,7 @@ def build_case(run: dict, line: dict, pantographs: list[dict] | tuple = (),
     run_cfg = from_table(RunConfig, run, source)
     line_cfg = line_from_table(line, source)
     pantos = [from_table(PantographConfig, p, source, "pantograph") for p in pantographs]
-    return assemble_case(run_cfg, line_cfg, pantos, source)
+    return assemble_case(run_cfg, line_cfg, pantos, source, stored)
 
 
 def merge(base: dict, overrides: dict) -> dict:
