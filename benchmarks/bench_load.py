@@ -31,6 +31,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import shutil
 import statistics
 import subprocess
 import sys
@@ -207,6 +208,7 @@ def main() -> None:
         if args.compare:
             subprocess.run(["git", "-C", str(ROOT), "worktree", "remove", "--force",
                             str(tmp / "compare")], check=False)
+        shutil.rmtree(tmp, ignore_errors=True)  # (the empty-cache run filled a cache there)
     out = Path(__file__).parent / "results"
     out.mkdir(exist_ok=True)
     (out / "bench_load.json").write_text(json.dumps(res, indent=2))

@@ -348,17 +348,45 @@ def _study_list() -> str:
     return "\n".join(lines)
 
 
+def _stdout_reader_gone() -> bool:
+    """Whether nobody reads standard output any more (a pipe whose reader closed it: poll says
+    POLLERR); True where that cannot be asked."""
+    try:
+        import select
+
+        poller = select.poll()
+        poller.register(sys.stdout.fileno(), select.POLLOUT)
+        events = poller.poll(0)
+    except (AttributeError, ImportError, OSError, ValueError):
+        return True
+    return any(ev & (select.POLLERR | select.POLLHUP) for _, ev in events)
+
+
+class _StderrHandler(logging.StreamHandler):
+    """Writes to whatever ``sys.stderr`` is when a line comes (not the one of its creation)."""
+
+    def __init__(self):
+        super().__init__(sys.stderr)
+
+    @property
+    def stream(self):
+        return sys.stderr
+
+    @stream.setter
+    def stream(self, value):
+        pass
+
+
 def _progress_lines(shown: bool) -> None:
     """The lines of ``taichi_ocl.progress`` (a line per run of validate, per task of a sweep)
     on stderr, plain, unless -q."""
     progress = logging.getLogger("taichi_ocl.progress")
-    for h in [h for h in progress.handlers if getattr(h, "taichi_ocl", False)]:
+    for h in [h for h in progress.handlers if isinstance(h, _StderrHandler)]:
         progress.removeHandler(h)  # (main called again in one process)
     progress.propagate = False
     progress.setLevel(logging.INFO if shown else logging.WARNING)
-    note = logging.StreamHandler(sys.stderr)
+    note = _StderrHandler()
     note.setFormatter(logging.Formatter("%(message)s"))
-    note.taichi_ocl = True
     progress.addHandler(note)
 
 
@@ -484,6 +512,8 @@ def main(argv: list[str] | None = None) -> int:
         sys.stdout.flush()  # a reader that went away shows here, where it is handled
         return status
     except BrokenPipeError:  # `taichi-ocl run | head`: the results are written already
+        if not _stdout_reader_gone():
+            raise  # another pipe's
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())  # no error at exit
         return 128 + signal.SIGPIPE
     except ConfigError as exc:

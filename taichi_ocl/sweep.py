@@ -333,11 +333,12 @@ def run_sweep(sweep: Sweep, scheduler: str | None = None, n_workers: int | None 
                                  threads=threads,
                                  pure=False) for t in tasks]
         done = 0
-        for fut in as_completed(futures):  # a line as each task ends (errors raise in gather)
-            if fut.status == "finished":
-                done += len(tasks[futures.index(fut)])
-                progress_log.info("  %d of %d scenarios done (%.0f s)", done,
-                                  len(sweep.scenarios), time.perf_counter() - t0)
+        for fut in as_completed(futures):  # a line as each task ends
+            if fut.status != "finished":
+                break  # a task failed: gather raises its error now, not after the others
+            done += len(tasks[futures.index(fut)])
+            progress_log.info("  %d of %d scenarios done (%.0f s)", done, len(sweep.scenarios),
+                              time.perf_counter() - t0)
         parts = client.gather(futures)
     finally:
         client.close()

@@ -309,6 +309,12 @@ def test_a_reader_that_goes_away_ends_the_command_quietly():
     proc.stdout.close()  # the reader is gone before the first line
     err = proc.stderr.read().decode()
     assert proc.wait() == 128 + 13 and "Traceback" not in err and "Exception" not in err, err
+    # a broken pipe of something else (a worker's, a socket) is an error, not a quiet exit
+    code = ("import os, sys\nfrom taichi_ocl import cli\ndef other(args):\n    r, w = os.pipe()\n"
+            "    os.close(r)\n    os.write(w, b'x')\ncli._cmd_config_doc = other\n"
+            "sys.exit(cli.main(['config-doc']))\n")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env)
+    assert out.returncode == 1 and "BrokenPipeError" in out.stderr
 
 
 def test_a_result_file_another_process_writes_is_in_use_not_damaged(tmp_path):

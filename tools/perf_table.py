@@ -36,10 +36,11 @@ def render(res: dict) -> str:
     mach = res["machine"]
     when = res.get("date", "an unrecorded date")
     commit = f" at commit `{res['commit']}`" if res.get("commit") else ""
+    rounds = f", {res['rounds']} rounds" if res.get("rounds") else ""
     lines = [BEGIN,
              f"Measured by `python benchmarks/bench_load.py` on {when}{commit}: {mach['cpu']}, "
              f"{mach['cores']} cores; the bundled EN 50318 case (7.776 s simulated), every run its "
-             f"own process, {res.get('rounds', 2)} rounds. Stepping speed in × real time, median "
+             f"own process{rounds}. Stepping speed in × real time, median "
              "(slowest run); target: 0.8 × the lone one-thread speed × the share of the cores "
              "left to the run.",
              "",
