@@ -20,11 +20,18 @@ nested dicts. ``docs/configuration.md`` lists every key.
 from __future__ import annotations
 
 import importlib
+import os
 import subprocess
 from pathlib import Path
 from typing import Any
 
 __version__ = "0.1.0"
+
+#: Taichi prints a banner when it is imported unless ENABLE_TAICHI_HEADER_PRINT says not to:
+#: hidden here unless the user set it (``taichi-ocl -v`` shows it; ``code_version`` and
+#: ``taichi-ocl --version`` tell Taichi's version)
+BANNER_DEFAULTED = "ENABLE_TAICHI_HEADER_PRINT" not in os.environ
+os.environ.setdefault("ENABLE_TAICHI_HEADER_PRINT", "0")
 
 #: public name -> module that defines it (imported when the name is first used)
 _API = {

@@ -501,9 +501,12 @@ def main(argv: list[str] | None = None) -> int:
         p.add_argument("-q", "--quiet", action="store_true",
                        help="accepted for scripts (Taichi's banner shows only with -v)")
     args = parser.parse_args(argv)
-    if not args.verbose:  # Taichi's banner (read when taichi is imported, so set it first);
-        # its version is in --version, and -v shows the banner
-        os.environ.setdefault("ENABLE_TAICHI_HEADER_PRINT", "0")
+    # Taichi's banner (read when taichi is imported, so set first; hidden by the package unless
+    # the user set the variable): its version is in --version, and -v shows the banner
+    from . import BANNER_DEFAULTED
+
+    if args.verbose and BANNER_DEFAULTED:
+        os.environ["ENABLE_TAICHI_HEADER_PRINT"] = "1"
     logging.basicConfig(level=logging.DEBUG if args.verbose else logging.WARNING,
                         format="%(levelname)s %(name)s: %(message)s")
     _progress_lines(not getattr(args, "quiet", False))

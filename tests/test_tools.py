@@ -93,11 +93,21 @@ def test_version_bundled_names_and_quiet(tmp_path, capsys, monkeypatch):
     assert stop.value.code == 0 and capsys.readouterr().out.startswith("taichi-ocl 0.1.0")
     assert find_run_file("honam_dsa380_160.toml") == BUNDLED / "honam_dsa380_160.toml"
     assert find_run_file("sweep_en50318_speed", "sweep").parent == BUNDLED
-    monkeypatch.delenv("ENABLE_TAICHI_HEADER_PRINT", raising=False)
     assert cli.main(["run", "-q", str(tmp_path / "absent.toml")]) == 2
     err = capsys.readouterr().err
     assert "nor a bundled run file: en50318_2018_275.toml, " in err and "en50318_250.toml" in err
-    assert os.environ["ENABLE_TAICHI_HEADER_PRINT"] == "0"
+
+
+def test_the_python_api_prints_no_banner_and_the_command_line_shows_it_with_v(tmp_path):
+    env = {k: v for k, v in os.environ.items() if k != "ENABLE_TAICHI_HEADER_PRINT"}
+    code = "import taichi_ocl; from taichi_ocl.result_file import read_results; import taichi"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env,
+                         check=True)
+    assert "[Taichi]" not in out.stdout + out.stderr
+    code = ("import sys; from taichi_ocl.cli import main; "
+            f"sys.exit(main(['-v', 'run', '-q', {str(tmp_path / 'absent.toml')!r}]))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env)
+    assert out.returncode == 2 and "[Taichi] version" in out.stdout + out.stderr
 
 
 def test_quiet_runtime_prints_no_banner():
