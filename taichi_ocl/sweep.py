@@ -298,8 +298,11 @@ def run_sweep(sweep: Sweep, scheduler: str | None = None, n_workers: int | None 
     cores = os.cpu_count() or 1
     if scheduler is None:
         n_workers = n_workers or cores
+        # no dashboard, and the scheduler's HTTP server on a free port (its default 8787 warns
+        # "already in use" when two sweeps run at once)
         cluster = LocalCluster(n_workers=n_workers, threads_per_worker=1, processes=True,
-                               dashboard_address=None, silence_logs=logging.WARNING)
+                               dashboard_address=":0", scheduler_kwargs={"dashboard": False},
+                               silence_logs=logging.WARNING)
         client = Client(cluster)
     else:
         client = Client(scheduler)
