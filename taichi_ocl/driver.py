@@ -456,6 +456,8 @@ class Stepper(Protocol):
 
     def state(self, lane: int = 0) -> State: ...
 
+    def states(self, lanes: list[int]) -> list[State]: ...
+
     def report(self, lane: int = 0) -> dict: ...
 
 
@@ -485,6 +487,7 @@ def _run(stepper: Stepper, lanes: list[_Lane], bar, timing: dict,
         t0 = time.perf_counter()
         chunks = stepper.advance_lanes(n)
         timing["stepping"] += time.perf_counter() - t0
+        due = []  # lanes whose checkpoint falls here
         for i, (lane, (r, f)) in enumerate(zip(lanes, chunks, strict=True)):
             if lane.message or (len(f) == 0 and len(r) == 0):
                 continue
@@ -501,7 +504,10 @@ def _run(stepper: Stepper, lanes: list[_Lane], bar, timing: dict,
                 lane.writer.append(r, f)
                 if lane.every and not lane.message and (
                         step % lane.every == 0 or step == lane.model.n_steps):
-                    lane.writer.checkpoint(stepper.state(i))
+                    due.append(i)
+        # the lanes' states in one download (each lane's alone read every lane's: 12 lanes, 12x)
+        for i, st in zip(due, stepper.states(due) if due else [], strict=True):
+            lanes[i].writer.checkpoint(st)
 
 
 class TaichiStepper:
@@ -533,6 +539,9 @@ class TaichiStepper:
 
     def state(self, lane: int = 0) -> State:
         return self.solver.state(lane)
+
+    def states(self, lanes: list[int]) -> list[State]:
+        return self.solver.states(lanes)
 
     def report(self, lane: int = 0) -> dict:
         """How the sections were scheduled (frozen sections, section-steps and row-steps done),
@@ -585,6 +594,9 @@ class ReferenceStepper:
 
     def state(self, lane: int = 0) -> State:
         return self._state
+
+    def states(self, lanes: list[int]) -> list[State]:
+        return [self._state for _ in lanes]
 
     def report(self, lane: int = 0) -> dict:
         n = len(self.model.sections)

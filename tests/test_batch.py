@@ -83,3 +83,31 @@ def test_lanes_may_use_different_pantograph_models(taichi):
     ra, rb = simulate_batch([a, b], chunk_steps=300)
     assert np.array_equal(rb.step_contact_force, simulate(b, chunk_steps=300).step_contact_force)
     assert not np.allclose(ra.step_contact_force, rb.step_contact_force)
+
+
+def test_the_lanes_checkpoints_come_from_one_download_and_equal_separate_runs(
+        taichi, lanes, tmp_path, monkeypatch):
+    from taichi_ocl.output import Writer
+    from taichi_ocl.solvers.fast.states import StateTransfer
+    from taichi_ocl.variants import with_values
+
+    cases = [with_values(c, {"output.checkpoint_interval_s": 0.25}) for c in lanes]
+    downloads, steps = [], []
+    states, checkpoint = StateTransfer.states, Writer.checkpoint
+    monkeypatch.setattr(StateTransfer, "states",  # (one download of every lane's state)
+                        lambda self, lanes: downloads.append(len(lanes)) or states(self, lanes))
+    monkeypatch.setattr(Writer, "checkpoint",
+                        lambda self, st: steps.append(st.step) or checkpoint(self, st))
+    outs = [tmp_path / f"lane{i}.h5" for i in range(len(cases))]
+    simulate_batch(cases, outputs=outs, chunk_steps=250)
+    # the lanes checkpoint at the same steps: one download of every lane's state per step
+    assert len(steps) > len(set(steps)) and len(downloads) == len(set(steps))
+    assert sum(downloads) == len(steps) and max(downloads) == 3
+    monkeypatch.undo()
+    for c, out in zip(cases, outs, strict=True):
+        alone = tmp_path / f"alone_{out.name}"
+        simulate(c, output=alone, chunk_steps=250)
+        with h5py.File(out, "r") as f, h5py.File(alone, "r") as g:
+            assert f["checkpoint"].attrs["step"] == g["checkpoint"].attrs["step"] > 0
+            for name in ("v", "vd", "a", "g", "slack", "contact", "damper_down"):
+                assert np.array_equal(f["checkpoint"][name][()], g["checkpoint"][name][()]), name

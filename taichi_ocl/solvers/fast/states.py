@@ -74,9 +74,16 @@ class StateTransfer:
 
     def state(self, lane: int = 0) -> State:
         """Copy one lane's current state back to numpy (for checks and checkpoints)."""
+        return self.states([lane])[0]
+
+    def states(self, lanes: list[int]) -> list[State]:
+        """Several lanes' current states, from one download of every lane's."""
+        arr = self._lane_state()
+        return [self._state_of(arr, lane) for lane in lanes]
+
+    def _state_of(self, arr: dict, lane: int) -> State:
         n, npn, ns = self.n, self.np_, self.nsec
         sl = slice(self.pad, self.pad + n)
-        arr = self._lane_state()
         flags = Flags(arr["slack"][lane, : self.nd].astype(bool),
                       arr["contact"][lane, : npn * NCH].reshape(npn, NCH).astype(bool),
                       arr["down"][lane, :npn].astype(bool))
