@@ -604,6 +604,7 @@ def _plots(sweep: Sweep, rows: list[dict]) -> None:
         ax.grid(alpha=0.3)
         ax.legend(fontsize=7, loc="best")
     fig.suptitle(f"sweep of {sweep.base.name}: contact-force statistics over the analysed stretch")
-    fig.tight_layout()
+    # fixed margins for this fixed grid (tight_layout took 0.3-0.4 s of a 19 s sweep)
+    fig.subplots_adjust(left=0.05, right=0.985, bottom=0.07, top=0.92, wspace=0.24, hspace=0.3)
     fig.savefig(sweep.output_dir / "summary.png", dpi=100)
     plt.close(fig)
