@@ -179,6 +179,21 @@ def scenario_names(sweep_keys: tuple[str, ...], scenarios: tuple[dict[str, Any],
     return unique
 
 
+def _resumable(path: Path, config_json: str) -> bool:
+    """An unfinished scenario file of this very configuration with a checkpoint in it (an
+    interrupted sweep): continued from there, not run again from the start."""
+    import h5py
+
+    if not path.exists():
+        return False
+    try:
+        with h5py.File(path, "r") as f:
+            return (not f.attrs.get("complete") and f.attrs.get("configuration") == config_json
+                    and "checkpoint" in f and "step" in f["checkpoint"].attrs)
+    except OSError:
+        return False
+
+
 def _finished(path: Path, config_json: str) -> bool:
     import h5py
 
@@ -229,15 +244,23 @@ def run_batch(base: str, changes: list[dict[str, Any]], outs: list[str], lanes: 
 
     runtime.init(threads=threads)
     base_case = load_case(base)
-    todo, skipped, cases = [], [], []
+    todo, skipped, cases, resumed = [], [], [], []
     for i, (ch, out) in enumerate(zip(changes, outs, strict=True)):
         case = with_values(base_case, ch, label=json.dumps(ch, default=str))
         cases.append(case)
         config_json = json.dumps(case.to_dict(), default=_json_default)
         if _finished(Path(out), config_json):
             skipped.append(i)
+        elif _resumable(Path(out), config_json):
+            resumed.append(i)
         else:
             todo.append(i)
+    for i in resumed:  # an interrupted sweep's scenario: from its last checkpoint
+        log.info("scenario %s: resumed from its checkpoint", Path(outs[i]).stem)
+        try:
+            simulate(None, output=outs[i], resume=True, keep_samples=False)
+        except Exception as exc:  # the file keeps what was computed and says why
+            log.error("scenario %s: %s", Path(outs[i]).stem, exc)
     if lanes == 1 or cases[0].run.solver.backend != "taichi":
         for i in todo:
             try:

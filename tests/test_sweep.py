@@ -201,3 +201,38 @@ def test_a_grid_sweep_says_how_far_it_is_and_tabulates_its_scenarios(tmp_path, s
         assert line.split()[2] == f"{float(row['p0_mean_N']):.1f}"  # the summary's figures
     assert main(["sweep", str(grid), "--workers", "1", "-q", *out]) == 0  # quiet: no lines
     assert "scenarios done" not in capsys.readouterr().err
+
+
+def test_an_interrupted_sweeps_scenario_continues_from_its_checkpoint(taichi, sweep_file,
+                                                                       monkeypatch, caplog):
+    # an unfinished scenario file of the same configuration was run again from step 0
+    import numpy as np
+
+    from taichi_ocl.driver import TaichiStepper
+    from taichi_ocl.sweep import run_batch
+
+    base, change = str(sweep_file.parent / "run.toml"), [{"run.train.speed_km_h": 120.0}]
+    part, full = sweep_file.parent / "part.h5", sweep_file.parent / "full.h5"
+    run_batch(base, change, [str(full)])
+    original, calls = TaichiStepper.advance_lanes, []
+
+    def interrupted(self, n):
+        calls.append(n)
+        if len(calls) > 1:  # after the first chunk (it ends at the first checkpoint)
+            raise KeyboardInterrupt
+        return original(self, n)
+
+    monkeypatch.setattr(TaichiStepper, "advance_lanes", interrupted)
+    with pytest.raises(KeyboardInterrupt):
+        run_batch(base, change, [str(part)])
+    with h5py.File(part) as f:
+        assert not f.attrs["complete"] and f["checkpoint"].attrs["step"] > 0
+        resumed_at = int(f["checkpoint"].attrs["step"])
+    monkeypatch.setattr(TaichiStepper, "advance_lanes", original)
+    with caplog.at_level("INFO", logger="taichi_ocl.sweep"):
+        rows = run_batch(base, change, [str(part)])
+    assert "part: resumed from its checkpoint" in caplog.text and rows[0]["complete"]
+    with h5py.File(part) as f, h5py.File(full) as g:
+        assert f.attrs["complete"] and resumed_at > 0
+        for name in ("pantographs/step_contact_force", "pantographs/contact_force"):
+            assert np.array_equal(f[name][()], g[name][()]), name
