@@ -4,7 +4,9 @@ Storage (``PAD`` zero rows before and after, so no branch tests the ends):
 
 * symmetric band (upper half): ``U[(i + PAD) * W + k] = A[i, i + k]`` for ``k = 0..HB``; row i of
   ``A x`` reads ``A[i, i - k]`` as ``U[(i - k) * W + k]``, from rows a sweep has just read
-  (half the matrices' memory; measured on the 10 km run: 5.3x against 4.2x real time, side by side);
+  (half the matrices' memory; measured on the 10 km run: 5.3x against 4.2x real time, side by side).
+  The step reads M, K and C from tables of their distinct rows in full instead (``full_rows``);
+  the band remains the input of the factors and the tables;
 * Cholesky factor ``A = L L^T``, scaled by the diagonal, in two arrays:
   forward ``G[(i + PAD) * W + k] = L[i, i - k] / L[i, i]`` (k = 1..HB), ``G[(i + PAD) * W] = 1 / L[i, i]``;
   backward ``H[(i + PAD) * W + k] = L[i + k, i] / L[i, i]``.
@@ -174,6 +176,49 @@ def pack_sections(arrays: list[np.ndarray], blocks: list[tuple[int, int]], hb: i
     return [x.ravel() for x in packed], shifts
 
 
+def full_rows(bands: list[np.ndarray], row_hb: np.ndarray, hb: int = HB
+              ) -> tuple[list[np.ndarray], np.ndarray]:
+    """Every row of symmetric bands in full, each distinct row once.
+
+    ``bands`` are flat padded symmetric bands (``sym_band``, rows ``hb + 1`` wide) of the same
+    size; ``row_hb`` gives each padded row's half-bandwidth h (at most hb; 0: a row no product
+    reads). Row i is stored as ``2 h + 1`` entries, ``A[i, i - h] .. A[i, i + h]``, the left ones
+    as the band holds them (``A[i - k, i]``, row i - k's entry k), so a product from them has the
+    band's values and sums (``full_row``). A row equal in every band, bit for bit, to one before
+    it is not stored again: a catenary has few distinct rows (21 of the EN 50318 case's 4 804 and
+    of the 10 km line's 96 040; 513 and 649 in the 2018 cases without and with stitch wire), which
+    stay in the core's cache instead of streaming 144 bytes a row each step. Measured side by
+    side (``bench_stitched.py --side-by-side``): the stitched case's step on two threads about
+    20 % faster (its band and state no longer fit the two cores' caches with the matrices
+    beside them), the cases without stitch wire unchanged.
+
+    Returns the tables (one flat array per band, all with the same layout, a zero row first) and
+    per padded row the table offset of its first entry (0 for the rows of ``h = 0``).
+    """
+    rows = [a.reshape(-1, hb + 1) for a in bands]
+    npad = rows[0].shape[0]
+    offsets = np.zeros(npad, dtype=np.int64)
+    tables = [[np.zeros(2 * hb + 1)] for _ in bands]
+    size = 2 * hb + 1
+    for h in np.unique(row_hb[row_hb > 0]):
+        idx = np.flatnonzero(row_hb == h)
+        full = np.zeros((len(bands), len(idx), 2 * h + 1))
+        for b, r in enumerate(rows):
+            full[b, :, h:] = r[idx, : h + 1]  # A[i, i + k]
+            for k in range(1, h + 1):
+                full[b, :, h - k] = r[idx - k, k]  # A[i - k, i], as the band stores it
+        key = np.ascontiguousarray(full.transpose(1, 0, 2).reshape(len(idx), -1))
+        uniq, first, which = np.unique(key, axis=0, return_index=True, return_inverse=True)
+        order = np.argsort(first)  # distinct rows in the order they first occur
+        place = np.empty(len(uniq), dtype=np.int64)
+        place[order] = size + (2 * h + 1) * np.arange(len(uniq))
+        offsets[idx] = place[np.ravel(which)]
+        for b in range(len(bands)):
+            tables[b].append(full[b, first[order]].ravel())
+        size += (2 * h + 1) * len(uniq)
+    return [np.concatenate(t) for t in tables], offsets
+
+
 def solve_twisted_numpy(factors: tuple[np.ndarray, np.ndarray],
                         twisted: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray],
                         blocks: list[tuple[int, int]], rhs: np.ndarray, cut: int = 0,
@@ -316,6 +361,30 @@ def window_row(u: ti.template(), i: ti.i32, w: ti.template(), width: ti.template
             acc[k % 4] += u[o + k] * w[hb + k]
         for k in ti.static(range(1, hb + 1)):
             acc[(k + 1) % 4] += u[o - k * (width - 1)] * w[hb - k]
+        out = (acc[0] + acc[1]) + (acc[2] + acc[3])
+    return out
+
+
+@ti.func
+def full_row(f: ti.template(), o: ti.i32, w: ti.template()) -> ti.f64:
+    """Row of ``A x`` from the row stored in full at ``f[o .. o + 2 hb]`` (``full_rows``) with
+    ``w[k] = x[i - hb + k]`` (2 hb + 1 registers): the sums of ``window_row`` in its order (Taichi
+    compiles with fast math, so LLVM may still contract or reassociate them differently: results
+    can differ from ``window_row``'s in the last bit)."""
+    hb = ti.static((w.n - 1) // 2)
+    c = o + hb  # the diagonal
+    out = 0.0
+    if ti.static(hb == HB):
+        s0 = (f[c] * w[5] + f[c + 1] * w[6]) + (f[c + 2] * w[7] + f[c + 3] * w[8])
+        s1 = (f[c + 4] * w[9] + f[c + 5] * w[10]) + (f[c - 1] * w[4] + f[c - 2] * w[3])
+        s2 = (f[c - 3] * w[2] + f[c - 4] * w[1]) + f[c - 5] * w[0]
+        out = (s0 + s1) + s2
+    else:
+        acc = ti.Vector.zero(ti.f64, 4)
+        for k in ti.static(range(hb + 1)):
+            acc[k % 4] += f[c + k] * w[hb + k]
+        for k in ti.static(range(1, hb + 1)):
+            acc[(k + 1) % 4] += f[c - k] * w[hb - k]
         out = (acc[0] + acc[1]) + (acc[2] + acc[3])
     return out
 

@@ -63,9 +63,17 @@ class Binding:
         if self.stitched:  # stored run by run, narrow rows narrower
             packed, up[self.runs], up[self.sec_runs] = band_runs(
                 bands, blocks, hb, mids, run_capacity(self.n, self.nsec))
-        for field, arr in zip((self.mband, self.kband, self.cband, self.fwd, self.bwd, self.rf,
-                               self.rb), packed, strict=True):
+        for field, arr in zip((self.fwd, self.bwd, self.rf, self.rb), packed[3:], strict=True):
             up[field] = arr
+        row_hb = np.zeros(self.n + 2 * self.pad, dtype=np.int64)  # each row's half-bandwidth
+        if self.stitched:
+            for lo, hi, wide, _ in up[self.runs]:
+                row_hb[lo:hi] = hb if wide else banded.HB
+        else:
+            row_hb[self.pad:self.pad + self.n] = hb
+        tables, up[self.mrow] = banded.full_rows(bands[:3], row_hb, hb)
+        for field, arr in zip((self.mfull, self.kfull, self.cfull), tables, strict=True):
+            up[field] = padded(arr, field.shape)
         up[self.mshift] = shifts
         first = shifts + np.array([r0 for r0, _ in blocks])  # packed first row of each section
         self.shared_sections = len(blocks) - len(np.unique(first))  # read another's rows

@@ -32,6 +32,12 @@ def run_capacity(n: int, n_sections: int) -> tuple[int, int]:
     return runs, (n + 2 * (banded.STITCHED_HB + 1)) * (banded.STITCHED_HB + 1) + 80 * runs
 
 
+def row_table_capacity(n: int, hb: int) -> int:
+    """Entries of the row tables of M, K and C for n rows (``banded.full_rows``): every row
+    distinct, 2 hb + 1 entries each, and the zero row."""
+    return (n + 1) * (2 * hb + 1)
+
+
 class SampleLayout:
     """Column layout of the per-sample output buffer (see ``recording.sample_columns``)."""
 
@@ -91,11 +97,15 @@ class Fields:
 
         # shared: catenary matrices and factor
         n_runs, band = run_capacity(n, self.nsec) if self.stitched else (1, npad * self.w)
-        if band >= (1 << banded.ROW_BITS):  # every row index must pass banded.row unchanged
-            raise ValueError(f"a band of {n} rows ({band} stored entries) exceeds the fast path's "
+        stored = max(band, row_table_capacity(n, self.hb))
+        if stored >= (1 << banded.ROW_BITS):  # every row index and offset must pass banded.row
+            raise ValueError(f"a band of {n} rows ({stored} stored entries) exceeds the fast path's "
                              f"{1 << banded.ROW_BITS} entries; expected a shorter line, or run "
                              "it on the reference backend (solver.backend = 'reference')")
-        self.mband, self.kband, self.cband = vec(band), vec(band), vec(band)
+        # M, K and C: their distinct rows in full and where each row's starts (``full_rows``)
+        table = row_table_capacity(n, self.hb)  # (every row distinct)
+        self.mfull, self.kfull, self.cfull = vec(table), vec(table), vec(table)
+        self.mrow = ivec(npad)
         self.fwd, self.bwd = vec(band), vec(band)
         self.rf, self.rb = vec(band), vec(band)  # bottom-up factors of the lower halves
         self.fixed = ivec(npad)

@@ -24,6 +24,11 @@ class Sweeps:
         return out
 
     @ti.func
+    def _mrow(self, i: ti.i32) -> ti.i32:
+        """Where padded row i of M, K and C starts in their row tables (``banded.full_rows``)."""
+        return banded.row(self.mrow[i])
+
+    @ti.func
     def _predict(self, lane: ti.i32, j: ti.i32, c_v: ti.f64, c_a: ti.f64) -> ti.math.vec2:
         """Predictors (v~, vd~) of row j from the state of the last step."""
         dt = self.prm[Setting.DT]
@@ -31,14 +36,12 @@ class Sweeps:
                             self.vd[lane, j] + c_a * self.a[lane, j])
 
     @ti.func
-    def _rhs(self, lane: ti.i32, i: ti.i32, mi: ti.i32, wv: ti.template(), wd: ti.template()
-             ) -> ti.f64:
-        """Base right-hand side r = alpha g - (1 + alpha)(K v~ + C vd~ - f_ext) of row i (matrix
-        row mi)."""
+    def _rhs(self, lane: ti.i32, i: ti.i32, wv: ti.template(), wd: ti.template()) -> ti.f64:
+        """Base right-hand side r = alpha g - (1 + alpha)(K v~ + C vd~ - f_ext) of row i."""
         alpha = self.prm[Setting.ALPHA]
+        o = self._mrow(i)
         r = alpha * self.g[lane, i] - (1.0 + alpha) * (
-            banded.window_row(self.kband, mi, wv, (wv.n + 1) // 2)
-            + banded.window_row(self.cband, mi, wd, (wd.n + 1) // 2))
+            banded.full_row(self.kfull, o, wv) + banded.full_row(self.cfull, o, wd))
         if ti.static(self.nl > 0):  # point loads (a line without them reads no load vector)
             r += self.fx[lane, i]
         return r
@@ -78,7 +81,7 @@ class Sweeps:
             banded.shift_in(wv, pr[0])
             banded.shift_in(wd, pr[1])
             self.x[lane, i] = banded.sweep_row(self.fwd, self.fwd, mi,
-                                               self._rhs(lane, i, mi, wv, wd), regs, hb + 1)
+                                               self._rhs(lane, i, wv, wd), regs, hb + 1)
 
     @ti.func
     def _forward_top(self, lane: ti.i32, s: ti.i32, a: ti.i32, m: ti.i32, sh: ti.i32,
@@ -100,8 +103,6 @@ class Sweeps:
             self._top_run(lane, a, a, m, sh, c_v, c_a, self.hb)
         if ti.static(tail):
             hb = ti.static(self.hb)
-            if ti.static(self.stitched):  # the interface rows lie in one wide run (band_runs)
-                sh = self._run_shift(s, m)
             wv = ti.Vector.zero(ti.f64, 2 * hb + 1)
             wd = ti.Vector.zero(ti.f64, 2 * hb + 1)
             for k in ti.static(range(2 * hb)):  # rows m - hb .. m + hb - 1
@@ -118,16 +119,7 @@ class Sweeps:
                 pr = self._predict(lane, m + k + hb, c_v, c_a)
                 banded.shift_in(wv, pr[0])
                 banded.shift_in(wd, pr[1])
-                self.x[lane, m + k] = self._rhs(lane, m + k, m + k + sh, wv, wd)
-
-    @ti.func
-    def _run_shift(self, s: ti.i32, i: ti.i32) -> ti.i32:
-        """Matrix row shift of the run of section s that holds padded row i (stitched)."""
-        sh = 0
-        for q in range(self.sec_runs[s][0], self.sec_runs[s][1]):
-            if self.runs[q][0] <= i and i < self.runs[q][1]:
-                sh = self.runs[q][3]
-        return sh
+                self.x[lane, m + k] = self._rhs(lane, m + k, wv, wd)
 
     @ti.func
     def _sweep_runs(self, diag: ti.template(), off: ti.template(), y: ti.template(), lane: ti.i32,
@@ -213,7 +205,7 @@ class Sweeps:
         banded.shift_in_front(wv, pr[0])
         banded.shift_in_front(wd, pr[1])
         self.x[lane, i] = banded.sweep_row(self.rf, self.rf, mi,
-                                           self._rhs(lane, i, mi, wv, wd), regs, hb + 1)
+                                           self._rhs(lane, i, wv, wd), regs, hb + 1)
 
     @ti.func
     def _interface(self, lane: ti.i32, s: ti.i32):
@@ -237,7 +229,7 @@ class Sweeps:
 
     @ti.func
     def _update_rows(self, lane: ti.i32, s: ti.i32, slot: ti.i32, a: ti.i32, b: ti.i32,
-                     sh: ti.i32, track: ti.template()) -> ti.i32:
+                     track: ti.template()) -> ti.i32:
         """Padded rows [a, b) of section s: a, v, vd and the history term
         g = (alpha g - M a) / (1 + alpha) (``_update_run``, run by run in a stitched band).
         The largest displacement and velocity go to ``sec_vmax[slot]`` for the freeze test.
@@ -248,17 +240,17 @@ class Sweeps:
                 lo, hi = ti.max(self.runs[q][0], a), ti.min(self.runs[q][1], b)
                 if lo < hi:
                     if self.runs[q][2] == 1:
-                        self._update_run(lane, lo, hi, self.runs[q][3], track, acc, self.hb)
+                        self._update_run(lane, lo, hi, track, acc, self.hb)
                     else:
-                        self._update_run(lane, lo, hi, self.runs[q][3], track, acc, banded.HB)
+                        self._update_run(lane, lo, hi, track, acc, banded.HB)
         else:
-            self._update_run(lane, a, b, sh, track, acc, self.hb)
+            self._update_run(lane, a, b, track, acc, self.hb)
         self.sec_vmax[lane, slot] = acc[0]
         self.sec_vdmax[lane, slot] = acc[1]
         return ti.cast(acc[2], ti.i32)
 
     @ti.func
-    def _update_run(self, lane: ti.i32, lo: ti.i32, hi: ti.i32, sh: ti.i32, track: ti.template(),
+    def _update_run(self, lane: ti.i32, lo: ti.i32, hi: ti.i32, track: ti.template(),
                     acc: ti.template(), hb: ti.template()):
         """Padded rows [lo, hi) of the update, with the accelerations of rows i-hb..i+hb in a
         register window (the solution x is final everywhere, so the window may reach into the
@@ -287,7 +279,7 @@ class Sweeps:
             vmax = ti.max(vmax, even * ti.abs(vi))
             vdmax = ti.max(vdmax, even * ti.abs(vdi))
             self.g[lane, i] = (alpha * self.g[lane, i]
-                               - banded.window_row(self.mband, self._bound(i + sh), wa, hb + 1)
+                               - banded.full_row(self.mfull, self._mrow(i), wa)
                                ) / (1.0 + alpha)
         acc[0] = vmax
         acc[1] = vdmax
@@ -359,15 +351,12 @@ class Sweeps:
                 f = self.front[lane, s]
                 if f > 0:
                     if half == 1:
-                        last = self._update_rows(lane, s, 2 * s, self._row0(s), f,
-                                                 self._shift(s), True)
+                        last = self._update_rows(lane, s, 2 * s, self._row0(s), f, True)
                         self.sec_vmax[lane, 2 * s + 1] = 0.0
                         self.sec_vdmax[lane, 2 * s + 1] = 0.0
                         self.front_next[lane, s] = self._front_rows(s, ti.max(f, last + 1
                                                                             + self.front_margin))
                 elif half == 0:
-                    self._update_rows(lane, s, 2 * s, self._row0(s), m + self.hb, self._shift(s),
-                                      False)
+                    self._update_rows(lane, s, 2 * s, self._row0(s), m + self.hb, False)
                 else:
-                    self._update_rows(lane, s, 2 * s + 1, m + self.hb, self._row1(s),
-                                      self._shift(s), False)
+                    self._update_rows(lane, s, 2 * s + 1, m + self.hb, self._row1(s), False)
