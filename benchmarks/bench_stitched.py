@@ -10,6 +10,7 @@ per situation. Target (issue "beyond the seed"): >= 0.8. Also the band each case
 rows in wide runs (half-bandwidth 7), column window.
 
     python benchmarks/bench_stitched.py [--rounds 3] [--repeats 3]
+    python benchmarks/bench_stitched.py --side-by-side   # one process, alternating blocks
 """
 
 from __future__ import annotations
@@ -46,12 +47,67 @@ def band(case: str) -> dict:
     return info
 
 
+def side_by_side(threads: int, block: int = 1500, rounds: int = 6) -> dict:
+    """Both cases in one process, stepped in alternating blocks of ``block`` steps (two fixed
+    threads or one): µs per step of each block and the ratio of the medians and of the minima.
+    Blocks adjacent in time share the host's state, which moves 1.6-2x between minutes
+    (docs/performance.md), so this is the steadier figure."""
+    import time
+
+    import taichi as ti
+
+    from taichi_ocl import runtime
+    from taichi_ocl.config import BUNDLED, load_case
+    from taichi_ocl.model import build_model
+    from taichi_ocl.solvers.fast import make_solver
+    from taichi_ocl.variants import with_values
+
+    runtime.init(threads=2)
+    solvers = {}
+    for label, case in CASES.items():
+        c = with_values(load_case(BUNDLED / case), {"run.solver.adaptive_threads": False,
+                                                     "run.solver.threads": threads}, label="bench")
+        m = build_model(c)
+        s = make_solver(m, block)
+        s.bind(m)
+        s.advance(300)  # past the pantograph's start
+        solvers[label] = (s, m)
+    us: dict[str, list[float]] = {label: [] for label in CASES}
+    for _ in range(rounds):
+        for label, (s, m) in solvers.items():
+            if s.step_index + block > m.n_steps:
+                s.bind(m)
+                s.advance(300)
+            t0 = time.perf_counter()
+            s.advance(block)
+            ti.sync()
+            us[label].append((time.perf_counter() - t0) / block * 1e6)
+    med = {k: statistics.median(v) for k, v in us.items()}
+    return {"threads": threads, "block_steps": block, "us_per_step": us,
+            "ratio_of_medians": med["unstitched"] / med["stitched"],
+            "ratio_of_minima": min(us["unstitched"]) / min(us["stitched"]), "target": TARGET}
+
+
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--situations", default="idle,idle-1thread,busy,pair")
     ap.add_argument("--repeats", type=int, default=3, help="runs of the case in each process")
     ap.add_argument("--rounds", type=int, default=3, help="times each situation is measured")
+    ap.add_argument("--side-by-side", action="store_true", help="only the two cases in one "
+                    "process, alternating blocks, on two fixed threads and on one")
     args = ap.parse_args()
+    if args.side_by_side:
+        res = {"machine": machine(), "cases": CASES,
+               "side_by_side": [side_by_side(t) for t in (2, 1)]}
+        for r in res["side_by_side"]:
+            print(f"{r['threads']} thread(s): ratio stitched/unstitched speed "
+                  f"{r['ratio_of_medians']:.2f} (medians), {r['ratio_of_minima']:.2f} (minima); "
+                  "us/step: " + "; ".join(f"{k} " + ", ".join(f"{x:.0f}" for x in v)
+                                         for k, v in r["us_per_step"].items()))
+        out = Path(__file__).parent / "results"
+        out.mkdir(exist_ok=True)
+        (out / "bench_stitched_side_by_side.json").write_text(json.dumps(res, indent=2))
+        return
     tmp = Path(tempfile.mkdtemp(prefix="bench_stitched_"))
     rows: dict = {name: {label: [] for label in CASES} for name in args.situations.split(",")}
     for case in CASES.values():  # compile into the offline cache first
