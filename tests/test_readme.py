@@ -67,6 +67,11 @@ def test_speed_table_says_where_a_target_is_missed():
     assert "(the lone one-thread speed) | 10.0× (10.0×) | — | — |" in table
     assert "| 3.0–3.0 s | 1.55 s | **no** |" in table and "busy" not in table
     assert "every kernel compiles) | 12.3 s | — | — |" in table
+    res["versions"]["this tree"]["situations"]["idle"].update(
+        rates_x_real_time=[9.0, 8.0], threads=[{"steps_two_threads": 10},
+                                              {"steps_two_threads": 0}])
+    assert "Missed: idle, default settings: the slowest run (8.0×) stepped on one thread " \
+           "throughout" in tool.render(res)
     text = f"a\n{tool.BEGIN}\nold\n{tool.END}\nb\n"
     assert tool.replace_table(text, table) == f"a\n{table}\nb\n"
 

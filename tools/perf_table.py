@@ -62,6 +62,16 @@ def render(res: dict) -> str:
     if cold:
         lines.append(f"| the same with an empty offline cache (the first run after installing: "
                      f"every kernel compiles) | {', '.join(f'{t:.1f}' for t in cold)} s | — | — |")
+    for name, label in SITUATIONS.items():  # why a loaded target was missed, where the file says
+        s = rows.get(name, {})
+        if s.get("meets_target") is False and s.get("threads"):
+            worst = s["rates_x_real_time"].index(s["worst"])
+            t = s["threads"][worst]
+            how = ("on one thread throughout (no two-thread waits: not the step's barriers; "
+                   "the two runs shared the cores and their caches)" if
+                   t.get("steps_two_threads") == 0 else
+                   f"{t.get('steps_two_threads')} of its steps on two threads")
+            lines.append(f"\nMissed: {label}: the slowest run ({s['worst']:.1f}×) stepped {how}.")
     lines.append(END)
     return "\n".join(lines) + "\n"
 
