@@ -29,6 +29,7 @@ import itertools
 import json
 import logging
 import re
+import threading
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -358,6 +359,8 @@ def run_sweep(sweep: Sweep, scheduler: str | None = None, n_workers: int | None 
                                  [outs[i] for i in t], lanes=1 if lanes == 1 else None,
                                  threads=threads,
                                  pure=False) for t in tasks]
+        # the summary's plotting library loads while the workers step (0.5-0.8 s after them)
+        threading.Thread(target=_load_plotting, name="load matplotlib", daemon=True).start()
         done = 0
         for fut in as_completed(futures):  # a line as each task ends
             if fut.status != "finished":
@@ -366,17 +369,33 @@ def run_sweep(sweep: Sweep, scheduler: str | None = None, n_workers: int | None 
             progress_log.info("  %d of %d scenarios done (%.0f s)", done, len(sweep.scenarios),
                               time.perf_counter() - t0)
         parts = client.gather(futures)
-    finally:
+    except BaseException:
         client.close()
         if cluster is not None:
             cluster.close()
-    by_index = {i: row for t, rows in zip(tasks, parts, strict=True)
-                for i, row in zip(t, rows, strict=True)}
-    rows = [by_index[i] for i in range(len(sweep.scenarios))]
-    write_summary(sweep, rows)
-    if sweep.samples > 1:
-        write_montecarlo(sweep, rows)
+        raise
+    client.close()
+    closing = None
+    if cluster is not None:  # the workers stop (0.3-0.5 s) while the summary is written
+        closing = threading.Thread(target=cluster.close, name="close the cluster")
+        closing.start()
+    try:
+        by_index = {i: row for t, rows in zip(tasks, parts, strict=True)
+                    for i, row in zip(t, rows, strict=True)}
+        rows = [by_index[i] for i in range(len(sweep.scenarios))]
+        write_summary(sweep, rows)
+        if sweep.samples > 1:
+            write_montecarlo(sweep, rows)
+    finally:
+        if closing is not None:
+            closing.join()
     return rows
+
+
+def _load_plotting() -> None:
+    from .plotting import pyplot
+
+    pyplot()
 
 
 def write_summary(sweep: Sweep, rows: list[dict]) -> None:
@@ -498,10 +517,9 @@ def format_montecarlo(sweep: Sweep, rows: list[dict]) -> str:
 
 
 def _histograms(sweep: Sweep, rows: list[dict], pantos: list[int]) -> None:
-    import matplotlib
+    from .plotting import pyplot
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     others = [k for k in sweep.keys if k != SEED_KEY]
     shown = [(q, u) for q, u in MC_QUANTITIES if q not in ("mean_plus_3std_N",
@@ -589,10 +607,9 @@ def _y_limits(ax, values: list[float], unit: str) -> None:
 
 
 def _plots(sweep: Sweep, rows: list[dict]) -> None:
-    import matplotlib
+    from .plotting import pyplot
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     numeric = [k for k in sweep.keys if all(isinstance(r[k], (int, float)) for r in rows)]
     if not numeric:
