@@ -13,8 +13,11 @@ Each run process steps the case ``--repeats`` times (the kernels compile once; t
 start in a fraction of a second), so that the stepping of runs started together overlaps. The
 rate is simulated seconds per stepping second (x real time), taken from the middle repeat.
 Target (issue "speed under load"): each run >= 0.8 x (lone one-thread rate) x min(1, cores /
-busy processes). With ``--compare REV`` the same situations are measured with the code of a
-git revision (a temporary worktree), alternating, so both are measured in the same minutes.
+busy processes). The host's speed moves 2-3x between minutes (a fixed Python loop, timed before
+each situation, says how fast it was), so each run is also compared with the lone one-thread
+run of its own round, measured minutes apart at most: that ratio decides the README's "met".
+With ``--compare REV`` the same situations are measured with the code of a git revision (a
+temporary worktree), alternating, so both are measured in the same minutes.
 
 Also: the whole process of ``taichi-ocl run`` (Python start, imports, set-up, compilation from
 the offline cache, stepping, statistics, file) idle, ``--whole N`` times each, and once with an
@@ -67,6 +70,18 @@ for _ in range(int(sys.argv[3])):
 print("RESULT " + json.dumps(out))
 """
 BUSY = "import time\nt = time.time() + float(__import__('sys').argv[1])\nwhile time.time() < t: pass"
+
+
+def host_probe() -> float:
+    """Seconds of a fixed pure-Python loop (this process, the machine otherwise idle): the host's
+    speed at the time. On this shared virtual machine it moves 2-3x from one minute to the next,
+    so each situation records it, and each loaded run is compared with the lone one-thread run
+    of its own round."""
+    t0 = time.perf_counter()
+    s = 0
+    for i in range(2_000_000):
+        s += i
+    return time.perf_counter() - t0
 
 
 def child_env(code: Path) -> dict:
@@ -176,7 +191,10 @@ def main() -> None:
         for rnd in range(args.rounds):
             for name in args.situations.split(","):
                 for label, code in codes.items():
+                    probe = host_probe()
                     runs = situation(name, code, args.repeats, tmp)
+                    for r in runs:
+                        r["round"], r["host_probe_s"] = rnd, probe
                     rows[label].setdefault(name, []).extend(runs)
                     print(f"round {rnd} {name:12s} {label:12s} "
                           + ", ".join(f"{r['rate']:5.1f}x" for r in runs), flush=True)
@@ -185,14 +203,27 @@ def main() -> None:
             cold = whole_process(code, 1, tmp, cold=True) if args.whole else []
             lone = statistics.median(r["rate"] for r in rows[label].get("idle-1thread", [{}])
                                      if "rate" in r) if "idle-1thread" in rows[label] else None
+            # the lone one-thread rate of each round: the reference of that round's runs
+            lone_of = {r["round"]: r["rate"] for r in rows[label].get("idle-1thread", [])}
             summary = {}
             for name, runs in rows[label].items():
                 rates = [r["rate"] for r in runs]
-                target = (0.8 * lone * min(1.0, cores / BUSY_PROCESSES[name])) if lone else None
+                share = 0.8 * min(1.0, cores / BUSY_PROCESSES[name])
+                target = share * lone if lone else None
+                ratios = [r["rate"] / lone_of[r["round"]] for r in runs
+                          if r["round"] in lone_of]
+                same_round = min(ratios) if len(ratios) == len(runs) and ratios else None
                 summary[name] = {"rates_x_real_time": rates, "median": statistics.median(rates),
                                  "worst": min(rates), "target": target,
                                  "worst_over_lone_1thread": min(rates) / lone if lone else None,
                                  "meets_target": (min(rates) >= target) if target else None,
+                                 "target_ratio": share,
+                                 "worst_over_same_round_lone": same_round,
+                                 "over_same_round_lone": ratios,
+                                 "meets_target_same_round": (same_round >= share
+                                                             if same_round is not None else None),
+                                 "rounds": [r["round"] for r in runs],
+                                 "host_probe_s": [r["host_probe_s"] for r in runs],
                                  "threads": [{k: v for k, v in r.items() if k.startswith(
                                      ("steps_", "two_"))} for r in runs]}
             res["versions"][label] = {"situations": summary, "whole_process_s": whole,
@@ -201,9 +232,12 @@ def main() -> None:
             print(f"{label}: whole process {', '.join(f'{t:.2f}' for t in whole)} s; cold "
                   f"cache {', '.join(f'{t:.2f}' for t in cold)} s")
             for name, s in summary.items():
+                ratio = s["worst_over_same_round_lone"]
                 print(f"  {name:12s} median {s['median']:5.1f}x worst {s['worst']:5.1f}x "
                       f"target {s['target'] or 0:5.1f}x "
-                      f"{'' if s['meets_target'] is None else ('met' if s['meets_target'] else 'MISSED')}")
+                      f"{'' if s['meets_target'] is None else ('met' if s['meets_target'] else 'MISSED')}"
+                      f"; slowest / its round's lone one-thread run "
+                      f"{'-' if ratio is None else f'{ratio:.2f}'} (target {s['target_ratio']:.2f})")
     finally:
         if args.compare:
             subprocess.run(["git", "-C", str(ROOT), "worktree", "remove", "--force",

@@ -76,6 +76,37 @@ def test_speed_table_says_where_a_target_is_missed():
     assert tool.replace_table(text, table) == f"a\n{table}\nb\n"
 
 
+def test_speed_table_compares_each_run_with_the_lone_run_of_its_round():
+    """Where the file has each run's ratio to its own round's lone one-thread run, that ratio
+    decides "met" (the host's speed moves between minutes), and the host's speed is stated."""
+    tool = _perf_table()
+    res = {"machine": {"cpu": "cpu X", "cores": 2}, "date": "d", "commit": "c", "rounds": 2,
+           "versions": {"this tree": {"whole_process_s": [3.0], "situations": {
+               "idle-1thread": {"median": 6.0, "worst": 4.0, "target": 4.0,
+                                "meets_target": True, "target_ratio": 0.8,
+                                "worst_over_same_round_lone": 1.0, "host_probe_s": [0.3, 0.6]},
+               "pair": {"median": 5.0, "worst": 3.5, "target": 4.0, "meets_target": False,
+                        "target_ratio": 0.8, "worst_over_same_round_lone": 0.875,
+                        "meets_target_same_round": True, "over_same_round_lone": [1.2, 0.875],
+                        "rates_x_real_time": [6.5, 3.5], "host_probe_s": [0.3, 0.6],
+                        "threads": [{"steps_two_threads": 0}, {"steps_two_threads": 0}]},
+               "busy": {"median": 5.0, "worst": 4.5, "target": 4.0, "meets_target": True,
+                        "target_ratio": 0.8, "worst_over_same_round_lone": 0.75,
+                        "meets_target_same_round": False, "over_same_round_lone": [0.9, 0.75],
+                        "rates_x_real_time": [5.5, 4.5], "host_probe_s": [0.3, 0.6],
+                        "threads": [{"steps_two_threads": 0}, {"steps_two_threads": 5}]}}}}}
+    table = tool.render(res)
+    assert "| two runs started at once (each) | 5.0× (3.5×) | 0.88 | 0.80 | yes |" in table
+    assert "| beside one busy process (normal priority) | 5.0× (4.5×) | 0.75 | 0.80 | **no** |" \
+        in table
+    assert "(the lone one-thread speed) | 6.0× (4.0×) | — | — | — |" in table
+    assert "| 3.0–3.0 s | — | 1.55 s | **no** |" in table
+    assert "took 0.30–0.60 s (2.0× between" in table
+    assert "Missed: beside one busy process (normal priority): the run furthest below it " \
+           "(4.5×, 0.75 of its round's lone one-thread run) stepped 5 of its steps" in table
+    assert "Missed: two runs" not in table
+
+
 def test_readme_states_the_en50318_acceptance_ranges_of_both_speeds():
     from taichi_ocl.validation import RANGES
 

@@ -37,41 +37,81 @@ def render(res: dict) -> str:
     when = res.get("date", "an unrecorded date")
     commit = f" at commit `{res['commit']}`" if res.get("commit") else ""
     rounds = f", {res['rounds']} rounds" if res.get("rounds") else ""
-    lines = [BEGIN,
-             f"Measured by `python benchmarks/bench_load.py` on {when}{commit}: {mach['cpu']}, "
-             f"{mach['cores']} cores; the bundled EN 50318 case (7.776 s simulated), every run its "
-             f"own process{rounds}. Stepping speed in × real time, median "
-             "(slowest run); target: 0.8 × the lone one-thread speed × the share of the cores "
-             "left to the run.",
-             "",
-             "| situation | stepping speed | target | met |",
-             "|---|---|---|---|"]
+    same_round = any(s.get("worst_over_same_round_lone") is not None for s in rows.values())
+    if same_round:  # each loaded run against the lone one-thread run of its own round
+        lines = [BEGIN,
+                 f"Measured by `python benchmarks/bench_load.py` on {when}{commit}: "
+                 f"{mach['cpu']}, {mach['cores']} cores; the bundled EN 50318 case (7.776 s "
+                 f"simulated), every run its own process{rounds}. Stepping speed in × real time, "
+                 "median (slowest run). Target: each run at least 0.8 × the lone one-thread "
+                 "speed × the share of the cores left to it; as the host's speed moves from one "
+                 "minute to the next, each run is compared with the lone one-thread run of its "
+                 "own round (measured minutes apart at most).",
+                 "",
+                 "| situation | stepping speed | slowest run ÷ its round's lone one-thread run "
+                 "| target | met |",
+                 "|---|---|---|---|---|"]
+    else:
+        lines = [BEGIN,
+                 f"Measured by `python benchmarks/bench_load.py` on {when}{commit}: "
+                 f"{mach['cpu']}, {mach['cores']} cores; the bundled EN 50318 case (7.776 s "
+                 f"simulated), every run its own process{rounds}. Stepping speed in × real time, "
+                 "median (slowest run); target: 0.8 × the lone one-thread speed × the share of "
+                 "the cores left to the run.",
+                 "",
+                 "| situation | stepping speed | target | met |",
+                 "|---|---|---|---|"]
     for name, label in SITUATIONS.items():
         if name not in rows:
             continue
         s = rows[name]
+        speed = f"{s['median']:.1f}× ({s['worst']:.1f}×)"
+        if same_round:
+            ratio = s.get("worst_over_same_round_lone")
+            if name == "idle-1thread" or ratio is None:
+                lines.append(f"| {label} | {speed} | — | — | — |")
+            else:
+                met = "yes" if s["meets_target_same_round"] else "**no**"
+                lines.append(f"| {label} | {speed} | {ratio:.2f} | {s['target_ratio']:.2f} "
+                             f"| {met} |")
+            continue
         target = "—" if name == "idle-1thread" or s["target"] is None else f"{s['target']:.1f}×"
         met = "—" if target == "—" else ("yes" if s["meets_target"] else "**no**")
-        lines.append(f"| {label} | {s['median']:.1f}× ({s['worst']:.1f}×) | {target} | {met} |")
+        lines.append(f"| {label} | {speed} | {target} | {met} |")
+    blank = " — |" if same_round else ""
     whole = tree.get("whole_process_s") or []
     if whole:
         lines.append(f"| whole `taichi-ocl run -q` process, idle, warm cache (Python start "
-                     f"included) | {min(whole):.1f}–{max(whole):.1f} s | 1.55 s | "
+                     f"included) | {min(whole):.1f}–{max(whole):.1f} s |{blank} 1.55 s | "
                      f"{'yes' if max(whole) <= 1.55 else '**no**'} |")
     cold = tree.get("whole_process_cold_cache_s") or []
     if cold:
         lines.append(f"| the same with an empty offline cache (the first run after installing: "
-                     f"every kernel compiles) | {', '.join(f'{t:.1f}' for t in cold)} s | — | — |")
+                     f"every kernel compiles) | {', '.join(f'{t:.1f}' for t in cold)} s |{blank}"
+                     " — | — |")
+    probes = [p for s in rows.values() for p in s.get("host_probe_s", [])]
+    if probes:
+        lines.append(f"\nThe host's speed during the benchmark: a fixed Python loop timed before "
+                     f"each situation took {min(probes):.2f}–{max(probes):.2f} s "
+                     f"({max(probes) / min(probes):.1f}× between its fastest and slowest minute).")
+    missed_key = "meets_target_same_round" if same_round else "meets_target"
     for name, label in SITUATIONS.items():  # why a loaded target was missed, where the file says
         s = rows.get(name, {})
-        if s.get("meets_target") is False and s.get("threads"):
-            worst = s["rates_x_real_time"].index(s["worst"])
+        if s.get(missed_key) is False and s.get("threads"):
+            if same_round and s.get("over_same_round_lone"):
+                ratios = s["over_same_round_lone"]
+                worst = ratios.index(min(ratios))
+                which = (f"the run furthest below it ({s['rates_x_real_time'][worst]:.1f}×, "
+                         f"{min(ratios):.2f} of its round's lone one-thread run)")
+            else:
+                worst = s["rates_x_real_time"].index(s["worst"])
+                which = f"the slowest run ({s['worst']:.1f}×)"
             t = s["threads"][worst]
             how = ("on one thread throughout (no two-thread waits: not the step's barriers; "
-                   "the two runs shared the cores and their caches)" if
+                   "it shared the cores and their caches with the other processes)" if
                    t.get("steps_two_threads") == 0 else
                    f"{t.get('steps_two_threads')} of its steps on two threads")
-            lines.append(f"\nMissed: {label}: the slowest run ({s['worst']:.1f}×) stepped {how}.")
+            lines.append(f"\nMissed: {label}: {which} stepped {how}.")
     lines.append(END)
     return "\n".join(lines) + "\n"
 
