@@ -85,7 +85,7 @@ class Sweeps:
 
     @ti.func
     def _forward_top(self, lane: ti.i32, s: ti.i32, a: ti.i32, m: ti.i32, sh: ti.i32,
-                     c_v: ti.f64, c_a: ti.f64, tail: ti.template()):
+                     c_v: ti.f64, c_a: ti.f64, tail: ti.i32):
         """Top half of section s, padded rows [a, m) (``_top_run``, run by run in a stitched
         band); then the raw right-hand side of the interface rows [m, m + hb) (their
         predictors ahead are the bottom half's, recomputed here in registers, not stored), if
@@ -101,7 +101,7 @@ class Sweeps:
                         self._top_run(lane, a, lo, hi, self.runs[q][3], c_v, c_a, banded.HB)
         else:
             self._top_run(lane, a, a, m, sh, c_v, c_a, self.hb)
-        if ti.static(tail):
+        if tail == 1:  # (a flag, not a template: one copy of the passes in the kernel)
             hb = ti.static(self.hb)
             wv = ti.Vector.zero(ti.f64, 2 * hb + 1)
             wd = ti.Vector.zero(ti.f64, 2 * hb + 1)
@@ -229,7 +229,7 @@ class Sweeps:
 
     @ti.func
     def _update_rows(self, lane: ti.i32, s: ti.i32, slot: ti.i32, a: ti.i32, b: ti.i32,
-                     track: ti.template()) -> ti.i32:
+                     track: ti.i32) -> ti.i32:
         """Padded rows [a, b) of section s: a, v, vd and the history term
         g = (alpha g - M a) / (1 + alpha) (``_update_run``, run by run in a stitched band).
         The largest displacement and velocity go to ``sec_vmax[slot]`` for the freeze test.
@@ -250,7 +250,7 @@ class Sweeps:
         return ti.cast(acc[2], ti.i32)
 
     @ti.func
-    def _update_run(self, lane: ti.i32, lo: ti.i32, hi: ti.i32, track: ti.template(),
+    def _update_run(self, lane: ti.i32, lo: ti.i32, hi: ti.i32, track: ti.i32,
                     acc: ti.template(), hb: ti.template()):
         """Padded rows [lo, hi) of the update, with the accelerations of rows i-hb..i+hb in a
         register window (the solution x is final everywhere, so the window may reach into the
@@ -270,9 +270,8 @@ class Sweeps:
             vdi = self.vdt[lane, i] + gg * ai
             self.v[lane, i] = vi
             self.vd[lane, i] = vdi
-            if ti.static(track):
-                if ti.max(ti.abs(ai), ti.abs(vi), ti.abs(vdi)) > FRONT_TOL:
-                    last = i
+            if track == 1 and ti.max(ti.abs(ai), ti.abs(vi), ti.abs(vdi)) > FRONT_TOL:
+                last = i
             even = 1.0 - ((i - self.pad) & 1)  # displacement DOFs (the others are rotations)
             if ti.static(self.stitched):
                 even = self.dispw[i]
@@ -292,20 +291,19 @@ class Sweeps:
 
     @ti.func
     def _forward_half(self, lane: ti.i32, half: ti.i32):
-        """Forward passes of one half (0: top, 1: bottom) of every stepped section."""
+        """Forward passes of one half (0: top, 1: bottom) of every stepped section. An entering
+        section's rows up to its front are the second thread's (half 1), its top pass without
+        the interface's tail. Each pass is called from one place (one copy in the kernel)."""
         cf = self._sweep_coefficients()
         for s in range(self.nsec):
             if self.active[lane, s] == 1:
                 m = self._mid(lane, s)
                 f = self.front[lane, s]
-                if f > 0:  # an entering section: its rows up to the front, on the second thread
-                    if half == 1:
-                        self._forward_top(lane, s, self._row0(s), f, self._shift(s), cf[0], cf[1],
-                                          False)
-                elif half == 0:
-                    self._forward_top(lane, s, self._row0(s), m, self._shift(s), cf[0], cf[1],
-                                      True)
-                else:
+                entering = 1 if f > 0 else 0
+                if half == entering:
+                    self._forward_top(lane, s, self._row0(s), f if entering == 1 else m,
+                                      self._shift(s), cf[0], cf[1], 1 - entering)
+                elif entering == 0:
                     self._forward_bottom(lane, s, m + self.hb, self._row1(s), self._shift(s),
                                          cf[0], cf[1])
 
@@ -315,12 +313,11 @@ class Sweeps:
             if self.active[lane, s] == 1:
                 m = self._mid(lane, s)
                 f = self.front[lane, s]
-                if f > 0:
-                    if half == 1:  # x is zero from the front on: the truncated system's solution
-                        self._backward_top(lane, s, self._row0(s), f)
-                elif half == 0:
-                    self._backward_top(lane, s, self._row0(s), m)
-                else:
+                entering = 1 if f > 0 else 0
+                if half == entering:  # entering: x is zero from the front on (the truncated
+                    # system's solution)
+                    self._backward_top(lane, s, self._row0(s), f if entering == 1 else m)
+                elif entering == 0:
                     self._backward_bottom(lane, s, m + self.hb, self._row1(s))
 
     @ti.func
@@ -345,18 +342,23 @@ class Sweeps:
 
     @ti.func
     def _update_half(self, lane: ti.i32, half: ti.i32):
+        """The update of one half of every stepped section (an entering section's rows up to
+        its front: the second thread's, tracking the front), from one call site."""
         for s in range(self.nsec):
             if self.active[lane, s] == 1:
                 m = self._mid(lane, s)
                 f = self.front[lane, s]
-                if f > 0:
-                    if half == 1:
-                        last = self._update_rows(lane, s, 2 * s, self._row0(s), f, True)
+                entering = 1 if f > 0 else 0
+                if entering == 0 or half == 1:
+                    a, b = self._row0(s), m + self.hb
+                    if entering == 1:
+                        b = f
+                    elif half == 1:
+                        a, b = m + self.hb, self._row1(s)
+                    slot = 2 * s + half * (1 - entering)
+                    last = self._update_rows(lane, s, slot, a, b, entering)
+                    if entering == 1:
                         self.sec_vmax[lane, 2 * s + 1] = 0.0
                         self.sec_vdmax[lane, 2 * s + 1] = 0.0
-                        self.front_next[lane, s] = self._front_rows(s, ti.max(f, last + 1
-                                                                            + self.front_margin))
-                elif half == 0:
-                    self._update_rows(lane, s, 2 * s, self._row0(s), m + self.hb, False)
-                else:
-                    self._update_rows(lane, s, 2 * s + 1, m + self.hb, self._row1(s), False)
+                        self.front_next[lane, s] = self._front_rows(
+                            s, ti.max(f, last + 1 + self.front_margin))
