@@ -28,7 +28,8 @@ def _label(path: Path, results) -> str:
 def statistics_table(paths: list[Path], runs: list) -> tuple[list[str], list[list[str]]]:
     """Header and rows: one row per quantity and pantograph, one column per run."""
     stats = [statistics_or_none(r) or [] for r in runs]
-    header = ["quantity", "unit"] + [p.stem for p in paths]
+    header = ["quantity", "unit"] + [p.stem + ("" if r.complete else " (incomplete)")
+                                     for p, r in zip(paths, runs, strict=True)]
     rows = []
     n_panto = max((len(s) for s in stats), default=0)
     for p in range(n_panto):

@@ -7,17 +7,22 @@
 - ``OUT_samples.csv``: every output sample: time, then every recorded quantity (pantograph
   heads and levels, uplift at the supports, wire points, droppers, strains), one column per
   component, the unit in the header;
-- ``OUT_statistics.csv``: one row per pantograph, the EN 50317 / EN 50367 quantities.
+- ``OUT_statistics.csv``: one row per pantograph, the EN 50317 / EN 50367 quantities, and
+  whether the run is complete (an interrupted run's figures cover what it computed; a run that
+  stopped before its pantographs passed the analysed stretch has none, and no such file).
 """
 
 from __future__ import annotations
 
 import csv
+import logging
 from pathlib import Path
 
 import numpy as np
 
 from .output import _SAMPLE_DATASETS, UNITS
+
+log = logging.getLogger(__name__)
 
 
 def _header(name: str, unit: str) -> str:
@@ -35,6 +40,7 @@ def _write(path: Path, header: list[str], columns: list[np.ndarray]) -> Path:
 
 def export_csv(path: str | Path, out_dir: str | Path | None = None) -> list[Path]:
     """Write the three CSV files of a result file; returns their paths."""
+    from .plotting import statistics_or_none
     from .result_file import read_results
 
     path = Path(path)
@@ -65,14 +71,20 @@ def export_csv(path: str | Path, out_dir: str | Path | None = None) -> list[Path
         cols += list(flat.T)
     written.append(_write(out_dir / f"{path.stem}_samples.csv", header, cols))
 
-    stats = r.statistics() if r.complete else []
-    rows = [dict(pantograph=p, name=m.case.pantographs[p].name, **s.as_dict())
+    # an incomplete run's statistics cover what was computed (marked); none if its
+    # pantographs never passed the analysed stretch (then no file, and a warning says why)
+    stats = statistics_or_none(r) or []
+    rows = [dict(pantograph=p, name=m.case.pantographs[p].name, **s.as_dict(),
+                 complete=r.complete, message=r.message)
             for p, s in enumerate(stats)]
     target = out_dir / f"{path.stem}_statistics.csv"
-    with open(target, "w", newline="") as fh:
-        if rows:
+    if rows:
+        with open(target, "w", newline="") as fh:
             w = csv.DictWriter(fh, fieldnames=list(rows[0]))
             w.writeheader()
             w.writerows(rows)
-    written.append(target)
+        written.append(target)
+    else:
+        target.unlink(missing_ok=True)  # (an old export's file would pass for this run's)
+        log.warning("%s not written: no statistics in the file", target.name)
     return written

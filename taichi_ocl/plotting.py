@@ -156,12 +156,14 @@ def spectrum_panel(ax, results) -> None:
 
 
 def title(results) -> str:
-    """The run's name, or its file and speed."""
+    """The run's name, or its file and speed; an incomplete run says so."""
     m = results.model
     if m.case.run.name:
-        return m.case.run.name
-    speeds = "/".join(f"{t.speed_km_h:g}" for t in m.case.run.all_trains())
-    return f"{m.case.source}, {speeds} km/h"
+        name = m.case.run.name
+    else:
+        speeds = "/".join(f"{t.speed_km_h:g}" for t in m.case.run.all_trains())
+        name = f"{m.case.source}, {speeds} km/h"
+    return name if results.complete else f"{name} (incomplete: {results.message})"
 
 
 def plot_run(results, out_dir: str | Path, stem: str) -> list[Path]:

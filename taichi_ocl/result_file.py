@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import logging
 from pathlib import Path
 
 import h5py
@@ -9,6 +10,8 @@ import h5py
 from .driver import Results
 from .model import build_model
 from .output import _SAMPLE_DATASETS, Writer
+
+log = logging.getLogger(__name__)
 
 
 def read_results(path: str | Path) -> Results:
@@ -26,5 +29,10 @@ def read_results(path: str | Path) -> Results:
             extras["row_steps"] = float(f["sections"].attrs["row_steps"])
         if "step_threads" in attrs:
             extras["threads"] = int(attrs["step_threads"])
-        return Results(model, samples, forces, bool(attrs["complete"]), str(attrs["message"]),
-                       float(attrs.get("wall_time_s", 0.0)), 0.0, extras)
+        complete, message = bool(attrs["complete"]), str(attrs["message"])
+    if not complete:  # (plot, export and compare say so too)
+        log.warning("%s: an incomplete run (%s; %d of %d time steps): its figures cover only "
+                    "what was computed; continue it with: taichi-ocl run --resume %s",
+                    path, message, len(forces), model.n_steps, path)
+    return Results(model, samples, forces, complete, message,
+                   float(attrs.get("wall_time_s", 0.0)), 0.0, extras)

@@ -80,6 +80,45 @@ def test_compare_tabulates_the_runs_side_by_side(runs, capsys, tmp_path):
     assert float(mean[2]) == pytest.approx(runs[0][0].statistics()[0].mean_N, abs=0.05)
 
 
+def test_an_incomplete_file_says_so_in_plot_export_and_compare(runs, tmp_path, capsys, caplog):
+    """An interrupted run's file: every command that reads it warns, marks its figures as
+    incomplete and says how to continue; export writes what the file has (no empty file)."""
+    import shutil
+
+    _, path = runs[0]
+    part = tmp_path / "part.h5"
+    shutil.copy(path, part)
+    with h5py.File(part, "a") as f:
+        f.attrs["complete"], f.attrs["message"] = False, "interrupted by SIGINT"
+    caplog.set_level("WARNING")
+    assert cli.main(["compare", str(part), str(runs[1][1]), "-o", str(tmp_path / "cmp")]) == 0
+    assert "part (incomplete)" in capsys.readouterr().out
+    assert "an incomplete run (interrupted by SIGINT" in caplog.text
+    assert f"taichi-ocl run --resume {part}" in caplog.text
+    assert cli.main(["export", str(part), "--csv", "-o", str(tmp_path / "csv")]) == 0
+    with open(tmp_path / "csv" / "part_statistics.csv") as fh:
+        stats = list(csv.DictReader(fh))
+    assert len(stats) == 2 and stats[0]["complete"] == "False"
+    assert stats[0]["message"] == "interrupted by SIGINT"
+    from taichi_ocl.plotting import title
+    from taichi_ocl.result_file import read_results
+    assert title(read_results(part)).endswith("(incomplete: interrupted by SIGINT)")
+
+
+def test_export_writes_no_statistics_file_where_the_run_has_none(runs, tmp_path, monkeypatch,
+                                                                   caplog):
+    from taichi_ocl import export, plotting
+
+    _, path = runs[0]
+    stale = tmp_path / f"{path.stem}_statistics.csv"
+    stale.write_text("an older export's figures\n")
+    monkeypatch.setattr(plotting, "statistics_or_none", lambda r: None)
+    caplog.set_level("WARNING")
+    written = export.export_csv(path, tmp_path)
+    assert stale not in written and not stale.exists()
+    assert "not written: no statistics" in caplog.text
+
+
 def test_statistics_table_keeps_long_names_and_shows_the_uplift_once(runs):
     text = cli.format_statistics(runs[0][0])
     assert LONG_NAME in text
