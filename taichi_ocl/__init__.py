@@ -5,7 +5,7 @@ The Python API (everything is imported on first use, so ``import taichi_ocl`` is
     import taichi_ocl as ocl
 
     case = ocl.load_case("en50318_250.toml", overrides={"train.speed_km_h": 230.0})
-    results = ocl.simulate(case, output="run.h5")       # a Results
+    results = ocl.simulate(case, output="run.h5")       # a Results (overwrite=True: replace)
     stats = results.statistics()                          # EN 50317 quantities per pantograph
     faster = ocl.with_values(case, {"train.speed_km_h": 280.0})
     batch = ocl.simulate_batch([case, faster])            # lanes of one kernel
@@ -39,7 +39,7 @@ _API = {
     "with_values": "variants",
     "simulate": "driver", "simulate_batch": "driver", "Results": "driver",
     "SimulationError": "driver",
-    "read_results": "result_file",
+    "read_results": "result_file", "InputError": "output",
     "ContactStatistics": "analysis",
     "compare_measured": "measured", "read_measured": "measured",
 }

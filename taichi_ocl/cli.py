@@ -141,7 +141,8 @@ def _cmd_run(args) -> int:
     try:
         with stop_on_signals() as stop:
             results = simulate(case, output=out, backend=args.backend, progress=not args.quiet,
-                               resume=bool(args.resume), keep_samples=False, stop=stop)
+                               resume=bool(args.resume), keep_samples=False, stop=stop,
+                               overwrite=True)  # (check_output above, with --overwrite)
     except SimulationError as exc:
         print(f"taichi-ocl: run stopped: {exc}; what was computed is in {written}",
               file=sys.stderr)

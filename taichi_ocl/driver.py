@@ -231,7 +231,7 @@ def simulate_noted(case: Case, output: str | Path | None = None) -> Results:
     import time
 
     t0 = time.perf_counter()
-    results = simulate(case, output=output)
+    results = simulate(case, output=output, overwrite=True)
     label = case.run.name or Path(case.source).stem
     if case.source.endswith("]") and " [" in case.source:  # a variant: with_values' label
         label += " [" + case.source.rsplit(" [", 1)[1]
@@ -242,8 +242,13 @@ def simulate_noted(case: Case, output: str | Path | None = None) -> Results:
 def simulate(case: Case | Model | str | Path, *, output: str | Path | None = None,
              backend: str | None = None, progress: bool = False,
              chunk_steps: int | None = None, resume: bool = False,
-             keep_samples: bool = True, stop: StopRequest | None = None) -> Results:
+             keep_samples: bool = True, stop: StopRequest | None = None,
+             overwrite: bool = False) -> Results:
     """Run a case; stream the histories to ``output`` (HDF5) if given.
+
+    An existing ``output`` is refused (``InputError``: a finished result, an unfinished one to
+    continue with ``resume=True``, or another file) unless ``overwrite=True``; a finished
+    result is then kept until the new run completes, as on the command line.
 
     With ``resume=True``, ``output`` is an existing, unfinished result file: the case is rebuilt
     from the configuration it records and the run continues from its last checkpoint (from step
@@ -254,8 +259,10 @@ def simulate(case: Case | Model | str | Path, *, output: str | Path | None = Non
     """
     import time
 
-    from .output import InputError, Writer, inspect
+    from .output import InputError, Writer, check_output, inspect
 
+    if output is not None and not resume:
+        check_output(output, overwrite=overwrite)
     state, earlier, restart, info = None, None, False, None
     if resume:
         if output is None:
@@ -383,8 +390,10 @@ class _Lane:
 
 def simulate_batch(cases: list[Case | Model | str | Path], *,
                    outputs: list[str | Path | None] | None = None, chunk_steps: int | None = None,
-                   progress: bool = False, keep_samples: bool = True) -> list[Results]:
-    """Run cases that share the catenary and the time step as lanes of one Taichi kernel.
+                   progress: bool = False, keep_samples: bool = True,
+                   overwrite: bool = False) -> list[Results]:
+    """Run cases that share the catenary and the time step as lanes of one Taichi kernel
+    (existing outputs: as ``simulate``'s ``overwrite``).
 
     The lanes share D0's factor and the dropper columns and run on the CPU's threads. Each
     lane has its own output file, checkpoints and end; a lane stopped by numerical trouble
@@ -392,7 +401,7 @@ def simulate_batch(cases: list[Case | Model | str | Path], *,
     """
     import time
 
-    from .output import Writer
+    from .output import Writer, check_output
     from .taichi_solver import shared_signature
 
     models = [c if isinstance(c, Model) else build_model(load_case(c) if isinstance(c, (str, Path))
@@ -407,6 +416,9 @@ def simulate_batch(cases: list[Case | Model | str | Path], *,
     outputs = list(outputs) if outputs is not None else [None] * len(models)
     if len(outputs) != len(models):
         raise ValueError(f"{len(outputs)} outputs for {len(models)} cases")
+    for o in outputs:
+        if o is not None:
+            check_output(o, overwrite=overwrite)
     for m in models:
         for text in range_warnings(m):
             log.warning("%s: %s", m.case.source, text)

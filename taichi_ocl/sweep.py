@@ -255,6 +255,10 @@ def run_batch(base: str, changes: list[dict[str, Any]], outs: list[str], lanes: 
         elif _resumable(Path(out), config_json):
             resumed.append(i)
         else:
+            if Path(out).exists():  # an earlier sweep's scenario, of another configuration
+                log.warning("scenario %s: its file holds a run of another configuration (the "
+                            "base case or a swept value changed); run again, the file replaced "
+                            "once the new run completes", Path(out).stem)
             todo.append(i)
     for i in resumed:  # an interrupted sweep's scenario: from its last checkpoint
         log.info("scenario %s: resumed from its checkpoint", Path(outs[i]).stem)
@@ -265,7 +269,7 @@ def run_batch(base: str, changes: list[dict[str, Any]], outs: list[str], lanes: 
     if lanes == 1 or cases[0].run.solver.backend != "taichi":
         for i in todo:
             try:
-                simulate(cases[i], output=outs[i], keep_samples=False)
+                simulate(cases[i], output=outs[i], keep_samples=False, overwrite=True)
             except Exception as exc:  # the file keeps what was computed and says why
                 log.error("scenario %s: %s", Path(outs[i]).stem, exc)
     else:
@@ -279,7 +283,7 @@ def run_batch(base: str, changes: list[dict[str, Any]], outs: list[str], lanes: 
             for k in range(0, len(members), size):
                 part = members[k:k + size]
                 simulate_batch([models[i] for i in part], outputs=[outs[i] for i in part],
-                               keep_samples=False)
+                               keep_samples=False, overwrite=True)
     return [_summary_row(Path(out), ch, len(c.pantographs), i in skipped)
             for i, (ch, out, c) in enumerate(zip(changes, outs, cases, strict=True))]
 

@@ -59,6 +59,24 @@ def test_reprs_are_short_and_the_message_matches_the_file(taichi, tmp_path):
         assert r.message == f.attrs["message"] == "complete"
 
 
+def test_simulate_keeps_an_existing_result_unless_told(taichi, tmp_path):
+    """As on the command line: a finished result is not replaced unless overwrite=True (and
+    then only once the new run completes); an unfinished one points to resume."""
+    out = tmp_path / "run.h5"
+    c = case(RUN, honam_line(3), [DSA380])
+    first = ocl.simulate(c, output=out)
+    with pytest.raises(ocl.InputError, match="is a finished result; not overwritten"):
+        ocl.simulate(c, output=out)
+    with h5py.File(out) as f:
+        assert np.array_equal(f["pantographs/step_contact_force"][()], first.step_contact_force)
+    again = ocl.simulate(c, output=out, overwrite=True)
+    assert np.array_equal(again.step_contact_force, first.step_contact_force)
+    with h5py.File(out, "a") as f:
+        f.attrs["complete"] = False
+    with pytest.raises(ocl.InputError, match="continue it with --resume"):
+        ocl.simulate_batch([c], outputs=[out])
+
+
 def test_result_file_reads_back_into_the_same_results(taichi, tmp_path):
     out = tmp_path / "run.h5"
     r = ocl.simulate(case(RUN, honam_line(3), [DSA380]), output=out)

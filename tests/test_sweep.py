@@ -236,3 +236,19 @@ def test_an_interrupted_sweeps_scenario_continues_from_its_checkpoint(taichi, sw
         assert f.attrs["complete"] and resumed_at > 0
         for name in ("pantographs/step_contact_force", "pantographs/contact_force"):
             assert np.array_equal(f[name][()], g[name][()]), name
+
+
+def test_a_scenario_file_of_another_configuration_is_run_again_and_said(taichi, sweep_file,
+                                                                          caplog):
+    from taichi_ocl.sweep import run_batch
+
+    base, out = sweep_file.parent / "run.toml", sweep_file.parent / "s.h5"
+    change = [{"run.train.speed_km_h": 120.0}]
+    first = run_batch(str(base), change, [str(out)])
+    assert not first[0]["skipped"]
+    assert run_batch(str(base), change, [str(out)])[0]["skipped"]  # the same: not run again
+    base.write_text(RUN.replace("[analysis]", "[contact]\nstiffness_N_m = 80000.0\n[analysis]"))
+    with caplog.at_level("WARNING", logger="taichi_ocl.sweep"):
+        rows = run_batch(str(base), change, [str(out)])
+    assert "scenario s: its file holds a run of another configuration" in caplog.text
+    assert not rows[0]["skipped"] and rows[0]["complete"]
