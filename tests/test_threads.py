@@ -3,6 +3,8 @@
 import os
 import time
 
+import pytest
+
 from taichi_ocl.threads import (
     BACKOFF_S,
     BUSY_CORES,
@@ -111,11 +113,29 @@ def test_one_thread_when_two_are_not_allowed_and_two_when_not_adaptive():
     assert ThreadChoice(True, clock=clock, load=Load()).launch(10) == (2, min(10, FIRST_STEPS))
 
 
-def test_core_load_does_not_count_our_own_work():
-    """A busy loop of this process is not another process's load (Linux /proc/stat)."""
+def test_core_load_does_not_count_our_own_work(monkeypatch):
+    """Other processes' load is the machine's busy time less this process's own CPU time
+    (Linux /proc/stat), over whole windows: a busy loop of ours is not someone else's load.
+    The readings are set here (a live reading depends on whatever else the machine runs:
+    under a parallel test run another worker may keep the second core busy)."""
+    import types
+
+    from taichi_ocl import threads
+
+    clock = {"t": 0.0, "busy": 10.0, "own": 2.0}
+    monkeypatch.setattr(threads, "_cpu_busy_seconds", lambda: clock["busy"])
+    monkeypatch.setattr(threads, "_own_cpu_seconds", lambda: clock["own"])
+    monkeypatch.setattr(threads, "time", types.SimpleNamespace(perf_counter=lambda: clock["t"]))
     load = CoreLoad()
+    clock.update(t=0.1, busy=10.3, own=2.1)  # a window not yet full: no reading
+    assert load.others_busy_cores() == 0.0
+    clock.update(t=1.0, busy=11.3, own=3.0)  # 1 s: ours 1.0 core, the machine 1.3
+    assert load.others_busy_cores() == pytest.approx(0.3)
+    clock.update(t=2.0, busy=12.3, own=4.0)  # only ours
+    assert load.others_busy_cores() == pytest.approx(0.0)
+    monkeypatch.undo()
+    live = CoreLoad()
     t0 = time.perf_counter()
     while time.perf_counter() - t0 < 0.5:  # longer than a window
         pass
-    busy = load.others_busy_cores()
-    assert 0.0 <= busy <= (os.cpu_count() or 1) - 0.5  # our whole core is not in it
+    assert 0.0 <= live.others_busy_cores() <= (os.cpu_count() or 1)
