@@ -124,13 +124,23 @@ def summary(name: str, numbers: dict) -> str:
 def reproduce(name: str, out_dir: str | Path = "reports/paper") -> dict:
     """Run one study (or 'all'), write its PNG (if it has a figure) and JSON; returns the
     numbers."""
+    import time
+
+    from ..driver import progress_log
+
     out = Path(out_dir)
     names = list(STUDIES) if name == "all" else [name]
     result = {}
     for n in names:
         if n not in STUDIES:
             raise KeyError(f"unknown study '{n}'; choose one of {', '.join(STUDIES)} or 'all'")
-        log.info("study %s", n)
+    progress_log.info("%s: the paper's own settings, some on purpose beyond a design's limits "
+                      "(a train at a wire's wave speed, a time step too coarse for the contact "
+                      "stiffness): their warnings are expected",
+                      f"{len(names)} studies" if len(names) > 1 else f"study {names[0]}")
+    for k, n in enumerate(names, 1):
+        progress_log.info("study %s (%d of %d) ...", n, k, len(names))
+        t0 = time.perf_counter()
         study = STUDIES[n]()
         nums = study.numbers
         if n in PLOTS:
@@ -138,4 +148,5 @@ def reproduce(name: str, out_dir: str | Path = "reports/paper") -> dict:
         out.mkdir(parents=True, exist_ok=True)
         (out / f"{n}.json").write_text(json.dumps(_finite(nums), indent=2))
         result[n] = nums
+        progress_log.info("  %s done (%.0f s)", n, time.perf_counter() - t0)
     return result
