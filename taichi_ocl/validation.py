@@ -176,7 +176,14 @@ def write_report(results: list[SpeedResult], sens: dict[float, list], out_dir: P
                 cells = " | ".join(f"{delta[k]:+.1f}" for k in keys)
                 lines.append(f"| {label} | {cells} | {'yes' if all(flags.values()) else 'no'} |")
             lines.append("")
-    lines.append(f"**Overall: {'all quantities pass' if all_pass else 'some quantities fail'}.**")
+    verdict = "all quantities pass" if all_pass else "some quantities fail"
+    lines.append(f"**Overall (the reference runs): {verdict}.**")
+    outside = sum(not all(flags.values()) for rows in sens.values() for _, _, flags in rows)
+    variants = sum(len(rows) for rows in sens.values())
+    if variants:  # (the sensitivity runs are not part of the verdict: they show the margins)
+        lines.append(f"Of the {variants} sensitivity variants, {outside} leave a range: the "
+                     "tables above show how far each input may move before the results leave "
+                     "the ranges; they are not part of the verdict.")
     path = out_dir / "report.md"
     path.write_text("\n".join(lines) + "\n")
     return path

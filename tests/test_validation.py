@@ -21,10 +21,21 @@ def test_variants_change_any_key_and_revalidate():
 
 
 @pytest.mark.slow
-def test_validation_report(taichi, tmp_path):
-    ok, report = validate_en50318(tmp_path, with_sensitivity=False)
+def test_validation_report(taichi, tmp_path, monkeypatch):
+    import taichi_ocl.validation as validation
+
+    def sensitivity(speed, baseline):  # (the variants' runs: two stand-ins, one off a range)
+        keys = list(RANGES[speed])
+        return [("input A", dict.fromkeys(keys, 0.5), dict.fromkeys(keys, True)),
+                ("input B", dict.fromkeys(keys, 9.0), {**dict.fromkeys(keys, True),
+                                                       keys[0]: False})]
+
+    monkeypatch.setattr(validation, "sensitivity", sensitivity)
+    ok, report = validate_en50318(tmp_path)
     text = report.read_text()
-    assert ok and "**Overall: all quantities pass.**" in text
+    assert ok and "**Overall (the reference runs): all quantities pass.**" in text
+    assert "Of the 4 sensitivity variants, 2 leave a range" in text
+    assert "| input B | +9.0 |" in text and "they are not part of the verdict" in text
     assert text.count("| pass |") == len(RANGES[250.0]) + len(RANGES[300.0])
     assert "reconstructed" in text and "EN 50367 target" in text
     for name in ("contact_force_250.png", "uplift_300.png"):
