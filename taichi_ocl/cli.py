@@ -68,6 +68,11 @@ def format_statistics(results) -> str:
     except ValueError as exc:  # the default section lies beyond the run (warned on load)
         return f"No contact-force statistics: {exc}"
     lines += _table([(label(p), s) for p, s in enumerate(stats)])
+    from .analysis import SUPPLY_OFFSET_N
+
+    supply = m.case.run.analysis.supply
+    lines.append(f"target: EN 50367's target mean contact force at the speed, 0.00097 v² + "
+                 f"{SUPPLY_OFFSET_N[supply]:g} N ({getattr(supply, 'value', supply)}, v in km/h)")
     lines.append("Largest uplift of the contact wire at the supports of the analysed stretch: "
                  f"{_uplift_text(stats[0] if stats else None)}")
     if len(m.sections) > 1:
