@@ -198,7 +198,14 @@ FILE_FAULTS = [
     ({}, "absent.toml", "absent.toml: file not found"),
     ({"run.toml": "line = \"honam.toml\"\n[train\nspeed_km_h = 1\n"}, "run.toml", "not valid TOML"),
     ({"run.toml": "line = \"nowhere.toml\"\nduration_s = 1.0\n[train]\nspeed_km_h = 0.0\n"},
-     "run.toml", "nowhere.toml: file not found"),
+     "run.toml", "key 'line' = 'nowhere.toml': no such file in "),
+    ({"run.toml": "line = \"honam.tom\"\nduration_s = 1.0\n[train]\nspeed_km_h = 10.0\n"
+                  "pantographs = [{ model = \"dsa380.toml\" }]\n"},
+     "run.toml", "(did you mean 'honam.toml'?), nor a bundled line file: "),
+    ({"run.toml": "line = \"honam.toml\"\nduration_s = 1.0\n[train]\nspeed_km_h = 10.0\n"
+                  "pantographs = [{ model = \"dsa380.toml\" }, { model = \"dsa38.toml\", "
+                  "offset_m = 20.0 }]\n"},
+     "run.toml", "key 'train.pantographs[1].model' = 'dsa38.toml': no such file in "),
     ({"run.toml": "line = \"l.toml\"\nduration_s = 1.0\n[train]\nspeed_km_h = 0.0\n",
       "l.toml": "[pantograph]\nmasses_kg = [1.0]\n"}, "run.toml", "expected a single [line] table"),
     ({"run.toml": "line = \"honam.toml\"\nduration_s = 1.0\n[train]\nspeed_km_h = 10.0\n"

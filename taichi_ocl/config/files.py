@@ -54,6 +54,21 @@ def _resolve(name: str, base: Path) -> Path:
     return base / name
 
 
+def _referenced(name: str, base: Path, ctx: str, key: str, table: str) -> Path:
+    """The file that ``key`` of ``ctx`` names (``_resolve``: beside it, else bundled); where
+    there is none, an error naming the key, the value, where it looked and the bundled files
+    with a [table] (with the nearest name)."""
+    path = _resolve(name, base)
+    if path.exists():
+        return path
+    found = sorted(p.name for p in BUNDLED.glob("*.toml")
+                   if isinstance(_read_toml(p).get(table), dict))
+    near = difflib.get_close_matches(Path(name).name, found, n=1)
+    hint = f" (did you mean '{near[0]}'?)" if near else ""
+    raise ConfigError(f"{ctx}: key '{key}' = '{name}': no such file in {base.resolve()}{hint}, "
+                      f"nor a bundled {table} file: {', '.join(found)}")
+
+
 def _single_table(data: dict, name: str, path: Path) -> dict:
     if set(data) != {name}:
         extra = sorted(set(data) - {name})
@@ -94,7 +109,7 @@ def line_from_table(table: dict, ctx: str, base: Path | None = None) -> Line:
         if catenary is not None:
             if not isinstance(catenary, str):
                 raise _fail(ctx, f"{where}.catenary", catenary, "a [line] file name")
-            file = _resolve(catenary, base or Path("."))
+            file = _referenced(catenary, base or Path("."), ctx, f"{where}.catenary", "line")
             inner = _single_table(_read_toml(file), "line", file)
             if "sections" in inner:
                 raise _fail(ctx, f"{where}.catenary", catenary, "a file of one tension section")
@@ -311,8 +326,13 @@ def load_case(path: str | Path, overrides: dict | None = None) -> Case:
     if csv is not None and not Path(csv).is_absolute():  # relative to the run file, recorded
         run = dataclasses.replace(run, irregularity=dataclasses.replace(
             run.irregularity, measured_csv=str((path.parent / csv).resolve())))
-    line = load_line(_resolve(run.line, path.parent))
-    pantos = [load_pantograph(_resolve(pl.model, path.parent)) for _, pl in run.placements()]
+    line = load_line(_referenced(run.line, path.parent, str(path), "line", "line"))
+    pantos = []
+    for t, train in enumerate(run.all_trains()):
+        for j, pl in enumerate(train.pantographs):
+            key = (f"trains[{t}]" if run.trains else "train") + f".pantographs[{j}].model"
+            pantos.append(load_pantograph(_referenced(pl.model, path.parent, str(path), key,
+                                                      "pantograph")))
     if not pantos and not run.loads:  # (a state set up in Python may still move: build_case)
         key = "trains[0].pantographs" if run.trains else "train.pantographs"
         raise ConfigError(f"{path}: key '{key}' = []: expected at least one pantograph (a run "
