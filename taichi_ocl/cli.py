@@ -406,7 +406,8 @@ def main(argv: list[str] | None = None) -> int:
                         version=f"taichi-ocl {code_version()} (Taichi {_taichi_version()})")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
     p_run = sub.add_parser("run", help="run a case (default: EN 50318 reference at 250 km/h)")
-    p_run.add_argument("config", nargs="?", help="run file (TOML), or the name of a bundled one")
+    p_run.add_argument("config", nargs="?", help="run file (TOML), or the name of a bundled one "
+                       "(default: en50318_250.toml)")
     p_run.add_argument("-o", "--output", help="HDF5 output file (default: CONFIG-stem.h5)")
     p_run.add_argument("--backend", choices=("taichi", "reference"), help="override the solver")
     p_run.add_argument("-q", "--quiet", action="store_true",
@@ -505,7 +506,10 @@ def main(argv: list[str] | None = None) -> int:
     p_mea.set_defaults(func=_cmd_measured)
     for p in (p_val, p_pap):
         p.add_argument("-q", "--quiet", action="store_true",
-                       help="accepted for scripts (Taichi's banner shows only with -v)")
+                       help="no progress lines (a line as each run or study starts and ends)")
+    if not (sys.argv[1:] if argv is None else argv):  # a bare `taichi-ocl`: what it can do
+        parser.print_help()
+        return 2
     args = parser.parse_args(argv)
     # Taichi's banner (read when taichi is imported, so set first; hidden by the package unless
     # the user set the variable): its version is in --version, and -v shows the banner

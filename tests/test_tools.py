@@ -126,6 +126,12 @@ def test_statistics_table_keeps_long_names_and_shows_the_uplift_once(runs):
     assert text.count("Largest uplift of the contact wire") == 1
 
 
+def test_bare_command_lists_the_commands(capsys):
+    assert cli.main([]) == 2
+    out = capsys.readouterr().out
+    assert "run a case (default: EN 50318 reference at 250 km/h)" in out and "sweep" in out
+
+
 def test_version_bundled_names_and_quiet(tmp_path, capsys, monkeypatch):
     with pytest.raises(SystemExit) as stop:
         cli.main(["--version"])

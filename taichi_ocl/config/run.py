@@ -32,7 +32,8 @@ class TrainConfig:
 class ContactConfig:
     """Penalty contact (seed Eq. 6, EN 50318)."""
 
-    stiffness_N_m: float = param("N/m", "penalty stiffness kc", 50000.0, lo=0.0,
+    stiffness_N_m: float = param("N/m", "penalty stiffness kc (0, no contact, only with a "
+                                 "load on a pantograph)", 50000.0, lo=0.0,
                                  physics="50 000 N/m, the EN 50318 value")
     bilateral: bool = param("", "keep the penalty when the force is negative (seed Fig. 6 test)",
                             False)
