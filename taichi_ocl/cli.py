@@ -154,7 +154,7 @@ def _cmd_run(args) -> int:
         return 3
     except KeyboardInterrupt as exc:
         signum = exc.signum if isinstance(exc, Interrupted) else int(signal.SIGINT)
-        kept = (f"{written} holds the run up to its last flush, continue it with: taichi-ocl "
+        kept = (f"{written} holds the run {_kept_text(written)}; continue it with: taichi-ocl "
                 f"run --resume {written}" if written.exists() else "nothing was written")
         print(f"taichi-ocl: interrupted by {signal.Signals(signum).name}; {kept}", file=sys.stderr)
         return 128 + signum
@@ -168,6 +168,25 @@ def _cmd_run(args) -> int:
     print(format_statistics(results))
     print(f"written: {out}")
     return 0
+
+
+def _kept_text(path: Path) -> str:
+    """How far an interrupted result file got, and where a resume starts (best effort)."""
+    import json
+
+    import h5py
+
+    try:
+        with h5py.File(path, "r") as f:
+            done = max(int(f["pantographs/step_contact_force"].shape[0]) - 1, 0)  # (+ step 0)
+            total = json.loads(f.attrs["solver"])["n_steps"]
+            dt = json.loads(f.attrs["solver"])["time_step_s"]
+            ckpt = f["checkpoint"].attrs.get("step") if "checkpoint" in f else None
+    except (OSError, KeyError, ValueError, TypeError):
+        return "up to its last flush"
+    start = (f"from its checkpoint at step {int(ckpt)} (t = {int(ckpt) * dt:.2f} s)"
+             if ckpt else "from step 0 (no checkpoint yet)")
+    return (f"up to step {done} of {total} (t = {done * dt:.2f} s); a resume goes on {start}")
 
 
 def _cmd_validate(args) -> int:

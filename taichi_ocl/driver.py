@@ -218,7 +218,7 @@ def _progress(total: int, enabled: bool):
     return tqdm(total=total, unit="step", desc=STARTING, leave=True)
 
 
-STARTING = "compiling or loading kernels"  #: the progress bar's text before the first chunk
+STARTING = "compiling or loading kernels (a first run compiles: 5-30 s)"  #: before the first chunk
 
 #: one line per run of the commands that make many (validate): INFO, shown by the command line
 #: unless -q

@@ -268,7 +268,8 @@ def test_sigterm_stops_at_the_end_of_the_chunk_and_exits_143(finished, tmp_path,
     out = tmp_path / "part.h5"
     code, err = _cli(capsys, ["run", str(finished / "run.toml"), "-o", str(out), "-q"])
     assert code == 128 + signal.SIGTERM
-    assert f"interrupted by SIGTERM; {out} holds the run up to its last flush" in _one_message(err)
+    assert f"interrupted by SIGTERM; {out} holds the run up to step 200 of " in _one_message(err)
+    assert "a resume goes on from its checkpoint at step 200 (t = " in err
     with h5py.File(out) as f:
         assert f.attrs["message"] == "interrupted by SIGTERM" and not f.attrs["complete"]
         assert len(f["pantographs/step_time"]) == 201 and f["checkpoint"].attrs["step"] == 200
