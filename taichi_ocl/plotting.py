@@ -179,20 +179,29 @@ def plot_run(results, out_dir: str | Path, stem: str) -> list[Path]:
     fig, axes = plt.subplots(n, 1, figsize=(11, 3.4 * n), squeeze=False)
     for p, ax in enumerate(axes[:, 0]):
         contact_force_panel(ax, results, p, stats[p] if stats else None, filtered[:, p])
-        ax.set_title(f"{pantograph_label(results, p)}: {title(results)}", fontsize=10)
+        ax.set_title(_fit(f"{pantograph_label(results, p)}: {title(results)}"), fontsize=10)
     fig.tight_layout()
     paths.append(_save(fig, out_dir / f"{stem}_contact_force.png"))
     fig, ax = plt.subplots(figsize=(11, 3.6))
     uplift_panel(ax, results)
-    ax.set_title(f"uplift of the contact wire at the supports: {title(results)}", fontsize=10)
+    ax.set_title(_fit(f"uplift of the contact wire at the supports: {title(results)}"),
+                 fontsize=10)
     fig.tight_layout()
     paths.append(_save(fig, out_dir / f"{stem}_uplift.png"))
     fig, ax = plt.subplots(figsize=(11, 3.8))
     spectrum_panel(ax, results)
-    ax.set_title(f"{ax.get_title()}: {title(results)}", fontsize=10)
+    ax.set_title(_fit(f"{ax.get_title()}: {title(results)}"), fontsize=10)
     fig.tight_layout()
     paths.append(_save(fig, out_dir / f"{stem}_spectrum.png"))
     return paths
+
+
+def _fit(text: str, width: int = 110) -> str:
+    """A title on lines of at most ``width`` characters (an 11-inch figure at 10 points: a long
+    pantograph and run name was cut off at the figure's edge)."""
+    import textwrap
+
+    return "\n".join(textwrap.wrap(text, width)) or text
 
 
 def _save(fig, path: Path) -> Path:
