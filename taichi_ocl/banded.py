@@ -5,8 +5,9 @@ Storage (``PAD`` zero rows before and after, so no branch tests the ends):
 * symmetric band (upper half): ``U[(i + PAD) * W + k] = A[i, i + k]`` for ``k = 0..HB``; row i of
   ``A x`` reads ``A[i, i - k]`` as ``U[(i - k) * W + k]``, from rows a sweep has just read
   (half the matrices' memory; measured on the 10 km run: 5.3x against 4.2x real time, side by side).
-  The step reads M, K and C from tables of their distinct rows in full instead (``full_rows``);
-  the band remains the input of the factors and the tables;
+  The step reads M, K and C from tables of their distinct rows in full instead (``full_rows``),
+  only at the offsets where a row has entries (``row_patterns``, ``coded_row``); the band
+  remains the input of the factors and the tables;
 * Cholesky factor ``A = L L^T``, scaled by the diagonal, in two arrays:
   forward ``G[(i + PAD) * W + k] = L[i, i - k] / L[i, i]`` (k = 1..HB), ``G[(i + PAD) * W] = 1 / L[i, i]``;
   backward ``H[(i + PAD) * W + k] = L[i + k, i] / L[i, i]``.
@@ -288,7 +289,8 @@ def sweep_row(diag: ti.template(), off: ti.template(), i: ti.i32, r: ti.f64,
     if ti.static(hb == HB):  # the two-wire band as it was first written and measured
         p = (off[o + 2] * regs[1] + off[o + 3] * regs[2]) + (off[o + 4] * regs[3] + off[o + 5] * regs[4])
     else:
-        p0, p1 = 0.0, 0.0  # two chains of partial sums, as above
+        p0, p1 = -0.0, -0.0  # two chains of partial sums, as above (-0.0: the first sum is
+        # exact without fast math, and compiled away)
         for k in ti.static(range(2, hb + 1)):
             if ti.static(k % 2 == 0):
                 p0 += off[o + k] * regs[k - 1]
@@ -365,28 +367,144 @@ def window_row(u: ti.template(), i: ti.i32, w: ti.template(), width: ti.template
     return out
 
 
+def full_pattern(hb: int) -> tuple[int, ...]:
+    """Every offset of a row stored in full with half-bandwidth hb (``full_row``'s pattern)."""
+    return tuple(range(-hb, hb + 1))
+
+
 @ti.func
-def full_row(f: ti.template(), o: ti.i32, w: ti.template()) -> ti.f64:
+def full_row(f: ti.template(), o: ti.i32, w: ti.template(), pattern: ti.template()) -> ti.f64:
     """Row of ``A x`` from the row stored in full at ``f[o .. o + 2 hb]`` (``full_rows``) with
-    ``w[k] = x[i - hb + k]`` (2 hb + 1 registers): the sums of ``window_row`` in its order (Taichi
-    compiles with fast math, so LLVM may still contract or reassociate them differently: results
-    can differ from ``window_row``'s in the last bit)."""
+    ``w[k] = x[i - hb + k]`` (2 hb + 1 registers), reading only the entries at the offsets
+    ``pattern`` (``full_pattern(hb)``: all; ``row_patterns``: where the row's entries are not
+    zero). The sums are ``window_row``'s, in its order, with the terms outside the pattern left
+    out (-0.0 in their place, which LLVM drops exactly): for a pattern that holds every non-zero
+    entry of the row the result is the row in full's, bit for bit (``runtime`` starts Taichi
+    without fast math, so no sum is fused or reassociated behind the source's back)."""
     hb = ti.static((w.n - 1) // 2)
     c = o + hb  # the diagonal
     out = 0.0
     if ti.static(hb == HB):
-        s0 = (f[c] * w[5] + f[c + 1] * w[6]) + (f[c + 2] * w[7] + f[c + 3] * w[8])
-        s1 = (f[c + 4] * w[9] + f[c + 5] * w[10]) + (f[c - 1] * w[4] + f[c - 2] * w[3])
-        s2 = (f[c - 3] * w[2] + f[c - 4] * w[1]) + f[c - 5] * w[0]
+        s0 = (_term(f, c, w, 0, pattern) + _term(f, c, w, 1, pattern)) \
+            + (_term(f, c, w, 2, pattern) + _term(f, c, w, 3, pattern))
+        s1 = (_term(f, c, w, 4, pattern) + _term(f, c, w, 5, pattern)) \
+            + (_term(f, c, w, -1, pattern) + _term(f, c, w, -2, pattern))
+        s2 = (_term(f, c, w, -3, pattern) + _term(f, c, w, -4, pattern)) + _term(f, c, w, -5, pattern)
         out = (s0 + s1) + s2
     else:
-        acc = ti.Vector.zero(ti.f64, 4)
+        acc = ti.Vector([-0.0, -0.0, -0.0, -0.0])  # (-0.0 + x is x: compiled away)
         for k in ti.static(range(hb + 1)):
-            acc[k % 4] += f[c + k] * w[hb + k]
+            if ti.static(k in pattern):
+                acc[k % 4] += f[c + k] * w[hb + k]
         for k in ti.static(range(1, hb + 1)):
-            acc[(k + 1) % 4] += f[c - k] * w[hb - k]
+            if ti.static(-k in pattern):
+                acc[(k + 1) % 4] += f[c - k] * w[hb - k]
         out = (acc[0] + acc[1]) + (acc[2] + acc[3])
     return out
+
+
+@ti.func
+def coded_row(f: ti.template(), code: ti.i32, w: ti.template(), g: ti.template(),
+              x: ti.template(), two: ti.template(), patterns: ti.template()) -> ti.f64:
+    """Row of ``F w`` (plus ``G x`` if ``two``) from row tables F and G (``full_rows``) and
+    register windows w, x, for the row of table code ``code`` (``pattern_codes``): its pattern
+    from ``patterns`` (the solver's ``row_patterns`` of this half-bandwidth), or in full."""
+    hb = ti.static((w.n - 1) // 2)
+    o = row(code >> PATTERN_BITS)
+    kind = code & ((1 << PATTERN_BITS) - 1)
+    out = 0.0
+    done = 0
+    for j in ti.static(range(len(patterns))):
+        if done == 0 and kind == j + 1:
+            out = full_row(f, o, w, patterns[j])
+            if ti.static(two):
+                out += full_row(g, o, x, patterns[j])
+            done = 1
+    if done == 0:
+        full = ti.static(full_pattern(hb))
+        out = full_row(f, o, w, full)
+        if ti.static(two):
+            out += full_row(g, o, x, full)
+    return out
+
+
+@ti.func
+def _term(f: ti.template(), c: ti.i32, w: ti.template(), k: ti.template(), pattern: ti.template()
+          ) -> ti.f64:
+    """``A[i, i + k] x[i + k]`` of ``full_row`` if k is in the pattern, else 0."""
+    out = -0.0  # x + (-0.0) is x exactly: LLVM drops the sum
+    if ti.static(k in pattern):
+        out = f[c + k] * w[(w.n - 1) // 2 + k]
+    return out
+
+
+PATTERN_SHARE = 0.2  #: an offset enters a row pattern if this share of its rows has an entry there
+PATTERN_BITS = 3  #: the low bits of a row's table code give its pattern (0: the row in full)
+
+
+def row_patterns(a: sp.spmatrix, hb: int = HB) -> dict[int, tuple[tuple[int, ...], ...]]:
+    """The patterns the products read instead of rows in full (``full_row``), per half-bandwidth
+    of a band of half-bandwidth ``hb``; ``a`` has the non-zero structure of the matrices the
+    products read (M, K and C together), in band order.
+
+    A catenary's rows have few non-zero entries in their band: the wires are beams, a station's
+    DOFs couple to their neighbours' only (5-6 of the band's 11 entries; 5 of the 15 where a
+    stitch wire's DOFs come between the stations'), and a displacement row's and a rotation
+    row's entries sit at two offset sets that repeat along the line. So the rows of each parity
+    give one pattern: the offsets at which at least PATTERN_SHARE of them have an entry (the
+    rows of droppers, clamps and runs' edges with others are read in full). Rows reaching at
+    most HB either way give the patterns of half-bandwidth HB; wider ones those of hb, which
+    may also read the narrow patterns. At most ``2**PATTERN_BITS - 1`` patterns each.
+    """
+    c = sp.coo_matrix(a)
+    off = c.col.astype(np.int64) - c.row
+    reach = np.zeros(a.shape[0], dtype=np.int64)
+    np.maximum.at(reach, c.row, np.abs(off))
+
+    def patterns(rows: np.ndarray, h: int) -> list[tuple[int, ...]]:
+        out = []
+        for parity in (0, 1):
+            sel = rows & (np.arange(len(rows)) % 2 == parity)
+            if not sel.any():
+                continue
+            count = np.bincount(off[sel[c.row]] + h, minlength=2 * h + 1)
+            pat = tuple(int(k) - h for k in np.flatnonzero(count >= PATTERN_SHARE * sel.sum()))
+            if 0 < len(pat) < 2 * h + 1 and pat not in out:
+                out.append(pat)
+        return out
+
+    narrow = patterns(reach <= HB, HB)
+    out = {HB: tuple(narrow)}
+    if hb > HB:
+        wide = patterns(reach > HB, hb)
+        out[hb] = tuple((wide + [p for p in narrow if p not in wide])[: (1 << PATTERN_BITS) - 1])
+    return out
+
+
+def _row_offsets(tables: list[np.ndarray], o: int, h: int) -> frozenset:
+    """Offsets (-h..h) where any table's row at ``o`` (``full_rows``) has a non-zero entry."""
+    nz = np.zeros(2 * h + 1, dtype=bool)
+    for t in tables:
+        nz |= t[o:o + 2 * h + 1] != 0.0
+    return frozenset(int(k) - h for k in np.flatnonzero(nz))
+
+
+def pattern_codes(tables: list[np.ndarray], offsets: np.ndarray, row_hb: np.ndarray,
+                  patterns: dict[int, tuple[tuple[int, ...], ...]]) -> np.ndarray:
+    """Each padded row's table code: its table offset shifted by PATTERN_BITS, and in the low
+    bits 1 + the index of the narrowest of its half-bandwidth's ``patterns`` that holds every
+    non-zero entry of the row, or 0 (the row in full). The patterns may come from another
+    catenary (a solver keeps the first one's): a row they do not fit is read in full."""
+    cls = np.zeros(len(offsets), dtype=np.int64)
+    idx = np.flatnonzero(row_hb > 0)
+    keys, which = np.unique(np.stack([row_hb[idx], offsets[idx]]), axis=1, return_inverse=True)
+    codes = np.zeros(keys.shape[1], dtype=np.int64)
+    for u, (h, o) in enumerate(keys.T):  # each distinct row once
+        nz = _row_offsets(tables, int(o), int(h))
+        fits = [(len(p), j + 1) for j, p in enumerate(patterns.get(int(h), ())) if nz <= set(p)]
+        codes[u] = min(fits)[1] if fits else 0
+    cls[idx] = codes[np.ravel(which)]
+    return (np.asarray(offsets, dtype=np.int64) << PATTERN_BITS) | cls
 
 
 @ti.func

@@ -31,9 +31,14 @@ def init(threads: int | None = None, offline_cache: bool = True) -> None:
         _lean_front_end()
     # Taichi's advanced (IR-level) optimisation triples the compile time of the step kernel
     # (10.5 s -> 3.1 s measured) without changing its speed: LLVM still optimises.
+    # No fast math: with it LLVM fuses and reassociates sums as the code around them allows,
+    # so the same product rounded differently in a kernel of lanes than in a one-lane one
+    # (batched lanes no longer equal separate runs bit for bit, once the products skip their
+    # zero entries). IEEE arithmetic makes every kernel compute what the source says; the
+    # step measured 5-10 % faster without it, side by side (docs/performance.md).
     kwargs = {"arch": ti.cpu, "default_fp": ti.f64, "default_ip": ti.i32,
               "log_level": ti.WARN, "offline_cache": offline_cache,
-              "advanced_optimization": False,
+              "advanced_optimization": False, "fast_math": False,
               "offline_cache_max_size_of_files": CACHE_LIMIT_BYTES}
     if threads:
         kwargs["cpu_max_num_threads"] = threads

@@ -56,7 +56,7 @@ def _full_and_band_products(u: ti.template(), f: ti.template(), o: ti.template()
     for i in range(hb + 1, hb + 1 + n):
         w = ti.Vector([x[i - hb + k] for k in ti.static(range(2 * hb + 1))], dt=ti.f64)
         y_band[i] = banded.window_row(u, i, w, hb + 1)
-        y_full[i] = banded.full_row(f, banded.row(o[i]), w)
+        y_full[i] = banded.full_row(f, banded.row(o[i]), w, ti.static(banded.full_pattern(hb)))
 
 
 @pytest.mark.parametrize("hb", [HB, STITCHED_HB])
@@ -92,3 +92,84 @@ def test_full_row_tables_hold_every_row_once_and_give_the_bands_products(taichi,
         assert np.array_equal(y1.to_numpy(), y2.to_numpy())
     else:  # the generic sums: Taichi's fast math may reassociate them, to the last bit
         assert np.allclose(y1.to_numpy(), y2.to_numpy(), rtol=1e-14, atol=1e-14)
+
+
+def _two_parity_band(n, seed, extra=()):
+    """A symmetric matrix with a catenary's two repeating row patterns (even rows reach +4, +5,
+    odd ones +3, +4) and a few extra couplings (``extra``: (row, offset)), like droppers."""
+    rng = np.random.default_rng(seed)
+    a = sp.lil_matrix((n, n))
+    for i in range(n):
+        a[i, i] = 12.0 + rng.uniform()
+        for k in ((4, 5) if i % 2 == 0 else (3, 4)):
+            if i + k < n:
+                a[i, i + k] = rng.uniform(-1, 1)
+    for i, k in extra:
+        a[i, i + k] = rng.uniform(-1, 1)
+    a = sp.csr_matrix(a)
+    return sp.csr_matrix(sp.triu(a, 1) + sp.triu(a, 1).T + sp.diags(a.diagonal()))
+
+
+@ti.kernel
+def _coded_and_full_products(f: ti.template(), g: ti.template(), code: ti.template(),
+                             x: ti.template(), y: ti.template(), y_coded: ti.template(),
+                             y_full: ti.template(), n: ti.i32, hb: ti.template(),
+                             patterns: ti.template()):
+    for i in range(hb + 1, hb + 1 + n):
+        w = ti.Vector([x[i - hb + k] for k in ti.static(range(2 * hb + 1))], dt=ti.f64)
+        v = ti.Vector([y[i - hb + k] for k in ti.static(range(2 * hb + 1))], dt=ti.f64)
+        y_coded[i] = banded.coded_row(f, code[i], w, g, v, True, patterns)
+        o = banded.row(code[i] >> banded.PATTERN_BITS)
+        full = ti.static(banded.full_pattern(hb))
+        y_full[i] = banded.full_row(f, o, w, full) + banded.full_row(g, o, v, full)
+
+
+@pytest.mark.parametrize("hb", [HB, STITCHED_HB])
+def test_products_read_the_row_patterns_and_equal_the_rows_in_full(taichi, hb):
+    """banded.row_patterns: one pattern per parity, the rare rows with other entries (a dropper's
+    coupling) read in full; the products that skip the zero entries equal the rows in full bit
+    for bit (no fast math: nothing fused or reassociated)."""
+    n, pad = 60, hb + 1
+    a = _two_parity_band(n, 7, extra=[(10, 2), (30, 2)])
+    b = sp.csr_matrix(2.5 * a)
+    patterns = banded.row_patterns(abs(a) + abs(b), hb)
+    assert patterns[HB] == ((-4, -3, 0, 4, 5), (-5, -4, 0, 3, 4))
+    row_hb = np.zeros(n + 2 * pad, dtype=np.int64)
+    row_hb[pad:pad + n] = HB if hb == HB else hb
+    bands = [banded.sym_band(m, hb) for m in (a, b)]
+    tables, offsets = banded.full_rows(bands, row_hb, hb)
+    pats = patterns.get(hb, ()) if hb == HB else patterns[HB]  # a wide band may read them too
+    codes = banded.pattern_codes(tables, offsets, row_hb, {hb: pats})
+    assert np.array_equal(codes >> banded.PATTERN_BITS, offsets)
+    kinds = codes & ((1 << banded.PATTERN_BITS) - 1)
+    coupled = {pad + 10, pad + 12, pad + 30, pad + 32}  # the extra entries' rows
+    assert all(kinds[i] == 0 for i in coupled)
+    assert all(kinds[i] == 1 + (i - pad) % 2 for i in range(pad, pad + n) if i not in coupled)
+    fields = {}
+    for name, arr in (("f", tables[0]), ("g", tables[1]), ("code", codes.astype(np.int32))):
+        fields[name] = ti.field(ti.f64 if name != "code" else ti.i32, shape=len(arr))
+        fields[name].from_numpy(arr)
+    rng = np.random.default_rng(9)
+    x, y, y1, y2 = (ti.field(ti.f64, shape=n + 2 * pad) for _ in range(4))
+    x.from_numpy(rng.normal(size=n + 2 * pad))
+    y.from_numpy(rng.normal(size=n + 2 * pad))
+    _coded_and_full_products(fields["f"], fields["g"], fields["code"], x, y, y1, y2, n, hb, pats)
+    assert np.array_equal(y1.to_numpy(), y2.to_numpy())
+    xs, ys = x.to_numpy()[pad:pad + n], y.to_numpy()[pad:pad + n]
+    assert np.allclose(y1.to_numpy()[pad:pad + n], a @ xs + b @ ys, rtol=1e-13, atol=1e-13)
+
+
+def test_row_patterns_of_the_bundled_catenaries():
+    """The bundled cases' products read 5-6 of the 11 entries of a row (about 5 of the 15 inside
+    a stitch wire's runs), and the patterns are part of the step's structure key."""
+    from taichi_ocl.config import load_case
+    from taichi_ocl.model import build_model
+    from taichi_ocl.solvers.fast import structure_key
+    from taichi_ocl.solvers.fast.binding import row_patterns
+
+    plain = build_model(load_case("en50318_250.toml"))
+    assert dict(row_patterns(plain)) == {HB: ((-4, -3, 0, 4, 5), (-5, -4, 0, 3, 4))}
+    assert structure_key(plain, 100)[0] == row_patterns(plain)
+    stitched = dict(row_patterns(build_model(load_case("en50318_2018_stitched_275.toml"))))
+    assert stitched[STITCHED_HB][:2] == ((-7, -6, 0, 5, 6), (-6, -5, 0, 6, 7))
+    assert all(len(p) <= 6 for p in stitched[HB] + stitched[STITCHED_HB])

@@ -71,7 +71,8 @@ class Binding:
                 row_hb[lo:hi] = hb if wide else banded.HB
         else:
             row_hb[self.pad:self.pad + self.n] = hb
-        tables, up[self.mrow] = banded.full_rows(bands[:3], row_hb, hb)
+        tables, offsets = banded.full_rows(bands[:3], row_hb, hb)
+        up[self.mrow] = banded.pattern_codes(tables, offsets, row_hb, self.patterns)
         for field, arr in zip((self.mfull, self.kfull, self.cfull), tables, strict=True):
             up[field] = padded(arr, field.shape)
         up[self.mshift] = shifts
@@ -376,10 +377,24 @@ def structure_key(model: Model, chunk_steps: int) -> tuple:
         reach = window_half_width(in_band_order(model, effective_matrix(model)), probe)
         model.extras["window_half_width"] = min(-(-reach // 32) * 32, n)  # rounded: more reuse
     half_width = model.extras["window_half_width"]
-    return (n, nd, model.n_pantographs, len(model.load_dof), len(model.probes),
+    return (row_patterns(model), n, nd, model.n_pantographs, len(model.load_dof), len(model.probes),
             len(model.strain_probes), len(model.recorded_droppers), len(model.support_cw),
             model.stations.n, len(model.sections), model.case.run.irregularity.any,
             half_bandwidth(model), half_width, chunk_steps)
+
+
+def row_patterns(model: Model) -> tuple:
+    """The row patterns the step's products read (``banded.row_patterns``), as a key:
+    ((half-bandwidth, patterns), ...). They are compiled into the step, so they are part of
+    its structure: the results' last bits depend on which entries a product reads."""
+    if "row_patterns" not in model.extras:
+        m, k, c = (abs(in_band_order(model, a)) for a in (model.mass, model.stiffness,
+                                                            model.damping))
+        union = (m + k + c).tocsr()
+        union.eliminate_zeros()
+        pats = banded.row_patterns(union, half_bandwidth(model))
+        model.extras["row_patterns"] = tuple(sorted(pats.items()))
+    return model.extras["row_patterns"]
 
 
 def shared_signature(model: Model) -> str:

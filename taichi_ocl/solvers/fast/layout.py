@@ -105,7 +105,8 @@ class Fields:
         # M, K and C: their distinct rows in full and where each row's starts (``full_rows``)
         table = row_table_capacity(n, self.hb)  # (every row distinct)
         self.mfull, self.kfull, self.cfull = vec(table), vec(table), vec(table)
-        self.mrow = ivec(npad)
+        self.mrow = ivec(npad)  # each row's table code (``banded.pattern_codes``)
+        self.patterns = dict(self.key[0])  # the products' row patterns (``_products``)
         self.fwd, self.bwd = vec(band), vec(band)
         self.rf, self.rb = vec(band), vec(band)  # bottom-up factors of the lower halves
         self.fixed = ivec(npad)
