@@ -405,13 +405,15 @@ def full_row(f: ti.template(), o: ti.i32, w: ti.template(), pattern: ti.template
 
 @ti.func
 def coded_row(f: ti.template(), code: ti.i32, w: ti.template(), g: ti.template(),
-              x: ti.template(), two: ti.template(), patterns: ti.template()) -> ti.f64:
+              x: ti.template(), two: ti.template(), patterns: ti.template(),
+              group: ti.template()) -> ti.f64:
     """Row of ``F w`` (plus ``G x`` if ``two``) from row tables F and G (``full_rows``) and
-    register windows w, x, for the row of table code ``code`` (``pattern_codes``): its pattern
-    from ``patterns`` (the solver's ``row_patterns`` of this half-bandwidth), or in full."""
+    register windows w, x, for the row of table code ``code`` (``pattern_codes``): the pattern
+    its kind for the tables of ``group`` names, from ``patterns`` (the solver's
+    ``row_patterns`` of this half-bandwidth), or the row in full."""
     hb = ti.static((w.n - 1) // 2)
-    o = row(code >> PATTERN_BITS)
-    kind = code & ((1 << PATTERN_BITS) - 1)
+    o = row(code >> (PATTERN_BITS * PATTERN_GROUPS))
+    kind = (code >> (PATTERN_BITS * group)) & ((1 << PATTERN_BITS) - 1)
     out = 0.0
     done = 0
     for j in ti.static(range(len(patterns))):
@@ -439,7 +441,8 @@ def _term(f: ti.template(), c: ti.i32, w: ti.template(), k: ti.template(), patte
 
 
 PATTERN_SHARE = 0.2  #: an offset enters a row pattern if this share of its rows has an entry there
-PATTERN_BITS = 3  #: the low bits of a row's table code give its pattern (0: the row in full)
+PATTERN_BITS = 3  #: bits of a row's table code that give a product's pattern (0: the row in full)
+PATTERN_GROUPS = 2  #: products with patterns of their own (K and C; M), in the code's low bits
 
 
 def row_patterns(a: sp.spmatrix, hb: int = HB) -> dict[int, tuple[tuple[int, ...], ...]]:
@@ -490,21 +493,30 @@ def _row_offsets(tables: list[np.ndarray], o: int, h: int) -> frozenset:
 
 
 def pattern_codes(tables: list[np.ndarray], offsets: np.ndarray, row_hb: np.ndarray,
-                  patterns: dict[int, tuple[tuple[int, ...], ...]]) -> np.ndarray:
-    """Each padded row's table code: its table offset shifted by PATTERN_BITS, and in the low
-    bits 1 + the index of the narrowest of its half-bandwidth's ``patterns`` that holds every
-    non-zero entry of the row, or 0 (the row in full). The patterns may come from another
-    catenary (a solver keeps the first one's): a row they do not fit is read in full."""
-    cls = np.zeros(len(offsets), dtype=np.int64)
+                  patterns: dict[int, tuple[tuple[int, ...], ...]],
+                  groups: tuple[tuple[int, ...], ...] = ((0, 1),)) -> np.ndarray:
+    """Each padded row's table code: its table offset shifted by PATTERN_BITS per group, and
+    in the bits of group g (``groups[g]``: indices of ``tables`` read by one product, such as K
+    and C together) 1 + the index of the narrowest of its half-bandwidth's ``patterns`` that
+    holds every non-zero entry of the group's rows, or 0 (the row in full). A row with a
+    coupling of its own in one matrix (a dropper's in K) so keeps the pattern of the others.
+    The patterns may come from another catenary: a row they do not fit is read in full."""
+    if len(groups) > PATTERN_GROUPS:
+        raise ValueError(f"{len(groups)} groups of tables; expected at most {PATTERN_GROUPS}")
+    if offsets.max(initial=0) >= 1 << (31 - PATTERN_BITS * PATTERN_GROUPS):
+        raise ValueError("row tables too large for their codes")
+    out = np.asarray(offsets, dtype=np.int64) << (PATTERN_BITS * PATTERN_GROUPS)
     idx = np.flatnonzero(row_hb > 0)
     keys, which = np.unique(np.stack([row_hb[idx], offsets[idx]]), axis=1, return_inverse=True)
-    codes = np.zeros(keys.shape[1], dtype=np.int64)
-    for u, (h, o) in enumerate(keys.T):  # each distinct row once
-        nz = _row_offsets(tables, int(o), int(h))
-        fits = [(len(p), j + 1) for j, p in enumerate(patterns.get(int(h), ())) if nz <= set(p)]
-        codes[u] = min(fits)[1] if fits else 0
-    cls[idx] = codes[np.ravel(which)]
-    return (np.asarray(offsets, dtype=np.int64) << PATTERN_BITS) | cls
+    for g, members in enumerate(groups):
+        kinds = np.zeros(keys.shape[1], dtype=np.int64)
+        for u, (h, o) in enumerate(keys.T):  # each distinct row once
+            nz = _row_offsets([tables[t] for t in members], int(o), int(h))
+            fits = [(len(p), j + 1) for j, p in enumerate(patterns.get(int(h), ()))
+                    if nz <= set(p)]
+            kinds[u] = min(fits)[1] if fits else 0
+        out[idx] |= kinds[np.ravel(which)] << (PATTERN_BITS * g)
+    return out
 
 
 @ti.func

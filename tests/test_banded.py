@@ -114,37 +114,42 @@ def _two_parity_band(n, seed, extra=()):
 def _coded_and_full_products(f: ti.template(), g: ti.template(), code: ti.template(),
                              x: ti.template(), y: ti.template(), y_coded: ti.template(),
                              y_full: ti.template(), n: ti.i32, hb: ti.template(),
-                             patterns: ti.template()):
+                             patterns: ti.template(), group: ti.template()):
     for i in range(hb + 1, hb + 1 + n):
         w = ti.Vector([x[i - hb + k] for k in ti.static(range(2 * hb + 1))], dt=ti.f64)
         v = ti.Vector([y[i - hb + k] for k in ti.static(range(2 * hb + 1))], dt=ti.f64)
-        y_coded[i] = banded.coded_row(f, code[i], w, g, v, True, patterns)
-        o = banded.row(code[i] >> banded.PATTERN_BITS)
+        y_coded[i] = banded.coded_row(f, code[i], w, g, v, True, patterns, group)
+        o = banded.row(code[i] >> (banded.PATTERN_BITS * banded.PATTERN_GROUPS))
         full = ti.static(banded.full_pattern(hb))
         y_full[i] = banded.full_row(f, o, w, full) + banded.full_row(g, o, v, full)
 
 
 @pytest.mark.parametrize("hb", [HB, STITCHED_HB])
 def test_products_read_the_row_patterns_and_equal_the_rows_in_full(taichi, hb):
-    """banded.row_patterns: one pattern per parity, the rare rows with other entries (a dropper's
-    coupling) read in full; the products that skip the zero entries equal the rows in full bit
-    for bit (no fast math: nothing fused or reassociated)."""
+    """banded.row_patterns: one pattern per parity; pattern_codes: a row with other entries (a
+    dropper's coupling, here in the second matrix only) is read in full by the products of
+    that matrix, and keeps its pattern in the others'; the products that skip the zero entries
+    equal the rows in full bit for bit (no fast math: nothing fused or reassociated)."""
     n, pad = 60, hb + 1
-    a = _two_parity_band(n, 7, extra=[(10, 2), (30, 2)])
-    b = sp.csr_matrix(2.5 * a)
+    a = _two_parity_band(n, 7)
+    b = sp.csr_matrix(2.5 * a + _two_parity_band(n, 8, extra=[(10, 2), (30, 2)])
+                      - _two_parity_band(n, 8))  # a's pattern and the couplings
     patterns = banded.row_patterns(abs(a) + abs(b), hb)
     assert patterns[HB] == ((-4, -3, 0, 4, 5), (-5, -4, 0, 3, 4))
     row_hb = np.zeros(n + 2 * pad, dtype=np.int64)
-    row_hb[pad:pad + n] = HB if hb == HB else hb
+    row_hb[pad:pad + n] = hb
     bands = [banded.sym_band(m, hb) for m in (a, b)]
     tables, offsets = banded.full_rows(bands, row_hb, hb)
-    pats = patterns.get(hb, ()) if hb == HB else patterns[HB]  # a wide band may read them too
-    codes = banded.pattern_codes(tables, offsets, row_hb, {hb: pats})
-    assert np.array_equal(codes >> banded.PATTERN_BITS, offsets)
-    kinds = codes & ((1 << banded.PATTERN_BITS) - 1)
+    pats = patterns[HB]  # (a wide band may read the narrow patterns too)
+    groups = ((0, 1), (0,))  # both matrices; the first alone
+    codes = banded.pattern_codes(tables, offsets, row_hb, {hb: pats}, groups)
+    bits = banded.PATTERN_BITS
+    assert np.array_equal(codes >> (bits * banded.PATTERN_GROUPS), offsets)
     coupled = {pad + 10, pad + 12, pad + 30, pad + 32}  # the extra entries' rows
-    assert all(kinds[i] == 0 for i in coupled)
-    assert all(kinds[i] == 1 + (i - pad) % 2 for i in range(pad, pad + n) if i not in coupled)
+    for g in range(len(groups)):
+        kinds = (codes >> (bits * g)) & ((1 << bits) - 1)
+        for i in range(pad, pad + n):
+            assert kinds[i] == (0 if g == 0 and i in coupled else 1 + (i - pad) % 2), (g, i)
     fields = {}
     for name, arr in (("f", tables[0]), ("g", tables[1]), ("code", codes.astype(np.int32))):
         fields[name] = ti.field(ti.f64 if name != "code" else ti.i32, shape=len(arr))
@@ -153,10 +158,16 @@ def test_products_read_the_row_patterns_and_equal_the_rows_in_full(taichi, hb):
     x, y, y1, y2 = (ti.field(ti.f64, shape=n + 2 * pad) for _ in range(4))
     x.from_numpy(rng.normal(size=n + 2 * pad))
     y.from_numpy(rng.normal(size=n + 2 * pad))
-    _coded_and_full_products(fields["f"], fields["g"], fields["code"], x, y, y1, y2, n, hb, pats)
+    _coded_and_full_products(fields["f"], fields["g"], fields["code"], x, y, y1, y2, n, hb,
+                             pats, 0)
     assert np.array_equal(y1.to_numpy(), y2.to_numpy())
     xs, ys = x.to_numpy()[pad:pad + n], y.to_numpy()[pad:pad + n]
     assert np.allclose(y1.to_numpy()[pad:pad + n], a @ xs + b @ ys, rtol=1e-13, atol=1e-13)
+    # read with the first matrix's kinds, the coupled rows miss the second's couplings
+    _coded_and_full_products(fields["f"], fields["g"], fields["code"], x, y, y1, y2, n, hb,
+                             pats, 1)
+    wrong = np.flatnonzero(y1.to_numpy() != y2.to_numpy())
+    assert set(wrong) == coupled
 
 
 def test_row_patterns_of_the_bundled_catenaries():

@@ -15,7 +15,7 @@ from ...mesh import CONTACT, dof
 from ...model import Model
 from ...threads import SPIN_YIELD, ThreadChoice
 from ...transfer import FieldTransfer
-from .layout import CONTACT_STIFFNESS, MIN_NARROW_RUN, WINDOW_TOL, padded, run_capacity
+from .layout import CONTACT_STIFFNESS, MIN_NARROW_RUN, PRODUCT_GROUPS, WINDOW_TOL, padded, run_capacity
 
 
 class Binding:
@@ -72,7 +72,8 @@ class Binding:
         else:
             row_hb[self.pad:self.pad + self.n] = hb
         tables, offsets = banded.full_rows(bands[:3], row_hb, hb)
-        up[self.mrow] = banded.pattern_codes(tables, offsets, row_hb, self.patterns)
+        up[self.mrow] = banded.pattern_codes(tables, offsets, row_hb, self.patterns,
+                                             PRODUCT_GROUPS)
         for field, arr in zip((self.mfull, self.kfull, self.cfull), tables, strict=True):
             up[field] = padded(arr, field.shape)
         up[self.mshift] = shifts

@@ -21,6 +21,11 @@ FRONT_TOL = 1e-15  #: m, m/s, m/s^2; motion below this counts as rest when an en
 #: wave front is tracked (see ``_update_rows``)
 
 
+#: the products with row patterns of their own (``banded.pattern_codes``), and their tables
+#: (M, K, C in the order of ``banded.full_rows``): K and C (the right-hand side), M (the update)
+PRODUCT_KC, PRODUCT_M = 0, 1
+PRODUCT_GROUPS = ((1, 2), (0,))
+
 MIN_NARROW_RUN = 48  #: rows; a shorter narrow run is stored and swept as wide
 
 

@@ -6,7 +6,7 @@ import taichi as ti
 
 from ... import banded
 from ...kinds import Setting
-from .layout import FRONT_TOL
+from .layout import FRONT_TOL, PRODUCT_KC, PRODUCT_M
 
 
 class Sweeps:
@@ -25,14 +25,15 @@ class Sweeps:
 
     @ti.func
     def _products(self, i: ti.i32, f: ti.template(), w: ti.template(), g: ti.template(),
-                  x: ti.template(), two: ti.template()) -> ti.f64:
+                  x: ti.template(), two: ti.template(), group: ti.template()) -> ti.f64:
         """Padded row i of ``F w`` (plus ``G x`` if ``two``), F and G row tables of M, K or C
         (``banded.full_rows``) and w, x register windows: the row's code (``mrow``,
         ``banded.pattern_codes``) gives its table offset and the pattern of its non-zero
         entries, so a product reads about half the entries of the row in full (the rows of
         each pattern alternate along the line: the branch is predicted)."""
         hb = ti.static((w.n - 1) // 2)
-        return banded.coded_row(f, self.mrow[i], w, g, x, two, ti.static(self.patterns.get(hb, ())))
+        return banded.coded_row(f, self.mrow[i], w, g, x, two,
+                                ti.static(self.patterns.get(hb, ())), group)
 
     @ti.func
     def _predict(self, lane: ti.i32, j: ti.i32, c_v: ti.f64, c_a: ti.f64) -> ti.math.vec2:
@@ -46,7 +47,7 @@ class Sweeps:
         """Base right-hand side r = alpha g - (1 + alpha)(K v~ + C vd~ - f_ext) of row i."""
         alpha = self.prm[Setting.ALPHA]
         r = alpha * self.g[lane, i] - (1.0 + alpha) * self._products(
-            i, self.kfull, wv, self.cfull, wd, True)
+            i, self.kfull, wv, self.cfull, wd, True, PRODUCT_KC)
         if ti.static(self.nl > 0):  # point loads (a line without them reads no load vector)
             r += self.fx[lane, i]
         return r
@@ -283,7 +284,7 @@ class Sweeps:
             vmax = ti.max(vmax, even * ti.abs(vi))
             vdmax = ti.max(vdmax, even * ti.abs(vdi))
             self.g[lane, i] = (alpha * self.g[lane, i]
-                               - self._products(i, self.mfull, wa, self.mfull, wa, False)
+                               - self._products(i, self.mfull, wa, self.mfull, wa, False, PRODUCT_M)
                                ) / (1.0 + alpha)
         acc[0] = vmax
         acc[1] = vdmax
