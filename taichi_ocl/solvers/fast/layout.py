@@ -148,6 +148,7 @@ class Fields:
         # per lane: active sections and their largest motion in the last step
         self.active = livec(self.nsec)
         self.sec_vmax, self.sec_vdmax = lvec(2 * self.nsec), lvec(2 * self.nsec)  # per half
+        self.watch = livec(self.nsec)  # 1: the step's update measures it (``_prologue``)
         self.frozen_at = livec(self.nsec)  # step of the last freeze, -1: never frozen
         # an entering section is stepped on its rows [start, front) only, ahead of which it is
         # at rest (0: every row); fresh = at rest since the state was loaded

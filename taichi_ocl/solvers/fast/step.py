@@ -33,6 +33,12 @@ class Stepping:
                 if self.fresh[lane, s] == 1:  # at rest: stepped up to a front ahead of the heads
                     self.fresh[lane, s] = 0
                     self.front[lane, s] = self._row0(s) + 1
+            # the update measures a section's motion only where the epilogue may freeze it
+            # (no pantograph near it at the step's end; the same test as the epilogue's)
+            self.watch[lane, s] = 0
+            if self.active[lane, s] == 1 and self.iprm[Switch.SCHEDULE] == 1 \
+                    and self.sec_always[s] == 0 and self._near(lane, s, t1) == 0:
+                self.watch[lane, s] = 1
         # an entering section's front stays a margin ahead of every head on it
         for ch in range(self.np_ * NCH):
             s = self.csec[lane, ch]

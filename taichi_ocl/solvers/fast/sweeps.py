@@ -238,25 +238,30 @@ class Sweeps:
                      track: ti.i32) -> ti.i32:
         """Padded rows [a, b) of section s: a, v, vd and the history term
         g = (alpha g - M a) / (1 + alpha) (``_update_run``, run by run in a stitched band).
-        The largest displacement and velocity go to ``sec_vmax[slot]`` for the freeze test.
+        The largest displacement and velocity go to ``sec_vmax[slot]`` for the freeze test if
+        the section is watched this step (``watch``, set by the prologue; infinite otherwise).
         Returns the last row whose a, v or vd exceeds FRONT_TOL if ``track`` (else a - 1)."""
         acc = ti.math.vec3(0.0, 0.0, ti.cast(a - 1, ti.f64))  # vmax, vdmax, last
+        watch = self.watch[lane, s]
         if ti.static(self.stitched):
             for q in range(self.sec_runs[s][0], self.sec_runs[s][1]):
                 lo, hi = ti.max(self.runs[q][0], a), ti.min(self.runs[q][1], b)
                 if lo < hi:
                     if self.runs[q][2] == 1:
-                        self._update_run(lane, lo, hi, track, acc, self.hb)
+                        self._update_run(lane, lo, hi, track, watch, acc, self.hb)
                     else:
-                        self._update_run(lane, lo, hi, track, acc, banded.HB)
+                        self._update_run(lane, lo, hi, track, watch, acc, banded.HB)
         else:
-            self._update_run(lane, a, b, track, acc, self.hb)
+            self._update_run(lane, a, b, track, watch, acc, self.hb)
+        if watch == 0:  # (the epilogue reads them only for watched sections)
+            acc[0] = ti.math.inf
+            acc[1] = ti.math.inf
         self.sec_vmax[lane, slot] = acc[0]
         self.sec_vdmax[lane, slot] = acc[1]
         return ti.cast(acc[2], ti.i32)
 
     @ti.func
-    def _update_run(self, lane: ti.i32, lo: ti.i32, hi: ti.i32, track: ti.i32,
+    def _update_run(self, lane: ti.i32, lo: ti.i32, hi: ti.i32, track: ti.i32, watch: ti.i32,
                     acc: ti.template(), hb: ti.template()):
         """Padded rows [lo, hi) of the update, with the accelerations of rows i-hb..i+hb in a
         register window (the solution x is final everywhere, so the window may reach into the
@@ -278,11 +283,12 @@ class Sweeps:
             self.vd[lane, i] = vdi
             if track == 1 and ti.max(ti.abs(ai), ti.abs(vi), ti.abs(vdi)) > FRONT_TOL:
                 last = i
-            even = 1.0 - ((i - self.pad) & 1)  # displacement DOFs (the others are rotations)
-            if ti.static(self.stitched):
-                even = self.dispw[i]
-            vmax = ti.max(vmax, even * ti.abs(vi))
-            vdmax = ti.max(vdmax, even * ti.abs(vdi))
+            if watch == 1:  # a section that may freeze at the end of this step
+                even = 1.0 - ((i - self.pad) & 1)  # displacement DOFs (the others: rotations)
+                if ti.static(self.stitched):
+                    even = self.dispw[i]
+                vmax = ti.max(vmax, even * ti.abs(vi))
+                vdmax = ti.max(vdmax, even * ti.abs(vdi))
             self.g[lane, i] = (alpha * self.g[lane, i]
                                - self._products(i, self.mfull, wa, self.mfull, wa, False, PRODUCT_M)
                                ) / (1.0 + alpha)
