@@ -20,8 +20,9 @@ With ``--compare REV`` the same situations are measured with the code of a git r
 temporary worktree), alternating, so both are measured in the same minutes.
 
 Also: the whole process of ``taichi-ocl run`` (Python start, imports, set-up, compilation from
-the offline cache, stepping, statistics, file) idle, ``--whole N`` times each, and once with an
-empty offline cache (every kernel compiled, as the first run after installing).
+the offline cache, stepping, statistics, file) idle, ``--whole N`` times each (the versions
+alternating), and once with an empty offline cache (every kernel compiled, as the first run
+after installing).
 
     python benchmarks/bench_load.py [--compare d6209fb] [--repeats 3] [--whole 3]
 
@@ -198,9 +199,14 @@ def main() -> None:
                     rows[label].setdefault(name, []).extend(runs)
                     print(f"round {rnd} {name:12s} {label:12s} "
                           + ", ".join(f"{r['rate']:5.1f}x" for r in runs), flush=True)
-        for label, code in codes.items():
-            whole = whole_process(code, args.whole, tmp)
-            cold = whole_process(code, 1, tmp, cold=True) if args.whole else []
+        wholes = {label: [] for label in codes}  # alternating, so the versions share minutes
+        for _ in range(args.whole):
+            for label, code in codes.items():
+                wholes[label] += whole_process(code, 1, tmp)
+        colds = {label: whole_process(code, 1, tmp, cold=True) if args.whole else []
+                 for label, code in codes.items()}
+        for label in codes:
+            whole, cold = wholes[label], colds[label]
             lone = statistics.median(r["rate"] for r in rows[label].get("idle-1thread", [{}])
                                      if "rate" in r) if "idle-1thread" in rows[label] else None
             # the lone one-thread rate of each round: the reference of that round's runs
