@@ -324,6 +324,40 @@ def sweep(diag: ti.template(), off: ti.template(), y: ti.template(), lane: ti.i3
 
 
 @ti.func
+def sweep_pair(g: ti.template(), h: ti.template(), rf: ti.template(), rb: ti.template(),
+               y: ti.template(), lane: ti.i32, top: ti.i32, n_top: ti.i32, bottom: ti.i32,
+               n_bottom: ti.i32, shift: ti.i32, hb: ti.template(), w: ti.template(),
+               bounded: ti.template()):
+    """The backward sweeps of a block's two halves, interleaved row by row: ``L_A^-T`` on
+    ``n_top`` rows from padded row ``top`` down (``backward``) and the bottom-up factor's
+    ``L_C^-T`` on ``n_bottom`` rows from ``bottom`` up (``backward_up``). Once the interface is
+    solved the two are independent, so on one thread each row's wait for the row before it (a
+    multiply and a subtraction) overlaps with the other half's row; the rows and their
+    arithmetic are those of the two sweeps one after the other, so the results are the same bit
+    for bit."""
+    rt = ti.Vector([y[lane, top + k + 1] for k in ti.static(range(hb))], dt=ti.f64)
+    rb_ = ti.Vector([y[lane, bottom - k - 1] for k in ti.static(range(hb))], dt=ti.f64)
+    both = ti.min(n_top, n_bottom)
+    for r in range(both):
+        i, mi = top - r, top - r + shift
+        j, mj = bottom + r, bottom + r + shift
+        if ti.static(bounded):
+            i, mi, j, mj = row(i), row(mi), row(j), row(mj)
+        y[lane, i] = sweep_row(g, h, mi, y[lane, i], rt, w)
+        y[lane, j] = sweep_row(rf, rb, mj, y[lane, j], rb_, w)
+    for r in range(both, n_top):
+        i, mi = top - r, top - r + shift
+        if ti.static(bounded):
+            i, mi = row(i), row(mi)
+        y[lane, i] = sweep_row(g, h, mi, y[lane, i], rt, w)
+    for r in range(both, n_bottom):
+        j, mj = bottom + r, bottom + r + shift
+        if ti.static(bounded):
+            j, mj = row(j), row(mj)
+        y[lane, j] = sweep_row(rf, rb, mj, y[lane, j], rb_, w)
+
+
+@ti.func
 def forward(g: ti.template(), y: ti.template(), lane: ti.i32, i0: ti.i32, i1: ti.i32,
             shift: ti.i32, hb: ti.template(), bounded: ti.template()):
     """Forward substitution ``y[lane] <- L^-1 y[lane]`` over padded rows [i0, i1)."""

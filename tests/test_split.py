@@ -106,7 +106,8 @@ def test_an_entering_section_moves_the_other_sections_cut(taichi):
 def test_split_step_equals_one_thread(taichi):
     """Two pantographs through an overlap (two sections stepped, both wires in contact): the
     halves swept on two threads give the one-thread results bit for bit (both run the same
-    compiled passes), so a run's results do not depend on the threads it had."""
+    compiled passes; one thread interleaves the halves' backward passes row by row,
+    ``banded.sweep_pair``), so a run's results do not depend on the threads it had."""
     assert runtime.threads() >= 2  # the session fixture asks for two
     one, two = _handover(1), _handover(2)
     assert one.extras["threads"] == 1 and two.extras["threads"] == 2

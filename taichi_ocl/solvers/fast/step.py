@@ -127,15 +127,22 @@ class Stepping:
     @ti.func
     def _halves(self, lane: ti.i32, me: ti.i32, split: ti.i32, phase: ti.template()):
         """Phase 0 (forward), 1 (backward) or 2 (update) of this thread's half, or of both halves
-        in turn when the step is not split."""
-        for half in range(2):
-            if split == 0 or half == me:
-                if ti.static(phase == 0):
-                    self._forward_half(lane, half)
-                if ti.static(phase == 1):
-                    self._backward_half(lane, half)
-                if ti.static(phase == 2):
-                    self._update_half(lane, half)
+        in turn when the step is not split (the backward passes of the halves interleaved,
+        ``_backward_both``, unless the band is stitched)."""
+        if ti.static(phase == 1 and not self.stitched):
+            if split == 0:
+                self._backward_both(lane)
+            else:
+                self._backward_half(lane, me)
+        else:
+            for half in range(2):
+                if split == 0 or half == me:
+                    if ti.static(phase == 0):
+                        self._forward_half(lane, half)
+                    if ti.static(phase == 1):
+                        self._backward_half(lane, half)
+                    if ti.static(phase == 2):
+                        self._update_half(lane, half)
 
     @ti.func
     def _run(self, lane: ti.i32, me: ti.i32, split: ti.i32, k0: ti.i32, n_steps: ti.i32,

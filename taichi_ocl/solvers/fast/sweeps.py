@@ -333,6 +333,22 @@ class Sweeps:
                     self._backward_bottom(lane, s, m + self.hb, self._row1(s))
 
     @ti.func
+    def _backward_both(self, lane: ti.i32):
+        """The backward passes of both halves of every stepped section on one thread, a
+        section's two halves interleaved row by row (``banded.sweep_pair``: the same results as
+        ``_backward_half`` of each half in turn; a stitched band sweeps its runs in turn)."""
+        for s in range(self.nsec):
+            if self.active[lane, s] == 1:
+                a, m, f = self._row0(s), self._mid(lane, s), self.front[lane, s]
+                if f > 0:  # entering: its rows up to the front, from there (x is zero after it)
+                    self._backward_top(lane, s, a, f)
+                else:
+                    c0, b = m + self.hb, self._row1(s)
+                    banded.sweep_pair(self.fwd, self.bwd, self.rf, self.rb, self.x, lane, m - 1,
+                                      m - a, c0, b - c0, self._shift(s), self.hb, self.hb + 1,
+                                      self.bounded)
+
+    @ti.func
     def _backward_top(self, lane: ti.i32, s: ti.i32, a: ti.i32, m: ti.i32):
         """``L^-T`` on padded rows [a, m) of section s, last first (run by run in a stitched
         band: each run's sweep starts from the rows after it, final already)."""
