@@ -126,21 +126,26 @@ def situation(name: str, code: Path, repeats: int, tmp: Path, case: str = CASE) 
         procs = [start_run(code, {}, repeats, case) for _ in range(2)]
         return [result(p) for p in procs]
     if name == "sweep":
-        out = tmp / f"sweep-{time.monotonic_ns()}"  # a fresh directory: nothing to skip
-        out.mkdir()
-        sweep = subprocess.Popen(
-            [sys.executable, "-c", "from taichi_ocl.cli import main; import sys; "
-             "sys.exit(main(sys.argv[1:]))", "sweep",
-             str(ROOT / "taichi_ocl/configs/sweep_en50318_speed.toml"), "--workers", "2"],
-            env=child_env(code), cwd=out, stdout=subprocess.DEVNULL,
-            stderr=subprocess.DEVNULL)
+        sweep = start_sweep(code, tmp)
         try:
-            time.sleep(6.0)  # the cluster is up and its workers compile and step
+            time.sleep(6.0)  # the cluster is up and its workers load their kernels and step
             return [result(start_run(code, {}, repeats, case))]
         finally:
             sweep.kill()
             sweep.wait()
     raise ValueError(name)
+
+
+def start_sweep(code: Path, tmp: Path) -> subprocess.Popen:
+    """``taichi-ocl sweep`` of the bundled 24-point speed sweep on 2 workers, in a fresh folder
+    (nothing to skip)."""
+    out = tmp / f"sweep-{time.monotonic_ns()}"
+    out.mkdir()
+    return subprocess.Popen(
+        [sys.executable, "-c", "from taichi_ocl.cli import main; import sys; "
+         "sys.exit(main(sys.argv[1:]))", "sweep",
+         str(ROOT / "taichi_ocl/configs/sweep_en50318_speed.toml"), "--workers", "2"],
+        env=child_env(code), cwd=out, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
 
 
 BUSY_PROCESSES = {"idle": 1, "idle-1thread": 1, "busy": 2, "pair": 2, "sweep": 3}
@@ -188,6 +193,11 @@ def main() -> None:
     try:
         for code in codes.values():  # compile into the offline cache first
             whole_process(code, 1, tmp)
+            if "sweep" in args.situations.split(","):  # and the sweep workers' 12-lane kernel
+                # (else a changed kernel compiles beside the first measured run: measured 0.48
+                # of the lone one-thread run where the next round, cached, gave 0.86)
+                if start_sweep(code, tmp).wait() != 0:
+                    raise RuntimeError("the sweep failed")
         rows: dict = {label: {} for label in codes}
         for rnd in range(args.rounds):
             for name in args.situations.split(","):
