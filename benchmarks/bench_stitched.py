@@ -60,6 +60,7 @@ def side_by_side(threads: int, block: int = 1500, rounds: int = 6) -> dict:
     from taichi_ocl.config import BUNDLED, load_case
     from taichi_ocl.model import build_model
     from taichi_ocl.solvers.fast import make_solver
+    from taichi_ocl.system import initial_state
     from taichi_ocl.variants import with_values
 
     runtime.init(threads=2)
@@ -75,8 +76,9 @@ def side_by_side(threads: int, block: int = 1500, rounds: int = 6) -> dict:
     us: dict[str, list[float]] = {label: [] for label in CASES}
     for _ in range(rounds):
         for label, (s, m) in solvers.items():
-            if s.step_index + block > m.n_steps:
+            if s.step_index + block > m.n_steps:  # from the start again
                 s.bind(m)
+                s.load_state(initial_state(m))
                 s.advance(300)
             t0 = time.perf_counter()
             s.advance(block)
