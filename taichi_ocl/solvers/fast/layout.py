@@ -15,6 +15,7 @@ ACTIVATION_MARGIN = 1.0  #: m; a pantograph this close to a section counts as on
 REACH_MARGIN = 0.1  #: m; a section is stepped from when a head on it is this close to its wire
 WINDOW_TOL = 1e-18  #: relative size below which a column entry is dropped
 CPU_BLOCK = 512  #: iterations per task of a parallel loop on Taichi 1.7's CPU backend (measured)
+SIGNAL_STRIDE = 32  #: entries of ``bar`` between the two threads' words (cache lines of their own)
 CUT_STEP = banded.CUTS[1] - banded.CUTS[0]  #: the cuts are evenly spaced from the middle
 CONTACT_STIFFNESS = 0  #: the per-lane float setting (``lprm[lane, 0]``)
 FRONT_TOL = 1e-15  #: m, m/s, m/s^2; motion below this counts as rest when an entering section's
@@ -193,7 +194,8 @@ class Fields:
         #            section-steps done, the launch ended early: two threads gave up]
         self.status = livec(STATUS_COLUMNS)
         self.go = ivec(lanes)  # thread 0's word to thread 1: step (1), not (0), give up (2)
-        self.bar = ivec(2)  # a split step's barrier counter; 1 once a barrier spun too long
+        self.bar = ivec(3 * SIGNAL_STRIDE)  # the give-up flag (1: a wait spun too long) and the
+        # words of the two threads of a split step, on cache lines of their own (``step``)
         # shared settings (indexed by kinds.Setting and kinds.Switch), per lane ones (the
         # contact stiffness; kinds.LaneSetting)
         self.prm = vec(len(Setting))

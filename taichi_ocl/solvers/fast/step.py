@@ -1,6 +1,6 @@
 """The step as a recipe of named sub-steps inside one kernel launch (prologue, forward halves,
-interfaces, backward halves, constraints, update, epilogue), the barriers of the two-thread
-step, and the launches."""
+interfaces, backward halves, constraints, update, epilogue), the words the two threads of a
+split step send each other, and the launches."""
 
 import time
 
@@ -8,15 +8,16 @@ import numpy as np
 import taichi as ti
 
 from ...kinds import LaneSetting, Setting, Status, StepError, Switch
-from .layout import CPU_BLOCK, NCH
+from .layout import CPU_BLOCK, NCH, SIGNAL_STRIDE
 
-SYNCS_PER_STEP = 6  #: barriers in a step of a split lane (``_run``)
+WORDS_PER_STEP = 3  #: words each thread of a split step sends the other per step (``_run``)
+GIVE_UP = 1  #: entry of ``bar`` set once a wait spun too long
 
 
 class Stepping:
     """Part of ``TaichiSolver`` (``solver``): the step as a recipe of named sub-steps inside one
     kernel launch (prologue, forward halves, interfaces, backward halves, constraints, update,
-    epilogue), the barriers of the two-thread step, and the launches."""
+    epilogue), the words the two threads of a split step send each other, and the launches."""
 
     @ti.func
     def _prologue(self, lane: ti.i32):
@@ -107,21 +108,32 @@ class Stepping:
         self.status[lane, Status.STEP] = step + 1
 
     @ti.func
-    def _sync(self, split: ti.i32, count: ti.i32, spin_yield: ti.i32) -> ti.i32:
-        """Barrier of the two threads of a split step (a spin on an atomic counter; Taichi has no
-        barrier in CPU kernels). Returns the barriers passed. No-op when not split. A wait of
-        more than ``spin_yield`` polls (SPIN_YIELD) means the partner thread lost its core to
-        another process: the flag makes thread 0 end the launch at the next step (``threads``)."""
-        out = count
+    def _signal(self, split: ti.i32, me: ti.i32, sent: ti.i32) -> ti.i32:
+        """Thread ``me``'s word to the other thread of a split step: "my part up to here is
+        done" (its counter, on a cache line of its own, one up; a sequentially consistent
+        atomic, so everything the thread wrote before is visible to the other once it sees the
+        word). Returns the words sent. No-op when not split."""
+        out = sent
         if split == 1:
-            ti.atomic_add(self.bar[0], 1)
-            target = 2 * (count + 1)
+            ti.atomic_add(self.bar[SIGNAL_STRIDE * (1 + me)], 1)
+            out = sent + 1
+        return out
+
+    @ti.func
+    def _wait(self, split: ti.i32, me: ti.i32, seen: ti.i32, spin_yield: ti.i32) -> ti.i32:
+        """Wait for the other thread's next word (``_signal``; a spin on its counter: Taichi has
+        no barrier in CPU kernels). Returns the words seen. No-op when not split. A wait of
+        more than ``spin_yield`` polls (SPIN_YIELD) means the other thread lost its core to
+        another process: the flag makes thread 0 end the launch at the next step (``threads``)."""
+        out = seen
+        if split == 1:
+            target = seen + 1
             polls = 0
-            while ti.atomic_add(self.bar[0], 0) < target:
+            while ti.atomic_add(self.bar[SIGNAL_STRIDE * (2 - me)], 0) < target:
                 polls += 1
-                if polls == spin_yield and count >= SYNCS_PER_STEP:  # (the first step: the
-                    self.bar[1] = 1  # partner thread's wake-up, 10-20 ms after a pause)
-            out = count + 1
+                if polls == spin_yield and seen >= WORDS_PER_STEP:  # (the first step: the
+                    self.bar[GIVE_UP] = 1  # other thread's wake-up, 10-20 ms after a pause)
+            out = target
         return out
 
     @ti.func
@@ -148,14 +160,19 @@ class Stepping:
     def _run(self, lane: ti.i32, me: ti.i32, split: ti.i32, k0: ti.i32, n_steps: ti.i32,
              spin_yield: ti.i32):
         """Steps k0 .. n_steps - 1 of the launch's buffer, of one lane, by thread ``me`` of 1
-        (split = 0) or 2 (split = 1); two threads stop early, at a step boundary, once a barrier
+        (split = 0) or 2 (split = 1); two threads stop early, at a step boundary, once a wait
         spun too long (status column 6 says so).
 
         Split: each thread sweeps its half of every stepped section (the twisted factor); thread
-        0 alone does the serial parts (loads, interfaces, the constraints, freezes, output)
-        between barriers. Unsplit, thread 0 does both halves in turn: same arithmetic, so the
-        results do not depend on the number of threads."""
-        nb = 0
+        0 alone does the serial parts (loads, interfaces, the constraints, freezes, output).
+        Each thread waits only for the word (``_signal``) that the data it reads next are
+        ready, three a step each way, and never for the other to reach a point: the second
+        thread computes the contact columns as soon as its forward passes are done, beside the
+        first one's forward passes, interfaces and backward passes (every wait of a step was
+        a two-way barrier before: measured, 0.75 us each on this host, see docs/performance.md).
+        Unsplit, thread 0 does both halves in turn: same arithmetic, so the results do not
+        depend on the number of threads."""
+        sent, seen = 0, 0  # words sent to and seen from the other thread (``_signal``)
         it = 0
         if me == 0:
             self.status[lane, Status.GAVE_UP] = 0
@@ -167,37 +184,46 @@ class Stepping:
                 if self.status[lane, Status.ERROR] == StepError.NONE \
                         and self.status[lane, Status.STEP] < self.liprm[lane, LaneSetting.N_STEPS]:
                     go = 1
-                    if split == 1 and self.bar[1] == 1:
+                    if split == 1 and self.bar[GIVE_UP] == 1:
                         go = 2
                         self.status[lane, Status.GAVE_UP] = 1
                     else:
                         self._prologue(lane)
                 self.go[lane] = go
-            nb = self._sync(split, nb, spin_yield)
+                sent = self._signal(split, me, sent)  # 1: the step's sections, cuts, loads
+            else:
+                seen = self._wait(split, me, seen, spin_yield)
             if self.go[lane] == 2:
                 break
             if self.go[lane] == 1:
                 self._halves(lane, me, split, 0)
-                nb = self._sync(split, nb, spin_yield)
                 if me == 0:
+                    seen = self._wait(split, me, seen, spin_yield)  # 2: the bottom halves
                     self._middle(lane)
-                if me == split:  # the second thread, or the only one
-                    self._contact_columns(lane)
-                nb = self._sync(split, nb, spin_yield)
+                    sent = self._signal(split, me, sent)  # 3: the interfaces
+                if me == split:  # the second thread (after its word 2), or the only one
+                    sent = self._signal(split, me, sent)
+                    self._contact_columns(lane)  # beside the interfaces and the top halves
+                    seen = self._wait(split, me, seen, spin_yield)
                 self._halves(lane, me, split, 1)
-                nb = self._sync(split, nb, spin_yield)
                 if me == 0:
+                    seen = self._wait(split, me, seen, spin_yield)  # 4: bottom halves, columns
                     it = self._constraints(lane)
-                nb = self._sync(split, nb, spin_yield)
+                    sent = self._signal(split, me, sent)  # 5: the corrected solution
+                else:
+                    sent = self._signal(split, me, sent)
+                    seen = self._wait(split, me, seen, spin_yield)
                 self._halves(lane, me, split, 2)
-                nb = self._sync(split, nb, spin_yield)
                 if me == 0:
+                    seen = self._wait(split, me, seen, spin_yield)  # 6: the bottom halves
                     self._epilogue(lane)
                     for p in range(self.np_):
                         self.fc_steps[lane, k, p] = self._step_force(lane, p)
                     if self.status[lane, Status.STEP] % self.liprm[lane, LaneSetting.SAMPLE_EVERY] == 0:
                         self._record(lane, self.status[lane, Status.SAMPLES], it)
                         self.status[lane, Status.SAMPLES] += 1
+                else:
+                    sent = self._signal(split, me, sent)
 
     @ti.kernel
     def _advance(self, k0: ti.i32, n_steps: ti.i32, split: ti.i32, spin_yield: ti.i32):
