@@ -358,6 +358,24 @@ def sweep_pair(g: ti.template(), h: ti.template(), rf: ti.template(), rb: ti.tem
 
 
 @ti.func
+def sweep_pair_run(g: ti.template(), h: ti.template(), rf: ti.template(), rb: ti.template(),
+                   y: ti.template(), lane: ti.i32, top: ti.i32, bottom: ti.i32, count: ti.i32,
+                   shift_top: ti.i32, shift_bottom: ti.i32, hb_top: ti.template(),
+                   hb_bottom: ti.template()):
+    """``sweep_pair`` for ``count`` rows of each half in runs of a stitched band: the top
+    half's from padded row ``top`` down in a run of half-bandwidth ``hb_top``, the bottom
+    half's from ``bottom`` up in one of ``hb_bottom`` (storage rows hb + 1 wide, rows through
+    ``row``), each from the values already in the rows before it, as ``sweep`` starts a run."""
+    rt = ti.Vector([y[lane, top + k + 1] for k in ti.static(range(hb_top))], dt=ti.f64)
+    rb_ = ti.Vector([y[lane, bottom - k - 1] for k in ti.static(range(hb_bottom))], dt=ti.f64)
+    for r in range(count):
+        i, mi = row(top - r), row(top - r + shift_top)
+        j, mj = row(bottom + r), row(bottom + r + shift_bottom)
+        y[lane, i] = sweep_row(g, h, mi, y[lane, i], rt, hb_top + 1)
+        y[lane, j] = sweep_row(rf, rb, mj, y[lane, j], rb_, hb_bottom + 1)
+
+
+@ti.func
 def forward(g: ti.template(), y: ti.template(), lane: ti.i32, i0: ti.i32, i1: ti.i32,
             shift: ti.i32, hb: ti.template(), bounded: ti.template()):
     """Forward substitution ``y[lane] <- L^-1 y[lane]`` over padded rows [i0, i1)."""

@@ -109,6 +109,25 @@ def test_the_fast_backend_equals_the_reference_through_slackening_stitch_dropper
         assert np.abs(a - b).max() <= 1e-9 * np.abs(b).max(), name
 
 
+def test_a_stitched_band_steps_the_same_on_one_thread_and_on_two(taichi):
+    """One thread sweeps the halves' backward passes interleaved, run by run of the stitched
+    band (``_backward_runs_both``), two threads each its half: the same results bit for bit,
+    through slackening stitch droppers."""
+    run = {"duration_s": 0.3, "train": {"speed_km_h": 200.0, "start_position_m": 88.0,
+                                        "pantographs": [{"model": "a", "static_force_N": 160.0}]},
+           "output": {"every_step": True, "all_droppers": True}}
+    line = dict(honam_line(5), stitch_wire=STITCH)
+    runs = [simulate(case(dict(run, solver={"backend": "taichi", "threads": t,
+                                            "adaptive_threads": False}), line, [DSA380]))
+            for t in (1, 2)]
+    one, two = runs
+    assert one.extras["threads"] == 1 and two.extras["steps_two_threads"] == two.model.n_steps
+    assert one.samples["dropper_slack"].any()
+    assert np.array_equal(two.step_contact_force, one.step_contact_force)
+    for name, values in one.samples.items():
+        assert np.array_equal(two.samples[name], values), name
+
+
 def test_the_band_order_puts_the_stitch_wire_between_the_stations():
     """Half-bandwidth 7 in the fields' order (5 without the stitch wire), from the stations'
     order of the DOFs (which would be a band as wide as the section)."""

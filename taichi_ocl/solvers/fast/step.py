@@ -140,8 +140,8 @@ class Stepping:
     def _halves(self, lane: ti.i32, me: ti.i32, split: ti.i32, phase: ti.template()):
         """Phase 0 (forward), 1 (backward) or 2 (update) of this thread's half, or of both halves
         in turn when the step is not split (the backward passes of the halves interleaved,
-        ``_backward_both``, unless the band is stitched)."""
-        if ti.static(phase == 1 and not self.stitched):
+        ``_backward_both``)."""
+        if ti.static(phase == 1):
             if split == 0:
                 self._backward_both(lane)
             else:

@@ -335,18 +335,58 @@ class Sweeps:
     @ti.func
     def _backward_both(self, lane: ti.i32):
         """The backward passes of both halves of every stepped section on one thread, a
-        section's two halves interleaved row by row (``banded.sweep_pair``: the same results as
-        ``_backward_half`` of each half in turn; a stitched band sweeps its runs in turn)."""
+        section's two halves interleaved row by row (``banded.sweep_pair``; in a stitched band
+        ``_backward_runs_both``): the same results as ``_backward_half`` of each half in turn."""
         for s in range(self.nsec):
             if self.active[lane, s] == 1:
                 a, m, f = self._row0(s), self._mid(lane, s), self.front[lane, s]
                 if f > 0:  # entering: its rows up to the front, from there (x is zero after it)
                     self._backward_top(lane, s, a, f)
+                elif ti.static(self.stitched):
+                    self._backward_runs_both(lane, s, a, m, m + self.hb, self._row1(s))
                 else:
                     c0, b = m + self.hb, self._row1(s)
                     banded.sweep_pair(self.fwd, self.bwd, self.rf, self.rb, self.x, lane, m - 1,
                                       m - a, c0, b - c0, self._shift(s), self.hb, self.hb + 1,
                                       self.bounded)
+
+    @ti.func
+    def _backward_runs_both(self, lane: ti.i32, s: ti.i32, a: ti.i32, m: ti.i32, c0: ti.i32,
+                            b: ti.i32):
+        """``_backward_both`` of a stitched band's section s: the top half's rows [a, m), last
+        first, and the bottom half's [c0, b), first first, interleaved row by row in segments
+        where each half stays in one run (``banded.sweep_pair_run``, a pair loop per kind of
+        the two runs), then the rest of the longer half run by run (``_sweep_runs``). The rows
+        and their arithmetic are those of ``_backward_top`` and ``_backward_bottom`` in turn."""
+        qt, qb = self.sec_runs[s][1] - 1, self.sec_runs[s][0]
+        it, ib = m - 1, c0  # the next row of each half
+        while it >= a and ib < b:
+            while self.runs[qt][0] > it:
+                qt -= 1
+            while self.runs[qb][1] <= ib:
+                qb += 1
+            count = ti.min(it - ti.max(self.runs[qt][0], a) + 1, ti.min(self.runs[qb][1], b) - ib)
+            st, sb = self.runs[qt][3], self.runs[qb][3]
+            if self.runs[qt][2] == 1:
+                if self.runs[qb][2] == 1:
+                    banded.sweep_pair_run(self.fwd, self.bwd, self.rf, self.rb, self.x, lane, it,
+                                          ib, count, st, sb, self.hb, self.hb)
+                else:
+                    banded.sweep_pair_run(self.fwd, self.bwd, self.rf, self.rb, self.x, lane, it,
+                                          ib, count, st, sb, self.hb, banded.HB)
+            else:
+                if self.runs[qb][2] == 1:
+                    banded.sweep_pair_run(self.fwd, self.bwd, self.rf, self.rb, self.x, lane, it,
+                                          ib, count, st, sb, banded.HB, self.hb)
+                else:
+                    banded.sweep_pair_run(self.fwd, self.bwd, self.rf, self.rb, self.x, lane, it,
+                                          ib, count, st, sb, banded.HB, banded.HB)
+            it -= count
+            ib += count
+        if it >= a:
+            self._sweep_runs(self.fwd, self.bwd, self.x, lane, s, a, it + 1, -1)
+        if ib < b:
+            self._sweep_runs(self.rf, self.rb, self.x, lane, s, ib, b, 1)
 
     @ti.func
     def _backward_top(self, lane: ti.i32, s: ti.i32, a: ti.i32, m: ti.i32):
