@@ -23,9 +23,9 @@ class ActiveSet:
             if row >= self.dlo[slot] and row < self.dhi[slot]:
                 val = self.dwin[slot, row - self.dlo[slot]]
         else:
-            ch = slot - self.nd
-            if row >= self.clo[lane, ch] and row < self.chi[lane, ch]:
-                val = self.cwin[lane, ch, row - self.clo[lane, ch]]
+            cs = self._column_slot(lane, slot - self.nd)
+            if row >= self.clo[lane, cs] and row < self.chi[lane, cs]:
+                val = self.cwin[lane, cs, row - self.clo[lane, cs]]
         return val
 
     @ti.func
@@ -267,15 +267,16 @@ class ActiveSet:
             if slot < self.nd:
                 s, hi = self.d_sec[slot], self.dhi[slot]
             else:
-                s, hi = self.csec[lane, slot - self.nd], self.chi[lane, slot - self.nd]
+                ch = slot - self.nd
+                s, hi = self.csec[lane, ch], self.chi[lane, self._column_slot(lane, ch)]
             if self.front[lane, s] > 0:
                 self.front[lane, s] = ti.max(self.front[lane, s], hi + self.pad + self.hb)
             if slot < self.nd:
                 for r in range(self.dlo[slot], self.dhi[slot]):
                     self.x[lane, r + self.pad] += self.mu[lane, j] * self.dwin[slot, r - self.dlo[slot]]
             else:
-                ch = slot - self.nd
-                for r in range(self.clo[lane, ch], self.chi[lane, ch]):
-                    self.x[lane, r + self.pad] += self.mu[lane, j] * self.cwin[lane, ch,
-                                                                          r - self.clo[lane, ch]]
+                cs = self._column_slot(lane, slot - self.nd)
+                for r in range(self.clo[lane, cs], self.chi[lane, cs]):
+                    self.x[lane, r + self.pad] += self.mu[lane, j] * self.cwin[lane, cs,
+                                                                          r - self.clo[lane, cs]]
         return it

@@ -29,19 +29,28 @@ class Channels:
     @ti.func
     def _xi(self, lane: ti.i32, ch: ti.i32, t: ti.f64) -> ti.math.vec2:
         """(element length, xi) of channel ch's contact point."""
-        x = self._x_of(lane, ch // NCH, t)
-        e = self.elem[lane, ch]
+        return self._xi_in(lane, ch // NCH, self.elem[lane, ch], t)
+
+    @ti.func
+    def _xi_in(self, lane: ti.i32, p: ti.i32, e: ti.i32, t: ti.f64) -> ti.math.vec2:
+        """(element length, xi) of pantograph p's contact point in element e."""
+        x = self._x_of(lane, p, t)
         h = self.xs[e + 1] - self.xs[e]
         return ti.math.vec2(h, (x - self.xs[e]) / h)
 
     @ti.func
     def _shape(self, lane: ti.i32, ch: ti.i32, t: ti.f64) -> ti.math.vec4:
         """Hermite N at channel ch's contact point, zero on fixed DOFs."""
-        hx = self._xi(lane, ch, t)
+        return self._shape_in(lane, ch // NCH, self.elem[lane, ch], t)
+
+    @ti.func
+    def _shape_in(self, lane: ti.i32, p: ti.i32, e: ti.i32, t: ti.f64) -> ti.math.vec4:
+        """Hermite N at pantograph p's contact point in element e, zero on fixed DOFs."""
+        hx = self._xi_in(lane, p, e, t)
         h, xi = hx[0], hx[1]
         nvec = ti.math.vec4(1.0 - 3.0 * xi**2 + 2.0 * xi**3, h * (xi - 2.0 * xi**2 + xi**3),
                             3.0 * xi**2 - 2.0 * xi**3, h * (-(xi**2) + xi**3))
-        dofs = self._elem_dofs(self.elem[lane, ch])
+        dofs = self._elem_dofs(e)
         for k in ti.static(range(4)):
             if self.fixed[dofs[k] + self.pad] == 1:
                 nvec[k] = 0.0
@@ -74,12 +83,16 @@ class Channels:
         return wire
 
     @ti.func
-    def _update_channels(self, lane: ti.i32, p: ti.i32, t: ti.f64):
-        """Sections under pantograph p at time t (channel c: the one with index % 2 == c)."""
+    def _channels_at(self, lane: ti.i32, p: ti.i32, t: ti.f64) -> ti.types.vector(1 + 2 * NCH, ti.i32):
+        """Where pantograph p is at time t, from its channels' state now (a pure function:
+        ``_update_channels`` stores it, ``_next_columns`` looks a step ahead with it): its first
+        section, then per channel c (the one with index % 2 == c) the section (-1: not on a
+        wire) and the element."""
         x = self._x_of(lane, p, t)
-        while self.first[lane, p] < self.nsec - 1 and x > self.sec_x[self.first[lane, p]][1]:
-            self.first[lane, p] += 1
         f = self.first[lane, p]
+        while f < self.nsec - 1 and x > self.sec_x[f][1]:
+            f += 1
+        out = ti.Vector([f] + [-1, 0] * NCH, dt=ti.i32)
         for c in ti.static(range(NCH)):
             ch = p * NCH + c
             s = f
@@ -89,22 +102,43 @@ class Channels:
             if s < self.nsec:
                 if x >= self.sec_x[s][0] and x <= self.sec_x[s][1]:
                     on = 1
+            e = self.elem[lane, ch]
             if on == 1:
                 if self.csec[lane, ch] != s:
-                    self.csec[lane, ch] = s
-                    self.elem[lane, ch] = self.sec_st[s][0]
+                    e = self.sec_st[s][0]
                 last = self.sec_st[s][1] - 2
-                while self.elem[lane, ch] < last and self.xs[self.elem[lane, ch] + 1] <= x:
-                    self.elem[lane, ch] += 1
-            else:
-                self.csec[lane, ch] = -1
+                while e < last and self.xs[e + 1] <= x:
+                    e += 1
+                out[1 + 2 * c] = s
+            out[2 + 2 * c] = e
+        return out
+
+    @ti.func
+    def _update_channels(self, lane: ti.i32, p: ti.i32, t: ti.f64):
+        """Sections under pantograph p at time t (channel c: the one with index % 2 == c)."""
+        at = self._channels_at(lane, p, t)
+        self.first[lane, p] = at[0]
+        for c in ti.static(range(NCH)):
+            ch = p * NCH + c
+            self.csec[lane, ch] = at[1 + 2 * c]
+            self.elem[lane, ch] = at[2 + 2 * c]
+            if at[1 + 2 * c] < 0:
                 self.contact[lane, ch] = 0
 
     @ti.func
-    def _contact_column(self, lane: ti.i32, ch: ti.i32, t1: ti.f64):
-        """z = D0^-1 N for channel ch on a window around the contact element."""
-        nv = self._shape(lane, ch, t1)
-        dofs = self._elem_dofs(self.elem[lane, ch])
+    def _column_slot(self, lane: ti.i32, ch: ti.i32) -> ti.i32:
+        """Where channel ch's contact column of this step is stored (``cwin``, ``clo``,
+        ``chi``): the columns of even and odd steps alternate, so that the next step's are
+        computed while this step's are in use (``_next_columns``)."""
+        return ch + ti.static(self.np_ * NCH) * (self.status[lane, Status.STEP] & 1)
+
+    @ti.func
+    def _contact_column(self, lane: ti.i32, p: ti.i32, s: ti.i32, e: ti.i32, t1: ti.f64,
+                        slot: ti.i32):
+        """z = D0^-1 N for pantograph p's contact point at t1 in element e of section s, on a
+        window around the element, stored in column ``slot``."""
+        nv = self._shape_in(lane, p, e, t1)
+        dofs = self._elem_dofs(e)
         r0 = dofs[0]
         lo = ti.max(0, ti.min(r0 - self.half_width, self.n - self.wlen))
         hi = lo + self.wlen
@@ -114,7 +148,6 @@ class Channels:
         for k in ti.static(range(4)):
             self.wy[lane, dofs[k] + self.pad] = nv[k]
         # D0 is block diagonal: outside the section the column is exactly zero
-        s = self.csec[lane, ch]
         g0, g1 = ti.max(lo + self.pad, self._row0(s)), ti.min(hi + self.pad, self._row1(s))
         sh = self._shift(s)
         if ti.static(self.stitched):
@@ -124,25 +157,48 @@ class Channels:
             banded.forward(self.fwd, self.wy, lane, r0 + self.pad, g1, sh, self.hb, self.bounded)
             banded.backward(self.fwd, self.bwd, self.wy, lane, g0, g1, sh, self.hb, self.bounded)
         for i in range(lo, hi):
-            self.cwin[lane, ch, i - lo] = self.wy[lane, i + self.pad]
-        self.clo[lane, ch] = lo
-        self.chi[lane, ch] = hi
+            self.cwin[lane, slot, i - lo] = self.wy[lane, i + self.pad]
+        self.clo[lane, slot] = lo
+        self.chi[lane, slot] = hi
 
     @ti.func
     def _contact_columns(self, lane: ti.i32):
-        """The contact column of every pantograph channel on a wire this step (they depend on
-        the positions only, so the second thread computes them while the first solves the
-        interfaces)."""
-        t1 = (self.status[lane, Status.STEP] + 1) * self.prm[Setting.DT]
+        """The contact column of every pantograph channel on a wire this step, unless they were
+        computed a step ahead (``_next_columns``; they depend on the positions only, so the
+        second thread computes them beside the first one's passes)."""
+        step = self.status[lane, Status.STEP]
+        if self.cstep[lane, step & 1] != step:
+            t1 = (step + 1) * self.prm[Setting.DT]
+            for p in range(self.np_):
+                for c in ti.static(range(NCH)):
+                    ch = p * NCH + c
+                    if self.csec[lane, ch] >= 0 and self.lprm[lane, CONTACT_STIFFNESS] > 0.0:
+                        self._contact_column(lane, p, self.csec[lane, ch], self.elem[lane, ch],
+                                             t1, self._column_slot(lane, ch))
+            self.cstep[lane, step & 1] = step
+
+    @ti.func
+    def _next_columns(self, lane: ti.i32):
+        """The next step's contact columns, at the channels the next prologue will find
+        (``_channels_at``), into the other slots: the second thread computes them while the
+        first one solves this step's constraints (the same columns, bit for bit, as computed
+        in their own step)."""
+        step = self.status[lane, Status.STEP] + 1
+        t1 = (step + 1) * self.prm[Setting.DT]
         for p in range(self.np_):
+            at = self._channels_at(lane, p, t1)
             for c in ti.static(range(NCH)):
-                if self.csec[lane, p * NCH + c] >= 0 and self.lprm[lane, CONTACT_STIFFNESS] > 0.0:
-                    self._contact_column(lane, p * NCH + c, t1)
+                if at[1 + 2 * c] >= 0 and self.lprm[lane, CONTACT_STIFFNESS] > 0.0:
+                    slot = p * NCH + c + ti.static(self.np_ * NCH) * (step & 1)
+                    self._contact_column(lane, p, at[1 + 2 * c], at[2 + 2 * c], t1, slot)
+        self.cstep[lane, step & 1] = step
 
     @ti.kernel
     def _locate_kernel(self):
         for lane in range(self.lanes):
             t = self.status[lane, Status.STEP] * self.prm[Setting.DT]
+            self.cstep[lane, 0] = -1  # no contact column stored is of this state's steps
+            self.cstep[lane, 1] = -1
             for p in range(self.np_):
                 self.first[lane, p] = 0
                 for c in ti.static(range(NCH)):

@@ -170,8 +170,11 @@ class Fields:
         self.dlo, self.dhi = ivec(nd), ivec(nd)
         # per lane: pantographs; per pantograph channel: section, element, contact, column
         p1 = max(npn, 1)
-        self.cwin = ti.field(f64, shape=(nl_, p1 * NCH, self.wlen))
-        self.clo, self.chi = livec(p1 * NCH), livec(p1 * NCH)
+        # contact columns of even steps, then of odd ones (``channels._column_slot``), and the
+        # step whose columns each set holds (-1: none)
+        self.cwin = ti.field(f64, shape=(nl_, 2 * p1 * NCH, self.wlen))
+        self.clo, self.chi = livec(2 * p1 * NCH), livec(2 * p1 * NCH)
+        self.cstep = livec(2)
         self.pm, self.pk, self.pc = (ti.Matrix.field(3, 3, f64, shape=(nl_, p1)) for _ in range(3))
         self.pload = ti.Vector.field(3, f64, shape=(nl_, p1))
         self.q, self.qd, self.qa, self.qg, self.qt, self.qdt, self.ap = (

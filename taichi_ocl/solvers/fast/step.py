@@ -203,15 +203,18 @@ class Stepping:
                     sent = self._signal(split, me, sent)  # 3: the interfaces
                 if me == split:  # the second thread (after its word 2), or the only one
                     sent = self._signal(split, me, sent)
-                    self._contact_columns(lane)  # beside the interfaces and the top halves
+                    self._contact_columns(lane)  # (if not computed a step ahead)
                     seen = self._wait(split, me, seen, spin_yield)
                 self._halves(lane, me, split, 1)
                 if me == 0:
                     seen = self._wait(split, me, seen, spin_yield)  # 4: bottom halves, columns
+                    if split == 0:
+                        self._next_columns(lane)
                     it = self._constraints(lane)
                     sent = self._signal(split, me, sent)  # 5: the corrected solution
                 else:
                     sent = self._signal(split, me, sent)
+                    self._next_columns(lane)  # beside the constraints
                     seen = self._wait(split, me, seen, spin_yield)
                 self._halves(lane, me, split, 2)
                 if me == 0:
