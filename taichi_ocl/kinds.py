@@ -49,7 +49,7 @@ class Status(IntEnum):
     MAX_ITERATIONS = 3  #: most active-set iterations one step took
     SAMPLES = 4  #: samples in the output buffer of this launch
     SECTION_STEPS = 5  #: section-steps done (an entering section counts as one)
-    GAVE_UP = 6  #: 1: two threads ended the launch early (a barrier spun too long)
+    GAVE_UP = 6  #: 1: two threads ended the launch early (a wait spun too long)
 
 
 STATUS_COLUMNS = len(Status)

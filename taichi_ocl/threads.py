@@ -1,12 +1,13 @@
 """How many threads one lane's step runs on: chosen launch by launch, from measured times.
 
-The two-thread step (the halves of every stepped section swept at once) waits at spin
-barriers. On an idle machine that is 1.5-2x faster than one thread; when another process
-wants a core, a descheduled partner leaves the other thread spinning for whole scheduler time
-slices, and the step becomes 10-45x slower. Both paths give the same results bit for bit, so
-the choice can change between any two steps; this module makes it.
+The two-thread step (the halves of every stepped section swept at once) has each thread wait
+in a spin loop for the other's word that the data it needs are ready. On an idle machine that
+is 1.5-2x faster than one thread; when another process wants a core, a descheduled partner
+leaves the other thread spinning for whole scheduler time slices, and the step becomes 10-45x
+slower. Both paths give the same results bit for bit, so the choice can change between any two
+steps; this module makes it.
 
-* The step kernel gives up two threads by itself: a barrier that spins for longer than
+* The step kernel gives up two threads by itself: a wait that spins for longer than
   ``SPIN_YIELD`` polls (about 1.7 ms here: far more than any wait between the halves of a
   step, less than the time slices a partner loses its core for) makes the kernel return at
   the next step boundary.
@@ -30,7 +31,7 @@ import os
 import time
 from dataclasses import dataclass, field
 
-SPIN_YIELD = 1 << 17  #: barrier polls (13 ns each, measured: 1.7 ms) before two threads give up,
+SPIN_YIELD = 1 << 17  #: polls of a wait (13 ns each, measured: 1.7 ms) before two threads give up,
 #: from the second step of a launch on
 LAUNCH_S = {1: 0.05, 2: 0.2}  #: wall time aimed at per launch on one thread, on two: a launch
 #: on two threads after a pause of the second starts with a stall of 10-20 ms (the idle core's
@@ -155,7 +156,7 @@ class ThreadChoice:
 
     def record(self, threads: int, steps: int, seconds: float, gave_up: bool) -> None:
         """What a launch did: its threads, the steps it took and their wall time; ``gave_up``:
-        two threads returned early because a barrier spun too long."""
+        two threads returned early because a wait spun too long."""
         self.steps[threads] += steps
         if not (self.allowed and self.adaptive):
             return

@@ -135,8 +135,8 @@ class _Alternating(ThreadChoice):
 
 def test_threads_changed_between_launches_and_given_up_change_nothing(taichi, monkeypatch):
     """The adaptive choice (``threads`` module) may change the threads between any two steps,
-    and two threads give up mid-launch when a barrier spins too long: both are exact. Here the
-    threads alternate every few steps and every barrier wait counts as too long, so almost every
+    and two threads give up mid-launch when a wait spins too long: both are exact. Here the
+    threads alternate every few steps and every wait counts as too long, so almost every
     two-thread launch gives up after its first step; the run equals the one-thread run bit for
     bit through the overlap handover, slack droppers and an entering section."""
     one = _handover(1)

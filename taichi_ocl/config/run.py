@@ -80,7 +80,7 @@ class SolverConfig:
     adaptive_threads: bool = param(
         "", "with two threads, choose one or two launch by launch (about every 0.04 s) from the "
         "measured step times and the load other processes put on the cores: two threads wait "
-        "for each other at spin barriers, which collapses when another process wants a core "
+        "for each other in spin loops, which collapses when another process wants a core "
         "(the results are the same either way). false: always the two threads (benchmarks)",
         True)
 

@@ -166,10 +166,11 @@ class Stepping:
         Split: each thread sweeps its half of every stepped section (the twisted factor); thread
         0 alone does the serial parts (loads, interfaces, the constraints, freezes, output).
         Each thread waits only for the word (``_signal``) that the data it reads next are
-        ready, three a step each way, and never for the other to reach a point: the second
-        thread computes the contact columns as soon as its forward passes are done, beside the
-        first one's forward passes, interfaces and backward passes (every wait of a step was
-        a two-way barrier before: measured, 0.75 us each on this host, see docs/performance.md).
+        ready, three a step each way, and never for the other to reach a point (every wait of
+        a step was a two-way barrier before: measured, 0.75 us each on this host, see
+        docs/performance.md). The second thread computes the next step's contact columns while
+        the first solves the constraints (``_next_columns``; the first step after a state is
+        loaded computes its own after the forward passes).
         Unsplit, thread 0 does both halves in turn: same arithmetic, so the results do not
         depend on the number of threads."""
         sent, seen = 0, 0  # words sent to and seen from the other thread (``_signal``)
