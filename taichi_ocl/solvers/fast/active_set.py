@@ -98,7 +98,7 @@ class ActiveSet:
         kc = self.lprm[lane, CONTACT_STIFFNESS]
         step = self.status[lane, Status.STEP]
         t1 = (step + 1) * dt
-        # pantograph predictors (their contact columns are ready: ``_contact_columns``)
+        # pantograph predictors (their contact columns are ready: ``_columns``)
         for p in range(self.np_):
             self.qt[lane, p] = self.q[lane, p] + dt * self.qd[lane, p] \
                 + dt * dt * (0.5 - self.prm[Setting.BETA]) * self.qa[lane, p]

@@ -85,7 +85,7 @@ class Channels:
     @ti.func
     def _channels_at(self, lane: ti.i32, p: ti.i32, t: ti.f64) -> ti.types.vector(1 + 2 * NCH, ti.i32):
         """Where pantograph p is at time t, from its channels' state now (a pure function:
-        ``_update_channels`` stores it, ``_next_columns`` looks a step ahead with it): its first
+        ``_update_channels`` stores it, ``_columns`` looks a step ahead with it): its first
         section, then per channel c (the one with index % 2 == c) the section (-1: not on a
         wire) and the element."""
         x = self._x_of(lane, p, t)
@@ -129,7 +129,7 @@ class Channels:
     def _column_slot(self, lane: ti.i32, ch: ti.i32) -> ti.i32:
         """Where channel ch's contact column of this step is stored (``cwin``, ``clo``,
         ``chi``): the columns of even and odd steps alternate, so that the next step's are
-        computed while this step's are in use (``_next_columns``)."""
+        computed while this step's are in use (``_columns``)."""
         return ch + ti.static(self.np_ * NCH) * (self.status[lane, Status.STEP] & 1)
 
     @ti.func
@@ -162,36 +162,24 @@ class Channels:
         self.chi[lane, slot] = hi
 
     @ti.func
-    def _contact_columns(self, lane: ti.i32):
-        """The contact column of every pantograph channel on a wire this step, unless they were
-        computed a step ahead (``_next_columns``; they depend on the positions only, so the
-        second thread computes them beside the first one's passes)."""
-        step = self.status[lane, Status.STEP]
-        if self.cstep[lane, step & 1] != step:
+    def _columns(self, lane: ti.i32, ahead: ti.i32):
+        """The contact columns of every pantograph channel on a wire in this step (``ahead`` 0;
+        only if they were not computed a step ahead: the first step after a state is loaded)
+        or in the next one (1), at the channels its prologue will find (``_channels_at``; at
+        this step's, they are the channels' stored state), into the slots of the step's parity.
+        They depend on the positions only: the second thread computes the next step's while
+        the first solves this step's constraints, and the columns are the same bit for bit,
+        whenever computed."""
+        step = self.status[lane, Status.STEP] + ahead
+        if ahead == 1 or self.cstep[lane, step & 1] != step:
             t1 = (step + 1) * self.prm[Setting.DT]
             for p in range(self.np_):
+                at = self._channels_at(lane, p, t1)
                 for c in ti.static(range(NCH)):
-                    ch = p * NCH + c
-                    if self.csec[lane, ch] >= 0 and self.lprm[lane, CONTACT_STIFFNESS] > 0.0:
-                        self._contact_column(lane, p, self.csec[lane, ch], self.elem[lane, ch],
-                                             t1, self._column_slot(lane, ch))
+                    if at[1 + 2 * c] >= 0 and self.lprm[lane, CONTACT_STIFFNESS] > 0.0:
+                        slot = p * NCH + c + ti.static(self.np_ * NCH) * (step & 1)
+                        self._contact_column(lane, p, at[1 + 2 * c], at[2 + 2 * c], t1, slot)
             self.cstep[lane, step & 1] = step
-
-    @ti.func
-    def _next_columns(self, lane: ti.i32):
-        """The next step's contact columns, at the channels the next prologue will find
-        (``_channels_at``), into the other slots: the second thread computes them while the
-        first one solves this step's constraints (the same columns, bit for bit, as computed
-        in their own step)."""
-        step = self.status[lane, Status.STEP] + 1
-        t1 = (step + 1) * self.prm[Setting.DT]
-        for p in range(self.np_):
-            at = self._channels_at(lane, p, t1)
-            for c in ti.static(range(NCH)):
-                if at[1 + 2 * c] >= 0 and self.lprm[lane, CONTACT_STIFFNESS] > 0.0:
-                    slot = p * NCH + c + ti.static(self.np_ * NCH) * (step & 1)
-                    self._contact_column(lane, p, at[1 + 2 * c], at[2 + 2 * c], t1, slot)
-        self.cstep[lane, step & 1] = step
 
     @ti.kernel
     def _locate_kernel(self):

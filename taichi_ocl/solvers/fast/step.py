@@ -169,8 +169,8 @@ class Stepping:
         ready, three a step each way, and never for the other to reach a point (every wait of
         a step was a two-way barrier before: measured, 0.75 us each on this host, see
         docs/performance.md). The second thread computes the next step's contact columns while
-        the first solves the constraints (``_next_columns``; the first step after a state is
-        loaded computes its own after the forward passes).
+        the first solves the constraints (``_columns``; the first step after a state is loaded
+        computes its own first).
         Unsplit, thread 0 does both halves in turn: same arithmetic, so the results do not
         depend on the number of threads."""
         sent, seen = 0, 0  # words sent to and seen from the other thread (``_signal``)
@@ -202,20 +202,20 @@ class Stepping:
                     seen = self._wait(split, me, seen, spin_yield)  # 2: the bottom halves
                     self._middle(lane)
                     sent = self._signal(split, me, sent)  # 3: the interfaces
-                if me == split:  # the second thread (after its word 2), or the only one
+                else:
                     sent = self._signal(split, me, sent)
-                    self._contact_columns(lane)  # (if not computed a step ahead)
                     seen = self._wait(split, me, seen, spin_yield)
                 self._halves(lane, me, split, 1)
+                if me == split:  # the second thread, or the only one: the contact columns
+                    for ahead in range(2):  # (one copy of their code in the kernel)
+                        if ahead == 1 and split == 1:
+                            sent = self._signal(split, me, sent)
+                        self._columns(lane, ahead)  # the next step's beside the constraints
                 if me == 0:
                     seen = self._wait(split, me, seen, spin_yield)  # 4: bottom halves, columns
-                    if split == 0:
-                        self._next_columns(lane)
                     it = self._constraints(lane)
                     sent = self._signal(split, me, sent)  # 5: the corrected solution
                 else:
-                    sent = self._signal(split, me, sent)
-                    self._next_columns(lane)  # beside the constraints
                     seen = self._wait(split, me, seen, spin_yield)
                 self._halves(lane, me, split, 2)
                 if me == 0:
