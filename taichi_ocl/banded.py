@@ -209,15 +209,33 @@ def full_rows(bands: list[np.ndarray], row_hb: np.ndarray, hb: int = HB
             for k in range(1, h + 1):
                 full[b, :, h - k] = r[idx - k, k]  # A[i - k, i], as the band stores it
         key = np.ascontiguousarray(full.transpose(1, 0, 2).reshape(len(idx), -1))
-        uniq, first, which = np.unique(key, axis=0, return_index=True, return_inverse=True)
+        first, which = unique_rows(key)
         order = np.argsort(first)  # distinct rows in the order they first occur
-        place = np.empty(len(uniq), dtype=np.int64)
-        place[order] = size + (2 * h + 1) * np.arange(len(uniq))
+        place = np.empty(len(first), dtype=np.int64)
+        place[order] = size + (2 * h + 1) * np.arange(len(first))
         offsets[idx] = place[np.ravel(which)]
         for b in range(len(bands)):
             tables[b].append(full[b, first[order]].ravel())
-        size += (2 * h + 1) * len(uniq)
+        size += (2 * h + 1) * len(first)
     return [np.concatenate(t) for t in tables], offsets
+
+
+def unique_rows(a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The distinct rows of a 2-d float array, equal by value (-0.0 equals 0.0), as
+    ``np.unique(a, axis=0, return_index=True, return_inverse=True)[1:]`` groups them: the
+    first row of each group and each row's group (the groups numbered in another order). A
+    hash of each row's words, checked row by row against its group's first row; np.unique
+    itself if two distinct rows share a hash. On the 10 km line's 96 000 rows of 33 entries
+    that is some 0.05 s against np.unique's 1.5-2.5 s (it sorts rows as records)."""
+    words = np.ascontiguousarray(a + 0.0).view(np.uint64)  # + 0.0: -0.0 as 0.0
+    mult = np.random.default_rng(0).integers(1, 2**63, size=words.shape[1], dtype=np.uint64) | 1
+    h = (words * mult).sum(axis=1, dtype=np.uint64)  # (wraps around: a hash)
+    _, first, which = np.unique(h, return_index=True, return_inverse=True)
+    which = np.ravel(which)
+    if not np.array_equal(a[first[which]], a):  # a collision: the rows themselves
+        _, first, which = np.unique(a, axis=0, return_index=True, return_inverse=True)
+        which = np.ravel(which)
+    return first, which
 
 
 def solve_twisted_numpy(factors: tuple[np.ndarray, np.ndarray],
@@ -559,7 +577,9 @@ def pattern_codes(tables: list[np.ndarray], offsets: np.ndarray, row_hb: np.ndar
         raise ValueError("row tables too large for their codes")
     out = np.asarray(offsets, dtype=np.int64) << (PATTERN_BITS * PATTERN_GROUPS)
     idx = np.flatnonzero(row_hb > 0)
-    keys, which = np.unique(np.stack([row_hb[idx], offsets[idx]]), axis=1, return_inverse=True)
+    packed, which = np.unique((row_hb[idx].astype(np.int64) << 40) | offsets[idx],
+                              return_inverse=True)  # (h, offset) pairs, in their order
+    keys = np.stack([packed >> 40, packed & ((1 << 40) - 1)])
     for g, members in enumerate(groups):
         kinds = np.zeros(keys.shape[1], dtype=np.int64)
         for u, (h, o) in enumerate(keys.T):  # each distinct row once

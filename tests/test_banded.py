@@ -124,6 +124,23 @@ def _coded_and_full_products(f: ti.template(), g: ti.template(), code: ti.templa
         y_full[i] = banded.full_row(f, o, w, full) + banded.full_row(g, o, v, full)
 
 
+def test_unique_rows_groups_rows_as_numpy_unique_does():
+    """``banded.unique_rows`` (a hash of each row, checked) groups the rows as
+    ``np.unique(axis=0)``: equal by value (-0.0 equals 0.0), the first row of each group."""
+    rng = np.random.default_rng(3)
+    base = rng.normal(size=(40, 7))
+    base[5, 2] = 0.0
+    rows = base[rng.integers(0, 40, size=500)]
+    rows[::7] = rows[::7] * 1.0
+    flip = rows[:, 2] == 0.0
+    rows[np.flatnonzero(flip)[::2], 2] = -0.0  # the same row with a negative zero
+    rows[17, 3] = np.nextafter(rows[17, 3], 1.0)  # a row one bit away from its twins
+    first, which = banded.unique_rows(rows)
+    _, want_first, want_which = np.unique(rows, axis=0, return_index=True, return_inverse=True)
+    assert sorted(first) == sorted(want_first)
+    assert np.array_equal(first[which], want_first[np.ravel(want_which)])
+
+
 @pytest.mark.parametrize("hb", [HB, STITCHED_HB])
 def test_products_read_the_row_patterns_and_equal_the_rows_in_full(taichi, hb):
     """banded.row_patterns: one pattern per parity; pattern_codes: a row with other entries (a
