@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import dataclasses
 import logging
 import os
@@ -526,6 +527,9 @@ def main(argv: list[str] | None = None) -> int:
     for p in (p_val, p_pap):
         p.add_argument("-q", "--quiet", action="store_true",
                        help="no progress lines (a line as each run or study starts and ends)")
+    for p in sub.choices.values():  # -v after the command too (taichi-ocl run -v)
+        p.add_argument("-v", "--verbose", action="store_true", default=argparse.SUPPRESS,
+                       help="debug logging")
     if not (sys.argv[1:] if argv is None else argv):  # a bare `taichi-ocl`: what it can do
         parser.print_help()
         return 2
@@ -538,6 +542,8 @@ def main(argv: list[str] | None = None) -> int:
         os.environ["ENABLE_TAICHI_HEADER_PRINT"] = "1"
     logging.basicConfig(level=logging.DEBUG if args.verbose else logging.WARNING,
                         format="%(levelname)s %(name)s: %(message)s")
+    for name in ("h5py", "matplotlib", "PIL", "fsspec", "asyncio"):  # their own debug chatter
+        logging.getLogger(name).setLevel(logging.INFO)
     _progress_lines(not getattr(args, "quiet", False))
     try:
         status = args.func(args)
@@ -559,5 +565,17 @@ def main(argv: list[str] | None = None) -> int:
         return 128 + signal.SIGINT
 
 
+def console() -> None:
+    """The ``taichi-ocl`` command: ``main``, and once a command has done its work, a Ctrl-C
+    no longer ends the process (what is left is Taichi writing its compiled kernels to the
+    offline cache at exit, a fraction of a second): a finished run exits 0, not 130, and the
+    cache is not cut off mid-write."""
+    status = main()
+    if status == 0:
+        with contextlib.suppress(ValueError, OSError):  # (not the main thread)
+            signal.signal(signal.SIGINT, signal.SIG_IGN)
+    sys.exit(status)
+
+
 if __name__ == "__main__":
-    sys.exit(main())
+    console()

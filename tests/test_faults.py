@@ -98,6 +98,9 @@ FAULTS = [
      ["argument --lanes: '0': expected a whole number >= 1"]),
     ({"run.toml": RUN, "sw.toml": SWEEP + GRID}, ["sweep", "{d}/sw.toml", "--workers", "0"],
      ["argument --workers: '0': expected a whole number >= 1"]),
+    ({}, ["elasticity", "dsa380.toml"],
+     ["expected a single [line] table, found ['pantograph']: this is a pantograph file, not a "
+      "line file"]),
 ]
 
 
@@ -368,3 +371,35 @@ def test_signal_at_a_random_step_then_resume_is_bit_for_bit(uninterrupted, tmp_p
         assert message == f"interrupted by {name}" and at <= stopped < n_steps
     assert cli.main(["run", "--resume", str(out), "-q"]) == 0
     _same_files(d / "full.h5", out)
+
+
+def test_verbose_after_the_command(tmp_path, capsys, monkeypatch):
+    """``-v`` is taken before the command and after it (``taichi-ocl run -v``), and turns on
+    the debug log without the libraries' own chatter."""
+    import logging
+
+    monkeypatch.chdir(tmp_path)
+    for argv, level in ((["config-doc"], logging.WARNING), (["-v", "config-doc"], logging.DEBUG),
+                        (["config-doc", "-v"], logging.DEBUG)):
+        asked: list[int] = []
+        monkeypatch.setattr(logging, "basicConfig", lambda asked=asked, **kw: asked.append(kw["level"]))
+        code, err = _cli(capsys, argv)
+        assert code == 0, err
+        assert asked == [level], argv
+    assert logging.getLogger("h5py").getEffectiveLevel() == logging.INFO
+
+
+def test_the_command_ignores_ctrl_c_once_its_work_is_done(monkeypatch):
+    """``taichi-ocl`` (``cli.console``): after a command returned 0, a Ctrl-C while the process
+    ends (Taichi writing its offline cache) no longer turns the exit status into 130; after a
+    failed command the handler is left alone."""
+    previous = signal.getsignal(signal.SIGINT)
+    try:
+        for status, handler in ((2, previous), (0, signal.SIG_IGN)):
+            monkeypatch.setattr(cli, "main", lambda status=status: status)
+            with pytest.raises(SystemExit) as exit_:
+                cli.console()
+            assert exit_.value.code == status
+            assert signal.getsignal(signal.SIGINT) == handler
+    finally:
+        signal.signal(signal.SIGINT, previous)

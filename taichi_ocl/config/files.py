@@ -69,10 +69,18 @@ def _referenced(name: str, base: Path, ctx: str, key: str, table: str) -> Path:
                       f"nor a bundled {table} file: {', '.join(found)}")
 
 
+#: a file's kind by a table (or key) only that kind has
+_KINDS = {"line": "a line file", "pantograph": "a pantograph file", "base": "a sweep file",
+          "train": "a run file", "trains": "a run file"}
+
+
 def _single_table(data: dict, name: str, path: Path) -> dict:
     if set(data) != {name}:
         extra = sorted(set(data) - {name})
-        raise ConfigError(f"{path}: expected a single [{name}] table, found {extra or 'nothing'}")
+        kind = next((_KINDS[k] for k in data if k in _KINDS and k != name), None)
+        this = f": this is {kind}, not a {name} file" if kind else ""
+        raise ConfigError(f"{path}: expected a single [{name}] table, found "
+                          f"{extra or 'nothing'}{this}")
     return data[name]
 
 
