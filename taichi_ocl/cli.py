@@ -216,41 +216,56 @@ def _cmd_paper(args) -> int:
     return 0
 
 
+def _files_in(folder) -> set[Path]:
+    """The files in ``folder`` now (none if it does not exist yet): ``_print_written`` tells a
+    replaced file from a new one."""
+    folder = Path(folder)
+    return {p.resolve() for p in folder.iterdir()} if folder.is_dir() else set()
+
+
+def _print_written(paths, before: set[Path]) -> None:
+    """``written: PATH`` for each file a command wrote; ``replaced: PATH`` where it was there
+    before (plots, tables and exports are remade from the result file, so they are replaced
+    without asking; a run's result never is)."""
+    for path in paths:
+        print(f"{'replaced' if Path(path).resolve() in before else 'written'}: {path}")
+
+
 def _cmd_plot(args) -> int:
     from .plotting import plot_file
 
-    for path in plot_file(args.result, args.output):
-        print(f"written: {path}")
+    before = _files_in(args.output or Path(args.result).parent)
+    _print_written(plot_file(args.result, args.output), before)
     return 0
 
 
 def _cmd_export(args) -> int:
     from .export import export_csv
 
-    for path in export_csv(args.result, args.output):
-        print(f"written: {path}")
+    before = _files_in(args.output or Path(args.result).parent)
+    _print_written(export_csv(args.result, args.output), before)
     return 0
 
 
 def _cmd_compare(args) -> int:
     from .compare import compare
 
+    before = _files_in(args.output)
     table, paths = compare(args.results, args.output)
     print(table)
-    for path in paths:
-        print(f"written: {path}")
+    _print_written(paths, before)
     return 0
 
 
 def _cmd_measured(args) -> int:
     from .measured import compare_measured
 
+    before = _files_in(args.output)
     result = compare_measured(args.csv, args.against, args.output, cutoff=args.cutoff,
                               speed=args.speed, stretch=args.stretch, pantograph=args.pantograph,
                               supply=args.supply)
     print(result.report())
-    for path in result.paths:
-        print(f"written: {path}")
+    _print_written(result.paths, before)
     return 0
 
 

@@ -220,6 +220,8 @@ FILE_FAULTS = [
      "pantograph 0 would leave the line"),
     ({"run.toml": "line = \"honam.toml\"\nduration_s = 1.0\n[train]\nspeed_km_h = 10.0\n"},
      "run.toml", "key 'train.pantographs' = []: expected at least one pantograph"),
+    ({"run.toml": "line = \"honam.toml\"\nduration_s = 1.0\n"},
+     "run.toml", "run.toml: no [train] table: expected one with 'speed_km_h' and 'pantographs'"),
     ({"run.toml": "line = \"honam.toml\"\nduration_s = 1.0\n[train]\nspeed_km_h = 10.0\n"
                   "start_position_m = 60.0\npantographs = [{ model = \"dsa380.toml\" },"
                   " { model = \"dsa380.toml\", offset_m = 0.0 }]\n"},

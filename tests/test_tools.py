@@ -43,7 +43,11 @@ def test_plot_writes_the_three_figures(runs, capsys):
     for kind in ("contact_force", "uplift", "spectrum"):
         png = path.parent / f"{path.stem}_{kind}.png"
         assert png.stat().st_size > 20_000, png
-    assert "written:" in capsys.readouterr().out
+    out = capsys.readouterr().out
+    assert out.count("written: ") == 3 and "replaced" not in out
+    assert cli.main(["plot", str(path)]) == 0  # again: the same files, said to be replaced
+    out = capsys.readouterr().out
+    assert out.count("replaced: ") == 3 and "written" not in out
 
 
 def test_export_csv_has_the_time_series_and_the_statistics(runs):

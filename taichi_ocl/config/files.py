@@ -342,6 +342,10 @@ def load_case(path: str | Path, overrides: dict | None = None) -> Case:
             pantos.append(load_pantograph(_referenced(pl.model, path.parent, str(path), key,
                                                       "pantograph")))
     if not pantos and not run.loads:  # (a state set up in Python may still move: build_case)
+        if "train" not in data and "trains" not in data:
+            raise ConfigError(f"{path}: no [train] table: expected one with 'speed_km_h' and "
+                              "'pantographs' = [{ model = \"PANTOGRAPH.toml\" }] (or 'loads', "
+                              "point loads on the line; 'taichi-ocl config-doc' lists the keys)")
         key = "trains[0].pantographs" if run.trains else "train.pantographs"
         raise ConfigError(f"{path}: key '{key}' = []: expected at least one pantograph (a run "
                           "file with neither pantographs nor 'loads' leaves the line at rest)")
