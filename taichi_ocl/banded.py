@@ -82,6 +82,8 @@ def cholesky_band(a: sp.spmatrix, hb: int = HB) -> tuple[np.ndarray, np.ndarray]
 
 
 def _scaled(c: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Forward and backward rows of lower factor ``c`` (``_cholesky_lower``), each row with
+    1 / L[i, i] first: a sweep reads one of the two arrays only (``sweep_row``)."""
     hb, n = c.shape[0] - 1, c.shape[1]
     pad = hb + 1
     fwd = np.zeros((n + 2 * pad, hb + 1))
@@ -342,17 +344,17 @@ def sweep(diag: ti.template(), off: ti.template(), y: ti.template(), lane: ti.i3
 
 
 @ti.func
-def sweep_pair(g: ti.template(), h: ti.template(), rf: ti.template(), rb: ti.template(),
-               y: ti.template(), lane: ti.i32, top: ti.i32, n_top: ti.i32, bottom: ti.i32,
-               n_bottom: ti.i32, shift: ti.i32, hb: ti.template(), w: ti.template(),
-               bounded: ti.template()):
+def sweep_pair(h: ti.template(), rb: ti.template(), y: ti.template(), lane: ti.i32, top: ti.i32,
+               n_top: ti.i32, bottom: ti.i32, n_bottom: ti.i32, shift: ti.i32, hb: ti.template(),
+               w: ti.template(), bounded: ti.template()):
     """The backward sweeps of a block's two halves, interleaved row by row: ``L_A^-T`` on
     ``n_top`` rows from padded row ``top`` down (``backward``) and the bottom-up factor's
     ``L_C^-T`` on ``n_bottom`` rows from ``bottom`` up (``backward_up``). Once the interface is
     solved the two are independent, so on one thread each row's wait for the row before it (a
     multiply and a subtraction) overlaps with the other half's row; the rows and their
     arithmetic are those of the two sweeps one after the other, so the results are the same bit
-    for bit."""
+    for bit. Each half reads its backward factor only (``h``, ``rb``: their rows hold the
+    diagonal too)."""
     rt = ti.Vector([y[lane, top + k + 1] for k in ti.static(range(hb))], dt=ti.f64)
     rb_ = ti.Vector([y[lane, bottom - k - 1] for k in ti.static(range(hb))], dt=ti.f64)
     both = ti.min(n_top, n_bottom)
@@ -361,25 +363,24 @@ def sweep_pair(g: ti.template(), h: ti.template(), rf: ti.template(), rb: ti.tem
         j, mj = bottom + r, bottom + r + shift
         if ti.static(bounded):
             i, mi, j, mj = row(i), row(mi), row(j), row(mj)
-        y[lane, i] = sweep_row(g, h, mi, y[lane, i], rt, w)
-        y[lane, j] = sweep_row(rf, rb, mj, y[lane, j], rb_, w)
+        y[lane, i] = sweep_row(h, h, mi, y[lane, i], rt, w)
+        y[lane, j] = sweep_row(rb, rb, mj, y[lane, j], rb_, w)
     for r in range(both, n_top):
         i, mi = top - r, top - r + shift
         if ti.static(bounded):
             i, mi = row(i), row(mi)
-        y[lane, i] = sweep_row(g, h, mi, y[lane, i], rt, w)
+        y[lane, i] = sweep_row(h, h, mi, y[lane, i], rt, w)
     for r in range(both, n_bottom):
         j, mj = bottom + r, bottom + r + shift
         if ti.static(bounded):
             j, mj = row(j), row(mj)
-        y[lane, j] = sweep_row(rf, rb, mj, y[lane, j], rb_, w)
+        y[lane, j] = sweep_row(rb, rb, mj, y[lane, j], rb_, w)
 
 
 @ti.func
-def sweep_pair_run(g: ti.template(), h: ti.template(), rf: ti.template(), rb: ti.template(),
-                   y: ti.template(), lane: ti.i32, top: ti.i32, bottom: ti.i32, count: ti.i32,
-                   shift_top: ti.i32, shift_bottom: ti.i32, hb_top: ti.template(),
-                   hb_bottom: ti.template()):
+def sweep_pair_run(h: ti.template(), rb: ti.template(), y: ti.template(), lane: ti.i32,
+                   top: ti.i32, bottom: ti.i32, count: ti.i32, shift_top: ti.i32,
+                   shift_bottom: ti.i32, hb_top: ti.template(), hb_bottom: ti.template()):
     """``sweep_pair`` for ``count`` rows of each half in runs of a stitched band: the top
     half's from padded row ``top`` down in a run of half-bandwidth ``hb_top``, the bottom
     half's from ``bottom`` up in one of ``hb_bottom`` (storage rows hb + 1 wide, rows through
@@ -389,8 +390,8 @@ def sweep_pair_run(g: ti.template(), h: ti.template(), rf: ti.template(), rb: ti
     for r in range(count):
         i, mi = row(top - r), row(top - r + shift_top)
         j, mj = row(bottom + r), row(bottom + r + shift_bottom)
-        y[lane, i] = sweep_row(g, h, mi, y[lane, i], rt, hb_top + 1)
-        y[lane, j] = sweep_row(rf, rb, mj, y[lane, j], rb_, hb_bottom + 1)
+        y[lane, i] = sweep_row(h, h, mi, y[lane, i], rt, hb_top + 1)
+        y[lane, j] = sweep_row(rb, rb, mj, y[lane, j], rb_, hb_bottom + 1)
 
 
 @ti.func
@@ -401,18 +402,20 @@ def forward(g: ti.template(), y: ti.template(), lane: ti.i32, i0: ti.i32, i1: ti
 
 
 @ti.func
-def backward(g: ti.template(), h: ti.template(), y: ti.template(), lane: ti.i32, i0: ti.i32,
-             i1: ti.i32, shift: ti.i32, hb: ti.template(), bounded: ti.template()):
-    """Backward substitution ``y[lane] <- L^-T y[lane]`` over padded rows [i0, i1), last first."""
-    sweep(g, h, y, lane, i1 - 1, i1 - i0, -1, shift, hb, hb + 1, bounded)
+def backward(h: ti.template(), y: ti.template(), lane: ti.i32, i0: ti.i32, i1: ti.i32,
+             shift: ti.i32, hb: ti.template(), bounded: ti.template()):
+    """Backward substitution ``y[lane] <- L^-T y[lane]`` over padded rows [i0, i1), last first,
+    from the backward factor alone (its rows hold the diagonal too, ``_scaled``)."""
+    sweep(h, h, y, lane, i1 - 1, i1 - i0, -1, shift, hb, hb + 1, bounded)
 
 
 @ti.func
-def backward_up(rf: ti.template(), rb: ti.template(), y: ti.template(), lane: ti.i32, i0: ti.i32,
-                i1: ti.i32, shift: ti.i32, hb: ti.template(), bounded: ti.template()):
+def backward_up(rb: ti.template(), y: ti.template(), lane: ti.i32, i0: ti.i32, i1: ti.i32,
+                shift: ti.i32, hb: ti.template(), bounded: ti.template()):
     """The bottom-up factor's ``L_C^-T`` sweep over padded rows [i0, i1), first row first, from
-    the values already in the hb rows before i0 (the interface)."""
-    sweep(rf, rb, y, lane, i0, i1 - i0, 1, shift, hb, hb + 1, bounded)
+    the values already in the hb rows before i0 (the interface); from ``rb`` alone, whose rows
+    hold the diagonal too."""
+    sweep(rb, rb, y, lane, i0, i1 - i0, 1, shift, hb, hb + 1, bounded)
 
 
 @ti.func
@@ -612,7 +615,7 @@ def solve_kernel(g: ti.template(), h: ti.template(), y: ti.template(), n: ti.i32
     """Solve ``A y = y`` in place for every lane of a (lanes, padded rows) field."""
     for lane in range(y.shape[0]):
         forward(g, y, lane, hb + 1, hb + 1 + n, 0, hb, False)
-        backward(g, h, y, lane, hb + 1, hb + 1 + n, 0, hb, False)
+        backward(h, y, lane, hb + 1, hb + 1 + n, 0, hb, False)
 
 
 @ti.kernel
@@ -630,7 +633,7 @@ def solve_repeat_kernel(g: ti.template(), h: ti.template(), y: ti.template(), n:
     for lane in range(y.shape[0]):
         for _ in range(repeats):
             forward(g, y, lane, hb + 1, hb + 1 + n, 0, hb, False)
-            backward(g, h, y, lane, hb + 1, hb + 1 + n, 0, hb, False)
+            backward(h, y, lane, hb + 1, hb + 1 + n, 0, hb, False)
 
 
 @ti.func

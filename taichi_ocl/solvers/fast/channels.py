@@ -152,10 +152,10 @@ class Channels:
         sh = self._shift(s)
         if ti.static(self.stitched):
             self._sweep_runs(self.fwd, self.fwd, self.wy, lane, s, r0 + self.pad, g1, 1)
-            self._sweep_runs(self.fwd, self.bwd, self.wy, lane, s, g0, g1, -1)
+            self._sweep_runs(self.bwd, self.bwd, self.wy, lane, s, g0, g1, -1)
         else:
             banded.forward(self.fwd, self.wy, lane, r0 + self.pad, g1, sh, self.hb, self.bounded)
-            banded.backward(self.fwd, self.bwd, self.wy, lane, g0, g1, sh, self.hb, self.bounded)
+            banded.backward(self.bwd, self.wy, lane, g0, g1, sh, self.hb, self.bounded)
         for i in range(lo, hi):
             self.cwin[lane, slot, i - lo] = self.wy[lane, i + self.pad]
         self.clo[lane, slot] = lo

@@ -346,7 +346,7 @@ class Sweeps:
                     self._backward_runs_both(lane, s, a, m, m + self.hb, self._row1(s))
                 else:
                     c0, b = m + self.hb, self._row1(s)
-                    banded.sweep_pair(self.fwd, self.bwd, self.rf, self.rb, self.x, lane, m - 1,
+                    banded.sweep_pair(self.bwd, self.rb, self.x, lane, m - 1,
                                       m - a, c0, b - c0, self._shift(s), self.hb, self.hb + 1,
                                       self.bounded)
 
@@ -369,33 +369,33 @@ class Sweeps:
             st, sb = self.runs[qt][3], self.runs[qb][3]
             if self.runs[qt][2] == 1:
                 if self.runs[qb][2] == 1:
-                    banded.sweep_pair_run(self.fwd, self.bwd, self.rf, self.rb, self.x, lane, it,
+                    banded.sweep_pair_run(self.bwd, self.rb, self.x, lane, it,
                                           ib, count, st, sb, self.hb, self.hb)
                 else:
-                    banded.sweep_pair_run(self.fwd, self.bwd, self.rf, self.rb, self.x, lane, it,
+                    banded.sweep_pair_run(self.bwd, self.rb, self.x, lane, it,
                                           ib, count, st, sb, self.hb, banded.HB)
             else:
                 if self.runs[qb][2] == 1:
-                    banded.sweep_pair_run(self.fwd, self.bwd, self.rf, self.rb, self.x, lane, it,
+                    banded.sweep_pair_run(self.bwd, self.rb, self.x, lane, it,
                                           ib, count, st, sb, banded.HB, self.hb)
                 else:
-                    banded.sweep_pair_run(self.fwd, self.bwd, self.rf, self.rb, self.x, lane, it,
+                    banded.sweep_pair_run(self.bwd, self.rb, self.x, lane, it,
                                           ib, count, st, sb, banded.HB, banded.HB)
             it -= count
             ib += count
         if it >= a:
-            self._sweep_runs(self.fwd, self.bwd, self.x, lane, s, a, it + 1, -1)
+            self._sweep_runs(self.bwd, self.bwd, self.x, lane, s, a, it + 1, -1)
         if ib < b:
-            self._sweep_runs(self.rf, self.rb, self.x, lane, s, ib, b, 1)
+            self._sweep_runs(self.rb, self.rb, self.x, lane, s, ib, b, 1)
 
     @ti.func
     def _backward_top(self, lane: ti.i32, s: ti.i32, a: ti.i32, m: ti.i32):
         """``L^-T`` on padded rows [a, m) of section s, last first (run by run in a stitched
         band: each run's sweep starts from the rows after it, final already)."""
         if ti.static(self.stitched):
-            self._sweep_runs(self.fwd, self.bwd, self.x, lane, s, a, m, -1)
+            self._sweep_runs(self.bwd, self.bwd, self.x, lane, s, a, m, -1)
         else:
-            banded.backward(self.fwd, self.bwd, self.x, lane, a, m, self._shift(s), self.hb,
+            banded.backward(self.bwd, self.x, lane, a, m, self._shift(s), self.hb,
                             self.bounded)
 
     @ti.func
@@ -403,9 +403,9 @@ class Sweeps:
         """The bottom-up factor's ``L_C^-T`` on padded rows [c0, b) of section s, first row
         first (run by run in a stitched band)."""
         if ti.static(self.stitched):
-            self._sweep_runs(self.rf, self.rb, self.x, lane, s, c0, b, 1)
+            self._sweep_runs(self.rb, self.rb, self.x, lane, s, c0, b, 1)
         else:
-            banded.backward_up(self.rf, self.rb, self.x, lane, c0, b, self._shift(s), self.hb,
+            banded.backward_up(self.rb, self.x, lane, c0, b, self._shift(s), self.hb,
                                self.bounded)
 
     @ti.func
