@@ -11,9 +11,15 @@ rows in wide runs (half-bandwidth 7), column window.
 
     python benchmarks/bench_stitched.py [--rounds 3] [--repeats 3]
     python benchmarks/bench_stitched.py --side-by-side   # one process, alternating blocks
+    python benchmarks/bench_stitched.py --passes         # each pass of the step alone
+
+``--passes`` times each banded pass of a step (forward with predictors and right-hand side,
+backward, update; the contact columns) in a kernel of its own that repeats it, one thread,
+the two cases alternating: where the stitched step's extra time goes. The repeated passes work
+on a state they keep changing (timing only; the constraints, whose work depends on that state,
+are left out).
 """
 
-from __future__ import annotations
 
 import argparse
 import json
@@ -90,6 +96,77 @@ def side_by_side(threads: int, block: int = 1500, rounds: int = 6) -> dict:
             "ratio_of_minima": min(us["unstitched"]) / min(us["stitched"]), "target": TARGET}
 
 
+def passes(reps: int = 300, rounds: int = 10) -> dict:
+    """µs per pass of each case (median and minimum of ``rounds`` alternating measurements of
+    ``reps`` repetitions) and the paired median ratio stitched / unstitched, per pass."""
+    import time
+
+    import taichi as ti
+
+    from taichi_ocl import runtime
+    from taichi_ocl.config import BUNDLED, load_case
+    from taichi_ocl.model import build_model
+    from taichi_ocl.solvers.fast import make_solver
+    from taichi_ocl.variants import with_values
+
+    runtime.init(threads=1)
+
+    @ti.kernel
+    def forward(s: ti.template(), n: ti.i32):
+        for _ in range(1):  # (serial: one thread)
+            for _r in range(n):
+                s._forward_half(0, 0)
+                s._forward_half(0, 1)
+
+    @ti.kernel
+    def backward(s: ti.template(), n: ti.i32):
+        for _ in range(1):
+            for _r in range(n):
+                s._backward_both(0)
+
+    @ti.kernel
+    def update(s: ti.template(), n: ti.i32):
+        for _ in range(1):
+            for _r in range(n):
+                s._update_half(0, 0)
+                s._update_half(0, 1)
+
+    @ti.kernel
+    def columns(s: ti.template(), n: ti.i32):
+        for _ in range(1):
+            for _r in range(n):
+                s._columns(0, 1)
+
+    kernels = {"forward": forward, "backward": backward, "update": update, "columns": columns}
+    solvers = {}
+    for label, case in CASES.items():
+        c = with_values(load_case(BUNDLED / case), {"run.solver.threads": 1}, label="bench")
+        m = build_model(c)
+        s = make_solver(m, 500)
+        s.bind(m)
+        for _ in range(4):
+            s.advance(500)  # the pantograph on the line, the sections stepped in full
+        solvers[label] = s
+        for k in kernels.values():
+            k(s, 2)  # compiled
+    ti.sync()
+    us = {p: {label: [] for label in CASES} for p in kernels}
+    for _ in range(rounds):
+        for p, k in kernels.items():
+            for label, s in solvers.items():
+                t0 = time.perf_counter()
+                k(s, reps)
+                ti.sync()
+                us[p][label].append((time.perf_counter() - t0) / reps * 1e6)
+    out = {}
+    for p, by in us.items():
+        ratios = [a / b for a, b in zip(by["stitched"], by["unstitched"], strict=True)]
+        out[p] = {"us": by, "median_us": {k: statistics.median(v) for k, v in by.items()},
+                  "min_us": {k: min(v) for k, v in by.items()},
+                  "paired_median_stitched_over_unstitched": statistics.median(ratios)}
+    return {"reps": reps, "rounds": rounds, "threads": 1, "passes": out}
+
+
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--situations", default="idle,idle-1thread,busy,pair")
@@ -97,7 +174,21 @@ def main() -> None:
     ap.add_argument("--rounds", type=int, default=3, help="times each situation is measured")
     ap.add_argument("--side-by-side", action="store_true", help="only the two cases in one "
                     "process, alternating blocks, on two fixed threads and on one")
+    ap.add_argument("--passes", action="store_true", help="each banded pass of the step in a "
+                    "kernel of its own, repeated, both cases alternating (one thread)")
     args = ap.parse_args()
+    if args.passes:
+        res = {"machine": machine(), "cases": CASES,
+               "bands": {label: band(c) for label, c in CASES.items()}, **passes()}
+        for p, r in res["passes"].items():
+            med, low = r["median_us"], r["min_us"]
+            print(f"{p:9s} unstitched {med['unstitched']:6.1f} us (min {low['unstitched']:6.1f}) "
+                  f"stitched {med['stitched']:6.1f} us (min {low['stitched']:6.1f}): "
+                  f"stitched / unstitched {r['paired_median_stitched_over_unstitched']:.2f}")
+        out = Path(__file__).parent / "results"
+        out.mkdir(exist_ok=True)
+        (out / "bench_stitched_passes.json").write_text(json.dumps(res, indent=2))
+        return
     if args.side_by_side:
         res = {"machine": machine(), "cases": CASES,
                "side_by_side": [side_by_side(t) for t in (2, 1)]}
