@@ -10,7 +10,11 @@ Storage (``PAD`` zero rows before and after, so no branch tests the ends):
   remains the input of the factors and the tables;
 * Cholesky factor ``A = L L^T``, scaled by the diagonal, in two arrays:
   forward ``G[(i + PAD) * W + k] = L[i, i - k] / L[i, i]`` (k = 1..HB), ``G[(i + PAD) * W] = 1 / L[i, i]``;
-  backward ``H[(i + PAD) * W + k] = L[i + k, i] / L[i, i]``.
+  backward ``H[(i + PAD) * W + k] = L[i + k, i] / L[i, i]``;
+* or (a stitched band) the unit factor of ``A = L D L^T`` in one array, ``U[(i + PAD) * W + k] =
+  L[i, i - k]`` and ``U[(i + PAD) * W] = 1 / D_i`` (``_unit``): the forward sweep reads row i,
+  the backward one column i from the rows after it, which it has just read (half the factors'
+  memory; the stitched step 1-4 % faster, measured side by side).
 
 The sweeps are latency-bound: each row's sum is split into independent partial
 sums and the previous row's value is carried in a register, so only one
@@ -95,6 +99,26 @@ def _scaled(c: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return fwd.ravel(), bwd.ravel()
 
 
+def unit_band(a: sp.spmatrix, hb: int = HB) -> np.ndarray:
+    """Flat padded rows of the unit lower factor of ``A = L D L^T`` (``_unit``)."""
+    return _unit(_cholesky_lower(a, hb)).ravel()
+
+
+def _unit(c: np.ndarray) -> np.ndarray:
+    """Rows of the unit lower factor ``L D^-1/2`` of lower Cholesky factor ``c``
+    (``_cholesky_lower``): ``U[(i + PAD) * W + k] = L[i, i - k] / L[i - k, i - k]`` (k = 1..hb)
+    and ``U[(i + PAD) * W] = 1 / L[i, i]^2`` (1 / D_i). One array serves both sweeps: the forward
+    one reads row i's entries, the backward one column i's, ``U[(i + k + PAD) * W + k]``, from the
+    hb rows it has just read (``sweep_row``'s forms UNIT and AFTER)."""
+    hb, n = c.shape[0] - 1, c.shape[1]
+    pad = hb + 1
+    u = np.zeros((n + 2 * pad, hb + 1))
+    u[pad:pad + n, 0] = 1.0 / (c[0] * c[0])
+    for k in range(1, hb + 1):
+        u[pad + k:pad + n, k] = c[k, : n - k] / c[0, : n - k]  # L[i, i-k] / L[i-k, i-k]
+    return u
+
+
 CUTS = (0.5, 0.55, 0.6, 0.65, 0.7, 0.75, 0.8)  #: share of a block's rows above each cut
 
 
@@ -107,7 +131,8 @@ def twisted_split(r0: int, r1: int, share: float = 0.5, hb: int = HB) -> int:
 
 
 def twisted_factor(a: sp.spmatrix, blocks: list[tuple[int, int]], cuts: tuple = (0.5,),
-                   hb: int = HB) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+                   hb: int = HB, unit: bool = False
+                   ) -> tuple[np.ndarray, np.ndarray | None, np.ndarray, np.ndarray]:
     """The bottom-up factors and interfaces of every block of a block-diagonal SPD band matrix.
 
     Returns ``(rf, rb, iface, mids)``: flat padded ``RF``/``RB`` (every row of each block: the
@@ -115,6 +140,11 @@ def twisted_factor(a: sp.spmatrix, blocks: list[tuple[int, int]], cuts: tuple = 
     own factor), ``iface[b, j] = (P, Q, S~^-1)`` (shape (blocks, cuts, 3, hb, hb)) and the
     interface rows ``mids[b, j]``, one per cut in ``cuts`` (the share of the rows above it).
     The top parts use the ordinary factor (``cholesky_band``) unchanged.
+
+    ``unit``: the unit factors' form instead (``_unit``; the top parts use ``unit_band``): RF is
+    the bottom-up unit factor's rows (row i's entry k couples it to row i + k), RB is None, and P
+    and Q are the unit couplings ``L_SA D_A^-1/2`` and ``L_SC D_C^-1/2``, which multiply the
+    unscaled forward results (``solve_twisted_numpy``).
     """
     a = sp.csr_matrix(a)
     n = a.shape[0]
@@ -128,6 +158,8 @@ def twisted_factor(a: sp.spmatrix, blocks: list[tuple[int, int]], cuts: tuple = 
         length = r1 - r0
         cr = _cholesky_lower(a[r0:r1, r0:r1][::-1, ::-1], hb)  # the whole block, bottom-up
         f, g = (x.reshape(-1, w) for x in _scaled(cr))
+        if unit:
+            f = _unit(cr)
         orig = r0 + length - 1 - np.arange(length)  # original row of reversed row i'
         rf[orig + pad] = f[pad:pad + length]
         rb[orig + pad] = g[pad:pad + length]
@@ -143,8 +175,12 @@ def twisted_factor(a: sp.spmatrix, blocks: list[tuple[int, int]], cuts: tuple = 
                     if i <= jj:  # Q[j, i] = L_rev[S row j, C row m + hb + i]
                         q_[jj, i] = cr[hb + i - jj, r1 - 1 - (m + hb + i)]
             d_ss = a[m:m + hb, m:m + hb].toarray()
-            iface[b, j] = p_, q_, np.linalg.inv(d_ss - p_ @ p_.T - q_ @ q_.T)
-    return rf.ravel(), rb.ravel(), iface, mids
+            sinv = np.linalg.inv(d_ss - p_ @ p_.T - q_ @ q_.T)
+            if unit:  # the couplings of the unscaled forward results: columns over L_jj
+                p_ = p_ / c[0, m - hb:m]
+                q_ = q_ / cr[0, r1 - 1 - (m + hb + np.arange(hb))]
+            iface[b, j] = p_, q_, sinv
+    return rf.ravel(), None if unit else rb.ravel(), iface, mids
 
 
 def pack_sections(arrays: list[np.ndarray], blocks: list[tuple[int, int]], hb: int = HB
@@ -269,6 +305,33 @@ def solve_twisted_numpy(factors: tuple[np.ndarray, np.ndarray],
     return y[pad:pad + n]
 
 
+def solve_twisted_unit_numpy(u: np.ndarray, twisted: tuple, blocks: list[tuple[int, int]],
+                             rhs: np.ndarray, cut: int = 0, hb: int = HB) -> np.ndarray:
+    """``solve_twisted_numpy`` with the unit factors (``unit_band``, ``twisted_factor(...,
+    unit=True)``): the forward sweeps leave ``z = L_u^-1 r`` unscaled, the backward ones read
+    each column from the rows after it (A) or before it (C) and scale by 1 / D on the way."""
+    n, w = len(rhs), hb + 1
+    pad = w
+    u = u.reshape(-1, w)
+    ru, _, iface, mids = twisted
+    ru = ru.reshape(-1, w)
+    y = np.zeros(n + 2 * pad)
+    y[pad:pad + n] = rhs
+    for (r0, r1), m, (p_, q_, sinv) in zip(blocks, mids[:, cut], iface[:, cut], strict=True):
+        a0, mp, c0, b1 = r0 + pad, m + pad, m + hb + pad, r1 + pad
+        for i in range(a0, mp):  # A down
+            y[i] = y[i] - sum(u[i, k] * y[i - k] for k in range(1, hb + 1) if i - k >= a0)
+        for i in range(b1 - 1, c0 - 1, -1):  # C up
+            y[i] = y[i] - sum(ru[i, k] * y[i + k] for k in range(1, hb + 1) if i + k < b1)
+        t = y[mp:mp + hb] - p_ @ y[mp - hb:mp] - q_ @ y[c0:c0 + hb]
+        y[mp:mp + hb] = sinv @ t
+        for i in range(mp - 1, a0 - 1, -1):  # A up: column i of L_u, from the rows after it
+            y[i] = y[i] * u[i, 0] - sum(u[i + k, k] * y[i + k] for k in range(1, hb + 1))
+        for i in range(c0, b1):  # C down: column i of the bottom-up one, from the rows before
+            y[i] = y[i] * ru[i, 0] - sum(ru[i - k, k] * y[i - k] for k in range(1, hb + 1))
+    return y[pad:pad + n]
+
+
 def solve_numpy(factors: tuple[np.ndarray, np.ndarray], rhs: np.ndarray, hb: int = HB
                 ) -> np.ndarray:
     """Plain-numpy solve with the factor storage (the reference for the kernels)."""
@@ -291,33 +354,56 @@ def row(i: ti.i32) -> ti.i32:
     Taichi's i32 index arithmetic carries no no-overflow flags, so with a row or shift known
     only at run time every ``u[(i + shift) * w + k]`` of a pass needed its own address
     (add, sign extension, shift: measured 1.5x slower than with compile-time bounds). The mask
-    bounds i, the offsets of every access of the row then fold into one address."""
+    bounds i, the offsets of every access of the row then fold into one address. A loop bounds
+    its first rows and its count once, before it, and counts on from them: bounding each row
+    inside the loop cost about 4 of a sweep row's 34 instructions (the pair loop of a stitched
+    band's backward passes: 69 instructions for two rows before, 58 after)."""
     return i & ((1 << ROW_BITS) - 1)
+
+
+ROWS, UNIT, AFTER, BEFORE = 0, 1, 2, 3  #: how ``sweep_row`` reads a factor (its ``form``)
+
+
+def entry_stride(form: int, w: int) -> int:
+    """Storage distance between entries k and k + 1 of a sweep row of ``form`` (rows ``w``
+    wide): a row's own entries (ROWS, UNIT), or column i's, entry k in row i + k (AFTER) or in
+    row i - k (BEFORE)."""
+    return {ROWS: 1, UNIT: 1, AFTER: w + 1, BEFORE: 1 - w}[form]
 
 
 @ti.func
 def sweep_row(diag: ti.template(), off: ti.template(), i: ti.i32, r: ti.f64,
-              regs: ti.template(), w: ti.template()) -> ti.f64:
+              regs: ti.template(), w: ti.template(), form: ti.template()) -> ti.f64:
     """One row of a triangular sweep: ``y_i = r diag[i] - sum_k off[i, k] y_(i -+ k)``, the
     last hb results in the register vector ``regs`` (regs[0] the row before; its size is the
     half-bandwidth hb of this row), which slides on. The storage's rows are ``w`` wide (at
     least hb + 1: a row of a narrow part of a wider band). ``i`` is the factor's (padded) row,
-    which may differ from the vector's (``pack_sections``)."""
+    which may differ from the vector's (``pack_sections``).
+
+    ``form``: ROWS, the scaled factors' rows (``_scaled``); UNIT, a unit factor's rows
+    (``_unit``: no diagonal, ``y_i = r - sum_k``); AFTER and BEFORE, a unit factor's column i
+    read from the rows after it or before it (``off[i + k, k]``, ``off[i - k, k]``), the
+    diagonal 1 / D_i from row i (``diag`` is ``off``)."""
     hb = ti.static(regs.n)
     o = i * w
+    e = ti.static(entry_stride(form, w))
     p = 0.0
     if ti.static(hb == HB):  # the two-wire band as it was first written and measured
-        p = (off[o + 2] * regs[1] + off[o + 3] * regs[2]) + (off[o + 4] * regs[3] + off[o + 5] * regs[4])
+        p = (off[o + 2 * e] * regs[1] + off[o + 3 * e] * regs[2]) \
+            + (off[o + 4 * e] * regs[3] + off[o + 5 * e] * regs[4])
     else:
         p0, p1 = -0.0, -0.0  # two chains of partial sums, as above (-0.0: the first sum is
         # exact without fast math, and compiled away)
         for k in ti.static(range(2, hb + 1)):
             if ti.static(k % 2 == 0):
-                p0 += off[o + k] * regs[k - 1]
+                p0 += off[o + k * e] * regs[k - 1]
             else:
-                p1 += off[o + k] * regs[k - 1]
+                p1 += off[o + k * e] * regs[k - 1]
         p = p0 + p1
-    yi = (r * diag[o] - p) - off[o + 1] * regs[0]
+    head = r
+    if ti.static(form != UNIT):
+        head = r * diag[o]
+    yi = (head - p) - off[o + e] * regs[0]
     for k in ti.static(range(hb - 1)):
         regs[hb - 1 - k] = regs[hb - 2 - k]
     regs[0] = yi
@@ -327,20 +413,22 @@ def sweep_row(diag: ti.template(), off: ti.template(), i: ti.i32, r: ti.f64,
 @ti.func
 def sweep(diag: ti.template(), off: ti.template(), y: ti.template(), lane: ti.i32, start: ti.i32,
           count: ti.i32, step: ti.template(), shift: ti.i32, hb: ti.template(),
-          w: ti.template(), bounded: ti.template()):
+          w: ti.template(), bounded: ti.template(), form: ti.template()):
     """``count`` rows of a triangular sweep on ``y[lane]`` from padded row ``start`` in direction
     ``step`` (+1 / -1), from the values already in the hb rows before ``start``, on storage
-    rows ``w`` wide. The factor is shared by every lane; row i of ``y`` uses its row
-    ``i + shift``. ``bounded``: the rows pass through ``row`` (start or shift known only at
-    run time)."""
+    rows ``w`` wide, read as ``form`` says (``sweep_row``). The factor is shared by every lane;
+    row i of ``y`` uses its row ``i + shift``. ``bounded``: the rows pass through ``row``
+    (start or shift known only at run time)."""
     regs = ti.Vector([y[lane, start - step * (k + 1)] for k in ti.static(range(hb))], dt=ti.f64)
-    for r in range(count):
-        i = start + step * r
-        mi = i + shift
-        if ti.static(bounded):
-            i = row(i)
-            mi = row(mi)
-        y[lane, i] = sweep_row(diag, off, mi, y[lane, i], regs, w)
+    if ti.static(bounded):  # the bounds once, before the loop (``row``)
+        i0, m0 = row(start), row(start + shift)
+        for r in range(row(count)):
+            i, mi = i0 + step * r, m0 + step * r
+            y[lane, i] = sweep_row(diag, off, mi, y[lane, i], regs, w, form)
+    else:
+        for r in range(count):
+            i = start + step * r
+            y[lane, i] = sweep_row(diag, off, i + shift, y[lane, i], regs, w, form)
 
 
 @ti.func
@@ -358,47 +446,56 @@ def sweep_pair(h: ti.template(), rb: ti.template(), y: ti.template(), lane: ti.i
     rt = ti.Vector([y[lane, top + k + 1] for k in ti.static(range(hb))], dt=ti.f64)
     rb_ = ti.Vector([y[lane, bottom - k - 1] for k in ti.static(range(hb))], dt=ti.f64)
     both = ti.min(n_top, n_bottom)
-    for r in range(both):
-        i, mi = top - r, top - r + shift
-        j, mj = bottom + r, bottom + r + shift
-        if ti.static(bounded):
-            i, mi, j, mj = row(i), row(mi), row(j), row(mj)
-        y[lane, i] = sweep_row(h, h, mi, y[lane, i], rt, w)
-        y[lane, j] = sweep_row(rb, rb, mj, y[lane, j], rb_, w)
-    for r in range(both, n_top):
-        i, mi = top - r, top - r + shift
-        if ti.static(bounded):
-            i, mi = row(i), row(mi)
-        y[lane, i] = sweep_row(h, h, mi, y[lane, i], rt, w)
-    for r in range(both, n_bottom):
-        j, mj = bottom + r, bottom + r + shift
-        if ti.static(bounded):
-            j, mj = row(j), row(mj)
-        y[lane, j] = sweep_row(rb, rb, mj, y[lane, j], rb_, w)
+    if ti.static(bounded):  # the bounds once, before the loops (``row``)
+        t0, mt0, b0, mb0 = row(top), row(top + shift), row(bottom), row(bottom + shift)
+        both, n_top, n_bottom = row(both), row(n_top), row(n_bottom)
+        for r in range(both):
+            y[lane, t0 - r] = sweep_row(h, h, mt0 - r, y[lane, t0 - r], rt, w, ROWS)
+            y[lane, b0 + r] = sweep_row(rb, rb, mb0 + r, y[lane, b0 + r], rb_, w, ROWS)
+        for r in range(both, n_top):
+            y[lane, t0 - r] = sweep_row(h, h, mt0 - r, y[lane, t0 - r], rt, w, ROWS)
+        for r in range(both, n_bottom):
+            y[lane, b0 + r] = sweep_row(rb, rb, mb0 + r, y[lane, b0 + r], rb_, w, ROWS)
+    else:
+        for r in range(both):
+            i, mi = top - r, top - r + shift
+            j, mj = bottom + r, bottom + r + shift
+            y[lane, i] = sweep_row(h, h, mi, y[lane, i], rt, w, ROWS)
+            y[lane, j] = sweep_row(rb, rb, mj, y[lane, j], rb_, w, ROWS)
+        for r in range(both, n_top):
+            i, mi = top - r, top - r + shift
+            y[lane, i] = sweep_row(h, h, mi, y[lane, i], rt, w, ROWS)
+        for r in range(both, n_bottom):
+            j, mj = bottom + r, bottom + r + shift
+            y[lane, j] = sweep_row(rb, rb, mj, y[lane, j], rb_, w, ROWS)
 
 
 @ti.func
-def sweep_pair_run(h: ti.template(), rb: ti.template(), y: ti.template(), lane: ti.i32,
+def sweep_pair_run(u: ti.template(), ru: ti.template(), y: ti.template(), lane: ti.i32,
                    top: ti.i32, bottom: ti.i32, count: ti.i32, shift_top: ti.i32,
                    shift_bottom: ti.i32, hb_top: ti.template(), hb_bottom: ti.template()):
-    """``sweep_pair`` for ``count`` rows of each half in runs of a stitched band: the top
-    half's from padded row ``top`` down in a run of half-bandwidth ``hb_top``, the bottom
-    half's from ``bottom`` up in one of ``hb_bottom`` (storage rows hb + 1 wide, rows through
-    ``row``), each from the values already in the rows before it, as ``sweep`` starts a run."""
+    """``sweep_pair`` for ``count`` rows of each half in runs of a stitched band, from its unit
+    factors (``_unit``): the top half's from padded row ``top`` down in a run of
+    half-bandwidth ``hb_top``, reading the columns of ``u`` (AFTER), the bottom half's from
+    ``bottom`` up in one of ``hb_bottom``, the columns of the bottom-up ``ru`` (BEFORE; storage
+    rows hb + 1 wide, rows through ``row``), each from the values already in the rows before
+    it, as ``sweep`` starts a run."""
     rt = ti.Vector([y[lane, top + k + 1] for k in ti.static(range(hb_top))], dt=ti.f64)
     rb_ = ti.Vector([y[lane, bottom - k - 1] for k in ti.static(range(hb_bottom))], dt=ti.f64)
-    for r in range(count):
-        i, mi = row(top - r), row(top - r + shift_top)
-        j, mj = row(bottom + r), row(bottom + r + shift_bottom)
-        y[lane, i] = sweep_row(h, h, mi, y[lane, i], rt, hb_top + 1)
-        y[lane, j] = sweep_row(rb, rb, mj, y[lane, j], rb_, hb_bottom + 1)
+    t0, mt0 = row(top), row(top + shift_top)
+    b0, mb0 = row(bottom), row(bottom + shift_bottom)
+    for r in range(row(count)):
+        i, mi = t0 - r, mt0 - r
+        j, mj = b0 + r, mb0 + r
+        y[lane, i] = sweep_row(u, u, mi, y[lane, i], rt, hb_top + 1, AFTER)
+        y[lane, j] = sweep_row(ru, ru, mj, y[lane, j], rb_, hb_bottom + 1, BEFORE)
 
 
 @ti.func
 def forward(g: ti.template(), y: ti.template(), lane: ti.i32, i0: ti.i32, i1: ti.i32,
             shift: ti.i32, hb: ti.template(), bounded: ti.template()):
     """Forward substitution ``y[lane] <- L^-1 y[lane]`` over padded rows [i0, i1)."""
-    sweep(g, g, y, lane, i0, i1 - i0, 1, shift, hb, hb + 1, bounded)
+    sweep(g, g, y, lane, i0, i1 - i0, 1, shift, hb, hb + 1, bounded, ROWS)
 
 
 @ti.func
@@ -406,7 +503,7 @@ def backward(h: ti.template(), y: ti.template(), lane: ti.i32, i0: ti.i32, i1: t
              shift: ti.i32, hb: ti.template(), bounded: ti.template()):
     """Backward substitution ``y[lane] <- L^-T y[lane]`` over padded rows [i0, i1), last first,
     from the backward factor alone (its rows hold the diagonal too, ``_scaled``)."""
-    sweep(h, h, y, lane, i1 - 1, i1 - i0, -1, shift, hb, hb + 1, bounded)
+    sweep(h, h, y, lane, i1 - 1, i1 - i0, -1, shift, hb, hb + 1, bounded, ROWS)
 
 
 @ti.func
@@ -415,7 +512,7 @@ def backward_up(rb: ti.template(), y: ti.template(), lane: ti.i32, i0: ti.i32, i
     """The bottom-up factor's ``L_C^-T`` sweep over padded rows [i0, i1), first row first, from
     the values already in the hb rows before i0 (the interface); from ``rb`` alone, whose rows
     hold the diagonal too."""
-    sweep(rb, rb, y, lane, i0, i1 - i0, 1, shift, hb, hb + 1, bounded)
+    sweep(rb, rb, y, lane, i0, i1 - i0, 1, shift, hb, hb + 1, bounded, ROWS)
 
 
 @ti.func
@@ -616,6 +713,14 @@ def solve_kernel(g: ti.template(), h: ti.template(), y: ti.template(), n: ti.i32
     for lane in range(y.shape[0]):
         forward(g, y, lane, hb + 1, hb + 1 + n, 0, hb, False)
         backward(h, y, lane, hb + 1, hb + 1 + n, 0, hb, False)
+
+
+@ti.kernel
+def solve_unit_kernel(u: ti.template(), y: ti.template(), n: ti.i32, hb: ti.template()):
+    """``solve_kernel`` with a unit factor (``unit_band``): rows down, columns up."""
+    for lane in range(y.shape[0]):
+        sweep(u, u, y, lane, hb + 1, n, 1, 0, hb, hb + 1, False, UNIT)
+        sweep(u, u, y, lane, hb + n, n, -1, 0, hb, hb + 1, False, AFTER)
 
 
 @ti.kernel

@@ -49,6 +49,26 @@ def test_banded_solve_and_matvec_kernels(taichi, hb):
     assert np.allclose(out.to_numpy()[pad:pad + n], a @ rhs, rtol=1e-13)
 
 
+@pytest.mark.parametrize("hb", [HB, STITCHED_HB])
+def test_the_unit_factor_solves_by_rows_down_and_columns_up(taichi, hb):
+    """``solve_unit_kernel``: the forward sweep reads the rows of ``unit_band``, the backward
+    one its columns from the rows after each (``sweep_row`` forms UNIT and AFTER), two lanes."""
+    n, pad = 23, hb + 1
+    a = _random_band(n, hb=hb)
+    rhs = np.random.default_rng(2).normal(size=n)
+    u = ti.field(ti.f64, shape=len(banded.unit_band(a, hb)))
+    u.from_numpy(banded.unit_band(a, hb))
+    y = ti.field(ti.f64, shape=(2, n + 2 * pad))
+    buf = np.zeros((2, n + 2 * pad))
+    buf[0, pad:pad + n] = rhs
+    buf[1, pad:pad + n] = 2.0 * rhs[::-1]
+    y.from_numpy(buf)
+    banded.solve_unit_kernel(u, y, n, hb)
+    for lane, b in enumerate((rhs, 2.0 * rhs[::-1])):
+        expected = np.linalg.solve(a.toarray(), b)
+        assert np.allclose(y.to_numpy()[lane, pad:pad + n], expected, rtol=1e-12)
+
+
 @ti.kernel
 def _full_and_band_products(u: ti.template(), f: ti.template(), o: ti.template(),
                             x: ti.template(), y_band: ti.template(), y_full: ti.template(),

@@ -149,3 +149,28 @@ def test_threads_changed_between_launches_and_given_up_change_nothing(taichi, mo
     assert np.array_equal(mixed.step_contact_force, one.step_contact_force)
     for name, values in one.samples.items():
         assert np.array_equal(mixed.samples[name], values), name
+
+
+@pytest.mark.parametrize("hb", [HB, banded.STITCHED_HB])
+def test_the_unit_factors_twisted_solve_matches_a_dense_solve(hb):
+    """The stitched band's form (``unit_band``, ``twisted_factor(unit=True)``): A = L D L^T with
+    one array per half, the backward sweeps reading its columns; at every cut."""
+    a, blocks = _block_band([43, 44, 64], hb=hb)
+    rhs = np.random.default_rng(4).normal(size=a.shape[0])
+    u = banded.unit_band(a, hb)
+    n, pad = a.shape[0], hb + 1
+    rows = u.reshape(-1, hb + 1)[pad:pad + n]
+    lower = np.eye(n)
+    for k in range(1, hb + 1):
+        lower[np.arange(k, n), np.arange(n - k)] = rows[k:, k]
+    assert np.allclose(lower @ np.diag(1.0 / rows[:, 0]) @ lower.T, a.toarray(), rtol=0,
+                       atol=1e-12)
+    twisted = banded.twisted_factor(a, blocks, banded.CUTS, hb, unit=True)
+    assert twisted[1] is None  # no second array
+    plain = banded.twisted_factor(a, blocks, banded.CUTS, hb)
+    assert np.array_equal(twisted[3], plain[3])  # the same interfaces
+    assert np.array_equal(twisted[2][:, :, 2], plain[2][:, :, 2])
+    for cut, share in enumerate(banded.CUTS):
+        x = banded.solve_twisted_unit_numpy(u, twisted, blocks, rhs, cut, hb)
+        assert np.allclose(x, np.linalg.solve(a.toarray(), rhs), rtol=0, atol=1e-13), share
+

@@ -55,15 +55,21 @@ class Binding:
         d0 = in_band_order(model, effective_matrix(model))
         rows = band_rows(model)  # the row of every catenary DOF
         blocks = [sec.rows for sec in model.sections]
-        fwd, bwd = banded.cholesky_band(d0, hb)
-        rf, rb, iface, mids = banded.twisted_factor(d0, blocks, self.cuts, hb)
         bands = [banded.sym_band(in_band_order(model, a), hb)
-                 for a in (model.mass, model.stiffness, model.damping)] + [fwd, bwd, rf, rb]
+                 for a in (model.mass, model.stiffness, model.damping)]
+        if self.stitched:  # the unit factors, one array for both sweeps of each half
+            rf, _, iface, mids = banded.twisted_factor(d0, blocks, self.cuts, hb, unit=True)
+            factors, fields = [banded.unit_band(d0, hb), rf], (self.fwd, self.rf)
+        else:
+            rf, rb, iface, mids = banded.twisted_factor(d0, blocks, self.cuts, hb)
+            factors = [*banded.cholesky_band(d0, hb), rf, rb]
+            fields = (self.fwd, self.bwd, self.rf, self.rb)
+        bands += factors
         packed, shifts = banded.pack_sections(bands, blocks, hb)
         if self.stitched:  # stored run by run, narrow rows narrower
             packed, up[self.runs], up[self.sec_runs] = band_runs(
-                bands, blocks, hb, mids, run_capacity(self.n, self.nsec))
-        for field, arr in zip((self.fwd, self.bwd, self.rf, self.rb), packed[3:], strict=True):
+                bands, blocks, hb, mids, run_capacity(self.n, self.nsec), (1, 1, 1, -1, 1))
+        for field, arr in zip(fields, packed[3:], strict=True):
             up[field] = arr
         row_hb = np.zeros(self.n + 2 * self.pad, dtype=np.int64)  # each row's half-bandwidth
         if self.stitched:
@@ -259,21 +265,24 @@ def in_band_order(model: Model, a: sp.spmatrix) -> sp.csr_matrix:
 
 
 def band_runs(bands: list[np.ndarray], blocks: list[tuple[int, int]], hb: int,
-              interfaces: np.ndarray, capacity: tuple[int, int]
+              interfaces: np.ndarray, capacity: tuple[int, int], couples: tuple[int, ...]
               ) -> tuple[list[np.ndarray], np.ndarray, np.ndarray]:
     """A stitched band stored run by run: rows where every array reaches at most
     ``banded.HB`` rows either way (narrow) in rows ``HB + 1`` wide, the others (wide: where a
     stitch wire's DOFs come between the stations') ``hb + 1`` wide.
 
-    ``bands`` are the flat padded symmetric bands (``sym_band``: row i holds A[i, i + k]; A[i,
-    i - k] is row i - k's entry k) and the factors (row i holds what row i's sweep reads), all
-    ``hb + 1`` wide. The rows around every interface (``interfaces``: first rows, per block and
+    ``bands`` are flat padded arrays of rows ``hb + 1`` wide whose entry k of row i couples
+    it to row ``i + couples[j] * k`` (array j): the symmetric bands (``sym_band``: row i holds
+    A[i, i + k]) and the factors (``_unit``: row i holds L[i, i - k]; the bottom-up one couples
+    to the rows after). A row is wide if an entry beyond ``banded.HB`` couples it to another
+    row, either end. The rows around every interface (``interfaces``: first rows, per block and
     cut) are wide, so that one run holds an interface, and a narrow run shorter than
-    MIN_NARROW_RUN is wide (its storage would cost more than it saves). A run's storage starts
-    with copies of the hb rows before it (zeros before its block), cut to its width, where the
-    matrix rows read their entries left of the diagonal; it starts at a multiple of both widths,
-    so row i of a run is stored at row ``i + shift`` of a storage as wide as the run. A block
-    equal to an earlier one reads that one's runs (``pack_sections``).
+    MIN_NARROW_RUN is wide (its storage would cost more than it saves). A run's storage holds
+    copies of the hb rows before it and after it (zeros outside its block), cut to its width,
+    where a backward sweep reads a column of a unit factor (``banded.sweep_row``, AFTER and
+    BEFORE); it starts at a multiple of both widths, so row i of a run is stored at row
+    ``i + shift`` of a storage as wide as the run. A block equal to an earlier one reads that
+    one's runs (``pack_sections``).
 
     Returns the stored arrays (``capacity[1]`` entries each), the runs (first, end, wide, shift;
     padded rows; ``capacity[0]`` of them) and each block's runs [first, end).
@@ -282,11 +291,14 @@ def band_runs(bands: list[np.ndarray], blocks: list[tuple[int, int]], hb: int,
     n = blocks[-1][1]
     rows = [a.reshape(-1, hb + 1) for a in bands]
     wide = np.zeros(n, dtype=bool)
-    for r in rows:
-        wide |= np.any(r[pad:pad + n, narrow + 1:] != 0.0, axis=1)
-    for a in rows[:3]:  # the matrices: A[i, i - k] = row i - k's entry k
+    for r, d in zip(rows, couples, strict=True):
         for k in range(narrow + 1, hb + 1):
-            wide[k:] |= a[pad:pad + n - k, k] != 0.0
+            nz = r[pad:pad + n, k] != 0.0
+            wide |= nz
+            if d > 0:  # row i + k, coupled to row i
+                wide[k:] |= nz[:n - k]
+            else:  # row i - k
+                wide[:n - k] |= nz[k:]
     for m in np.asarray(interfaces).ravel():
         wide[max(m - hb, 0):m + 2 * hb] = True
     spans = []  # per block: its runs (first, end, wide), state rows
@@ -321,13 +333,13 @@ def band_runs(bands: list[np.ndarray], blocks: list[tuple[int, int]], hb: int,
                 width = hb + 1 if w else narrow + 1
                 ghost = width - 1
                 start = -(-fill // 24) * 24  # a multiple of both widths
-                src = np.arange(lo - ghost, hi) + pad
-                keep = np.arange(lo - ghost, hi) >= r0  # rows before the block read zeros
+                stored = np.arange(lo - ghost, hi + ghost)
+                keep = (stored >= r0) & (stored < r1)  # rows outside the block read zeros
                 for r, o in zip(rows, out, strict=True):
-                    block = np.zeros((hi - lo + ghost, width))
-                    block[keep] = r[src[keep], :width]
+                    block = np.zeros((len(stored), width))
+                    block[keep] = r[stored[keep] + pad, :width]
                     o[start:start + block.size] = block.ravel()
-                fill = start + (hi - lo + ghost) * width
+                fill = start + len(stored) * width
                 table.append((lo + pad, hi + pad, int(w), start // width + ghost - (lo + pad)))
         sec_runs.append((first, len(table)))
     if len(table) > capacity[0] or fill > capacity[1]:

@@ -151,8 +151,9 @@ class Channels:
         g0, g1 = ti.max(lo + self.pad, self._row0(s)), ti.min(hi + self.pad, self._row1(s))
         sh = self._shift(s)
         if ti.static(self.stitched):
-            self._sweep_runs(self.fwd, self.fwd, self.wy, lane, s, r0 + self.pad, g1, 1)
-            self._sweep_runs(self.bwd, self.bwd, self.wy, lane, s, g0, g1, -1)
+            self._sweep_runs(self.fwd, self.fwd, self.wy, lane, s, r0 + self.pad, g1, 1,
+                             banded.UNIT)
+            self._sweep_runs(self.fwd, self.fwd, self.wy, lane, s, g0, g1, -1, banded.AFTER)
         else:
             banded.forward(self.fwd, self.wy, lane, r0 + self.pad, g1, sh, self.hb, self.bounded)
             banded.backward(self.bwd, self.wy, lane, g0, g1, sh, self.hb, self.bounded)

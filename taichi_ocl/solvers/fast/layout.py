@@ -32,10 +32,11 @@ MIN_NARROW_RUN = 48  #: rows; a shorter narrow run is stored and swept as wide
 
 def run_capacity(n: int, n_sections: int) -> tuple[int, int]:
     """(runs, band entries) the fields hold for a stitched band of n rows: at most one narrow
-    run per MIN_NARROW_RUN rows, each between two wide ones, and each run's ghost rows and
-    alignment besides the rows (``binding.band_runs``)."""
+    run per MIN_NARROW_RUN rows, each between two wide ones, and each run's ghost rows (before
+    and after it) and alignment besides the rows (``binding.band_runs``)."""
     runs = 2 * (n // MIN_NARROW_RUN + n_sections) + 8
-    return runs, (n + 2 * (banded.STITCHED_HB + 1)) * (banded.STITCHED_HB + 1) + 80 * runs
+    w = banded.STITCHED_HB + 1
+    return runs, (n + 2 * w) * w + (2 * (w - 1) * w + 24) * runs
 
 
 def row_table_capacity(n: int, hb: int) -> int:
@@ -113,8 +114,12 @@ class Fields:
         self.mfull, self.kfull, self.cfull = vec(table), vec(table), vec(table)
         self.mrow = ivec(npad)  # each row's table code (``banded.pattern_codes``)
         self.patterns = dict(self.key[0])  # the products' row patterns (``_products``)
-        self.fwd, self.bwd = vec(band), vec(band)
-        self.rf, self.rb = vec(band), vec(band)  # bottom-up factors of the lower halves
+        # the factors: scaled (forward, backward; ``banded._scaled``) or, in a stitched band,
+        # unit ones (``banded._unit``: fwd and rf alone), and the bottom-up ones of the lower
+        # halves (``banded.twisted_factor``)
+        scaled_only = 1 if self.stitched else band
+        self.fwd, self.bwd = vec(band), vec(scaled_only)
+        self.rf, self.rb = vec(band), vec(scaled_only)
         self.fixed = ivec(npad)
         ns = model.stations.n
         self.xs, self.v0, self.th0 = vec(ns), vec(ns), vec(ns)

@@ -15,15 +15,6 @@ class Sweeps:
     and the update."""
 
     @ti.func
-    def _bound(self, i: ti.i32) -> ti.i32:
-        """Row i through ``banded.row`` where rows and shifts are known only at run time
-        (``bounded``: a stitched band's runs, a line of several sections)."""
-        out = i
-        if ti.static(self.bounded):
-            out = banded.row(i)
-        return out
-
-    @ti.func
     def _products(self, i: ti.i32, f: ti.template(), w: ti.template(), g: ti.template(),
                   x: ti.template(), two: ti.template(), group: ti.template()) -> ti.f64:
         """Padded row i of ``F w`` (plus ``G x`` if ``two``), F and G row tables of M, K or C
@@ -79,15 +70,27 @@ class Sweeps:
         for k in ti.static(range(hb)):
             if lo - 1 - k >= a:
                 regs[k] = self.x[lane, lo - 1 - k]
-        for i0 in range(lo, hi):
-            i, mi = self._bound(i0), self._bound(i0 + sh)
-            pr = self._predict(lane, i + hb, c_v, c_a)
-            self.vt[lane, i + hb] = pr[0]
-            self.vdt[lane, i + hb] = pr[1]
-            banded.shift_in(wv, pr[0])
-            banded.shift_in(wd, pr[1])
-            self.x[lane, i] = banded.sweep_row(self.fwd, self.fwd, mi,
-                                               self._rhs(lane, i, wv, wd), regs, hb + 1)
+        if ti.static(self.bounded):
+            l0, ml0 = banded.row(lo), banded.row(lo + sh)
+            for r in range(banded.row(hi - lo)):
+                self._top_row(lane, l0 + r, ml0 + r, c_v, c_a, wv, wd, regs, hb)
+        else:
+            for i in range(lo, hi):
+                self._top_row(lane, i, i + sh, c_v, c_a, wv, wd, regs, hb)
+
+    @ti.func
+    def _top_row(self, lane: ti.i32, i: ti.i32, mi: ti.i32, c_v: ti.f64, c_a: ti.f64,
+                 wv: ti.template(), wd: ti.template(), regs: ti.template(), hb: ti.template()):
+        """Row i (its factor's row mi) of the top pass: the predictors of row i + hb (stored),
+        the right-hand side, the forward sweep."""
+        pr = self._predict(lane, i + hb, c_v, c_a)
+        self.vt[lane, i + hb] = pr[0]
+        self.vdt[lane, i + hb] = pr[1]
+        banded.shift_in(wv, pr[0])
+        banded.shift_in(wd, pr[1])
+        self.x[lane, i] = banded.sweep_row(self.fwd, self.fwd, mi,
+                                           self._rhs(lane, i, wv, wd), regs, hb + 1,
+                                           ti.static(self._forward_form()))
 
     @ti.func
     def _forward_top(self, lane: ti.i32, s: ti.i32, a: ti.i32, m: ti.i32, sh: ti.i32,
@@ -127,11 +130,17 @@ class Sweeps:
                 banded.shift_in(wd, pr[1])
                 self.x[lane, m + k] = self._rhs(lane, m + k, wv, wd)
 
+    def _forward_form(self) -> int:
+        """How the forward passes read their factor (``banded.sweep_row``): a stitched band's
+        unit factors (one array for both sweeps of each half), the scaled ones otherwise."""
+        return banded.UNIT if self.stitched else banded.ROWS
+
     @ti.func
     def _sweep_runs(self, diag: ti.template(), off: ti.template(), y: ti.template(), lane: ti.i32,
-                    s: ti.i32, i0: ti.i32, i1: ti.i32, step: ti.template()):
+                    s: ti.i32, i0: ti.i32, i1: ti.i32, step: ti.template(), form: ti.template()):
         """A triangular sweep of padded rows [i0, i1) of section s in direction ``step``, run by
-        run of a stitched band (each run's rows with its half-bandwidth and storage)."""
+        run of a stitched band (each run's rows with its half-bandwidth and storage), the factor
+        read as ``form`` says (``banded.sweep_row``)."""
         count = self.sec_runs[s][1] - self.sec_runs[s][0]
         for qq in range(count):
             q = self.sec_runs[s][0] + qq
@@ -144,10 +153,10 @@ class Sweeps:
                     start = hi - 1
                 if self.runs[q][2] == 1:
                     banded.sweep(diag, off, y, lane, start, hi - lo, step, self.runs[q][3],
-                                 self.hb, self.hb + 1, True)
+                                 self.hb, self.hb + 1, True, form)
                 else:
                     banded.sweep(diag, off, y, lane, start, hi - lo, step, self.runs[q][3],
-                                 banded.HB, banded.HB + 1, True)
+                                 banded.HB, banded.HB + 1, True, form)
 
     @ti.func
     def _bottom_run(self, lane: ti.i32, c0: ti.i32, b: ti.i32, lo: ti.i32, hi: ti.i32, sh: ti.i32,
@@ -175,10 +184,21 @@ class Sweeps:
             if hi + k < b:
                 regs[k] = self.x[lane, hi + k]
         stored = ti.max(lo, c0 + hb)  # rows [stored, hi) store the predictors behind them
-        for rr in range(hi - stored):
-            self._bottom_row(lane, hi - 1 - rr, 1, sh, c_v, c_a, wv, wd, regs, hb)
-        for rr in range(stored - lo):  # the last hb rows: predictors behind are the interface's
-            self._bottom_row(lane, stored - 1 - rr, 0, sh, c_v, c_a, wv, wd, regs, hb)
+        if ti.static(self.bounded):
+            h1, mh1 = banded.row(hi - 1), banded.row(hi - 1 + sh)
+            for rr in range(banded.row(hi - stored)):
+                self._bottom_row(lane, h1 - rr, mh1 - rr, 1, c_v, c_a, wv, wd, regs, hb)
+            s1, ms1 = banded.row(stored - 1), banded.row(stored - 1 + sh)
+            for rr in range(banded.row(stored - lo)):  # the last hb rows: predictors behind
+                # are the interface's
+                self._bottom_row(lane, s1 - rr, ms1 - rr, 0, c_v, c_a, wv, wd, regs, hb)
+        else:
+            for rr in range(hi - stored):
+                i = hi - 1 - rr
+                self._bottom_row(lane, i, i + sh, 1, c_v, c_a, wv, wd, regs, hb)
+            for rr in range(stored - lo):
+                i = stored - 1 - rr
+                self._bottom_row(lane, i, i + sh, 0, c_v, c_a, wv, wd, regs, hb)
 
     @ti.func
     def _forward_bottom(self, lane: ti.i32, s: ti.i32, c0: ti.i32, b: ti.i32, sh: ti.i32,
@@ -199,11 +219,11 @@ class Sweeps:
             self._bottom_run(lane, c0, b, c0, b, sh, c_v, c_a, self.hb)
 
     @ti.func
-    def _bottom_row(self, lane: ti.i32, i0: ti.i32, store: ti.template(), sh: ti.i32, c_v: ti.f64,
+    def _bottom_row(self, lane: ti.i32, i: ti.i32, mi: ti.i32, store: ti.template(), c_v: ti.f64,
                     c_a: ti.f64, wv: ti.template(), wd: ti.template(), regs: ti.template(),
                     hb: ti.template()):
-        """Row i0 of the bottom pass; the predictors of row i0 - hb are stored if ``store``."""
-        i, mi = self._bound(i0), self._bound(i0 + sh)
+        """Row i (its factor's row mi) of the bottom pass; the predictors of row i - hb are
+        stored if ``store``."""
         pr = self._predict(lane, i - hb, c_v, c_a)
         if ti.static(store):
             self.vt[lane, i - hb] = pr[0]
@@ -211,7 +231,8 @@ class Sweeps:
         banded.shift_in_front(wv, pr[0])
         banded.shift_in_front(wd, pr[1])
         self.x[lane, i] = banded.sweep_row(self.rf, self.rf, mi,
-                                           self._rhs(lane, i, wv, wd), regs, hb + 1)
+                                           self._rhs(lane, i, wv, wd), regs, hb + 1,
+                                           ti.static(self._forward_form()))
 
     @ti.func
     def _interface(self, lane: ti.i32, s: ti.i32):
@@ -272,8 +293,11 @@ class Sweeps:
             wa[k] = self.x[lane, lo - 1 - hb + k]
         vmax, vdmax = acc[0], acc[1]
         last = ti.cast(acc[2], ti.i32)
-        for i0 in range(lo, hi):
-            i = self._bound(i0)
+        l0, r0, r1 = 0, lo, hi
+        if ti.static(self.bounded):  # (``banded.row``)
+            l0, r0, r1 = banded.row(lo), 0, banded.row(hi - lo)
+        for r in range(r0, r1):
+            i = l0 + r
             banded.shift_in(wa, self.x[lane, i + hb])
             ai = wa[hb]
             self.a[lane, i] = ai
@@ -369,31 +393,31 @@ class Sweeps:
             st, sb = self.runs[qt][3], self.runs[qb][3]
             if self.runs[qt][2] == 1:
                 if self.runs[qb][2] == 1:
-                    banded.sweep_pair_run(self.bwd, self.rb, self.x, lane, it,
+                    banded.sweep_pair_run(self.fwd, self.rf, self.x, lane, it,
                                           ib, count, st, sb, self.hb, self.hb)
                 else:
-                    banded.sweep_pair_run(self.bwd, self.rb, self.x, lane, it,
+                    banded.sweep_pair_run(self.fwd, self.rf, self.x, lane, it,
                                           ib, count, st, sb, self.hb, banded.HB)
             else:
                 if self.runs[qb][2] == 1:
-                    banded.sweep_pair_run(self.bwd, self.rb, self.x, lane, it,
+                    banded.sweep_pair_run(self.fwd, self.rf, self.x, lane, it,
                                           ib, count, st, sb, banded.HB, self.hb)
                 else:
-                    banded.sweep_pair_run(self.bwd, self.rb, self.x, lane, it,
+                    banded.sweep_pair_run(self.fwd, self.rf, self.x, lane, it,
                                           ib, count, st, sb, banded.HB, banded.HB)
             it -= count
             ib += count
         if it >= a:
-            self._sweep_runs(self.bwd, self.bwd, self.x, lane, s, a, it + 1, -1)
+            self._sweep_runs(self.fwd, self.fwd, self.x, lane, s, a, it + 1, -1, banded.AFTER)
         if ib < b:
-            self._sweep_runs(self.rb, self.rb, self.x, lane, s, ib, b, 1)
+            self._sweep_runs(self.rf, self.rf, self.x, lane, s, ib, b, 1, banded.BEFORE)
 
     @ti.func
     def _backward_top(self, lane: ti.i32, s: ti.i32, a: ti.i32, m: ti.i32):
         """``L^-T`` on padded rows [a, m) of section s, last first (run by run in a stitched
         band: each run's sweep starts from the rows after it, final already)."""
         if ti.static(self.stitched):
-            self._sweep_runs(self.bwd, self.bwd, self.x, lane, s, a, m, -1)
+            self._sweep_runs(self.fwd, self.fwd, self.x, lane, s, a, m, -1, banded.AFTER)
         else:
             banded.backward(self.bwd, self.x, lane, a, m, self._shift(s), self.hb,
                             self.bounded)
@@ -403,7 +427,7 @@ class Sweeps:
         """The bottom-up factor's ``L_C^-T`` on padded rows [c0, b) of section s, first row
         first (run by run in a stitched band)."""
         if ti.static(self.stitched):
-            self._sweep_runs(self.rb, self.rb, self.x, lane, s, c0, b, 1)
+            self._sweep_runs(self.rf, self.rf, self.x, lane, s, c0, b, 1, banded.BEFORE)
         else:
             banded.backward_up(self.rb, self.x, lane, c0, b, self._shift(s), self.hb,
                                self.bounded)
