@@ -8,6 +8,8 @@ from ... import banded
 from ...kinds import Setting
 from .layout import FRONT_TOL, PRODUCT_KC, PRODUCT_M
 
+STORE_FROM = 2  #: ``_bottom_row`` stores the predictors behind it from a row on
+
 
 class Sweeps:
     """Part of ``TaichiSolver`` (``solver``): the banded passes of a step: predictor and right-hand
@@ -184,21 +186,19 @@ class Sweeps:
             if hi + k < b:
                 regs[k] = self.x[lane, hi + k]
         stored = ti.max(lo, c0 + hb)  # rows [stored, hi) store the predictors behind them
-        if ti.static(self.bounded):
+        if ti.static(self.bounded):  # one loop, which tests each row: with a second loop for
+            # the last hb rows, the bottom pass of a stitched band took 1.4x as long (measured)
             h1, mh1 = banded.row(hi - 1), banded.row(hi - 1 + sh)
-            for rr in range(banded.row(hi - stored)):
-                self._bottom_row(lane, h1 - rr, mh1 - rr, 1, c_v, c_a, wv, wd, regs, hb)
-            s1, ms1 = banded.row(stored - 1), banded.row(stored - 1 + sh)
-            for rr in range(banded.row(stored - lo)):  # the last hb rows: predictors behind
-                # are the interface's
-                self._bottom_row(lane, s1 - rr, ms1 - rr, 0, c_v, c_a, wv, wd, regs, hb)
+            for rr in range(banded.row(hi - lo)):
+                self._bottom_row(lane, h1 - rr, mh1 - rr, STORE_FROM, c_v, c_a, wv, wd, regs, hb,
+                                 stored)
         else:
             for rr in range(hi - stored):
                 i = hi - 1 - rr
-                self._bottom_row(lane, i, i + sh, 1, c_v, c_a, wv, wd, regs, hb)
+                self._bottom_row(lane, i, i + sh, 1, c_v, c_a, wv, wd, regs, hb, 0)
             for rr in range(stored - lo):
                 i = stored - 1 - rr
-                self._bottom_row(lane, i, i + sh, 0, c_v, c_a, wv, wd, regs, hb)
+                self._bottom_row(lane, i, i + sh, 0, c_v, c_a, wv, wd, regs, hb, 0)
 
     @ti.func
     def _forward_bottom(self, lane: ti.i32, s: ti.i32, c0: ti.i32, b: ti.i32, sh: ti.i32,
@@ -221,11 +221,15 @@ class Sweeps:
     @ti.func
     def _bottom_row(self, lane: ti.i32, i: ti.i32, mi: ti.i32, store: ti.template(), c_v: ti.f64,
                     c_a: ti.f64, wv: ti.template(), wd: ti.template(), regs: ti.template(),
-                    hb: ti.template()):
+                    hb: ti.template(), first: ti.i32):
         """Row i (its factor's row mi) of the bottom pass; the predictors of row i - hb are
-        stored if ``store``."""
+        stored if ``store`` (1), or if i >= first (STORE_FROM)."""
         pr = self._predict(lane, i - hb, c_v, c_a)
-        if ti.static(store):
+        if ti.static(store == STORE_FROM):
+            if i >= first:
+                self.vt[lane, i - hb] = pr[0]
+                self.vdt[lane, i - hb] = pr[1]
+        elif ti.static(store):
             self.vt[lane, i - hb] = pr[0]
             self.vdt[lane, i - hb] = pr[1]
         banded.shift_in_front(wv, pr[0])
