@@ -144,7 +144,8 @@ def test_version_bundled_names_and_quiet(tmp_path, capsys, monkeypatch):
     assert find_run_file("sweep_en50318_speed", "sweep").parent == BUNDLED
     assert cli.main(["run", "-q", str(tmp_path / "absent.toml")]) == 2
     err = capsys.readouterr().err
-    assert "nor a bundled run file: en50318_2018_275.toml, " in err and "en50318_250.toml" in err
+    assert "nor a bundled run file of that name\n" in err and "did you mean" not in err
+    assert "  the bundled run files: en50318_2018_275.toml, " in err and "en50318_250.toml" in err
 
 
 def test_the_python_api_prints_no_banner_and_the_command_line_shows_it_with_v(tmp_path):
@@ -408,4 +409,5 @@ def test_a_missing_run_file_points_to_the_bundled_one_of_that_name(tmp_path, mon
     assert "a bundled run file has that name: give just 'en50318_250.toml'" in \
         capsys.readouterr().err
     assert main(["run", "en50318_25.toml"]) == 2
-    assert "(did you mean 'en50318_250.toml'?)" in capsys.readouterr().err
+    assert "en50318_25.toml: file not found, nor a bundled run file of that name; did you mean " \
+           "'en50318_250.toml'?\n  the bundled run files: " in capsys.readouterr().err

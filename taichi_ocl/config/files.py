@@ -165,9 +165,9 @@ def find_run_file(name: str | Path, kind: str = "run") -> Path:
         raise ConfigError(f"{path}: file not found; a bundled {kind} file has that name: give "
                           f"just '{path.name}' (bundled files are found by name)")
     near = difflib.get_close_matches(path.name, found, n=1)
-    hint = f" (did you mean '{near[0]}'?)" if near else ""
-    raise ConfigError(f"{path}: file not found{hint} (nor a bundled {kind} file: "
-                      f"{', '.join(found)})")
+    hint = f"; did you mean '{near[0]}'?" if near else ""
+    raise ConfigError(f"{path}: file not found, nor a bundled {kind} file of that name{hint}\n"
+                      f"  the bundled {kind} files: {', '.join(found)}")
 
 
 _PART = re.compile(r"^(\w+)(?:\[(\d+)\])?$")
