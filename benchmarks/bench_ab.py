@@ -35,7 +35,8 @@ CASES = "en50318_2018_stitched_275.toml,en50318_2018_275.toml"
 
 
 def other_package(rev: str, where: Path) -> str:
-    """Copy revision ``rev``'s ``taichi_ocl`` into ``where`` as ``taichi_ocl_<rev>``; its name."""
+    """Copy revision ``rev``'s ``taichi_ocl`` into folder ``where`` as ``taichi_ocl_<rev>``
+    (importable once ``where`` is on ``sys.path``); returns that name."""
     sha = subprocess.run(["git", "rev-parse", "--short", rev], cwd=ROOT, check=True,
                          capture_output=True, text=True).stdout.strip()
     name = f"taichi_ocl_{sha}"
@@ -48,7 +49,6 @@ def other_package(rev: str, where: Path) -> str:
             text = path.read_text(encoding="utf-8")
             if "taichi_ocl" in text:
                 path.write_text(text.replace("taichi_ocl", name), encoding="utf-8")
-    sys.path.insert(0, str(where))
     return name
 
 
@@ -170,6 +170,7 @@ def main() -> None:
     sys.path.insert(0, str(ROOT))
     with tempfile.TemporaryDirectory() as tmp:
         other = other_package(args.rev, Path(tmp))
+        sys.path.insert(0, tmp)
         this, theirs = import_module("taichi_ocl.runtime"), import_module(other + ".runtime")
         this.init(threads=2)
         theirs._initialised, theirs._threads = True, this._threads  # one Taichi runtime

@@ -411,3 +411,24 @@ def test_a_missing_run_file_points_to_the_bundled_one_of_that_name(tmp_path, mon
     assert main(["run", "en50318_25.toml"]) == 2
     assert "en50318_25.toml: file not found, nor a bundled run file of that name; did you mean " \
            "'en50318_250.toml'?\n  the bundled run files: " in capsys.readouterr().err
+
+
+def test_bench_ab_copies_a_revision_under_another_name(tmp_path, monkeypatch):
+    """``benchmarks/bench_ab.py`` imports another revision beside this tree: its package comes
+    out of git under another name, every reference to the old name renamed."""
+    import re
+    import subprocess
+    from importlib import import_module
+
+    root = Path(__file__).resolve().parents[1]
+    if subprocess.run(["git", "rev-parse", "HEAD"], cwd=root, capture_output=True).returncode:
+        pytest.skip("not a git checkout")
+    monkeypatch.syspath_prepend(str(root / "benchmarks"))
+    bench_ab = import_module("bench_ab")
+    name = bench_ab.other_package("HEAD", tmp_path)
+    sources = [p.read_text(encoding="utf-8") for p in (tmp_path / name).rglob("*.py")]
+    assert name.startswith("taichi_ocl_") and len(sources) > 30
+    assert not any(re.search(r"\btaichi_ocl\b", text) for text in sources)
+    monkeypatch.syspath_prepend(str(tmp_path))
+    banded = import_module(f"{name}.banded")
+    assert Path(banded.__file__).is_relative_to(tmp_path) and banded.HB == 5
