@@ -68,7 +68,7 @@ def compare(paths: list[str | Path], out_dir: str | Path = ".") -> tuple[str, li
         for i, (path, r) in enumerate(zip(paths, runs, strict=True)):
             if p >= r.model.n_pantographs:
                 continue
-            ax.plot(positions(r, p), r.filtered_contact_force()[:, p], lw=0.9, color=f"C{i}",
+            ax.plot(positions(r, p), r.filtered_contact_force(nan_if_short=True)[:, p], lw=0.9, color=f"C{i}",
                     label=_label(path, r))
             lo, hi = r.model.stretch
             ax.axvspan(lo, hi, color="0.95", zorder=0)

@@ -107,10 +107,20 @@ class Results:
     def step_time(self) -> np.ndarray:
         return np.arange(len(self.step_contact_force)) * self.model.hht.dt
 
-    def filtered_contact_force(self) -> np.ndarray:
+    def filtered_contact_force(self, nan_if_short: bool = False) -> np.ndarray:
         """Contact force of every step low-passed as the statistics are (0 to the analysis
-        cut-off, zero phase, over the whole history): (n_steps + 1, P) N."""
-        return self._filtered().copy()
+        cut-off, zero phase, over the whole history): (n_steps + 1, P) N. A history too short
+        to filter (a run stopped in its first steps) raises ``ShortHistory``, or with
+        ``nan_if_short`` gives NaN, with a warning (plots and exports show what there is)."""
+        try:
+            return self._filtered().copy()
+        except ShortHistory as exc:
+            if not nan_if_short:
+                raise
+            if not self.__dict__.get("_short_told"):  # once per result, however many figures
+                log.warning("no filtered force: %s", exc)
+                self.__dict__["_short_told"] = True
+            return np.full(self.step_contact_force.shape, np.nan)
 
     def _filtered(self) -> np.ndarray:
         """The low-passed force, filtered once per history: the statistics of the stretch, of
@@ -123,8 +133,13 @@ class Results:
         m = self.model
         cutoff = m.case.run.analysis.filter_cutoff_Hz
         out = np.empty_like(force)
-        for p in range(force.shape[1]):
-            out[:, p] = lowpass(force[:, p], 1.0 / m.hht.dt, cutoff)
+        try:
+            for p in range(force.shape[1]):
+                out[:, p] = lowpass(force[:, p], 1.0 / m.hht.dt, cutoff)
+        except ValueError as exc:  # the filter's edges need more samples than there are
+            raise ShortHistory(f"the run holds {len(force)} time step(s), too few for the "
+                               f"statistics' 0-{cutoff:g} Hz filter ({exc.args[0].split(': ')[-1]})"
+                               ) from None
         self.__dict__["_filtered_cache"] = (force, out)
         return out
 
@@ -173,6 +188,10 @@ class Results:
                     pass
             out.append(row)
         return out
+
+
+class ShortHistory(ValueError):
+    """A contact-force history too short for the statistics' filter (a run stopped early)."""
 
 
 class _Recorder:

@@ -50,7 +50,7 @@ def export_csv(path: str | Path, out_dir: str | Path | None = None) -> list[Path
     m = r.model
     written = []
     header, cols = ["time [s]"], [r.step_time]
-    filtered = r.filtered_contact_force()
+    filtered = r.filtered_contact_force(nan_if_short=True)
     for p in range(m.n_pantographs):
         header += [f"p{p} position [m]", f"p{p} contact force [N]",
                    f"p{p} contact force 0-{m.case.run.analysis.filter_cutoff_Hz:g} Hz [N]"]
@@ -61,7 +61,7 @@ def export_csv(path: str | Path, out_dir: str | Path | None = None) -> list[Path
     header, cols = [], []
     for name, where in _SAMPLE_DATASETS.items():
         data = np.asarray(r.samples[name], dtype=float)
-        flat = data.reshape(len(data), -1)
+        flat = data.reshape(len(data), int(np.prod(data.shape[1:])))  # (0 rows: no -1)
         unit = UNITS.get(where, "1")
         if flat.shape[1] == 1 and data.ndim == 1:
             header.append(_header(where, unit))

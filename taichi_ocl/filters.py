@@ -76,10 +76,10 @@ def sosfiltfilt(sos: np.ndarray, x: np.ndarray) -> np.ndarray:
     magnitude squared; edges as ``scipy.signal.sosfiltfilt`` (odd extension, steady start)."""
     x = np.asarray(x, dtype=float)
     flat = x.ndim == 1
-    x2 = x.reshape(len(x), -1)
     pad = 3 * (2 * len(sos) + 1 - min((sos[:, 2] == 0).sum(), (sos[:, 5] == 0).sum()))
-    if len(x2) <= pad:
-        raise ValueError(f"{len(x2)} samples are too few to filter: more than {pad} needed")
+    if len(x) <= pad:
+        raise ValueError(f"{len(x)} samples are too few to filter: more than {pad} needed")
+    x2 = x.reshape(len(x), -1)
     ext = np.concatenate([2 * x2[0] - x2[pad:0:-1], x2, 2 * x2[-1] - x2[-2:-pad - 2:-1]])
     zi = _initial_states(sos)
     y = _cascade(sos, zi, ext)

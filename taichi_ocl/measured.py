@@ -513,7 +513,7 @@ def _force_panel(ax, grid: Uniform, filtered: np.ndarray, result: MeasuredCompar
     if run is not None:
         xs = run.position
         inside = (xs >= x[0]) & (xs <= x[-1])
-        force = run.results.filtered_contact_force()[inside, run.pantograph]
+        force = run.results.filtered_contact_force(nan_if_short=True)[inside, run.pantograph]
         ax.plot(xs[inside], force, color="C1", lw=1.1,
                 label=f"{run.label} 0–{result.cutoff_Hz:g} Hz")
         ax.hlines(result.simulated.mean_N, lo, hi, color="C1", ls="--", lw=1.0,

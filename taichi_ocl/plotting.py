@@ -59,7 +59,8 @@ def contact_force_panel(ax, results, p: int, stats=None, filtered: np.ndarray | 
     m = results.model
     x = positions(results, p)
     raw = results.step_contact_force[:, p]
-    filtered = results.filtered_contact_force()[:, p] if filtered is None else filtered
+    filtered = results.filtered_contact_force(nan_if_short=True)[:, p] if filtered is None \
+        else filtered
     cutoff = m.case.run.analysis.filter_cutoff_Hz
     lo, hi = m.stretch
     ax.axvspan(lo, hi, color="0.93", zorder=0, label="analysed stretch")
@@ -83,7 +84,7 @@ def contact_force_panel(ax, results, p: int, stats=None, filtered: np.ndarray | 
                 ax.fill_between([lo, hi], b_lo, b_hi, color="C2", alpha=alpha, lw=0, zorder=2,
                                 label="EN 50318 ranges" if key == "mean_N" else None)
     ax.set(xlabel="position of the pantograph (m)", ylabel="contact force (N)",
-           xlim=(x.min(), x.max()) if len(x) else None)
+           xlim=(x.min(), x.max()) if len(x) > 1 else None)
     ax.legend(fontsize=7, loc="upper right", ncol=2)
 
 
@@ -173,7 +174,7 @@ def plot_run(results, out_dir: str | Path, stem: str) -> list[Path]:
     out_dir.mkdir(parents=True, exist_ok=True)
     m = results.model
     stats = statistics_or_none(results)
-    filtered = results.filtered_contact_force()
+    filtered = results.filtered_contact_force(nan_if_short=True)
     paths = []
     n = m.n_pantographs
     fig, axes = plt.subplots(n, 1, figsize=(11, 3.4 * n), squeeze=False)
