@@ -69,6 +69,29 @@ def stop_on_signals(signums=(signal.SIGINT, signal.SIGTERM)):
             signal.signal(s, h)
 
 
+@contextmanager
+def _prompt_stop(stop: StopRequest | None):
+    """While the kernels compile or load (5-30 s on a first run, inside Taichi's compiled code,
+    where no Python signal handler runs, so a stop request would act only afterwards), SIGINT
+    and SIGTERM end the process at once if the run was given ``stop`` (the command line): no
+    step is computed yet, so nothing is lost (the output file is an unfinished run without a
+    checkpoint; ``--resume`` runs it from step 0). A request made before raises ``Interrupted``.
+    Without ``stop`` (Python, notebooks) signals keep their handlers."""
+    import threading
+
+    if stop is not None and stop.signum:
+        raise Interrupted(stop.signum)
+    if stop is None or threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = {s: signal.signal(s, signal.SIG_DFL) for s in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        yield
+    finally:
+        for s, h in previous.items():
+            signal.signal(s, h)
+
+
 def checkpoint_every(model: Model) -> int:
     """Steps between checkpoints (0: none); checkpoints fall on multiples of it."""
     interval = model.case.run.output.checkpoint_interval_s
@@ -233,7 +256,7 @@ def _progress(total: int, enabled: bool):
     if not enabled:
         return None
     from tqdm import tqdm
-    # until the first chunk is done the kernels compile (a first run: 5-15 s) or load
+    # until the first chunk is done the kernels compile (a first run: 5-30 s) or load
     return tqdm(total=total, unit="step", desc=STARTING, leave=True)
 
 
@@ -319,8 +342,9 @@ def simulate(case: Case | Model | str | Path, *, output: str | Path | None = Non
     message, complete = "stopped by an unexpected error", False
     timing = {"stepping": 0.0}
     try:
-        stepper = (TaichiStepper if backend == "taichi" else ReferenceStepper)(
-            [model], chunk, None if state is None else [state])
+        with _prompt_stop(stop):
+            stepper = (TaichiStepper if backend == "taichi" else ReferenceStepper)(
+                [model], chunk, None if state is None else [state])
         lane = _Lane(model, writer, rec)
         _run(stepper, [lane], bar, timing, stop)
         message, complete = lane.message, not lane.message

@@ -373,6 +373,67 @@ def test_signal_at_a_random_step_then_resume_is_bit_for_bit(uninterrupted, tmp_p
     _same_files(d / "full.h5", out)
 
 
+# the run's set-up made long (the kernels' compile of a first run takes 5-30 s, in Taichi's
+# compiled code, where Python's signal handlers wait for it to return)
+SLOW_SETUP_CLI = textwrap.dedent("""
+    import sys, time
+    from taichi_ocl import cli, driver
+    setup = driver.TaichiStepper.__init__
+    def slow(self, *args):
+        print("setting up", file=sys.stderr, flush=True)
+        time.sleep(60)
+        setup(self, *args)
+    driver.TaichiStepper.__init__ = slow
+    sys.exit(cli.main(sys.argv[1:]))
+""")
+
+
+def test_ctrl_c_while_the_kernels_compile_stops_at_once_then_resume_runs_it(taichi, tmp_path):
+    """Ctrl-C during a run's set-up ends the process at once (it waited for the compile, up to
+    30 s, found by a newcomer's trial); nothing was stepped, and ``--resume`` runs the case."""
+    import time
+
+    (tmp_path / "run.toml").write_text(RUN)
+    out = tmp_path / "part.h5"
+    proc = subprocess.Popen([sys.executable, "-c", SLOW_SETUP_CLI, "run",
+                             str(tmp_path / "run.toml"), "-o", str(out), "-q"],
+                            stderr=subprocess.PIPE, text=True)
+    try:
+        for line in proc.stderr:
+            if line.startswith("setting up"):
+                proc.send_signal(signal.SIGINT)
+                break
+        t0 = time.perf_counter()
+        proc.wait(timeout=20)
+        assert time.perf_counter() - t0 < 10
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == -signal.SIGINT  # the shell reports 130
+    with h5py.File(out) as f:
+        assert not f.attrs["complete"] and "checkpoint" not in f
+    assert cli.main(["run", "--resume", str(out), "-q"]) == 0
+    with h5py.File(out) as f:
+        assert f.attrs["complete"]
+
+
+def test_the_set_up_takes_signals_at_once_only_under_the_command_lines_handlers():
+    from taichi_ocl.driver import Interrupted, _prompt_stop, stop_on_signals
+
+    with stop_on_signals() as stop:
+        ours = signal.getsignal(signal.SIGINT)
+        with _prompt_stop(stop):
+            assert signal.getsignal(signal.SIGINT) is signal.SIG_DFL
+            assert signal.getsignal(signal.SIGTERM) is signal.SIG_DFL
+        assert signal.getsignal(signal.SIGINT) is ours
+        stop.signum = signal.SIGTERM  # asked before the set-up: no set-up
+        with pytest.raises(Interrupted), _prompt_stop(stop):
+            pytest.fail("set up after a stop request")
+    before = signal.getsignal(signal.SIGINT)
+    with _prompt_stop(None):  # Python, notebooks: their handlers stay
+        assert signal.getsignal(signal.SIGINT) is before
+
+
 def test_verbose_after_the_command(tmp_path, capsys, monkeypatch):
     """``-v`` is taken before the command and after it (``taichi-ocl run -v``), and turns on
     the debug log without the libraries' own chatter."""
