@@ -731,7 +731,8 @@ def compare_measured(path: str | Path, against: str | Path | None = None,
     png, table = out_dir / f"{path.stem}_measured.png", out_dir / f"{path.stem}_measured.csv"
     if write:
         for target in (png, table):
-            check_output(target, [path] + ([against] if against else []), overwrite=True)
+            check_output(target, [path] + ([against] if against else []), overwrite=True,
+                         result=False)
     measured = _measured_statistics(grid, s)
     simulated = _simulated_statistics(s, against) if against is not None else None
     max_uplift = _max_uplift(grid, s)

@@ -113,14 +113,23 @@ def is_finished(path: str | Path) -> bool:
         return False
 
 
-def check_output(path: str | Path, inputs=(), overwrite: bool = False) -> None:
+RESULT_SUFFIXES = (".h5", ".hdf5")  #: a result file's names (HDF5)
+
+
+def check_output(path: str | Path, inputs=(), overwrite: bool = False, result: bool = True
+                 ) -> None:
     """Refuse an output path that is an input, a directory, unwritable, or (unless
-    ``overwrite``) an existing file: InputError naming the path and what to do."""
+    ``overwrite``) an existing file, or for a ``result`` a name not ending in .h5 (a result
+    named run.toml took the place of the bundled run file of that name: found by a newcomer's
+    trial): InputError naming the path and what to do."""
     path = Path(path)
     for inp in inputs:
         if Path(inp).exists() and path.exists() and path.resolve() == Path(inp).resolve():
             raise InputError(f"{path}: the output would overwrite the input file {inp}; "
                              "expected another output path (-o)")
+    if result and path.suffix.lower() not in RESULT_SUFFIXES:
+        raise InputError(f"{path}: a result is an HDF5 file; expected a name ending in .h5 "
+                         f"(-o {path.with_suffix('.h5').name})")
     if path.is_dir():
         raise InputError(f"{path}: the output path is a directory; expected a file name "
                          "(-o OUT.h5)")
