@@ -153,17 +153,11 @@ def elasticity(model: Model, force_N: float = 100.0, stretch: tuple[float, float
 def model_of_line(path: str | Path, element_length_m: float | None = None) -> Model:
     """The catenary model of a line file, or of the line a run file names (at the run's element
     length unless one is given). No pantograph: the catenary alone."""
-    from .config import BUNDLED, ConfigError, build_case, load_case, load_line
-    from .config.files import _read_toml, _resolve
+    from .config import build_case, load_case, load_line
+    from .config.files import _read_toml, find_run_file
     from .model import build_model
 
-    path = Path(path)
-    file = path if path.exists() else _resolve(path.name, BUNDLED) if path.parent == Path(".") \
-        else path
-    if not file.is_file():
-        names = ", ".join(sorted(p.name for p in BUNDLED.glob("*.toml")
-                                 if isinstance(_read_toml(p).get("line"), dict)))
-        raise ConfigError(f"{path}: file not found (nor a bundled line file: {names})")
+    file = find_run_file(path, "line or run")
     data = _read_toml(file)
     solver = {}
     if "line" in data and isinstance(data["line"], str):  # a run file: its line and mesh

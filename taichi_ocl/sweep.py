@@ -37,7 +37,7 @@ from typing import Any
 
 import numpy as np
 
-from .config import ConfigError, _read_toml, _resolve, load_case, to_dict
+from .config import BUNDLED, ConfigError, _read_toml, _resolve, load_case, to_dict
 from .preflight import run_steps
 
 log = logging.getLogger(__name__)
@@ -63,6 +63,11 @@ def load_sweep(path: str | Path) -> Sweep:
     path = Path(path)
     data = _read_toml(path)
     allowed = {"base", "mode", "output_dir", "parameters", "scenarios", "samples", "seed"}
+    if "base" not in data and "line" in data:
+        shown = path.name if path.parent == BUNDLED else path
+        raise ConfigError(f"{shown}: this is a run file, not a sweep file: run it with "
+                          f"'taichi-ocl run {shown}', or vary it from a sweep file that names it "
+                          f"(base = \"{path.name}\")")
     for key in data:
         if key not in allowed:
             raise ConfigError(f"{path}: unknown key '{key}'; valid keys: {', '.join(sorted(allowed))}")

@@ -228,6 +228,9 @@ FILE_FAULTS = [
      "run.toml", "train.pantographs[1].offset_m' = 0.0: expected a place of its own (pantograph 1 "
      "would run at the same position and speed as pantograph 0) [m]"),
     ({"run.toml": b"\x89HDF\r\n\x1a\n\x00\x00\x00\xff"}, "run.toml",
+     "run.toml: not UTF-8 text (byte 0x89 at offset 0; it looks like an HDF5 file, a result "
+     "perhaps"),
+    ({"run.toml": b"\x89PNG\r\n\x1a\n\x00\x00\x00\xff"}, "run.toml",
      "run.toml: not UTF-8 text (byte 0x89 at offset 0; it looks like binary data)"),
     ({"run.toml": "line = \"honam.toml\"\n".encode("utf-16")}, "run.toml",
      "it looks like UTF-16 text): expected a TOML file in UTF-8"),

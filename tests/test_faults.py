@@ -102,6 +102,15 @@ FAULTS = [
      ["argument --lanes: '0': expected a whole number >= 1"]),
     ({"run.toml": RUN, "sw.toml": SWEEP + GRID}, ["sweep", "{d}/sw.toml", "--workers", "0"],
      ["argument --workers: '0': expected a whole number >= 1"]),
+    ({"run.toml": RUN}, ["sweep", "{d}/run.toml"],
+     ["{d}/run.toml: this is a run file, not a sweep file: run it with 'taichi-ocl run"]),
+    ({"r.h5": _hdf5_foreign}, ["run", "{d}/r.h5"],
+     ["{d}/r.h5: not UTF-8 text", "it looks like an HDF5 file, a result perhaps"]),
+    ({}, ["elasticity", "honm.toml"],
+     ["honm.toml: file not found, nor a bundled line or run file of that name; did you mean "
+      "'honam.toml'?"]),
+    ({"b.toml": RUN.replace("speed_km_h = 160.0", "speed_km_h = true")}, ["run", "{d}/b.toml"],
+     ["key 'train.speed_km_h' = true: expected a number"]),
     ({}, ["elasticity", "dsa380.toml"],
      ["expected a single [line] table, found ['pantograph']: this is a pantograph file, not a "
       "line file"]),

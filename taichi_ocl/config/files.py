@@ -37,9 +37,15 @@ def _read_toml(path: Path) -> dict:
         raise ConfigError(f"{path}: is a directory; expected a TOML file") from None
     except UnicodeDecodeError as exc:
         what = "UTF-16 text" if exc.object[:2] in (b"\xff\xfe", b"\xfe\xff") else "binary data"
+        if exc.object[:8] == b"\x89HDF\r\n\x1a\n":
+            what = ("an HDF5 file, a result perhaps: taichi-ocl plot, export and compare read "
+                    "results, and run --resume continues one")
+        shadow = ("; a bundled file of this name exists, and this file in the working folder "
+                  "takes its place" if Path(path).parent == Path(".")
+                  and (BUNDLED / Path(path).name).is_file() else "")
         raise ConfigError(f"{path}: not UTF-8 text (byte {exc.object[exc.start]:#04x} at offset "
                           f"{exc.start}; it looks like {what}): expected a TOML file in "
-                          "UTF-8") from None
+                          f"UTF-8{shadow}") from None
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"{path}: not valid TOML: {exc}") from None
     except OSError as exc:
@@ -151,8 +157,9 @@ def load_pantograph(path: str | Path) -> PantographConfig:
 
 
 def find_run_file(name: str | Path, kind: str = "run") -> Path:
-    """A run file (``kind="sweep"``: a sweep file) by path, or by the name of a bundled file
-    (``honam_dsa380_160.toml``, with or without ``.toml``)."""
+    """A run file (``kind="sweep"``: a sweep file; ``"line or run"``: either of them or a line
+    file) by path, or by the name of a bundled file (``honam_dsa380_160.toml``, with or without
+    ``.toml``)."""
     path = Path(name)
     if path.exists():  # a file, or something the reader names as not one (a directory)
         return path
@@ -160,7 +167,9 @@ def find_run_file(name: str | Path, kind: str = "run") -> Path:
     if bundled.is_file():
         return bundled
     key = "base" if kind == "sweep" else "line"  # a run file names its line, a sweep its base
-    found = sorted(p.name for p in BUNDLED.glob("*.toml") if isinstance(_read_toml(p).get(key), str))
+    types = (dict, str) if kind == "line or run" else str  # a line file holds a [line] table
+    found = sorted(p.name for p in BUNDLED.glob("*.toml")
+                   if isinstance(_read_toml(p).get(key), types))
     if path.name in found or f"{path.name}.toml" in found:  # configs/x.toml outside the checkout
         raise ConfigError(f"{path}: file not found; a bundled {kind} file has that name: give "
                           f"just '{path.name}' (bundled files are found by name)")

@@ -42,9 +42,18 @@ def param(unit: str = "", doc: str = "", default: Any = _REQUIRED, *, lo: float 
     return field(default=default, metadata=meta)
 
 
+def toml_text(value: Any) -> str:
+    """A value as the TOML file spells it (true, not Python's True), for messages."""
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, (list, tuple)):
+        return "[" + ", ".join(toml_text(v) for v in value) + "]"
+    return repr(value)
+
+
 def _fail(ctx: str, key: str, value: Any, expected: str, unit: str = "") -> ConfigError:
     unit_txt = f" [{unit}]" if unit else ""
-    return ConfigError(f"{ctx}: key '{key}' = {value!r}: expected {expected}{unit_txt}")
+    return ConfigError(f"{ctx}: key '{key}' = {toml_text(value)}: expected {expected}{unit_txt}")
 
 
 def _check_number(ctx: str, key: str, value: Any, kind: type, meta: dict) -> float | int:
