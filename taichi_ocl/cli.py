@@ -201,9 +201,32 @@ def _cmd_validate(args) -> int:
         from .validation import validate_en50318
 
         ok, report = validate_en50318(out, with_sensitivity=not args.no_sensitivity)
-    print(report.read_text())
-    print(f"report: {report}")
+    text = report.read_text()
+    short = _report_summary(text)
+    print(short)
+    print(f"report: {report}" + (" (with every case's table and plots, the inputs varied and "
+                                 "the data's provenance)" if short != text else ""))
     return 0 if ok else 1
+
+
+#: the sections of a long report that the terminal shows (the rest is in the file)
+SUMMARY_SECTIONS = ("## Summary", "## With and without the stitch wire")
+
+
+def _report_summary(text: str) -> str:
+    """A report for the terminal: its title, summary sections and closing line if it has a
+    summary (the 2018 report: some 220 lines, found too long by a newcomer's trial), else all
+    of it."""
+    lines = text.rstrip("\n").split("\n")
+    if not any(ln in SUMMARY_SECTIONS for ln in lines):
+        return text.rstrip("\n")
+    out, keep = [lines[0], ""], False
+    for ln in lines[1:-1]:
+        if ln.startswith("## "):
+            keep = ln in SUMMARY_SECTIONS
+        if keep:
+            out.append(ln)
+    return "\n".join([*out, lines[-1]])
 
 
 def _cmd_paper(args) -> int:

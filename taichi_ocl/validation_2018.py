@@ -108,6 +108,23 @@ SENSITIVITY = [
       "line.messenger_wire.bending_stiffness_N_m2": 111.0}),
 ]
 
+#: the stitch wire's assumed data, on the one-pantograph cases with stitch wire: the ends of
+#: practice's tension (10-20 % of the messenger's 16 kN) and a shorter wire (practice 12-25 m;
+#: 20.5 m is the longest the next droppers allow here)
+STITCH_SENSITIVITY = [
+    ("stitch wire tension 2.8 → 1.6 kN (10 % of the messenger's)",
+     {"line.stitch_wire.tension_N": 1600.0}),
+    ("stitch wire tension 2.8 → 3.2 kN (20 % of the messenger's)",
+     {"line.stitch_wire.tension_N": 3200.0}),
+    ("stitch wire 18 → 12 m long (clamps 6 m from the support)", {"line.stitch_wire.length_m": 12.0}),
+]
+
+
+def sensitivity_inputs(ref) -> list[tuple[str, dict]]:
+    """The open assumptions run on a one-pantograph case: SENSITIVITY, and with a stitch wire
+    STITCH_SENSITIVITY too."""
+    return SENSITIVITY + (STITCH_SENSITIVITY if ref.catenary == STITCH else [])
+
 
 @dataclass
 class CaseResult:
@@ -174,11 +191,12 @@ def run_case(ref: ReferenceCase, out_dir: Path | None = None, case=None) -> Case
 
 
 def sensitivity(res: CaseResult) -> list[tuple[str, dict[str, float]]]:
-    """(label, change of each quantity from the baseline) for every input of SENSITIVITY."""
+    """(label, change of each quantity from the baseline) for every input of
+    ``sensitivity_inputs``."""
     base = res.values(0)
     case = load_case(BUNDLED / res.case.run_file)
     rows = []
-    for label, changes in SENSITIVITY:
+    for label, changes in sensitivity_inputs(res.case):
         alt = run_case(res.case, None, with_values(case, changes, label))
         if not alt.ran:
             rows.append((label, {}))
@@ -244,6 +262,46 @@ def _cells(values: dict[str, float]) -> str:
                       for k in QUANTITIES)
 
 
+def _stitch_effect(results: list[CaseResult]) -> list[str]:
+    """The report's lines on the stitch wire's effect: each case with and without it side by
+    side (sigma, contact loss, slack droppers), and what decides it."""
+    pairs = []
+    for res in results:
+        other = next((o for o in results if o.case.catenary == NO_STITCH and o.ran
+                      and o.case.speed == res.case.speed
+                      and o.case.n_pantographs == res.case.n_pantographs), None)
+        if res.case.catenary == STITCH and res.ran and other is not None:
+            pairs.append((other, res))
+    if not pairs:
+        return []
+    lines = ["## With and without the stitch wire", "",
+             "| speed (km/h) | pantograph | σ (N), without → with | contact loss (%), without "
+             "→ with | slack droppers at a time, without → with |", "|---|---|---|---|---|"]
+
+    def slack(r: CaseResult) -> str:
+        counts = r.results.samples.get("slack_count", ())
+        return f"{np.mean(counts):.2f}" if len(counts) else "—"
+
+    for without, with_ in pairs:
+        for p in range(with_.case.n_pantographs):
+            a, b = without.stats[p], with_.stats[p]
+            lines.append(f"| {with_.case.speed:g} | {_role(with_, p)} | {a.std_N:.1f} → "
+                         f"{b.std_N:.1f} | {a.contact_loss_percent:.2f} → "
+                         f"{b.contact_loss_percent:.2f} | {slack(without)} → {slack(with_)} |")
+    lines += ["", STITCH_NOTE, ""]
+    return lines
+
+
+STITCH_NOTE = (
+    "A stitch wire evens the static elasticity along the span (`taichi-ocl elasticity "
+    "en50318_2018_catenary.toml` and `en50318_2018_stitched_catenary.toml` give the curves and "
+    "their non-uniformity); what it does to the dynamics depends on its design. This one is "
+    "assumed (no data of the reference's stitch wire are known to us), so where it makes the "
+    "contact force vary more, read that as the assumed design's result, not the reference's: "
+    "the sensitivity rows of its one-pantograph cases show how much the assumed tension and "
+    "length decide, and the last column how often its droppers slacken.")
+
+
 def write_report(results: list[CaseResult], sens: dict[str, list], out_dir: Path) -> Path:
     """Markdown report with plots; returns its path."""
     runs = [res.case.run_file for res in results if res.case.run_file]
@@ -268,6 +326,7 @@ def write_report(results: list[CaseResult], sens: dict[str, list], out_dir: Path
             lines.append(f"| {c.catenary} | {c.speed:g} | {who} | {_cells(res.values(p))} | "
                          f"{res.stats[p].target_mean_N:.1f} |")
     lines += ["", UPLIFT_NOTE, ""]
+    lines += _stitch_effect(results)
     for res in results:
         if not res.ran:
             continue
@@ -325,10 +384,9 @@ def validate_en50318_2018(out_dir: str | Path = "reports/en50318_2018",
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     asked = [ref for ref in CASES if ref.run_file and (stitched or ref.catenary == NO_STITCH)]
-    single = sum(1 for ref in asked if ref.n_pantographs == 1)
+    n_sens = sum(len(sensitivity_inputs(ref)) for ref in asked if ref.n_pantographs == 1)
     progress_log.info("EN 50318:2018 report: %d cases%s", len(asked),
-                      f" and {single * len(SENSITIVITY)} sensitivity runs" if with_sensitivity
-                      else "")
+                      f" and {n_sens} sensitivity runs" if with_sensitivity else "")
     results = [run_case(ref, out) if stitched or ref.catenary == NO_STITCH
                else CaseResult(ref, error=SKIPPED_STITCHED) for ref in CASES]
     sens = {}

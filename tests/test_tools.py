@@ -460,3 +460,14 @@ def test_bench_ab_copies_a_revision_under_another_name(tmp_path, monkeypatch):
     monkeypatch.syspath_prepend(str(tmp_path))
     banded = import_module(f"{name}.banded")
     assert Path(banded.__file__).is_relative_to(tmp_path) and banded.HB == 5
+
+
+def test_validate_shows_a_long_report_s_summary_and_names_the_file():
+    """The 2018 report (some 220 lines) in the terminal: title, summary sections, closing line;
+    a report without a summary section in full."""
+    text = ("# Title\n\nProvenance.\n\n## Summary\n\n| a |\n\nnote\n\n## With and without the "
+            "stitch wire\n\n| b |\n\n## Without stitch wire, 275 km/h\n\n| c |\n\n**8 of 8 ran.**\n")
+    assert cli._report_summary(text) == ("# Title\n\n## Summary\n\n| a |\n\nnote\n\n## With and "
+                                         "without the stitch wire\n\n| b |\n\n**8 of 8 ran.**")
+    plain = "# Title\n\n## 250 km/h\n\n| x |\n\n**All pass.**\n"
+    assert cli._report_summary(plain) == plain.rstrip("\n")

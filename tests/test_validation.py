@@ -151,3 +151,38 @@ def test_a_stitched_2018_case_runs_on_the_taichi_backend(taichi, tmp_path):
     plain = build_model(load_case(BUNDLED / "en50318_2018_275.toml", overrides=over))
     span = (165.0, 220.0)
     assert elasticity(m, stretch=span).nonuniformity < 0.5 * elasticity(plain, stretch=span).nonuniformity
+
+
+def test_the_2018_report_sets_each_stitched_case_beside_the_one_without():
+    """The stitched cases' figures beside those of the same case without stitch wire (a
+    newcomer read more contact loss with the stitch wire as a fault: the report says whose
+    design it is), and the stitch wire's assumed data among the inputs varied."""
+    from types import SimpleNamespace
+
+    import numpy as np
+
+    from taichi_ocl import validation_2018 as v18
+
+    def result(catenary, speed, std, loss, slack):
+        ref = next(r for r in v18.CASES if r.catenary == catenary and r.speed == speed
+                   and r.n_pantographs == 1)
+        stats = [SimpleNamespace(std_N=std, contact_loss_percent=loss)]
+        return v18.CaseResult(ref, stats, [0.0],
+                              SimpleNamespace(samples={"slack_count": np.array(slack)}))
+
+    text = "\n".join(v18._stitch_effect([
+        result(v18.NO_STITCH, 320.0, 30.0, 0.97, [0, 1]), result(v18.STITCH, 320.0, 66.0, 5.25,
+                                                                  [3, 4]),
+        result(v18.STITCH, 275.0, 40.0, 0.5, [1])]))  # (no case without stitch wire at 275)
+    assert "| 320 | the pantograph | 30.0 → 66.0 | 0.97 → 5.25 | 0.50 → 3.50 |" in text
+    assert "| 275 |" not in text and v18.STITCH_NOTE in text
+    assert v18._stitch_effect([result(v18.STITCH, 275.0, 40.0, 0.5, [1])]) == []
+    stitched = next(r for r in v18.CASES if r.catenary == v18.STITCH and r.n_pantographs == 1)
+    plain = next(r for r in v18.CASES if r.catenary == v18.NO_STITCH)
+    assert v18.sensitivity_inputs(plain) == v18.SENSITIVITY
+    assert v18.sensitivity_inputs(stitched) == v18.SENSITIVITY + v18.STITCH_SENSITIVITY
+    case = load_case(BUNDLED / stitched.run_file)
+    for label, changes in v18.STITCH_SENSITIVITY:  # each a valid variant of the stitched case
+        (key, value), = changes.items()
+        assert with_values(case, changes, label).line.sections[0].stitch_wire.__dict__[
+            key.rsplit(".", 1)[1]] == value
