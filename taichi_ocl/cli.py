@@ -139,6 +139,9 @@ def _cmd_run(args) -> int:
             print(f"irregularity: {', '.join(parts)}{stochastic}")
         out = Path(args.output) if args.output else Path(f"{config.stem}.h5")
         check_output(out, _inputs(config, case), args.overwrite)
+        if not out.parent.exists():  # (a mistyped folder would otherwise appear without a word)
+            print(f"taichi-ocl: creating the folder {out.parent} for the output (it did not "
+                  "exist)", file=sys.stderr)
         warning = disk_warning(case, out)
         if warning:
             logging.getLogger(__name__).warning("%s", warning)

@@ -165,6 +165,14 @@ def finished(taichi, tmp_path_factory):
     return d
 
 
+def test_an_output_folder_that_does_not_exist_is_created_and_said_so(taichi, tmp_path, capsys):
+    (tmp_path / "run.toml").write_text(RUN)
+    out = tmp_path / "new" / "sub" / "x.h5"
+    code, err = _cli(capsys, ["run", str(tmp_path / "run.toml"), "-o", str(out), "-q"])
+    assert code == 0 and out.exists()
+    assert f"taichi-ocl: creating the folder {out.parent} for the output (it did not exist)" in err
+
+
 def test_a_finished_result_is_not_overwritten_unless_asked(finished, tmp_path, capsys):
     done = tmp_path / "done.h5"
     done.write_bytes((finished / "done.h5").read_bytes())
