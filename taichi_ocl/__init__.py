@@ -19,6 +19,7 @@ nested dicts. ``docs/configuration.md`` lists every key.
 
 from __future__ import annotations
 
+import functools
 import importlib
 import os
 import subprocess
@@ -62,8 +63,11 @@ def __dir__() -> list[str]:
 
 
 
+@functools.cache
 def code_version() -> str:
-    """Package version plus the git commit (and '-dirty') when run from a checkout."""
+    """Package version plus the git commit (and '-dirty') when run from a checkout; asked of
+    git once per process (the code it runs was loaded once; a sweep worker's 12 result files
+    each ran git, 8 ms apiece)."""
     here = Path(__file__).resolve().parent
     try:
         rev = subprocess.run(["git", "-C", str(here), "describe", "--always", "--dirty"],

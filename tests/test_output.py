@@ -111,3 +111,17 @@ def test_divergence_names_time_and_position(taichi, tmp_path):
         simulate(case(run, honam_line(3), [DSA380]), output=tmp_path / "nan.h5")
     with h5py.File(tmp_path / "nan.h5") as f:
         assert not f.attrs["complete"] and len(f["time"]) > 10
+
+
+def test_the_code_version_is_asked_of_git_once_per_process(monkeypatch):
+    import subprocess
+
+    import taichi_ocl
+
+    calls = []
+    real = subprocess.run
+    monkeypatch.setattr(subprocess, "run", lambda *a, **k: calls.append(a) or real(*a, **k))
+    taichi_ocl.code_version.cache_clear()
+    first = taichi_ocl.code_version()
+    assert taichi_ocl.code_version() == first and len(calls) <= 1
+    assert first.startswith(taichi_ocl.__version__)
