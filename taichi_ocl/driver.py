@@ -160,6 +160,8 @@ class Results:
             for p in range(force.shape[1]):
                 out[:, p] = lowpass(force[:, p], 1.0 / m.hht.dt, cutoff)
         except ValueError as exc:  # the filter's edges need more samples than there are
+            if "too few to filter" not in str(exc):
+                raise
             raise ShortHistory(f"the run holds {len(force)} time step(s), too few for the "
                                f"statistics' 0-{cutoff:g} Hz filter ({exc.args[0].split(': ')[-1]})"
                                ) from None
