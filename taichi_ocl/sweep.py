@@ -185,31 +185,26 @@ def scenario_names(sweep_keys: tuple[str, ...], scenarios: tuple[dict[str, Any],
     return unique
 
 
-def _resumable(path: Path, config_json: str) -> bool:
-    """An unfinished scenario file of this very configuration with a checkpoint in it (an
-    interrupted sweep): continued from there, not run again from the start."""
+def _file_state(path: Path, config_json: str) -> str:
+    """What a scenario's file holds: "missing"; "finished" (complete, this very configuration:
+    skipped); "resumable" (unfinished, this configuration, a checkpoint: continued from it);
+    "unstarted" (unfinished, this configuration, no checkpoint yet: run from the start);
+    "other" (another configuration, or not a result that can be read)."""
     import h5py
 
     if not path.exists():
-        return False
+        return "missing"
     try:
         with h5py.File(path, "r") as f:
-            return (not f.attrs.get("complete") and f.attrs.get("configuration") == config_json
-                    and "checkpoint" in f and "step" in f["checkpoint"].attrs)
+            if f.attrs.get("configuration") != config_json:
+                return "other"
+            if f.attrs.get("complete"):
+                return "finished"
+            if "checkpoint" in f and "step" in f["checkpoint"].attrs:
+                return "resumable"
+            return "unstarted"
     except OSError:
-        return False
-
-
-def _finished(path: Path, config_json: str) -> bool:
-    import h5py
-
-    if not path.exists():
-        return False
-    try:
-        with h5py.File(path, "r") as f:
-            return bool(f.attrs.get("complete")) and f.attrs.get("configuration") == config_json
-    except OSError:
-        return False
+        return "other"
 
 
 def _summary_row(path: Path, changes: dict[str, Any], n_pantographs: int, skipped: bool) -> dict:
@@ -255,12 +250,16 @@ def run_batch(base: str, changes: list[dict[str, Any]], outs: list[str], lanes: 
         case = with_values(base_case, ch, label=json.dumps(ch, default=str))
         cases.append(case)
         config_json = json.dumps(case.to_dict(), default=_json_default)
-        if _finished(Path(out), config_json):
+        state = _file_state(Path(out), config_json)
+        if state == "finished":
             skipped.append(i)
-        elif _resumable(Path(out), config_json):
+        elif state == "resumable":
             resumed.append(i)
         else:
-            if Path(out).exists():  # an earlier sweep's scenario, of another configuration
+            if state == "unstarted":  # stopped before its first checkpoint: nothing to keep
+                log.info("scenario %s: its file stopped before its first checkpoint; run from "
+                         "the start", Path(out).stem)
+            elif state == "other":  # an earlier sweep's scenario, of another configuration
                 log.warning("scenario %s: its file holds a run of another configuration (the "
                             "base case or a swept value changed); run again, the file replaced "
                             "once the new run completes", Path(out).stem)

@@ -252,3 +252,30 @@ def test_a_scenario_file_of_another_configuration_is_run_again_and_said(taichi, 
         rows = run_batch(str(base), change, [str(out)])
     assert "scenario s: its file holds a run of another configuration" in caplog.text
     assert not rows[0]["skipped"] and rows[0]["complete"]
+
+
+def test_a_scenario_stopped_before_its_first_checkpoint_runs_again_without_alarm(
+        taichi, sweep_file, monkeypatch, caplog):
+    """Its file holds this very configuration and no checkpoint: run from the start, said at
+    INFO (it was warned as a file of another configuration: a newcomer's trial)."""
+    from taichi_ocl.driver import TaichiStepper
+    from taichi_ocl.sweep import run_batch
+
+    base, out = str(sweep_file.parent / "run.toml"), sweep_file.parent / "early.h5"
+    change = [{"run.train.speed_km_h": 120.0}]
+    original = TaichiStepper.advance_lanes
+
+    def stopped(self, n):
+        raise KeyboardInterrupt  # before the first chunk: no checkpoint
+
+    monkeypatch.setattr(TaichiStepper, "advance_lanes", stopped)
+    with pytest.raises(KeyboardInterrupt):
+        run_batch(base, change, [str(out)])
+    with h5py.File(out) as f:
+        assert not f.attrs["complete"] and "checkpoint" not in f
+    monkeypatch.setattr(TaichiStepper, "advance_lanes", original)
+    with caplog.at_level("INFO", logger="taichi_ocl.sweep"):
+        rows = run_batch(base, change, [str(out)])
+    assert "scenario early: its file stopped before its first checkpoint; run from the start" \
+        in caplog.text
+    assert "another configuration" not in caplog.text and rows[0]["complete"]
