@@ -301,7 +301,14 @@ def _cmd_sweep(args) -> int:
     sweep = load_sweep(find_run_file(args.sweep, "sweep"))
     if args.output:
         sweep = dataclasses.replace(sweep, output_dir=Path(args.output))
-    rows = run_sweep(sweep, scheduler=args.scheduler, n_workers=args.workers, lanes=args.lanes)
+    try:
+        rows = run_sweep(sweep, scheduler=args.scheduler, n_workers=args.workers,
+                         lanes=args.lanes)
+    except KeyboardInterrupt:
+        print(f"taichi-ocl: sweep interrupted by SIGINT; its finished scenarios are kept in "
+              f"{sweep.output_dir}, and the same command continues it (each unfinished scenario "
+              "from its last checkpoint, or from the start if it had none)", file=sys.stderr)
+        return 128 + signal.SIGINT
     done = sum(1 for r in rows if r["skipped"])
     out = sweep.output_dir
     if sweep.samples > 1:

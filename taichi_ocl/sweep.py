@@ -334,7 +334,7 @@ def run_sweep(sweep: Sweep, scheduler: str | None = None, n_workers: int | None 
         # "already in use" when two sweeps run at once)
         cluster = LocalCluster(n_workers=n_workers, threads_per_worker=1, processes=True,
                                dashboard_address=":0", scheduler_kwargs={"dashboard": False},
-                               silence_logs=logging.WARNING)
+                               silence_logs=logging.ERROR)  # (a worker stopped mid-task warns)
         client = Client(cluster)
     else:
         client = Client(scheduler)
@@ -377,7 +377,11 @@ def run_sweep(sweep: Sweep, scheduler: str | None = None, n_workers: int | None 
             progress_log.info("  %d of %d scenarios done (%.0f s)", done, len(sweep.scenarios),
                               time.perf_counter() - t0)
         parts = client.gather(futures)
-    except BaseException:
+    except BaseException as exc:
+        if isinstance(exc, KeyboardInterrupt):  # Ctrl-C: the workers are stopped, which Dask
+            # reports at length (a worker still stepping is killed after a few seconds); the
+            # command says in one line what is kept
+            logging.getLogger("distributed").setLevel(logging.CRITICAL)
         client.close()
         if cluster is not None:
             cluster.close()
