@@ -436,9 +436,10 @@ class _Lane:
 def simulate_batch(cases: list[Case | Model | str | Path], *,
                    outputs: list[str | Path | None] | None = None, chunk_steps: int | None = None,
                    progress: bool = False, keep_samples: bool = True,
-                   overwrite: bool = False) -> list[Results]:
+                   overwrite: bool = False, stop: StopRequest | None = None) -> list[Results]:
     """Run cases that share the catenary and the time step as lanes of one Taichi kernel
-    (existing outputs: as ``simulate``'s ``overwrite``).
+    (existing outputs: as ``simulate``'s ``overwrite``; ``stop``: as ``simulate``'s, for every
+    lane still stepping).
 
     The lanes share D0's factor and the dropper columns and run on the CPU's threads. Each
     lane has its own output file, checkpoints and end; a lane stopped by numerical trouble
@@ -474,14 +475,17 @@ def simulate_batch(cases: list[Case | Model | str | Path], *,
     bar = _progress(sum(m.n_steps for m in models), progress)
     t0 = time.perf_counter()
     timing = {"stepping": 0.0}
+    stepper = None
     try:
         stepper = TaichiStepper(models, chunk, None)
-        _run(stepper, lanes, bar, timing)
+        _run(stepper, lanes, bar, timing, stop)
         for i, lane in enumerate(lanes):
             lane.rec.extras.update(stepper.report(i))
-    except BaseException:
-        for lane in lanes:
-            lane.message = lane.message or "interrupted"
+    except BaseException as exc:
+        why = f"interrupted by {exc.signal_name}" if isinstance(exc, Interrupted) else "interrupted"
+        for i, lane in enumerate(lanes):  # (a lane already at its end stays complete)
+            if stepper is None or stepper.lane_step(i) < lane.model.n_steps:
+                lane.message = lane.message or why
         raise
     finally:
         wall = time.perf_counter() - t0

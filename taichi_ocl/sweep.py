@@ -23,12 +23,14 @@ not run again, so a stopped sweep restarts where it was.
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import hashlib
 import itertools
 import json
 import logging
 import re
+import signal
 import threading
 import time
 from dataclasses import dataclass
@@ -212,6 +214,9 @@ def _summary_row(path: Path, changes: dict[str, Any], n_pantographs: int, skippe
 
     row: dict[str, Any] = {"scenario": path.stem, "file": path.name, "skipped": skipped}
     row.update({k: v for k, v in changes.items()})
+    if not path.exists():  # an interrupted sweep's scenario that never started
+        row.update(complete=False, message="not run: the sweep was interrupted")
+        return row
     with h5py.File(path, "r") as f:
         complete = bool(f.attrs.get("complete"))
         row["complete"] = complete
@@ -229,6 +234,35 @@ def catenary_key(case) -> str:
     run = case.run
     return json.dumps([to_dict(case.line), to_dict(run.solver), to_dict(run.output),
                        len(case.pantographs)], sort_keys=True, default=str)
+
+
+_stop_signum = 0  #: set on a worker by the client when the sweep is interrupted
+
+
+class _WorkerStop:
+    """A worker's stop request, read as ``driver.StopRequest`` is by the chunk loop of the
+    scenarios it steps (``signum``: set by ``_stop_scenarios``)."""
+
+    @property
+    def signum(self) -> int:
+        return _stop_signum
+
+
+def _stop_scenarios(signum: int) -> None:
+    """Run on each worker (``Client.run``): its scenarios stop at the end of their chunk, their
+    files flushed, checkpointed if due and marked interrupted (0: the request withdrawn)."""
+    global _stop_signum
+    _stop_signum = signum
+
+
+def _ignore_sigint() -> None:
+    """Run on each worker: a Ctrl-C at the terminal reaches the whole process group; the
+    client stops the workers' scenarios in order (``_stop_scenarios``) instead of their dying
+    mid-chunk."""
+    import signal
+
+    with contextlib.suppress(ValueError):  # (not the worker's main thread)
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
 def run_batch(base: str, changes: list[dict[str, Any]], outs: list[str], lanes: int | None = None,
@@ -264,30 +298,37 @@ def run_batch(base: str, changes: list[dict[str, Any]], outs: list[str], lanes: 
                             "base case or a swept value changed); run again, the file replaced "
                             "once the new run completes", Path(out).stem)
             todo.append(i)
-    for i in resumed:  # an interrupted sweep's scenario: from its last checkpoint
-        log.info("scenario %s: resumed from its checkpoint", Path(outs[i]).stem)
-        try:
-            simulate(None, output=outs[i], resume=True, keep_samples=False)
-        except Exception as exc:  # the file keeps what was computed and says why
-            log.error("scenario %s: %s", Path(outs[i]).stem, exc)
-    if lanes == 1 or cases[0].run.solver.backend != "taichi":
-        for i in todo:
+    stop = _WorkerStop()
+    try:
+        for i in resumed:  # an interrupted sweep's scenario: from its last checkpoint
+            log.info("scenario %s: resumed from its checkpoint", Path(outs[i]).stem)
             try:
-                simulate(cases[i], output=outs[i], keep_samples=False, overwrite=True)
+                simulate(None, output=outs[i], resume=True, keep_samples=False, stop=stop)
             except Exception as exc:  # the file keeps what was computed and says why
                 log.error("scenario %s: %s", Path(outs[i]).stem, exc)
-    else:
-        groups: dict[str, list] = {}
-        models = {}
-        for i in todo:
-            models[i] = build_model(cases[i])
-            groups.setdefault(shared_signature(models[i]), []).append(i)
-        for members in groups.values():
-            size = lanes or len(members)
-            for k in range(0, len(members), size):
-                part = members[k:k + size]
-                simulate_batch([models[i] for i in part], outputs=[outs[i] for i in part],
-                               keep_samples=False, overwrite=True)
+        if lanes == 1 or cases[0].run.solver.backend != "taichi":
+            for i in todo:
+                try:
+                    simulate(cases[i], output=outs[i], keep_samples=False, overwrite=True,
+                             stop=stop)
+                except Exception as exc:  # the file keeps what was computed and says why
+                    log.error("scenario %s: %s", Path(outs[i]).stem, exc)
+        else:
+            groups: dict[str, list] = {}
+            models = {}
+            for i in todo:
+                models[i] = build_model(cases[i])
+                groups.setdefault(shared_signature(models[i]), []).append(i)
+            for members in groups.values():
+                size = lanes or len(members)
+                for k in range(0, len(members), size):
+                    part = members[k:k + size]
+                    simulate_batch([models[i] for i in part], outputs=[outs[i] for i in part],
+                                   keep_samples=False, overwrite=True, stop=stop)
+    except KeyboardInterrupt:
+        if not _stop_signum:  # a Ctrl-C of one's own (run_batch called in a process)
+            raise
+        log.info("stopped: the sweep was interrupted")  # the client asked; the files say so
     return [_summary_row(Path(out), ch, len(c.pantographs), i in skipped)
             for i, (ch, out, c) in enumerate(zip(changes, outs, cases, strict=True))]
 
@@ -336,6 +377,7 @@ def run_sweep(sweep: Sweep, scheduler: str | None = None, n_workers: int | None 
                                dashboard_address=":0", scheduler_kwargs={"dashboard": False},
                                silence_logs=logging.ERROR)  # (a worker stopped mid-task warns)
         client = Client(cluster)
+        client.run(_ignore_sigint)  # a Ctrl-C reaches them too: the client stops them in order
     else:
         client = Client(scheduler)
         n_workers = n_workers or max(1, len(client.scheduler_info().get("workers", {})))
@@ -378,10 +420,11 @@ def run_sweep(sweep: Sweep, scheduler: str | None = None, n_workers: int | None 
                               time.perf_counter() - t0)
         parts = client.gather(futures)
     except BaseException as exc:
-        if isinstance(exc, KeyboardInterrupt):  # Ctrl-C: the workers are stopped, which Dask
-            # reports at length (a worker still stepping is killed after a few seconds); the
-            # command says in one line what is kept
+        if isinstance(exc, KeyboardInterrupt):  # Ctrl-C: the workers' scenarios stop at the end
+            # of their chunk (files flushed and marked interrupted), then the workers stop, which
+            # Dask reports at length; the command says in one line what is kept
             logging.getLogger("distributed").setLevel(logging.CRITICAL)
+            _stop_workers(client, futures if "futures" in locals() else [])
         client.close()
         if cluster is not None:
             cluster.close()
@@ -402,6 +445,22 @@ def run_sweep(sweep: Sweep, scheduler: str | None = None, n_workers: int | None 
         if closing is not None:
             closing.join()
     return rows
+
+
+STOP_WAIT_S = 30.0  #: how long an interrupted sweep waits for its scenarios' chunks to end
+
+
+def _stop_workers(client, futures: list) -> None:
+    """Ask every worker's scenarios to stop at the end of their chunk and wait for them (a
+    second Ctrl-C stops waiting); then withdraw the request (a scheduler of one's own keeps
+    its workers for the next sweep)."""
+    from distributed import wait
+
+    with contextlib.suppress(Exception, KeyboardInterrupt):
+        client.run(_stop_scenarios, int(signal.SIGINT))
+        if futures:
+            wait(futures, timeout=STOP_WAIT_S)
+        client.run(_stop_scenarios, 0)
 
 
 def _load_plotting() -> None:

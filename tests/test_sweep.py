@@ -2,6 +2,7 @@
 
 import csv
 import dataclasses
+from pathlib import Path
 
 import h5py
 import pytest
@@ -279,3 +280,29 @@ def test_a_scenario_stopped_before_its_first_checkpoint_runs_again_without_alarm
     assert "scenario early: its file stopped before its first checkpoint; run from the start" \
         in caplog.text
     assert "another configuration" not in caplog.text and rows[0]["complete"]
+
+
+@pytest.mark.parametrize("lanes", [None, 1], ids=["lanes of one kernel", "one at a time"])
+def test_a_worker_asked_to_stop_marks_its_scenarios_interrupted(taichi, sweep_file, monkeypatch,
+                                                                  lanes):
+    """What an interrupted sweep's client asks of every worker (``_stop_scenarios``): its
+    scenarios stop at a chunk's end, their files say 'interrupted by SIGINT', and the summary
+    row of one never started says why it is missing."""
+    import signal
+
+    from taichi_ocl import sweep as sw
+
+    base = str(sweep_file.parent / "run.toml")
+    changes = [{"run.train.speed_km_h": v} for v in (110.0, 120.0)]
+    outs = [str(sweep_file.parent / f"stop{lanes}_{i}.h5") for i in range(2)]
+    monkeypatch.setattr(sw, "_stop_signum", int(signal.SIGINT))
+    rows = sw.run_batch(base, changes, outs, lanes=lanes)
+    assert not any(r["complete"] for r in rows)
+    for row, out in zip(rows, outs, strict=True):
+        if Path(out).exists():
+            with h5py.File(out) as f:
+                assert f.attrs["message"] == "interrupted by SIGINT" and not f.attrs["complete"]
+        else:
+            assert row["message"] == "not run: the sweep was interrupted"
+    sw._stop_scenarios(0)
+    assert sw._WorkerStop().signum == 0
