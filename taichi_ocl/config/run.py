@@ -120,8 +120,10 @@ class OutputConfig:
     every_step: bool = param("", "sample every time step instead", False)
     points: tuple[PointRequest, ...] = param("", "wire points: displacement, velocity, acceleration",
                                              factory=tuple)
-    droppers: tuple[int, ...] = param("", "dropper indices to record, in order along the line (0 = the first; span by span, so with n droppers a span dropper j of span k is n k + j; the result's droppers/x gives each one's position)",
-                                      factory=tuple, lo=0)
+    droppers: tuple[int, ...] = param(
+        "", "dropper indices to record, in order along the line (0 = the first; span by span, "
+        "so with n droppers a span dropper j of span k is n k + j; the result's droppers/x "
+        "gives each one's position)", factory=tuple, lo=0)
     all_droppers: bool = param("", "record every dropper", False)
     strain_points_m: tuple[float, ...] = param("m", "contact-wire points for Eq. 18b strain",
                                                factory=tuple)
