@@ -179,15 +179,18 @@ def _line_table(line) -> dict:
 
 
 def write(result: Elasticity, out_dir: str | Path, stem: str) -> list[Path]:
-    """``<stem>_elasticity.csv`` (position, uplift, elasticity, slack droppers) and ``.png``."""
+    """``<stem>_elasticity.csv`` (position, uplift, elasticity, slack droppers, force) and
+    ``.png``."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     csv = out / f"{stem}_elasticity.csv"
     data = np.column_stack([result.x_m, result.uplift_m * 1e3, result.elasticity_mm_N,
-                            result.slack_droppers])
-    np.savetxt(csv, data, delimiter=",", fmt=["%.4f", "%.6f", "%.6f", "%d"],
-               header=f"position_m,uplift_mm,elasticity_mm_per_N,slack_droppers  (static, "
-                      f"{result.force_N:g} N upward)", comments="# ")
+                            result.slack_droppers, np.full(len(result.x_m), result.force_N)])
+    # a plain header line, as spreadsheets and pandas read it (it began with '# ': a newcomer's
+    # trial); the static upward force in a column of its own
+    np.savetxt(csv, data, delimiter=",", fmt=["%.4f", "%.6f", "%.6f", "%d", "%g"],
+               header="position_m,uplift_mm,elasticity_mm_per_N,slack_droppers,force_N",
+               comments="")
     import matplotlib
 
     matplotlib.use("Agg")

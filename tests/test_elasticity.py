@@ -119,8 +119,12 @@ bracket_stiffness_N_m = 2e6
     assert main(["elasticity", str(line), "-o", str(tmp_path), "--step", "1.0"]) == 0
     out = capsys.readouterr().out
     assert "non-uniformity (max - min)/(max + min)" in out
-    rows = np.loadtxt(tmp_path / "cat_elasticity.csv", delimiter=",")
-    assert rows.shape == (51, 4) and (tmp_path / "cat_elasticity.png").stat().st_size > 0
+    csv_path = tmp_path / "cat_elasticity.csv"
+    assert csv_path.read_text().splitlines()[0] == \
+        "position_m,uplift_mm,elasticity_mm_per_N,slack_droppers,force_N"  # a plain header
+    rows = np.loadtxt(csv_path, delimiter=",", skiprows=1)
+    assert rows.shape == (51, 5) and (rows[:, 4] == 100.0).all()
+    assert (tmp_path / "cat_elasticity.png").stat().st_size > 0
     assert main(["elasticity", str(tmp_path / "nope.toml")]) == 2
     assert "nope.toml: file not found" in capsys.readouterr().err
     assert main(["elasticity", str(line), "--from", "60"]) == 2
