@@ -58,7 +58,9 @@ def __getattr__(name: str) -> Any:
 
 
 def __dir__() -> list[str]:
-    return sorted(set(globals()) | set(__all__))
+    """The API and the package's own attributes; not the modules it imports for itself (os,
+    subprocess, ...: ``dir(taichi_ocl)`` listed them)."""
+    return sorted({n for n in globals() if n.startswith("__")} | set(__all__))
 
 
 

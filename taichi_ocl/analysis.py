@@ -17,7 +17,7 @@ __all__ = ["ContactStatistics", "contact_statistics", "en50367_target_mean", "lo
 
 def en50367_target_mean(speed_km_h: float, supply: str = "AC") -> float:
     """EN 50367 target mean contact force ``0.00097 v^2 + c`` (N), v in km/h."""
-    return 0.00097 * speed_km_h**2 + SUPPLY_OFFSET_N[supply]
+    return float(0.00097 * speed_km_h**2 + SUPPLY_OFFSET_N[supply])  # (a plain float, as shown)
 
 
 @dataclass(frozen=True)
