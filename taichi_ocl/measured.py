@@ -450,7 +450,7 @@ def statistics_rows(measured: ContactStatistics, simulated: ContactStatistics | 
     rows = []
     meas, sim = _cells(measured, digits), _cells(simulated, digits)
     for i, (key, label, unit) in enumerate([*QUANTITIES, ("samples", "samples in the stretch",
-                                                           "-")]):
+                                                           "1")]):  # (a count: "1", as the files)
         row = [label, unit, meas[i]]
         if simulated is not None:
             diff = getattr(measured, key) - getattr(simulated, key)

@@ -469,6 +469,18 @@ def _load_plotting() -> None:
     pyplot()
 
 
+#: a summary column's unit from its name's ending (the keys' and the statistics' names end in
+#: their unit), longest first; "1" for counts and flags
+_SUFFIX_UNITS = (("_N_s_m", "N s/m"), ("_N_m2", "N m^2"), ("_kg_m", "kg/m"), ("_km_h", "km/h"),
+                 ("_m_s2", "m/s^2"), ("_N_m", "N/m"), ("_percent", "%"), ("_mm", "mm"),
+                 ("_kg", "kg"), ("_Hz", "Hz"), ("_N", "N"), ("_m", "m"), ("_s", "s"))
+
+
+def column_unit(name: str) -> str:
+    """The unit of a summary column (``summary.h5``'s ``unit`` attribute, as a result file's)."""
+    return next((u for end, u in _SUFFIX_UNITS if name.endswith(end)), "1")
+
+
 def write_summary(sweep: Sweep, rows: list[dict]) -> None:
     import h5py
 
@@ -482,6 +494,7 @@ def write_summary(sweep: Sweep, rows: list[dict]) -> None:
             vals = [r.get(c) for r in rows]
             if all(isinstance(v, (int, float, bool, np.floating)) for v in vals):
                 f[c] = np.array(vals, dtype=float)
+                f[c].attrs["unit"] = column_unit(c)
             else:
                 f[c] = np.array([str(v) for v in vals], dtype=h5py.string_dtype())
         f.attrs["base"] = str(sweep.base)

@@ -61,7 +61,8 @@ def test_sweep_on_a_local_cluster_and_restart(sweep_file, monkeypatch):
         table = list(csv.DictReader(fh))
     assert len(table) == 4 and "p0_std_N" in table[0] and "run.train.speed_km_h" in table[0]
     with h5py.File(out / "summary.h5") as f:
-        assert len(f["p0_mean_N"]) == 4
+        assert len(f["p0_mean_N"]) == 4 and f["p0_mean_N"].attrs["unit"] == "N"
+        assert f["run.train.speed_km_h"].attrs["unit"] == "km/h"
     assert (out / "summary.png").stat().st_size > 10_000
     means = {(r["run.train.speed_km_h"], r["pantographs[0].static_force_N"]): r["p0_mean_N"]
              for r in rows}
@@ -306,3 +307,13 @@ def test_a_worker_asked_to_stop_marks_its_scenarios_interrupted(taichi, sweep_fi
             assert row["message"] == "not run: the sweep was interrupted"
     sw._stop_scenarios(0)
     assert sw._WorkerStop().signum == 0
+
+
+def test_summary_columns_carry_their_units():
+    from taichi_ocl.sweep import column_unit
+
+    assert [column_unit(c) for c in ("run.train.speed_km_h", "p0_mean_N", "p1_contact_loss_percent",
+                                     "p0_max_uplift_at_supports_mm", "p0_samples", "complete",
+                                     "line.contact_wire.tension_N", "run.duration_s",
+                                     "line.droppers.stiffness_N_m")] == \
+        ["km/h", "N", "%", "mm", "1", "1", "N", "s", "N/m"]
