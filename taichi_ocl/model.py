@@ -330,8 +330,14 @@ def build_model(case: Case) -> Model:
     if irr.dropper_position_std_m > 0.0 or irr.dropper_length_std_m > 0.0:
         for k, sec in enumerate(cfgs):
             cfgs[k], longer[k] = perturbed_layouts(sec, irr, rng)
-    parts = [_section_parts(sec, h_el, rise, dl) for sec, rise, dl
-             in zip(cfgs, overlap_rises(line, extents), longer, strict=True)]
+    parts = []
+    for k, (sec, rise, dl) in enumerate(zip(cfgs, overlap_rises(line, extents), longer,
+                                            strict=True)):
+        try:
+            parts.append(_section_parts(sec, h_el, rise, dl))
+        except ConfigError as exc:  # the statics' message, with the files it came from
+            where = f" (line {case.run.line}" + (f", section {k}" if len(cfgs) > 1 else "") + ")"
+            raise ConfigError(f"{case.source}{where}: {exc}") from None
     mids = [0.5 * (extents[k + 1][0] + extents[k][1]) for k in range(len(cfgs) - 1)]
     service = [(mids[k - 1] if k > 0 else extents[0][0],
                 mids[k] if k < len(mids) else extents[-1][1]) for k in range(len(cfgs))]

@@ -275,7 +275,8 @@ def _solve(line: TensionSection, st: Stations, rise: OverlapRise | None,
         if on_stitch[i] and top[i] - c_v[s] <= 0.0:
             raise ConfigError(f"statics: {where}: the stitch wire sags "
                               f"{c_v[s] - top[i]:.3f} m below the contact wire; increase "
-                              "'stitch_wire.tension_N' or shorten the stitch wire")
+                              "'stitch_wire.tension_N' (= "
+                              f"{line.stitch_wire.tension_N:g} N) or shorten the stitch wire")
         if m_v[s] - c_v[s] <= 0.0:
             if rise is not None and raised(st.x[s]) > 0.0:
                 raise ConfigError(f"statics: {where}: the contact wire raised for the overlap "
@@ -283,6 +284,9 @@ def _solve(line: TensionSection, st: Stations, rise: OverlapRise | None,
                                   "lower 'overlap_rise_m' (well below 'system_height_m')")
             raise ConfigError(f"statics: {where}: the messenger wire sags "
                               f"{c_v[s] - m_v[s]:.3f} m below the contact wire; increase "
-                              "'system_height_m' or the messenger tension")
+                              "the messenger tension ('messenger_wire.tension_N' = "
+                              f"{line.messenger_wire.tension_N:g} N; messenger wires run at "
+                              "7-25 kN) or 'system_height_m' (= "
+                              f"{line.system_height_m:g} m)")
     return StaticState(c_v, c_t, m_v, m_t, f0, contact_reaction, messenger_reaction, weight,
                        unbalanced, top, stitch_v)

@@ -1,5 +1,8 @@
 """Configuration: bundled files load; bad input gives messages that name key, value, unit."""
 
+import logging
+from pathlib import Path
+
 import pytest
 
 from taichi_ocl.config import BUNDLED, ConfigError, DampingConfig, load_case
@@ -330,7 +333,9 @@ def test_a_speed_above_the_contact_wire_wave_speed_is_refused():
     # sqrt(T/rho) of the contact wire is no catenary's case
     for speed in (2500.0, 2.5e6):
         with pytest.raises(ConfigError, match=r"key 'train.speed_km_h' = .*: expected a speed "
-                           r"below the contact-wire wave speed sqrt\(T/rho\) = 438.2 .*\[km/h\]"):
+                           r"below the contact-wire wave speed sqrt\(T/rho\) = 438.2 km/h .*"
+                           r"the line's 'line.contact_wire.tension_N' = 20000 N and "
+                           r"'line.contact_wire.linear_density_kg_m' = 1.35 kg/m give$"):
             load_case("en50318_250.toml", overrides={"train.speed_km_h": speed})
     assert load_case("en50318_250.toml", overrides={"train.speed_km_h": 430.0})  # warned only
     # a result file written before the check still opens (plot, export, resume rebuild it)
@@ -363,3 +368,80 @@ def test_a_name_follows_each_train_it_names():
     assert renamed("at 250.0 km/h", [250.0], [np.int64(230)]) == "at 230 km/h"
     assert renamed("250 km/h, then 250 km/h", [250.0], [230.0]) == "250 km/h, then 250 km/h"
     assert renamed("no speed", [250.0], [262.5]) == "no speed"
+
+
+def _own_line(tmp_path, **changes) -> Path:
+    """A copy of the bundled EN 50318 line with some lines of its text replaced, and a run file
+    of the bundled case that uses it."""
+    text = (BUNDLED / "en50318_catenary.toml").read_text()
+    for old, new in changes.items():
+        assert old in text, old
+        text = text.replace(old, new, 1)
+    (tmp_path / "line.toml").write_text(text)
+    run = (BUNDLED / "en50318_250.toml").read_text().replace('"en50318_catenary.toml"',
+                                                              '"line.toml"')
+    run = run.replace('"en50318_', f'"{BUNDLED}/en50318_')
+    (tmp_path / "run.toml").write_text(run)
+    return tmp_path / "run.toml"
+
+
+def test_a_catenary_without_droppers_is_refused(tmp_path):
+    # a newcomer's line file without dropper positions ran with the contact wire hanging from
+    # nothing between supports, the pre-sag ignored, and no word
+    text = (BUNDLED / "en50318_catenary.toml").read_text()
+    line = next(ln for ln in text.splitlines() if ln.startswith("dropper_positions_m"))
+    run = _own_line(tmp_path, **{line: ""})
+    with pytest.raises(ConfigError, match=r"line.toml: key 'line.dropper_positions_m' lists no "
+                       r"dropper, but the line has a 'line.messenger_wire': expected the "
+                       r"droppers' positions \[m\]"):
+        load_case(run)
+
+
+def test_values_in_the_wrong_unit_are_named_with_their_keys(tmp_path, caplog):
+    # a tension in kN, a system height in mm: the warning names the key, the value and what is
+    # typical; the wave-speed refusal names the line's keys it comes from, not only the speed
+    run = _own_line(tmp_path, **{"tension_N = 20000.0": "tension_N = 20.0",
+                                 "system_height_m = 1.2": "system_height_m = 1200.0"})
+    with caplog.at_level(logging.WARNING), pytest.raises(
+            ConfigError, match=r"wave speed sqrt\(T/rho\) = 13.9 km/h .*'line.contact_wire."
+            r"tension_N' = 20 N and 'line.contact_wire.linear_density_kg_m' = 1.35 kg/m give "
+            r"\(is the tension in kN or the density in g/m\?"):
+        load_case(run)
+    said = caplog.text
+    assert "key 'line.contact_wire.tension_N' = 20: contact wires run at 7-35 kN (is it in kN?)" \
+        in said
+    assert "key 'line.system_height_m' = 1200: system heights are 0.3-2 m (is it in mm?)" in said
+    caplog.clear()
+    with caplog.at_level(logging.WARNING):
+        load_case("en50318_250.toml")  # the bundled line warns of nothing
+    assert "is it in" not in caplog.text
+
+
+def test_a_messenger_too_slack_names_the_files_and_the_tension(tmp_path):
+    from taichi_ocl.model import build_model
+
+    run = _own_line(tmp_path, **{"tension_N = 16000.0": "tension_N = 16.0"})
+    with pytest.raises(ConfigError, match=r"run.toml \(line line.toml\): statics: dropper 0 at "
+                       r"x = .* m: the messenger wire sags .* m below the contact wire; increase "
+                       r"the messenger tension \('messenger_wire.tension_N' = 16 N"):
+        build_model(load_case(run))
+
+
+def test_a_number_out_of_range_says_what_the_key_means():
+    with pytest.raises(ConfigError, match=r"presag_ratio' = 1000.0: expected a number <= 0.05: "
+                       r"contact-wire sag at the middle of the pre-sag parabola / span length"):
+        load_case("en50318_250.toml", overrides={"line.presag_ratio": 1000.0})
+
+
+def test_a_mistyped_path_suggests_the_users_own_file_beside_it(tmp_path, monkeypatch):
+    # '../my_lin.toml' was answered with a bundled file's name while '../my_line.toml' lay
+    # right beside the path given
+    (tmp_path / "my_line.toml").write_text((BUNDLED / "en50318_catenary.toml").read_text())
+    (tmp_path / "work").mkdir()
+    monkeypatch.chdir(tmp_path / "work")
+    from taichi_ocl.config import find_run_file
+
+    with pytest.raises(ConfigError, match=r"did you mean '\.\./my_line\.toml'\?"):
+        find_run_file("../my_lin.toml", "line or run")
+    with pytest.raises(ConfigError, match=r"did you mean 'en50318_250\.toml'\?"):
+        find_run_file("en50318_25.toml")  # nothing of the user's near: the bundled one

@@ -5,7 +5,7 @@ from __future__ import annotations
 import dataclasses
 from dataclasses import dataclass
 
-from .line import Line
+from .line import LOWEST_WAVE_SPEED_KM_H, Line
 from .pantograph import PantographConfig
 from .run import RunConfig
 from .schema import ConfigError, _fail, to_dict
@@ -119,14 +119,21 @@ def check_case(case: Case, ctx: str, stored: bool = False) -> None:
         raise _fail(ctx, "analysis.filter_cutoff_Hz", run.analysis.filter_cutoff_Hz,
                     f"a frequency below the Nyquist frequency 1/(2 solver.time_step_s) = "
                     f"{nyquist:g} (else the force is not filtered at all)", "Hz")
-    c_wave = case.line.slowest_contact_wire().wave_speed()
+    wire = case.line.slowest_contact_wire()
+    c_wave = wire.wave_speed()
     for t, tr in enumerate(run.all_trains()):
         # supercritical: not a catenary's case (a file written before this check still opens)
         if not stored and tr.speed_km_h / 3.6 > c_wave * (1.0 + 1e-9):
+            key = case.line.slowest_contact_wire_key()
+            units = " (is the tension in kN or the density in g/m? both are asked for in N and " \
+                    "kg/m)" if c_wave * 3.6 < LOWEST_WAVE_SPEED_KM_H else ""
             raise _fail(ctx, f"trains[{t}].speed_km_h" if run.trains else "train.speed_km_h",
                         tr.speed_km_h, f"a speed below the contact-wire wave speed sqrt(T/rho) = "
-                        f"{c_wave * 3.6:.1f} (the critical speed, at which the contact force "
-                        "grows without bound; EN 50119 asks for at most 70 % of it)", "km/h")
+                        f"{c_wave * 3.6:.1f} km/h (the critical speed, at which the contact force "
+                        "grows without bound; EN 50119 asks for at most 70 % of it), which the "
+                        f"line's '{key}.tension_N' = {wire.tension_N:g} N and "
+                        f"'{key}.linear_density_kg_m' = {wire.linear_density_kg_m:g} kg/m "
+                        f"give{units}")
     preflight.check_travel(case, ctx)
 
 

@@ -17,7 +17,7 @@ if sys.version_info >= (3, 11):
 else:  # pragma: no cover
     import tomli as tomllib
 from .case import Case, assemble_case
-from .line import Line, TensionSection
+from .line import Line, TensionSection, implausible_values
 from .pantograph import PantographConfig
 from .run import AnalysisConfig, RunConfig
 from .schema import ConfigError, _convert, _fail, from_table
@@ -60,6 +60,18 @@ def _resolve(name: str, base: Path) -> Path:
     return base / name
 
 
+def _nearby(path: Path, base: Path) -> list[str]:
+    """The TOML file beside a mistyped ``path`` (relative to ``base``) whose name is nearest,
+    spelt as the user would write it (``../my_lin.toml``: ``../my_line.toml``); the user's own
+    files come before any bundled one."""
+    folder = base / path.parent
+    if not folder.is_dir():
+        return []
+    names = sorted(p.name for p in folder.glob("*.toml"))
+    near = difflib.get_close_matches(path.name, names, n=1)
+    return [str(path.parent / near[0]) if str(path.parent) != "." else near[0]] if near else []
+
+
 def _referenced(name: str, base: Path, ctx: str, key: str, table: str) -> Path:
     """The file that ``key`` of ``ctx`` names (``_resolve``: beside it, else bundled); where
     there is none, an error naming the key, the value, where it looked and the bundled files
@@ -69,7 +81,7 @@ def _referenced(name: str, base: Path, ctx: str, key: str, table: str) -> Path:
         return path
     found = sorted(p.name for p in BUNDLED.glob("*.toml")
                    if isinstance(_read_toml(p).get(table), dict))
-    near = difflib.get_close_matches(Path(name).name, found, n=1)
+    near = _nearby(Path(name), base) or difflib.get_close_matches(Path(name).name, found, n=1)
     hint = f" (did you mean '{near[0]}'?)" if near else ""
     raise ConfigError(f"{ctx}: key '{key}' = '{name}': no such file in {base.resolve()}{hint}, "
                       f"nor a bundled {table} file: {', '.join(found)}")
@@ -92,7 +104,10 @@ def _single_table(data: dict, name: str, path: Path) -> dict:
 
 def load_line(path: str | Path) -> Line:
     path = Path(path)
-    return line_from_table(_single_table(_read_toml(path), "line", path), str(path), path.parent)
+    line = line_from_table(_single_table(_read_toml(path), "line", path), str(path), path.parent)
+    for what in implausible_values(line):
+        log.warning("%s: %s", path, what)
+    return line
 
 
 MAX_SECTIONS = 100_000  #: tension sections of one line (a mesh of more does not fit in memory)
@@ -173,7 +188,7 @@ def find_run_file(name: str | Path, kind: str = "run") -> Path:
     if path.name in found or f"{path.name}.toml" in found:  # configs/x.toml outside the checkout
         raise ConfigError(f"{path}: file not found; a bundled {kind} file has that name: give "
                           f"just '{path.name}' (bundled files are found by name)")
-    near = difflib.get_close_matches(path.name, found, n=1)
+    near = _nearby(path, Path(".")) or difflib.get_close_matches(path.name, found, n=1)
     hint = f"; did you mean '{near[0]}'?" if near else ""
     raise ConfigError(f"{path}: file not found, nor a bundled {kind} file of that name{hint}\n"
                       f"  the bundled {kind} files: {', '.join(found)}")

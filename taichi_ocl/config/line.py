@@ -234,6 +234,15 @@ class TensionSection:
             raise ConfigError(f"{ctx}: droppers are listed but there is no 'messenger_wire' table")
         if pos and self.droppers is None:
             raise ConfigError(f"{ctx}: droppers are listed but there is no 'droppers' table")
+        if not pos and self.messenger_wire is not None:  # the wires would hang apart
+            key = "span_dropper_positions_m" if self.span_dropper_positions_m is not None \
+                else "dropper_pattern_m" if self.dropper_pattern_m is not None \
+                else "dropper_positions_m"
+            raise ConfigError(
+                f"{ctx}: key '{prefix}{key}' lists no dropper, but the line has a "
+                f"'{prefix}messenger_wire': expected the droppers' positions [m] from each span's "
+                "first support (e.g. dropper_positions_m = [5.0, 15.0, 25.0]); a contact wire "
+                "without droppers hangs from nothing between the supports")
         if self.n_spans > 1 and self.supports is None:
             raise ConfigError(f"{ctx}: {self.n_spans} spans need a 'supports' table "
                               "(registration arm and bracket stiffness)")
@@ -318,6 +327,40 @@ class TensionSection:
     @property
     def n_droppers(self) -> int:
         return int(self._per_cycle([len(layout) for layout in self.layouts(self._cycle())]))
+
+
+#: below this contact-wire wave speed a line's tension or density is likely in the wrong unit
+#: (catenaries in service: 250-600 km/h)
+LOWEST_WAVE_SPEED_KM_H = 150.0
+#: (key, lowest, highest, what is typical, the likely slip) of values a line file should hold
+TYPICAL = (
+    ("contact_wire.tension_N", 1000.0, 60000.0, "contact wires run at 7-35 kN", "kN"),
+    ("messenger_wire.tension_N", 1000.0, 60000.0, "messenger wires run at 7-25 kN", "kN"),
+    ("stitch_wire.tension_N", 300.0, 10000.0, "stitch wires run at 1.5-4 kN", "kN"),
+    ("contact_wire.linear_density_kg_m", 0.1, 5.0, "contact wires weigh 0.6-1.4 kg/m", "g/m"),
+    ("messenger_wire.linear_density_kg_m", 0.1, 5.0, "messenger wires weigh 0.3-1.1 kg/m", "g/m"),
+    ("stitch_wire.linear_density_kg_m", 0.05, 5.0, "stitch wires weigh 0.2-0.5 kg/m", "g/m"),
+    ("system_height_m", 0.1, 5.0, "system heights are 0.3-2 m", "mm"),
+    ("span_length_m", 5.0, 200.0, "spans are 20-80 m", "mm or feet"),
+)
+
+
+def implausible_values(line: Line) -> list[str]:
+    """What in a line looks like a slip of unit (a tension in kN, a height in mm): the key,
+    its value, what is typical. Warnings only: an unusual line may be meant."""
+    out = []
+    for k, sec in enumerate(line.sections):
+        where = "line." if len(line.sections) == 1 else f"line.sections[{k}]."
+        for key, lo, hi, typical, slip in TYPICAL:
+            obj = sec
+            for part in key.split(".")[:-1]:
+                obj = getattr(obj, part)
+            if obj is None:
+                continue
+            value = getattr(obj, key.split(".")[-1])
+            if not lo <= value <= hi:
+                out.append(f"key '{where}{key}' = {value:g}: {typical} (is it in {slip}?)")
+    return out
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -410,3 +453,9 @@ class Line:
     def slowest_contact_wire(self) -> WireConfig:
         """The contact wire of lowest wave speed (the speed limits are set by it)."""
         return min((s.contact_wire for s in self.sections), key=lambda w: w.wave_speed())
+
+    def slowest_contact_wire_key(self) -> str:
+        """The key of that wire in the line file ('line.contact_wire', or of its section)."""
+        k = min(range(len(self.sections)), key=lambda k: self.sections[k].contact_wire.wave_speed())
+        return "line.contact_wire" if len(self.sections) == 1 else \
+            f"line.sections[{k}].contact_wire"

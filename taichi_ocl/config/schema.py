@@ -51,9 +51,11 @@ def toml_text(value: Any) -> str:
     return repr(value)
 
 
-def _fail(ctx: str, key: str, value: Any, expected: str, unit: str = "") -> ConfigError:
+def _fail(ctx: str, key: str, value: Any, expected: str, unit: str = "", note: str = ""
+          ) -> ConfigError:
     unit_txt = f" [{unit}]" if unit else ""
-    return ConfigError(f"{ctx}: key '{key}' = {toml_text(value)}: expected {expected}{unit_txt}")
+    return ConfigError(f"{ctx}: key '{key}' = {toml_text(value)}: expected {expected}{unit_txt}"
+                       f"{note}")
 
 
 def _check_number(ctx: str, key: str, value: Any, kind: type, meta: dict) -> float | int:
@@ -65,13 +67,15 @@ def _check_number(ctx: str, key: str, value: Any, kind: type, meta: dict) -> flo
     if not math.isfinite(value):
         raise _fail(ctx, key, value, "a finite number", unit)
     lo, hi = meta.get("lo"), meta.get("hi")
+    # what the number is: 'presag_ratio' = 1000 is a sag / span length, not a span / sag
+    what = f": {meta['doc']}" if meta.get("doc") else ""
     if lo is not None:
         if meta.get("lo_open") and not value > lo:
-            raise _fail(ctx, key, value, f"a number > {bound_text(lo)}", unit)
+            raise _fail(ctx, key, value, f"a number > {bound_text(lo)}", unit, what)
         if not meta.get("lo_open") and value < lo:
-            raise _fail(ctx, key, value, f"a number >= {bound_text(lo)}", unit)
+            raise _fail(ctx, key, value, f"a number >= {bound_text(lo)}", unit, what)
     if hi is not None and value > hi:
-        raise _fail(ctx, key, value, f"a number <= {bound_text(hi)}", unit)
+        raise _fail(ctx, key, value, f"a number <= {bound_text(hi)}", unit, what)
     return kind(value)
 
 
