@@ -96,25 +96,35 @@ class Elasticity:
     force_N: float  #: the steady upward force
     slack_droppers: np.ndarray  #: how many droppers are slack at each position
     supports_m: np.ndarray  #: the supports within the stretch
+    #: positions the summary counts: not those of the line's end spans, where the contact wire
+    #: runs down to its anchor and its elasticity falls to 0 (all, if no more than a point
+    #: is left)
+    counted: np.ndarray | None = None
 
     @property
     def elasticity_mm_N(self) -> np.ndarray:
         return self.uplift_m * 1e3 / self.force_N
 
+    def _mask(self) -> np.ndarray:
+        c = self.counted
+        return np.ones(len(self.x_m), dtype=bool) if c is None or c.sum() < 2 else c
+
     @property
     def nonuniformity(self) -> float:
-        """``(e_max - e_min) / (e_max + e_min)``."""
-        e = self.elasticity_mm_N
+        """``(e_max - e_min) / (e_max + e_min)`` over the counted positions."""
+        e = self.elasticity_mm_N[self._mask()]
         return float((e.max() - e.min()) / (e.max() + e.min()))
 
     def summary(self) -> dict:
-        e = self.elasticity_mm_N
+        keep = self._mask()
+        e, x = self.elasticity_mm_N[keep], self.x_m[keep]
         return {"from_m": float(self.x_m[0]), "to_m": float(self.x_m[-1]),
                 "force_N": self.force_N, "min_mm_N": float(e.min()),
                 "max_mm_N": float(e.max()), "mean_mm_N": float(e.mean()),
-                "x_min_m": float(self.x_m[np.argmin(e)]), "x_max_m": float(self.x_m[np.argmax(e)]),
+                "x_min_m": float(x[np.argmin(e)]), "x_max_m": float(x[np.argmax(e)]),
                 "nonuniformity": self.nonuniformity,
-                "max_slack_droppers": int(self.slack_droppers.max())}
+                "max_slack_droppers": int(self.slack_droppers.max()),
+                "counted_from_m": float(x[0]), "counted_to_m": float(x[-1])}
 
 
 def central_span(model: Model) -> tuple[float, float]:
@@ -147,7 +157,12 @@ def elasticity(model: Model, force_N: float = 100.0, stretch: tuple[float, float
         up[i], _, s = solver.solve(float(x), force_N)
         slack[i] = int(s.sum())
     sx = model.stations.x[model.stations.support]
-    return Elasticity(xs, up, force_N, slack, sx[(sx >= lo - 1e-9) & (sx <= hi + 1e-9)])
+    counted = np.ones(n, dtype=bool)
+    inner = sx[(sx > 1e-9) & (sx < model.length - 1e-9)]  # the supports but the line's anchors
+    if len(inner):  # the end spans: from each end of the line to its nearest support
+        counted = (xs >= inner.min() - 1e-9) & (xs <= inner.max() + 1e-9)
+    return Elasticity(xs, up, force_N, slack, sx[(sx >= lo - 1e-9) & (sx <= hi + 1e-9)],
+                      counted)
 
 
 def model_of_line(path: str | Path, element_length_m: float | None = None) -> Model:
@@ -213,8 +228,14 @@ def write(result: Elasticity, out_dir: str | Path, stem: str) -> list[Path]:
 def format_summary(result: Elasticity) -> str:
     s = result.summary()
     per100 = 100.0 / result.force_N
+    left_out = []
+    if (s["counted_from_m"], s["counted_to_m"]) != (s["from_m"], s["to_m"]):
+        left_out = [f"  counted {s['counted_from_m']:g}-{s['counted_to_m']:g} m: the line's end "
+                    "spans, where the contact wire runs down to its anchor (elasticity 0 there), "
+                    "are left out of the figures below (they are in the CSV and the plot)"]
     return "\n".join([
         f"Static elasticity {s['from_m']:g}-{s['to_m']:g} m under {s['force_N']:g} N upward:",
+        *left_out,
         f"  min {s['min_mm_N']:.4f} mm/N at {s['x_min_m']:g} m "
         f"({s['min_mm_N'] * 100:.1f} mm per 100 N)",
         f"  max {s['max_mm_N']:.4f} mm/N at {s['x_max_m']:g} m "

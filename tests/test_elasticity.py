@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from taichi_ocl.cli import main
-from taichi_ocl.elasticity import StaticUplift, elasticity
+from taichi_ocl.elasticity import StaticUplift, elasticity, format_summary
 from taichi_ocl.model import build_model
 
 from .cases import beam_line, case, honam_line
@@ -94,6 +94,24 @@ def test_a_simple_catenary_is_stiffest_near_its_supports():
     assert 60.0 <= s["x_max_m"] <= 90.0  # softest in the middle part of the span
     assert s["x_min_m"] <= 55.0 or s["x_min_m"] >= 95.0  # stiffest at a support's dropper
     assert 0.1 < s["nonuniformity"] < 0.9
+
+
+def test_the_line_s_end_spans_are_left_out_of_the_figures(capsys):
+    # --from 0 --to 600 gave 'min 0.0000 mm/N at 0 m, non-uniformity 100 %' (the anchored end:
+    # a newcomer's trial); the end spans are computed, plotted, and left out of the figures
+    m = _catenary(honam_line(3))
+    whole = elasticity(m, stretch=(0.0, 150.0), step_m=1.0)
+    central = elasticity(m, step_m=1.0)
+    assert len(whole.x_m) == 151  # the end spans still in the curve
+    s = whole.summary()
+    assert (s["counted_from_m"], s["counted_to_m"]) == (50.0, 100.0)
+    assert s["min_mm_N"] == pytest.approx(central.summary()["min_mm_N"])
+    assert whole.nonuniformity == pytest.approx(central.nonuniformity)
+    text = format_summary(whole)
+    assert "counted 50-100 m: the line's end spans" in text
+    assert "counted" not in format_summary(central)
+    alone = elasticity(m, stretch=(0.0, 50.0), step_m=1.0)  # asked for the end span alone
+    assert (alone.summary()["counted_from_m"], alone.summary()["counted_to_m"]) == (0.0, 50.0)
 
 
 def test_the_command_writes_csv_and_png_and_refuses_bad_input(tmp_path, capsys):
