@@ -7,10 +7,12 @@
 from __future__ import annotations
 
 import csv
+import logging
 from pathlib import Path
 
 import numpy as np
 
+from .output import is_sweep_summary
 from .plotting import positions, pyplot, statistics_or_none, support_positions, title
 
 #: (attribute of ContactStatistics, label, unit)
@@ -19,6 +21,7 @@ QUANTITIES = (("mean_N", "mean", "N"), ("std_N", "std", "N"), ("mean_plus_3std_N
               ("contact_loss_percent", "contact loss", "%"),
               ("max_uplift_at_supports_mm", "max uplift at supports", "mm"),
               ("target_mean_N", "EN 50367 target mean", "N"))
+log = logging.getLogger(__name__)
 
 
 def _label(path: Path, results) -> str:
@@ -53,6 +56,10 @@ def compare(paths: list[str | Path], out_dir: str | Path = ".") -> tuple[str, li
     from .result_file import read_results
 
     paths = [Path(p) for p in paths]
+    summaries = [p for p in paths if is_sweep_summary(p)]
+    if summaries and len(summaries) < len(paths):  # DIR/*.h5 of a sweep: its runs, said so
+        log.info("left out %s: a sweep's summary, not a run", ", ".join(map(str, summaries)))
+        paths = [p for p in paths if p not in summaries]
     runs = [read_results(p) for p in paths]
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)

@@ -92,6 +92,24 @@ def _prompt_stop(stop: StopRequest | None):
             signal.signal(s, h)
 
 
+@contextmanager
+def _said_while_compiling(writer, state):
+    """The output file says what a stop while the kernels compile or load leaves (a Ctrl-C
+    then ends the process at once, ``_prompt_stop``: the file said 'running' ever after); the
+    message it had comes back once the kernels are ready."""
+    if writer is None:
+        yield
+        return
+    before = writer.f.attrs.get("message", "running")
+    writer.f.attrs["message"] = (
+        "stopped while its kernels compiled or loaded, before its first step (nothing computed)"
+        if state is None else f"stopped while its kernels loaded for the resume at step "
+        f"{state.step} (the file holds the run up to that step)")
+    writer.f.flush()
+    yield
+    writer.f.attrs["message"] = before
+
+
 def checkpoint_every(model: Model) -> int:
     """Steps between checkpoints (0: none); checkpoints fall on multiples of it."""
     interval = model.case.run.output.checkpoint_interval_s
@@ -344,7 +362,7 @@ def simulate(case: Case | Model | str | Path, *, output: str | Path | None = Non
     message, complete = "stopped by an unexpected error", False
     timing = {"stepping": 0.0}
     try:
-        with _prompt_stop(stop):
+        with _prompt_stop(stop), _said_while_compiling(writer, state):
             stepper = (TaichiStepper if backend == "taichi" else ReferenceStepper)(
                 [model], chunk, None if state is None else [state])
         lane = _Lane(model, writer, rec)

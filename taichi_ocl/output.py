@@ -52,6 +52,7 @@ from .recording import sample_columns
 from .system import MAX_CHANNELS
 
 FORMAT = "taichi-ocl/1"
+SUMMARY_FORMAT = "taichi-ocl sweep summary/1"  #: a sweep's summary.h5 (one row a scenario)
 
 log = logging.getLogger(__name__)
 
@@ -64,6 +65,21 @@ class ResultInfo:
     message: str  #: 'running', 'complete', why it stopped
     checkpoint_step: int | None  #: step of the last checkpoint (None: none written yet)
     replaces: str | None = None  #: the finished result this run replaces once complete
+
+
+def _summary_attrs(attrs) -> bool:
+    """A sweep's summary.h5 (marked so since it has a format; before, by its two attributes)."""
+    fmt = attrs.get("format")
+    return fmt == SUMMARY_FORMAT or (fmt is None and "base" in attrs and "keys" in attrs)
+
+
+def is_sweep_summary(path: str | Path) -> bool:
+    """Whether ``path`` is a sweep's summary.h5 (which lies among the sweep's result files)."""
+    try:
+        with h5py.File(path, "r") as f:
+            return _summary_attrs(f.attrs)
+    except (OSError, ValueError):
+        return False
 
 
 def inspect(path: str | Path) -> ResultInfo:
@@ -80,6 +96,10 @@ def inspect(path: str | Path) -> ResultInfo:
     try:
         with h5py.File(path, "r") as f:
             fmt = f.attrs.get("format")
+            if _summary_attrs(f.attrs):
+                raise InputError(f"{path}: a sweep's summary (one row per scenario), not a run's "
+                                 "result; expected a scenario's file (the sweep's other .h5 "
+                                 "files)")
             if fmt != FORMAT or "configuration" not in f.attrs:
                 raise InputError(f"{path}: an HDF5 file but not a taichi-ocl result (attribute "
                                  f"'format' = {fmt!r}; expected {FORMAT!r} and a stored "
@@ -294,6 +314,7 @@ class Writer:
         f["sections/service_end"] = np.array([sec.service[1] for sec in secs])
         f["sections/support_range"] = np.array([sec.supports for sec in secs], dtype=np.int64)
         self.n_steps_written = 0
+        self.wall_before = 0.0  # of the parts of a resumed run before this one
         label_units(f)
         self._open_series()
         f.flush()
@@ -383,6 +404,7 @@ class Writer:
         replaces = self.f.attrs.get("replaces")
         self.final = self.path.with_name(str(replaces)) if replaces else self.path
         self.widths = sample_columns(model)
+        self.wall_before = float(self.f.attrs.get("wall_time_s", 0.0))  # the parts so far
         if "checkpoint" not in self.f:
             self.f.close()
             raise InputError(f"{path}: no checkpoint to resume from")
@@ -415,7 +437,9 @@ class Writer:
         f = self.f
         f.attrs["complete"] = bool(complete)
         f.attrs["message"] = message or "complete"
-        f.attrs["wall_time_s"] = float(wall_time_s)
+        f.attrs["wall_time_s"] = self.wall_before + float(wall_time_s)  # every part of the run
+        if self.wall_before > 0.0:  # a resumed run: its last part alone too
+            f.attrs["wall_time_last_s"] = float(wall_time_s)
         if statistics:
             g = f.require_group("pantographs/statistics")
             for p, s in enumerate(statistics):

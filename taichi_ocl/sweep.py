@@ -484,6 +484,8 @@ def column_unit(name: str) -> str:
 def write_summary(sweep: Sweep, rows: list[dict]) -> None:
     import h5py
 
+    from .output import SUMMARY_FORMAT
+
     columns = list(dict.fromkeys(k for r in rows for k in r))
     with open(sweep.output_dir / "summary.csv", "w", newline="") as fh:
         w = csv.DictWriter(fh, fieldnames=columns)
@@ -497,6 +499,7 @@ def write_summary(sweep: Sweep, rows: list[dict]) -> None:
                 f[c].attrs["unit"] = column_unit(c)
             else:
                 f[c] = np.array([str(v) for v in vals], dtype=h5py.string_dtype())
+        f.attrs["format"] = SUMMARY_FORMAT  # (read by output.inspect: not a run's result)
         f.attrs["base"] = str(sweep.base)
         f.attrs["keys"] = json.dumps(list(sweep.keys))
     if sweep.samples == 1:  # a Monte-Carlo sweep draws its distributions instead

@@ -433,6 +433,9 @@ def test_ctrl_c_while_the_kernels_compile_stops_at_once_then_resume_runs_it(taic
     assert proc.returncode == -signal.SIGINT  # the shell reports 130
     with h5py.File(out) as f:
         assert not f.attrs["complete"] and "checkpoint" not in f
+        # it said 'running' ever after (a newcomer's trial)
+        assert f.attrs["message"] == ("stopped while its kernels compiled or loaded, before "
+                                      "its first step (nothing computed)")
     assert cli.main(["run", "--resume", str(out), "-q"]) == 0
     with h5py.File(out) as f:
         assert f.attrs["complete"]

@@ -62,6 +62,8 @@ def test_interrupted_run_resumes_bit_for_bit(taichi, tmp_path, monkeypatch):
         assert not f.attrs["complete"] and f.attrs["message"] == "interrupted by SIGINT"
         assert f["checkpoint"].attrs["step"] == 300
         assert len(f["pantographs/step_contact_force"]) == 301
+        first_part = f.attrs["wall_time_s"]
+        assert first_part > 0.0 and "wall_time_last_s" not in f.attrs
     from taichi_ocl.model import build_model
     from taichi_ocl.output import Writer
     stored = Writer.stored_case(tmp_path / "part.h5")[0]
@@ -72,6 +74,8 @@ def test_interrupted_run_resumes_bit_for_bit(taichi, tmp_path, monkeypatch):
     assert r.complete and len(r.step_contact_force) == 601
     with h5py.File(tmp_path / "part.h5") as f:
         assert f.attrs["complete"]
+        # the wall time of every part (it read the last part's alone: a newcomer's trial)
+        assert f.attrs["wall_time_s"] == pytest.approx(first_part + f.attrs["wall_time_last_s"])
     _same_files(tmp_path / "full.h5", tmp_path / "part.h5")
 
 

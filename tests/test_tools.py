@@ -471,3 +471,23 @@ def test_validate_shows_a_long_report_s_summary_and_names_the_file():
                                          "without the stitch wire\n\n| b |\n\n**8 of 8 ran.**")
     plain = "# Title\n\n## 250 km/h\n\n| x |\n\n**All pass.**\n"
     assert cli._report_summary(plain) == plain.rstrip("\n")
+
+
+def test_compare_of_a_sweeps_folder_leaves_its_summary_out(runs, tmp_path, capsys):
+    # 'compare sweep_dir/*.h5' stopped at the sweep's own summary.h5 ("an HDF5 file but not a
+    # taichi-ocl result"): it is left out; given alone, it is named for what it is
+    from taichi_ocl.sweep import write_summary
+
+    rows = [{"run.train.speed_km_h": v, **{f"p0_{q}": 100.0 + v / 100 for q in (
+        "mean_N", "std_N", "mean_plus_3std_N", "mean_minus_3std_N", "max_N", "min_N",
+        "contact_loss_percent", "max_uplift_at_supports_mm", "target_mean_N")}}
+        for v in (160.0, 180.0)]
+    sweep = Sweep(Path("base.toml"), (), ("run.train.speed_km_h",), tmp_path)
+    write_summary(sweep, rows)
+    summary_h5 = tmp_path / "summary.h5"
+    paths = [str(p) for _, p in runs] + [str(summary_h5)]
+    assert cli.main(["compare", *paths, "-o", str(tmp_path / "cmp")]) == 0
+    assert "v160" in capsys.readouterr().out
+    assert cli.main(["plot", str(summary_h5), "-o", str(tmp_path / "p")]) == 2
+    assert "a sweep's summary (one row per scenario), not a run's result" in \
+        capsys.readouterr().err
