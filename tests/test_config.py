@@ -445,3 +445,12 @@ def test_a_mistyped_path_suggests_the_users_own_file_beside_it(tmp_path, monkeyp
         find_run_file("../my_lin.toml", "line or run")
     with pytest.raises(ConfigError, match=r"did you mean 'en50318_250\.toml'\?"):
         find_run_file("en50318_25.toml")  # nothing of the user's near: the bundled one
+
+
+def test_a_key_for_what_the_model_leaves_out_says_so():
+    from taichi_ocl.config import from_table
+    from taichi_ocl.config.line import TensionSection
+
+    with pytest.raises(ConfigError, match=r"unknown key 'line.stagger_m' \(the model is vertical "
+                       r"only: stagger, the wire's lateral zigzag, is not modelled\)"):
+        from_table(TensionSection, {"stagger_m": 0.3}, "l.toml", "line")

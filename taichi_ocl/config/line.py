@@ -18,7 +18,8 @@ class DampingConfig:
                                     physics="0: no mass-proportional damping")
     stiffness_coefficient: float = param("s", "Rayleigh b (model='rayleigh')", 0.0, lo=0.0,
                                          physics="0: no stiffness-proportional damping")
-    ratio: float = param("", "damping ratio (model='modal')", 0.0, lo=0.0, hi=1.0,
+    ratio: float = param("", "damping ratio (model='modal'; the seed's field tests gave 0.01 for "
+                         "a contact wire, the bundled lines use 0.01-0.05)", 0.0, lo=0.0, hi=1.0,
                          physics="0: the wire is undamped (only HHT-alpha's numerical damping)")
     frequencies_Hz: tuple[float, ...] = param(
         "Hz", "two frequencies where the modal ratio is matched exactly (model='modal')",
@@ -42,9 +43,13 @@ class DampingConfig:
 class WireConfig:
     """A tensioned wire modelled as an Euler-Bernoulli beam (seed Eq. 4, 5)."""
 
-    tension_N: float = param("N", "axial tension", lo=0.0, lo_open=True)
-    linear_density_kg_m: float = param("kg/m", "mass per unit length", lo=0.0, lo_open=True)
-    bending_stiffness_N_m2: float = param("N m^2", "flexural rigidity EI", lo=0.0)
+    tension_N: float = param("N", "axial tension (in service: contact wires 7-35 kN, messenger "
+                             "wires 7-25 kN)", lo=0.0, lo_open=True)
+    linear_density_kg_m: float = param("kg/m", "mass per unit length (contact wires 0.6-1.4, "
+                                       "messenger wires 0.3-1.1 kg/m)", lo=0.0, lo_open=True)
+    bending_stiffness_N_m2: float = param("N m^2", "flexural rigidity EI (the bundled lines: "
+                                          "contact wires 130-195, messenger wires 10-132 N m^2)",
+                                          lo=0.0)
     distance_to_top_m: float = param("m", "neutral axis to upper surface (strain, Eq. 18b)",
                                      0.006, lo=0.0)
     damping: DampingConfig = param("", "damping model of this wire", factory=DampingConfig,
@@ -127,11 +132,12 @@ class DropperConfig:
 class SupportConfig:
     """Registration (steady) arms on the contact wire, brackets on the messenger wire."""
 
-    registration_arm_stiffness_N_m: float = param("N/m", "steady-arm vertical stiffness", lo=0.0)
+    registration_arm_stiffness_N_m: float = param("N/m", "steady-arm vertical stiffness (the "
+                                                  "bundled lines: 213-300 N/m)", lo=0.0)
     registration_arm_mass_kg: float = param("kg", "steady-arm mass lumped on the contact wire",
                                             0.0, lo=0.0, physics="0: massless steady arms")
-    bracket_stiffness_N_m: float = param("N/m", "bracket vertical stiffness on the messenger wire",
-                                         lo=0.0)
+    bracket_stiffness_N_m: float = param("N/m", "bracket vertical stiffness on the messenger wire "
+                                         "(the bundled lines: 5e4-2e6 N/m)", lo=0.0)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -182,8 +188,8 @@ class TensionSection:
         "between them; the droppers are the pre-sag's targets, so the wire runs nearly level "
         "from each support to its nearest dropper)", "supports",
         choices=("supports", "end_droppers"))
-    system_height_m: float = param("m", "messenger-wire height above the contact wire at supports",
-                                   1.2, lo=0.0, lo_open=True)
+    system_height_m: float = param("m", "messenger-wire height above the contact wire at supports "
+                                   "(typically 0.3-2 m)", 1.2, lo=0.0, lo_open=True)
     gravity_m_s2: float = param("m/s^2", "gravitational acceleration (statics)", 9.81, lo=0.0)
     contact_wire: WireConfig = param("", "the contact wire (CW)")
     messenger_wire: WireConfig | None = param("", "the messenger wire (MW); omit for a single beam",

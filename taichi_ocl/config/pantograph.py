@@ -20,7 +20,10 @@ class PantographConfig:
     roof_damping_down_N_s_m: float | None = param(
         "N s/m", "one-way roof damper while the lowest mass moves down (default: same as up)",
         None, lo=0.0, physics="left out: the roof damper is symmetric")
-    static_force_N: float = param("N", "static uplift P0 on the lowest mass", lo=0.0)
+    static_force_N: float = param("N", "static uplift P0 on the lowest mass (EN 50367 sets the "
+                                  "mean contact force aimed at: 0.00097 v^2 + 70 N on AC lines, "
+                                  "v in km/h, printed as the run's 'target'; with the aerodynamic "
+                                  "force, this is what brings a run's mean near it)", lo=0.0)
     aero_level: int | None = param("", "level carrying the aerodynamic force (0 = head); "
                                    "default 1 (upper frame), or 0 for one level", None, lo=0)
     aero_coefficients: tuple[float, ...] = param(

@@ -138,6 +138,17 @@ def _renamed(cls: type, table: dict, ctx: str, path: str) -> dict:
     return table
 
 
+#: what a designer may look for that the model leaves out, by a word of the key
+NOT_MODELLED = (
+    ("stagger", "the model is vertical only: stagger, the wire's lateral zigzag, is not modelled"),
+    ("zigzag", "the model is vertical only: stagger, the wire's lateral zigzag, is not modelled"),
+    ("wind", "wind loads on the wires are not modelled (the pantograph's aerodynamic force is "
+             "'aero_coefficients' of its file)"),
+    ("temperature", "wire temperature is not modelled: the tensions are constant (as with "
+                    "tensioning devices); give the tension at the temperature studied"),
+)
+
+
 def from_table(cls: type, table: dict, ctx: str, path: str = "") -> Any:
     """Build dataclass ``cls`` from a TOML table, validating every key."""
     hints = typing.get_type_hints(cls)
@@ -148,6 +159,7 @@ def from_table(cls: type, table: dict, ctx: str, path: str = "") -> Any:
         if key not in fields:
             near = difflib.get_close_matches(key, known, n=1)
             hint = f" (did you mean '{near[0]}'?)" if near else ""
+            hint += next((f" ({why})" for word, why in NOT_MODELLED if word in key.lower()), "")
             where = f"{path}.{key}" if path else key
             raise ConfigError(f"{ctx}: unknown key '{where}'{hint}; valid keys here: {', '.join(known)}")
     values = {}
