@@ -341,8 +341,8 @@ def _cmd_elasticity(args) -> int:
     except ValueError as exc:
         raise InputError(f"elasticity: {exc}") from None
     print(format_summary(result))
-    for path in write(result, args.output, Path(args.line).stem):
-        print(f"written: {path}")
+    before = _files_in(args.output)
+    _print_written(write(result, args.output, Path(args.line).stem), before)
     return 0
 
 

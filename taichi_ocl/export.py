@@ -6,7 +6,8 @@
   contact force and the filtered contact force (the one the statistics use);
 - ``OUT_samples.csv``: every output sample: time, then every recorded quantity (pantograph
   heads and levels, uplift at the supports, wire points, droppers, strains), one column per
-  component, the unit in the header;
+  component, the unit in the header (a support's, dropper's, wire point's or strain point's
+  column with its place along the line: ``supports/uplift[3] at 180 m [m]``);
 - ``OUT_statistics.csv``: one row per pantograph, the EN 50317 / EN 50367 quantities, and
   whether the run is complete (an interrupted run's figures cover what it computed; a run that
   stopped before its pantographs passed the analysed stretch has none, and no such file).
@@ -38,6 +39,16 @@ def _write(path: Path, header: list[str], columns: list[np.ndarray]) -> Path:
     return path
 
 
+def _places(path: Path) -> dict[str, np.ndarray]:
+    """Where the supports, wire points, droppers and strain points of a result file are (m
+    along the line): the samples' columns say it beside their index."""
+    import h5py
+
+    with h5py.File(path, "r") as f:
+        return {g: f[f"{g}/x"][()] for g in ("supports", "points", "droppers", "strain")
+                if f"{g}/x" in f}
+
+
 def export_csv(path: str | Path, out_dir: str | Path | None = None) -> list[Path]:
     """Write the three CSV files of a result file; returns their paths."""
     from .plotting import statistics_or_none
@@ -59,12 +70,16 @@ def export_csv(path: str | Path, out_dir: str | Path | None = None) -> list[Path
     written.append(_write(out_dir / f"{path.stem}_contact_force.csv", header, cols))
 
     header, cols = [], []
+    places = _places(path)
     for name, where in _SAMPLE_DATASETS.items():
         data = np.asarray(r.samples[name], dtype=float)
         flat = data.reshape(len(data), int(np.prod(data.shape[1:])))  # (0 rows: no -1)
         unit = UNITS.get(where, "1")
+        x = places.get(where.split("/")[0])
         if flat.shape[1] == 1 and data.ndim == 1:
             header.append(_header(where, unit))
+        elif data.ndim == 2 and x is not None and len(x) == data.shape[1]:  # where each one is
+            header += [_header(f"{where}[{i}] at {x[i]:g} m", unit) for i in range(len(x))]
         else:
             idx = np.ndindex(*data.shape[1:])
             header += [_header(f"{where}[{','.join(map(str, i))}]", unit) for i in idx]

@@ -143,6 +143,9 @@ bracket_stiffness_N_m = 2e6
     rows = np.loadtxt(csv_path, delimiter=",", skiprows=1)
     assert rows.shape == (51, 5) and (rows[:, 4] == 100.0).all()
     assert (tmp_path / "cat_elasticity.png").stat().st_size > 0
+    assert "written: " in out
+    assert main(["elasticity", str(line), "-o", str(tmp_path), "--step", "1.0"]) == 0
+    assert f"replaced: {csv_path}" in capsys.readouterr().out  # as plot and export say it
     assert main(["elasticity", str(tmp_path / "nope.toml")]) == 2
     assert "nope.toml: file not found" in capsys.readouterr().err
     assert main(["elasticity", str(line), "--from", "60"]) == 2

@@ -69,7 +69,11 @@ def test_export_csv_has_the_time_series_and_the_statistics(runs):
     assert float(stats[1]["mean_N"]) == pytest.approx(results.statistics()[1].mean_N)
     with open(out / f"{path.stem}_samples.csv") as fh:
         header = next(csv.reader(fh))
-    assert "supports/uplift[0] [m]" in header and "pantographs/levels[1,2] [m]" in header
+    # each support's column says where it is (by index alone: a newcomer's trial)
+    x_support = results.model.stations.x[results.model.support_cw // 4]
+    assert f"supports/uplift[0] at {x_support[0]:g} m [m]" in header
+    assert f"supports/uplift[1] at {x_support[1]:g} m [m]" in header
+    assert "pantographs/levels[1,2] [m]" in header
 
 
 def test_compare_tabulates_the_runs_side_by_side(runs, capsys, tmp_path):
