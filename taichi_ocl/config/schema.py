@@ -159,7 +159,8 @@ def from_table(cls: type, table: dict, ctx: str, path: str = "") -> Any:
         if key not in fields:
             near = difflib.get_close_matches(key, known, n=1)
             hint = f" (did you mean '{near[0]}'?)" if near else ""
-            hint += next((f" ({why})" for word, why in NOT_MODELLED if word in key.lower()), "")
+            words = set(key.lower().replace("-", "_").split("_"))  # ('window' is not 'wind')
+            hint += next((f" ({why})" for word, why in NOT_MODELLED if word in words), "")
             where = f"{path}.{key}" if path else key
             raise ConfigError(f"{ctx}: unknown key '{where}'{hint}; valid keys here: {', '.join(known)}")
     values = {}
