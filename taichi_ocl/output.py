@@ -229,6 +229,10 @@ def label_units(f: h5py.File) -> None:
     f.visititems(visit)
 
 
+#: the samples stored as whole numbers (flags, counts, section indices; the kernel records
+#: them among its floats, exactly)
+_INTEGER_DATASETS = {"dropper_slack": "i1", "slack_count": "i4", "iterations": "i4",
+                     "channel_section": "i4"}
 _PER_PANTOGRAPH = {"levels": MAX_LEVELS, "channel_force": MAX_CHANNELS,
                    "channel_section": MAX_CHANNELS}  #: (samples, P, depth) datasets
 
@@ -282,8 +286,8 @@ class Writer:
                 shape, maxshape = (0,), (None,)
             else:
                 shape, maxshape = (0, w), (None, w)
-            f.create_dataset(path_, shape=shape, maxshape=maxshape, dtype="f8",
-                             chunks=True)
+            f.create_dataset(path_, shape=shape, maxshape=maxshape,
+                             dtype=_INTEGER_DATASETS.get(name, "f8"), chunks=True)
         f.create_dataset("pantographs/step_time", shape=(0,), maxshape=(None,), dtype="f8",
                          chunks=True)
         f.create_dataset("pantographs/step_contact_force", shape=(0, p), maxshape=(None, p),
