@@ -79,9 +79,17 @@ class Profile:
     phase: np.ndarray
 
     def at(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Height deviation and slope at x (m)."""
-        arg = np.outer(x, self.k) + self.phase
-        return np.cos(arg) @ self.amp, -(np.sin(arg) * self.k) @ self.amp
+        """Height deviation and slope at x (m), summed line by line in a fixed order: a
+        matrix product (BLAS) sums in an order that depends on its threads, so a sample rerun
+        by ``taichi-ocl run`` (BLAS on every core) differed from the sweep's (one thread a
+        worker) by 1e-18 m, and its contact force by 5e-12 N."""
+        x = np.asarray(x, dtype=float)
+        dev, slope = np.zeros_like(x), np.zeros_like(x)
+        for k, amp, phase in zip(self.k, self.amp, self.phase, strict=True):
+            arg = x * k + phase
+            dev += amp * np.cos(arg)
+            slope -= amp * k * np.sin(arg)
+        return dev, slope
 
 
 def draw_profile(cfg: IrregularityConfig, rng: np.random.Generator) -> Profile:

@@ -138,3 +138,64 @@ def test_dropper_lengths_the_wire_cannot_follow_are_refused_with_the_key():
                                           "length_std_m'"):
         build_model(case(_run({"dropper_length_std_m": 0.02, "seed": 1}), honam_line(3),
                          [DSA380]))
+
+
+PROFILE_SCRIPT = """
+import hashlib, numpy as np
+from taichi_ocl.config import load_case
+from taichi_ocl.irregularity import draw_profile
+irr = load_case("en50318_300.toml", {"irregularity.rms_m": 0.003, "irregularity.seed": 3}
+                ).run.irregularity
+profile = draw_profile(irr, np.random.default_rng(irr.seed))
+dev, slope = profile.at(np.linspace(0.0, 1200.0, 4801))
+print(hashlib.sha256(dev.tobytes() + slope.tobytes()).hexdigest())
+"""
+
+
+def test_a_sample_is_the_same_whatever_the_math_library_s_threads():
+    # a Monte-Carlo sample rerun with 'taichi-ocl run' (BLAS on every core) differed from the
+    # sweep's file (one BLAS thread a worker) by 1e-18 m of height, 5e-12 N of contact force
+    import os
+    import subprocess
+    import sys
+
+    digests = set()
+    for threads in ("1", "2", "4"):
+        env = dict(os.environ, OPENBLAS_NUM_THREADS=threads, OMP_NUM_THREADS=threads,
+                   MKL_NUM_THREADS=threads)
+        out = subprocess.run([sys.executable, "-c", PROFILE_SCRIPT], env=env, check=True,
+                             capture_output=True, text=True).stdout.split()[-1]
+        digests.add(out)
+    assert len(digests) == 1
+
+
+RUN_SCRIPT = """
+import hashlib, sys
+from taichi_ocl import load_case, runtime, simulate
+runtime.init(threads=1)
+case = load_case("en50318_300.toml", {"irregularity.rms_m": 0.003, "irregularity.seed": 3,
+                                      "irregularity.dropper_length_std_m": 0.002,
+                                      "duration_s": 0.3, "analysis.stretch_start_m": 5.0,
+                                      "analysis.stretch_end_m": 20.0})
+r = simulate(case)
+print(hashlib.sha256(r.step_contact_force.tobytes() + r.samples["support_uplift"].tobytes()
+                     ).hexdigest())
+"""
+
+
+@pytest.mark.slow
+def test_a_run_is_the_same_whatever_the_math_library_s_threads():
+    """The whole chain (statics, matrices, factors, columns, stepping) of a Monte-Carlo sample
+    gives the same bits with one and with two BLAS threads."""
+    import os
+    import subprocess
+    import sys
+
+    digests = set()
+    for threads in ("1", "2"):
+        env = dict(os.environ, OPENBLAS_NUM_THREADS=threads, OMP_NUM_THREADS=threads,
+                   MKL_NUM_THREADS=threads)
+        out = subprocess.run([sys.executable, "-c", RUN_SCRIPT], env=env, check=True,
+                             capture_output=True, text=True).stdout.split()[-1]
+        digests.add(out)
+    assert len(digests) == 1
