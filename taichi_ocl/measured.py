@@ -146,9 +146,17 @@ def _header(path: Path, number: int, cells: list[str]) -> dict[str, int]:
         seen[name] = i
     missing = [c for c in REQUIRED if c not in seen]
     if missing:
+        hint = ""
+        if any(sep in "".join(names) for sep in ";\t") and len(names) == 1:
+            hint = ("; the line is one cell: the file looks separated by ';' or tabs, and "
+                    "commas are expected (with a decimal point)")
+        elif not any(c in seen for c in REQUIRED + OPTIONAL):
+            hint = ("; a title line before the header needs a '#' in front (a comment: "
+                    "'# speed_km_h = 250' and '# sampling_m = 0.25' are read, other comments "
+                    "kept as text)")
         raise InputError(f"{path}, line {number}: no column {', '.join(map(repr, missing))} in "
                          f"the header {names}; expected the columns {', '.join(REQUIRED)} "
-                         f"(optional: {', '.join(OPTIONAL)})")
+                         f"(optional: {', '.join(OPTIONAL)}){hint}")
     if "uplift_m" in seen and "uplift_mm" in seen:
         raise InputError(f"{path}, line {number}: both 'uplift_m' and 'uplift_mm'; expected one "
                          "uplift column")
@@ -335,13 +343,37 @@ def _stretch(value: tuple[float, float] | None) -> tuple[float, float] | None:
     return lo, hi
 
 
+#: a series shorter than this is read as a slip of unit (positions in km in 'position_m')
+SHORTEST_SERIES_M = 2.0
+
+
+def _unit_hint(grid: Uniform) -> str:
+    span = float(grid.position_m[-1] - grid.position_m[0])
+    return (f"; its {span:g} m are too short for a contact-force record: are the positions in "
+            "km? 'position_m' is in m") if span < SHORTEST_SERIES_M else ""
+
+
 def _covered(series: MeasuredSeries, grid: Uniform, stretch: tuple[float, float],
              what: str) -> None:
     x, tol = grid.position_m, grid.spacing_m
     if x[0] > stretch[0] + tol or x[-1] < stretch[1] - tol:
         raise InputError(f"{series.source}: the series runs {x[0]:g}-{x[-1]:g} m; expected it to "
                          f"cover {what} {stretch[0]:g}-{stretch[1]:g} m (give --stretch A B "
-                         "inside it)")
+                         f"inside it){_unit_hint(grid)}")
+
+
+def _long_enough(series: MeasuredSeries, grid: Uniform, speed_km_h: float, cutoff: float
+                 ) -> None:
+    """The zero-phase filter needs some periods of its cut-off: a record shorter than two of
+    them at the speed gives no statistics worth printing (0.3 m gave a 'mean' of 204 N for a
+    force of 60-170 N, exit 0: positions in km, a newcomer's trial)."""
+    span = float(grid.position_m[-1] - grid.position_m[0])
+    needed = 2.0 * speed_km_h / 3.6 / cutoff
+    if span < needed:
+        raise InputError(f"{series.source}: the series runs {grid.position_m[0]:g}-"
+                         f"{grid.position_m[-1]:g} m, {span:g} m; expected at least two periods "
+                         f"of the {cutoff:g} Hz cut-off at {speed_km_h:g} km/h, {needed:.3g} m, "
+                         f"for the filter{_unit_hint(grid)}")
 
 
 def _spacing_warning(series: MeasuredSeries) -> list[str]:
@@ -657,6 +689,7 @@ def _settings(series: MeasuredSeries, grid: Uniform, against: Path | None, cutof
     speed_km_h, source, warnings = measured_speed(series, speed, run_speed)
     warnings += _spacing_warning(series) + _gap_warning(series, grid)
     fs = _sampling(series, grid, speed_km_h, cutoff)
+    _long_enough(series, grid, speed_km_h, cutoff)
     if run_speed is not None and abs(speed_km_h - run_speed) > 0.01 * run_speed:
         warnings.append(f"{series.source}: measured at {speed_km_h:g} km/h, the run at "
                         f"{run_speed:g} km/h")

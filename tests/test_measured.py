@@ -257,6 +257,20 @@ BAD = {
     "against a text file": (GOOD, ["--against", "{tmp}/run.h5"], ["run.h5: not an HDF5 file"]),
     "against nothing": (GOOD, ["--against", "{tmp}/absent.h5"], ["absent.h5: file not found"]),
 }
+# a record in km gave 'mean 204 N, std 0' for 60-170 N and exit 0; a ';' file and a title line
+# named no cause (a newcomer's trial)
+BAD["positions in km"] = (
+    ["# speed_km_h = 180", "position_m,contact_force_N"] + [
+        f"{0.00025 * i:g},{100.0 + i % 7:g}" for i in range(40)], [],
+    ["the series runs 0-0.00975 m", "at least two periods of the 20 Hz cut-off at 180 km/h, 5 m",
+     "are the positions in km? 'position_m' is in m"])
+BAD["shorter than the filter needs"] = (GOOD[:18], [], [
+    "the series runs 0-3.75 m, 3.75 m; expected at least two periods of the 20 Hz cut-off"])
+BAD["separated by semicolons"] = (
+    ["position_m;contact_force_N"] + [f"{0.25 * i:g};{100 + i % 7}" for i in range(40)], [],
+    ["no column 'position_m', 'contact_force_N'", "separated by ';' or tabs"])
+BAD["a title line without #"] = (["Measurement car XY, run 12", *GOOD], [],
+                                 ["bad.csv, line 1", "a title line before the header needs a '#'"])
 TIMED = ["# speed_km_h = 180", "position_m,time_s,contact_force_N"] + [
     f"{0.25 * i:g},{0.005 * i:g},100" for i in range(40)]
 BAD["position decreasing in time"] = (
