@@ -123,9 +123,37 @@ def chunk_end(step: int, chunk: int, n_steps: int, every: int) -> int:
     return min(end, (step // every + 1) * every) if every else end
 
 
-@dataclass
+@dataclass(eq=False)
 class Results:
-    """Histories of a run (samples at the output interval; contact force at every step)."""
+    """Histories of a run: the contact force at every time step, and samples every
+    ``run.output.sample_spacing_m`` of travel (rounded to whole steps).
+
+    ``samples`` (each an array over the samples; P pantographs; positions along the line in
+    ``support_x``, ``dropper_x``, ``point_x``, ``strain_x``):
+
+    ========================  ================  ============================================
+    ``time``                  (n,) s
+    ``position``              (n, P) m          each pantograph's position along the line
+    ``contact_force``         (n, P) N          raw (unfiltered) contact force at the sample
+    ``channel_force``         (n, P, 2) N       on each contact wire touched (overlaps)
+    ``channel_section``       (n, P, 2)         the section of that wire (-1: none)
+    ``head_height``           (n, P) m          0 at the contact wire's height at the supports
+    ``levels``                (n, P, 3) m       each mass's displacement, the head first
+    ``support_uplift``        (n, s) m          contact-wire uplift at each steady arm
+    ``point_displacement``    (n, k) m          requested wire points
+    ``point_velocity``        (n, k) m/s
+    ``point_acceleration``    (n, k) m/s^2
+    ``dropper_force``         (n, d) N          requested droppers (0 when slack)
+    ``dropper_slack``         (n, d)            1 where slack
+    ``strain``                (n, j)            Eq. 18b strain of the contact wire
+    ``slack_count``           (n,)              slack droppers in the whole line
+    ``iterations``            (n,)              active-set iterations of the step
+    ========================  ================  ============================================
+
+    The contact force of every step is ``step_contact_force`` at ``step_time`` and
+    ``step_position``; the statistics filter it (``filtered_contact_force``). Two results are
+    equal (``==``) when their case and every history are the same bit for bit.
+    """
 
     model: Model
     samples: dict[str, np.ndarray]
@@ -144,9 +172,52 @@ class Results:
                 f"{len(self.step_contact_force)} steps of {m.hht.dt * 1e3:g} ms, "
                 f"{len(self.samples.get('time', ()))} samples; {state})")
 
+    def __eq__(self, other) -> bool:
+        """The same case and the same histories bit for bit (wall times and the machine's
+        thread counts aside)."""
+        if not isinstance(other, Results):
+            return NotImplemented
+        if self.model.case.to_dict() != other.model.case.to_dict() or \
+                (self.complete, self.message) != (other.complete, other.message) or \
+                set(self.samples) != set(other.samples):
+            return False
+        return _same_array(self.step_contact_force, other.step_contact_force) and all(
+            _same_array(self.samples[k], other.samples[k]) for k in self.samples)
+
+    __hash__ = None  # (mutable histories)
+
     @property
     def step_time(self) -> np.ndarray:
+        """Time of every step (s): (n_steps + 1,)."""
         return np.arange(len(self.step_contact_force)) * self.model.hht.dt
+
+    @property
+    def step_position(self) -> np.ndarray:
+        """Each pantograph's position along the line at every step (m): (n_steps + 1, P)."""
+        return self.model.pantograph_positions(self.step_time)
+
+    @property
+    def support_x(self) -> np.ndarray:
+        """Position of each support of ``samples["support_uplift"]`` along the line (m)."""
+        m = self.model
+        return m.stations.x[m.support_cw // 4]
+
+    @property
+    def dropper_x(self) -> np.ndarray:
+        """Position of each recorded dropper (``samples["dropper_force"]``) along the line (m);
+        their indices in the line are ``model.recorded_droppers``."""
+        st, d = self.model.stations, self.model.recorded_droppers
+        return st.x[st.dropper[d]] if len(d) else np.zeros(0)
+
+    @property
+    def point_x(self) -> np.ndarray:
+        """Position of each requested wire point (``samples["point_*"]``) along the line (m)."""
+        return np.array([p.x for p in self.model.probes], dtype=float)
+
+    @property
+    def strain_x(self) -> np.ndarray:
+        """Position of each strain point (``samples["strain"]``) along the line (m)."""
+        return np.array([p.x for p in self.model.strain_probes], dtype=float)
 
     def filtered_contact_force(self, nan_if_short: bool = False) -> np.ndarray:
         """Contact force of every step low-passed as the statistics are (0 to the analysis
@@ -199,6 +270,8 @@ class Results:
         m = self.model
         an = m.case.run.analysis
         t = self.step_time
+        if stretch is not None:
+            stretch = _checked_stretch(stretch, m, m.pantograph_positions(t))
         sup_x = m.stations.x[m.support_cw // 4]
         uplift = self._uplift()
         if supports is not None:
@@ -231,6 +304,29 @@ class Results:
                     pass
             out.append(row)
         return out
+
+
+def _same_array(a, b) -> bool:
+    """Equal shapes and values bit for bit (NaN where the other has NaN)."""
+    a, b = np.asarray(a), np.asarray(b)
+    return a.shape == b.shape and np.array_equal(a, b, equal_nan=a.dtype.kind == "f")
+
+
+def _checked_stretch(stretch, m: Model, positions: np.ndarray) -> tuple[float, float]:
+    """A stretch asked of ``Results.statistics``: from < to, on the line; said where the run's
+    pantographs did not cover it (the statistics are of the part they ran; a stretch beyond the
+    line's end was cut to the run silently: a newcomer's trial)."""
+    lo, hi = (float(v) for v in stretch)
+    if not lo < hi:
+        raise ValueError(f"stretch = ({lo:g}, {hi:g}): expected from < to (m)")
+    if lo < 0.0 or hi > m.length:
+        raise ValueError(f"stretch = ({lo:g}, {hi:g}): expected a stretch on the line, "
+                         f"0-{m.length:g} m")
+    ran = (float(positions.min()), float(positions.max())) if positions.size else (0.0, 0.0)
+    if lo < ran[0] or hi > ran[1]:
+        log.warning("stretch %g-%g m: the run's pantographs ran %g-%g m; the statistics cover "
+                    "the part of it they ran", lo, hi, *ran)
+    return lo, hi
 
 
 class ShortHistory(ValueError):

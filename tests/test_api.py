@@ -101,3 +101,34 @@ def test_every_dataset_has_a_unit_and_the_filtered_force_is_stored(taichi, tmp_p
         filtered = f["pantographs/step_contact_force_filtered"][()]
     expected = lowpass(r.step_contact_force[:, 0], 1000.0, 20.0)
     assert np.array_equal(filtered[:, 0], expected)
+
+
+def test_results_compare_and_tell_where_their_columns_are(taichi, tmp_path, caplog):
+    # 'r1 == r2' raised "truth value of an array is ambiguous"; supports' and droppers'
+    # positions were in the HDF5 file only; a stretch beyond the line was cut to the run
+    # silently, a reversed one named no cause (a newcomer's trial)
+    import logging
+
+    from taichi_ocl.output import _SAMPLE_DATASETS
+
+    c = case(RUN, honam_line(3), [DSA380])
+    r = ocl.simulate(c, output=tmp_path / "a.h5")
+    again, back = ocl.simulate(c), ocl.read_results(tmp_path / "a.h5")
+    assert r == again and r == back and r != 3
+    other = ocl.simulate(ocl.with_values(c, {"train.speed_km_h": 150.0}))
+    assert r != other
+    with h5py.File(tmp_path / "a.h5") as f:
+        assert np.array_equal(r.support_x, f["supports/x"][()])
+        assert np.array_equal(r.dropper_x, f["droppers/x"][()])
+        assert np.array_equal(r.point_x, f["points/x"][()])
+    assert np.allclose(r.step_position[:, 0], c.run.train.start_position_m
+                       + r.step_time * c.run.train.speed_km_h / 3.6, rtol=0.0, atol=1e-9)
+    for name in _SAMPLE_DATASETS:  # every sample key is described in Results' docstring
+        assert f"``{name}``" in ocl.Results.__doc__, name
+    with pytest.raises(ValueError, match=r"stretch = \(60, 40\): expected from < to \(m\)"):
+        r.statistics(stretch=(60.0, 40.0))
+    with pytest.raises(ValueError, match=r"expected a stretch on the line, 0-150 m"):
+        r.statistics(stretch=(30.0, 9999.0))
+    with caplog.at_level(logging.WARNING):
+        r.statistics(stretch=(31.0, 100.0))
+    assert "the run's pantographs ran 30-43.3333 m" in caplog.text
