@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from .config import Case, build_case, case_key, flatten, set_key
+from .config import Case, ConfigError, build_case, case_key, flatten, set_key
 from .config.files import _speeds, follow_speeds
 
 
@@ -21,6 +21,27 @@ def _strip_none(obj: Any) -> Any:
     return obj
 
 
+def _static_force_follows(tree: dict, flat: dict[str, Any], ctx: str) -> None:
+    """A pantograph's static force is its file's ``static_force_N`` unless its placement in the
+    run file overrides it (``train.pantographs[j].static_force_N``): a change of
+    ``pantographs[i].static_force_N`` then goes to the placement too, else the override would
+    win and the change be lost without a word; both changed to different values is refused."""
+    run = tree["run"]
+    trains = run["trains"] if run.get("trains") else [run.get("train") or {}]
+    placements = [(f"run.trains[{t}]" if run.get("trains") else "run.train", j, pl)
+                  for t, tr in enumerate(trains) for j, pl in enumerate(tr.get("pantographs") or [])]
+    for i, (where, j, pl) in enumerate(placements):
+        mine, theirs = f"pantographs[{i}].static_force_N", f"{where}.pantographs[{j}].static_force_N"
+        if mine not in flat:
+            continue
+        if theirs in flat and flat[theirs] != flat[mine]:
+            raise ConfigError(f"{ctx}: '{mine}' = {flat[mine]!r} and "
+                              f"'{theirs.removeprefix('run.')}' = {flat[theirs]!r}: the same "
+                              "pantograph's static force twice; expected one of them")
+        if isinstance(pl, dict) and pl.get("static_force_N") is not None:
+            pl["static_force_N"] = flat[mine]
+
+
 def with_values(case: Case, changes: dict[str, Any], label: str = "",
                 source: str | None = None) -> Case:
     """A new, validated case with the given keys changed (the syntax of ``load_case``'s
@@ -29,8 +50,10 @@ def with_values(case: Case, changes: dict[str, Any], label: str = "",
     the case (default: the base case's source and the changes)."""
     tree = case.to_dict()
     before = _speeds(tree["run"])
-    for key, value in flatten(changes).items():
-        set_key(tree, case_key(key), value, "variant")
+    flat = {case_key(key): value for key, value in flatten(changes).items()}
+    for key, value in flat.items():
+        set_key(tree, key, value, "variant")
+    _static_force_follows(tree, flat, source or case.source)
     follow_speeds(tree["run"], before)
     if source is None:
         source = f"{case.source} [{label or ', '.join(f'{k}={v}' for k, v in changes.items())}]"

@@ -454,3 +454,21 @@ def test_a_key_for_what_the_model_leaves_out_says_so():
     with pytest.raises(ConfigError, match=r"unknown key 'line.stagger_m' \(the model is vertical "
                        r"only: stagger, the wire's lateral zigzag, is not modelled\)"):
         from_table(TensionSection, {"stagger_m": 0.3}, "l.toml", "line")
+
+
+def test_a_pantograph_s_static_force_changed_where_its_placement_overrides_it():
+    # two keys hold a pantograph's static force (its file's, its placement's in the run file):
+    # both given, the placement's won without a word; a change of the file's key under a
+    # placement override was lost (a newcomer's trial)
+    from taichi_ocl import with_values
+
+    with pytest.raises(ConfigError, match=r"en50318_250.toml: 'pantographs\[0\].static_force_N' "
+                       r"= 110.0 and 'train.pantographs\[0\].static_force_N' = 130.0: the same "
+                       r"pantograph's static force twice"):
+        load_case("en50318_250.toml", {"pantographs[0].static_force_N": 110.0,
+                                       "train.pantographs[0].static_force_N": 130.0})
+    placed = load_case("en50318_250.toml", {"train.pantographs[0].static_force_N": 130.0})
+    assert placed.pantographs[0].static_force_N == 130.0
+    changed = with_values(placed, {"pantographs[0].static_force_N": 110.0})
+    assert changed.pantographs[0].static_force_N == 110.0  # the change is not lost
+    assert changed.run.train.pantographs[0].static_force_N == 110.0

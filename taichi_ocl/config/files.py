@@ -377,7 +377,9 @@ def load_case(path: str | Path, overrides: dict | None = None) -> Case:
     if case_keys:
         from ..variants import with_values
 
-        case = with_values(case, case_keys, source=str(path))
+        # a placement's static force beside its pantograph's: with_values tells a conflict
+        forces = {k: v for k, v in run_keys.items() if k.endswith(".static_force_N")}
+        case = with_values(case, {**forces, **case_keys}, source=str(path))
     return case
 
 
