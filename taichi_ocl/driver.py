@@ -289,6 +289,27 @@ class Results:
                                           filtered=filtered[:, p]))
         return out
 
+    def uplift_by_pantograph(self) -> list[float]:
+        """Largest contact-wire uplift (mm) at the supports of the analysed stretch, per
+        pantograph: each sample of each support counts for the pantograph nearest to it (the
+        EN 50318:2018 report's figures). ``statistics()`` gives every pantograph the whole
+        run's largest; with one pantograph, or a run that kept no samples, the two agree."""
+        m = self.model
+        stats = self.statistics()
+        if self.support_uplift_max is not None or m.n_pantographs == 1 \
+                or not len(self.samples.get("support_uplift", ())):
+            return [s.max_uplift_at_supports_mm for s in stats]  # only the largest is kept
+        sx = self.support_x
+        inside = (sx >= m.stretch[0]) & (sx <= m.stretch[1])
+        up = self.samples["support_uplift"][:, inside]  # (samples, supports)
+        pos = self.samples["position"]  # (samples, pantographs)
+        nearest = np.argmin(np.abs(pos[:, :, None] - sx[inside][None, None, :]), axis=1)
+        out = []
+        for p in range(m.n_pantographs):
+            mine = up[nearest == p]
+            out.append(float(mine.max()) * 1e3 if mine.size else float("nan"))
+        return out
+
     def section_statistics(self) -> list[list[ContactStatistics | None]]:
         """Statistics per tension section (its running stretch within the analysed one) for
         every pantograph: ``[section][pantograph]``, None where a pantograph has no sample."""

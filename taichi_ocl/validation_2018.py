@@ -148,23 +148,9 @@ class CaseResult:
 
 
 def uplift_by_pantograph(results) -> list[float]:
-    """Largest contact-wire uplift (mm) at the supports of the analysed stretch, per pantograph:
-    each sample of each support counts for the pantograph nearest to it. With one pantograph
-    this is the statistics' uplift."""
-    m = results.model
-    stats = results.statistics()
-    if results.support_uplift_max is not None or m.n_pantographs == 1:
-        return [s.max_uplift_at_supports_mm for s in stats]  # only the largest is kept
-    sx = m.stations.x[m.support_cw // 4]
-    inside = (sx >= m.stretch[0]) & (sx <= m.stretch[1])
-    up = results.samples["support_uplift"][:, inside]  # (samples, supports)
-    pos = results.samples["position"]  # (samples, pantographs)
-    nearest = np.argmin(np.abs(pos[:, :, None] - sx[inside][None, None, :]), axis=1)
-    out = []
-    for p in range(m.n_pantographs):
-        mine = up[nearest == p]
-        out.append(float(mine.max()) * 1e3 if mine.size else float("nan"))
-    return out
+    """``Results.uplift_by_pantograph``: each support's uplift counted for the nearest
+    pantograph (mm)."""
+    return results.uplift_by_pantograph()
 
 
 def _simulate(case, output: Path | None = None):

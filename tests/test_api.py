@@ -132,3 +132,20 @@ def test_results_compare_and_tell_where_their_columns_are(taichi, tmp_path, capl
     with caplog.at_level(logging.WARNING):
         r.statistics(stretch=(31.0, 100.0))
     assert "the run's pantographs ran 30-43.3333 m" in caplog.text
+
+
+def test_uplift_by_pantograph_counts_each_support_for_the_nearest(taichi):
+    # the 2018 report's per-pantograph uplift was not to be had in Python (a newcomer's trial)
+    run = dict(RUN, duration_s=0.6, train={"speed_km_h": 160.0, "start_position_m": 45.0,
+               "pantographs": [{"model": "a"}, {"model": "b", "offset_m": 20.0}]},
+               analysis={"stretch_start_m": 20.0, "stretch_end_m": 130.0})
+    r = ocl.simulate(case(run, honam_line(3), [DSA380, DSA380]))
+    got = r.uplift_by_pantograph()
+    best = [-np.inf, -np.inf]  # the rule, sample by sample, support by support
+    for row, pos in zip(r.samples["support_uplift"], r.samples["position"], strict=True):
+        for x, up in zip(r.support_x, row, strict=True):
+            if 20.0 <= x <= 130.0:
+                p = int(np.argmin(np.abs(pos - x)))
+                best[p] = max(best[p], up * 1e3)
+    assert got == pytest.approx(best, rel=0, abs=1e-12)
+    assert max(got) == pytest.approx(r.statistics()[0].max_uplift_at_supports_mm)
