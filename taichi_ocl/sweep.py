@@ -507,6 +507,14 @@ def write_summary(sweep: Sweep, rows: list[dict]) -> None:
 
 
 #: the statistics a Monte-Carlo summary describes, with their unit
+#: the histograms' titles of MC_QUANTITIES
+MC_TITLES = {"mean_N": "mean contact force Fm", "std_N": "standard deviation σ",
+             "mean_plus_3std_N": "statistical maximum Fm + 3σ",
+             "mean_minus_3std_N": "statistical minimum Fm − 3σ",
+             "max_N": "actual maximum (filtered)", "min_N": "actual minimum (filtered)",
+             "contact_loss_percent": "contact loss", "max_uplift_at_supports_mm":
+             "largest uplift at the supports"}
+FEW_SAMPLES = 20  #: below this many samples the 5 / 95 % percentiles are said to be rough
 MC_QUANTITIES = (("mean_N", "N"), ("std_N", "N"), ("mean_plus_3std_N", "N"),
                  ("mean_minus_3std_N", "N"), ("max_N", "N"), ("min_N", "N"),
                  ("contact_loss_percent", "%"), ("max_uplift_at_supports_mm", "mm"))
@@ -549,13 +557,19 @@ def write_montecarlo(sweep: Sweep, rows: list[dict]) -> list[dict]:
     others = [k for k in sweep.keys if k != SEED_KEY]
     pantos = sorted({int(c.split("_")[0][1:]) for r in rows for c in r
                      if c.startswith("p") and c.split("_")[0][1:].isdigit()})
+    from . import code_version
+
     out = []
     for values, members in montecarlo_groups(sweep, rows).items():
+        # what a sample's rerun needs: the base case, its seed, the code (a report's reader
+        # has the CSV alone)
+        seeds = " ".join(str(m.get(SEED_KEY)) for m in members)
         for p in pantos:
             for q, unit in MC_QUANTITIES:
                 d = distribution(np.array([m.get(f"p{p}_{q}", np.nan) for m in members]))
                 out.append({**dict(zip(others, values, strict=True)), "pantograph": p,
-                            "quantity": q, "unit": unit, **d})
+                            "quantity": q, "unit": unit, **d, "base": str(sweep.base),
+                            "seeds": seeds, "code_version": code_version()})
     with open(sweep.output_dir / "montecarlo.csv", "w", newline="") as fh:
         w = csv.DictWriter(fh, fieldnames=list(dict.fromkeys(k for r in out for k in r)))
         w.writeheader()
@@ -600,20 +614,25 @@ def format_montecarlo(sweep: Sweep, rows: list[dict]) -> str:
                     f"{d['ci95_low']:.3f} to {d['ci95_high']:.3f}), std {d['std']:.3f}, "
                     f"5-95 % {d['p05']:.3f} to {d['p95']:.3f}"
                     + (f", {int(d['missing'])} missing" if d["missing"] else ""))
+        if len(members) < FEW_SAMPLES:
+            lines.append(f"  ({len(members)} samples: the 5-95 % ranges rest on few of them; "
+                         "the mean's confidence interval allows for it)")
     return "\n".join(lines)
 
 
 def _histograms(sweep: Sweep, rows: list[dict], pantos: list[int]) -> None:
+    """Every statistic's histogram over the samples, its mean (solid) and 5 / 95 % percentiles
+    (dotted) marked, the EN 50367 target on the mean's panel; counts in whole samples."""
+    from matplotlib.ticker import MaxNLocator
+
     from .plotting import pyplot
 
     plt = pyplot()
 
     others = [k for k in sweep.keys if k != SEED_KEY]
-    shown = [(q, u) for q, u in MC_QUANTITIES if q not in ("mean_plus_3std_N",
-                                                           "mean_minus_3std_N")]
-    fig, axes = plt.subplots(2, 3, figsize=(14, 8))
+    fig, axes = plt.subplots(2, 4, figsize=(17, 8))
     groups = montecarlo_groups(sweep, rows)
-    for ax, (q, unit) in zip(axes.ravel(), shown, strict=True):
+    for ax, (q, unit) in zip(axes.ravel(), MC_QUANTITIES, strict=True):
         for colour, (values, members) in enumerate(groups.items()):
             label = ", ".join(key_value_label(k, v) for k, v in zip(others, values, strict=True))
             for p in pantos:
@@ -623,16 +642,34 @@ def _histograms(sweep: Sweep, rows: list[dict], pantos: list[int]) -> None:
                     continue
                 who = f"pantograph {p}" if len(pantos) > 1 else ""
                 d = distribution(data)
-                text = "; ".join(t for t in (label, who) if t) or "samples"
-                ax.hist(data, bins=max(5, min(30, len(data) // 5)), alpha=0.5,
-                        color=f"C{(colour * len(pantos) + pantos.index(p)) % 10}",
-                        label=f"{text} (mean {d['mean']:.4g}, 95 % CI ±"
-                              f"{(d['ci95_high'] - d['ci95_low']) / 2:.2g})")
-        ax.set(title=q.replace("_", " "), xlabel=f"{q.rsplit('_', 1)[0].replace('_', ' ')} "
-               f"({unit})", ylabel="samples")
+                c = f"C{(colour * len(pantos) + pantos.index(p)) % 10}"
+                # the scenario's values in the legend only if there are several (else in
+                # the title: long labels squeezed the panels)
+                text = "; ".join(t for t in (label if len(groups) > 1 else "", who) if t)
+                ax.hist(data, bins=max(5, min(30, len(data) // 5)), alpha=0.5, color=c,
+                        label=(f"{text}: " if text else "") + f"mean {d['mean']:.4g}, 95 % CI "
+                              f"±{(d['ci95_high'] - d['ci95_low']) / 2:.2g}")
+                ax.axvline(d["mean"], color=c, lw=1.2)
+                for pq in ("p05", "p95"):
+                    ax.axvline(d[pq], color=c, lw=0.9, ls=":")
+                target = [m.get(f"p{p}_target_mean_N") for m in members]
+                if q == "mean_N" and target and target[0] is not None:
+                    ax.axvline(float(target[0]), color="k", ls="--", lw=1.0,
+                               label=f"EN 50367 target {float(target[0]):.4g} N")
+        ax.set(title=MC_TITLES[q], xlabel=f"{MC_TITLES[q].split(' (')[0]} ({unit})",
+               ylabel="samples")
+        ax.yaxis.set_major_locator(MaxNLocator(integer=True))  # whole samples
+        ax.xaxis.set_major_locator(MaxNLocator(nbins=4))  # (the labels overlapped)
+        ax.ticklabel_format(axis="x", useOffset=False)
         ax.legend(fontsize=7)
     n = max(len(m) for m in groups.values())
-    fig.suptitle(f"Monte-Carlo of {sweep.base.name}: {n} samples per scenario")
+    few = " (few: the 5-95 % percentiles, dotted, are rough)" if n < FEW_SAMPLES else ""
+    only = ""
+    if len(groups) == 1:
+        values = next(iter(groups))
+        only = ", ".join(key_value_label(k, v) for k, v in zip(others, values, strict=True))
+    fig.suptitle(f"Monte-Carlo of {sweep.base.name}" + (f", {only}" if only else "")
+                 + f": {n} samples per scenario{few}; mean solid, 5 and 95 % dotted")
     fig.tight_layout()
     fig.savefig(sweep.output_dir / "montecarlo.png", dpi=100)
     plt.close(fig)

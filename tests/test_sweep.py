@@ -149,6 +149,13 @@ def test_montecarlo_samples_run_as_lanes_and_give_distributions(tmp_path, sweep_
     assert float(table["std_N"]["std"]) == pytest.approx(np.std(means, ddof=1), rel=1e-12)
     assert len(set(means)) == 6  # each seed its own sample
     assert (tmp_path / "mc" / "montecarlo.png").stat().st_size > 0
+    # what a rerun of a sample needs is in the CSV (a report's reader has it alone), and six
+    # samples' percentiles are said to be rough
+    from taichi_ocl import code_version
+    assert table["std_N"]["seeds"] == "10 11 12 13 14 15"
+    assert table["std_N"]["code_version"] == code_version()
+    assert table["std_N"]["base"] == str(sweep.base)
+    assert "6 samples: the 5-95 % ranges rest on few of them" in out
 
 
 def test_montecarlo_distribution_is_the_student_interval():
