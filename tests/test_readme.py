@@ -17,7 +17,8 @@ def test_readme_example_runs(taichi, tmp_path, monkeypatch, capsys):
     for code in blocks:
         exec(compile(code, str(README), "exec"), {"__name__": "readme"})
     out = capsys.readouterr().out
-    assert "Case('EN 50318 reference, 230 km/h'" in out and "mean " in out
+    assert "Case('EN 50318 reference, 230 km/h [train.speed_km_h=230.0, line.n_spans=6" in out
+    assert "mean " in out
     assert (tmp_path / "en50318_230.h5").is_file()
 
 

@@ -27,9 +27,12 @@ class Case:
     def __repr__(self) -> str:
         speeds = "/".join(f"{t.speed_km_h:g}" for t in self.run.all_trains())
         line = self.line.name or "line"
-        return (f"Case({self.run.name or self.source!r}: {line}, {self.line.n_spans} spans, "
-                f"{self.line.length_m:g} m; {len(self.pantographs)} pantograph(s) at {speeds} "
-                "km/h)")
+        changed = ""  # a variant's changes (with_values, load_case's overrides) are shown
+        if self.run.name and self.source.endswith("]") and " [" in self.source:
+            changed = " [" + self.source.rsplit(" [", 1)[1]
+        return (f"Case({self.run.name + changed if self.run.name else self.source!r}: {line}, "
+                f"{self.line.n_spans} spans, {self.line.length_m:g} m; "
+                f"{len(self.pantographs)} pantograph(s) at {speeds} km/h)")
 
 
 def assemble_case(run: RunConfig, line: Line, pantos: list[PantographConfig],

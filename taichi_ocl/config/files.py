@@ -380,6 +380,9 @@ def load_case(path: str | Path, overrides: dict | None = None) -> Case:
         # a placement's static force beside its pantograph's: with_values tells a conflict
         forces = {k: v for k, v in run_keys.items() if k.endswith(".static_force_N")}
         case = with_values(case, {**forces, **case_keys}, source=str(path))
+    if overrides:  # its warnings (and repr) name the changes, not the bundled file alone
+        changes = ", ".join(f"{k}={v}" for k, v in flatten(overrides).items())
+        case = dataclasses.replace(case, source=f"{path} [{changes}]")
     return case
 
 
