@@ -552,6 +552,12 @@ def _force_panel(ax, grid: Uniform, filtered: np.ndarray, result: MeasuredCompar
                   label=f"simulated mean {result.simulated.mean_N:.1f} N")
     ax.set(xlabel="position (m)", ylabel="contact force (N)", xlim=(x[0], x[-1]),
            title="contact force against position")
+    shown = [ln.get_ydata() for ln in ax.get_lines()]
+    values = np.concatenate([np.asarray(y, dtype=float) for y in shown]) if shown else []
+    if len(values) and np.isfinite(values).any():  # room above the traces for the legend
+        top, low = float(np.nanmax(values)), float(np.nanmin(values))  # (it covered them)
+        span = max(top - low, 1.0)
+        ax.set_ylim(low - 0.05 * span, top + 0.45 * span)
     ax.legend(fontsize=7, loc="upper right", ncol=2)
 
 
