@@ -491,6 +491,16 @@ def range_warnings(model: Model) -> list[str]:
         out.append(f"the pantograph moves {fastest * model.hht.dt:.2f} m per step; EN 50119 "
                    "asks for the contact force at least every 0.2 m")
     t_end = model.n_steps * model.hht.dt
+    s0, s1 = model.stretch
+    an = model.case.run.analysis
+    if not s0 < s1 and an.stretch_start_m is None and an.stretch_end_m is None:
+        # a long line's default, from a span after the start to where the run ends: it printed
+        # 'analysed section 50-0.888889 m' (a newcomer's trial)
+        return out + [f"the run ends (the leading pantograph at {s1:g} m) before the default "
+                      "analysed stretch of a line of several sections begins (one span after "
+                      f"its start, {s0:g} m): no statistics will be computed (set a longer "
+                      "'duration_s', or analysis.stretch_start_m / stretch_end_m)"] \
+            + stiffness_warnings(model.case)
     for p in range(model.n_pantographs):
         x0 = model.panto_x0[p]
         x1 = x0 + model.panto_speed[p] * t_end

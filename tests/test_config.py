@@ -472,3 +472,36 @@ def test_a_pantograph_s_static_force_changed_where_its_placement_overrides_it():
     changed = with_values(placed, {"pantographs[0].static_force_N": 110.0})
     assert changed.pantographs[0].static_force_N == 110.0  # the change is not lost
     assert changed.run.train.pantographs[0].static_force_N == 110.0
+
+
+def test_trains_that_would_run_through_each_other_are_refused():
+    # a 300 km/h train behind a 200 km/h one ran, exit 0, both pantographs at 450 m at 5.4 s
+    # (a newcomer's trial); trains that keep apart still load
+    base = {"line": "en50318_catenary.toml", "duration_s": 6.0,
+            "trains": [{"speed_km_h": 200.0, "start_position_m": 150.0,
+                        "pantographs": [{"model": "en50318_pantograph.toml"}]},
+                       {"speed_km_h": 300.0, "start_position_m": 0.0,
+                        "pantographs": [{"model": "en50318_pantograph.toml"}]}]}
+    import copy
+
+    from taichi_ocl.config import files
+
+    def load(tree):
+        path = BUNDLED / "en50318_250.toml"  # (the bundled files' folder resolves the names)
+        data = copy.deepcopy(tree)
+        run = files.from_table(files.RunConfig, data, str(path))
+        line = files.load_line(BUNDLED / "en50318_catenary.toml")
+        pantos = [files.load_pantograph(BUNDLED / "en50318_pantograph.toml")] * 2
+        return files.assemble_case(run, line, pantos, "trains.toml")
+
+    with pytest.raises(ConfigError, match=r"trains.toml: trains\[1\] \(300 km/h, from 0 m\) and "
+                       r"trains\[0\] \(200 km/h, from 150 m\) meet at 5.40 s, x = 450.0 m: "
+                       r"trains on one line cannot pass each other"):
+        load(base)
+    apart = copy.deepcopy(base)
+    apart["duration_s"] = 5.0  # the run ends before they meet
+    assert load(apart)
+    same = copy.deepcopy(base)
+    same["trains"][1]["start_position_m"] = 150.0
+    with pytest.raises(ConfigError, match=r"overlap at the start"):
+        load(same)

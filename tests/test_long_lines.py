@@ -515,3 +515,14 @@ def test_streaming_memory_does_not_grow_with_the_run(taichi, tmp_path):
     assert n_long > 3.5 * n_short
     # the samples of the long run alone would take (n_long - n_short) rows of ~350 doubles
     assert long_ - short < 0.2 * (n_long - n_short) * 350 * 8
+
+
+def test_a_run_too_short_for_a_long_line_s_default_stretch_says_so():
+    # it printed 'analysed section 50-0.888889 m' (a newcomer's trial)
+    from taichi_ocl.model import range_warnings
+
+    run = {"duration_s": 0.01, "train": {"speed_km_h": 160.0, "start_position_m": 0.0}}
+    said = range_warnings(build_model(case(run, sectioned_line(3, 6, 3), [DSA380])))
+    assert any(w.startswith("the run ends (the leading pantograph at 0.444444 m) before the "
+                            "default analysed stretch of a line of several sections begins (one "
+                            "span after its start, 50 m): no statistics") for w in said), said

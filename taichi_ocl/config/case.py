@@ -110,6 +110,7 @@ def check_case(case: Case, ctx: str, stored: bool = False) -> None:
         if d >= n_drop:
             raise _fail(ctx, f"output.droppers[{i}]", d, f"a dropper index below {n_drop}")
     _check_pantographs(case, ctx)
+    _check_trains_keep_apart(case, ctx)
     if run.irregularity.measured_csv is not None:  # read now: a bad file stops the load
         from ..irregularity import read_measured
 
@@ -138,6 +139,40 @@ def check_case(case: Case, ctx: str, stored: bool = False) -> None:
                         f"'{key}.linear_density_kg_m' = {wire.linear_density_kg_m:g} kg/m "
                         f"give{units}")
     preflight.check_travel(case, ctx)
+
+
+def _check_trains_keep_apart(case: Case, ctx: str) -> None:
+    """Trains on one line keep their order: a faster train starting behind a slower one would
+    run through it (it ran, exit 0, both pantographs at one place: a newcomer's trial)."""
+    from ..preflight import run_steps
+
+    run = case.run
+    trains = run.all_trains()
+    if len(trains) < 2:
+        return
+    duration = run_steps(case) * run.solver.time_step_s
+    for a in range(len(trains)):
+        for b in range(a + 1, len(trains)):
+            ta, tb = trains[a], trains[b]
+            head = {k: t.start_position_m for k, t in ((a, ta), (b, tb))}
+            length = {k: max((pl.offset_m for pl in t.pantographs), default=0.0)
+                      for k, t in ((a, ta), (b, tb))}
+            speed = {a: ta.speed_km_h / 3.6, b: tb.speed_km_h / 3.6}
+            front, rear = (a, b) if head[a] >= head[b] else (b, a)
+            gap = head[front] - length[front] - head[rear]  # the front's last to the rear's first
+            closing = speed[rear] - speed[front]
+            meet = 0.0 if gap <= 0.0 else gap / closing if closing > 0.0 else None
+            if meet is not None and meet <= duration:
+                x = head[rear] + speed[rear] * meet
+                where = "overlap at the start" if meet == 0.0 else \
+                    f"meet at {meet:.2f} s, x = {x:.1f} m"
+                raise ConfigError(
+                    f"{ctx}: trains[{rear}] ({trains[rear].speed_km_h:g} km/h, from "
+                    f"{head[rear]:g} m) and trains[{front}] ({trains[front].speed_km_h:g} km/h, "
+                    f"from {head[front]:g} m" + (f", {length[front]:g} m long" if length[front]
+                                                 else "") + f") {where}: trains on one "
+                    "line cannot pass each other; expected them to keep apart during the run "
+                    "(another 'start_position_m' or speed, or a shorter 'duration_s')")
 
 
 def _check_pantographs(case: Case, ctx: str) -> None:

@@ -185,8 +185,11 @@ class AnalysisConfig:
     #: old names, read with a deprecation message ("section" is a tension section)
     RENAMED_KEYS: ClassVar[dict[str, str]] = {"section_start_m": "stretch_start_m",
                                               "section_end_m": "stretch_end_m"}
-    stretch_start_m: float | None = param("m", "analysed stretch start (default: the two "
-                                          "central spans, or the whole line below 4 spans)", None)
+    stretch_start_m: float | None = param("m", "analysed stretch start (default: on a line of "
+                                          "one tension section the two central spans, or the "
+                                          "whole line below 4 spans; on a line of several, from "
+                                          "one span after the leading pantograph's start to "
+                                          "where it is at the run's end)", None)
     stretch_end_m: float | None = param("m", "analysed stretch end", None)
     filter_cutoff_Hz: float = param("Hz", "low-pass cut-off of the contact force", 20.0,
                                     lo=0.0, lo_open=True)
