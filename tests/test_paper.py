@@ -47,6 +47,10 @@ def test_fig8_dropper_slackens_and_gets_an_impulse(taichi):
     first = nums["slack_intervals_s"][0]
     assert abs(first[0] - nums["passage_time_s"]) < 0.2
     assert nums["peak_after_retension_N"] > 1.2 * nums["static_force_N"]
+    # the impulse after the last slack interval, within the figure's window (it was the
+    # largest force to the run's end, 1 s after the passage: a newcomer's trial)
+    last = nums["slack_intervals_s"][-1][1]
+    assert last < nums["peak_after_retension_time_s"] <= nums["passage_time_s"] + 0.6
 
 
 def test_reproduce_writes_png_and_json(taichi, tmp_path):
@@ -69,3 +73,27 @@ def test_computing_a_study_does_not_import_matplotlib():
             "s = paper.fig14(); print(imported, 'matplotlib.pyplot' in sys.modules, sorted(s.curves))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip().splitlines()[-1] == "False False ['stiffness_N_m', 'x_m']"
+
+
+def test_the_expected_warnings_note_comes_only_after_a_study_that_warned(tmp_path, monkeypatch,
+                                                                         caplog):
+    # every study was prefaced with "their warnings are expected", none had any (fig8, fig12:
+    # a newcomer's trial)
+    import logging
+
+    from taichi_ocl.paper.common import Study
+
+    def quiet():
+        return Study({"x": 1.0}, {})
+
+    def loud():
+        logging.getLogger("taichi_ocl.driver").warning("a train at the wave speed")
+        return Study({"x": 2.0}, {})
+
+    monkeypatch.setattr(paper, "STUDIES", {"quiet": quiet, "loud": loud})
+    monkeypatch.setattr(paper, "PLOTS", {})
+    with caplog.at_level(logging.INFO):
+        paper.reproduce("all", tmp_path)
+    notes = [r.getMessage() for r in caplog.records if "beyond a design's limits" in r.getMessage()]
+    assert len(notes) == 1 and notes[0].startswith("  (loud uses the paper's own settings")
+    assert "the 1 warning above is expected" in notes[0]

@@ -18,6 +18,7 @@ One module per topic: ``waves``, ``moving_mass``, ``pantograph``, ``catenary``,
 
 from __future__ import annotations
 
+import contextlib
 import json
 import logging
 from collections.abc import Callable
@@ -121,6 +122,27 @@ def summary(name: str, numbers: dict) -> str:
     return f"{name}:{_brief(numbers)}"
 
 
+class _Counter(logging.Handler):
+    def __init__(self):
+        super().__init__(logging.WARNING)
+        self.count = 0
+
+    def emit(self, record) -> None:
+        self.count += 1
+
+
+@contextlib.contextmanager
+def _warnings_counted():
+    """The warnings taichi-ocl logs meanwhile, counted."""
+    counter = _Counter()
+    root = logging.getLogger("taichi_ocl")
+    root.addHandler(counter)
+    try:
+        yield counter
+    finally:
+        root.removeHandler(counter)
+
+
 def reproduce(name: str, out_dir: str | Path = "reports/paper") -> dict:
     """Run one study (or 'all'), write its PNG (if it has a figure) and JSON; returns the
     numbers."""
@@ -134,14 +156,17 @@ def reproduce(name: str, out_dir: str | Path = "reports/paper") -> dict:
     for n in names:
         if n not in STUDIES:
             raise KeyError(f"unknown study '{n}'; choose one of {', '.join(STUDIES)} or 'all'")
-    progress_log.info("%s: the paper's own settings, some on purpose beyond a design's limits "
-                      "(a train at a wire's wave speed, a time step too coarse for the contact "
-                      "stiffness): their warnings are expected",
-                      f"{len(names)} studies" if len(names) > 1 else f"study {names[0]}")
     for k, n in enumerate(names, 1):
         progress_log.info("study %s (%d of %d) ...", n, k, len(names))
         t0 = time.perf_counter()
-        study = STUDIES[n]()
+        with _warnings_counted() as warned:
+            study = STUDIES[n]()
+        if warned.count:  # said only where they came (every study said it: a newcomer's trial)
+            progress_log.info("  (%s uses the paper's own settings, some on purpose beyond a "
+                              "design's limits, such as a train at a wire's wave speed or a "
+                              "time step too coarse for the contact stiffness: the %d warning%s "
+                              "above %s expected)", n, warned.count, "s" * (warned.count != 1),
+                              "are" if warned.count != 1 else "is")
         nums = study.numbers
         if n in PLOTS:
             _save(PLOTS[n](study), out, n)

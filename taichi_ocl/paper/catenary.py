@@ -15,6 +15,9 @@ from .common import HONAM_SPAN, MID_SPAN_START, Study, _intervals, _simulate, _s
 log = logging.getLogger(__name__)
 
 
+FIG8_WINDOW_S = 0.6  #: Fig. 8 shows the force this long before and after the passage (s)
+
+
 def fig8() -> Study:
     """Force on the dropper next to a support during a passage at 160 km/h (Honam, DSA380)."""
     index = int(MID_SPAN_START / HONAM_SPAN) * 10  # first dropper of the studied span, 2.5 m
@@ -26,10 +29,16 @@ def fig8() -> Study:
     x_drop = MID_SPAN_START + 2.5
     t_pass = (x_drop - r.model.start_position) / r.model.speed
     spans = _intervals(slack, t)
-    after = t > (spans[0][1] if spans else t_pass)
+    # the impulse when tension returns: after the last slack interval, within the figure's
+    # window (it was the largest force from the first interval's end to the run's end, 1 s
+    # after the passage, off the figure: a newcomer's trial)
+    back = spans[-1][1] if spans else t_pass
+    after = (t > back) & (t <= t_pass + FIG8_WINDOW_S)
     nums = {"dropper_x_m": x_drop, "static_force_N": float(r.model.dropper_f0[index]),
             "passage_time_s": t_pass, "slack_intervals_s": spans,
             "min_force_N": float(f.min()), "peak_after_retension_N": float(f[after].max())
+            if np.any(after) else float("nan"),
+            "peak_after_retension_time_s": float(t[after][np.argmax(f[after])])
             if np.any(after) else float("nan")}
     return Study(nums, {"time": t, "force": f})
 

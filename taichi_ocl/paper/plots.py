@@ -10,6 +10,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from .catenary import FIG8_WINDOW_S
 from .common import MID_SPAN_START, Study, _pyplot
 
 if TYPE_CHECKING:
@@ -101,7 +102,7 @@ def fig8(study: Study) -> Figure:
     t_pass, spans, x_drop = nums["passage_time_s"], nums["slack_intervals_s"], nums["dropper_x_m"]
     plt = _pyplot()
     fig, ax = plt.subplots(figsize=(8, 3.5))
-    w = np.abs(t - t_pass) < 0.6
+    w = np.abs(t - t_pass) < FIG8_WINDOW_S
     ax.plot(t[w] - t_pass, f[w], "k", lw=0.8)
     ax.set(xlabel="time from passage (s)", ylabel="dropper force (N)",
            title=f"Fig. 8: dropper at {x_drop:g} m (next to the support), 160 km/h")
