@@ -75,8 +75,7 @@ def test_computing_a_study_does_not_import_matplotlib():
     assert out.stdout.strip().splitlines()[-1] == "False False ['stiffness_N_m', 'x_m']"
 
 
-def test_the_expected_warnings_note_comes_only_after_a_study_that_warned(tmp_path, monkeypatch,
-                                                                         caplog):
+def test_the_expected_warnings_note_comes_only_after_a_study_that_warned(tmp_path, monkeypatch):
     # every study was prefaced with "their warnings are expected", none had any (fig8, fig12:
     # a newcomer's trial)
     import logging
@@ -92,8 +91,20 @@ def test_the_expected_warnings_note_comes_only_after_a_study_that_warned(tmp_pat
 
     monkeypatch.setattr(paper, "STUDIES", {"quiet": quiet, "loud": loud})
     monkeypatch.setattr(paper, "PLOTS", {})
-    with caplog.at_level(logging.INFO):
+    # the note is a progress line; a command run earlier in this process (cli.main) stops
+    # those propagating and may have quietened them, so they are caught where they go
+    lines = []
+    catch = logging.Handler(logging.INFO)
+    catch.emit = lambda record: lines.append(record.getMessage())
+    progress = logging.getLogger("taichi_ocl.progress")
+    level = progress.level
+    progress.setLevel(logging.INFO)
+    progress.addHandler(catch)
+    try:
         paper.reproduce("all", tmp_path)
-    notes = [r.getMessage() for r in caplog.records if "beyond a design's limits" in r.getMessage()]
+    finally:
+        progress.removeHandler(catch)
+        progress.setLevel(level)
+    notes = [line for line in lines if "beyond a design's limits" in line]
     assert len(notes) == 1 and notes[0].startswith("  (loud uses the paper's own settings")
     assert "the 1 warning above is expected" in notes[0]
