@@ -6,6 +6,7 @@ import argparse
 import contextlib
 import dataclasses
 import logging
+import math
 import os
 import re
 import signal
@@ -37,7 +38,11 @@ _UNITS = {"loss%": ""}
 
 def _uplift_text(s) -> str:
     """The largest uplift is the line's (the same for every pantograph on the stretch)."""
-    return f"{s.max_uplift_at_supports_mm:.1f} mm" if s is not None else "-"
+    if s is None:
+        return "-"
+    if not math.isfinite(s.max_uplift_at_supports_mm):  # (it printed "nan mm": a newcomer's trial)
+        return "none (no support in the stretch)"
+    return f"{s.max_uplift_at_supports_mm:.1f} mm"
 
 
 def _table(rows: list[tuple[str, object]]) -> list[str]:
@@ -77,11 +82,15 @@ def format_statistics(results) -> str:
     lines.append("Largest uplift of the contact wire at the supports of the analysed stretch: "
                  f"{_uplift_text(stats[0] if stats else None)}")
     if len(m.sections) > 1:
-        lines.append("Per tension section (its running stretch inside the analysed stretch):")
+        lines.append("Per tension section (where its contact wire is the running one, inside the "
+                     "analysed stretch):")
         rows, uplifts = [], []
         for k, row in enumerate(results.section_statistics()):
+            sec = m.sections[k]
+            lo, hi = max(sec.service[0], m.stretch[0]), min(sec.service[1], m.stretch[1])
+            where = f" ({lo:.0f}-{hi:.0f} m)" if hi > lo else ""
             present = [(p, s) for p, s in enumerate(row) if s is not None]
-            rows += [(f"  section {k}, pantograph {p}", s) for p, s in present]
+            rows += [(f"  section {k}{where}, pantograph {p}", s) for p, s in present]
             if present:
                 uplifts.append(f"section {k} {_uplift_text(present[0][1])}")
         lines += _table(rows)

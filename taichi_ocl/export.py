@@ -7,7 +7,9 @@
 - ``OUT_samples.csv``: every output sample: time, then every recorded quantity (pantograph
   heads and levels, uplift at the supports, wire points, droppers, strains), one column per
   component, the unit in the header (a support's, dropper's, wire point's or strain point's
-  column with its place along the line: ``supports/uplift[3] at 180 m [m]``);
+  column with its place along the line: ``supports/uplift[3] at 180 m [m]``; a dropper's
+  with its index on the line, as ``output.droppers`` names it: ``droppers/force[36] at 219 m
+  [N]``);
 - ``OUT_statistics.csv``: one row per pantograph, the EN 50317 / EN 50367 quantities, and
   whether the run is complete (an interrupted run's figures cover what it computed; a run that
   stopped before its pantographs passed the analysed stretch has none, and no such file).
@@ -39,14 +41,22 @@ def _write(path: Path, header: list[str], columns: list[np.ndarray]) -> Path:
     return path
 
 
-def _places(path: Path) -> dict[str, np.ndarray]:
-    """Where the supports, wire points, droppers and strain points of a result file are (m
-    along the line): the samples' columns say it beside their index."""
+def _places(path: Path) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+    """The labels and places (m along the line) of the supports, wire points, droppers and
+    strain points of a result file: the samples' columns say both. A dropper is labelled by its
+    index on the line (the one ``output.droppers`` names), the others by their place in their
+    list."""
     import h5py
 
     with h5py.File(path, "r") as f:
-        return {g: f[f"{g}/x"][()] for g in ("supports", "points", "droppers", "strain")
-                if f"{g}/x" in f}
+        out = {}
+        for g in ("supports", "points", "droppers", "strain"):
+            if f"{g}/x" in f:
+                x = f[f"{g}/x"][()]
+                index = f["droppers/index"][()] if g == "droppers" and "droppers/index" in f \
+                    else np.arange(len(x))
+                out[g] = (index, x)
+        return out
 
 
 def export_csv(path: str | Path, out_dir: str | Path | None = None) -> list[Path]:
@@ -75,11 +85,12 @@ def export_csv(path: str | Path, out_dir: str | Path | None = None) -> list[Path
         data = np.asarray(r.samples[name], dtype=float)
         flat = data.reshape(len(data), int(np.prod(data.shape[1:])))  # (0 rows: no -1)
         unit = UNITS.get(where, "1")
-        x = places.get(where.split("/")[0])
+        index, x = places.get(where.split("/")[0], (None, None))
         if flat.shape[1] == 1 and data.ndim == 1:
             header.append(_header(where, unit))
         elif data.ndim == 2 and x is not None and len(x) == data.shape[1]:  # where each one is
-            header += [_header(f"{where}[{i}] at {x[i]:g} m", unit) for i in range(len(x))]
+            header += [_header(f"{where}[{i}] at {xi:g} m", unit)
+                       for i, xi in zip(index, x, strict=True)]
         else:
             idx = np.ndindex(*data.shape[1:])
             header += [_header(f"{where}[{','.join(map(str, i))}]", unit) for i in idx]

@@ -25,7 +25,8 @@ Layout (n = samples, m = time steps + 1, P = pantographs)::
     /strain/x, /strain/upper_surface (n, j)   Eq. 18b, contact wire
     /solver/iterations (n,)
     /static/x, contact_height, messenger_height (stations), dropper_x, dropper_force
-    /sections/x_start, x_end, service_start, service_end, support_range (tension sections),
+    /sections/x_start, x_end, service_start, service_end, support_range, dropper_range
+             (tension sections; a range [first, last + 1) of supports/x, of the droppers),
              frozen_at_s (last freeze, -1: stepped to the end), attrs section_steps,
              row_steps (an entering section counts the rows it was stepped on)
 
@@ -215,7 +216,8 @@ UNITS = {
     "static/dropper_x": "m", "static/dropper_force": "N", "static/contact_deviation": "m",
     "static/contact_deviation_slope": "1", "static/stitch_height": "m",
     "sections/x_start": "m", "sections/x_end": "m", "sections/service_start": "m",
-    "sections/service_end": "m", "sections/support_range": "1", "sections/frozen_at_s": "s",
+    "sections/service_end": "m", "sections/support_range": "1", "sections/dropper_range": "1",
+    "sections/frozen_at_s": "s",
     "checkpoint/v": "m, rad (per DOF)", "checkpoint/vd": "m/s, rad/s (per DOF)",
     "checkpoint/a": "m/s^2, rad/s^2 (per DOF)", "checkpoint/g": "N, N m (per DOF)",
 }
@@ -317,6 +319,7 @@ class Writer:
         f["sections/service_start"] = np.array([sec.service[0] for sec in secs])
         f["sections/service_end"] = np.array([sec.service[1] for sec in secs])
         f["sections/support_range"] = np.array([sec.supports for sec in secs], dtype=np.int64)
+        f["sections/dropper_range"] = np.array([sec.droppers for sec in secs], dtype=np.int64)
         self.n_steps_written = 0
         self.wall_before = 0.0  # of the parts of a resumed run before this one
         label_units(f)

@@ -33,12 +33,21 @@ def run_steps(case: Case) -> int:
         raise ConfigError(f"{case.source}: key 'duration_s' is required when the (first) train's "
                           "speed_km_h is 0")
     end = run.end_position_m
-    if end is None:
+    start = lead.start_position_m
+    if start >= line.length_m:  # (asked for an end position first, which could not help)
+        key = "trains[0]" if run.trains else "train"
+        raise ConfigError(f"{case.source}: key '{key}.start_position_m' = {start:g}: expected a "
+                          f"position on the line, before its end at {line.length_m:g} m [m]")
+    default = end is None
+    if default:
         end = line.length_m - line.last_span_m if line.n_spans > 1 else line.length_m
-    duration = (end - lead.start_position_m) / (lead.speed_km_h / 3.6)
+    duration = (end - start) / (lead.speed_km_h / 3.6)
     if duration <= 0:
-        raise ConfigError(f"{case.source}: the leading pantograph starts at or beyond the end "
-                          f"position {end} m; set 'end_position_m' or 'duration_s'")
+        why = (f" (the default: the line's end at {line.length_m:g} m less its last span)"
+               if default else "")
+        raise ConfigError(f"{case.source}: the leading pantograph starts at {start:g} m, at or "
+                          f"beyond the end position {end:g} m{why}; set 'end_position_m' (up "
+                          f"to {line.length_m:g} m) or 'duration_s'")
     return int(math.floor(duration / dt + 1e-9))
 
 

@@ -43,6 +43,14 @@ BAD = [
     ({}, {}, {"stiffnesses_N_m": [1.0]}, "3 values, one per mass"),
     ({"train": {"speed_km_h": 100.0, "start_position_m": 500.0}}, {}, {},
      "a start position on the line [0, 150.0] [m]"),
+    # with no duration: the start is checked before the end position the message would ask
+    # for (which could not help: a newcomer's trial)
+    ({"duration_s": None, "train": {"speed_km_h": 100.0, "start_position_m": 500.0}}, {}, {},
+     "key 'train.start_position_m' = 500: expected a position on the line, before its end at "
+     "150 m [m]"),
+    ({"duration_s": None, "train": {"speed_km_h": 100.0, "start_position_m": 120.0}}, {}, {},
+     "starts at 120 m, at or beyond the end position 100 m (the default: the line's end at "
+     "150 m less its last span); set 'end_position_m' (up to 150 m)"),
     ({"solver": {"hht_alpha": -0.5}}, {}, {}, "hht_alpha' = -0.5: expected a number >= -1/3"),
     ({"solver": {"time_step": 0.001}}, {}, {}, "did you mean 'time_step_s'"),
     ({"duration_s": 0.0}, {}, {}, "duration_s' = 0.0: expected a number > 0.0 [s]"),

@@ -210,8 +210,18 @@ def test_statistics_per_section_in_the_file_and_the_report(through_overlap):
         assert f["sections/statistics/1/0"].attrs["mean_N"] == pytest.approx(per[1][0].mean_N)
         assert list(f["sections/x_start"][()]) == [0.0, 150.0]
         assert f["pantographs/channel_force"].shape[1:] == (1, 2)
+        # each section's droppers, numbered section after section (the key's doc says so)
+        ranges = f["sections/dropper_range"][()]
+        x = f["static/dropper_x"][()]
+    m = r.model
+    assert ranges[0][0] == 0 and ranges[0][1] == ranges[1][0] and ranges[1][1] == len(x)
+    for sec, (d0, d1) in zip(m.sections, ranges, strict=True):
+        assert sec.x0 < x[d0:d1].min() and x[d0:d1].max() < sec.x1
+    assert x[ranges[1][0]] < x[ranges[0][1] - 1]  # the overlap: not in order along the line
     text = format_statistics(r)
-    assert "Per tension section" in text and "section 1, pantograph 0" in text
+    lo, hi = max(m.sections[1].service[0], m.stretch[0]), min(m.sections[1].service[1], m.stretch[1])
+    assert hi > lo  # each row says where its statistics are from (a newcomer asked)
+    assert "Per tension section" in text and f"section 1 ({lo:.0f}-{hi:.0f} m), pantograph 0" in text
 
 
 def test_the_force_is_filtered_once_for_every_statistic(through_overlap, monkeypatch):

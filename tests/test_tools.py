@@ -21,7 +21,8 @@ from .cases import DSA380, case, honam_line
 LONG_NAME = "DSA380 3-mass model with a name longer than thirty characters"
 RUN = {"name": "tools test", "duration_s": 0.4,
        "train": {"speed_km_h": 160.0, "start_position_m": 30.0,
-                 "pantographs": [{"model": "a"}, {"model": "b", "offset_m": 20.0}]}}
+                 "pantographs": [{"model": "a"}, {"model": "b", "offset_m": 20.0}]},
+       "output": {"droppers": [7, 3]}}
 
 
 @pytest.fixture(scope="module")
@@ -74,6 +75,11 @@ def test_export_csv_has_the_time_series_and_the_statistics(runs):
     assert f"supports/uplift[0] at {x_support[0]:g} m [m]" in header
     assert f"supports/uplift[1] at {x_support[1]:g} m [m]" in header
     assert "pantographs/levels[1,2] [m]" in header
+    # a dropper's column by its index on the line, as output.droppers names it (it was its
+    # place in that list: a newcomer's trial)
+    x_dropper = results.dropper_x
+    assert f"droppers/force[7] at {x_dropper[0]:g} m [N]" in header
+    assert f"droppers/force[3] at {x_dropper[1]:g} m [N]" in header
 
 
 def test_compare_tabulates_the_runs_side_by_side(runs, capsys, tmp_path):
@@ -495,3 +501,13 @@ def test_compare_of_a_sweeps_folder_leaves_its_summary_out(runs, tmp_path, capsy
     assert cli.main(["plot", str(summary_h5), "-o", str(tmp_path / "p")]) == 2
     assert "a sweep's summary (one row per scenario), not a run's result" in \
         capsys.readouterr().err
+
+
+def test_a_stretch_without_a_support_says_so_instead_of_nan_mm():
+    from types import SimpleNamespace
+
+    from taichi_ocl.cli import _uplift_text
+    assert _uplift_text(SimpleNamespace(max_uplift_at_supports_mm=float("nan"))) \
+        == "none (no support in the stretch)"
+    assert _uplift_text(SimpleNamespace(max_uplift_at_supports_mm=52.71)) == "52.7 mm"
+    assert _uplift_text(None) == "-"

@@ -108,7 +108,8 @@ class PointRequest:
     """A wire point whose history is written to the output."""
 
     wire: str = param("", "'contact' or 'messenger'", choices=("contact", "messenger"))
-    x_m: float = param("m", "position along the line")
+    x_m: float = param("m", "position along the line (in an overlap: on the wire of the "
+                       "section whose contact wire is the running one there)")
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -121,12 +122,19 @@ class OutputConfig:
     points: tuple[PointRequest, ...] = param("", "wire points: displacement, velocity, acceleration",
                                              factory=tuple)
     droppers: tuple[int, ...] = param(
-        "", "dropper indices to record, in order along the line (0 = the first; span by span, "
-        "so with n droppers a span dropper j of span k is n k + j; the result's droppers/x "
-        "gives each one's position)", factory=tuple, lo=0)
+        "", "dropper indices to record (0 = the first): span by span along a tension section, "
+        "section after section (a section's droppers follow all of the one before it, its "
+        "overlap spans included; the result file's sections/dropper_range gives each "
+        "section's); on a line of one section with n droppers a span, dropper j of span k "
+        "(both from 0) is n k + j. The result's droppers/x gives each one's position",
+        factory=tuple, lo=0)
     all_droppers: bool = param("", "record every dropper", False)
-    strain_points_m: tuple[float, ...] = param("m", "contact-wire points for Eq. 18b strain",
-                                               factory=tuple)
+    strain_points_m: tuple[float, ...] = param(
+        "m", "contact-wire points for the strain of its upper surface, seed Eq. 18b: eps = "
+        "-w'' y + (w')^2 / 2 of the wire's displacement w from its static equilibrium (the strain "
+        "the passage adds to the static one; positive: stretched; y: contact_wire."
+        "distance_to_top_m); in an overlap, of the running contact wire there",
+        factory=tuple)
     checkpoint_interval_s: float = param("s", "simulated time between checkpoints in the output "
                                          "file (0: none); 'run --resume' continues from the last",
                                          1.0, lo=0.0)
