@@ -27,6 +27,10 @@ class _Slot:
     rows: int  #: components per element: rows x cols (a scalar field: 1 x 1)
     cols: int
 
+    @property
+    def elements(self) -> int:
+        return self.size // (self.rows * self.cols)
+
 
 def _slot(field, start: int) -> _Slot:
     rows = getattr(field, "n", None) or 1
@@ -55,6 +59,7 @@ class FieldTransfer:
             used[s.is_float] += s.size
             self.slots.append(s)
         self._sizes = (max(used[True], 1), max(used[False], 1))
+        self._elements = max((s.elements for s in self.slots), default=0)
 
     def upload(self, arrays: list[np.ndarray]) -> None:
         """Set every field from its array (``to_numpy`` shape; cast to the field's type)."""
@@ -78,45 +83,59 @@ class FieldTransfer:
     @ti.kernel
     def _copy(self, f64: ti.types.ndarray(dtype=ti.f64, ndim=1),
               i32: ti.types.ndarray(dtype=ti.i32, ndim=1), into_fields: ti.template()):
-        # one task for all the copies: each parallel loop would be a task of its own, and the
-        # offline cache's compiled code is linked task by task when it is loaded (measured:
-        # 0.33 s for three kernels with a loop per field). Nested static loops of at most 32
-        # (Taichi warns about longer unrolled loops).
+        # One loop over element numbers, every field's copy in its body behind a test of its
+        # size, in one task (each parallel loop would be a task of its own). A loop per field
+        # made LLVM vectorise and unroll each one: the kernels of the EN 50318 case's set-up
+        # were 0.5 MB of code each, and every process pays LLVM's code generation for them
+        # again when the offline cache loads them (it holds LLVM IR): 0.9 s of a run's start
+        # on this host, against about 0.1 s for a kernel of one loop (measured, docs/
+        # performance.md). Nested static loops of at most 32 (Taichi warns about longer
+        # unrolled loops).
         for _ in range(1):
-            for k0 in ti.static(range(0, len(self.fields), 32)):
-                for k in ti.static(range(k0, min(k0 + 32, len(self.fields)))):
-                    self._field(k, f64, i32, into_fields)
+            for j in range(self._elements):
+                for k0 in ti.static(range(0, len(self.fields), 32)):
+                    for k in ti.static(range(k0, min(k0 + 32, len(self.fields)))):
+                        if j < ti.static(self.slots[k].elements):
+                            self._field(k, j, f64, i32, into_fields)
 
     @ti.func
-    def _field(self, k: ti.template(), f64: ti.template(), i32: ti.template(),
+    def _field(self, k: ti.template(), j: ti.i32, f64: ti.template(), i32: ti.template(),
                into_fields: ti.template()):
         if ti.static(self.slots[k].is_float):
-            self._move(self.fields[k], f64, self.slots[k], into_fields)
+            self._move(self.fields[k], j, f64, self.slots[k], into_fields)
         else:
-            self._move(self.fields[k], i32, self.slots[k], into_fields)
+            self._move(self.fields[k], j, i32, self.slots[k], into_fields)
 
     @ti.func
-    def _move(self, field: ti.template(), flat: ti.template(), slot: ti.template(),
+    def _move(self, field: ti.template(), j: ti.i32, flat: ti.template(), slot: ti.template(),
               into_fields: ti.template()):
-        for idx in ti.grouped(ti.ndrange(*field.shape)):
-            e = 0
+        """Element ``j`` of a field (in the order of its numpy array) to or from its place."""
+        if ti.static(len(slot.strides) == 0):  # a 0-d field: one element
+            self._components(field, None, j, flat, slot, into_fields)
+        else:
+            idx = ti.Vector.zero(ti.i32, ti.static(len(slot.strides)))
             for d in ti.static(range(len(slot.strides))):
-                e += idx[d] * slot.strides[d]
-            at = slot.start + e * slot.rows * slot.cols
-            if ti.static(slot.rows * slot.cols == 1):
-                if ti.static(into_fields):
-                    field[idx] = flat[at]
-                else:
-                    flat[at] = field[idx]
-            elif ti.static(slot.cols == 1):
-                for r in ti.static(range(slot.rows)):
-                    if ti.static(into_fields):
-                        field[idx][r] = flat[at + r]
-                    else:
-                        flat[at + r] = field[idx][r]
+                idx[d] = (j // slot.strides[d]) % slot.shape[d]
+            self._components(field, idx, j, flat, slot, into_fields)
+
+    @ti.func
+    def _components(self, field: ti.template(), idx: ti.template(), j: ti.i32,
+                    flat: ti.template(), slot: ti.template(), into_fields: ti.template()):
+        at = slot.start + j * slot.rows * slot.cols
+        if ti.static(slot.rows * slot.cols == 1):
+            if ti.static(into_fields):
+                field[idx] = flat[at]
             else:
-                for r, c in ti.static(ti.ndrange(slot.rows, slot.cols)):
-                    if ti.static(into_fields):
-                        field[idx][r, c] = flat[at + r * slot.cols + c]
-                    else:
-                        flat[at + r * slot.cols + c] = field[idx][r, c]
+                flat[at] = field[idx]
+        elif ti.static(slot.cols == 1):
+            for r in ti.static(range(slot.rows)):
+                if ti.static(into_fields):
+                    field[idx][r] = flat[at + r]
+                else:
+                    flat[at + r] = field[idx][r]
+        else:
+            for r, c in ti.static(ti.ndrange(slot.rows, slot.cols)):
+                if ti.static(into_fields):
+                    field[idx][r, c] = flat[at + r * slot.cols + c]
+                else:
+                    flat[at + r * slot.cols + c] = field[idx][r, c]

@@ -12,7 +12,8 @@ def test_fields_of_every_kind_go_both_ways(taichi):
     fields = [ti.field(ti.f64, shape=7), ti.field(ti.i32, shape=(3, 4)),
               ti.Vector.field(2, ti.i32, shape=5), ti.Vector.field(3, ti.f64, shape=(2, 3)),
               ti.Matrix.field(3, 3, ti.f64, shape=(2, 2)),
-              ti.field(ti.f64, shape=(2, 3, 3, 5, 5))]
+              ti.field(ti.f64, shape=(2, 3, 3, 5, 5)), ti.field(ti.f64, shape=()),
+              ti.Vector.field(2, ti.i32, shape=())]
     io = FieldTransfer(fields)
     arrays = []
     for f in fields:
