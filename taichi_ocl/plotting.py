@@ -88,6 +88,10 @@ def contact_force_panel(ax, results, p: int, stats=None, filtered: np.ndarray | 
     ax.legend(fontsize=7, loc="upper right", ncol=2)
 
 
+#: supports up to which every bar of the uplift figure carries its value
+LABELLED_BARS = 40
+
+
 def uplift_panel(ax, results, band: tuple[float, float] | None = None) -> None:
     """Largest contact-wire uplift at every support (mm), the analysed stretch shaded."""
     m = results.model
@@ -97,7 +101,17 @@ def uplift_panel(ax, results, band: tuple[float, float] | None = None) -> None:
     spacing = float(np.median(np.diff(sx))) if len(sx) > 1 else 10.0
     ax.axvspan(*m.stretch, color="0.93", zorder=0, label="analysed stretch")
     bars = ax.bar(sx, peak, width=0.4 * spacing, color="C0", label="largest uplift")
-    ax.bar_label(bars, fmt="%.1f", fontsize=7)
+    if len(sx) <= LABELLED_BARS:
+        ax.bar_label(bars, fmt="%.1f", fontsize=7)
+    elif np.isfinite(peak).any():  # (the labels of a long line's bars ran into each other)
+        inside = (sx >= m.stretch[0]) & (sx <= m.stretch[1]) & np.isfinite(peak)
+        where = "in the analysed stretch" if inside.any() else "on the line"
+        pick = np.where(inside if inside.any() else np.isfinite(peak), peak, -np.inf)
+        k = int(np.argmax(pick))
+        ha = "left" if sx[k] < 0.25 * m.length else "right" if sx[k] > 0.75 * m.length \
+            else "center"
+        ax.annotate(f"largest {where}: {peak[k]:.1f} mm at {sx[k]:g} m", (sx[k], peak[k]),
+                    xytext=(0, 3), textcoords="offset points", ha=ha, fontsize=7)
     ax.set_xlim(0.0, m.length)
     top = max([float(np.nanmax(peak)) if len(peak) else 0.0] + list(band or []))
     if top > 0:

@@ -511,3 +511,29 @@ def test_a_stretch_without_a_support_says_so_instead_of_nan_mm():
         == "none (no support in the stretch)"
     assert _uplift_text(SimpleNamespace(max_uplift_at_supports_mm=52.71)) == "52.7 mm"
     assert _uplift_text(None) == "-"
+
+
+def test_a_long_lines_uplift_figure_names_its_largest_bar_instead_of_labelling_every_one():
+    # the labels of the 10 km line's 170 bars ran into each other (a newcomer's trial)
+    from types import SimpleNamespace
+
+    from taichi_ocl.plotting import LABELLED_BARS, pyplot, uplift_panel
+
+    def figure_of(n_supports):
+        sx = 60.0 * np.arange(1, n_supports + 1)
+        up = np.full((5, n_supports), 0.05)
+        up[2, 1] = 0.09  # the largest of all, outside the analysed stretch
+        up[3, n_supports // 2] = 0.07  # the largest inside it
+        model = SimpleNamespace(stations=SimpleNamespace(x=sx), support_cw=4 * np.arange(n_supports),
+                                stretch=(300.0, 60.0 * n_supports - 300.0),
+                                length=60.0 * (n_supports + 1))
+        fig, ax = pyplot().subplots()
+        uplift_panel(ax, SimpleNamespace(model=model, _uplift=lambda: up))
+        texts = [t.get_text() for t in ax.texts]
+        pyplot().close(fig)
+        return texts
+
+    few = figure_of(LABELLED_BARS)
+    assert len(few) == LABELLED_BARS and "90.0" in few
+    many = figure_of(170)
+    assert many == [f"largest in the analysed stretch: 70.0 mm at {60.0 * 86:g} m"]
