@@ -176,7 +176,7 @@ class Channels:
             t1 = (step + 1) * self.prm[Setting.DT]
             for p in range(self.np_):
                 at = self._channels_at(lane, p, t1)
-                for c in ti.static(range(NCH)):
+                for c in range(NCH):  # (a loop: one copy of the column's sweeps)
                     if at[1 + 2 * c] >= 0 and self.lprm[lane, CONTACT_STIFFNESS] > 0.0:
                         slot = p * NCH + c + ti.static(self.np_ * NCH) * (step & 1)
                         self._contact_column(lane, p, at[1 + 2 * c], at[2 + 2 * c], t1, slot)
