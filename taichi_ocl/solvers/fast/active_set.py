@@ -38,7 +38,8 @@ class ActiveSet:
             ch = slot - self.nd
             nv = self._shape(lane, ch, t1)
             dofs = self._elem_dofs(self.elem[lane, ch])
-            for k in ti.static(range(4)):
+            for k in range(4):  # (loops, not unrolled, here and below: the constraints' code
+                # is called a few times a step, and a kernel's every copy costs start-up)
                 s += nv[k] * self.x[lane, dofs[k] + self.pad]
         return s
 
@@ -53,7 +54,7 @@ class ActiveSet:
             ch = slot_i - self.nd
             nv = self._shape(lane, ch, t1)
             dofs = self._elem_dofs(self.elem[lane, ch])
-            for k in ti.static(range(4)):
+            for k in range(4):
                 s += nv[k] * self._zget(lane, slot_j, dofs[k])
         return s
 
@@ -138,7 +139,7 @@ class ActiveSet:
                     - self._panto_load(lane, p, t1))
                 delta = ti.math.vec2(0.0, 0.0)
                 m = 0
-                for c in ti.static(range(NCH)):
+                for c in range(NCH):
                     if self.contact[lane, p * NCH + c] == 1:
                         wire = self._wire_height(lane, p * NCH + c, t1, self.vt)
                         delta[c] = self.head_base[lane, p] + self.qt[lane, p][0] - wire
@@ -154,7 +155,7 @@ class ActiveSet:
                     h0 = dinv[0, 0]
                     gam = kappa * h0 / (1.0 - m * kappa * h0)
                     k0 = k
-                    for c in ti.static(range(NCH)):
+                    for c in range(NCH):
                         if self.contact[lane, p * NCH + c] == 1:
                             self.act[lane, k] = self.nd + p * NCH + c
                             self.sinv[lane, k] = (1.0 + gam) / kappa
@@ -204,14 +205,14 @@ class ActiveSet:
                 na = 0.0
                 m = 0
                 wires = ti.math.vec2(0.0, 0.0)
-                for c in ti.static(range(NCH)):
+                for c in range(NCH):
                     ch = p * NCH + c
                     if self.csec[lane, ch] >= 0:
                         nv = self._shape(lane, ch, t1)
                         dofs = self._elem_dofs(self.elem[lane, ch])
                         wire = self._static_height(lane, ch, t1)
                         nac = 0.0
-                        for kk in ti.static(range(4)):
+                        for kk in range(4):
                             ar = self._a_at(lane, dofs[kk], k)
                             nac += nv[kk] * ar
                             wire += nv[kk] * (self.vt[lane, dofs[kk] + self.pad] + bb * ar)
@@ -227,7 +228,7 @@ class ActiveSet:
                     for lv in ti.static(range(3)):
                         self.ap[lane, p][lv] += kappa * na * col[lv, 0]
                 head = self.head_base[lane, p] + self.qt[lane, p][0] + bb * self.ap[lane, p][0]
-                for c in ti.static(range(NCH)):
+                for c in range(NCH):
                     ch = p * NCH + c
                     new_c = 0
                     pen = head - wires[c]
