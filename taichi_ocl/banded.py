@@ -555,11 +555,36 @@ def full_row(f: ti.template(), o: ti.i32, w: ti.template(), pattern: ti.template
     c = o + hb  # the diagonal
     out = 0.0
     if ti.static(hb == HB):
-        s0 = (_term(f, c, w, 0, pattern) + _term(f, c, w, 1, pattern)) \
-            + (_term(f, c, w, 2, pattern) + _term(f, c, w, 3, pattern))
-        s1 = (_term(f, c, w, 4, pattern) + _term(f, c, w, 5, pattern)) \
-            + (_term(f, c, w, -1, pattern) + _term(f, c, w, -2, pattern))
-        s2 = (_term(f, c, w, -3, pattern) + _term(f, c, w, -4, pattern)) + _term(f, c, w, -5, pattern)
+        # the terms A[i, i + k] x[i + k], -0.0 at the offsets k outside the pattern (x + (-0.0)
+        # is x exactly: LLVM drops the sum); written out: a function per term was 561 calls in
+        # the step kernel, 0.17 s of the front end in every process (measured)
+        p0, p1, p2, p3, p4, p5 = -0.0, -0.0, -0.0, -0.0, -0.0, -0.0
+        m1, m2, m3, m4, m5 = -0.0, -0.0, -0.0, -0.0, -0.0
+        if ti.static(0 in pattern):
+            p0 = f[c] * w[hb]
+        if ti.static(1 in pattern):
+            p1 = f[c + 1] * w[hb + 1]
+        if ti.static(2 in pattern):
+            p2 = f[c + 2] * w[hb + 2]
+        if ti.static(3 in pattern):
+            p3 = f[c + 3] * w[hb + 3]
+        if ti.static(4 in pattern):
+            p4 = f[c + 4] * w[hb + 4]
+        if ti.static(5 in pattern):
+            p5 = f[c + 5] * w[hb + 5]
+        if ti.static(-1 in pattern):
+            m1 = f[c - 1] * w[hb - 1]
+        if ti.static(-2 in pattern):
+            m2 = f[c - 2] * w[hb - 2]
+        if ti.static(-3 in pattern):
+            m3 = f[c - 3] * w[hb - 3]
+        if ti.static(-4 in pattern):
+            m4 = f[c - 4] * w[hb - 4]
+        if ti.static(-5 in pattern):
+            m5 = f[c - 5] * w[hb - 5]
+        s0 = (p0 + p1) + (p2 + p3)
+        s1 = (p4 + p5) + (m1 + m2)
+        s2 = (m3 + m4) + m5
         out = (s0 + s1) + s2
     else:
         acc = ti.Vector([-0.0, -0.0, -0.0, -0.0])  # (-0.0 + x is x: compiled away)
@@ -597,16 +622,6 @@ def coded_row(f: ti.template(), code: ti.i32, w: ti.template(), g: ti.template()
         out = full_row(f, o, w, full)
         if ti.static(two):
             out += full_row(g, o, x, full)
-    return out
-
-
-@ti.func
-def _term(f: ti.template(), c: ti.i32, w: ti.template(), k: ti.template(), pattern: ti.template()
-          ) -> ti.f64:
-    """``A[i, i + k] x[i + k]`` of ``full_row`` if k is in the pattern, else 0."""
-    out = -0.0  # x + (-0.0) is x exactly: LLVM drops the sum
-    if ti.static(k in pattern):
-        out = f[c + k] * w[(w.n - 1) // 2 + k]
     return out
 
 
