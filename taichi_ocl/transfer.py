@@ -96,15 +96,10 @@ class FieldTransfer:
                 for k0 in ti.static(range(0, len(self.fields), 32)):
                     for k in ti.static(range(k0, min(k0 + 32, len(self.fields)))):
                         if j < ti.static(self.slots[k].elements):
-                            self._field(k, j, f64, i32, into_fields)
-
-    @ti.func
-    def _field(self, k: ti.template(), j: ti.i32, f64: ti.template(), i32: ti.template(),
-               into_fields: ti.template()):
-        if ti.static(self.slots[k].is_float):
-            self._move(self.fields[k], j, f64, self.slots[k], into_fields)
-        else:
-            self._move(self.fields[k], j, i32, self.slots[k], into_fields)
+                            if ti.static(self.slots[k].is_float):
+                                self._move(self.fields[k], j, f64, self.slots[k], into_fields)
+                            else:
+                                self._move(self.fields[k], j, i32, self.slots[k], into_fields)
 
     @ti.func
     def _move(self, field: ti.template(), j: ti.i32, flat: ti.template(), slot: ti.template(),
