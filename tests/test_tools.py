@@ -537,3 +537,23 @@ def test_a_long_lines_uplift_figure_names_its_largest_bar_instead_of_labelling_e
     assert len(few) == LABELLED_BARS and "90.0" in few
     many = figure_of(170)
     assert many == [f"largest in the analysed stretch: 70.0 mm at {60.0 * 86:g} m"]
+
+
+def test_kernel_size_counts_instructions_and_the_unroller_s_copies(tmp_path):
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location(
+        "kernel_size", Path(__file__).parent.parent / "tools" / "kernel_size.py")
+    ks = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(ks)
+    ir = tmp_path / "k.ll"
+    ir.write_text("define void @f() {\n"
+                  "entry:\n  %a = add i32 1, 2\n  br label %for_loop_body7\n"
+                  "for_loop_body7:                ; preds = %entry\n  ; a comment\n"
+                  "  %b = add i32 %a, 1\n  br label %for_loop_body7.1\n"
+                  "for_loop_body7.1:\n  %c = add i32 %b, 1\n  br label %true_block3.epil\n"
+                  "true_block3.epil:\n  %d = add i32 %c, 1\n  br label %for_loop_body7.us\n"
+                  "for_loop_body7.us:\n  ret void\n}\n")
+    assert ks.count(ir) == (9, 4)  # instructions; those in blocks the unroller copied (.1, .epil)
+    assert "return 0" in ks.stub_module(["_constraints"])  # a stub keeps the part's result type
+    assert set(ks.PARTS) >= {"_constraints", "_columns", "_forward_half"}
