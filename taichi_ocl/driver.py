@@ -562,6 +562,7 @@ class _Lane:
     writer: object
     rec: _Recorder
     message: str = ""
+    checkpointed: int = -1  #: the step of the lane's last checkpoint in this process
 
     @property
     def every(self) -> int:
@@ -676,6 +677,7 @@ def _run(stepper: Stepper, lanes: list[_Lane], bar, timing: dict,
 
     while any(running(i) for i in range(len(lanes))):
         if stop is not None and stop.signum:
+            _checkpoint(stepper, lanes, [i for i in range(len(lanes)) if running(i)])
             raise Interrupted(stop.signum)
         first = [stepper.lane_step(i) for i in range(len(lanes))]
         n = min(chunk_end(first[i], stepper.chunk, ln.model.n_steps, ln.every) - first[i]
@@ -701,9 +703,19 @@ def _run(stepper: Stepper, lanes: list[_Lane], bar, timing: dict,
                 if lane.every and not lane.message and (
                         step % lane.every == 0 or step == lane.model.n_steps):
                     due.append(i)
-        # the lanes' states in one download (each lane's alone read every lane's: 12 lanes, 12x)
-        for i, st in zip(due, stepper.states(due) if due else [], strict=True):
-            lanes[i].writer.checkpoint(st)
+        _checkpoint(stepper, lanes, due)
+
+
+def _checkpoint(stepper: Stepper, lanes: list[_Lane], which: list[int]) -> None:
+    """Checkpoint lanes ``which`` that write a file with checkpoints, unless their last one is
+    of this step: at their checkpoint times, and where a stop request ends the run (so that
+    Ctrl-C or SIGTERM loses no step already computed, whatever the interval). The states in one
+    download (each lane's alone read every lane's: 12 lanes, 12x)."""
+    which = [i for i in which if lanes[i].writer is not None and lanes[i].every
+             and not lanes[i].message and lanes[i].checkpointed != stepper.lane_step(i)]
+    for i, st in zip(which, stepper.states(which) if which else [], strict=True):
+        lanes[i].writer.checkpoint(st)
+        lanes[i].checkpointed = st.step
 
 
 class TaichiStepper:

@@ -302,6 +302,36 @@ def test_sigterm_stops_at_the_end_of_the_chunk_and_exits_143(finished, tmp_path,
     assert cli.main(["run", "--resume", str(out), "-q"]) == 0
     _same_files(finished / "done.h5", out)
 
+def test_a_signal_checkpoints_where_it_stops_the_run_between_checkpoint_times(
+        finished, tmp_path, capsys, monkeypatch):
+    """SIGTERM (or Ctrl-C) in a chunk with no checkpoint due at its end: the run stops there
+    with a checkpoint of that step anyway, so the resume loses nothing already computed."""
+    run = tmp_path / "run.toml"
+    run.write_text(RUN.replace("checkpoint_interval_s = 0.1", "checkpoint_interval_s = 10.0"))
+    original, calls = TaichiStepper.advance_lanes, []
+
+    def advance(self, n):
+        calls.append(n)
+        if len(calls) == 2:
+            os.kill(os.getpid(), signal.SIGTERM)
+        return original(self, n)
+
+    monkeypatch.setattr(TaichiStepper, "advance_lanes", advance)
+    out = tmp_path / "part.h5"
+    code, err = _cli(capsys, ["run", str(run), "-o", str(out), "-q"])
+    assert code == 128 + signal.SIGTERM
+    assert "a resume goes on from its checkpoint at step 200 (t = " in err
+    with h5py.File(out) as f:
+        assert f["checkpoint"].attrs["step"] == 200 and len(f["pantographs/step_time"]) == 201
+    monkeypatch.undo()
+    calls.clear()
+    monkeypatch.setattr(TaichiStepper, "advance_lanes", lambda self, n: calls.append(n)
+                        or original(self, n))
+    assert cli.main(["run", "--resume", str(out), "-q"]) == 0
+    assert calls == [100]  # the steps from 200 on only
+    _same_files(finished / "done.h5", out)
+
+
 
 def test_a_result_that_will_not_fit_on_the_disk_is_warned_before_the_run(tmp_path, monkeypatch):
     from taichi_ocl import preflight
