@@ -220,7 +220,8 @@ def test_an_interrupted_sweeps_scenario_continues_from_its_checkpoint(taichi, sw
     from taichi_ocl.driver import TaichiStepper
     from taichi_ocl.sweep import run_batch
 
-    base, change = str(sweep_file.parent / "run.toml"), [{"run.train.speed_km_h": 120.0}]
+    base = str(sweep_file.parent / "run.toml")
+    change = [{"run.train.speed_km_h": 120.0, "run.output.checkpoint_interval_s": 1.0}]
     part, full = sweep_file.parent / "part.h5", sweep_file.parent / "full.h5"
     run_batch(base, change, [str(full)])
     original, calls = TaichiStepper.advance_lanes, []

@@ -136,8 +136,9 @@ class OutputConfig:
         "distance_to_top_m); in an overlap, of the running contact wire there",
         factory=tuple)
     checkpoint_interval_s: float = param("s", "simulated time between checkpoints in the output "
-                                         "file (0: none); 'run --resume' continues from the last",
-                                         1.0, lo=0.0)
+                                         "file (0: none; a stop by Ctrl-C or SIGTERM checkpoints "
+                                         "where it stops); 'run --resume' continues from the last",
+                                         5.0, lo=0.0)
 
 
 @dataclass(frozen=True, kw_only=True)
