@@ -50,10 +50,13 @@ def contact_point(model: Model, x: float, section) -> ContactPoint:
 
 def contact_points(model: Model, x: float) -> list[ContactPoint]:
     """The contact channels of a pantograph at x: the wire of section k is channel k % 2 (an
-    overlap joins consecutive sections, so its two wires never share a channel)."""
+    overlap joins consecutive sections, so its two wires never share a channel). Where the
+    sections k and k + 2 meet (section k + 1 just twice the overlap long: its two overlaps
+    touch), x is on both their anchors: the channel is section k's, as the fast path has it."""
     pts = [_OFF] * MAX_CHANNELS
-    for sec in model.contact_sections(x):
-        pts[sec.index % MAX_CHANNELS] = contact_point(model, x, sec)
+    for sec in model.contact_sections(x):  # (in line order)
+        if not pts[sec.index % MAX_CHANNELS].on_line:
+            pts[sec.index % MAX_CHANNELS] = contact_point(model, x, sec)
     return pts
 
 

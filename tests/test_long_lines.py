@@ -37,10 +37,18 @@ def test_sections_repeat_override_and_check():
     assert c.line.section_starts() == (0.0, 150.0, 300.0)
     assert c.line.length_m == 300.0 + 400.0
     assert c.line.n_spans == 6 + 6 + 8 - 2 * 3
-    short = sectioned_line(2, 5, 3)
-    with pytest.raises(ConfigError, match=r"sections\[0\].n_spans' = 5: expected at least 2 x "
-                                          "overlap_spans = 6 spans"):
-        case(_run(20.0, duration=0.1), short, [DSA380])
+    middle = sectioned_line(3, 5, 3)  # a section between two overlaps needs twice the overlap
+    with pytest.raises(ConfigError, match=r"sections\[1\].n_spans' = 5: expected at least 2 x "
+                                          "overlap_spans = 6 spans for a section between two"):
+        case(_run(20.0, duration=0.1), middle, [DSA380])
+    end = sectioned_line(2, 3, 3)  # the line's ends: an overlap and a span of their own
+    with pytest.raises(ConfigError, match=r"sections\[0\].n_spans' = 3: expected at least "
+                                          r"overlap_spans \+ 1 = 4 spans for the line's first"):
+        case(_run(20.0, duration=0.1), end, [DSA380])
+    ends = sectioned_line(3, 6, 3)
+    ends["sections"] = [honam_line(4), honam_line(6), honam_line(4)]
+    assert case(_run(20.0, duration=0.1), ends, [DSA380]).line.section_starts() == (0.0, 50.0,
+                                                                                   200.0)
     odd = sectioned_line(2, 6, 3)
     odd["sections"] = [honam_line(6), dict(honam_line(6), span_pattern_m=[50.0, 45.0],
                                            dropper_pattern_m=[[10.0, 40.0], [10.0, 35.0]])]
@@ -303,6 +311,26 @@ def test_overlap_matches_reference(taichi, sections):
     ref = simulate(c, backend="reference")
     f_ch = ref.samples["channel_force"]
     assert ((f_ch[:, :, 0] > 0) & (f_ch[:, :, 1] > 0)).sum() > 100
+    scale = np.abs(ref.step_contact_force).max()
+    assert np.abs(fast.step_contact_force - ref.step_contact_force).max() < 1e-9 * scale
+    for name in ("channel_force", "support_uplift", "head_height"):
+        tol = 1e-9 * np.abs(ref.samples[name]).max()
+        assert np.abs(fast.samples[name] - ref.samples[name]).max() <= tol, name
+    assert np.array_equal(fast.samples["channel_section"], ref.samples["channel_section"])
+
+
+def test_short_end_sections_match_reference(taichi):
+    """First and last sections of an overlap and one span of their own (4 spans, overlap 3):
+    the two overlaps meet at 200 m, where channel 0 hands over from section 0's wire to
+    section 2's; both backends agree through it."""
+    line = sectioned_line(3, 6, 3, rise=0.15)
+    line["sections"] = [honam_line(4), honam_line(6), honam_line(4)]
+    c = case(_run(190.0, duration=0.35), line, [DSA380])
+    assert c.line.section_starts() == (0.0, 50.0, 200.0) and c.line.length_m == 400.0
+    fast = simulate(c, backend="taichi")
+    ref = simulate(c, backend="reference")
+    on = ref.samples["channel_section"][:, 0]
+    assert {0, 1, 2} <= set(np.unique(on[on >= 0]).tolist())  # every section's wire in turn
     scale = np.abs(ref.step_contact_force).max()
     assert np.abs(fast.step_contact_force - ref.step_contact_force).max() < 1e-9 * scale
     for name in ("channel_force", "support_uplift", "head_height"):

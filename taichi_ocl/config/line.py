@@ -399,11 +399,20 @@ class Line:
         prefix = f"{path}." if path else ""
         if len(self.sections) < 1:
             raise _fail(ctx, f"{prefix}sections", [], "at least one section")
+        last = len(self.sections) - 1
         for k, sec in enumerate(self.sections):
-            if len(self.sections) > 1 and sec.n_spans < 2 * self.overlap_spans:
+            if last == 0:
+                break
+            if 0 < k < last and sec.n_spans < 2 * self.overlap_spans:
                 raise _fail(ctx, f"{prefix}sections[{k}].n_spans", sec.n_spans,
-                            f"at least 2 x overlap_spans = {2 * self.overlap_spans} spans, so "
-                            "that overlaps do not overlap each other")
+                            f"at least 2 x overlap_spans = {2 * self.overlap_spans} spans for "
+                            "a section between two overlaps, so that they do not overlap "
+                            "each other")
+            if k in (0, last) and sec.n_spans <= self.overlap_spans:
+                raise _fail(ctx, f"{prefix}sections[{k}].n_spans", sec.n_spans,
+                            f"at least overlap_spans + 1 = {self.overlap_spans + 1} spans for "
+                            "the line's first or last section (one overlap and at least a "
+                            "span of its own)")
         pairs = set()  # repeated sections are one object: each pair of them is checked once
         for k in range(len(self.sections) - 1):
             a, b = self.sections[k], self.sections[k + 1]
