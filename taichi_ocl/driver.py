@@ -451,7 +451,7 @@ def simulate(case: Case | Model | str | Path, *, output: str | Path | None = Non
             raise InputError(f"{output}: the run is already complete; nothing to resume")
         case, backend_saved = Writer.stored_case(output)
         backend = backend or backend_saved
-        restart = info.checkpoint_step is None
+        restart = not info.checkpoint_step  # none, or one of step 0: nothing computed yet
     if isinstance(case, (str, Path)):
         case = load_case(case)
     model = case if isinstance(case, Model) else build_model(case)
@@ -708,11 +708,14 @@ def _run(stepper: Stepper, lanes: list[_Lane], bar, timing: dict,
 
 def _checkpoint(stepper: Stepper, lanes: list[_Lane], which: list[int]) -> None:
     """Checkpoint lanes ``which`` that write a file with checkpoints, unless their last one is
-    of this step: at their checkpoint times, and where a stop request ends the run (so that
-    Ctrl-C or SIGTERM loses no step already computed, whatever the interval). The states in one
-    download (each lane's alone read every lane's: 12 lanes, 12x)."""
+    of this step or they have not stepped yet: at their checkpoint times, and where a stop
+    request ends the run (so that Ctrl-C or SIGTERM loses no step already computed, whatever the
+    interval; a lane stopped before its first step has nothing to keep, and its resume runs
+    from step 0, writing its initial sample once). The states in one download (each lane's
+    alone read every lane's: 12 lanes, 12x)."""
     which = [i for i in which if lanes[i].writer is not None and lanes[i].every
-             and not lanes[i].message and lanes[i].checkpointed != stepper.lane_step(i)]
+             and not lanes[i].message and stepper.lane_step(i) > 0
+             and lanes[i].checkpointed != stepper.lane_step(i)]
     for i, st in zip(which, stepper.states(which) if which else [], strict=True):
         lanes[i].writer.checkpoint(st)
         lanes[i].checkpointed = st.step

@@ -17,6 +17,7 @@ from pathlib import Path
 from types import SimpleNamespace
 
 import h5py
+import numpy as np
 import pytest
 
 from taichi_ocl import cli
@@ -301,6 +302,35 @@ def test_sigterm_stops_at_the_end_of_the_chunk_and_exits_143(finished, tmp_path,
     monkeypatch.undo()
     assert cli.main(["run", "--resume", str(out), "-q"]) == 0
     _same_files(finished / "done.h5", out)
+
+def test_a_stop_before_the_first_step_leaves_no_checkpoint_and_the_resume_is_bit_for_bit(
+        finished, tmp_path, monkeypatch):
+    """A stop request that comes while the kernels load (a sweep's Ctrl-C reaches a worker
+    there): no step is computed, so no checkpoint of step 0, whose resume would write the
+    initial sample twice; the resume runs from step 0 and gives the uninterrupted file."""
+    from taichi_ocl.driver import Interrupted, StopRequest
+
+    stop, built = StopRequest(), TaichiStepper.__init__
+
+    def init(self, *args):
+        built(self, *args)
+        stop.signum = signal.SIGINT  # the request arrives as the set-up ends
+
+    monkeypatch.setattr(TaichiStepper, "__init__", init)
+    out = tmp_path / "part.h5"
+    with pytest.raises(Interrupted):
+        simulate(load_case(finished / "run.toml"), output=out, stop=stop)
+    monkeypatch.undo()
+    with h5py.File(out) as f:
+        assert "checkpoint" not in f and f.attrs["message"] == "interrupted by SIGINT"
+        assert len(f["pantographs/step_time"]) == 1  # the initial sample only
+    with h5py.File(out, "r+") as f:  # as the code of 8328d77 wrote it: a checkpoint of step 0,
+        f.create_group("checkpoint").attrs["step"] = 0  # which a resume takes for none
+    assert cli.main(["run", "--resume", str(out), "-q"]) == 0
+    with h5py.File(out) as f:
+        assert len(f["pantographs/step_time"]) == len(np.unique(f["pantographs/step_time"][()]))
+    _same_files(finished / "done.h5", out)
+
 
 def test_a_signal_checkpoints_where_it_stops_the_run_between_checkpoint_times(
         finished, tmp_path, capsys, monkeypatch):
