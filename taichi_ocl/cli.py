@@ -314,24 +314,29 @@ def _cmd_sweep(args) -> int:
         rows = run_sweep(sweep, scheduler=args.scheduler, n_workers=args.workers,
                          lanes=args.lanes)
     except KeyboardInterrupt:
-        print(f"taichi-ocl: sweep interrupted by SIGINT; its finished scenarios are kept in "
-              f"{sweep.output_dir}, and the same command continues it (each unfinished scenario "
-              "from its last checkpoint, or from the start if it had none)", file=sys.stderr)
+        print(f"taichi-ocl: sweep interrupted by SIGINT; what its scenarios computed is kept in "
+              f"{sweep.output_dir} (the finished ones whole, the others checkpointed where they "
+              "stopped), and the same command continues it (each unfinished scenario from its "
+              "checkpoint, or from the start if it had not stepped yet)", file=sys.stderr)
         return 128 + signal.SIGINT
     done = sum(1 for r in rows if r["skipped"])
+    again = sum(1 for r in rows if r.get("resumed"))
+    kept = f"{done} already finished, not rerun" + (
+        f"; {again} continued from {'its' if again == 1 else 'their'} checkpoint"
+        f"{'' if again == 1 else 's'}" if again else "")
     out = sweep.output_dir
     if sweep.samples > 1:
         from .sweep import format_montecarlo
 
         print(format_montecarlo(sweep, rows))
-        print(f"{len(rows)} samples ({done} already finished, not rerun); summary: "
+        print(f"{len(rows)} samples ({kept}); summary: "
               f"{out / 'summary.csv'}, {out / 'summary.h5'}; distributions: "
               f"{out / 'montecarlo.csv'}, {out / 'montecarlo.png'}")
         return 0
     from .sweep import format_grid
 
     print(format_grid(rows))
-    print(f"{len(rows)} scenarios ({done} already finished, not rerun); summary: "
+    print(f"{len(rows)} scenarios ({kept}); summary: "
           f"{out / 'summary.csv'}, {out / 'summary.h5'}, {out / 'summary.png'}")
     return 0
 

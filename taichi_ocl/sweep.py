@@ -202,17 +202,19 @@ def _file_state(path: Path, config_json: str) -> str:
                 return "other"
             if f.attrs.get("complete"):
                 return "finished"
-            if "checkpoint" in f and "step" in f["checkpoint"].attrs:
+            if "checkpoint" in f and f["checkpoint"].attrs.get("step", 0) > 0:
                 return "resumable"
             return "unstarted"
     except OSError:
         return "other"
 
 
-def _summary_row(path: Path, changes: dict[str, Any], n_pantographs: int, skipped: bool) -> dict:
+def _summary_row(path: Path, changes: dict[str, Any], n_pantographs: int, skipped: bool,
+                 resumed: bool = False) -> dict:
     import h5py
 
-    row: dict[str, Any] = {"scenario": path.stem, "file": path.name, "skipped": skipped}
+    row: dict[str, Any] = {"scenario": path.stem, "file": path.name, "skipped": skipped,
+                           "resumed": resumed}
     row.update({k: v for k, v in changes.items()})
     if not path.exists():  # an interrupted sweep's scenario that never started
         row.update(complete=False, message="not run: the sweep was interrupted")
@@ -329,7 +331,7 @@ def run_batch(base: str, changes: list[dict[str, Any]], outs: list[str], lanes: 
         if not _stop_signum:  # a Ctrl-C of one's own (run_batch called in a process)
             raise
         log.info("stopped: the sweep was interrupted")  # the client asked; the files say so
-    return [_summary_row(Path(out), ch, len(c.pantographs), i in skipped)
+    return [_summary_row(Path(out), ch, len(c.pantographs), i in skipped, i in resumed)
             for i, (ch, out, c) in enumerate(zip(changes, outs, cases, strict=True))]
 
 

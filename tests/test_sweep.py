@@ -242,6 +242,7 @@ def test_an_interrupted_sweeps_scenario_continues_from_its_checkpoint(taichi, sw
     with caplog.at_level("INFO", logger="taichi_ocl.sweep"):
         rows = run_batch(base, change, [str(part)])
     assert "part: resumed from its checkpoint" in caplog.text and rows[0]["complete"]
+    assert rows[0]["resumed"] and not rows[0]["skipped"]  # the command's last line counts it
     with h5py.File(part) as f, h5py.File(full) as g:
         assert f.attrs["complete"] and resumed_at > 0
         for name in ("pantographs/step_contact_force", "pantographs/contact_force"):
