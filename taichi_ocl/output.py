@@ -88,6 +88,9 @@ def inspect(path: str | Path) -> ResultInfo:
     path = Path(path)
     if path.is_dir():
         raise InputError(f"{path}: is a directory; expected a taichi-ocl result file (.h5)")
+    if path.suffix.lower() == ".toml":  # a run file given where its result is meant
+        raise InputError(f"{path}: a run file (TOML); expected the result file (.h5) a run of it "
+                         "wrote ('taichi-ocl run FILE -o OUT.h5' writes one)")
     if not path.exists():
         raise InputError(f"{path}: file not found; expected a taichi-ocl result file (.h5)")
     if path.stat().st_size == 0:
