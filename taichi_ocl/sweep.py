@@ -426,6 +426,8 @@ def run_sweep(sweep: Sweep, scheduler: str | None = None, n_workers: int | None 
             # of their chunk (files flushed and marked interrupted), then the workers stop, which
             # Dask reports at length; the command says in one line what is kept
             logging.getLogger("distributed").setLevel(logging.CRITICAL)
+            # (and its event loop's, which once printed a NameError from Dask's shutdown)
+            logging.getLogger("tornado.application").setLevel(logging.CRITICAL)
             _stop_workers(client, futures if "futures" in locals() else [])
         client.close()
         if cluster is not None:

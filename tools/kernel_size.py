@@ -97,9 +97,16 @@ def measure(case: str, stubs: list[str]) -> tuple[int, int]:
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("case", nargs="?", default="en50318_250.toml", help="a bundled run file")
-    ap.add_argument("--each", action="store_true", help="also without each part of the step")
+    ap = argparse.ArgumentParser(
+        description=__doc__.split("\n\n")[0] + " Each variant compiles in a fresh process: "
+        "10-20 s each; --each compiles ten. For the EN 50318 case the kernel had 27 200 "
+        "instructions on 2026-12-23 before it was made smaller, 21 900 after; every 1 000 are "
+        "about 45 ms of every run's start (docs/performance.md).")
+    ap.add_argument("case", nargs="?", default="en50318_250.toml",
+                    help="a bundled run file (default: en50318_250.toml)")
+    ap.add_argument("--each", action="store_true",
+                    help="also compile without each part of the step in turn, and print what "
+                         "each part adds")
     ap.add_argument("--stub", default="", help="comma-separated parts to empty: " + ", ".join(PARTS))
     args = ap.parse_args()
     stubs = [s for s in args.stub.split(",") if s]
