@@ -665,6 +665,9 @@ def _run(stepper: Stepper, lanes: list[_Lane], bar, timing: dict,
     every lane's checkpoint times, so checkpoints follow output.checkpoint_interval_s exactly."""
     import time
 
+    if bar is not None:  # its clock from the first step on: its rate and the time left would
+        bar.start_t = bar.last_print_t = time.time()  # count the kernels' compile otherwise
+        bar.last_print_n = bar.n  # (tqdm's own timer is time.time)
     if any(stepper.lane_step(i) == 0 for i in range(len(lanes))):
         for i, (lane, (r, f)) in enumerate(zip(lanes, stepper.initial_samples(), strict=True)):
             if stepper.lane_step(i) == 0:

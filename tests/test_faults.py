@@ -552,3 +552,26 @@ def test_the_command_ignores_ctrl_c_once_its_work_is_done(monkeypatch):
             assert signal.getsignal(signal.SIGINT) == handler
     finally:
         signal.signal(signal.SIGINT, previous)
+
+
+def test_the_progress_bar_s_clock_starts_with_the_first_step(finished, tmp_path, monkeypatch):
+    """The rate and the time left count stepping only, not the kernels' compile or load (a
+    newcomer saw "2000/10125 [00:11<00:47]" for a run that ended a second later)."""
+    import time
+
+    import taichi_ocl.driver as driver
+
+    bars, built, make = [], TaichiStepper.__init__, driver._progress
+
+    def slow(self, *args):
+        built(self, *args)
+        time.sleep(2.0)  # a long compile
+
+    def keep(total, enabled):
+        bars.append(make(total, enabled))
+        return bars[-1]
+
+    monkeypatch.setattr(TaichiStepper, "__init__", slow)
+    monkeypatch.setattr(driver, "_progress", keep)
+    simulate(load_case(finished / "run.toml"), output=tmp_path / "o.h5", progress=True)
+    assert bars[0].n == bars[0].total and bars[0].format_dict["elapsed"] < 1.5
