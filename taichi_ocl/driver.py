@@ -529,9 +529,8 @@ def _close_output(rec: _Recorder, results: Results, complete: bool, message: str
             log.warning("statistics not computed: %s", exc)
         try:  # the force the statistics are computed from, for plots and exports
             filtered = results.filtered_contact_force()
-            if "pantographs/step_contact_force_filtered" in writer.f:  # a resumed file
-                del writer.f["pantographs/step_contact_force_filtered"]
-            writer.f["pantographs/step_contact_force_filtered"] = filtered
+            writer.put("pantographs/step_contact_force_filtered", filtered)  # (a resumed file
+            # holds the first part's)
         except ValueError as exc:  # a history too short to filter
             log.warning("filtered contact force not stored: %s", exc)
         for p, s in enumerate(stats or []):
@@ -543,7 +542,7 @@ def _close_output(rec: _Recorder, results: Results, complete: bool, message: str
         at = np.full(len(model.sections), -1.0)
         for k, step in frozen.items():
             at[k] = step * model.hht.dt
-        writer.f["sections/frozen_at_s"] = at
+        writer.put("sections/frozen_at_s", at)
         writer.f["sections"].attrs["section_steps"] = int(rec.extras["section_steps"])
         writer.f["sections"].attrs["row_steps"] = float(rec.extras["row_steps"])
     if "threads" in rec.extras:

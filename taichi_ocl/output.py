@@ -226,11 +226,12 @@ UNITS = {
 }
 
 
-def label_units(f: h5py.File) -> None:
-    """Set the "unit" attribute of every dataset of a result file (flags and counters: "1")."""
-    def visit(name, obj):
+def label_units(f: h5py.Group) -> None:
+    """Set the "unit" attribute of every dataset of a result file, or of one of its groups
+    (flags and counters: "1")."""
+    def visit(_name, obj):
         if isinstance(obj, h5py.Dataset):
-            obj.attrs["unit"] = UNITS.get(name, "1")
+            obj.attrs["unit"] = UNITS.get(obj.name.lstrip("/"), "1")
     f.visititems(visit)
 
 
@@ -379,7 +380,17 @@ class Writer:
         g.attrs["step"] = state.step
         g.attrs["samples"] = self.f["time"].shape[0]
         g.attrs["steps_written"] = self.n_steps_written
+        label_units(g)
         self.f.flush()
+
+    def put(self, name: str, data) -> None:
+        """Write dataset ``name`` (replacing one of that name), with its unit. The datasets of
+        the file's start and its checkpoints are labelled as they are made, so the close does
+        not visit the whole file again (14 ms a file, 0.3 s of a sweep worker of 12 lanes)."""
+        if name in self.f:
+            del self.f[name]
+        self.f[name] = data
+        self.f[name].attrs["unit"] = UNITS.get(name, "1")
 
     @staticmethod
     def stored_case(path: str | Path):
@@ -463,7 +474,6 @@ class Writer:
                     sub = f.require_group(f"sections/statistics/{k}/{p}")
                     for key, val in s.as_dict().items():
                         sub.attrs[key] = val
-        label_units(f)
         if complete and self.path != self.final:
             del f.attrs["replaces"]
         f.close()

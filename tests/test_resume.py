@@ -76,6 +76,11 @@ def test_interrupted_run_resumes_bit_for_bit(taichi, tmp_path, monkeypatch):
         assert f.attrs["complete"]
         # the wall time of every part (it read the last part's alone: a newcomer's trial)
         assert f.attrs["wall_time_s"] == pytest.approx(first_part + f.attrs["wall_time_last_s"])
+        names = []  # every dataset labelled, the resumed part's and its checkpoint's too
+        f.visititems(lambda n, o: names.append(n) if isinstance(o, h5py.Dataset) else None)
+        assert "checkpoint/v" in names and all("unit" in f[n].attrs for n in names)
+        assert f["checkpoint/v"].attrs["unit"] == "m, rad (per DOF)"
+        assert f["pantographs/step_contact_force_filtered"].attrs["unit"] == "N"
     _same_files(tmp_path / "full.h5", tmp_path / "part.h5")
 
 
