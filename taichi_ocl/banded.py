@@ -547,55 +547,83 @@ def full_row(f: ti.template(), o: ti.i32, w: ti.template(), pattern: ti.template
     """Row of ``A x`` from the row stored in full at ``f[o .. o + 2 hb]`` (``full_rows``) with
     ``w[k] = x[i - hb + k]`` (2 hb + 1 registers), reading only the entries at the offsets
     ``pattern`` (``full_pattern(hb)``: all; ``row_patterns``: where the row's entries are not
-    zero). The sums are ``window_row``'s, in its order, with the terms outside the pattern left
-    out (-0.0 in their place, which LLVM drops exactly): for a pattern that holds every non-zero
+    zero): the pattern's ``row_product``."""
+    return ti.static(row_product((w.n - 1) // 2, tuple(pattern)))(f, o, w)
+
+
+_ROW_PRODUCTS: dict = {}  #: (hb, pattern) -> its ti.func, made once per process
+
+
+def row_product(hb: int, pattern: tuple[int, ...]):
+    """The ``ti.func`` ``(f, o, w) -> f64`` of one pattern's row product (``full_row``).
+
+    The sums are ``window_row``'s, in its order (four chains for a wide band, the two-wire
+    band's tree as first written), with the terms outside the pattern left out. A term left out
+    stood for -0.0, and ``x + (-0.0)`` is x exactly, so for a pattern that holds every non-zero
     entry of the row the result is the row in full's, bit for bit (``runtime`` starts Taichi
-    without fast math, so no sum is fused or reassociated behind the source's back)."""
-    hb = ti.static((w.n - 1) // 2)
-    c = o + hb  # the diagonal
-    out = 0.0
-    if ti.static(hb == HB):
-        # the terms A[i, i + k] x[i + k], -0.0 at the offsets k outside the pattern (x + (-0.0)
-        # is x exactly: LLVM drops the sum); written out: a function per term was 561 calls in
-        # the step kernel, 0.17 s of the front end in every process (measured)
-        p0, p1, p2, p3, p4, p5 = -0.0, -0.0, -0.0, -0.0, -0.0, -0.0
-        m1, m2, m3, m4, m5 = -0.0, -0.0, -0.0, -0.0, -0.0
-        if ti.static(0 in pattern):
-            p0 = f[c] * w[hb]
-        if ti.static(1 in pattern):
-            p1 = f[c + 1] * w[hb + 1]
-        if ti.static(2 in pattern):
-            p2 = f[c + 2] * w[hb + 2]
-        if ti.static(3 in pattern):
-            p3 = f[c + 3] * w[hb + 3]
-        if ti.static(4 in pattern):
-            p4 = f[c + 4] * w[hb + 4]
-        if ti.static(5 in pattern):
-            p5 = f[c + 5] * w[hb + 5]
-        if ti.static(-1 in pattern):
-            m1 = f[c - 1] * w[hb - 1]
-        if ti.static(-2 in pattern):
-            m2 = f[c - 2] * w[hb - 2]
-        if ti.static(-3 in pattern):
-            m3 = f[c - 3] * w[hb - 3]
-        if ti.static(-4 in pattern):
-            m4 = f[c - 4] * w[hb - 4]
-        if ti.static(-5 in pattern):
-            m5 = f[c - 5] * w[hb - 5]
-        s0 = (p0 + p1) + (p2 + p3)
-        s1 = (p4 + p5) + (m1 + m2)
-        s2 = (m3 + m4) + m5
-        out = (s0 + s1) + s2
-    else:
-        acc = ti.Vector([-0.0, -0.0, -0.0, -0.0])  # (-0.0 + x is x: compiled away)
-        for k in ti.static(range(hb + 1)):
-            if ti.static(k in pattern):
-                acc[k % 4] += f[c + k] * w[hb + k]
-        for k in ti.static(range(1, hb + 1)):
-            if ti.static(-k in pattern):
-                acc[(k + 1) % 4] += f[c - k] * w[hb - k]
-        out = (acc[0] + acc[1]) + (acc[2] + acc[3])
-    return out
+    without fast math: no sum is fused or reassociated behind the source's back). The function
+    is written as source with the pattern's terms only: the front end, which runs in every
+    process, had 11 static tests and 11 locals to build at each of the 51 calls in the step
+    kernel (30 % of its syntax tree, measured), for the same LLVM code.
+    """
+    key = (hb, pattern)
+    func = _ROW_PRODUCTS.get(key)
+    if func is None:
+        func = _ROW_PRODUCTS[key] = _made_row_product(hb, pattern)
+    return func
+
+
+def _row_sum(hb: int, pattern: tuple[int, ...]) -> list[str]:
+    """The statements of ``row_product``'s body (Taichi source): the terms, then the sums, in the
+    order the general form computes them (the order LLVM receives them in matters to the step's
+    speed: measured, written as one nested expression the step was 12-15 % slower)."""
+    lines: list[str] = []
+
+    def term(name: str, k: int) -> str | None:
+        if k not in pattern:
+            return None
+        entry = "f[c]" if k == 0 else f"f[c + {k}]" if k > 0 else f"f[c - {-k}]"
+        lines.append(f"{name} = {entry} * w[{hb + k}]")
+        return name
+
+    def add(a: str | None, b: str | None) -> str | None:
+        return a if b is None else b if a is None else f"({a} + {b})"
+
+    def let(name: str, value: str | None) -> str | None:
+        if value is None or value.isidentifier():  # nothing, or one term: no sum to name
+            return value
+        lines.append(f"{name} = {value}")
+        return name
+
+    if hb == HB:  # s0 = (p0 + p1) + (p2 + p3), s1 = (p4 + p5) + (m1 + m2), s2 = (m3 + m4) + m5
+        p = [term(f"p{k}", k) for k in range(HB + 1)]
+        m = [None] + [term(f"m{k}", -k) for k in range(1, HB + 1)]
+        s0 = let("s0", add(add(p[0], p[1]), add(p[2], p[3])))
+        s1 = let("s1", add(add(p[4], p[5]), add(m[1], m[2])))
+        s2 = let("s2", add(add(m[3], m[4]), m[5]))
+        out = add(add(s0, s1), s2)
+    else:  # four chains: k into chain k % 4, then -k into chain (k + 1) % 4
+        chains: list[str | None] = [None] * 4
+        for k in [*range(hb + 1), *range(-1, -hb - 1, -1)]:
+            j = k % 4 if k >= 0 else (1 - k) % 4
+            t = term(f"t{k}".replace("-", "m"), k)
+            if t is not None:
+                chains[j] = let(f"a{j}", add(chains[j], t))
+        out = add(add(chains[0], chains[1]), add(chains[2], chains[3]))
+    return [*lines, f"return {'-0.0' if out is None else out}"]
+
+
+def _made_row_product(hb: int, pattern: tuple[int, ...]):
+    import linecache
+
+    name = f"row_product_{hb}_" + "_".join(str(k).replace("-", "m") for k in pattern)
+    source = (f"@ti.func\ndef {name}(f: ti.template(), o: ti.i32, w: ti.template()) -> ti.f64:\n"
+              f"    c = o + {hb}\n" + "".join(f"    {line}\n" for line in _row_sum(hb, pattern)))
+    filename = f"<taichi_ocl.banded.{name}>"  # Taichi's front end reads the source by its file
+    linecache.cache[filename] = (len(source), None, source.splitlines(True), filename)
+    namespace = {"ti": ti, "__name__": __name__}
+    exec(compile(source, filename, "exec"), namespace)  # noqa: S102 (our own source)
+    return namespace[name]
 
 
 @ti.func

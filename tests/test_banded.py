@@ -144,6 +144,19 @@ def _coded_and_full_products(f: ti.template(), g: ti.template(), code: ti.templa
         y_full[i] = banded.full_row(f, o, w, full) + banded.full_row(g, o, v, full)
 
 
+def test_a_row_product_is_written_with_its_patterns_terms_only():
+    """``banded.row_product``: the source the front end reads has a term per entry of the
+    pattern and no test of the others (it had 11 static tests at each of 51 call sites); one
+    function per pattern and process; no entry gives -0.0 (the sum of nothing, as before)."""
+    text = "\n".join(banded._row_sum(HB, (-4, -3, 0, 4, 5)))
+    assert text.count(" * w[") == 5 and "static" not in text and "w[6]" not in text
+    assert text.splitlines()[-1] == "return ((p0 + s1) + s2)"  # s0 = p0: the tree as in full
+    wide = "\n".join(banded._row_sum(STITCHED_HB, banded.full_pattern(STITCHED_HB)))
+    assert wide.count(" * w[") == 15 and wide.splitlines()[-1] == "return ((a0 + a1) + (a2 + a3))"
+    assert banded._row_sum(HB, ()) == ["return -0.0"]
+    assert banded.row_product(HB, (0, 4)) is banded.row_product(HB, (0, 4))
+
+
 def test_unique_rows_groups_rows_as_numpy_unique_does():
     """``banded.unique_rows`` (a hash of each row, checked) groups the rows as
     ``np.unique(axis=0)``: equal by value (-0.0 equals 0.0), the first row of each group."""
