@@ -143,6 +143,7 @@ def _lean_front_end() -> None:
 
     kernel_impl.getsourcelines = source_lines
     _parse_once(kernel_impl)
+    _position_per_statement(ast_transformer_utils)
 
 
 def _parse_once(kernel_impl) -> None:
@@ -211,6 +212,67 @@ def _parse_once(kernel_impl) -> None:
 
     kernel_impl._get_tree_and_ctx = tree_and_ctx
     kernel_impl.transform_tree = transform_tree
+
+
+def _position_per_statement(ast_transformer_utils) -> None:
+    """Give the C++ side a node's position for statements only, not for every expression.
+
+    Taichi 1.7's front end pushes each node's position (file, line) on a stack around its
+    building, for the debug information of the statements the C++ side makes from it; most
+    nodes are expressions (about 85 % of the step kernel's 43 000), and every one of them got
+    its position rendered and pushed and popped. An expression's position is now its
+    statement's, which it stands in (same file and line); an error raised while building a
+    node still names the node's own line, as in Taichi. Not part of the cache key (the key
+    hashes the IR, not its debug information). About a fifth of the step kernel's front end
+    (0.72 -> 0.59 s, measured in one process, alternating)."""
+    import ast
+    import inspect
+    import traceback
+
+    from taichi.lang import impl
+    from taichi.lang.exception import TaichiCompilationError, TaichiSyntaxError, handle_exception_from_cpp
+
+    builder = ast_transformer_utils.Builder
+    try:
+        source = inspect.getsource(builder.__call__)
+    except (OSError, TypeError):
+        source = ""
+    if "src_info_guard(info)" not in source or "ctx.raised = True" not in source:
+        log.debug("Taichi %s: every node's position kept", ti.__version__)
+        return
+    methods: dict = {}  # node class -> the builder's method (as Taichi looks it up, once)
+    statement, expression = ast.stmt, ast.expr
+
+    def build(self, ctx, node):
+        kind = node.__class__
+        method = methods.get(kind)
+        if method is None:
+            method = methods[kind] = getattr(self, "build_" + kind.__name__, None)
+        try:
+            if method is None:
+                raise TaichiSyntaxError(f'Unsupported node "{kind.__name__}"')
+            if not isinstance(node, statement):
+                return method(ctx, node)
+            stack = impl.get_runtime().src_info_stack
+            stack.append(ctx.get_pos_info(node))
+            try:
+                return method(ctx, node)
+            finally:
+                stack.pop()
+        except Exception as e:  # Taichi's own handling, unchanged
+            if impl.get_runtime().print_full_traceback:
+                raise e
+            if ctx.raised or not isinstance(node, (statement, expression)):
+                raise e.with_traceback(None)  # noqa: B904 (as Taichi raises it)
+            ctx.raised = True
+            e = handle_exception_from_cpp(e)
+            if not isinstance(e, TaichiCompilationError):
+                msg = ctx.get_pos_info(node) + traceback.format_exc()
+                raise TaichiCompilationError(msg) from None
+            msg = ctx.get_pos_info(node) + str(e)
+            raise type(e)(msg) from None
+
+    builder.__call__ = build
 
 
 def banner_hidden() -> bool:

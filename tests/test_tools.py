@@ -306,6 +306,67 @@ def test_a_reused_tree_serves_recursion_and_methods_of_other_objects(taichi):
     assert y.to_numpy().tolist() == [10.0, 10.0, 3.0, 10.0]
 
 
+def test_an_error_in_an_expression_still_names_its_line(taichi):
+    """runtime._position_per_statement: the C++ side gets a statement's position for its
+    expressions, and a compile error deep in an expression still names its own line."""
+    import inspect
+
+    import taichi as ti
+    from taichi.lang.ast import ast_transformer_utils
+    from taichi.lang.exception import TaichiCompilationError
+
+    if os.environ.get("TAICHI_OCL_FULL_DEBUG_INFO", "") not in ("", "0"):
+        pytest.skip("Taichi's own front end asked for")
+    assert ast_transformer_utils.Builder.__call__.__name__ == "build"
+    y = ti.field(ti.f64, shape=2)
+
+    @ti.kernel
+    def bad():
+        v = ti.Vector([1.0, 2.0])
+        y[0] = (v[0] +
+                v[1] * no_such_name)  # noqa: F821 (the error: a name nowhere defined)
+
+    line = inspect.getsourcelines(bad.__wrapped__ if hasattr(bad, "__wrapped__") else bad)[1] + 4
+    with pytest.raises(TaichiCompilationError) as err:
+        bad()
+    assert f"line {line}," in str(err.value) and "in bad" in str(err.value)
+
+
+CACHE_KEY_SCRIPT = """
+from taichi_ocl import runtime
+runtime.init(threads=1)
+import taichi as ti
+x = ti.field(ti.f64, shape=8)
+@ti.func
+def twice(a):
+    return a + a
+@ti.kernel
+def fill(s: ti.f64):
+    for i in x:
+        x[i] = twice(s * i) - ti.sqrt(s)
+fill(4.0)
+print(x.to_numpy().sum())
+"""
+
+
+def test_the_lean_front_end_builds_the_kernels_taichis_own_does(tmp_path):
+    """The front-end shortcuts (positions, parsing once, a statement's position for its
+    expressions) leave the IR, and so the offline cache's key, as Taichi's own front end makes
+    it: a kernel compiled with Taichi's front end is found in the cache by the lean one."""
+    script = tmp_path / "fill.py"
+    script.write_text(CACHE_KEY_SCRIPT)
+    cache = tmp_path / "cache"
+    env = dict(os.environ, TI_OFFLINE_CACHE_FILE_PATH=str(cache), ENABLE_TAICHI_HEADER_PRINT="0")
+    outs = []
+    for full in ("1", "0"):
+        out = subprocess.run([sys.executable, str(script)], capture_output=True, text=True,
+                             env=dict(env, TAICHI_OCL_FULL_DEBUG_INFO=full), check=True,
+                             cwd=tmp_path)
+        outs.append((out.stdout, sorted(p.name for p in cache.glob("*.tic"))))
+    assert outs[0][1], "the kernel went to the cache"
+    assert outs[0] == outs[1], "the same result, and no kernel compiled again under a new key"
+
+
 STALE_LOCK_SCRIPT = """
 from taichi_ocl import runtime
 runtime.init(threads=1)
