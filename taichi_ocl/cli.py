@@ -636,7 +636,31 @@ def console() -> None:
     if status == 0:
         with contextlib.suppress(ValueError, OSError):  # (not the main thread)
             signal.signal(signal.SIGINT, signal.SIG_IGN)
-    sys.exit(status)
+    _leave(status)
+
+
+def _leave(status: int) -> None:
+    """End the process with ``status`` once the command is done: the exit handlers (Taichi
+    writing its offline cache, logging's flush, multiprocessing's clean-up) and the standard
+    streams' flush, then ``os._exit``, without the interpreter's teardown of every module and
+    the C++ static destructors of Taichi and LLVM behind it: 0.1-0.2 s of every command
+    (measured on a whole run: 0.14-0.25 s from the last handler to the end, 0.04-0.06 s so).
+    While a thread of ours still runs, or without CPython's handler list, the usual exit."""
+    import atexit
+    import threading
+
+    run_handlers = getattr(atexit, "_run_exitfuncs", None)
+    others = [t for t in threading.enumerate()
+              if t is not threading.main_thread() and not t.daemon and t.is_alive()]
+    if run_handlers is None or others:
+        sys.exit(status)
+    try:
+        run_handlers()
+    finally:
+        for stream in (sys.stdout, sys.stderr):
+            with contextlib.suppress(Exception):
+                stream.flush()
+        os._exit(status)
 
 
 if __name__ == "__main__":

@@ -538,6 +538,41 @@ def test_verbose_after_the_command(tmp_path, capsys, monkeypatch):
     assert logging.getLogger("h5py").getEffectiveLevel() == logging.INFO
 
 
+LEAVE_SCRIPT = """
+import sys
+from taichi_ocl import cli, runtime
+runtime.init(threads=1)
+import taichi as ti
+x = ti.field(ti.f64, shape=4)
+@ti.kernel
+def fill():
+    for i in x:
+        x[i] = 2.0
+fill()
+print("x" * 100_000)  # more than a pipe's buffer: flushed before the end
+cli._leave(int(sys.argv[1]))
+"""
+
+
+def test_the_command_ends_the_quick_way_and_loses_nothing(tmp_path):
+    """``cli._leave``: the exit handlers run (Taichi's compiled kernel is in the offline
+    cache), the output is flushed and the status kept, without the interpreter's teardown."""
+    script = tmp_path / "leave.py"
+    script.write_text(LEAVE_SCRIPT)
+    for status in (0, 3):
+        cache = tmp_path / f"cache{status}"
+        env = dict(os.environ, TI_OFFLINE_CACHE_FILE_PATH=str(cache), ENABLE_TAICHI_HEADER_PRINT="0")
+        out = subprocess.run([sys.executable, str(script), str(status)], capture_output=True,
+                             text=True, env=env, cwd=tmp_path)
+        assert out.returncode == status and out.stdout == "x" * 100_000 + "\n", out.stderr
+        assert list(cache.glob("*.tic")), "the kernel went to the cache"
+    run = subprocess.run([sys.executable, "-m", "taichi_ocl.cli", "config-doc"], capture_output=True,
+                         text=True, cwd=tmp_path)
+    from taichi_ocl.config_doc import text
+
+    assert run.returncode == 0 and run.stdout == text() + "\n"
+
+
 def test_the_command_ignores_ctrl_c_once_its_work_is_done(monkeypatch):
     """``taichi-ocl`` (``cli.console``): after a command returned 0, a Ctrl-C while the process
     ends (Taichi writing its offline cache) no longer turns the exit status into 130; after a
@@ -546,6 +581,7 @@ def test_the_command_ignores_ctrl_c_once_its_work_is_done(monkeypatch):
     try:
         for status, handler in ((2, previous), (0, signal.SIG_IGN)):
             monkeypatch.setattr(cli, "main", lambda status=status: status)
+            monkeypatch.setattr(cli, "_leave", sys.exit)  # (the real one ends this process)
             with pytest.raises(SystemExit) as exit_:
                 cli.console()
             assert exit_.value.code == status
