@@ -10,6 +10,19 @@ HONAM_DROPPERS = [2.5, 7.5, 12.5, 17.5, 22.5, 27.5, 32.5, 37.5, 42.5, 47.5]
 DSA380 = {"name": "DSA380", "masses_kg": [7.12, 6.0, 5.8],
           "stiffnesses_N_m": [9430.0, 14100.0, 0.1], "dampings_N_s_m": [0.0, 0.0, 70.0],
           "static_force_N": 70.0}
+#: a script that starts the runtime and compiles one small kernel (run in a subprocess by the
+#: tests of the offline cache and of the process's end)
+FILL_KERNEL_SCRIPT = """
+from taichi_ocl import runtime
+runtime.init(threads=1)
+import taichi as ti
+x = ti.field(ti.f64, shape=4)
+@ti.kernel
+def fill():
+    for i in x:
+        x[i] = 2.0
+fill()
+"""
 EN_PANTOGRAPH = {"name": "EN 50318", "masses_kg": [7.2, 15.0],
                  "stiffnesses_N_m": [4200.0, 50.0], "dampings_N_s_m": [10.0, 90.0],
                  "static_force_N": 120.0}

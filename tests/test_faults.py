@@ -25,6 +25,7 @@ from taichi_ocl.config import load_case
 from taichi_ocl.driver import TaichiStepper, simulate
 from taichi_ocl.output import Writer
 
+from .cases import FILL_KERNEL_SCRIPT
 from .test_resume import _interrupt_after, _same_files
 
 LINE = 'line = "honam.toml"\n'
@@ -538,27 +539,12 @@ def test_verbose_after_the_command(tmp_path, capsys, monkeypatch):
     assert logging.getLogger("h5py").getEffectiveLevel() == logging.INFO
 
 
-LEAVE_SCRIPT = """
-import sys
-from taichi_ocl import cli, runtime
-runtime.init(threads=1)
-import taichi as ti
-x = ti.field(ti.f64, shape=4)
-@ti.kernel
-def fill():
-    for i in x:
-        x[i] = 2.0
-fill()
-print("x" * 100_000)  # more than a pipe's buffer: flushed before the end
-cli._leave(int(sys.argv[1]))
-"""
-
-
 def test_the_command_ends_the_quick_way_and_loses_nothing(tmp_path):
     """``cli._leave``: the exit handlers run (Taichi's compiled kernel is in the offline
     cache), the output is flushed and the status kept, without the interpreter's teardown."""
     script = tmp_path / "leave.py"
-    script.write_text(LEAVE_SCRIPT)
+    script.write_text(FILL_KERNEL_SCRIPT + 'print("x" * 100_000)  # more than a pipe holds\n'
+                      "import sys\nfrom taichi_ocl import cli\ncli._leave(int(sys.argv[1]))\n")
     for status in (0, 3):
         cache = tmp_path / f"cache{status}"
         env = dict(os.environ, TI_OFFLINE_CACHE_FILE_PATH=str(cache), ENABLE_TAICHI_HEADER_PRINT="0")

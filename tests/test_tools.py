@@ -16,7 +16,7 @@ from taichi_ocl.driver import simulate
 from taichi_ocl.paper import summary
 from taichi_ocl.sweep import Sweep, _plots, _y_limits, scenario_names
 
-from .cases import DSA380, case, honam_line
+from .cases import DSA380, FILL_KERNEL_SCRIPT, case, honam_line
 
 LONG_NAME = "DSA380 3-mass model with a name longer than thirty characters"
 RUN = {"name": "tools test", "duration_s": 0.4,
@@ -367,24 +367,11 @@ def test_the_lean_front_end_builds_the_kernels_taichis_own_does(tmp_path):
     assert outs[0] == outs[1], "the same result, and no kernel compiled again under a new key"
 
 
-STALE_LOCK_SCRIPT = """
-from taichi_ocl import runtime
-runtime.init(threads=1)
-import taichi as ti
-x = ti.field(ti.f64, shape=4)
-@ti.kernel
-def fill():
-    for i in x:
-        x[i] = 2.0
-fill()
-"""
-
-
 def test_a_stale_cache_lock_is_removed_and_the_kernels_are_saved(tmp_path):
     # a process killed while it held Taichi's lock file leaves it behind; Taichi then neither
     # reads nor writes its cache in any later process ("Lock ... failed"), so all compiles
     script = tmp_path / "fill.py"
-    script.write_text(STALE_LOCK_SCRIPT)
+    script.write_text(FILL_KERNEL_SCRIPT)
     cache = tmp_path / "cache"
     cache.mkdir()
     lock = cache / "ticache.lock"
