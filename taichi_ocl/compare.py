@@ -53,14 +53,27 @@ def format_table(header: list[str], rows: list[list[str]]) -> str:
 
 def compare(paths: list[str | Path], out_dir: str | Path = ".") -> tuple[str, list[Path]]:
     """Overlay the runs and tabulate their statistics; returns (table text, files written)."""
-    from .result_file import read_results
+    from .output import InputError
+    from .result_file import NoSteps, read_results
 
     paths = [Path(p) for p in paths]
     summaries = [p for p in paths if is_sweep_summary(p)]
     if summaries and len(summaries) < len(paths):  # DIR/*.h5 of a sweep: its runs, said so
         log.info("left out %s: a sweep's summary, not a run", ", ".join(map(str, summaries)))
         paths = [p for p in paths if p not in summaries]
-    runs = [read_results(p) for p in paths]
+    runs, kept = [], []
+    for p in paths:  # a run stopped before its first step is left out, said so
+        try:
+            runs.append(read_results(p, "compare"))
+            kept.append(p)
+        except NoSteps as exc:
+            if len(paths) == 1:
+                raise
+            log.warning("left out %s", exc)
+    if not runs:
+        raise InputError(f"nothing to compare: none of {', '.join(map(str, paths))} holds a "
+                         "time step")
+    paths = kept
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     header, rows = statistics_table(paths, runs)

@@ -65,9 +65,9 @@ def export_csv(path: str | Path, out_dir: str | Path | None = None) -> list[Path
     from .result_file import read_results
 
     path = Path(path)
+    r = read_results(path, "export")
     out_dir = Path(out_dir or path.parent)
     out_dir.mkdir(parents=True, exist_ok=True)
-    r = read_results(path)
     m = r.model
     written = []
     header, cols = ["time [s]"], [r.step_time]

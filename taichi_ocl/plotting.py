@@ -230,4 +230,4 @@ def plot_file(path: str | Path, out_dir: str | Path | None = None) -> list[Path]
     from .result_file import read_results
 
     path = Path(path)
-    return plot_run(read_results(path), out_dir or path.parent, path.stem)
+    return plot_run(read_results(path, "plot"), out_dir or path.parent, path.stem)

@@ -9,14 +9,20 @@ import h5py
 
 from .driver import Results
 from .model import build_model
-from .output import _SAMPLE_DATASETS, Writer
+from .output import _SAMPLE_DATASETS, InputError, Writer, inspect
 
 log = logging.getLogger(__name__)
 
 
-def read_results(path: str | Path) -> Results:
+def read_results(path: str | Path, purpose: str | None = None) -> Results:
     """The ``Results`` of a run from its result file (the model is rebuilt from the
-    configuration the file records; statistics and plots work as on the returned object)."""
+    configuration the file records; statistics and plots work as on the returned object).
+
+    With a ``purpose`` ("plot", "export", ...), a file that holds no time step (a run stopped
+    before its first) is refused with ``NoSteps`` (an ``InputError``) that says so and how to
+    continue it, instead of empty figures and tables."""
+    if purpose is not None:
+        _refuse_if_empty(path, purpose)
     case, _backend = Writer.stored_case(path)
     model = build_model(case)
     with h5py.File(path, "r") as f:
@@ -36,3 +42,17 @@ def read_results(path: str | Path) -> Results:
                     path, message, len(forces), model.n_steps, path)
     return Results(model, samples, forces, complete, message,
                    float(attrs.get("wall_time_s", 0.0)), 0.0, extras)
+
+
+class NoSteps(InputError):
+    """A result file that holds no time step (its run stopped before its first)."""
+
+
+def _refuse_if_empty(path: str | Path, purpose: str) -> None:
+    info = inspect(path)  # (InputError if not a result file)
+    with h5py.File(path, "r") as f:
+        steps = len(f["pantographs/step_contact_force"])
+    if steps == 0 and not info.complete:
+        raise NoSteps(f"{path}: no time step computed yet, nothing to {purpose} (the file "
+                         f"says: {info.message}); continue the run with: taichi-ocl run --resume "
+                         f"{path}")

@@ -474,9 +474,12 @@ SLOW_SETUP_CLI = textwrap.dedent("""
 """)
 
 
-def test_ctrl_c_while_the_kernels_compile_stops_at_once_then_resume_runs_it(taichi, tmp_path):
+def test_ctrl_c_while_the_kernels_compile_stops_at_once_then_resume_runs_it(taichi, tmp_path,
+                                                                           capsys):
     """Ctrl-C during a run's set-up ends the process at once (it waited for the compile, up to
-    30 s, found by a newcomer's trial); nothing was stepped, and ``--resume`` runs the case."""
+    30 s, found by a newcomer's trial); nothing was stepped: ``plot``, ``export`` and
+    ``compare`` say so and how to continue (they wrote empty figures and tables, with three
+    warnings each), and ``--resume`` runs the case."""
     import time
 
     (tmp_path / "run.toml").write_text(RUN)
@@ -501,6 +504,14 @@ def test_ctrl_c_while_the_kernels_compile_stops_at_once_then_resume_runs_it(taic
         # it said 'running' ever after (a newcomer's trial)
         assert f.attrs["message"] == ("stopped while its kernels compiled or loaded, before "
                                       "its first step (nothing computed)")
+    capsys.readouterr()
+    for argv in (["plot", str(out), "-o", str(tmp_path / "figs")],
+                 ["export", str(out), "-o", str(tmp_path / "csv")], ["compare", str(out)]):
+        assert cli.main(argv) == 2, argv
+        err = capsys.readouterr().err
+        assert f"no time step computed yet, nothing to {argv[0]}" in err
+        assert f"continue the run with: taichi-ocl run --resume {out}" in err
+    assert not (tmp_path / "figs").exists() and not (tmp_path / "csv").exists()
     assert cli.main(["run", "--resume", str(out), "-q"]) == 0
     with h5py.File(out) as f:
         assert f.attrs["complete"]

@@ -119,11 +119,12 @@ def test_an_incomplete_file_says_so_in_plot_export_and_compare(runs, tmp_path, c
     assert title(read_results(part)).endswith("(incomplete: interrupted by SIGINT)")
 
 
-def test_a_run_stopped_before_its_first_step_still_plots_exports_and_compares(runs, tmp_path,
-                                                                             capsys, caplog):
-    """A run stopped before it stepped (Ctrl-C during its set-up): its file holds no step, too
-    few for the statistics' filter; plot, export and compare show what there is and say why
-    there are no statistics (they raised ValueError: found by a newcomer's trial)."""
+def test_a_run_stopped_before_its_first_step_is_refused_by_plot_and_export(runs, tmp_path,
+                                                                           capsys, caplog):
+    """A run stopped before it stepped (Ctrl-C during its set-up): its file holds no step.
+    ``plot`` and ``export`` say so and how to continue it, exit 2 and write nothing (they
+    raised ValueError, then wrote empty figures and tables with three warnings each: found by
+    newcomers' trials); ``compare`` leaves it out of the others, said so."""
     import signal
 
     from taichi_ocl.driver import Interrupted, StopRequest
@@ -133,17 +134,18 @@ def test_a_run_stopped_before_its_first_step_still_plots_exports_and_compares(ru
     with pytest.raises(Interrupted):
         simulate(case(run, honam_line(3), [DSA380, DSA380]), output=early,
                  stop=StopRequest(signal.SIGINT))
+    capsys.readouterr()
+    assert cli.main(["plot", str(early), "-o", str(tmp_path / "fig")]) == 2
+    assert cli.main(["export", str(early), "--csv", "-o", str(tmp_path / "csv")]) == 2
+    err = capsys.readouterr().err
+    for what in ("plot", "export"):
+        assert f"{early}: no time step computed yet, nothing to {what}" in err
+    assert err.count(f"continue the run with: taichi-ocl run --resume {early}") == 2
+    assert not (tmp_path / "fig").exists() and not (tmp_path / "csv").exists()
     caplog.set_level("WARNING")
-    assert cli.main(["plot", str(early), "-o", str(tmp_path / "fig")]) == 0
-    assert (tmp_path / "fig" / "early_contact_force.png").exists()
-    assert "too few for the statistics' 0-20 Hz filter (more than 15 needed)" in caplog.text
-    assert cli.main(["export", str(early), "--csv", "-o", str(tmp_path / "csv")]) == 0
-    with open(tmp_path / "csv" / "early_contact_force.csv") as fh:
-        rows = list(csv.reader(fh))
-    assert rows[0][3] == "p0 contact force 0-20 Hz [N]"
-    assert len(rows) <= 2 and all(r[3] == "nan" for r in rows[1:])  # step 0 at most, unfiltered
     assert cli.main(["compare", str(early), str(runs[0][1]), "-o", str(tmp_path / "cmp")]) == 0
-    assert "early (incomplete)" in capsys.readouterr().out
+    assert f"left out {early}: no time step computed yet" in caplog.text
+    assert "early" not in capsys.readouterr().out
     assert (tmp_path / "cmp" / "compare.png").exists()
 
 
