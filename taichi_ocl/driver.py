@@ -13,7 +13,7 @@ import numpy as np
 
 from . import reference
 from .analysis import ContactStatistics, contact_statistics, lowpass
-from .config import Case, load_case
+from .config import Case, load_case, shown_source
 from .kinds import MAX_ACTIVE, StepError
 from .model import Model, build_model, range_warnings
 from .recording import sample_columns, sample_row, split_samples
@@ -456,7 +456,7 @@ def simulate(case: Case | Model | str | Path, *, output: str | Path | None = Non
         case = load_case(case)
     model = case if isinstance(case, Model) else build_model(case)
     for text in range_warnings(model):
-        log.warning("%s: %s", model.case.source, text)
+        log.warning("%s: %s", shown_source(model.case.source), text)
     run = model.case.run
     backend = backend or run.solver.backend
     chunk = chunk_steps or run.solver.steps_per_launch
@@ -602,7 +602,7 @@ def simulate_batch(cases: list[Case | Model | str | Path], *,
             check_output(o, overwrite=overwrite)
     for m in models:
         for text in range_warnings(m):
-            log.warning("%s: %s", m.case.source, text)
+            log.warning("%s: %s", shown_source(m.case.source), text)
     chunk = chunk_steps or models[0].case.run.solver.steps_per_launch
     lanes = [_Lane(m, Writer(o, m, "taichi") if o is not None else None,
                    _Recorder(m, keep_samples or o is None))

@@ -191,14 +191,16 @@ def _file_state(path: Path, config_json: str) -> str:
     """What a scenario's file holds: "missing"; "finished" (complete, this very configuration:
     skipped); "resumable" (unfinished, this configuration, a checkpoint: continued from it);
     "unstarted" (unfinished, this configuration, no checkpoint yet: run from the start);
-    "other" (another configuration, or not a result that can be read)."""
+    "other" (another configuration, or not a result that can be read). The configurations are
+    compared without their ``source`` (the base file's path and the scenario's label): the same
+    sweep run from another folder or another install finds its finished scenarios."""
     import h5py
 
     if not path.exists():
         return "missing"
     try:
         with h5py.File(path, "r") as f:
-            if f.attrs.get("configuration") != config_json:
+            if not _same_configuration(f.attrs.get("configuration"), config_json):
                 return "other"
             if f.attrs.get("complete"):
                 return "finished"
@@ -207,6 +209,17 @@ def _file_state(path: Path, config_json: str) -> str:
             return "unstarted"
     except OSError:
         return "other"
+
+
+def _same_configuration(stored, config_json: str) -> bool:
+    if stored == config_json:
+        return True
+    try:
+        a, b = json.loads(stored), json.loads(config_json)
+    except (TypeError, ValueError):
+        return False
+    return isinstance(a, dict) and isinstance(b, dict) \
+        and {**a, "source": ""} == {**b, "source": ""}
 
 
 def _summary_row(path: Path, changes: dict[str, Any], n_pantographs: int, skipped: bool,
@@ -283,10 +296,9 @@ def run_batch(base: str, changes: list[dict[str, Any]], outs: list[str], lanes: 
     base_case = load_case(base)
     todo, skipped, cases, resumed = [], [], [], []
     for i, (ch, out) in enumerate(zip(changes, outs, strict=True)):
-        case = with_values(base_case, ch, label=json.dumps(ch, default=str))
+        case = with_values(base_case, ch, label=f"scenario {Path(out).stem}")
         cases.append(case)
-        config_json = json.dumps(case.to_dict(), default=_json_default)
-        state = _file_state(Path(out), config_json)
+        state = _file_state(Path(out), json.dumps(case.to_dict(), default=_json_default))
         if state == "finished":
             skipped.append(i)
         elif state == "resumable":

@@ -513,3 +513,16 @@ def test_trains_that_would_run_through_each_other_are_refused():
     same["trains"][1]["start_position_m"] = 150.0
     with pytest.raises(ConfigError, match=r"overlap at the start"):
         load(same)
+
+
+def test_a_bundled_file_is_named_in_messages_by_the_name_a_command_takes():
+    """``shown_source``: a warning about a sweep's scenario of a bundled case read
+    '/…/site-packages/taichi_ocl/configs/en50318_250.toml [{"run.train.speed_km_h": 320}]: …'."""
+    from taichi_ocl.config import BUNDLED, shown_source
+
+    bundled = str(BUNDLED / "en50318_250.toml")
+    assert shown_source(bundled) == "en50318_250.toml"
+    assert shown_source(bundled + " [scenario speed_km_h=320]") == \
+        "en50318_250.toml [scenario speed_km_h=320]"
+    assert shown_source("/tmp/mine/run.toml [a]") == "/tmp/mine/run.toml [a]"
+    assert shown_source("") == ""

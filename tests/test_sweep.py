@@ -265,6 +265,25 @@ def test_a_scenario_file_of_another_configuration_is_run_again_and_said(taichi, 
     assert not rows[0]["skipped"] and rows[0]["complete"]
 
 
+def test_a_finished_scenario_is_found_whatever_its_source_says(taichi, sweep_file):
+    """The configurations are compared without their ``source``: a scenario finished by the
+    same sweep from another folder, another install, or before the scenario labels changed
+    (they were the changes as JSON) is skipped, not run again; the label names the scenario."""
+    import json
+
+    from taichi_ocl.sweep import run_batch
+
+    base, out = sweep_file.parent / "run.toml", sweep_file.parent / "moved.h5"
+    change = [{"run.train.speed_km_h": 120.0}]
+    run_batch(str(base), change, [str(out)])
+    with h5py.File(out, "r+") as f:
+        config = json.loads(f.attrs["configuration"])
+        assert config["source"].endswith("run.toml [scenario moved]")
+        config["source"] = '/elsewhere/run.toml [{"run.train.speed_km_h": 120.0}]'
+        f.attrs["configuration"] = json.dumps(config)
+    assert run_batch(str(base), change, [str(out)])[0]["skipped"]
+
+
 def test_a_scenario_stopped_before_its_first_checkpoint_runs_again_without_alarm(
         taichi, sweep_file, monkeypatch, caplog):
     """Its file holds this very configuration and no checkpoint: run from the start, said at

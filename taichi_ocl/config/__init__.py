@@ -29,6 +29,7 @@ from .files import (
                     load_pantograph,
                     merge,
                     set_key,
+                    shown_source,
 )
 from .line import (
                     DampingConfig,
@@ -61,4 +62,4 @@ __all__ = ["BUNDLED", "CASE_PARTS", "MAX_SECTIONS", "AnalysisConfig", "Case", "C
            "TrainConfig", "WireConfig", "_convert", "_fail", "_read_toml", "_resolve",
            "assemble_case", "build_case", "case_key", "check_case", "find_run_file", "flatten",
            "from_table", "line_from_table", "load_case", "load_line", "load_pantograph", "merge",
-           "param", "set_key", "to_dict"]
+           "param", "set_key", "to_dict", "shown_source"]

@@ -27,6 +27,17 @@ log = logging.getLogger(__name__)
 BUNDLED = Path(__file__).parent.parent / "configs"
 
 
+def shown_source(source: str) -> str:
+    """A case's ``source`` for a message: a bundled file by its name (the name a command takes),
+    any other path and a variant's label as they are."""
+    path, bracket, label = source.partition(" [")
+    try:
+        inside = Path(path).resolve().parent == BUNDLED.resolve()
+    except (OSError, ValueError):
+        inside = False
+    return (Path(path).name + bracket + label) if inside else source
+
+
 def _read_toml(path: Path) -> dict:
     try:
         with open(path, "rb") as fh:
