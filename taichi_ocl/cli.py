@@ -179,7 +179,11 @@ def _cmd_run(args) -> int:
           f"({stepped / max(results.stepping_time_s, 1e-9):.1f}x real time), "
           f"{results.wall_time_s:.1f} s in all with setup and compilation")
     print(format_statistics(results))
-    print(f"written: {out}")
+    if args.resume and info.replaces:  # OUT.partial.h5 of an --overwrite: now in its place
+        print(f"written: {out.with_name(info.replaces)} (the finished result it replaces; "
+              f"{out.name} is gone)")
+    else:
+        print(f"written: {out}")
     return 0
 
 
@@ -595,7 +599,9 @@ def main(argv: list[str] | None = None) -> int:
     if not (sys.argv[1:] if argv is None else argv):  # a bare `taichi-ocl`: what it can do
         parser.print_help()
         return 2
-    args = parser.parse_args(argv)
+    args, extra = parser.parse_known_args(argv)
+    if extra:  # the command's own usage, not the top level's (a newcomer's trial: export --json)
+        sub.choices[args.command].error(f"unrecognized arguments: {' '.join(extra)}")
     # Taichi's banner (read when taichi is imported, so set first; hidden by the package unless
     # the user set the variable): its version is in --version, and -v shows the banner
     from . import BANNER_DEFAULTED

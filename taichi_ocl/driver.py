@@ -389,15 +389,18 @@ class _Recorder:
                        support_uplift_max=None if self.keep else self.uplift_max)
 
 
-def _progress(total: int, enabled: bool):
+def _progress(total: int, enabled: bool, backend: str = "taichi"):
     if not enabled:
         return None
     from tqdm import tqdm
     # until the first chunk is done the kernels compile (a first run: 5-30 s) or load
-    return tqdm(total=total, unit="step", desc=STARTING, leave=True)
+    return tqdm(total=total, unit="step", leave=True,
+                desc=STARTING if backend == "taichi" else STARTING_REFERENCE)
 
 
 STARTING = "compiling or loading kernels (a first run compiles: 5-30 s)"  #: before the first chunk
+#: the reference backend's (no kernels; it steps at some 0.1x real time)
+STARTING_REFERENCE = "starting (the reference backend: plain scipy, some 100 times slower)"
 
 #: one line per run of the commands that make many (validate): INFO, shown by the command line
 #: unless -q
@@ -441,7 +444,7 @@ def simulate(case: Case | Model | str | Path, *, output: str | Path | None = Non
     from .output import InputError, Writer, check_output, inspect
 
     if output is not None and not resume:
-        check_output(output, overwrite=overwrite)
+        check_output(output, overwrite=overwrite, python=True)
     state, earlier, restart, info = None, None, False, None
     if resume:
         if output is None:
@@ -469,7 +472,7 @@ def simulate(case: Case | Model | str | Path, *, output: str | Path | None = Non
             log.warning("%s: no checkpoint yet (the run stopped before its first one): running it "
                         "again from step 0 with the configuration stored in the file", output)
         writer = Writer(output, model, backend, replaces=info.replaces if restart else None)
-    bar = _progress(model.n_steps, progress)
+    bar = _progress(model.n_steps, progress, backend)
     if bar is not None and state is not None:
         bar.update(state.step)
     t0 = time.perf_counter()
@@ -599,7 +602,7 @@ def simulate_batch(cases: list[Case | Model | str | Path], *,
         raise ValueError(f"{len(outputs)} outputs for {len(models)} cases")
     for o in outputs:
         if o is not None:
-            check_output(o, overwrite=overwrite)
+            check_output(o, overwrite=overwrite, python=True)
     for m in models:
         for text in range_warnings(m):
             log.warning("%s: %s", shown_source(m.case.source), text)
@@ -693,7 +696,7 @@ def _run(stepper: Stepper, lanes: list[_Lane], bar, timing: dict,
                 continue
             lane.rec.add(r, f)
             if bar is not None:
-                if bar.desc == STARTING:
+                if bar.desc in (STARTING, STARTING_REFERENCE):
                     bar.set_description("simulating", refresh=False)
                 bar.update(len(f))
             lane.message = _check(lane.model, stepper.lane_error(i), r, f, first[i])

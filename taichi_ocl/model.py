@@ -477,7 +477,9 @@ def range_warnings(model: Model) -> list[str]:
         v = tr.speed_km_h / 3.6
         if v > 0.7 * c_wave:
             who = f"train {t} " if len(run.all_trains()) > 1 else ""
-            out.append(f"{who}speed {tr.speed_km_h:g} km/h is {v / c_wave:.0%} of the "
+            share = 100.0 * v / c_wave  # (70.03 % read "70%" against "at most 70 %")
+            shown = f"{share:.0f}" if share >= 70.5 else f"{share:.2f}"
+            out.append(f"{who}speed {tr.speed_km_h:g} km/h is {shown} % of the "
                        f"contact-wire wave speed {c_wave * 3.6:.0f} km/h; EN 50119 asks for at "
                        "most 70 %, and the contact force grows without bound at 100 %")
     if model.hht.dt > 0.001 + 1e-12:

@@ -140,23 +140,27 @@ def is_finished(path: str | Path) -> bool:
 RESULT_SUFFIXES = (".h5", ".hdf5")  #: a result file's names (HDF5)
 
 
-def check_output(path: str | Path, inputs=(), overwrite: bool = False, result: bool = True
-                 ) -> None:
+def check_output(path: str | Path, inputs=(), overwrite: bool = False, result: bool = True,
+                 python: bool = False) -> None:
     """Refuse an output path that is an input, a directory, unwritable, or (unless
     ``overwrite``) an existing file, or for a ``result`` a name not ending in .h5 (a result
     named run.toml took the place of the bundled run file of that name: found by a newcomer's
-    trial): InputError naming the path and what to do."""
+    trial): InputError naming the path and what to do, in the command line's words or (with
+    ``python``) the Python API's (``overwrite=True``, not ``--overwrite``)."""
     path = Path(path)
+    flag = {"-o": "the output argument", "--overwrite": "overwrite=True", "--resume": "resume=True"} \
+        if python else {"-o": "-o", "--overwrite": "--overwrite", "--resume": "--resume"}
     for inp in inputs:
         if Path(inp).exists() and path.exists() and path.resolve() == Path(inp).resolve():
             raise InputError(f"{path}: the output would overwrite the input file {inp}; "
-                             "expected another output path (-o)")
+                             f"expected another output path ({flag['-o']})")
     if result and path.suffix.lower() not in RESULT_SUFFIXES:
+        name = path.with_suffix(".h5").name
         raise InputError(f"{path}: a result is an HDF5 file; expected a name ending in .h5 "
-                         f"(-o {path.with_suffix('.h5').name})")
+                         f"({f'output={name!r}' if python else f'-o {name}'})")
     if path.is_dir():
         raise InputError(f"{path}: the output path is a directory; expected a file name "
-                         "(-o OUT.h5)")
+                         + ('(output="OUT.h5")' if python else "(-o OUT.h5)"))
     parent = path.parent
     while not parent.exists() and parent != parent.parent:
         parent = parent.parent
@@ -167,12 +171,12 @@ def check_output(path: str | Path, inputs=(), overwrite: bool = False, result: b
             pass
     except OSError as exc:
         raise InputError(f"{path}: cannot write in {parent} ({(exc.strerror or str(exc)).lower()}); "
-                         "expected a writable directory (-o)") from None
+                         f"expected a writable directory ({flag['-o']})") from None
     if path.exists() and not overwrite:
         what = ("a finished result" if is_finished(path) else
-                "an unfinished result (continue it with --resume)" if _is_result(path) else
-                "an existing file")
-        raise InputError(f"{path}: is {what}; not overwritten without --overwrite")
+                f"an unfinished result (continue it with {flag['--resume']})" if _is_result(path)
+                else "an existing file")
+        raise InputError(f"{path}: is {what}; not overwritten without {flag['--overwrite']}")
 
 
 def _is_result(path: Path) -> bool:

@@ -62,11 +62,13 @@ def test_reprs_are_short_and_the_message_matches_the_file(taichi, tmp_path):
 
 def test_simulate_keeps_an_existing_result_unless_told(taichi, tmp_path):
     """As on the command line: a finished result is not replaced unless overwrite=True (and
-    then only once the new run completes); an unfinished one points to resume."""
+    then only once the new run completes); an unfinished one points to resume; in the API's
+    words (it said '--overwrite' to a Python caller: a newcomer's trial)."""
     out = tmp_path / "run.h5"
     c = case(RUN, honam_line(3), [DSA380])
     first = ocl.simulate(c, output=out)
-    with pytest.raises(ocl.InputError, match="is a finished result; not overwritten"):
+    with pytest.raises(ocl.InputError, match="is a finished result; not overwritten without "
+                       "overwrite=True"):
         ocl.simulate(c, output=out)
     with h5py.File(out) as f:
         assert np.array_equal(f["pantographs/step_contact_force"][()], first.step_contact_force)
@@ -74,7 +76,7 @@ def test_simulate_keeps_an_existing_result_unless_told(taichi, tmp_path):
     assert np.array_equal(again.step_contact_force, first.step_contact_force)
     with h5py.File(out, "a") as f:
         f.attrs["complete"] = False
-    with pytest.raises(ocl.InputError, match="continue it with --resume"):
+    with pytest.raises(ocl.InputError, match="continue it with resume=True"):
         ocl.simulate_batch([c], outputs=[out])
 
 

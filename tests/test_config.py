@@ -202,6 +202,10 @@ def test_range_warnings():
     text = " ".join(range_warnings(fast))
     assert "of the contact-wire wave speed" in text and "above 1 ms" in text
     assert "longer than 0.5 m" in text and "per step" in text
+    # just over the limit: not rounded to it ("278 km/h is 70% ... asks for at most 70 %")
+    edge = build_model(case(_run(speed=278.0), honam_line(3), [DSA380]))
+    assert "speed 278 km/h is 70.03 % of the contact-wire wave speed 397 km/h" in \
+        " ".join(range_warnings(edge))
 
 
 FILE_FAULTS = [

@@ -50,8 +50,9 @@ def _cli(capsys, argv):
 def _one_message(err: str) -> str:
     """The single 'taichi-ocl:' / argparse message on stderr; no traceback."""
     assert "Traceback" not in err, err
-    lines = [ln for ln in err.splitlines() if ln.startswith(("taichi-ocl:", "taichi-ocl run:",
-                                                             "taichi-ocl sweep:"))]
+    lines = [ln for ln in err.splitlines()
+             if ln.startswith(("taichi-ocl:", "taichi-ocl run:", "taichi-ocl sweep:",
+                               "taichi-ocl export:"))]
     assert len(lines) == 1, err
     return lines[0]
 
@@ -120,6 +121,8 @@ FAULTS = [
     ({}, ["elasticity", "dsa380.toml"],
      ["expected a single [line] table, found ['pantograph']: this is a pantograph file, not a "
       "line file"]),
+    ({}, ["export", "{d}/r.h5", "--json"],  # the command's own usage, not the top level's
+     ["taichi-ocl export: error: unrecognized arguments: --json"]),
 ]
 
 
@@ -206,8 +209,11 @@ def test_overwrite_keeps_the_finished_file_until_the_new_run_is_complete(
     assert f"continue it with: taichi-ocl run --resume {partial}" in _one_message(err)
     assert done.read_bytes() == (finished / "done.h5").read_bytes()
     monkeypatch.undo()
+    capsys.readouterr()
     assert cli.main(["run", "--resume", str(partial), "-q"]) == 0
     assert not partial.exists()  # moved into place once complete
+    # and said so (it said "written: done.partial.h5", a file no longer there: a newcomer's trial)
+    assert f"written: {done} (the finished result it replaces" in capsys.readouterr().out
     _same_files(done, finished / "done.h5")
 
 
@@ -600,11 +606,25 @@ def test_the_progress_bar_s_clock_starts_with_the_first_step(finished, tmp_path,
         built(self, *args)
         time.sleep(2.0)  # a long compile
 
-    def keep(total, enabled):
-        bars.append(make(total, enabled))
+    def keep(*args):
+        bars.append(make(*args))
         return bars[-1]
 
     monkeypatch.setattr(TaichiStepper, "__init__", slow)
     monkeypatch.setattr(driver, "_progress", keep)
     simulate(load_case(finished / "run.toml"), output=tmp_path / "o.h5", progress=True)
     assert bars[0].n == bars[0].total and bars[0].format_dict["elapsed"] < 1.5
+
+
+def test_the_reference_backend_s_bar_does_not_speak_of_kernels():
+    """The reference backend compiles nothing; its bar said 'compiling or loading kernels
+    (a first run compiles: 5-30 s)' (a newcomer's trial)."""
+    from taichi_ocl.driver import STARTING, STARTING_REFERENCE, _progress
+
+    for backend, desc in (("taichi", STARTING), ("reference", STARTING_REFERENCE)):
+        bar = _progress(10, True, backend)
+        try:
+            assert bar.desc == desc
+        finally:
+            bar.close()
+    assert "kernels" not in STARTING_REFERENCE and _progress(10, False, "reference") is None
