@@ -110,7 +110,12 @@ def load_sweep(path: str | Path) -> Sweep:
     if out.exists() and not out.is_dir():
         raise ConfigError(f"{path}: key 'output_dir' = {str(out)!r} is a file; expected a "
                           "directory (or a path to create)")
-    case = load_case(base)
+    try:
+        case = load_case(base)
+    except ConfigError as exc:  # it named a path the user never typed (base resolved)
+        if not Path(base).exists():
+            raise ConfigError(f"{path}: key 'base' = {data['base']!r}: {exc}") from None
+        raise
     from .variants import with_values
     checked = []
     for i, s in enumerate(scenarios):
@@ -288,17 +293,14 @@ def run_batch(base: str, changes: list[dict[str, Any]], outs: list[str], lanes: 
     from . import runtime
     from .driver import simulate, simulate_batch
     from .model import build_model
-    from .output import _json_default
     from .taichi_solver import shared_signature
-    from .variants import with_values
 
     runtime.init(threads=threads)
     base_case = load_case(base)
     todo, skipped, cases, resumed = [], [], [], []
     for i, (ch, out) in enumerate(zip(changes, outs, strict=True)):
-        case = with_values(base_case, ch, label=f"scenario {Path(out).stem}")
+        case, state = _scenario(base_case, ch, out)
         cases.append(case)
-        state = _file_state(Path(out), json.dumps(case.to_dict(), default=_json_default))
         if state == "finished":
             skipped.append(i)
         elif state == "resumable":
@@ -347,6 +349,29 @@ def run_batch(base: str, changes: list[dict[str, Any]], outs: list[str], lanes: 
             for i, (ch, out, c) in enumerate(zip(changes, outs, cases, strict=True))]
 
 
+def _scenario(base_case, changes: dict[str, Any], out: str):
+    """A scenario's case (labelled by its name) and what its file holds (``_file_state``)."""
+    from .output import _json_default
+    from .variants import with_values
+
+    case = with_values(base_case, changes, label=f"scenario {Path(out).stem}")
+    return case, _file_state(Path(out), json.dumps(case.to_dict(), default=_json_default))
+
+
+def _all_finished(sweep: Sweep, outs: list[str]) -> list[dict] | None:
+    """The summary rows if every scenario's file is finished with its very configuration (as
+    ``run_batch`` would find them, none rerun), else None."""
+    base_case = load_case(sweep.base)
+    cases = []
+    for ch, out in zip(sweep.scenarios, outs, strict=True):
+        case, state = _scenario(base_case, ch, out)
+        if state != "finished":
+            return None
+        cases.append(case)
+    return [_summary_row(Path(out), ch, len(c.pantographs), True)
+            for ch, out, c in zip(sweep.scenarios, outs, cases, strict=True)]
+
+
 def balanced_tasks(members: list[int], steps: dict[int, int], size: int) -> list[list[int]]:
     """Split scenarios into tasks of at most ``size`` lanes with about equal time steps each.
 
@@ -379,6 +404,18 @@ def run_sweep(sweep: Sweep, scheduler: str | None = None, n_workers: int | None 
     from dask.distributed import Client, LocalCluster
 
     sweep.output_dir.mkdir(parents=True, exist_ok=True)
+    outs = [str(sweep.output_dir / f"{name}.h5")
+            for name in scenario_names(sweep.keys, sweep.scenarios)]
+    finished = _all_finished(sweep, outs)
+    if finished is not None:  # a sweep run again: no cluster to start for nothing (7 s)
+        from .driver import progress_log
+
+        progress_log.info("%d scenarios, every one finished before: none rerun",
+                          len(sweep.scenarios))
+        write_summary(sweep, finished)
+        if sweep.samples > 1:
+            write_montecarlo(sweep, finished)
+        return finished
     # Dask logs every start and stop of its scheduler and workers at INFO: keep the warnings
     logging.getLogger("distributed").setLevel(logging.WARNING)
     cluster = None
@@ -398,8 +435,6 @@ def run_sweep(sweep: Sweep, scheduler: str | None = None, n_workers: int | None 
     threads = max(1, cores // n_workers) if scheduler is None else None
     from .variants import with_values
     base_case = load_case(sweep.base)
-    outs = [str(sweep.output_dir / f"{name}.h5")
-            for name in scenario_names(sweep.keys, sweep.scenarios)]
     groups: dict[str, list[int]] = {}
     steps: dict[int, int] = {}
     for i, s in enumerate(sweep.scenarios):

@@ -67,8 +67,16 @@ def test_sweep_on_a_local_cluster_and_restart(sweep_file, monkeypatch):
     means = {(r["run.train.speed_km_h"], r["pantographs[0].static_force_N"]): r["p0_mean_N"]
              for r in rows}
     assert means[(160.0, 100.0)] > means[(160.0, 70.0)]  # more uplift, larger mean force
-    again = run_sweep(load_sweep(sweep_file), n_workers=2)
-    assert all(r["skipped"] for r in again)
+    import dask.distributed
+
+    def no_cluster(*args, **kwargs):
+        raise AssertionError("a cluster started for a sweep with nothing to run")
+
+    with monkeypatch.context() as m:  # every scenario finished: no cluster (7 s for nothing)
+        m.setattr(dask.distributed, "LocalCluster", no_cluster)  # (the name run_sweep takes)
+        (out / "summary.csv").unlink()
+        again = run_sweep(load_sweep(sweep_file), n_workers=2)
+    assert all(r["skipped"] for r in again) and (out / "summary.csv").exists()
     assert [r["p0_std_N"] for r in again] == [r["p0_std_N"] for r in rows]
     # the default run batched 2 scenarios per kernel on each worker; one at a time agrees
     single = run_sweep(dataclasses.replace(sweep, output_dir=sweep_file.parent / "single"),
@@ -112,6 +120,11 @@ def test_sweep_file_errors(tmp_path, sweep_file):
         load_sweep(bad)
     bad.write_text('base = "run.toml"\nmode = "random"\n')
     with pytest.raises(ConfigError, match="expected 'grid' or 'list'"):
+        load_sweep(bad)
+    # a mistyped base: the sweep file and its key first (it named only a path never typed)
+    bad.write_text('base = "en50318_25.toml"\n[parameters]\n"run.train.speed_km_h" = [200]\n')
+    with pytest.raises(ConfigError, match=r"bad.toml: key 'base' = 'en50318_25.toml': .*file not "
+                       r"found.*did you mean 'en50318_250.toml'"):
         load_sweep(bad)
 
 
