@@ -32,6 +32,7 @@ __version__ = "0.1.0"
 #: hidden here unless the user set it (``taichi-ocl -v`` shows it; ``code_version`` and
 #: ``taichi-ocl --version`` tell Taichi's version)
 BANNER_DEFAULTED = "ENABLE_TAICHI_HEADER_PRINT" not in os.environ
+LOG_FORMAT = "%(levelname)s %(name)s: %(message)s"  #: the command line's, and a sweep worker's
 os.environ.setdefault("ENABLE_TAICHI_HEADER_PRINT", "0")
 
 #: public name -> module that defines it (imported when the name is first used)

@@ -523,13 +523,15 @@ def main(argv: list[str] | None = None) -> int:
     p_pap.epilog_text = _study_list  # (imports the studies only when the help is shown)
     p_pap.add_argument("figure", choices=[*STUDY_NAMES, "all"],
                        help="a figure or table of the seed paper (listed below), or all")
-    p_pap.add_argument("-o", "--output", default="reports/paper", help="output folder")
+    p_pap.add_argument("-o", "--output", default="reports/paper",
+                       help="output folder (default: reports/paper)")
     p_pap.set_defaults(func=_cmd_paper)
     p_sw = sub.add_parser("sweep", help="parameter study on Dask (local cluster by default)")
     p_sw.add_argument("sweep", help="sweep file (TOML), or the name of a bundled one")
     p_sw.add_argument("-o", "--output", help="output folder (default: the file's output_dir)")
     p_sw.add_argument("-q", "--quiet", action="store_true",
-                      help="accepted for scripts (Taichi's banner shows only with -v)")
+                      help="no progress lines (the cluster's size, each task's end); the table "
+                      "and warnings still print")
     p_sw.add_argument("--scheduler", help="address of an existing Dask scheduler")
     p_sw.add_argument("--workers", type=_positive, help="local cluster size (default: all cores)")
     p_sw.add_argument("--lanes", type=_positive, help="scenarios per kernel (default: the scenarios "
@@ -604,12 +606,11 @@ def main(argv: list[str] | None = None) -> int:
         sub.choices[args.command].error(f"unrecognized arguments: {' '.join(extra)}")
     # Taichi's banner (read when taichi is imported, so set first; hidden by the package unless
     # the user set the variable): its version is in --version, and -v shows the banner
-    from . import BANNER_DEFAULTED
+    from . import BANNER_DEFAULTED, LOG_FORMAT
 
     if args.verbose and BANNER_DEFAULTED:
         os.environ["ENABLE_TAICHI_HEADER_PRINT"] = "1"
-    logging.basicConfig(level=logging.DEBUG if args.verbose else logging.WARNING,
-                        format="%(levelname)s %(name)s: %(message)s")
+    logging.basicConfig(level=logging.DEBUG if args.verbose else logging.WARNING, format=LOG_FORMAT)
     for name in ("h5py", "matplotlib", "PIL", "fsspec", "asyncio"):  # their own debug chatter
         logging.getLogger(name).setLevel(logging.INFO)
     _progress_lines(not getattr(args, "quiet", False))

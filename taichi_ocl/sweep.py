@@ -296,6 +296,10 @@ def run_batch(base: str, changes: list[dict[str, Any]], outs: list[str], lanes: 
     from .taichi_solver import shared_signature
 
     runtime.init(threads=threads)
+    if not logging.getLogger().handlers:  # a worker process: warnings as the command shows them
+        from . import LOG_FORMAT
+
+        logging.basicConfig(level=logging.WARNING, format=LOG_FORMAT)
     base_case = load_case(base)
     todo, skipped, cases, resumed = [], [], [], []
     for i, (ch, out) in enumerate(zip(changes, outs, strict=True)):
