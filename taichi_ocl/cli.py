@@ -148,9 +148,7 @@ def _cmd_run(args) -> int:
             print(f"irregularity: {', '.join(parts)}{stochastic}")
         out = Path(args.output) if args.output else Path(f"{config.stem}.h5")
         check_output(out, _inputs(config, case), args.overwrite)
-        if not out.parent.exists():  # (a mistyped folder would otherwise appear without a word)
-            print(f"taichi-ocl: creating the folder {out.parent} for the output (it did not "
-                  "exist)", file=sys.stderr)
+        _say_new_folder(out.parent)
         warning = disk_warning(case, out)
         if warning:
             logging.getLogger(__name__).warning("%s", warning)
@@ -255,6 +253,20 @@ def _cmd_paper(args) -> int:
     return 0
 
 
+def _say_new_folder(folder) -> None:
+    """A folder an output creates is said (a mistyped one would appear without a word)."""
+    if folder is not None and not Path(folder).exists():
+        print(f"taichi-ocl: creating the folder {folder} for the output (it did not exist)",
+              file=sys.stderr)
+
+
+def _print_written_in(folder, paths, before: set[Path], new_folder: bool) -> None:
+    """``_print_written``, and first, if the command made ``folder``, that it did."""
+    if new_folder:
+        print(f"created the folder {folder} (it did not exist)")
+    _print_written(paths, before)
+
+
 def _files_in(folder) -> set[Path]:
     """The files in ``folder`` now (none if it does not exist yet): ``_print_written`` tells a
     replaced file from a new one."""
@@ -274,7 +286,8 @@ def _cmd_plot(args) -> int:
     from .plotting import plot_file
 
     before = _files_in(args.output or Path(args.result).parent)
-    _print_written(plot_file(args.result, args.output), before)
+    new_folder = args.output is not None and not Path(args.output).exists()
+    _print_written_in(args.output, plot_file(args.result, args.output), before, new_folder)
     return 0
 
 
@@ -282,7 +295,8 @@ def _cmd_export(args) -> int:
     from .export import export_csv
 
     before = _files_in(args.output or Path(args.result).parent)
-    _print_written(export_csv(args.result, args.output), before)
+    new_folder = args.output is not None and not Path(args.output).exists()
+    _print_written_in(args.output, export_csv(args.result, args.output), before, new_folder)
     return 0
 
 
@@ -290,9 +304,10 @@ def _cmd_compare(args) -> int:
     from .compare import compare
 
     before = _files_in(args.output)
+    new_folder = not Path(args.output).exists()
     table, paths = compare(args.results, args.output)
     print(table)
-    _print_written(paths, before)
+    _print_written_in(args.output, paths, before, new_folder)
     return 0
 
 
@@ -300,11 +315,12 @@ def _cmd_measured(args) -> int:
     from .measured import compare_measured
 
     before = _files_in(args.output)
+    new_folder = not Path(args.output).exists()
     result = compare_measured(args.csv, args.against, args.output, cutoff=args.cutoff,
                               speed=args.speed, stretch=args.stretch, pantograph=args.pantograph,
                               supply=args.supply)
     print(result.report())
-    _print_written(result.paths, before)
+    _print_written_in(args.output, result.paths, before, new_folder)
     return 0
 
 

@@ -48,7 +48,12 @@ def test_plot_writes_the_three_figures(runs, capsys):
     assert out.count("written: ") == 3 and "replaced" not in out
     assert cli.main(["plot", str(path)]) == 0  # again: the same files, said to be replaced
     out = capsys.readouterr().out
-    assert out.count("replaced: ") == 3 and "written" not in out
+    assert out.count("replaced: ") == 3 and "written" not in out and "folder" not in out
+    new = path.parent / "figures" / "new"  # a folder the command makes is said, as run says it
+    assert cli.main(["plot", str(path), "-o", str(new)]) == 0
+    out = capsys.readouterr().out
+    assert out.startswith(f"created the folder {new} (it did not exist)\n")
+    assert out.count(f"written: {new}/") == 3
 
 
 def test_export_csv_has_the_time_series_and_the_statistics(runs):
