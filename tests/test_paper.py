@@ -75,7 +75,8 @@ def test_computing_a_study_does_not_import_matplotlib():
     assert out.stdout.strip().splitlines()[-1] == "False False ['stiffness_N_m', 'x_m']"
 
 
-def test_the_expected_warnings_note_comes_only_after_a_study_that_warned(tmp_path, monkeypatch):
+def test_the_expected_warnings_note_comes_after_a_study_that_warned_and_once_first(tmp_path,
+                                                                                  monkeypatch):
     # every study was prefaced with "their warnings are expected", none had any (fig8, fig12:
     # a newcomer's trial)
     import logging
@@ -106,5 +107,9 @@ def test_the_expected_warnings_note_comes_only_after_a_study_that_warned(tmp_pat
         progress.removeHandler(catch)
         progress.setLevel(level)
     notes = [line for line in lines if "beyond a design's limits" in line]
-    assert len(notes) == 1 and notes[0].startswith("  (loud uses the paper's own settings")
-    assert "the 1 warning above is expected" in notes[0]
+    # one line first for all (the warnings come before each study's note: a newcomer's trial)
+    assert lines[0] == ("2 studies; they use the paper's own settings, some on purpose beyond a "
+                        "design's limits: the warnings they print are expected (each study "
+                        "counts its own)")
+    assert len(notes) == 2 and notes[1].startswith("  (loud uses the paper's own settings")
+    assert "the 1 warning above is expected" in notes[1]

@@ -156,6 +156,10 @@ def reproduce(name: str, out_dir: str | Path = "reports/paper") -> dict:
     for n in names:
         if n not in STUDIES:
             raise KeyError(f"unknown study '{n}'; choose one of {', '.join(STUDIES)} or 'all'")
+    if len(names) > 1:  # the warnings come first, each study's note after them: said at once
+        progress_log.info("%d studies; they use the paper's own settings, some on purpose beyond "
+                          "a design's limits: the warnings they print are expected (each study "
+                          "counts its own)", len(names))
     for k, n in enumerate(names, 1):
         progress_log.info("study %s (%d of %d) ...", n, k, len(names))
         t0 = time.perf_counter()
