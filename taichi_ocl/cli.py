@@ -267,6 +267,18 @@ def _print_written_in(folder, paths, before: set[Path], new_folder: bool) -> Non
     _print_written(paths, before)
 
 
+def _flush_open_hdf5() -> None:
+    """Flush every HDF5 file still open (the HDF5 library's own clean-up at exit, which
+    ``os._exit`` skips: a file written and left open was unreadable so, tested). Our commands
+    close theirs; this is for any left open."""
+    h5py = sys.modules.get("h5py")
+    if h5py is None:
+        return
+    for fid in h5py.h5f.get_obj_ids(types=h5py.h5f.OBJ_FILE):
+        with contextlib.suppress(Exception):
+            h5py.h5f.flush(fid)
+
+
 def _files_in(folder) -> set[Path]:
     """The files in ``folder`` now (none if it does not exist yet): ``_print_written`` tells a
     replaced file from a new one."""
@@ -679,6 +691,7 @@ def _leave(status: int) -> None:
         sys.exit(status)
     try:
         run_handlers()
+        _flush_open_hdf5()
     finally:
         for stream in (sys.stdout, sys.stderr):
             with contextlib.suppress(Exception):

@@ -558,9 +558,11 @@ def test_verbose_after_the_command(tmp_path, capsys, monkeypatch):
 
 def test_the_command_ends_the_quick_way_and_loses_nothing(tmp_path):
     """``cli._leave``: the exit handlers run (Taichi's compiled kernel is in the offline
-    cache), the output is flushed and the status kept, without the interpreter's teardown."""
+    cache), the output and an HDF5 file left open are flushed and the status kept, without the
+    interpreter's teardown."""
     script = tmp_path / "leave.py"
     script.write_text(FILL_KERNEL_SCRIPT + 'print("x" * 100_000)  # more than a pipe holds\n'
+                      "import h5py\nleft = h5py.File('left.h5', 'w')\nleft['x'] = [1.0, 2.0]\n"
                       "import sys\nfrom taichi_ocl import cli\ncli._leave(int(sys.argv[1]))\n")
     for status in (0, 3):
         cache = tmp_path / f"cache{status}"
@@ -569,6 +571,8 @@ def test_the_command_ends_the_quick_way_and_loses_nothing(tmp_path):
                              text=True, env=env, cwd=tmp_path)
         assert out.returncode == status and out.stdout == "x" * 100_000 + "\n", out.stderr
         assert list(cache.glob("*.tic")), "the kernel went to the cache"
+        with h5py.File(tmp_path / "left.h5") as f:  # an HDF5 file left open: flushed
+            assert f["x"][()].tolist() == [1.0, 2.0]
     run = subprocess.run([sys.executable, "-m", "taichi_ocl.cli", "config-doc"], capture_output=True,
                          text=True, cwd=tmp_path)
     from taichi_ocl.config_doc import text
