@@ -169,6 +169,12 @@ def test_montecarlo_samples_run_as_lanes_and_give_distributions(tmp_path, sweep_
     assert table["std_N"]["code_version"] == code_version()
     assert table["std_N"]["base"] == str(sweep.base)
     assert "6 samples: the 5-95 % ranges rest on few of them" in out
+    # run again: every sample finished, none rerun (no cluster), the same distribution written
+    (tmp_path / "mc" / "montecarlo.csv").unlink()
+    assert main(["sweep", str(mc), "--workers", "1", "-o", str(tmp_path / "mc")]) == 0
+    assert "6 scenarios, every one finished before: none rerun" in capsys.readouterr().err
+    with open(tmp_path / "mc" / "montecarlo.csv") as fh:
+        assert {r["quantity"]: r for r in csv.DictReader(fh)} == table
 
 
 def test_montecarlo_distribution_is_the_student_interval():
