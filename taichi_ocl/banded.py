@@ -576,7 +576,7 @@ def row_product(hb: int, pattern: tuple[int, ...]):
 def _row_sum(hb: int, pattern: tuple[int, ...]) -> list[str]:
     """The statements of ``row_product``'s body (Taichi source): the terms, then the sums, in the
     order the general form computes them (the order LLVM receives them in matters to the step's
-    speed: measured, written as one nested expression the step was 12-15 % slower)."""
+    speed: measured, written as one nested expression the step was 11-16 % slower)."""
     lines: list[str] = []
 
     def term(name: str, k: int) -> str | None:
