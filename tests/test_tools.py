@@ -612,3 +612,39 @@ def test_kernel_size_counts_instructions_and_the_unroller_s_copies(tmp_path):
     assert ks.count(ir) == (9, 4)  # instructions; those in blocks the unroller copied (.1, .epil)
     assert "return 0" in ks.stub_module(["_constraints"])  # a stub keeps the part's result type
     assert set(ks.PARTS) >= {"_constraints", "_columns", "_forward_half"}
+
+
+def test_kernel_size_counts_the_front_end_s_nodes_by_function(taichi):
+    """``kernel_size.py --front-end``: a kernel's IR rebuilt with the nodes it visits counted
+    by function and each function's inlining; the kernel still runs right afterwards."""
+    import importlib.util
+
+    import taichi as ti
+    from taichi.lang import kernel_impl
+
+    spec = importlib.util.spec_from_file_location(
+        "kernel_size", Path(__file__).parent.parent / "tools" / "kernel_size.py")
+    ks = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(ks)
+
+    @ti.func
+    def double(a):
+        return a + a
+
+    y = ti.field(ti.f64, shape=2)
+
+    @ti.kernel
+    def twice(s: ti.f64):
+        y[0] = double(s)
+        y[1] = double(double(s))
+
+    with ks.materialised() as (seen, materialize):
+        twice(1.5)
+    assert kernel_impl.Kernel.materialize is materialize  # Taichi's own again
+    nodes, inlined = ks.front_end_tally(materialize, *seen["twice"])
+    name = "test_kernel_size_counts_the_front_end_s_nodes_by_function.<locals>."
+    assert inlined[name + "double"] == 3 and inlined[name + "twice"] == 1
+    assert nodes[name + "double"] > 0 and nodes[name + "double"] % 3 == 0  # one tree, thrice
+    assert ks.rebuild(materialize, *seen["twice"]) > 0.0
+    twice(2.0)
+    assert y.to_numpy().tolist() == [4.0, 8.0]
