@@ -639,17 +639,18 @@ def coded_row(f: ti.template(), code: ti.i32, w: ti.template(), g: ti.template()
     kind = (code >> (PATTERN_BITS * group)) & ((1 << PATTERN_BITS) - 1)
     out = 0.0
     done = 0
-    for j in ti.static(range(len(patterns))):
-        if done == 0 and kind == j + 1:
-            out = full_row(f, o, w, patterns[j])
+    for j in ti.static(range(len(patterns))):  # (each pattern's product called directly:
+        if done == 0 and kind == j + 1:           # full_row around it is 3 % of the front end)
+            product = ti.static(row_product(hb, patterns[j]))
+            out = product(f, o, w)
             if ti.static(two):
-                out += full_row(g, o, x, patterns[j])
+                out += product(g, o, x)
             done = 1
     if done == 0:
-        full = ti.static(full_pattern(hb))
-        out = full_row(f, o, w, full)
+        product = ti.static(row_product(hb, full_pattern(hb)))
+        out = product(f, o, w)
         if ti.static(two):
-            out += full_row(g, o, x, full)
+            out += product(g, o, x)
     return out
 
 
