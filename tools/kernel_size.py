@@ -205,7 +205,7 @@ def main() -> None:
     ap.add_argument("--stub", default="", help="comma-separated parts to empty: " + ", ".join(PARTS))
     ap.add_argument("--front-end", action="store_true",
                     help="the front end instead: its syntax-tree nodes by function (42 600 for "
-                         "the EN 50318 case before 2026-12-23's row products, 35 600 after) "
+                         "the EN 50318 case before 2026-12-23's row products, 34 500 after) "
                          "and its time")
     args = ap.parse_args()
     if args.front_end:
