@@ -9,6 +9,7 @@ once for the list.
 """
 
 
+import itertools
 from dataclasses import dataclass
 
 import numpy as np
@@ -43,7 +44,6 @@ def _slot(field, start: int) -> _Slot:
     return _Slot(field.dtype == ti.f64, start, size, shape + comp, strides, rows, cols)
 
 
-@ti.data_oriented
 class FieldTransfer:
     """Copies a fixed list of float64 / int32 fields (scalar, vector or matrix) to and from
     numpy arrays of their ``to_numpy`` shapes, in one launch each way."""
@@ -60,6 +60,7 @@ class FieldTransfer:
             self.slots.append(s)
         self._sizes = (max(used[True], 1), max(used[False], 1))
         self._elements = max((s.elements for s in self.slots), default=0)
+        self._kernels: dict[bool, object] = {}  # made on first use, one per direction
 
     def upload(self, arrays: list[np.ndarray]) -> None:
         """Set every field from its array (``to_numpy`` shape; cast to the field's type)."""
@@ -80,57 +81,59 @@ class FieldTransfer:
         return [flat[0 if s.is_float else 1][s.start:s.start + s.size].reshape(s.shape)
                 for s in self.slots]
 
-    @ti.kernel
-    def _copy(self, f64: ti.types.ndarray(dtype=ti.f64, ndim=1),
-              i32: ti.types.ndarray(dtype=ti.i32, ndim=1), into_fields: ti.template()):
-        # One loop over element numbers, every field's copy in its body behind a test of its
-        # size, in one task (each parallel loop would be a task of its own). A loop per field
-        # made LLVM vectorise and unroll each one: the kernels of the EN 50318 case's set-up
-        # were 0.5 MB of code each, and every process pays LLVM's code generation for them
-        # again when the offline cache loads them (it holds LLVM IR): 0.9 s of a run's start
-        # on this host, against about 0.1 s for a kernel of one loop (measured, docs/
-        # performance.md). Nested static loops of at most 32 (Taichi warns about longer
-        # unrolled loops).
-        for _ in range(1):
-            for j in range(self._elements):
-                for k0 in ti.static(range(0, len(self.fields), 32)):
-                    for k in ti.static(range(k0, min(k0 + 32, len(self.fields)))):
-                        if j < ti.static(self.slots[k].elements):
-                            if ti.static(self.slots[k].is_float):
-                                self._move(self.fields[k], j, f64, self.slots[k], into_fields)
-                            else:
-                                self._move(self.fields[k], j, i32, self.slots[k], into_fields)
+    def _copy(self, f64: np.ndarray, i32: np.ndarray, into_fields: bool) -> None:
+        kernel = self._kernels.get(into_fields)
+        if kernel is None:
+            kernel = self._kernels[into_fields] = _copy_kernel(self.fields, self.slots,
+                                                               self._elements, into_fields)
+        kernel(f64, i32)
 
-    @ti.func
-    def _move(self, field: ti.template(), j: ti.i32, flat: ti.template(), slot: ti.template(),
-              into_fields: ti.template()):
-        """Element ``j`` of a field (in the order of its numpy array) to or from its place."""
-        if ti.static(len(slot.strides) == 0):  # a 0-d field: one element
-            self._components(field, None, j, flat, slot, into_fields)
-        else:
-            idx = ti.Vector.zero(ti.i32, ti.static(len(slot.strides)))
-            for d in ti.static(range(len(slot.strides))):
-                idx[d] = (j // slot.strides[d]) % slot.shape[d]
-            self._components(field, idx, j, flat, slot, into_fields)
 
-    @ti.func
-    def _components(self, field: ti.template(), idx: ti.template(), j: ti.i32,
-                    flat: ti.template(), slot: ti.template(), into_fields: ti.template()):
-        at = slot.start + j * slot.rows * slot.cols
-        if ti.static(slot.rows * slot.cols == 1):
-            if ti.static(into_fields):
-                field[idx] = flat[at]
-            else:
-                flat[at] = field[idx]
-        elif ti.static(slot.cols == 1):
-            for r in ti.static(range(slot.rows)):
-                if ti.static(into_fields):
-                    field[idx][r] = flat[at + r]
-                else:
-                    flat[at + r] = field[idx][r]
-        else:
-            for r, c in ti.static(ti.ndrange(slot.rows, slot.cols)):
-                if ti.static(into_fields):
-                    field[idx][r, c] = flat[at + r * slot.cols + c]
-                else:
-                    flat[at + r * slot.cols + c] = field[idx][r, c]
+def copy_source(slots: list[_Slot], elements: int, into_fields: bool) -> str:
+    """The source of a copy kernel of fields ``F0, F1, ...`` from or to the flat arrays.
+
+    One loop over element numbers, every field's copy in its body behind a test of its size, in
+    one task (each parallel loop would be a task of its own). A loop per field made LLVM
+    vectorise and unroll each one: the kernels of the EN 50318 case's set-up were 0.5 MB of
+    code each, and every process pays LLVM's code generation for them again when the offline
+    cache loads them (it holds LLVM IR): 0.9 s of a run's start on this host, against about
+    0.1 s for a kernel of one loop (measured, docs/performance.md). Written out as source for
+    the fields at hand, each copy one statement per component: Taichi's front end, which runs
+    in every process, had some 160 syntax-tree nodes to build per field through static tests
+    and two inlined functions (6 400 for the solver's upload), for the same copies."""
+    lines = ["def copy(f64: ti.types.ndarray(dtype=ti.f64, ndim=1),",
+             "         i32: ti.types.ndarray(dtype=ti.i32, ndim=1)):",
+             "    for _ in range(1):",
+             f"        for j in range({elements}):"]
+    for k, slot in enumerate(slots):
+        flat = "f64" if slot.is_float else "i32"
+        if slot.strides:
+            index = ", ".join(f"j // {st} % {n}" for st, n in zip(slot.strides, slot.shape,
+                                                                    strict=False))
+        else:  # a 0-d field: one element
+            index = "None"
+        lines.append(f"            if j < {slot.elements}:")
+        lines.append(f"                at = {slot.start} + j * {slot.rows * slot.cols}")
+        for r in range(slot.rows):
+            for c in range(slot.cols):
+                place = f"{flat}[at + {r * slot.cols + c}]"
+                field = f"F{k}[{index}]" + ("" if slot.rows * slot.cols == 1 else
+                                             f"[{r}]" if slot.cols == 1 else f"[{r}, {c}]")
+                lines.append(f"                {field} = {place}" if into_fields
+                             else f"                {place} = {field}")
+    return "\n".join(lines) + "\n"
+
+
+_COPIES = itertools.count()  #: a number for each copy kernel's source (its file name)
+
+
+def _copy_kernel(fields: list, slots: list[_Slot], elements: int, into_fields: bool):
+    """The ``ti.kernel`` of ``copy_source``, its fields bound as its globals."""
+    import linecache
+
+    source = copy_source(slots, elements, into_fields)
+    filename = f"<taichi_ocl.transfer copy {next(_COPIES)}>"  # Taichi's front end reads it
+    linecache.cache[filename] = (len(source), None, source.splitlines(True), filename)
+    namespace = {"ti": ti, "__name__": __name__, **{f"F{k}": f for k, f in enumerate(fields)}}
+    exec(compile(source, filename, "exec"), namespace)  # noqa: S102 (our own source)
+    return ti.kernel(namespace["copy"])

@@ -31,3 +31,18 @@ def test_fields_of_every_kind_go_both_ways(taichi):
         assert b.dtype == a.dtype and np.array_equal(a, b)
     with pytest.raises(ValueError, match="shape"):
         io.upload([np.zeros(3)] + arrays[1:])
+
+
+def test_the_copy_kernel_is_written_out_for_its_fields(taichi):
+    """``copy_source``: one statement per component behind one size test per field, no static
+    tests or inlined functions for the front end to build (some 160 nodes a field before)."""
+    from taichi_ocl.transfer import _slot, copy_source
+
+    fields = [ti.Vector.field(2, ti.f64, shape=(3, 4)), ti.field(ti.i32, shape=())]
+    slots = [_slot(fields[0], 0), _slot(fields[1], 0)]
+    up = copy_source(slots, 12, True)
+    assert "F0[j // 4 % 3, j // 1 % 4][1] = f64[at + 1]" in up
+    assert "F1[None] = i32[at + 0]" in up and "static" not in up
+    assert up.count("if j < ") == 2 and "if j < 12:" in up and "if j < 1:" in up
+    down = copy_source(slots, 12, False)
+    assert "f64[at + 0] = F0[j // 4 % 3, j // 1 % 4][0]" in down
