@@ -40,7 +40,8 @@ the threads when the second one also sweeps an entering section's rows).
 import numpy as np
 import scipy.linalg as sla
 import scipy.sparse as sp
-import taichi as ti
+
+from ._taichi import ti
 
 HB = 5  #: half-bandwidth of a catenary of two wires (4 DOFs per station)
 STITCHED_HB = 7  #: half-bandwidth where a stitch wire's DOFs come between the stations' (6 per station)

@@ -1,8 +1,8 @@
 """Penalty contact between a pan-head and the contact wire (seed Eq. 6-9)."""
 
 import numpy as np
-import taichi as ti
 
+from ._taichi import ti
 from .elements import hermite_shape
 
 

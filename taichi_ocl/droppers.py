@@ -6,7 +6,8 @@ physical statement behind seed Eq. 12-14: Eq. 14 removes the dropper's terms at 
 """
 
 import numpy as np
-import taichi as ti
+
+from ._taichi import ti
 
 
 def dropper_linear_force(f0, kd, cd, stretch, stretch_rate):

@@ -7,7 +7,7 @@ import logging
 import os
 import time
 
-import taichi as ti
+from ._taichi import ti
 
 BANNER_VARIABLE = "ENABLE_TAICHI_HEADER_PRINT"  #: read by taichi when it is imported
 

@@ -7,8 +7,8 @@ element, as the reference recorder does.
 """
 
 import numpy as np
-import taichi as ti
 
+from ._taichi import ti
 from .elements import hermite_shape_dx, hermite_shape_dxx
 
 

@@ -13,7 +13,8 @@ import itertools
 from dataclasses import dataclass
 
 import numpy as np
-import taichi as ti
+
+from ._taichi import ti
 
 
 @dataclass(frozen=True)

@@ -540,6 +540,68 @@ def test_the_set_up_takes_signals_at_once_only_under_the_command_lines_handlers(
         assert signal.getsignal(signal.SIGINT) is before
 
 
+def test_a_ctrl_c_while_taichi_loads_interrupts_once_it_has_loaded(tmp_path):
+    """A SIGINT during ``import taichi`` (here: as its compiled core is looked up) is held until
+    the import is done, then raises KeyboardInterrupt (Taichi's core failed to load otherwise:
+    'Share object taichi_python import failed', exit 1); without our import it is lost or
+    breaks the import, which is why ``_taichi`` exists."""
+    script = tmp_path / "early.py"
+    script.write_text(textwrap.dedent("""\
+        import importlib.abc, signal, sys
+
+        class Hook(importlib.abc.MetaPathFinder):
+            def find_spec(self, name, path, target=None):
+                if name == "taichi._lib.core.taichi_python":
+                    signal.raise_signal(signal.SIGINT)
+                    print("signalled", flush=True)
+                return None
+
+        sys.meta_path.insert(0, Hook())
+        try:
+            from taichi_ocl._taichi import ti
+        except KeyboardInterrupt:
+            print("interrupted after", sys.modules["taichi"].kernel.__name__)
+            sys.exit(5)
+        print("not interrupted")
+        """))
+    env = dict(os.environ, ENABLE_TAICHI_HEADER_PRINT="0")
+    out = subprocess.run([sys.executable, str(script)], capture_output=True, text=True, env=env,
+                         cwd=tmp_path)
+    assert out.returncode == 5, out.stdout + out.stderr
+    assert out.stdout.splitlines() == ["signalled", "interrupted after kernel"], out.stdout
+    assert "import failed" not in out.stdout + out.stderr
+
+
+def test_a_ctrl_c_while_a_taichi_function_is_decorated_is_not_swallowed(monkeypatch):
+    """Taichi's ``_inside_class`` (run by every ``@ti.func`` / ``@ti.kernel``) caught
+    everything, a KeyboardInterrupt too: a Ctrl-C while our modules load was lost and the run
+    went on. Ours lets it through and still answers what Taichi's did."""
+    import inspect
+
+    from taichi.lang import kernel_impl
+
+    from taichi_ocl._taichi import _inside_class, interrupts_deferred, ti
+
+    assert kernel_impl._inside_class is _inside_class
+
+    class Holder:
+        found = _inside_class(2)  # the frame running 'class Holder:'
+
+    assert Holder.found and not _inside_class(1)  # this function's frame: no class
+
+    def interrupted(_frame):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(inspect, "getframeinfo", interrupted)
+    with pytest.raises(KeyboardInterrupt):
+        ti.func(lambda: None)
+    with pytest.raises(KeyboardInterrupt):  # a deferred SIGINT acts at the block's end
+        with interrupts_deferred():
+            signal.raise_signal(signal.SIGINT)
+            noted = True
+    assert noted
+
+
 def test_verbose_after_the_command(tmp_path, capsys, monkeypatch):
     """``-v`` is taken before the command and after it (``taichi-ocl run -v``), and turns on
     the debug log without the libraries' own chatter."""

@@ -2,8 +2,7 @@
 capacitance (Woodbury) system and the active-set iteration."""
 
 
-import taichi as ti
-
+from ..._taichi import ti
 from ...contact import contact_force_ti
 from ...droppers import dropper_linear_force_ti
 from ...kinds import MAX_ACTIVE, LaneSetting, Setting, Status, StepError, Switch

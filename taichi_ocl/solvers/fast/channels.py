@@ -2,9 +2,8 @@
 wire height, and the contact columns."""
 
 
-import taichi as ti
-
 from ... import banded
+from ..._taichi import ti
 from ...kinds import Setting, Status, Switch
 from .layout import CONTACT_STIFFNESS, NCH
 

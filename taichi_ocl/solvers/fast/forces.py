@@ -1,8 +1,7 @@
 """Point loads, pantograph loads and the one-way roof damper, and a pantograph's contact force."""
 
 
-import taichi as ti
-
+from ..._taichi import ti
 from ...kinds import LoadKind
 from .layout import NCH
 

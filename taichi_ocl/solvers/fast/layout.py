@@ -2,9 +2,9 @@
 
 
 import numpy as np
-import taichi as ti
 
 from ... import banded
+from ..._taichi import ti
 from ...kinds import MAX_ACTIVE, STATUS_COLUMNS, LaneSetting, Setting, Switch
 from ...model import Model
 from ...recording import sample_columns

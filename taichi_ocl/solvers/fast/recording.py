@@ -3,8 +3,8 @@ step."""
 
 
 import numpy as np
-import taichi as ti
 
+from ..._taichi import ti
 from ...contact import contact_force_ti
 from ...droppers import dropper_linear_force_ti
 from ...kinds import LaneSetting, Setting, Status

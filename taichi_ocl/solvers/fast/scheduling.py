@@ -2,8 +2,7 @@
 (its front) and the cut of each twisted factor."""
 
 
-import taichi as ti
-
+from ..._taichi import ti
 from ...kinds import LaneSetting, Setting
 from .layout import ACTIVATION_MARGIN, CONTACT_STIFFNESS, CUT_STEP, NCH, REACH_MARGIN
 

@@ -1,7 +1,6 @@
 """The fast stepper: the parts, composed, and the cache of compiled solvers."""
 
-import taichi as ti
-
+from ..._taichi import ti
 from ...model import Model
 from ...state import State
 from ...system import initial_state

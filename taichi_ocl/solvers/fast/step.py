@@ -5,8 +5,8 @@ split step send each other, and the launches."""
 import time
 
 import numpy as np
-import taichi as ti
 
+from ..._taichi import ti
 from ...kinds import LaneSetting, Setting, Status, StepError, Switch
 from .layout import CPU_BLOCK, NCH, SIGNAL_STRIDE
 

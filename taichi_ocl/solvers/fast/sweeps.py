@@ -2,9 +2,8 @@
 interfaces of the twisted factor, the backward sweep and the update."""
 
 
-import taichi as ti
-
 from ... import banded
+from ..._taichi import ti
 from ...kinds import Setting
 from .layout import FRONT_TOL, PRODUCT_KC, PRODUCT_M
 
