@@ -468,13 +468,25 @@ def test_a_key_for_what_the_model_leaves_out_says_so():
         from_table(TensionSection, {"stagger_m": 0.3}, "l.toml", "line")
 
 
+def test_a_mistyped_override_is_named_as_one():
+    """An override's fault names the override beside the file (it read as a fault of the
+    bundled file: a newcomer's trial)."""
+    with pytest.raises(ConfigError, match=r"en50318_250.toml \[train.sped_km_h=230.0\]: unknown "
+                       r"key 'train.sped_km_h' \(did you mean 'speed_km_h'\?\)"):
+        load_case("en50318_250.toml", {"train.sped_km_h": 230.0})
+    with pytest.raises(ConfigError, match=r"en50318_250.toml \[line.droppers.mass_kg=-1\]: key "
+                       r"'line.droppers.mass_kg' = -1: expected a number >= 0"):
+        load_case("en50318_250.toml", {"line.droppers.mass_kg": -1})
+
+
 def test_a_pantograph_s_static_force_changed_where_its_placement_overrides_it():
     # two keys hold a pantograph's static force (its file's, its placement's in the run file):
     # both given, the placement's won without a word; a change of the file's key under a
     # placement override was lost (a newcomer's trial)
     from taichi_ocl import with_values
 
-    with pytest.raises(ConfigError, match=r"en50318_250.toml: 'pantographs\[0\].static_force_N' "
+    with pytest.raises(ConfigError, match=r"en50318_250.toml \[.*=130.0\]: "  # (its overrides)
+                       r"'pantographs\[0\].static_force_N' "
                        r"= 110.0 and 'train.pantographs\[0\].static_force_N' = 130.0: the same "
                        r"pantograph's static force twice"):
         load_case("en50318_250.toml", {"pantographs[0].static_force_N": 110.0,

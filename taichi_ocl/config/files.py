@@ -71,6 +71,14 @@ def _resolve(name: str, base: Path) -> Path:
     return base / name
 
 
+def _closest(name: str, names: list[str]) -> list[str]:
+    """The one of ``names`` (TOML files) nearest ``name``, by their stems: the '.toml' they
+    all share made 'foo.toml' near 'honam.toml' (a newcomer's trial)."""
+    stems = {Path(n).stem: n for n in names}
+    near = difflib.get_close_matches(Path(name).stem, sorted(stems), n=1)
+    return [stems[near[0]]] if near else []
+
+
 def _nearby(path: Path, base: Path) -> list[str]:
     """The TOML file beside a mistyped ``path`` (relative to ``base``) whose name is nearest,
     spelt as the user would write it (``../my_lin.toml``: ``../my_line.toml``); the user's own
@@ -79,7 +87,7 @@ def _nearby(path: Path, base: Path) -> list[str]:
     if not folder.is_dir():
         return []
     names = sorted(p.name for p in folder.glob("*.toml"))
-    near = difflib.get_close_matches(path.name, names, n=1)
+    near = _closest(path.name, names)
     return [str(path.parent / near[0]) if str(path.parent) != "." else near[0]] if near else []
 
 
@@ -92,7 +100,7 @@ def _referenced(name: str, base: Path, ctx: str, key: str, table: str) -> Path:
         return path
     found = sorted(p.name for p in BUNDLED.glob("*.toml")
                    if isinstance(_read_toml(p).get(table), dict))
-    near = _nearby(Path(name), base) or difflib.get_close_matches(Path(name).name, found, n=1)
+    near = _nearby(Path(name), base) or _closest(Path(name).name, found)
     hint = f" (did you mean '{near[0]}'?)" if near else ""
     raise ConfigError(f"{ctx}: key '{key}' = '{name}': no such file in {base.resolve()}{hint}, "
                       f"nor a bundled {table} file: {', '.join(found)}")
@@ -117,7 +125,7 @@ def load_line(path: str | Path) -> Line:
     path = Path(path)
     line = line_from_table(_single_table(_read_toml(path), "line", path), str(path), path.parent)
     for what in implausible_values(line):
-        log.warning("%s: %s", path, what)
+        log.warning("%s: %s", shown_source(str(path)), what)
     return line
 
 
@@ -199,7 +207,7 @@ def find_run_file(name: str | Path, kind: str = "run") -> Path:
     if path.name in found or f"{path.name}.toml" in found:  # configs/x.toml outside the checkout
         raise ConfigError(f"{path}: file not found; a bundled {kind} file has that name: give "
                           f"just '{path.name}' (bundled files are found by name)")
-    near = _nearby(path, Path(".")) or difflib.get_close_matches(path.name, found, n=1)
+    near = _nearby(path, Path(".")) or _closest(path.name, found)
     hint = f"; did you mean '{near[0]}'?" if near else ""
     raise ConfigError(f"{path}: file not found, nor a bundled {kind} file of that name{hint}\n"
                       f"  the bundled {kind} files: {', '.join(found)}")
@@ -351,6 +359,10 @@ def load_case(path: str | Path, overrides: dict | None = None) -> Case:
     """
     path = find_run_file(path)
     data = _read_toml(path)
+    # messages name the overrides beside the file (a mistyped override read as a fault of the
+    # bundled file: a newcomer's trial)
+    changes = ", ".join(f"{k}={v}" for k, v in flatten(overrides or {}).items())
+    source = f"{path} [{changes}]" if changes else str(path)
     run_keys, case_keys = {}, {}
     for key, value in flatten(overrides or {}).items():
         full = case_key(key)
@@ -360,10 +372,10 @@ def load_case(path: str | Path, overrides: dict | None = None) -> Case:
             case_keys[full] = value
     before = _speeds(data)
     for key, value in run_keys.items():
-        set_key(data, key, value, str(path))
+        set_key(data, key, value, source)
     follow_speeds(data, before)
     _not_a_run_file(data, path)
-    run = from_table(RunConfig, data, str(path))
+    run = from_table(RunConfig, data, source)
     _warn_if_the_name_says_another_speed(run, path)
     csv = run.irregularity.measured_csv
     if csv is not None and not Path(csv).is_absolute():  # relative to the run file, recorded
@@ -390,10 +402,9 @@ def load_case(path: str | Path, overrides: dict | None = None) -> Case:
 
         # a placement's static force beside its pantograph's: with_values tells a conflict
         forces = {k: v for k, v in run_keys.items() if k.endswith(".static_force_N")}
-        case = with_values(case, {**forces, **case_keys}, source=str(path))
-    if overrides:  # its warnings (and repr) name the changes, not the bundled file alone
-        changes = ", ".join(f"{k}={v}" for k, v in flatten(overrides).items())
-        case = dataclasses.replace(case, source=f"{path} [{changes}]")
+        case = with_values(case, {**forces, **case_keys}, source=source)
+    if changes:  # its warnings (and repr) name the changes, not the bundled file alone
+        case = dataclasses.replace(case, source=source)
     return case
 
 
