@@ -28,8 +28,10 @@ def _label(path: Path, results) -> str:
     return f"{path.stem} ({title(results)})"
 
 
-def statistics_table(paths: list[Path], runs: list) -> tuple[list[str], list[list[str]]]:
-    """Header and rows: one row per quantity and pantograph, one column per run."""
+def statistics_table(paths: list[Path], runs: list, fmt: str = ".1f"
+                     ) -> tuple[list[str], list[list[str]]]:
+    """Header and rows: one row per quantity and pantograph, one column per run; the values
+    as ``fmt`` says (the terminal's table to 0.1, the CSV file's in full: ``repr``)."""
     stats = [statistics_or_none(r) or [] for r in runs]
     header = ["quantity", "unit"] + [p.stem + ("" if r.complete else " (incomplete)")
                                      for p, r in zip(paths, runs, strict=True)]
@@ -37,7 +39,8 @@ def statistics_table(paths: list[Path], runs: list) -> tuple[list[str], list[lis
     n_panto = max((len(s) for s in stats), default=0)
     for p in range(n_panto):
         for key, label, unit in QUANTITIES:
-            cells = [f"{getattr(s[p], key):.1f}" if p < len(s) else "-" for s in stats]
+            cells = [(repr(float(getattr(s[p], key))) if fmt == "r" else
+                      f"{getattr(s[p], key):{fmt}}") if p < len(s) else "-" for s in stats]
             rows.append([f"p{p} {label}" if n_panto > 1 else label, unit, *cells])
     return header, rows
 
@@ -77,8 +80,8 @@ def compare(paths: list[str | Path], out_dir: str | Path = ".") -> tuple[str, li
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     header, rows = statistics_table(paths, runs)
-    with open(out_dir / "compare.csv", "w", newline="") as fh:
-        csv.writer(fh).writerows([header, *rows])
+    with open(out_dir / "compare.csv", "w", newline="") as fh:  # in full, as export writes
+        csv.writer(fh).writerows([header, *statistics_table(paths, runs, "r")[1]])
 
     plt = pyplot()
     n_panto = max(r.model.n_pantographs for r in runs)

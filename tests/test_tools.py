@@ -96,7 +96,8 @@ def test_compare_tabulates_the_runs_side_by_side(runs, capsys, tmp_path):
     with open(tmp_path / "compare.csv") as fh:
         table = list(csv.reader(fh))
     mean = next(r for r in table if r[0] == "p0 mean")
-    assert float(mean[2]) == pytest.approx(runs[0][0].statistics()[0].mean_N, abs=0.05)
+    # in full, as export writes them (it was rounded to 0.1: a newcomer's trial)
+    assert float(mean[2]) == runs[0][0].statistics()[0].mean_N
 
 
 def test_an_incomplete_file_says_so_in_plot_export_and_compare(runs, tmp_path, capsys, caplog):
