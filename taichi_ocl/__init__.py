@@ -32,7 +32,11 @@ __version__ = "0.1.0"
 #: hidden here unless the user set it (``taichi-ocl -v`` shows it; ``code_version`` and
 #: ``taichi-ocl --version`` tell Taichi's version)
 BANNER_DEFAULTED = "ENABLE_TAICHI_HEADER_PRINT" not in os.environ
-LOG_FORMAT = "%(levelname)s %(name)s: %(message)s"  #: the command line's, and a sweep worker's
+#: the command line's log lines, and a sweep worker's: as its own messages read
+#: ("taichi-ocl: WARNING: ..."; they named our modules, 'WARNING taichi_ocl.output: ...', and
+#: the plotting module's in an export: a newcomer's trial); with -v the module too
+LOG_FORMAT = "taichi-ocl: %(levelname)s: %(message)s"
+DEBUG_LOG_FORMAT = "%(levelname)s %(name)s: %(message)s"
 os.environ.setdefault("ENABLE_TAICHI_HEADER_PRINT", "0")
 
 #: public name -> module that defines it (imported when the name is first used)

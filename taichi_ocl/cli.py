@@ -174,7 +174,7 @@ def _cmd_run(args) -> int:
     resumed = f", {m.n_steps - first_step} of them in this resumed run" if first_step else ""
     print(f"{m.case.run.name or config.stem}: {m.n_total} DOFs, {m.n_steps} steps of "
           f"{m.hht.dt * 1e3:g} ms{resumed}; stepping {results.stepping_time_s:.1f} s "
-          f"({stepped / max(results.stepping_time_s, 1e-9):.1f}x real time), "
+          f"({_times(stepped / max(results.stepping_time_s, 1e-9))} real time), "
           f"{results.wall_time_s:.1f} s in all with setup and compilation")
     print(format_statistics(results))
     if args.resume and info.replaces:  # OUT.partial.h5 of an --overwrite: now in its place
@@ -183,6 +183,12 @@ def _cmd_run(args) -> int:
     else:
         print(f"written: {out}")
     return 0
+
+
+def _times(ratio: float) -> str:
+    """A speed against real time: 13.7x, and below 1 two digits (0.047x, where a one-decimal
+    figure said 0.0x on the reference backend)."""
+    return f"{ratio:.1f}x" if ratio >= 1.0 else f"{ratio:.2g}x"
 
 
 def _kept_text(path: Path) -> str:
@@ -206,6 +212,9 @@ def _kept_text(path: Path) -> str:
 
 def _cmd_validate(args) -> int:
     out = args.output or VALIDATE_OUTPUT[args.standard]
+    if _output_folder(out):
+        _say_new_folder(out)
+    before = {p: p.stat().st_mtime_ns for p in _files_in(out)}
     if args.standard == "en50318-2018":  # no acceptance ranges known: ok = every case ran
         from .validation_2018 import validate_en50318_2018
 
@@ -220,6 +229,11 @@ def _cmd_validate(args) -> int:
     print(short)
     print(f"report: {report}" + (" (with every case's table and plots, the inputs varied and "
                                  "the data's provenance)" if short != text else ""))
+    replaced = sorted(p.name for p, t in before.items() if p.exists() and p.stat().st_mtime_ns != t)
+    if replaced and args.output:  # (-o . in a working folder: a newcomer's own results)
+        names = ", ".join(replaced[:6]) + (f" and {len(replaced) - 6} more" if len(replaced) > 6
+                                           else "")
+        print(f"replaced in {out}: {names} (files of the same names were there)")
     return 0 if ok else 1
 
 
@@ -246,11 +260,35 @@ def _report_summary(text: str) -> str:
 def _cmd_paper(args) -> int:
     from .paper import reproduce, summary
 
+    if _output_folder(args.output):
+        _say_new_folder(args.output)
     numbers = reproduce(args.figure, args.output)
     for name, nums in numbers.items():
         print(summary(name, nums))
     print(f"written: {args.output}/ (PNG and the numbers in JSON)")
     return 0
+
+
+#: names that are files, not folders: an -o of a command that writes a folder of files
+FILE_SUFFIXES = (".png", ".pdf", ".svg", ".csv", ".h5", ".hdf5", ".json", ".md", ".txt", ".toml")
+
+
+def _output_folder(folder) -> bool:
+    """Check the folder a command writes its files in (-o) before any work: an existing file,
+    a name that is a file's (``force.png``: the command would make a folder of that name), a
+    file on its way or a folder nothing can be written in are refused (``InputError``: a
+    traceback, exit 1, before). True if the command will create it."""
+    from .output import check_can_create
+
+    path = Path(folder)
+    if path.exists() and not path.is_dir():
+        raise InputError(f"{path}: -o names the folder the files are written in, and this is a "
+                         "file; expected a folder (an existing one or a new name)")
+    if not path.exists() and path.suffix.lower() in FILE_SUFFIXES:
+        raise InputError(f"{path}: -o names the folder the files are written in, not a file; "
+                         f"expected a folder name (e.g. -o {path.with_suffix('')})")
+    check_can_create(path, path)
+    return not path.exists()
 
 
 def _say_new_folder(folder) -> None:
@@ -298,7 +336,7 @@ def _cmd_plot(args) -> int:
     from .plotting import plot_file
 
     before = _files_in(args.output or Path(args.result).parent)
-    new_folder = args.output is not None and not Path(args.output).exists()
+    new_folder = args.output is not None and _output_folder(args.output)
     _print_written_in(args.output, plot_file(args.result, args.output), before, new_folder)
     return 0
 
@@ -307,7 +345,7 @@ def _cmd_export(args) -> int:
     from .export import export_csv
 
     before = _files_in(args.output or Path(args.result).parent)
-    new_folder = args.output is not None and not Path(args.output).exists()
+    new_folder = args.output is not None and _output_folder(args.output)
     _print_written_in(args.output, export_csv(args.result, args.output), before, new_folder)
     return 0
 
@@ -316,7 +354,7 @@ def _cmd_compare(args) -> int:
     from .compare import compare
 
     before = _files_in(args.output)
-    new_folder = not Path(args.output).exists()
+    new_folder = _output_folder(args.output)
     table, paths = compare(args.results, args.output)
     print(table)
     _print_written_in(args.output, paths, before, new_folder)
@@ -327,7 +365,7 @@ def _cmd_measured(args) -> int:
     from .measured import compare_measured
 
     before = _files_in(args.output)
-    new_folder = not Path(args.output).exists()
+    new_folder = _output_folder(args.output)
     result = compare_measured(args.csv, args.against, args.output, cutoff=args.cutoff,
                               speed=args.speed, stretch=args.stretch, pantograph=args.pantograph,
                               supply=args.supply)
@@ -342,6 +380,8 @@ def _cmd_sweep(args) -> int:
     sweep = load_sweep(find_run_file(args.sweep, "sweep"))
     if args.output:
         sweep = dataclasses.replace(sweep, output_dir=Path(args.output))
+    if _output_folder(sweep.output_dir):
+        _say_new_folder(sweep.output_dir)
     try:
         rows = run_sweep(sweep, scheduler=args.scheduler, n_workers=args.workers,
                          lanes=args.lanes)
@@ -361,14 +401,14 @@ def _cmd_sweep(args) -> int:
         from .sweep import format_montecarlo
 
         print(format_montecarlo(sweep, rows))
-        print(f"{len(rows)} samples ({kept}); summary: "
+        print(f"{len(rows)} sample{'' if len(rows) == 1 else 's'} ({kept}); summary: "
               f"{out / 'summary.csv'}, {out / 'summary.h5'}; distributions: "
               f"{out / 'montecarlo.csv'}, {out / 'montecarlo.png'}")
         return 0
     from .sweep import format_grid
 
     print(format_grid(rows))
-    print(f"{len(rows)} scenarios ({kept}); summary: "
+    print(f"{len(rows)} scenario{'' if len(rows) == 1 else 's'} ({kept}); summary: "
           f"{out / 'summary.csv'}, {out / 'summary.h5'}, {out / 'summary.png'}")
     return 0
 
@@ -376,6 +416,7 @@ def _cmd_sweep(args) -> int:
 def _cmd_elasticity(args) -> int:
     from .elasticity import elasticity, format_summary, model_of_line, write
 
+    new_folder = _output_folder(args.output)
     model = model_of_line(args.line, args.element_length)
     stretch = (args.from_m, args.to_m) if args.from_m is not None or args.to_m is not None \
         else None
@@ -388,7 +429,8 @@ def _cmd_elasticity(args) -> int:
         raise InputError(f"elasticity: {exc}") from None
     print(format_summary(result))
     before = _files_in(args.output)
-    _print_written(write(result, args.output, Path(args.line).stem), before)
+    _print_written_in(args.output, write(result, args.output, Path(args.line).stem), before,
+                      new_folder)
     return 0
 
 
@@ -634,11 +676,12 @@ def main(argv: list[str] | None = None) -> int:
         sub.choices[args.command].error(f"unrecognized arguments: {' '.join(extra)}")
     # Taichi's banner (read when taichi is imported, so set first; hidden by the package unless
     # the user set the variable): its version is in --version, and -v shows the banner
-    from . import BANNER_DEFAULTED, LOG_FORMAT
+    from . import BANNER_DEFAULTED, DEBUG_LOG_FORMAT, LOG_FORMAT
 
     if args.verbose and BANNER_DEFAULTED:
         os.environ["ENABLE_TAICHI_HEADER_PRINT"] = "1"
-    logging.basicConfig(level=logging.DEBUG if args.verbose else logging.WARNING, format=LOG_FORMAT)
+    logging.basicConfig(level=logging.DEBUG if args.verbose else logging.WARNING,
+                        format=DEBUG_LOG_FORMAT if args.verbose else LOG_FORMAT)
     for name in ("h5py", "matplotlib", "PIL", "fsspec", "asyncio"):  # their own debug chatter
         logging.getLogger(name).setLevel(logging.INFO)
     _progress_lines(not getattr(args, "quiet", False))

@@ -454,6 +454,9 @@ def simulate(case: Case | Model | str | Path, *, output: str | Path | None = Non
             raise InputError(f"{output}: the run is already complete; nothing to resume")
         case, backend_saved = Writer.stored_case(output)
         backend = backend or backend_saved
+        if backend != backend_saved:  # (the other backend past an overflow of the fast one's
+            log.warning("%s: stepped so far with the %s backend; the rest with the %s one (the "
+                        "file records both)", output, backend_saved, backend)  # active set)
         restart = not info.checkpoint_step  # none, or one of step 0: nothing computed yet
     if isinstance(case, (str, Path)):
         case = load_case(case)
@@ -465,7 +468,7 @@ def simulate(case: Case | Model | str | Path, *, output: str | Path | None = Non
     chunk = chunk_steps or run.solver.steps_per_launch
     writer = None
     if resume and not restart:
-        writer, state, earlier = Writer.reopen(output, model)
+        writer, state, earlier = Writer.reopen(output, model, backend)
         log.info("resuming %s at step %d", output, state.step)
     elif output is not None:
         if restart:
@@ -485,6 +488,8 @@ def simulate(case: Case | Model | str | Path, *, output: str | Path | None = Non
         with _prompt_stop(stop), _said_while_compiling(writer, state):
             stepper = (TaichiStepper if backend == "taichi" else ReferenceStepper)(
                 [model], chunk, None if state is None else [state])
+        if isinstance(stepper, ReferenceStepper):  # (the fast one's launches last 0.2 s)
+            stepper.stop = stop
         lane = _Lane(model, writer, rec)
         _run(stepper, [lane], bar, timing, stop)
         message, complete = lane.message, not lane.message
@@ -492,6 +497,9 @@ def simulate(case: Case | Model | str | Path, *, output: str | Path | None = Non
     except KeyboardInterrupt as exc:
         name = exc.signal_name if isinstance(exc, Interrupted) else "SIGINT"
         message = f"interrupted by {name}"
+        if stop is None and writer is not None and hasattr(exc, "add_note"):  # (Python 3.11+)
+            exc.add_note(f"taichi-ocl: the run so far is kept in {writer.path}; continue it "
+                         f"with simulate(None, output={str(writer.path)!r}, resume=True)")
         raise
     except OSError as exc:  # the disk is full, the file system went away, ...
         message = f"could not write {output}: {exc.strerror or exc}"
@@ -780,6 +788,7 @@ class ReferenceStepper:
         self.model, self.chunk = models[0], chunk
         self._state = reference.initial_state(self.model) if states is None else states[0]
         self._error = (StepError.NONE, -1)
+        self.stop: StopRequest | None = None  #: a stop request ends a chunk at the next step
 
     def lane_step(self, lane: int = 0) -> int:
         return self._state.step
@@ -798,7 +807,9 @@ class ReferenceStepper:
     def advance_lanes(self, n: int):
         m = self.model
         rows, forces = [], []
-        for _ in range(n):
+        for _ in range(n):  # a chunk takes some 10-20 s here: a Ctrl-C waited that long
+            if self.stop is not None and self.stop.signum:
+                break
             self._state = reference.step(m, self._state)
             s = self._state
             forces.append(reference.contact_forces(m, s.v, s.flags, s.step * m.hht.dt))

@@ -161,7 +161,19 @@ def check_output(path: str | Path, inputs=(), overwrite: bool = False, result: b
     if path.is_dir():
         raise InputError(f"{path}: the output path is a directory; expected a file name "
                          + ('(output="OUT.h5")' if python else "(-o OUT.h5)"))
-    parent = path.parent
+    check_can_create(path, path.parent, flag["-o"])
+    if path.exists() and not overwrite:
+        what = ("a finished result" if is_finished(path) else
+                f"an unfinished result (continue it with {flag['--resume']})" if _is_result(path)
+                else "an existing file")
+        raise InputError(f"{path}: is {what}; not overwritten without {flag['--overwrite']}")
+
+
+def check_can_create(path: Path, folder: Path, flag: str = "-o") -> None:
+    """``folder`` (``path``'s, made if absent) can be made and written in: the nearest folder
+    that exists at or above it is one, and a file can be created in it (InputError naming
+    ``path`` otherwise)."""
+    parent = Path(folder)
     while not parent.exists() and parent != parent.parent:
         parent = parent.parent
     if not parent.is_dir():
@@ -170,13 +182,9 @@ def check_output(path: str | Path, inputs=(), overwrite: bool = False, result: b
         with tempfile.NamedTemporaryFile(dir=parent, prefix=".taichi-ocl-probe-"):
             pass
     except OSError as exc:
-        raise InputError(f"{path}: cannot write in {parent} ({(exc.strerror or str(exc)).lower()}); "
-                         f"expected a writable directory ({flag['-o']})") from None
-    if path.exists() and not overwrite:
-        what = ("a finished result" if is_finished(path) else
-                f"an unfinished result (continue it with {flag['--resume']})" if _is_result(path)
-                else "an existing file")
-        raise InputError(f"{path}: is {what}; not overwritten without {flag['--overwrite']}")
+        raise InputError(f"{path}: no file can be created in {parent} "
+                         f"({(exc.strerror or str(exc)).lower()}); "
+                         f"expected a writable directory ({flag})") from None
 
 
 def _is_result(path: Path) -> bool:
@@ -418,8 +426,11 @@ class Writer:
         return case, backend
 
     @classmethod
-    def reopen(cls, path: str | Path, model: Model):
-        """Open a result file at its last checkpoint: (writer, state, (rows, step forces))."""
+    def reopen(cls, path: str | Path, model: Model, backend: str | None = None):
+        """Open a result file at its last checkpoint: (writer, state, (rows, step forces)).
+        A ``backend`` other than the file's steps the rest: ``backend`` becomes it, and
+        ``backend_history`` says which stepped what (``taichi to step 4000; reference from
+        step 4000``)."""
         from .state import Flags, Schedule, State
 
         self = cls.__new__(cls)
@@ -450,6 +461,12 @@ class Writer:
             del self.f["pantographs/statistics"]
         self.f.attrs["complete"] = False
         self.f.attrs["message"] = f"running (resumed at step {state.step})"
+        before = str(self.f.attrs.get("backend", "taichi"))
+        if backend is not None and backend != before:
+            history = str(self.f.attrs.get("backend_history", before))
+            self.f.attrs["backend_history"] = (f"{history} to step {state.step}; {backend} from "
+                                               f"step {state.step}")
+            self.f.attrs["backend"] = backend
         rows = np.concatenate([self.f[p][()].reshape(n_samples, -1)
                                for p in _SAMPLE_DATASETS.values()], axis=1)
         forces = self.f["pantographs/step_contact_force"][()]

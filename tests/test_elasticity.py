@@ -146,6 +146,10 @@ bracket_stiffness_N_m = 2e6
     assert "written: " in out
     assert main(["elasticity", str(line), "-o", str(tmp_path), "--step", "1.0"]) == 0
     assert f"replaced: {csv_path}" in capsys.readouterr().out  # as plot and export say it
+    new = tmp_path / "new" / "sub"  # a folder it makes is said, as plot, export and run say it
+    assert main(["elasticity", str(line), "-o", str(new), "--step", "5.0"]) == 0
+    assert f"created the folder {new} (it did not exist)\nwritten: {new}/cat_elasticity.csv" \
+        in capsys.readouterr().out
     assert main(["elasticity", str(tmp_path / "nope.toml")]) == 2
     assert "nope.toml: file not found" in capsys.readouterr().err
     assert main(["elasticity", str(line), "--from", "60"]) == 2

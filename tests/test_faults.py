@@ -78,7 +78,19 @@ FAULTS = [
     ({"run.toml": RUN, "file": "x"}, ["run", "{d}/run.toml", "-o", "{d}/file/out.h5"],
      ["the output's folder {d}/file is a file; expected a directory"]),
     ({"run.toml": RUN}, ["run", "{d}/run.toml", "-o", "/sys/taichi-ocl-test/out.h5"],
-     ["cannot write in /sys (permission denied); expected a writable directory"]),
+     ["no file can be created in /sys (permission denied); expected a writable directory"]),
+    *[({"afile": "x"}, [*argv, "-o", "{d}/afile"],
+       ["{d}/afile: -o names the folder the files are written in, and this is a file; expected "
+        "a folder"]) for argv in (["plot", "{d}/r.h5"], ["export", "{d}/r.h5"],
+                                   ["compare", "{d}/r.h5"], ["elasticity", "honam.toml"],
+                                   ["validate", "en50318"], ["paper", "fig4"],
+                                   ["sweep", "sweep_en50318_example.toml"],
+                                   ["measured", "{d}/m.csv"])],
+    ({}, ["plot", "{d}/r.h5", "-o", "{d}/force.png"],
+     ["{d}/force.png: -o names the folder the files are written in, not a file; expected a "
+      "folder name (e.g. -o {d}/force)"]),
+    ({}, ["elasticity", "honam.toml", "-o", "/sys/taichi-ocl-test/figs"],
+     ["no file can be created in /sys (permission denied); expected a writable directory (-o)"]),
     ({"run.toml": RUN, "old.h5": "notes"}, ["run", "{d}/run.toml", "-o", "{d}/old.h5"],
      ["{d}/old.h5: is an existing file; not overwritten without --overwrite"]),
     ({"run.toml": RUN}, ["run", "{d}/run.toml", "-o", "{d}/honam.toml"],
@@ -152,6 +164,30 @@ def test_fault_gives_one_message_and_exit_status_2(tmp_path, capsys, monkeypatch
     assert {p: p.read_bytes() for p in tmp_path.rglob("*") if p.is_file()} == before
 
 
+def test_commands_that_write_a_folder_say_that_they_create_it(tmp_path, capsys, monkeypatch):
+    """paper, validate and sweep, like run, say so on one line when their -o folder does not
+    exist yet (a mistyped path shows); the work itself is stubbed here."""
+    from taichi_ocl import paper, sweep, validation
+
+    monkeypatch.setattr(paper, "reproduce", lambda figure, out: {})
+    monkeypatch.setattr(validation, "validate_en50318", lambda out, with_sensitivity: (
+        True, _written(Path(out) / "report.md", "# report\n")))
+    monkeypatch.setattr(sweep, "run_sweep", lambda *a, **k: [])
+    for argv in (["paper", "fig4"], ["validate", "en50318"],
+                 ["sweep", "sweep_en50318_example.toml"]):
+        new = tmp_path / argv[0] / "new"
+        code, err = _cli(capsys, [*argv, "-o", str(new)])
+        assert code == 0, err
+        assert f"taichi-ocl: creating the folder {new} for the output (it did not exist)" in err
+        assert cli._output_folder(tmp_path) is False and cli._output_folder(new / "x") is True
+
+
+def _written(path: Path, text: str) -> Path:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(text)
+    return path
+
+
 def test_output_in_a_read_only_directory(tmp_path, capsys):
     """A directory without write permission, or (as root, who writes anyway) /sys, where
     nobody may create a file."""
@@ -162,7 +198,7 @@ def test_output_in_a_read_only_directory(tmp_path, capsys):
     if os.geteuid() == 0 or os.access(ro, os.W_OK):
         ro = Path("/sys")
     code, err = _cli(capsys, ["run", str(tmp_path / "run.toml"), "-o", str(ro / "o.h5")])
-    assert code == 2 and f"cannot write in {ro} (permission denied)" in _one_message(err)
+    assert code == 2 and f"no file can be created in {ro} (permission denied)" in _one_message(err)
 
 
 @pytest.fixture(scope="module")
@@ -694,3 +730,34 @@ def test_the_reference_backend_s_bar_does_not_speak_of_kernels():
         finally:
             bar.close()
     assert "kernels" not in STARTING_REFERENCE and _progress(10, False, "reference") is None
+
+
+def test_a_stop_request_ends_a_reference_chunk_at_the_next_step(tmp_path, monkeypatch):
+    """The reference backend's chunks take some 10-20 s; a Ctrl-C waited for the chunk's end
+    without a word (a newcomer's trial: 15 s). It now stops at the next step, checkpoints
+    there, and the resumed run is the uninterrupted one bit for bit."""
+    from taichi_ocl import reference
+    from taichi_ocl.driver import Interrupted, StopRequest
+
+    (tmp_path / "run.toml").write_text(RUN.replace("steps_per_launch = 100",
+                                                   "steps_per_launch = 1000\nbackend = \"reference\"")
+                                       .replace("checkpoint_interval_s = 0.1",
+                                                "checkpoint_interval_s = 1.0")
+                                       .replace("duration_s = 0.3", "duration_s = 0.2"))
+    c = load_case(tmp_path / "run.toml")
+    simulate(c, output=tmp_path / "full.h5")
+    stop, original = StopRequest(), reference.step
+
+    def step(model, state):
+        if state.step == 57:
+            stop.signum = signal.SIGINT
+        return original(model, state)
+
+    monkeypatch.setattr(reference, "step", step)
+    with pytest.raises(Interrupted):
+        simulate(c, output=tmp_path / "part.h5", stop=stop)
+    monkeypatch.setattr(reference, "step", original)
+    with h5py.File(tmp_path / "part.h5") as f:
+        assert f["checkpoint"].attrs["step"] == 58 and f.attrs["message"] == "interrupted by SIGINT"
+    simulate(None, output=tmp_path / "part.h5", resume=True)
+    _same_files(tmp_path / "full.h5", tmp_path / "part.h5")

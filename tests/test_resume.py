@@ -51,9 +51,14 @@ def _full_and_interrupted(tmp_path, monkeypatch, n_chunks, c=None):
     c = case(RUN, honam_line(3), [DSA380]) if c is None else c
     simulate(c, output=tmp_path / "full.h5")
     original = _interrupt_after(monkeypatch, n_chunks)
-    with pytest.raises(KeyboardInterrupt):
+    with pytest.raises(KeyboardInterrupt) as stopped:
         simulate(c, output=tmp_path / "part.h5")
     monkeypatch.setattr(TaichiStepper, "advance_lanes", original)
+    if sys.version_info >= (3, 11):  # what the command line says, in Python too
+        part = tmp_path / "part.h5"
+        assert stopped.value.__notes__ == [
+            f"taichi-ocl: the run so far is kept in {part}; continue it with "
+            f"simulate(None, output={str(part)!r}, resume=True)"]
 
 
 def test_interrupted_run_resumes_bit_for_bit(taichi, tmp_path, monkeypatch):
@@ -82,6 +87,22 @@ def test_interrupted_run_resumes_bit_for_bit(taichi, tmp_path, monkeypatch):
         assert f["checkpoint/v"].attrs["unit"] == "m, rad (per DOF)"
         assert f["pantographs/step_contact_force_filtered"].attrs["unit"] == "N"
     _same_files(tmp_path / "full.h5", tmp_path / "part.h5")
+
+
+def test_a_resume_on_the_other_backend_is_recorded(taichi, tmp_path, monkeypatch, caplog):
+    """``--resume --backend reference`` (past an overflow of the fast solver's active set,
+    say) steps the rest on scipy: the file says which backend stepped which steps (it said
+    'taichi' throughout, a newcomer's trial), and the results agree with the fast run's."""
+    short = {**RUN, "duration_s": 0.35}
+    _full_and_interrupted(tmp_path, monkeypatch, 2, case(short, honam_line(3), [DSA380]))
+    r = simulate(None, output=tmp_path / "part.h5", resume=True, backend="reference")
+    assert r.complete and "stepped so far with the taichi backend; the rest with the reference" \
+        in caplog.text
+    with h5py.File(tmp_path / "part.h5") as f, h5py.File(tmp_path / "full.h5") as g:
+        assert f.attrs["backend"] == "reference" and "backend_history" not in g.attrs
+        assert f.attrs["backend_history"] == "taichi to step 200; reference from step 200"
+        a, b = f["pantographs/step_contact_force"][()], g["pantographs/step_contact_force"][()]
+        assert np.array_equal(a[:201], b[:201]) and np.allclose(a, b, rtol=0, atol=1e-7)
 
 
 def test_sectioned_run_resumes_bit_for_bit(taichi, tmp_path, monkeypatch):
