@@ -10,8 +10,6 @@ import csv
 import logging
 from pathlib import Path
 
-import numpy as np
-
 from .output import is_sweep_summary
 from .plotting import positions, pyplot, statistics_or_none, support_positions, title
 
@@ -93,22 +91,21 @@ def compare(paths: list[str | Path], out_dir: str | Path = ".") -> tuple[str, li
                 continue
             ax.plot(positions(r, p), r.filtered_contact_force(nan_if_short=True)[:, p], lw=0.9, color=f"C{i}",
                     label=_label(path, r))
-            lo, hi = r.model.stretch
-            ax.axvspan(lo, hi, color="0.95", zorder=0)
+            lo, hi = r.model.stretch  # each run's in its colour (one grey block before)
+            ax.axvspan(lo, hi, color=f"C{i}", alpha=0.07, zorder=0)
         cutoff = runs[0].model.case.run.analysis.filter_cutoff_Hz
         ax.set(xlabel="position of the pantograph (m)",
                ylabel=f"contact force 0–{cutoff:g} Hz (N)",
                title=f"pantograph {p} (analysed stretches shaded)")
         ax.legend(fontsize=7, loc="upper right")
     ax = axes[n_panto, 0]
-    width = 0.8 / len(runs)
     for i, (path, r) in enumerate(zip(paths, runs, strict=True)):
-        sx = support_positions(r)
-        up = r._uplift()
+        sx = support_positions(r)  # at the supports themselves (bars side by side stood
+        up = r._uplift()  # metres off them, a newcomer's trial)
         if len(sx) and len(up):
-            spacing = float(np.min(np.diff(sx))) if len(sx) > 1 else 10.0
-            ax.bar(sx + (i - (len(runs) - 1) / 2) * width * spacing, up.max(axis=0) * 1e3,
-                   width=width * spacing, color=f"C{i}", label=_label(path, r))
+            ax.vlines(sx, 0.0, up.max(axis=0) * 1e3, color=f"C{i}", lw=1.0, alpha=0.6)
+            ax.plot(sx, up.max(axis=0) * 1e3, "os^vDx"[i % 6], color=f"C{i}", ms=5, ls="none",
+                    label=_label(path, r))
     ax.set(xlabel="support position (m)", ylabel="largest uplift (mm)",
            title="uplift of the contact wire at the supports")
     ax.legend(fontsize=7, loc="upper right")
