@@ -152,7 +152,9 @@ class ThreadChoice:
             per_step = one / SPEEDUP_GUESS
         steps = FIRST_STEPS if per_step is None else max(FIRST_STEPS,
                                                          int(LAUNCH_S[threads] / per_step))
-        return threads, min(remaining, steps)
+        if remaining - steps < max(FIRST_STEPS, steps // 4):  # no short launch left over: two
+            steps = remaining  # threads' last 21 steps of a chunk, timed with the 10-20 ms
+        return threads, min(remaining, steps)  # wake-up in them, sent a run to one thread
 
     def record(self, threads: int, steps: int, seconds: float, gave_up: bool) -> None:
         """What a launch did: its threads, the steps it took and their wall time; ``gave_up``:

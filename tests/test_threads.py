@@ -56,6 +56,20 @@ def test_an_idle_machine_keeps_two_threads_and_checks_one_now_and_then():
     assert threads == 2 and steps == int(LAUNCH_S[2] / 95e-6)  # launches of about LAUNCH_S
 
 
+def test_a_launch_leaves_no_short_launch_behind_it():
+    """A chunk's rest shorter than a quarter launch (or FIRST_STEPS) goes with the launch
+    before it: two threads' last 21 steps of a chunk, timed with the second thread's 10-20 ms
+    wake-up in them, looked twice as slow as one thread and sent a run to one (measured)."""
+    clock = Clock()
+    choice = ThreadChoice(True, clock=clock, load=Load(0.0))
+    run(choice, clock, {1: 140e-6, 2: 95e-6}, 4)
+    full = int(LAUNCH_S[2] / 95e-6)
+    assert choice.mode == 2 and choice.launch(10**6) == (2, full)
+    assert choice.launch(full + 21) == (2, full + 21)
+    assert choice.launch(full + full // 4 + 1) == (2, full)
+    assert choice.launch(500) == (2, 500)
+
+
 def test_two_threads_no_faster_than_one_are_dropped():
     clock = Clock()
     choice = ThreadChoice(True, clock=clock, load=Load(0.0))
