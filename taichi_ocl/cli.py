@@ -75,6 +75,16 @@ def format_statistics(results) -> str:
         return f"No contact-force statistics: {exc}"
     lines += _table([(label(p), s) for p, s in enumerate(stats)])
     from .analysis import SUPPLY_OFFSET_N
+    from .model import covered_stretch
+
+    covered = [covered_stretch(m, p) for p in range(len(stats))]
+    given = m.case.run.analysis.stretch_start_m is not None \
+        or m.case.run.analysis.stretch_end_m is not None
+    parts = [f"{p} over {lo:.0f}-{hi:.0f} m" for p, (lo, hi) in enumerate(covered)
+             if (lo, hi) != m.stretch]
+    if parts and (given or len(set(covered)) > 1):  # (the table's title says the whole stretch)
+        lines.append(f"part of the stretch only, where the run takes the pantograph: pantograph "
+                     f"{', '.join(parts)}")
 
     supply = m.case.run.analysis.supply
     lines.append(f"target: EN 50367's target mean contact force at the speed, 0.00097 v² + "
@@ -397,10 +407,15 @@ def _cmd_sweep(args) -> int:
         f"; {again} continued from {'its' if again == 1 else 'their'} checkpoint"
         f"{'' if again == 1 else 's'}" if again else "")
     out = sweep.output_dir
+    from .sweep import contact_loss_line
+
+    losses = contact_loss_line(rows, "samples" if sweep.samples > 1 else "scenarios")
     if sweep.samples > 1:
         from .sweep import format_montecarlo
 
         print(format_montecarlo(sweep, rows))
+        if losses:
+            print(losses)
         print(f"{len(rows)} sample{'' if len(rows) == 1 else 's'} ({kept}); summary: "
               f"{out / 'summary.csv'}, {out / 'summary.h5'}; distributions: "
               f"{out / 'montecarlo.csv'}, {out / 'montecarlo.png'}")
@@ -408,6 +423,8 @@ def _cmd_sweep(args) -> int:
     from .sweep import format_grid
 
     print(format_grid(rows))
+    if losses:
+        print(losses)
     print(f"{len(rows)} scenario{'' if len(rows) == 1 else 's'} ({kept}); summary: "
           f"{out / 'summary.csv'}, {out / 'summary.h5'}, {out / 'summary.png'}")
     return 0

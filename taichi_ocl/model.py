@@ -503,14 +503,34 @@ def range_warnings(model: Model) -> list[str]:
                       f"its start, {s0:g} m): no statistics will be computed (set a longer "
                       "'duration_s', or analysis.stretch_start_m / stretch_end_m)"] \
             + stiffness_warnings(model.case)
-    for p in range(model.n_pantographs):
+    partial = []  # (a trailing pantograph's statistics were of part of the stretch under the
+    for p in range(model.n_pantographs):  # whole stretch's title, unsaid: a newcomer's trial)
         x0 = model.panto_x0[p]
         x1 = x0 + model.panto_speed[p] * t_end
         if x1 < model.stretch[0] or x0 > model.stretch[1]:
             out.append(f"pantograph {p} travels {x0:g}-{x1:g} m and never reaches the analysed "
                        f"section {model.stretch[0]:g}-{model.stretch[1]:g} m: its statistics "
                        "will not be computed (set analysis.stretch_start_m / stretch_end_m)")
+        elif (lo_hi := covered_stretch(model, p)) != (s0, s1):
+            partial.append(f"{p} ({lo_hi[0]:.0f}-{lo_hi[1]:.0f} m)")
+    if partial and (an.stretch_start_m is not None or an.stretch_end_m is not None):
+        one = len(partial) == 1  # (a stretch given; the default one is where the runs go)
+        out.append(f"the run takes pantograph{'' if one else 's'} {', '.join(partial)} over part "
+                   f"of the analysed stretch {s0:g}-{s1:g} m only: {'its' if one else 'their'} "
+                   f"statistics are of {'that part' if one else 'those parts'} (a longer "
+                   "'duration_s', or analysis.stretch_start_m / stretch_end_m, for the whole)")
     return out + stiffness_warnings(model.case)
+
+
+def covered_stretch(model: Model, p: int) -> tuple[float, float]:
+    """The part of the analysed stretch pantograph p travels over in the run (m), to 1 mm (the
+    whole stretch if it covers it; from > to if it never reaches it)."""
+    x0 = float(model.panto_x0[p])
+    x1 = x0 + float(model.panto_speed[p]) * model.n_steps * model.hht.dt
+    s0, s1 = model.stretch
+    lo = s0 if x0 <= s0 + 1e-3 else x0
+    hi = s1 if x1 >= s1 - 1e-3 else x1
+    return lo, hi
 
 
 def _two_masses(m1: float, m2: float) -> float:

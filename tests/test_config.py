@@ -206,6 +206,25 @@ def test_range_warnings():
     edge = build_model(case(_run(speed=278.0), honam_line(3), [DSA380]))
     assert "speed 278 km/h is 70.03 % of the contact-wire wave speed 397 km/h" in \
         " ".join(range_warnings(edge))
+    # a trailing pantograph the run takes over part of the stretch: said, and its part shown
+    # beside the table (its statistics were of 45 of 120 m, unsaid: a newcomer's trial)
+    from taichi_ocl.cli import format_statistics
+    from taichi_ocl.driver import simulate
+
+    run = _run(speed=180.0, duration_s=1.5, analysis={"stretch_start_m": 30.0,
+                                                      "stretch_end_m": 90.0})
+    run["train"] = {"speed_km_h": 180.0, "start_position_m": 20.0,
+                    "pantographs": [{"model": "a"}, {"model": "b", "offset_m": 15.0}]}
+    two = case(run, honam_line(3), [DSA380, DSA380])
+    warned = [w for w in range_warnings(build_model(two)) if "over part of" in w]
+    assert warned == ["the run takes pantograph 1 (30-80 m) over part of the analysed stretch "
+                      "30-90 m only: its statistics are of that part (a longer 'duration_s', or "
+                      "analysis.stretch_start_m / stretch_end_m, for the whole)"]
+    assert "part of the stretch only, where the run takes the pantograph: pantograph 1 over " \
+        "30-80 m" in format_statistics(simulate(two))
+    del run["analysis"]  # the default stretch, the line: where each pantograph runs, unwarned
+    assert not [w for w in range_warnings(build_model(case(run, honam_line(3), [DSA380, DSA380])))
+                if "over part of" in w]
 
 
 FILE_FAULTS = [
