@@ -452,7 +452,10 @@ def simulate(case: Case | Model | str | Path, *, output: str | Path | None = Non
         info = inspect(output)
         if info.complete:
             raise InputError(f"{output}: the run is already complete; nothing to resume")
+        given = case
         case, backend_saved = Writer.stored_case(output)
+        if given is not None:  # (it was ignored without a word: a newcomer's trial)
+            _same_as_stored(given, case, output)
         backend = backend or backend_saved
         if backend != backend_saved:  # (the other backend past an overflow of the fast one's
             log.warning("%s: stepped so far with the %s backend; the rest with the %s one (the "
@@ -512,6 +515,32 @@ def simulate(case: Case | Model | str | Path, *, output: str | Path | None = Non
     return results
 
 
+def _same_as_stored(given, stored: Case, output) -> None:
+    """A case given with ``resume=True`` must be the one the file records (InputError naming
+    the first keys that differ otherwise)."""
+    import json
+
+    from .config.files import flatten
+    from .output import InputError, _json_default
+
+    if isinstance(given, (str, Path)):
+        given = load_case(given)
+    if isinstance(given, Model):
+        given = given.case
+
+    def flat(c: Case) -> dict:
+        return flatten(json.loads(json.dumps({**c.to_dict(), "source": ""}, default=_json_default)))
+
+    a, b = flat(given), flat(stored)
+    differ = sorted(k for k in a.keys() | b.keys() if a.get(k) != b.get(k))
+    if differ:
+        shown = ", ".join(f"{k}: {a.get(k)!r} given, {b.get(k)!r} in the file" for k in differ[:3])
+        more = f" and {len(differ) - 3} more" if len(differ) > 3 else ""
+        raise InputError(f"{output}: resume=True continues the configuration the file records, "
+                         f"and the case given differs ({shown}{more}); expected None as the case "
+                         "(or this file's own), or overwrite=True to run the given case afresh")
+
+
 def _finish(rec: _Recorder, complete: bool, message: str, wall: float, stepping: float, writer,
             bar=None) -> Results:
     """Results of a run (complete or not); statistics and the closing of its output file."""
@@ -547,7 +576,8 @@ def _close_output(rec: _Recorder, results: Results, complete: bool, message: str
         for p, s in enumerate(stats or []):
             if s.contact_loss_percent > CONTACT_LOSS_WARNING_PERCENT:
                 log.warning("%s: pantograph %d loses contact %.2f %% of the time in the "
-                            "analysed stretch", model.case.source, p, s.contact_loss_percent)
+                            "analysed stretch", shown_source(model.case.source), p,
+                            s.contact_loss_percent, extra={"contact_loss": True})
     frozen = rec.extras.get("frozen_sections")
     if frozen is not None:  # when each section was last frozen (-1: stepped to the end)
         at = np.full(len(model.sections), -1.0)

@@ -11,7 +11,7 @@ import h5py
 import numpy as np
 import pytest
 
-from taichi_ocl import cli
+from taichi_ocl import cli, with_values
 from taichi_ocl.driver import TaichiStepper, simulate
 from taichi_ocl.output import InputError, read
 
@@ -86,6 +86,21 @@ def test_interrupted_run_resumes_bit_for_bit(taichi, tmp_path, monkeypatch):
         assert "checkpoint/v" in names and all("unit" in f[n].attrs for n in names)
         assert f["checkpoint/v"].attrs["unit"] == "m, rad (per DOF)"
         assert f["pantographs/step_contact_force_filtered"].attrs["unit"] == "N"
+    _same_files(tmp_path / "full.h5", tmp_path / "part.h5")
+
+
+def test_a_case_given_to_a_resume_must_be_the_file_s_own(taichi, tmp_path, monkeypatch):
+    """``resume=True`` continues the configuration the file records: another case given with
+    it was ignored without a word (a newcomer's trial: 150 km/h asked, 250 km/h run)."""
+    c = case({**RUN, "duration_s": 0.3}, honam_line(3), [DSA380])
+    _full_and_interrupted(tmp_path, monkeypatch, 1, c)
+    faster = with_values(c, {"train.speed_km_h": 170.0})
+    with pytest.raises(InputError, match=r"part.h5: resume=True continues the configuration the "
+                       r"file records, and the case given differs \(run.train.speed_km_h: 170.0 "
+                       r"given, 160.0 in the file\); expected None as the case"):
+        simulate(faster, output=tmp_path / "part.h5", resume=True)
+    r = simulate(c, output=tmp_path / "part.h5", resume=True)  # its own: continued
+    assert r.complete
     _same_files(tmp_path / "full.h5", tmp_path / "part.h5")
 
 
