@@ -285,6 +285,31 @@ def _ignore_sigint() -> None:
         signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
+class _LossInTheSummary(logging.Filter):
+    """Leaves out the runs' contact-loss warnings (``contact_loss`` records): a sweep's summary
+    says it once for all its scenarios (a 200-sample Monte-Carlo printed 166 such lines, which
+    buried its table: a newcomer's trial)."""
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        return not getattr(record, "contact_loss", False)
+
+
+def contact_loss_line(rows: list[dict], what: str = "scenarios") -> str:
+    """One line for the scenarios whose contact loss (any pantograph's, ``pP_contact_loss_percent``
+    of the summary rows) is above the runs' warning level, or ''."""
+    from .driver import CONTACT_LOSS_WARNING_PERCENT
+
+    worst = [max((v for k, v in r.items() if k.endswith("_contact_loss_percent")
+                  and not np.isnan(v)), default=np.nan) for r in rows]
+    lossy = [w for w in worst if w > CONTACT_LOSS_WARNING_PERCENT]
+    if not lossy:
+        return ""
+    span = f"{min(lossy):.2f}" + ("" if len(lossy) == 1 else f"-{max(lossy):.2f}")
+    return (f"contact loss above {CONTACT_LOSS_WARNING_PERCENT:g} % in {len(lossy)} of "
+            f"{len(rows)} {what} ({span} %, the worst pantograph of each; summary.csv has them "
+            "all)")
+
+
 def run_batch(base: str, changes: list[dict[str, Any]], outs: list[str], lanes: int | None = None,
               threads: int | None = None) -> list[dict]:
     """Run scenarios on one worker: those sharing a catenary and time step as lanes of one
@@ -319,6 +344,8 @@ def run_batch(base: str, changes: list[dict[str, Any]], outs: list[str], lanes: 
                             "once the new run completes", Path(out).stem)
             todo.append(i)
     stop = _WorkerStop()
+    quiet = _LossInTheSummary()
+    logging.getLogger("taichi_ocl.driver").addFilter(quiet)
     try:
         for i in resumed:  # an interrupted sweep's scenario: from its last checkpoint
             log.info("scenario %s: resumed from its checkpoint", Path(outs[i]).stem)
@@ -349,6 +376,8 @@ def run_batch(base: str, changes: list[dict[str, Any]], outs: list[str], lanes: 
         if not _stop_signum:  # a Ctrl-C of one's own (run_batch called in a process)
             raise
         log.info("stopped: the sweep was interrupted")  # the client asked; the files say so
+    finally:
+        logging.getLogger("taichi_ocl.driver").removeFilter(quiet)
     return [_summary_row(Path(out), ch, len(c.pantographs), i in skipped, i in resumed)
             for i, (ch, out, c) in enumerate(zip(changes, outs, cases, strict=True))]
 

@@ -364,3 +364,51 @@ def test_summary_columns_carry_their_units():
                                      "line.contact_wire.tension_N", "run.duration_s",
                                      "line.droppers.stiffness_N_m")] == \
         ["km/h", "N", "%", "mm", "1", "1", "N", "s", "N/m"]
+
+
+def test_the_runs_contact_loss_warnings_give_way_to_one_summary_line(sweep_file, monkeypatch,
+                                                                       tmp_path):
+    """A 200-sample Monte-Carlo printed 166 'loses contact' warnings, one a sample, burying its
+    table (a newcomer's trial): a sweep's workers leave them out and the summary says it once."""
+    import logging
+
+    from taichi_ocl import driver
+    from taichi_ocl.sweep import _LossInTheSummary, contact_loss_line, run_batch
+
+    rows = [{"p0_contact_loss_percent": 0.0, "p1_contact_loss_percent": 0.4},
+            {"p0_contact_loss_percent": 2.5, "p1_contact_loss_percent": float("nan")},
+            {"p0_contact_loss_percent": 0.05}]
+    assert contact_loss_line(rows, "samples") == (
+        "contact loss above 0.1 % in 2 of 3 samples (0.40-2.50 %, the worst pantograph of each; "
+        "summary.csv has them all)")
+    assert contact_loss_line(rows[2:]) == ""
+    quiet = _LossInTheSummary()
+    assert not quiet.filter(logging.makeLogRecord({"msg": "x", "contact_loss": True}))
+    assert quiet.filter(logging.makeLogRecord({"msg": "another warning"}))
+    seen = []
+
+    def batch(models, **kw):  # what the worker's runs log through
+        seen.append([type(f) for f in logging.getLogger("taichi_ocl.driver").filters])
+        return []
+
+    monkeypatch.setattr(driver, "simulate_batch", batch)
+    run_batch(str(tmp_path / "run.toml"), [{"run.train.speed_km_h": 120.0}],
+              [str(tmp_path / "a.h5")])
+    assert seen == [[_LossInTheSummary]]
+    assert not logging.getLogger("taichi_ocl.driver").filters  # taken off after the batch
+
+
+def test_a_run_s_contact_loss_warning_is_marked_for_the_sweep_to_leave_out(taichi, caplog,
+                                                                            tmp_path):
+    from taichi_ocl.driver import simulate
+
+    from .cases import DSA380, case, honam_line
+
+    run = {"duration_s": 1.2, "train": {"speed_km_h": 250.0, "start_position_m": 10.0},
+           "analysis": {"stretch_start_m": 30.0, "stretch_end_m": 90.0}}
+    with caplog.at_level("WARNING", logger="taichi_ocl.driver"):
+        simulate(case(run, honam_line(3), [{**DSA380, "static_force_N": 30.0}]),
+                 output=tmp_path / "loss.h5")
+    loss = [r for r in caplog.records if "loses contact" in r.getMessage()]
+    assert len(loss) == 1 and loss[0].contact_loss
+    assert "pantograph 0 loses contact 1.39 % of the time" in loss[0].getMessage()
