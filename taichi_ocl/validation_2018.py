@@ -248,7 +248,7 @@ def _cells(values: dict[str, float]) -> str:
                       for k in QUANTITIES)
 
 
-def _stitch_effect(results: list[CaseResult]) -> list[str]:
+def _stitch_effect(results: list[CaseResult], with_sensitivity: bool = True) -> list[str]:
     """The report's lines on the stitch wire's effect: each case with and without it side by
     side (sigma, contact loss, slack droppers), and what decides it."""
     pairs = []
@@ -274,7 +274,8 @@ def _stitch_effect(results: list[CaseResult]) -> list[str]:
             lines.append(f"| {with_.case.speed:g} | {_role(with_, p)} | {a.std_N:.1f} → "
                          f"{b.std_N:.1f} | {a.contact_loss_percent:.2f} → "
                          f"{b.contact_loss_percent:.2f} | {slack(without)} → {slack(with_)} |")
-    lines += ["", STITCH_NOTE, ""]
+    pointer = SENSITIVITY_POINTER if with_sensitivity else NO_SENSITIVITY_POINTER
+    lines += ["", STITCH_NOTE.format(sensitivity=pointer), ""]
     return lines
 
 
@@ -284,8 +285,13 @@ STITCH_NOTE = (
     "their non-uniformity); what it does to the dynamics depends on its design. This one is "
     "assumed (no data of the reference's stitch wire are known to us), so where it makes the "
     "contact force vary more, read that as the assumed design's result, not the reference's: "
-    "the sensitivity rows of its one-pantograph cases show how much the assumed tension and "
-    "length decide, and the last column how often its droppers slacken.")
+    "{sensitivity}the last column how often its droppers slacken.")
+#: STITCH_NOTE's pointer to the sensitivity rows, or what stands in for it without them (the
+#: report spoke of rows that --no-sensitivity had left out: a newcomer's trial)
+SENSITIVITY_POINTER = ("the sensitivity rows of its one-pantograph cases show how much the "
+                       "assumed tension and length decide, and ")
+NO_SENSITIVITY_POINTER = ("how much the assumed tension and length decide is in the sensitivity "
+                          "rows of a run without --no-sensitivity; ")
 
 
 def write_report(results: list[CaseResult], sens: dict[str, list], out_dir: Path) -> Path:
@@ -312,7 +318,7 @@ def write_report(results: list[CaseResult], sens: dict[str, list], out_dir: Path
             lines.append(f"| {c.catenary} | {c.speed:g} | {who} | {_cells(res.values(p))} | "
                          f"{res.stats[p].target_mean_N:.1f} |")
     lines += ["", UPLIFT_NOTE, ""]
-    lines += _stitch_effect(results)
+    lines += _stitch_effect(results, with_sensitivity=bool(sens))
     for res in results:
         if not res.ran:
             continue

@@ -170,12 +170,16 @@ def test_the_2018_report_sets_each_stitched_case_beside_the_one_without():
         return v18.CaseResult(ref, stats, [0.0],
                               SimpleNamespace(samples={"slack_count": np.array(slack)}))
 
-    text = "\n".join(v18._stitch_effect([
-        result(v18.NO_STITCH, 320.0, 30.0, 0.97, [0, 1]), result(v18.STITCH, 320.0, 66.0, 5.25,
-                                                                  [3, 4]),
-        result(v18.STITCH, 275.0, 40.0, 0.5, [1])]))  # (no case without stitch wire at 275)
+    cases = [result(v18.NO_STITCH, 320.0, 30.0, 0.97, [0, 1]),
+             result(v18.STITCH, 320.0, 66.0, 5.25, [3, 4]),
+             result(v18.STITCH, 275.0, 40.0, 0.5, [1])]  # (no case without stitch wire at 275)
+    text = "\n".join(v18._stitch_effect(cases))
     assert "| 320 | the pantograph | 30.0 → 66.0 | 0.97 → 5.25 | 0.50 → 3.50 |" in text
-    assert "| 275 |" not in text and v18.STITCH_NOTE in text
+    assert "| 275 |" not in text and v18.SENSITIVITY_POINTER in text
+    # without the sensitivity runs it points to where they are, not to rows it left out (a
+    # newcomer's trial)
+    text = "\n".join(v18._stitch_effect(cases, with_sensitivity=False))
+    assert v18.NO_SENSITIVITY_POINTER in text and "the sensitivity rows of its" not in text
     assert v18._stitch_effect([result(v18.STITCH, 275.0, 40.0, 0.5, [1])]) == []
     stitched = next(r for r in v18.CASES if r.catenary == v18.STITCH and r.n_pantographs == 1)
     plain = next(r for r in v18.CASES if r.catenary == v18.NO_STITCH)
