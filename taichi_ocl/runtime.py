@@ -53,9 +53,21 @@ def init(threads: int | None = None, offline_cache: bool = True) -> None:
             ti.init(**kwargs)
     else:
         ti.init(**kwargs)
+    if offline_cache:
+        with _cache_turn(cache):
+            _nothing()  # Taichi reads its cache's index at its first kernel: in our turn
     _threads = threads or os.cpu_count() or 1
     _initialised = True
     log.debug("taichi initialised: %s", kwargs)
+
+
+@ti.kernel
+def _nothing():
+    """Taichi reads its offline cache's index (under its own lock, given up after 0.25 s: it
+    then warns "Lock ... failed. Please run 'ti cache clean'" and compiles every kernel again)
+    when it compiles or loads its first kernel. Called in this process's turn at the cache
+    (``_cache_turn``), the read never meets another taichi-ocl process writing the cache as it
+    ends (a sweep's workers printed that warning: a newcomer's trial)."""
 
 
 #: Taichi's offline-cache lock file, and the age beyond which no live process holds it

@@ -4,6 +4,7 @@ import csv
 import os
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import h5py
@@ -394,6 +395,33 @@ def test_a_stale_cache_lock_is_removed_and_the_kernels_are_saved(tmp_path):
     out = subprocess.run([sys.executable, str(script)], capture_output=True, text=True, env=env,
                          check=True, cwd=tmp_path)
     assert lock.exists() and "removed" not in out.stderr
+
+
+def test_the_cache_index_is_read_in_the_process_s_turn(tmp_path):
+    """Taichi reads its cache's index at its first kernel, under a lock file it gives up after
+    0.25 s ("Lock ... failed. Please run 'ti cache clean'", and every kernel compiled again: a
+    sweep's workers, a newcomer's trial). A taichi-ocl process now reads it in its turn at the
+    cache: while another holds the turn and Taichi's lock (as one writing the cache at its end
+    does), it waits for both and reads the index whole."""
+    import fcntl
+
+    script = tmp_path / "fill.py"
+    script.write_text(FILL_KERNEL_SCRIPT.replace("import taichi as ti", "print('ready', flush=True)"
+                                                 "\nimport taichi as ti", 1))
+    cache = tmp_path / "cache"
+    env = dict(os.environ, TI_OFFLINE_CACHE_FILE_PATH=str(cache), ENABLE_TAICHI_HEADER_PRINT="0")
+    subprocess.run([sys.executable, str(script)], env=env, check=True, cwd=tmp_path,
+                   capture_output=True)  # the index exists
+    proc = subprocess.Popen([sys.executable, str(script)], env=env, cwd=tmp_path,
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    assert proc.stdout.readline() == "ready\n"  # its runtime started; its kernel to come
+    with open(cache / "taichi_ocl.lock", "a") as turn:
+        fcntl.flock(turn, fcntl.LOCK_EX)  # another process's turn, writing the cache
+        (cache / "ticache.lock").touch()
+        time.sleep(2.0)  # its first kernel now (Taichi waits 0.25 s for its lock)
+        (cache / "ticache.lock").unlink()
+    out, _ = proc.communicate(timeout=60)
+    assert proc.returncode == 0 and "Lock" not in out, out
 
 
 def test_paper_summary_is_readable():
