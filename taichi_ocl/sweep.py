@@ -459,7 +459,10 @@ def run_sweep(sweep: Sweep, scheduler: str | None = None, n_workers: int | None 
         # "already in use" when two sweeps run at once)
         cluster = LocalCluster(n_workers=n_workers, threads_per_worker=1, processes=True,
                                dashboard_address=":0", scheduler_kwargs={"dashboard": False},
-                               silence_logs=logging.ERROR)  # (a worker stopped mid-task warns)
+                               silence_logs=logging.CRITICAL)  # a worker stopped mid-task
+        # warns, and one whose scheduler closed first logs a heartbeat's CommClosedError at
+        # length (after a resumed Monte-Carlo, 25 lines below its table: a newcomer's trial);
+        # a task's own error reaches the client through its future
         client = Client(cluster)
         client.run(_ignore_sigint)  # a Ctrl-C reaches them too: the client stops them in order
     else:
