@@ -172,9 +172,15 @@ def write_report(results: list[SpeedResult], sens: dict[float, list], out_dir: P
             lines += [f"### Sensitivity at {res.speed:g} km/h (change from the baseline)", "",
                       "| input changed | " + " | ".join(LABELS[k] for k in keys) + " | all pass |",
                       "|---" * (len(keys) + 2) + "|"]
+            base = res.stats[0].as_dict()
             for label, delta, flags in sens[res.speed]:
                 cells = " | ".join(f"{delta[k]:+.1f}" for k in keys)
-                lines.append(f"| {label} | {cells} | {'yes' if all(flags.values()) else 'no'} |")
+                # which quantity leaves its range, and where it goes ('no' alone left the reader
+                # to add baseline and change: a newcomer's trial)
+                off = "; ".join(f"{LABELS[k]} {base[k] + delta[k]:.1f}, range "
+                                f"{RANGES[res.speed][k][0]:g}–{RANGES[res.speed][k][1]:g}"
+                                for k in keys if not flags.get(k, True))
+                lines.append(f"| {label} | {cells} | {'no: ' + off if off else 'yes'} |")
             lines.append("")
     verdict = "all quantities pass" if all_pass else "some quantities fail"
     lines.append(f"**Overall (the reference runs): {verdict}.**")

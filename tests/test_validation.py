@@ -36,6 +36,8 @@ def test_validation_report(taichi, tmp_path, monkeypatch):
     assert ok and "**Overall (the reference runs): all quantities pass.**" in text
     assert "Of the 4 sensitivity variants, 2 leave a range" in text
     assert "| input B | +9.0 |" in text and "they are not part of the verdict" in text
+    base = validation.RANGES[250.0]["mean_N"]  # the quantity off its range, where it goes
+    assert "| no: mean Fm (N) 12" in text and f", range {base[0]:g}–{base[1]:g} |" in text
     assert text.count("| pass |") == len(RANGES[250.0]) + len(RANGES[300.0])
     assert "reconstructed" in text and "EN 50367 target" in text
     for name in ("contact_force_250.png", "uplift_300.png"):
