@@ -741,8 +741,16 @@ def _histograms(sweep: Sweep, rows: list[dict], pantos: list[int]) -> None:
                     ax.axvline(d[pq], color=c, lw=0.9, ls=":")
                 target = [m.get(f"p{p}_target_mean_N") for m in members]
                 if q == "mean_N" and target and target[0] is not None:
-                    ax.axvline(float(target[0]), color="k", ls="--", lw=1.0,
-                               label=f"EN 50367 target {float(target[0]):.4g} N")
+                    aim = float(target[0])
+                    span = max(float(np.ptp(data)), 1e-9)
+                    label = f"EN 50367 target {aim:.4g} N"
+                    if data.min() - 2.0 * span <= aim <= data.max() + 2.0 * span:
+                        ax.axvline(aim, color="k", ls="--", lw=1.0, label=label)
+                    else:  # far off: said in the legend (drawn, it squashed the histogram to a
+                        # sliver: a newcomer's trial)
+                        side = "above" if aim > data.max() else "below"
+                        ax.plot([], [], color="k", ls="--", lw=1.0,
+                                label=f"{label} (far {side} these samples)")
         ax.set(title=MC_TITLES[q], xlabel=f"{MC_TITLES[q].split(' (')[0]} ({unit})",
                ylabel="samples")
         ax.yaxis.set_major_locator(MaxNLocator(integer=True))  # whole samples
@@ -769,8 +777,11 @@ _KEY_UNITS = (("_N_s_m", "N s/m"), ("_N_m2", "N m²"), ("_kg_m", "kg/m"), ("_km_
 
 #: the summary panels: title, unit, [(quantity, label, style)]
 _PANELS = (
-    ("mean contact force Fm", "N", [("mean_N", "Fm", "o-"), ("target_mean_N", "EN 50367 target",
-                                                              "k--")]),
+    # (the target is an aim for a pantograph whose uplift grows with speed; a constant static
+    # force, as the EN 50318 reference pantograph's, does not follow it: a newcomer asked)
+    ("mean contact force Fm", "N", [("mean_N", "Fm", "o-"),
+                                    ("target_mean_N", "EN 50367 target (aim of a speed-"
+                                     "dependent uplift)", "k--")]),
     ("standard deviation σ", "N", [("std_N", "σ", "o-")]),
     ("statistical extremes Fm ± 3σ", "N", [("mean_plus_3std_N", "Fm + 3σ", "o-"),
                                            ("mean_minus_3std_N", "Fm − 3σ", "s-")]),
