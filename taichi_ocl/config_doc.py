@@ -155,7 +155,9 @@ OVERRIDES = (
     "`\"pantographs[0].static_force_N\"` (a pantograph file, by placement index), or nested "
     "dicts (merged into the tables they name). A sweep file has `base` (a run file), `mode` "
     "(`\"grid\"`: every combination of `[parameters]`, or `\"list\"`: the `[[scenarios]]` "
-    "tables) and `output_dir`.")
+    "tables) and `output_dir`; a Monte-Carlo sweep adds `samples` (N > 1: every scenario run N "
+    "times with `irregularity.seed` = `seed`, `seed` + 1, ...) and optionally `seed` (the first "
+    "sample's; default: the base case's `irregularity.seed`).")
 
 
 @dataclass(frozen=True)
