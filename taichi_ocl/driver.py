@@ -16,7 +16,7 @@ from .analysis import ContactStatistics, contact_statistics, lowpass
 from .config import Case, load_case, shown_source
 from .kinds import MAX_ACTIVE, StepError
 from .model import Model, build_model, range_warnings
-from .recording import sample_columns, sample_row, split_samples
+from .recording import Samples, sample_columns, sample_row, split_samples
 from .state import State
 
 log = logging.getLogger(__name__)
@@ -164,6 +164,10 @@ class Results:
     stepping_time_s: float = 0.0  #: time stepping only
     extras: dict = field(default_factory=dict)
     support_uplift_max: np.ndarray | None = None  #: largest uplift of every support (m)
+
+    def __post_init__(self) -> None:  # a misspelt column: a KeyError that lists the columns
+        if not isinstance(self.samples, Samples):
+            self.samples = Samples(self.samples)
 
     def __repr__(self) -> str:  # short: the model and the histories are not printed
         m = self.model

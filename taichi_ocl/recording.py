@@ -53,8 +53,21 @@ def sample_row(model: Model, state: State) -> np.ndarray:
     return np.concatenate([np.asarray(x, dtype=float).ravel() for x in parts])
 
 
+class Samples(dict):
+    """A run's sample columns by name; a name it does not have is a KeyError that lists those it
+    has (a bare KeyError before: a newcomer's trial)."""
+
+    def __missing__(self, key):
+        import difflib
+
+        near = difflib.get_close_matches(str(key), list(self), n=1)
+        hint = f"; did you mean {near[0]!r}?" if near else ""
+        raise KeyError(f"{key!r}: no such sample column{hint} (the columns: {', '.join(self)}; "
+                       "help(taichi_ocl.Results) says what each holds)")
+
+
 def split_samples(model: Model, rows: np.ndarray) -> dict[str, np.ndarray]:
-    out, col = {}, 0
+    out, col = Samples(), 0
     for name, width in sample_columns(model).items():
         out[name] = rows[:, col:col + width]
         col += width

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from .config import Case, ConfigError, build_case, case_key, flatten, set_key
+from .config import Case, ConfigError, build_case, case_key, flatten, set_key, shown_source
 from .config.files import _speeds, follow_speeds
 
 
@@ -51,11 +51,11 @@ def with_values(case: Case, changes: dict[str, Any], label: str = "",
     tree = case.to_dict()
     before = _speeds(tree["run"])
     flat = {case_key(key): value for key, value in flatten(changes).items()}
-    for key, value in flat.items():
-        set_key(tree, key, value, "variant")
-    _static_force_follows(tree, flat, source or case.source)
-    follow_speeds(tree["run"], before)
     if source is None:
         source = f"{case.source} [{label or ', '.join(f'{k}={v}' for k, v in changes.items())}]"
+    for key, value in flat.items():  # (its faults named 'variant', not the case: a newcomer's
+        set_key(tree, key, value, shown_source(source))  # trial)
+    _static_force_follows(tree, flat, source)
+    follow_speeds(tree["run"], before)
     return build_case(_strip_none(tree["run"]), _strip_none(tree["line"]),
                       [_strip_none(p) for p in tree["pantographs"]], source)

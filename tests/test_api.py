@@ -151,3 +151,16 @@ def test_uplift_by_pantograph_counts_each_support_for_the_nearest(taichi):
                 best[p] = max(best[p], up * 1e3)
     assert got == pytest.approx(best, rel=0, abs=1e-12)
     assert max(got) == pytest.approx(r.statistics()[0].max_uplift_at_supports_mm)
+
+
+def test_a_misspelt_sample_column_lists_the_columns():
+    """``results.samples['contact_forse']`` was a bare KeyError (a newcomer's trial)."""
+    from taichi_ocl.driver import Results
+    from taichi_ocl.recording import Samples
+
+    r = Results(None, {"time": np.zeros(2), "contact_force": np.zeros((2, 1))}, np.zeros((2, 1)))
+    assert isinstance(r.samples, Samples) and r.samples["time"].shape == (2,)
+    with pytest.raises(KeyError, match=r"'contact_forse': no such sample column; did you mean "
+                       r"'contact_force'\? \(the columns: time, contact_force; help"):
+        r.samples["contact_forse"]
+    assert r.samples.get("nothing") is None  # (get, in, keys: a dict's)
