@@ -837,6 +837,9 @@ def _plots(sweep: Sweep, rows: list[dict]) -> None:
     if not numeric:
         return
     x_key, others = numeric[0], [k for k in sweep.keys if k != numeric[0]]
+    # a key of one value goes in the title, not in every legend entry (a newcomer's trial)
+    fixed = [k for k in others if len({repr(r.get(k)) for r in rows}) == 1]
+    others = [k for k in others if k not in fixed]
     groups: dict[tuple, list[dict]] = {}
     for r in rows:
         groups.setdefault(tuple(r.get(k) for k in others), []).append(r)
@@ -855,17 +858,24 @@ def _plots(sweep: Sweep, rows: list[dict]) -> None:
                     target = q == "target_mean_N"
                     if target and (p != pantos[0] or colour > 0):
                         continue  # the target depends on the speed and supply only: drawn once
+                    line_wide = q == "max_uplift_at_supports_mm"  # the supports' largest uplift
+                    if line_wide and p != pantos[0]:  # under any pantograph: one line, not one
+                        continue  # a pantograph drawn the same (a newcomer's trial)
                     ys = [m[f"p{p}_{q}"] for m in members]
                     values += ys
-                    text = name if target else "; ".join(t for t in (name, who, label) if t)
+                    text = name if target else "; ".join(
+                        t for t in (name, "" if line_wide else who, label) if t)
                     colour_of = {} if style.startswith("k") else \
                         {"color": f"C{(colour * len(pantos) + pantos.index(p)) % 10}"}
                     ax.plot(xs, ys, style, ms=3, lw=1.2, label=text, **colour_of)
         _y_limits(ax, values, unit)
         ax.set(title=title, xlabel=key_label(x_key), ylabel=f"{title.split(' (')[0]} ({unit})")
         ax.grid(alpha=0.3)
-        ax.legend(fontsize=7, loc="best")
-    fig.suptitle(f"sweep of {sweep.base.name}: contact-force statistics over the analysed stretch")
+        ax.legend(fontsize=6 if len(groups) * len(pantos) > 4 else 7, loc="best",
+                  framealpha=0.6)
+    also = ", ".join(key_value_label(k, rows[0].get(k)) for k in fixed)
+    fig.suptitle(f"sweep of {sweep.base.name}: contact-force statistics over the analysed stretch"
+                 + (f" ({also})" if also else ""))
     # fixed margins for this fixed grid (tight_layout took 0.3-0.4 s of a 19 s sweep)
     fig.subplots_adjust(left=0.05, right=0.985, bottom=0.07, top=0.92, wspace=0.24, hspace=0.3)
     fig.savefig(sweep.output_dir / "summary.png", dpi=100)
