@@ -409,6 +409,14 @@ def _cmd_sweep(args) -> int:
     out = sweep.output_dir
     from .sweep import contact_loss_line
 
+    mine = {r.get("file") for r in rows} | {"summary.h5"}
+    strays = sorted(p.name for p in out.glob("*.h5") if p.name not in mine)
+    if strays:  # an earlier sweep's (a swept value changed): left, but said (a newcomer's trial)
+        names = ", ".join(strays[:3]) + (f" and {len(strays) - 3} more" if len(strays) > 3 else "")
+        print(f"taichi-ocl: {out} also holds {len(strays)} result file"
+              f"{'' if len(strays) == 1 else 's'} of no scenario of this sweep ({names}): left as "
+              "they are, outside its summary", file=sys.stderr)
+
     losses = contact_loss_line(rows, "samples" if sweep.samples > 1 else "scenarios")
     if sweep.samples > 1:
         from .sweep import format_montecarlo

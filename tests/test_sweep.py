@@ -412,3 +412,18 @@ def test_a_run_s_contact_loss_warning_is_marked_for_the_sweep_to_leave_out(taich
     loss = [r for r in caplog.records if "loses contact" in r.getMessage()]
     assert len(loss) == 1 and loss[0].contact_loss
     assert "pantograph 0 loses contact 1.39 % of the time" in loss[0].getMessage()
+
+
+def test_result_files_of_no_scenario_in_the_folder_are_said(tmp_path, monkeypatch, capsys):
+    """An earlier sweep's files (a swept value changed) stayed beside the summary without a
+    word (a newcomer's trial): they are left, and said."""
+    from taichi_ocl import cli, sweep
+
+    out = tmp_path / "out"
+    out.mkdir()
+    for name in ("speed_km_h=300.h5", "summary.h5"):
+        (out / name).write_bytes(b"")
+    monkeypatch.setattr(sweep, "run_sweep", lambda *a, **k: [])
+    assert cli.main(["sweep", "sweep_en50318_example.toml", "-o", str(out), "-q"]) == 0
+    assert (f"{out} also holds 1 result file of no scenario of this sweep (speed_km_h=300.h5): "
+            "left as they are, outside its summary") in capsys.readouterr().err
