@@ -397,9 +397,9 @@ def _cmd_sweep(args) -> int:
                          lanes=args.lanes)
     except KeyboardInterrupt:
         print(f"taichi-ocl: sweep interrupted by SIGINT; what its scenarios computed is kept in "
-              f"{sweep.output_dir} (the finished ones whole, the others checkpointed where they "
-              "stopped), and the same command continues it (each unfinished scenario from its "
-              "checkpoint, or from the start if it had not stepped yet)", file=sys.stderr)
+              f"{sweep.output_dir} ({_sweep_progress(sweep)}), and the same command continues it "
+              "(each unfinished scenario from its checkpoint, or from the start if it had not "
+              "stepped yet)", file=sys.stderr)
         return 128 + signal.SIGINT
     done = sum(1 for r in rows if r["skipped"])
     again = sum(1 for r in rows if r.get("resumed"))
@@ -436,6 +436,36 @@ def _cmd_sweep(args) -> int:
     print(f"{len(rows)} scenario{'' if len(rows) == 1 else 's'} ({kept}); summary: "
           f"{out / 'summary.csv'}, {out / 'summary.h5'}, {out / 'summary.png'}")
     return 0
+
+
+def _sweep_progress(sweep) -> str:
+    """How far an interrupted sweep's scenarios got, from their files: 'of its 12 scenarios, 3
+    finished, 8 checkpointed at 52-77 % of their steps, 1 not started' (it said only that
+    they were kept: a newcomer's trial)."""
+    from .output import inspect
+    from .sweep import scenario_names
+
+    finished, parts, fresh = 0, [], 0
+    names = scenario_names(sweep.keys, sweep.scenarios)
+    for name in names:
+        try:
+            info = inspect(sweep.output_dir / f"{name}.h5")
+        except (InputError, OSError):
+            fresh += 1
+            continue
+        if info.complete:
+            finished += 1
+        elif info.checkpoint_step:
+            parts.append(info.checkpoint_step / max(info.n_steps, 1))
+        else:
+            fresh += 1
+    text = [f"{finished} finished"] if finished else []
+    if parts:
+        span = f"{100 * min(parts):.0f}" + ("" if len(parts) == 1 else f"-{100 * max(parts):.0f}")
+        text.append(f"{len(parts)} checkpointed at {span} % of their steps")
+    if fresh:
+        text.append(f"{fresh} not started")
+    return f"of its {len(names)} scenario{'' if len(names) == 1 else 's'}, " + ", ".join(text)
 
 
 def _cmd_elasticity(args) -> int:

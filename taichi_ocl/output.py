@@ -66,6 +66,7 @@ class ResultInfo:
     message: str  #: 'running', 'complete', why it stopped
     checkpoint_step: int | None  #: step of the last checkpoint (None: none written yet)
     replaces: str | None = None  #: the finished result this run replaces once complete
+    n_steps: int = 0  #: time steps of the whole run (0: not recorded)
 
 
 def _summary_attrs(attrs) -> bool:
@@ -110,10 +111,14 @@ def inspect(path: str | Path) -> ResultInfo:
                                  "configuration)")
             step = f["checkpoint"].attrs.get("step") if "checkpoint" in f else None
             replaces = f.attrs.get("replaces")
+            try:
+                n_steps = int(json.loads(f.attrs.get("solver", "{}")).get("n_steps", 0))
+            except (TypeError, ValueError, AttributeError):
+                n_steps = 0
             return ResultInfo(bool(f.attrs.get("complete", False)),
                               str(f.attrs.get("message", "")),
                               None if step is None else int(step),
-                              None if replaces is None else str(replaces))
+                              None if replaces is None else str(replaces), n_steps)
     except OSError as exc:
         if "unable to lock file" in str(exc).lower():  # HDF5 locks a file a process writes
             raise InputError(f"{path}: in use by another process (it holds HDF5's write lock: "

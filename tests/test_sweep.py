@@ -427,3 +427,26 @@ def test_result_files_of_no_scenario_in_the_folder_are_said(tmp_path, monkeypatc
     assert cli.main(["sweep", "sweep_en50318_example.toml", "-o", str(out), "-q"]) == 0
     assert (f"{out} also holds 1 result file of no scenario of this sweep (speed_km_h=300.h5): "
             "left as they are, outside its summary") in capsys.readouterr().err
+
+
+def test_an_interrupted_sweep_says_how_far_its_scenarios_got(sweep_file, monkeypatch):
+    """The message of a Ctrl-C said only that the scenarios were kept (a newcomer's trial)."""
+    from taichi_ocl import cli, output
+    from taichi_ocl.output import InputError, ResultInfo
+    from taichi_ocl.sweep import load_sweep, scenario_names
+
+    sweep = load_sweep(sweep_file)
+    names = scenario_names(sweep.keys, sweep.scenarios)
+    states = dict(zip(names, [ResultInfo(True, "complete", 500, n_steps=500),
+                              ResultInfo(False, "interrupted by SIGINT", 200, n_steps=500),
+                              ResultInfo(False, "interrupted by SIGINT", 300, n_steps=400),
+                              None], strict=True))
+
+    def inspect(path):
+        if states[path.stem] is None:
+            raise InputError(f"{path}: file not found")
+        return states[path.stem]
+
+    monkeypatch.setattr(output, "inspect", inspect)
+    assert cli._sweep_progress(sweep) == ("of its 4 scenarios, 1 finished, 2 checkpointed at "
+                                          "40-75 % of their steps, 1 not started")
