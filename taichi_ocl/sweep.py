@@ -507,7 +507,11 @@ def run_sweep(sweep: Sweep, scheduler: str | None = None, n_workers: int | None 
     except BaseException as exc:
         if isinstance(exc, KeyboardInterrupt):  # Ctrl-C: the workers' scenarios stop at the end
             # of their chunk (files flushed and marked interrupted), then the workers stop, which
-            # Dask reports at length; the command says in one line what is kept
+            # Dask reports at length; the command says in one line what is kept. Said at once:
+            # the 4-9 s of it went by in silence (a newcomer's trial)
+            progress_log.info("  stopping: the scenarios finish their chunk and checkpoint, "
+                              "then the workers end (a few seconds; Ctrl-C again stops "
+                              "waiting)")
             logging.getLogger("distributed").setLevel(logging.CRITICAL)
             # (and its event loop's, which once printed a NameError from Dask's shutdown)
             logging.getLogger("tornado.application").setLevel(logging.CRITICAL)
