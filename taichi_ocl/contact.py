@@ -2,8 +2,8 @@
 
 import numpy as np
 
-from ._taichi import ti
 from .elements import hermite_shape
+from .twins import kernel_twin
 
 
 def penetration(head_height: float, wire_height: float) -> float:
@@ -18,13 +18,22 @@ def contact_force(pen: float, stiffness: float, bilateral: bool = False) -> floa
     return 0.0
 
 
-@ti.func
-def contact_force_ti(pen: ti.f64, stiffness: ti.f64, bilateral: ti.i32) -> ti.f64:
-    """``contact_force`` in a kernel."""
-    force = 0.0
-    if bilateral == 1 or pen > 0.0:
-        force = stiffness * pen
-    return force
+def _contact_force_twin():
+    from ._taichi import ti
+
+    @ti.func
+    def contact_force_ti(pen: ti.f64, stiffness: ti.f64, bilateral: ti.i32) -> ti.f64:
+        """``contact_force`` in a kernel."""
+        force = 0.0
+        if bilateral == 1 or pen > 0.0:
+            force = stiffness * pen
+        return force
+
+    return contact_force_ti
+
+
+# made at its first import (the fast path's): commands that do not step load no Taichi
+__getattr__ = kernel_twin(__name__, "contact_force_ti", _contact_force_twin)
 
 
 def wire_height_at(v_nodes: np.ndarray, theta_nodes: np.ndarray, x_stations: np.ndarray,

@@ -7,7 +7,7 @@ physical statement behind seed Eq. 12-14: Eq. 14 removes the dropper's terms at 
 
 import numpy as np
 
-from ._taichi import ti
+from .twins import kernel_twin
 
 
 def dropper_linear_force(f0, kd, cd, stretch, stretch_rate):
@@ -15,11 +15,20 @@ def dropper_linear_force(f0, kd, cd, stretch, stretch_rate):
     return f0 + kd * stretch + cd * stretch_rate
 
 
-@ti.func
-def dropper_linear_force_ti(f0: ti.f64, kd: ti.f64, cd: ti.f64, stretch: ti.f64,
-                            stretch_rate: ti.f64) -> ti.f64:
-    """``dropper_linear_force`` in a kernel (the same arithmetic, so the same bits)."""
-    return f0 + kd * stretch + cd * stretch_rate
+def _dropper_linear_force_twin():
+    from ._taichi import ti
+
+    @ti.func
+    def dropper_linear_force_ti(f0: ti.f64, kd: ti.f64, cd: ti.f64, stretch: ti.f64,
+                                stretch_rate: ti.f64) -> ti.f64:
+        """``dropper_linear_force`` in a kernel (the same arithmetic, so the same bits)."""
+        return f0 + kd * stretch + cd * stretch_rate
+
+    return dropper_linear_force_ti
+
+
+# made at its first import (the fast path's): commands that do not step load no Taichi
+__getattr__ = kernel_twin(__name__, "dropper_linear_force_ti", _dropper_linear_force_twin)
 
 
 def dropper_force(f0, kd, cd, stretch, stretch_rate):

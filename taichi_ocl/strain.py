@@ -8,8 +8,8 @@ element, as the reference recorder does.
 
 import numpy as np
 
-from ._taichi import ti
 from .elements import hermite_shape_dx, hermite_shape_dxx
+from .twins import kernel_twin
 
 
 def surface_strain(curvature, slope, distance_to_top):
@@ -18,10 +18,19 @@ def surface_strain(curvature, slope, distance_to_top):
     return -curvature * distance_to_top + 0.5 * slope * slope
 
 
-@ti.func
-def surface_strain_ti(curvature: ti.f64, slope: ti.f64, distance_to_top: ti.f64) -> ti.f64:
-    """``surface_strain`` in a kernel."""
-    return -curvature * distance_to_top + 0.5 * slope * slope
+def _surface_strain_twin():
+    from ._taichi import ti
+
+    @ti.func
+    def surface_strain_ti(curvature: ti.f64, slope: ti.f64, distance_to_top: ti.f64) -> ti.f64:
+        """``surface_strain`` in a kernel."""
+        return -curvature * distance_to_top + 0.5 * slope * slope
+
+    return surface_strain_ti
+
+
+# made at its first import (the fast path's): commands that do not step load no Taichi
+__getattr__ = kernel_twin(__name__, "surface_strain_ti", _surface_strain_twin)
 
 
 def upper_surface_strain(v_element: np.ndarray, xi: float, h: float, distance_to_top: float):

@@ -25,6 +25,25 @@ def test_import_is_light():
     assert out.stdout.strip() == ""
 
 
+def test_commands_that_do_not_step_load_no_taichi():
+    """Reading, plotting, exporting, the reference backend and a sweep's client need the laws'
+    numpy forms only: Taichi (about 0.5 s of start-up) loads with the fast path, whose kernels
+    make the laws' twins on their first import."""
+    code = ("import sys; import taichi_ocl.cli, taichi_ocl.output, taichi_ocl.model, "
+            "taichi_ocl.sweep, taichi_ocl.export, taichi_ocl.compare, taichi_ocl.elasticity, "
+            "taichi_ocl.reference, taichi_ocl.result_file; "
+            "from taichi_ocl.model import build_model; from taichi_ocl.config import load_case; "
+            "m = build_model(load_case('honam_dsa380_160.toml')); print('taichi' in sys.modules); "
+            "from taichi_ocl.droppers import dropper_linear_force_ti as f; import taichi_ocl.droppers "
+            "as d; print('taichi' in sys.modules, d.dropper_linear_force_ti is f)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip().splitlines()[-2:] == ["False", "True True"]
+    from taichi_ocl import strain
+
+    with pytest.raises(AttributeError, match="has no attribute 'surface_strain_kernel'"):
+        strain.surface_strain_kernel  # noqa: B018  (only the twin is made on demand)
+
+
 def test_simulate_is_the_function():
     import taichi_ocl.driver  # noqa: F401  (the module that defines it)
 
