@@ -561,3 +561,36 @@ def test_a_bundled_file_is_named_in_messages_by_the_name_a_command_takes():
         "en50318_250.toml [scenario speed_km_h=320]"
     assert shown_source("/tmp/mine/run.toml [a]") == "/tmp/mine/run.toml [a]"
     assert shown_source("") == ""
+
+
+def test_a_key_in_the_wrong_table_is_told_where_it_belongs(tmp_path):
+    """A top-level key appended at the end of a run file lands in its last table (TOML): the
+    message says where the key belongs, in the file and as an override (a newcomer's trial)."""
+    from taichi_ocl.config import from_table, load_line
+    from taichi_ocl.config.line import TensionSection
+
+    run = tmp_path / "run.toml"
+    run.write_text((BUNDLED / "en50318_250.toml").read_text() + "\nend_position_m = 500.0\n")
+    last = [line for line in run.read_text().splitlines() if line.startswith("[")][-1]
+    with pytest.raises(ConfigError, match=rf"unknown key '{last.strip('[]')}.end_position_m' "
+                       r"\('end_position_m' is a key of the top level \(above the first \[table\]\): "
+                       r"in a file, a key belongs to the \[table\] above it; as an override, "
+                       r"'end_position_m'\)"):
+        load_case(run)
+    with pytest.raises(ConfigError, match=r"'speed_km_h' is a key of \[train\] or \[\[trains\]\]: "
+                       r".*as an override, 'train.speed_km_h'\)"):
+        load_case("en50318_250.toml", {"speed_km_h": 230.0})
+    with pytest.raises(ConfigError, match=r"'offset_m' is a key of \[\[train.pantographs\]\] .*"
+                       r"'train.pantographs\[0\].offset_m'"):
+        load_case("en50318_250.toml", {"train.offset_m": 10.0})
+    with pytest.raises(ConfigError, match=r"unknown key 'line.tension_N' \('tension_N' is a key "
+                       r"of \[line.contact_wire\] or \[line.messenger_wire\] or \[line.stitch_wire\]"):
+        from_table(TensionSection, {"tension_N": 2e4}, "l.toml", "line")
+    line = tmp_path / "line.toml"
+    line.write_text('[line]\n[[line.sections]]\ncatenary = "en50318_catenary.toml"\nrepeat = 2\n'
+                    "[line.contact_wire]\ntension_N = 2e4\n")
+    with pytest.raises(ConfigError, match=r"unknown key 'line.contact_wire' \('contact_wire' is a "
+                       r"key of \[\[line.sections\]\]"):
+        load_line(line)
+    with pytest.raises(ConfigError, match=r"'train.sped_km_h' \(did you mean 'speed_km_h'\?\)"):
+        load_case("en50318_250.toml", {"train.sped_km_h": 230.0})  # a misspelling stays one

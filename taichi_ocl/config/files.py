@@ -20,7 +20,7 @@ from .case import Case, assemble_case
 from .line import Line, TensionSection, implausible_values
 from .pantograph import PantographConfig
 from .run import AnalysisConfig, RunConfig
-from .schema import ConfigError, _convert, _fail, from_table
+from .schema import ConfigError, _convert, _fail, _home_hint, from_table
 
 log = logging.getLogger(__name__)
 
@@ -175,7 +175,8 @@ def line_from_table(table: dict, ctx: str, base: Path | None = None) -> Line:
             continue
         if key not in fields:
             near = difflib.get_close_matches(key, sorted(fields), n=1)
-            hint = f" (did you mean '{near[0]}'?)" if near else ""
+            hint = _home_hint((Line, "line"), key, "line") \
+                or (f" (did you mean '{near[0]}'?)" if near else "")
             raise ConfigError(f"{ctx}: unknown key 'line.{key}'{hint}; valid keys here: "
                               f"{', '.join(sorted(fields))}")
         values[key] = _convert(ctx, f"line.{key}", value, hints[key], dict(fields[key].metadata))

@@ -88,20 +88,21 @@ def bound_text(x: float, fmt=str) -> str:
     return fmt(x)
 
 
-def _convert(ctx: str, key: str, value: Any, tp: Any, meta: dict) -> Any:
+def _convert(ctx: str, key: str, value: Any, tp: Any, meta: dict,
+             root: tuple[type, str] | None = None) -> Any:
     origin = typing.get_origin(tp)
     if origin is typing.Union or (sys.version_info >= (3, 10) and origin is __import__("types").UnionType):
         args = [a for a in typing.get_args(tp) if a is not type(None)]
-        return _convert(ctx, key, value, args[0], meta)
+        return _convert(ctx, key, value, args[0], meta, root)
     if dataclasses.is_dataclass(tp):
         if not isinstance(value, dict):
             raise _fail(ctx, key, value, "a table", "")
-        return from_table(tp, value, ctx, key)
+        return from_table(tp, value, ctx, key, root)
     if origin in (list, tuple):
         (item_tp, *_) = typing.get_args(tp) or (Any,)
         if not isinstance(value, list):
             raise _fail(ctx, key, value, "a list", meta.get("unit", ""))
-        items = [_convert(ctx, f"{key}[{i}]", v, item_tp, meta) for i, v in enumerate(value)]
+        items = [_convert(ctx, f"{key}[{i}]", v, item_tp, meta, root) for i, v in enumerate(value)]
         return tuple(items)
     if tp is float or tp is int:
         return _check_number(ctx, key, value, tp, meta)
@@ -149,25 +150,72 @@ NOT_MODELLED = (
 )
 
 
-def from_table(cls: type, table: dict, ctx: str, path: str = "") -> Any:
-    """Build dataclass ``cls`` from a TOML table, validating every key."""
+def key_homes(cls: type, key: str, path: str = "") -> list[str]:
+    """The tables of the schema under ``cls`` (at ``path``) that have a key ``key``: their paths,
+    a list's items as ``name[]``."""
+    homes = []
+    hints = typing.get_type_hints(cls)
+    for f in dataclasses.fields(cls):
+        if not f.init:
+            continue
+        if f.name == key:
+            homes.append(path)
+        tp, where = hints[f.name], f"{path}.{f.name}" if path else f.name
+        while True:  # through Optional and lists to a table's type
+            origin = typing.get_origin(tp)
+            args = [a for a in typing.get_args(tp) if a is not type(None)]
+            if origin in (list, tuple) and args:
+                tp, where = args[0], where + "[]"
+            elif args and (origin is typing.Union or type(tp).__name__ == "UnionType"):
+                tp = args[0]
+            else:
+                break
+        if dataclasses.is_dataclass(tp) and tp is not cls:
+            homes += key_homes(tp, key, where)
+    return homes
+
+
+def _home_hint(root: tuple[type, str] | None, key: str, path: str) -> str:
+    """Where a key unknown at ``path`` belongs, if the schema has it elsewhere: in TOML a key
+    belongs to the last [table] above it, so a top-level key written at the end of a file lands
+    in its last table (a newcomer's trial: 'output.end_position_m')."""
+    if root is None:
+        return ""
+    homes = [h for h in key_homes(root[0], key, root[1]) if h != path]
+    if not homes:
+        return ""
+    names = [("the top level (above the first [table])" if not h else
+              f"[[{h.replace('[]', '')}]]" if h.endswith("[]") else f"[{h.replace('[]', '')}]")
+             for h in homes[:3]]
+    dotted = f"{homes[0]}.{key}".replace("[]", "[0]").lstrip(".")
+    return (f" ('{key}' is a key of {' or '.join(names)}: in a file, a key belongs to the [table] "
+            f"above it; as an override, '{dotted}')")
+
+
+def from_table(cls: type, table: dict, ctx: str, path: str = "",
+               root: tuple[type, str] | None = None) -> Any:
+    """Build dataclass ``cls`` from a TOML table, validating every key. ``root``: the file's
+    top table (its class and path; default this one), where an unknown key is looked for."""
     hints = typing.get_type_hints(cls)
     fields = {f.name: f for f in dataclasses.fields(cls) if f.init}
     known = sorted(fields)
+    root = root or (cls, path)
     table = _renamed(cls, table, ctx, path) if isinstance(table, dict) else table
     for key in table:
         if key not in fields:
+            where = f"{path}.{key}" if path else key
+            hint = _home_hint(root, key, path)
             near = difflib.get_close_matches(key, known, n=1)
-            hint = f" (did you mean '{near[0]}'?)" if near else ""
+            if near and not hint:
+                hint = f" (did you mean '{near[0]}'?)"
             words = set(key.lower().replace("-", "_").split("_"))  # ('window' is not 'wind')
             hint += next((f" ({why})" for word, why in NOT_MODELLED if word in words), "")
-            where = f"{path}.{key}" if path else key
             raise ConfigError(f"{ctx}: unknown key '{where}'{hint}; valid keys here: {', '.join(known)}")
     values = {}
     for name, f in fields.items():
         where = f"{path}.{name}" if path else name
         if name in table:
-            values[name] = _convert(ctx, where, table[name], hints[name], dict(f.metadata))
+            values[name] = _convert(ctx, where, table[name], hints[name], dict(f.metadata), root)
         elif f.default is _REQUIRED and f.default_factory is _REQUIRED:
             unit = f.metadata.get("unit", "")
             unit_txt = f" [{unit}]" if unit else ""
