@@ -669,7 +669,8 @@ def main(argv: list[str] | None = None) -> int:
     p_el.add_argument("--force", type=_positive_float, default=100.0,
                       help="steady upward force on the contact wire (N, default 100)")
     p_el.add_argument("--step", type=_positive_float, default=0.5,
-                      help="spacing of the positions (m, default 0.5)")
+                      help="spacing of the positions from the stretch's start (m, default 0.5); "
+                      "every dropper and support is computed as well")
     p_el.add_argument("--from", dest="from_m", type=float, help="stretch start (m; default: the "
                       "central span of the first tension section)")
     p_el.add_argument("--to", dest="to_m", type=float, help="stretch end (m)")

@@ -118,9 +118,13 @@ class Elasticity:
     def summary(self) -> dict:
         keep = self._mask()
         e, x = self.elasticity_mm_N[keep], self.x_m[keep]
+        # along the line (the positions are not evenly spaced: droppers and supports besides
+        # the grid); trapezoids, a plain mean of the values on an even grid's inside
+        mean = float(np.sum(np.diff(x) * (e[1:] + e[:-1])) / (2.0 * (x[-1] - x[0]))) \
+            if len(x) > 1 else float(e[0])
         return {"from_m": float(self.x_m[0]), "to_m": float(self.x_m[-1]),
                 "force_N": self.force_N, "min_mm_N": float(e.min()),
-                "max_mm_N": float(e.max()), "mean_mm_N": float(e.mean()),
+                "max_mm_N": float(e.max()), "mean_mm_N": mean,
                 "x_min_m": float(x[np.argmin(e)]), "x_max_m": float(x[np.argmax(e)]),
                 "nonuniformity": self.nonuniformity,
                 "max_slack_droppers": int(self.slack_droppers.max()),
@@ -138,10 +142,25 @@ def central_span(model: Model) -> tuple[float, float]:
     return float(sx[s]), float(sx[s + 1])
 
 
+def positions(model: Model, lo: float, hi: float, step_m: float) -> np.ndarray:
+    """Where the elasticity is computed: every ``step_m`` from ``lo``, ``hi``, and every dropper
+    and support between them. The curve has its cusps at the droppers (the stiffest points of a
+    span) and its supports there: a grid alone misses them, and its minimum then moved with the
+    step (0.182 mm/N at a dropper, 0.190 on a 1 m grid, 0.224 on a 7 m one: a newcomer's
+    trial)."""
+    grid = lo + step_m * np.arange(int(np.floor((hi - lo) / step_m + 1e-9)) + 1)
+    st = model.stations
+    marks = st.x[np.r_[st.dropper, st.support]]
+    marks = marks[(marks >= lo - 1e-9) & (marks <= hi + 1e-9)]
+    xs = np.unique(np.round(np.r_[grid, hi, marks], 9))  # (a mark on the grid counts once)
+    return xs[(xs >= lo) & (xs <= hi)]
+
+
 def elasticity(model: Model, force_N: float = 100.0, stretch: tuple[float, float] | None = None,
                step_m: float = 0.5) -> Elasticity:
-    """Static uplift under ``force_N`` every ``step_m`` along ``stretch`` (default: the central
-    span of the first tension section, support to support)."""
+    """Static uplift under ``force_N`` along ``stretch`` (default: the central span of the first
+    tension section, support to support): every ``step_m`` and at every dropper and support
+    (``positions``)."""
     if not force_N > 0.0:
         raise ValueError(f"force_N = {force_N!r}: expected an upward force > 0 [N]")
     if not step_m > 0.0:
@@ -149,8 +168,8 @@ def elasticity(model: Model, force_N: float = 100.0, stretch: tuple[float, float
     lo, hi = stretch if stretch is not None else central_span(model)
     if not 0.0 <= lo < hi <= model.length:
         raise ValueError(f"stretch = ({lo}, {hi}): expected 0 <= from < to <= {model.length} [m]")
-    n = max(2, int(round((hi - lo) / step_m)) + 1)
-    xs = np.linspace(lo, hi, n)
+    xs = positions(model, lo, hi, step_m)
+    n = len(xs)
     solver = StaticUplift(model)
     up, slack = np.zeros(n), np.zeros(n, dtype=np.int64)
     for i, x in enumerate(xs):

@@ -96,13 +96,34 @@ def test_a_simple_catenary_is_stiffest_near_its_supports():
     assert 0.1 < s["nonuniformity"] < 0.9
 
 
+def test_the_droppers_and_supports_are_among_the_positions_whatever_the_step():
+    """The curve's cusps are at the droppers: its minimum and non-uniformity moved with the step
+    (0.182 / 0.190 / 0.224 mm/N at 0.5 / 1 / 7 m: a newcomer's trial); now every dropper and
+    support is computed, the grid starts at the stretch's start and keeps its step."""
+    m = _catenary(honam_line(3))
+    fine, coarse = elasticity(m, step_m=0.5), elasticity(m, step_m=7.0)
+    st = m.stations
+    marks = st.x[np.r_[st.dropper, st.support]]
+    marks = marks[(marks >= 50.0) & (marks <= 100.0)]
+    assert np.isin(marks, coarse.x_m).all() and np.isin(marks, fine.x_m).all()
+    assert np.isin(50.0 + 7.0 * np.arange(8), coarse.x_m).all()  # 50, 57, ..., 99 (not 7.14)
+    assert set(coarse.x_m) == set(50.0 + 7.0 * np.arange(8)) | set(marks) | {100.0}
+    f, c = fine.summary(), coarse.summary()
+    assert c["min_mm_N"] == f["min_mm_N"] and c["x_min_m"] == f["x_min_m"]
+    assert f["x_min_m"] in marks  # the stiffest point is a dropper's or a support's
+    finer = elasticity(m, step_m=0.25).summary()["mean_mm_N"]  # a mean along the line, not of
+    assert abs(f["mean_mm_N"] / finer - 1.0) < 1e-3  # the points (spaced unevenly now)
+
+
 def test_the_line_s_end_spans_are_left_out_of_the_figures(capsys):
     # --from 0 --to 600 gave 'min 0.0000 mm/N at 0 m, non-uniformity 100 %' (the anchored end:
     # a newcomer's trial); the end spans are computed, plotted, and left out of the figures
     m = _catenary(honam_line(3))
     whole = elasticity(m, stretch=(0.0, 150.0), step_m=1.0)
     central = elasticity(m, step_m=1.0)
-    assert len(whole.x_m) == 151  # the end spans still in the curve
+    st = m.stations
+    marks = st.x[np.r_[st.dropper, st.support]]
+    assert np.array_equal(whole.x_m, np.unique(np.r_[np.arange(151.0), marks[marks <= 150.0]]))
     s = whole.summary()
     assert (s["counted_from_m"], s["counted_to_m"]) == (50.0, 100.0)
     assert s["min_mm_N"] == pytest.approx(central.summary()["min_mm_N"])
@@ -157,3 +178,17 @@ bracket_stiffness_N_m = 2e6
     assert main(["elasticity", str(line), "--from", "100", "--to", "60"]) == 2
     assert "stretch = (100.0, 60.0): expected 0 <= from < to <= 150.0 [m]" in \
         capsys.readouterr().err
+
+
+def test_an_impossible_pre_sag_names_the_file_and_the_dropper_by_span(tmp_path, capsys):
+    """The line file's name, not '(line <inline>)', and which dropper of which span (the index
+    counts from 0, as the output keys do: a newcomer read 'dropper 1' as the first)."""
+    from taichi_ocl.config import BUNDLED
+
+    line = tmp_path / "steep.toml"
+    line.write_text((BUNDLED / "en50318_catenary.toml").read_text().replace(
+        "presag_ratio = ", "presag_ratio = 0.03 #"))
+    assert main(["elasticity", str(line), "-o", str(tmp_path)]) == 2
+    err = capsys.readouterr().err
+    assert f"{line}: statics: dropper 0 (the 1st of span 0) at x = " in err
+    assert "<inline>" not in err and "would need to push" in err
