@@ -336,7 +336,10 @@ def build_model(case: Case) -> Model:
         try:
             parts.append(_section_parts(sec, h_el, rise, dl))
         except ConfigError as exc:  # the statics' message, with the files it came from
-            where = f" (line {case.run.line}" + (f", section {k}" if len(cfgs) > 1 else "") + ")"
+            # (a line given as tables, as `elasticity` builds its model, has no file to name)
+            parts_of = ([f"line {case.run.line}"] if not case.run.line.startswith("<") else []) \
+                + ([f"section {k}"] if len(cfgs) > 1 else [])
+            where = f" ({', '.join(parts_of)})" if parts_of else ""
             raise ConfigError(f"{case.source}{where}: {exc}") from None
     mids = [0.5 * (extents[k + 1][0] + extents[k][1]) for k in range(len(cfgs) - 1)]
     service = [(mids[k - 1] if k > 0 else extents[0][0],

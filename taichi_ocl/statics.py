@@ -68,6 +68,12 @@ class OverlapRise:
         return out
 
 
+
+def _ordinal(n: int) -> str:
+    """1st, 2nd, 3rd, 4th, ..., 11th, 12th, 13th, 21st."""
+    tail = "th" if 10 <= n % 100 <= 20 else {1: "st", 2: "nd", 3: "rd"}.get(n % 10, "th")
+    return f"{n}{tail}"
+
 def presag_target(x_in_span: np.ndarray, span: float, ratio: float,
                   ends: tuple[np.ndarray, np.ndarray] | None = None) -> np.ndarray:
     """Parabolic pre-sag of the contact wire: ``-4 s xi (1 - xi)``, s = ratio * span, zero at
@@ -261,7 +267,9 @@ def _solve(line: TensionSection, st: Stations, rise: OverlapRise | None,
 
     c_v, c_t = u_c[0::2], u_c[1::2]
     for i, (s, f) in enumerate(zip(st.dropper, f0, strict=True)):
-        where = f"dropper {i} at x = {st.x[s]:.3f} m"
+        span = int(st.dropper_span[i])  # (counted from 0, as the output keys count: said so)
+        nth = i - int(np.searchsorted(st.dropper_span, span)) + 1
+        where = f"dropper {i} (the {_ordinal(nth)} of span {span}) at x = {st.x[s]:.3f} m"
         if f <= 0.0:
             lifted = rise is not None and raised(st.x[s]) > 0.0
             what = "the raised wire of the overlap" if lifted else "the pre-sag target"

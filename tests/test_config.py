@@ -452,9 +452,10 @@ def test_a_messenger_too_slack_names_the_files_and_the_tension(tmp_path):
     from taichi_ocl.model import build_model
 
     run = _own_line(tmp_path, **{"tension_N = 16000.0": "tension_N = 16.0"})
-    with pytest.raises(ConfigError, match=r"run.toml \(line line.toml\): statics: dropper 0 at "
-                       r"x = .* m: the messenger wire sags .* m below the contact wire; increase "
-                       r"the messenger tension \('messenger_wire.tension_N' = 16 N"):
+    with pytest.raises(ConfigError, match=r"run.toml \(line line.toml\): statics: dropper 0 "
+                       r"\(the 1st of span 0\) at x = .* m: the messenger wire sags .* m below "
+                       r"the contact wire; increase the messenger tension "
+                       r"\('messenger_wire.tension_N' = 16 N"):
         build_model(load_case(run))
 
 
