@@ -393,16 +393,22 @@ class _Recorder:
                        support_uplift_max=None if self.keep else self.uplift_max)
 
 
-def _progress(total: int, enabled: bool, backend: str = "taichi"):
+def _progress(total: int, enabled: bool, backend: str = "taichi", prompt_stop: bool = False):
+    """The progress bar (None if not ``enabled``); ``prompt_stop``: a Ctrl-C while the kernels
+    compile ends the process at once (``_prompt_stop``), which its first words say: it ended
+    without a word, leaving a file behind (a newcomer's trial)."""
     if not enabled:
         return None
     from tqdm import tqdm
     # until the first chunk is done the kernels compile (a first run: 5-30 s) or load
-    return tqdm(total=total, unit="step", leave=True,
-                desc=STARTING if backend == "taichi" else STARTING_REFERENCE)
+    desc = STARTING_REFERENCE if backend != "taichi" else \
+        STARTING_STOPPABLE if prompt_stop else STARTING
+    return tqdm(total=total, unit="step", leave=True, desc=desc)
 
 
 STARTING = "compiling or loading kernels (a first run compiles: 5-30 s)"  #: before the first chunk
+#: the same on the command line, where a Ctrl-C then ends the run at once
+STARTING_STOPPABLE = "compiling or loading kernels (first run 5-30 s; a Ctrl-C ends it at once)"
 #: the reference backend's (no kernels; it steps at some 0.1x real time)
 STARTING_REFERENCE = "starting (the reference backend: plain scipy, some 100 times slower)"
 
@@ -482,7 +488,7 @@ def simulate(case: Case | Model | str | Path, *, output: str | Path | None = Non
             log.warning("%s: no checkpoint yet (the run stopped before its first one): running it "
                         "again from step 0 with the configuration stored in the file", output)
         writer = Writer(output, model, backend, replaces=info.replaces if restart else None)
-    bar = _progress(model.n_steps, progress, backend)
+    bar = _progress(model.n_steps, progress, backend, prompt_stop=stop is not None)
     if bar is not None and state is not None:
         bar.update(state.step)
     t0 = time.perf_counter()
@@ -738,7 +744,7 @@ def _run(stepper: Stepper, lanes: list[_Lane], bar, timing: dict,
                 continue
             lane.rec.add(r, f)
             if bar is not None:
-                if bar.desc in (STARTING, STARTING_REFERENCE):
+                if bar.desc in (STARTING, STARTING_STOPPABLE, STARTING_REFERENCE):
                     bar.set_description("simulating", refresh=False)
                 bar.update(len(f))
             lane.message = _check(lane.model, stepper.lane_error(i), r, f, first[i])

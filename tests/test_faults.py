@@ -708,8 +708,8 @@ def test_the_progress_bar_s_clock_starts_with_the_first_step(finished, tmp_path,
         built(self, *args)
         time.sleep(2.0)  # a long compile
 
-    def keep(*args):
-        bars.append(make(*args))
+    def keep(*args, **kwargs):
+        bars.append(make(*args, **kwargs))
         return bars[-1]
 
     monkeypatch.setattr(TaichiStepper, "__init__", slow)
@@ -721,7 +721,7 @@ def test_the_progress_bar_s_clock_starts_with_the_first_step(finished, tmp_path,
 def test_the_reference_backend_s_bar_does_not_speak_of_kernels():
     """The reference backend compiles nothing; its bar said 'compiling or loading kernels
     (a first run compiles: 5-30 s)' (a newcomer's trial)."""
-    from taichi_ocl.driver import STARTING, STARTING_REFERENCE, _progress
+    from taichi_ocl.driver import STARTING, STARTING_REFERENCE, STARTING_STOPPABLE, _progress
 
     for backend, desc in (("taichi", STARTING), ("reference", STARTING_REFERENCE)):
         bar = _progress(10, True, backend)
@@ -729,6 +729,11 @@ def test_the_reference_backend_s_bar_does_not_speak_of_kernels():
             assert bar.desc == desc
         finally:
             bar.close()
+    bar = _progress(10, True, "taichi", prompt_stop=True)  # the command line's: a Ctrl-C then
+    try:  # ends the process at once, without a word (a newcomer's trial): said beforehand
+        assert bar.desc == STARTING_STOPPABLE and "Ctrl-C ends it at once" in bar.desc
+    finally:
+        bar.close()
     assert "kernels" not in STARTING_REFERENCE and _progress(10, False, "reference") is None
 
 
