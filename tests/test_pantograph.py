@@ -31,6 +31,18 @@ def test_static_equilibrium_passes_the_uplift_to_the_head():
         assert np.allclose(p.stiffness[:p.levels, :p.levels] @ q[:p.levels], f[:p.levels])
 
 
+def test_the_static_levels_are_measured_from_the_unstretched_springs():
+    """docs/output.md: the lowest mass at 0, each above it lower by the static force over the
+    springs below it (the EN 50318 head at -120 N / 4200 N/m = -28.6 mm), not zero."""
+    from taichi_ocl.config import BUNDLED, load_case
+    from taichi_ocl.model import build_model
+
+    p = build_model(load_case(BUNDLED / "en50318_250.toml")).pantographs[0]
+    q = static_displacements(p)
+    assert q[0] == pytest.approx(-120.0 / 4200.0, rel=1e-12) and abs(q[1]) < 1e-12
+    assert round(q[0] * 1e3, 1) == -28.6
+
+
 def test_aero_force_on_upper_frame():
     p = build_pantograph(from_table(PantographConfig, dict(DSA380, aero_coefficients=[0, 0, 1e-3]),
                                     "test"), 300.0, 0.0)
