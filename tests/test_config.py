@@ -445,7 +445,28 @@ def test_values_in_the_wrong_unit_are_named_with_their_keys(tmp_path, caplog):
     caplog.clear()
     with caplog.at_level(logging.WARNING):
         load_case("en50318_250.toml")  # the bundled line warns of nothing
-    assert "is it in" not in caplog.text
+    assert "is it in" not in caplog.text and "undamped" not in caplog.text
+
+
+def test_wires_left_undamped_are_said(tmp_path, caplog):
+    """Leaving the wires' 'damping' out gives undamped wires (ratio 0): said, as it changes
+    every statistic (a newcomer's trial: std 21.4 against 20.1 N, without a word)."""
+    from taichi_ocl.config import load_line
+
+    line = tmp_path / "bare.toml"
+    line.write_text("\n".join(row for row in (BUNDLED / "en50318_catenary.toml").read_text()
+                              .splitlines() if not row.startswith("damping =")))
+    with caplog.at_level(logging.WARNING):
+        load_line(line)
+    assert ("'line.contact_wire.damping' and 'line.messenger_wire.damping' left out or zero: the "
+            "contact and messenger wires are undamped, only HHT-alpha's numerical damping acts") \
+        in caplog.text
+    caplog.clear()
+    with caplog.at_level(logging.WARNING):
+        for name in ("en50318_catenary.toml", "honam.toml", "en50318_2018_stitched_catenary.toml",
+                     "hs_10km_line.toml"):
+            load_line(BUNDLED / name)
+    assert "undamped" not in caplog.text
 
 
 def test_a_messenger_too_slack_names_the_files_and_the_tension(tmp_path):

@@ -17,7 +17,7 @@ if sys.version_info >= (3, 11):
 else:  # pragma: no cover
     import tomli as tomllib
 from .case import Case, assemble_case
-from .line import Line, TensionSection, implausible_values
+from .line import Line, TensionSection, implausible_values, undamped_wires
 from .pantograph import PantographConfig
 from .run import AnalysisConfig, RunConfig
 from .schema import ConfigError, _convert, _fail, _home_hint, from_table
@@ -124,7 +124,7 @@ def _single_table(data: dict, name: str, path: Path) -> dict:
 def load_line(path: str | Path) -> Line:
     path = Path(path)
     line = line_from_table(_single_table(_read_toml(path), "line", path), str(path), path.parent)
-    for what in implausible_values(line):
+    for what in implausible_values(line) + undamped_wires(line):
         log.warning("%s: %s", shown_source(str(path)), what)
     return line
 
