@@ -26,11 +26,13 @@ def _label(path: Path, results) -> str:
     return f"{path.stem} ({title(results)})"
 
 
-def statistics_table(paths: list[Path], runs: list, fmt: str = ".1f"
+def statistics_table(paths: list[Path], runs: list, fmt: str = ".1f", stats: list | None = None
                      ) -> tuple[list[str], list[list[str]]]:
     """Header and rows: one row per quantity and pantograph, one column per run; the values
-    as ``fmt`` says (the terminal's table to 0.1, the CSV file's in full: ``repr``)."""
-    stats = [statistics_or_none(r) or [] for r in runs]
+    as ``fmt`` says (the terminal's table to 0.1, the CSV file's in full: ``repr``).
+    ``stats``: the runs' statistics if computed already (each run's warnings said once)."""
+    if stats is None:
+        stats = [statistics_or_none(r) or [] for r in runs]
     header = ["quantity", "unit"] + [p.stem + ("" if r.complete else " (incomplete)")
                                      for p, r in zip(paths, runs, strict=True)]
     rows = []
@@ -39,6 +41,8 @@ def statistics_table(paths: list[Path], runs: list, fmt: str = ".1f"
         for key, label, unit in QUANTITIES:
             cells = [(repr(float(getattr(s[p], key))) if fmt == "r" else
                       f"{getattr(s[p], key):{fmt}}") if p < len(s) else "-" for s in stats]
+            if fmt == "r":  # the CSV file in ASCII (a σ in a header trips spreadsheets)
+                label = label.replace("σ", "std")
             rows.append([f"p{p} {label}" if n_panto > 1 else label, unit, *cells])
     return header, rows
 
@@ -77,9 +81,10 @@ def compare(paths: list[str | Path], out_dir: str | Path = ".") -> tuple[str, li
     paths = kept
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    header, rows = statistics_table(paths, runs)
+    stats = [statistics_or_none(r) or [] for r in runs]  # (once: a warning of each said once)
+    header, rows = statistics_table(paths, runs, stats=stats)
     with open(out_dir / "compare.csv", "w", newline="") as fh:  # in full, as export writes
-        csv.writer(fh).writerows([header, *statistics_table(paths, runs, "r")[1]])
+        csv.writer(fh).writerows([header, *statistics_table(paths, runs, "r", stats)[1]])
 
     plt = pyplot()
     n_panto = max(r.model.n_pantographs for r in runs)

@@ -126,6 +126,20 @@ def test_an_incomplete_file_says_so_in_plot_export_and_compare(runs, tmp_path, c
     assert title(read_results(part)).endswith("(incomplete: interrupted by SIGINT)")
 
 
+def test_compare_says_a_run_without_statistics_once(runs, tmp_path, caplog, monkeypatch):
+    """A run that stopped before the analysed stretch has no statistics: compare said so twice
+    (its table, then its CSV: a newcomer's trial)."""
+    from taichi_ocl.driver import Results
+
+    def none(self, *args, **kwargs):
+        raise ValueError("the run stopped before the analysed stretch")
+
+    monkeypatch.setattr(Results, "statistics", none)
+    caplog.set_level("WARNING")
+    assert cli.main(["compare", str(runs[0][1]), str(runs[1][1]), "-o", str(tmp_path)]) == 0
+    assert caplog.text.count("no statistics: the run stopped before the analysed stretch") == 2
+
+
 def test_a_run_stopped_before_its_first_step_is_refused_by_plot_and_export(runs, tmp_path,
                                                                            capsys, caplog):
     """A run stopped before it stepped (Ctrl-C during its set-up): its file holds no step.
