@@ -616,3 +616,14 @@ def test_a_key_in_the_wrong_table_is_told_where_it_belongs(tmp_path):
         load_line(line)
     with pytest.raises(ConfigError, match=r"'train.sped_km_h' \(did you mean 'speed_km_h'\?\)"):
         load_case("en50318_250.toml", {"train.sped_km_h": 230.0})  # a misspelling stays one
+
+
+def test_an_override_past_a_lists_end_says_how_long_the_list_is():
+    """'no element [1]' alone left a newcomer to count the pantographs (from 0)."""
+    with pytest.raises(ConfigError, match=r"key 'pantographs\[1\].static_force_N': no element "
+                       r"\[1\]: 'pantographs' has 1 \(index 0 only; counted from 0\)"):
+        load_case("en50318_250.toml", {"pantographs[1].static_force_N": 100.0})
+    with pytest.raises(ConfigError, match=r"'speed_km_h' is not a list, it has no \[0\]"):
+        load_case("en50318_250.toml", {"train.speed_km_h[0]": 100.0})
+    with pytest.raises(ConfigError, match=r"no element \[5\]: 'pantographs' has 2 \(indices 0-1;"):
+        load_case("en50318_2018_275_2panto.toml", {"train.pantographs[5].offset_m": 10.0})

@@ -238,8 +238,13 @@ def set_key(tree: dict, key: str, value: Any, ctx: str = "override") -> None:
             node[name] = {}
         node = node[name]
         if index is not None:
-            if not isinstance(node, list) or int(index) >= len(node):
-                raise ConfigError(f"{ctx}: key '{key}': no element [{index}]")
+            if not isinstance(node, list):
+                raise ConfigError(f"{ctx}: key '{key}': '{name}' is not a list, it has no [{index}]")
+            if int(index) >= len(node):
+                has = f"indices 0-{len(node) - 1}" if len(node) > 1 else \
+                    "index 0 only" if node else "none"
+                raise ConfigError(f"{ctx}: key '{key}': no element [{index}]: '{name}' has "
+                                  f"{len(node)} ({has}; counted from 0)")
             if depth == len(parts) - 1:
                 node[int(index)] = value
                 return
