@@ -60,7 +60,8 @@ def test_per_span_dropper_layouts():
     assert np.array_equal(st.dropper_span, [s for s, lay in enumerate(layouts) for _ in lay])
     x_in = st.x[st.dropper] - st.dropper_span * 50.0
     assert np.allclose(m.static.contact_v[st.dropper], presag_target(x_in, 50.0, 0.0005))
-    with pytest.raises(ConfigError, match="4 lists, one per span"):
+    with pytest.raises(ConfigError, match=r"span_dropper_positions_m' holds 3 lists: expected "
+                       r"4, one per span \('line.n_spans' = 4\)"):
         _model(span_dropper_positions_m=layouts[:3])
 
 

@@ -206,8 +206,12 @@ class TensionSection:
         prefix = f"{path}." if path else ""
         if self.span_dropper_positions_m is not None and \
                 len(self.span_dropper_positions_m) != self.n_spans:
-            raise _fail(ctx, f"{prefix}span_dropper_positions_m",
-                        len(self.span_dropper_positions_m), f"{self.n_spans} lists, one per span")
+            n = len(self.span_dropper_positions_m)  # (it said '= 1', a count read as a value)
+            given = " ('dropper_positions_m' is given too: this key replaces it, span by span)" \
+                if self.dropper_positions_m else ""
+            raise ConfigError(f"{ctx}: key '{prefix}span_dropper_positions_m' holds {n} "
+                              f"list{'s' * (n != 1)}: expected {self.n_spans}, one per span "
+                              f"('{prefix}n_spans' = {self.n_spans}){given}")
         if self.span_dropper_positions_m is not None and self.dropper_pattern_m is not None:
             raise ConfigError(f"{ctx}: give either '{prefix}span_dropper_positions_m' or "
                               f"'{prefix}dropper_pattern_m', not both")
