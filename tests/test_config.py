@@ -233,6 +233,9 @@ FILE_FAULTS = [
     ({"run.toml": "line = \"honam.toml\"\n[train\nspeed_km_h = 1\n"}, "run.toml", "not valid TOML"),
     ({"run.toml": "line = \"nowhere.toml\"\nduration_s = 1.0\n[train]\nspeed_km_h = 0.0\n"},
      "run.toml", "key 'line' = 'nowhere.toml': no such file in "),
+    ({"sub/run.toml": "line = \"nowhere.toml\"\nduration_s = 1.0\n[train]\nspeed_km_h = 0.0\n"},
+     "sub/run.toml", "sub (a path in a file is relative to that file's folder), nor a bundled "
+                     "line file: "),
     ({"run.toml": "line = \"honam.tom\"\nduration_s = 1.0\n[train]\nspeed_km_h = 10.0\n"
                   "pantographs = [{ model = \"dsa380.toml\" }]\n"},
      "run.toml", "(did you mean 'honam.toml'?), nor a bundled line file: "),

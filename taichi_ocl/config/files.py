@@ -102,8 +102,11 @@ def _referenced(name: str, base: Path, ctx: str, key: str, table: str) -> Path:
                    if isinstance(_read_toml(p).get(table), dict))
     near = _nearby(Path(name), base) or _closest(Path(name).name, found)
     hint = f" (did you mean '{near[0]}'?)" if near else ""
-    raise ConfigError(f"{ctx}: key '{key}' = '{name}': no such file in {base.resolve()}{hint}, "
-                      f"nor a bundled {table} file: {', '.join(found)}")
+    # (a path is read from the naming file's folder, not the working one: said, as a newcomer
+    # who ran from elsewhere could not tell)
+    raise ConfigError(f"{ctx}: key '{key}' = '{name}': no such file in {base.resolve()} (a "
+                      f"path in a file is relative to that file's folder){hint}, nor a bundled "
+                      f"{table} file: {', '.join(found)}")
 
 
 #: a file's kind by a table (or key) only that kind has
