@@ -15,6 +15,7 @@ height at the brackets, so the droppers there are shorter.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -67,6 +68,25 @@ class OverlapRise:
             out += self.rise_m * s**2 * (2.0 - s)
         return out
 
+
+
+def largest_presag(forces: np.ndarray, level_forces: np.ndarray, ratio: float) -> float:
+    """The largest pre-sag ratio whose static dropper forces all stay in tension, from the forces
+    at ``ratio`` and with a level wire (ratio 0): they are affine in the ratio. 0 if even the
+    level wire needs a dropper to push."""
+    if (level_forces <= 0.0).any():
+        return 0.0
+    slope = (forces - level_forces) / ratio
+    falling = slope < 0.0
+    return float(np.min(-level_forces[falling] / slope[falling])) if falling.any() else np.inf
+
+
+def _down(x: float, digits: int = 3) -> float:
+    """``x`` rounded down to ``digits`` significant digits (0.0021375 -> 0.00213)."""
+    if not 0.0 < x < np.inf:
+        return x
+    scale = 10.0 ** (math.floor(math.log10(x)) - digits + 1)
+    return float(math.floor(x / scale) * scale)
 
 
 def _ordinal(n: int) -> str:
@@ -204,9 +224,9 @@ def _solve(line: TensionSection, st: Stations, rise: OverlapRise | None,
     cw_support = raised(st.x[st.support])  # the steady arms hold the raised wire
     nd = len(st.dropper)
     if nd:
-        span = np.array(line.span_lengths())[st.dropper_span]
+        span_m = np.array(line.span_lengths())[st.dropper_span]
         x_in = st.x[st.dropper] - np.array(line.span_starts())[st.dropper_span]
-        target = presag_target(x_in, span, line.presag_ratio,
+        target = presag_target(x_in, span_m, line.presag_ratio,
                                presag_ends(line, st.dropper_span)) + raised(st.x[st.dropper])
         if dropper_lengthening is not None:
             target = target - dropper_lengthening
@@ -275,9 +295,21 @@ def _solve(line: TensionSection, st: Stations, rise: OverlapRise | None,
             what = "the raised wire of the overlap" if lifted else "the pre-sag target"
             fix = "lower 'overlap_rise_m' or lengthen the overlap ('overlap_spans')" if lifted \
                 else "reduce 'presag_ratio' or move the droppers"
-            if dropper_lengthening is not None and np.any(dropper_lengthening):
+            lengthened = dropper_lengthening is not None and np.any(dropper_lengthening)
+            if lengthened:
                 what += " with this sample's dropper lengths"
                 fix = "lower 'irregularity.dropper_length_std_m' (or change its seed)"
+            elif not lifted and line.presag_ratio > 0.0:  # how far it may go: a designer's
+                # next question (the forces are affine in the ratio: two solves tell)
+                flat = target - presag_target(x_in, span_m, line.presag_ratio,
+                                              presag_ends(line, st.dropper_span))
+                best = largest_presag(f0, _presag_solve(k_c, f_c, sup, cw_support,
+                                                        2 * st.dropper, flat), line.presag_ratio)
+                best = _down(best)  # (shown so that the figure itself still holds)
+                fix = (f"reduce 'presag_ratio' (= {line.presag_ratio:g}; these droppers hold at "
+                       f"most {best:g}, a sag of {best * span_m[i] * 1e3:.0f} mm in this "
+                       f"{span_m[i]:g} m span) or move the droppers" if best > 0.0 else
+                       "move the droppers: even a level wire (no pre-sag) would need it to push")
             raise ConfigError(f"statics: {where} would need to push (static force {f:.2f} N): "
                               f"{what} cannot be held by tension-only droppers; {fix}")
         if on_stitch[i] and top[i] - c_v[s] <= 0.0:

@@ -42,8 +42,17 @@ def test_contact_wire_passes_through_presag_targets():
 
 def test_a_dropper_that_would_push_is_an_error():
     # a pre-sag so deep that the droppers near the supports would have to push the wire down
-    with pytest.raises(ConfigError, match="would need to push"):
+    with pytest.raises(ConfigError, match="would need to push") as err:
         _model(presag_ratio=0.02)
+    # the message tells the largest ratio these droppers hold (the forces are affine in it):
+    # that ratio builds, one 1 % above it does not
+    import re
+
+    best = float(re.search(r"these droppers hold at most ([0-9.e-]+), a sag of", str(err.value))[1])
+    assert 0.0 < best < 0.02
+    _model(presag_ratio=best)
+    with pytest.raises(ConfigError, match="would need to push"):
+        _model(presag_ratio=best * 1.01)  # (shown to 3 digits, rounded down)
 
 
 def test_messenger_below_contact_wire_is_an_error():
