@@ -630,3 +630,11 @@ def test_an_override_past_a_lists_end_says_how_long_the_list_is():
         load_case("en50318_250.toml", {"train.speed_km_h[0]": 100.0})
     with pytest.raises(ConfigError, match=r"no element \[5\]: 'pantographs' has 2 \(indices 0-1;"):
         load_case("en50318_2018_275_2panto.toml", {"train.pantographs[5].offset_m": 10.0})
+
+
+def test_all_droppers_beside_a_dropper_list_is_said(caplog):
+    with caplog.at_level(logging.WARNING):
+        c = load_case("en50318_250.toml", {"output.all_droppers": True})
+    assert "'output.droppers' = [36, 37, 44] is left aside: 'output.all_droppers' = true " \
+        "records every dropper" in caplog.text
+    assert c.run.output.all_droppers

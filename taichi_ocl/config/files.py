@@ -386,6 +386,9 @@ def load_case(path: str | Path, overrides: dict | None = None) -> Case:
     _not_a_run_file(data, path)
     run = from_table(RunConfig, data, source)
     _warn_if_the_name_says_another_speed(run, path)
+    if run.output.all_droppers and run.output.droppers:  # (taken in silence: a newcomer's trial)
+        log.warning("%s: 'output.droppers' = %s is left aside: 'output.all_droppers' = true "
+                    "records every dropper", shown_source(source), list(run.output.droppers))
     csv = run.irregularity.measured_csv
     if csv is not None and not Path(csv).is_absolute():  # relative to the run file, recorded
         run = dataclasses.replace(run, irregularity=dataclasses.replace(
