@@ -123,7 +123,49 @@ def _inputs(config: Path, case) -> list[Path]:
     return [config] + [_resolve(name, config.parent) for name in names]
 
 
+class _Recall(logging.Handler):
+    """Keeps the warnings a run gives, to recall them under its results: a warning given as
+    the case loads (a system height of 1400 m: 'is it in mm?') scrolled away above a full table
+    of figures that were nonsense (a newcomer's trial)."""
+
+    SHOWN = 3  #: warnings recalled one by one (the rest counted)
+    WIDTH = 160  #: characters of each
+
+    def __init__(self) -> None:
+        super().__init__(logging.WARNING)
+        self.messages: list[str] = []
+
+    def emit(self, record: logging.LogRecord) -> None:
+        if record.name.startswith("taichi_ocl"):
+            self.messages.append(record.getMessage())
+
+    def text(self) -> str:
+        if not self.messages:
+            return ""
+        n = len(self.messages)
+        lines = [f"taichi-ocl: {n} warning{'s' * (n != 1)} above; read {'them' if n > 1 else 'it'} "
+                 "before using these results:"]
+        for message in self.messages[: self.SHOWN]:
+            short = message if len(message) <= self.WIDTH else message[: self.WIDTH - 3] + "..."
+            lines.append(f"  - {short}")
+        if n > self.SHOWN:
+            lines.append(f"  and {n - self.SHOWN} more")
+        return "\n".join(lines)
+
+
 def _cmd_run(args) -> int:
+    recall = _Recall()
+    logging.getLogger().addHandler(recall)
+    try:
+        status = _run_command(args)
+    finally:
+        logging.getLogger().removeHandler(recall)
+    if status == 0 and recall.text():
+        print(recall.text(), file=sys.stderr)
+    return status
+
+
+def _run_command(args) -> int:
     from .driver import Interrupted, SimulationError, simulate, stop_on_signals
     from .output import check_output, inspect, is_finished, partial_path
     from .preflight import disk_warning

@@ -73,6 +73,31 @@ def test_cli_runs_a_case_and_prints_statistics(taichi, tmp_path, capsys):
     assert stats["target_mean_N"] == pytest.approx(0.00097 * 160**2 + 70)
 
 
+def test_a_run_recalls_its_warnings_under_its_results(taichi, tmp_path, capsys):
+    """A warning given as the case loads (a system height in mm) scrolled away above a full
+    table of figures (a newcomer's trial): the run recalls it under its results."""
+    from taichi_ocl.config import BUNDLED
+
+    line = tmp_path / "tall.toml"
+    line.write_text((BUNDLED / "honam.toml").read_text().replace(
+        "system_height_m = ", "system_height_m = 1400.0 #"))
+    run = tmp_path / "case.toml"
+    run.write_text(
+        'name = "cli"\nline = "tall.toml"\nend_position_m = 160.0\n'
+        '[train]\nspeed_km_h = 160.0\nstart_position_m = 40.0\n'
+        'pantographs = [{ model = "dsa380.toml" }]\n'
+        '[analysis]\nstretch_start_m = 100.0\nstretch_end_m = 150.0\n')
+    assert cli.main(["run", str(run), "-o", str(tmp_path / "o.h5"), "-q"]) == 0
+    captured = capsys.readouterr()
+    assert "written:" in captured.out
+    recap = captured.err[captured.err.index("taichi-ocl: 1 warning above"):]
+    assert recap.splitlines() == [
+        "taichi-ocl: 1 warning above; read it before using these results:",
+        f"  - {line}: key 'line.system_height_m' = 1400: system heights are 0.3-2 m (is it in mm?)"]
+    assert cli.main(["run", str(run), "-o", str(tmp_path / "p.h5"), "-q"]) == 0
+    assert captured.err.count("warning above") == 1  # (each run its own)
+
+
 def test_cli_reports_configuration_errors(tmp_path, capsys):
     run = tmp_path / "bad.toml"
     run.write_text('line = "honam.toml"\n[train]\nspeed_km_h = -5.0\n')
