@@ -151,9 +151,9 @@ def positions(model: Model, lo: float, hi: float, step_m: float) -> np.ndarray:
     grid = lo + step_m * np.arange(int(np.floor((hi - lo) / step_m + 1e-9)) + 1)
     st = model.stations
     marks = st.x[np.r_[st.dropper, st.support]]
-    marks = marks[(marks >= lo - 1e-9) & (marks <= hi + 1e-9)]
-    xs = np.unique(np.round(np.r_[grid, hi, marks], 9))  # (a mark on the grid counts once)
-    return xs[(xs >= lo) & (xs <= hi)]
+    inside = (marks > lo + 1e-9) & (marks < hi - 1e-9)  # (the stretch's ends are lo and hi
+    xs = np.unique(np.r_[lo, grid[grid < hi - 1e-9], hi, marks[inside]])  # themselves)
+    return xs[np.r_[True, np.diff(xs) > 1e-9]]  # a mark on the grid counts once
 
 
 def elasticity(model: Model, force_N: float = 100.0, stretch: tuple[float, float] | None = None,

@@ -111,6 +111,10 @@ def test_the_droppers_and_supports_are_among_the_positions_whatever_the_step():
     f, c = fine.summary(), coarse.summary()
     assert c["min_mm_N"] == f["min_mm_N"] and c["x_min_m"] == f["x_min_m"]
     assert f["x_min_m"] in marks  # the stiffest point is a dropper's or a support's
+    odd = _catenary(honam_line(5, span_length_m=55.8))  # supports at 111.6, 167.39999999999998
+    lo, hi = (odd.stations.x[odd.stations.support][k] for k in (2, 3))  # m: both ends kept
+    got = elasticity(odd, stretch=(lo, hi))
+    assert (got.x_m[0], got.x_m[-1]) == (lo, hi) and np.all(np.diff(got.x_m) > 1e-9)
     finer = elasticity(m, step_m=0.25).summary()["mean_mm_N"]  # a mean along the line, not of
     assert abs(f["mean_mm_N"] / finer - 1.0) < 1e-3  # the points (spaced unevenly now)
 
