@@ -70,15 +70,20 @@ class OverlapRise:
 
 
 
-def largest_presag(forces: np.ndarray, level_forces: np.ndarray, ratio: float) -> float:
-    """The largest pre-sag ratio whose static dropper forces all stay in tension, from the forces
-    at ``ratio`` and with a level wire (ratio 0): they are affine in the ratio. 0 if even the
-    level wire needs a dropper to push."""
+def largest_presag(forces: np.ndarray, level_forces: np.ndarray, ratio: float
+                   ) -> tuple[float, int]:
+    """The largest pre-sag ratio whose static dropper forces all stay in tension, and the
+    dropper that sets it, from the forces at ``ratio`` and with a level wire (ratio 0): they
+    are affine in the ratio (dropper masses fixed). (0, a dropper that pushes) if even the level
+    wire needs one to push."""
     if (level_forces <= 0.0).any():
-        return 0.0
+        return 0.0, int(np.argmin(level_forces))
     slope = (forces - level_forces) / ratio
+    reach = np.full(len(forces), np.inf)
     falling = slope < 0.0
-    return float(np.min(-level_forces[falling] / slope[falling])) if falling.any() else np.inf
+    reach[falling] = -level_forces[falling] / slope[falling]
+    k = int(np.argmin(reach))
+    return float(reach[k]), k
 
 
 def _down(x: float, digits: int = 3) -> float:
@@ -193,13 +198,15 @@ def solve_statics(line: TensionSection, st: Stations, rise: OverlapRise | None =
         return _solve(line, st, rise, dropper_lengthening, 0.0)
     lengths = np.zeros(len(st.dropper))
     for _ in range(MAX_LENGTH_SOLVES):
-        static = _solve(line, st, rise, dropper_lengthening, drp.mass(lengths) / 2.0)
+        # (checked once settled: the first solve's massless droppers pushed where the real,
+        # heavier ones do not, and a line was refused for a state it never has: found by review)
+        static = _solve(line, st, rise, dropper_lengthening, drp.mass(lengths) / 2.0, check=False)
         new = dropper_lengths(static, st)
         change = float(np.abs(new - lengths).max())
-        lengths = new
         if change <= LENGTH_TOLERANCE_M:
             # the state solved with these lengths' masses (they moved by at most the tolerance)
-            return static
+            return _solve(line, st, rise, dropper_lengthening, drp.mass(lengths) / 2.0)
+        lengths = new
     raise ConfigError(f"statics: the dropper lengths did not settle in {MAX_LENGTH_SOLVES} "
                       f"solves (last change {change:.3g} m) with 'droppers.mass_per_length_kg_m' "
                       f"= {drp.mass_per_length_kg_m}; expected a dropper weight far below the "
@@ -207,9 +214,10 @@ def solve_statics(line: TensionSection, st: Stations, rise: OverlapRise | None =
 
 
 def _solve(line: TensionSection, st: Stations, rise: OverlapRise | None,
-           dropper_lengthening: np.ndarray | None, half) -> StaticState:
+           dropper_lengthening: np.ndarray | None, half, check: bool = True) -> StaticState:
     """The equilibrium with ``half`` of every dropper's mass (kg; one for all, or one per
-    dropper) lumped on each wire."""
+    dropper) lumped on each wire; ``check``: refuse a state no line can have (a dropper that
+    pushes, a wire below another)."""
     g = line.gravity_m_s2
     n_dof = 4 * st.n
     cw = line.contact_wire
@@ -286,10 +294,13 @@ def _solve(line: TensionSection, st: Stations, rise: OverlapRise | None,
         on_stitch = np.zeros(nd, dtype=bool)
 
     c_v, c_t = u_c[0::2], u_c[1::2]
-    for i, (s, f) in enumerate(zip(st.dropper, f0, strict=True)):
-        span = int(st.dropper_span[i])  # (counted from 0, as the output keys count: said so)
+    def named(i: int) -> str:  # (counted from 0 within the tension section: said so)
+        span = int(st.dropper_span[i])
         nth = i - int(np.searchsorted(st.dropper_span, span)) + 1
-        where = f"dropper {i} (the {_ordinal(nth)} of span {span}) at x = {st.x[s]:.3f} m"
+        return f"dropper {i} (the {_ordinal(nth)} of span {span}) at x = {st.x[st.dropper[i]]:.3f} m"
+
+    for i, (s, f) in enumerate(zip(st.dropper, f0, strict=True) if check else ()):
+        where = named(i)
         if f <= 0.0:
             lifted = rise is not None and raised(st.x[s]) > 0.0
             what = "the raised wire of the overlap" if lifted else "the pre-sag target"
@@ -303,13 +314,20 @@ def _solve(line: TensionSection, st: Stations, rise: OverlapRise | None,
                 # next question (the forces are affine in the ratio: two solves tell)
                 flat = target - presag_target(x_in, span_m, line.presag_ratio,
                                               presag_ends(line, st.dropper_span))
-                best = largest_presag(f0, _presag_solve(k_c, f_c, sup, cw_support,
-                                                        2 * st.dropper, flat), line.presag_ratio)
+                level = _presag_solve(k_c, f_c, sup, cw_support, 2 * st.dropper, flat)
+                best, limit = largest_presag(f0, level, line.presag_ratio)
                 best = _down(best)  # (shown so that the figure itself still holds)
+                follow = line.droppers is not None and \
+                    line.droppers.mass_per_length_kg_m is not None
+                about = " about" if follow else ""  # (then not affine: the masses move too)
+                on_rise = " on the overlap's raised wire" if rise is not None and \
+                    raised(st.x[st.dropper[limit]]) > 0.0 else ""
+                by = f"; {'it' if limit == i else named(limit)}{on_rise} sets it"
                 fix = (f"reduce 'presag_ratio' (= {line.presag_ratio:g}; these droppers hold at "
-                       f"most {best:g}, a sag of {best * span_m[i] * 1e3:.0f} mm in this "
-                       f"{span_m[i]:g} m span) or move the droppers" if best > 0.0 else
-                       "move the droppers: even a level wire (no pre-sag) would need it to push")
+                       f"most{about} {best:g}, a sag of {best * span_m[limit] * 1e3:.0f} mm in a "
+                       f"{span_m[limit]:g} m span{by}) or move the droppers" if best > 0.0 else
+                       f"move the droppers: even a level wire (no pre-sag) would need "
+                       f"{'it' if limit == i else named(limit)}{on_rise} to push")
             raise ConfigError(f"statics: {where} would need to push (static force {f:.2f} N): "
                               f"{what} cannot be held by tension-only droppers; {fix}")
         if on_stitch[i] and top[i] - c_v[s] <= 0.0:

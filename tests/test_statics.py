@@ -55,6 +55,21 @@ def test_a_dropper_that_would_push_is_an_error():
         _model(presag_ratio=best * 1.01)  # (shown to 3 digits, rounded down)
 
 
+def test_droppers_whose_mass_follows_their_length_are_checked_once_settled():
+    """The length iteration starts from massless droppers; checked there, a pre-sag the real
+    (heavier) droppers hold was refused (found by review). The limit it tells is then about
+    (the masses move with the ratio)."""
+    def heavy(ratio):
+        line = honam_line(4, presag_ratio=ratio)
+        line["droppers"] = {k: v for k, v in line["droppers"].items() if k != "mass_kg"}
+        line["droppers"]["mass_per_length_kg_m"] = 2.0
+        return build_model(case({"duration_s": 0.1}, line))
+
+    heavy(0.0045)  # massless droppers would push at 0.0040
+    with pytest.raises(ConfigError, match=r"hold at most about 0\.00[0-9]+, a sag of .* sets it\)"):
+        heavy(0.006)
+
+
 def test_messenger_below_contact_wire_is_an_error():
     with pytest.raises(ConfigError, match="sags .* below the contact wire"):
         _model(system_height_m=0.01)
