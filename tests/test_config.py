@@ -617,6 +617,16 @@ def test_a_key_in_the_wrong_table_is_told_where_it_belongs(tmp_path):
     with pytest.raises(ConfigError, match=r"unknown key 'line.contact_wire' \('contact_wire' is a "
                        r"key of \[\[line.sections\]\]"):
         load_line(line)
+    line.write_text('[line]\n[[line.sections]]\ncatenary = "en50318_catenary.toml"\nrepeat = 2\n'
+                    "overlap_spans = 3\n")  # a [line] key after a section: in the section
+    with pytest.raises(ConfigError, match=r"unknown key 'line.sections\[0\].overlap_spans' "
+                       r"\('overlap_spans' is a key of \[line\]: .* 'line.overlap_spans'\)"):
+        load_line(line)
+    line.write_text('[line]\n[[line.sections]]\ncatenary = "en50318_catenary.toml"\n'
+                    "tension_N = 2e4\n")  # a wire's key: its table named without an index
+    with pytest.raises(ConfigError, match=r"'tension_N' is a key of \[line.sections.contact_wire\] "
+                       r"or \[line.sections.messenger_wire\]"):
+        load_line(line)
     with pytest.raises(ConfigError, match=r"'train.sped_km_h' \(did you mean 'speed_km_h'\?\)"):
         load_case("en50318_250.toml", {"train.sped_km_h": 230.0})  # a misspelling stays one
 

@@ -165,7 +165,7 @@ def line_from_table(table: dict, ctx: str, base: Path | None = None) -> Line:
             if "sections" in inner:
                 raise _fail(ctx, f"{where}.catenary", catenary, "a file of one tension section")
             entry = merge(inner, entry)
-        sec = from_table(TensionSection, entry, ctx, where)
+        sec = from_table(TensionSection, entry, ctx, where, root=(Line, "line"))
         if len(sections) + repeat > MAX_SECTIONS:
             raise _fail(ctx, f"{where}.repeat", repeat, f"at most {MAX_SECTIONS} tension sections "
                         "in all (more would not fit in memory as a mesh)")

@@ -8,6 +8,7 @@ import difflib
 import fractions
 import logging
 import math
+import re
 import sys
 import typing
 from dataclasses import field
@@ -184,9 +185,11 @@ def _home_hint(root: tuple[type, str] | None, key: str, path: str) -> str:
     homes = [h for h in key_homes(root[0], key, root[1]) if h != path]
     if not homes:
         return ""
-    names = [("the top level (above the first [table])" if not h else
-              f"[[{h.replace('[]', '')}]]" if h.endswith("[]") else f"[{h.replace('[]', '')}]")
-             for h in homes[:3]]
+    def table(h: str) -> str:  # as a TOML header: [a.b], [[a.list]] (no indices in either)
+        name = re.sub(r"\[\d*\]", "", h)
+        return f"[[{name}]]" if h.endswith("]") else f"[{name}]"
+
+    names = ["the top level (above the first [table])" if not h else table(h) for h in homes[:3]]
     dotted = f"{homes[0]}.{key}".replace("[]", "[0]").lstrip(".")
     return (f" ('{key}' is a key of {' or '.join(names)}: in a file, a key belongs to the [table] "
             f"above it; as an override, '{dotted}')")
