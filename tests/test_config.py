@@ -453,22 +453,46 @@ def test_values_in_the_wrong_unit_are_named_with_their_keys(tmp_path, caplog):
 
 def test_wires_left_undamped_are_said(tmp_path, caplog):
     """Leaving the wires' 'damping' out gives undamped wires (ratio 0): said, as it changes
-    every statistic (a newcomer's trial: std 21.4 against 20.1 N, without a word)."""
+    every statistic (a newcomer's trial: std 21.4 against 20.1 N, without a word); of the case
+    as run (its overrides applied), a repeated section once, not for the line alone (the
+    statics of 'elasticity' have no damping)."""
     from taichi_ocl.config import load_line
 
     line = tmp_path / "bare.toml"
     line.write_text("\n".join(row for row in (BUNDLED / "en50318_catenary.toml").read_text()
                               .splitlines() if not row.startswith("damping =")))
+    run = tmp_path / "run.toml"
+    run.write_text((BUNDLED / "en50318_250.toml").read_text().replace(
+        'line = "en50318_catenary.toml"', 'line = "bare.toml"'))
     with caplog.at_level(logging.WARNING):
         load_line(line)
+        assert "undamped" not in caplog.text
+        load_case(run)
     assert ("'line.contact_wire.damping' and 'line.messenger_wire.damping' left out or zero: the "
             "contact and messenger wires are undamped, only HHT-alpha's numerical damping acts") \
         in caplog.text
     caplog.clear()
+    with caplog.at_level(logging.WARNING):  # damped by an override: nothing to say
+        load_case(run, {"line.contact_wire.damping": {"ratio": 0.01},
+                        "line.messenger_wire.damping": {"ratio": 0.02}})
+        assert "undamped" not in caplog.text
+        load_case("en50318_250.toml", {"line.contact_wire.damping": {  # undamped by one
+            "mass_coefficient": 0.0, "stiffness_coefficient": 0.0}})
+    assert caplog.text.count("left out or zero") == 1 and "'line.contact_wire.damping' left out" in \
+        caplog.text
+    caplog.clear()
+    sections = tmp_path / "long.toml"
+    sections.write_text('[line]\n[[line.sections]]\ncatenary = "bare.toml"\nrepeat = 4\n')
+    run.write_text(run.read_text().replace('line = "bare.toml"', 'line = "long.toml"'))
     with caplog.at_level(logging.WARNING):
-        for name in ("en50318_catenary.toml", "honam.toml", "en50318_2018_stitched_catenary.toml",
-                     "hs_10km_line.toml"):
-            load_line(BUNDLED / name)
+        load_case(run)
+    assert caplog.text.count("left out or zero") == 1 and "'line.sections[0-3].contact_wire.damping'" \
+        in caplog.text
+    caplog.clear()
+    with caplog.at_level(logging.WARNING):
+        for name in ("en50318_250.toml", "honam_dsa380_160.toml", "en50318_2018_stitched_275.toml",
+                     "hs_10km_300.toml", "metro_6panto_91.toml"):
+            load_case(name)
     assert "undamped" not in caplog.text
 
 

@@ -127,7 +127,7 @@ def _single_table(data: dict, name: str, path: Path) -> dict:
 def load_line(path: str | Path) -> Line:
     path = Path(path)
     line = line_from_table(_single_table(_read_toml(path), "line", path), str(path), path.parent)
-    for what in implausible_values(line) + undamped_wires(line):
+    for what in implausible_values(line):
         log.warning("%s: %s", shown_source(str(path)), what)
     return line
 
@@ -417,6 +417,8 @@ def load_case(path: str | Path, overrides: dict | None = None) -> Case:
         case = with_values(case, {**forces, **case_keys}, source=source)
     if changes:  # its warnings (and repr) name the changes, not the bundled file alone
         case = dataclasses.replace(case, source=source)
+    for what in undamped_wires(case.line):  # (of the case run, its overrides applied)
+        log.warning("%s: %s", shown_source(source), what)
     return case
 
 

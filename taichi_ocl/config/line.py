@@ -376,18 +376,26 @@ def implausible_values(line: Line) -> list[str]:
 def undamped_wires(line: Line) -> list[str]:
     """The running wires with no damping at all (their 'damping' left out or zero): a run then
     has only HHT-alpha's numerical damping, which nothing else in the output says (a newcomer
-    left the tables out and read the results as those of a damped line). Warnings only."""
-    out = []
+    left the tables out and read the results as those of a damped line). Warnings only, one per
+    run of sections alike (a repeated section once)."""
+    found = []  # (first, last section, the wires)
     for k, sec in enumerate(line.sections):
-        where = "line." if len(line.sections) == 1 else f"line.sections[{k}]."
-        names = [n for n in ("contact_wire", "messenger_wire")  # (a line may have no messenger)
-                 if getattr(sec, n) is not None and getattr(sec, n).damping.rayleigh() == (0.0, 0.0)]
-        if names:
-            keys = " and ".join(f"'{where}{n}.damping'" for n in names)
-            wires = " and ".join(n.split("_")[0] for n in names)
-            out.append(f"{keys} left out or zero: the {wires} wire{'s are' if len(names) > 1 else ' is'}"
-                       " undamped, only HHT-alpha's numerical damping acts (the bundled lines: "
-                       "modal ratio 0.01-0.05, or Rayleigh a = 0.0125 1/s, b = 1e-4 s)")
+        names = tuple(n for n in ("contact_wire", "messenger_wire")  # (a line may have no
+                      if getattr(sec, n) is not None  # messenger wire)
+                      and getattr(sec, n).damping.rayleigh() == (0.0, 0.0))
+        if names and found and found[-1][1] == k - 1 and found[-1][2] == names:
+            found[-1] = (found[-1][0], k, names)
+        elif names:
+            found.append((k, k, names))
+    out = []
+    for first, last, names in found:
+        where = "line." if len(line.sections) == 1 else \
+            f"line.sections[{first}]." if first == last else f"line.sections[{first}-{last}]."
+        keys = " and ".join(f"'{where}{n}.damping'" for n in names)
+        wires = " and ".join(n.split("_")[0] for n in names)
+        out.append(f"{keys} left out or zero: the {wires} wire{'s are' if len(names) > 1 else ' is'}"
+                   " undamped, only HHT-alpha's numerical damping acts (the bundled lines: modal "
+                   "ratio 0.01-0.05, or Rayleigh a = 0.0125 1/s, b = 1e-4 s)")
     return out
 
 
