@@ -666,9 +666,18 @@ def test_an_override_past_a_lists_end_says_how_long_the_list_is():
         load_case("en50318_2018_275_2panto.toml", {"train.pantographs[5].offset_m": 10.0})
 
 
-def test_all_droppers_beside_a_dropper_list_is_said(caplog):
+def test_all_droppers_beside_a_dropper_list_is_said(tmp_path, caplog):
+    """Both in one file: the list is left aside, said; an override of all_droppers on a file
+    that lists droppers is meant, not said (found by review)."""
+    run = tmp_path / "run.toml"
+    run.write_text((BUNDLED / "en50318_250.toml").read_text().replace(
+        "droppers = [36, 37, 44]", "droppers = [36, 37, 44]\nall_droppers = true"))
     with caplog.at_level(logging.WARNING):
-        c = load_case("en50318_250.toml", {"output.all_droppers": True})
+        c = load_case(run)
     assert "'output.droppers' = [36, 37, 44] is left aside: 'output.all_droppers' = true " \
         "records every dropper" in caplog.text
     assert c.run.output.all_droppers
+    caplog.clear()
+    with caplog.at_level(logging.WARNING):
+        load_case("en50318_250.toml", {"output.all_droppers": True})
+    assert "left aside" not in caplog.text

@@ -379,6 +379,8 @@ def load_case(path: str | Path, overrides: dict | None = None) -> Case:
             run_keys[full[4:]] = value
         else:
             case_keys[full] = value
+    written = data.get("output", {}) if isinstance(data.get("output"), dict) else {}
+    both = bool(written.get("all_droppers")) and bool(written.get("droppers"))  # in the file
     before = _speeds(data)
     for key, value in run_keys.items():
         set_key(data, key, value, source)
@@ -386,7 +388,7 @@ def load_case(path: str | Path, overrides: dict | None = None) -> Case:
     _not_a_run_file(data, path)
     run = from_table(RunConfig, data, source)
     _warn_if_the_name_says_another_speed(run, path)
-    if run.output.all_droppers and run.output.droppers:  # (taken in silence: a newcomer's trial)
+    if both:  # (taken in silence: a newcomer's trial; an override of one is meant)
         log.warning("%s: 'output.droppers' = %s is left aside: 'output.all_droppers' = true "
                     "records every dropper", shown_source(source), list(run.output.droppers))
     csv = run.irregularity.measured_csv
