@@ -237,6 +237,13 @@ def set_key(tree: dict, key: str, value: Any, ctx: str = "override") -> None:
             node[name] = merge(old, value) if isinstance(old, dict) and isinstance(value, dict) \
                 else value
             return
+        if node.get(name) is None and index is not None:  # (it said 'not a list': review)
+            instead = {"sections": key.replace(f"sections[{index}].", "", 1),
+                       "trains": key.replace(f"trains[{index}]", "train", 1)}.get(name)
+            hint = f" (a line of one tension section: '{instead}')" if name == "sections" else \
+                f" (a file of one [train]: '{instead}')" if name == "trains" else ""
+            raise ConfigError(f"{ctx}: key '{key}': there is no list '{name}' to take element "
+                              f"[{index}] of{hint}")
         if node.get(name) is None:
             node[name] = {}
         node = node[name]
