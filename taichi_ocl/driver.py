@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import logging
 import signal
+import threading
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -77,8 +78,6 @@ def _prompt_stop(stop: StopRequest | None):
     step is computed yet, so nothing is lost (the output file is an unfinished run without a
     checkpoint; ``--resume`` runs it from step 0). A request made before raises ``Interrupted``.
     Without ``stop`` (Python, notebooks) signals keep their handlers."""
-    import threading
-
     if stop is not None and stop.signum:
         raise Interrupted(stop.signum)
     if stop is None or threading.current_thread() is not threading.main_thread():
@@ -408,7 +407,7 @@ def _progress(total: int, enabled: bool, backend: str = "taichi", prompt_stop: b
 
 STARTING = "compiling or loading kernels (a first run compiles: 5-30 s)"  #: before the first chunk
 #: the same on the command line, where a Ctrl-C then ends the run at once
-STARTING_STOPPABLE = "compiling or loading kernels (first run 5-30 s; a Ctrl-C ends it at once)"
+STARTING_STOPPABLE = "compiling or loading kernels (first run 5-30 s; Ctrl-C ends the run at once)"
 #: the reference backend's (no kernels; it steps at some 0.1x real time)
 STARTING_REFERENCE = "starting (the reference backend: plain scipy, some 100 times slower)"
 
@@ -488,7 +487,8 @@ def simulate(case: Case | Model | str | Path, *, output: str | Path | None = Non
             log.warning("%s: no checkpoint yet (the run stopped before its first one): running it "
                         "again from step 0 with the configuration stored in the file", output)
         writer = Writer(output, model, backend, replaces=info.replaces if restart else None)
-    bar = _progress(model.n_steps, progress, backend, prompt_stop=stop is not None)
+    bar = _progress(model.n_steps, progress, backend,  # (as _prompt_stop acts: main thread)
+                    prompt_stop=stop is not None and threading.current_thread() is threading.main_thread())
     if bar is not None and state is not None:
         bar.update(state.step)
     t0 = time.perf_counter()

@@ -193,16 +193,17 @@ def model_of_line(path: str | Path, element_length_m: float | None = None) -> Mo
 
     file = find_run_file(path, "line or run")
     data = _read_toml(file)
-    solver = {}
+    solver, run = {}, {"duration_s": 0.01}
     if "line" in data and isinstance(data["line"], str):  # a run file: its line and mesh
         case = load_case(file)
         line = case.line
         solver["element_length_m"] = case.run.solver.element_length_m
+        run["line"] = case.run.line  # (named in the statics' faults, beside the run file)
     else:
         line = load_line(file)
     if element_length_m is not None:
         solver["element_length_m"] = element_length_m
-    run = {"duration_s": 0.01, "solver": solver}
+    run["solver"] = solver
     return build_model(build_case(run, _line_table(line), source=str(file)))
 
 

@@ -69,7 +69,6 @@ class OverlapRise:
         return out
 
 
-
 def largest_presag(forces: np.ndarray, level_forces: np.ndarray, ratio: float
                    ) -> tuple[float, int]:
     """The largest pre-sag ratio whose static dropper forces all stay in tension, and the

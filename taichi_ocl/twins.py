@@ -24,6 +24,7 @@ def kernel_twin(module: str, name: str, make: Callable[[], Callable]) -> Callabl
         if attribute != name:
             raise AttributeError(f"module {module!r} has no attribute {attribute!r}")
         twin = make()
+        twin.__qualname__ = name  # (a module-level name again: pickled by reference)
         setattr(sys.modules[module], name, twin)
         return twin
 

@@ -196,3 +196,8 @@ def test_an_impossible_pre_sag_names_the_file_and_the_dropper_by_span(tmp_path, 
     err = capsys.readouterr().err
     assert f"{line}: statics: dropper 0 (the 1st of span 0) at x = " in err
     assert "<inline>" not in err and "would need to push" in err
+    run = tmp_path / "run.toml"  # a run file's line: both named
+    run.write_text((BUNDLED / "en50318_250.toml").read_text().replace(
+        'line = "en50318_catenary.toml"', 'line = "steep.toml"'))
+    assert main(["elasticity", str(run), "-o", str(tmp_path)]) == 2
+    assert f"{run} (line steep.toml): statics: dropper 0" in capsys.readouterr().err

@@ -731,7 +731,7 @@ def test_the_reference_backend_s_bar_does_not_speak_of_kernels():
             bar.close()
     bar = _progress(10, True, "taichi", prompt_stop=True)  # the command line's: a Ctrl-C then
     try:  # ends the process at once, without a word (a newcomer's trial): said beforehand
-        assert bar.desc == STARTING_STOPPABLE and "Ctrl-C ends it at once" in bar.desc
+        assert bar.desc == STARTING_STOPPABLE and "Ctrl-C ends the run at once" in bar.desc
     finally:
         bar.close()
     assert "kernels" not in STARTING_REFERENCE and _progress(10, False, "reference") is None

@@ -50,3 +50,14 @@ def test_strain_law_equals_its_kernel_twin(taichi):
 
     twin(curvature, slope, y, out)
     assert np.array_equal(out.to_numpy(), surface_strain(curvature, slope, y))
+
+
+def test_a_twin_made_on_demand_is_a_module_name_again():
+    """Made inside a function (``twins.kernel_twin``), it is named as a module-level one:
+    pickled by reference, found again."""
+    import pickle
+
+    from taichi_ocl import droppers
+
+    twin = droppers.dropper_linear_force_ti
+    assert twin.__qualname__ == "dropper_linear_force_ti" and pickle.loads(pickle.dumps(twin)) is twin

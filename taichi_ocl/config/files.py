@@ -91,7 +91,8 @@ def _nearby(path: Path, base: Path) -> list[str]:
     return [str(path.parent / near[0]) if str(path.parent) != "." else near[0]] if near else []
 
 
-def _referenced(name: str, base: Path, ctx: str, key: str, table: str) -> Path:
+def _referenced(name: str, base: Path, ctx: str, key: str, table: str,
+                from_file: bool = True) -> Path:
     """The file that ``key`` of ``ctx`` names (``_resolve``: beside it, else bundled); where
     there is none, an error naming the key, the value, where it looked and the bundled files
     with a [table] (with the nearest name)."""
@@ -104,9 +105,10 @@ def _referenced(name: str, base: Path, ctx: str, key: str, table: str) -> Path:
     hint = f" (did you mean '{near[0]}'?)" if near else ""
     # (a path is read from the naming file's folder, not the working one: said, as a newcomer
     # who ran from elsewhere could not tell)
-    raise ConfigError(f"{ctx}: key '{key}' = '{name}': no such file in {base.resolve()} (a "
-                      f"path in a file is relative to that file's folder){hint}, nor a bundled "
-                      f"{table} file: {', '.join(found)}")
+    where = " (a path in a file is relative to that file's folder)" if from_file else \
+        " (the working folder: the tables came from no file)"
+    raise ConfigError(f"{ctx}: key '{key}' = '{name}': no such file in {base.resolve()}{where}"
+                      f"{hint}, nor a bundled {table} file: {', '.join(found)}")
 
 
 #: a file's kind by a table (or key) only that kind has
@@ -160,7 +162,8 @@ def line_from_table(table: dict, ctx: str, base: Path | None = None) -> Line:
         if catenary is not None:
             if not isinstance(catenary, str):
                 raise _fail(ctx, f"{where}.catenary", catenary, "a [line] file name")
-            file = _referenced(catenary, base or Path("."), ctx, f"{where}.catenary", "line")
+            file = _referenced(catenary, base or Path("."), ctx, f"{where}.catenary", "line",
+                               from_file=base is not None)
             inner = _single_table(_read_toml(file), "line", file)
             if "sections" in inner:
                 raise _fail(ctx, f"{where}.catenary", catenary, "a file of one tension section")
