@@ -176,11 +176,15 @@ class Results:
                 f"{len(self.samples.get('time', ()))} samples; {state})")
 
     def __eq__(self, other) -> bool:
-        """The same case and the same histories bit for bit (wall times and the machine's
-        thread counts aside)."""
+        """The same case and the same histories bit for bit (wall times, the machine's thread
+        counts and the case's ``source`` aside: a sweep's sample rerun from a run file of its
+        own is the same run, as the sweep counts it; it compared unequal: a newcomer's trial)."""
         if not isinstance(other, Results):
             return NotImplemented
-        if self.model.case.to_dict() != other.model.case.to_dict() or \
+        mine, theirs = self.model.case.to_dict(), other.model.case.to_dict()
+        mine.pop("source", None)
+        theirs.pop("source", None)
+        if mine != theirs or \
                 (self.complete, self.message) != (other.complete, other.message) or \
                 set(self.samples) != set(other.samples):
             return False

@@ -138,6 +138,9 @@ def test_results_compare_and_tell_where_their_columns_are(taichi, tmp_path, capl
     assert r == again and r == back and r != 3
     other = ocl.simulate(ocl.with_values(c, {"train.speed_km_h": 150.0}))
     assert r != other
+    import dataclasses  # the same run from another source (a sweep's sample rerun from a run
+    relabelled = dataclasses.replace(c, source="elsewhere.toml [scenario x]")  # file of its own)
+    assert ocl.simulate(relabelled) == r
     with h5py.File(tmp_path / "a.h5") as f:
         assert np.array_equal(r.support_x, f["supports/x"][()])
         assert np.array_equal(r.dropper_x, f["droppers/x"][()])
