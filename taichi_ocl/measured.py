@@ -33,6 +33,7 @@ from .kinds import Supply
 log = logging.getLogger(__name__)
 
 REQUIRED = ("position_m", "contact_force_N")
+LOWEST_MEAN_FORCE_N = 10.0  #: a measured mean below this is likely in kN (warned)
 OPTIONAL = ("time_s", "uplift_m", "uplift_mm", "speed_km_h")
 #: comment keys that are read (``# key = value``); others are kept as text
 METADATA_KEYS = {"speed_km_h": "km/h", "sampling_m": "m"}
@@ -251,6 +252,10 @@ def read_measured(path: str | Path) -> MeasuredSeries:
     uplift = values.get("uplift_m")
     if "uplift_mm" in values:
         uplift = values["uplift_mm"] * 1e-3
+    mean = float(np.mean(values["contact_force_N"]))
+    if abs(mean) < LOWEST_MEAN_FORCE_N:  # (a column in kN ran on in silence: a newcomer's trial)
+        log.warning("%s: column contact_force_N has a mean of %.3g N; pantographs press with "
+                    "40-250 N (is it in kN?)", path, mean)
     return MeasuredSeries(path, values["position_m"], values["contact_force_N"], lines, uplift,
                           values.get("time_s"), values.get("speed_km_h"), meta,
                           bool(np.any(order != np.arange(len(order)))))

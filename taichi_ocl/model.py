@@ -522,7 +522,44 @@ def range_warnings(model: Model) -> list[str]:
                    f"of the analysed stretch {s0:g}-{s1:g} m only: {'its' if one else 'their'} "
                    f"statistics are of {'that part' if one else 'those parts'} (a longer "
                    "'duration_s', or analysis.stretch_start_m / stretch_end_m, for the whole)")
-    return out + stiffness_warnings(model.case)
+    return out + stiffness_warnings(model.case) + plausibility_warnings(model)
+
+
+#: (what, lowest, highest, what is typical, the likely slip) of a run's values
+TYPICAL_RUN = (
+    ("static force", 20.0, 400.0, "pantographs press with 40-250 N", "kN"),
+    ("irregularity.rms_m", 0.0, 0.05, "contact-wire height deviations are a few mm rms", "mm"),
+    ("irregularity.dropper_position_std_m", 0.0, 1.0, "droppers stand within centimetres of "
+     "where drawn", "mm"),
+    ("irregularity.dropper_length_std_m", 0.0, 0.05, "dropper lengths are within millimetres",
+     "mm"),
+)
+
+
+def plausibility_warnings(model: Model) -> list[str]:
+    """What in the case as run looks like a slip of unit, wherever its value came from (a file,
+    an override, a sweep's scenario: an override's slip went without a word, a newcomer's
+    trial): the line's values (``implausible_values``), wires without damping, the pantographs'
+    static force, the irregularity's sizes, an analysed stretch shorter than a span. What the
+    line's file said as it loaded (``config.line.said``) is not said again."""
+    from .config.line import implausible_values, said, undamped_wires
+
+    case = model.case
+    out = implausible_values(case.line) + undamped_wires(case.line)
+    checks = [(f"pantographs[{i}].static_force_N", p.static_force_N, TYPICAL_RUN[0])
+              for i, p in enumerate(case.pantographs)]
+    irr = case.run.irregularity
+    checks += [(row[0], getattr(irr, row[0].split(".")[1]), row) for row in TYPICAL_RUN[1:]]
+    for key, value, (_, lo, hi, typical, slip) in checks:
+        if not lo <= value <= hi:
+            out.append(f"key '{key}' = {value:g}: {typical} (is it in {slip}?)")
+    an = case.run.analysis
+    s0, s1 = model.stretch
+    shortest = min(min(sec.span_lengths()) for sec in case.line.sections)
+    if (an.stretch_start_m is not None or an.stretch_end_m is not None) and 0.0 < s1 - s0 < shortest:
+        out.append(f"the analysed stretch {s0:g}-{s1:g} m is shorter than a span ({shortest:g} m): "
+                   "its statistics are of a few samples (are its ends in km?)")
+    return [t for t in out if t not in said(case.line)]
 
 
 def covered_stretch(model: Model, p: int) -> tuple[float, float]:

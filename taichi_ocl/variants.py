@@ -11,6 +11,7 @@ from typing import Any
 
 from .config import Case, ConfigError, build_case, case_key, flatten, set_key, shown_source
 from .config.files import _speeds, follow_speeds
+from .config.line import mark_said, said
 
 
 def _strip_none(obj: Any) -> Any:
@@ -57,5 +58,8 @@ def with_values(case: Case, changes: dict[str, Any], label: str = "",
         set_key(tree, key, value, shown_source(source))  # trial)
     _static_force_follows(tree, flat, source)
     follow_speeds(tree["run"], before)
-    return build_case(_strip_none(tree["run"]), _strip_none(tree["line"]),
-                      [_strip_none(p) for p in tree["pantographs"]], source)
+    new = build_case(_strip_none(tree["run"]), _strip_none(tree["line"]),
+                     [_strip_none(p) for p in tree["pantographs"]], source)
+    if new.line == case.line:  # what its file said is said (a sweep's scenarios, each its own
+        mark_said(new.line, said(case.line))  # case, repeated the base line's warnings)
+    return new

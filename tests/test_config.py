@@ -451,12 +451,15 @@ def test_values_in_the_wrong_unit_are_named_with_their_keys(tmp_path, caplog):
     assert "is it in" not in caplog.text and "undamped" not in caplog.text
 
 
-def test_wires_left_undamped_are_said(tmp_path, caplog):
+def test_wires_left_undamped_are_said(tmp_path):
     """Leaving the wires' 'damping' out gives undamped wires (ratio 0): said, as it changes
     every statistic (a newcomer's trial: std 21.4 against 20.1 N, without a word); of the case
-    as run (its overrides applied), a repeated section once, not for the line alone (the
-    statics of 'elasticity' have no damping)."""
-    from taichi_ocl.config import load_line
+    as run (overrides and sweep scenarios included), a repeated section once."""
+    from taichi_ocl.model import build_model, range_warnings
+    from taichi_ocl.variants import with_values
+
+    def said(c):
+        return [w for w in range_warnings(build_model(c)) if "left out or zero" in w]
 
     line = tmp_path / "bare.toml"
     line.write_text("\n".join(row for row in (BUNDLED / "en50318_catenary.toml").read_text()
@@ -464,36 +467,62 @@ def test_wires_left_undamped_are_said(tmp_path, caplog):
     run = tmp_path / "run.toml"
     run.write_text((BUNDLED / "en50318_250.toml").read_text().replace(
         'line = "en50318_catenary.toml"', 'line = "bare.toml"'))
-    with caplog.at_level(logging.WARNING):
-        load_line(line)
-        assert "undamped" not in caplog.text
-        load_case(run)
-    assert ("'line.contact_wire.damping' and 'line.messenger_wire.damping' left out or zero: the "
-            "contact and messenger wires are undamped, only HHT-alpha's numerical damping acts") \
-        in caplog.text
-    caplog.clear()
-    with caplog.at_level(logging.WARNING):  # damped by an override: nothing to say
-        load_case(run, {"line.contact_wire.damping": {"ratio": 0.01},
-                        "line.messenger_wire.damping": {"ratio": 0.02}})
-        assert "undamped" not in caplog.text
-        load_case("en50318_250.toml", {"line.contact_wire.damping": {  # undamped by one
-            "mass_coefficient": 0.0, "stiffness_coefficient": 0.0}})
-    assert caplog.text.count("left out or zero") == 1 and "'line.contact_wire.damping' left out" in \
-        caplog.text
-    caplog.clear()
+    assert said(load_case(run)) == [
+        "'line.contact_wire.damping' and 'line.messenger_wire.damping' left out or zero: the "
+        "contact and messenger wires are undamped, only HHT-alpha's numerical damping acts (the "
+        "bundled lines: modal ratio 0.01-0.05, or Rayleigh a = 0.0125 1/s, b = 1e-4 s)"]
+    damped = {"line.contact_wire.damping": {"ratio": 0.01},
+              "line.messenger_wire.damping": {"ratio": 0.02}}
+    assert said(load_case(run, damped)) == []  # damped by an override: nothing to say
+    zero = {"line.contact_wire.damping": {"mass_coefficient": 0.0, "stiffness_coefficient": 0.0}}
+    assert [w[:34] for w in said(load_case("en50318_250.toml", zero))] == [
+        "'line.contact_wire.damping' left o"]
+    assert len(said(with_values(load_case("en50318_250.toml"), zero))) == 1  # a sweep's
     sections = tmp_path / "long.toml"
     sections.write_text('[line]\n[[line.sections]]\ncatenary = "bare.toml"\nrepeat = 4\n')
     run.write_text(run.read_text().replace('line = "bare.toml"', 'line = "long.toml"'))
+    (only,) = said(load_case(run))
+    assert only.startswith("'line.sections[0-3].contact_wire.damping'")
+    for name in ("en50318_250.toml", "honam_dsa380_160.toml", "en50318_2018_stitched_275.toml",
+                 "metro_6panto_91.toml"):
+        assert said(load_case(name)) == [], name
+
+
+def test_a_slip_of_unit_is_said_wherever_the_value_came_from(tmp_path, caplog):
+    """An override's or a sweep scenario's value in the wrong unit went without a word, where
+    the same value in a file was warned (a newcomer's trial); and a run's own values (static
+    force, irregularity, a stretch in km) had no check. Said once: a file's value as it loads,
+    not again as its run starts."""
+    from taichi_ocl.model import build_model, range_warnings
+    from taichi_ocl.variants import with_values
+
+    def said(c):
+        return range_warnings(build_model(c))
+
+    base = load_case("en50318_250.toml")
+    assert said(base) == []
+    assert "key 'line.system_height_m' = 1200: system heights are 0.3-2 m (is it in mm?)" in \
+        said(load_case("en50318_250.toml", {"line.system_height_m": 1200.0}))
+    assert "key 'line.system_height_m' = 1300: system heights are 0.3-2 m (is it in mm?)" in \
+        said(with_values(base, {"line.system_height_m": 1300.0}))
+    assert "key 'pantographs[0].static_force_N' = 0.13: pantographs press with 40-250 N (is it " \
+        "in kN?)" in said(with_values(base, {"pantographs[0].static_force_N": 0.13}))
+    assert "key 'irregularity.rms_m' = 3: contact-wire height deviations are a few mm rms (is " \
+        "it in mm?)" in said(with_values(load_case("en50318_300.toml"), {"irregularity.rms_m": 3.0}))
+    assert "the analysed stretch 0.12-0.24 m is shorter than a span (60 m): its statistics are " \
+        "of a few samples (are its ends in km?)" in said(with_values(base, {
+            "analysis.stretch_start_m": 0.12, "analysis.stretch_end_m": 0.24}))
+    line = tmp_path / "tall.toml"  # in a file: said as it loads, not again
+    line.write_text((BUNDLED / "en50318_catenary.toml").read_text().replace(
+        "system_height_m = ", "system_height_m = 1400.0 #"))
+    run = tmp_path / "run.toml"
+    run.write_text((BUNDLED / "en50318_250.toml").read_text().replace(
+        'line = "en50318_catenary.toml"', 'line = "tall.toml"'))
     with caplog.at_level(logging.WARNING):
-        load_case(run)
-    assert caplog.text.count("left out or zero") == 1 and "'line.sections[0-3].contact_wire.damping'" \
-        in caplog.text
-    caplog.clear()
-    with caplog.at_level(logging.WARNING):
-        for name in ("en50318_250.toml", "honam_dsa380_160.toml", "en50318_2018_stitched_275.toml",
-                     "hs_10km_300.toml", "metro_6panto_91.toml"):
-            load_case(name)
-    assert "undamped" not in caplog.text
+        tall = load_case(run)
+    assert caplog.text.count("system heights are 0.3-2 m") == 1
+    assert not any("system heights" in w for w in said(tall))
+    assert not any("system heights" in w for w in said(with_values(tall, {"train.speed_km_h": 200.0})))
 
 
 def test_a_messenger_too_slack_names_the_files_and_the_tension(tmp_path):

@@ -319,3 +319,17 @@ def test_bad_options_against_a_run(run_file, tmp_path, capsys):
         err = capsys.readouterr().err
         assert expected in err and err.count("taichi-ocl:") == 1, err
     assert not out.exists()
+
+
+def test_a_force_column_in_kn_is_said(tmp_path, caplog):
+    """A measured force in kN (0.1 'N' against a run's 118 N) ran on without a word (a
+    newcomer's trial)."""
+    import logging
+
+    x = np.arange(0.0, 60.0, 0.25)
+    with caplog.at_level(logging.WARNING):
+        read_measured(write_series(tmp_path / "n.csv", x, sines(x)))
+        assert "is it in kN" not in caplog.text
+        read_measured(write_series(tmp_path / "kn.csv", x, sines(x) / 1000.0))
+    assert "column contact_force_N has a mean of 0.102 N; pantographs press with 40-250 N (is it " \
+        "in kN?)" in caplog.text

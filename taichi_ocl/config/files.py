@@ -17,7 +17,7 @@ if sys.version_info >= (3, 11):
 else:  # pragma: no cover
     import tomli as tomllib
 from .case import Case, assemble_case
-from .line import Line, TensionSection, implausible_values, undamped_wires
+from .line import Line, TensionSection, implausible_values, mark_said
 from .pantograph import PantographConfig
 from .run import AnalysisConfig, RunConfig
 from .schema import ConfigError, _convert, _fail, _home_hint, from_table
@@ -129,8 +129,10 @@ def _single_table(data: dict, name: str, path: Path) -> dict:
 def load_line(path: str | Path) -> Line:
     path = Path(path)
     line = line_from_table(_single_table(_read_toml(path), "line", path), str(path), path.parent)
-    for what in implausible_values(line):
+    texts = implausible_values(line)  # (said as the file loads, before a refusal they may
+    for what in texts:  # explain; a run's values from elsewhere: model.plausibility_warnings)
         log.warning("%s: %s", shown_source(str(path)), what)
+    mark_said(line, texts)
     return line
 
 
@@ -429,8 +431,6 @@ def load_case(path: str | Path, overrides: dict | None = None) -> Case:
         case = with_values(case, {**forces, **case_keys}, source=source)
     if changes:  # its warnings (and repr) name the changes, not the bundled file alone
         case = dataclasses.replace(case, source=source)
-    for what in undamped_wires(case.line):  # (of the case run, its overrides applied)
-        log.warning("%s: %s", shown_source(source), what)
     return case
 
 

@@ -355,6 +355,18 @@ TYPICAL = (
 )
 
 
+def mark_said(line: Line, texts: list[str]) -> None:
+    """Note on the line (the object loaded from its file) the warnings its load gave, so that
+    the run's own check (``model.plausibility_warnings``) does not repeat them; a line changed
+    by an override is a new object and is checked afresh."""
+    object.__setattr__(line, "_said", frozenset(texts))
+
+
+def said(line: Line) -> frozenset[str]:
+    """The warnings ``mark_said`` noted on this line object (none for any other)."""
+    return getattr(line, "_said", frozenset())
+
+
 def implausible_values(line: Line) -> list[str]:
     """What in a line looks like a slip of unit (a tension in kN, a height in mm): the key,
     its value, what is typical. Warnings only: an unusual line may be meant."""
