@@ -72,7 +72,12 @@ def load_sweep(path: str | Path) -> Sweep:
                           f"(base = \"{path.name}\")")
     for key in data:
         if key not in allowed:
-            raise ConfigError(f"{path}: unknown key '{key}'; valid keys: {', '.join(sorted(allowed))}")
+            import difflib
+
+            near = difflib.get_close_matches(key, sorted(allowed), n=1)
+            hint = f" (did you mean '{near[0]}'?)" if near else ""  # (as a run file's keys)
+            raise ConfigError(f"{path}: unknown key '{key}'{hint}; valid keys: "
+                              f"{', '.join(sorted(allowed))}")
     if "base" not in data:
         raise ConfigError(f"{path}: missing key 'base': the run file the sweep varies")
     mode = data.get("mode", "grid")
@@ -93,6 +98,11 @@ def load_sweep(path: str | Path) -> Sweep:
             if not isinstance(v, list) or not v:
                 raise ConfigError(f"{path}: key 'parameters.{k}' = {v!r}: expected a non-empty "
                                   "list of values")
+            twice = [x for i, x in enumerate(v) if x in v[:i]]
+            if twice:  # (ran as two identical scenarios in silence: a newcomer's trial)
+                log.warning("%s: key 'parameters.%s' lists %s more than once: each is run as a "
+                            "scenario of its own, the same run", path, k,
+                            ", ".join(dict.fromkeys(map(repr, twice))))
         keys = tuple(params)
         scenarios = tuple(dict(zip(keys, combo, strict=True))
                           for combo in itertools.product(*params.values()))

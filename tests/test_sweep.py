@@ -109,7 +109,7 @@ def test_tasks_of_a_speed_sweep_share_its_steps_evenly():
     assert balanced_tasks([4], {4: 1}, 12) == [[4]]
 
 
-def test_sweep_file_errors(tmp_path, sweep_file):
+def test_sweep_file_errors(tmp_path, sweep_file, caplog):
     bad = tmp_path / "bad.toml"
     bad.write_text('base = "run.toml"\n[parameters]\n"run.train.speed_km_h" = 160.0\n')
     with pytest.raises(ConfigError, match="expected a non-empty list of values"):
@@ -126,6 +126,17 @@ def test_sweep_file_errors(tmp_path, sweep_file):
     with pytest.raises(ConfigError, match=r"bad.toml: key 'base' = 'en50318_25.toml': .*file not "
                        r"found.*did you mean 'en50318_250.toml'"):
         load_sweep(bad)
+    # a misspelt key of the sweep file: the nearest named, as for a run file's (a newcomer's
+    # trial); a value listed twice: said (it ran as two identical scenarios in silence)
+    bad.write_text('base = "run.toml"\noutptu_dir = "x"\n[parameters]\n"run.train.speed_km_h" = [200]\n')
+    with pytest.raises(ConfigError, match=r"unknown key 'outptu_dir' \(did you mean 'output_dir'\?\)"):
+        load_sweep(bad)
+    import logging
+
+    bad.write_text('base = "run.toml"\n[parameters]\n"run.train.speed_km_h" = [200.0, 200.0]\n')
+    with caplog.at_level(logging.WARNING):
+        assert len(load_sweep(bad).scenarios) == 2
+    assert "key 'parameters.run.train.speed_km_h' lists 200.0 more than once" in caplog.text
 
 
 MC_SWEEP = """base = "run.toml"
