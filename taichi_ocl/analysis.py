@@ -22,18 +22,30 @@ def en50367_target_mean(speed_km_h: float, supply: str = "AC") -> float:
 
 @dataclass(frozen=True)
 class ContactStatistics:
-    """Statistics of one pantograph's contact force over the analysed stretch."""
+    """Statistics of one pantograph's contact force over the analysed stretch (EN 50317 /
+    EN 50367 quantities), from the force at every time step filtered 0 to
+    ``analysis.filter_cutoff_Hz`` (zero phase), not from the output's distance samples.
 
-    mean_N: float
-    std_N: float
-    mean_plus_3std_N: float
-    mean_minus_3std_N: float
-    max_N: float  #: actual maximum of the filtered force
-    min_N: float  #: actual minimum of the filtered force
-    contact_loss_percent: float  #: share of time with zero (unfiltered) force
-    max_uplift_at_supports_mm: float  #: largest CW uplift at the steady arms in the stretch
-    target_mean_N: float  #: EN 50367 target for the speed and supply
-    samples: int
+    ``mean_N``, ``std_N``: mean Fm and standard deviation σ of the filtered force (N);
+    ``mean_plus_3std_N``, ``mean_minus_3std_N``: Fm ± 3σ (N); ``max_N``, ``min_N``: the actual
+    maximum and minimum of the filtered force (N); ``contact_loss_percent``: the share of time
+    steps with zero unfiltered force (%); ``max_uplift_at_supports_mm``: the contact wire's
+    largest uplift at the steady arms of the stretch in the whole run (mm, where the samples'
+    ``support_uplift`` is in m; NaN without a support in the stretch); ``target_mean_N``: the
+    EN 50367 target at the speed and supply (N); ``samples``: the time steps the statistics
+    count (at 1 ms, some 1 700 for 120 m at 250 km/h), not the output's distance samples.
+    """
+
+    mean_N: float  #: mean contact force Fm of the filtered force (N)
+    std_N: float  #: its standard deviation σ (N)
+    mean_plus_3std_N: float  #: Fm + 3σ (N)
+    mean_minus_3std_N: float  #: Fm - 3σ (N)
+    max_N: float  #: actual maximum of the filtered force (N)
+    min_N: float  #: actual minimum of the filtered force (N)
+    contact_loss_percent: float  #: share of time steps with zero (unfiltered) force (%)
+    max_uplift_at_supports_mm: float  #: largest CW uplift at the steady arms in the stretch (mm)
+    target_mean_N: float  #: EN 50367 target for the speed and supply (N)
+    samples: int  #: time steps in the stretch (not the output's distance samples)
 
     def as_dict(self) -> dict:
         return asdict(self)
