@@ -35,8 +35,8 @@ def statistics_table(paths: list[Path], runs: list, fmt: str = ".1f", stats: lis
         stats = [statistics_or_none(r) or [] for r in runs]
     header = ["quantity", "unit"] + [p.stem + ("" if r.complete else " (incomplete)")
                                      for p, r in zip(paths, runs, strict=True)]
-    rows = []
-    n_panto = max((len(s) for s in stats), default=0)
+    rows = case_rows(runs)  # what each run is (a table of figures alone mixed a 6-span line
+    n_panto = max((len(s) for s in stats), default=0)  # with a 10 km one: a newcomer's trial)
     for p in range(n_panto):
         for key, label, unit in QUANTITIES:
             cells = [(repr(float(getattr(s[p], key))) if fmt == "r" else
@@ -45,6 +45,23 @@ def statistics_table(paths: list[Path], runs: list, fmt: str = ".1f", stats: lis
                 label = label.replace("σ", "std")
             rows.append([f"p{p} {label}" if n_panto > 1 else label, unit, *cells])
     return header, rows
+
+
+def case_rows(runs: list) -> list[list[str]]:
+    """The rows that say what each run is: its speed, analysed stretch and every pantograph's
+    static force (the figures below them depend on all three)."""
+    def speeds(r) -> str:
+        return "/".join(f"{t.speed_km_h:g}" for t in r.model.case.run.all_trains())
+
+    rows = [["speed", "km/h", *(speeds(r) for r in runs)],
+            ["analysed stretch", "m", *(f"{r.model.stretch[0]:g}-{r.model.stretch[1]:g}"
+                                       for r in runs)]]
+    n_panto = max(r.model.n_pantographs for r in runs)
+    for p in range(n_panto):
+        rows.append([f"p{p} static force" if n_panto > 1 else "static force", "N",
+                     *(f"{r.model.case.pantographs[p].static_force_N:g}"
+                       if p < r.model.n_pantographs else "-" for r in runs)])
+    return rows
 
 
 def format_table(header: list[str], rows: list[list[str]]) -> str:

@@ -99,6 +99,11 @@ def test_compare_tabulates_the_runs_side_by_side(runs, capsys, tmp_path):
     mean = next(r for r in table if r[0] == "p0 mean")
     # in full, as export writes them (it was rounded to 0.1: a newcomer's trial)
     assert float(mean[2]) == runs[0][0].statistics()[0].mean_N
+    # what each run is, above its figures (speed, stretch, static forces: a newcomer's trial)
+    assert table[1] == ["speed", "km/h", "160", "180"]
+    lo, hi = runs[0][0].model.stretch
+    assert table[2] == ["analysed stretch", "m", f"{lo:g}-{hi:g}", f"{lo:g}-{hi:g}"]
+    assert table[3][:2] == ["p0 static force", "N"] and table[4][0] == "p1 static force"
 
 
 def test_an_incomplete_file_says_so_in_plot_export_and_compare(runs, tmp_path, capsys, caplog):
