@@ -48,6 +48,7 @@ _API = {
     "read_results": "result_file", "InputError": "output",
     "ContactStatistics": "analysis",
     "compare_measured": "measured", "read_measured": "measured",
+    "compare": "compare",
 }
 
 __all__ = [*_API, "code_version", "__version__"]

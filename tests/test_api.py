@@ -49,6 +49,7 @@ def test_simulate_is_the_function():
 
     assert callable(ocl.simulate) and ocl.simulate.__module__ == "taichi_ocl.driver"
     assert "simulate" in dir(ocl) and "read_results" in ocl.__all__
+    assert ocl.compare.__module__ == "taichi_ocl.compare"  # (the command's, in Python)
     assert not {"os", "subprocess", "Path", "Any", "functools"} & set(dir(ocl))  # its own imports
 
 
