@@ -621,10 +621,17 @@ MC_QUANTITIES = (("mean_N", "N"), ("std_N", "N"), ("mean_plus_3std_N", "N"),
                  ("contact_loss_percent", "%"), ("max_uplift_at_supports_mm", "mm"))
 
 
-def distribution(values: np.ndarray) -> dict[str, float]:
+#: the range a quantity can take: its confidence interval is kept inside it (a contact loss
+#: of '80.975 to 116.249 %' from 2 samples: a newcomer's trial)
+BOUNDS = {"contact_loss_percent": (0.0, 100.0), "max_uplift_at_supports_mm": (0.0, np.inf)}
+
+
+def distribution(values: np.ndarray, bounds: tuple[float, float] = (-np.inf, np.inf)
+                 ) -> dict[str, float]:
     """Sample statistics of one quantity over the Monte-Carlo samples (NaN: a sample that did
     not finish is left out and counted): mean, standard deviation, the 95 % confidence interval
-    of the mean (Student t), the 5 / 50 / 95 % percentiles, min and max."""
+    of the mean (Student t, within ``bounds``, the values the quantity can take), the
+    5 / 50 / 95 % percentiles, min and max."""
     from scipy import stats  # imported here: only a Monte-Carlo summary needs it
 
     v = np.asarray(values, dtype=float)
@@ -638,7 +645,8 @@ def distribution(values: np.ndarray) -> dict[str, float]:
     std = float(ok.std(ddof=1)) if n > 1 else float("nan")
     half = float(stats.t.ppf(0.975, n - 1) * std / np.sqrt(n)) if n > 1 else float("nan")
     p05, p50, p95 = (float(q) for q in np.percentile(ok, [5.0, 50.0, 95.0]))
-    return out | {"mean": mean, "std": std, "ci95_low": mean - half, "ci95_high": mean + half,
+    low, high = max(mean - half, bounds[0]), min(mean + half, bounds[1])
+    return out | {"mean": mean, "std": std, "ci95_low": low, "ci95_high": high,
                   "p05": p05, "p50": p50, "p95": p95, "min": float(ok.min()),
                   "max": float(ok.max())}
 
@@ -667,7 +675,8 @@ def write_montecarlo(sweep: Sweep, rows: list[dict]) -> list[dict]:
         seeds = " ".join(str(m.get(SEED_KEY)) for m in members)
         for p in pantos:
             for q, unit in MC_QUANTITIES:
-                d = distribution(np.array([m.get(f"p{p}_{q}", np.nan) for m in members]))
+                d = distribution(np.array([m.get(f"p{p}_{q}", np.nan) for m in members]),
+                                 BOUNDS.get(q, (-np.inf, np.inf)))
                 out.append({**dict(zip(others, values, strict=True)), "pantograph": p,
                             "quantity": q, "unit": unit, **d, "base": str(sweep.base),
                             "seeds": seeds, "code_version": code_version()})
@@ -683,12 +692,13 @@ def format_grid(rows: list[dict]) -> str:
     """Every scenario's contact-force statistics as a terminal table (per pantograph)."""
     cols = (("mean", "mean_N", 1), ("std", "std_N", 1), ("m+3s", "mean_plus_3std_N", 1),
             ("m-3s", "mean_minus_3std_N", 1), ("max", "max_N", 1), ("min", "min_N", 1),
-            ("loss%", "contact_loss_percent", 2), ("uplift", "max_uplift_at_supports_mm", 1))
+            ("loss%", "contact_loss_percent", 2), ("uplift", "max_uplift_at_supports_mm", 1),
+            ("target", "target_mean_N", 1))  # (EN 50367's, as run prints it: a newcomer's trial)
     pantos = sorted({int(c.split("_")[0][1:]) for r in rows for c in r
                      if c.startswith("p") and c.split("_")[0][1:].isdigit()})
     width = max([len("scenario"), *(len(r["scenario"]) for r in rows)])
     lines = [f"{'scenario':<{width}}  p" + "".join(f"{h:>8}" for h, _, _ in cols),
-             f"{'':<{width}}   " + "".join(f"{u:>8}" for u in ["N"] * 6 + ["", "mm"])]
+             f"{'':<{width}}   " + "".join(f"{u:>8}" for u in ["N"] * 6 + ["", "mm", "N"])]
     for r in rows:
         for p in pantos:
             cells = "".join(f"{r.get(f'p{p}_{q}', np.nan):8.{d}f}" for _, q, d in cols)
@@ -709,7 +719,8 @@ def format_montecarlo(sweep: Sweep, rows: list[dict]) -> str:
                          if c.startswith("p") and c.split("_")[0][1:].isdigit()})
         for p in pantos:
             for q, unit in MC_QUANTITIES:
-                d = distribution(np.array([m.get(f"p{p}_{q}", np.nan) for m in members]))
+                d = distribution(np.array([m.get(f"p{p}_{q}", np.nan) for m in members]),
+                                 BOUNDS.get(q, (-np.inf, np.inf)))
                 lines.append(
                     f"  pantograph {p} {q:<27} mean {d['mean']:9.3f} {unit:<2} (95 % CI "
                     f"{d['ci95_low']:.3f} to {d['ci95_high']:.3f}), std {d['std']:.3f}, "
@@ -742,7 +753,7 @@ def _histograms(sweep: Sweep, rows: list[dict], pantos: list[int]) -> None:
                 if not len(data):
                     continue
                 who = f"pantograph {p}" if len(pantos) > 1 else ""
-                d = distribution(data)
+                d = distribution(data, BOUNDS.get(q, (-np.inf, np.inf)))
                 c = f"C{(colour * len(pantos) + pantos.index(p)) % 10}"
                 # the scenario's values in the legend only if there are several (else in
                 # the title: long labels squeezed the panels)

@@ -197,6 +197,12 @@ def test_montecarlo_distribution_is_the_student_interval():
     half = 2.7764451051977987 * np.sqrt(2.5) / np.sqrt(5.0)  # t(0.975, 4) s / sqrt(n)
     assert (d["ci95_low"], d["ci95_high"]) == pytest.approx((3.0 - half, 3.0 + half), rel=1e-12)
     assert (d["p05"], d["p50"], d["p95"]) == pytest.approx((1.2, 3.0, 4.8))
+    # within what the quantity can take: a contact loss of '80.975 to 116.249 %' from two
+    # samples (a newcomer's trial)
+    from taichi_ocl.sweep import BOUNDS
+
+    loss = distribution(np.array([97.0, 99.9]), BOUNDS["contact_loss_percent"])
+    assert loss["ci95_high"] == 100.0 and 0.0 < loss["ci95_low"] < 97.0
 
 
 @pytest.mark.parametrize("text,expected", [
@@ -232,7 +238,7 @@ def test_a_grid_sweep_says_how_far_it_is_and_tabulates_its_scenarios(tmp_path, s
     assert "1 of 2 scenarios done" in captured.err and "2 of 2 scenarios done" in captured.err
     lines = captured.out.splitlines()
     assert lines[0].split() == ["scenario", "p", "mean", "std", "m+3s", "m-3s", "max", "min",
-                                "loss%", "uplift"]
+                                "loss%", "uplift", "target"]
     with open(tmp_path / "g" / "summary.csv") as fh:
         table = list(csv.DictReader(fh))
     for row, line in zip(table, lines[2:4], strict=True):
