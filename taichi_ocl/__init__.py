@@ -48,8 +48,8 @@ _API = {
     "read_results": "result_file", "InputError": "output",
     "ContactStatistics": "analysis",
     "compare_measured": "measured", "read_measured": "measured",
-    "compare": "compare",
-}
+    "compare_runs": "compare",  # (not 'compare': the submodule of that name takes the
+}                               # package's attribute once imported)
 
 __all__ = [*_API, "code_version", "__version__"]
 

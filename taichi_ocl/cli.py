@@ -403,11 +403,11 @@ def _cmd_export(args) -> int:
 
 
 def _cmd_compare(args) -> int:
-    from .compare import compare
+    from .compare import compare_runs
 
     before = _files_in(args.output)
     new_folder = _output_folder(args.output)
-    table, paths = compare(args.results, args.output)
+    table, paths = compare_runs(args.results, args.output)
     print(table)
     _print_written_in(args.output, paths, before, new_folder)
     return 0

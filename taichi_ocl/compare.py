@@ -73,7 +73,7 @@ def format_table(header: list[str], rows: list[list[str]]) -> str:
     return "\n".join(lines)
 
 
-def compare(paths: list[str | Path], out_dir: str | Path = ".") -> tuple[str, list[Path]]:
+def compare_runs(paths: list[str | Path], out_dir: str | Path = ".") -> tuple[str, list[Path]]:
     """Overlay the runs and tabulate their statistics; returns (table text, files written)."""
     from .output import InputError
     from .result_file import NoSteps, read_results

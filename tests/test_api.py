@@ -49,7 +49,9 @@ def test_simulate_is_the_function():
 
     assert callable(ocl.simulate) and ocl.simulate.__module__ == "taichi_ocl.driver"
     assert "simulate" in dir(ocl) and "read_results" in ocl.__all__
-    assert ocl.compare.__module__ == "taichi_ocl.compare"  # (the command's, in Python)
+    import taichi_ocl.compare  # noqa: F401  (a submodule of the name: not the function)
+
+    assert ocl.compare_runs.__module__ == "taichi_ocl.compare"  # (the command's, in Python)
     assert not {"os", "subprocess", "Path", "Any", "functools"} & set(dir(ocl))  # its own imports
 
 
