@@ -556,9 +556,11 @@ def plausibility_warnings(model: Model) -> list[str]:
     an = case.run.analysis
     s0, s1 = model.stretch
     shortest = min(min(sec.span_lengths()) for sec in case.line.sections)
-    if (an.stretch_start_m is not None or an.stretch_end_m is not None) and 0.0 < s1 - s0 < shortest:
-        out.append(f"the analysed stretch {s0:g}-{s1:g} m is shorter than a span ({shortest:g} m): "
-                   "its statistics are of a few samples (are its ends in km?)")
+    given = an.stretch_start_m is not None or an.stretch_end_m is not None
+    if given and 0.0 < s1 - s0 < 0.1 * shortest:  # (a stretch about a support, shorter than a
+        # span, is meant; one in km is a thousand times too short)
+        out.append(f"the analysed stretch {s0:g}-{s1:g} m is shorter than a tenth of a span "
+                   f"({shortest:g} m): its statistics are of a few samples (are its ends in km?)")
     return [t for t in out if t not in said(case.line)]
 
 

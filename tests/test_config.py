@@ -509,9 +509,11 @@ def test_a_slip_of_unit_is_said_wherever_the_value_came_from(tmp_path, caplog):
         "in kN?)" in said(with_values(base, {"pantographs[0].static_force_N": 0.13}))
     assert "key 'irregularity.rms_m' = 3: contact-wire height deviations are a few mm rms (is " \
         "it in mm?)" in said(with_values(load_case("en50318_300.toml"), {"irregularity.rms_m": 3.0}))
-    assert "the analysed stretch 0.12-0.24 m is shorter than a span (60 m): its statistics are " \
-        "of a few samples (are its ends in km?)" in said(with_values(base, {
+    assert "the analysed stretch 0.12-0.24 m is shorter than a tenth of a span (60 m): its " \
+        "statistics are of a few samples (are its ends in km?)" in said(with_values(base, {
             "analysis.stretch_start_m": 0.12, "analysis.stretch_end_m": 0.24}))
+    assert said(with_values(base, {"analysis.stretch_start_m": 270.0,  # about a support: meant
+                                   "analysis.stretch_end_m": 310.0})) == []
     line = tmp_path / "tall.toml"  # in a file: said as it loads, not again
     line.write_text((BUNDLED / "en50318_catenary.toml").read_text().replace(
         "system_height_m = ", "system_height_m = 1400.0 #"))
