@@ -689,7 +689,8 @@ def test_a_key_in_the_wrong_table_is_told_where_it_belongs(tmp_path):
 def test_an_override_past_a_lists_end_says_how_long_the_list_is():
     """'no element [1]' alone left a newcomer to count the pantographs (from 0)."""
     with pytest.raises(ConfigError, match=r"key 'pantographs\[1\].static_force_N': no element "
-                       r"\[1\]: 'pantographs' has 1 \(index 0 only; counted from 0\)"):
+                       r"\[1\]: 'pantographs' has 1 \(index 0 only; counted from 0; to add "
+                       r"one, give the whole list as 'pantographs'\)"):
         load_case("en50318_250.toml", {"pantographs[1].static_force_N": 100.0})
     with pytest.raises(ConfigError, match=r"'speed_km_h' is not a list, it has no \[0\]"):
         load_case("en50318_250.toml", {"train.speed_km_h[0]": 100.0})

@@ -259,7 +259,8 @@ def set_key(tree: dict, key: str, value: Any, ctx: str = "override") -> None:
                 has = f"indices 0-{len(node) - 1}" if len(node) > 1 else \
                     "index 0 only" if node else "none"
                 raise ConfigError(f"{ctx}: key '{key}': no element [{index}]: '{name}' has "
-                                  f"{len(node)} ({has}; counted from 0)")
+                                  f"{len(node)} ({has}; counted from 0; to add one, give the "
+                                  f"whole list as '{key.split('[')[0]}')")
             if depth == len(parts) - 1:
                 node[int(index)] = value
                 return
