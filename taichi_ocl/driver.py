@@ -273,7 +273,9 @@ class Results:
                    supports: slice | None = None) -> list[ContactStatistics]:
         """EN 50317 / EN 50367 statistics of every pantograph over the analysed stretch (or
         ``stretch``, from-to in m), uplift over the supports in it (or the ``supports``
-        range)."""
+        range). Of an incomplete run (``complete`` False: stopped, interrupted) they cover what
+        was computed only, and carry no mark of it: check ``complete`` (reading such a file
+        warns once; a notebook's warning scrolls away: a newcomer's trial)."""
         m = self.model
         an = m.case.run.analysis
         t = self.step_time
