@@ -22,7 +22,8 @@ temporary worktree), alternating, so both are measured in the same minutes.
 Also: the whole process of ``taichi-ocl run`` (Python start, imports, set-up, compilation from
 the offline cache, stepping, statistics, file) idle, ``--whole N`` times each (the versions
 alternating), and once with an empty offline cache (every kernel compiled, as the first run
-after installing).
+after installing); and the same whole process with ``taichi-ocl server`` running (started once,
+its start timed), alternating with those of the process of its own.
 
     python benchmarks/bench_load.py [--compare d6209fb] [--repeats 3] [--whole 3]
 
@@ -169,6 +170,39 @@ def whole_process(code: Path, n: int, tmp: Path, cold: bool = False) -> list[flo
     return times
 
 
+CLIENT = "import sys; from taichi_ocl.server import console; sys.argv[0] = 'taichi-ocl'; console()"
+
+
+def start_server(code: Path, tmp: Path) -> tuple[dict, float] | None:
+    """A warm server of ``code`` (``taichi-ocl server start``, the default case's kernels
+    compiled) in a folder of its own: the environment its clients take, and its start's
+    seconds; None for code without one."""
+    if not (code / "taichi_ocl" / "server.py").exists():
+        return None
+    env = child_env(code)
+    env["TAICHI_OCL_SERVER_DIR"] = tempfile.mkdtemp(prefix="servers_", dir=tmp)
+    env.pop("TAICHI_OCL_SERVER", None)
+    t0 = time.perf_counter()
+    subprocess.run([sys.executable, "-m", "taichi_ocl.cli", "server", "start", "--idle-minutes",
+                    "60"], env=env, check=True, stdout=subprocess.DEVNULL, cwd=tmp)
+    return env, time.perf_counter() - t0
+
+
+def stop_server(env: dict, tmp: Path) -> None:
+    subprocess.run([sys.executable, "-m", "taichi_ocl.cli", "server", "stop"], env=env,
+                   check=False, stdout=subprocess.DEVNULL, cwd=tmp)
+
+
+def served_process(env: dict, tmp: Path) -> float:
+    """Seconds of one whole ``taichi-ocl run -q`` process (the console script's entry) with the
+    server running: Python's start, the client, the served run."""
+    t0 = time.perf_counter()
+    subprocess.run([sys.executable, "-c", CLIENT, "run", "-q", "-o",
+                    str(tmp / f"s{time.monotonic_ns()}.h5")], env=env, check=True,
+                   stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, cwd=tmp)
+    return time.perf_counter() - t0
+
+
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--compare", default=None, help="git revision measured beside this tree")
@@ -210,9 +244,19 @@ def main() -> None:
                     print(f"round {rnd} {name:12s} {label:12s} "
                           + ", ".join(f"{r['rate']:5.1f}x" for r in runs), flush=True)
         wholes = {label: [] for label in codes}  # alternating, so the versions share minutes
-        for _ in range(args.whole):
-            for label, code in codes.items():
-                wholes[label] += whole_process(code, 1, tmp)
+        servers = {label: start_server(code, tmp) if args.whole else None
+                   for label, code in codes.items()}
+        served = {label: [] for label in codes}
+        try:
+            for _ in range(args.whole):
+                for label, code in codes.items():
+                    wholes[label] += whole_process(code, 1, tmp)
+                    if servers[label] is not None:
+                        served[label].append(served_process(servers[label][0], tmp))
+        finally:
+            for started in servers.values():
+                if started is not None:
+                    stop_server(started[0], tmp)
         colds = {label: whole_process(code, 1, tmp, cold=True) if args.whole else []
                  for label, code in codes.items()}
         for label in codes:
@@ -244,9 +288,13 @@ def main() -> None:
                                      ("steps_", "two_"))} for r in runs]}
             res["versions"][label] = {"situations": summary, "whole_process_s": whole,
                                       "whole_process_cold_cache_s": cold,
+                                      "whole_process_served_s": served[label],
+                                      "server_start_s": servers[label][1]
+                                      if servers[label] is not None else None,
                                       "lone_one_thread_rate": lone}
             print(f"{label}: whole process {', '.join(f'{t:.2f}' for t in whole)} s; cold "
-                  f"cache {', '.join(f'{t:.2f}' for t in cold)} s")
+                  f"cache {', '.join(f'{t:.2f}' for t in cold)} s; with the server running "
+                  f"{', '.join(f'{t:.2f}' for t in served[label]) or '-'} s")
             for name, s in summary.items():
                 ratio = s["worst_over_same_round_lone"]
                 print(f"  {name:12s} median {s['median']:5.1f}x worst {s['worst']:5.1f}x "

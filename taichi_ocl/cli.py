@@ -16,6 +16,7 @@ from pathlib import Path
 from . import code_version
 from .config import BUNDLED, ConfigError, InputError, _resolve, find_run_file, load_case
 from .kinds import Supply
+from .server import IDLE_MINUTES, SERVED
 
 DEFAULT_CASE = BUNDLED / "en50318_250.toml"
 #: the reports of ``validate`` and their default folders
@@ -531,6 +532,14 @@ def _cmd_elasticity(args) -> int:
     return 0
 
 
+def _cmd_server(args) -> int:
+    from . import server
+
+    if args.action == "start":
+        return server.start(args.idle_minutes, args.warm)
+    return server.stop() if args.action == "stop" else server.status()
+
+
 def _cmd_config_doc(args) -> int:
     from .config_doc import markdown, text
 
@@ -721,6 +730,26 @@ def main(argv: list[str] | None = None) -> int:
     p_el.add_argument("-o", "--output", default=".", help="folder for the CSV and PNG (default: "
                       "the current folder)")
     p_el.set_defaults(func=_cmd_elasticity)
+    p_srv = sub.add_parser("server", help="a warm process that runs the commands of this "
+                           "installation without their start-up (about 3 s each)",
+                           description="taichi-ocl server start keeps one process with Taichi "
+                           "started and the kernels it compiled: the commands "
+                           f"{', '.join(SERVED)} then run in it (the same arguments, folder, "
+                           "environment, terminal, exit status and files; Ctrl-C stops its run "
+                           "as usual). A command runs in a process of its own when no server "
+                           "serves this installation (its code, Python and environment), when "
+                           "the server is busy with another, or with TAICHI_OCL_SERVER=off.")
+    p_srv.add_argument("action", choices=("start", "stop", "status"),
+                       help="start: a server for this installation, ready when the command "
+                       "ends; stop: end every server of yours; status: what runs (exit "
+                       "status 0: one serves this installation)")
+    p_srv.add_argument("--idle-minutes", type=float, default=IDLE_MINUTES, metavar="MIN",
+                       help=f"start: end after so long without a command (default {IDLE_MINUTES:g}; "
+                       "0: never)")
+    p_srv.add_argument("--warm", nargs="*", metavar="RUN.toml", help="start: run files whose "
+                       "kernels to compile first (default: en50318_250.toml; none: --warm "
+                       "alone)")
+    p_srv.set_defaults(func=_cmd_server)
     p_doc = sub.add_parser("config-doc", help="print every configuration key with unit and meaning")
     p_doc.add_argument("--markdown", action="store_true", help="as Markdown (docs/configuration.md)")
     p_doc.set_defaults(func=_cmd_config_doc)

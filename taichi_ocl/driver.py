@@ -70,6 +70,11 @@ def stop_on_signals(signums=(signal.SIGINT, signal.SIGTERM)):
             signal.signal(s, h)
 
 
+#: False in a warm server (``taichi_ocl.server``): a Ctrl-C while the kernels compile must end
+#: its client's run, not the server, so there it is a stop request like any other
+PROMPT_STOP = True
+
+
 @contextmanager
 def _prompt_stop(stop: StopRequest | None):
     """While the kernels compile or load (5-30 s on a first run, inside Taichi's compiled code,
@@ -80,7 +85,7 @@ def _prompt_stop(stop: StopRequest | None):
     Without ``stop`` (Python, notebooks) signals keep their handlers."""
     if stop is not None and stop.signum:
         raise Interrupted(stop.signum)
-    if stop is None or threading.current_thread() is not threading.main_thread():
+    if stop is None or not PROMPT_STOP or threading.current_thread() is not threading.main_thread():
         yield
         return
     previous = {s: signal.signal(s, signal.SIG_DFL) for s in (signal.SIGINT, signal.SIGTERM)}
@@ -494,7 +499,8 @@ def simulate(case: Case | Model | str | Path, *, output: str | Path | None = Non
                         "again from step 0 with the configuration stored in the file", output)
         writer = Writer(output, model, backend, replaces=info.replaces if restart else None)
     bar = _progress(model.n_steps, progress, backend,  # (as _prompt_stop acts: main thread)
-                    prompt_stop=stop is not None and threading.current_thread() is threading.main_thread())
+                    prompt_stop=stop is not None and PROMPT_STOP
+                    and threading.current_thread() is threading.main_thread())
     if bar is not None and state is not None:
         bar.update(state.step)
     t0 = time.perf_counter()

@@ -84,6 +84,11 @@ def render(res: dict) -> str:
         lines.append(f"| whole `taichi-ocl run -q` process, idle, warm cache (Python start "
                      f"included) | {min(whole):.1f}–{max(whole):.1f} s |{blank} 1.55 s | "
                      f"{'yes' if max(whole) <= 1.55 else '**no**'} |")
+    served = tree.get("whole_process_served_s") or []
+    if served:
+        lines.append(f"| the same with `taichi-ocl server` running (started once, in "
+                     f"{tree['server_start_s']:.1f} s) | {min(served):.1f}–{max(served):.1f} s |"
+                     f"{blank} 1.55 s | {'yes' if max(served) <= 1.55 else '**no**'} |")
     cold = tree.get("whole_process_cold_cache_s") or []
     if cold:
         lines.append(f"| the same with an empty offline cache (the first run after installing: "

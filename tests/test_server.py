@@ -1,0 +1,215 @@
+"""The warm server (``taichi-ocl server``): a served command is the command, start-up aside.
+
+Each test talks to one server of its module, started in a private folder of the test's with a
+small case's kernels compiled; clients are processes of their own, as the ``taichi-ocl``
+command is, so a served command's exit status, output, files and signals are the client's.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import h5py
+import pytest
+
+from taichi_ocl import server
+
+from .test_resume import _same_files
+
+LONG_RUN = ('name = "served"\nline = "honam.toml"\nduration_s = DURATION\n[train]\n'
+            'speed_km_h = 160.0\nstart_position_m = 30.0\n'
+            'pantographs = [{ model = "dsa380.toml" }]\n[solver]\nsteps_per_launch = 20\n'
+            '[output]\ncheckpoint_interval_s = 0.1\n[analysis]\nstretch_start_m = 30.0\n'
+            'stretch_end_m = 40.0\n')
+SHORT = LONG_RUN.replace("DURATION", "0.3")
+#: run with the reference backend (some 20 s, chunks of 0.15 s), so a signal comes mid-way
+LONG = LONG_RUN.replace("DURATION", "3.0")
+SLOWLY = ("--backend", "reference")
+CLIENT = "import sys; from taichi_ocl.server import console; sys.argv[0] = 'taichi-ocl'; console()"
+
+
+def _env(folder, **more) -> dict:
+    env = dict(os.environ, TAICHI_OCL_SERVER_DIR=str(folder), **more)
+    env.pop("TAICHI_OCL_SERVER", None)
+    return env
+
+
+def _client(folder, cwd, *argv, popen=False, **more):
+    """``taichi-ocl ARGV`` as a process of its own (the console script's entry)."""
+    args = ([sys.executable, "-c", CLIENT, *argv],)
+    kw = dict(cwd=cwd, env=_env(folder, **more), stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+              text=True)
+    if popen:
+        return subprocess.Popen(*args, **kw)
+    return subprocess.run(*args, timeout=300, **kw)
+
+
+def _cli(folder, *argv, cwd=None):
+    """``taichi-ocl ARGV`` in a process that never uses a server (``python -m taichi_ocl.cli``)."""
+    return subprocess.run([sys.executable, "-m", "taichi_ocl.cli", *argv], env=_env(folder),
+                          cwd=cwd, capture_output=True, text=True, timeout=300)
+
+
+def _ping(folder) -> dict | None:
+    key = server.installation_key(_env(folder))
+    return server._ask(server.socket_path(folder, key), {"ping": True})
+
+
+@pytest.fixture(scope="module")
+def served(tmp_path_factory):
+    """A server (its folder, a work folder with short.toml and long.toml), ended afterwards."""
+    folder = tmp_path_factory.mktemp("servers")
+    work = tmp_path_factory.mktemp("work")
+    (work / "short.toml").write_text(SHORT)
+    (work / "long.toml").write_text(LONG)
+    start = _cli(folder, "server", "start", "--idle-minutes", "20", "--warm",
+                 str(work / "short.toml"))
+    assert start.returncode == 0, start.stderr
+    assert "server ready in" in start.stdout and "short.toml compiled" in start.stdout
+    yield folder, work
+    stop = _cli(folder, "server", "stop")
+    assert stop.returncode == 0 and "ended (pid" in stop.stdout, stop.stdout + stop.stderr
+    assert _ping(folder) is None and not list(folder.glob("*.sock"))
+
+
+def _served_count(folder) -> int:
+    answer = _ping(folder)
+    assert answer is not None, "the server no longer answers"
+    return answer["served"]
+
+
+def _timing_free(text: str) -> list[str]:
+    """Output lines without the run's times and file names."""
+    return [ln for ln in text.splitlines() if "stepping" not in ln and "written" not in ln]
+
+
+def test_a_served_run_is_the_same_run_as_in_a_process_of_its_own(served):
+    folder, work = served
+    before = _served_count(folder)
+    here = _cli(folder, "run", "short.toml", "-q", "-o", "here.h5", cwd=work)
+    there = _client(folder, work, "run", "short.toml", "-q", "-o", "there.h5")
+    assert here.returncode == there.returncode == 0, there.stderr
+    assert _served_count(folder) == before + 1  # (and 'here' was not served)
+    assert _timing_free(there.stdout) == _timing_free(here.stdout)
+    assert "written: there.h5" in there.stdout  # relative to the client's folder
+    assert there.stderr == here.stderr
+    _same_files(work / "here.h5", work / "there.h5")
+    with h5py.File(work / "there.h5") as f:
+        assert f.attrs["complete"]
+
+
+def test_a_served_command_fails_as_it_would_and_the_server_stays(served):
+    folder, work = served
+    before = _served_count(folder)
+    for argv, expected in ((["run", "missing.toml"], "file not found"),
+                           (["run", "--bogus"], "unrecognized arguments: --bogus"),
+                           (["export", "missing.h5"], "missing.h5")):
+        there = _client(folder, work, *argv)
+        here = _cli(folder, *argv, cwd=work)
+        assert there.returncode == here.returncode == 2, argv
+        assert expected in there.stderr and there.stderr == here.stderr, argv
+    assert _served_count(folder) == before + 3
+
+
+def _stderr_until(proc, text: str, timeout: float = 120.0) -> str:
+    """The process's stderr read until ``text`` appears (a progress bar ends no line)."""
+    seen = ""
+    t0 = time.perf_counter()
+    while text not in seen:
+        c = proc.stderr.read(1)
+        assert c and time.perf_counter() - t0 < timeout, seen
+        seen += c
+    return seen
+
+
+def test_ctrl_c_stops_a_served_run_keeping_it_and_a_second_command_runs_beside(served):
+    """A Ctrl-C (SIGINT to the client, as the terminal sends it) stops the server's run at the
+    end of a chunk with its checkpoint, as in a process of its own, and the resume completes it;
+    a command given while the server is busy runs in a process of its own."""
+    folder, work = served
+    before = _served_count(folder)
+    proc = _client(folder, work, "run", "long.toml", "-o", "long.h5", *SLOWLY, popen=True)
+    try:
+        _stderr_until(proc, "simulating")  # the first chunk stepped: a run mid-way
+        assert _ping(folder)["running"] == ["run", "long.toml", "-o", "long.h5", *SLOWLY]
+        beside = _client(folder, work, "run", "missing.toml")  # (quick, in its own process)
+        assert beside.returncode == 2 and "missing.toml: file not found" in beside.stderr
+        assert _ping(folder)["running"] is not None
+        proc.send_signal(signal.SIGINT)
+        err = proc.communicate(timeout=120)[1]
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 128 + signal.SIGINT, err
+    assert "taichi-ocl: interrupted by SIGINT; long.h5 holds the run up to step" in err
+    assert "Traceback" not in err
+    assert _served_count(folder) == before + 1  # the run beside was not served
+    with h5py.File(work / "long.h5") as f:
+        assert not f.attrs["complete"] and f.attrs["message"] == "interrupted by SIGINT"
+        assert f["checkpoint"].attrs["step"] > 0
+    again = _client(folder, work, "run", "--resume", "long.h5", "-q", "--backend", "taichi")
+    assert again.returncode == 0, again.stderr
+    with h5py.File(work / "long.h5") as f:
+        assert f.attrs["complete"]
+
+
+def test_a_killed_client_stops_its_served_run_as_sigterm_does(served):
+    folder, work = served
+    proc = _client(folder, work, "run", "long.toml", "-o", "killed.h5", *SLOWLY, popen=True)
+    try:
+        _stderr_until(proc, "simulating")
+        proc.kill()
+        proc.wait(timeout=30)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    t0 = time.perf_counter()
+    while _ping(folder)["running"] is not None:
+        assert time.perf_counter() - t0 < 60, "the killed client's run went on"
+        time.sleep(0.05)
+    with h5py.File(work / "killed.h5") as f:
+        assert not f.attrs["complete"] and f.attrs["message"] == "interrupted by SIGTERM"
+        assert f["checkpoint"].attrs["step"] > 0
+
+
+def test_a_server_of_another_installation_or_environment_is_passed_by(served, monkeypatch):
+    """A client whose key differs (here an environment variable of the package's) or that
+    switched the server off runs the command itself: ``served`` says so before any work."""
+    folder, _work = served
+    before = _served_count(folder)
+    monkeypatch.setenv("TAICHI_OCL_SERVER_DIR", str(folder))
+    monkeypatch.setenv("TAICHI_OCL_KEY_TEST", "1")
+    assert server.served(["run", "short.toml"]) is None
+    monkeypatch.delenv("TAICHI_OCL_KEY_TEST")
+    monkeypatch.setenv("TAICHI_OCL_SERVER", "off")
+    assert server.served(["run", "short.toml"]) is None
+    assert _served_count(folder) == before
+    env = _env(folder)
+    assert server.installation_key(env) == server.installation_key(dict(env))
+    assert server.installation_key(env) != server.installation_key(dict(env, TI_X="1"))
+    assert server.installation_key(env) == \
+        server.installation_key(dict(env, TAICHI_OCL_SERVER="off", COLUMNS="40"))
+
+
+def test_no_server_costs_a_command_nothing_and_an_idle_server_ends(tmp_path, monkeypatch):
+    monkeypatch.setenv("TAICHI_OCL_SERVER_DIR", str(tmp_path))
+    t0 = time.perf_counter()
+    assert server.served(["run", "short.toml"]) is None  # no socket: no connection tried
+    assert time.perf_counter() - t0 < 0.5
+    assert server.served(["sweep", "x.toml"]) is None and server.served(["run", "-h"]) is None
+    start = _cli(tmp_path, "server", "start", "--idle-minutes", "0.02", "--warm")
+    assert start.returncode == 0 and "ends after 0.02 minutes" in start.stdout, start.stderr
+    pid = _ping(tmp_path)["pid"]
+    status = _cli(tmp_path, "server", "status")
+    assert status.returncode == 0 and f"pid {pid}: this installation" in status.stdout
+    t0 = time.perf_counter()
+    while server._alive(pid) or list(tmp_path.glob("*.sock")):
+        assert time.perf_counter() - t0 < 30, "the idle server did not end"
+        time.sleep(0.1)
+    log = next(tmp_path.glob("*.log")).read_text()
+    assert "ends: 0.02 minutes without a command" in log
+    assert _cli(tmp_path, "server", "status").returncode == 1
