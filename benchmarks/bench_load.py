@@ -193,14 +193,27 @@ def stop_server(env: dict, tmp: Path) -> None:
                    check=False, stdout=subprocess.DEVNULL, cwd=tmp)
 
 
+def _served_count(env: dict) -> int:
+    out = subprocess.run([sys.executable, "-c", "import sys; from taichi_ocl import server; "
+                          "f = server.server_folder(); k = server.installation_key(); "
+                          "a = server._ask(server.socket_path(f, k), {'ping': True}); "
+                          "print(a['served'] if a else -1)"],
+                         env=env, capture_output=True, text=True, check=True).stdout
+    return int(out.strip())
+
+
 def served_process(env: dict, tmp: Path) -> float:
     """Seconds of one whole ``taichi-ocl run -q`` process (the console script's entry) with the
-    server running: Python's start, the client, the served run."""
+    server running: Python's start, the client, the served run (checked to be served)."""
+    before = _served_count(env)
     t0 = time.perf_counter()
     subprocess.run([sys.executable, "-c", CLIENT, "run", "-q", "-o",
                     str(tmp / f"s{time.monotonic_ns()}.h5")], env=env, check=True,
                    stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, cwd=tmp)
-    return time.perf_counter() - t0
+    seconds = time.perf_counter() - t0
+    if _served_count(env) != before + 1:
+        raise RuntimeError("the run was not served (the server declined it)")
+    return seconds
 
 
 def main() -> None:
@@ -244,10 +257,11 @@ def main() -> None:
                     print(f"round {rnd} {name:12s} {label:12s} "
                           + ", ".join(f"{r['rate']:5.1f}x" for r in runs), flush=True)
         wholes = {label: [] for label in codes}  # alternating, so the versions share minutes
-        servers = {label: start_server(code, tmp) if args.whole else None
-                   for label, code in codes.items()}
+        servers: dict = {}
         served = {label: [] for label in codes}
         try:
+            for label, code in codes.items():
+                servers[label] = start_server(code, tmp) if args.whole else None
             for _ in range(args.whole):
                 for label, code in codes.items():
                     wholes[label] += whole_process(code, 1, tmp)

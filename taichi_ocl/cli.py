@@ -536,7 +536,10 @@ def _cmd_server(args) -> int:
     from . import server
 
     if args.action == "start":
-        return server.start(args.idle_minutes, args.warm)
+        warm = ["en50318_250.toml"] if args.warm is None else args.warm
+        for name in warm:  # a slip said here, not in the server's log
+            load_case(find_run_file(name))
+        return server.start(args.idle_minutes, [str(find_run_file(w).resolve()) for w in warm])
     return server.stop() if args.action == "stop" else server.status()
 
 
@@ -580,6 +583,17 @@ def _positive_float(text: str) -> float:
         raise argparse.ArgumentTypeError(f"{text!r}: expected a number > 0") from None
     if not value > 0.0:
         raise argparse.ArgumentTypeError(f"{text!r}: expected a number > 0")
+    return value
+
+
+def _not_negative(text: str) -> float:
+    """A number of minutes >= 0 (argparse type)."""
+    try:
+        value = float(text)
+    except ValueError:
+        value = math.nan
+    if not (math.isfinite(value) and value >= 0.0):
+        raise argparse.ArgumentTypeError(f"{text!r}: expected minutes >= 0 (0: never)")
     return value
 
 
@@ -743,7 +757,7 @@ def main(argv: list[str] | None = None) -> int:
                        help="start: a server for this installation, ready when the command "
                        "ends; stop: end every server of yours; status: what runs (exit "
                        "status 0: one serves this installation)")
-    p_srv.add_argument("--idle-minutes", type=float, default=IDLE_MINUTES, metavar="MIN",
+    p_srv.add_argument("--idle-minutes", type=_not_negative, default=IDLE_MINUTES, metavar="MIN",
                        help=f"start: end after so long without a command (default {IDLE_MINUTES:g}; "
                        "0: never)")
     p_srv.add_argument("--warm", nargs="*", metavar="RUN.toml", help="start: run files whose "
@@ -819,7 +833,9 @@ def main(argv: list[str] | None = None) -> int:
     except BrokenPipeError:  # `taichi-ocl run | head`: the results are written already
         if not _stdout_reader_gone():
             raise  # another pipe's
-        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())  # no error at exit
+        null = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(null, sys.stdout.fileno())  # no error at exit
+        os.close(null)
         return 128 + signal.SIGPIPE
     except ConfigError as exc:
         print(f"taichi-ocl: configuration error: {exc}", file=sys.stderr)
@@ -827,9 +843,10 @@ def main(argv: list[str] | None = None) -> int:
     except InputError as exc:
         print(f"taichi-ocl: {exc}", file=sys.stderr)
         return 2
-    except KeyboardInterrupt:  # Ctrl-C outside a run (a run reports its own)
-        print("taichi-ocl: interrupted by SIGINT", file=sys.stderr)
-        return 128 + signal.SIGINT
+    except KeyboardInterrupt as exc:  # Ctrl-C outside a run (a run reports its own)
+        signum = getattr(exc, "signum", signal.SIGINT)  # (a SIGTERM, in a warm server)
+        print(f"taichi-ocl: interrupted by {signal.Signals(signum).name}", file=sys.stderr)
+        return 128 + signum
 
 
 def console() -> None:

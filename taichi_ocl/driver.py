@@ -73,6 +73,9 @@ def stop_on_signals(signums=(signal.SIGINT, signal.SIGTERM)):
 #: False in a warm server (``taichi_ocl.server``): a Ctrl-C while the kernels compile must end
 #: its client's run, not the server, so there it is a stop request like any other
 PROMPT_STOP = True
+#: set when a signal's exception left a run's set-up (a kernel's compile cut short; a warm
+#: server then ends rather than keep what Taichi had half built)
+SETUP_INTERRUPTED = False
 
 
 @contextmanager
@@ -86,7 +89,12 @@ def _prompt_stop(stop: StopRequest | None):
     if stop is not None and stop.signum:
         raise Interrupted(stop.signum)
     if stop is None or not PROMPT_STOP or threading.current_thread() is not threading.main_thread():
-        yield
+        try:
+            yield
+        except KeyboardInterrupt:
+            global SETUP_INTERRUPTED
+            SETUP_INTERRUPTED = True
+            raise
         return
     previous = {s: signal.signal(s, signal.SIG_DFL) for s in (signal.SIGINT, signal.SIGTERM)}
     try:

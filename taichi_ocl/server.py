@@ -12,16 +12,19 @@ process). For the EN 50318 case that is about 3 s before 0.5-1 s of stepping.
     taichi-ocl server status     # what runs, for which installation; its log
     taichi-ocl server stop       # it also ends after 30 minutes without a command
 
-A served command is the same command: its arguments, working folder, environment, standard
-input and output (the terminal itself: the descriptors are passed over the socket), exit
-status and files are the client's. Ctrl-C and SIGTERM go to the server's run (it stops at the
-end of the chunk it is stepping, keeping the run in its file, as at any other time: only a
+A served command is the same command: its arguments, working folder, environment, umask,
+standard input and output (the terminal itself: the descriptors are passed over the socket),
+exit status and files are the client's. Ctrl-C and SIGTERM go to the server's run (it stops at
+the end of the chunk it is stepping, keeping the run in its file, as at any other time: only a
 Ctrl-C while the kernels compile, which ends a process of its own at once, waits for them
 here); a client that dies (kill -9, a closed terminal) stops its run so. A command runs in the
 server only when the server was started by this installation with the same code, Python and
-environment variables that steer Taichi or the package (``installation_key``) and is not busy
-with another command; otherwise, and with ``TAICHI_OCL_SERVER=off``, it runs in a process of
-its own as without a server. ``python -m taichi_ocl.cli`` never uses one.
+environment variables that steer Taichi, the libraries or the package (``installation_key``),
+from a process of the same user, limits, priority and cores, and is not busy with another
+command; otherwise, and with ``TAICHI_OCL_SERVER=off``, it runs in a process of its own as
+without a server. ``python -m taichi_ocl.cli`` never uses one. What the server compiles reaches
+Taichi's offline cache when it ends (Taichi writes its cache only then): until then a command
+in a process of its own compiles a new structure again.
 """
 
 from __future__ import annotations
@@ -30,9 +33,11 @@ import contextlib
 import hashlib
 import json
 import os
+import re
 import signal
 import socket
 import stat
+import struct
 import sys
 import tempfile
 import threading
@@ -42,32 +47,39 @@ from pathlib import Path
 #: "off" (or 0, no, false): every command runs in a process of its own
 SERVER_VARIABLE = "TAICHI_OCL_SERVER"
 #: the folder of the servers' sockets and logs (default: $XDG_RUNTIME_DIR/taichi-ocl, else a
-#: folder of the user's in the temporary folder)
+#: folder of the user's in the temporary folder); it must be the user's alone
 FOLDER_VARIABLE = "TAICHI_OCL_SERVER_DIR"
 #: the commands a server runs: all that read a case or a result; a sweep starts its own cluster
 SERVED = ("run", "validate", "paper", "plot", "export", "compare", "measured", "elasticity")
 IDLE_MINUTES = 30.0  #: a server ends after so long without a command
-HANDSHAKE_S = 2.0  #: a server that does not answer within it is passed by
+HANDSHAKE_S = 2.0  #: a server that does not answer within it is passed by (a compile holds it)
 NOTE_AFTER_S = 1.0  #: a stop that takes longer is explained (its kernels compile)
 READY_S = 300.0  #: how long ``server start`` waits (a cold cache compiles for 10-60 s)
-#: a server ends after a command that leaves it holding more memory than this share of the
-#: machine's (every kernel structure it compiled keeps its fields)
+STOP_WAIT_S = 60.0  #: how long ``server stop`` waits for a command to end
+#: a server ends after a command that leaves it holding more memory than this share of what
+#: the machine (or its control group) gives (every kernel structure it compiled keeps its fields)
 MEMORY_SHARE = 0.25
 #: the environment variables a server's process depends on beyond its start (Taichi's, the
-#: package's, Python's, the locale): a client whose values differ does not use it
+#: package's, Python's, the libraries' and their loader's, the locale, the folders read once):
+#: a client whose values differ does not use it
 _KEY_PREFIXES = ("TI_", "TAICHI_", "ENABLE_TAICHI", "PYTHON", "LC_", "OMP_", "OPENBLAS_",
-                 "MKL_")
-_KEY_NAMES = ("LANG", "LANGUAGE")
+                 "MKL_", "LD_", "HDF5_", "MPL", "TQDM_", "XDG_CACHE", "XDG_CONFIG", "NUMPY_",
+                 "SCIPY_", "DASK_")
+_KEY_NAMES = ("LANG", "LANGUAGE", "HOME", "TMPDIR", "TZ")
 _OFF = ("off", "0", "no", "false")
+_SOCKET_NAME = re.compile(r"^[0-9a-f]{24}\.sock$")
+_SOCKET_PATH_MAX = 107  #: bytes of a Unix socket's path (Linux's limit, less its final zero)
+#: a SIGTERM this soon after a command ended is taken for a late forward of its client's
+_LATE_SIGNAL_S = 1.0
 
 
 # ---------------------------------------------------------------- where servers are, and whose
 
 
-def server_folder() -> Path | None:
-    """The user's folder of server sockets and logs (made private if new); None if it is not
-    private to the user (nothing is served then: another user could answer in a server's
-    place)."""
+def server_folder(create: bool = False) -> Path | None:
+    """The user's folder of server sockets and logs (made if ``create``); None if it does not
+    exist, or is not a folder of the user's alone (a symbolic link, another owner, open to
+    others: nothing is served then, as another user could answer in a server's place)."""
     given = os.environ.get(FOLDER_VARIABLE)
     if given:
         folder = Path(given)
@@ -76,11 +88,13 @@ def server_folder() -> Path | None:
     else:
         folder = Path(tempfile.gettempdir()) / f"taichi-ocl-{os.getuid()}"
     try:
-        folder.mkdir(mode=0o700, parents=True, exist_ok=True)
-        info = folder.stat()
+        if create:
+            with contextlib.suppress(FileExistsError):
+                folder.mkdir(mode=0o700)
+        info = os.lstat(folder)
     except OSError:
         return None
-    if info.st_uid != os.getuid() or info.st_mode & (stat.S_IWGRP | stat.S_IWOTH):
+    if not stat.S_ISDIR(info.st_mode) or info.st_uid != os.getuid() or info.st_mode & 0o077:
         return None
     return folder
 
@@ -93,11 +107,12 @@ def _key_variables(environ) -> dict[str, str]:
 
 def installation_key(environ=None) -> str:
     """What a server must share with a client to run its commands: this package's files (path,
-    size and modification time of every module), the git state it records as the code's version,
-    the Python interpreter, Taichi's installation and the environment variables that steer
-    them. A changed module, another checkout or virtual environment, another
-    ``TI_OFFLINE_CACHE_FILE_PATH``: another key, so a stale server is never used. About a
-    millisecond (stat calls, no imports)."""
+    size and modification time of every module), the Python interpreter, the folders it imports
+    from (an installed, upgraded or removed library changes its folder), Taichi's installation
+    and the environment variables that steer them (the code's version a result file records,
+    with its git commit, is asked anew for each command). A changed module, another checkout
+    or virtual environment, another ``TI_OFFLINE_CACHE_FILE_PATH``: another key, so a stale
+    server is never used. About a millisecond (stat calls, no imports)."""
     import importlib.util
 
     environ = os.environ if environ is None else environ
@@ -114,16 +129,34 @@ def installation_key(environ=None) -> str:
                 with contextlib.suppress(OSError):
                     info = os.stat(os.path.join(folder, name))
                     add(folder, name, info.st_size, info.st_mtime_ns)
-    for name in ("HEAD", "index"):  # the commit and '-dirty' of code_version
+    for entry in sys.path[1:]:  # (the first is the script's folder, or the working one)
         with contextlib.suppress(OSError):
-            info = os.stat(here.parent / ".git" / name)
-            add(name, info.st_size, info.st_mtime_ns)
+            add(entry, os.stat(entry or ".").st_mtime_ns)
     spec = importlib.util.find_spec("taichi")
     if spec is not None and spec.origin:
         with contextlib.suppress(OSError):
-            add("taichi", spec.origin, os.stat(spec.origin).st_mtime_ns)
+            add("taichi", spec.origin, os.stat(Path(spec.origin).parent).st_mtime_ns)
     add(_key_variables(environ))
     return digest.hexdigest()[:24]
+
+
+def process_traits() -> dict:
+    """What a process of its own would run with beyond its environment: user, groups, priority,
+    cores, resource limits, control group. A client whose traits differ from the server's runs
+    its command itself (``nice taichi-ocl run`` stays nice)."""
+    import resource
+
+    traits: dict = {"uid": os.getuid(), "gid": os.getgid(), "groups": sorted(os.getgroups())}
+    with contextlib.suppress(OSError, AttributeError):
+        traits["nice"] = os.getpriority(os.PRIO_PROCESS, 0)
+    with contextlib.suppress(OSError, AttributeError):
+        traits["cores"] = sorted(os.sched_getaffinity(0))
+    for name in ("RLIMIT_AS", "RLIMIT_DATA", "RLIMIT_FSIZE", "RLIMIT_NOFILE", "RLIMIT_STACK"):
+        with contextlib.suppress(OSError, AttributeError, ValueError):
+            traits[name] = list(resource.getrlimit(getattr(resource, name)))
+    with contextlib.suppress(OSError), open("/proc/self/cgroup") as f:
+        traits["cgroup"] = f.read()
+    return traits
 
 
 def socket_path(folder: Path, key: str) -> Path:
@@ -132,6 +165,23 @@ def socket_path(folder: Path, key: str) -> Path:
 
 def log_path(folder: Path, key: str) -> Path:
     return folder / f"{key}.log"
+
+
+def _peer_uid(sock: socket.socket) -> int | None:
+    """The user of the process at the other end (Linux); None where it cannot be asked."""
+    option = getattr(socket, "SO_PEERCRED", None)
+    if option is None:
+        return None
+    with contextlib.suppress(OSError):
+        _pid, uid, _gid = struct.unpack("3i", sock.getsockopt(socket.SOL_SOCKET, option,
+                                                              struct.calcsize("3i")))
+        return uid
+    return None
+
+
+def _ours(sock: socket.socket) -> bool:
+    uid = _peer_uid(sock)
+    return uid is None or uid == os.getuid()
 
 
 # ---------------------------------------------------------------- messages: a JSON object a line
@@ -148,29 +198,58 @@ class _Lines:
         while b"\n" not in self.buffer:
             try:
                 data = self.sock.recv(65536)
-            except (ConnectionError, OSError):
+            except OSError:  # (a timeout too)
                 return None
             if not data:
                 return None
             self.buffer += data
         line, self.buffer = self.buffer.split(b"\n", 1)
-        return json.loads(line)
+        try:
+            message = json.loads(line)
+        except ValueError:
+            return {}
+        return message if isinstance(message, dict) else {}
 
 
 def _send(sock: socket.socket, message: dict) -> None:
     sock.sendall(json.dumps(message).encode() + b"\n")
 
 
-def _ask(path: Path, message: dict, timeout: float = HANDSHAKE_S) -> dict | None:
-    """One question to the server at ``path`` and its answer; None if none answers."""
+NONE, SILENT, ANSWER = "none", "silent", "answer"  #: what a probe of a socket finds
+
+
+def _probe(path: Path, message: dict, timeout: float = HANDSHAKE_S) -> tuple[str, dict | None]:
+    """One question to the server at ``path``: (ANSWER, its answer); (SILENT, None) if one
+    listens but does not answer in time (a kernel compiling holds it); (NONE, None) if none
+    listens (a socket left by a killed server is removed, unless replaced meanwhile)."""
+    try:
+        before = os.lstat(path)
+    except OSError:
+        return NONE, None
     with socket.socket(socket.AF_UNIX, socket.SOCK_STREAM) as sock:
         sock.settimeout(timeout)
         try:
             sock.connect(str(path))
+        except ConnectionRefusedError:
+            with contextlib.suppress(OSError):
+                if os.lstat(path).st_ino == before.st_ino:
+                    path.unlink()
+            return NONE, None
+        except OSError:
+            return NONE, None
+        if not _ours(sock):
+            return NONE, None
+        try:
             _send(sock, message)
-            return _Lines(sock).read()
-        except (OSError, ValueError):
-            return None
+        except OSError:
+            return SILENT, None
+        answer = _Lines(sock).read()
+        return (ANSWER, answer) if answer else (SILENT, None)
+
+
+def _ask(path: Path, message: dict, timeout: float = HANDSHAKE_S) -> dict | None:
+    """The answer of the server at ``path`` to one question; None without one."""
+    return _probe(path, message, timeout)[1]
 
 
 # ---------------------------------------------------------------- the client: the `taichi-ocl` command
@@ -181,13 +260,23 @@ def command_of(argv: list[str]) -> str | None:
     return next((a for a in argv if not a.startswith("-")), None)
 
 
+def _servable(argv: list[str]) -> bool:
+    if os.environ.get(SERVER_VARIABLE, "").strip().lower() in _OFF:
+        return False
+    if command_of(argv) not in SERVED or any(a in ("-h", "--help", "--version") for a in argv):
+        return False
+    # a path to this process's own descriptors (process substitution) means nothing there; a
+    # matplotlibrc here would be read by a process of its own (matplotlib reads the folder's)
+    if any(a.startswith(("/dev/fd/", "/proc/self/")) for a in argv):
+        return False
+    return not os.path.exists("matplotlibrc")
+
+
 def served(argv: list[str]) -> int | None:
     """Run ``taichi-ocl ARGV`` in this installation's server and return its exit status; None
     if there is none to run it (no server, another installation's, busy, switched off): the
     caller then runs the command itself."""
-    if os.environ.get(SERVER_VARIABLE, "").strip().lower() in _OFF:
-        return None
-    if command_of(argv) not in SERVED or any(a in ("-h", "--help", "--version") for a in argv):
+    if not _servable(argv):
         return None
     folder = server_folder()
     if folder is None:
@@ -195,45 +284,114 @@ def served(argv: list[str]) -> int | None:
     key = installation_key()
     path = socket_path(folder, key)
     if not path.exists():
+        _say_why_not(folder, argv)
         return None
-    for fd in (0, 1, 2):  # (a closed standard stream: the command runs here, as it would)
-        try:
+    try:
+        for fd in (0, 1, 2):  # (a closed standard stream: the command runs here, as it would)
             os.fstat(fd)
-        except OSError:
-            return None
+        here = os.open(".", os.O_RDONLY | getattr(os, "O_DIRECTORY", 0))
+    except OSError:
+        return None
+    # the signals that would end the command wait until they can be forwarded (or, if it is
+    # not served, until the command runs here)
+    mask = {signal.SIGINT, signal.SIGTERM, signal.SIGHUP}
+    signal.pthread_sigmask(signal.SIG_BLOCK, mask)
     sock = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
-    sock.settimeout(HANDSHAKE_S)
     lines = _Lines(sock)
     try:
+        sock.settimeout(HANDSHAKE_S)
         sock.connect(str(path))
+        if not _ours(sock):
+            raise OSError("the socket's server is another user's")
+        umask = os.umask(0o022)
+        os.umask(umask)
         _send(sock, {"job": argv, "key": key, "cwd": os.getcwd(), "env": dict(os.environ),
-                     "pid": os.getpid()})
+                     "pid": os.getpid(), "umask": umask, "traits": process_traits()})
         reply = lines.read()
         if not reply or not reply.get("accept"):
             sock.close()
+            _say_declined(reply, argv)
+            signal.pthread_sigmask(signal.SIG_UNBLOCK, mask)
             return None
-        socket.send_fds(sock, [b"F"], [0, 1, 2])
-    except ConnectionRefusedError:  # a server that was killed left its socket
+        socket.send_fds(sock, [b"F"], [0, 1, 2, here])
+    except OSError:
         sock.close()
-        with contextlib.suppress(OSError):
-            path.unlink()
+        signal.pthread_sigmask(signal.SIG_UNBLOCK, mask)
         return None
-    except (OSError, ValueError):
-        sock.close()
-        return None
+    finally:
+        os.close(here)
     sock.settimeout(None)
-    return _wait_for(sock, lines, reply["pid"], log_path(folder, key))
+    return _wait_for(sock, lines, reply["pid"], log_path(folder, key), mask)
 
 
-def _wait_for(sock: socket.socket, lines: _Lines, pid: int, log: Path) -> int:
-    """Forward the signals that would end this command to the server's run until it ends."""
+def _say_declined(reply: dict | None, argv: list[str]) -> None:
+    if reply is None:
+        print("taichi-ocl: the server did not answer within "
+              f"{HANDSHAKE_S:g} s (a kernel it compiles holds it); this command runs in a "
+              "process of its own (its start-up: some 3 s)", file=sys.stderr)
+    elif reply.get("why") == "busy":
+        print(f"taichi-ocl: the server (pid {reply['pid']}) runs another command "
+              f"(taichi-ocl {' '.join(reply.get('running') or ())}); this one runs in a "
+              "process of its own (its start-up: some 3 s)", file=sys.stderr)
+    elif any(a in ("-v", "--verbose") for a in argv):
+        print(f"taichi-ocl: the server does not run this command ({reply.get('why')}); it runs "
+              "in a process of its own", file=sys.stderr)
+
+
+def _say_why_not(folder: Path, argv: list[str]) -> None:
+    """Why a server that runs does not serve this command, if one does: always when it is this
+    installation's, started before its code or environment changed (a command of an engineer who
+    started it, several seconds slower, without a word: a newcomer's trial); with -v for a
+    server of another installation."""
+    sockets = [p for p in folder.glob("*.sock") if _SOCKET_NAME.match(p.name)]
+    if not sockets:
+        return
+    here = str(Path(__file__).resolve().parent)
+    verbose = any(a in ("-v", "--verbose") for a in argv)
+    for path in sockets:
+        answer = _ask(path, {"ping": True}, timeout=0.5)
+        if answer is None:
+            continue
+        if answer.get("package") != here or answer.get("python") != sys.executable:
+            if verbose:
+                print(f"taichi-ocl: the server (pid {answer['pid']}) serves another installation "
+                      f"({answer.get('package')}, {answer.get('python')}); this command runs in "
+                      "a process of its own", file=sys.stderr)
+            continue
+        print(f"taichi-ocl: the server (pid {answer['pid']}) was started {_difference(answer)}; "
+              "this command runs in a process of its own (its start-up: some 3 s; taichi-ocl "
+              "server stop, then start, makes a server of this code and environment)",
+              file=sys.stderr)
+        return
+
+
+def _difference(answer: dict) -> str:
+    """How a server of this installation differs from this command: its environment, else its
+    code or libraries."""
+    theirs, ours = answer.get("variables") or {}, _key_variables(os.environ)
+    names = sorted(k for k in set(theirs) | set(ours) if theirs.get(k) != ours.get(k))
+    if not names:
+        return "before the package's code or its libraries last changed"
+
+    def value(env, k):
+        return repr(env[k]) if k in env else "unset"
+
+    shown = "; ".join(f"{k} {value(theirs, k)} there, {value(ours, k)} here" for k in names[:4])
+    more = f" and {len(names) - 4} more" if len(names) > 4 else ""
+    return f"with other environment variables ({shown}{more})"
+
+
+def _wait_for(sock: socket.socket, lines: _Lines, pid: int, log: Path, mask: set) -> int | None:
+    """Forward the signals that would end this command to the server's run until it ends; its
+    exit status (None: the server declined it after all, as it ended: run it here)."""
     given: list[int] = []
     ended = threading.Event()
 
     def note() -> None:  # a run whose kernels compile acts on the stop only once they are ready
         if not ended.wait(NOTE_AFTER_S):
             print("taichi-ocl: the server stops the run at the end of the chunk it steps, or "
-                  "once its kernels are compiled (a third Ctrl-C leaves it to the server)",
+                  "once its kernels are compiled; a second Ctrl-C stops it at once (a compile "
+                  "then under way is lost), a third leaves the command to the server",
                   file=sys.stderr, flush=True)
 
     def forward(signum, _frame):
@@ -247,11 +405,16 @@ def _wait_for(sock: socket.socket, lines: _Lines, pid: int, log: Path) -> int:
         with contextlib.suppress(OSError):
             _send(sock, {"signal": int(signal.SIGTERM if signum == signal.SIGHUP else signum)})
 
-    for s in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):
+    for s in mask:
         signal.signal(s, forward)
+    signal.pthread_sigmask(signal.SIG_UNBLOCK, mask)  # (one given meanwhile is forwarded now)
     reply = lines.read()
     ended.set()
     sock.close()
+    if reply is not None and reply.get("declined"):
+        for s in mask:
+            signal.signal(s, signal.default_int_handler if s == signal.SIGINT else signal.SIG_DFL)
+        return None
     if reply is None or "status" not in reply:
         print(f"taichi-ocl: the server (pid {pid}) ended before the command did (its log: "
               f"{log}); an output file may hold the run so far", file=sys.stderr)
@@ -261,7 +424,11 @@ def _wait_for(sock: socket.socket, lines: _Lines, pid: int, log: Path) -> int:
 
 def console() -> None:
     """The ``taichi-ocl`` command: in this installation's server if one runs, else here."""
-    status = served(sys.argv[1:])
+    try:
+        status = served(sys.argv[1:])
+    except KeyboardInterrupt:  # (before the command reached the server)
+        print("taichi-ocl: interrupted by SIGINT", file=sys.stderr)
+        os._exit(128 + signal.SIGINT)
     if status is None:
         from .cli import console as here
 
@@ -276,53 +443,71 @@ def console() -> None:
 # ---------------------------------------------------------------- server start / stop / status
 
 
-def _servers(folder: Path) -> list[tuple[Path, dict | None]]:
-    return [(p, _ask(p, {"ping": True})) for p in sorted(folder.glob("*.sock"))]
+def _sockets(folder: Path) -> list[Path]:
+    return sorted(p for p in folder.glob("*.sock") if _SOCKET_NAME.match(p.name))
+
+
+@contextlib.contextmanager
+def _starting(folder: Path, key: str):
+    """One ``server start`` of a key at a time (two at once would start two servers)."""
+    import fcntl
+
+    with open(folder / f"{key}.lock", "a") as fh:
+        fcntl.flock(fh, fcntl.LOCK_EX)
+        yield
 
 
 def start(idle_minutes: float = IDLE_MINUTES, warm: list[str] | None = None) -> int:
     """``taichi-ocl server start``: a server for this installation (none if one runs), ready
-    when this returns; ``warm``: run files whose kernels it compiles first (default: the
-    bundled default case)."""
+    when this returns; ``warm``: run files (paths) whose kernels it compiles first."""
     import subprocess
 
-    folder = _folder_or_say()
+    folder = _folder_or_say(create=True)
     if folder is None:
         return 1
     key = installation_key()
     path, log = socket_path(folder, key), log_path(folder, key)
-    answer = _ask(path, {"ping": True}) if path.exists() else None
-    if answer is not None:
-        print(f"taichi-ocl: a server for this installation runs already (pid {answer['pid']}, "
-              f"{answer['served']} commands served); taichi-ocl server status tells more")
-        return 0
-    warm = ["en50318_250.toml"] if warm is None else warm
-    warm = [str(Path(w).resolve()) if Path(w).exists() else w for w in warm]
-    argv = [sys.executable, "-m", "taichi_ocl.server", "--socket", str(path),
-            "--idle-minutes", repr(float(idle_minutes)), "--key", key, *warm]
-    t0 = time.perf_counter()
-    with open(log, "ab") as out:
-        process = subprocess.Popen(argv, stdin=subprocess.DEVNULL, stdout=out, stderr=out,
-                                   cwd=folder, start_new_session=True)
-    while time.perf_counter() - t0 < READY_S:
-        if process.poll() is not None:
-            tail = log.read_text(errors="replace").splitlines()[-12:]
-            print("taichi-ocl: the server did not start (exit status "
-                  f"{process.returncode}); the end of its log, {log}:", file=sys.stderr)
-            print("\n".join(f"  {ln}" for ln in tail), file=sys.stderr)
-            return 1
-        answer = _ask(path, {"ping": True}, timeout=0.5) if path.exists() else None
-        if answer is not None:
-            warmed = f"; the kernels of {', '.join(Path(w).name for w in warm)} compiled" \
-                if warm else ""
-            idle = f"after {idle_minutes:g} minutes without a command, or " \
-                if idle_minutes > 0 else ""
-            print(f"taichi-ocl: server ready in {time.perf_counter() - t0:.1f} s (pid "
-                  f"{process.pid}{warmed}). The commands {', '.join(SERVED)} of this "
-                  f"installation run in it; it ends {idle}with taichi-ocl server stop. "
-                  f"Its log: {log}")
+    if len(os.fsencode(path)) > _SOCKET_PATH_MAX:
+        print(f"taichi-ocl: {folder} is too long a path for a server's socket "
+              f"({len(os.fsencode(path))} bytes with its name; {_SOCKET_PATH_MAX} at most): set "
+              f"{FOLDER_VARIABLE} to a shorter one", file=sys.stderr)
+        return 1
+    with _starting(folder, key):
+        found, answer = _probe(path, {"ping": True}, timeout=5.0)
+        if found == ANSWER:
+            print(f"taichi-ocl: a server for this installation runs already (pid "
+                  f"{answer['pid']}, {answer['served']} commands served); taichi-ocl server "
+                  "status tells more")
             return 0
-        time.sleep(0.05)
+        if found == SILENT:
+            print("taichi-ocl: a server for this installation runs already (busy: it does not "
+                  "answer now, a kernel it compiles holds it)")
+            return 0
+        warm = [] if warm is None else warm
+        argv = [sys.executable, "-m", "taichi_ocl.server", "--socket", str(path),
+                "--idle-minutes", repr(float(idle_minutes)), "--key", key, *warm]
+        t0 = time.perf_counter()
+        with open(log, "ab") as out:
+            process = subprocess.Popen(argv, stdin=subprocess.DEVNULL, stdout=out, stderr=out,
+                                       cwd=folder, start_new_session=True)
+        while time.perf_counter() - t0 < READY_S:
+            if process.poll() is not None:
+                tail = log.read_text(errors="replace").splitlines()[-12:]
+                print("taichi-ocl: the server did not start (exit status "
+                      f"{process.returncode}); the end of its log, {log}:", file=sys.stderr)
+                print("\n".join(f"  {ln}" for ln in tail), file=sys.stderr)
+                return 1
+            if path.exists() and _ask(path, {"ping": True}, timeout=0.5) is not None:
+                warmed = f"; the kernels of {', '.join(Path(w).name for w in warm)} compiled" \
+                    if warm else ""
+                idle = f"after {idle_minutes:g} minutes without a command, or " \
+                    if idle_minutes > 0 else ""
+                print(f"taichi-ocl: server ready in {time.perf_counter() - t0:.1f} s (pid "
+                      f"{process.pid}{warmed}). The commands {', '.join(SERVED)} of this "
+                      f"installation run in it; it ends {idle}with taichi-ocl server stop. "
+                      f"Its log: {log}")
+                return 0
+            time.sleep(0.05)
     print(f"taichi-ocl: the server (pid {process.pid}) was not ready after {READY_S:g} s; "
           f"its log: {log}", file=sys.stderr)
     return 1
@@ -333,24 +518,25 @@ def stop() -> int:
     runs)."""
     folder = _folder_or_say()
     if folder is None:
-        return 1
-    pids = []
-    for path, answer in _servers(folder):
-        if answer is None:  # a killed server's socket
-            with contextlib.suppress(OSError):
-                path.unlink()
-            continue
-        _ask(path, {"stop": True})
-        pids.append(answer["pid"])
-    if not pids:
         print("taichi-ocl: no server runs")
         return 0
-    deadline = time.perf_counter() + 60.0
+    pids, silent = [], 0
+    for path in _sockets(folder):
+        found, answer = _probe(path, {"stop": True}, timeout=30.0)  # (a compile holds it)
+        if found == ANSWER:
+            pids.append(answer["pid"])
+        silent += found == SILENT
+    if not pids and not silent:
+        print("taichi-ocl: no server runs")
+        return 0
+    deadline = time.perf_counter() + STOP_WAIT_S
     while time.perf_counter() < deadline and any(_alive(p) for p in pids):
         time.sleep(0.05)
     left = [p for p in pids if _alive(p)]
-    if left:
-        print(f"taichi-ocl: asked to end, still running a command: pid {left}")
+    if left or silent:
+        print(f"taichi-ocl: asked to end; still running a command: "
+              f"{', '.join(f'pid {p}' for p in left) or f'{silent} that did not answer'} (each "
+              "ends after it)")
         return 1
     print(f"taichi-ocl: server{'s' * (len(pids) > 1)} ended (pid {', '.join(map(str, pids))})")
     return 0
@@ -361,37 +547,57 @@ def status() -> int:
     exit status 0 if one serves this installation."""
     folder = _folder_or_say()
     if folder is None:
+        print("taichi-ocl: no server runs (taichi-ocl server start starts one)")
         return 1
     key = installation_key()
-    ours = False
-    found = False
-    for path, answer in _servers(folder):
-        if answer is None:
+    here = str(Path(__file__).resolve().parent)
+    ours = found_any = False
+    for path in _sockets(folder):
+        found, answer = _probe(path, {"ping": True}, timeout=5.0)
+        if found == SILENT:
+            found_any = True
+            ours |= path == socket_path(folder, key)
+            print(f"{path.name}: a server that does not answer within 5 s (a kernel it compiles "
+                  f"holds it); log {path.with_suffix('.log')}")
+        if found != ANSWER:
             continue
-        found = True
+        found_any = True
         mine = answer.get("key") == key
         ours |= mine
+        same_place = answer.get("package") == here and answer.get("python") == sys.executable
+        whose = "this installation" if mine else \
+            f"this installation, started {_difference(answer)}" if same_place else \
+            f"another installation ({answer.get('package')}, {answer.get('python')})"
         runs = f"running: taichi-ocl {' '.join(answer['running'])}" if answer.get("running") \
             else "idle"
         idle = f", ends after {answer['idle_minutes']:g} min idle" if answer["idle_minutes"] > 0 \
             else ""
-        whose = "this installation" if mine else \
-            "another installation (or this one before its code or environment changed)"
-        print(f"pid {answer['pid']}: {whose}; up "
-              f"{answer['up_s'] / 60:.1f} min, {answer['served']} commands served, {runs}; "
-              f"{answer['structures']} kernel structures compiled, {answer['rss_mb']:.0f} MB"
-              f"{idle}; log {path.with_suffix('.log')}")
-    if not found:
+        print(f"pid {answer['pid']}: {whose}; up {answer['up_s'] / 60:.1f} min, "
+              f"{answer['served']} commands served, {runs}; {answer['structures']} solver "
+              f"structures kept, {answer['rss_mb']:.0f} MB{idle}; log "
+              f"{path.with_suffix('.log')}")
+    if not found_any:
         print("taichi-ocl: no server runs (taichi-ocl server start starts one)")
     return 0 if ours else 1
 
 
-def _folder_or_say() -> Path | None:
-    folder = server_folder()
-    if folder is None:
-        print(f"taichi-ocl: no private folder for the server's socket (set {FOLDER_VARIABLE} "
-              "to a folder only you can write)", file=sys.stderr)
+def _folder_or_say(create: bool = False) -> Path | None:
+    folder = server_folder(create)
+    if folder is None and (create or os.path.lexists(server_folder_path())):
+        print(f"taichi-ocl: {server_folder_path()} is no folder of yours alone (a server's "
+              f"socket must be private; set {FOLDER_VARIABLE} to a folder only you can read)",
+              file=sys.stderr)
     return folder
+
+
+def server_folder_path() -> Path:
+    """Where ``server_folder`` looks (whether or not it exists)."""
+    given = os.environ.get(FOLDER_VARIABLE)
+    if given:
+        return Path(given)
+    if os.environ.get("XDG_RUNTIME_DIR"):
+        return Path(os.environ["XDG_RUNTIME_DIR"]) / "taichi-ocl"
+    return Path(tempfile.gettempdir()) / f"taichi-ocl-{os.getuid()}"
 
 
 def _alive(pid: int) -> bool:
@@ -410,10 +616,6 @@ def _alive(pid: int) -> bool:
 # ---------------------------------------------------------------- the server
 
 
-class _Idle(Exception):
-    """A SIGTERM while no command runs: the server ends."""
-
-
 class Server:
     """One process that runs the served commands one at a time, in its main thread (Taichi's
     runtime belongs to the thread that started it); a thread answers each connection."""
@@ -421,28 +623,36 @@ class Server:
     def __init__(self, path: Path, key: str, idle_minutes: float) -> None:
         self.path, self.key, self.idle_minutes = path, key, idle_minutes
         self.lock = threading.Lock()
-        self.jobs: list = []
         self.ready = threading.Condition(self.lock)
+        self.jobs: list = []
         self.running: list[str] | None = None  #: the command that runs (None: idle)
         self.busy = False  #: a command accepted and not yet answered
-        self.ending = False
+        self.ending: str | None = None  #: why the server ends (None: it goes on)
         self.served = 0
         self.started = time.time()
+        self.last_end = time.monotonic()
         self.sock: socket.socket | None = None
         self.inode: int | None = None  #: the socket file's (unlinked at the end if still ours)
+        self.variables = _key_variables(os.environ)  #: (os.environ is a client's during a command)
+        self.traits = process_traits()
+        self.forward_lock = threading.Lock()  #: a client's signal raised only while it runs
 
     # the listening side, in threads
 
     def listen(self) -> None:
-        if self.path.exists():
-            if _ask(self.path, {"ping": True}) is not None:
-                raise SystemExit(f"a server answers at {self.path} already")
-            self.path.unlink()
+        """Listen at the socket's path: bound under a temporary name and moved into place once
+        it listens (a client never finds a socket that refuses)."""
+        if _probe(self.path, {"ping": True}, timeout=5.0)[0] != NONE:
+            raise SystemExit(f"a server answers at {self.path} already")
+        temporary = self.path.with_name(f".{os.getpid()}.tmp")
+        with contextlib.suppress(OSError):
+            temporary.unlink()
         self.sock = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
-        self.sock.bind(str(self.path))
-        os.chmod(self.path, 0o600)
-        self.inode = os.stat(self.path).st_ino
+        self.sock.bind(str(temporary))
+        os.chmod(temporary, 0o600)
         self.sock.listen(16)
+        os.replace(temporary, self.path)
+        self.inode = os.lstat(self.path).st_ino
         threading.Thread(target=self._accept, name="accept", daemon=True).start()
 
     def _accept(self) -> None:
@@ -451,6 +661,9 @@ class Server:
                 conn, _ = self.sock.accept()
             except OSError:
                 return
+            if not _ours(conn):
+                conn.close()
+                continue
             threading.Thread(target=self._greet, args=(conn,), daemon=True).start()
 
     def _greet(self, conn: socket.socket) -> None:
@@ -464,158 +677,244 @@ class Server:
             if "ping" in request:
                 _send(conn, self.describe())
             elif "stop" in request:
-                with self.lock:
-                    self.ending = True
-                    self.ready.notify()
-                _send(conn, {"stopping": True})
+                self.end("asked to stop")
+                _send(conn, self.describe())
             elif "job" in request:
                 self._take(conn, lines, request)
                 return
-        except (OSError, ValueError):
+        except (OSError, ValueError, TypeError, KeyError):
             pass
         conn.close()
 
+    def _refusal(self, request: dict) -> str | None:
+        if request.get("key") != self.key:
+            return "another installation"
+        theirs = request.get("traits") or {}
+        differ = sorted(k for k in set(theirs) | set(self.traits)
+                        if theirs.get(k) != self.traits.get(k))
+        if differ:
+            return f"its process differs from the server's: {', '.join(differ)}"
+        return "ending" if self.ending else "busy" if self.busy else None
+
     def _take(self, conn: socket.socket, lines: _Lines, request: dict) -> None:
         with self.lock:
-            why = "another installation" if request.get("key") != self.key else \
-                "ending" if self.ending else "busy" if self.busy else None
+            why = self._refusal(request)
             if why is None:
                 self.busy = True
         if why is not None:
-            _send(conn, {"accept": False, "why": why})
+            _send(conn, {"accept": False, "why": why, "pid": os.getpid(),
+                         "running": self.running})
             conn.close()
             return
+        fds: list[int] = []
         try:
             _send(conn, {"accept": True, "pid": os.getpid()})
-            _msg, fds, _flags, _addr = socket.recv_fds(conn, 1, 3)
-            if len(fds) != 3 or lines.buffer:
-                raise OSError("no standard streams came with the command")
+            _msg, fds, _flags, _addr = socket.recv_fds(conn, 1, 4)
+            if len(fds) != 4 or lines.buffer:
+                raise OSError("the standard streams and folder did not come with the command")
         except (OSError, ValueError):
+            _close_all(fds)
             conn.close()
             with self.lock:
                 self.busy = False
             return
         conn.settimeout(None)
         with self.lock:
-            self.jobs.append((conn, lines, request, fds))
+            if self.ending:  # (ended as the command came: its client runs it itself)
+                self.busy = False
+                queued = False
+            else:
+                self.jobs.append((conn, lines, request, fds))
+                self.ready.notify()
+                queued = True
+        if not queued:
+            _decline(conn, fds)
+
+    def end(self, why: str) -> None:
+        with self.lock:
+            self.ending = self.ending or why
             self.ready.notify()
 
     def describe(self) -> dict:
-        from .solvers.fast import solver
-
+        kept = sys.modules.get("taichi_ocl.solvers.fast.solver")
         return {"pid": os.getpid(), "key": self.key, "served": self.served,
-                "running": self.running, "idle_minutes": self.idle_minutes,
-                "up_s": time.time() - self.started, "structures": len(solver._SOLVERS),
+                "package": str(Path(__file__).resolve().parent), "python": sys.executable,
+                "variables": self.variables, "running": self.running,
+                "idle_minutes": self.idle_minutes, "up_s": time.time() - self.started,
+                "structures": len(kept._SOLVERS) if kept else 0,
                 "rss_mb": _resident_bytes() / 2**20}
 
     # the commands, in the main thread
 
     def serve(self) -> str:
-        """Run commands until stopped or idle; returns why it ended."""
+        """Run commands until stopped or idle; returns why it ended. Signals only set flags
+        here (``_idle_signals``): the loop looks at them twice a second."""
         idle_s = self.idle_minutes * 60.0 if self.idle_minutes > 0 else None
-        _idle_signals()
+        _idle_signals(self)
         while True:
             with self.lock:
                 if not self.jobs and not self.ending:
-                    self.ready.wait(idle_s)
+                    self.ready.wait(0.5)
+                if not self.jobs and not self.ending and not self.busy and idle_s is not None \
+                        and time.monotonic() - self.last_end > idle_s:
+                    self.ending = f"{self.idle_minutes:g} minutes without a command"
                 if self.ending:
-                    return "asked to stop"
+                    queued, self.jobs = self.jobs, []
+                    break
                 if not self.jobs:
-                    if self.busy:  # accepted, its streams on their way
-                        continue
-                    self.ending = True
-                    return f"{self.idle_minutes:g} minutes without a command"
+                    continue
                 job = self.jobs.pop(0)
-            self.run(*job)
-            if _resident_bytes() > MEMORY_SHARE * _machine_bytes():
-                with self.lock:
-                    self.ending = True
-                return (f"holding {_resident_bytes() / 2**30:.1f} GiB, more than "
-                        f"{MEMORY_SHARE:.0%} of the machine's memory")
+            try:
+                self.run(*job)
+            except Exception as exc:  # (run answers its client whatever happens; a bug of ours)
+                print(f"a command's clean-up failed: {exc!r}", flush=True)
+            limit = MEMORY_SHARE * _machine_bytes()
+            if _resident_bytes() > limit:
+                given = limit / MEMORY_SHARE / 2**30
+                self.end(f"holding {_resident_bytes() / 2**30:.1f} GiB, more than "
+                         f"{MEMORY_SHARE:.0%} of the memory given ({given:.1f} GiB)")
+        for conn, _lines, _request, fds in queued:
+            _decline(conn, fds)
+        return self.ending
 
     def run(self, conn: socket.socket, lines: _Lines, request: dict, fds: list[int]) -> None:
-        """One command, as its client's process would run it."""
+        """One command, as its client's process would run it; its client always gets an answer
+        (a broken stream of the client's, a bug of ours: the server goes on)."""
         import gc
         import logging
         import warnings
 
-        from . import cli
+        from . import cli, code_version, driver
 
-        argv = [str(a) for a in request["job"]]
+        argv = [str(a) for a in request.get("job", [])]
         t0 = time.perf_counter()
         active = threading.Event()
         active.set()
-        monitor = threading.Thread(target=_forward_signals, args=(lines, active),
-                                   name="client", daemon=True)
-        saved = _swap_process(request, fds)
+        monitor = threading.Thread(target=_forward_signals,
+                                   args=(lines, active, self.forward_lock), daemon=True)
         root = logging.getLogger()
-        for h in list(root.handlers):  # the previous command's basicConfig
-            root.removeHandler(h)
-        root.setLevel(logging.WARNING)
-        self.running = argv
-        status = 1
+        status, ends_server = 1, None
+        driver.SETUP_INTERRUPTED = False
         try:
+            saved = _swap_process(request, fds)
+        except OSError as exc:  # (its folder cannot be entered: its client runs it itself)
+            print(f"declined taichi-ocl {' '.join(argv)}: {exc}", flush=True)
+            _decline(conn, fds)
+            with self.lock:
+                self.busy = False
+            return
+        try:
+            code_version.cache_clear()  # (a commit since the last command: the files record it)
+            for h in list(root.handlers):  # the previous command's basicConfig
+                root.removeHandler(h)
+                h.close()
+            root.setLevel(logging.WARNING)
+            self.running = argv
             _job_signals()
             monitor.start()
             with warnings.catch_warnings():  # (and each 'once' warning shown anew)
-                try:
-                    status = cli.main(argv)
-                except SystemExit as exc:  # argparse
-                    status = exc.code if isinstance(exc.code, int) else (exc.code is not None)
-                except KeyboardInterrupt:
-                    print("taichi-ocl: interrupted by SIGINT", file=sys.stderr)
-                    status = 128 + signal.SIGINT
-                except Exception:  # what would end the client's own process with a traceback
-                    import traceback
+                status = _command(cli.main, argv)
+            if driver.SETUP_INTERRUPTED:  # a kernel's compile cut short: nothing half-built kept
+                ends_server = "a command was stopped while its kernels compiled"
+                _say("taichi-ocl: the server ends (the run was stopped while its kernels "
+                     "compiled: what Taichi had built is not kept); taichi-ocl server start "
+                     "starts another")
+        except BaseException as exc:  # (what would end the client's process with a traceback)
+            import traceback
 
-                    traceback.print_exc()
-                    status = 1
-        finally:
-            active.clear()
-            _idle_signals()
             with contextlib.suppress(Exception):
-                cli._flush_open_hdf5()
+                traceback.print_exc()
+            status = 128 + exc.signum if isinstance(exc, driver.Interrupted) else 1
+        finally:
+            with self.forward_lock:
+                active.clear()
+            _idle_signals(self)
+            _tidy_after_command()
             _restore_process(saved)
-            gc.collect()
+            with contextlib.suppress(Exception):
+                gc.collect()
             self.served += 1
             self.running = None
             with contextlib.suppress(OSError):
                 _send(conn, {"status": int(status)})
                 conn.shutdown(socket.SHUT_RDWR)  # (wakes the thread reading it)
             conn.close()
+            self.last_end = time.monotonic()
             with self.lock:
                 self.busy = False
         print(f"{time.strftime('%H:%M:%S')} taichi-ocl {' '.join(argv)}: exit status {status}, "
               f"{time.perf_counter() - t0:.2f} s (client pid {request.get('pid')})", flush=True)
+        if ends_server:
+            self.end(ends_server)
 
     def close(self) -> None:
         if self.sock is not None:
             with contextlib.suppress(OSError):
-                if os.stat(self.path).st_ino == self.inode:  # (not a successor's)
+                if os.lstat(self.path).st_ino == self.inode:  # (not a successor's)
                     self.path.unlink()
             self.sock.close()
 
 
-def _forward_signals(lines: _Lines, active: threading.Event) -> None:
+def _command(main, argv: list[str]) -> int:
+    """``main(argv)``'s exit status, as the client's own process would end."""
+    from .driver import Interrupted
+
+    try:
+        return main(argv)
+    except SystemExit as exc:  # argparse; a message of its own
+        if isinstance(exc.code, int) or exc.code is None:
+            return exc.code or 0
+        _say(str(exc.code))
+        return 1
+    except KeyboardInterrupt as exc:  # outside a run (a run reports its own)
+        signum = exc.signum if isinstance(exc, Interrupted) else int(signal.SIGINT)
+        _say(f"taichi-ocl: interrupted by {signal.Signals(signum).name}")
+        return 128 + signum
+
+
+def _say(text: str) -> None:
+    """A line on the client's stderr, if it still reads."""
+    with contextlib.suppress(Exception):
+        print(text, file=sys.stderr, flush=True)
+
+
+def _decline(conn: socket.socket, fds: list[int]) -> None:
+    _close_all(fds)
+    with contextlib.suppress(OSError):
+        _send(conn, {"declined": True})
+    conn.close()
+
+
+def _close_all(fds: list[int]) -> None:
+    for fd in fds:
+        with contextlib.suppress(OSError):
+            os.close(fd)
+
+
+def _forward_signals(lines: _Lines, active: threading.Event, lock: threading.Lock) -> None:
     """The client's signals, raised in this process while its command runs; a client gone
     before its command ended (killed, its terminal closed) stops the command as SIGTERM does."""
     while True:
         message = lines.read()
-        if not active.is_set():
-            return
-        if message is None:
-            os.kill(os.getpid(), signal.SIGTERM)
-            return
-        if "signal" in message and message["signal"] in (signal.SIGINT, signal.SIGTERM):
-            os.kill(os.getpid(), int(message["signal"]))
+        with lock:
+            if not active.is_set():
+                return
+            if message is None:
+                os.kill(os.getpid(), signal.SIGTERM)
+                return
+            if message.get("signal") in (signal.SIGINT, signal.SIGTERM):
+                os.kill(os.getpid(), int(message["signal"]))
 
 
-def _idle_signals() -> None:
-    """Between commands a Ctrl-C (a late forward) does nothing, a SIGTERM ends the server."""
+def _idle_signals(server: Server) -> None:
+    """Between commands a Ctrl-C does nothing, a SIGHUP neither (the server has no terminal), a
+    SIGTERM ends the server (but one just after a command, a late forward of its client's)."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGHUP, signal.SIG_IGN)
 
     def end(_signum, _frame):
-        raise _Idle
+        if time.monotonic() - server.last_end > _LATE_SIGNAL_S:
+            server.ending = server.ending or "SIGTERM"
 
     signal.signal(signal.SIGTERM, end)
 
@@ -633,39 +932,91 @@ def _job_signals() -> None:
     signal.signal(signal.SIGTERM, term)
 
 
+def _flush_c_streams() -> None:
+    """C's stdio buffers (Taichi's and HDF5's messages) out before the descriptors change."""
+    with contextlib.suppress(Exception):
+        import ctypes
+
+        ctypes.CDLL(None).fflush(None)
+
+
 def _swap_process(request: dict, fds: list[int]) -> dict:
-    """The client's standard streams, environment, working folder and argv, in place of ours."""
+    """The client's standard streams, working folder (its descriptor: a folder renamed
+    meanwhile is still its), environment, umask and argv, in place of ours."""
+    import io
+
     for stream in (sys.stdout, sys.stderr):
         stream.flush()
-    saved = {"fds": [os.dup(i) for i in (0, 1, 2)], "env": dict(os.environ),
-             "cwd": os.getcwd(), "argv": sys.argv}
-    for i, fd in enumerate(fds):
-        os.dup2(fd, i)
-        os.close(fd)
-    sys.stdout.reconfigure(line_buffering=os.isatty(1))  # a terminal sees each line at once
-    os.environ.clear()
-    os.environ.update(request["env"])
-    sys.argv = ["taichi-ocl", *request["job"]]
+    _flush_c_streams()
+    here = os.open(".", os.O_RDONLY | getattr(os, "O_DIRECTORY", 0))
     try:
-        os.chdir(request["cwd"])
-    except OSError as exc:
-        print(f"taichi-ocl: the server cannot enter the working folder {request['cwd']}: "
-              f"{exc.strerror}; running in {os.getcwd()}", file=sys.stderr)
+        os.fchdir(fds[3])  # (first: a folder that cannot be entered changes nothing)
+    except OSError:
+        os.close(here)
+        raise
+    saved = {"fds": [os.dup(i) for i in (0, 1, 2)], "cwd": here,
+             "env": dict(os.environ), "argv": sys.argv,
+             "streams": (sys.stdin, sys.stdout, sys.stderr)}
+    for i, fd in enumerate(fds[:3]):
+        os.dup2(fd, i)
+    _close_all(fds)
+
+    def text(fd: int, mode: str, line: bool, errors: str):
+        raw = io.FileIO(fd, mode, closefd=False)
+        buffered = io.BufferedReader(raw) if mode == "r" else io.BufferedWriter(raw)
+        return io.TextIOWrapper(buffered, encoding=saved["streams"][fd].encoding, errors=errors,
+                                line_buffering=line)
+
+    # streams of the command's own: what one cannot write (a closed pipe) is dropped with it
+    sys.stdin = text(0, "r", False, "strict")
+    sys.stdout = text(1, "w", os.isatty(1), "strict")
+    sys.stderr = text(2, "w", True, "backslashreplace")
+    os.environ.clear()
+    os.environ.update(request.get("env") or {})
+    saved["umask"] = os.umask(int(request.get("umask", 0o022)))
+    sys.argv = ["taichi-ocl", *request.get("job", [])]
     return saved
 
 
 def _restore_process(saved: dict) -> None:
+    """Ours again, each part whatever happens to the others."""
     for stream in (sys.stdout, sys.stderr):
         with contextlib.suppress(Exception):
             stream.flush()
+    _flush_c_streams()
+    sys.stdin, sys.stdout, sys.stderr = saved["streams"]
     for i, fd in enumerate(saved["fds"]):
-        os.dup2(fd, i)
-        os.close(fd)
-    sys.stdout.reconfigure(line_buffering=False)
+        with contextlib.suppress(OSError):
+            os.dup2(fd, i)
+    _close_all(saved["fds"])
+    with contextlib.suppress(OSError):
+        os.fchdir(saved["cwd"])
+    _close_all([saved["cwd"]])
     os.environ.clear()
     os.environ.update(saved["env"])
-    os.chdir(saved["cwd"])
+    os.umask(saved["umask"])
     sys.argv = saved["argv"]
+
+
+def _tidy_after_command() -> None:
+    """What a command may leave open when it ends early (a process of its own would end with
+    it): HDF5 files (closed: a later --resume or plot must open them), figures, progress bars."""
+    h5py = sys.modules.get("h5py")
+    if h5py is not None:
+        with contextlib.suppress(Exception):
+            for fid in h5py.h5f.get_obj_ids(types=h5py.h5f.OBJ_FILE):
+                with contextlib.suppress(Exception):
+                    h5py.File(fid).close()
+    pyplot = sys.modules.get("matplotlib.pyplot")
+    if pyplot is not None:
+        with contextlib.suppress(Exception):
+            pyplot.close("all")
+    tqdm = sys.modules.get("tqdm")
+    if tqdm is not None:
+        with contextlib.suppress(Exception):
+            for bar in list(tqdm.tqdm._instances):
+                bar.disable = True
+                tqdm.tqdm._instances.discard(bar)
 
 
 def _resident_bytes() -> int:
@@ -679,10 +1030,15 @@ def _resident_bytes() -> int:
 
 
 def _machine_bytes() -> int:
+    """The memory this process may use: the machine's, or its control group's if less."""
     try:
-        return os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
+        total = os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
     except (OSError, ValueError):
-        return 1 << 34
+        total = 1 << 34
+    for path in ("/sys/fs/cgroup/memory.max", "/sys/fs/cgroup/memory/memory.limit_in_bytes"):
+        with contextlib.suppress(OSError, ValueError), open(path) as f:
+            total = min(total, int(f.read().strip()))
+    return total
 
 
 def _warm_up(configs: list[str]) -> None:
@@ -697,7 +1053,8 @@ def _warm_up(configs: list[str]) -> None:
         for i, config in enumerate(configs):
             out = io.StringIO()
             with contextlib.redirect_stdout(out), contextlib.redirect_stderr(out):
-                status = cli.main(["run", config, "-q", "-o", os.path.join(scratch, f"{i}.h5")])
+                status = _command(cli.main, ["run", config, "-q", "-o",
+                                             os.path.join(scratch, f"{i}.h5")])
             print(f"warmed {config}: exit status {status}" + (f"\n{out.getvalue()}" if status
                                                               else ""), flush=True)
     finally:
@@ -715,7 +1072,7 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--idle-minutes", type=float, default=IDLE_MINUTES)
     parser.add_argument("warm", nargs="*", help="run files whose kernels to compile first")
     args = parser.parse_args(argv)
-    os.environ[SERVER_VARIABLE] = "off"  # (a command it runs never asks a server)
+    signal.signal(signal.SIGHUP, signal.SIG_IGN)
     t0 = time.perf_counter()
     print(f"{time.strftime('%Y-%m-%d %H:%M:%S')} server pid {os.getpid()} starting "
           f"(key {args.key})", flush=True)
@@ -727,14 +1084,13 @@ def main(argv: list[str] | None = None) -> None:
         import h5py  # noqa: F401  (what the commands import, imported once)
         import matplotlib  # noqa: F401
         import scipy.signal  # noqa: F401
-    _warm_up(args.warm)
     server = Server(Path(args.socket), args.key, args.idle_minutes)
+    os.environ[SERVER_VARIABLE] = "off"  # (a command it runs never asks a server)
+    _warm_up(args.warm)
     server.listen()
     print(f"ready in {time.perf_counter() - t0:.1f} s", flush=True)
-    try:
-        why = server.serve()
-    except _Idle:
-        why = "SIGTERM"
+    why = server.serve()
+    signal.signal(signal.SIGTERM, signal.SIG_IGN)  # (Taichi writes its offline cache at exit)
     server.close()
     print(f"{time.strftime('%Y-%m-%d %H:%M:%S')} server pid {os.getpid()} ends: {why}",
           flush=True)

@@ -8,10 +8,13 @@ command is, so a served command's exit status, output, files and signals are the
 from __future__ import annotations
 
 import os
+import shutil
 import signal
 import subprocess
 import sys
+import tempfile
 import time
+from pathlib import Path
 
 import h5py
 import pytest
@@ -59,10 +62,16 @@ def _ping(folder) -> dict | None:
     return server._ask(server.socket_path(folder, key), {"ping": True})
 
 
+def _short_folder() -> Path:
+    """A private folder of a short path (a socket's path has at most 107 bytes; pytest's
+    temporary folders under xdist come near it)."""
+    return Path(tempfile.mkdtemp(prefix="ocl", dir="/tmp" if os.path.isdir("/tmp") else None))
+
+
 @pytest.fixture(scope="module")
 def served(tmp_path_factory):
     """A server (its folder, a work folder with short.toml and long.toml), ended afterwards."""
-    folder = tmp_path_factory.mktemp("servers")
+    folder = _short_folder()
     work = tmp_path_factory.mktemp("work")
     (work / "short.toml").write_text(SHORT)
     (work / "long.toml").write_text(LONG)
@@ -74,6 +83,7 @@ def served(tmp_path_factory):
     stop = _cli(folder, "server", "stop")
     assert stop.returncode == 0 and "ended (pid" in stop.stdout, stop.stdout + stop.stderr
     assert _ping(folder) is None and not list(folder.glob("*.sock"))
+    shutil.rmtree(folder, ignore_errors=True)
 
 
 def _served_count(folder) -> int:
@@ -138,6 +148,9 @@ def test_ctrl_c_stops_a_served_run_keeping_it_and_a_second_command_runs_beside(s
         assert _ping(folder)["running"] == ["run", "long.toml", "-o", "long.h5", *SLOWLY]
         beside = _client(folder, work, "run", "missing.toml")  # (quick, in its own process)
         assert beside.returncode == 2 and "missing.toml: file not found" in beside.stderr
+        assert "taichi-ocl: the server (pid " in beside.stderr and "runs another command " \
+            "(taichi-ocl run long.toml -o long.h5 --backend reference); this one runs in a " \
+            "process of its own" in beside.stderr
         assert _ping(folder)["running"] is not None
         proc.send_signal(signal.SIGINT)
         err = proc.communicate(timeout=120)[1]
@@ -176,17 +189,31 @@ def test_a_killed_client_stops_its_served_run_as_sigterm_does(served):
         assert f["checkpoint"].attrs["step"] > 0
 
 
-def test_a_server_of_another_installation_or_environment_is_passed_by(served, monkeypatch):
+def test_a_server_of_another_installation_or_environment_is_passed_by(served, monkeypatch,
+                                                                      capsys):
     """A client whose key differs (here an environment variable of the package's) or that
-    switched the server off runs the command itself: ``served`` says so before any work."""
+    switched the server off runs the command itself: ``served`` says so before any work, and
+    what differs."""
     folder, _work = served
     before = _served_count(folder)
     monkeypatch.setenv("TAICHI_OCL_SERVER_DIR", str(folder))
     monkeypatch.setenv("TAICHI_OCL_KEY_TEST", "1")
     assert server.served(["run", "short.toml"]) is None
+    assert "was started with other environment variables (TAICHI_OCL_KEY_TEST unset there, " \
+        "'1' here); this command runs in a process of its own" in capsys.readouterr().err
+    status = _cli(folder, "server", "status")
+    assert status.returncode == 1 and "this installation, started with other environment " \
+        "variables (TAICHI_OCL_KEY_TEST unset there, '1' here)" in status.stdout
     monkeypatch.delenv("TAICHI_OCL_KEY_TEST")
+    traits = server.process_traits()
+    monkeypatch.setattr(server, "process_traits", lambda: dict(traits, nice=traits["nice"] + 5))
+    assert server.served(["run", "short.toml", "-v"]) is None  # (nice taichi-ocl run ...)
+    assert "its process differs from the server's: nice" in capsys.readouterr().err
+    monkeypatch.undo()
+    monkeypatch.setenv("TAICHI_OCL_SERVER_DIR", str(folder))
     monkeypatch.setenv("TAICHI_OCL_SERVER", "off")
     assert server.served(["run", "short.toml"]) is None
+    assert capsys.readouterr().err == ""
     assert _served_count(folder) == before
     env = _env(folder)
     assert server.installation_key(env) == server.installation_key(dict(env))
@@ -195,7 +222,8 @@ def test_a_server_of_another_installation_or_environment_is_passed_by(served, mo
         server.installation_key(dict(env, TAICHI_OCL_SERVER="off", COLUMNS="40"))
 
 
-def test_no_server_costs_a_command_nothing_and_an_idle_server_ends(tmp_path, monkeypatch):
+def test_no_server_costs_a_command_nothing_and_an_idle_server_ends(monkeypatch):
+    tmp_path = _short_folder()
     monkeypatch.setenv("TAICHI_OCL_SERVER_DIR", str(tmp_path))
     t0 = time.perf_counter()
     assert server.served(["run", "short.toml"]) is None  # no socket: no connection tried
@@ -213,3 +241,59 @@ def test_no_server_costs_a_command_nothing_and_an_idle_server_ends(tmp_path, mon
     log = next(tmp_path.glob("*.log")).read_text()
     assert "ends: 0.02 minutes without a command" in log
     assert _cli(tmp_path, "server", "status").returncode == 1
+    shutil.rmtree(tmp_path, ignore_errors=True)
+    long = Path(tempfile.mkdtemp()) / ("x" * 90)
+    long.mkdir(mode=0o700)
+    refused = _cli(long, "server", "start")
+    assert refused.returncode == 1 and "too long a path for a server's socket" in refused.stderr
+    shutil.rmtree(long.parent, ignore_errors=True)
+
+
+def test_a_client_whose_streams_are_gone_does_not_end_the_server_and_umask_holds(served):
+    """A command whose output nobody reads any more (a closed pipe: its messages cannot be
+    written) ends; the server goes on. A served run's files are made with the client's umask."""
+    folder, work = served
+    before = _served_count(folder)
+    read, write = os.pipe()
+    os.close(read)
+    try:
+        gone = subprocess.run([sys.executable, "-c", CLIENT, "export", "missing.h5"], cwd=work,
+                              env=_env(folder), stdout=write, stderr=write, timeout=60)
+    finally:
+        os.close(write)
+    assert gone.returncode != 0
+    assert _served_count(folder) == before + 1  # it was served, and the server answers
+    private = subprocess.run([sys.executable, "-c", CLIENT, "run", "short.toml", "-q", "-o",
+                              "private.h5"], cwd=work, env=_env(folder), capture_output=True,
+                             text=True, timeout=120, preexec_fn=lambda: os.umask(0o077))
+    assert private.returncode == 0, private.stderr
+    assert _served_count(folder) == before + 2
+    assert (work / "private.h5").stat().st_mode & 0o777 == 0o600
+
+
+def test_sigterm_outside_a_run_is_said_as_sigterm(capsys):
+    """A served command that a SIGTERM ends outside a run (plot, export...) ends as a process
+    of its own would: 143, 'interrupted by SIGTERM' (it said SIGINT, 130: a review)."""
+    from taichi_ocl.driver import Interrupted
+
+    def main(_argv):
+        raise Interrupted(signal.SIGTERM)
+
+    assert server._command(main, ["plot", "x.h5"]) == 128 + signal.SIGTERM
+    assert capsys.readouterr().err == "taichi-ocl: interrupted by SIGTERM\n"
+
+
+def test_only_a_private_folder_of_the_users_holds_servers(tmp_path, monkeypatch):
+    private = tmp_path / "private"
+    private.mkdir(mode=0o700)
+    link = tmp_path / "link"
+    link.symlink_to(private)
+    shared = tmp_path / "shared"
+    shared.mkdir(mode=0o755)
+    shared.chmod(0o755)
+    for folder, expected in ((private, private), (link, None), (shared, None),
+                             (tmp_path / "missing", None)):
+        monkeypatch.setenv("TAICHI_OCL_SERVER_DIR", str(folder))
+        assert server.server_folder() == expected, folder
+    assert server.server_folder(create=True) == tmp_path / "missing"
+    assert (tmp_path / "missing").stat().st_mode & 0o777 == 0o700
