@@ -332,10 +332,13 @@ def measured_speed(series: MeasuredSeries, speed: float | None = None,
 def _sampling(series: MeasuredSeries, grid: Uniform, speed_km_h: float, cutoff: float) -> float:
     fs = speed_km_h / 3.6 / grid.spacing_m
     if cutoff >= 0.5 * fs:
+        # a speed in m/s would pass as km/h: say so (a newcomer's trial gave 69.4 for 250 km/h)
+        slip = (f"; a speed in m/s? {speed_km_h:g} m/s is {3.6 * speed_km_h:.4g} km/h, and the "
+                "speed is read in km/h") if cutoff < 0.5 * 3.6 * fs and speed_km_h < 150 else ""
         raise InputError(f"{series.source}: every {grid.spacing_m:g} m at {speed_km_h:g} km/h is "
                          f"{fs:.1f} Hz; the cut-off {cutoff:g} Hz must lie below its Nyquist "
                          f"frequency {0.5 * fs:.1f} Hz (expected samples closer than "
-                         f"{speed_km_h / 3.6 / (2 * cutoff):.3g} m, or a lower --cutoff)")
+                         f"{speed_km_h / 3.6 / (2 * cutoff):.3g} m, or a lower --cutoff){slip}")
     return fs
 
 

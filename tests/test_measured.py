@@ -250,6 +250,10 @@ BAD = {
     "speed option": (GOOD, ["--speed", "-5"], ["--speed -5", "> 0 (km/h)"]),
     "Nyquist": (["position_m,contact_force_N"] + [f"{5 * i},{100 + i % 3}" for i in range(40)],
                 ["--speed", "50"], ["every 5 m at 50 km/h is 2.8 Hz", "Nyquist"]),
+    "speed in m/s": (["position_m,contact_force_N"] + [f"{0.25 * i},{100 + i % 3}"
+                                                        for i in range(80)],
+                     ["--speed", "15"], ["every 0.25 m at 15 km/h is 16.7 Hz", "Nyquist",
+                                         "a speed in m/s? 15 m/s is 54 km/h"]),
     "stretch off the series": (GOOD, ["--stretch", "5", "20"],
                                ["the series runs 0-9.75 m", "cover the stretch 5-20 m"]),
     "stretch reversed": (GOOD, ["--stretch", "8", "2"], ["--stretch 8 2", "A < B"]),
