@@ -86,13 +86,27 @@ def _prompt_stop(stop: StopRequest | None):
     step is computed yet, so nothing is lost (the output file is an unfinished run without a
     checkpoint; ``--resume`` runs it from step 0). A request made before raises ``Interrupted``.
     Without ``stop`` (Python, notebooks) signals keep their handlers."""
+    global SETUP_INTERRUPTED
     if stop is not None and stop.signum:
         raise Interrupted(stop.signum)
-    if stop is None or not PROMPT_STOP or threading.current_thread() is not threading.main_thread():
+    main = threading.current_thread() is threading.main_thread()
+    if stop is not None and not PROMPT_STOP and main:
+        # a warm server: every signal is a request, acted on once the kernels are ready (a
+        # second one raising inside Taichi's front end would leave it half built)
+        def request(signum, _frame):
+            stop.signum = stop.signum or signum
+
+        previous = {s: signal.signal(s, request) for s in (signal.SIGINT, signal.SIGTERM)}
+        try:
+            yield
+        finally:
+            for s, h in previous.items():
+                signal.signal(s, h)
+        return
+    if stop is None or not PROMPT_STOP or not main:
         try:
             yield
         except KeyboardInterrupt:
-            global SETUP_INTERRUPTED
             SETUP_INTERRUPTED = True
             raise
         return

@@ -260,8 +260,12 @@ def command_of(argv: list[str]) -> str | None:
     return next((a for a in argv if not a.startswith("-")), None)
 
 
+#: what the server needs of the system: Unix sockets that pass descriptors, signal masks
+POSIX = os.name == "posix" and hasattr(socket, "send_fds") and hasattr(signal, "pthread_sigmask")
+
+
 def _servable(argv: list[str]) -> bool:
-    if os.environ.get(SERVER_VARIABLE, "").strip().lower() in _OFF:
+    if not POSIX or os.environ.get(SERVER_VARIABLE, "").strip().lower() in _OFF:
         return False
     if command_of(argv) not in SERVED or any(a in ("-h", "--help", "--version") for a in argv):
         return False
@@ -333,6 +337,12 @@ def _say_declined(reply: dict | None, argv: list[str]) -> None:
         print(f"taichi-ocl: the server (pid {reply['pid']}) runs another command "
               f"(taichi-ocl {' '.join(reply.get('running') or ())}); this one runs in a "
               "process of its own (its start-up: some 3 s)", file=sys.stderr)
+    elif reply.get("why") == "ending":
+        print(f"taichi-ocl: the server (pid {reply['pid']}) is ending (taichi-ocl server stop); "
+              "this command runs in a process of its own", file=sys.stderr)
+    elif str(reply.get("why", "")).startswith("its process differs"):
+        print(f"taichi-ocl: this command runs in a process of its own: {reply['why']} (started "
+              "under other limits, priority or cores)", file=sys.stderr)
     elif any(a in ("-v", "--verbose") for a in argv):
         print(f"taichi-ocl: the server does not run this command ({reply.get('why')}); it runs "
               "in a process of its own", file=sys.stderr)
@@ -390,9 +400,8 @@ def _wait_for(sock: socket.socket, lines: _Lines, pid: int, log: Path, mask: set
     def note() -> None:  # a run whose kernels compile acts on the stop only once they are ready
         if not ended.wait(NOTE_AFTER_S):
             print("taichi-ocl: the server stops the run at the end of the chunk it steps, or "
-                  "once its kernels are compiled; a second Ctrl-C stops it at once (a compile "
-                  "then under way is lost), a third leaves the command to the server",
-                  file=sys.stderr, flush=True)
+                  "once its kernels are compiled (a third Ctrl-C leaves the command to the "
+                  "server)", file=sys.stderr, flush=True)
 
     def forward(signum, _frame):
         given.append(signum)
@@ -462,6 +471,11 @@ def start(idle_minutes: float = IDLE_MINUTES, warm: list[str] | None = None) -> 
     when this returns; ``warm``: run files (paths) whose kernels it compiles first."""
     import subprocess
 
+    if not POSIX:
+        print("taichi-ocl: the server needs a POSIX system (Linux, macOS): Unix sockets that "
+              "pass descriptors; every command runs in a process of its own here",
+              file=sys.stderr)
+        return 1
     folder = _folder_or_say(create=True)
     if folder is None:
         return 1
@@ -474,10 +488,19 @@ def start(idle_minutes: float = IDLE_MINUTES, warm: list[str] | None = None) -> 
         return 1
     with _starting(folder, key):
         found, answer = _probe(path, {"ping": True}, timeout=5.0)
+        if found == ANSWER and answer.get("ending"):
+            print(f"taichi-ocl: the server (pid {answer['pid']}) is ending ({answer['ending']}); "
+                  "a new one starts once it has ended", flush=True)
+            deadline = time.perf_counter() + STOP_WAIT_S
+            while _alive(answer["pid"]) and time.perf_counter() < deadline:
+                time.sleep(0.1)
+            found, answer = _probe(path, {"ping": True}, timeout=5.0)
         if found == ANSWER:
             print(f"taichi-ocl: a server for this installation runs already (pid "
                   f"{answer['pid']}, {answer['served']} commands served); taichi-ocl server "
-                  "status tells more")
+                  "status tells more" + ("; --warm is for a new server (a case's kernels "
+                                         "compile in this one at its first command)"
+                                         if warm else ""))
             return 0
         if found == SILENT:
             print("taichi-ocl: a server for this installation runs already (busy: it does not "
@@ -525,6 +548,10 @@ def stop() -> int:
         found, answer = _probe(path, {"stop": True}, timeout=30.0)  # (a compile holds it)
         if found == ANSWER:
             pids.append(answer["pid"])
+            if answer.get("running"):
+                print(f"taichi-ocl: the server (pid {answer['pid']}) ends once its command "
+                      f"(taichi-ocl {' '.join(answer['running'])}) has ended; waiting for it "
+                      f"(at most {STOP_WAIT_S:g} s; Ctrl-C leaves it to end alone)", flush=True)
         silent += found == SILENT
     if not pids and not silent:
         print("taichi-ocl: no server runs")
@@ -570,6 +597,8 @@ def status() -> int:
             f"another installation ({answer.get('package')}, {answer.get('python')})"
         runs = f"running: taichi-ocl {' '.join(answer['running'])}" if answer.get("running") \
             else "idle"
+        if answer.get("ending"):
+            runs += f", ending ({answer['ending']})"
         idle = f", ends after {answer['idle_minutes']:g} min idle" if answer["idle_minutes"] > 0 \
             else ""
         print(f"pid {answer['pid']}: {whose}; up {answer['up_s'] / 60:.1f} min, "
@@ -739,7 +768,7 @@ class Server:
         kept = sys.modules.get("taichi_ocl.solvers.fast.solver")
         return {"pid": os.getpid(), "key": self.key, "served": self.served,
                 "package": str(Path(__file__).resolve().parent), "python": sys.executable,
-                "variables": self.variables, "running": self.running,
+                "variables": self.variables, "running": self.running, "ending": self.ending,
                 "idle_minutes": self.idle_minutes, "up_s": time.time() - self.started,
                 "structures": len(kept._SOLVERS) if kept else 0,
                 "rss_mb": _resident_bytes() / 2**20}
@@ -962,12 +991,15 @@ def _swap_process(request: dict, fds: list[int]) -> dict:
     _close_all(fds)
 
     def text(fd: int, mode: str, line: bool, errors: str):
-        raw = io.FileIO(fd, mode, closefd=False)
+        raw = io.FileIO(os.dup(fd), mode, closefd=True)
+        saved["raw"].append(raw)
         buffered = io.BufferedReader(raw) if mode == "r" else io.BufferedWriter(raw)
         return io.TextIOWrapper(buffered, encoding=saved["streams"][fd].encoding, errors=errors,
                                 line_buffering=line)
 
-    # streams of the command's own: what one cannot write (a closed pipe) is dropped with it
+    # streams of the command's own, on descriptors of their own: what one could not write (a
+    # closed pipe) is dropped with it, never written later to the log or another client
+    saved["raw"] = []
     sys.stdin = text(0, "r", False, "strict")
     sys.stdout = text(1, "w", os.isatty(1), "strict")
     sys.stderr = text(2, "w", True, "backslashreplace")
@@ -984,6 +1016,9 @@ def _restore_process(saved: dict) -> None:
         with contextlib.suppress(Exception):
             stream.flush()
     _flush_c_streams()
+    for raw in saved["raw"]:  # (a wrapper still holding text then closes without writing it)
+        with contextlib.suppress(Exception):
+            raw.close()
     sys.stdin, sys.stdout, sys.stderr = saved["streams"]
     for i, fd in enumerate(saved["fds"]):
         with contextlib.suppress(OSError):

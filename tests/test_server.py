@@ -297,3 +297,21 @@ def test_only_a_private_folder_of_the_users_holds_servers(tmp_path, monkeypatch)
         assert server.server_folder() == expected, folder
     assert server.server_folder(create=True) == tmp_path / "missing"
     assert (tmp_path / "missing").stat().st_mode & 0o777 == 0o700
+
+
+def test_in_a_server_signals_while_the_kernels_compile_are_requests(monkeypatch):
+    """In a server a Ctrl-C while the kernels compile neither ends the process (it would end
+    the server) nor raises inside Taichi's front end (a second one did, leaving what it built
+    half done): each is a stop request, acted on once the kernels are ready."""
+    from taichi_ocl import driver
+
+    monkeypatch.setattr(driver, "PROMPT_STOP", False)
+    with driver.stop_on_signals() as stop:
+        with driver._prompt_stop(stop):
+            for signum in (signal.SIGINT, signal.SIGINT, signal.SIGTERM):
+                os.kill(os.getpid(), signum)
+                time.sleep(0.01)  # (its handler runs)
+        assert stop.signum == signal.SIGINT and not driver.SETUP_INTERRUPTED
+        with pytest.raises(driver.Interrupted):  # a request made before the set-up
+            with driver._prompt_stop(stop):
+                pass
