@@ -97,10 +97,24 @@ def _timing_free(text: str) -> list[str]:
     return [ln for ln in text.splitlines() if "stepping" not in ln and "written" not in ln]
 
 
-def test_a_served_run_is_the_same_run_as_in_a_process_of_its_own(served):
+def _here(capsys, monkeypatch, cwd, *argv) -> subprocess.CompletedProcess:
+    """``taichi-ocl ARGV`` run by this (test) process, as the command line does."""
+    from taichi_ocl import cli
+
+    monkeypatch.chdir(cwd)
+    capsys.readouterr()
+    try:
+        code = cli.main(list(argv))
+    except SystemExit as exc:  # argparse
+        code = exc.code
+    out = capsys.readouterr()
+    return subprocess.CompletedProcess(argv, code, out.out, out.err)
+
+
+def test_a_served_run_is_the_same_run_as_in_a_process_of_its_own(served, capsys, monkeypatch):
     folder, work = served
     before = _served_count(folder)
-    here = _cli(folder, "run", "short.toml", "-q", "-o", "here.h5", cwd=work)
+    here = _here(capsys, monkeypatch, work, "run", "short.toml", "-q", "-o", "here.h5")
     there = _client(folder, work, "run", "short.toml", "-q", "-o", "there.h5")
     assert here.returncode == there.returncode == 0, there.stderr
     assert _served_count(folder) == before + 1  # (and 'here' was not served)
@@ -112,14 +126,14 @@ def test_a_served_run_is_the_same_run_as_in_a_process_of_its_own(served):
         assert f.attrs["complete"]
 
 
-def test_a_served_command_fails_as_it_would_and_the_server_stays(served):
+def test_a_served_command_fails_as_it_would_and_the_server_stays(served, capsys, monkeypatch):
     folder, work = served
     before = _served_count(folder)
     for argv, expected in ((["run", "missing.toml"], "file not found"),
                            (["run", "--bogus"], "unrecognized arguments: --bogus"),
                            (["export", "missing.h5"], "missing.h5")):
         there = _client(folder, work, *argv)
-        here = _cli(folder, *argv, cwd=work)
+        here = _here(capsys, monkeypatch, work, *argv)
         assert there.returncode == here.returncode == 2, argv
         assert expected in there.stderr and there.stderr == here.stderr, argv
     assert _served_count(folder) == before + 3
