@@ -44,7 +44,9 @@ import threading
 import time
 from pathlib import Path
 
-#: "off" (or 0, no, false): every command runs in a process of its own
+#: "off" (or 0, no, false): every command runs in a process of its own; "auto": as without it,
+#: and a command that finds no server of this installation starts one once it has ended (for
+#: the next command; a run's case compiled in it)
 SERVER_VARIABLE = "TAICHI_OCL_SERVER"
 #: the folder of the servers' sockets and logs (default: $XDG_RUNTIME_DIR/taichi-ocl, else a
 #: folder of the user's in the temporary folder); it must be the user's alone
@@ -122,7 +124,7 @@ def installation_key(environ=None) -> str:
     def add(*parts) -> None:
         digest.update(repr(parts).encode())
 
-    add(sys.executable, sys.version, str(here))
+    add(_interpreter(), sys.version, str(here))
     for folder, _dirs, files in sorted(os.walk(here)):
         for name in sorted(files):
             if name.endswith(".py"):
@@ -138,6 +140,13 @@ def installation_key(environ=None) -> str:
             add("taichi", spec.origin, os.stat(Path(spec.origin).parent).st_mtime_ns)
     add(_key_variables(environ))
     return digest.hexdigest()[:24]
+
+
+def _interpreter() -> str:
+    """The Python a process runs: its binary (links resolved: ``python`` and ``python3`` of one
+    environment are one) and its environment's prefix (two virtual environments of one binary
+    are two)."""
+    return f"{os.path.realpath(sys.executable)} ({sys.prefix})"
 
 
 def process_traits() -> dict:
@@ -284,11 +293,13 @@ def served(argv: list[str]) -> int | None:
         return None
     folder = server_folder()
     if folder is None:
+        _start_afterwards(argv)
         return None
     key = installation_key()
     path = socket_path(folder, key)
     if not path.exists():
         _say_why_not(folder, argv)
+        _start_afterwards(argv)
         return None
     try:
         for fd in (0, 1, 2):  # (a closed standard stream: the command runs here, as it would)
@@ -328,6 +339,60 @@ def served(argv: list[str]) -> int | None:
     return _wait_for(sock, lines, reply["pid"], log_path(folder, key), mask)
 
 
+def _start_afterwards(argv: list[str]) -> None:
+    """With ``TAICHI_OCL_SERVER=auto``: a detached process that starts a server of this
+    installation once this command has ended (so that the two do not share the cores), its
+    run file's kernels compiled in it; servers of this installation left from before a change
+    of its code or environment are stopped first."""
+    if os.environ.get(SERVER_VARIABLE, "").strip().lower() != "auto":
+        return
+    import subprocess
+
+    with contextlib.suppress(OSError):
+        subprocess.Popen([sys.executable, "-c", "import sys; from taichi_ocl.server import "
+                          "start_after; start_after(int(sys.argv[1]), sys.argv[2:])",
+                          str(os.getpid()), *warm_for(argv)], stdin=subprocess.DEVNULL,
+                         stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                         start_new_session=True)
+
+
+def warm_for(argv: list[str]) -> list[str]:
+    """The run file whose kernels a server started after ``taichi-ocl ARGV`` compiles: a run's
+    (by path, resolved here, or bundled name), else none."""
+    if command_of(argv) != "run" or "--resume" in argv:
+        return []
+    taking = {"-o", "--output", "--backend"}  # (options followed by a value)
+    given = [a for i, a in enumerate(argv) if not a.startswith("-") and a != "run"
+             and (i == 0 or argv[i - 1] not in taking)]
+    config = given[0] if given else "en50318_250.toml"
+    return [str(Path(config).resolve()) if Path(config).exists() else config]
+
+
+def start_after(pid: int, warm: list[str]) -> None:
+    """Wait for process ``pid`` to end, then start a server (``_start_afterwards``)."""
+    deadline = time.monotonic() + 3600.0
+    while _alive(pid) and time.monotonic() < deadline:
+        time.sleep(0.1)
+    folder = server_folder(create=True)
+    if folder is None:
+        return
+    key, here = installation_key(), str(Path(__file__).resolve().parent)
+    for path in _sockets(folder):  # this installation's, of code or environment since changed
+        answer = _ask(path, {"ping": True})
+        if answer and answer.get("key") != key and answer.get("package") == here \
+                and answer.get("python") == _interpreter():
+            _ask(path, {"stop": True})
+    with contextlib.suppress(Exception), contextlib.redirect_stdout(sys.stderr):
+        from .config import find_run_file, load_case
+
+        warm = [str(find_run_file(w).resolve()) for w in warm]
+        for w in warm:
+            load_case(w)  # (a file that does not load: no warm-up, the server still starts)
+    if any(not Path(w).is_file() for w in warm):
+        warm = []
+    start(IDLE_MINUTES, warm)
+
+
 def _say_declined(reply: dict | None, argv: list[str]) -> None:
     if reply is None:
         print("taichi-ocl: the server did not answer within "
@@ -362,7 +427,7 @@ def _say_why_not(folder: Path, argv: list[str]) -> None:
         answer = _ask(path, {"ping": True}, timeout=0.5)
         if answer is None:
             continue
-        if answer.get("package") != here or answer.get("python") != sys.executable:
+        if answer.get("package") != here or answer.get("python") != _interpreter():
             if verbose:
                 print(f"taichi-ocl: the server (pid {answer['pid']}) serves another installation "
                       f"({answer.get('package')}, {answer.get('python')}); this command runs in "
@@ -591,7 +656,7 @@ def status() -> int:
         found_any = True
         mine = answer.get("key") == key
         ours |= mine
-        same_place = answer.get("package") == here and answer.get("python") == sys.executable
+        same_place = answer.get("package") == here and answer.get("python") == _interpreter()
         whose = "this installation" if mine else \
             f"this installation, started {_difference(answer)}" if same_place else \
             f"another installation ({answer.get('package')}, {answer.get('python')})"
@@ -767,7 +832,7 @@ class Server:
     def describe(self) -> dict:
         kept = sys.modules.get("taichi_ocl.solvers.fast.solver")
         return {"pid": os.getpid(), "key": self.key, "served": self.served,
-                "package": str(Path(__file__).resolve().parent), "python": sys.executable,
+                "package": str(Path(__file__).resolve().parent), "python": _interpreter(),
                 "variables": self.variables, "running": self.running, "ending": self.ending,
                 "idle_minutes": self.idle_minutes, "up_s": time.time() - self.started,
                 "structures": len(kept._SOLVERS) if kept else 0,

@@ -36,9 +36,9 @@ CLIENT = "import sys; from taichi_ocl.server import console; sys.argv[0] = 'taic
 
 
 def _env(folder, **more) -> dict:
-    env = dict(os.environ, TAICHI_OCL_SERVER_DIR=str(folder), **more)
+    env = dict(os.environ, TAICHI_OCL_SERVER_DIR=str(folder))
     env.pop("TAICHI_OCL_SERVER", None)
-    return env
+    return {**env, **more}
 
 
 def _client(folder, cwd, *argv, popen=False, **more):
@@ -329,3 +329,31 @@ def test_in_a_server_signals_while_the_kernels_compile_are_requests(monkeypatch)
         with pytest.raises(driver.Interrupted):  # a request made before the set-up
             with driver._prompt_stop(stop):
                 pass
+
+
+def test_auto_starts_a_server_once_a_command_has_ended(tmp_path, monkeypatch):
+    """``TAICHI_OCL_SERVER=auto``: a command that finds no server runs as without one, then a
+    server starts (after it: they do not share the cores) and serves the next; a run's case is
+    compiled in it."""
+    folder = _short_folder()
+    try:
+        first = _client(folder, tmp_path, "export", "missing.h5", TAICHI_OCL_SERVER="auto")
+        assert first.returncode == 2 and "missing.h5" in first.stderr
+        t0 = time.perf_counter()
+        while _ping(folder) is None:
+            assert time.perf_counter() - t0 < 120, "no server started"
+            time.sleep(0.1)
+        assert _served_count(folder) == 0
+        second = _client(folder, tmp_path, "export", "missing.h5", TAICHI_OCL_SERVER="auto")
+        assert second.returncode == 2 and second.stderr == first.stderr
+        assert _served_count(folder) == 1
+    finally:
+        _cli(folder, "server", "stop")
+        shutil.rmtree(folder, ignore_errors=True)
+    (tmp_path / "mine.toml").write_text(SHORT)
+    monkeypatch.chdir(tmp_path)
+    assert server.warm_for(["run", "mine.toml", "-o", "x.h5", "-q"]) == [str(tmp_path / "mine.toml")]
+    assert server.warm_for(["-v", "run", "-o", "x.h5"]) == ["en50318_250.toml"]
+    assert server.warm_for(["run", "--backend", "taichi", "honam_dsa380_160.toml"]) == \
+        ["honam_dsa380_160.toml"]
+    assert server.warm_for(["run", "--resume", "x.h5"]) == [] == server.warm_for(["plot", "x"])
