@@ -314,6 +314,7 @@ def served(argv: list[str]) -> int | None:
     sock = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
     lines = _Lines(sock)
     try:
+        before = os.lstat(path)
         sock.settimeout(HANDSHAKE_S)
         sock.connect(str(path))
         if not _ours(sock):
@@ -329,6 +330,14 @@ def served(argv: list[str]) -> int | None:
             signal.pthread_sigmask(signal.SIG_UNBLOCK, mask)
             return None
         socket.send_fds(sock, [b"F"], [0, 1, 2, here])
+    except ConnectionRefusedError:  # a killed server's socket: removed (unless replaced)
+        sock.close()
+        with contextlib.suppress(OSError):
+            if os.lstat(path).st_ino == before.st_ino:
+                path.unlink()
+        signal.pthread_sigmask(signal.SIG_UNBLOCK, mask)
+        _start_afterwards(argv)
+        return None
     except OSError:
         sock.close()
         signal.pthread_sigmask(signal.SIG_UNBLOCK, mask)
@@ -348,22 +357,42 @@ def _start_afterwards(argv: list[str]) -> None:
         return
     import subprocess
 
+    folder = server_folder()
+    if folder is not None and _failed_lately(folder):
+        return
+    with contextlib.suppress(OSError):  # (from "/": a checkout in this folder is not imported)
+        starter = subprocess.Popen(
+            [sys.executable, "-c", "import sys; from taichi_ocl.server import start_after; "
+             "start_after(int(sys.argv[1]), sys.argv[2:])", str(os.getpid()), *warm_for(argv)],
+            stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+            start_new_session=True, cwd=os.path.abspath(os.sep))
+        starter.returncode = 0  # (detached, never waited for: no ResourceWarning at exit)
+
+
+FAILED_BACKOFF_S = 600.0  #: after a server failed to start, auto mode waits so long
+
+
+def _failed_lately(folder: Path) -> bool:
     with contextlib.suppress(OSError):
-        subprocess.Popen([sys.executable, "-c", "import sys; from taichi_ocl.server import "
-                          "start_after; start_after(int(sys.argv[1]), sys.argv[2:])",
-                          str(os.getpid()), *warm_for(argv)], stdin=subprocess.DEVNULL,
-                         stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-                         start_new_session=True)
+        return time.time() - os.stat(folder / "failed").st_mtime < FAILED_BACKOFF_S
+    return False
 
 
 def warm_for(argv: list[str]) -> list[str]:
     """The run file whose kernels a server started after ``taichi-ocl ARGV`` compiles: a run's
     (by path, resolved here, or bundled name), else none."""
-    if command_of(argv) != "run" or "--resume" in argv:
+    if command_of(argv) != "run" or any(a.startswith("--res") for a in argv):
         return []
-    taking = {"-o", "--output", "--backend"}  # (options followed by a value)
-    given = [a for i, a in enumerate(argv) if not a.startswith("-") and a != "run"
-             and (i == 0 or argv[i - 1] not in taking)]
+
+    def takes_value(a: str) -> bool:  # -o, --output, --backend, their abbreviations, -qo
+        return "=" not in a and (a.startswith("--") and len(a) > 4 and
+                                 ("--output".startswith(a) or "--backend".startswith(a))
+                                 or not a.startswith("--") and a.startswith("-")
+                                 and a.endswith("o"))
+
+    words = argv[argv.index("run") + 1:]
+    given = [a for i, a in enumerate(words)
+             if not a.startswith("-") and (i == 0 or not takes_value(words[i - 1]))]
     config = given[0] if given else "en50318_250.toml"
     return [str(Path(config).resolve()) if Path(config).exists() else config]
 
@@ -371,16 +400,20 @@ def warm_for(argv: list[str]) -> list[str]:
 def start_after(pid: int, warm: list[str]) -> None:
     """Wait for process ``pid`` to end, then start a server (``_start_afterwards``)."""
     deadline = time.monotonic() + 3600.0
-    while _alive(pid) and time.monotonic() < deadline:
+    while _alive(pid):
+        if time.monotonic() > deadline:  # (a server's warm-up beside a long run: not wanted)
+            return
         time.sleep(0.1)
     folder = server_folder(create=True)
     if folder is None:
         return
     key, here = installation_key(), str(Path(__file__).resolve().parent)
-    for path in _sockets(folder):  # this installation's, of code or environment since changed
+    ours = _key_variables(os.environ)
+    for path in _sockets(folder):  # this installation's, idle, from before its code changed
         answer = _ask(path, {"ping": True})
         if answer and answer.get("key") != key and answer.get("package") == here \
-                and answer.get("python") == _interpreter():
+                and answer.get("python") == _interpreter() \
+                and answer.get("variables") == ours and not answer.get("running"):
             _ask(path, {"stop": True})
     with contextlib.suppress(Exception), contextlib.redirect_stdout(sys.stderr):
         from .config import find_run_file, load_case
@@ -390,7 +423,9 @@ def start_after(pid: int, warm: list[str]) -> None:
             load_case(w)  # (a file that does not load: no warm-up, the server still starts)
     if any(not Path(w).is_file() for w in warm):
         warm = []
-    start(IDLE_MINUTES, warm)
+    if start(IDLE_MINUTES, warm) != 0:
+        with contextlib.suppress(OSError):
+            (folder / "failed").touch()
 
 
 def _say_declined(reply: dict | None, argv: list[str]) -> None:
@@ -403,7 +438,7 @@ def _say_declined(reply: dict | None, argv: list[str]) -> None:
               f"(taichi-ocl {' '.join(reply.get('running') or ())}); this one runs in a "
               "process of its own (its start-up: some 3 s)", file=sys.stderr)
     elif reply.get("why") == "ending":
-        print(f"taichi-ocl: the server (pid {reply['pid']}) is ending (taichi-ocl server stop); "
+        print(f"taichi-ocl: the server (pid {reply['pid']}) is ending ({reply.get('ending')}); "
               "this command runs in a process of its own", file=sys.stderr)
     elif str(reply.get("why", "")).startswith("its process differs"):
         print(f"taichi-ocl: this command runs in a process of its own: {reply['why']} (started "
@@ -559,6 +594,11 @@ def start(idle_minutes: float = IDLE_MINUTES, warm: list[str] | None = None) -> 
             deadline = time.perf_counter() + STOP_WAIT_S
             while _alive(answer["pid"]) and time.perf_counter() < deadline:
                 time.sleep(0.1)
+            if _alive(answer["pid"]):
+                print(f"taichi-ocl: the server (pid {answer['pid']}) is still ending after "
+                      f"{STOP_WAIT_S:g} s (its command goes on); start again once it has "
+                      "ended", file=sys.stderr)
+                return 1
             found, answer = _probe(path, {"ping": True}, timeout=5.0)
         if found == ANSWER:
             print(f"taichi-ocl: a server for this installation runs already (pid "
@@ -596,8 +636,9 @@ def start(idle_minutes: float = IDLE_MINUTES, warm: list[str] | None = None) -> 
                       f"Its log: {log}")
                 return 0
             time.sleep(0.05)
-    print(f"taichi-ocl: the server (pid {process.pid}) was not ready after {READY_S:g} s; "
-          f"its log: {log}", file=sys.stderr)
+    process.kill()  # (else it would listen later, beside the next one started)
+    print(f"taichi-ocl: the server (pid {process.pid}) was not ready after {READY_S:g} s, "
+          f"and is ended; its log: {log}", file=sys.stderr)
     return 1
 
 
@@ -797,7 +838,7 @@ class Server:
                 self.busy = True
         if why is not None:
             _send(conn, {"accept": False, "why": why, "pid": os.getpid(),
-                         "running": self.running})
+                         "running": self.running, "ending": self.ending})
             conn.close()
             return
         fds: list[int] = []
@@ -891,7 +932,7 @@ class Server:
         driver.SETUP_INTERRUPTED = False
         try:
             saved = _swap_process(request, fds)
-        except OSError as exc:  # (its folder cannot be entered: its client runs it itself)
+        except Exception as exc:  # (its folder cannot be entered...: its client runs it itself)
             print(f"declined taichi-ocl {' '.join(argv)}: {exc}", flush=True)
             _decline(conn, fds)
             with self.lock:
@@ -906,13 +947,19 @@ class Server:
             self.running = argv
             _job_signals()
             monitor.start()
+            kept = sys.modules.get("taichi_ocl.solvers.fast.solver")
+            structures = set(kept._SOLVERS) if kept else set()
             with warnings.catch_warnings():  # (and each 'once' warning shown anew)
                 status = _command(cli.main, argv)
+            kept = sys.modules.get("taichi_ocl.solvers.fast.solver")
+            new = kept is not None and not set(kept._SOLVERS) <= structures
+            if new and status in (128 + signal.SIGINT, 128 + signal.SIGTERM):
+                driver.SETUP_INTERRUPTED = True  # (a kernel of it may have been cut short)
             if driver.SETUP_INTERRUPTED:  # a kernel's compile cut short: nothing half-built kept
-                ends_server = "a command was stopped while its kernels compiled"
-                _say("taichi-ocl: the server ends (the run was stopped while its kernels "
-                     "compiled: what Taichi had built is not kept); taichi-ocl server start "
-                     "starts another")
+                ends_server = "a command stopped by a signal while it built new kernels"
+                _say("taichi-ocl: the server ends: this command was stopped by a signal while it "
+                     "built new kernels, which may be half built (taichi-ocl server start starts "
+                     "another)")
         except BaseException as exc:  # (what would end the client's process with a traceback)
             import traceback
 
@@ -1036,7 +1083,8 @@ def _flush_c_streams() -> None:
 
 def _swap_process(request: dict, fds: list[int]) -> dict:
     """The client's standard streams, working folder (its descriptor: a folder renamed
-    meanwhile is still its), environment, umask and argv, in place of ours."""
+    meanwhile is still its), environment, umask and argv, in place of ours; if any part fails,
+    ours again and the error raised (the client then runs the command itself)."""
     import io
 
     for stream in (sys.stdout, sys.stderr):
@@ -1048,12 +1096,8 @@ def _swap_process(request: dict, fds: list[int]) -> dict:
     except OSError:
         os.close(here)
         raise
-    saved = {"fds": [os.dup(i) for i in (0, 1, 2)], "cwd": here,
-             "env": dict(os.environ), "argv": sys.argv,
-             "streams": (sys.stdin, sys.stdout, sys.stderr)}
-    for i, fd in enumerate(fds[:3]):
-        os.dup2(fd, i)
-    _close_all(fds)
+    saved = {"fds": [], "cwd": here, "env": dict(os.environ), "argv": sys.argv,
+             "streams": (sys.stdin, sys.stdout, sys.stderr), "raw": [], "umask": None}
 
     def text(fd: int, mode: str, line: bool, errors: str):
         raw = io.FileIO(os.dup(fd), mode, closefd=True)
@@ -1062,16 +1106,27 @@ def _swap_process(request: dict, fds: list[int]) -> dict:
         return io.TextIOWrapper(buffered, encoding=saved["streams"][fd].encoding, errors=errors,
                                 line_buffering=line)
 
-    # streams of the command's own, on descriptors of their own: what one could not write (a
-    # closed pipe) is dropped with it, never written later to the log or another client
-    saved["raw"] = []
-    sys.stdin = text(0, "r", False, "strict")
-    sys.stdout = text(1, "w", os.isatty(1), "strict")
-    sys.stderr = text(2, "w", True, "backslashreplace")
-    os.environ.clear()
-    os.environ.update(request.get("env") or {})
-    saved["umask"] = os.umask(int(request.get("umask", 0o022)))
-    sys.argv = ["taichi-ocl", *request.get("job", [])]
+    try:
+        for i in (0, 1, 2):
+            saved["fds"].append(os.dup(i))
+        for i, fd in enumerate(fds[:3]):
+            os.dup2(fd, i)
+        # streams of the command's own, on descriptors of their own: what one could not write
+        # (a closed pipe) is dropped with them, never written later to the log or another
+        # client (a writer that kept one and writes after the command gets a ValueError)
+        sys.stdin = text(0, "r", False, "strict")
+        sys.stdout = text(1, "w", os.isatty(1), "strict")
+        sys.stderr = text(2, "w", True, "backslashreplace")
+        env = {str(k): str(v) for k, v in (request.get("env") or {}).items()}
+        umask = int(request.get("umask", 0o022))
+        os.environ.clear()
+        os.environ.update(env)
+        saved["umask"] = os.umask(umask)
+        sys.argv = ["taichi-ocl", *map(str, request.get("job", []))]
+    except BaseException:
+        _restore_process(saved)
+        raise
+    _close_all(fds)
     return saved
 
 
@@ -1094,7 +1149,8 @@ def _restore_process(saved: dict) -> None:
     _close_all([saved["cwd"]])
     os.environ.clear()
     os.environ.update(saved["env"])
-    os.umask(saved["umask"])
+    if saved["umask"] is not None:
+        os.umask(saved["umask"])
     sys.argv = saved["argv"]
 
 

@@ -357,3 +357,46 @@ def test_auto_starts_a_server_once_a_command_has_ended(tmp_path, monkeypatch):
     assert server.warm_for(["run", "--backend", "taichi", "honam_dsa380_160.toml"]) == \
         ["honam_dsa380_160.toml"]
     assert server.warm_for(["run", "--resume", "x.h5"]) == [] == server.warm_for(["plot", "x"])
+    for argv in (["run", "--out", "x.h5", "C.toml"], ["run", "-qo", "x.h5", "C.toml"],
+                 ["run", "--back", "reference", "C.toml"], ["run", "--overwrite", "C.toml"]):
+        assert server.warm_for(argv) == ["C.toml"], argv  # (argparse's abbreviations)
+    assert server.warm_for(["run", "--resume=x.h5"]) == []
+
+
+def test_a_killed_servers_socket_is_removed_by_the_next_command(monkeypatch):
+    import socket
+
+    folder = _short_folder()
+    monkeypatch.setenv("TAICHI_OCL_SERVER_DIR", str(folder))
+    path = server.socket_path(folder, server.installation_key())
+    dead = socket.socket(socket.AF_UNIX)
+    dead.bind(str(path))  # (bound, never listening: as a killed server leaves it)
+    dead.close()
+    assert path.exists()
+    assert server.served(["export", "missing.h5"]) is None and not path.exists()
+    shutil.rmtree(folder, ignore_errors=True)
+
+
+def test_a_command_whose_streams_cannot_be_taken_leaves_the_server_as_it_was(monkeypatch):
+    """A failure part-way through taking a client's streams (no descriptor left) restores the
+    server's folder, streams and descriptors; the client then runs the command itself."""
+    here, streams = os.getcwd(), (sys.stdin, sys.stdout, sys.stderr)
+    before = len(os.listdir("/proc/self/fd"))
+    folder = os.open(tempfile.gettempdir(), os.O_RDONLY)
+    fds = [os.dup(0), os.dup(1), os.dup(2), folder]
+    calls = []
+    real_dup = os.dup
+
+    def failing_dup(fd):
+        calls.append(fd)
+        if len(calls) == 5:
+            raise OSError(24, "Too many open files")
+        return real_dup(fd)
+
+    monkeypatch.setattr(os, "dup", failing_dup)
+    with pytest.raises(OSError):
+        server._swap_process({"job": ["run"], "env": {}, "umask": 0o022}, fds)
+    monkeypatch.undo()
+    assert os.getcwd() == here and (sys.stdin, sys.stdout, sys.stderr) == streams
+    server._close_all(fds)
+    assert len(os.listdir("/proc/self/fd")) == before
