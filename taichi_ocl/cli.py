@@ -752,9 +752,10 @@ def main(argv: list[str] | None = None) -> int:
                            "environment, terminal, exit status and files; Ctrl-C stops its run "
                            "as usual). A command runs in a process of its own when no server "
                            "serves this installation (its code, Python and environment), when "
-                           "the server is busy with another, or with TAICHI_OCL_SERVER=off; with "
-                           "TAICHI_OCL_SERVER=auto a command that finds no server starts one "
-                           "once it has ended.")
+                           "the server is busy with another, or with TAICHI_OCL_SERVER=off. A "
+                           "command at a terminal that finds no server starts one once it has "
+                           "ended (TAICHI_OCL_SERVER=auto: every command; manual: only server "
+                           "start does); so the second command of a session is quick.")
     p_srv.add_argument("action", choices=("start", "stop", "status"),
                        help="start: a server for this installation, ready when the command "
                        "ends; stop: end every server of yours; status: what runs (exit "

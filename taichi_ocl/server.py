@@ -22,9 +22,12 @@ server only when the server was started by this installation with the same code,
 environment variables that steer Taichi, the libraries or the package (``installation_key``),
 from a process of the same user, limits, priority and cores, and is not busy with another
 command; otherwise, and with ``TAICHI_OCL_SERVER=off``, it runs in a process of its own as
-without a server. ``python -m taichi_ocl.cli`` never uses one. What the server compiles reaches
-Taichi's offline cache when it ends (Taichi writes its cache only then): until then a command
-in a process of its own compiles a new structure again.
+without a server. A command whose standard error is a terminal (someone at it) that finds no
+server starts one once it has ended, for the next command (``TAICHI_OCL_SERVER=auto``: every
+command does; ``manual``: only ``server start`` does, the default of scripts and CI).
+``python -m taichi_ocl.cli`` never uses one. What the server compiles reaches Taichi's offline
+cache when it ends (Taichi writes its cache only then): until then a command in a process of
+its own compiles a new structure again.
 """
 
 from __future__ import annotations
@@ -44,9 +47,11 @@ import threading
 import time
 from pathlib import Path
 
-#: "off" (or 0, no, false): every command runs in a process of its own; "auto": as without it,
-#: and a command that finds no server of this installation starts one once it has ended (for
-#: the next command; a run's case compiled in it)
+#: "auto": a command that finds no server of this installation runs in a process of its own and
+#: starts one once it has ended (for the next command; a run's case compiled in it); "manual": a
+#: server started by ``taichi-ocl server start`` is used, none is started; "off" (or 0, no,
+#: false): every command runs in a process of its own. Unset: "auto" for a command whose errors
+#: go to a terminal (someone at it), "manual" for others (scripts, CI, a test's subprocess)
 SERVER_VARIABLE = "TAICHI_OCL_SERVER"
 #: the folder of the servers' sockets and logs (default: $XDG_RUNTIME_DIR/taichi-ocl, else a
 #: folder of the user's in the temporary folder); it must be the user's alone
@@ -69,6 +74,7 @@ _KEY_PREFIXES = ("TI_", "TAICHI_", "ENABLE_TAICHI", "PYTHON", "LC_", "OMP_", "OP
                  "SCIPY_", "DASK_")
 _KEY_NAMES = ("LANG", "LANGUAGE", "HOME", "TMPDIR", "TZ")
 _OFF = ("off", "0", "no", "false")
+_MODES = ("auto", "manual", "off")
 _SOCKET_NAME = re.compile(r"^[0-9a-f]{24}\.sock$")
 _SOCKET_PATH_MAX = 107  #: bytes of a Unix socket's path (Linux's limit, less its final zero)
 #: a SIGTERM this soon after a command ended is taken for a late forward of its client's
@@ -273,8 +279,33 @@ def command_of(argv: list[str]) -> str | None:
 POSIX = os.name == "posix" and hasattr(socket, "send_fds") and hasattr(signal, "pthread_sigmask")
 
 
-def _servable(argv: list[str]) -> bool:
-    if not POSIX or os.environ.get(SERVER_VARIABLE, "").strip().lower() in _OFF:
+def mode(environ=None, at_terminal: bool | None = None) -> str:
+    """How commands use a server (``SERVER_VARIABLE``): "auto", "manual" or "off"; unset (or
+    empty), "auto" when standard error is a terminal, else "manual"."""
+    given = (os.environ if environ is None else environ).get(SERVER_VARIABLE, "").strip().lower()
+    if given in _OFF:
+        return "off"
+    if given in _MODES:
+        return given
+    if given:
+        print(f"taichi-ocl: {SERVER_VARIABLE}={given!r} is none of {', '.join(_MODES)}; taken "
+              "as manual (a server started by taichi-ocl server start is used, none is started)",
+              file=sys.stderr)
+        return "manual"
+    if at_terminal is None:
+        at_terminal = _at_terminal()
+    return "auto" if at_terminal else "manual"
+
+
+def _at_terminal() -> bool:
+    try:
+        return os.isatty(2)
+    except OSError:
+        return False
+
+
+def _servable(argv: list[str], how: str) -> bool:
+    if not POSIX or how == "off":
         return False
     if command_of(argv) not in SERVED or any(a in ("-h", "--help", "--version") for a in argv):
         return False
@@ -289,17 +320,18 @@ def served(argv: list[str]) -> int | None:
     """Run ``taichi-ocl ARGV`` in this installation's server and return its exit status; None
     if there is none to run it (no server, another installation's, busy, switched off): the
     caller then runs the command itself."""
-    if not _servable(argv):
+    how = mode()
+    if not _servable(argv, how):
         return None
     folder = server_folder()
     if folder is None:
-        _start_afterwards(argv)
+        _start_afterwards(argv, how)
         return None
     key = installation_key()
     path = socket_path(folder, key)
     if not path.exists():
         _say_why_not(folder, argv)
-        _start_afterwards(argv)
+        _start_afterwards(argv, how)
         return None
     try:
         for fd in (0, 1, 2):  # (a closed standard stream: the command runs here, as it would)
@@ -336,7 +368,7 @@ def served(argv: list[str]) -> int | None:
             if os.lstat(path).st_ino == before.st_ino:
                 path.unlink()
         signal.pthread_sigmask(signal.SIG_UNBLOCK, mask)
-        _start_afterwards(argv)
+        _start_afterwards(argv, how)
         return None
     except OSError:
         sock.close()
@@ -348,18 +380,24 @@ def served(argv: list[str]) -> int | None:
     return _wait_for(sock, lines, reply["pid"], log_path(folder, key), mask)
 
 
-def _start_afterwards(argv: list[str]) -> None:
-    """With ``TAICHI_OCL_SERVER=auto``: a detached process that starts a server of this
-    installation once this command has ended (so that the two do not share the cores), its
-    run file's kernels compiled in it; servers of this installation left from before a change
-    of its code or environment are stopped first."""
-    if os.environ.get(SERVER_VARIABLE, "").strip().lower() != "auto":
+def _start_afterwards(argv: list[str], how: str) -> None:
+    """In auto mode: a detached process that starts a server of this installation once this
+    command has ended (so that the two do not share the cores), its run file's kernels
+    compiled in it; servers of this installation left from before a change of its code or
+    environment are stopped first. One such process at a time; said on one line (unless
+    ``-q``) when it comes of the default rather than of ``TAICHI_OCL_SERVER=auto``."""
+    if how != "auto":
         return
     import subprocess
 
-    folder = server_folder()
-    if folder is not None and _failed_lately(folder):
+    folder = server_folder(create=True)
+    if folder is None or _failed_lately(folder):
         return
+    key = installation_key()
+    waiting = folder / f"{key}.starter"
+    with contextlib.suppress(OSError, ValueError):
+        if _alive(int(waiting.read_text())):
+            return  # (a command before this one has one waiting)
     with contextlib.suppress(OSError):  # (from "/": a checkout in this folder is not imported)
         starter = subprocess.Popen(
             [sys.executable, "-c", "import sys; from taichi_ocl.server import start_after; "
@@ -367,6 +405,13 @@ def _start_afterwards(argv: list[str]) -> None:
             stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
             start_new_session=True, cwd=os.path.abspath(os.sep))
         starter.returncode = 0  # (detached, never waited for: no ResourceWarning at exit)
+        waiting.write_text(str(starter.pid))
+        quiet = any(a in ("-q", "--quiet") or re.fullmatch(r"-[a-z]*q[a-z]*", a) for a in argv)
+        if not os.environ.get(SERVER_VARIABLE, "").strip() and not quiet:
+            print(f"taichi-ocl: no server runs, so this command pays its start-up (some 3 s); "
+                  f"once it has ended a server starts and runs the next commands without it "
+                  f"(it ends after {IDLE_MINUTES:g} idle minutes, or with taichi-ocl server "
+                  f"stop; {SERVER_VARIABLE}=off: none)", file=sys.stderr, flush=True)
 
 
 FAILED_BACKOFF_S = 600.0  #: after a server failed to start, auto mode waits so long
@@ -399,6 +444,17 @@ def warm_for(argv: list[str]) -> list[str]:
 
 def start_after(pid: int, warm: list[str]) -> None:
     """Wait for process ``pid`` to end, then start a server (``_start_afterwards``)."""
+    try:
+        _start_after(pid, warm)
+    finally:
+        folder = server_folder()
+        waiting = folder / f"{installation_key()}.starter" if folder is not None else None
+        with contextlib.suppress(OSError, ValueError):
+            if waiting is not None and int(waiting.read_text()) == os.getpid():
+                waiting.unlink()
+
+
+def _start_after(pid: int, warm: list[str]) -> None:
     deadline = time.monotonic() + 3600.0
     while _alive(pid):
         if time.monotonic() > deadline:  # (a server's warm-up beside a long run: not wanted)
@@ -711,8 +767,22 @@ def status() -> int:
               f"{answer['served']} commands served, {runs}; {answer['structures']} solver "
               f"structures kept, {answer['rss_mb']:.0f} MB{idle}; log "
               f"{path.with_suffix('.log')}")
+    with contextlib.suppress(OSError, ValueError):
+        starter = int((folder / f"{key}.starter").read_text())
+        if not ours and _alive(starter):
+            found_any = True
+            print(f"taichi-ocl: a server for this installation is on its way (pid {starter} "
+                  f"starts it once the command that asked for it has ended)")
     if not found_any:
         print("taichi-ocl: no server runs (taichi-ocl server start starts one)")
+    how = mode()
+    given = os.environ.get(SERVER_VARIABLE, "").strip()
+    why = f"{SERVER_VARIABLE}={given}" if given else \
+        f"{SERVER_VARIABLE} unset, standard error {'a' if how == 'auto' else 'no'} terminal"
+    print(f"taichi-ocl: commands from here: {how} ({why}): " + {
+        "auto": "one that finds no server starts one after it",
+        "manual": "a server is used if one runs, none is started",
+        "off": "each runs in a process of its own"}[how])
     return 0 if ours else 1
 
 

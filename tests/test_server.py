@@ -400,3 +400,52 @@ def test_a_command_whose_streams_cannot_be_taken_leaves_the_server_as_it_was(mon
     assert os.getcwd() == here and (sys.stdin, sys.stdout, sys.stderr) == streams
     server._close_all(fds)
     assert len(os.listdir("/proc/self/fd")) == before
+
+
+def test_unset_means_auto_at_a_terminal_and_manual_elsewhere(tmp_path, capsys):
+    """With ``TAICHI_OCL_SERVER`` unset a command whose errors reach a terminal starts a server
+    after it (so a session's second command is quick), one whose errors go to a pipe (a script,
+    CI) does not; an unknown value is named and taken as manual."""
+    assert server.mode({}, at_terminal=True) == "auto"
+    assert server.mode({}, at_terminal=False) == "manual"
+    assert server.mode({"TAICHI_OCL_SERVER": " "}, at_terminal=True) == "auto"
+    for value, expected in (("auto", "auto"), ("Manual", "manual"), ("off", "off"), ("0", "off"),
+                            ("false", "off")):
+        for terminal in (True, False):
+            assert server.mode({"TAICHI_OCL_SERVER": value}, at_terminal=terminal) == expected
+    assert capsys.readouterr().err == ""
+    assert server.mode({"TAICHI_OCL_SERVER": "yes"}, at_terminal=True) == "manual"
+    assert "TAICHI_OCL_SERVER='yes' is none of auto, manual, off; taken as manual" in \
+        capsys.readouterr().err
+
+    import pty
+
+    folder = _short_folder()
+    try:
+        piped = _client(folder, tmp_path, "export", "missing.h5")  # (stderr: a pipe)
+        assert piped.returncode == 2 and "no server runs" not in piped.stderr
+        time.sleep(2.0)
+        assert _ping(folder) is None and not list(folder.glob("*.starter"))
+        main, terminal = pty.openpty()
+        try:
+            at = subprocess.run([sys.executable, "-c", CLIENT, "export", "missing.h5"],
+                                cwd=tmp_path, env=_env(folder), stdout=subprocess.PIPE,
+                                stderr=terminal, timeout=300)
+            said = os.read(main, 4096).decode()
+        finally:
+            os.close(terminal)
+            os.close(main)
+        assert at.returncode == 2 and "missing.h5" in said
+        assert "no server runs, so this command pays its start-up" in said
+        t0 = time.perf_counter()
+        while _ping(folder) is None:
+            assert time.perf_counter() - t0 < 120, "no server started"
+            time.sleep(0.1)
+        again = _client(folder, tmp_path, "export", "missing.h5")  # (a pipe: served all the same)
+        assert again.returncode == 2 and _served_count(folder) == 1
+        status = _cli(folder, "server", "status")
+        assert "commands from here: manual (TAICHI_OCL_SERVER unset, standard error no " \
+            "terminal)" in status.stdout
+    finally:
+        _cli(folder, "server", "stop")
+        shutil.rmtree(folder, ignore_errors=True)
