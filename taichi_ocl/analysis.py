@@ -33,7 +33,11 @@ class ContactStatistics:
     largest uplift at the steady arms of the stretch in the whole run (mm, where the samples'
     ``support_uplift`` is in m; NaN without a support in the stretch); ``target_mean_N``: the
     EN 50367 target at the speed and supply (N); ``samples``: the time steps the statistics
-    count (at 1 ms, some 1 700 for 120 m at 250 km/h), not the output's distance samples.
+    count (at 1 ms, some 1 700 for 120 m at 250 km/h), not the output's distance samples;
+    ``covered_from_m``, ``covered_to_m``, ``covered_percent``: the part of the stretch the
+    pantograph travelled over in the steps computed (m, and % of the stretch's length): the
+    stretch itself, 100 %, for a run that passed it whole; less for a run stopped on it, or one
+    that starts or ends inside it (its statistics are of that part only).
     """
 
     mean_N: float  #: mean contact force Fm of the filtered force (N)
@@ -46,6 +50,9 @@ class ContactStatistics:
     max_uplift_at_supports_mm: float  #: largest CW uplift at the steady arms in the stretch (mm)
     target_mean_N: float  #: EN 50367 target for the speed and supply (N)
     samples: int  #: time steps in the stretch (not the output's distance samples)
+    covered_from_m: float  #: where in the stretch the counted steps begin (m; its start if whole)
+    covered_to_m: float  #: where they end (m; the stretch's end if the run passed it)
+    covered_percent: float  #: the share of the stretch's length they cover (%; 100 if whole)
 
     def as_dict(self) -> dict:
         return asdict(self)
@@ -74,6 +81,12 @@ def contact_statistics(position: np.ndarray, force: np.ndarray, fs: float,
     sup = (support_x >= stretch[0]) & (support_x <= stretch[1])
     uplift = float(support_uplift[:, sup].max()) * 1e3 if np.any(sup) and len(support_uplift) \
         else float("nan")
+    # (the stretch's own ends where the pantograph was on both sides of them: a run that
+    # passed it is counted whole, not from its first step inside, a fraction of a step on)
+    where = position[inside]
+    lo = stretch[0] if np.any(position < stretch[0]) else float(where.min())
+    hi = stretch[1] if np.any(position > stretch[1]) else float(where.max())
+    covered = 100.0 * (hi - lo) / (stretch[1] - stretch[0]) if stretch[1] > stretch[0] else 100.0
     return ContactStatistics(mean, std, mean + 3 * std, mean - 3 * std, float(f.max()),
                              float(f.min()), loss, uplift, en50367_target_mean(speed_km_h, supply),
-                             int(inside.sum()))
+                             int(inside.sum()), float(lo), float(hi), float(covered))

@@ -44,6 +44,11 @@ def statistics_table(paths: list[Path], runs: list, fmt: str = ".1f", stats: lis
             if fmt == "r":  # the CSV file in ASCII (a σ in a header trips spreadsheets)
                 label = label.replace("σ", "std")
             rows.append([f"p{p} {label}" if n_panto > 1 else label, unit, *cells])
+        if any(p < len(s) and s[p].covered_percent < 100.0 for s in stats):  # (a stopped run)
+            cells = [(repr(s[p].covered_percent) if fmt == "r" else f"{s[p].covered_percent:.1f}")
+                     if p < len(s) else "-" for s in stats]
+            label = "stretch covered"
+            rows.append([f"p{p} {label}" if n_panto > 1 else label, "%", *cells])
     return header, rows
 
 

@@ -301,8 +301,9 @@ class Results:
         """EN 50317 / EN 50367 statistics of every pantograph over the analysed stretch (or
         ``stretch``, from-to in m), uplift over the supports in it (or the ``supports``
         range). Of an incomplete run (``complete`` False: stopped, interrupted) they cover what
-        was computed only, and carry no mark of it: check ``complete`` (reading such a file
-        warns once; a notebook's warning scrolls away: a newcomer's trial)."""
+        was computed only, and say how much: ``covered_from_m``, ``covered_to_m`` and
+        ``covered_percent`` (100 for a run that passed the stretch; reading such a file warns
+        once, and a notebook's warning scrolls away: a newcomer's trial)."""
         m = self.model
         an = m.case.run.analysis
         t = self.step_time

@@ -89,6 +89,36 @@ def test_interrupted_run_resumes_bit_for_bit(taichi, tmp_path, monkeypatch):
     _same_files(tmp_path / "full.h5", tmp_path / "part.h5")
 
 
+def test_the_statistics_of_a_stopped_run_say_how_much_of_the_stretch_they_cover(
+        taichi, tmp_path, monkeypatch):
+    """A run stopped on the analysed stretch gives statistics of the part it computed: they
+    say where that part ends and what share of the stretch it is (they carried no mark of it:
+    only the file's ``complete`` told), in the file, the CSV export and the compare table."""
+    from taichi_ocl.compare import statistics_table
+    from taichi_ocl.export import export_csv
+    from taichi_ocl.result_file import read_results
+
+    c = case({**RUN, "analysis": {"stretch_start_m": 35.0, "stretch_end_m": 55.0}},
+             honam_line(3), [DSA380])
+    _full_and_interrupted(tmp_path, monkeypatch, 3, c)
+    full, part = read_results(tmp_path / "full.h5"), read_results(tmp_path / "part.h5")
+    whole, some = full.statistics()[0], part.statistics()[0]
+    assert (whole.covered_from_m, whole.covered_to_m, whole.covered_percent) == (35.0, 55.0, 100.0)
+    x_end = 30.0 + 160.0 / 3.6 * 0.3  # step 300 of 1 ms at 160 km/h from 30 m
+    assert some.covered_from_m == 35.0 and some.covered_to_m == pytest.approx(x_end, abs=1e-9)
+    assert some.covered_percent == pytest.approx(100.0 * (x_end - 35.0) / 20.0)
+    with h5py.File(tmp_path / "full.h5") as f:  # (a stopped run's file keeps none)
+        assert f["pantographs/statistics/0"].attrs["covered_percent"] == 100.0
+    header, rows = statistics_table([tmp_path / "full.h5", tmp_path / "part.h5"], [full, part])
+    covered = [r for r in rows if r[0] == "stretch covered"]
+    assert covered == [["stretch covered", "%", "100.0", f"{some.covered_percent:.1f}"]]
+    export_csv(tmp_path / "part.h5", tmp_path / "csv")
+    text = (tmp_path / "csv" / "part_statistics.csv").read_text().splitlines()
+    assert "covered_percent" in text[0].split(",") and "False" in text[1]
+    _, rows = statistics_table([tmp_path / "full.h5"], [full])
+    assert not [r for r in rows if r[0] == "stretch covered"]  # (whole: no row of 100s)
+
+
 def test_a_case_given_to_a_resume_must_be_the_file_s_own(taichi, tmp_path, monkeypatch):
     """``resume=True`` continues the configuration the file records: another case given with
     it was ignored without a word (a newcomer's trial: 150 km/h asked, 250 km/h run)."""

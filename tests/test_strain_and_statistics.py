@@ -41,3 +41,23 @@ def test_statistics_of_a_known_signal():
     filtered = lowpass(force, fs, 20.0)
     keep = (t > 1) & (t < 3)
     assert np.allclose(filtered[keep], 100 + 20 * np.sin(2 * np.pi * 2.0 * t[keep]), atol=0.5)
+
+
+def test_the_statistics_say_which_part_of_the_stretch_they_cover():
+    """The stretch itself where the pantograph passed it whole (not from its first step
+    inside), else from where it started or to where the run stopped."""
+    fs, speed = 1000.0, 50.0
+    force = np.full(10_000, 100.0)
+    none = np.zeros((0, 0))
+
+    def covered(x0, steps):
+        x = x0 + speed * np.arange(steps) / fs
+        s = contact_statistics(x, force[:steps], fs, (100.0, 300.0), 20.0, np.zeros(0), none,
+                               180.0, "AC")
+        return s.covered_from_m, s.covered_to_m, s.covered_percent
+
+    assert covered(0.0, 10_000) == (100.0, 300.0, 100.0)  # (0-500 m: the whole stretch)
+    lo, hi, share = covered(0.0, 5_001)  # stopped at 250 m
+    assert (lo, hi) == (100.0, pytest.approx(250.0)) and share == pytest.approx(75.0)
+    lo, hi, share = covered(140.0, 6_000)  # starts at 140 m, passes the end
+    assert (lo, hi) == (140.0, 300.0) and share == pytest.approx(80.0)
