@@ -58,7 +58,9 @@ def stop_on_signals(signums=(signal.SIGINT, signal.SIGTERM)):
     request = StopRequest()
 
     def handler(signum, _frame):
+        global SETUP_INTERRUPTED
         if request.signum:
+            SETUP_INTERRUPTED = True  # (raised wherever the run is: a compile, maybe)
             raise Interrupted(signum)
         request.signum = signum
 
@@ -73,9 +75,13 @@ def stop_on_signals(signums=(signal.SIGINT, signal.SIGTERM)):
 #: False in a warm server (``taichi_ocl.server``): a Ctrl-C while the kernels compile must end
 #: its client's run, not the server, so there it is a stop request like any other
 PROMPT_STOP = True
-#: set when a signal's exception left a run's set-up (a kernel's compile cut short; a warm
-#: server then ends rather than keep what Taichi had half built)
+#: set when a signal's exception left a run's set-up, or a second signal's cut a run short
+#: wherever it was (a kernel's compile cut short; a warm server then ends rather than keep what
+#: Taichi had half built)
 SETUP_INTERRUPTED = False
+#: set when a run acted on a stop request where it stops cleanly (at a chunk's end, or before
+#: its set-up): nothing was cut short (a warm server that compiled the run's kernels keeps them)
+CLEAN_STOP = False
 
 
 @contextmanager
@@ -86,8 +92,9 @@ def _prompt_stop(stop: StopRequest | None):
     step is computed yet, so nothing is lost (the output file is an unfinished run without a
     checkpoint; ``--resume`` runs it from step 0). A request made before raises ``Interrupted``.
     Without ``stop`` (Python, notebooks) signals keep their handlers."""
-    global SETUP_INTERRUPTED
+    global SETUP_INTERRUPTED, CLEAN_STOP
     if stop is not None and stop.signum:
+        CLEAN_STOP = True
         raise Interrupted(stop.signum)
     main = threading.current_thread() is threading.main_thread()
     if stop is not None and not PROMPT_STOP and main:
@@ -748,6 +755,7 @@ def _run(stepper: Stepper, lanes: list[_Lane], bar, timing: dict,
     """The one chunk loop, for one lane and for many, on either stepper: advance, stream,
     checkpoint, check. A lane in trouble stops alone (its ``message`` says why). Chunks end at
     every lane's checkpoint times, so checkpoints follow output.checkpoint_interval_s exactly."""
+    global CLEAN_STOP
     import time
 
     if bar is not None:  # its clock from the first step on: its rate and the time left would
@@ -766,6 +774,7 @@ def _run(stepper: Stepper, lanes: list[_Lane], bar, timing: dict,
     while any(running(i) for i in range(len(lanes))):
         if stop is not None and stop.signum:
             _checkpoint(stepper, lanes, [i for i in range(len(lanes)) if running(i)])
+            CLEAN_STOP = True  # (a stop acted on here cuts nothing short)
             raise Interrupted(stop.signum)
         first = [stepper.lane_step(i) for i in range(len(lanes))]
         n = min(chunk_end(first[i], stepper.chunk, ln.model.n_steps, ln.every) - first[i]

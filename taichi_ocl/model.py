@@ -525,6 +525,8 @@ def range_warnings(model: Model) -> list[str]:
     return out + stiffness_warnings(model.case) + plausibility_warnings(model)
 
 
+#: a penalty contact stiffness below it is taken for a slip of unit (N/m)
+CONTACT_STIFFNESS_LOWEST = 5000.0
 #: (what, lowest, highest, what is typical, the likely slip) of a run's values
 TYPICAL_RUN = (
     ("static force", 20.0, 400.0, "pantographs press with 40-250 N", "kN"),
@@ -550,6 +552,12 @@ def plausibility_warnings(model: Model) -> list[str]:
               for i, p in enumerate(case.pantographs)]
     irr = case.run.irregularity
     checks += [(row[0], getattr(irr, row[0].split(".")[1]), row) for row in TYPICAL_RUN[1:]]
+    kc = case.run.contact.stiffness_N_m
+    if case.pantographs and 0.0 < kc < CONTACT_STIFFNESS_LOWEST:  # (50 typed for 50 kN/m ran
+        # with sigma 0.6 N and no word: a newcomer's trial)
+        checks.append(("contact.stiffness_N_m", kc, (None, CONTACT_STIFFNESS_LOWEST, np.inf,
+                       "penalty contact stiffnesses are 50 000-200 000 N/m (EN 50318: "
+                       "50 000)", "kN/m")))
     for key, value, (_, lo, hi, typical, slip) in checks:
         if not lo <= value <= hi:
             out.append(f"key '{key}' = {value:g}: {typical} (is it in {slip}?)")

@@ -171,7 +171,9 @@ def check_output(path: str | Path, inputs=(), overwrite: bool = False, result: b
         what = ("a finished result" if is_finished(path) else
                 f"an unfinished result (continue it with {flag['--resume']})" if _is_result(path)
                 else "an existing file")
-        raise InputError(f"{path}: is {what}; not overwritten without {flag['--overwrite']}")
+        other = "output='other.h5'" if python else "-o other.h5"
+        raise InputError(f"{path}: is {what}; not overwritten without {flag['--overwrite']} "
+                         f"(or write elsewhere: {other})")
 
 
 def check_can_create(path: Path, folder: Path, flag: str = "-o") -> None:

@@ -52,7 +52,8 @@ def _refuse_if_empty(path: str | Path, purpose: str) -> None:
     info = inspect(path)  # (InputError if not a result file)
     with h5py.File(path, "r") as f:
         steps = len(f["pantographs/step_contact_force"])
-    if steps == 0 and not info.complete:
+    if steps <= 1 and not info.complete:  # (the first entry is the state at t = 0; a run
+        # stopped as its kernels were ready holds it alone: its plot was empty, exit 0)
         raise NoSteps(f"{path}: no time step computed yet, nothing to {purpose} (the file "
                          f"says: {info.message}); continue the run with: taichi-ocl run --resume "
                          f"{path}")

@@ -75,6 +75,7 @@ _KEY_PREFIXES = ("TI_", "TAICHI_", "ENABLE_TAICHI", "PYTHON", "LC_", "OMP_", "OP
 _KEY_NAMES = ("LANG", "LANGUAGE", "HOME", "TMPDIR", "TZ")
 _OFF = ("off", "0", "no", "false")
 _MODES = ("auto", "manual", "off")
+_WARNED: set[str] = set()
 _SOCKET_NAME = re.compile(r"^[0-9a-f]{24}\.sock$")
 _SOCKET_PATH_MAX = 107  #: bytes of a Unix socket's path (Linux's limit, less its final zero)
 #: a SIGTERM this soon after a command ended is taken for a late forward of its client's
@@ -288,9 +289,11 @@ def mode(environ=None, at_terminal: bool | None = None) -> str:
     if given in _MODES:
         return given
     if given:
-        print(f"taichi-ocl: {SERVER_VARIABLE}={given!r} is none of {', '.join(_MODES)}; taken "
-              "as manual (a server started by taichi-ocl server start is used, none is started)",
-              file=sys.stderr)
+        if given not in _WARNED:  # (once a process: server status said it twice)
+            _WARNED.add(given)
+            print(f"taichi-ocl: {SERVER_VARIABLE}={given!r} is none of {', '.join(_MODES)}; "
+                  "taken as manual (a server started by taichi-ocl server start is used, none is "
+                  "started)", file=sys.stderr)
         return "manual"
     if at_terminal is None:
         at_terminal = _at_terminal()
@@ -330,8 +333,8 @@ def served(argv: list[str]) -> int | None:
     key = installation_key()
     path = socket_path(folder, key)
     if not path.exists():
-        _say_why_not(folder, argv)
-        _start_afterwards(argv, how)
+        stale = _say_why_not(folder, argv, auto=how == "auto")
+        _start_afterwards(argv, how, stale)
         return None
     try:
         for fd in (0, 1, 2):  # (a closed standard stream: the command runs here, as it would)
@@ -380,7 +383,7 @@ def served(argv: list[str]) -> int | None:
     return _wait_for(sock, lines, reply["pid"], log_path(folder, key), mask)
 
 
-def _start_afterwards(argv: list[str], how: str) -> None:
+def _start_afterwards(argv: list[str], how: str, stale: bool = False) -> None:
     """In auto mode: a detached process that starts a server of this installation once this
     command has ended (so that the two do not share the cores), its run file's kernels
     compiled in it; servers of this installation left from before a change of its code or
@@ -406,8 +409,9 @@ def _start_afterwards(argv: list[str], how: str) -> None:
             start_new_session=True, cwd=os.path.abspath(os.sep))
         starter.returncode = 0  # (detached, never waited for: no ResourceWarning at exit)
         waiting.write_text(str(starter.pid))
-        quiet = any(a in ("-q", "--quiet") or re.fullmatch(r"-[a-z]*q[a-z]*", a) for a in argv)
-        if not os.environ.get(SERVER_VARIABLE, "").strip() and not quiet:
+        if not os.environ.get(SERVER_VARIABLE, "").strip() and not stale:  # (-q too: it hides
+            # the progress bar, and a process left running unsaid surprised a newcomer; after a
+            # stale server's line, "no server runs" contradicted it: a newcomer's trial)
             print(f"taichi-ocl: no server runs, so this command pays its start-up (some 3 s); "
                   f"once it has ended a server starts and runs the next commands without it "
                   f"(it ends after {IDLE_MINUTES:g} idle minutes, or with taichi-ocl server "
@@ -504,14 +508,14 @@ def _say_declined(reply: dict | None, argv: list[str]) -> None:
               "in a process of its own", file=sys.stderr)
 
 
-def _say_why_not(folder: Path, argv: list[str]) -> None:
+def _say_why_not(folder: Path, argv: list[str], auto: bool = False) -> bool:
     """Why a server that runs does not serve this command, if one does: always when it is this
     installation's, started before its code or environment changed (a command of an engineer who
     started it, several seconds slower, without a word: a newcomer's trial); with -v for a
     server of another installation."""
     sockets = [p for p in folder.glob("*.sock") if _SOCKET_NAME.match(p.name)]
     if not sockets:
-        return
+        return False
     here = str(Path(__file__).resolve().parent)
     verbose = any(a in ("-v", "--verbose") for a in argv)
     for path in sockets:
@@ -524,11 +528,13 @@ def _say_why_not(folder: Path, argv: list[str]) -> None:
                       f"({answer.get('package')}, {answer.get('python')}); this command runs in "
                       "a process of its own", file=sys.stderr)
             continue
+        then = "once it has ended a server of this code and environment starts" if auto else \
+            "taichi-ocl server stop, then start, makes a server of this code and environment"
         print(f"taichi-ocl: the server (pid {answer['pid']}) was started {_difference(answer)}; "
-              "this command runs in a process of its own (its start-up: some 3 s; taichi-ocl "
-              "server stop, then start, makes a server of this code and environment)",
+              f"this command runs in a process of its own (its start-up: some 3 s; {then})",
               file=sys.stderr)
-        return
+        return True
+    return False
 
 
 def _difference(answer: dict) -> str:
@@ -999,7 +1005,7 @@ class Server:
                                    args=(lines, active, self.forward_lock), daemon=True)
         root = logging.getLogger()
         status, ends_server = 1, None
-        driver.SETUP_INTERRUPTED = False
+        driver.SETUP_INTERRUPTED = driver.CLEAN_STOP = False
         try:
             saved = _swap_process(request, fds)
         except Exception as exc:  # (its folder cannot be entered...: its client runs it itself)
@@ -1023,8 +1029,11 @@ class Server:
                 status = _command(cli.main, argv)
             kept = sys.modules.get("taichi_ocl.solvers.fast.solver")
             new = kept is not None and not set(kept._SOLVERS) <= structures
-            if new and status in (128 + signal.SIGINT, 128 + signal.SIGTERM):
-                driver.SETUP_INTERRUPTED = True  # (a kernel of it may have been cut short)
+            if new and status in (128 + signal.SIGINT, 128 + signal.SIGTERM) \
+                    and not driver.CLEAN_STOP:  # (a kernel of it may have been cut short;
+                # not if its run stopped at a chunk's end: a killed client's, as a newcomer
+                # found, which ended the server for nothing)
+                driver.SETUP_INTERRUPTED = True
             if driver.SETUP_INTERRUPTED:  # a kernel's compile cut short: nothing half-built kept
                 ends_server = "a command stopped by a signal while it built new kernels"
                 _say("taichi-ocl: the server ends: this command was stopped by a signal while it "

@@ -509,6 +509,10 @@ def test_a_slip_of_unit_is_said_wherever_the_value_came_from(tmp_path, caplog):
         "in kN?)" in said(with_values(base, {"pantographs[0].static_force_N": 0.13}))
     assert "key 'irregularity.rms_m' = 3: contact-wire height deviations are a few mm rms (is " \
         "it in mm?)" in said(with_values(load_case("en50318_300.toml"), {"irregularity.rms_m": 3.0}))
+    assert "key 'contact.stiffness_N_m' = 50: penalty contact stiffnesses are 50 000-200 000 " \
+        "N/m (EN 50318: 50 000) (is it in kN/m?)" in said(with_values(
+            base, {"contact.stiffness_N_m": 50.0}))  # (it ran with sigma 0.6 N, without a word)
+    assert said(with_values(base, {"contact.stiffness_N_m": 200_000.0})) == []
     assert "the analysed stretch 0.12-0.24 m is shorter than a tenth of a span (60 m): its " \
         "statistics are of a few samples (are its ends in km?)" in said(with_values(base, {
             "analysis.stretch_start_m": 0.12, "analysis.stretch_end_m": 0.24}))

@@ -145,21 +145,35 @@ def test_compare_says_a_run_without_statistics_once(runs, tmp_path, caplog, monk
     assert caplog.text.count("no statistics: the run stopped before the analysed stretch") == 2
 
 
-def test_a_run_stopped_before_its_first_step_is_refused_by_plot_and_export(runs, tmp_path,
-                                                                           capsys, caplog):
-    """A run stopped before it stepped (Ctrl-C during its set-up): its file holds no step.
-    ``plot`` and ``export`` say so and how to continue it, exit 2 and write nothing (they
-    raised ValueError, then wrote empty figures and tables with three warnings each: found by
-    newcomers' trials); ``compare`` leaves it out of the others, said so."""
+@pytest.mark.parametrize("when", ["set-up", "first chunk"])
+def test_a_run_stopped_before_its_first_step_is_refused_by_plot_and_export(
+        runs, tmp_path, capsys, caplog, monkeypatch, when):
+    """A run stopped before it stepped (Ctrl-C during its set-up): its file holds no step
+    (or, stopped in its first chunk before a step, as a served run whose kernels compiled
+    as the stop came, the state at t = 0 alone). ``plot`` and ``export`` say so and how to
+    continue it, exit 2 and write nothing (they raised ValueError, then wrote empty figures
+    and tables with three warnings each; of the state at t = 0 alone, empty figures with
+    exit 0: found by newcomers' trials); ``compare`` leaves it out of the others, said so."""
     import signal
 
-    from taichi_ocl.driver import Interrupted, StopRequest
+    from taichi_ocl.driver import Interrupted, StopRequest, TaichiStepper
 
     run = dict(RUN, train=dict(RUN["train"], speed_km_h=160.0))
     early = tmp_path / "early.h5"
-    with pytest.raises(Interrupted):
-        simulate(case(run, honam_line(3), [DSA380, DSA380]), output=early,
-                 stop=StopRequest(signal.SIGINT))
+    c = case(run, honam_line(3), [DSA380, DSA380])
+    if when == "set-up":
+        with pytest.raises(Interrupted):
+            simulate(c, output=early, stop=StopRequest(signal.SIGINT))
+    else:
+        def stopped(self, n):
+            raise KeyboardInterrupt
+
+        with monkeypatch.context() as m:
+            m.setattr(TaichiStepper, "advance_lanes", stopped)
+            with pytest.raises(KeyboardInterrupt):
+                simulate(c, output=early)
+    with h5py.File(early) as f:
+        assert len(f["pantographs/step_contact_force"]) == (0 if when == "set-up" else 1)
     capsys.readouterr()
     assert cli.main(["plot", str(early), "-o", str(tmp_path / "fig")]) == 2
     assert cli.main(["export", str(early), "--csv", "-o", str(tmp_path / "csv")]) == 2
