@@ -12,6 +12,12 @@ Every mode starts from empty output directories and includes everything a user w
 benchmarks/results/bench_sweep.json.
 
     python benchmarks/bench_sweep.py [--modes one-at-a-time,batched-2x12,batched-1x24]
+
+``--whole N``: instead, N rounds of whole ``taichi-ocl sweep`` commands (fresh output folders,
+a process each), alternating a cluster of its own with the cluster a warm server keeps (the
+server started first in a private folder, its cluster started by an untimed first sweep);
+each timed beside the host probe of ``bench_load.py``. Writes
+benchmarks/results/bench_sweep_whole.json.
 """
 
 from __future__ import annotations
@@ -29,11 +35,70 @@ from bench_step import machine
 MODES = {"one-at-a-time": (2, 1), "batched-2x12": (2, None), "batched-1x24": (1, None)}
 
 
+def whole_commands(rounds: int, sweep_file: str) -> None:
+    """Whole sweep commands, a cluster of their own against the server's kept one."""
+    import os
+    import subprocess
+    import sys
+
+    from bench_load import host_probe
+
+    tmp = Path(tempfile.mkdtemp(prefix="bench_sweep_whole_", dir="/tmp"))
+    env = dict(os.environ, TAICHI_OCL_SERVER_DIR=str(tmp / "servers"))
+    env.pop("TAICHI_OCL_SERVER", None)
+    (tmp / "servers").mkdir(mode=0o700)
+
+    def cli(*argv, **more):
+        return subprocess.run([sys.executable, "-m", "taichi_ocl.cli", *argv],
+                              env={**env, **more}, check=True, capture_output=True, text=True)
+
+    def sweep(label: str, **more) -> float:
+        t0 = time.perf_counter()
+        done = cli("sweep", sweep_file, "-o", str(tmp / f"{label}_{time.monotonic_ns()}"),
+                   **more)
+        seconds = time.perf_counter() - t0
+        if ("(the cluster the server keeps)" in done.stderr) != (label == "kept"):
+            raise RuntimeError(f"the {label} sweep ran on the wrong cluster: {done.stderr}")
+        return seconds
+
+    res = {"sweep": sweep_file, "machine": machine(), "rounds": [],
+           "date": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime())}
+    try:
+        sweep("own", TAICHI_OCL_SERVER="off")  # (the offline cache filled first)
+        t0 = time.perf_counter()
+        cli("server", "start", "--warm")
+        res["server_start_s"] = time.perf_counter() - t0
+        res["first_kept_sweep_s"] = sweep("kept")  # the cluster starts, its workers compile
+        print(f"server start {res['server_start_s']:.1f} s; first sweep on its cluster "
+              f"{res['first_kept_sweep_s']:.1f} s (the cluster's start included)", flush=True)
+        for r in range(rounds):
+            probe = host_probe()
+            own = sweep("own", TAICHI_OCL_SERVER="off")
+            kept = sweep("kept")
+            res["rounds"].append({"host_probe_s": probe, "own_cluster_s": own, "kept_cluster_s": kept})
+            print(f"round {r} (probe {probe:.3f} s): own cluster {own:.2f} s ({24 * 3600 / own:.0f}"
+                  f"/h), the server's kept cluster {kept:.2f} s ({24 * 3600 / kept:.0f}/h)",
+                  flush=True)
+    finally:
+        subprocess.run([sys.executable, "-m", "taichi_ocl.cli", "server", "stop"], env=env,
+                       capture_output=True)
+        shutil.rmtree(tmp, ignore_errors=True)
+    out = Path(__file__).parent / "results"
+    out.mkdir(exist_ok=True)
+    (out / "bench_sweep_whole.json").write_text(json.dumps(res, indent=2))
+
+
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--modes", default=",".join(MODES))
     ap.add_argument("--sweep", default=None, help="sweep file (default: the bundled speed sweep)")
+    ap.add_argument("--whole", type=int, default=0, metavar="N",
+                    help="N rounds of whole commands: a cluster of their own against the "
+                    "server's kept one")
     args = ap.parse_args()
+    if args.whole:
+        whole_commands(args.whole, args.sweep or "sweep_en50318_speed.toml")
+        return
 
     from taichi_ocl.config import BUNDLED
     from taichi_ocl.sweep import load_sweep, run_sweep

@@ -437,7 +437,7 @@ def _cmd_sweep(args) -> int:
         _say_new_folder(sweep.output_dir)
     try:
         rows = run_sweep(sweep, scheduler=args.scheduler, n_workers=args.workers,
-                         lanes=args.lanes)
+                         lanes=args.lanes, use_server=True)
     except KeyboardInterrupt:
         print(f"taichi-ocl: sweep interrupted by SIGINT; what its scenarios computed is kept in "
               f"{sweep.output_dir} ({_sweep_progress(sweep)}), and the same command continues it "

@@ -324,6 +324,12 @@ def served(argv: list[str]) -> int | None:
     if there is none to run it (no server, another installation's, busy, switched off): the
     caller then runs the command itself."""
     how = mode()
+    if command_of(argv) == "sweep" and how == "auto" and POSIX \
+            and not any(a in ("-h", "--help") or a.startswith("--sch") for a in argv):
+        folder = server_folder()  # (a sweep runs here, on the cluster a server keeps if one runs)
+        if folder is None or not socket_path(folder, installation_key()).exists():
+            _start_afterwards(argv, how)
+        return None
     if not _servable(argv, how):
         return None
     folder = server_folder()
@@ -412,10 +418,13 @@ def _start_afterwards(argv: list[str], how: str, stale: bool = False) -> None:
         if not os.environ.get(SERVER_VARIABLE, "").strip() and not stale:  # (-q too: it hides
             # the progress bar, and a process left running unsaid surprised a newcomer; after a
             # stale server's line, "no server runs" contradicted it: a newcomer's trial)
-            print(f"taichi-ocl: no server runs, so this command pays its start-up (some 3 s); "
-                  f"once it has ended a server starts and runs the next commands without it "
-                  f"(it ends after {IDLE_MINUTES:g} idle minutes, or with taichi-ocl server "
-                  f"stop; {SERVER_VARIABLE}=off: none)", file=sys.stderr, flush=True)
+            what = "starts its own cluster; once it has ended a server starts, whose kept " \
+                "cluster runs the next sweeps without a start of their own" \
+                if command_of(argv) == "sweep" else "pays its start-up (some 3 s); once it has " \
+                "ended a server starts and runs the next commands without it"
+            print(f"taichi-ocl: no server runs, so this command {what} (it ends after "
+                  f"{IDLE_MINUTES:g} idle minutes, or with taichi-ocl server stop; "
+                  f"{SERVER_VARIABLE}=off: none)", file=sys.stderr, flush=True)
 
 
 FAILED_BACKOFF_S = 600.0  #: after a server failed to start, auto mode waits so long
@@ -611,6 +620,110 @@ def console() -> None:
     os._exit(status)
 
 
+# ---------------------------------------------------------------- the sweeps' kept cluster
+
+CLUSTER_START_S = 120.0  #: how long a server waits for its sweeps' cluster to start
+CLUSTER_IDLE_MINUTES = 10.0  #: the kept cluster ends after so long without a sweep or command
+
+
+@contextlib.contextmanager
+def kept_cluster(workers: int):
+    """The scheduler address of the Dask cluster of ``workers`` workers (one thread each) that
+    this installation's server keeps for sweeps, started at its first sweep (None if no server
+    serves this command's installation and process, or it keeps another number of workers).
+    Its workers keep Taichi started and the kernels they compiled, so a sweep's second run
+    skips the cluster's start, the workers' imports and the kernels' compile: the 24-point
+    speed sweep took 11.4-13.5 s against 16.9-19.7 s with a cluster of its own. The server
+    does not end (idle) while a sweep holds it."""
+    how = mode()
+    folder = server_folder() if POSIX and how != "off" else None
+    sock = None
+    address = None
+    if folder is not None:
+        path = socket_path(folder, installation_key())
+        sock = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
+        try:
+            sock.settimeout(CLUSTER_START_S)
+            sock.connect(str(path))
+            if _ours(sock):
+                _send(sock, {"cluster": int(workers), "key": installation_key(),
+                             "pid": os.getpid(), "traits": process_traits()})
+                reply = _Lines(sock).read() or {}
+                address = reply.get("address")
+                if address is None and reply.get("why"):
+                    from .driver import progress_log
+
+                    progress_log.info("the server keeps no cluster for this sweep (%s): it "
+                                      "starts one of its own", reply["why"])
+        except (OSError, ValueError):
+            address = None
+        if address is None:
+            sock.close()
+            sock = None
+    try:
+        yield address
+    finally:
+        if sock is not None:
+            sock.close()
+
+
+def keep_cluster(workers: int, parent: int) -> None:
+    """A server's kept cluster (its own process and session): a local Dask cluster of
+    ``workers`` processes of one thread; its address on standard output; it ends with SIGTERM
+    or when its server (``parent``) has gone."""
+    import logging
+
+    import dask
+    from dask.distributed import LocalCluster
+
+    logging.getLogger("distributed").setLevel(logging.WARNING)
+    # idle, its scheduler and workers took 14 % of a core (5 % + 4 % + 4 %, measured): the
+    # workers' profiler samples every thread every 10 ms, every event loop's tick monitor runs
+    # every 20 ms, the scheduler's work stealing every 100 ms, the memory monitors every 100 ms,
+    # the system monitors every 500 ms. A kept cluster of a few tasks needs none of that
+    dask.config.set({"distributed.worker.profile.enabled": False,
+                     "distributed.admin.tick.interval": "1s",
+                     "distributed.scheduler.work-stealing": False,
+                     "distributed.worker.memory.monitor-interval": "1s",
+                     "distributed.admin.system-monitor.interval": "5s"})
+    cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                           dashboard_address=":0", scheduler_kwargs={"dashboard": False},
+                           silence_logs=logging.CRITICAL)
+    print(cluster.scheduler_address, flush=True)
+    done = threading.Event()
+    signal.signal(signal.SIGTERM, lambda *_: done.set())
+    while not done.wait(1.0) and os.getppid() == parent:
+        pass
+    with contextlib.suppress(Exception):
+        cluster.close(timeout=10)
+
+
+def _line_within(stream, seconds: float) -> str:
+    """The first line a process writes to ``stream`` within ``seconds`` ("" if none)."""
+    got: list[str] = []
+    reader = threading.Thread(target=lambda: got.append(stream.readline().decode().strip()),
+                              daemon=True)
+    reader.start()
+    reader.join(seconds)
+    return got[0] if got else ""
+
+
+def _end_group(process) -> None:
+    """End a process of its own session and what it started (SIGTERM, then SIGKILL)."""
+    import subprocess
+
+    for sig, wait in ((signal.SIGTERM, 15.0), (signal.SIGKILL, 5.0)):
+        with contextlib.suppress(OSError):
+            os.killpg(process.pid, sig)
+        try:
+            process.wait(wait)
+            break
+        except subprocess.TimeoutExpired:
+            continue
+    with contextlib.suppress(OSError):
+        os.killpg(process.pid, signal.SIGKILL)  # (workers left behind by a keeper gone)
+
+
 # ---------------------------------------------------------------- server start / stop / status
 
 
@@ -769,9 +882,12 @@ def status() -> int:
             runs += f", ending ({answer['ending']})"
         idle = f", ends after {answer['idle_minutes']:g} min idle" if answer["idle_minutes"] > 0 \
             else ""
+        cluster = answer.get("cluster")
+        kept = f"; a cluster of {cluster['workers']} workers kept for sweeps ({cluster['sweeps']} " \
+            f"using it)" if cluster else ""
         print(f"pid {answer['pid']}: {whose}; up {answer['up_s'] / 60:.1f} min, "
               f"{answer['served']} commands served, {runs}; {answer['structures']} solver "
-              f"structures kept, {answer['rss_mb']:.0f} MB{idle}; log "
+              f"structures kept, {answer['rss_mb']:.0f} MB{idle}{kept}; log "
               f"{path.with_suffix('.log')}")
     with contextlib.suppress(OSError, ValueError):
         starter = int((folder / f"{key}.starter").read_text())
@@ -847,6 +963,10 @@ class Server:
         self.variables = _key_variables(os.environ)  #: (os.environ is a client's during a command)
         self.traits = process_traits()
         self.forward_lock = threading.Lock()  #: a client's signal raised only while it runs
+        self.environ = dict(os.environ)  #: the server's own (a keeper started mid-command)
+        self.cluster_lock = threading.Lock()  #: one keeper start at a time
+        self.keeper: dict | None = None  #: the sweeps' kept cluster: process, address, workers
+        self.cluster_users = 0  #: sweeps that use it now (the server does not end idle meanwhile)
 
     # the listening side, in threads
 
@@ -893,9 +1013,95 @@ class Server:
             elif "job" in request:
                 self._take(conn, lines, request)
                 return
+            elif "cluster" in request:
+                self._lend_cluster(conn, lines, request)
+                return
         except (OSError, ValueError, TypeError, KeyError):
             pass
         conn.close()
+
+    # the sweeps' kept cluster, in the connection's thread
+
+    def _lend_cluster(self, conn: socket.socket, lines: _Lines, request: dict) -> None:
+        """Answer a sweep's request for the kept Dask cluster (started at the first, its
+        workers then keep Taichi started and the kernels they compiled): its scheduler's
+        address, or None (another installation or process, another number of workers, a
+        cluster that did not start); held until the sweep's connection closes."""
+        why = self._refusal(request)
+        why = None if why == "busy" else why  # (a served command beside: the cluster is apart)
+        workers = int(request["cluster"])
+        address = None
+        if why is None:
+            with self.cluster_lock:
+                address, why = self._cluster_address(workers)
+        if address is None:
+            _send(conn, {"address": None, "why": why})
+            conn.close()
+            return
+        with self.lock:
+            self.cluster_users += 1
+        try:
+            _send(conn, {"address": address, "workers": workers, "pid": os.getpid()})
+            print(f"{time.strftime('%H:%M:%S')} a sweep (client pid {request.get('pid')}) uses "
+                  f"the cluster at {address}", flush=True)
+            conn.settimeout(None)
+            lines.read()  # (until the sweep ends and closes its connection)
+        finally:
+            conn.close()
+            with self.lock:
+                self.cluster_users -= 1
+                self.last_end = time.monotonic()
+                self.ready.notify_all()
+
+    def _cluster_address(self, workers: int) -> tuple[str | None, str | None]:
+        keeper = self.keeper
+        if keeper is not None and keeper["process"].poll() is None:
+            if keeper["workers"] != workers:
+                return None, f"its cluster has {keeper['workers']} workers, not {workers}"
+            return keeper["address"], None
+        if self.ending:
+            return None, "ending"
+        import subprocess
+
+        t0 = time.perf_counter()
+        with open(log_path(self.path.parent, self.key), "ab") as log:
+            process = subprocess.Popen(
+                [sys.executable, "-c", "import sys; from taichi_ocl.server import keep_cluster; "
+                 "keep_cluster(int(sys.argv[1]), int(sys.argv[2]))", str(workers),
+                 str(os.getpid())], stdin=subprocess.DEVNULL, stdout=subprocess.PIPE,
+                stderr=log, cwd=os.path.abspath(os.sep), env=self.environ,
+                start_new_session=True)
+        address = _line_within(process.stdout, CLUSTER_START_S)
+        if not address.startswith(("tcp://", "inproc://", "ucx://", "tls://")):
+            _end_group(process)
+            return None, "its cluster did not start (its log says why)"
+        self.keeper = {"process": process, "address": address, "workers": workers}
+        print(f"{time.strftime('%H:%M:%S')} the sweeps' cluster started: {workers} workers at "
+              f"{address}, in {time.perf_counter() - t0:.1f} s (pid {process.pid})", flush=True)
+        return address, None
+
+    def _end_idle_cluster(self) -> None:
+        """End the kept cluster after ``CLUSTER_IDLE_MINUTES`` without a sweep or command (its
+        workers hold some 300 MB each)."""
+        with self.cluster_lock:
+            if self.keeper is None or self.cluster_users \
+                    or time.monotonic() - self.last_end <= CLUSTER_IDLE_MINUTES * 60.0:
+                return
+            _end_group(self.keeper["process"])
+            self.keeper = None
+        print(f"{time.strftime('%H:%M:%S')} the sweeps' cluster ended after "
+              f"{CLUSTER_IDLE_MINUTES:g} minutes without a sweep", flush=True)
+
+    def end_cluster(self) -> None:
+        """End the kept cluster, once the sweeps that use it have ended (at most a minute)."""
+        deadline = time.monotonic() + STOP_WAIT_S
+        with self.lock:
+            while self.cluster_users and time.monotonic() < deadline:
+                self.ready.wait(0.5)
+        with self.cluster_lock:
+            if self.keeper is not None:
+                _end_group(self.keeper["process"])
+                self.keeper = None
 
     def _refusal(self, request: dict) -> str | None:
         if request.get("key") != self.key:
@@ -953,7 +1159,10 @@ class Server:
                 "variables": self.variables, "running": self.running, "ending": self.ending,
                 "idle_minutes": self.idle_minutes, "up_s": time.time() - self.started,
                 "structures": len(kept._SOLVERS) if kept else 0,
-                "rss_mb": _resident_bytes() / 2**20}
+                "rss_mb": _resident_bytes() / 2**20,
+                "cluster": None if self.keeper is None else
+                {"address": self.keeper["address"], "workers": self.keeper["workers"],
+                 "sweeps": self.cluster_users, "pid": self.keeper["process"].pid}}
 
     # the commands, in the main thread
 
@@ -966,15 +1175,20 @@ class Server:
             with self.lock:
                 if not self.jobs and not self.ending:
                     self.ready.wait(0.5)
+                idle_cluster = self.keeper is not None and not self.cluster_users \
+                    and time.monotonic() - self.last_end > CLUSTER_IDLE_MINUTES * 60.0
                 if not self.jobs and not self.ending and not self.busy and idle_s is not None \
+                        and not self.cluster_users \
                         and time.monotonic() - self.last_end > idle_s:
                     self.ending = f"{self.idle_minutes:g} minutes without a command"
                 if self.ending:
                     queued, self.jobs = self.jobs, []
                     break
-                if not self.jobs:
-                    continue
-                job = self.jobs.pop(0)
+                job = self.jobs.pop(0) if self.jobs else None
+            if job is None:
+                if idle_cluster:  # (outside the lock: its end waits for its processes)
+                    self._end_idle_cluster()
+                continue
             try:
                 self.run(*job)
             except Exception as exc:  # (run answers its client whatever happens; a bug of ours)
@@ -1327,6 +1541,7 @@ def main(argv: list[str] | None = None) -> None:
     why = server.serve()
     signal.signal(signal.SIGTERM, signal.SIG_IGN)  # (Taichi writes its offline cache at exit)
     server.close()
+    server.end_cluster()
     print(f"{time.strftime('%Y-%m-%d %H:%M:%S')} server pid {os.getpid()} ends: {why}",
           flush=True)
     cli._leave(0)

@@ -392,6 +392,24 @@ def run_batch(base: str, changes: list[dict[str, Any]], outs: list[str], lanes: 
             for i, (ch, out, c) in enumerate(zip(changes, outs, cases, strict=True))]
 
 
+def run_batch_said(*args, **kwargs) -> tuple[list[dict], list[tuple[int, str]]]:
+    """``run_batch``, and what it logged at WARNING and above (level, text): a kept cluster's
+    worker writes to its server's log, not to the sweep's terminal."""
+    said: list[tuple[int, str]] = []
+
+    class Keep(logging.Handler):
+        def emit(self, record: logging.LogRecord) -> None:
+            said.append((record.levelno, record.getMessage()))
+
+    keep = Keep(logging.WARNING)
+    ours = logging.getLogger("taichi_ocl")
+    ours.addHandler(keep)
+    try:
+        return run_batch(*args, **kwargs), said
+    finally:
+        ours.removeHandler(keep)
+
+
 def _scenario(base_case, changes: dict[str, Any], out: str):
     """A scenario's case (labelled by its name) and what its file holds (``_file_state``)."""
     from .output import _json_default
@@ -435,19 +453,20 @@ def balanced_tasks(members: list[int], steps: dict[int, int], size: int) -> list
 
 
 def run_sweep(sweep: Sweep, scheduler: str | None = None, n_workers: int | None = None,
-              lanes: int | None = None) -> list[dict]:
+              lanes: int | None = None, use_server: bool = False) -> list[dict]:
     """Run every scenario on Dask; write summary.csv, summary.h5 and plots; return the rows.
 
     Scenarios that share a catenary and time step are batched: each Dask task runs up to
     ``lanes`` of them as lanes of one kernel (default: the group split evenly over the
-    workers); ``lanes=1`` runs them one at a time.
+    workers); ``lanes=1`` runs them one at a time. ``use_server`` (the command line's): with
+    no ``scheduler`` and a worker per core, the cluster the warm server keeps for sweeps
+    (``server.kept_cluster``), if one serves this installation, instead of one of its own.
     """
     import os
 
-    from dask.distributed import Client, LocalCluster
-
     sweep.output_dir.mkdir(parents=True, exist_ok=True)
-    outs = [str(sweep.output_dir / f"{name}.h5")
+    # (absolute: a kept or given cluster's workers run in folders of their own)
+    outs = [str((sweep.output_dir / f"{name}.h5").resolve())
             for name in scenario_names(sweep.keys, sweep.scenarios)]
     finished = _all_finished(sweep, outs)
     if finished is not None:  # a sweep run again: no cluster to start for nothing (7 s)
@@ -459,7 +478,26 @@ def run_sweep(sweep: Sweep, scheduler: str | None = None, n_workers: int | None 
         if sweep.samples > 1:
             write_montecarlo(sweep, finished)
         return finished
+    cores = os.cpu_count() or 1
+    if scheduler is None and use_server and n_workers in (None, cores):
+        from .server import kept_cluster
+
+        with kept_cluster(cores) as address:
+            if address is not None:
+                return _run_on(sweep, outs, address, cores, lanes, kept=True)
+    return _run_on(sweep, outs, scheduler, n_workers, lanes)
+
+
+def _run_on(sweep: Sweep, outs: list[str], scheduler: str | None, n_workers: int | None,
+            lanes: int | None, kept: bool = False) -> list[dict]:
+    """``run_sweep`` on a cluster of its own (``scheduler`` None), the server's kept one
+    (``kept``) or the one at ``scheduler``."""
+    import os
+
+    from dask.distributed import Client, LocalCluster
+
     # Dask logs every start and stop of its scheduler and workers at INFO: keep the warnings
+    # (after its import, which sets its loggers' levels)
     logging.getLogger("distributed").setLevel(logging.WARNING)
     cluster = None
     cores = os.cpu_count() or 1
@@ -478,7 +516,8 @@ def run_sweep(sweep: Sweep, scheduler: str | None = None, n_workers: int | None 
     else:
         client = Client(scheduler)
         n_workers = n_workers or max(1, len(client.scheduler_info().get("workers", {})))
-    threads = max(1, cores // n_workers) if scheduler is None else None
+    # (a kept cluster's workers are this machine's, one a core, as a cluster of its own's)
+    threads = max(1, cores // n_workers) if scheduler is None or kept else None
     from .variants import with_values
     base_case = load_case(sweep.base)
     groups: dict[str, list[int]] = {}
@@ -496,11 +535,15 @@ def run_sweep(sweep: Sweep, scheduler: str | None = None, n_workers: int | None 
 
     from .driver import progress_log
 
-    progress_log.info("%d scenarios in %d task%s on %d worker%s", len(sweep.scenarios), len(tasks),
-                      "s" * (len(tasks) != 1), n_workers, "s" * (n_workers != 1))
+    progress_log.info("%d scenarios in %d task%s on %d worker%s%s", len(sweep.scenarios),
+                      len(tasks), "s" * (len(tasks) != 1), n_workers, "s" * (n_workers != 1),
+                      " (the cluster the server keeps)" if kept else "")
     t0 = time.perf_counter()
     try:
-        futures = [client.submit(run_batch, str(sweep.base), [sweep.scenarios[i] for i in t],
+        # (a kept cluster's workers write to the server's log: their warnings come back here)
+        task = run_batch_said if kept else run_batch
+        futures = [client.submit(task, str(Path(sweep.base).resolve()),
+                                 [sweep.scenarios[i] for i in t],
                                  [outs[i] for i in t], lanes=1 if lanes == 1 else None,
                                  threads=threads,
                                  pure=False) for t in tasks]
@@ -510,18 +553,24 @@ def run_sweep(sweep: Sweep, scheduler: str | None = None, n_workers: int | None 
         for fut in as_completed(futures):  # a line as each task ends
             if fut.status != "finished":
                 break  # a task failed: gather raises its error now, not after the others
+            if kept:
+                for level, text in fut.result()[1]:
+                    log.log(level, "%s", text)
             done += len(tasks[futures.index(fut)])
             progress_log.info("  %d of %d scenarios done (%.0f s)", done, len(sweep.scenarios),
                               time.perf_counter() - t0)
         parts = client.gather(futures)
+        if kept:
+            parts = [rows for rows, _said in parts]
     except BaseException as exc:
         if isinstance(exc, KeyboardInterrupt):  # Ctrl-C: the workers' scenarios stop at the end
             # of their chunk (files flushed and marked interrupted), then the workers stop, which
             # Dask reports at length; the command says in one line what is kept. Said at once:
             # the 4-9 s of it went by in silence (a newcomer's trial)
             progress_log.info("  stopping: the scenarios finish their chunk and checkpoint, "
-                              "then the workers end (a few seconds; Ctrl-C again stops "
-                              "waiting)")
+                              "then the %s (a few seconds; Ctrl-C again stops waiting)",
+                              "sweep ends (the server keeps its cluster)" if kept else
+                              "workers end")
             logging.getLogger("distributed").setLevel(logging.CRITICAL)
             # (and its event loop's, which once printed a NameError from Dask's shutdown)
             logging.getLogger("tornado.application").setLevel(logging.CRITICAL)

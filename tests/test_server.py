@@ -449,3 +449,62 @@ def test_unset_means_auto_at_a_terminal_and_manual_elsewhere(tmp_path, capsys):
     finally:
         _cli(folder, "server", "stop")
         shutil.rmtree(folder, ignore_errors=True)
+
+
+@pytest.mark.slow
+def test_a_sweep_uses_the_cluster_the_server_keeps(tmp_path):
+    """``taichi-ocl sweep`` (not served: a process of its own) runs on a Dask cluster the
+    server starts at the first sweep and keeps, its workers warm for the next; the results are
+    those of a cluster of its own; the cluster ends with the server."""
+    import csv
+
+    from .test_sweep import LINE, RUN, SWEEP
+
+    for name, text in (("line.toml", LINE), ("run.toml", RUN), ("sweep.toml", SWEEP)):
+        (tmp_path / name).write_text(text)
+    folder = _short_folder()
+    try:
+        start = _cli(folder, "server", "start", "--warm")
+        assert start.returncode == 0, start.stderr
+        tables = {}
+        for out, more in (("own", {"TAICHI_OCL_SERVER": "off"}), ("kept1", {}), ("kept2", {})):
+            done = _client(folder, tmp_path, "sweep", "sweep.toml", "-o", out, **more)
+            assert done.returncode == 0, done.stderr
+            assert ("(the cluster the server keeps)" in done.stderr) == (out != "own"), out
+            assert "Scheduler at" not in done.stderr  # (Dask's INFO lines kept out)
+            with open(tmp_path / out / "summary.csv") as fh:
+                tables[out] = [{k: v for k, v in row.items() if k != "file"}
+                               for row in csv.DictReader(fh)]
+        assert tables["kept1"] == tables["own"] == tables["kept2"]
+        cluster = _ping(folder)["cluster"]
+        assert cluster["workers"] == (os.cpu_count() or 1) and cluster["sweeps"] == 0
+        assert "a cluster of" in _cli(folder, "server", "status").stdout
+    finally:
+        _cli(folder, "server", "stop")
+        shutil.rmtree(folder, ignore_errors=True)
+    t0 = time.perf_counter()
+    while server._alive(cluster["pid"]):
+        assert time.perf_counter() - t0 < 30, "the kept cluster outlived its server"
+        time.sleep(0.1)
+
+
+def test_the_kept_cluster_ends_when_idle_and_not_while_a_sweep_holds_it(tmp_path):
+    """After ``CLUSTER_IDLE_MINUTES`` without a sweep or command the kept cluster's processes
+    end (the server goes on); not while a sweep holds it."""
+    keeper = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(120)"],
+                              start_new_session=True)
+    try:
+        s = server.Server(tmp_path / "x.sock", "k", 30.0)
+        s.keeper = {"process": keeper, "address": "tcp://127.0.0.1:1", "workers": 2}
+        s._end_idle_cluster()  # (just used)
+        assert keeper.poll() is None and s.keeper is not None
+        s.last_end -= server.CLUSTER_IDLE_MINUTES * 60.0 + 1.0
+        s.cluster_users = 1
+        s._end_idle_cluster()  # (a sweep holds it)
+        assert keeper.poll() is None
+        s.cluster_users = 0
+        s._end_idle_cluster()
+        assert keeper.poll() is not None and s.keeper is None
+    finally:
+        if keeper.poll() is None:
+            keeper.kill()
