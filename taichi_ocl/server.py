@@ -667,6 +667,14 @@ def kept_cluster(workers: int):
             sock.close()
 
 
+#: Dask settings of a cluster of few long tasks (a sweep's): no profiler, slow monitors
+QUIET_DASK = {"distributed.worker.profile.enabled": False,
+              "distributed.admin.tick.interval": "1s",
+              "distributed.scheduler.work-stealing": False,
+              "distributed.worker.memory.monitor-interval": "1s",
+              "distributed.admin.system-monitor.interval": "5s"}
+
+
 def keep_cluster(workers: int, parent: int) -> None:
     """A server's kept cluster (its own process and session): a local Dask cluster of
     ``workers`` processes of one thread; its address on standard output; it ends with SIGTERM
@@ -681,11 +689,7 @@ def keep_cluster(workers: int, parent: int) -> None:
     # workers' profiler samples every thread every 10 ms, every event loop's tick monitor runs
     # every 20 ms, the scheduler's work stealing every 100 ms, the memory monitors every 100 ms,
     # the system monitors every 500 ms. A kept cluster of a few tasks needs none of that
-    dask.config.set({"distributed.worker.profile.enabled": False,
-                     "distributed.admin.tick.interval": "1s",
-                     "distributed.scheduler.work-stealing": False,
-                     "distributed.worker.memory.monitor-interval": "1s",
-                     "distributed.admin.system-monitor.interval": "5s"})
+    dask.config.set(QUIET_DASK)
     cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
                            dashboard_address=":0", scheduler_kwargs={"dashboard": False},
                            silence_logs=logging.CRITICAL)
