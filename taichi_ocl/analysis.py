@@ -84,8 +84,11 @@ def contact_statistics(position: np.ndarray, force: np.ndarray, fs: float,
     # (the stretch's own ends where the pantograph was on both sides of them: a run that
     # passed it is counted whole, not from its first step inside, a fraction of a step on)
     where = position[inside]
-    lo = stretch[0] if np.any(position < stretch[0]) else float(where.min())
-    hi = stretch[1] if np.any(position > stretch[1]) else float(where.max())
+    # (within a micrometre of an end is the end: a run that ends where the stretch does)
+    lo = stretch[0] if np.any(position < stretch[0]) or where.min() - stretch[0] < 1e-6 \
+        else float(where.min())
+    hi = stretch[1] if np.any(position > stretch[1]) or stretch[1] - where.max() < 1e-6 \
+        else float(where.max())
     covered = 100.0 * (hi - lo) / (stretch[1] - stretch[0]) if stretch[1] > stretch[0] else 100.0
     return ContactStatistics(mean, std, mean + 3 * std, mean - 3 * std, float(f.max()),
                              float(f.min()), loss, uplift, en50367_target_mean(speed_km_h, supply),

@@ -428,7 +428,7 @@ def _cmd_measured(args) -> int:
 
 
 def _cmd_sweep(args) -> int:
-    from .sweep import load_sweep, run_sweep
+    from .sweep import ClusterLost, load_sweep, run_sweep
 
     sweep = load_sweep(find_run_file(args.sweep, "sweep"))
     if args.output:
@@ -438,6 +438,10 @@ def _cmd_sweep(args) -> int:
     try:
         rows = run_sweep(sweep, scheduler=args.scheduler, n_workers=args.workers,
                          lanes=args.lanes, use_server=True)
+    except ClusterLost as exc:
+        print(f"taichi-ocl: {exc}; what its scenarios computed is kept in {sweep.output_dir} "
+              f"({_sweep_progress(sweep)}), and the same command continues it", file=sys.stderr)
+        return 1
     except KeyboardInterrupt:
         print(f"taichi-ocl: sweep interrupted by SIGINT; what its scenarios computed is kept in "
               f"{sweep.output_dir} ({_sweep_progress(sweep)}), and the same command continues it "

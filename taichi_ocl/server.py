@@ -327,8 +327,11 @@ def served(argv: list[str]) -> int | None:
     if command_of(argv) == "sweep" and how == "auto" and POSIX \
             and not any(a in ("-h", "--help") or a.startswith("--sch") for a in argv):
         folder = server_folder()  # (a sweep runs here, on the cluster a server keeps if one runs)
-        if folder is None or not socket_path(folder, installation_key()).exists():
-            _start_afterwards(argv, how)
+        path = None if folder is None else socket_path(folder, installation_key())
+        if path is not None and _probe(path, {"ping": True})[0] != NONE:
+            return None  # (a killed server's socket: removed by the probe, one started below)
+        stale = folder is not None and _say_why_not(folder, argv, auto=True)
+        _start_afterwards(argv, how, stale)
         return None
     if not _servable(argv, how):
         return None
@@ -418,8 +421,8 @@ def _start_afterwards(argv: list[str], how: str, stale: bool = False) -> None:
         if not os.environ.get(SERVER_VARIABLE, "").strip() and not stale:  # (-q too: it hides
             # the progress bar, and a process left running unsaid surprised a newcomer; after a
             # stale server's line, "no server runs" contradicted it: a newcomer's trial)
-            what = "starts its own cluster; once it has ended a server starts, whose kept " \
-                "cluster runs the next sweeps without a start of their own" \
+            what = "starts its own cluster; once it has ended a server starts, and the next " \
+                "sweep starts a cluster the server keeps for the ones after it" \
                 if command_of(argv) == "sweep" else "pays its start-up (some 3 s); once it has " \
                 "ended a server starts and runs the next commands without it"
             print(f"taichi-ocl: no server runs, so this command {what} (it ends after "
@@ -482,7 +485,8 @@ def _start_after(pid: int, warm: list[str]) -> None:
         answer = _ask(path, {"ping": True})
         if answer and answer.get("key") != key and answer.get("package") == here \
                 and answer.get("python") == _interpreter() \
-                and answer.get("variables") == ours and not answer.get("running"):
+                and answer.get("variables") == ours and not answer.get("running") \
+                and not (answer.get("cluster") or {}).get("sweeps"):
             _ask(path, {"stop": True})
     with contextlib.suppress(Exception), contextlib.redirect_stdout(sys.stderr):
         from .config import find_run_file, load_case
@@ -627,7 +631,7 @@ CLUSTER_IDLE_MINUTES = 10.0  #: the kept cluster ends after so long without a sw
 
 
 @contextlib.contextmanager
-def kept_cluster(workers: int):
+def kept_cluster(workers: int, sweep_id: str = ""):
     """The scheduler address of the Dask cluster of ``workers`` workers (one thread each) that
     this installation's server keeps for sweeps, started at its first sweep (None if no server
     serves this command's installation and process, or it keeps another number of workers).
@@ -647,7 +651,8 @@ def kept_cluster(workers: int):
             sock.connect(str(path))
             if _ours(sock):
                 _send(sock, {"cluster": int(workers), "key": installation_key(),
-                             "pid": os.getpid(), "traits": process_traits()})
+                             "pid": os.getpid(), "traits": process_traits(),
+                             "sweep": sweep_id})
                 reply = _Lines(sock).read() or {}
                 address = reply.get("address")
                 if address is None and reply.get("why"):
@@ -660,10 +665,16 @@ def kept_cluster(workers: int):
         if address is None:
             sock.close()
             sock = None
+    clean = False
     try:
         yield address
+        clean = True
     finally:
         if sock is not None:
+            if clean:  # (a closed connection without it is a sweep that died or was cut short
+                # by a second Ctrl-C: the server stops what of it still runs there)
+                with contextlib.suppress(OSError):
+                    _send(sock, {"done": True})
             sock.close()
 
 
@@ -690,16 +701,33 @@ def keep_cluster(workers: int, parent: int) -> None:
     # every 20 ms, the scheduler's work stealing every 100 ms, the memory monitors every 100 ms,
     # the system monitors every 500 ms. A kept cluster of a few tasks needs none of that
     dask.config.set(QUIET_DASK)
+    answer = os.fdopen(os.dup(1), "w")  # (the address's pipe: the workers get stderr as
+    os.dup2(2, 1)                       # their stdout, not a pipe no one reads after it)
+    sys.stdout = os.fdopen(1, "w", closefd=False)
     cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
                            dashboard_address=":0", scheduler_kwargs={"dashboard": False},
                            silence_logs=logging.CRITICAL)
-    print(cluster.scheduler_address, flush=True)
+    answer.write(f"{cluster.scheduler_address}\n")
+    answer.close()
     done = threading.Event()
     signal.signal(signal.SIGTERM, lambda *_: done.set())
     while not done.wait(1.0) and os.getppid() == parent:
         pass
     with contextlib.suppress(Exception):
         cluster.close(timeout=10)
+
+
+def _stop_sweep(address: str, sweep_id: str, environ: dict) -> None:
+    """Stop a sweep's scenarios on the kept cluster, from a process of its own (the server
+    imports no Dask)."""
+    import subprocess
+
+    with contextlib.suppress(OSError):
+        subprocess.Popen([sys.executable, "-c", "import sys; from taichi_ocl.sweep import "
+                          "stop_sweep_on; stop_sweep_on(sys.argv[1], sys.argv[2])", address,
+                          sweep_id], stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
+                         stderr=subprocess.DEVNULL, cwd=os.path.abspath(os.sep), env=environ,
+                         start_new_session=True).returncode = 0
 
 
 def _line_within(stream, seconds: float) -> str:
@@ -837,6 +865,13 @@ def stop() -> int:
                 print(f"taichi-ocl: the server (pid {answer['pid']}) ends once its command "
                       f"(taichi-ocl {' '.join(answer['running'])}) has ended; waiting for it "
                       f"(at most {STOP_WAIT_S:g} s; Ctrl-C leaves it to end alone)", flush=True)
+            sweeps = (answer.get("cluster") or {}).get("sweeps")
+            if sweeps:
+                print(f"taichi-ocl: the server (pid {answer['pid']}) and the cluster it keeps "
+                      f"end once the {sweeps} sweep{'s' * (sweeps > 1)} on it ha"
+                      f"{'ve' if sweeps > 1 else 's'} ended (new ones start clusters of their "
+                      f"own); waiting for {'them' if sweeps > 1 else 'it'} (at most "
+                      f"{STOP_WAIT_S:g} s; Ctrl-C leaves it to end alone)", flush=True)
         silent += found == SILENT
     if not pids and not silent:
         print("taichi-ocl: no server runs")
@@ -846,7 +881,7 @@ def stop() -> int:
         time.sleep(0.05)
     left = [p for p in pids if _alive(p)]
     if left or silent:
-        print(f"taichi-ocl: asked to end; still running a command: "
+        print(f"taichi-ocl: asked to end; still running a command or a sweep on its cluster: "
               f"{', '.join(f'pid {p}' for p in left) or f'{silent} that did not answer'} (each "
               "ends after it)")
         return 1
@@ -925,7 +960,7 @@ def server_folder_path() -> Path:
     """Where ``server_folder`` looks (whether or not it exists)."""
     given = os.environ.get(FOLDER_VARIABLE)
     if given:
-        return Path(given)
+        return Path(given).absolute()  # (a relative one: the starter and server run from /)
     if os.environ.get("XDG_RUNTIME_DIR"):
         return Path(os.environ["XDG_RUNTIME_DIR"]) / "taichi-ocl"
     return Path(tempfile.gettempdir()) / f"taichi-ocl-{os.getuid()}"
@@ -1038,28 +1073,45 @@ class Server:
         if why is None:
             with self.cluster_lock:
                 address, why = self._cluster_address(workers)
+                if address is not None:
+                    with self.lock:  # (counted before the idle end can look)
+                        self.cluster_users += 1
         if address is None:
             _send(conn, {"address": None, "why": why})
             conn.close()
             return
-        with self.lock:
-            self.cluster_users += 1
+        client, sweep = request.get("pid"), str(request.get("sweep", ""))
+        ended = None
         try:
             _send(conn, {"address": address, "workers": workers, "pid": os.getpid()})
-            print(f"{time.strftime('%H:%M:%S')} a sweep (client pid {request.get('pid')}) uses "
-                  f"the cluster at {address}", flush=True)
+            self.log(f"a sweep (client pid {client}) uses the cluster at {address}")
             conn.settimeout(None)
-            lines.read()  # (until the sweep ends and closes its connection)
+            ended = lines.read()  # (until the sweep ends and closes its connection)
+        except (OSError, ValueError):
+            pass
         finally:
             conn.close()
+            if not (ended or {}).get("done"):  # its client died: its tasks stop there
+                self.log(f"the sweep of client pid {client} ended without a word: its "
+                         "scenarios on the cluster are stopped")
+                _stop_sweep(address, sweep, self.environ)
+            else:
+                self.log(f"the sweep of client pid {client} ended")
             with self.lock:
                 self.cluster_users -= 1
                 self.last_end = time.monotonic()
                 self.ready.notify_all()
 
+    def log(self, text: str) -> None:
+        """A line in the server's log, from any thread (``print`` writes to a served command's
+        stdout while one runs: a newcomer's review found these lines in a client's output)."""
+        with contextlib.suppress(OSError), \
+                open(log_path(self.path.parent, self.key), "a") as log:
+            log.write(f"{time.strftime('%H:%M:%S')} {text}\n")
+
     def _cluster_address(self, workers: int) -> tuple[str | None, str | None]:
-        keeper = self.keeper
-        if keeper is not None and keeper["process"].poll() is None:
+        keeper = self._keeper()
+        if keeper is not None:
             if keeper["workers"] != workers:
                 return None, f"its cluster has {keeper['workers']} workers, not {workers}"
             return keeper["address"], None
@@ -1080,9 +1132,17 @@ class Server:
             _end_group(process)
             return None, "its cluster did not start (its log says why)"
         self.keeper = {"process": process, "address": address, "workers": workers}
-        print(f"{time.strftime('%H:%M:%S')} the sweeps' cluster started: {workers} workers at "
-              f"{address}, in {time.perf_counter() - t0:.1f} s (pid {process.pid})", flush=True)
+        self.log(f"the sweeps' cluster started: {workers} workers at {address}, in "
+                 f"{time.perf_counter() - t0:.1f} s (pid {process.pid})")
         return address, None
+
+    def _keeper(self) -> dict | None:
+        """The kept cluster if its process lives (one that died is reaped and forgotten)."""
+        keeper = self.keeper
+        if keeper is not None and keeper["process"].poll() is not None:
+            self.log(f"the sweeps' cluster ended (exit status {keeper['process'].returncode})")
+            self.keeper = keeper = None
+        return keeper
 
     def _end_idle_cluster(self) -> None:
         """End the kept cluster after ``CLUSTER_IDLE_MINUTES`` without a sweep or command (its
@@ -1093,19 +1153,22 @@ class Server:
                 return
             _end_group(self.keeper["process"])
             self.keeper = None
-        print(f"{time.strftime('%H:%M:%S')} the sweeps' cluster ended after "
-              f"{CLUSTER_IDLE_MINUTES:g} minutes without a sweep", flush=True)
+        self.log(f"the sweeps' cluster ended after {CLUSTER_IDLE_MINUTES:g} minutes without a "
+                 "sweep")
 
     def end_cluster(self) -> None:
-        """End the kept cluster, once the sweeps that use it have ended (at most a minute)."""
-        deadline = time.monotonic() + STOP_WAIT_S
+        """End the kept cluster once the sweeps that use it have ended (however long they
+        take: they are the user's, and a cluster ended under one lost its running chunks)."""
         with self.lock:
-            while self.cluster_users and time.monotonic() < deadline:
+            if self.cluster_users:
+                self.log(f"waiting for {self.cluster_users} sweep(s) on the cluster to end")
+            while self.cluster_users:
                 self.ready.wait(0.5)
         with self.cluster_lock:
             if self.keeper is not None:
                 _end_group(self.keeper["process"])
                 self.keeper = None
+                self.log("the sweeps' cluster ended with the server")
 
     def _refusal(self, request: dict) -> str | None:
         if request.get("key") != self.key:
@@ -1164,9 +1227,9 @@ class Server:
                 "idle_minutes": self.idle_minutes, "up_s": time.time() - self.started,
                 "structures": len(kept._SOLVERS) if kept else 0,
                 "rss_mb": _resident_bytes() / 2**20,
-                "cluster": None if self.keeper is None else
-                {"address": self.keeper["address"], "workers": self.keeper["workers"],
-                 "sweeps": self.cluster_users, "pid": self.keeper["process"].pid}}
+                "cluster": None if (k := self._keeper()) is None else
+                {"address": k["address"], "workers": k["workers"], "sweeps": self.cluster_users,
+                 "pid": k["process"].pid}}
 
     # the commands, in the main thread
 

@@ -266,23 +266,32 @@ def catenary_key(case) -> str:
                        len(case.pantographs)], sort_keys=True, default=str)
 
 
-_stop_signum = 0  #: set on a worker by the client when the sweep is interrupted
+#: set on a worker by a sweep's client when the sweep is interrupted: signal by sweep (its
+#: ``sweep_id``; a kept cluster runs several sweeps, at once or one after another, and a stop
+#: must reach the interrupted one's scenarios alone, and not outlive it)
+_stopped: dict[str, int] = {}
 
 
 class _WorkerStop:
     """A worker's stop request, read as ``driver.StopRequest`` is by the chunk loop of the
-    scenarios it steps (``signum``: set by ``_stop_scenarios``)."""
+    scenarios it steps (``signum``: set by ``_stop_scenarios`` for its sweep)."""
+
+    def __init__(self, sweep_id: str = "") -> None:
+        self.sweep_id = sweep_id
 
     @property
     def signum(self) -> int:
-        return _stop_signum
+        return _stopped.get(self.sweep_id, 0)
 
 
-def _stop_scenarios(signum: int) -> None:
-    """Run on each worker (``Client.run``): its scenarios stop at the end of their chunk, their
-    files flushed, checkpointed if due and marked interrupted (0: the request withdrawn)."""
-    global _stop_signum
-    _stop_signum = signum
+def _stop_scenarios(signum: int, sweep_id: str = "") -> None:
+    """Run on each worker (``Client.run``): the sweep's scenarios stop at the end of their
+    chunk, their files flushed, checkpointed if due and marked interrupted (0: the request
+    withdrawn)."""
+    if signum:
+        _stopped[sweep_id] = signum
+    else:
+        _stopped.pop(sweep_id, None)
 
 
 def _ignore_sigint() -> None:
@@ -321,7 +330,7 @@ def contact_loss_line(rows: list[dict], what: str = "scenarios") -> str:
 
 
 def run_batch(base: str, changes: list[dict[str, Any]], outs: list[str], lanes: int | None = None,
-              threads: int | None = None) -> list[dict]:
+              threads: int | None = None, sweep_id: str = "") -> list[dict]:
     """Run scenarios on one worker: those sharing a catenary and time step as lanes of one
     kernel (at most ``lanes`` per kernel), each into its own file; finished files are skipped.
     Returns the summary rows in the order given."""
@@ -353,7 +362,7 @@ def run_batch(base: str, changes: list[dict[str, Any]], outs: list[str], lanes: 
                             "base case or a swept value changed); run again, the file replaced "
                             "once the new run completes", Path(out).stem)
             todo.append(i)
-    stop = _WorkerStop()
+    stop = _WorkerStop(sweep_id)
     quiet = _LossInTheSummary()
     logging.getLogger("taichi_ocl.driver").addFilter(quiet)
     try:
@@ -383,7 +392,7 @@ def run_batch(base: str, changes: list[dict[str, Any]], outs: list[str], lanes: 
                     simulate_batch([models[i] for i in part], outputs=[outs[i] for i in part],
                                    keep_samples=False, overwrite=True, stop=stop)
     except KeyboardInterrupt:
-        if not _stop_signum:  # a Ctrl-C of one's own (run_batch called in a process)
+        if not stop.signum:  # a Ctrl-C of one's own (run_batch called in a process)
             raise
         log.info("stopped: the sweep was interrupted")  # the client asked; the files say so
     finally:
@@ -392,9 +401,17 @@ def run_batch(base: str, changes: list[dict[str, Any]], outs: list[str], lanes: 
             for i, (ch, out, c) in enumerate(zip(changes, outs, cases, strict=True))]
 
 
-def run_batch_said(*args, **kwargs) -> tuple[list[dict], list[tuple[int, str]]]:
-    """``run_batch``, and what it logged at WARNING and above (level, text): a kept cluster's
-    worker writes to its server's log, not to the sweep's terminal."""
+def run_batch_said(*args, cwd: str, umask: int, **kwargs
+                   ) -> tuple[list[dict], list[tuple[int, str]]]:
+    """``run_batch`` on a kept cluster's worker, as on a cluster of the sweep's own: in the
+    sweep's folder (a scenario's relative path, a measured profile's, is the client's) and
+    umask, the code version asked anew (a commit since the last sweep); and what it logged at
+    WARNING and above (level, text), since such a worker writes to its server's log, not to
+    the sweep's terminal."""
+    import os
+
+    from . import code_version
+
     said: list[tuple[int, str]] = []
 
     class Keep(logging.Handler):
@@ -404,9 +421,14 @@ def run_batch_said(*args, **kwargs) -> tuple[list[dict], list[tuple[int, str]]]:
     keep = Keep(logging.WARNING)
     ours = logging.getLogger("taichi_ocl")
     ours.addHandler(keep)
+    here, mask = os.getcwd(), os.umask(umask)  # (one task at a time: a worker has one thread)
     try:
+        os.chdir(cwd)
+        code_version.cache_clear()
         return run_batch(*args, **kwargs), said
     finally:
+        os.umask(mask)
+        os.chdir(here)
         ours.removeHandler(keep)
 
 
@@ -480,18 +502,35 @@ def run_sweep(sweep: Sweep, scheduler: str | None = None, n_workers: int | None 
         return finished
     cores = os.cpu_count() or 1
     if scheduler is None and use_server and n_workers in (None, cores):
+        import uuid
+
         from .server import kept_cluster
 
-        with kept_cluster(cores) as address:
+        sweep_id = uuid.uuid4().hex  # (its stop reaches its own scenarios on a shared cluster)
+        with kept_cluster(cores, sweep_id) as address:
             if address is not None:
-                return _run_on(sweep, outs, address, cores, lanes, kept=True)
+                return _run_on(sweep, outs, address, cores, lanes, kept=sweep_id)
     return _run_on(sweep, outs, scheduler, n_workers, lanes)
 
 
+class ClusterLost(RuntimeError):
+    """The cluster a sweep ran on ended under it (the server that kept it was stopped or
+    died); what its scenarios computed is in their files."""
+
+
+def stop_sweep_on(address: str, sweep_id: str) -> None:
+    """Stop a sweep's scenarios on the cluster at ``address`` (its client died: a server's
+    clean-up, so that its tasks do not step on for nothing and hold its files)."""
+    from dask.distributed import Client
+
+    with Client(address, timeout=30) as client:
+        client.run(_stop_scenarios, int(signal.SIGTERM), sweep_id)
+
+
 def _run_on(sweep: Sweep, outs: list[str], scheduler: str | None, n_workers: int | None,
-            lanes: int | None, kept: bool = False) -> list[dict]:
+            lanes: int | None, kept: str = "") -> list[dict]:
     """``run_sweep`` on a cluster of its own (``scheduler`` None), the server's kept one
-    (``kept``) or the one at ``scheduler``."""
+    (``kept``: the sweep's id there) or the one at ``scheduler``."""
     import os
 
     from dask.distributed import Client, LocalCluster
@@ -499,6 +538,11 @@ def _run_on(sweep: Sweep, outs: list[str], scheduler: str | None, n_workers: int
     # Dask logs every start and stop of its scheduler and workers at INFO: keep the warnings
     # (after its import, which sets its loggers' levels)
     logging.getLogger("distributed").setLevel(logging.WARNING)
+    if kept:  # (a kept cluster killed under the sweep: its client's reconnections logged
+        # tracebacks, at ERROR from loggers of their own levels, above the one line that says
+        # so; a task's own error comes through its future)
+        for h in logging.getLogger().handlers:
+            h.addFilter(_not_dask)
     cluster = None
     cores = os.cpu_count() or 1
     if scheduler is None:
@@ -540,13 +584,18 @@ def _run_on(sweep: Sweep, outs: list[str], scheduler: str | None, n_workers: int
                       " (the cluster the server keeps)" if kept else "")
     t0 = time.perf_counter()
     try:
-        # (a kept cluster's workers write to the server's log: their warnings come back here)
+        # (a kept cluster's workers write to the server's log: their warnings come back here;
+        # they run in a folder of their own, under the server's umask)
         task = run_batch_said if kept else run_batch
+        more: dict[str, Any] = {}
+        if kept:
+            mask = os.umask(0o022)
+            os.umask(mask)
+            more = {"cwd": os.getcwd(), "umask": mask, "sweep_id": kept}
         futures = [client.submit(task, str(Path(sweep.base).resolve()),
                                  [sweep.scenarios[i] for i in t],
                                  [outs[i] for i in t], lanes=1 if lanes == 1 else None,
-                                 threads=threads,
-                                 pure=False) for t in tasks]
+                                 threads=threads, pure=False, **more) for t in tasks]
         # the summary's plotting library loads while the workers step (0.5-0.8 s after them)
         threading.Thread(target=_load_plotting, name="load matplotlib", daemon=True).start()
         done = 0
@@ -574,10 +623,13 @@ def _run_on(sweep: Sweep, outs: list[str], scheduler: str | None, n_workers: int
             logging.getLogger("distributed").setLevel(logging.CRITICAL)
             # (and its event loop's, which once printed a NameError from Dask's shutdown)
             logging.getLogger("tornado.application").setLevel(logging.CRITICAL)
-            _stop_workers(client, futures if "futures" in locals() else [])
+            _stop_workers(client, futures if "futures" in locals() else [], kept)
         client.close()
         if cluster is not None:
             cluster.close()
+        if kept and not isinstance(exc, KeyboardInterrupt) and _lost(exc):
+            raise ClusterLost("the cluster the server kept for sweeps ended under this one (the "
+                              "server was stopped or ended)") from None
         raise
     client.close()
     closing = None
@@ -600,17 +652,31 @@ def _run_on(sweep: Sweep, outs: list[str], scheduler: str | None, n_workers: int
 STOP_WAIT_S = 30.0  #: how long an interrupted sweep waits for its scenarios' chunks to end
 
 
-def _stop_workers(client, futures: list) -> None:
-    """Ask every worker's scenarios to stop at the end of their chunk and wait for them (a
-    second Ctrl-C stops waiting); then withdraw the request (a scheduler of one's own keeps
-    its workers for the next sweep)."""
+def _stop_workers(client, futures: list, sweep_id: str = "") -> None:
+    """Ask every worker's scenarios of this sweep to stop at the end of their chunk and wait
+    for them (a second Ctrl-C stops waiting); then withdraw the request (a scheduler of one's
+    own keeps its workers for the next sweep; a request left by a second Ctrl-C names this
+    sweep alone)."""
     from distributed import wait
 
     with contextlib.suppress(Exception, KeyboardInterrupt):
-        client.run(_stop_scenarios, int(signal.SIGINT))
+        client.run(_stop_scenarios, int(signal.SIGINT), sweep_id)
         if futures:
             wait(futures, timeout=STOP_WAIT_S)
-        client.run(_stop_scenarios, 0)
+        client.run(_stop_scenarios, 0, sweep_id)
+
+
+def _not_dask(record: logging.LogRecord) -> bool:
+    """Leaves out Dask's, Tornado's and asyncio's records (a sweep on a kept cluster)."""
+    return not record.name.startswith(("distributed", "tornado", "asyncio"))
+
+
+def _lost(exc: BaseException) -> bool:
+    """Whether a sweep's error is its cluster's end (its connection lost, its futures
+    cancelled), not a task's own."""
+    names = {t.__name__ for t in type(exc).__mro__}
+    return bool(names & {"CommClosedError", "StreamClosedError", "FutureCancelledError",
+                         "CancelledError", "TimeoutError", "OSError"})
 
 
 def _load_plotting() -> None:

@@ -7,6 +7,7 @@ command is, so a served command's exit status, output, files and signals are the
 
 from __future__ import annotations
 
+import contextlib
 import os
 import shutil
 import signal
@@ -508,3 +509,54 @@ def test_the_kept_cluster_ends_when_idle_and_not_while_a_sweep_holds_it(tmp_path
     finally:
         if keeper.poll() is None:
             keeper.kill()
+
+
+@pytest.mark.slow
+def test_a_sweep_killed_or_left_by_its_cluster_on_the_kept_cluster(tmp_path):
+    """A sweep on the kept cluster whose process is killed has its scenarios stopped there
+    (they stepped on for a minute, holding their files: a review); a sweep whose server (and
+    so cluster) is killed under it says so and that the same command continues it, exit 1 (a
+    Dask traceback before)."""
+    import h5py
+
+    from .test_sweep import LINE, RUN, SWEEP
+
+    slow = RUN.replace("[analysis]", '[solver]\nbackend = "reference"\n[analysis]')
+    for name, text in (("line.toml", LINE), ("run.toml", slow), ("sweep.toml", SWEEP)):
+        (tmp_path / name).write_text(text)
+    folder = _short_folder()
+    try:
+        assert _cli(folder, "server", "start", "--warm").returncode == 0
+
+        def started(out):
+            proc = _client(folder, tmp_path, "sweep", "sweep.toml", "-o", out, popen=True)
+            _stderr_until(proc, "(the cluster the server keeps)")
+            t0 = time.perf_counter()
+            while not list((tmp_path / out).glob("*.h5")):  # (its scenarios step)
+                assert time.perf_counter() - t0 < 120, "no scenario started"
+                time.sleep(0.2)
+            time.sleep(1.0)
+            return proc
+
+        proc = started("killed")
+        proc.kill()
+        proc.wait(timeout=30)
+        t0 = time.perf_counter()
+        while True:
+            messages = []
+            for f in (tmp_path / "killed").glob("*.h5"):
+                with contextlib.suppress(OSError), h5py.File(f) as h:
+                    messages.append(str(h.attrs["message"]))
+            if messages and all(m == "interrupted by SIGTERM" for m in messages):
+                break
+            assert time.perf_counter() - t0 < 90, f"the killed sweep's scenarios ran on: {messages}"
+            time.sleep(0.5)
+        proc = started("left")
+        os.kill(_ping(folder)["pid"], signal.SIGKILL)
+        err = proc.communicate(timeout=120)[1]
+        assert proc.returncode == 1, err
+        assert "taichi-ocl: the cluster the server kept for sweeps ended under this one" in err
+        assert "the same command continues it" in err and "Traceback" not in err
+    finally:
+        _cli(folder, "server", "stop")
+        shutil.rmtree(folder, ignore_errors=True)

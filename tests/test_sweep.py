@@ -360,8 +360,9 @@ def test_a_worker_asked_to_stop_marks_its_scenarios_interrupted(taichi, sweep_fi
     base = str(sweep_file.parent / "run.toml")
     changes = [{"run.train.speed_km_h": v} for v in (110.0, 120.0)]
     outs = [str(sweep_file.parent / f"stop{lanes}_{i}.h5") for i in range(2)]
-    monkeypatch.setattr(sw, "_stop_signum", int(signal.SIGINT))
-    rows = sw.run_batch(base, changes, outs, lanes=lanes)
+    sw._stop_scenarios(int(signal.SIGINT), "other sweep")  # (another sweep's stop: not this one's)
+    monkeypatch.setitem(sw._stopped, "this sweep", int(signal.SIGINT))
+    rows = sw.run_batch(base, changes, outs, lanes=lanes, sweep_id="this sweep")
     assert not any(r["complete"] for r in rows)
     for row, out in zip(rows, outs, strict=True):
         if Path(out).exists():
@@ -369,8 +370,11 @@ def test_a_worker_asked_to_stop_marks_its_scenarios_interrupted(taichi, sweep_fi
                 assert f.attrs["message"] == "interrupted by SIGINT" and not f.attrs["complete"]
         else:
             assert row["message"] == "not run: the sweep was interrupted"
-    sw._stop_scenarios(0)
-    assert sw._WorkerStop().signum == 0
+    assert sw._WorkerStop("other sweep").signum == int(signal.SIGINT)
+    assert sw._WorkerStop().signum == 0  # (nor a sweep of no name's, a cluster of its own's)
+    sw._stop_scenarios(0, "other sweep")
+    sw._stop_scenarios(0, "this sweep")
+    assert sw._WorkerStop("other sweep").signum == 0 == sw._WorkerStop("this sweep").signum
 
 
 def test_summary_columns_carry_their_units():
