@@ -82,6 +82,18 @@ SETUP_INTERRUPTED = False
 #: set when a run acted on a stop request where it stops cleanly (at a chunk's end, or before
 #: its set-up): nothing was cut short (a warm server that compiled the run's kernels keeps them)
 CLEAN_STOP = False
+#: set while a warm server's client is stopped (Ctrl-Z, ``taichi_ocl.server``): its run waits
+#: at the end of the chunk (the step, on the reference backend) until the client continues or a
+#: stop request comes, as a run in a process of its own stops with its process
+PAUSED = threading.Event()
+PAUSE_POLL_S = 0.05  #: how often a paused run looks whether it may go on
+
+
+def _wait_while_paused(stop: StopRequest | None) -> None:
+    import time
+
+    while PAUSED.is_set() and not (stop is not None and stop.signum):
+        time.sleep(PAUSE_POLL_S)
 
 
 @contextmanager
@@ -433,17 +445,103 @@ class _Recorder:
                        support_uplift_max=None if self.keep else self.uplift_max)
 
 
-def _progress(total: int, enabled: bool, backend: str = "taichi", prompt_stop: bool = False):
+def _progress(total: int, enabled: bool, backend: str = "taichi", prompt_stop: bool = False,
+              terminal: bool | None = None):
     """The progress bar (None if not ``enabled``); ``prompt_stop``: a Ctrl-C while the kernels
     compile ends the process at once (``_prompt_stop``), which its first words say: it ended
-    without a word, leaving a file behind (a newcomer's trial)."""
+    without a word, leaving a file behind (a newcomer's trial). ``terminal``: standard error
+    is a terminal or a notebook (None: find out); if not, a ``LineProgress`` writes lines a log
+    can hold instead of a bar redrawn with carriage returns."""
     if not enabled:
         return None
-    from tqdm import tqdm
     # until the first chunk is done the kernels compile (a first run: 5-30 s) or load
     desc = STARTING_REFERENCE if backend != "taichi" else \
         STARTING_STOPPABLE if prompt_stop else STARTING
+    if not (_stderr_is_terminal() if terminal is None else terminal):
+        return LineProgress(total, desc)
+    from tqdm import tqdm
     return tqdm(total=total, unit="step", leave=True, desc=desc)
+
+
+def _stderr_is_terminal() -> bool:
+    """Standard error shows a redrawn bar: a terminal, or a notebook (whose stream is none)."""
+    import sys
+
+    if "ipykernel" in sys.modules:
+        return True
+    try:
+        return bool(sys.stderr.isatty())
+    except (AttributeError, ValueError):  # (no stream, or a closed one)
+        return False
+
+
+LINE_EVERY_S = 10.0  #: a log's progress: a line at most this often while stepping
+
+
+class LineProgress:
+    """A run's progress for a log or a pipe (standard error no terminal): its first words
+    once, a line as the stepping begins (the kernels ready), a line at most every
+    ``LINE_EVERY_S`` while stepping (steps done, time so far and left), and when it closes
+    one with the steps done (unless the run was short and complete). A tqdm bar there wrote
+    every redraw, carriage returns and all, into the file (a batch job's log held one line of
+    7 kB).
+
+    The part of tqdm's interface ``_run`` uses: ``n``, ``total``, ``desc``,
+    ``set_description``, ``update``, ``close`` and ``restart_clock``."""
+
+    def __init__(self, total: int, desc: str, stream=None, clock=None):
+        import sys
+        import time
+
+        self.total, self.desc, self.n = total, desc, 0
+        self._stream = stream if stream is not None else sys.stderr
+        self._clock = clock or time.monotonic
+        self._t0 = self._last = self._clock()
+        self._n0 = 0
+        self._closed = False
+        self._said = False  #: a line while stepping
+        self._say(f"{desc} ...")
+
+    def _say(self, text: str) -> None:
+        try:
+            print(text, file=self._stream, flush=True)
+        except (OSError, ValueError):  # (a closed pipe: progress is never worth an error)
+            pass
+
+    def restart_clock(self) -> None:
+        """Rates and times from now on (the first step's), not from the kernels' compile."""
+        self._t0 = self._last = self._clock()
+        self._n0 = self.n
+
+    def set_description(self, desc: str, refresh: bool = True) -> None:
+        """A new stage (the first chunk stepped: the kernels are ready), said once."""
+        if desc != self.desc:
+            self._say(f"{desc} ...")
+        self.desc = desc
+
+    def _line(self, now: float) -> str:
+        spent, done = now - self._t0, self.n - self._n0
+        text = (f"{self.desc}: {self.n} of {self.total} steps "
+                f"({100.0 * self.n / max(self.total, 1):.0f} %), {spent:.1f} s")
+        if 0 < done and self.n < self.total:
+            text += f", about {spent / done * (self.total - self.n):.0f} s left"
+        return text
+
+    def update(self, steps: int) -> None:
+        self.n += steps
+        now = self._clock()
+        if now - self._last >= LINE_EVERY_S and self.n < self.total:
+            self._last, self._said = now, True
+            self._say(self._line(now))
+
+    def close(self) -> None:
+        """The last line, where the lines before leave it untold (a short complete run has its
+        summary: none)."""
+        if self._closed:
+            return
+        self._closed = True
+        if self._said or self.n < self.total:
+            self._say(self._line(self._clock()))
 
 
 STARTING = "compiling or loading kernels (a first run compiles: 5-30 s)"  #: before the first chunk
@@ -758,9 +856,11 @@ def _run(stepper: Stepper, lanes: list[_Lane], bar, timing: dict,
     global CLEAN_STOP
     import time
 
-    if bar is not None:  # its clock from the first step on: its rate and the time left would
-        bar.start_t = bar.last_print_t = time.time()  # count the kernels' compile otherwise
-        bar.last_print_n = bar.n  # (tqdm's own timer is time.time)
+    if isinstance(bar, LineProgress):  # its clock from the first step on: its rate and the
+        bar.restart_clock()  # time left would count the kernels' compile otherwise
+    elif bar is not None:
+        bar.start_t = bar.last_print_t = time.time()  # (tqdm's own timer is time.time)
+        bar.last_print_n = bar.n
     if any(stepper.lane_step(i) == 0 for i in range(len(lanes))):
         for i, (lane, (r, f)) in enumerate(zip(lanes, stepper.initial_samples(), strict=True)):
             if stepper.lane_step(i) == 0:
@@ -772,6 +872,8 @@ def _run(stepper: Stepper, lanes: list[_Lane], bar, timing: dict,
         return not lanes[i].message and stepper.lane_step(i) < lanes[i].model.n_steps
 
     while any(running(i) for i in range(len(lanes))):
+        if PAUSED.is_set():
+            _wait_while_paused(stop)
         if stop is not None and stop.signum:
             _checkpoint(stepper, lanes, [i for i in range(len(lanes)) if running(i)])
             CLEAN_STOP = True  # (a stop acted on here cuts nothing short)
@@ -892,6 +994,8 @@ class ReferenceStepper:
         m = self.model
         rows, forces = [], []
         for _ in range(n):  # a chunk takes some 10-20 s here: a Ctrl-C waited that long
+            if PAUSED.is_set():
+                _wait_while_paused(self.stop)
             if self.stop is not None and self.stop.signum:
                 break
             self._state = reference.step(m, self._state)

@@ -589,11 +589,22 @@ def _wait_for(sock: socket.socket, lines: _Lines, pid: int, log: Path, mask: set
         with contextlib.suppress(OSError):
             _send(sock, {"signal": int(signal.SIGTERM if signum == signal.SIGHUP else signum)})
 
+    def pause(_signum, _frame):  # Ctrl-Z: the server's run waits at its chunk's end while
+        with contextlib.suppress(OSError):  # this process is stopped (it stepped on, writing
+            _send(sock, {"pause": True})  # to the terminal while the shell had it)
+        signal.signal(signal.SIGTSTP, signal.SIG_DFL)
+        os.kill(os.getpid(), signal.SIGTSTP)  # stopped here until fg or bg continues it
+        signal.signal(signal.SIGTSTP, pause)
+        with contextlib.suppress(OSError):
+            _send(sock, {"pause": False})
+
     for s in mask:
         signal.signal(s, forward)
+    stop_key = signal.signal(signal.SIGTSTP, pause)
     signal.pthread_sigmask(signal.SIG_UNBLOCK, mask)  # (one given meanwhile is forwarded now)
     reply = lines.read()
     ended.set()
+    signal.signal(signal.SIGTSTP, stop_key)
     sock.close()
     if reply is not None and reply.get("declined"):
         for s in mask:
@@ -655,11 +666,11 @@ def kept_cluster(workers: int, sweep_id: str = ""):
                              "sweep": sweep_id})
                 reply = _Lines(sock).read() or {}
                 address = reply.get("address")
-                if address is None and reply.get("why"):
+                said = cluster_reply_said(reply)
+                if said:
                     from .driver import progress_log
 
-                    progress_log.info("the server keeps no cluster for this sweep (%s): it "
-                                      "starts one of its own", reply["why"])
+                    progress_log.info("%s", said)
         except (OSError, ValueError):
             address = None
         if address is None:
@@ -676,6 +687,20 @@ def kept_cluster(workers: int, sweep_id: str = ""):
                 with contextlib.suppress(OSError):
                     _send(sock, {"done": True})
             sock.close()
+
+
+def cluster_reply_said(reply: dict) -> str | None:
+    """What a sweep says of the server's answer to its request for the kept cluster: why it
+    starts one of its own, or that the cluster runs other sweeps too (a sweep queued behind
+    another sat silent until its first scenario ended)."""
+    if reply.get("address") is None:
+        return (f"the server keeps no cluster for this sweep ({reply['why']}): it starts one "
+                "of its own") if reply.get("why") else None
+    n = int(reply.get("others") or 0)
+    if n <= 0:
+        return None
+    return (f"the server's cluster is running {'another sweep' if n == 1 else f'{n} other sweeps'}"
+            " as well: this one's scenarios start as its workers come free")
 
 
 #: Dask settings of a cluster of few long tasks (a sweep's): no profiler, slow monitors
@@ -1069,12 +1094,13 @@ class Server:
         why = self._refusal(request)
         why = None if why == "busy" else why  # (a served command beside: the cluster is apart)
         workers = int(request["cluster"])
-        address = None
+        address, others = None, 0
         if why is None:
             with self.cluster_lock:
                 address, why = self._cluster_address(workers)
                 if address is not None:
                     with self.lock:  # (counted before the idle end can look)
+                        others = self.cluster_users
                         self.cluster_users += 1
         if address is None:
             _send(conn, {"address": None, "why": why})
@@ -1083,7 +1109,8 @@ class Server:
         client, sweep = request.get("pid"), str(request.get("sweep", ""))
         ended = None
         try:
-            _send(conn, {"address": address, "workers": workers, "pid": os.getpid()})
+            _send(conn, {"address": address, "workers": workers, "pid": os.getpid(),
+                         "others": others})
             self.log(f"a sweep (client pid {client}) uses the cluster at {address}")
             conn.settimeout(None)
             ended = lines.read()  # (until the sweep ends and closes its connection)
@@ -1329,6 +1356,7 @@ class Server:
         finally:
             with self.forward_lock:
                 active.clear()
+                driver.PAUSED.clear()  # (a client stopped as its command ended)
             _idle_signals(self)
             _tidy_after_command()
             _restore_process(saved)
@@ -1395,14 +1423,19 @@ def _close_all(fds: list[int]) -> None:
 def _forward_signals(lines: _Lines, active: threading.Event, lock: threading.Lock) -> None:
     """The client's signals, raised in this process while its command runs; a client gone
     before its command ended (killed, its terminal closed) stops the command as SIGTERM does."""
+    from .driver import PAUSED
+
     while True:
         message = lines.read()
         with lock:
             if not active.is_set():
                 return
             if message is None:
+                PAUSED.clear()
                 os.kill(os.getpid(), signal.SIGTERM)
                 return
+            if "pause" in message:  # its client stopped (Ctrl-Z) or continued (fg, bg)
+                (PAUSED.set if message["pause"] else PAUSED.clear)()
             if message.get("signal") in (signal.SIGINT, signal.SIGTERM):
                 os.kill(os.getpid(), int(message["signal"]))
 

@@ -426,10 +426,19 @@ def run_batch_said(*args, cwd: str, umask: int, **kwargs
         os.chdir(cwd)
         code_version.cache_clear()
         return run_batch(*args, **kwargs), said
+    except BaseException as exc:  # (its warnings went with it: they come back on the error)
+        exc.worker_said = said
+        raise
     finally:
         os.umask(mask)
         os.chdir(here)
         ours.removeHandler(keep)
+
+
+def _say_worker(said) -> None:
+    """Log here what a kept cluster's worker logged for a task (level, text)."""
+    for level, text in said:
+        log.log(level, "%s", text)
 
 
 def _scenario(base_case, changes: dict[str, Any], out: str):
@@ -603,8 +612,7 @@ def _run_on(sweep: Sweep, outs: list[str], scheduler: str | None, n_workers: int
             if fut.status != "finished":
                 break  # a task failed: gather raises its error now, not after the others
             if kept:
-                for level, text in fut.result()[1]:
-                    log.log(level, "%s", text)
+                _say_worker(fut.result()[1])
             done += len(tasks[futures.index(fut)])
             progress_log.info("  %d of %d scenarios done (%.0f s)", done, len(sweep.scenarios),
                               time.perf_counter() - t0)
@@ -612,6 +620,7 @@ def _run_on(sweep: Sweep, outs: list[str], scheduler: str | None, n_workers: int
         if kept:
             parts = [rows for rows, _said in parts]
     except BaseException as exc:
+        _say_worker(getattr(exc, "worker_said", ()))  # (a failed task's, from its worker)
         if isinstance(exc, KeyboardInterrupt):  # Ctrl-C: the workers' scenarios stop at the end
             # of their chunk (files flushed and marked interrupted), then the workers stop, which
             # Dask reports at length; the command says in one line what is kept. Said at once:

@@ -709,13 +709,52 @@ def test_the_progress_bar_s_clock_starts_with_the_first_step(finished, tmp_path,
         time.sleep(2.0)  # a long compile
 
     def keep(*args, **kwargs):
-        bars.append(make(*args, **kwargs))
+        bars.append(make(*args, **kwargs, terminal=True))  # (tqdm's: pytest's stderr is none)
         return bars[-1]
 
     monkeypatch.setattr(TaichiStepper, "__init__", slow)
     monkeypatch.setattr(driver, "_progress", keep)
     simulate(load_case(finished / "run.toml"), output=tmp_path / "o.h5", progress=True)
     assert bars[0].n == bars[0].total and bars[0].format_dict["elapsed"] < 1.5
+
+
+def test_a_log_gets_lines_not_a_redrawn_bar(finished, tmp_path, monkeypatch):
+    """Standard error no terminal (a batch job's log, a pipe): the first words, a line every
+    LINE_EVERY_S of stepping with the steps done and the time left, no carriage return (tqdm
+    wrote every redraw into the log); the last line tells where a stopped run ended."""
+    import io
+
+    import taichi_ocl.driver as driver
+    from taichi_ocl.driver import STARTING, LineProgress
+
+    now = [0.0]
+    out = io.StringIO()
+    bar = LineProgress(1000, STARTING, stream=out, clock=lambda: now[0])
+    now[0] = 30.0  # the kernels compile: not counted in the rates
+    bar.restart_clock()
+    bar.set_description("simulating")
+    for _ in range(6):  # 100 steps every 4 s: a line once 10 s have passed since the last
+        now[0] += 4.0
+        bar.update(100)
+    bar.close()  # stopped: where
+    bar.close()
+    lines = out.getvalue().splitlines()
+    assert "\r" not in out.getvalue() and lines[0] == f"{STARTING} ..."
+    assert lines[1:] == ["simulating ...",
+                         "simulating: 300 of 1000 steps (30 %), 12.0 s, about 28 s left",
+                         "simulating: 600 of 1000 steps (60 %), 24.0 s, about 16 s left",
+                         "simulating: 600 of 1000 steps (60 %), 24.0 s, about 16 s left"]
+    short = io.StringIO()  # a short complete run: its summary follows; no last line
+    bar = LineProgress(10, STARTING, stream=short)
+    bar.update(10)
+    bar.close()
+    assert short.getvalue() == f"{STARTING} ...\n"
+
+    bars, make = [], driver._progress
+    monkeypatch.setattr(driver, "_progress", lambda *a, **k: bars.append(make(*a, **k)) or bars[-1])
+    simulate(load_case(finished / "run.toml"), output=tmp_path / "o.h5", progress=True)
+    assert isinstance(bars[0], LineProgress) and bars[0].n == bars[0].total  # (pytest's stderr)
+    assert driver._progress(10, True, terminal=True).__class__.__name__ == "tqdm"
 
 
 def test_the_reference_backend_s_bar_does_not_speak_of_kernels():

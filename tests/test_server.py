@@ -11,6 +11,7 @@ import contextlib
 import os
 import shutil
 import signal
+import socket
 import subprocess
 import sys
 import tempfile
@@ -185,11 +186,33 @@ def test_ctrl_c_stops_a_served_run_keeping_it_and_a_second_command_runs_beside(s
         assert f.attrs["complete"]
 
 
-def test_a_killed_client_stops_its_served_run_as_sigterm_does(served):
+def _cpu_seconds(pid: int) -> float:
+    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+def _state(pid: int) -> str:
+    return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+
+
+def _stopped(proc) -> None:
+    t0 = time.perf_counter()
+    while _state(proc.pid) != "T":
+        assert time.perf_counter() - t0 < 10, "the client did not stop"
+        time.sleep(0.02)
+
+
+@pytest.mark.parametrize("stopped", [False, True])
+def test_a_killed_client_stops_its_served_run_as_sigterm_does(served, stopped):
+    """Also one killed while stopped (Ctrl-Z, then kill -9): its run waited while it was."""
     folder, work = served
-    proc = _client(folder, work, "run", "long.toml", "-o", "killed.h5", *SLOWLY, popen=True)
+    proc = _client(folder, work, "run", "long.toml", "-o", f"killed{int(stopped)}.h5", *SLOWLY,
+                   popen=True)
     try:
         _stderr_until(proc, "simulating")
+        if stopped:
+            proc.send_signal(signal.SIGTSTP)
+            _stopped(proc)
         proc.kill()
         proc.wait(timeout=30)
     finally:
@@ -199,9 +222,36 @@ def test_a_killed_client_stops_its_served_run_as_sigterm_does(served):
     while _ping(folder)["running"] is not None:
         assert time.perf_counter() - t0 < 60, "the killed client's run went on"
         time.sleep(0.05)
-    with h5py.File(work / "killed.h5") as f:
+    with h5py.File(work / f"killed{int(stopped)}.h5") as f:
         assert not f.attrs["complete"] and f.attrs["message"] == "interrupted by SIGTERM"
         assert f["checkpoint"].attrs["step"] > 0
+
+
+def test_ctrl_z_pauses_a_served_run_and_fg_goes_on(served):
+    """Ctrl-Z (SIGTSTP to the client) stopped the client alone: the server stepped on, writing
+    to the terminal while the shell had it. Now the run waits while its client is stopped and
+    goes on when it is continued (fg, bg)."""
+    folder, work = served
+    pid = _ping(folder)["pid"]
+    proc = _client(folder, work, "run", "long.toml", "-o", "paused.h5", *SLOWLY, popen=True)
+    try:
+        _stderr_until(proc, "simulating")  # (stepping)
+        proc.send_signal(signal.SIGTSTP)
+        _stopped(proc)
+        time.sleep(0.5)  # (the step under way ends)
+        before = _cpu_seconds(pid)
+        time.sleep(2.0)
+        assert _cpu_seconds(pid) - before < 0.3, "the server stepped on"
+        proc.send_signal(signal.SIGCONT)
+        time.sleep(2.0)
+        assert _cpu_seconds(pid) - before > 1.0, "the run did not go on"
+        out, err = proc.communicate(timeout=120)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 0, err
+    with h5py.File(work / "paused.h5") as f:
+        assert f.attrs["complete"]
 
 
 def test_a_server_of_another_installation_or_environment_is_passed_by(served, monkeypatch,
@@ -509,6 +559,45 @@ def test_the_kept_cluster_ends_when_idle_and_not_while_a_sweep_holds_it(tmp_path
     finally:
         if keeper.poll() is None:
             keeper.kill()
+
+
+def test_a_sweep_is_told_when_the_kept_cluster_runs_another(tmp_path):
+    """A sweep that gets the kept cluster while another sweep holds it hears that its
+    scenarios wait for the other's workers (it printed nothing until its first one ended)."""
+    import threading
+
+    keeper = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(120)"],
+                              start_new_session=True)
+    s = server.Server(tmp_path / "x.sock", "k", 30.0)
+    s.keeper = {"process": keeper, "address": "tcp://127.0.0.1:1", "workers": 2}
+    ends, replies, threads = [], [], []
+    try:
+        for n in range(3):
+            conn, end = socket.socketpair()
+            request = {"cluster": 2, "key": "k", "traits": s.traits, "pid": 1, "sweep": str(n)}
+            threads.append(threading.Thread(target=s._lend_cluster,
+                                            args=(conn, server._Lines(conn), request)))
+            threads[-1].start()
+            ends.append(end)
+            replies.append(server._Lines(end).read())
+        assert [r["others"] for r in replies] == [0, 1, 2] and s.cluster_users == 3
+        assert [server.cluster_reply_said(r) for r in replies] == [
+            None,
+            "the server's cluster is running another sweep as well: this one's scenarios "
+            "start as its workers come free",
+            "the server's cluster is running 2 other sweeps as well: this one's scenarios "
+            "start as its workers come free"]
+        for end in ends:
+            server._send(end, {"done": True})
+            end.close()
+        for t in threads:
+            t.join(10)
+        assert s.cluster_users == 0
+    finally:
+        keeper.kill()
+    assert server.cluster_reply_said({"address": None, "why": "ending"}) == \
+        "the server keeps no cluster for this sweep (ending): it starts one of its own"
+    assert server.cluster_reply_said({"address": None}) is None
 
 
 @pytest.mark.slow

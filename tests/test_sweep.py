@@ -471,3 +471,26 @@ def test_an_interrupted_sweep_says_how_far_its_scenarios_got(sweep_file, monkeyp
     monkeypatch.setattr(output, "inspect", inspect)
     assert cli._sweep_progress(sweep) == ("of its 4 scenarios, 1 finished, 2 checkpointed at "
                                           "40-75 % of their steps, 1 not started")
+
+
+def test_a_failed_task_on_a_kept_cluster_brings_its_warnings_back(tmp_path, monkeypatch, caplog):
+    """A kept cluster's worker logs to its server's log, so its warnings come back with the
+    task's rows; a task that failed lost them (a review's note): they come back on its error,
+    and the sweep logs them before the error."""
+    import logging
+    import pickle
+
+    import taichi_ocl.sweep as sweep_module
+
+    def failing(*args, **kwargs):
+        logging.getLogger("taichi_ocl.model").warning("scenario speed=400: a slip of unit?")
+        raise RuntimeError("the task failed")
+
+    monkeypatch.setattr(sweep_module, "run_batch", failing)
+    with pytest.raises(RuntimeError) as error:
+        sweep_module.run_batch_said("base.toml", [], [], cwd=str(tmp_path), umask=0o022)
+    assert error.value.worker_said == [(logging.WARNING, "scenario speed=400: a slip of unit?")]
+    back = pickle.loads(pickle.dumps(error.value))  # (as Dask sends a task's error)
+    with caplog.at_level(logging.WARNING, logger="taichi_ocl"):
+        sweep_module._say_worker(back.worker_said)
+    assert "scenario speed=400: a slip of unit?" in caplog.text
