@@ -84,10 +84,14 @@ def contact_statistics(position: np.ndarray, force: np.ndarray, fs: float,
     # (the stretch's own ends where the pantograph was on both sides of them: a run that
     # passed it is counted whole, not from its first step inside, a fraction of a step on)
     where = position[inside]
-    # (within a micrometre of an end is the end: a run that ends where the stretch does)
-    lo = stretch[0] if np.any(position < stretch[0]) or where.min() - stretch[0] < 1e-6 \
+    # (within one sample's travel of an end is the end: a run to where the stretch ends stops
+    # a fraction of a step short of it, its steps counted down; it warned of part of the
+    # stretch only, 99.98 %, a newcomer's trial)
+    gap = float(np.max(np.abs(np.diff(position)))) if len(position) > 1 else 0.0
+    tol = max(1e-6, gap * (1.0 + 1e-9))
+    lo = stretch[0] if np.any(position < stretch[0]) or where.min() - stretch[0] < tol \
         else float(where.min())
-    hi = stretch[1] if np.any(position > stretch[1]) or stretch[1] - where.max() < 1e-6 \
+    hi = stretch[1] if np.any(position > stretch[1]) or stretch[1] - where.max() < tol \
         else float(where.max())
     covered = 100.0 * (hi - lo) / (stretch[1] - stretch[0]) if stretch[1] > stretch[0] else 100.0
     return ContactStatistics(mean, std, mean + 3 * std, mean - 3 * std, float(f.max()),

@@ -166,15 +166,35 @@ def _cmd_run(args) -> int:
     return status
 
 
+def _settings(given: list[str]) -> dict:
+    """``--set KEY=VALUE`` options as overrides: each value read as a TOML value (270, 1.5e3,
+    true, "DC", [1, 2]), else taken as text (DC)."""
+    import tomllib
+
+    out = {}
+    for text in given:
+        key, sep, value = text.partition("=")
+        key, value = key.strip(), value.strip()
+        if not sep or not key or not value:
+            raise InputError(f"--set {text!r}: expected KEY=VALUE, a key as in a sweep file "
+                             "(e.g. --set train.speed_km_h=270)")
+        try:
+            out[key] = tomllib.loads(f"v = {value}")["v"]
+        except tomllib.TOMLDecodeError:
+            out[key] = value
+    return out
+
+
 def _run_command(args) -> int:
     from .driver import Interrupted, SimulationError, simulate, stop_on_signals
     from .output import check_output, inspect, is_finished, partial_path
     from .preflight import disk_warning
 
     if args.resume:
-        if args.config or args.output:
+        if args.config or args.output or args.settings:
+            given = args.config or args.output or f"--set {args.settings[0]}"
             raise InputError("--resume continues OUT.h5 with the configuration stored in it; "
-                             f"expected no run file and no -o (got {args.config or args.output})")
+                             f"expected no run file, no -o and no --set (got {given})")
         out = Path(args.resume)
         info = inspect(out)
         first_step = info.checkpoint_step or 0  # what this process steps starts there
@@ -187,7 +207,10 @@ def _run_command(args) -> int:
     else:
         config = Path(args.config) if args.config else DEFAULT_CASE
         first_step = 0
-        case = load_case(config)
+        changes = _settings(args.settings)
+        case = load_case(config, overrides=changes or None)
+        if changes:  # (the case's name may not say it: a log of the run should)
+            print("changed for this run: " + ", ".join(f"{k} = {v!r}" for k, v in changes.items()))
         irr = case.run.irregularity
         if irr.any:  # a run that is not the drawing says so at once
             parts = [f"measured profile {irr.measured_csv}"] if irr.measured_csv else []
@@ -200,7 +223,7 @@ def _run_command(args) -> int:
             stochastic = f" (seed {irr.seed})" if irr.stochastic else ""
             print(f"irregularity: {', '.join(parts)}{stochastic}")
         out = Path(args.output) if args.output else Path(f"{config.stem}.h5")
-        check_output(out, _inputs(config, case), args.overwrite)
+        check_output(args.output or out, _inputs(config, case), args.overwrite, stem=config.stem)
         _say_new_folder(out.parent)
         warning = disk_warning(case, out)
         if warning:
@@ -492,7 +515,7 @@ def _sweep_progress(sweep) -> str:
     from .output import inspect
     from .sweep import scenario_names
 
-    finished, parts, fresh = 0, [], 0
+    finished, parts, fresh, empty = 0, [], 0, 0
     names = scenario_names(sweep.keys, sweep.scenarios)
     for name in names:
         try:
@@ -504,12 +527,15 @@ def _sweep_progress(sweep) -> str:
             finished += 1
         elif info.checkpoint_step:
             parts.append(info.checkpoint_step / max(info.n_steps, 1))
-        else:
-            fresh += 1
+        else:  # (a file: "not started" was said of 24 files a newcomer found there)
+            empty += 1
     text = [f"{finished} finished"] if finished else []
     if parts:
         span = f"{100 * min(parts):.0f}" + ("" if len(parts) == 1 else f"-{100 * max(parts):.0f}")
         text.append(f"{len(parts)} checkpointed at {span} % of their steps")
+    if empty:
+        text.append(f"{empty} stopped before {'its' if empty == 1 else 'their'} first "
+                    f"checkpoint ({'it starts' if empty == 1 else 'they start'} again)")
     if fresh:
         text.append(f"{fresh} not started")
     return f"of its {len(names)} scenario{'' if len(names) == 1 else 's'}, " + ", ".join(text)
@@ -692,6 +718,11 @@ def main(argv: list[str] | None = None) -> int:
     p_run.add_argument("--backend", choices=("taichi", "reference"), help="override the solver")
     p_run.add_argument("-q", "--quiet", action="store_true",
                        help="no progress bar")
+    p_run.add_argument("--set", metavar="KEY=VALUE", action="append", default=[],
+                       dest="settings", help="change a key for this run, in a sweep file's "
+                       "syntax: train.speed_km_h=270, pantographs[0].static_force_N=120, "
+                       "line.droppers.mass_kg=0.2 (repeatable; the result file records the "
+                       "configuration as run)")
     p_run.add_argument("--resume", metavar="OUT.h5", action=_Once,
                        help="continue an interrupted run from the last checkpoint in its file")
     p_run.add_argument("--overwrite", action="store_true",
@@ -833,6 +864,10 @@ def main(argv: list[str] | None = None) -> int:
     for name in ("h5py", "matplotlib", "PIL", "fsspec", "asyncio"):  # their own debug chatter
         logging.getLogger(name).setLevel(logging.INFO)
     _progress_lines(not getattr(args, "quiet", False))
+    with contextlib.suppress(AttributeError, ValueError, OSError):  # (a replaced stream)
+        # a log of stdout and stderr together (`> run.log 2>&1`) in the order of its lines: a
+        # file's stdout was written at the end, under the warnings recalled after it
+        sys.stdout.reconfigure(line_buffering=True)
     try:
         status = args.func(args)
         sys.stdout.flush()  # a reader that went away shows here, where it is handled

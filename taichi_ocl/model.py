@@ -573,13 +573,15 @@ def plausibility_warnings(model: Model) -> list[str]:
 
 
 def covered_stretch(model: Model, p: int) -> tuple[float, float]:
-    """The part of the analysed stretch pantograph p travels over in the run (m), to 1 mm (the
-    whole stretch if it covers it; from > to if it never reaches it)."""
+    """The part of the analysed stretch pantograph p travels over in the run (m), to 1 mm or
+    a step's travel (the whole stretch if it covers it; from > to if it never reaches it): a
+    run to the stretch's end stops short of it by less than a step."""
     x0 = float(model.panto_x0[p])
     x1 = x0 + float(model.panto_speed[p]) * model.n_steps * model.hht.dt
+    tol = max(1e-3, float(model.panto_speed[p]) * model.hht.dt * (1.0 + 1e-9))
     s0, s1 = model.stretch
-    lo = s0 if x0 <= s0 + 1e-3 else x0
-    hi = s1 if x1 >= s1 - 1e-3 else x1
+    lo = s0 if x0 <= s0 + tol else x0
+    hi = s1 if x1 >= s1 - tol else x1
     return lo, hi
 
 

@@ -146,12 +146,14 @@ RESULT_SUFFIXES = (".h5", ".hdf5")  #: a result file's names (HDF5)
 
 
 def check_output(path: str | Path, inputs=(), overwrite: bool = False, result: bool = True,
-                 python: bool = False) -> None:
+                 python: bool = False, stem: str = "OUT") -> None:
     """Refuse an output path that is an input, a directory, unwritable, or (unless
     ``overwrite``) an existing file, or for a ``result`` a name not ending in .h5 (a result
     named run.toml took the place of the bundled run file of that name: found by a newcomer's
     trial): InputError naming the path and what to do, in the command line's words or (with
-    ``python``) the Python API's (``overwrite=True``, not ``--overwrite``)."""
+    ``python``) the Python API's (``overwrite=True``, not ``--overwrite``). ``stem``: the name
+    a result in a folder given for it would take (the run file's)."""
+    folder = str(path).endswith(("/", os.sep)) or Path(path).is_dir()
     path = Path(path)
     flag = {"-o": "the output argument", "--overwrite": "overwrite=True", "--resume": "resume=True"} \
         if python else {"-o": "-o", "--overwrite": "--overwrite", "--resume": "--resume"}
@@ -159,17 +161,21 @@ def check_output(path: str | Path, inputs=(), overwrite: bool = False, result: b
         if Path(inp).exists() and path.exists() and path.resolve() == Path(inp).resolve():
             raise InputError(f"{path}: the output would overwrite the input file {inp}; "
                              f"expected another output path ({flag['-o']})")
+    if folder:  # (-o batch/ was told to be -o batch.h5: a newcomer's trial)
+        name = str(path / (f"{stem}.h5" if result else "NAME"))
+        raise InputError(f"{path}: the output path is a directory; expected a file name in it "
+                         f"({f'output={name!r}' if python else f'-o {name}'})")
     if result and path.suffix.lower() not in RESULT_SUFFIXES:
         name = path.with_suffix(".h5").name
         raise InputError(f"{path}: a result is an HDF5 file; expected a name ending in .h5 "
                          f"({f'output={name!r}' if python else f'-o {name}'})")
-    if path.is_dir():
-        raise InputError(f"{path}: the output path is a directory; expected a file name "
-                         + ('(output="OUT.h5")' if python else "(-o OUT.h5)"))
     check_can_create(path, path.parent, flag["-o"])
     if path.exists() and not overwrite:
+        resume = (f"simulate(None, output={str(path)!r}, resume=True)" if python else
+                  f"taichi-ocl run --resume {path}")  # (the whole command: --resume with
+        # the run file too was refused: a newcomer's trial)
         what = ("a finished result" if is_finished(path) else
-                f"an unfinished result (continue it with {flag['--resume']})" if _is_result(path)
+                f"an unfinished result (continue it with: {resume})" if _is_result(path)
                 else "an existing file")
         other = "output='other.h5'" if python else "-o other.h5"
         raise InputError(f"{path}: is {what}; not overwritten without {flag['--overwrite']} "

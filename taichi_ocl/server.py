@@ -73,6 +73,10 @@ _KEY_PREFIXES = ("TI_", "TAICHI_", "ENABLE_TAICHI", "PYTHON", "LC_", "OMP_", "OP
                  "MKL_", "LD_", "HDF5_", "MPL", "TQDM_", "XDG_CACHE", "XDG_CONFIG", "NUMPY_",
                  "SCIPY_", "DASK_")
 _KEY_NAMES = ("LANG", "LANGUAGE", "HOME", "TMPDIR", "TZ")
+#: a batch job's id (Slurm, PBS / Torque, LSF, Grid Engine, HTCondor, Flux): a job's commands use
+#: no server started outside it (whose work would escape the job's accounting and limits where
+#: the scheduler gives the job no control group of its own, which ``process_traits`` compares)
+_JOB_NAMES = ("SLURM_JOB_ID", "PBS_JOBID", "LSB_JOBID", "JOB_ID", "_CONDOR_JOB_AD", "FLUX_JOB_ID")
 _OFF = ("off", "0", "no", "false")
 _MODES = ("auto", "manual", "off")
 _WARNED: set[str] = set()
@@ -111,7 +115,7 @@ def server_folder(create: bool = False) -> Path | None:
 def _key_variables(environ) -> dict[str, str]:
     skip = (SERVER_VARIABLE, FOLDER_VARIABLE)
     return {k: v for k, v in sorted(environ.items())
-            if k not in skip and (k.startswith(_KEY_PREFIXES) or k in _KEY_NAMES)}
+            if k not in skip and (k.startswith(_KEY_PREFIXES) or k in _KEY_NAMES + _JOB_NAMES)}
 
 
 def installation_key(environ=None) -> str:
@@ -403,7 +407,11 @@ def _start_afterwards(argv: list[str], how: str, stale: bool = False) -> None:
     import subprocess
 
     folder = server_folder(create=True)
-    if folder is None or _failed_lately(folder):
+    if folder is None:  # (one made by hand, open to others: no server, and no word of it; a
+        if os.path.lexists(server_folder_path()):  # newcomer's trial)
+            _say_not_private("no server can start: ")
+        return
+    if _failed_lately(folder):
         return
     key = installation_key()
     waiting = folder / f"{key}.starter"
@@ -975,10 +983,14 @@ def status() -> int:
 def _folder_or_say(create: bool = False) -> Path | None:
     folder = server_folder(create)
     if folder is None and (create or os.path.lexists(server_folder_path())):
-        print(f"taichi-ocl: {server_folder_path()} is no folder of yours alone (a server's "
-              f"socket must be private; set {FOLDER_VARIABLE} to a folder only you can read)",
-              file=sys.stderr)
+        _say_not_private()
     return folder
+
+
+def _say_not_private(what: str = "") -> None:
+    print(f"taichi-ocl: {what}{server_folder_path()} is no folder of yours alone (a server's "
+          f"socket must be private: chmod 700 it, or set {FOLDER_VARIABLE} to a folder only you "
+          "can read)", file=sys.stderr, flush=True)
 
 
 def server_folder_path() -> Path:
@@ -1119,8 +1131,9 @@ class Server:
         finally:
             conn.close()
             if not (ended or {}).get("done"):  # its client died: its tasks stop there
-                self.log(f"the sweep of client pid {client} ended without a word: its "
-                         "scenarios on the cluster are stopped")
+                self.log(f"the sweep of client pid {client} ended without its last word "
+                         "(interrupted or killed): what of it still runs on the cluster is "
+                         "stopped")
                 _stop_sweep(address, sweep, self.environ)
             else:
                 self.log(f"the sweep of client pid {client} ended")

@@ -128,11 +128,11 @@ def load_sweep(path: str | Path) -> Sweep:
         raise
     from .variants import with_values
     checked = []
-    for i, s in enumerate(scenarios):
-        try:
+    for i, s in enumerate(scenarios, start=1):  # (counted from 1: a slip in the second
+        try:  # [[scenarios]] table was said of scenario 1, a newcomer's trial)
             checked.append(with_values(case, s, label=f"scenario {i}"))
         except ConfigError as exc:
-            raise ConfigError(f"{path}: scenario {i} {s}: {exc}") from None
+            raise ConfigError(f"{path}: scenario {i} of {len(scenarios)} {s}: {exc}") from None
     samples = data.get("samples", 1)
     if isinstance(samples, bool) or not isinstance(samples, int) or samples < 1:
         raise ConfigError(f"{path}: key 'samples' = {samples!r}: expected a whole number >= 1 "
@@ -144,7 +144,7 @@ def load_sweep(path: str | Path) -> Sweep:
         if SEED_KEY in keys or "irregularity.seed" in keys:
             raise ConfigError(f"{path}: 'samples' = {samples} with 'irregularity.seed' among the "
                               "swept keys: the samples set the seed; sweep one or the other")
-        for i, c in enumerate(checked):
+        for i, c in enumerate(checked, start=1):
             if not c.run.irregularity.stochastic:
                 raise ConfigError(
                     f"{path}: key 'samples' = {samples}: scenario {i} draws no deviation "
@@ -607,12 +607,13 @@ def _run_on(sweep: Sweep, outs: list[str], scheduler: str | None, n_workers: int
                                  threads=threads, pure=False, **more) for t in tasks]
         # the summary's plotting library loads while the workers step (0.5-0.8 s after them)
         threading.Thread(target=_load_plotting, name="load matplotlib", daemon=True).start()
-        done = 0
+        done, told = 0, set()
         for fut in as_completed(futures):  # a line as each task ends
             if fut.status != "finished":
                 break  # a task failed: gather raises its error now, not after the others
             if kept:
                 _say_worker(fut.result()[1])
+                told.add(fut.key)
             done += len(tasks[futures.index(fut)])
             progress_log.info("  %d of %d scenarios done (%.0f s)", done, len(sweep.scenarios),
                               time.perf_counter() - t0)
@@ -626,13 +627,16 @@ def _run_on(sweep: Sweep, outs: list[str], scheduler: str | None, n_workers: int
             # Dask reports at length; the command says in one line what is kept. Said at once:
             # the 4-9 s of it went by in silence (a newcomer's trial)
             progress_log.info("  stopping: the scenarios finish their chunk and checkpoint, "
-                              "then the %s (a few seconds; Ctrl-C again stops waiting)",
+                              "then the %s (a few seconds, longer while their kernels compile; "
+                              "Ctrl-C again stops waiting)",
                               "sweep ends (the server keeps its cluster)" if kept else
                               "workers end")
             logging.getLogger("distributed").setLevel(logging.CRITICAL)
             # (and its event loop's, which once printed a NameError from Dask's shutdown)
             logging.getLogger("tornado.application").setLevel(logging.CRITICAL)
             _stop_workers(client, futures if "futures" in locals() else [], kept)
+            if kept and "futures" in locals():  # what the stopped tasks' workers said (a
+                _say_stopped(futures, told)  # speed's warnings went to the server's log only)
         client.close()
         if cluster is not None:
             cluster.close()
@@ -673,6 +677,19 @@ def _stop_workers(client, futures: list, sweep_id: str = "") -> None:
         if futures:
             wait(futures, timeout=STOP_WAIT_S)
         client.run(_stop_scenarios, 0, sweep_id)
+
+
+def _say_stopped(futures: list, told: set) -> None:
+    """Log what the kept cluster's workers said for the tasks of a stopped sweep not yet told,
+    the ones that ended (interrupted, with their rows) or failed."""
+    for fut in futures:
+        if fut.key in told:
+            continue
+        with contextlib.suppress(Exception, KeyboardInterrupt):
+            if fut.status == "finished":
+                _say_worker(fut.result(timeout=5)[1])
+            elif fut.status == "error":
+                _say_worker(getattr(fut.exception(timeout=5), "worker_said", ()))
 
 
 def _not_dask(record: logging.LogRecord) -> bool:

@@ -98,7 +98,10 @@ def test_simulate_keeps_an_existing_result_unless_told(taichi, tmp_path):
     assert np.array_equal(again.step_contact_force, first.step_contact_force)
     with h5py.File(out, "a") as f:
         f.attrs["complete"] = False
-    with pytest.raises(ocl.InputError, match="continue it with resume=True"):
+    with pytest.raises(ocl.InputError):  # a mistyped key too (ConfigError is an InputError)
+        ocl.load_case("en50318_250.toml", overrides={"train.sped_km_h": 1.0})
+    with pytest.raises(ocl.InputError, match=r"continue it with: simulate\(None, output=.*, "
+                       r"resume=True\)"):
         ocl.simulate_batch([c], outputs=[out])
 
 

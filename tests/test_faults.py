@@ -74,7 +74,11 @@ FAULTS = [
     ({"run.toml": RUN}, ["run", "{d}/run.toml", "-o", "{d}/run.toml"],
      ["{d}/run.toml: the output would overwrite the input file", "expected another output path"]),
     ({"run.toml": RUN, "out.h5/": None}, ["run", "{d}/run.toml", "-o", "{d}/out.h5"],
-     ["{d}/out.h5: the output path is a directory; expected a file name"]),
+     ["{d}/out.h5: the output path is a directory; expected a file name in it (-o "
+      "{d}/out.h5/run.h5)"]),
+    ({"run.toml": RUN}, ["run", "{d}/run.toml", "-o", "{d}/batch/"],  # (a folder meant, to be
+     ["{d}/batch: the output path is a directory; expected a file name in it (-o "  # made)
+      "{d}/batch/run.h5)"]),
     ({"run.toml": RUN, "file": "x"}, ["run", "{d}/run.toml", "-o", "{d}/file/out.h5"],
      ["the output's folder {d}/file is a file; expected a directory"]),
     ({"run.toml": RUN}, ["run", "{d}/run.toml", "-o", "/sys/taichi-ocl-test/out.h5"],
@@ -268,7 +272,8 @@ def test_an_unfinished_result_points_to_resume(finished, tmp_path, capsys, monke
     _cli(capsys, ["run", str(finished / "run.toml"), "-o", str(tmp_path / "part.h5"), "-q"])
     monkeypatch.undo()
     code, err = _cli(capsys, ["run", str(finished / "run.toml"), "-o", str(tmp_path / "part.h5")])
-    assert code == 2 and "is an unfinished result (continue it with --resume)" in _one_message(err)
+    assert code == 2 and (f"is an unfinished result (continue it with: taichi-ocl run --resume "
+                          f"{tmp_path / 'part.h5'})") in _one_message(err)
 
 
 @pytest.mark.parametrize("interval,chunks", [(0.0, 1), (0.2, 1)],
@@ -805,3 +810,30 @@ def test_a_stop_request_ends_a_reference_chunk_at_the_next_step(tmp_path, monkey
         assert f["checkpoint"].attrs["step"] == 58 and f.attrs["message"] == "interrupted by SIGINT"
     simulate(None, output=tmp_path / "part.h5", resume=True)
     _same_files(tmp_path / "full.h5", tmp_path / "part.h5")
+
+
+def test_set_changes_a_key_for_one_run(finished, tmp_path, capsys):
+    """``taichi-ocl run CASE --set KEY=VALUE``: a one-off change without copying the run file
+    (a newcomer looked for it); the values read as TOML, else as text; the file records the
+    configuration as run; a malformed one, a mistyped key and one with --resume are refused."""
+    import json
+
+    out = tmp_path / "set.h5"
+    code = cli.main(["run", str(finished / "run.toml"), "-o", str(out), "-q", "--set",
+                     "train.speed_km_h=150", "--set", "pantographs[0].static_force_N = 95.5"])
+    said = capsys.readouterr().out
+    assert code == 0 and ("changed for this run: train.speed_km_h = 150, "
+                          "pantographs[0].static_force_N = 95.5") in said
+    with h5py.File(out) as f:
+        stored = json.loads(f.attrs["configuration"])
+    assert stored["run"]["train"]["speed_km_h"] == 150.0
+    assert stored["pantographs"][0]["static_force_N"] == 95.5
+    assert cli._settings(["analysis.supply=DC3kV", 'run.name="a b"', "x=[1, 2]"]) == {
+        "analysis.supply": "DC3kV", "run.name": "a b", "x": [1, 2]}
+    for argv, text in ((["--set", "speed"], "--set 'speed': expected KEY=VALUE"),
+                       (["--set", "train.sped_km_h=3"], "unknown key 'train.sped_km_h' (did you "
+                        "mean 'speed_km_h'?)")):
+        code, err = _cli(capsys, ["run", str(finished / "run.toml"), "-q", *argv])
+        assert code == 2 and text in err, err
+    code, err = _cli(capsys, ["run", "--resume", str(out), "--set", "train.speed_km_h=1"])
+    assert code == 2 and "expected no run file, no -o and no --set (got --set " in err

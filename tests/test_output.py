@@ -150,3 +150,33 @@ def test_the_code_version_is_asked_of_git_once_per_process(monkeypatch):
     first = taichi_ocl.code_version()
     assert taichi_ocl.code_version() == first and len(calls) <= 1
     assert first.startswith(taichi_ocl.__version__)
+
+
+def test_a_log_of_both_streams_holds_the_recall_under_the_results(tmp_path):
+    """``taichi-ocl run ... > run.log 2>&1`` without PYTHONUNBUFFERED: a file's stdout was
+    written when the process ended, so the warnings recalled "above" came before the results
+    they were recalled under (a newcomer's trial, in a served run; our environment set
+    PYTHONUNBUFFERED and hid it in a process of its own)."""
+    import os
+    import subprocess
+    import sys
+
+    from taichi_ocl.config import BUNDLED
+
+    line = tmp_path / "tall.toml"
+    line.write_text((BUNDLED / "honam.toml").read_text().replace(
+        "system_height_m = ", "system_height_m = 1400.0 #"))
+    (tmp_path / "case.toml").write_text(
+        'name = "cli"\nline = "tall.toml"\nend_position_m = 160.0\n'
+        '[train]\nspeed_km_h = 160.0\nstart_position_m = 40.0\n'
+        'pantographs = [{ model = "dsa380.toml" }]\n'
+        '[analysis]\nstretch_start_m = 100.0\nstretch_end_m = 150.0\n')
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONUNBUFFERED"}
+    env["TAICHI_OCL_SERVER"] = "off"
+    with open(tmp_path / "run.log", "w") as log:
+        done = subprocess.run([sys.executable, "-m", "taichi_ocl.cli", "run", "case.toml", "-q"],
+                              cwd=tmp_path, env=env, stdout=log, stderr=subprocess.STDOUT,
+                              timeout=300)
+    text = (tmp_path / "run.log").read_text()
+    assert done.returncode == 0, text
+    assert text.index("written:") < text.index("1 warning above") > text.index("mean")

@@ -285,6 +285,9 @@ def test_a_server_of_another_installation_or_environment_is_passed_by(served, mo
     assert server.installation_key(env) != server.installation_key(dict(env, TI_X="1"))
     assert server.installation_key(env) == \
         server.installation_key(dict(env, TAICHI_OCL_SERVER="off", COLUMNS="40"))
+    for job in ("SLURM_JOB_ID", "PBS_JOBID", "LSB_JOBID"):  # a batch job's commands: no server
+        # started outside it (its work would escape the job's accounting: a newcomer's note)
+        assert server.installation_key(env) != server.installation_key(dict(env, **{job: "7"}))
 
 
 def test_no_server_costs_a_command_nothing_and_an_idle_server_ends(monkeypatch):
@@ -561,6 +564,22 @@ def test_the_kept_cluster_ends_when_idle_and_not_while_a_sweep_holds_it(tmp_path
             keeper.kill()
 
 
+def test_a_folder_open_to_others_is_said_where_a_server_would_start(tmp_path, monkeypatch,
+                                                                      capsys):
+    """A server's folder made by hand (mkdir: mode 755) kept every server from starting at a
+    terminal without a word (a newcomer's trial): said, and nothing started."""
+    folder = tmp_path / "servers"
+    folder.mkdir(mode=0o755)
+    folder.chmod(0o755)
+    monkeypatch.setenv(server.FOLDER_VARIABLE, str(folder))
+    server._start_afterwards(["run"], "auto")
+    err = capsys.readouterr().err
+    assert f"taichi-ocl: no server can start: {folder} is no folder of yours alone" in err
+    assert "chmod 700 it" in err and not list(folder.iterdir())
+    server._start_afterwards(["run"], "manual")  # (a script's: it starts none, says nothing)
+    assert capsys.readouterr().err == ""
+
+
 def test_a_sweep_is_told_when_the_kept_cluster_runs_another(tmp_path):
     """A sweep that gets the kept cluster while another sweep holds it hears that its
     scenarios wait for the other's workers (it printed nothing until its first one ended)."""
@@ -605,7 +624,7 @@ def test_a_sweep_killed_or_left_by_its_cluster_on_the_kept_cluster(tmp_path):
     """A sweep on the kept cluster whose process is killed has its scenarios stopped there
     (they stepped on for a minute, holding their files: a review); a sweep whose server (and
     so cluster) is killed under it says so and that the same command continues it, exit 1 (a
-    Dask traceback before)."""
+    Dask traceback before); a sweep stopped by a Ctrl-C brings back its workers' warnings."""
     import h5py
 
     from .test_sweep import LINE, RUN, SWEEP
@@ -640,6 +659,15 @@ def test_a_sweep_killed_or_left_by_its_cluster_on_the_kept_cluster(tmp_path):
                 break
             assert time.perf_counter() - t0 < 90, f"the killed sweep's scenarios ran on: {messages}"
             time.sleep(0.5)
+        # a Ctrl-C: what the stopped scenarios' workers said comes back (a low contact
+        # stiffness's warning went to the server's log only: a newcomer's trial)
+        (tmp_path / "sweep.toml").write_text(SWEEP + '"contact.stiffness_N_m" = [4000.0]\n')
+        proc = started("stopped")
+        proc.send_signal(signal.SIGINT)
+        err = proc.communicate(timeout=120)[1]
+        assert proc.returncode == 128 + signal.SIGINT, err
+        assert "'contact.stiffness_N_m' = 4000" in err and "is it in kN/m?" in err, err
+        (tmp_path / "sweep.toml").write_text(SWEEP)
         proc = started("left")
         os.kill(_ping(folder)["pid"], signal.SIGKILL)
         err = proc.communicate(timeout=120)[1]

@@ -61,3 +61,23 @@ def test_the_statistics_say_which_part_of_the_stretch_they_cover():
     assert (lo, hi) == (100.0, pytest.approx(250.0)) and share == pytest.approx(75.0)
     lo, hi, share = covered(140.0, 6_000)  # starts at 140 m, passes the end
     assert (lo, hi) == (140.0, 300.0) and share == pytest.approx(80.0)
+    # a run to the stretch's end stops short of it by less than a step's travel (its steps
+    # counted down: 0.05 m here): the whole stretch, not 99.98 % of it (a newcomer's trial)
+    assert covered(0.0, 6_000)[1:] == (300.0, 100.0)  # (its last step at 299.95 m)
+    assert covered(0.0, 5_998)[1:] == (pytest.approx(299.85), pytest.approx(99.925))  # 3 steps
+
+
+def test_a_run_to_the_stretch_s_end_is_not_warned_of_part_of_it(tmp_path):
+    """The run's end position is the stretch's end; the steps, counted down, stop a fraction
+    of a step short of it: no warning of 'part of the analysed stretch only' (a newcomer ran
+    the 250 km/h case at 230 km/h to 540 m and was warned of 240-540 m in 240-540 m)."""
+    from taichi_ocl.config import load_case
+    from taichi_ocl.model import build_model, covered_stretch, range_warnings
+    from taichi_ocl.variants import with_values
+
+    case = with_values(load_case("en50318_250.toml"), {
+        "train.speed_km_h": 230.0, "end_position_m": 540.0, "analysis.stretch_end_m": 540.0})
+    m = build_model(case)
+    assert m.panto_x0[0] + m.panto_speed[0] * m.n_steps * m.hht.dt < 540.0  # (short of it)
+    assert covered_stretch(m, 0) == (240.0, 540.0)
+    assert not [w for w in range_warnings(m) if "part of the analysed stretch" in w]

@@ -116,7 +116,7 @@ def test_sweep_file_errors(tmp_path, sweep_file, caplog):
         load_sweep(bad)
     bad.write_text('base = "run.toml"\n[parameters]\n"run.train.speed_km_h" = [-5.0]\n')
     with pytest.raises(ConfigError,
-                       match=r"scenario 0 .*speed_km_h' = -5.0: expected a number >= 0.0 \[km/h\]"):
+                       match=r"scenario 1 of 1 .*speed_km_h' = -5.0: expected a number >= 0.0 \[km/h\]"):
         load_sweep(bad)
     bad.write_text('base = "run.toml"\nmode = "random"\n')
     with pytest.raises(ConfigError, match="expected 'grid' or 'list'"):
@@ -208,7 +208,7 @@ def test_montecarlo_distribution_is_the_student_interval():
 @pytest.mark.parametrize("text,expected", [
     ("samples = 0\n", "key 'samples' = 0: expected a whole number >= 1"),
     ("seed = 3\n", "key 'seed' without 'samples'"),
-    ("samples = 4\n", "scenario 0 draws no deviation"),
+    ("samples = 4\n", "scenario 1 draws no deviation"),
     ('samples = 4\nseed = -1\n[parameters]\n"irregularity.rms_m" = [0.002]\n',
      "key 'seed' = -1: expected a whole number >= 0"),
     ('samples = 4\n[parameters]\n"irregularity.seed" = [1, 2]\n"irregularity.rms_m" = [0.002]\n',
@@ -471,6 +471,12 @@ def test_an_interrupted_sweep_says_how_far_its_scenarios_got(sweep_file, monkeyp
     monkeypatch.setattr(output, "inspect", inspect)
     assert cli._sweep_progress(sweep) == ("of its 4 scenarios, 1 finished, 2 checkpointed at "
                                           "40-75 % of their steps, 1 not started")
+    # stopped while the workers' kernels compiled: files, but nothing kept ("not started" was
+    # said of the 24 files a newcomer found there)
+    states[names[1]] = ResultInfo(False, "interrupted by SIGINT", 0, n_steps=500)
+    assert cli._sweep_progress(sweep) == (
+        "of its 4 scenarios, 1 finished, 1 checkpointed at 75 % of their steps, 1 stopped before "
+        "its first checkpoint (it starts again), 1 not started")
 
 
 def test_a_failed_task_on_a_kept_cluster_brings_its_warnings_back(tmp_path, monkeypatch, caplog):

@@ -18,12 +18,14 @@ _REQUIRED = dataclasses.MISSING
 log = logging.getLogger(__name__)
 
 
-class ConfigError(ValueError):
-    """A configuration value is missing, of the wrong type or out of range."""
-
-
 class InputError(ValueError):
-    """A file or path the user named cannot be used (a result to resume, an output path)."""
+    """A file or path the user named cannot be used (a result to resume, an output path); the
+    base of every refusal of the user's input (``ConfigError`` too)."""
+
+
+class ConfigError(InputError):
+    """A configuration value is missing, of the wrong type or out of range (an ``InputError``:
+    ``except InputError`` caught a missing result but not a mistyped key, a newcomer's trial)."""
 
 
 def param(unit: str = "", doc: str = "", default: Any = _REQUIRED, *, lo: float | None = None,
