@@ -78,6 +78,18 @@ def format_table(header: list[str], rows: list[list[str]]) -> str:
     return "\n".join(lines)
 
 
+def _legend_above(ax) -> None:
+    """The legend over the axes, beside its title, not over the curves (it hid the last
+    supports' uplift: a newcomer's trial)."""
+    handles, _labels = ax.get_legend_handles_labels()
+    if handles:
+        ax.legend(fontsize=7, loc="lower right", bbox_to_anchor=(1.0, 1.0), ncol=2,
+                  frameon=False, borderaxespad=0.2)
+        title = ax.get_title()
+        ax.set_title("")
+        ax.set_title(title, loc="left")
+
+
 def compare_runs(paths: list[str | Path], out_dir: str | Path = ".") -> tuple[str, list[Path]]:
     """Overlay the runs and tabulate their statistics; returns (table text, files written)."""
     from .output import InputError
@@ -111,20 +123,25 @@ def compare_runs(paths: list[str | Path], out_dir: str | Path = ".") -> tuple[st
     plt = pyplot()
     n_panto = max(r.model.n_pantographs for r in runs)
     fig, axes = plt.subplots(n_panto + 1, 1, figsize=(11, 3.2 * (n_panto + 1)), squeeze=False)
-    for p in range(n_panto):
+    same = len({r.model.stretch for r in runs}) == 1  # (one shade, else one a run, keyed:
+    for p in range(n_panto):  # overlapping shades without a key puzzled a newcomer)
         ax = axes[p, 0]
+        if same:
+            lo, hi = runs[0].model.stretch
+            ax.axvspan(lo, hi, color="0.93", zorder=0, label=f"analysed stretch {lo:g}-{hi:g} m")
         for i, (path, r) in enumerate(zip(paths, runs, strict=True)):
             if p >= r.model.n_pantographs:
                 continue
             ax.plot(positions(r, p), r.filtered_contact_force(nan_if_short=True)[:, p], lw=0.9, color=f"C{i}",
                     label=_label(path, r))
-            lo, hi = r.model.stretch  # each run's in its colour (one grey block before)
-            ax.axvspan(lo, hi, color=f"C{i}", alpha=0.07, zorder=0)
+            if not same:
+                lo, hi = r.model.stretch
+                ax.axvspan(lo, hi, color=f"C{i}", alpha=0.09, zorder=0,
+                           label=f"{path.stem}: analysed stretch {lo:g}-{hi:g} m")
         cutoff = runs[0].model.case.run.analysis.filter_cutoff_Hz
         ax.set(xlabel="position of the pantograph (m)",
-               ylabel=f"contact force 0–{cutoff:g} Hz (N)",
-               title=f"pantograph {p} (analysed stretches shaded)")
-        ax.legend(fontsize=7, loc="upper right")
+               ylabel=f"contact force 0–{cutoff:g} Hz (N)", title=f"pantograph {p}")
+        _legend_above(ax)
     ax = axes[n_panto, 0]
     for i, (path, r) in enumerate(zip(paths, runs, strict=True)):
         sx = support_positions(r)  # at the supports themselves (bars side by side stood
@@ -134,8 +151,8 @@ def compare_runs(paths: list[str | Path], out_dir: str | Path = ".") -> tuple[st
             ax.plot(sx, up.max(axis=0) * 1e3, "os^vDx"[i % 6], color=f"C{i}", ms=5, ls="none",
                     label=_label(path, r))
     ax.set(xlabel="support position (m)", ylabel="largest uplift (mm)",
-           title="uplift of the contact wire at the supports")
-    ax.legend(fontsize=7, loc="upper right")
+           title="uplift at the supports")
+    _legend_above(ax)
     fig.tight_layout()
     png = out_dir / "compare.png"
     fig.savefig(png, dpi=110)

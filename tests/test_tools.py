@@ -106,6 +106,38 @@ def test_compare_tabulates_the_runs_side_by_side(runs, capsys, tmp_path):
     assert table[3][:2] == ["p0 static force", "N"] and table[4][0] == "p1 static force"
 
 
+def test_compare_s_figure_keys_the_shading_and_keeps_its_legends_off_the_data(runs, tmp_path,
+                                                                             monkeypatch):
+    """Runs of one stretch share one grey shade, keyed; runs of different stretches each a
+    shade of their colour, keyed by run (overlapping shades had no key); the legends sit above
+    the axes (one hid the last supports' uplift: a newcomer's trial)."""
+    import matplotlib.pyplot as plt
+
+    from taichi_ocl.compare import compare_runs
+    from taichi_ocl.result_file import read_results
+    from taichi_ocl.variants import with_values
+
+    figures = []
+    monkeypatch.setattr(plt, "close", lambda fig=None: figures.append(fig))
+    compare_runs([p for _, p in runs], tmp_path / "same")
+    lo, hi = runs[0][0].model.stretch
+    labels = [t.get_text() for t in figures[-1].axes[0].get_legend().get_texts()]
+    assert labels[0] == f"analysed stretch {lo:g}-{hi:g} m" and len(labels) == 3
+    for ax in figures[-1].axes:  # (above the axes: anchored at their top)
+        assert ax.get_legend().get_bbox_to_anchor().y0 >= ax.get_window_extent().y1 - 1
+    other = tmp_path / "other.h5"
+    results = read_results(runs[1][1])
+    case = with_values(results.model.case, {"analysis.stretch_start_m": lo + 10.0})
+    simulate(case, output=other)
+    compare_runs([runs[0][1], other], tmp_path / "different")
+    labels = [t.get_text() for t in figures[-1].axes[0].get_legend().get_texts()]
+    assert f"{runs[0][1].stem}: analysed stretch {lo:g}-{hi:g} m" in labels
+    assert f"other: analysed stretch {lo + 10:g}-{hi:g} m" in labels
+    monkeypatch.undo()
+    for fig in figures:
+        plt.close(fig)
+
+
 def test_an_incomplete_file_says_so_in_plot_export_and_compare(runs, tmp_path, capsys, caplog):
     """An interrupted run's file: every command that reads it warns, marks its figures as
     incomplete and says how to continue; export writes what the file has (no empty file)."""
