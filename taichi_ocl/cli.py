@@ -131,13 +131,14 @@ class _Recall(logging.Handler):
 
     SHOWN = 3  #: warnings recalled one by one (the rest counted)
     WIDTH = 160  #: characters of each
+    TAIL = 50  #: of them, the message's last (its hint: "(is it in kN/m?)" was cut off)
 
     def __init__(self) -> None:
         super().__init__(logging.WARNING)
         self.messages: list[str] = []
 
     def emit(self, record: logging.LogRecord) -> None:
-        if record.name.startswith("taichi_ocl"):
+        if record.name.startswith("taichi_ocl") and getattr(record, "recall", True):
             self.messages.append(record.getMessage())
 
     def text(self) -> str:
@@ -146,8 +147,9 @@ class _Recall(logging.Handler):
         n = len(self.messages)
         lines = [f"taichi-ocl: {n} warning{'s' * (n != 1)} above; read {'them' if n > 1 else 'it'} "
                  "before using these results:"]
-        for message in self.messages[: self.SHOWN]:
-            short = message if len(message) <= self.WIDTH else message[: self.WIDTH - 3] + "..."
+        for message in self.messages[: self.SHOWN]:  # (cut in the middle: the end holds the
+            short = message if len(message) <= self.WIDTH else \
+                f"{message[: self.WIDTH - self.TAIL - 5]} ... {message[-self.TAIL:]}"  # hint)
             lines.append(f"  - {short}")
         if n > self.SHOWN:
             lines.append(f"  and {n - self.SHOWN} more")
@@ -179,9 +181,13 @@ def _settings(given: list[str]) -> dict:
             raise InputError(f"--set {text!r}: expected KEY=VALUE, a key as in a sweep file "
                              "(e.g. --set train.speed_km_h=270)")
         try:
-            out[key] = tomllib.loads(f"v = {value}")["v"]
+            parsed = tomllib.loads(f"v = {value}")["v"]
         except tomllib.TOMLDecodeError:
-            out[key] = value
+            parsed = value
+        if key in out and out[key] != parsed:  # (the first went without a word: a trial)
+            logging.getLogger(__name__).warning("--set %s given twice (%r, then %r): the last is "
+                                                "used", key, out[key], parsed)
+        out[key] = parsed
     return out
 
 

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import csv
 import logging
+import re
 from pathlib import Path
 
 from .output import is_sweep_summary
@@ -66,6 +67,55 @@ def case_rows(runs: list) -> list[list[str]]:
         rows.append([f"p{p} static force" if n_panto > 1 else "static force", "N",
                      *(f"{r.model.case.pantographs[p].static_force_N:g}"
                        if p < r.model.n_pantographs else "-" for r in runs)])
+    return rows + difference_rows(runs)
+
+
+#: keys the rows above show already, or that name rather than define a run
+_SHOWN = re.compile(r"^(run\.name|run\.trains?(\[\d+\])?\.speed_km_h|run\.analysis\.stretch_(start|end)_m"
+                    r"|pantographs\[\d+\]\.static_force_N|run\.trains?(\[\d+\])?\.pantographs\[\d+\]\."
+                    r"static_force_N|line\.name|pantographs\[\d+\]\.name|source|run\.line"
+                    r"|run\.trains?(\[\d+\])?\.pantographs\[\d+\]\.model)$")  # (files: their
+#: contents are the line.* and pantographs[i].* keys)
+MAX_DIFFERENCES = 12  #: configuration keys shown one by one where the runs differ
+
+
+def _flat(tree, prefix: str = "") -> dict[str, object]:
+    out: dict[str, object] = {}
+    items = tree.items() if isinstance(tree, dict) else enumerate(tree)
+    for k, v in items:
+        key = f"{prefix}[{k}]" if isinstance(k, int) else f"{prefix}.{k}" if prefix else str(k)
+        if isinstance(v, (dict, list, tuple)) and v:
+            out.update(_flat(v, key))
+        else:
+            out[key] = v
+    return out
+
+
+def difference_rows(runs: list) -> list[list[str]]:
+    """A row for each configuration key whose value differs between the runs (the figures
+    below differ for it; a run with a contact stiffness of 4000 against 50 000 N/m was told
+    from the other by nothing in the table: a newcomer's trial), at most ``MAX_DIFFERENCES``."""
+    if len(runs) < 2:
+        return []
+    flats = [_flat(r.model.case.to_dict()) for r in runs]
+    keys = [k for k in dict.fromkeys(k for f in flats for k in f)
+            if not _SHOWN.match(k) and len({repr(f.get(k)) for f in flats}) > 1]
+
+    def cell(v) -> str:
+        text = "-" if v is None else f"{v:g}" if isinstance(v, float) else str(v)
+        return text if len(text) <= 24 else text[:21] + "..."
+
+    from .sweep import column_unit
+
+    def unit(key: str) -> str:
+        u = column_unit(key.split(".")[-1])
+        return "" if u == "1" else u
+
+    rows = [[key.removeprefix("run."), unit(key), *(cell(f.get(key)) for f in flats)]
+            for key in keys[:MAX_DIFFERENCES]]
+    if len(keys) > MAX_DIFFERENCES:
+        rows.append([f"and {len(keys) - MAX_DIFFERENCES} more keys that differ", "",
+                     *("" for _ in runs)])
     return rows
 
 
@@ -78,16 +128,19 @@ def format_table(header: list[str], rows: list[list[str]]) -> str:
     return "\n".join(lines)
 
 
-def _legend_above(ax) -> None:
-    """The legend over the axes, beside its title, not over the curves (it hid the last
-    supports' uplift: a newcomer's trial)."""
+#: a run's line style: one run's curve under another's identical one is still seen
+_STYLES = ("-", "--", ":", "-.")
+
+
+def _legend_in_room(ax) -> None:
+    """The legend in room made for it above the data (it hid the last supports' uplift; set
+    above the axes it lay over the panels' titles: newcomers' trials)."""
     handles, _labels = ax.get_legend_handles_labels()
     if handles:
-        ax.legend(fontsize=7, loc="lower right", bbox_to_anchor=(1.0, 1.0), ncol=2,
-                  frameon=False, borderaxespad=0.2)
-        title = ax.get_title()
-        ax.set_title("")
-        ax.set_title(title, loc="left")
+        lo, hi = ax.get_ylim()
+        rows = -(-len(handles) // 2)
+        ax.set_ylim(lo, hi + (hi - lo) * (0.12 + 0.09 * rows))
+        ax.legend(fontsize=7, loc="upper right", ncol=2, framealpha=0.85)
 
 
 def compare_runs(paths: list[str | Path], out_dir: str | Path = ".") -> tuple[str, list[Path]]:
@@ -96,6 +149,13 @@ def compare_runs(paths: list[str | Path], out_dir: str | Path = ".") -> tuple[st
     from .result_file import NoSteps, read_results
 
     paths = [Path(p) for p in paths]
+    once: dict[Path, Path] = {}
+    for p in paths:
+        once.setdefault(p.resolve(), p)
+    if len(once) < len(paths):  # (two columns of one name, without a word: a newcomer's trial)
+        twice = [str(p) for k, p in once.items() if sum(q.resolve() == k for q in paths) > 1]
+        log.warning("%s given more than once: compared once", ", ".join(twice))
+        paths = list(once.values())
     summaries = [p for p in paths if is_sweep_summary(p)]
     if summaries and len(summaries) < len(paths):  # DIR/*.h5 of a sweep: its runs, said so
         log.info("left out %s: a sweep's summary, not a run", ", ".join(map(str, summaries)))
@@ -132,8 +192,8 @@ def compare_runs(paths: list[str | Path], out_dir: str | Path = ".") -> tuple[st
         for i, (path, r) in enumerate(zip(paths, runs, strict=True)):
             if p >= r.model.n_pantographs:
                 continue
-            ax.plot(positions(r, p), r.filtered_contact_force(nan_if_short=True)[:, p], lw=0.9, color=f"C{i}",
-                    label=_label(path, r))
+            ax.plot(positions(r, p), r.filtered_contact_force(nan_if_short=True)[:, p], lw=0.9,
+                    color=f"C{i}", ls=_STYLES[i % len(_STYLES)], label=_label(path, r))
             if not same:
                 lo, hi = r.model.stretch
                 ax.axvspan(lo, hi, color=f"C{i}", alpha=0.09, zorder=0,
@@ -141,18 +201,23 @@ def compare_runs(paths: list[str | Path], out_dir: str | Path = ".") -> tuple[st
         cutoff = runs[0].model.case.run.analysis.filter_cutoff_Hz
         ax.set(xlabel="position of the pantograph (m)",
                ylabel=f"contact force 0–{cutoff:g} Hz (N)", title=f"pantograph {p}")
-        _legend_above(ax)
+        _legend_in_room(ax)
     ax = axes[n_panto, 0]
     for i, (path, r) in enumerate(zip(paths, runs, strict=True)):
         sx = support_positions(r)  # at the supports themselves (bars side by side stood
         up = r._uplift()  # metres off them, a newcomer's trial)
         if len(sx) and len(up):
-            ax.vlines(sx, 0.0, up.max(axis=0) * 1e3, color=f"C{i}", lw=1.0, alpha=0.6)
-            ax.plot(sx, up.max(axis=0) * 1e3, "os^vDx"[i % 6], color=f"C{i}", ms=5, ls="none",
+            # the supports a pantograph of the run reached: a stopped run's others were drawn
+            # at 0 mm, a row of them to the line's end (a newcomer's trial)
+            reach = max(float(positions(r, q)[-1]) for q in range(r.model.n_pantographs))
+            seen = sx <= reach + 1e-6
+            top = up.max(axis=0)[seen] * 1e3
+            ax.vlines(sx[seen], 0.0, top, color=f"C{i}", lw=1.0, alpha=0.6)
+            ax.plot(sx[seen], top, "os^vDx"[i % 6], color=f"C{i}", ms=5, ls="none",
                     label=_label(path, r))
     ax.set(xlabel="support position (m)", ylabel="largest uplift (mm)",
            title="uplift at the supports")
-    _legend_above(ax)
+    _legend_in_room(ax)
     fig.tight_layout()
     png = out_dir / "compare.png"
     fig.savefig(png, dpi=110)

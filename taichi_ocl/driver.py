@@ -446,19 +446,20 @@ class _Recorder:
 
 
 def _progress(total: int, enabled: bool, backend: str = "taichi", prompt_stop: bool = False,
-              terminal: bool | None = None):
+              terminal: bool | None = None, title: str = ""):
     """The progress bar (None if not ``enabled``); ``prompt_stop``: a Ctrl-C while the kernels
     compile ends the process at once (``_prompt_stop``), which its first words say: it ended
     without a word, leaving a file behind (a newcomer's trial). ``terminal``: standard error
     is a terminal or a notebook (None: find out); if not, a ``LineProgress`` writes lines a log
-    can hold instead of a bar redrawn with carriage returns."""
+    can hold instead of a bar redrawn with carriage returns, the first with ``title`` (the run
+    and its file: a log cut short by a kill said which only at its end)."""
     if not enabled:
         return None
     # until the first chunk is done the kernels compile (a first run: 5-30 s) or load
     desc = STARTING_REFERENCE if backend != "taichi" else \
         STARTING_STOPPABLE if prompt_stop else STARTING
     if not (_stderr_is_terminal() if terminal is None else terminal):
-        return LineProgress(total, desc)
+        return LineProgress(total, desc, title=title)
     from tqdm import tqdm
     return tqdm(total=total, unit="step", leave=True, desc=desc)
 
@@ -489,7 +490,7 @@ class LineProgress:
     The part of tqdm's interface ``_run`` uses: ``n``, ``total``, ``desc``,
     ``set_description``, ``update``, ``close`` and ``restart_clock``."""
 
-    def __init__(self, total: int, desc: str, stream=None, clock=None):
+    def __init__(self, total: int, desc: str, stream=None, clock=None, title: str = ""):
         import sys
         import time
 
@@ -500,7 +501,7 @@ class LineProgress:
         self._n0 = 0
         self._closed = False
         self._said = False  #: a line while stepping
-        self._say(f"{desc} ...")
+        self._say(f"{title}: {desc} ..." if title else f"{desc} ...")
 
     def _say(self, text: str) -> None:
         try:
@@ -536,12 +537,14 @@ class LineProgress:
 
     def close(self) -> None:
         """The last line, where the lines before leave it untold (a short complete run has its
-        summary: none)."""
+        summary: none): the steps done, without a time (its wall time, the files' writes in
+        it, read as a second stepping time beside the summary's: a newcomer's trial)."""
         if self._closed:
             return
         self._closed = True
         if self._said or self.n < self.total:
-            self._say(self._line(self._clock()))
+            self._say(f"{self.desc}: {self.n} of {self.total} steps "
+                      f"({100.0 * self.n / max(self.total, 1):.0f} %)")
 
 
 STARTING = "compiling or loading kernels (a first run compiles: 5-30 s)"  #: before the first chunk
@@ -624,11 +627,15 @@ def simulate(case: Case | Model | str | Path, *, output: str | Path | None = Non
     elif output is not None:
         if restart:
             log.warning("%s: no checkpoint yet (the run stopped before its first one): running it "
-                        "again from step 0 with the configuration stored in the file", output)
+                        "again from step 0 with the configuration stored in the file", output,
+                        extra={"recall": False})  # (of the file, not of the results: not
+            # recalled under them as one to read before using them, a newcomer's trial)
         writer = Writer(output, model, backend, replaces=info.replaces if restart else None)
+    title = (model.case.run.name or Path(model.case.source).stem) + \
+        (f" (to {output})" if output is not None else "")
     bar = _progress(model.n_steps, progress, backend,  # (as _prompt_stop acts: main thread)
                     prompt_stop=stop is not None and PROMPT_STOP
-                    and threading.current_thread() is threading.main_thread())
+                    and threading.current_thread() is threading.main_thread(), title=title)
     if bar is not None and state is not None:
         bar.update(state.step)
     t0 = time.perf_counter()

@@ -516,12 +516,14 @@ def range_warnings(model: Model) -> list[str]:
                        "will not be computed (set analysis.stretch_start_m / stretch_end_m)")
         elif (lo_hi := covered_stretch(model, p)) != (s0, s1):
             partial.append(f"{p} ({lo_hi[0]:.0f}-{lo_hi[1]:.0f} m)")
-    if partial and (an.stretch_start_m is not None or an.stretch_end_m is not None):
+    if partial and (an.stretch_start_m is not None or an.stretch_end_m is not None) \
+            and not an.partial_coverage_expected:  # (a bundled train case warned on every run)
         one = len(partial) == 1  # (a stretch given; the default one is where the runs go)
         out.append(f"the run takes pantograph{'' if one else 's'} {', '.join(partial)} over part "
                    f"of the analysed stretch {s0:g}-{s1:g} m only: {'its' if one else 'their'} "
                    f"statistics are of {'that part' if one else 'those parts'} (a longer "
-                   "'duration_s', or analysis.stretch_start_m / stretch_end_m, for the whole)")
+                   "'duration_s', or analysis.stretch_start_m / stretch_end_m, for the whole; "
+                   "analysis.partial_coverage_expected = true where it is meant)")
     return out + stiffness_warnings(model.case) + plausibility_warnings(model)
 
 

@@ -163,7 +163,8 @@ def check_output(path: str | Path, inputs=(), overwrite: bool = False, result: b
                              f"expected another output path ({flag['-o']})")
     if folder:  # (-o batch/ was told to be -o batch.h5: a newcomer's trial)
         name = str(path / (f"{stem}.h5" if result else "NAME"))
-        raise InputError(f"{path}: the output path is a directory; expected a file name in it "
+        what = "is a directory" if path.is_dir() else "names a folder (it ends in /)"
+        raise InputError(f"{path}: the output path {what}; expected a file name in it "
                          f"({f'output={name!r}' if python else f'-o {name}'})")
     if result and path.suffix.lower() not in RESULT_SUFFIXES:
         name = path.with_suffix(".h5").name

@@ -505,6 +505,7 @@ def run_sweep(sweep: Sweep, scheduler: str | None = None, n_workers: int | None 
 
         progress_log.info("%d scenarios, every one finished before: none rerun",
                           len(sweep.scenarios))
+        finished = _every_key(sweep, finished)
         write_summary(sweep, finished)
         if sweep.samples > 1:
             write_montecarlo(sweep, finished)
@@ -652,7 +653,7 @@ def _run_on(sweep: Sweep, outs: list[str], scheduler: str | None, n_workers: int
     try:
         by_index = {i: row for t, rows in zip(tasks, parts, strict=True)
                     for i, row in zip(t, rows, strict=True)}
-        rows = [by_index[i] for i in range(len(sweep.scenarios))]
+        rows = _every_key(sweep, [by_index[i] for i in range(len(sweep.scenarios))])
         write_summary(sweep, rows)
         if sweep.samples > 1:
             write_montecarlo(sweep, rows)
@@ -723,11 +724,36 @@ def column_unit(name: str) -> str:
     return next((u for end, u in _SUFFIX_UNITS if name.endswith(end)), "1")
 
 
+def _every_key(sweep: Sweep, rows: list[dict]) -> list[dict]:
+    """The rows, each with every swept key first: in a list sweep whose scenarios set
+    different keys, a scenario's row lacked the keys it left to the base run file, and the
+    summary's plot ended in a KeyError (a newcomer's trial of docs/sweeps.md's example); such a
+    key's cell is the value the scenario ran with, the base file's."""
+    if all(k in r for r in rows for k in sweep.keys):
+        return rows
+    from .config.files import case_key, get_key
+    from .variants import with_values
+
+    base, out = load_case(sweep.base), []
+    for changes, row in zip(sweep.scenarios, rows, strict=True):
+        tree = None
+        keys = {}
+        for k in sweep.keys:
+            if k in row:
+                keys[k] = row[k]
+            else:
+                tree = tree or with_values(base, changes).to_dict()
+                keys[k] = get_key(tree, case_key(k))
+        out.append({**keys, **{c: v for c, v in row.items() if c not in keys}})
+    return out
+
+
 def write_summary(sweep: Sweep, rows: list[dict]) -> None:
     import h5py
 
     from .output import SUMMARY_FORMAT
 
+    rows = _every_key(sweep, rows)
     columns = list(dict.fromkeys(k for r in rows for k in r))
     with open(sweep.output_dir / "summary.csv", "w", newline="") as fh:
         w = csv.DictWriter(fh, fieldnames=columns)

@@ -219,7 +219,8 @@ def test_range_warnings():
     warned = [w for w in range_warnings(build_model(two)) if "over part of" in w]
     assert warned == ["the run takes pantograph 1 (30-80 m) over part of the analysed stretch "
                       "30-90 m only: its statistics are of that part (a longer 'duration_s', or "
-                      "analysis.stretch_start_m / stretch_end_m, for the whole)"]
+                      "analysis.stretch_start_m / stretch_end_m, for the whole; "
+                      "analysis.partial_coverage_expected = true where it is meant)"]
     assert "part of the stretch only, where the run takes the pantograph: pantograph 1 over " \
         "30-80 m" in format_statistics(simulate(two))
     del run["analysis"]  # the default stretch, the line: where each pantograph runs, unwarned
@@ -723,3 +724,24 @@ def test_all_droppers_beside_a_dropper_list_is_said(tmp_path, caplog):
     with caplog.at_level(logging.WARNING):
         load_case("en50318_250.toml", {"output.all_droppers": True})
     assert "left aside" not in caplog.text
+
+
+def test_no_bundled_run_file_warns_before_it_runs():
+    """A shipped case that warns on every run teaches users to pass over warnings (the
+    six-pantograph case warned of its pantographs' parts of the stretch: newcomers' trials);
+    ``analysis.partial_coverage_expected`` says that it is meant, and only that warning goes."""
+    from taichi_ocl.config import BUNDLED
+    from taichi_ocl.model import build_model, range_warnings
+    from taichi_ocl.variants import with_values
+
+    for path in sorted(BUNDLED.glob("*.toml")):
+        try:
+            case = load_case(path.name)
+        except ConfigError:  # (a line, a pantograph or a sweep file)
+            continue
+        assert range_warnings(build_model(case)) == [], path.name
+    metro = with_values(load_case("metro_6panto_91.toml"),
+                        {"analysis.partial_coverage_expected": False})
+    (warned,) = range_warnings(build_model(metro))
+    assert "over part of the analysed stretch 50-450 m only" in warned
+    assert "analysis.partial_coverage_expected = true where it is meant" in warned

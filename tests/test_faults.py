@@ -77,8 +77,8 @@ FAULTS = [
      ["{d}/out.h5: the output path is a directory; expected a file name in it (-o "
       "{d}/out.h5/run.h5)"]),
     ({"run.toml": RUN}, ["run", "{d}/run.toml", "-o", "{d}/batch/"],  # (a folder meant, to be
-     ["{d}/batch: the output path is a directory; expected a file name in it (-o "  # made)
-      "{d}/batch/run.h5)"]),
+     ["{d}/batch: the output path names a folder (it ends in /); expected a file name in it "
+      "(-o {d}/batch/run.h5)"]),  # (made)
     ({"run.toml": RUN, "file": "x"}, ["run", "{d}/run.toml", "-o", "{d}/file/out.h5"],
      ["the output's folder {d}/file is a file; expected a directory"]),
     ({"run.toml": RUN}, ["run", "{d}/run.toml", "-o", "/sys/taichi-ocl-test/out.h5"],
@@ -723,7 +723,7 @@ def test_the_progress_bar_s_clock_starts_with_the_first_step(finished, tmp_path,
     assert bars[0].n == bars[0].total and bars[0].format_dict["elapsed"] < 1.5
 
 
-def test_a_log_gets_lines_not_a_redrawn_bar(finished, tmp_path, monkeypatch):
+def test_a_log_gets_lines_not_a_redrawn_bar(finished, tmp_path, monkeypatch, capsys):
     """Standard error no terminal (a batch job's log, a pipe): the first words, a line every
     LINE_EVERY_S of stepping with the steps done and the time left, no carriage return (tqdm
     wrote every redraw into the log); the last line tells where a stopped run ended."""
@@ -748,7 +748,7 @@ def test_a_log_gets_lines_not_a_redrawn_bar(finished, tmp_path, monkeypatch):
     assert lines[1:] == ["simulating ...",
                          "simulating: 300 of 1000 steps (30 %), 12.0 s, about 28 s left",
                          "simulating: 600 of 1000 steps (60 %), 24.0 s, about 16 s left",
-                         "simulating: 600 of 1000 steps (60 %), 24.0 s, about 16 s left"]
+                         "simulating: 600 of 1000 steps (60 %)"]
     short = io.StringIO()  # a short complete run: its summary follows; no last line
     bar = LineProgress(10, STARTING, stream=short)
     bar.update(10)
@@ -757,8 +757,12 @@ def test_a_log_gets_lines_not_a_redrawn_bar(finished, tmp_path, monkeypatch):
 
     bars, make = [], driver._progress
     monkeypatch.setattr(driver, "_progress", lambda *a, **k: bars.append(make(*a, **k)) or bars[-1])
+    capsys.readouterr()
     simulate(load_case(finished / "run.toml"), output=tmp_path / "o.h5", progress=True)
     assert isinstance(bars[0], LineProgress) and bars[0].n == bars[0].total  # (pytest's stderr)
+    # the run and its file first (a log cut short by a kill said which only at its end)
+    assert capsys.readouterr().err.splitlines()[:2] == [
+        f"faults (to {tmp_path / 'o.h5'}): {STARTING} ...", "simulating ..."]
     assert driver._progress(10, True, terminal=True).__class__.__name__ == "tqdm"
 
 
@@ -812,7 +816,7 @@ def test_a_stop_request_ends_a_reference_chunk_at_the_next_step(tmp_path, monkey
     _same_files(tmp_path / "full.h5", tmp_path / "part.h5")
 
 
-def test_set_changes_a_key_for_one_run(finished, tmp_path, capsys):
+def test_set_changes_a_key_for_one_run(finished, tmp_path, capsys, caplog):
     """``taichi-ocl run CASE --set KEY=VALUE``: a one-off change without copying the run file
     (a newcomer looked for it); the values read as TOML, else as text; the file records the
     configuration as run; a malformed one, a mistyped key and one with --resume are refused."""
@@ -830,6 +834,8 @@ def test_set_changes_a_key_for_one_run(finished, tmp_path, capsys):
     assert stored["pantographs"][0]["static_force_N"] == 95.5
     assert cli._settings(["analysis.supply=DC3kV", 'run.name="a b"', "x=[1, 2]"]) == {
         "analysis.supply": "DC3kV", "run.name": "a b", "x": [1, 2]}
+    assert cli._settings(["a=1", "a=2"]) == {"a": 2}  # the last, and said
+    assert "--set a given twice (1, then 2): the last is used" in caplog.text
     for argv, text in ((["--set", "speed"], "--set 'speed': expected KEY=VALUE"),
                        (["--set", "train.sped_km_h=3"], "unknown key 'train.sped_km_h' (did you "
                         "mean 'speed_km_h'?)")):

@@ -180,3 +180,24 @@ def test_a_log_of_both_streams_holds_the_recall_under_the_results(tmp_path):
     text = (tmp_path / "run.log").read_text()
     assert done.returncode == 0, text
     assert text.index("written:") < text.index("1 warning above") > text.index("mean")
+
+
+def test_the_recall_keeps_each_warning_s_end_and_leaves_out_notes_of_the_file():
+    """A long warning was cut off before its hint ("... (EN 50318: 50 000) (is ..."): cut in
+    the middle now. A note of the file, not of the results (a resume from step 0), is not
+    recalled as one to read before using them (newcomers' trials)."""
+    import logging
+
+    recall = cli._Recall()
+    log = logging.getLogger("taichi_ocl.test")
+    log.addHandler(recall)
+    try:
+        log.warning("key 'contact.stiffness_N_m' = 4000: " + "x" * 200 + " (is it in kN/m?)")
+        log.warning("no checkpoint yet: running it again from step 0", extra={"recall": False})
+    finally:
+        log.removeHandler(recall)
+    lines = recall.text().splitlines()
+    assert lines[0] == "taichi-ocl: 1 warning above; read it before using these results:"
+    assert lines[1].startswith("  - key 'contact.stiffness_N_m' = 4000: xxx")
+    assert lines[1].endswith(" ... " + "x" * 33 + " (is it in kN/m?)")
+    assert len(lines[1]) == 4 + cli._Recall.WIDTH and len(lines) == 2

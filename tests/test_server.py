@@ -245,13 +245,14 @@ def test_ctrl_z_pauses_a_served_run_and_fg_goes_on(served):
         proc.send_signal(signal.SIGCONT)
         time.sleep(2.0)
         assert _cpu_seconds(pid) - before > 1.0, "the run did not go on"
+        proc.send_signal(signal.SIGINT)  # (it answers as any run does; the rest: not waited for)
         out, err = proc.communicate(timeout=120)
     finally:
         if proc.poll() is None:
             proc.kill()
-    assert proc.returncode == 0, err
+    assert proc.returncode == 128 + signal.SIGINT, err
     with h5py.File(work / "paused.h5") as f:
-        assert f.attrs["complete"]
+        assert f.attrs["message"] == "interrupted by SIGINT" and f["checkpoint"].attrs["step"] > 0
 
 
 def test_a_server_of_another_installation_or_environment_is_passed_by(served, monkeypatch,

@@ -500,3 +500,28 @@ def test_a_failed_task_on_a_kept_cluster_brings_its_warnings_back(tmp_path, monk
     with caplog.at_level(logging.WARNING, logger="taichi_ocl"):
         sweep_module._say_worker(back.worker_said)
     assert "scenario speed=400: a slip of unit?" in caplog.text
+
+
+def test_a_list_sweep_whose_scenarios_set_different_keys_is_summarised(taichi, tmp_path):
+    """docs/sweeps.md's list example: the second scenario sets a key the first leaves to the
+    base file. Every scenario ran, then the summary's plot ended in a KeyError (a newcomer's
+    trial). A key a scenario left is the base file's value in its row."""
+    from taichi_ocl.sweep import run_batch, scenario_names, write_summary
+
+    (tmp_path / "line.toml").write_text(LINE)
+    (tmp_path / "run.toml").write_text(RUN)
+    (tmp_path / "list.toml").write_text(
+        'base = "run.toml"\nmode = "list"\noutput_dir = "out"\n[[scenarios]]\n'
+        '"train.speed_km_h" = 150.0\n[[scenarios]]\n"train.speed_km_h" = 160.0\n'
+        '"pantographs[0].static_force_N" = 90.0\n')
+    sweep = dataclasses.replace(load_sweep(tmp_path / "list.toml"), output_dir=tmp_path / "out")
+    sweep.output_dir.mkdir()
+    outs = [str(sweep.output_dir / f"{n}.h5") for n in scenario_names(sweep.keys, sweep.scenarios)]
+    rows = run_batch(str(sweep.base), list(sweep.scenarios), outs)
+    assert "pantographs[0].static_force_N" not in rows[0]  # (as a worker returns it)
+    write_summary(sweep, rows)
+    with open(sweep.output_dir / "summary.csv") as fh:
+        table = list(csv.DictReader(fh))
+    assert list(table[0])[:2] == ["train.speed_km_h", "pantographs[0].static_force_N"]
+    assert [float(r["pantographs[0].static_force_N"]) for r in table] == [70.0, 90.0]  # (dsa380)
+    assert (sweep.output_dir / "summary.png").exists()

@@ -123,16 +123,36 @@ def test_compare_s_figure_keys_the_shading_and_keeps_its_legends_off_the_data(ru
     lo, hi = runs[0][0].model.stretch
     labels = [t.get_text() for t in figures[-1].axes[0].get_legend().get_texts()]
     assert labels[0] == f"analysed stretch {lo:g}-{hi:g} m" and len(labels) == 3
-    for ax in figures[-1].axes:  # (above the axes: anchored at their top)
-        assert ax.get_legend().get_bbox_to_anchor().y0 >= ax.get_window_extent().y1 - 1
-    other = tmp_path / "other.h5"
+    fig = figures[-1]
+    fig.canvas.draw()
+    for ax in fig.axes:  # (in room above the data: its lowest edge above the highest point)
+        box = ax.get_legend().get_window_extent().transformed(ax.transData.inverted())
+        top = max(np.nanmax(y) for line in ax.get_lines()
+                  if len(y := np.asarray(line.get_ydata(), dtype=float)) and np.isfinite(y).any())
+        assert box.y0 > top
+    other = tmp_path / "other.h5"  # another stretch, and a run stopped half-way along the line
     results = read_results(runs[1][1])
-    case = with_values(results.model.case, {"analysis.stretch_start_m": lo + 10.0})
-    simulate(case, output=other)
-    compare_runs([runs[0][1], other], tmp_path / "different")
+    duration = 0.5 * results.model.n_steps * results.model.hht.dt
+    case = with_values(results.model.case, {"analysis.stretch_start_m": lo + 10.0,
+                                            "duration_s": duration})
+    short = simulate(case, output=other)
+    table, _files = compare_runs([runs[1][1], other, runs[1][1]], tmp_path / "different")
+    # what differs beyond the rows that say what a run is: a row of each key (a contact
+    # stiffness of 4000 against 50 000 N/m showed nowhere: a newcomer's trial)
+    differ = [line.split() for line in table.splitlines() if line.startswith("duration_s")]
+    assert differ == [["duration_s", "s", f"{results.model.case.run.duration_s:g}",
+                       f"{duration:g}"]], table
+    assert table.splitlines()[0].split()[2:] == [runs[1][1].stem, "other"]  # (once each)
     labels = [t.get_text() for t in figures[-1].axes[0].get_legend().get_texts()]
-    assert f"{runs[0][1].stem}: analysed stretch {lo:g}-{hi:g} m" in labels
+    assert f"{runs[1][1].stem}: analysed stretch {lo:g}-{hi:g} m" in labels
     assert f"other: analysed stretch {lo + 10:g}-{hi:g} m" in labels
+    # each run's uplift at the supports its pantographs reached only (the others were drawn at
+    # 0 mm): the whole run at 180 km/h reaches the support at 50 m, not the one at 100 m; the
+    # short one neither
+    marks = {line.get_label().split(" ")[0]: list(line.get_xdata())
+             for line in figures[-1].axes[-1].get_lines() if line.get_label()[0] != "_"}
+    assert list(runs[1][0].support_x) == [50.0, 100.0] and short.step_position[-1].max() < 50.0
+    assert marks == {runs[1][1].stem: [50.0], "other": []}
     monkeypatch.undo()
     for fig in figures:
         plt.close(fig)

@@ -267,6 +267,22 @@ def set_key(tree: dict, key: str, value: Any, ctx: str = "override") -> None:
             node = node[int(index)]
 
 
+def get_key(tree: dict, key: str) -> Any:
+    """The value at the dotted ``key`` (``a.b[2].c``) of a nested dict/list tree (None where
+    there is none)."""
+    node: Any = tree
+    for part in key.split("."):
+        m = _PART.match(part)
+        if m is None or not isinstance(node, dict):
+            return None
+        node = node.get(m.group(1))
+        if m.group(2) is not None:
+            if not isinstance(node, list) or int(m.group(2)) >= len(node):
+                return None
+            node = node[int(m.group(2))]
+    return node
+
+
 #: first parts of a dotted key that address the resolved case rather than the run file
 CASE_PARTS = ("run", "line", "pantographs")
 

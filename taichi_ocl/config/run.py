@@ -204,6 +204,9 @@ class AnalysisConfig:
                                     lo=0.0, lo_open=True)
     supply: str = param("", "supply system for the EN 50367 target mean force", "AC",
                         choices=tuple(s.value for s in Supply))
+    partial_coverage_expected: bool = param(
+        "", "each pantograph's statistics are meant over the part of the given stretch it "
+        "travels (a train whose pantographs cannot all cover it): no warning of it", False)
 
 
 @dataclass(frozen=True, kw_only=True)
