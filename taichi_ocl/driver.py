@@ -209,6 +209,10 @@ class Results:
     stepping_time_s: float = 0.0  #: time stepping only
     extras: dict = field(default_factory=dict)
     support_uplift_max: np.ndarray | None = None  #: largest uplift of every support (m)
+    #: what ``simulate`` warned of as it ran (the values' plausibility, the stretch, contact
+    #: loss...), in order: a script can read them (they reached only standard error, where no
+    #: script could check them: a newcomer's trial); empty for a file read back
+    warnings: tuple[str, ...] = ()
 
     def __post_init__(self) -> None:  # a misspelt column: a KeyError that lists the columns
         if not isinstance(self.samples, Samples):
@@ -588,8 +592,35 @@ def simulate(case: Case | Model | str | Path, *, output: str | Path | None = Non
     0 if it stopped before the first). With ``keep_samples=False`` the samples go to the file
     only (memory does not grow with the line or the run: ``Results.samples`` is empty, the
     statistics are still computed). A ``stop`` request (``stop_on_signals``) ends the run at
-    the end of a chunk with ``Interrupted``.
+    the end of a chunk with ``Interrupted``. ``Results.warnings`` holds what the run warned
+    of, as standard error showed it.
     """
+    said = _Said()
+    ours = logging.getLogger("taichi_ocl")
+    ours.addHandler(said)
+    try:
+        results = _simulate(case, output=output, backend=backend, progress=progress,
+                            chunk_steps=chunk_steps, resume=resume, keep_samples=keep_samples,
+                            stop=stop, overwrite=overwrite)
+    finally:
+        ours.removeHandler(said)
+    results.warnings = tuple(said.messages)
+    return results
+
+
+class _Said(logging.Handler):
+    """The package's warnings while a run is simulated."""
+
+    def __init__(self) -> None:
+        super().__init__(logging.WARNING)
+        self.messages: list[str] = []
+
+    def emit(self, record: logging.LogRecord) -> None:
+        self.messages.append(record.getMessage())
+
+
+def _simulate(case, *, output, backend, progress, chunk_steps, resume, keep_samples, stop,
+              overwrite) -> Results:
     import time
 
     from .output import InputError, Writer, check_output, inspect

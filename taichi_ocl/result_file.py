@@ -37,9 +37,10 @@ def read_results(path: str | Path, purpose: str | None = None) -> Results:
             extras["threads"] = int(attrs["step_threads"])
         complete, message = bool(attrs["complete"]), str(attrs["message"])
     if not complete:  # (plot, export and compare say so too)
-        log.warning("%s: an incomplete run (%s; %d of %d time steps): its figures cover only "
-                    "what was computed; continue it with: taichi-ocl run --resume %s",
-                    path, message, len(forces), model.n_steps, path)
+        log.warning("%s: an incomplete run (%s; up to step %d of %d): what it shows covers "
+                    "only what was computed; continue it with: taichi-ocl run --resume %s",
+                    path, message, max(len(forces) - 1, 0), model.n_steps, path)  # (the
+        # forces of steps 0..n: "22001 of 116400" beside the interruption's "up to step 22000")
     return Results(model, samples, forces, complete, message,
                    float(attrs.get("wall_time_s", 0.0)), 0.0, extras)
 

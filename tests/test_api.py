@@ -192,3 +192,14 @@ def test_a_misspelt_sample_column_lists_the_columns():
                        r"'contact_force'\? \(the columns: time, contact_force; help"):
         r.samples["contact_forse"]
     assert r.samples.get("nothing") is None  # (get, in, keys: a dict's)
+
+
+def test_a_script_reads_what_the_run_warned_of(taichi):
+    """A warning (a contact stiffness typed in kN/m) reached standard error only, where a
+    script could not check it (a newcomer's trial): ``Results.warnings`` holds it."""
+    soft = ocl.with_values(case(RUN, honam_line(3), [DSA380]), {"contact.stiffness_N_m": 4000.0})
+    results = ocl.simulate(soft)
+    (warned,) = [w for w in results.warnings if "contact.stiffness_N_m" in w]
+    assert "= 4000" in warned and warned.endswith("(is it in kN/m?)")
+    assert [w for w in ocl.simulate(case(RUN, honam_line(3), [DSA380])).warnings
+            if "stiffness" in w] == []
