@@ -437,7 +437,7 @@ def _cmd_compare(args) -> int:
 
     before = _files_in(args.output)
     new_folder = _output_folder(args.output)
-    table, paths = compare_runs(args.results, args.output)
+    table, paths = compare_runs(args.results, args.output, stretch=args.stretch)
     print(table)
     _print_written_in(args.output, paths, before, new_folder)
     return 0
@@ -825,6 +825,10 @@ def main(argv: list[str] | None = None) -> int:
     p_cmp.add_argument("results", nargs="+", help="result files (HDF5)")
     p_cmp.add_argument("-o", "--output", default=".", help="folder for compare.png and "
                        "compare.csv (default: the current folder)")
+    p_cmp.add_argument("--stretch", type=float, nargs=2, metavar=("A", "B"),
+                       help="analyse every run over this stretch, m, instead of its own (one "
+                       "run may be given: its statistics over another stretch, without running "
+                       "it again)")
     p_cmp.set_defaults(func=_cmd_compare)
     p_mea = sub.add_parser("measured", help="a measured contact force (CSV) filtered, its "
                            "statistics, beside a run's (EN 50317)")

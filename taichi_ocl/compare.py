@@ -143,8 +143,30 @@ def _legend_in_room(ax) -> None:
         ax.legend(fontsize=7, loc="upper right", ncol=2, framealpha=0.85)
 
 
-def compare_runs(paths: list[str | Path], out_dir: str | Path = ".") -> tuple[str, list[Path]]:
-    """Overlay the runs and tabulate their statistics; returns (table text, files written)."""
+def _analysed_over(results, stretch: tuple[float, float]) -> None:
+    """The run's results analysed over ``stretch`` (m) instead of its own stretch, in the table,
+    the shading and the statistics alike (a stretch refused as ``Results.statistics`` refuses
+    it, InputError)."""
+    import copy
+
+    from .driver import _checked_stretch
+    from .output import InputError
+
+    m = results.model
+    try:
+        lo_hi = _checked_stretch(stretch, m, m.pantograph_positions(results.step_time))
+    except ValueError as exc:
+        raise InputError(f"--stretch: {str(exc).removeprefix('stretch = ')}") from None
+    m = copy.copy(m)
+    object.__setattr__(m, "stretch", lo_hi)  # (a shallow copy of the frozen model)
+    results.model = m
+
+
+def compare_runs(paths: list[str | Path], out_dir: str | Path = ".",
+                 stretch: tuple[float, float] | None = None) -> tuple[str, list[Path]]:
+    """Overlay the runs and tabulate their statistics; returns (table text, files written).
+    ``stretch`` (from, to in m): every run analysed over it instead of its own analysed
+    stretch (a finished run analysed again, without running it again)."""
     from .output import InputError
     from .result_file import NoSteps, read_results
 
@@ -173,6 +195,9 @@ def compare_runs(paths: list[str | Path], out_dir: str | Path = ".") -> tuple[st
         raise InputError(f"nothing to compare: none of {', '.join(map(str, paths))} holds a "
                          "time step")
     paths = kept
+    if stretch is not None:
+        for r in runs:
+            _analysed_over(r, stretch)
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     stats = [statistics_or_none(r) or [] for r in runs]  # (once: a warning of each said once)

@@ -764,3 +764,22 @@ def test_kernel_size_counts_the_front_end_s_nodes_by_function(taichi):
     assert ks.rebuild(materialize, *seen["twice"]) > 0.0
     twice(2.0)
     assert y.to_numpy().tolist() == [4.0, 8.0]
+
+
+def test_compare_analyses_finished_runs_over_another_stretch(runs, tmp_path, capsys):
+    """``compare RUN.h5 --stretch A B``: a finished run's statistics over another stretch,
+    without running it again (a newcomer looked for it: --resume refuses --set); a stretch the
+    statistics refuse is refused so."""
+    (results, path), _ = runs
+    lo, hi = 25.0, 40.0  # (where both its pantographs ran, 30-48 m and 10-30 m, in part)
+    assert cli.main(["compare", str(path), "--stretch", str(lo), str(hi), "-o",
+                     str(tmp_path)]) == 0
+    text = capsys.readouterr().out
+    assert next(line for line in text.splitlines()
+                if line.startswith("analysed stretch")).split()[-1] == f"{lo:g}-{hi:g}"
+    again = results.statistics(stretch=(lo, hi))[0].mean_N
+    with open(tmp_path / "compare.csv") as fh:
+        mean = next(r for r in csv.reader(fh) if r[0] == "p0 mean")
+    assert float(mean[2]) == again and again != results.statistics()[0].mean_N
+    assert cli.main(["compare", str(path), "--stretch", "9", "3", "-o", str(tmp_path)]) == 2
+    assert "--stretch: (9, 3): expected from < to (m)" in capsys.readouterr().err
