@@ -38,7 +38,7 @@ BAD = [
                            "bending_stiffness_N_m2": 1.0}}, {}, "tension_N' = '12kN'"),
     ({}, {"dropper_positions_m": [2.5, 60.0]}, {}, "dropper_positions_m[1]' = 60.0"),
     ({}, {"dropper_positions_m": [7.5, 2.5]}, {}, "strictly increasing"),
-    ({}, {"spam_length_m": 50.0}, {}, "did you mean 'span_length_m'"),
+    ({}, {"spam_length_m": 50.0}, {}, "did you mean 'line.span_length_m'"),
     ({}, {}, {"masses_kg": [7.0, -1.0, 5.0]}, "masses_kg[1]' = -1.0: expected a number > 0.0 [kg]"),
     ({}, {}, {"stiffnesses_N_m": [1.0]}, "3 values, one per mass"),
     ({"train": {"speed_km_h": 100.0, "start_position_m": 500.0}}, {}, {},
@@ -52,7 +52,7 @@ BAD = [
      "starts at 120 m, at or beyond the end position 100 m (the default: the line's end at "
      "150 m less its last span); set 'end_position_m' (up to 150 m)"),
     ({"solver": {"hht_alpha": -0.5}}, {}, {}, "hht_alpha' = -0.5: expected a number >= -1/3"),
-    ({"solver": {"time_step": 0.001}}, {}, {}, "did you mean 'time_step_s'"),
+    ({"solver": {"time_step": 0.001}}, {}, {}, "did you mean 'solver.time_step_s'"),
     ({"duration_s": 0.0}, {}, {}, "duration_s' = 0.0: expected a number > 0.0 [s]"),
     ({"contact": {"bilateral": "yes"}}, {}, {}, "bilateral' = 'yes': expected true or false"),
     ({}, {"contact_wire": {"tension_N": 1.0, "linear_density_kg_m": 0.0,
@@ -576,7 +576,7 @@ def test_a_mistyped_override_is_named_as_one():
     """An override's fault names the override beside the file (it read as a fault of the
     bundled file: a newcomer's trial)."""
     with pytest.raises(ConfigError, match=r"en50318_250.toml \[train.sped_km_h=230.0\]: unknown "
-                       r"key 'train.sped_km_h' \(did you mean 'speed_km_h'\?\)"):
+                       r"key 'train.sped_km_h' \(did you mean 'train.speed_km_h'\?\)"):
         load_case("en50318_250.toml", {"train.sped_km_h": 230.0})
     with pytest.raises(ConfigError, match=r"en50318_250.toml \[line.droppers.mass_kg=-1\]: key "
                        r"'line.droppers.mass_kg' = -1: expected a number >= 0"):
@@ -687,7 +687,7 @@ def test_a_key_in_the_wrong_table_is_told_where_it_belongs(tmp_path):
     with pytest.raises(ConfigError, match=r"'tension_N' is a key of \[line.sections.contact_wire\] "
                        r"or \[line.sections.messenger_wire\]"):
         load_line(line)
-    with pytest.raises(ConfigError, match=r"'train.sped_km_h' \(did you mean 'speed_km_h'\?\)"):
+    with pytest.raises(ConfigError, match=r"'train.sped_km_h' \(did you mean 'train.speed_km_h'\?\)"):
         load_case("en50318_250.toml", {"train.sped_km_h": 230.0})  # a misspelling stays one
 
 

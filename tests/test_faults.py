@@ -838,7 +838,7 @@ def test_set_changes_a_key_for_one_run(finished, tmp_path, capsys, caplog):
     assert "--set a given twice (1, then 2): the last is used" in caplog.text
     for argv, text in ((["--set", "speed"], "--set 'speed': expected KEY=VALUE"),
                        (["--set", "train.sped_km_h=3"], "unknown key 'train.sped_km_h' (did you "
-                        "mean 'speed_km_h'?)")):
+                        "mean 'train.speed_km_h'?)")):
         code, err = _cli(capsys, ["run", str(finished / "run.toml"), "-q", *argv])
         assert code == 2 and text in err, err
     code, err = _cli(capsys, ["run", "--resume", str(out), "--set", "train.speed_km_h=1"])

@@ -14,7 +14,7 @@ def test_variants_change_any_key_and_revalidate():
     assert v.line.sections[0].supports.registration_arm_mass_kg == 1.0
     assert v.run.contact.stiffness_N_m == 1e5 and v.pantographs[0].static_force_N == 110.0
     assert c.line.sections[0].supports.registration_arm_mass_kg == 0.0  # the original is untouched
-    with pytest.raises(ConfigError, match="unknown key 'line.suports' \\(did you mean 'supports'"):
+    with pytest.raises(ConfigError, match="unknown key 'line.suports' \\(did you mean 'line.supports'"):
         with_values(c, {"line.suports.registration_arm_mass_kg": 1.0})
     with pytest.raises(ConfigError, match="expected a number >= 0.0 \\[kg\\]"):
         with_values(c, {"line.supports.registration_arm_mass_kg": -1.0})

@@ -211,8 +211,8 @@ def from_table(cls: type, table: dict, ctx: str, path: str = "",
             where = f"{path}.{key}" if path else key
             hint = _home_hint(root, key, path)
             near = difflib.get_close_matches(key, known, n=1)
-            if near and not hint:
-                hint = f" (did you mean '{near[0]}'?)"
+            if near and not hint:  # (the whole key, as an override or --set takes it)
+                hint = f" (did you mean '{path + '.' if path else ''}{near[0]}'?)"
             words = set(key.lower().replace("-", "_").split("_"))  # ('window' is not 'wind')
             hint += next((f" ({why})" for word, why in NOT_MODELLED if word in words), "")
             raise ConfigError(f"{ctx}: unknown key '{where}'{hint}; valid keys here: {', '.join(known)}")
