@@ -744,10 +744,48 @@ def keep_cluster(workers: int, parent: int) -> None:
     answer.close()
     done = threading.Event()
     signal.signal(signal.SIGTERM, lambda *_: done.set())
+    client, last = None, time.monotonic()
+    limit = MEMORY_SHARE * _machine_bytes() / max(workers, 1)
     while not done.wait(1.0) and os.getppid() == parent:
-        pass
+        if time.monotonic() - last < KEEPER_CHECK_S:
+            continue
+        last = time.monotonic()
+        with contextlib.suppress(Exception):
+            if client is None:
+                from dask.distributed import Client
+
+                client = Client(cluster, timeout=30)
+            heavy = trim_workers(client, limit)
+            if heavy:
+                print(f"{time.strftime('%H:%M:%S')} the sweeps' cluster restarted {len(heavy)} "
+                      f"idle worker(s) holding more than {limit / 2**30:.1f} GiB (their kernels "
+                      "compile again)", file=sys.stderr, flush=True)
     with contextlib.suppress(Exception):
+        if client is not None:
+            client.close()
         cluster.close(timeout=10)
+
+
+KEEPER_CHECK_S = 30.0  #: how often a kept cluster looks at its workers' memory
+
+
+def _busy_tasks(dask_scheduler) -> int:
+    return sum(ts.state in ("processing", "queued", "no-worker", "waiting")
+               for ts in list(dask_scheduler.tasks.values()))
+
+
+def trim_workers(client, limit: float) -> list[str]:
+    """Restart the kept cluster's workers that hold more than ``limit`` bytes, while it runs no
+    task: each catenary structure a worker compiles stays in it (some 100 MB; Taichi frees no
+    field), so a day of design sweeps grew them towards Dask's own limit, which kills a worker
+    in the middle of its task. Returns the workers restarted."""
+    if client.run_on_scheduler(_busy_tasks):
+        return []
+    workers = client.scheduler_info().get("workers", {})
+    heavy = [a for a, w in workers.items() if (w.get("metrics") or {}).get("memory", 0) > limit]
+    if heavy:
+        client.restart_workers(heavy)
+    return heavy
 
 
 def _stop_sweep(address: str, sweep_id: str, environ: dict) -> None:

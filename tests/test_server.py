@@ -581,6 +581,34 @@ def test_a_folder_open_to_others_is_said_where_a_server_would_start(tmp_path, mo
     assert capsys.readouterr().err == ""
 
 
+def test_the_kept_cluster_restarts_only_idle_workers_grown_too_large():
+    """Each structure a kept worker compiles stays in it; one grown past its share of the
+    memory is restarted, but only while the cluster runs no task (Dask's own limit kills a
+    worker in the middle of its task)."""
+    class Client:
+        def __init__(self, busy, memory):
+            self.busy, self.memory, self.restarted = busy, memory, []
+
+        def run_on_scheduler(self, f):
+            from types import SimpleNamespace
+            tasks = {i: SimpleNamespace(state="processing") for i in range(self.busy)}
+            tasks["done"] = SimpleNamespace(state="memory")
+            return f(SimpleNamespace(tasks=tasks))
+
+        def scheduler_info(self):
+            return {"workers": {a: {"metrics": {"memory": m}} for a, m in self.memory.items()}}
+
+        def restart_workers(self, workers):
+            self.restarted += workers
+
+    idle = Client(0, {"tcp://a": 5e9, "tcp://b": 1e9})
+    assert server.trim_workers(idle, 3e9) == ["tcp://a"] and idle.restarted == ["tcp://a"]
+    busy = Client(1, {"tcp://a": 5e9})
+    assert server.trim_workers(busy, 3e9) == [] and busy.restarted == []
+    small = Client(0, {"tcp://a": 1e9})
+    assert server.trim_workers(small, 3e9) == [] and small.restarted == []
+
+
 def test_a_sweep_is_told_when_the_kept_cluster_runs_another(tmp_path):
     """A sweep that gets the kept cluster while another sweep holds it hears that its
     scenarios wait for the other's workers (it printed nothing until its first one ended)."""
