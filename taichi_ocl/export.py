@@ -42,11 +42,14 @@ def _write(path: Path, header: list[str], columns: list[np.ndarray]) -> Path:
 
 
 def _places(path: Path) -> dict[str, tuple[np.ndarray, np.ndarray]]:
-    """The labels and places (m along the line) of the supports, wire points, droppers and
-    strain points of a result file: the samples' columns say both. A dropper is labelled by its
+    """The labels and places ("at 300 m"; a wire point's "contact wire at 300 m") of the
+    supports, wire points, droppers and strain points of a result file: the samples' columns
+    say both. A dropper is labelled by its
     index on the line (the one ``output.droppers`` names), the others by their place in their
     list."""
     import h5py
+
+    from .mesh import CONTACT
 
     with h5py.File(path, "r") as f:
         out = {}
@@ -55,8 +58,12 @@ def _places(path: Path) -> dict[str, tuple[np.ndarray, np.ndarray]]:
                 x = f[f"{g}/x"][()]
                 index = f["droppers/index"][()] if g == "droppers" and "droppers/index" in f \
                     else np.arange(len(x))
-                out[g] = (index, x)
-        return out
+                where = [f"at {xi:g} m" for xi in x]
+                if g == "points" and "points/wire" in f and len(f["points/wire"]) == len(x):
+                    where = [f"{'contact' if w == CONTACT else 'messenger'} wire {w_at}"
+                             for w, w_at in zip(f["points/wire"][()], where, strict=True)]
+                out[g] = (index, where)  # (a point's wire too: two columns 'at 300 m' were
+        return out  # the contact and the messenger wire's, unsaid: a newcomer's trial)
 
 
 def export_csv(path: str | Path, out_dir: str | Path | None = None) -> list[Path]:
@@ -89,8 +96,7 @@ def export_csv(path: str | Path, out_dir: str | Path | None = None) -> list[Path
         if flat.shape[1] == 1 and data.ndim == 1:
             header.append(_header(where, unit))
         elif data.ndim == 2 and x is not None and len(x) == data.shape[1]:  # where each one is
-            header += [_header(f"{where}[{i}] at {xi:g} m", unit)
-                       for i, xi in zip(index, x, strict=True)]
+            header += [_header(f"{where}[{i}] {at}", unit) for i, at in zip(index, x, strict=True)]
         else:
             idx = np.ndindex(*data.shape[1:])
             header += [_header(f"{where}[{','.join(map(str, i))}]", unit) for i in idx]

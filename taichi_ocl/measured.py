@@ -113,8 +113,11 @@ def _text(path: Path) -> str:
     try:
         return path.read_text(encoding="utf-8")
     except UnicodeDecodeError as exc:
-        raise InputError(f"{path}: not UTF-8 text (byte {exc.start}); expected a measured "
-                         "series (CSV)") from None
+        hdf5 = path.read_bytes()[:8] == b"\x89HDF\r\n\x1a\n"  # (a result given as the series:
+        # "byte 0" read as a value, and --against went unsaid, a newcomer's trial)
+        raise InputError(f"{path}: not UTF-8 text (at offset {exc.start}); expected a measured "
+                         "series (CSV)" + ("; it is an HDF5 file, a result perhaps: give it as "
+                                           "--against RUN.h5" if hdf5 else "")) from None
 
 
 def _metadata(path: Path, number: int, line: str, into: dict[str, str]) -> None:
@@ -493,8 +496,10 @@ def statistics_rows(measured: ContactStatistics, simulated: ContactStatistics | 
                                                            "1")]):  # (a count: "1", as the files)
         row = [label, unit, meas[i]]
         if simulated is not None:
-            diff = getattr(measured, key) - getattr(simulated, key)
-            row += [sim[i], _number(diff, digits) if key != "samples" else "-"]
+            diff = getattr(measured, key) - getattr(simulated, key)  # (the target is the
+            # speed's, not a result: its difference of two speeds was printed, a trial)
+            row += [sim[i], _number(diff, digits) if key not in ("samples", "target_mean_N")
+                    else "-"]
         rows.append(row)
     if max_uplift_mm is not None:
         meas_up, sim_up = max_uplift_mm

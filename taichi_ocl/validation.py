@@ -156,13 +156,17 @@ def write_report(results: list[SpeedResult], sens: dict[float, list], out_dir: P
                   "| quantity | simulated | EN 50318 range | |", "|---|---|---|---|"]
         s = res.stats[0].as_dict()
         for k, (lo, hi) in RANGES[res.speed].items():
-            lines.append(f"| {LABELS[k]} | {s[k]:.1f} | {lo}–{hi} | "
+            shown = f"{lo}" if lo == hi else f"{lo}–{hi}"  # (contact loss: "0", not "0–0")
+            lines.append(f"| {LABELS[k]} | {s[k]:.1f} | {shown} | "
                          f"{'pass' if ok[k] else '**FAIL**'} |")
         for p, st in enumerate(res.stats):
             lines.append("")
             lines.append(f"Pantograph {p}: simulated mean {st.mean_N:.1f} N; EN 50367 target "
                          f"mean for {m.case.run.analysis.supply} at {res.speed:g} km/h: "
-                         f"{st.target_mean_N:.1f} N.")
+                         f"{st.target_mean_N:.1f} N (for information, not part of the verdict: "
+                         "EN 50318's reference pantograph presses with a fixed static force and "
+                         "no aerodynamic force, so its mean is not meant to reach a line's "
+                         "target).")  # (read as a 40 N shortfall: a newcomer's trial)
         lines.append("")
         for name in _plots(res, out_dir):
             lines.append(f"![{name}]({name})")

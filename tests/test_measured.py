@@ -337,3 +337,14 @@ def test_a_force_column_in_kn_is_said(tmp_path, caplog):
         read_measured(write_series(tmp_path / "kn.csv", x, sines(x) / 1000.0))
     assert "column contact_force_N has a mean of 0.102 N; pantographs press with 40-250 N (is it " \
         "in kN?)" in caplog.text
+
+
+def test_a_result_given_as_the_series_points_to_against(tmp_path, capsys):
+    """A result file given as the measured series said "not UTF-8 text (byte 0)" (read as a
+    byte's value) and nothing of --against (a newcomer's trial)."""
+    result = tmp_path / "run.h5"
+    result.write_bytes(b"\x89HDF\r\n\x1a\n" + bytes(100))
+    assert cli.main(["measured", str(result), "-o", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err
+    assert f"{result}: not UTF-8 text (at offset 0); expected a measured series (CSV); it is an " \
+        "HDF5 file, a result perhaps: give it as --against RUN.h5" in err

@@ -113,3 +113,32 @@ def test_the_expected_warnings_note_comes_after_a_study_that_warned_and_once_fir
                         "counts its own)")
     assert len(notes) == 2 and notes[1].startswith("  (loud uses the paper's own settings")
     assert "the 1 warning above is expected" in notes[1]
+
+
+def test_a_study_shows_and_counts_each_warning_once():
+    """A study's runs repeated their warnings (fig4: 10 lines of 3 warnings, and a note of 10,
+    a newcomer's trial): each is shown and counted once per study."""
+    import logging
+
+    from taichi_ocl.paper import _warnings_counted
+
+    class Keep(logging.Handler):
+        def __init__(self):
+            super().__init__()
+            self.lines = []
+
+        def emit(self, record):
+            self.lines.append(record.getMessage())
+
+    keep, root = Keep(), logging.getLogger()
+    root.addHandler(keep)
+    try:
+        with _warnings_counted() as warned:
+            for text in ("span 400 m", "undamped", "span 400 m", "span 400 m"):
+                logging.getLogger("taichi_ocl.model").warning(text)
+            logging.getLogger("other").warning("span 400 m")  # (not ours: passes)
+        logging.getLogger("taichi_ocl.model").warning("undamped")  # (after the study: shown)
+    finally:
+        root.removeHandler(keep)
+    assert warned.count == 2
+    assert keep.lines == ["span 400 m", "undamped", "span 400 m", "undamped"]

@@ -23,7 +23,8 @@ LONG_NAME = "DSA380 3-mass model with a name longer than thirty characters"
 RUN = {"name": "tools test", "duration_s": 0.4,
        "train": {"speed_km_h": 160.0, "start_position_m": 30.0,
                  "pantographs": [{"model": "a"}, {"model": "b", "offset_m": 20.0}]},
-       "output": {"droppers": [7, 3]}}
+       "output": {"droppers": [7, 3], "points": [{"wire": "contact", "x_m": 40.0},
+                                                  {"wire": "messenger", "x_m": 40.0}]}}
 
 
 @pytest.fixture(scope="module")
@@ -81,6 +82,10 @@ def test_export_csv_has_the_time_series_and_the_statistics(runs):
     assert f"supports/uplift[0] at {x_support[0]:g} m [m]" in header
     assert f"supports/uplift[1] at {x_support[1]:g} m [m]" in header
     assert "pantographs/levels[1,2] [m]" in header
+    # a wire point's wire too (two columns 'at 40 m' were the contact and the messenger
+    # wire's, unsaid: a newcomer's trial)
+    assert "points/displacement[0] contact wire at 40 m [m]" in header
+    assert "points/acceleration[1] messenger wire at 40 m [m/s^2]" in header
     # a dropper's column by its index on the line, as output.droppers names it (it was its
     # place in that list: a newcomer's trial)
     x_dropper = results.dropper_x

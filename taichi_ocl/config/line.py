@@ -351,8 +351,8 @@ TYPICAL = (
     ("messenger_wire.linear_density_kg_m", 0.1, 5.0, "messenger wires weigh 0.3-1.1 kg/m", "g/m"),
     ("stitch_wire.linear_density_kg_m", 0.05, 5.0, "stitch wires weigh 0.2-0.5 kg/m", "g/m"),
     ("system_height_m", 0.1, 5.0, "system heights are 0.3-2 m", "mm"),
-    ("span_length_m", 5.0, 200.0, "spans are 20-80 m", "mm or feet"),
-)
+    ("span_length_m", 5.0, 200.0, "spans are 20-80 m", ("km", "feet")),
+)  #: (a slip's unit, or the ones below and above the range: 400 m 'in mm or feet?' read oddly)
 
 
 def mark_said(line: Line, texts: list[str]) -> None:
@@ -381,7 +381,8 @@ def implausible_values(line: Line) -> list[str]:
                 continue
             value = getattr(obj, key.split(".")[-1])
             if not lo <= value <= hi:
-                out.append(f"key '{where}{key}' = {value:g}: {typical} (is it in {slip}?)")
+                unit = slip if isinstance(slip, str) else slip[value > hi]
+                out.append(f"key '{where}{key}' = {value:g}: {typical} (is it in {unit}?)")
     return out
 
 

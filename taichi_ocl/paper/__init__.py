@@ -131,16 +131,37 @@ class _Counter(logging.Handler):
         self.count += 1
 
 
+class _Once(logging.Filter):
+    """Lets a warning of the package through once (a study's runs repeated each: 10 lines of 3
+    warnings, a newcomer's trial); other records pass."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.seen: dict[str, logging.LogRecord] = {}  #: each text's first record (one filter
+        # of several handlers sees a record once for each)
+
+    def filter(self, record) -> bool:
+        if record.levelno < logging.WARNING or not record.name.startswith("taichi_ocl"):
+            return True
+        return self.seen.setdefault(record.getMessage(), record) is record
+
+
 @contextlib.contextmanager
 def _warnings_counted():
-    """The warnings taichi-ocl logs meanwhile, counted."""
+    """The warnings taichi-ocl logs meanwhile, each shown and counted once."""
     counter = _Counter()
-    root = logging.getLogger("taichi_ocl")
-    root.addHandler(counter)
+    counter.addFilter(_Once())
+    shown, handlers = _Once(), list(logging.getLogger().handlers)
+    for h in handlers:
+        h.addFilter(shown)
+    ours = logging.getLogger("taichi_ocl")
+    ours.addHandler(counter)
     try:
         yield counter
     finally:
-        root.removeHandler(counter)
+        ours.removeHandler(counter)
+        for h in handlers:
+            h.removeFilter(shown)
 
 
 def reproduce(name: str, out_dir: str | Path = "reports/paper") -> dict:
@@ -167,9 +188,8 @@ def reproduce(name: str, out_dir: str | Path = "reports/paper") -> dict:
             study = STUDIES[n]()
         if warned.count:  # said only where they came (every study said it: a newcomer's trial)
             progress_log.info("  (%s uses the paper's own settings, some on purpose beyond a "
-                              "design's limits, such as a train at a wire's wave speed or a "
-                              "time step too coarse for the contact stiffness: the %d warning%s "
-                              "above %s expected)", n, warned.count, "s" * (warned.count != 1),
+                              "design's limits: the %d warning%s above %s expected)", n,
+                              warned.count, "s" * (warned.count != 1),
                               "are" if warned.count != 1 else "is")
         nums = study.numbers
         if n in PLOTS:
