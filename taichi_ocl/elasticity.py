@@ -235,9 +235,10 @@ def write(result: Elasticity, out_dir: str | Path, stem: str) -> list[Path]:
     ax.plot(result.x_m, result.elasticity_mm_N, "k", lw=1.0)
     for x in result.supports_m:
         ax.axvline(x, color="0.7", lw=0.8, ls="--")
-    ax.set(xlabel="position (m)", ylabel="elasticity (mm/N)",
-           title=f"static elasticity under {result.force_N:g} N, non-uniformity "
-                 f"{100 * result.nonuniformity:.1f} %")
+    lo, hi = float(result.x_m[0]), float(result.x_m[-1])  # (the figure named neither the
+    ax.set(xlabel="position (m)", ylabel="elasticity (mm/N)",  # line nor the stretch: a trial)
+           title=f"{stem}: static elasticity under {result.force_N:g} N, {lo:g}-{hi:g} m, "
+                 f"non-uniformity {100 * result.nonuniformity:.1f} %")
     fig.tight_layout()
     png = out / f"{stem}_elasticity.png"
     fig.savefig(png, dpi=110)

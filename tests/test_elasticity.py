@@ -201,3 +201,23 @@ def test_an_impossible_pre_sag_names_the_file_and_the_dropper_by_span(tmp_path, 
         'line = "en50318_catenary.toml"', 'line = "steep.toml"'))
     assert main(["elasticity", str(run), "-o", str(tmp_path)]) == 2
     assert f"{run} (line steep.toml): statics: dropper 0" in capsys.readouterr().err
+
+
+def test_the_figure_names_the_line_and_the_stretch(tmp_path, monkeypatch):
+    """Its title gave the force and the non-uniformity, not which line over which stretch (a
+    newcomer's trial)."""
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    from taichi_ocl.elasticity import Elasticity, write
+
+    x = np.linspace(240.0, 300.0, 61)
+    result = Elasticity(x, 1e-3 * (20.0 + np.sin(x)), 100.0, np.zeros(len(x), dtype=int),
+                        np.array([240.0, 300.0]))
+    figures = []
+    monkeypatch.setattr(plt, "close", figures.append)
+    write(result, tmp_path, "cat")
+    monkeypatch.undo()
+    title = figures[0].axes[0].get_title()
+    assert title.startswith("cat: static elasticity under 100 N, 240-300 m, non-uniformity ")
+    plt.close(figures[0])
