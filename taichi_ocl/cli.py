@@ -311,12 +311,19 @@ def _cmd_validate(args) -> int:
     print(short)
     print(f"report: {report}" + (" (with every case's table and plots, the inputs varied and "
                                  "the data's provenance)" if short != text else ""))
+    if args.output:  # (-o . in a working folder: a newcomer's own results)
+        _say_replaced_in(out, before)
+    return 0 if ok else 1
+
+
+def _say_replaced_in(folder, before: dict) -> None:
+    """``replaced in FOLDER: NAMES`` for the files of ``before`` (path: mtime before the
+    command) that the command wrote again."""
     replaced = sorted(p.name for p, t in before.items() if p.exists() and p.stat().st_mtime_ns != t)
-    if replaced and args.output:  # (-o . in a working folder: a newcomer's own results)
+    if replaced:
         names = ", ".join(replaced[:6]) + (f" and {len(replaced) - 6} more" if len(replaced) > 6
                                            else "")
-        print(f"replaced in {out}: {names} (files of the same names were there)")
-    return 0 if ok else 1
+        print(f"replaced in {folder}: {names} (files of the same names were there)")
 
 
 #: the sections of a long report that the terminal shows (the rest is in the file)
@@ -344,10 +351,12 @@ def _cmd_paper(args) -> int:
 
     if _output_folder(args.output):
         _say_new_folder(args.output)
+    before = {p: p.stat().st_mtime_ns for p in _files_in(args.output)}
     numbers = reproduce(args.figure, args.output)
     for name, nums in numbers.items():
         print(summary(name, nums))
     print(f"written: {args.output}/ (PNG and the numbers in JSON)")
+    _say_replaced_in(args.output, before)
     return 0
 
 

@@ -142,3 +142,16 @@ def test_a_study_shows_and_counts_each_warning_once():
         root.removeHandler(keep)
     assert warned.count == 2
     assert keep.lines == ["span 400 m", "undamped", "span 400 m", "undamped"]
+
+
+def test_paper_again_says_which_files_it_replaced(taichi, tmp_path, capsys):
+    """A second ``paper`` into a folder replaced its PNG and JSON without a word (validate
+    said so: a newcomer's trial)."""
+    from taichi_ocl import cli
+
+    out = tmp_path / "paper"
+    assert cli.main(["paper", "fig14", "-o", str(out)]) == 0
+    assert "replaced" not in capsys.readouterr().out
+    assert cli.main(["paper", "fig14", "-o", str(out)]) == 0
+    said = capsys.readouterr().out
+    assert f"replaced in {out}: fig14.json, fig14.png (files of the same names were there)" in said

@@ -198,6 +198,8 @@ def _state(pid: int) -> str:
 def _stopped(proc) -> None:
     t0 = time.perf_counter()
     while _state(proc.pid) != "T":
+        # (the kernel discards SIGTSTP in an orphaned process group: a suite started in the
+        # background by a shell that has since exited fails here)
         assert time.perf_counter() - t0 < 10, "the client did not stop"
         time.sleep(0.02)
 
