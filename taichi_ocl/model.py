@@ -190,7 +190,9 @@ class Section:
     x1: float  #: last anchor support (m)
     service: tuple[float, float]  #: where its contact wire is the running wire (m)
     stations: tuple[int, int]  #: global station range [s0, s1)
-    rows: tuple[int, int]  #: catenary DOF range
+    #: its range of the catenary DOFs in the fast path's band (``Model.band_order``: the DOFs
+    #: themselves on a line without stitch wires)
+    rows: tuple[int, int]
     droppers: tuple[int, int]  #: dropper range
     supports: tuple[int, int]  #: range in Model.support_cw (intermediate supports)
 
@@ -350,7 +352,8 @@ def build_model(case: Case) -> Model:
     sections = []
     n_st = n_dof = n_drop = n_sup = span0 = 0
     weight = 0.0
-    for k, (p, x0) in enumerate(zip(parts, starts, strict=True)):
+    numbering = _global_numbering(parts)
+    for k, (p, x0, to_global) in enumerate(zip(parts, starts, numbering, strict=True)):
         st = p.stations
         x_abs = st.x + x0
         xs.append(x_abs)
@@ -365,13 +368,13 @@ def build_model(case: Case) -> Model:
         rc.append(p.static.contact_reaction)
         rm.append(p.static.messenger_reaction)
         weight += p.static.weight
-        fixed.append(p.fixed + n_dof)
-        d_cw.append(p.dropper_cw + n_dof)
-        d_mw.append(p.dropper_mw + n_dof)
+        fixed.append(to_global[p.fixed])
+        d_cw.append(to_global[p.dropper_cw])
+        d_mw.append(to_global[p.dropper_mw])
         kd.append(p.dropper_kd)
         cd.append(p.dropper_cd)
-        sup_cw.append(p.support_cw + n_dof)
-        order.append(p.band_order + n_dof)
+        sup_cw.append(to_global[p.support_cw])
+        order.append(to_global[p.band_order])
         n = p.mass.shape[0]  # 4 per station, and the stitch wires' DOFs
         sections.append(Section(k, float(extents[k][0]), float(extents[k][1]),
                                 (float(service[k][0]), float(service[k][1])),
@@ -390,9 +393,11 @@ def build_model(case: Case) -> Model:
                          max(p.static.out_of_balance_N for p in parts),
                          cat([p.static.dropper_top for p in parts]),
                          cat(stitched) if stitched else None)
-    mass = sp.block_diag([p.mass for p in parts], format="csr")
-    stiffness = sp.block_diag([p.stiffness for p in parts], format="csr")
-    damping = sp.block_diag([p.damping for p in parts], format="csr")
+    glob = cat(numbering)  # the sections' DOFs, one after the other, in the global numbering
+    mass, stiffness, damping = (_renumbered(sp.block_diag([getattr(p, a) for p in parts]), glob)
+                                for a in ("mass", "stiffness", "damping"))
+    rotation = np.empty(n_dof, dtype=bool)
+    rotation[glob] = cat([p.rotation for p in parts])
     fixed = cat(fixed)
     n = n_dof
     sections = tuple(sections)
@@ -467,8 +472,37 @@ def build_model(case: Case) -> Model:
         recorded_droppers=recorded, stretch=stretch, sections=sections, panto_x0=x0s,
         panto_speed=speeds, panto_train=np.array(train_of, dtype=np.int64),
         band_order=cat(order) if any(p.static.stitch_v is not None for p in parts) else None,
-        dof_rotation=cat([p.rotation for p in parts]),
+        dof_rotation=rotation,
     )
+
+
+def _global_numbering(parts: list[_Parts]) -> list[np.ndarray]:
+    """The global DOF of every section's own DOFs: the four of a station are those of its
+    global station (``mesh.dof``, as the contact and the probes find them), and the stitch wires'
+    DOFs come after every station's, section by section (a stitch wire numbered within its
+    section moved every later section's stations off ``dof``: a newcomer's trial). The rows of
+    the fast path's band (``Model.band_order``) keep each section's DOFs together."""
+    n_stations = sum(p.stations.n for p in parts)
+    extra = DOFS_PER_STATION * n_stations
+    out, n_st = [], 0
+    for p in parts:
+        own = DOFS_PER_STATION * p.stations.n
+        k = p.mass.shape[0] - own
+        out.append(np.concatenate([DOFS_PER_STATION * n_st + np.arange(own),
+                                   extra + np.arange(k)]).astype(np.int64))
+        n_st += p.stations.n
+        extra += k
+    return out
+
+
+def _renumbered(a: sp.spmatrix, glob: np.ndarray) -> sp.csr_matrix:
+    """``a`` (rows and columns in the sections' order) in the global numbering ``glob``."""
+    if np.array_equal(glob, np.arange(len(glob))):  # no stitch wire, or in the last section
+        return sp.csr_matrix(a)
+    a = sp.coo_matrix(a)
+    out = sp.coo_matrix((a.data, (glob[a.row], glob[a.col])), shape=a.shape).tocsr()
+    out.sort_indices()
+    return out
 
 
 def range_warnings(model: Model) -> list[str]:
@@ -563,6 +597,7 @@ def plausibility_warnings(model: Model) -> list[str]:
     for key, value, (_, lo, hi, typical, slip) in checks:
         if not lo <= value <= hi:
             out.append(f"key '{key}' = {value:g}: {typical} (is it in {slip}?)")
+    out += _measured_profile_warnings(irr)
     an = case.run.analysis
     s0, s1 = model.stretch
     shortest = min(min(sec.span_lengths()) for sec in case.line.sections)
@@ -572,6 +607,24 @@ def plausibility_warnings(model: Model) -> list[str]:
         out.append(f"the analysed stretch {s0:g}-{s1:g} m is shorter than a tenth of a span "
                    f"({shortest:g} m): its statistics are of a few samples (are its ends in km?)")
     return [t for t in out if t not in said(case.line)]
+
+
+def _measured_profile_warnings(irr) -> list[str]:
+    """A measured height profile far larger than built lines deviate (``rms_m``'s range): a
+    column of mm under a ``deviation_m`` header ran with a contact loss of 75 % and 6.9 m of
+    uplift, without a word of its unit (a newcomer's trial)."""
+    if irr.measured_csv is None:
+        return []
+    from .irregularity import read_measured
+
+    _, y = read_measured(irr.measured_csv)
+    rms, lo, hi = float(np.sqrt(np.mean(y ** 2))), float(y.min()), float(y.max())
+    highest = TYPICAL_RUN[1][2]
+    if rms <= highest:
+        return []
+    return [f"key 'irregularity.measured_csv' = '{irr.measured_csv}': its height deviations "
+            f"have an rms of {rms:.3g} m ({lo:.3g} to {hi:.3g} m); contact-wire height "
+            f"deviations are a few mm rms (are they in mm? name the column deviation_mm)"]
 
 
 def covered_stretch(model: Model, p: int) -> tuple[float, float]:

@@ -564,3 +564,44 @@ def test_a_run_too_short_for_a_long_line_s_default_stretch_says_so():
     assert any(w.startswith("the run ends (the leading pantograph at 0.444444 m) before the "
                             "default analysed stretch of a line of several sections begins (one "
                             "span after its start, 50 m): no statistics") for w in said), said
+
+
+def test_a_stitch_wire_in_one_section_leaves_the_next_alone(taichi):
+    """A stitch wire numbered within its section moved every later section's stations off their
+    DOFs: the contact and the supports of the next section were found at other DOFs (a run
+    crashed writing its supports' positions, and a newcomer's elasticity of such a line was
+    nonsense). A pantograph beyond the first section's anchor now meets the second section as
+    it does on a line without the stitch wire, on both backends."""
+    stitch = {"length_m": 12.0, "tension_N": 2000.0, "linear_density_kg_m": 0.3,
+              "bending_stiffness_N_m2": 5.0}
+    plain = sectioned_line(2, 6, 3, rise=0.15)
+    sec = dict(plain["sections"][0], repeat=1)
+    stitched = dict(plain, sections=[dict(sec, stitch_wire=stitch), sec])
+    plain = dict(plain, sections=[sec, sec])
+    run = _run(310.0, duration=0.25)
+    m = build_model(case(run, stitched, [DSA380]))
+    st = m.stations
+    assert m.n_catenary > 4 * st.n  # (its stitch wire's DOFs)
+    # every support, dropper and probe at its own station's DOFs, in every section
+    assert np.all(m.support_cw % 4 == 0)  # (contact-wire displacements)
+    assert np.allclose(st.x[m.support_cw // 4], [sec.x0 + 50.0 * k for sec in m.sections
+                                                 for k in range(1, 6)])
+    assert np.array_equal(m.dropper_cw, 4 * st.dropper)
+    on_stitch = m.dropper_mw >= 4 * st.n
+    assert on_stitch[slice(*m.sections[0].droppers)].any() and not on_stitch[
+        slice(*m.sections[1].droppers)].any()
+    assert np.array_equal(m.dropper_mw[~on_stitch], 4 * st.dropper[~on_stitch] + 2)
+    from taichi_ocl.elasticity import elasticity
+
+    alone = build_model(case(run, plain, [DSA380]))
+    e, e0 = (elasticity(x, stretch=(310.0, 360.0)) for x in (m, alone))
+    assert np.allclose(e.uplift_m, e0.uplift_m, rtol=1e-9, atol=0.0) and e.uplift_m.min() > 0
+    want = simulate(case(run, plain, [DSA380]), backend="taichi")
+    second = slice(*m.sections[1].supports)
+    for backend in ("taichi", "reference"):
+        got = simulate(case(run, stitched, [DSA380]), backend=backend)
+        scale = np.abs(want.step_contact_force).max()
+        assert np.abs(got.step_contact_force - want.step_contact_force).max() < 1e-9 * scale
+        up = want.samples["support_uplift"][:, second]
+        assert np.abs(got.samples["support_uplift"][:, second] - up).max() <= 1e-9 * \
+            np.abs(up).max(), backend

@@ -52,7 +52,8 @@ class StateTransfer:
             # pantograph comes near, and freezes them when they come to rest
             for sec in self.model.sections:
                 r0, r1 = sec.rows
-                if np.any(s.v[r0:r1]) or np.any(s.vd[r0:r1]) or np.any(s.a[r0:r1]):
+                own = slice(r0, r1) if order is None else order[r0:r1]  # (its DOFs)
+                if np.any(s.v[own]) or np.any(s.vd[own]) or np.any(s.a[own]):
                     up["active"][lane, sec.index] = 1
             up["fresh"][lane] = 1 - up["active"][lane]
             if s.schedule is not None and len(s.schedule.active) == self.nsec:
