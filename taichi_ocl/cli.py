@@ -141,16 +141,28 @@ class _Recall(logging.Handler):
         if record.name.startswith("taichi_ocl") and getattr(record, "recall", True):
             self.messages.append(record.getMessage())
 
+    def shortened(self, message: str) -> str:
+        """At most ``WIDTH`` characters of a message: cut in the middle (its end holds the
+        hint), between words ('EN 50 ... and the contact force': a newcomer's trial), unless a
+        word is longer than the part kept."""
+        if len(message) <= self.WIDTH:
+            return message
+        head, tail = message[: self.WIDTH - self.TAIL - 5], message[-self.TAIL:]
+        word = 20  # (longer: cut within it)
+        if " " in head[-word:]:
+            head = head[: head.rindex(" ")]
+        if " " in tail[:word]:
+            tail = tail[tail.index(" ") + 1:]
+        return f"{head} ... {tail}"
+
     def text(self) -> str:
         if not self.messages:
             return ""
         n = len(self.messages)
         lines = [f"taichi-ocl: {n} warning{'s' * (n != 1)} above; read {'them' if n > 1 else 'it'} "
                  "before using these results:"]
-        for message in self.messages[: self.SHOWN]:  # (cut in the middle: the end holds the
-            short = message if len(message) <= self.WIDTH else \
-                f"{message[: self.WIDTH - self.TAIL - 5]} ... {message[-self.TAIL:]}"  # hint)
-            lines.append(f"  - {short}")
+        for message in self.messages[: self.SHOWN]:
+            lines.append(f"  - {self.shortened(message)}")
         if n > self.SHOWN:
             lines.append(f"  and {n - self.SHOWN} more")
         return "\n".join(lines)

@@ -36,7 +36,7 @@ def statistics_table(paths: list[Path], runs: list, fmt: str = ".1f", stats: lis
         stats = [statistics_or_none(r) or [] for r in runs]
     header = ["quantity", "unit"] + [p.stem + ("" if r.complete else " (incomplete)")
                                      for p, r in zip(paths, runs, strict=True)]
-    rows = case_rows(runs)  # what each run is (a table of figures alone mixed a 6-span line
+    rows = case_rows(runs, full=fmt == "r")  # what each run is (a table of figures alone mixed a 6-span line
     n_panto = max((len(s) for s in stats), default=0)  # with a 10 km one: a newcomer's trial)
     for p in range(n_panto):
         for key, label, unit in QUANTITIES:
@@ -53,9 +53,10 @@ def statistics_table(paths: list[Path], runs: list, fmt: str = ".1f", stats: lis
     return header, rows
 
 
-def case_rows(runs: list) -> list[list[str]]:
+def case_rows(runs: list, full: bool = False) -> list[list[str]]:
     """The rows that say what each run is: its speed, analysed stretch and every pantograph's
-    static force (the figures below them depend on all three)."""
+    static force (the figures below them depend on all three), and the keys they differ in
+    (``difference_rows``)."""
     def speeds(r) -> str:
         return "/".join(f"{t.speed_km_h:g}" for t in r.model.case.run.all_trains())
 
@@ -67,7 +68,7 @@ def case_rows(runs: list) -> list[list[str]]:
         rows.append([f"p{p} static force" if n_panto > 1 else "static force", "N",
                      *(f"{r.model.case.pantographs[p].static_force_N:g}"
                        if p < r.model.n_pantographs else "-" for r in runs)])
-    return rows + difference_rows(runs)
+    return rows + difference_rows(runs, full)
 
 
 #: keys the rows above show already, or that name rather than define a run
@@ -84,36 +85,51 @@ def _flat(tree, prefix: str = "") -> dict[str, object]:
     items = tree.items() if isinstance(tree, dict) else enumerate(tree)
     for k, v in items:
         key = f"{prefix}[{k}]" if isinstance(k, int) else f"{prefix}.{k}" if prefix else str(k)
-        if isinstance(v, (dict, list, tuple)) and v:
+        if isinstance(v, (list, tuple)) and v and all(isinstance(x, (int, float, str))
+                                                      for x in v):
+            out[key] = tuple(v)  # (a list of numbers: one value)
+        elif isinstance(v, (dict, list, tuple)) and v:
             out.update(_flat(v, key))
         else:
             out[key] = v
     return out
 
 
-def difference_rows(runs: list) -> list[list[str]]:
+def _text(v) -> str:
+    return f"{v:g}" if isinstance(v, float) else str(v)
+
+
+def difference_rows(runs: list, full: bool = False) -> list[list[str]]:
     """A row for each configuration key whose value differs between the runs (the figures
     below differ for it; a run with a contact stiffness of 4000 against 50 000 N/m was told
-    from the other by nothing in the table: a newcomer's trial), at most ``MAX_DIFFERENCES``."""
+    from the other by nothing in the table: a newcomer's trial): on the terminal at most
+    ``MAX_DIFFERENCES``, each value to 24 characters; ``full`` (the CSV file) all of them, in
+    full. A list a run leaves empty is 'none'; one it gives is in the rows of its items."""
     if len(runs) < 2:
         return []
     flats = [_flat(r.model.case.to_dict()) for r in runs]
     keys = [k for k in dict.fromkeys(k for f in flats for k in f)
             if not _SHOWN.match(k) and len({repr(f.get(k)) for f in flats}) > 1]
 
-    def cell(v) -> str:
-        text = "-" if v is None else f"{v:g}" if isinstance(v, float) else str(v)
-        return text if len(text) <= 24 else text[:21] + "..."
+    def cell(flat: dict, key: str) -> str:
+        v = flat.get(key)
+        if key not in flat and any(k.startswith((f"{key}[", f"{key}.")) for k in flat):
+            text = "(below)"  # (a list of points: '-' read as none given, a newcomer's trial)
+        else:
+            text = "-" if v is None else "none" if v in ([], (), {}) else \
+                ", ".join(_text(x) for x in v) if isinstance(v, tuple) else _text(v)
+        return text if full or len(text) <= 24 else text[:21] + "..."
 
     from .sweep import column_unit
 
     def unit(key: str) -> str:
-        u = column_unit(key.split(".")[-1])
+        u = column_unit(re.sub(r"\[\d+\]$", "", key.split(".")[-1]))  # (an item's: its list's)
         return "" if u == "1" else u
 
-    rows = [[key.removeprefix("run."), unit(key), *(cell(f.get(key)) for f in flats)]
-            for key in keys[:MAX_DIFFERENCES]]
-    if len(keys) > MAX_DIFFERENCES:
+    shown = keys if full else keys[:MAX_DIFFERENCES]
+    rows = [[key.removeprefix("run."), unit(key), *(cell(f, key) for f in flats)]
+            for key in shown]
+    if len(keys) > len(shown):
         rows.append([f"and {len(keys) - MAX_DIFFERENCES} more keys that differ", "",
                      *("" for _ in runs)])
     return rows

@@ -228,7 +228,7 @@ class Results:
     def __eq__(self, other) -> bool:
         """The same case and the same histories bit for bit (wall times, the machine's thread
         counts and the case's ``source`` aside: a sweep's sample rerun from a run file of its
-        own is the same run, as the sweep counts it; it compared unequal: a newcomer's trial)."""
+        own is the same run, as the sweep counts it)."""
         if not isinstance(other, Results):
             return NotImplemented
         mine, theirs = self.model.case.to_dict(), other.model.case.to_dict()
@@ -325,8 +325,7 @@ class Results:
         ``stretch``, from-to in m), uplift over the supports in it (or the ``supports``
         range). Of an incomplete run (``complete`` False: stopped, interrupted) they cover what
         was computed only, and say how much: ``covered_from_m``, ``covered_to_m`` and
-        ``covered_percent`` (100 for a run that passed the stretch; reading such a file warns
-        once, and a notebook's warning scrolls away: a newcomer's trial)."""
+        ``covered_percent`` (100 for a run that passed the stretch)."""
         m = self.model
         an = m.case.run.analysis
         t = self.step_time

@@ -273,10 +273,15 @@ FILE_FAULTS = [
     ({"run.toml": "line = \"honam.toml\"\n".encode("utf-16")}, "run.toml",
      "it looks like UTF-16 text): expected a TOML file in UTF-8"),
     ({"run.toml/x": ""}, "run.toml", "run.toml: is a directory; expected a TOML file"),
+    ({"run.toml": "line = \"\"\nduration_s = 1.0\n[train]\nspeed_km_h = 0.0\n"}, "run.toml",
+     "run.toml: key 'line' = '': names the folder "),  # ('.: is a directory', no key)
+    ({"run.toml": "line = \"honam.toml\"\nduration_s = 1.0\n[train]\nspeed_km_h = 10.0\n"
+                  "pantographs = [{ model = \"../\" }]\n"}, "run.toml",
+     "key 'train.pantographs[0].model' = '../': names the folder "),
     ({"run.toml": "line = \"l.toml\"\nduration_s = 1.0\n[train]\nspeed_km_h = 0.0\n",
       "l.toml": "[line]\nn_spans = 1\n".encode("utf-16")}, "run.toml", "l.toml: not UTF-8 text"),
     ({"run.toml": "line = \"l.toml\"\nduration_s = 1.0\n[train]\nspeed_km_h = 0.0\n",
-      "l.toml/x": ""}, "run.toml", "l.toml: is a directory; expected a TOML file"),
+      "l.toml/x": ""}, "run.toml", "key 'line' = 'l.toml': names the folder "),
     ({"run.toml": "line = \"honam.toml\"\nduration_s = 1.0\n[train]\nspeed_km_h = 0.0\n"
                   "pantographs = [{ model = \"p.toml\" }]\n", "p.toml": b"\x00\xff\xfe\x01"},
      "run.toml", "p.toml: not UTF-8 text"),
@@ -745,3 +750,16 @@ def test_no_bundled_run_file_warns_before_it_runs():
     (warned,) = range_warnings(build_model(metro))
     assert "over part of the analysed stretch 50-450 m only" in warned
     assert "analysis.partial_coverage_expected = true where it is meant" in warned
+
+
+def test_a_span_in_km_is_asked_about_where_its_droppers_do_not_fit(tmp_path):
+    """0.055 for a 55 m span failed on its first dropper, 'strictly inside span 0 (0, 0.055)',
+    and its 'is it in km?' came only once the droppers fitted (a newcomer's trial)."""
+    run = _own_line(tmp_path, **{"span_length_m = 60.0": "span_length_m = 0.06"})
+    with pytest.raises(ConfigError, match=r"dropper_positions_m\[0\]' = 5.0: expected a position "
+                       r"strictly inside span 0 \(0, 0.06\) \[m\] \(a span of 0.06 m: is it in "
+                       r"km\?\)"):
+        load_case(run)
+    run = _own_line(tmp_path, **{"span_length_m = 60.0": "span_length_m = 6.0"})
+    with pytest.raises(ConfigError, match=r"\(0, 6.0\) \[m\]$"):  # a span that may be meant
+        load_case(run)

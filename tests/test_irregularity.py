@@ -60,6 +60,25 @@ def test_a_measured_profile_is_interpolated_and_seen_by_the_contact(tmp_path):
     assert np.array_equal(m.static.contact_v, plain.static.contact_v)  # equilibrium unchanged
 
 
+def test_a_measured_profile_in_mm_under_a_metre_column_is_warned_of(tmp_path):
+    """-15 meant as mm under deviation_m ran without a word (contact loss 75 %, 6.9 m of
+    uplift: a newcomer's trial); a profile of a few mm is not warned of."""
+    from taichi_ocl.model import plausibility_warnings
+
+    said = {}
+    for name, values in (("mm", "0,-4,-15,3"), ("m", "0,-0.004,-0.015,0.003")):
+        csv = tmp_path / f"heights_{name}.csv"
+        rows = "".join(f"{x},{y}\n" for x, y in zip((60, 75, 90, 100), values.split(","), strict=True))
+        csv.write_text("position_m,deviation_m\n" + rows)
+        said[name] = plausibility_warnings(build_model(case(_run({"measured_csv": str(csv)}),
+                                                            honam_line(3), [DSA380])))
+    assert said["m"] == []
+    assert said["mm"] == [f"key 'irregularity.measured_csv' = '{tmp_path / 'heights_mm.csv'}': "
+                          "its height deviations have an rms of 7.91 m (-15 to 3 m); "
+                          "contact-wire height deviations are a few mm rms (are they in mm? "
+                          "name the column deviation_mm)"]
+
+
 @pytest.mark.parametrize("text,expected", [
     ("position_m,height\n0,1\n", "expected columns position_m and deviation_m"),
     ("position_m,deviation_m\n0,1\n5,x\n", "row 3: '5,x': expected numbers"),

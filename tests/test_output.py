@@ -200,4 +200,12 @@ def test_the_recall_keeps_each_warning_s_end_and_leaves_out_notes_of_the_file():
     assert lines[0] == "taichi-ocl: 1 warning above; read it before using these results:"
     assert lines[1].startswith("  - key 'contact.stiffness_N_m' = 4000: xxx")
     assert lines[1].endswith(" ... " + "x" * 33 + " (is it in kN/m?)")
-    assert len(lines[1]) == 4 + cli._Recall.WIDTH and len(lines) == 2
+    assert len(lines[1]) <= 4 + cli._Recall.WIDTH and len(lines) == 2
+    # cut between words
+    said = ("speed 300 km/h is 71 % of the contact wire's wave speed; EN 50367 expects at most 70 "
+            "%: the Doppler factor grows, and the contact force grows without bound at 100 %")
+    short = recall.shortened(said + " " + said)
+    assert short.startswith("speed 300 km/h is 71 %") and " ... " in short
+    assert short.endswith("the contact force grows without bound at 100 %")
+    assert len(short) <= cli._Recall.WIDTH
+    assert set(short.split()) - {"..."} <= set(said.split())  # whole words only

@@ -124,3 +124,17 @@ def test_readme_states_the_en50318_acceptance_ranges_of_both_speeds():
                             f"uplift {span(*r['max_uplift_at_supports_mm'], 'mm')}",
                             "no contact loss"])
         assert stated in text, f"the README's ranges at {speed:g} km/h: {stated}"
+
+
+def test_the_python_api_s_help_holds_no_notes_to_the_developers():
+    """``help(ocl.Results)`` read "it compared unequal: a newcomer's trial" (a newcomer's
+    trial): why a behaviour is as it is belongs in comments and private docstrings."""
+    import pydoc
+
+    import taichi_ocl as ocl
+
+    for name in ocl.__all__:
+        if isinstance(getattr(ocl, name), str):  # (the version)
+            continue
+        text = pydoc.render_doc(getattr(ocl, name), renderer=pydoc.plaintext)
+        assert "newcomer" not in text and "trial" not in text, name

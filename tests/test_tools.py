@@ -788,3 +788,35 @@ def test_compare_analyses_finished_runs_over_another_stretch(runs, tmp_path, cap
     assert float(mean[2]) == again and again != results.statistics()[0].mean_N
     assert cli.main(["compare", str(path), "--stretch", "9", "3", "-o", str(tmp_path)]) == 2
     assert "--stretch: (9, 3): expected from < to (m)" in capsys.readouterr().err
+
+
+def test_the_compare_csv_has_every_key_the_runs_differ_in_in_full():
+    """The CSV file shortened its list of differing keys as the terminal does ('and 4 more
+    keys that differ') and cut a path to 21 characters; a list of output points showed '-' for
+    the run that gave them and '[]' for the others (a newcomer's trial)."""
+    from types import SimpleNamespace
+
+    from taichi_ocl import compare
+    from taichi_ocl.config import load_case
+
+    def run(over):
+        return SimpleNamespace(model=SimpleNamespace(case=load_case("en50318_250.toml", over)))
+
+    long_name = "a name longer than twenty-four letters"
+    runs = [run({"output.points": [{"wire": "contact", "x_m": 300.0 + k}
+                                   for k in range(compare.MAX_DIFFERENCES)]}),
+            run({"output.points": [], "pantographs[0].name": long_name,
+                 "output.strain_points_m": [100.0 + k for k in range(12)]})]
+    short, full = compare.difference_rows(runs), compare.difference_rows(runs, full=True)
+    assert len(short) == compare.MAX_DIFFERENCES + 1 and short[-1][0].startswith("and ")
+    assert len(full) > compare.MAX_DIFFERENCES and not full[-1][0].startswith("and ")
+    assert all(len(c) <= 24 for r in short for c in r[2:])
+    rows = {r[0]: r[2:] for r in full}
+    assert rows["output.points"] == ["(below)", "none"]
+    assert rows["output.points[0].wire"] == ["contact", "-"]
+    assert rows["output.points[11].x_m"] == ["311", "-"]
+    assert rows["output.strain_points_m"] == ["300, 305", ", ".join(str(100 + k)
+                                                                  for k in range(12))]
+    (row,) = compare.difference_rows(
+        [run({}), run({"output.strain_points_m": [100.0 + k for k in range(12)]})])
+    assert row == ["output.strain_points_m", "m", "300, 305", "100, 101, 102, 103, 1..."]

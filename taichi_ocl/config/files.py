@@ -97,6 +97,9 @@ def _referenced(name: str, base: Path, ctx: str, key: str, table: str,
     there is none, an error naming the key, the value, where it looked and the bundled files
     with a [table] (with the nearest name)."""
     path = _resolve(name, base)
+    if path.is_dir():  # ('' or '../': "/tmp: is a directory", naming neither file nor key)
+        raise ConfigError(f"{ctx}: key '{key}' = '{name}': names the folder {path.resolve()}; "
+                          f"expected a {table} file (TOML), by its path or bundled name")
     if path.exists():
         return path
     found = sorted(p.name for p in BUNDLED.glob("*.toml")

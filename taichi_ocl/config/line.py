@@ -229,8 +229,12 @@ class TensionSection:
                 key = f"{prefix}dropper_positions_m"
             for i, x in enumerate(pos):
                 if not 0.0 < x < lengths[s]:
+                    # (a span in km failed here first, its warning never seen: a newcomer's
+                    # trial)
+                    short = lengths[s] < SPAN_LOWEST_M <= x
                     raise _fail(ctx, f"{key}[{i}]", x,
-                                f"a position strictly inside span {s} (0, {lengths[s]})", "m")
+                                f"a position strictly inside span {s} (0, {lengths[s]})", "m",
+                                f" (a span of {lengths[s]:g} m: is it in km?)" if short else "")
             if any(b <= a for a, b in zip(pos, pos[1:], strict=False)):
                 raise _fail(ctx, key, list(pos), "strictly increasing positions", "m")
         if self.presag_between == "end_droppers" and self.presag_ratio > 0.0:
@@ -342,6 +346,8 @@ class TensionSection:
 #: below this contact-wire wave speed a line's tension or density is likely in the wrong unit
 #: (catenaries in service: 250-600 km/h)
 LOWEST_WAVE_SPEED_KM_H = 150.0
+#: a span shorter than this is likely in km (m)
+SPAN_LOWEST_M = 5.0
 #: (key, lowest, highest, what is typical, the likely slip) of values a line file should hold
 TYPICAL = (
     ("contact_wire.tension_N", 1000.0, 60000.0, "contact wires run at 7-35 kN", "kN"),
@@ -351,7 +357,7 @@ TYPICAL = (
     ("messenger_wire.linear_density_kg_m", 0.1, 5.0, "messenger wires weigh 0.3-1.1 kg/m", "g/m"),
     ("stitch_wire.linear_density_kg_m", 0.05, 5.0, "stitch wires weigh 0.2-0.5 kg/m", "g/m"),
     ("system_height_m", 0.1, 5.0, "system heights are 0.3-2 m", "mm"),
-    ("span_length_m", 5.0, 200.0, "spans are 20-80 m", ("km", "feet")),
+    ("span_length_m", SPAN_LOWEST_M, 200.0, "spans are 20-80 m", ("km", "feet")),
 )  #: (a slip's unit, or the ones below and above the range: 400 m 'in mm or feet?' read oddly)
 
 

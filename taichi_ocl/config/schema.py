@@ -24,8 +24,10 @@ class InputError(ValueError):
 
 
 class ConfigError(InputError):
-    """A configuration value is missing, of the wrong type or out of range (an ``InputError``:
-    ``except InputError`` caught a missing result but not a mistyped key, a newcomer's trial)."""
+    """A configuration value is missing, of the wrong type or out of range (an ``InputError``,
+    so ``except InputError`` catches every refusal of the user's input)."""
+    # (a subclass since a newcomer's trial: ``except InputError`` caught a missing result but
+    # not a mistyped key)
 
 
 def param(unit: str = "", doc: str = "", default: Any = _REQUIRED, *, lo: float | None = None,
