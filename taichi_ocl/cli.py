@@ -220,6 +220,9 @@ def _run_command(args) -> int:
             print(f"taichi-ocl: {out}: the run is already complete; nothing to resume (the file "
                   "is left as it is)")
             return 0
+        of = f" of {info.n_steps}" if info.n_steps else ""
+        print(f"resuming {out} " + (f"from its checkpoint at step {first_step}{of}"  # (it said
+              if first_step else "from step 0 (no checkpoint yet)"))  # nothing: a newcomer)
         config = out
         case = None
     else:

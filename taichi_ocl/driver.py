@@ -674,6 +674,7 @@ def _simulate(case, *, output, backend, progress, chunk_steps, resume, keep_samp
         rec.add(*earlier)
     message, complete = "stopped by an unexpected error", False
     timing = {"stepping": 0.0}
+    stepper = None
     try:
         with _prompt_stop(stop), _said_while_compiling(writer, state):
             stepper = (TaichiStepper if backend == "taichi" else ReferenceStepper)(
@@ -683,7 +684,6 @@ def _simulate(case, *, output, backend, progress, chunk_steps, resume, keep_samp
         lane = _Lane(model, writer, rec)
         _run(stepper, [lane], bar, timing, stop)
         message, complete = lane.message, not lane.message
-        rec.extras.update(stepper.report())
     except KeyboardInterrupt as exc:
         name = exc.signal_name if isinstance(exc, Interrupted) else "SIGINT"
         message = f"interrupted by {name}"
@@ -695,6 +695,8 @@ def _simulate(case, *, output, backend, progress, chunk_steps, resume, keep_samp
         message = f"could not write {output}: {exc.strerror or exc}"
         raise SimulationError(message) from None
     finally:
+        if stepper is not None:  # (an interrupted part's too: a resumed run sums its parts')
+            rec.extras.update(stepper.report())
         results = _finish(rec, complete, message, time.perf_counter() - t0, timing["stepping"],
                           writer, bar)
     if message:
@@ -746,6 +748,8 @@ def _finish(rec: _Recorder, complete: bool, message: str, wall: float, stepping:
 def _close_output(rec: _Recorder, results: Results, complete: bool, message: str, wall: float,
                   writer) -> None:
     """Statistics, scheduling report and the final marks of a run's output file."""
+    from .output import THREAD_COUNTS
+
     model = rec.model
     stats, per_section = None, None
     if complete:
@@ -775,9 +779,9 @@ def _close_output(rec: _Recorder, results: Results, complete: bool, message: str
         writer.f["sections"].attrs["row_steps"] = float(rec.extras["row_steps"])
     if "threads" in rec.extras:
         writer.f.attrs["step_threads"] = int(rec.extras["threads"])
-    for key in ("steps_one_thread", "steps_two_threads", "two_thread_yields"):
+    for key in THREAD_COUNTS:
         if key in rec.extras:
-            writer.f.attrs[key] = int(rec.extras[key])
+            writer.f.attrs[key] = int(rec.extras[key]) + writer.counts_before.get(key, 0)
     writer.close(complete, message, stats, wall, per_section)
 
 

@@ -68,7 +68,7 @@ def _places(path: Path) -> dict[str, tuple[np.ndarray, np.ndarray]]:
 
 def export_csv(path: str | Path, out_dir: str | Path | None = None) -> list[Path]:
     """Write the three CSV files of a result file; returns their paths."""
-    from .plotting import statistics_or_none
+    from .plotting import statistics_or_none, support_sections
     from .result_file import read_results
 
     path = Path(path)
@@ -88,6 +88,10 @@ def export_csv(path: str | Path, out_dir: str | Path | None = None) -> list[Path
 
     header, cols = [], []
     places = _places(path)
+    if "supports" in places and len(m.sections) > 1:  # (an overlap's two supports at a place)
+        index, at = places["supports"]
+        places["supports"] = (index, [f"{a} (section {k})" for a, k in
+                                      zip(at, support_sections(m), strict=True)])
     for name, where in _SAMPLE_DATASETS.items():
         data = np.asarray(r.samples[name], dtype=float)
         flat = data.reshape(len(data), int(np.prod(data.shape[1:])))  # (0 rows: no -1)

@@ -58,6 +58,11 @@ SUMMARY_FORMAT = "taichi-ocl sweep summary/1"  #: a sweep's summary.h5 (one row 
 log = logging.getLogger(__name__)
 
 
+#: the counts of how a run's launches were stepped (machine load, not results), summed over the
+#: parts of a resumed run, as its wall time is (the last part's alone: a newcomer's trial)
+THREAD_COUNTS = ("steps_one_thread", "steps_two_threads", "two_thread_yields")
+
+
 @dataclass(frozen=True)
 class ResultInfo:
     """What a result file holds, read without changing it."""
@@ -352,6 +357,7 @@ class Writer:
         f["sections/dropper_range"] = np.array([sec.droppers for sec in secs], dtype=np.int64)
         self.n_steps_written = 0
         self.wall_before = 0.0  # of the parts of a resumed run before this one
+        self.counts_before: dict[str, int] = {}  # and their launches' counts (``THREAD_COUNTS``)
         label_units(f)
         self._open_series()
         f.flush()
@@ -455,6 +461,7 @@ class Writer:
         self.final = self.path.with_name(str(replaces)) if replaces else self.path
         self.widths = sample_columns(model)
         self.wall_before = float(self.f.attrs.get("wall_time_s", 0.0))  # the parts so far
+        self.counts_before = {k: int(self.f.attrs.get(k, 0)) for k in THREAD_COUNTS}
         if "checkpoint" not in self.f:
             self.f.close()
             raise InputError(f"{path}: no checkpoint to resume from")

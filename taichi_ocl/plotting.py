@@ -38,6 +38,14 @@ def support_positions(results) -> np.ndarray:
     return m.stations.x[m.support_cw // 4]
 
 
+def support_sections(model) -> np.ndarray:
+    """The tension section of every intermediate support (``Model.support_cw``)."""
+    out = np.zeros(len(model.support_cw), dtype=np.int64)
+    for sec in model.sections:
+        out[slice(*sec.supports)] = sec.index
+    return out
+
+
 def statistics_or_none(results) -> list | None:
     try:
         return results.statistics()
@@ -100,9 +108,22 @@ def uplift_panel(ax, results, band: tuple[float, float] | None = None) -> None:
     peak = up.max(axis=0) * 1e3 if len(up) else np.zeros(len(sx))
     spacing = float(np.median(np.diff(sx))) if len(sx) > 1 else 10.0
     ax.axvspan(*m.stretch, color="0.93", zorder=0, label="analysed stretch")
-    bars = ax.bar(sx, peak, width=0.4 * spacing, color="C0", label="largest uplift")
+    if len(np.unique(sx)) == len(sx):
+        bars = [ax.bar(sx, peak, width=0.4 * spacing, color="C0", label="largest uplift")]
+    else:  # overlaps: two sections' supports at one place, side by side (they lay over each
+        # other, their labels too: a newcomer's trial), the sections alternating in colour
+        sec = support_sections(m)
+        bars = []
+        for parity in (0, 1):
+            on = sec % 2 == parity
+            names = sorted({int(k) for k in sec[on]})
+            shown = ", ".join(map(str, names[:4])) + (", ..." if len(names) > 4 else "")
+            bars.append(ax.bar(sx[on] + (parity - 0.5) * 0.2 * spacing, peak[on],
+                               width=0.2 * spacing, color=f"C{parity}",
+                               label=f"largest uplift, section{'s' * (len(names) > 1)} {shown}"))
     if len(sx) <= LABELLED_BARS:
-        ax.bar_label(bars, fmt="%.1f", fontsize=7)
+        for b in bars:
+            ax.bar_label(b, fmt="%.1f", fontsize=6 if len(bars) > 1 else 7)
     elif np.isfinite(peak).any():  # (the labels of a long line's bars ran into each other)
         inside = (sx >= m.stretch[0]) & (sx <= m.stretch[1]) & np.isfinite(peak)
         where = "in the analysed stretch" if inside.any() else "on the line"

@@ -9,6 +9,7 @@ configuration values themselves are catalogued in test_config.py.)
 import errno
 import os
 import random
+import re
 import signal
 import subprocess
 import sys
@@ -253,7 +254,11 @@ def test_overwrite_keeps_the_finished_file_until_the_new_run_is_complete(
     assert cli.main(["run", "--resume", str(partial), "-q"]) == 0
     assert not partial.exists()  # moved into place once complete
     # and said so (it said "written: done.partial.h5", a file no longer there: a newcomer's trial)
-    assert f"written: {done} (the finished result it replaces" in capsys.readouterr().out
+    said = capsys.readouterr().out
+    assert f"written: {done} (the finished result it replaces" in said
+    # where it went on from (it said nothing of it: a newcomer's trial)
+    assert re.match(rf"resuming {re.escape(str(partial))} from (its checkpoint at step \d+ of "
+                    r"\d+|step 0 \(no checkpoint yet\))\n", said), said
     _same_files(done, finished / "done.h5")
 
 
@@ -290,6 +295,8 @@ def test_resume_without_a_checkpoint_restarts_from_step_0(finished, tmp_path, ca
         assert code == 130 and "checkpoint" not in f and len(f["time"]) > 1
         assert f.attrs["message"] == "interrupted by SIGINT"
     assert cli.main(["run", "--resume", str(tmp_path / "part.h5"), "-q"]) == 0
+    assert capsys.readouterr().out.startswith(f"resuming {tmp_path / 'part.h5'} from step 0 "
+                                              "(no checkpoint yet)\n")
     _same_files(tmp_path / "full.h5", tmp_path / "part.h5")
 
 

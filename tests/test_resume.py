@@ -81,6 +81,8 @@ def test_interrupted_run_resumes_bit_for_bit(taichi, tmp_path, monkeypatch):
         assert f.attrs["complete"]
         # the wall time of every part (it read the last part's alone: a newcomer's trial)
         assert f.attrs["wall_time_s"] == pytest.approx(first_part + f.attrs["wall_time_last_s"])
+        # and how its launches were stepped: every part's (the last part's alone before)
+        assert f.attrs["steps_one_thread"] + f.attrs["steps_two_threads"] == 600
         names = []  # every dataset labelled, the resumed part's and its checkpoint's too
         f.visititems(lambda n, o: names.append(n) if isinstance(o, h5py.Dataset) else None)
         assert "checkpoint/v" in names and all("unit" in f[n].attrs for n in names)

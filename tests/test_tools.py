@@ -820,3 +820,34 @@ def test_the_compare_csv_has_every_key_the_runs_differ_in_in_full():
     (row,) = compare.difference_rows(
         [run({}), run({"output.strain_points_m": [100.0 + k for k in range(12)]})])
     assert row == ["output.strain_points_m", "m", "300, 305", "100, 101, 102, 103, 1..."]
+
+
+def test_an_overlap_s_two_supports_at_one_place_stand_side_by_side():
+    """The uplift bars of the two sections' supports at an overlap lay over each other, their
+    labels too, and the samples' columns did not say whose they were (a newcomer's trial)."""
+    from types import SimpleNamespace
+
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from taichi_ocl.model import build_model
+    from taichi_ocl.plotting import support_positions, support_sections, uplift_panel
+
+    from .cases import DSA380, case, sectioned_line
+
+    run = {"duration_s": 0.1, "train": {"speed_km_h": 200.0, "start_position_m": 20.0,
+                                        "pantographs": [{"model": "a"}]}}
+    m = build_model(case(run, sectioned_line(2, 6, 3), [DSA380]))
+    sx, sec = support_positions(SimpleNamespace(model=m)), support_sections(m)
+    assert list(sec) == [0] * 5 + [1] * 5 and len(set(sx)) < len(sx)
+    up = np.linspace(0.01, 0.05, len(sx))[None, :]
+    fig, ax = plt.subplots()
+    uplift_panel(ax, SimpleNamespace(model=m, _uplift=lambda: up))
+    bars = [p for c in ax.containers for p in c]
+    centres = [b.get_x() + 0.5 * b.get_width() for b in bars]
+    assert len(bars) == len(sx) and len(set(np.round(centres, 6))) == len(sx)  # none on another
+    labels = [t.get_text() for t in ax.get_legend().get_texts()]
+    assert labels[1:] == ["largest uplift, section 0", "largest uplift, section 1"]
+    plt.close(fig)

@@ -180,7 +180,10 @@ class TensionSection:
         "m", "dropper layouts repeated cyclically over the spans (the i-th layout goes with the "
         "i-th span of span_pattern_m), replacing dropper_positions_m", None)
     presag_ratio: float = param("", "contact-wire sag at the middle of the pre-sag parabola / "
-                                "span length (e.g. 1/2000)", 0.0, lo=0.0, hi=0.05,
+                                "span length (e.g. 1/2000); the droppers hold the wire on the "
+                                "parabola, between them it sags a little below it under its "
+                                "own weight (a 55 m span at 1/1000 with 6 droppers: 55 mm "
+                                "on the parabola, some 5 mm more at mid-span)", 0.0, lo=0.0, hi=0.05,
                                 physics="0: a level contact wire (no pre-sag)")
     presag_between: str = param(
         "", "where the pre-sag parabola is zero: 'supports' (from support to support, deepest at "
