@@ -315,7 +315,8 @@ def overlap_rises(line, extents: list[tuple[float, float]]) -> list[OverlapRise 
     mids = [0.5 * (extents[k + 1][0] + extents[k][1]) for k in range(n - 1)]
     return [OverlapRise(line.overlap_rise_m, extents[k][1] - extents[k][0],
                         mids[k - 1] - extents[k][0] if k > 0 else None,
-                        mids[k] - extents[k][0] if k + 1 < n else None) for k in range(n)]
+                        mids[k] - extents[k][0] if k + 1 < n else None, line.overlap_level_m)
+            for k in range(n)]
 
 
 def build_model(case: Case) -> Model:

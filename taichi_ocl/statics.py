@@ -48,7 +48,8 @@ class StaticState:
 class OverlapRise:
     """How a tension section's contact wire rises out of running at its overlaps (x from the
     section's first support, m). From an overlap's middle, where both wires are at running
-    height, the wire rises as ``rise (2 s^2 - s^3)`` (s = 0 at the middle, 1 at the anchor):
+    height (or over ``level_m`` about it), the wire rises as ``rise (2 s^2 - s^3)`` (s = 0 at the
+    middle, or the level stretch's end, 1 at the anchor):
     level at the middle, so the handover is smooth, and still climbing into the anchor (at the
     mean slope ``rise / distance``), as built lines do, rather than arriving level."""
 
@@ -56,15 +57,19 @@ class OverlapRise:
     length_m: float  #: the section's length (its last anchor support)
     taking_over_m: float | None = None  #: middle of the overlap at the start (None: no overlap)
     leaving_m: float | None = None  #: middle of the overlap at the end (None: no overlap)
+    level_m: float = 0.0  #: length about the middle at running height (the rise starts after)
 
     def height(self, x: np.ndarray) -> np.ndarray:
         x = np.asarray(x, dtype=float)
         out = np.zeros_like(x)
+        half = 0.5 * self.level_m
         if self.leaving_m is not None:
-            s = np.clip((x - self.leaving_m) / (self.length_m - self.leaving_m), 0.0, 1.0)
+            start = self.leaving_m + half
+            s = np.clip((x - start) / (self.length_m - start), 0.0, 1.0)
             out += self.rise_m * s**2 * (2.0 - s)
         if self.taking_over_m is not None:
-            s = np.clip((self.taking_over_m - x) / self.taking_over_m, 0.0, 1.0)
+            end = self.taking_over_m - half
+            s = np.clip((end - x) / end, 0.0, 1.0)
             out += self.rise_m * s**2 * (2.0 - s)
         return out
 

@@ -196,6 +196,42 @@ def test_an_overlap_rise_the_droppers_cannot_hold_is_refused():
                          [DSA380]))
 
 
+def test_an_overlap_level_over_its_middle_span_rises_in_the_outer_ones(taichi):
+    """``overlap_level_m``: both wires at running height over the overlap's central span, each
+    rising to its anchor from the support where the level stretch ends (a 3-span overlap's
+    wire out of running was 56 mm up at the inner support, where the pantograph met it: a
+    newcomer's trial). Statics balance; the handover carries the force smoothly."""
+    from taichi_ocl.statics import presag_target
+
+    line = dict(sectioned_line(2, 6, 3, rise=0.3), overlap_level_m=50.0)
+    m = build_model(case(_run(20.0, duration=0.1), line, [DSA380]))
+    a, b = m.sections
+    s, st = m.static, m.stations
+    assert s.out_of_balance_N <= 1e-9 * s.weight
+    for x in (200.0, 225.0, 250.0):  # the central span (its supports at 200 and 250 m)
+        assert m.static_height(x, a) == pytest.approx(m.static_height(x, b), abs=1e-12)
+    assert m.static_height(300.0, a) == pytest.approx(0.3, abs=1e-12)
+    for sec, rising in ((a, lambda x: np.clip((x - 250.0) / 50.0, 0, 1)),
+                        (b, lambda x: np.clip((200.0 - x) / 50.0, 0, 1))):
+        d = np.arange(*sec.droppers)
+        x = st.x[st.dropper[d]]
+        target = presag_target((x - sec.x0) % 50.0, 50.0, 0.0005) + \
+            0.3 * rising(x) ** 2 * (2.0 - rising(x))
+        assert np.allclose(s.contact_v[st.dropper[d]], target, atol=1e-12, rtol=0.0)
+    with pytest.raises(ConfigError, match=r"'line.overlap_level_m' = 150.0: expected less than "
+                                          r"the overlap of sections 0 and 1, 150 m \(3 spans\)"):
+        case(_run(20.0, duration=0.1), dict(line, overlap_level_m=150.0), [DSA380])
+    r = simulate(case(_run(150.0, end=300.0), dict(line, overlap_rise_m=0.15), [DSA380]))
+    f_ch = r.samples["channel_force"][:, 0]
+    x = r.samples["position"][:, 0]
+    level = (x > 200.0) & (x < 250.0)  # both wires at one height: they share the force
+    share = f_ch[level].mean(axis=0) / f_ch[level].sum(axis=1).mean()
+    assert np.all(share > 0.35), share
+    assert f_ch[x < 165.0, 1].max() == 0.0 and f_ch[x > 270.0, 0].mean() < 3.0  # before, after
+    total = r.step_contact_force[:, 0]
+    assert np.abs(np.diff(total)).max() < 40.0  # N per 1 ms step: no jump at the handover
+
+
 @pytest.fixture(scope="module")
 def through_overlap(taichi, tmp_path_factory):
     """One pantograph through the overlap of two sections (with its output file)."""

@@ -428,11 +428,12 @@ class Line:
 
     Section k + 1 starts ``overlap_spans`` spans before section k ends: those spans (their
     supports are shared) carry both contact wires. The wire leaving service rises from the
-    overlap's middle (level there) to ``overlap_rise_m`` at its anchor support, still climbing
-    into it; the wire taking over falls in the same way from its own anchor to running height
-    at the middle. The raised heights are targets of the static solve: the steady arms hold the
-    wire at them and the droppers, shorter there (the messenger stays at system height at the
-    brackets), carry the forces that keep the raised wire in equilibrium at its tension.
+    overlap's middle (level there, or over ``overlap_level_m`` about it) to ``overlap_rise_m``
+    at its anchor support, still climbing into it; the wire taking over falls in the same way
+    from its own anchor to running height at the middle. The raised heights are targets of the
+    static solve: the steady arms hold the wire at them and the droppers, shorter there (the
+    messenger stays at system height at the brackets), carry the forces that keep the raised
+    wire in equilibrium at its tension.
     """
 
     name: str = param("", "description", "")
@@ -440,6 +441,12 @@ class Line:
     overlap_spans: int = param("", "spans shared by consecutive sections", 3, lo=1)
     overlap_rise_m: float = param("m", "height of the out-of-running contact wire at its anchor "
                                   "support above the running wire", 0.3, lo=0.0)
+    overlap_level_m: float = param("m", "length about the overlap's middle over which both "
+                                   "contact wires run level at running height; the rise to "
+                                   "each anchor starts at its end (e.g. one span: the central "
+                                   "span of a 3-span overlap level, the wires rising in the "
+                                   "outer spans)", 0.0, lo=0.0,
+                                   physics="0: the wires level only at the middle")
     provenance: dict | None = param("", "free-form source notes, copied into the output", None)
 
     @classmethod
@@ -478,6 +485,11 @@ class Line:
                 raise _fail(ctx, f"{prefix}sections[{k + 1}]", list(head),
                             f"overlap spans equal to the last {self.overlap_spans} spans of "
                             f"section {k} {list(tail)} (the supports are shared)", "m")
+            if self.overlap_level_m >= sum(tail):
+                raise _fail(ctx, f"{prefix}overlap_level_m", self.overlap_level_m,
+                            f"less than the overlap of sections {k} and {k + 1}, "
+                            f"{sum(tail):g} m ({self.overlap_spans} spans), so that the wire "
+                            "out of running can rise to its anchor", "m")
 
     def to_table(self) -> dict:
         """The [line] table this line is read from: one section's keys directly, or
