@@ -126,7 +126,7 @@ def test_validation_report_2018(taichi, tmp_path):
 
 
 def test_a_stitched_2018_case_runs_on_the_taichi_backend(taichi, tmp_path):
-    """The stitched 2018 run file, cut to 8 spans and 0.6 s, on its own backend (Taichi): the
+    """The stitched 2018 run file, cut to 8 spans and 0.3 s, on its own backend (Taichi): the
     stitch droppers carry the droppers nearest every support, the run keeps contact, its
     contact force equals the reference backend's to 1e-9, and its elasticity is evener."""
     import numpy as np
@@ -137,9 +137,9 @@ def test_a_stitched_2018_case_runs_on_the_taichi_backend(taichi, tmp_path):
     from taichi_ocl.model import build_model
 
     ref = next(c for c in v18.CASES if c.run_file == "en50318_2018_stitched_275.toml")
-    over = {"line.n_spans": 8, "duration_s": 0.6,
+    over = {"line.n_spans": 8, "duration_s": 0.3,  # (the reference's 0.6 s: 28 s of the suite)
             "output": {"points": [], "droppers": []},
-            "analysis": {"stretch_start_m": 10.0, "stretch_end_m": 40.0}}
+            "analysis": {"stretch_start_m": 5.0, "stretch_end_m": 20.0}}
     case = load_case(BUNDLED / ref.run_file, overrides=over)
     assert case.run.solver.backend == "taichi"
     res = v18.run_case(ref, tmp_path, case)
