@@ -152,14 +152,23 @@ def test_a_resume_on_the_other_backend_is_recorded(taichi, tmp_path, monkeypatch
         assert np.array_equal(a[:201], b[:201]) and np.allclose(a, b, rtol=0, atol=1e-7)
 
 
-def test_sectioned_run_resumes_bit_for_bit(taichi, tmp_path, monkeypatch):
+@pytest.mark.parametrize("stitched", [False, pytest.param(True, marks=pytest.mark.slow)],
+                         ids=["plain", "a stitch wire in the first section"])
+def test_sectioned_run_resumes_bit_for_bit(taichi, tmp_path, monkeypatch, stitched):
     """Stopped while an entering section is stepped up to its front (and the section beside it
     is cut lower): the checkpoint carries the scheduling, so the resumed run steps the same
-    rows and gives the uninterrupted results bit for bit."""
+    rows and gives the uninterrupted results bit for bit; also with the stitch wire's DOFs
+    after every station's and the band in another order (``Model.band_order``)."""
     run = {"duration_s": 3.4, "train": {"speed_km_h": 200.0, "start_position_m": 120.0},
            "solver": {"steps_per_launch": 100, "freeze_out_of_service": True},
            "output": {"checkpoint_interval_s": 0.1}}
-    c = case(run, sectioned_line(3, 6, 3, rise=0.15), [DSA380])
+    line = sectioned_line(3, 6, 3, rise=0.15)
+    if stitched:
+        sec = dict(line["sections"][0], repeat=1)
+        line["sections"] = [dict(sec, stitch_wire={
+            "length_m": 12.0, "tension_N": 2000.0, "linear_density_kg_m": 0.3,
+            "bending_stiffness_N_m2": 5.0}), dict(sec, repeat=2)]
+    c = case(run, line, [DSA380])
     _full_and_interrupted(tmp_path, monkeypatch, 12, c)
     with h5py.File(tmp_path / "part.h5") as f:
         sch = f["checkpoint/schedule"]
