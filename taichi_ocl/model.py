@@ -306,6 +306,20 @@ def _section_parts(line, h: float, rise: OverlapRise | None = None,
     return parts
 
 
+def pressing_height(heights: list[float], penetration: float) -> float:
+    """The head height at which the penalty contacts with the wires at ``heights`` (m) press
+    with the static force, ``penetration`` = force / contact stiffness (m) between them: the
+    lowest wire alone, or every wire the head reaches, each pressed by its own penetration (a
+    head starting where an overlap's two wires are level pressed each with the whole static
+    force, 240 N for 120 N: a feature audit)."""
+    h = sorted(heights)
+    for k in range(1, len(h) + 1):
+        top = (penetration + sum(h[:k])) / k
+        if k == len(h) or top <= h[k]:
+            return top
+    return h[0] + penetration  # (not reached)
+
+
 def overlap_rises(line, extents: list[tuple[float, float]]) -> list[OverlapRise | None]:
     """How each tension section's contact wire rises out of running at its overlaps (None for
     a section without overlaps, or with no rise)."""
@@ -421,9 +435,9 @@ def build_model(case: Case) -> Model:
     partial = _LineGeometry(stations, static, sections, deviation, deviation_slope)
     for i, p in enumerate(pantos):
         q0[i] = static_displacements(p)
-        v0 = partial.static_height(x0s[i])
         pen = p.static_contact_force / kc if kc > 0 else 0.0
-        head_base[i] = v0 + pen - q0[i, 0]
+        heights = [partial.static_height(x0s[i], sec) for sec in partial.contact_sections(x0s[i])]
+        head_base[i] = pressing_height(heights or [partial.static_height(x0s[i])], pen) - q0[i, 0]
 
     hht = HHT(run.solver.hht_alpha, run.solver.time_step_s)
     speed = trains[0].speed_km_h / 3.6

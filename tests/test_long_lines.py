@@ -232,6 +232,24 @@ def test_an_overlap_level_over_its_middle_span_rises_in_the_outer_ones(taichi):
     assert np.abs(np.diff(total)).max() < 40.0  # N per 1 ms step: no jump at the handover
 
 
+@pytest.mark.parametrize("start", [220.0, 240.0])
+def test_a_pantograph_starting_between_two_level_wires_presses_them_with_its_force(taichi,
+                                                                                   start):
+    """At t = 0 a pantograph presses the static wires with its static force: between an
+    overlap's two wires at one height it pressed each with all of it (240 N for 120 N: a
+    feature audit). Now they share it, whichever section is in service there."""
+    line = dict(sectioned_line(2, 6, 3, rise=0.3), overlap_level_m=50.0)
+    run = _run(start, duration=0.02, pantographs=[{"model": "a", "static_force_N": 120.0}])
+    for backend in ("taichi", "reference"):
+        r = simulate(case(run, line, [DSA380]), backend=backend)
+        f = r.samples["channel_force"][0, 0]
+        assert r.step_contact_force[0, 0] == pytest.approx(120.0, rel=1e-9), backend
+        assert f == pytest.approx([60.0, 60.0], rel=1e-5), backend  # (heights to 1e-9 m)
+    # a pantograph where the other wire is raised presses the running one alone, as before
+    r = simulate(case(_run(180.0, duration=0.02), line, [DSA380]))
+    assert list(r.samples["channel_force"][0, 0]) == [pytest.approx(120.0, rel=1e-9), 0.0]
+
+
 @pytest.fixture(scope="module")
 def through_overlap(taichi, tmp_path_factory):
     """One pantograph through the overlap of two sections (with its output file)."""
