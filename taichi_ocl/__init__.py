@@ -28,6 +28,14 @@ from typing import Any
 
 __version__ = "0.1.0"
 
+# Taichi asks its server for a newer version once a day, from a thread of every process that
+# starts it, until one request succeeds: where none can (no network), every process asks, and
+# one that ends while the thread is in OpenSSL's set-up died of SIGSEGV (a fifth of the
+# processes here, 2026-12-24, in a gdb backtrace of the crash). A simulator has no business
+# calling out; TI_SKIP_VERSION_CHECK=OFF turns the check back on. (Set here, where both a
+# command's client and the warm server import the package, so their environments agree.)
+os.environ.setdefault("TI_SKIP_VERSION_CHECK", "ON")
+
 #: Taichi prints a banner when it is imported unless ENABLE_TAICHI_HEADER_PRINT says not to:
 #: hidden here unless the user set it (``taichi-ocl -v`` shows it; ``code_version`` and
 #: ``taichi-ocl --version`` tell Taichi's version)

@@ -307,6 +307,24 @@ def test_quiet_runtime_prints_no_banner():
     assert "Taichi" not in out.stdout + out.stderr
 
 
+def test_taichi_s_version_check_thread_is_not_started():
+    """Taichi asks its server for a newer version from a thread of every process (daily, until
+    a request succeeds); a process ending while that thread was in OpenSSL died of SIGSEGV (a
+    fifth of them one day without network: this suite's banner test failed so). It is off
+    unless asked for (``TI_SKIP_VERSION_CHECK=OFF``)."""
+    code = ("import os; from taichi_ocl import runtime; runtime.init(threads=1); import threading; "
+            "print(os.environ['TI_SKIP_VERSION_CHECK'], [t.name for t in threading.enumerate()])")
+    env = {k: v for k, v in os.environ.items() if k != "TI_SKIP_VERSION_CHECK"}
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env,
+                         check=True)
+    said = out.stdout.strip().splitlines()[-1]
+    assert said.startswith("ON [") and "check_version" not in said, said
+    env["TI_SKIP_VERSION_CHECK"] = "OFF"  # the user's choice stands (the thread may have ended
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env,
+                         check=False)  # by then, and the process may crash at its exit)
+    assert out.stdout.strip().splitlines()[-1].startswith("OFF [")
+
+
 def test_the_offline_cache_keeps_a_gigabyte_of_kernels():
     # Taichi's default (100 MiB) overflows with the suite's kernels and then deletes a quarter
     # of them at the end of every process, so they compile again and again
