@@ -869,3 +869,20 @@ def test_an_overlap_s_two_supports_at_one_place_stand_side_by_side():
     labels = [t.get_text() for t in ax.get_legend().get_texts()]
     assert labels[1:] == ["largest uplift, section 0", "largest uplift, section 1"]
     plt.close(fig)
+
+
+def test_each_test_worker_runs_a_fixed_share_of_the_files():
+    """Taichi finds a kernel in its offline cache only in a process that made the same fields
+    in the same order: each xdist worker runs a fixed share of the test files in a fixed order
+    (the suite took 2:37 to 5:22, alternating runs of one code; a run after one of the same
+    code now finds its kernels)."""
+    from .conftest import FILE_SECONDS, fixed_shares
+
+    files = [f"tests/{name}" for name in sorted(FILE_SECONDS)] + ["tests/test_new.py"]
+    shares = fixed_shares(list(reversed(files)), 2)
+    assert shares == fixed_shares(files, 2)  # whatever order they come in
+    assert sorted(f for share in shares for f in share) == sorted(files)
+    assert all(share == sorted(share) for share in shares)
+    load = [sum(FILE_SECONDS.get(f.split("/")[1], 1.0) for f in share) for share in shares]
+    assert abs(load[0] - load[1]) <= max(FILE_SECONDS.values())
+    assert fixed_shares(files, 1) == [sorted(files)]
