@@ -44,11 +44,18 @@ def _env(folder, **more) -> dict:
 
 
 def _client(folder, cwd, *argv, popen=False, **more):
-    """``taichi-ocl ARGV`` as a process of its own (the console script's entry)."""
+    """``taichi-ocl ARGV`` as a process of its own (the console script's entry). A client
+    started to be stopped (``popen``) is in a process group of its own, as a shell's job is:
+    the kernel discards a SIGTSTP in an orphaned group, as the suite's is when it runs in the
+    background of a shell that has ended (two tests failed so)."""
     args = ([sys.executable, "-c", CLIENT, *argv],)
     kw = dict(cwd=cwd, env=_env(folder, **more), stdout=subprocess.PIPE, stderr=subprocess.PIPE,
               text=True)
     if popen:
+        if sys.version_info >= (3, 11):
+            kw["process_group"] = 0
+        else:
+            kw["preexec_fn"] = os.setpgrp
         return subprocess.Popen(*args, **kw)
     return subprocess.run(*args, timeout=300, **kw)
 
@@ -198,8 +205,6 @@ def _state(pid: int) -> str:
 def _stopped(proc) -> None:
     t0 = time.perf_counter()
     while _state(proc.pid) != "T":
-        # (the kernel discards SIGTSTP in an orphaned process group: a suite started in the
-        # background by a shell that has since exited fails here)
         assert time.perf_counter() - t0 < 10, "the client did not stop"
         time.sleep(0.02)
 
