@@ -308,8 +308,10 @@ def _solve(line: TensionSection, st: Stations, rise: OverlapRise | None,
         if f <= 0.0:
             lifted = rise is not None and raised(st.x[s]) > 0.0
             what = "the raised wire of the overlap" if lifted else "the pre-sag target"
-            fix = "lower 'overlap_rise_m' or lengthen the overlap ('overlap_spans')" if lifted \
-                else "reduce 'presag_ratio' or move the droppers"
+            steeper = f", shorten 'overlap_level_m' (= {rise.level_m:g} m)" \
+                if rise is not None and rise.level_m > 0.0 else ""
+            fix = f"lower 'overlap_rise_m'{steeper} or lengthen the overlap ('overlap_spans')" \
+                if lifted else "reduce 'presag_ratio' or move the droppers"
             lengthened = dropper_lengthening is not None and np.any(dropper_lengthening)
             if lengthened:
                 what += " with this sample's dropper lengths"
@@ -331,7 +333,11 @@ def _solve(line: TensionSection, st: Stations, rise: OverlapRise | None,
                        f"most{about} {best:g}, a sag of {best * span_m[limit] * 1e3:.0f} mm in a "
                        f"{span_m[limit]:g} m span{by}) or move the droppers" if best > 0.0 else
                        f"move the droppers: even a level wire (no pre-sag) would need "
-                       f"{'it' if limit == i else named(limit)}{on_rise} to push")
+                       f"{'it' if limit == i else named(limit)}{on_rise} to push" if rise is None
+                       else f"even without pre-sag the overlap's rise would need "
+                       f"{'it' if limit == i else named(limit)}{on_rise} to push: lower "
+                       f"'overlap_rise_m' (= {rise.rise_m:g} m){steeper} or lengthen the overlap "
+                       "('overlap_spans')")
             raise ConfigError(f"statics: {where} would need to push (static force {f:.2f} N): "
                               f"{what} cannot be held by tension-only droppers; {fix}")
         if on_stitch[i] and top[i] - c_v[s] <= 0.0:

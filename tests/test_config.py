@@ -763,3 +763,9 @@ def test_a_span_in_km_is_asked_about_where_its_droppers_do_not_fit(tmp_path):
     run = _own_line(tmp_path, **{"span_length_m = 60.0": "span_length_m = 6.0"})
     with pytest.raises(ConfigError, match=r"\(0, 6.0\) \[m\]$"):  # a span that may be meant
         load_case(run)
+    # a first dropper nearer the support than the lowest plausible span (4.5 m in a 0.055 km
+    # span was not asked about: a newcomer's trial)
+    run = _own_line(tmp_path, **{"span_length_m = 60.0": "span_length_m = 0.055",
+                                 "dropper_positions_m = [5.0,": "dropper_positions_m = [4.5,"})
+    with pytest.raises(ConfigError, match=r"= 4.5: .*\(a span of 0.055 m: is it in km\?\)"):
+        load_case(run)

@@ -221,6 +221,13 @@ def test_an_overlap_level_over_its_middle_span_rises_in_the_outer_ones(taichi):
     with pytest.raises(ConfigError, match=r"'line.overlap_level_m' = 150.0: expected less than "
                                           r"the overlap of sections 0 and 1, 150 m \(3 spans\)"):
         case(_run(20.0, duration=0.1), dict(line, overlap_level_m=150.0), [DSA380])
+    # shorter, but leaving a rise too steep for the droppers: the fix names the key (it said
+    # "even a level wire (no pre-sag) would need it to push": a newcomer's trial)
+    for level in (100.0, 140.0):
+        with pytest.raises(ConfigError, match=rf"would need to push .*shorten 'overlap_level_m' "
+                                              rf"\(= {level:g} m\) or lengthen the overlap"):
+            build_model(case(_run(20.0, duration=0.1), dict(line, overlap_level_m=level),
+                             [DSA380]))
     r = simulate(case(_run(150.0, end=300.0), dict(line, overlap_rise_m=0.15), [DSA380]))
     f_ch = r.samples["channel_force"][:, 0]
     x = r.samples["position"][:, 0]

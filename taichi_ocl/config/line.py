@@ -234,7 +234,7 @@ class TensionSection:
                 if not 0.0 < x < lengths[s]:
                     # (a span in km failed here first, its warning never seen: a newcomer's
                     # trial)
-                    short = lengths[s] < SPAN_LOWEST_M <= x
+                    short = lengths[s] < SPAN_LOWEST_M and x >= lengths[s]
                     raise _fail(ctx, f"{key}[{i}]", x,
                                 f"a position strictly inside span {s} (0, {lengths[s]})", "m",
                                 f" (a span of {lengths[s]:g} m: is it in km?)" if short else "")
