@@ -16,7 +16,7 @@ from . import reference
 from .analysis import ContactStatistics, contact_statistics, lowpass
 from .config import Case, load_case, shown_source
 from .kinds import MAX_ACTIVE, StepError
-from .model import Model, build_model, range_warnings
+from .model import Model, build_model, range_warnings, support_sections
 from .recording import Samples, sample_columns, sample_row, split_samples
 from .state import State
 
@@ -184,7 +184,8 @@ class Results:
     ``channel_section``       (n, P, 2)         the section of that wire (-1: none)
     ``head_height``           (n, P) m          0 at the contact wire's height at the supports
     ``levels``                (n, P, 3) m       each mass's displacement, the head first
-    ``support_uplift``        (n, s) m          contact-wire uplift at each steady arm
+    ``support_uplift``        (n, s) m          contact-wire uplift at each steady arm (each
+                                                section's: an overlap's supports twice)
     ``point_displacement``    (n, k) m          requested wire points
     ``point_velocity``        (n, k) m/s
     ``point_acceleration``    (n, k) m/s^2
@@ -255,9 +256,15 @@ class Results:
 
     @property
     def support_x(self) -> np.ndarray:
-        """Position of each support of ``samples["support_uplift"]`` along the line (m)."""
+        """Position of each support of ``samples["support_uplift"]`` along the line (m),
+        section after section (an overlap's supports once for each; ``support_section``)."""
         m = self.model
         return m.stations.x[m.support_cw // 4]
+
+    @property
+    def support_section(self) -> np.ndarray:
+        """The tension section of each support of ``support_x``."""
+        return support_sections(self.model)
 
     @property
     def dropper_x(self) -> np.ndarray:

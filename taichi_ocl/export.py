@@ -11,7 +11,9 @@
   with its index on the line, as ``output.droppers`` names it: ``droppers/force[36] at 219 m
   [N]``);
 - ``OUT_statistics.csv``: one row per pantograph, the EN 50317 / EN 50367 quantities, and
-  whether the run is complete (an interrupted run's figures cover what it computed; a run that
+  whether the run is complete (on a line of several tension sections, a ``section`` column:
+  ``all`` for the analysed stretch, then a row per section and pantograph, as ``run`` prints
+  them) (an interrupted run's figures cover what it computed; a run that
   stopped before its pantographs passed the analysed stretch has none, and no such file).
 """
 
@@ -68,7 +70,8 @@ def _places(path: Path) -> dict[str, tuple[np.ndarray, np.ndarray]]:
 
 def export_csv(path: str | Path, out_dir: str | Path | None = None) -> list[Path]:
     """Write the three CSV files of a result file; returns their paths."""
-    from .plotting import statistics_or_none, support_sections
+    from .model import support_sections
+    from .plotting import statistics_or_none
     from .result_file import read_results
 
     path = Path(path)
@@ -113,6 +116,13 @@ def export_csv(path: str | Path, out_dir: str | Path | None = None) -> list[Path
     rows = [dict(pantograph=p, name=m.case.pantographs[p].name, **s.as_dict(),
                  complete=r.complete, message=r.message)
             for p, s in enumerate(stats)]
+    if rows and len(m.sections) > 1:  # and per tension section, as run prints them (they were
+        # in the HDF5 file only: a newcomer's trial)
+        rows = [dict(section="all", **row) for row in rows]
+        for k, per in enumerate(r.section_statistics()):
+            rows += [dict(section=k, pantograph=p, name=m.case.pantographs[p].name,
+                          **s.as_dict(), complete=r.complete, message=r.message)
+                     for p, s in enumerate(per) if s is not None]
     target = out_dir / f"{path.stem}_statistics.csv"
     if rows:
         with open(target, "w", newline="") as fh:

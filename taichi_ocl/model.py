@@ -306,6 +306,14 @@ def _section_parts(line, h: float, rise: OverlapRise | None = None,
     return parts
 
 
+def support_sections(model: Model) -> np.ndarray:
+    """The tension section of every intermediate support (``Model.support_cw``)."""
+    out = np.zeros(len(model.support_cw), dtype=np.int64)
+    for sec in model.sections:
+        out[slice(*sec.supports)] = sec.index
+    return out
+
+
 def pressing_height(heights: list[float], penetration: float) -> float:
     """The head height at which the penalty contacts with the wires at ``heights`` (m) press
     with the static force, ``penetration`` = force / contact stiffness (m) between them: the

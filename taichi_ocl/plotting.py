@@ -38,14 +38,6 @@ def support_positions(results) -> np.ndarray:
     return m.stations.x[m.support_cw // 4]
 
 
-def support_sections(model) -> np.ndarray:
-    """The tension section of every intermediate support (``Model.support_cw``)."""
-    out = np.zeros(len(model.support_cw), dtype=np.int64)
-    for sec in model.sections:
-        out[slice(*sec.supports)] = sec.index
-    return out
-
-
 def statistics_or_none(results) -> list | None:
     try:
         return results.statistics()
@@ -112,6 +104,8 @@ def uplift_panel(ax, results, band: tuple[float, float] | None = None) -> None:
         bars = [ax.bar(sx, peak, width=0.4 * spacing, color="C0", label="largest uplift")]
     else:  # overlaps: two sections' supports at one place, side by side (they lay over each
         # other, their labels too: a newcomer's trial), the sections alternating in colour
+        from .model import support_sections
+
         sec = support_sections(m)
         bars = []
         for parity in (0, 1):

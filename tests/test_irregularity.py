@@ -62,11 +62,12 @@ def test_a_measured_profile_is_interpolated_and_seen_by_the_contact(tmp_path):
 
 def test_a_measured_profile_in_mm_under_a_metre_column_is_warned_of(tmp_path):
     """-15 meant as mm under deviation_m ran without a word (contact loss 75 %, 6.9 m of
-    uplift: a newcomer's trial); a profile of a few mm is not warned of."""
+    uplift: a newcomer's trial; one that large is now refused, below); deviations of decimetres
+    are warned of, a profile of a few mm is not."""
     from taichi_ocl.model import plausibility_warnings
 
     said = {}
-    for name, values in (("mm", "0,-4,-15,3"), ("m", "0,-0.004,-0.015,0.003")):
+    for name, values in (("mm", "0,-0.4,-0.9,0.3"), ("m", "0,-0.004,-0.015,0.003")):
         csv = tmp_path / f"heights_{name}.csv"
         rows = "".join(f"{x},{y}\n" for x, y in zip((60, 75, 90, 100), values.split(","), strict=True))
         csv.write_text("position_m,deviation_m\n" + rows)
@@ -74,9 +75,19 @@ def test_a_measured_profile_in_mm_under_a_metre_column_is_warned_of(tmp_path):
                                                             honam_line(3), [DSA380])))
     assert said["m"] == []
     assert said["mm"] == [f"key 'irregularity.measured_csv' = '{tmp_path / 'heights_mm.csv'}': "
-                          "its height deviations have an rms of 7.91 m (-15 to 3 m); "
+                          "its height deviations have an rms of 0.515 m (-0.9 to 0.3 m); "
                           "contact-wire height deviations are a few mm rms (are they in mm? "
                           "name the column deviation_mm)"]
+
+
+def test_a_measured_profile_beyond_the_system_height_is_refused(tmp_path):
+    """Deviations of 8 m (mm under deviation_m) ran, with 100 % contact loss: a deviation that
+    reaches the system height cannot be a wire's (a newcomer's trial)."""
+    csv = tmp_path / "heights.csv"
+    csv.write_text("position_m,deviation_m\n60,0\n75,8\n90,-4\n")
+    with pytest.raises(ConfigError, match=r"a height deviation of 8 m \(at 75 m\) reaches the "
+                                          r"system height 1.2 m, .*\(are they in mm\?"):
+        case(_run({"measured_csv": str(csv)}), honam_line(3), [DSA380])
 
 
 @pytest.mark.parametrize("text,expected", [

@@ -291,6 +291,17 @@ def test_statistics_per_section_in_the_file_and_the_report(through_overlap):
     lo, hi = max(m.sections[1].service[0], m.stretch[0]), min(m.sections[1].service[1], m.stretch[1])
     assert hi > lo  # each row says where its statistics are from (a newcomer asked)
     assert "Per tension section" in text and f"section 1 ({lo:.0f}-{hi:.0f} m), pantograph 0" in text
+    assert list(r.support_section) == [0] * 5 + [1] * 5  # (an overlap's supports: twice)
+    assert np.array_equal(r.support_x[5:7], r.support_x[3:5])  # 200 and 250 m
+    # and in the exported statistics (they were in the HDF5 file only: a newcomer's trial)
+    import csv
+
+    from taichi_ocl.export import export_csv
+    (table,) = [p for p in export_csv(r.extras["file"]) if p.name.endswith("_statistics.csv")]
+    rows = list(csv.DictReader(table.open()))
+    assert [(row["section"], row["pantograph"]) for row in rows] == [("all", "0"), ("0", "0"),
+                                                                      ("1", "0")]
+    assert float(rows[2]["mean_N"]) == pytest.approx(per[1][0].mean_N, rel=1e-12)
 
 
 def test_the_force_is_filtered_once_for_every_statistic(through_overlap, monkeypatch):

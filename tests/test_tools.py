@@ -850,8 +850,8 @@ def test_an_overlap_s_two_supports_at_one_place_stand_side_by_side():
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from taichi_ocl.model import build_model
-    from taichi_ocl.plotting import support_positions, support_sections, uplift_panel
+    from taichi_ocl.model import build_model, support_sections
+    from taichi_ocl.plotting import support_positions, uplift_panel
 
     from .cases import DSA380, case, sectioned_line
 
