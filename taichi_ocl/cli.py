@@ -221,8 +221,9 @@ def _run_command(args) -> int:
                   "is left as it is)")
             return 0
         of = f" of {info.n_steps}" if info.n_steps else ""
-        print(f"resuming {out} " + (f"from its checkpoint at step {first_step}{of}"  # (it said
-              if first_step else "from step 0 (no checkpoint yet)"))  # nothing: a newcomer)
+        at = f" (t = {first_step * info.time_step_s:.2f} s)" if info.time_step_s else ""
+        print(f"resuming {out} " + (f"from its checkpoint at step {first_step}{of}{at}"  # (it
+              if first_step else "from step 0 (no checkpoint yet)"))  # said nothing: a newcomer)
         config = out
         case = None
     else:

@@ -72,6 +72,7 @@ class ResultInfo:
     checkpoint_step: int | None  #: step of the last checkpoint (None: none written yet)
     replaces: str | None = None  #: the finished result this run replaces once complete
     n_steps: int = 0  #: time steps of the whole run (0: not recorded)
+    time_step_s: float = 0.0  #: its time step (0: not recorded)
 
 
 def _summary_attrs(attrs) -> bool:
@@ -117,13 +118,14 @@ def inspect(path: str | Path) -> ResultInfo:
             step = f["checkpoint"].attrs.get("step") if "checkpoint" in f else None
             replaces = f.attrs.get("replaces")
             try:
-                n_steps = int(json.loads(f.attrs.get("solver", "{}")).get("n_steps", 0))
+                solver = json.loads(f.attrs.get("solver", "{}"))
+                n_steps, dt = int(solver.get("n_steps", 0)), float(solver.get("time_step_s", 0))
             except (TypeError, ValueError, AttributeError):
-                n_steps = 0
+                n_steps, dt = 0, 0.0
             return ResultInfo(bool(f.attrs.get("complete", False)),
                               str(f.attrs.get("message", "")),
                               None if step is None else int(step),
-                              None if replaces is None else str(replaces), n_steps)
+                              None if replaces is None else str(replaces), n_steps, dt)
     except OSError as exc:
         if "unable to lock file" in str(exc).lower():  # HDF5 locks a file a process writes
             raise InputError(f"{path}: in use by another process (it holds HDF5's write lock: "

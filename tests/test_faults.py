@@ -258,7 +258,7 @@ def test_overwrite_keeps_the_finished_file_until_the_new_run_is_complete(
     assert f"written: {done} (the finished result it replaces" in said
     # where it went on from (it said nothing of it: a newcomer's trial)
     assert re.match(rf"resuming {re.escape(str(partial))} from (its checkpoint at step \d+ of "
-                    r"\d+|step 0 \(no checkpoint yet\))\n", said), said
+                    r"\d+ \(t = \d\.\d\d s\)|step 0 \(no checkpoint yet\))\n", said), said
     _same_files(done, finished / "done.h5")
 
 
