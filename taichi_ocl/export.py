@@ -38,8 +38,8 @@ def _write(path: Path, header: list[str], columns: list[np.ndarray]) -> Path:
     with open(path, "w", newline="") as fh:
         w = csv.writer(fh)
         w.writerow(header)
-        if columns:
-            w.writerows(np.column_stack(columns).tolist())
+        # each column in its own type: flags, counts and sections as whole numbers
+        w.writerows(zip(*(c.tolist() for c in columns), strict=True))
     return path
 
 
@@ -96,7 +96,8 @@ def export_csv(path: str | Path, out_dir: str | Path | None = None) -> list[Path
         places["supports"] = (index, [f"{a} (section {k})" for a, k in
                                       zip(at, support_sections(m), strict=True)])
     for name, where in _SAMPLE_DATASETS.items():
-        data = np.asarray(r.samples[name], dtype=float)
+        data = np.asarray(r.samples[name])
+        data = data.astype(float if data.dtype.kind == "f" else int)  # (no True/False)
         flat = data.reshape(len(data), int(np.prod(data.shape[1:])))  # (0 rows: no -1)
         unit = UNITS.get(where, "1")
         index, x = places.get(where.split("/")[0], (None, None))

@@ -5,9 +5,10 @@ Layout (n = samples, m = time steps + 1, P = pantographs)::
     /                     attrs: format, code_version, backend, complete, message (running,
                                  complete, interrupted by SIGINT / SIGTERM, why it stopped),
                                  configuration (JSON of the resolved case), solver (JSON),
-                                 wall_time_s, step_threads (1, or 2: a split step),
-                                 steps_one_thread, steps_two_threads, two_thread_yields
-                                 (how the launches were run: machine load, not results),
+                                 wall_time_s, step_threads (the threads a launch may use:
+                                 1, or 2: it may split), steps_one_thread, steps_two_threads
+                                 (how many did), two_thread_yields (how the launches were
+                                 run: machine load, not results),
                                  replaces (only in OUT.partial.h5: the finished file it
                                  replaces once complete)
     /time                 (n,)        s

@@ -76,7 +76,10 @@ def test_export_csv_has_the_time_series_and_the_statistics(runs):
     assert len(stats) == 2 and stats[0]["name"] == LONG_NAME
     assert float(stats[1]["mean_N"]) == pytest.approx(results.statistics()[1].mean_N)
     with open(out / f"{path.stem}_samples.csv") as fh:
-        header = next(csv.reader(fh))
+        header, *samples = list(csv.reader(fh))
+    # flags and counts as whole numbers (they were written '0.0')
+    flags = [i for i, h in enumerate(header) if h.startswith("droppers/slack[")]
+    assert flags and {row[i] for row in samples for i in flags} <= {"0", "1"}
     # each support's column says where it is (by index alone: a newcomer's trial)
     x_support = results.model.stations.x[results.model.support_cw // 4]
     assert f"supports/uplift[0] at {x_support[0]:g} m [m]" in header
