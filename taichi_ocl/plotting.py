@@ -93,7 +93,8 @@ LABELLED_BARS = 40
 
 
 def uplift_panel(ax, results, band: tuple[float, float] | None = None) -> None:
-    """Largest contact-wire uplift at every support (mm), the analysed stretch shaded."""
+    """Largest contact-wire uplift at every support (mm), the analysed stretch shaded; the
+    supports outside it (not in its statistics) pale."""
     m = results.model
     sx = support_positions(results)
     up = results._uplift()
@@ -102,24 +103,31 @@ def uplift_panel(ax, results, band: tuple[float, float] | None = None) -> None:
     ax.axvspan(*m.stretch, color="0.93", zorder=0, label="analysed stretch")
     if len(np.unique(sx)) == len(sx):
         bars = [ax.bar(sx, peak, width=0.4 * spacing, color="C0", label="largest uplift")]
+        groups = [np.ones(len(sx), bool)]
     else:  # overlaps: two sections' supports at one place, side by side (they lay over each
         # other, their labels too: a newcomer's trial), the sections alternating in colour
         from .model import support_sections
 
         sec = support_sections(m)
-        bars = []
+        bars, groups = [], []
         for parity in (0, 1):
             on = sec % 2 == parity
+            groups.append(on)
             names = sorted({int(k) for k in sec[on]})
             shown = ", ".join(map(str, names[:4])) + (", ..." if len(names) > 4 else "")
             bars.append(ax.bar(sx[on] + (parity - 0.5) * 0.2 * spacing, peak[on],
                                width=0.2 * spacing, color=f"C{parity}",
                                label=f"largest uplift, section{'s' * (len(names) > 1)} {shown}"))
+    counted = (sx >= m.stretch[0]) & (sx <= m.stretch[1])  # as the statistics count them
+    for b, on in zip(bars, groups, strict=True):
+        for patch, inside in zip(b.patches, counted[on], strict=True):
+            if not inside:  # a bar beside the shaded stretch's edge counted or not: said by its
+                patch.set_alpha(0.35)  # shade (it straddled the edge either way)
     if len(sx) <= LABELLED_BARS:
         for b in bars:
             ax.bar_label(b, fmt="%.1f", fontsize=6 if len(bars) > 1 else 7)
     elif np.isfinite(peak).any():  # (the labels of a long line's bars ran into each other)
-        inside = (sx >= m.stretch[0]) & (sx <= m.stretch[1]) & np.isfinite(peak)
+        inside = counted & np.isfinite(peak)
         where = "in the analysed stretch" if inside.any() else "on the line"
         pick = np.where(inside if inside.any() else np.isfinite(peak), peak, -np.inf)
         k = int(np.argmax(pick))
@@ -135,7 +143,16 @@ def uplift_panel(ax, results, band: tuple[float, float] | None = None) -> None:
         ax.axhspan(*band, color="C2", alpha=0.2, label="EN 50318 range")
     ax.set(xlabel="support position (m)", ylabel="largest uplift (mm)",
            title="uplift of the contact wire at the supports")
-    ax.legend(fontsize=7, loc="upper right")
+    # the bars' keys in full colour (a bar's key takes its first bar's shade), and the pale one
+    from matplotlib.patches import Patch
+
+    handles, labels = ax.get_legend_handles_labels()
+    handles = [Patch(color=h.patches[0].get_facecolor()[:3]) if h in bars else h
+               for h in handles]
+    if not counted.all():
+        handles.append(Patch(color="C0", alpha=0.35))
+        labels.append("outside the stretch: not in its statistics")
+    ax.legend(handles, labels, fontsize=7, loc="upper right")
 
 
 def passing_frequencies(results) -> tuple[float, float]:

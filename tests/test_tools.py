@@ -864,13 +864,22 @@ def test_an_overlap_s_two_supports_at_one_place_stand_side_by_side():
     sx, sec = support_positions(SimpleNamespace(model=m)), support_sections(m)
     assert list(sec) == [0] * 5 + [1] * 5 and len(set(sx)) < len(sx)
     up = np.linspace(0.01, 0.05, len(sx))[None, :]
+    run["analysis"] = {"stretch_start_m": 20.0, "stretch_end_m": float(np.median(sx))}
+    m = build_model(case(run, sectioned_line(2, 6, 3), [DSA380]))  # some supports in, some out
     fig, ax = plt.subplots()
     uplift_panel(ax, SimpleNamespace(model=m, _uplift=lambda: up))
     bars = [p for c in ax.containers for p in c]
     centres = [b.get_x() + 0.5 * b.get_width() for b in bars]
     assert len(bars) == len(sx) and len(set(np.round(centres, 6))) == len(sx)  # none on another
     labels = [t.get_text() for t in ax.get_legend().get_texts()]
-    assert labels[1:] == ["largest uplift, section 0", "largest uplift, section 1"]
+    assert labels[1:] == ["largest uplift, section 0", "largest uplift, section 1",
+                          "outside the stretch: not in its statistics"]
+    # the supports the statistics leave out are pale (a bar at the shaded stretch's edge
+    # straddled it, counted or not, unsaid: a trial)
+    inside = (sx >= m.stretch[0]) & (sx <= m.stretch[1])
+    expected = np.concatenate([inside[sec % 2 == 0], inside[sec % 2 == 1]])
+    assert 0 < expected.sum() < len(sx)
+    assert [b.get_alpha() is None for b in bars] == list(expected)
     plt.close(fig)
 
 
