@@ -491,7 +491,7 @@ def _cmd_sweep(args) -> int:
         _say_new_folder(sweep.output_dir)
     try:
         rows = run_sweep(sweep, scheduler=args.scheduler, n_workers=args.workers,
-                         lanes=args.lanes, use_server=True)
+                         lanes=args.lanes, use_server=True, overwrite=args.overwrite)
     except ClusterLost as exc:
         print(f"taichi-ocl: {exc}; what its scenarios computed is kept in {sweep.output_dir} "
               f"({_sweep_progress(sweep)}), and the same command continues it", file=sys.stderr)
@@ -790,6 +790,9 @@ def main(argv: list[str] | None = None) -> int:
                       "and warnings still print")
     p_sw.add_argument("--scheduler", help="address of an existing Dask scheduler")
     p_sw.add_argument("--workers", type=_positive, help="local cluster size (default: all cores)")
+    p_sw.add_argument("--overwrite", action="store_true",
+                      help="replace scenario files that hold runs of another configuration (an "
+                      "earlier sweep's into the same folder; refused without it)")
     p_sw.add_argument("--lanes", type=_positive, help="scenarios per kernel (default: the scenarios "
                       "sharing a catenary split evenly over the workers; 1 = one at a time)")
     p_sw.set_defaults(func=_cmd_sweep)

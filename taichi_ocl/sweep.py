@@ -39,7 +39,7 @@ from typing import Any
 
 import numpy as np
 
-from .config import BUNDLED, ConfigError, _read_toml, _resolve, load_case, to_dict
+from .config import BUNDLED, ConfigError, InputError, _read_toml, _resolve, load_case, to_dict
 from .preflight import run_steps
 
 log = logging.getLogger(__name__)
@@ -450,6 +450,59 @@ def _scenario(base_case, changes: dict[str, Any], out: str):
     return case, _file_state(Path(out), json.dumps(case.to_dict(), default=_json_default))
 
 
+def differing_keys(stored, config_json: str) -> list[str]:
+    """The keys whose values differ between a file's stored configuration and ``config_json``
+    (its ``source`` aside), each with both values: "train.speed_km_h (250 in the file, 200
+    now)"; for a file that holds none, an empty list."""
+    from .compare import _flat, _text
+
+    try:
+        a, b = json.loads(stored), json.loads(config_json)
+    except (TypeError, ValueError):
+        return []
+    fa, fb = _flat({**a, "source": ""}), _flat({**b, "source": ""})
+    keys = [k for k in dict.fromkeys([*fa, *fb]) if repr(fa.get(k)) != repr(fb.get(k))]
+
+    def text(flat, k):
+        return "-" if flat.get(k) is None else _text(flat[k])
+    return [f"{k.removeprefix('run.')} ({text(fa, k)} in the file, {text(fb, k)} now)"
+            for k in keys]
+
+
+def refuse_other_files(sweep: Sweep, outs: list[str]) -> None:
+    """Refuse (``InputError``) a sweep whose output folder holds, under a scenario's file name,
+    a run of another configuration or a file that is no result: the sweep would replace it.
+    They were replaced with a warning, an earlier sweep's finished results lost (the same
+    folder for another base case: a trial); ``overwrite`` in ``run_sweep`` allows it."""
+    import h5py
+
+    from .output import _json_default
+
+    base_case = load_case(sweep.base)
+    other = []
+    for ch, out in zip(sweep.scenarios, outs, strict=True):
+        case, state = _scenario(base_case, ch, out)
+        if state == "other":
+            other.append((Path(out), json.dumps(case.to_dict(), default=_json_default)))
+    if not other:
+        return
+    path, config = other[0]
+    try:
+        with h5py.File(path, "r") as f:
+            stored = f.attrs.get("configuration")
+            done = "a finished run" if f.attrs.get("complete") else "an unfinished run"
+    except OSError:
+        stored, done = None, "no result taichi-ocl can read"
+    keys = differing_keys(stored, config)
+    why = (f"{done} of another configuration: " + "; ".join(keys[:3])
+           + (f"; and {len(keys) - 3} more keys" if len(keys) > 3 else "")) if keys else done
+    more = f" and {len(other) - 1} more scenario files" if len(other) > 1 else ""
+    raise InputError(
+        f"{path} holds {why}{more}; this sweep would replace {'them' if more else 'it'}: "
+        f"expected --overwrite to replace {'them' if more else 'it'}, or another output folder "
+        "(-o, or the sweep file's output_dir)")
+
+
 def _all_finished(sweep: Sweep, outs: list[str]) -> list[dict] | None:
     """The summary rows if every scenario's file is finished with its very configuration (as
     ``run_batch`` would find them, none rerun), else None."""
@@ -484,7 +537,8 @@ def balanced_tasks(members: list[int], steps: dict[int, int], size: int) -> list
 
 
 def run_sweep(sweep: Sweep, scheduler: str | None = None, n_workers: int | None = None,
-              lanes: int | None = None, use_server: bool = False) -> list[dict]:
+              lanes: int | None = None, use_server: bool = False,
+              overwrite: bool = False) -> list[dict]:
     """Run every scenario on Dask; write summary.csv, summary.h5 and plots; return the rows.
 
     Scenarios that share a catenary and time step are batched: each Dask task runs up to
@@ -492,6 +546,8 @@ def run_sweep(sweep: Sweep, scheduler: str | None = None, n_workers: int | None 
     workers); ``lanes=1`` runs them one at a time. ``use_server`` (the command line's): with
     no ``scheduler`` and a worker per core, the cluster the warm server keeps for sweeps
     (``server.kept_cluster``), if one serves this installation, instead of one of its own.
+    A scenario's file that holds a run of another configuration is refused (``InputError``)
+    unless ``overwrite`` (then it is replaced once its new run completes).
     """
     import os
 
@@ -499,6 +555,8 @@ def run_sweep(sweep: Sweep, scheduler: str | None = None, n_workers: int | None 
     # (absolute: a kept or given cluster's workers run in folders of their own)
     outs = [str((sweep.output_dir / f"{name}.h5").resolve())
             for name in scenario_names(sweep.keys, sweep.scenarios)]
+    if not overwrite:
+        refuse_other_files(sweep, outs)
     finished = _all_finished(sweep, outs)
     if finished is not None:  # a sweep run again: no cluster to start for nothing (7 s)
         from .driver import progress_log

@@ -7,7 +7,7 @@ from pathlib import Path
 import h5py
 import pytest
 
-from taichi_ocl.config import ConfigError
+from taichi_ocl.config import ConfigError, InputError
 from taichi_ocl.sweep import balanced_tasks, load_sweep, run_sweep
 
 LINE = """[line]
@@ -299,6 +299,46 @@ def test_a_scenario_file_of_another_configuration_is_run_again_and_said(taichi, 
         rows = run_batch(str(base), change, [str(out)])
     assert "scenario s: its file holds a run of another configuration" in caplog.text
     assert not rows[0]["skipped"] and rows[0]["complete"]
+
+
+def test_a_sweep_into_a_folder_of_another_configuration_s_results_is_refused(
+        taichi, sweep_file, monkeypatch, capsys):
+    """An earlier sweep's finished files, of another base case, were replaced with a warning
+    (the 250 km/h results gone after a sweep of the 200 km/h base into the same folder: a
+    trial). The command now refuses before any cluster starts, names the file and the key with
+    both values, and keeps the file; ``--overwrite`` replaces them as before."""
+    from taichi_ocl import cli
+    from taichi_ocl import sweep as sweep_mod
+    from taichi_ocl.sweep import run_batch, scenario_names
+
+    monkeypatch.chdir(sweep_file.parent)
+    (sweep_file.parent / "sweep.toml").write_text(
+        'base = "run.toml"\noutput_dir = "out"\n[parameters]\n'
+        '"run.train.speed_km_h" = [120.0]\n')
+    sw = load_sweep(sweep_file)
+    out = sweep_file.parent / "out" / f"{scenario_names(sw.keys, sw.scenarios)[0]}.h5"
+    out.parent.mkdir()
+    run_batch(str(sweep_file.parent / "run.toml"), sw.scenarios, [str(out)])
+    before = out.read_bytes()
+    (sweep_file.parent / "run.toml").write_text(RUN.replace("start_position_m = 20.0",
+                                                            "start_position_m = 25.0"))
+    started = []
+    monkeypatch.setattr(sweep_mod, "_run_on", lambda *a, **k: started.append(a) or [])
+    assert cli.main(["sweep", str(sweep_file)]) == 2
+    err = capsys.readouterr().err
+    assert f"{out} holds a finished run of another configuration: " \
+           "train.start_position_m (20 in the file, 25 now); this sweep would replace it: " \
+           "expected --overwrite" in err
+    assert not started and out.read_bytes() == before  # no cluster, nothing lost
+    with pytest.raises(InputError, match="another configuration"):
+        run_sweep(load_sweep(sweep_file))
+    run_sweep(load_sweep(sweep_file), overwrite=True)
+    assert len(started) == 1
+    assert cli.main(["sweep", str(sweep_file), "--overwrite"]) == 0 and len(started) == 2
+    out.write_text("not a result")
+    assert cli.main(["sweep", str(sweep_file)]) == 2
+    assert "holds no result taichi-ocl can read; this sweep would replace it" in \
+        capsys.readouterr().err
 
 
 def test_a_finished_scenario_is_found_whatever_its_source_says(taichi, sweep_file):
