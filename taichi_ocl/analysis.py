@@ -30,8 +30,9 @@ class ContactStatistics:
     ``mean_plus_3std_N``, ``mean_minus_3std_N``: Fm ± 3σ (N); ``max_N``, ``min_N``: the actual
     maximum and minimum of the filtered force (N); ``contact_loss_percent``: the share of time
     steps with zero unfiltered force (%); ``max_uplift_at_supports_mm``: the contact wire's
-    largest uplift at the steady arms of the stretch in the whole run (mm, where the samples'
-    ``support_uplift`` is in m; NaN without a support in the stretch); ``target_mean_N``: the
+    largest uplift at the steady arms of the stretch in the whole run while this pantograph was
+    the nearest to the support (mm, where the samples' ``support_uplift`` is in m; with one
+    pantograph, the whole run's; NaN without a support in the stretch); ``target_mean_N``: the
     EN 50367 target at the speed and supply (N); ``samples``: the time steps the statistics
     count (at 1 ms, some 1 700 for 120 m at 250 km/h), not the output's distance samples;
     ``covered_from_m``, ``covered_to_m``, ``covered_percent``: the part of the stretch the
@@ -47,7 +48,8 @@ class ContactStatistics:
     max_N: float  #: actual maximum of the filtered force (N)
     min_N: float  #: actual minimum of the filtered force (N)
     contact_loss_percent: float  #: share of time steps with zero (unfiltered) force (%)
-    max_uplift_at_supports_mm: float  #: largest CW uplift at the steady arms in the stretch (mm)
+    #: largest CW uplift at the steady arms in the stretch while this pantograph was the nearest
+    max_uplift_at_supports_mm: float  #: (mm)
     target_mean_N: float  #: EN 50367 target for the speed and supply (N)
     samples: int  #: time steps in the stretch (not the output's distance samples)
     covered_from_m: float  #: where in the stretch the counted steps begin (m; its start if whole)
@@ -56,6 +58,13 @@ class ContactStatistics:
 
     def as_dict(self) -> dict:
         return asdict(self)
+
+
+def nearest_pantograph(position: np.ndarray, support_x: np.ndarray) -> np.ndarray:
+    """(samples, supports): the pantograph nearest to each support at each sample, from the
+    pantographs' positions (samples, P); a support's uplift at a sample counts for it (as the
+    EN 50318:2018 report gives the uplift of each pantograph)."""
+    return np.argmin(np.abs(position[:, :, None] - support_x[None, None, :]), axis=1)
 
 
 def contact_statistics(position: np.ndarray, force: np.ndarray, fs: float,
@@ -81,6 +90,8 @@ def contact_statistics(position: np.ndarray, force: np.ndarray, fs: float,
     sup = (support_x >= stretch[0]) & (support_x <= stretch[1])
     uplift = float(support_uplift[:, sup].max()) * 1e3 if np.any(sup) and len(support_uplift) \
         else float("nan")
+    if uplift == -np.inf:  # (no sample of a support in the stretch came to this pantograph)
+        uplift = float("nan")
     # (the stretch's own ends where the pantograph was on both sides of them: a run that
     # passed it is counted whole, not from its first step inside, a fraction of a step on)
     where = position[inside]

@@ -37,13 +37,22 @@ _COLUMNS = (("mean", "mean_N", 8, 1), ("std", "std_N", 8, 1), ("m+3s", "mean_plu
 _UNITS = {"loss%": ""}
 
 
-def _uplift_text(s) -> str:
-    """The largest uplift is the line's (the same for every pantograph on the stretch)."""
-    if s is None:
+def _uplift_text(stats: list, each: bool = True) -> str:
+    """The largest uplift at the supports, and with several pantographs each one's (a support's
+    uplift counted for the pantograph nearest to it: the leading pantograph's 51.8 mm read as
+    63.1 mm, the trailing one's, when every pantograph was given the whole run's, a trial)."""
+    values = [s.max_uplift_at_supports_mm for s in stats]
+    if not values:
         return "-"
-    if not math.isfinite(s.max_uplift_at_supports_mm):  # (it printed "nan mm": a newcomer's trial)
+    finite = [v for v in values if math.isfinite(v)]
+    if not finite:  # (it printed "nan mm": a newcomer's trial)
         return "none (no support in the stretch)"
-    return f"{s.max_uplift_at_supports_mm:.1f} mm"
+    text = f"{max(finite):.1f} mm"
+    if each and len(values) > 1:
+        parts = ", ".join(f"{p} {v:.1f} mm" if math.isfinite(v) else f"{p} none"
+                          for p, v in enumerate(values))
+        text += f" (each pantograph's, nearest to the support: {parts})"
+    return text
 
 
 def _table(rows: list[tuple[str, object]]) -> list[str]:
@@ -91,7 +100,7 @@ def format_statistics(results) -> str:
     lines.append(f"target: EN 50367's target mean contact force at the speed, 0.00097 v² + "
                  f"{SUPPLY_OFFSET_N[supply]:g} N ({getattr(supply, 'value', supply)}, v in km/h)")
     lines.append("Largest uplift of the contact wire at the supports of the analysed stretch: "
-                 f"{_uplift_text(stats[0] if stats else None)}")
+                 f"{_uplift_text(stats)}")
     if len(m.sections) > 1:
         lines.append("Per tension section (where its contact wire is the running one, inside the "
                      "analysed stretch):")
@@ -103,7 +112,7 @@ def format_statistics(results) -> str:
             present = [(p, s) for p, s in enumerate(row) if s is not None]
             rows += [(f"  section {k}{where}, pantograph {p}", s) for p, s in present]
             if present:
-                uplifts.append(f"section {k} {_uplift_text(present[0][1])}")
+                uplifts.append(f"section {k} {_uplift_text([s for _, s in present], each=False)}")
         lines += _table(rows)
         lines.append("Largest uplift at the supports per section: " + ", ".join(uplifts))
         frozen = results.extras.get("frozen_sections", {})

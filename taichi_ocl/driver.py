@@ -13,7 +13,7 @@ from typing import Protocol
 import numpy as np
 
 from . import reference
-from .analysis import ContactStatistics, contact_statistics, lowpass
+from .analysis import ContactStatistics, contact_statistics, lowpass, nearest_pantograph
 from .config import Case, load_case, shown_source
 from .kinds import MAX_ACTIVE, StepError
 from .model import Model, build_model, range_warnings, support_sections
@@ -209,7 +209,8 @@ class Results:
     wall_time_s: float = 0.0  #: whole run, setup and compilation included
     stepping_time_s: float = 0.0  #: time stepping only
     extras: dict = field(default_factory=dict)
-    support_uplift_max: np.ndarray | None = None  #: largest uplift of every support (m)
+    #: (P, supports) largest uplift of every support while each pantograph was the nearest (m)
+    support_uplift_max: np.ndarray | None = None
     #: what ``simulate`` warned of as it ran (the values' plausibility, the stretch, contact
     #: loss...), in order: a script can read them (they reached only standard error, where no
     #: script could check them: a newcomer's trial); empty for a file read back
@@ -322,9 +323,20 @@ class Results:
         return out
 
     def _uplift(self) -> np.ndarray:
+        """The supports' uplift (samples, supports), or (streamed) the largest of each."""
         if self.support_uplift_max is not None:
-            return self.support_uplift_max[None, :]
+            return self.support_uplift_max
         return self.samples["support_uplift"]
+
+    def _uplift_of(self, p: int) -> np.ndarray:
+        """``_uplift`` where pantograph ``p`` was the nearest to the support, -inf elsewhere."""
+        if self.support_uplift_max is not None:
+            return self.support_uplift_max[p][None, :]
+        up = self.samples["support_uplift"]
+        if self.model.n_pantographs == 1 or not len(up):
+            return up
+        return np.where(nearest_pantograph(self.samples["position"], self.support_x) == p, up,
+                        -np.inf)
 
     def statistics(self, stretch: tuple[float, float] | None = None,
                    supports: slice | None = None) -> list[ContactStatistics]:
@@ -339,7 +351,6 @@ class Results:
         if stretch is not None:
             stretch = _checked_stretch(stretch, m, m.pantograph_positions(t))
         sup_x = m.stations.x[m.support_cw // 4]
-        uplift = self._uplift()
         if supports is not None:
             mask = np.zeros(len(sup_x), dtype=bool)
             mask[supports] = True
@@ -351,30 +362,15 @@ class Results:
             pos = positions[:, p]
             out.append(contact_statistics(pos, self.step_contact_force[:, p], 1.0 / m.hht.dt,
                                           stretch or m.stretch, an.filter_cutoff_Hz, sup_x,
-                                          uplift, m.panto_speed[p] * 3.6, an.supply,
+                                          self._uplift_of(p), m.panto_speed[p] * 3.6, an.supply,
                                           filtered=filtered[:, p]))
         return out
 
     def uplift_by_pantograph(self) -> list[float]:
         """Largest contact-wire uplift (mm) at the supports of the analysed stretch, per
         pantograph: each sample of each support counts for the pantograph nearest to it (the
-        EN 50318:2018 report's figures). ``statistics()`` gives every pantograph the whole
-        run's largest; with one pantograph, or a run that kept no samples, the two agree."""
-        m = self.model
-        stats = self.statistics()
-        if self.support_uplift_max is not None or m.n_pantographs == 1 \
-                or not len(self.samples.get("support_uplift", ())):
-            return [s.max_uplift_at_supports_mm for s in stats]  # only the largest is kept
-        sx = self.support_x
-        inside = (sx >= m.stretch[0]) & (sx <= m.stretch[1])
-        up = self.samples["support_uplift"][:, inside]  # (samples, supports)
-        pos = self.samples["position"]  # (samples, pantographs)
-        nearest = np.argmin(np.abs(pos[:, :, None] - sx[inside][None, None, :]), axis=1)
-        out = []
-        for p in range(m.n_pantographs):
-            mine = up[nearest == p]
-            out.append(float(mine.max()) * 1e3 if mine.size else float("nan"))
-        return out
+        EN 50318:2018 report's figures), as ``statistics()`` gives it."""
+        return [s.max_uplift_at_supports_mm for s in self.statistics()]
 
     def section_statistics(self) -> list[list[ContactStatistics | None]]:
         """Statistics per tension section (its running stretch within the analysed one) for
@@ -433,17 +429,28 @@ class _Recorder:
         for name, width in cols.items():
             if name == "support_uplift":
                 self.uplift = slice(start, start + width)
+            elif name == "position":
+                self.position = slice(start, start + width)
             start += width
         self.width = start
-        self.uplift_max = np.full(len(model.support_cw), -np.inf)
+        # the largest uplift of each support while each pantograph was the nearest to it
+        self.uplift_max = np.full((model.n_pantographs, len(model.support_cw)), -np.inf)
+        self.support_x = model.stations.x[model.support_cw // 4]
         self.extras: dict = {}
 
     def add(self, rows: np.ndarray, forces: np.ndarray) -> None:
         if self.keep:
             self.rows.append(rows)
         self.forces.append(forces)
-        if len(rows) and len(self.uplift_max):
-            self.uplift_max = np.maximum(self.uplift_max, rows[:, self.uplift].max(axis=0))
+        if len(rows) and self.uplift_max.size:
+            up = rows[:, self.uplift]
+            if len(self.uplift_max) == 1:
+                self.uplift_max[0] = np.maximum(self.uplift_max[0], up.max(axis=0))
+                return
+            nearest = nearest_pantograph(rows[:, self.position], self.support_x)
+            for p in range(len(self.uplift_max)):
+                self.uplift_max[p] = np.maximum(self.uplift_max[p],
+                                                np.where(nearest == p, up, -np.inf).max(axis=0))
 
     def results(self, complete: bool, message: str, wall: float, stepping: float) -> Results:
         m = self.model

@@ -164,8 +164,11 @@ def test_results_compare_and_tell_where_their_columns_are(taichi, tmp_path, capl
     assert "the run's pantographs ran 30-43.3333 m" in caplog.text
 
 
-def test_uplift_by_pantograph_counts_each_support_for_the_nearest(taichi):
-    # the 2018 report's per-pantograph uplift was not to be had in Python (a newcomer's trial)
+def test_uplift_by_pantograph_counts_each_support_for_the_nearest(taichi, tmp_path):
+    """The 2018 report's per-pantograph uplift was not to be had in Python (a newcomer's
+    trial); the statistics (the run's table, the file, export, compare, a sweep's summary) gave
+    every pantograph the whole run's largest (the trailing pantograph's 63 mm read as the
+    leading one's: a trial). Each now has its own, in a run that streams its samples too."""
     run = dict(RUN, duration_s=0.6, train={"speed_km_h": 160.0, "start_position_m": 45.0,
                "pantographs": [{"model": "a"}, {"model": "b", "offset_m": 20.0}]},
                analysis={"stretch_start_m": 20.0, "stretch_end_m": 130.0})
@@ -177,8 +180,17 @@ def test_uplift_by_pantograph_counts_each_support_for_the_nearest(taichi):
             if 20.0 <= x <= 130.0:
                 p = int(np.argmin(np.abs(pos - x)))
                 best[p] = max(best[p], up * 1e3)
-    assert got == pytest.approx(best, rel=0, abs=1e-12)
-    assert max(got) == pytest.approx(r.statistics()[0].max_uplift_at_supports_mm)
+    assert got == pytest.approx(best, rel=0, abs=1e-12) and got[0] != got[1]
+    assert got == [s.max_uplift_at_supports_mm for s in r.statistics()]
+    out = tmp_path / "two.h5"
+    streamed = ocl.simulate(case(run, honam_line(3), [DSA380, DSA380]), output=out,
+                            keep_samples=False)
+    assert not len(streamed.samples.get("support_uplift", ()))  # (only the largest kept)
+    assert streamed.uplift_by_pantograph() == got
+    assert ocl.read_results(out).uplift_by_pantograph() == got
+    with h5py.File(out) as f:
+        assert [f[f"pantographs/statistics/{p}"].attrs["max_uplift_at_supports_mm"]
+                for p in (0, 1)] == got
 
 
 def test_a_misspelt_sample_column_lists_the_columns():

@@ -704,10 +704,17 @@ def test_a_stretch_without_a_support_says_so_instead_of_nan_mm():
     from types import SimpleNamespace
 
     from taichi_ocl.cli import _uplift_text
-    assert _uplift_text(SimpleNamespace(max_uplift_at_supports_mm=float("nan"))) \
-        == "none (no support in the stretch)"
-    assert _uplift_text(SimpleNamespace(max_uplift_at_supports_mm=52.71)) == "52.7 mm"
-    assert _uplift_text(None) == "-"
+    def stats(*mm):
+        return [SimpleNamespace(max_uplift_at_supports_mm=v) for v in mm]
+    assert _uplift_text(stats(float("nan"))) == "none (no support in the stretch)"
+    assert _uplift_text(stats(52.71)) == "52.7 mm"
+    assert _uplift_text([]) == "-"
+    # several pantographs: the largest, and each one's (every one was given the largest)
+    assert _uplift_text(stats(51.84, 63.1)) \
+        == "63.1 mm (each pantograph's, nearest to the support: 0 51.8 mm, 1 63.1 mm)"
+    assert _uplift_text(stats(51.84, float("nan"))) \
+        == "51.8 mm (each pantograph's, nearest to the support: 0 51.8 mm, 1 none)"
+    assert _uplift_text(stats(51.84, 63.1), each=False) == "63.1 mm"
 
 
 def test_a_long_lines_uplift_figure_names_its_largest_bar_instead_of_labelling_every_one():
