@@ -203,10 +203,14 @@ def spectrum_panel(ax, results) -> None:
 
 
 def title(results) -> str:
-    """The run's name, or its file and speed; an incomplete run says so."""
+    """The run's name, or its file and speed; what a sweep's scenario or ``--set`` changed
+    (the case's source says it: a scenario's figures carried the base case's name alone, its
+    '150 m apart' for a scenario 100 m apart, a trial); an incomplete run says so."""
     m = results.model
     if m.case.run.name:
-        name = m.case.run.name
+        source = str(m.case.source)
+        cut = source.find(" [")
+        name = m.case.run.name + (source[cut:] if cut >= 0 else "")
     else:
         speeds = "/".join(f"{t.speed_km_h:g}" for t in m.case.run.all_trains())
         name = f"{m.case.source}, {speeds} km/h"

@@ -717,6 +717,25 @@ def test_a_stretch_without_a_support_says_so_instead_of_nan_mm():
     assert _uplift_text(stats(51.84, 63.1), each=False) == "63.1 mm"
 
 
+def test_a_figure_s_title_says_what_a_scenario_or_set_changed():
+    from types import SimpleNamespace
+
+    from taichi_ocl.config import load_case
+    from taichi_ocl.plotting import title
+    from taichi_ocl.variants import with_values
+
+    base = load_case("en50318_250.toml")
+    scenario = with_values(base, {"pantographs[0].static_force_N": 90.0},
+                           label="scenario static_force_N=90")
+
+    def named(case):
+        return title(SimpleNamespace(model=SimpleNamespace(case=case), complete=True))
+    assert named(base) == "EN 50318 reference, 250 km/h"
+    assert named(scenario) == "EN 50318 reference, 250 km/h [scenario static_force_N=90]"
+    changed = load_case("en50318_250.toml", overrides={"train.speed_km_h": 230.0})
+    assert named(changed) == "EN 50318 reference, 230 km/h [train.speed_km_h=230.0]"
+
+
 def test_a_long_lines_uplift_figure_names_its_largest_bar_instead_of_labelling_every_one():
     # the labels of the 10 km line's 170 bars ran into each other (a newcomer's trial)
     from types import SimpleNamespace
