@@ -156,12 +156,15 @@ class _Recall(logging.Handler):
         word is longer than the part kept."""
         if len(message) <= self.WIDTH:
             return message
-        head, tail = message[: self.WIDTH - self.TAIL - 5], message[-self.TAIL:]
-        word = 20  # (longer: cut within it)
+        word = 40  # (longer, a path: cut within it)
+        start = len(message) - self.TAIL
+        space = message.rfind(" ", 0, start)
+        if start - space <= word:  # the tail from its first word's start (a key was cut to
+            start = space + 1  # 'artial_coverage_expected', a trial)
+        tail = message[start:]
+        head = message[: max(self.WIDTH - len(tail) - 5, 0)]
         if " " in head[-word:]:
             head = head[: head.rindex(" ")]
-        if " " in tail[:word]:
-            tail = tail[tail.index(" ") + 1:]
         return f"{head} ... {tail}"
 
     def text(self) -> str:

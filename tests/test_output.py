@@ -209,3 +209,10 @@ def test_the_recall_keeps_each_warning_s_end_and_leaves_out_notes_of_the_file():
     assert short.endswith("the contact force grows without bound at 100 %")
     assert len(short) <= cli._Recall.WIDTH
     assert set(short.split()) - {"..."} <= set(said.split())  # whole words only
+    # a long word where the end's part begins is kept whole ('artial_coverage_expected = true'
+    # for 'analysis.partial_coverage_expected': a trial)
+    key = "analysis.partial_coverage_expected"
+    said = "pantograph 1 covers only 500-610 m of the analysed stretch " * 3 + \
+        f"{key} = true (or longer)"
+    short = recall.shortened(said)
+    assert short.endswith(f" ... {key} = true (or longer)") and len(short) <= cli._Recall.WIDTH
