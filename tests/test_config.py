@@ -554,6 +554,23 @@ def test_a_number_out_of_range_says_what_the_key_means():
         load_case("en50318_250.toml", overrides={"line.presag_ratio": 1000.0})
 
 
+def test_a_placement_key_under_pantographs_names_the_train_s_key():
+    """'pantographs[1].offset_m' named 'pantograph.offset_m' and listed the pantograph file's
+    keys (a trial); a pantograph file's own key there is taken as before."""
+    from taichi_ocl.variants import with_values
+
+    meant = r"'offset_m' is not a key of a pantograph file .*expected 'train.pantographs\[1\]"
+    with pytest.raises(ConfigError, match=r"unknown key 'pantographs\[1\].offset_m': " + meant):
+        load_case("en50318_2018_275_2panto.toml", overrides={"pantographs[1].offset_m": 100.0})
+    base = load_case("en50318_2018_275_2panto.toml")
+    with pytest.raises(ConfigError, match=meant):
+        with_values(base, {"pantographs[1].offset_m": 100.0})
+    moved = load_case("en50318_2018_275_2panto.toml",
+                      overrides={"train.pantographs[1].offset_m": 100.0,
+                                 "pantographs[1].static_force_N": 100.0})
+    assert moved.run.train.pantographs[1].offset_m == 100.0
+
+
 def test_a_mistyped_path_suggests_the_users_own_file_beside_it(tmp_path, monkeypatch):
     # '../my_lin.toml' was answered with a bundled file's name while '../my_line.toml' lay
     # right beside the path given

@@ -304,12 +304,33 @@ def case_key(key: str) -> str:
     first = head.group(1) if head else ""
     if first == "line" and "." not in key:
         return "run.line"  # the run file's line file name
+    if first == "pantographs" and "." in key:
+        _placement_key(key, head.group(2))
     full = key if first in CASE_PARTS else f"run.{key}"
     if full in RENAMED_CASE_KEYS:
         log.warning("override '%s' is deprecated, read as '%s' (rename it; the old name will "
                     "go)", key, RENAMED_CASE_KEYS[full].removeprefix("run."))
         return RENAMED_CASE_KEYS[full]
     return full
+
+
+def _placement_key(key: str, index: str | None) -> None:
+    """``pantographs[i].offset_m``: a key of the train's placement of a pantograph, not of its
+    file, refused with the key meant (it named 'pantograph.offset_m' and listed the file's
+    keys: a trial)."""
+    from .pantograph import PantographConfig
+    from .run import PantographPlacement
+
+    name = _PART.match(key.split(".")[1])
+    name = name.group(1) if name else ""
+    own = {f.name for f in dataclasses.fields(PantographConfig)}
+    placed = {f.name for f in dataclasses.fields(PantographPlacement)}
+    if name not in own and name in placed:
+        rest = key.split(".", 1)[1]
+        raise ConfigError(f"unknown key '{key}': '{name}' is not a key of a pantograph file "
+                          f"(pantographs[i].KEY) but of the train's placement of a pantograph: "
+                          f"expected 'train.pantographs[{index or 0}].{rest}' (or "
+                          f"'trains[t].pantographs[j].{rest}')")
 
 
 def flatten(overrides: dict, prefix: str = "") -> dict[str, Any]:
