@@ -556,10 +556,10 @@ def range_warnings(model: Model) -> list[str]:
     s0, s1 = model.stretch
     an = model.case.run.analysis
     if not s0 < s1 and an.stretch_start_m is None and an.stretch_end_m is None:
-        # a long line's default, from a span after the start to where the run ends: it printed
+        # a long line's default, from two spans after the start to where the run ends: it printed
         # 'analysed section 50-0.888889 m' (a newcomer's trial)
         return out + [f"the run ends (the leading pantograph at {s1:g} m) before the default "
-                      "analysed stretch of a line of several sections begins (one span after "
+                      "analysed stretch of a line of several sections begins (two spans after "
                       f"its start, {s0:g} m): no statistics will be computed (set a longer "
                       "'duration_s', or analysis.stretch_start_m / stretch_end_m)"] \
             + stiffness_warnings(model.case)
@@ -573,6 +573,8 @@ def range_warnings(model: Model) -> list[str]:
                        "will not be computed (set analysis.stretch_start_m / stretch_end_m)")
         elif (lo_hi := covered_stretch(model, p)) != (s0, s1):
             partial.append(f"{p} ({lo_hi[0]:.0f}-{lo_hi[1]:.0f} m)")
+    if an.stretch_start_m is not None and not an.start_transient_expected:
+        out += _run_in_warnings(model, t_end)
     if partial and (an.stretch_start_m is not None or an.stretch_end_m is not None) \
             and not an.partial_coverage_expected:  # (a bundled train case warned on every run)
         one = len(partial) == 1  # (a stretch given; the default one is where the runs go)
@@ -582,6 +584,35 @@ def range_warnings(model: Model) -> list[str]:
                    "'duration_s', or analysis.stretch_start_m / stretch_end_m, for the whole; "
                    "analysis.partial_coverage_expected = true where it is meant)")
     return out + stiffness_warnings(model.case) + plausibility_warnings(model)
+
+
+def _run_in_warnings(model: Model, t_end: float) -> list[str]:
+    """A given analysed stretch that starts within a pantograph's first span of travel holds
+    the start transient (a pantograph set moving at full speed under a wire at rest). Measured
+    at 250 km/h on 60 m spans: the first span's largest force 228 N against 166-181 N further
+    on, the uplift of the support one span on 64.4 mm against 49-55 mm; from two spans on as
+    the rest (``preflight.RUN_IN_SPANS``, a long line's default). It was taken without a word (a
+    trial)."""
+    from .preflight import RUN_IN_SPANS
+
+    s0 = model.stretch[0]
+    for p in range(model.n_pantographs):
+        x0 = float(model.panto_x0[p])
+        x1 = x0 + float(model.panto_speed[p]) * t_end
+        section = model.case.line.sections[model.service_section(x0).index]
+        span = float(section.span_lengths(1)[0])
+        if x1 > s0 and s0 - x0 <= span * (1.0 + 1e-9):
+            where = f"{s0 - x0:g} m after" if s0 >= x0 else f"{x0 - s0:g} m before"
+            start_key = f"trains[{model.panto_train[p]}].start_position_m" \
+                if model.case.run.trains else "train.start_position_m"
+            return [f"the analysed stretch starts at {s0:g} m, {where} pantograph {p}'s start "
+                    f"({x0:g} m), within its first span ({span:g} m): its statistics hold the "
+                    "start transient (a pantograph set moving at full speed under a wire at "
+                    "rest), the largest force and the uplift of the support a span on too high; "
+                    f"expected 'analysis.stretch_start_m' >= {x0 + RUN_IN_SPANS * span:g} m "
+                    f"({RUN_IN_SPANS} spans after the start), or an earlier '{start_key}' "
+                    "('analysis.start_transient_expected' = true where it is meant)"]
+    return []
 
 
 #: a penalty contact stiffness below it is taken for a slip of unit (N/m)

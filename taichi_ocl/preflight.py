@@ -198,6 +198,13 @@ def check_travel(case: Case, ctx: str) -> None:
                 "'end_position_m')")
 
 
+#: spans between the leading pantograph's start and a long line's default analysed stretch: the
+#: start transient (a pantograph set moving at full speed under a wire at rest) is over after
+#: one (measured: the first span's largest force 228 N against 166-181 N further on, the support
+#: one span on 64.4 mm against 49-55 mm, those after two spans as the rest)
+RUN_IN_SPANS = 2
+
+
 def default_stretch(n_spans: int, span: float) -> tuple[float, float]:
     """The two central spans (EN 50318 practice for the 10-span model), or the whole line."""
     if n_spans < 4:
@@ -208,13 +215,13 @@ def default_stretch(n_spans: int, span: float) -> tuple[float, float]:
 
 def analysed_stretch(case: Case, n_steps: int) -> tuple[float, float]:
     """The stretch the statistics cover: the keys given, else the two central spans of one
-    tension section, or from one span after the start to the end of the run on a long line."""
+    tension section, or from two spans after the start to the end of the run on a long line."""
     run, line = case.run, case.line
     if len(line.sections) == 1:
         s0, s1 = default_stretch(line.n_spans, line.sections[0].span_length_m)
     else:
         lead = run.all_trains()[0]
-        s0 = lead.start_position_m + line.sections[0].span_lengths(1)[0]
+        s0 = lead.start_position_m + RUN_IN_SPANS * line.sections[0].span_lengths(1)[0]
         s1 = lead.start_position_m + lead.speed_km_h / 3.6 * n_steps * run.solver.time_step_s
     an = run.analysis
     return (s0 if an.stretch_start_m is None else an.stretch_start_m,

@@ -260,7 +260,8 @@ def test_a_pantograph_starting_between_two_level_wires_presses_them_with_its_for
 @pytest.fixture(scope="module")
 def through_overlap(taichi, tmp_path_factory):
     """One pantograph through the overlap of two sections (with its output file)."""
-    c = case(_run(150.0, end=300.0), sectioned_line(2, 6, 3, rise=0.15), [DSA380])
+    run = dict(_run(150.0, end=300.0), analysis={"stretch_start_m": 200.0})  # (both sections)
+    c = case(run, sectioned_line(2, 6, 3, rise=0.15), [DSA380])
     out = tmp_path_factory.mktemp("overlap") / "overlap.h5"
     r = simulate(c, output=out)
     r.extras["file"] = out
@@ -627,6 +628,34 @@ def test_streaming_memory_does_not_grow_with_the_run(taichi, tmp_path):
     assert long_ - short < 0.2 * (n_long - n_short) * 350 * 8
 
 
+def test_a_stretch_in_the_start_transient_is_warned_of_and_the_default_is_past_it():
+    """A stretch given at the start took its first span's transient without a word (228 N
+    against 166-181 N further on, the uplift one span on 64.4 against 49-55 mm: a trial); a
+    long line's default began one span after the start, at that support (70.8 mm against
+    62-65 mm: a trial), and now begins two spans after it."""
+    from taichi_ocl.model import range_warnings
+
+    def said(**analysis):
+        run = {"duration_s": 2.0, "train": {"speed_km_h": 160.0, "start_position_m": 20.0},
+               "analysis": analysis}
+        m = build_model(case(run, sectioned_line(3, 6, 3), [DSA380]))
+        return m, [w for w in range_warnings(m) if "start transient" in w]
+
+    m, warned = said()
+    assert m.stretch[0] == 20.0 + 2 * 50.0 and not warned  # (spans of 50 m)
+    m, warned = said(stretch_start_m=70.0)
+    assert warned == ["the analysed stretch starts at 70 m, 50 m after pantograph 0's start "
+                      "(20 m), within its first span (50 m): its statistics hold the start "
+                      "transient (a pantograph set moving at full speed under a wire at rest), "
+                      "the largest force and the uplift of the support a span on too high; "
+                      "expected 'analysis.stretch_start_m' >= 120 m (2 spans after the start), "
+                      "or an earlier 'train.start_position_m' "
+                      "('analysis.start_transient_expected' = true where it is meant)"]
+    assert "10 m before pantograph 0's start" in said(stretch_start_m=10.0)[1][0]
+    assert not said(stretch_start_m=70.0, start_transient_expected=True)[1]
+    assert not said(stretch_start_m=71.0)[1]  # (past the support a span on)
+
+
 def test_a_run_too_short_for_a_long_line_s_default_stretch_says_so():
     # it printed 'analysed section 50-0.888889 m' (a newcomer's trial)
     from taichi_ocl.model import range_warnings
@@ -634,8 +663,8 @@ def test_a_run_too_short_for_a_long_line_s_default_stretch_says_so():
     run = {"duration_s": 0.01, "train": {"speed_km_h": 160.0, "start_position_m": 0.0}}
     said = range_warnings(build_model(case(run, sectioned_line(3, 6, 3), [DSA380])))
     assert any(w.startswith("the run ends (the leading pantograph at 0.444444 m) before the "
-                            "default analysed stretch of a line of several sections begins (one "
-                            "span after its start, 50 m): no statistics") for w in said), said
+                            "default analysed stretch of a line of several sections begins (two "
+                            "spans after its start, 100 m): no statistics") for w in said), said
 
 
 def test_a_stitch_wire_in_one_section_leaves_the_next_alone(taichi):

@@ -29,7 +29,7 @@ LONG_RUN = ('name = "served"\nline = "honam.toml"\nduration_s = DURATION\n[train
             'speed_km_h = 160.0\nstart_position_m = 30.0\n'
             'pantographs = [{ model = "dsa380.toml" }]\n[solver]\nsteps_per_launch = 20\n'
             '[output]\ncheckpoint_interval_s = 0.1\n[analysis]\nstretch_start_m = 30.0\n'
-            'stretch_end_m = 40.0\n')
+            'stretch_end_m = 40.0\nstart_transient_expected = true\n')
 SHORT = LONG_RUN.replace("DURATION", "0.3")
 #: run with the reference backend (some 20 s, chunks of 0.15 s), so a signal comes mid-way
 LONG = LONG_RUN.replace("DURATION", "3.0")

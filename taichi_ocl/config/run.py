@@ -197,8 +197,10 @@ class AnalysisConfig:
     stretch_start_m: float | None = param("m", "analysed stretch start (default: on a line of "
                                           "one tension section the two central spans, or the "
                                           "whole line below 4 spans; on a line of several, from "
-                                          "one span after the leading pantograph's start to "
-                                          "where it is at the run's end)", None)
+                                          "two spans after the leading pantograph's start, past "
+                                          "its start transient, to where it is at the run's "
+                                          "end; one given within a pantograph's first span is "
+                                          "warned of)", None)
     stretch_end_m: float | None = param("m", "analysed stretch end", None)
     filter_cutoff_Hz: float = param("Hz", "low-pass cut-off of the contact force", 20.0,
                                     lo=0.0, lo_open=True)
@@ -207,6 +209,10 @@ class AnalysisConfig:
     partial_coverage_expected: bool = param(
         "", "each pantograph's statistics are meant over the part of the given stretch it "
         "travels (a train whose pantographs cannot all cover it): no warning of it", False)
+    start_transient_expected: bool = param(
+        "", "a given stretch that begins within a pantograph's first span of travel, where its "
+        "start transient is, is meant (a line too short for a run-in, a strain test): no "
+        "warning of it", False)
 
 
 @dataclass(frozen=True, kw_only=True)
