@@ -920,6 +920,21 @@ def start(idle_minutes: float = IDLE_MINUTES, warm: list[str] | None = None) -> 
     return 1
 
 
+def _say_stopping(answer: dict) -> None:
+    """What a server asked to stop still waits for (its command, the sweeps on its cluster)."""
+    if answer.get("running"):
+        print(f"taichi-ocl: the server (pid {answer['pid']}) ends once its command "
+              f"(taichi-ocl {' '.join(answer['running'])}) has ended; waiting for it "
+              f"(at most {STOP_WAIT_S:g} s; Ctrl-C leaves it to end alone)", flush=True)
+    sweeps = (answer.get("cluster") or {}).get("sweeps")
+    if sweeps:
+        print(f"taichi-ocl: the server (pid {answer['pid']}) and the cluster it keeps "
+              f"end once the {sweeps} sweep{'s' * (sweeps > 1)} on it ha"
+              f"{'ve' if sweeps > 1 else 's'} ended (new ones start clusters of their "
+              f"own); waiting for {'them' if sweeps > 1 else 'it'} (at most "
+              f"{STOP_WAIT_S:g} s; Ctrl-C leaves it to end alone)", flush=True)
+
+
 def stop() -> int:
     """``taichi-ocl server stop``: end every server of this user (each after the command it
     runs)."""
@@ -928,22 +943,23 @@ def stop() -> int:
         print("taichi-ocl: no server runs")
         return 0
     pids, silent = [], 0
-    for path in _sockets(folder):
-        found, answer = _probe(path, {"stop": True}, timeout=30.0)  # (a compile holds it)
-        if found == ANSWER:
-            pids.append(answer["pid"])
-            if answer.get("running"):
-                print(f"taichi-ocl: the server (pid {answer['pid']}) ends once its command "
-                      f"(taichi-ocl {' '.join(answer['running'])}) has ended; waiting for it "
-                      f"(at most {STOP_WAIT_S:g} s; Ctrl-C leaves it to end alone)", flush=True)
-            sweeps = (answer.get("cluster") or {}).get("sweeps")
-            if sweeps:
-                print(f"taichi-ocl: the server (pid {answer['pid']}) and the cluster it keeps "
-                      f"end once the {sweeps} sweep{'s' * (sweeps > 1)} on it ha"
-                      f"{'ve' if sweeps > 1 else 's'} ended (new ones start clusters of their "
-                      f"own); waiting for {'them' if sweeps > 1 else 'it'} (at most "
-                      f"{STOP_WAIT_S:g} s; Ctrl-C leaves it to end alone)", flush=True)
-        silent += found == SILENT
+    paths = _sockets(folder)
+    for _attempt in range(2):
+        found_silent = []
+        for path in paths:
+            found, answer = _probe(path, {"stop": True}, timeout=30.0)  # (a compile holds it)
+            if found == ANSWER:
+                pids.append(answer["pid"])
+                _say_stopping(answer)
+            elif found == SILENT:
+                found_silent.append(path)
+        # a server that closed without an answer was ending already (a test's teardown said
+        # "1 that did not answer" of one that was gone a moment later): asked once more
+        paths = found_silent
+        if not paths:
+            break
+        time.sleep(0.5)
+    silent = len(paths)
     if not pids and not silent:
         print("taichi-ocl: no server runs")
         return 0
