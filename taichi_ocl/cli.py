@@ -127,6 +127,44 @@ def format_statistics(results) -> str:
     return "\n".join(lines)
 
 
+def format_droppers_and_strain(path: Path, stretch: tuple[float, float]) -> str:
+    """The recorded droppers' forces and the strain points' strains of a result file, in lines
+    under the statistics (only in the file before: a trial read them with h5py to find every
+    dropper of the stretch slack); empty where the run records neither."""
+    import h5py
+    import numpy as np
+
+    lines = []
+    with h5py.File(path, "r") as f:
+        if "droppers/force" in f and f["droppers/force"].shape[1:] != (0,):
+            x = f["droppers/x"][()]
+            inside = (x >= stretch[0]) & (x <= stretch[1])
+            force, slack = f["droppers/force"][()], f["droppers/slack"][()]
+            static, index = f["droppers/static_force"][()], f["droppers/index"][()]
+            where = "in the analysed stretch" if inside.any() else "recorded, none in the analysed stretch"
+            if not inside.any():
+                inside = np.ones(len(x), bool)
+            if len(force):
+                ever = index[inside][slack[:, inside].any(axis=0)]
+                named = ", ".join(map(str, ever[:8])) + (", ..." if len(ever) > 8 else "")
+                lines.append(
+                    f"Droppers {where} ({int(inside.sum())}): force {force[:, inside].min():.1f}"
+                    f" to {force[:, inside].max():.1f} N (static {static[inside].min():.1f}-"
+                    f"{static[inside].max():.1f} N); slack at some time: {len(ever)}"
+                    + (f" (dropper {named})" if len(ever) else ""))
+        if "droppers/slack_count" in f and len(f["droppers/slack_count"]):
+            most = int(f["droppers/slack_count"][()].max())
+            lines.append(f"Droppers slack at once on the whole line: at most {most}")
+        if "strain/upper_surface" in f and f["strain/upper_surface"].shape[1:] != (0,) \
+                and len(f["strain/upper_surface"]):
+            eps, x = f["strain/upper_surface"][()], f["strain/x"][()]
+            parts = [f"{eps[:, k].min() * 1e6:.0f} to {eps[:, k].max() * 1e6:.0f} at {x[k]:g} m"
+                     for k in range(len(x))]
+            lines.append("Strain of the contact wire's upper surface (µm/m, seed Eq. 18b; "
+                         "+ stretched): " + ", ".join(parts))
+    return "\n".join(lines)
+
+
 def _inputs(config: Path, case) -> list[Path]:
     """The files a run reads: the run file, its line file and pantograph files."""
     names = [case.run.line] + [pl.model for _, pl in case.run.placements()]
@@ -287,6 +325,10 @@ def _run_command(args) -> int:
           f"({_times(stepped / max(results.stepping_time_s, 1e-9))} real time), "
           f"{results.wall_time_s:.1f} s in all with setup and compilation")
     print(format_statistics(results))
+    final = out.with_name(info.replaces) if args.resume and info.replaces else out
+    summary = format_droppers_and_strain(final, m.stretch) if final.exists() else ""
+    if summary:
+        print(summary)
     if args.resume and info.replaces:  # OUT.partial.h5 of an --overwrite: now in its place
         print(f"written: {out.with_name(info.replaces)} (the finished result it replaces; "
               f"{out.name} is gone)")

@@ -700,6 +700,37 @@ def test_compare_of_a_sweeps_folder_leaves_its_summary_out(runs, tmp_path, capsy
         capsys.readouterr().err
 
 
+def test_run_summarises_the_recorded_droppers_and_strains(tmp_path, runs):
+    """Dropper forces, slack droppers and strains were in the file only: a trial read them
+    with h5py to find every dropper of its stretch slack."""
+    from taichi_ocl.cli import format_droppers_and_strain
+
+    path = tmp_path / "r.h5"
+    with h5py.File(path, "w") as f:
+        f["droppers/x"] = [10.0, 50.0, 60.0]
+        f["droppers/index"] = [4, 7, 9]
+        f["droppers/static_force"] = [70.0, 80.0, 90.0]
+        f["droppers/force"] = [[500.0, 81.0, 95.0], [70.0, 0.0, 120.0], [70.0, 79.0, 20.5]]
+        f["droppers/slack"] = [[0, 0, 0], [0, 1, 0], [1, 0, 0]]
+        f["droppers/slack_count"] = [0, 2, 1]
+        f["strain/x"] = [55.0]
+        f["strain/upper_surface"] = [[1.2e-4], [-3.4e-5], [0.0]]
+    assert format_droppers_and_strain(path, (40.0, 70.0)).splitlines() == [
+        "Droppers in the analysed stretch (2): force 0.0 to 120.0 N (static 80.0-90.0 N); "
+        "slack at some time: 1 (dropper 7)",  # (dropper 4, outside, neither its 500 N)
+        "Droppers slack at once on the whole line: at most 2",
+        "Strain of the contact wire's upper surface (µm/m, seed Eq. 18b; + stretched): "
+        "-34 to 120 at 55 m"]
+    assert format_droppers_and_strain(path, (100.0, 200.0)).startswith(
+        "Droppers recorded, none in the analysed stretch (3): force 0.0 to 500.0 N")
+    # a real run's file (droppers 7 and 3 recorded, no strain point)
+    results, real = runs[0]
+    with h5py.File(real) as f:
+        force = f["droppers/force"][()]
+    said = format_droppers_and_strain(real, results.model.stretch)
+    assert f"to {force.max():.1f} N" in said and "Strain" not in said
+
+
 def test_a_stretch_without_a_support_says_so_instead_of_nan_mm():
     from types import SimpleNamespace
 
