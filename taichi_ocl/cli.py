@@ -99,6 +99,11 @@ def format_statistics(results) -> str:
     supply = m.case.run.analysis.supply
     lines.append(f"target: EN 50367's target mean contact force at the speed, 0.00097 v² + "
                  f"{SUPPLY_OFFSET_N[supply]:g} N ({getattr(supply, 'value', supply)}, v in km/h)")
+    # (how far the mean is from it: the column gave it without a word, above or below: a trial)
+    off = [f"{100.0 * (s.mean_N - s.target_mean_N) / s.target_mean_N:+.1f} %" for s in stats]
+    each = off[0] if len(off) == 1 else ", ".join(f"{p} {o}" for p, o in enumerate(off))
+    lines.append(f"mean against the target: {each} (a reference, not a pass or fail: the range "
+                 "the standard allows about it is not checked here)")
     lines.append("Largest uplift of the contact wire at the supports of the analysed stretch: "
                  f"{_uplift_text(stats)}")
     if len(m.sections) > 1:

@@ -1030,8 +1030,9 @@ _PANELS = (
     # (the target is an aim for a pantograph whose uplift grows with speed; a constant static
     # force, as the EN 50318 reference pantograph's, does not follow it: a newcomer asked)
     ("mean contact force Fm", "N", [("mean_N", "Fm", "o-"),
-                                    ("target_mean_N", "EN 50367 target (aim of a speed-"
-                                     "dependent uplift)", "k--")]),
+                                    ("target_mean_N", "EN 50367 target mean force (a "
+                                     "pantograph's aerodynamic uplift is set to follow it)",
+                                     "k--")]),
     ("standard deviation σ", "N", [("std_N", "σ", "o-")]),
     ("statistical extremes Fm ± 3σ", "N", [("mean_plus_3std_N", "Fm + 3σ", "o-"),
                                            ("mean_minus_3std_N", "Fm − 3σ", "s-")]),
