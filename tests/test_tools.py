@@ -700,6 +700,15 @@ def test_compare_of_a_sweeps_folder_leaves_its_summary_out(runs, tmp_path, capsy
         capsys.readouterr().err
 
 
+def test_run_says_how_far_each_mean_is_from_the_target(runs):
+    from taichi_ocl.cli import format_statistics
+
+    results, _ = runs[0]
+    off = [100.0 * (s.mean_N - s.target_mean_N) / s.target_mean_N for s in results.statistics()]
+    assert f"mean against the target: 0 {off[0]:+.1f} %, 1 {off[1]:+.1f} % (a reference, not a " \
+        "pass or fail" in format_statistics(results)
+
+
 def test_run_summarises_the_recorded_droppers_and_strains(tmp_path, runs):
     """Dropper forces, slack droppers and strains were in the file only: a trial read them
     with h5py to find every dropper of its stretch slack."""
