@@ -24,11 +24,9 @@ VALIDATE_OUTPUT = {"en50318": "reports/en50318", "en50318-2018": "reports/en5031
 
 
 def _role(m, p: int) -> str:
-    """'leading' / 'trailing' within its train (EN 50367 multiple operation)."""
-    same = [q for q in range(m.n_pantographs) if m.panto_train[q] == m.panto_train[p]]
-    if len(same) == 1:
-        return ""
-    return "leading" if p == same[0] else "trailing"
+    from .model import pantograph_role
+
+    return pantograph_role(m, p)
 
 
 _COLUMNS = (("mean", "mean_N", 8, 1), ("std", "std_N", 8, 1), ("m+3s", "mean_plus_3std_N", 8, 1),

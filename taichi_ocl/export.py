@@ -10,7 +10,8 @@
   column with its place along the line: ``supports/uplift[3] at 180 m [m]``; a dropper's
   with its index on the line, as ``output.droppers`` names it: ``droppers/force[36] at 219 m
   [N]``);
-- ``OUT_statistics.csv``: one row per pantograph, the EN 50317 / EN 50367 quantities, and
+- ``OUT_statistics.csv``: one row per pantograph (its index, train and role, leading or
+  trailing, and name), the EN 50317 / EN 50367 quantities, and
   whether the run is complete (on a line of several tension sections, a ``section`` column:
   ``all`` for the analysed stretch, then a row per section and pantograph, as ``run`` prints
   them) (an interrupted run's figures cover what it computed; a run that
@@ -114,15 +115,19 @@ def export_csv(path: str | Path, out_dir: str | Path | None = None) -> list[Path
     # an incomplete run's statistics cover what was computed (marked); none if its
     # pantographs never passed the analysed stretch (then no file, and a warning says why)
     stats = statistics_or_none(r) or []
-    rows = [dict(pantograph=p, name=m.case.pantographs[p].name, **s.as_dict(),
-                 complete=r.complete, message=r.message)
+    from .model import pantograph_role
+
+    def who(p: int) -> dict:  # (two rows of one model told apart by their index alone: a trial)
+        return dict(pantograph=p, train=int(m.panto_train[p]), role=pantograph_role(m, p),
+                    name=m.case.pantographs[p].name)
+    rows = [dict(**who(p), **s.as_dict(), complete=r.complete, message=r.message)
             for p, s in enumerate(stats)]
     if rows and len(m.sections) > 1:  # and per tension section, as run prints them (they were
         # in the HDF5 file only: a newcomer's trial)
         rows = [dict(section="all", **row) for row in rows]
         for k, per in enumerate(r.section_statistics()):
-            rows += [dict(section=k, pantograph=p, name=m.case.pantographs[p].name,
-                          **s.as_dict(), complete=r.complete, message=r.message)
+            rows += [dict(section=k, **who(p), **s.as_dict(), complete=r.complete,
+                          message=r.message)
                      for p, s in enumerate(per) if s is not None]
     target = out_dir / f"{path.stem}_statistics.csv"
     if rows:

@@ -314,6 +314,15 @@ def support_sections(model: Model) -> np.ndarray:
     return out
 
 
+def pantograph_role(model: Model, p: int) -> str:
+    """'leading' / 'trailing' within its train (EN 50367 multiple operation); '' for a train
+    of one pantograph."""
+    same = [q for q in range(model.n_pantographs) if model.panto_train[q] == model.panto_train[p]]
+    if len(same) == 1:
+        return ""
+    return "leading" if p == same[0] else "trailing"
+
+
 def pressing_height(heights: list[float], penetration: float) -> float:
     """The head height at which the penalty contacts with the wires at ``heights`` (m) press
     with the static force, ``penetration`` = force / contact stiffness (m) between them: the

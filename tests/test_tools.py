@@ -74,6 +74,9 @@ def test_export_csv_has_the_time_series_and_the_statistics(runs):
     with open(out / f"{path.stem}_statistics.csv") as fh:
         stats = list(csv.DictReader(fh))
     assert len(stats) == 2 and stats[0]["name"] == LONG_NAME
+    # each row says which pantograph of which train, as run's table does
+    assert [(r["pantograph"], r["train"], r["role"]) for r in stats] == [
+        ("0", "0", "leading"), ("1", "0", "trailing")]
     assert float(stats[1]["mean_N"]) == pytest.approx(results.statistics()[1].mean_N)
     with open(out / f"{path.stem}_samples.csv") as fh:
         header, *samples = list(csv.reader(fh))
