@@ -47,8 +47,12 @@ def statistics_or_none(results) -> list | None:
 
 
 def pantograph_label(results, p: int) -> str:
+    """'pantograph 1, trailing (NAME)': its role in its train as run's table says it."""
+    from .model import pantograph_role
+
     name = results.model.case.pantographs[p].name
-    return f"pantograph {p}" + (f" ({name})" if name else "")
+    role = pantograph_role(results.model, p)
+    return f"pantograph {p}" + (f", {role}" if role else "") + (f" ({name})" if name else "")
 
 
 def contact_force_panel(ax, results, p: int, stats=None, filtered: np.ndarray | None = None,
@@ -231,6 +235,13 @@ def plot_run(results, out_dir: str | Path, stem: str) -> list[Path]:
     for p, ax in enumerate(axes[:, 0]):
         contact_force_panel(ax, results, p, stats[p] if stats else None, filtered[:, p])
         ax.set_title(_fit(f"{pantograph_label(results, p)}: {title(results)}"), fontsize=10)
+    if n > 1:  # the panels on the same axes, to be compared at a glance (each had its own: a
+        for get, put in ((lambda a: a.get_xlim(), lambda a, v: a.set_xlim(v)),  # trial)
+                         (lambda a: a.get_ylim(), lambda a, v: a.set_ylim(v))):
+            limits = [get(ax) for ax in axes[:, 0]]
+            common = (min(v[0] for v in limits), max(v[1] for v in limits))
+            for ax in axes[:, 0]:
+                put(ax, common)
     fig.tight_layout()
     paths.append(_save(fig, out_dir / f"{stem}_contact_force.png"))
     fig, ax = plt.subplots(figsize=(11, 3.6))

@@ -1043,6 +1043,26 @@ _PANELS = (
 _MIN_SPAN = {"N": 20.0, "mm": 10.0, "%": 1.0}  #: smallest y range shown, so noise looks small
 
 
+def _base_said(sweep: Sweep) -> list[str]:
+    """The base case's speed and analysed stretch where no scenario changes them, for the
+    summary's title (it gave neither: a trial)."""
+    from .preflight import analysed_stretch
+
+    keys = " ".join(sweep.keys)
+    out = []
+    try:
+        case = load_case(sweep.base)
+    except (ConfigError, OSError):
+        return out
+    if "speed_km_h" not in keys:
+        out.append("/".join(f"{t.speed_km_h:g}" for t in case.run.all_trains()) + " km/h")
+    if "stretch_" not in keys and "speed_km_h" not in keys and "duration_s" not in keys \
+            and "end_position_m" not in keys and "start_position_m" not in keys:
+        s0, s1 = analysed_stretch(case, run_steps(case))
+        out.append(f"stretch {s0:g}-{s1:g} m")
+    return out
+
+
 def _key_words(key: str) -> tuple[str, str]:
     """``run.train.speed_km_h`` -> ``("train speed", "km/h")``."""
     parts = [p for p in key.split(".") if p != "run"]
@@ -1051,7 +1071,9 @@ def _key_words(key: str) -> tuple[str, str]:
         if leaf.endswith(suffix):
             leaf, unit = leaf[: -len(suffix)], name
             break
-    return " ".join(parts[:-1] + [leaf]).replace("_", " "), unit
+    words = " ".join(parts[:-1] + [leaf]).replace("_", " ")
+    # 'pantograph 1 offset', not 'pantographs[1] offset' (an axis label read as code: a trial)
+    return re.sub(r"\b(pantograph|train|section)s\[(\d+)\]", r"\1 \2", words), unit
 
 
 def key_label(key: str) -> str:
@@ -1061,7 +1083,7 @@ def key_label(key: str) -> str:
 
 
 def key_value_label(key: str, value: Any) -> str:
-    """A legend entry: ``pantographs[0] static force = 70 N``."""
+    """A legend entry: ``pantograph 0 static force = 70 N``."""
     words, unit = _key_words(key)
     return f"{words} = {_value_text(value)}{' ' + unit if unit else ''}"
 
@@ -1109,13 +1131,9 @@ def _plots(sweep: Sweep, rows: list[dict]) -> None:
                     target = q == "target_mean_N"
                     if target and (p != pantos[0] or colour > 0):
                         continue  # the target depends on the speed and supply only: drawn once
-                    line_wide = q == "max_uplift_at_supports_mm"  # the supports' largest uplift
-                    if line_wide and p != pantos[0]:  # under any pantograph: one line, not one
-                        continue  # a pantograph drawn the same (a newcomer's trial)
-                    ys = [m[f"p{p}_{q}"] for m in members]
-                    values += ys
-                    text = name if target else "; ".join(
-                        t for t in (name, "" if line_wide else who, label) if t)
+                    ys = [m[f"p{p}_{q}"] for m in members]  # (the uplift is each
+                    values += ys  # pantograph's own, nearest to the support)
+                    text = name if target else "; ".join(t for t in (name, who, label) if t)
                     colour_of = {} if style.startswith("k") else \
                         {"color": f"C{(colour * len(pantos) + pantos.index(p)) % 10}"}
                     ax.plot(xs, ys, style, ms=3, lw=1.2, label=text, **colour_of)
@@ -1124,7 +1142,7 @@ def _plots(sweep: Sweep, rows: list[dict]) -> None:
         ax.grid(alpha=0.3)
         ax.legend(fontsize=6 if len(groups) * len(pantos) > 4 else 7, loc="best",
                   framealpha=0.6)
-    also = ", ".join(key_value_label(k, rows[0].get(k)) for k in fixed)
+    also = ", ".join([key_value_label(k, rows[0].get(k)) for k in fixed] + _base_said(sweep))
     fig.suptitle(f"sweep of {sweep.base.name}: contact-force statistics over the analysed stretch"
                  + (f" ({also})" if also else ""))
     # fixed margins for this fixed grid (tight_layout took 0.3-0.4 s of a 19 s sweep)

@@ -15,7 +15,7 @@ from taichi_ocl import cli
 from taichi_ocl.config import BUNDLED, find_run_file
 from taichi_ocl.driver import simulate
 from taichi_ocl.paper import summary
-from taichi_ocl.sweep import Sweep, _plots, _y_limits, scenario_names
+from taichi_ocl.sweep import QUANTITIES, Sweep, _plots, _y_limits, scenario_names
 
 from .cases import DSA380, FILL_KERNEL_SCRIPT, case, honam_line
 
@@ -574,6 +574,30 @@ def test_sweep_summary_plot(tmp_path):
     lo, hi = ax.get_ylim()
     assert hi - lo >= 20.0 and lo < 117.0 and hi > 118.7
     pyplot().close(fig)
+
+
+def test_the_sweep_summary_says_the_base_speed_and_stretch_and_names_keys_in_words(tmp_path,
+                                                                                   monkeypatch):
+    """Its title gave neither speed nor stretch, an axis read 'train pantographs[1] offset', and
+    the uplift was drawn for the first pantograph only (every one had the run's largest then):
+    a trial."""
+    from taichi_ocl import sweep as sweep_mod
+    from taichi_ocl.sweep import _base_said, key_label
+
+    base = BUNDLED / "en50318_250.toml"
+    assert _base_said(Sweep(base, (), ("pantographs[0].static_force_N",), tmp_path)) == [
+        "250 km/h", "stretch 240-360 m"]
+    assert _base_said(Sweep(base, (), ("run.train.speed_km_h",), tmp_path)) == []
+    assert key_label("run.train.pantographs[1].offset_m") == "train pantograph 1 offset (m)"
+    drawn = []
+    monkeypatch.setattr(sweep_mod, "_y_limits", lambda ax, values, unit: drawn.append(
+        (unit, [line.get_label() for line in ax.get_lines()])))
+    rows = [{"run.train.pantographs[1].offset_m": v,
+             **{f"p{p}_{q}": 100.0 + v + p for p in (0, 1) for q in QUANTITIES}}
+            for v in (100.0, 150.0)]
+    _plots(Sweep(base, (), ("run.train.pantographs[1].offset_m",), tmp_path), rows)
+    assert [labels for unit, labels in drawn if unit == "mm"] == [
+        ["uplift; pantograph 0", "uplift; pantograph 1"]]
 
 
 @pytest.mark.parametrize("name,expected", [
