@@ -77,6 +77,8 @@ _SHOWN = re.compile(r"^(run\.name|run\.trains?(\[\d+\])?\.speed_km_h|run\.analys
                     r"static_force_N|line\.name|pantographs\[\d+\]\.name|source|run\.line"
                     r"|run\.trains?(\[\d+\])?\.pantographs\[\d+\]\.model)$")  # (files: their
 #: contents are the line.* and pantographs[i].* keys)
+#: a key of one pantograph: of its file, or of its placement in a train
+_PANTOGRAPH_KEY = re.compile(r"^(?:run\.trains?(?:\[\d+\])?\.)?pantographs\[(\d+)\]\.")
 MAX_DIFFERENCES = 12  #: configuration keys shown one by one where the runs differ
 
 
@@ -110,6 +112,22 @@ def difference_rows(runs: list, full: bool = False) -> list[list[str]]:
     flats = [_flat(r.model.case.to_dict()) for r in runs]
     keys = [k for k in dict.fromkeys(k for f in flats for k in f)
             if not _SHOWN.match(k) and len({repr(f.get(k)) for f in flats}) > 1]
+    # a pantograph that one run has and another has not: one row, not a row for each of its
+    # keys (a one-pantograph run against a two-pantograph run listed pantograph 1's masses,
+    # stiffnesses... as differences: a trial)
+    fewest = min(len(r.model.case.pantographs) for r in runs)
+    absent = {}
+    for k in keys:
+        m = _PANTOGRAPH_KEY.match(k)
+        if m and int(m.group(1)) >= fewest:
+            absent.setdefault(int(m.group(1)), []).append(k)
+    gone = {k for ks in absent.values() for k in ks}
+    for i in sorted(absent):
+        for f, r in zip(flats, runs, strict=True):
+            has = i < len(r.model.case.pantographs)
+            f[f"pantographs[{i}]"] = (r.model.case.pantographs[i].name or "(unnamed)") if has \
+                else None
+    keys = [f"pantographs[{i}]" for i in sorted(absent)] + [k for k in keys if k not in gone]
 
     def cell(flat: dict, key: str) -> str:
         v = flat.get(key)

@@ -936,6 +936,23 @@ def test_the_compare_csv_has_every_key_the_runs_differ_in_in_full():
     assert row == ["output.strain_points_m", "m", "300, 305", "100, 101, 102, 103, 1..."]
 
 
+def test_compare_gives_a_pantograph_one_run_has_not_one_row():
+    """A one-pantograph run against a two-pantograph run listed pantograph 1's masses,
+    stiffnesses, aerodynamic coefficients... as differences (a trial)."""
+    from types import SimpleNamespace
+
+    from taichi_ocl import compare
+    from taichi_ocl.config import load_case
+
+    def run(name):
+        return SimpleNamespace(model=SimpleNamespace(case=load_case(name)))
+    two = load_case("en50318_2018_275_2panto.toml")
+    rows = {r[0]: r[2:] for r in compare.difference_rows(
+        [run("en50318_2018_275.toml"), run("en50318_2018_275_2panto.toml")], full=True)}
+    assert rows["pantographs[1]"] == ["-", two.pantographs[1].name]
+    assert not [k for k in rows if k.startswith(("pantographs[1].", "train.pantographs[1]."))]
+
+
 def test_an_overlap_s_two_supports_at_one_place_stand_side_by_side():
     """The uplift bars of the two sections' supports at an overlap lay over each other, their
     labels too, and the samples' columns did not say whose they were (a newcomer's trial)."""
