@@ -34,7 +34,7 @@ PANTO = 'pantographs = [{ model = "dsa380.toml" }]\n'
 RUN = (f'name = "faults"\n{LINE}duration_s = 0.3\n[train]\nspeed_km_h = 160.0\n'
        f'start_position_m = 30.0\n{PANTO}[solver]\nsteps_per_launch = 100\n'
        '[output]\ncheckpoint_interval_s = 0.1\n[analysis]\nstretch_start_m = 30.0\n'
-       'stretch_end_m = 40.0\n')
+       'stretch_end_m = 40.0\nstart_transient_expected = true\n')
 SWEEP = 'base = "run.toml"\noutput_dir = "out"\n'
 GRID = '[parameters]\n"run.train.speed_km_h" = [150.0, 160.0]\n'
 

@@ -608,7 +608,8 @@ def test_streaming_memory_does_not_grow_with_the_run(taichi, tmp_path):
 
     def peak(duration):
         c = case(_run(30.0, duration=duration) | {"output": {"all_droppers": True,
-                                                             "sample_spacing_m": 0.2}},
+                                                             "sample_spacing_m": 0.2},
+                                                  "analysis": {"stretch_start_m": 80.0}},
                  sectioned_line(2, 6, 3), [DSA380])
         tracemalloc.start()
         r = simulate(c, output=tmp_path / f"run_{duration}.h5", keep_samples=False,
