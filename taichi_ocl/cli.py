@@ -35,7 +35,7 @@ _COLUMNS = (("mean", "mean_N", 8, 1), ("std", "std_N", 8, 1), ("m+3s", "mean_plu
 _UNITS = {"loss%": ""}
 
 
-def _uplift_text(stats: list, each: bool = True) -> str:
+def _uplift_text(stats: list, each: bool = True, roles: list[str] | None = None) -> str:
     """The largest uplift at the supports, and with several pantographs each one's (a support's
     uplift counted for the pantograph nearest to it: the leading pantograph's 51.8 mm read as
     63.1 mm, the trailing one's, when every pantograph was given the whole run's, a trial)."""
@@ -47,10 +47,23 @@ def _uplift_text(stats: list, each: bool = True) -> str:
         return "none (no support in the stretch)"
     text = f"{max(finite):.1f} mm"
     if each and len(values) > 1:
-        parts = ", ".join(f"{p} {v:.1f} mm" if math.isfinite(v) else f"{p} none"
-                          for p, v in enumerate(values))
-        text += f" (each pantograph's, nearest to the support: {parts})"
+        names = roles or [str(p) for p in range(len(values))]
+        parts = ", ".join(f"{n} {v:.1f} mm" if math.isfinite(v) else f"{n} none"
+                          for n, v in zip(names, values, strict=True))
+        text += f" ({parts}; a support's uplift counted for the pantograph nearest to it)"
     return text
+
+
+def _names(m) -> list[str]:
+    """Each pantograph as the lines under the table name it: 'leading', 'trailing' ('0 leading'
+    with several trains; its index where its train has one): '0 -7.7 %' read as a minus (a
+    trial)."""
+    trains = len(set(int(t) for t in m.panto_train))
+    out = []
+    for p in range(m.n_pantographs):
+        role = _role(m, p)
+        out.append(f"{p} {role}" if role and trains > 1 else role or f"pantograph {p}")
+    return out
 
 
 def _table(rows: list[tuple[str, object]]) -> list[str]:
@@ -99,11 +112,12 @@ def format_statistics(results) -> str:
                  f"{SUPPLY_OFFSET_N[supply]:g} N ({getattr(supply, 'value', supply)}, v in km/h)")
     # (how far the mean is from it: the column gave it without a word, above or below: a trial)
     off = [f"{100.0 * (s.mean_N - s.target_mean_N) / s.target_mean_N:+.1f} %" for s in stats]
-    each = off[0] if len(off) == 1 else ", ".join(f"{p} {o}" for p, o in enumerate(off))
+    each = off[0] if len(off) == 1 else ", ".join(
+        f"{n} {o}" for n, o in zip(_names(m), off, strict=True))
     lines.append(f"mean against the target: {each} (a reference, not a pass or fail: the range "
                  "the standard allows about it is not checked here)")
     lines.append("Largest uplift of the contact wire at the supports of the analysed stretch: "
-                 f"{_uplift_text(stats)}")
+                 f"{_uplift_text(stats, roles=_names(m))}")
     if len(m.sections) > 1:
         lines.append("Per tension section (where its contact wire is the running one, inside the "
                      "analysed stretch):")
@@ -135,26 +149,29 @@ def format_droppers_and_strain(path: Path, stretch: tuple[float, float]) -> str:
     under the statistics (only in the file before: a trial read them with h5py to find every
     dropper of the stretch slack); empty where the run records neither."""
     import h5py
-    import numpy as np
 
     lines = []
     with h5py.File(path, "r") as f:
-        if "droppers/force" in f and f["droppers/force"].shape[1:] != (0,):
+        if "droppers/force" in f and f["droppers/force"].shape[1:] != (0,) \
+                and len(f["droppers/force"]):
             x = f["droppers/x"][()]
             inside = (x >= stretch[0]) & (x <= stretch[1])
             force, slack = f["droppers/force"][()], f["droppers/slack"][()]
             static, index = f["droppers/static_force"][()], f["droppers/index"][()]
-            where = "in the analysed stretch" if inside.any() else "recorded, none in the analysed stretch"
-            if not inside.any():
-                inside = np.ones(len(x), bool)
-            if len(force):
-                ever = index[inside][slack[:, inside].any(axis=0)]
+            # (a recorded dropper outside the stretch was left out without a word: a trial)
+            for where, on in (("in the analysed stretch", inside),
+                              ("outside the analysed stretch", ~inside)):
+                if not on.any():
+                    continue
+                ever = index[on][slack[:, on].any(axis=0)]
                 named = ", ".join(map(str, ever[:8])) + (", ..." if len(ever) > 8 else "")
+                lo, hi = static[on].min(), static[on].max()
+                rest = f"{lo:.1f} N" if round(lo, 1) == round(hi, 1) else f"{lo:.1f}-{hi:.1f} N"
                 lines.append(
-                    f"Droppers {where} ({int(inside.sum())}): force {force[:, inside].min():.1f}"
-                    f" to {force[:, inside].max():.1f} N (static {static[inside].min():.1f}-"
-                    f"{static[inside].max():.1f} N); slack at some time: {len(ever)}"
-                    + (f" (dropper {named})" if len(ever) else ""))
+                    f"Recorded droppers {where} ({int(on.sum())}), over the whole run: force "
+                    f"{force[:, on].min():.1f} to {force[:, on].max():.1f} N (static {rest}); "
+                    f"slack at some time: {len(ever)}"
+                    + (f" (dropper{'s' * (len(ever) > 1)} {named})" if len(ever) else ""))
         if "droppers/slack_count" in f and len(f["droppers/slack_count"]):
             most = int(f["droppers/slack_count"][()].max())
             lines.append(f"Droppers slack at once on the whole line: at most {most}")
@@ -163,8 +180,8 @@ def format_droppers_and_strain(path: Path, stretch: tuple[float, float]) -> str:
             eps, x = f["strain/upper_surface"][()], f["strain/x"][()]
             parts = [f"{eps[:, k].min() * 1e6:.0f} to {eps[:, k].max() * 1e6:.0f} at {x[k]:g} m"
                      for k in range(len(x))]
-            lines.append("Strain of the contact wire's upper surface (µm/m, seed Eq. 18b; "
-                         "+ stretched): " + ", ".join(parts))
+            lines.append("Strain of the contact wire's upper surface over the whole run (µm/m, "
+                         "+ stretched, from the static state): " + ", ".join(parts))
     return "\n".join(lines)
 
 

@@ -339,17 +339,18 @@ class Results:
                         -np.inf)
 
     def statistics(self, stretch: tuple[float, float] | None = None,
-                   supports: slice | None = None) -> list[ContactStatistics]:
+                   supports: slice | None = None, warn: bool = True) -> list[ContactStatistics]:
         """EN 50317 / EN 50367 statistics of every pantograph over the analysed stretch (or
         ``stretch``, from-to in m), uplift over the supports in it (or the ``supports``
         range). Of an incomplete run (``complete`` False: stopped, interrupted) they cover what
         was computed only, and say how much: ``covered_from_m``, ``covered_to_m`` and
-        ``covered_percent`` (100 for a run that passed the stretch)."""
+        ``covered_percent`` (100 for a run that passed the stretch); ``warn`` False leaves
+        unsaid that the run's pantographs covered part of ``stretch`` only."""
         m = self.model
         an = m.case.run.analysis
         t = self.step_time
         if stretch is not None:
-            stretch = _checked_stretch(stretch, m, m.pantograph_positions(t))
+            stretch = _checked_stretch(stretch, m, m.pantograph_positions(t), warn)
         sup_x = m.stations.x[m.support_cw // 4]
         if supports is not None:
             mask = np.zeros(len(sup_x), dtype=bool)
@@ -382,7 +383,8 @@ class Results:
             row: list[ContactStatistics | None] = [None] * m.n_pantographs
             if hi > lo:
                 try:
-                    row = list(self.statistics((lo, hi), slice(*sec.supports)))
+                    # (each section the run did not reach warned on its own, twice: a trial)
+                    row = list(self.statistics((lo, hi), slice(*sec.supports), warn=False))
                 except ValueError:  # a pantograph without a sample there
                     pass
             out.append(row)
@@ -395,7 +397,8 @@ def _same_array(a, b) -> bool:
     return a.shape == b.shape and np.array_equal(a, b, equal_nan=a.dtype.kind == "f")
 
 
-def _checked_stretch(stretch, m: Model, positions: np.ndarray) -> tuple[float, float]:
+def _checked_stretch(stretch, m: Model, positions: np.ndarray,
+                     warn: bool = True) -> tuple[float, float]:
     """A stretch asked of ``Results.statistics``: from < to, on the line; said where the run's
     pantographs did not cover it (the statistics are of the part they ran; a stretch beyond the
     line's end was cut to the run silently: a newcomer's trial)."""
@@ -406,7 +409,7 @@ def _checked_stretch(stretch, m: Model, positions: np.ndarray) -> tuple[float, f
         raise ValueError(f"stretch = ({lo:g}, {hi:g}): expected a stretch on the line, "
                          f"0-{m.length:g} m")
     ran = (float(positions.min()), float(positions.max())) if positions.size else (0.0, 0.0)
-    if lo < ran[0] or hi > ran[1]:
+    if warn and (lo < ran[0] or hi > ran[1]):
         log.warning("stretch %g-%g m: the run's pantographs ran %g-%g m; the statistics cover "
                     "the part of it they ran", lo, hi, *ran)
     return lo, hi

@@ -605,23 +605,35 @@ def _run_in_warnings(model: Model, t_end: float) -> list[str]:
     from .preflight import RUN_IN_SPANS
 
     s0 = model.stretch[0]
+    hit = []  # (pantograph, its start, its first span) of each one the stretch catches
     for p in range(model.n_pantographs):
         x0 = float(model.panto_x0[p])
         x1 = x0 + float(model.panto_speed[p]) * t_end
         section = model.case.line.sections[model.service_section(x0).index]
         span = float(section.span_lengths(1)[0])
         if x1 > s0 and s0 - x0 <= span * (1.0 + 1e-9):
-            where = f"{s0 - x0:g} m after" if s0 >= x0 else f"{x0 - s0:g} m before"
-            start_key = f"trains[{model.panto_train[p]}].start_position_m" \
-                if model.case.run.trains else "train.start_position_m"
-            return [f"the analysed stretch starts at {s0:g} m, {where} pantograph {p}'s start "
-                    f"({x0:g} m), within its first span ({span:g} m): its statistics hold the "
-                    "start transient (a pantograph set moving at full speed under a wire at "
-                    "rest), the largest force and the uplift of the support a span on too high; "
-                    f"expected 'analysis.stretch_start_m' >= {x0 + RUN_IN_SPANS * span:g} m "
-                    f"({RUN_IN_SPANS} spans after the start), or an earlier '{start_key}' "
-                    "('analysis.start_transient_expected' = true where it is meant)"]
-    return []
+            hit.append((p, x0, span))
+    if not hit:
+        return []
+    p, x0, span = hit[0]
+    where = f"{s0 - x0:g} m after pantograph {p}'s start ({x0:g} m), within its first span " \
+        f"of travel ({span:g} m)" if s0 >= x0 else \
+        f"before pantograph {p}'s start ({x0:g} m), which sets off inside it"
+    others = [str(q) for q, _, _ in hit[1:]]
+    also = f" (pantograph{'s' * (len(others) > 1)} {', '.join(others)} too)" if others else ""
+    train = model.panto_train[p]
+    start_key = f"trains[{train}].start_position_m" if model.case.run.trains \
+        else "train.start_position_m"
+    earlier = x0 - (s0 - span)  # (the first span ends at the stretch's start)
+    below = model.case.run.all_trains()[train].start_position_m - earlier
+    return [f"the analysed stretch starts at {s0:g} m, {where}{also}: its statistics hold the "
+            "start transient (a pantograph set moving at full speed under a wire at rest), the "
+            "largest force and the uplift of the support a span on too high; expected "
+            f"'analysis.stretch_start_m' beyond {x0 + span:g} m (past the first span and its "
+            f"support; a long line's default is {RUN_IN_SPANS} spans on, "
+            f"{x0 + RUN_IN_SPANS * span:g} m)"
+            + (f", or '{start_key}' below {below:g} m" if below > 0.0 else "")
+            + " ('analysis.start_transient_expected' = true where it is meant)"]
 
 
 #: a penalty contact stiffness below it is taken for a slip of unit (N/m)

@@ -226,6 +226,20 @@ def _file_state(path: Path, config_json: str) -> str:
         return "other"
 
 
+def _unlabelled(config: dict) -> dict:
+    """A configuration without its labels: its ``source``, the run's, line's and pantographs'
+    names (a renamed base case, or one whose name follows a speed the sweep sets anyway, had
+    every scenario refused as another configuration: a trial)."""
+    out = {**config, "source": ""}
+    for part in ("run", "line"):
+        if isinstance(out.get(part), dict):
+            out[part] = {**out[part], "name": ""}
+    if isinstance(out.get("pantographs"), list):
+        out["pantographs"] = [{**p, "name": ""} if isinstance(p, dict) else p
+                              for p in out["pantographs"]]
+    return out
+
+
 def _same_configuration(stored, config_json: str) -> bool:
     if stored == config_json:
         return True
@@ -233,8 +247,7 @@ def _same_configuration(stored, config_json: str) -> bool:
         a, b = json.loads(stored), json.loads(config_json)
     except (TypeError, ValueError):
         return False
-    return isinstance(a, dict) and isinstance(b, dict) \
-        and {**a, "source": ""} == {**b, "source": ""}
+    return isinstance(a, dict) and isinstance(b, dict) and _unlabelled(a) == _unlabelled(b)
 
 
 def _summary_row(path: Path, changes: dict[str, Any], n_pantographs: int, skipped: bool,
@@ -460,11 +473,12 @@ def differing_keys(stored, config_json: str) -> list[str]:
         a, b = json.loads(stored), json.loads(config_json)
     except (TypeError, ValueError):
         return []
-    fa, fb = _flat({**a, "source": ""}), _flat({**b, "source": ""})
+    fa, fb = _flat(_unlabelled(a)), _flat(_unlabelled(b))
     keys = [k for k in dict.fromkeys([*fa, *fb]) if repr(fa.get(k)) != repr(fb.get(k))]
 
-    def text(flat, k):
-        return "-" if flat.get(k) is None else _text(flat[k])
+    def text(flat, k):  # (a name with commas blurred the pair unquoted: a trial)
+        v = flat.get(k)
+        return "-" if v is None else repr(v) if isinstance(v, str) else _text(v)
     return [f"{k.removeprefix('run.')} ({text(fa, k)} in the file, {text(fb, k)} now)"
             for k in keys]
 
@@ -494,13 +508,16 @@ def refuse_other_files(sweep: Sweep, outs: list[str]) -> None:
     except OSError:
         stored, done = None, "no result taichi-ocl can read"
     keys = differing_keys(stored, config)
-    why = (f"{done} of another configuration: " + "; ".join(keys[:3])
-           + (f"; and {len(keys) - 3} more keys" if len(keys) > 3 else "")) if keys else done
-    more = f" and {len(other) - 1} more scenario files" if len(other) > 1 else ""
+    shown = 6
+    why = (f"{done} of another configuration (" + "; ".join(keys[:shown])
+           + (f"; {len(keys) - shown} more" if len(keys) > shown else "") + ")") if keys \
+        else done
+    n = len(other) - 1
+    more = f" ({n} more scenario file{'s' * (n > 1)} of this sweep hold{'s' * (n == 1)} other " \
+        "runs too)" if n else ""
     raise InputError(
-        f"{path} holds {why}{more}; this sweep would replace {'them' if more else 'it'}: "
-        f"expected --overwrite to replace {'them' if more else 'it'}, or another output folder "
-        "(-o, or the sweep file's output_dir)")
+        f"{path} holds {why}{more}, which this sweep would replace: expected --overwrite "
+        "to replace them, or another output folder (-o, or the sweep file's output_dir)")
 
 
 def _all_finished(sweep: Sweep, outs: list[str]) -> list[dict] | None:

@@ -646,13 +646,17 @@ def test_a_stretch_in_the_start_transient_is_warned_of_and_the_default_is_past_i
     assert m.stretch[0] == 20.0 + 2 * 50.0 and not warned  # (spans of 50 m)
     m, warned = said(stretch_start_m=70.0)
     assert warned == ["the analysed stretch starts at 70 m, 50 m after pantograph 0's start "
-                      "(20 m), within its first span (50 m): its statistics hold the start "
-                      "transient (a pantograph set moving at full speed under a wire at rest), "
-                      "the largest force and the uplift of the support a span on too high; "
-                      "expected 'analysis.stretch_start_m' >= 120 m (2 spans after the start), "
-                      "or an earlier 'train.start_position_m' "
+                      "(20 m), within its first span of travel (50 m): its statistics hold the "
+                      "start transient (a pantograph set moving at full speed under a wire at "
+                      "rest), the largest force and the uplift of the support a span on too "
+                      "high; expected 'analysis.stretch_start_m' beyond 70 m (past the first "
+                      "span and its support; a long line's default is 2 spans on, 120 m), or "
+                      "'train.start_position_m' below 20 m "
                       "('analysis.start_transient_expected' = true where it is meant)"]
-    assert "10 m before pantograph 0's start" in said(stretch_start_m=10.0)[1][0]
+    # a stretch from before the start: said so, not 'within its first span' (a trial)
+    before = said(stretch_start_m=10.0)[1][0]
+    assert "starts at 10 m, before pantograph 0's start (20 m), which sets off inside it" in \
+        before and "start_position_m' below" not in before  # (-40 m: off the line)
     assert not said(stretch_start_m=70.0, start_transient_expected=True)[1]
     assert not said(stretch_start_m=71.0)[1]  # (past the support a span on)
 

@@ -326,9 +326,8 @@ def test_a_sweep_into_a_folder_of_another_configuration_s_results_is_refused(
     monkeypatch.setattr(sweep_mod, "_run_on", lambda *a, **k: started.append(a) or [])
     assert cli.main(["sweep", str(sweep_file)]) == 2
     err = capsys.readouterr().err
-    assert f"{out} holds a finished run of another configuration: " \
-           "train.start_position_m (20 in the file, 25 now); this sweep would replace it: " \
-           "expected --overwrite" in err
+    assert f"{out} holds a finished run of another configuration (train.start_position_m (20 " \
+           "in the file, 25 now)), which this sweep would replace: expected --overwrite" in err
     assert not started and out.read_bytes() == before  # no cluster, nothing lost
     with pytest.raises(InputError, match="another configuration"):
         run_sweep(load_sweep(sweep_file))
@@ -337,8 +336,27 @@ def test_a_sweep_into_a_folder_of_another_configuration_s_results_is_refused(
     assert cli.main(["sweep", str(sweep_file), "--overwrite"]) == 0 and len(started) == 2
     out.write_text("not a result")
     assert cli.main(["sweep", str(sweep_file)]) == 2
-    assert "holds no result taichi-ocl can read; this sweep would replace it" in \
+    assert "holds no result taichi-ocl can read, which this sweep would replace" in \
         capsys.readouterr().err
+
+
+def test_a_renamed_base_case_s_finished_scenarios_are_kept(taichi, sweep_file, monkeypatch):
+    """A name is a label: a base case renamed (or whose name follows a speed the sweep sets
+    anyway) had every scenario refused as another configuration (a trial)."""
+    from taichi_ocl import sweep as sweep_mod
+    from taichi_ocl.sweep import run_batch, scenario_names
+
+    monkeypatch.chdir(sweep_file.parent)
+    base = sweep_file.parent / "run.toml"
+    sw = load_sweep(sweep_file)
+    outs = [str(sweep_file.parent / "out" / f"{n}.h5")
+            for n in scenario_names(sw.keys, sw.scenarios)]
+    (sweep_file.parent / "out").mkdir()
+    run_batch(str(base), sw.scenarios, outs)
+    base.write_text('name = "renamed, 160 km/h"\n' + RUN)
+    monkeypatch.setattr(sweep_mod, "_run_on", lambda *a, **k: pytest.fail("rerun"))
+    rows = run_sweep(load_sweep(sweep_file))
+    assert all(r["skipped"] for r in rows) and len(rows) == len(outs)
 
 
 def test_a_finished_scenario_is_found_whatever_its_source_says(taichi, sweep_file):

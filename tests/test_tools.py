@@ -732,8 +732,8 @@ def test_run_says_how_far_each_mean_is_from_the_target(runs):
 
     results, _ = runs[0]
     off = [100.0 * (s.mean_N - s.target_mean_N) / s.target_mean_N for s in results.statistics()]
-    assert f"mean against the target: 0 {off[0]:+.1f} %, 1 {off[1]:+.1f} % (a reference, not a " \
-        "pass or fail" in format_statistics(results)
+    assert f"mean against the target: leading {off[0]:+.1f} %, trailing {off[1]:+.1f} % (a " \
+        "reference, not a pass or fail" in format_statistics(results)  # ('0 -7.7 %': a trial)
 
 
 def test_run_summarises_the_recorded_droppers_and_strains(tmp_path, runs):
@@ -752,13 +752,17 @@ def test_run_summarises_the_recorded_droppers_and_strains(tmp_path, runs):
         f["strain/x"] = [55.0]
         f["strain/upper_surface"] = [[1.2e-4], [-3.4e-5], [0.0]]
     assert format_droppers_and_strain(path, (40.0, 70.0)).splitlines() == [
-        "Droppers in the analysed stretch (2): force 0.0 to 120.0 N (static 80.0-90.0 N); "
-        "slack at some time: 1 (dropper 7)",  # (dropper 4, outside, neither its 500 N)
+        "Recorded droppers in the analysed stretch (2), over the whole run: force 0.0 to 120.0 N"
+        " (static 80.0-90.0 N); slack at some time: 1 (dropper 7)",
+        # (one outside the stretch was left out without a word: a trial)
+        "Recorded droppers outside the analysed stretch (1), over the whole run: force 70.0 to "
+        "500.0 N (static 70.0 N); slack at some time: 1 (dropper 4)",
         "Droppers slack at once on the whole line: at most 2",
-        "Strain of the contact wire's upper surface (µm/m, seed Eq. 18b; + stretched): "
-        "-34 to 120 at 55 m"]
+        "Strain of the contact wire's upper surface over the whole run (µm/m, + stretched, from "
+        "the static state): -34 to 120 at 55 m"]
     assert format_droppers_and_strain(path, (100.0, 200.0)).startswith(
-        "Droppers recorded, none in the analysed stretch (3): force 0.0 to 500.0 N")
+        "Recorded droppers outside the analysed stretch (3), over the whole run: force 0.0 to "
+        "500.0 N (static 70.0-90.0 N); slack at some time: 2 (droppers 4, 7)")
     # a real run's file (droppers 7 and 3 recorded, no strain point)
     results, real = runs[0]
     with h5py.File(real) as f:
@@ -777,10 +781,10 @@ def test_a_stretch_without_a_support_says_so_instead_of_nan_mm():
     assert _uplift_text(stats(52.71)) == "52.7 mm"
     assert _uplift_text([]) == "-"
     # several pantographs: the largest, and each one's (every one was given the largest)
-    assert _uplift_text(stats(51.84, 63.1)) \
-        == "63.1 mm (each pantograph's, nearest to the support: 0 51.8 mm, 1 63.1 mm)"
-    assert _uplift_text(stats(51.84, float("nan"))) \
-        == "51.8 mm (each pantograph's, nearest to the support: 0 51.8 mm, 1 none)"
+    each = "a support's uplift counted for the pantograph nearest to it"
+    assert _uplift_text(stats(51.84, 63.1), roles=["leading", "trailing"]) \
+        == f"63.1 mm (leading 51.8 mm, trailing 63.1 mm; {each})"
+    assert _uplift_text(stats(51.84, float("nan"))) == f"51.8 mm (0 51.8 mm, 1 none; {each})"
     assert _uplift_text(stats(51.84, 63.1), each=False) == "63.1 mm"
 
 
