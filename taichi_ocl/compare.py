@@ -169,12 +169,19 @@ _STYLES = ("-", "--", ":", "-.")
 def _legend_in_room(ax) -> None:
     """The legend in room made for it above the data (it hid the last supports' uplift; set
     above the axes it lay over the panels' titles: newcomers' trials)."""
-    handles, _labels = ax.get_legend_handles_labels()
+    import textwrap
+
+    handles, labels = ax.get_legend_handles_labels()
     if handles:
+        # long labels (a scenario's, a path's) in one column, wrapped: in two they ran off the
+        # figure's left edge (a trial)
+        labels = [textwrap.fill(text, 90) for text in labels]
+        ncol = 2 if max(len(text) for text in labels) <= 60 else 1
+        lines = [text.count("\n") + 1 for text in labels]
+        rows = max(-(-sum(lines) // 2), max(lines)) if ncol == 2 else sum(lines)
         lo, hi = ax.get_ylim()
-        rows = -(-len(handles) // 2)
         ax.set_ylim(lo, hi + (hi - lo) * (0.12 + 0.09 * rows))
-        ax.legend(fontsize=7, loc="upper right", ncol=2, framealpha=0.85)
+        ax.legend(handles, labels, fontsize=7, loc="upper right", ncol=ncol, framealpha=0.85)
 
 
 def _analysed_over(results, stretch: tuple[float, float]) -> None:

@@ -47,12 +47,13 @@ def statistics_or_none(results) -> list | None:
 
 
 def pantograph_label(results, p: int) -> str:
-    """'pantograph 1, trailing (NAME)': its role in its train as run's table says it."""
+    """'pantograph 1, trailing – NAME': its role in its train as run's table says it (its name
+    in parentheses nested in the name's own: a trial)."""
     from .model import pantograph_role
 
     name = results.model.case.pantographs[p].name
     role = pantograph_role(results.model, p)
-    return f"pantograph {p}" + (f", {role}" if role else "") + (f" ({name})" if name else "")
+    return f"pantograph {p}" + (f", {role}" if role else "") + (f" – {name}" if name else "")
 
 
 def contact_force_panel(ax, results, p: int, stats=None, filtered: np.ndarray | None = None,
@@ -194,10 +195,11 @@ def spectrum_panel(ax, results) -> None:
     cutoff = m.case.run.analysis.filter_cutoff_Hz
     top = min(fs / 2, max(1.5 * cutoff, 1.3 * f_drop if np.isfinite(f_drop) else 0.0))
     for k in range(1, int(cutoff / f_span) + 1):
-        ax.axvline(k * f_span, color="C1", lw=1.0 if k == 1 else 0.4, ls="--", zorder=0,
+        ax.axvline(k * f_span, color="0.45", lw=1.0 if k == 1 else 0.4, ls="--", zorder=0,
                    label=f"span passing {f_span:.2f} Hz and its harmonics" if k == 1 else None)
     if np.isfinite(f_drop):
         ax.axvline(f_drop, color="C3", lw=1.4, label=f"dropper passing {f_drop:.2f} Hz")
+    # (in grey and red: the span passing's orange was pantograph 1's trace's, a trial)
     ax.axvline(cutoff, color="k", lw=0.8, ls=":", label=f"filter cut-off {cutoff:g} Hz")
     ax.set(xlim=(0, top), xlabel="frequency (Hz)", ylabel="amplitude (N)",
            title=f"contact-force spectrum (unfiltered), {lo:g}–{hi:g} m")

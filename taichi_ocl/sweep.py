@@ -833,7 +833,9 @@ def write_summary(sweep: Sweep, rows: list[dict]) -> None:
     with open(sweep.output_dir / "summary.csv", "w", newline="") as fh:
         w = csv.DictWriter(fh, fieldnames=columns)
         w.writeheader()
-        w.writerows(rows)
+        # (floats to 12 significant digits: 140.71300000000002 for the target, a trial)
+        w.writerows([{k: float(f"{v:.12g}") if isinstance(v, float) else v
+                      for k, v in r.items()} for r in rows])
     with h5py.File(sweep.output_dir / "summary.h5", "w") as f:
         for c in columns:
             vals = [r.get(c) for r in rows]
@@ -1047,8 +1049,7 @@ _PANELS = (
     # (the target is an aim for a pantograph whose uplift grows with speed; a constant static
     # force, as the EN 50318 reference pantograph's, does not follow it: a newcomer asked)
     ("mean contact force Fm", "N", [("mean_N", "Fm", "o-"),
-                                    ("target_mean_N", "EN 50367 target mean force (a "
-                                     "pantograph's aerodynamic uplift is set to follow it)",
+                                    ("target_mean_N", "EN 50367 target mean force",
                                      "k--")]),
     ("standard deviation σ", "N", [("std_N", "σ", "o-")]),
     ("statistical extremes Fm ± 3σ", "N", [("mean_plus_3std_N", "Fm + 3σ", "o-"),

@@ -582,4 +582,7 @@ def test_a_list_sweep_whose_scenarios_set_different_keys_is_summarised(taichi, t
         table = list(csv.DictReader(fh))
     assert list(table[0])[:2] == ["train.speed_km_h", "pantographs[0].static_force_N"]
     assert [float(r["pantographs[0].static_force_N"]) for r in table] == [70.0, 90.0]  # (dsa380)
+    # figures to 12 digits (the target read 140.71300000000002: a trial)
+    assert all(v == repr(float(f"{float(v):.12g}")) for r in table for k, v in r.items()
+               if k.startswith("p0_"))
     assert (sweep.output_dir / "summary.png").exists()
