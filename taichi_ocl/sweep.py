@@ -240,6 +240,26 @@ def _unlabelled(config: dict) -> dict:
     return out
 
 
+def _as_read_now(config: dict) -> dict:
+    """A stored configuration as this code reads it: keys added since at their defaults (a
+    file of an earlier version, without them, is the same run; unreadable: as it is)."""
+    from .config import build_case
+    from .output import _json_default
+    from .variants import _strip_none
+
+    before = logging.root.manager.disable
+    logging.disable(logging.WARNING)  # (the line's warnings were said for the scenario)
+    try:
+        case = build_case(_strip_none(config["run"]), _strip_none(config["line"]),
+                          [_strip_none(p) for p in config["pantographs"]],
+                          config.get("source", ""), stored=True)
+        return json.loads(json.dumps(case.to_dict(), default=_json_default))
+    except (ValueError, KeyError, TypeError):
+        return config
+    finally:
+        logging.disable(before)
+
+
 def _same_configuration(stored, config_json: str) -> bool:
     if stored == config_json:
         return True
@@ -247,7 +267,9 @@ def _same_configuration(stored, config_json: str) -> bool:
         a, b = json.loads(stored), json.loads(config_json)
     except (TypeError, ValueError):
         return False
-    return isinstance(a, dict) and isinstance(b, dict) and _unlabelled(a) == _unlabelled(b)
+    if not (isinstance(a, dict) and isinstance(b, dict)):
+        return False
+    return _unlabelled(a) == _unlabelled(b) or _unlabelled(_as_read_now(a)) == _unlabelled(b)
 
 
 def _summary_row(path: Path, changes: dict[str, Any], n_pantographs: int, skipped: bool,
@@ -473,7 +495,7 @@ def differing_keys(stored, config_json: str) -> list[str]:
         a, b = json.loads(stored), json.loads(config_json)
     except (TypeError, ValueError):
         return []
-    fa, fb = _flat(_unlabelled(a)), _flat(_unlabelled(b))
+    fa, fb = _flat(_unlabelled(_as_read_now(a))), _flat(_unlabelled(b))
     keys = [k for k in dict.fromkeys([*fa, *fb]) if repr(fa.get(k)) != repr(fb.get(k))]
 
     def text(flat, k):  # (a name with commas blurred the pair unquoted: a trial)

@@ -376,6 +376,17 @@ def test_a_finished_scenario_is_found_whatever_its_source_says(taichi, sweep_fil
         config["source"] = '/elsewhere/run.toml [{"run.train.speed_km_h": 120.0}]'
         f.attrs["configuration"] = json.dumps(config)
     assert run_batch(str(base), change, [str(out)])[0]["skipped"]
+    # a file of an earlier version, without a key added since (at its default): the same run,
+    # skipped (every finished sweep of an older version was refused after an upgrade)
+    with h5py.File(out, "r+") as f:
+        config = json.loads(f.attrs["configuration"])
+        assert config["run"]["analysis"].pop("start_transient_expected") is False
+        f.attrs["configuration"] = json.dumps(config)
+    assert run_batch(str(base), change, [str(out)])[0]["skipped"]
+    with h5py.File(out, "r+") as f:  # one that differs is still told from it
+        config["run"]["analysis"]["filter_cutoff_Hz"] = 10.0
+        f.attrs["configuration"] = json.dumps(config)
+    assert not run_batch(str(base), change, [str(out)])[0]["skipped"]
 
 
 def test_a_scenario_stopped_before_its_first_checkpoint_runs_again_without_alarm(
