@@ -513,6 +513,9 @@ class Writer:
                 for k, val in s.as_dict().items():
                     sub.attrs[k] = val
             g.attrs["stretch_m"] = np.array(self.model.stretch)
+            # each pantograph's uplift its own (nearest to the support); files before it gave
+            # every pantograph the run's largest (sweep.summary_uplift reads those anew)
+            g.attrs["uplift_per_pantograph"] = True
         for k, row in enumerate(per_section or []):
             for p, s in enumerate(row):
                 if s is not None:

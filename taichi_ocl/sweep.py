@@ -291,7 +291,30 @@ def _summary_row(path: Path, changes: dict[str, Any], n_pantographs: int, skippe
             attrs = dict(group.attrs) if group is not None else {}
             for q in QUANTITIES:
                 row[f"p{p}_{q}"] = float(attrs.get(q, np.nan))
+        stats = f.get("pantographs/statistics")
+        if n_pantographs > 1 and stats is not None and "uplift_per_pantograph" not in stats.attrs:
+            for p, mm in enumerate(summary_uplift(f)):
+                row[f"p{p}_max_uplift_at_supports_mm"] = mm
     return row
+
+
+def summary_uplift(f) -> list[float]:
+    """Each pantograph's largest uplift at the supports of the stretch (mm), each support's
+    samples counted for the nearest pantograph, from an open result file's samples: a file of
+    an earlier version stored the run's largest for every pantograph (its scenario kept, its
+    summary row would mix the two rules)."""
+    from .analysis import nearest_pantograph
+
+    lo, hi = f["pantographs/statistics"].attrs["stretch_m"]
+    x = f["supports/x"][()]
+    inside = (x >= lo) & (x <= hi)
+    up, pos = f["supports/uplift"][()][:, inside], f["pantographs/position"][()]
+    nearest = nearest_pantograph(pos, x[inside])
+    out = []
+    for p in range(pos.shape[1]):
+        mine = up[nearest == p]
+        out.append(float(mine.max()) * 1e3 if mine.size else float("nan"))
+    return out
 
 
 def catenary_key(case) -> str:

@@ -727,6 +727,30 @@ def test_compare_of_a_sweeps_folder_leaves_its_summary_out(runs, tmp_path, capsy
         capsys.readouterr().err
 
 
+def test_a_sweep_summary_reads_an_older_file_s_uplift_per_pantograph(runs, tmp_path):
+    """A finished scenario of an earlier version is kept (the same run), but its file stored
+    the run's largest uplift for every pantograph: its summary row reads each one's anew."""
+    import shutil
+
+    from taichi_ocl.sweep import _summary_row
+
+    results, path = runs[0]
+    each = results.uplift_by_pantograph()
+    assert each[0] != each[1]
+    old = tmp_path / "old.h5"
+    shutil.copy(path, old)
+    with h5py.File(old, "r+") as f:
+        g = f["pantographs/statistics"]
+        assert g.attrs["uplift_per_pantograph"]
+        del g.attrs["uplift_per_pantograph"]
+        for p in (0, 1):
+            g[str(p)].attrs["max_uplift_at_supports_mm"] = np.nanmax(each)  # (the old rule)
+    for file in (path, old):
+        row = _summary_row(file, {}, 2, True)
+        assert [row[f"p{p}_max_uplift_at_supports_mm"] for p in (0, 1)] == \
+            pytest.approx(each, rel=0, abs=1e-12, nan_ok=True), file
+
+
 def test_run_says_how_far_each_mean_is_from_the_target(runs):
     from taichi_ocl.cli import format_statistics
 
