@@ -1161,6 +1161,8 @@ def _y_limits(ax, values: list[float], unit: str) -> None:
     bottom = mid - 0.6 * span
     if unit in ("%", "mm") or (lo >= 0 and bottom < 0):
         bottom = max(bottom, 0.0) if lo >= 0 else bottom
+    if bottom == 0.0 and lo == 0.0:  # a line at 0 (no contact loss) above the axis, not on it
+        bottom = -0.03 * span  # (hidden there: a trial)
     ax.set_ylim(bottom, bottom + 1.2 * span)
 
 
@@ -1203,8 +1205,10 @@ def _plots(sweep: Sweep, rows: list[dict]) -> None:
         _y_limits(ax, values, unit)
         ax.set(title=title, xlabel=key_label(x_key), ylabel=f"{title.split(' (')[0]} ({unit})")
         ax.grid(alpha=0.3)
-        ax.legend(fontsize=6 if len(groups) * len(pantos) > 4 else 7, loc="best",
-                  framealpha=0.6)
+        handles, labels = ax.get_legend_handles_labels()  # the target last (it came between
+        order = sorted(range(len(labels)), key=lambda i: labels[i].startswith("EN 50367"))
+        ax.legend([handles[i] for i in order], [labels[i] for i in order],  # the pantographs)
+                  fontsize=6 if len(groups) * len(pantos) > 4 else 7, loc="best", framealpha=0.6)
     also = ", ".join([key_value_label(k, rows[0].get(k)) for k in fixed] + _base_said(sweep))
     fig.suptitle(f"sweep of {sweep.base.name}: contact-force statistics over the analysed stretch"
                  + (f" ({also})" if also else ""))

@@ -573,6 +573,9 @@ def test_sweep_summary_plot(tmp_path):
     _y_limits(ax, [117.0, 118.7], "N")  # 1.7 N of change must not fill the panel
     lo, hi = ax.get_ylim()
     assert hi - lo >= 20.0 and lo < 117.0 and hi > 118.7
+    _y_limits(ax, [0.0, 0.0], "%")  # no contact loss: its line above the axis (it lay on it)
+    lo, hi = ax.get_ylim()
+    assert lo < 0.0 < hi
     pyplot().close(fig)
 
 
