@@ -60,11 +60,28 @@ class ContactStatistics:
         return asdict(self)
 
 
-def nearest_pantograph(position: np.ndarray, support_x: np.ndarray) -> np.ndarray:
-    """(samples, supports): the pantograph nearest to each support at each sample, from the
-    pantographs' positions (samples, P); a support's uplift at a sample counts for it (as the
-    EN 50318:2018 report gives the uplift of each pantograph)."""
-    return np.argmin(np.abs(position[:, :, None] - support_x[None, None, :]), axis=1)
+def uplift_by_nearest(uplift: np.ndarray, position: np.ndarray, support_x: np.ndarray,
+                      block: int = 4096) -> np.ndarray:
+    """(P, supports): the largest uplift of each support (samples, supports) while each
+    pantograph was the nearest to it, from the pantographs' positions (samples, P); -inf where
+    none was (as the EN 50318:2018 report gives the uplift of each pantograph). A tie goes to
+    the lower index. In blocks of samples, one pantograph at a time: a (samples, P, supports)
+    array of distances took 371 MB and 5 s for the 10 km line's sections (a review)."""
+    n_p = position.shape[1]
+    out = np.full((n_p, uplift.shape[1]), -np.inf)
+    for a in range(0, len(uplift), block):
+        up, pos = uplift[a:a + block], position[a:a + block]
+        best = np.full(up.shape, np.inf)
+        who = np.zeros(up.shape, dtype=np.intp)
+        for p in range(n_p):
+            d = np.abs(pos[:, p, None] - support_x[None, :])
+            closer = d < best
+            best = np.where(closer, d, best)
+            who[closer] = p
+        for p in range(n_p):
+            np.maximum(out[p], np.where(who == p, up, -np.inf).max(axis=0, initial=-np.inf),
+                       out=out[p])
+    return out
 
 
 def contact_statistics(position: np.ndarray, force: np.ndarray, fs: float,

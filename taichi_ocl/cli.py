@@ -144,6 +144,24 @@ def format_statistics(results) -> str:
     return "\n".join(lines)
 
 
+def _column_extremes(values, flags=None, rows: int = 8192):
+    """Each column's least and largest value of an HDF5 dataset (samples, columns), and of
+    ``flags`` whether any is set, read in blocks of ``rows`` (all 1 900 droppers of the 10 km
+    line, 830 MB, took 1.4 GB read whole: a review)."""
+    import numpy as np
+
+    n, width = values.shape
+    low, high = np.full(width, np.inf), np.full(width, -np.inf)
+    ever = np.zeros(width, dtype=bool)
+    for a in range(0, n, rows):
+        block = values[a:a + rows]
+        np.minimum(low, block.min(axis=0), out=low)
+        np.maximum(high, block.max(axis=0), out=high)
+        if flags is not None:
+            ever |= flags[a:a + rows].any(axis=0)
+    return low, high, ever
+
+
 def format_droppers_and_strain(path: Path, stretch: tuple[float, float]) -> str:
     """The recorded droppers' forces and the strain points' strains of a result file, in lines
     under the statistics (only in the file before: a trial read them with h5py to find every
@@ -156,20 +174,20 @@ def format_droppers_and_strain(path: Path, stretch: tuple[float, float]) -> str:
                 and len(f["droppers/force"]):
             x = f["droppers/x"][()]
             inside = (x >= stretch[0]) & (x <= stretch[1])
-            force, slack = f["droppers/force"][()], f["droppers/slack"][()]
             static, index = f["droppers/static_force"][()], f["droppers/index"][()]
+            low, high, ever_slack = _column_extremes(f["droppers/force"], f["droppers/slack"])
             # (a recorded dropper outside the stretch was left out without a word: a trial)
             for where, on in (("in the analysed stretch", inside),
                               ("outside the analysed stretch", ~inside)):
                 if not on.any():
                     continue
-                ever = index[on][slack[:, on].any(axis=0)]
+                ever = index[on][ever_slack[on]]
                 named = ", ".join(map(str, ever[:8])) + (", ..." if len(ever) > 8 else "")
                 lo, hi = static[on].min(), static[on].max()
                 rest = f"{lo:.1f} N" if round(lo, 1) == round(hi, 1) else f"{lo:.1f}-{hi:.1f} N"
                 lines.append(
                     f"Recorded droppers {where} ({int(on.sum())}), over the whole run: force "
-                    f"{force[:, on].min():.1f} to {force[:, on].max():.1f} N (static {rest}); "
+                    f"{low[on].min():.1f} to {high[on].max():.1f} N (static {rest}); "
                     f"slack at some time: {len(ever)}"
                     + (f" (dropper{'s' * (len(ever) > 1)} {named})" if len(ever) else ""))
         if "droppers/slack_count" in f and len(f["droppers/slack_count"]):
@@ -177,8 +195,9 @@ def format_droppers_and_strain(path: Path, stretch: tuple[float, float]) -> str:
             lines.append(f"Droppers slack at once on the whole line: at most {most}")
         if "strain/upper_surface" in f and f["strain/upper_surface"].shape[1:] != (0,) \
                 and len(f["strain/upper_surface"]):
-            eps, x = f["strain/upper_surface"][()], f["strain/x"][()]
-            parts = [f"{eps[:, k].min() * 1e6:.0f} to {eps[:, k].max() * 1e6:.0f} at {x[k]:g} m"
+            low, high, _ = _column_extremes(f["strain/upper_surface"])
+            x = f["strain/x"][()]
+            parts = [f"{low[k] * 1e6:.0f} to {high[k] * 1e6:.0f} at {x[k]:g} m"
                      for k in range(len(x))]
             lines.append("Strain of the contact wire's upper surface over the whole run (µm/m, "
                          "+ stretched, from the static state): " + ", ".join(parts))

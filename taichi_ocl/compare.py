@@ -115,12 +115,15 @@ def difference_rows(runs: list, full: bool = False) -> list[list[str]]:
     # a pantograph that one run has and another has not: one row, not a row for each of its
     # keys (a one-pantograph run against a two-pantograph run listed pantograph 1's masses,
     # stiffnesses... as differences: a trial)
-    fewest = min(len(r.model.case.pantographs) for r in runs)
+    counts = [len(r.model.case.pantographs) for r in runs]
     absent = {}
     for k in keys:
         m = _PANTOGRAPH_KEY.match(k)
-        if m and int(m.group(1)) >= fewest:
-            absent.setdefault(int(m.group(1)), []).append(k)
+        if m and int(m.group(1)) >= min(counts):
+            i = int(m.group(1))  # (folded only where the runs that have it agree: with three
+            having = {repr(f.get(k)) for f, n in zip(flats, counts, strict=True) if i < n}
+            if len(having) == 1:  # runs a mass of pantograph 1 that two differ in vanished)
+                absent.setdefault(i, []).append(k)
     gone = {k for ks in absent.values() for k in ks}
     for i in sorted(absent):
         for f, r in zip(flats, runs, strict=True):

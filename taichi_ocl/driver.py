@@ -13,7 +13,7 @@ from typing import Protocol
 import numpy as np
 
 from . import reference
-from .analysis import ContactStatistics, contact_statistics, lowpass, nearest_pantograph
+from .analysis import ContactStatistics, contact_statistics, lowpass, uplift_by_nearest
 from .config import Case, load_case, shown_source
 from .kinds import MAX_ACTIVE, StepError
 from .model import Model, build_model, range_warnings, support_sections
@@ -335,8 +335,11 @@ class Results:
         up = self.samples["support_uplift"]
         if self.model.n_pantographs == 1 or not len(up):
             return up
-        return np.where(nearest_pantograph(self.samples["position"], self.support_x) == p, up,
-                        -np.inf)
+        cached = self.__dict__.get("_uplift_by_nearest")  # (once for every statistic asked)
+        if cached is None or cached[0] is not up:
+            cached = (up, uplift_by_nearest(up, self.samples["position"], self.support_x))
+            self.__dict__["_uplift_by_nearest"] = cached
+        return cached[1][p][None, :]
 
     def statistics(self, stretch: tuple[float, float] | None = None,
                    supports: slice | None = None, warn: bool = True) -> list[ContactStatistics]:
@@ -450,10 +453,9 @@ class _Recorder:
             if len(self.uplift_max) == 1:
                 self.uplift_max[0] = np.maximum(self.uplift_max[0], up.max(axis=0))
                 return
-            nearest = nearest_pantograph(rows[:, self.position], self.support_x)
-            for p in range(len(self.uplift_max)):
-                self.uplift_max[p] = np.maximum(self.uplift_max[p],
-                                                np.where(nearest == p, up, -np.inf).max(axis=0))
+            np.maximum(self.uplift_max,
+                       uplift_by_nearest(up, rows[:, self.position], self.support_x),
+                       out=self.uplift_max)
 
     def results(self, complete: bool, message: str, wall: float, stepping: float) -> Results:
         m = self.model

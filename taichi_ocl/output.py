@@ -514,7 +514,7 @@ class Writer:
                     sub.attrs[k] = val
             g.attrs["stretch_m"] = np.array(self.model.stretch)
             # each pantograph's uplift its own (nearest to the support); files before it gave
-            # every pantograph the run's largest (sweep.summary_uplift reads those anew)
+            # every pantograph the run's largest, a sweep runs such a scenario again)
             g.attrs["uplift_per_pantograph"] = True
         for k, row in enumerate(per_section or []):
             for p, s in enumerate(row):

@@ -206,6 +206,9 @@ def _file_state(path: Path, config_json: str) -> str:
     """What a scenario's file holds: "missing"; "finished" (complete, this very configuration:
     skipped); "resumable" (unfinished, this configuration, a checkpoint: continued from it);
     "unstarted" (unfinished, this configuration, no checkpoint yet: run from the start);
+    "stale" (complete, this configuration, of an earlier version whose statistics followed
+    other rules: each pantograph given the run's largest uplift, a long line's default stretch
+    one span after the start; run again: kept, its summary row mixed the rules, a review);
     "other" (another configuration, or not a result that can be read). The configurations are
     compared without their ``source`` (the base file's path and the scenario's label): the same
     sweep run from another folder or another install finds its finished scenarios."""
@@ -218,6 +221,9 @@ def _file_state(path: Path, config_json: str) -> str:
             if not _same_configuration(f.attrs.get("configuration"), config_json):
                 return "other"
             if f.attrs.get("complete"):
+                stats = f.get("pantographs/statistics")
+                if stats is not None and "uplift_per_pantograph" not in stats.attrs:
+                    return "stale"  # (its figures by an earlier version's rules)
                 return "finished"
             if "checkpoint" in f and f["checkpoint"].attrs.get("step", 0) > 0:
                 return "resumable"
@@ -291,30 +297,8 @@ def _summary_row(path: Path, changes: dict[str, Any], n_pantographs: int, skippe
             attrs = dict(group.attrs) if group is not None else {}
             for q in QUANTITIES:
                 row[f"p{p}_{q}"] = float(attrs.get(q, np.nan))
-        stats = f.get("pantographs/statistics")
-        if n_pantographs > 1 and stats is not None and "uplift_per_pantograph" not in stats.attrs:
-            for p, mm in enumerate(summary_uplift(f)):
-                row[f"p{p}_max_uplift_at_supports_mm"] = mm
     return row
 
-
-def summary_uplift(f) -> list[float]:
-    """Each pantograph's largest uplift at the supports of the stretch (mm), each support's
-    samples counted for the nearest pantograph, from an open result file's samples: a file of
-    an earlier version stored the run's largest for every pantograph (its scenario kept, its
-    summary row would mix the two rules)."""
-    from .analysis import nearest_pantograph
-
-    lo, hi = f["pantographs/statistics"].attrs["stretch_m"]
-    x = f["supports/x"][()]
-    inside = (x >= lo) & (x <= hi)
-    up, pos = f["supports/uplift"][()][:, inside], f["pantographs/position"][()]
-    nearest = nearest_pantograph(pos, x[inside])
-    out = []
-    for p in range(pos.shape[1]):
-        mine = up[nearest == p]
-        out.append(float(mine.max()) * 1e3 if mine.size else float("nan"))
-    return out
 
 
 def catenary_key(case) -> str:
@@ -415,6 +399,9 @@ def run_batch(base: str, changes: list[dict[str, Any]], outs: list[str], lanes: 
             if state == "unstarted":  # stopped before its first checkpoint: nothing to keep
                 log.info("scenario %s: its file stopped before its first checkpoint; run from "
                          "the start", Path(out).stem)
+            elif state == "stale":
+                log.info("scenario %s: its file is of an earlier version, whose statistics "
+                         "followed other rules; run again", Path(out).stem)
             elif state == "other":  # an earlier sweep's scenario, of another configuration
                 log.warning("scenario %s: its file holds a run of another configuration (the "
                             "base case or a swept value changed); run again, the file replaced "
@@ -1107,21 +1094,22 @@ _MIN_SPAN = {"N": 20.0, "mm": 10.0, "%": 1.0}  #: smallest y range shown, so noi
 
 
 def _base_said(sweep: Sweep) -> list[str]:
-    """The base case's speed and analysed stretch where no scenario changes them, for the
-    summary's title (it gave neither: a trial)."""
+    """The speed and analysed stretch of the scenarios where all share them, for the summary's
+    title (it gave neither: a trial; a stretch a swept line key moved was given as the base
+    case's: a review)."""
     from .preflight import analysed_stretch
+    from .variants import with_values
 
-    keys = " ".join(sweep.keys)
-    out = []
     try:
-        case = load_case(sweep.base)
+        base = load_case(sweep.base)
+        cases = [with_values(base, ch) for ch in sweep.scenarios] or [base]
     except (ConfigError, OSError):
-        return out
-    if "speed_km_h" not in keys:
-        out.append("/".join(f"{t.speed_km_h:g}" for t in case.run.all_trains()) + " km/h")
-    if "stretch_" not in keys and "speed_km_h" not in keys and "duration_s" not in keys \
-            and "end_position_m" not in keys and "start_position_m" not in keys:
-        s0, s1 = analysed_stretch(case, run_steps(case))
+        return []
+    speeds = {"/".join(f"{t.speed_km_h:g}" for t in c.run.all_trains()) for c in cases}
+    stretches = {analysed_stretch(c, run_steps(c)) for c in cases}
+    out = [f"{next(iter(speeds))} km/h"] if len(speeds) == 1 else []
+    if len(stretches) == 1:
+        s0, s1 = next(iter(stretches))
         out.append(f"stretch {s0:g}-{s1:g} m")
     return out
 

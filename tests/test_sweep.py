@@ -389,6 +389,26 @@ def test_a_finished_scenario_is_found_whatever_its_source_says(taichi, sweep_fil
     assert not run_batch(str(base), change, [str(out)])[0]["skipped"]
 
 
+def test_a_finished_scenario_of_an_earlier_version_s_rules_runs_again(taichi, sweep_file, caplog):
+    """Its statistics followed other rules (each pantograph the run's largest uplift, a long
+    line's default stretch a span after the start): kept, its summary row mixed the rules (a
+    review). Run again, said at INFO."""
+    from taichi_ocl.sweep import run_batch
+
+    base, out = sweep_file.parent / "run.toml", sweep_file.parent / "older.h5"
+    change = [{"run.train.speed_km_h": 120.0}]
+    run_batch(str(base), change, [str(out)])
+    assert run_batch(str(base), change, [str(out)])[0]["skipped"]
+    with h5py.File(out, "r+") as f:
+        del f["pantographs/statistics"].attrs["uplift_per_pantograph"]
+    with caplog.at_level("INFO", logger="taichi_ocl.sweep"):
+        rows = run_batch(str(base), change, [str(out)])
+    assert not rows[0]["skipped"] and rows[0]["complete"]
+    assert "scenario older: its file is of an earlier version" in caplog.text
+    with h5py.File(out) as f:
+        assert f["pantographs/statistics"].attrs["uplift_per_pantograph"]
+
+
 def test_a_scenario_stopped_before_its_first_checkpoint_runs_again_without_alarm(
         taichi, sweep_file, monkeypatch, caplog):
     """Its file holds this very configuration and no checkpoint: run from the start, said at

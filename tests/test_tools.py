@@ -588,9 +588,14 @@ def test_the_sweep_summary_says_the_base_speed_and_stretch_and_names_keys_in_wor
     from taichi_ocl.sweep import _base_said, key_label
 
     base = BUNDLED / "en50318_250.toml"
-    assert _base_said(Sweep(base, (), ("pantographs[0].static_force_N",), tmp_path)) == [
+    forces = ({"pantographs[0].static_force_N": 70.0}, {"pantographs[0].static_force_N": 90.0})
+    assert _base_said(Sweep(base, forces, ("pantographs[0].static_force_N",), tmp_path)) == [
         "250 km/h", "stretch 240-360 m"]
-    assert _base_said(Sweep(base, (), ("run.train.speed_km_h",), tmp_path)) == []
+    speeds = ({"run.train.speed_km_h": 250.0}, {"run.train.speed_km_h": 300.0})
+    assert _base_said(Sweep(base, speeds, ("run.train.speed_km_h",), tmp_path)) == [
+        "stretch 240-360 m"]  # (the speeds differ: not said)
+    ends = ({"analysis.stretch_end_m": 300.0}, {"analysis.stretch_end_m": 360.0})
+    assert _base_said(Sweep(base, ends, ("analysis.stretch_end_m",), tmp_path)) == ["250 km/h"]
     assert key_label("run.train.pantographs[1].offset_m") == "train pantograph 1 offset (m)"
     drawn = []
     monkeypatch.setattr(sweep_mod, "_y_limits", lambda ax, values, unit: drawn.append(
@@ -730,30 +735,6 @@ def test_compare_of_a_sweeps_folder_leaves_its_summary_out(runs, tmp_path, capsy
         capsys.readouterr().err
 
 
-def test_a_sweep_summary_reads_an_older_file_s_uplift_per_pantograph(runs, tmp_path):
-    """A finished scenario of an earlier version is kept (the same run), but its file stored
-    the run's largest uplift for every pantograph: its summary row reads each one's anew."""
-    import shutil
-
-    from taichi_ocl.sweep import _summary_row
-
-    results, path = runs[0]
-    each = results.uplift_by_pantograph()
-    assert each[0] != each[1]
-    old = tmp_path / "old.h5"
-    shutil.copy(path, old)
-    with h5py.File(old, "r+") as f:
-        g = f["pantographs/statistics"]
-        assert g.attrs["uplift_per_pantograph"]
-        del g.attrs["uplift_per_pantograph"]
-        for p in (0, 1):
-            g[str(p)].attrs["max_uplift_at_supports_mm"] = np.nanmax(each)  # (the old rule)
-    for file in (path, old):
-        row = _summary_row(file, {}, 2, True)
-        assert [row[f"p{p}_max_uplift_at_supports_mm"] for p in (0, 1)] == \
-            pytest.approx(each, rel=0, abs=1e-12, nan_ok=True), file
-
-
 def test_run_says_how_far_each_mean_is_from_the_target(runs):
     from taichi_ocl.cli import format_statistics
 
@@ -790,6 +771,13 @@ def test_run_summarises_the_recorded_droppers_and_strains(tmp_path, runs):
     assert format_droppers_and_strain(path, (100.0, 200.0)).startswith(
         "Recorded droppers outside the analysed stretch (3), over the whole run: force 0.0 to "
         "500.0 N (static 70.0-90.0 N); slack at some time: 2 (droppers 4, 7)")
+    # read in blocks (a whole 830 MB dataset was read at once: a review)
+    from taichi_ocl.cli import _column_extremes
+
+    with h5py.File(path) as f:
+        low, high, ever = _column_extremes(f["droppers/force"], f["droppers/slack"], rows=2)
+    assert list(low) == [70.0, 0.0, 20.5] and list(high) == [500.0, 81.0, 120.0]
+    assert list(ever) == [True, True, False]
     # a real run's file (droppers 7 and 3 recorded, no strain point)
     results, real = runs[0]
     with h5py.File(real) as f:
@@ -982,6 +970,13 @@ def test_compare_gives_a_pantograph_one_run_has_not_one_row():
         [run("en50318_2018_275.toml"), run("en50318_2018_275_2panto.toml")], full=True)}
     assert rows["pantographs[1]"] == ["-", two.pantographs[1].name]
     assert not [k for k in rows if k.startswith(("pantographs[1].", "train.pantographs[1]."))]
+    # a key two of three runs that have the pantograph differ in stays (it vanished: a review)
+    moved = SimpleNamespace(model=SimpleNamespace(case=load_case(
+        "en50318_2018_275_2panto.toml", {"train.pantographs[1].offset_m": 150.0})))
+    rows = {r[0]: r[2:] for r in compare.difference_rows(
+        [run("en50318_2018_275.toml"), run("en50318_2018_275_2panto.toml"), moved], full=True)}
+    assert rows["train.pantographs[1].offset_m"] == ["-", "200", "150"]
+    assert rows["pantographs[1]"] == ["-", two.pantographs[1].name, two.pantographs[1].name]
 
 
 def test_an_overlap_s_two_supports_at_one_place_stand_side_by_side():
