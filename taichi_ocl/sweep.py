@@ -536,7 +536,8 @@ def refuse_other_files(sweep: Sweep, outs: list[str]) -> None:
     try:
         with h5py.File(path, "r") as f:
             stored = f.attrs.get("configuration")
-            done = "a finished run" if f.attrs.get("complete") else "an unfinished run"
+            done = "an HDF5 file that is no result of taichi-ocl" if stored is None else \
+                "a finished run" if f.attrs.get("complete") else "an unfinished run"
     except OSError:
         stored, done = None, "no result taichi-ocl can read"
     keys = differing_keys(stored, config)
@@ -547,9 +548,11 @@ def refuse_other_files(sweep: Sweep, outs: list[str]) -> None:
     n = len(other) - 1
     more = f" ({n} more scenario file{'s' * (n > 1)} of this sweep hold{'s' * (n == 1)} other " \
         "runs too)" if n else ""
+    cut = "; a scenario of this sweep cut short unreadable (a killed worker) is run again with " \
+        "--overwrite too" if done.startswith("no result") else ""
     raise InputError(
         f"{path} holds {why}{more}, which this sweep would replace: expected --overwrite "
-        "to replace them, or another output folder (-o, or the sweep file's output_dir)")
+        f"to replace them, or another output folder (-o, or the sweep file's output_dir){cut}")
 
 
 def _all_finished(sweep: Sweep, outs: list[str]) -> list[dict] | None:

@@ -336,8 +336,15 @@ def test_a_sweep_into_a_folder_of_another_configuration_s_results_is_refused(
     assert cli.main(["sweep", str(sweep_file), "--overwrite"]) == 0 and len(started) == 2
     out.write_text("not a result")
     assert cli.main(["sweep", str(sweep_file)]) == 2
-    assert "holds no result taichi-ocl can read, which this sweep would replace" in \
-        capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert "holds no result taichi-ocl can read, which this sweep would replace" in err
+    assert "a scenario of this sweep cut short unreadable (a killed worker) is run again with " \
+        "--overwrite too" in err
+    out.unlink()
+    with h5py.File(out, "w") as f:
+        f["x"] = 1.0
+    assert cli.main(["sweep", str(sweep_file)]) == 2
+    assert "holds an HDF5 file that is no result of taichi-ocl, which" in capsys.readouterr().err
 
 
 def test_a_renamed_base_case_s_finished_scenarios_are_kept(taichi, sweep_file, monkeypatch):
