@@ -602,15 +602,14 @@ def _run_in_warnings(model: Model, t_end: float) -> list[str]:
     on, the uplift of the support one span on 64.4 mm against 49-55 mm; from two spans on as
     the rest (``preflight.RUN_IN_SPANS``, a long line's default). It was taken without a word (a
     trial)."""
-    from .preflight import RUN_IN_SPANS
+    from .preflight import RUN_IN_SPANS, span_at
 
     s0 = model.stretch[0]
     hit = []  # (pantograph, its start, its first span) of each one the stretch catches
     for p in range(model.n_pantographs):
         x0 = float(model.panto_x0[p])
         x1 = x0 + float(model.panto_speed[p]) * t_end
-        section = model.case.line.sections[model.service_section(x0).index]
-        span = float(section.span_lengths(1)[0])
+        span = span_at(model.case.line, x0)  # (as the default stretch takes it)
         if x1 > s0 and s0 - x0 <= span * (1.0 + 1e-9):
             hit.append((p, x0, span))
     if not hit:

@@ -205,6 +205,17 @@ def check_travel(case: Case, ctx: str) -> None:
 RUN_IN_SPANS = 2
 
 
+def span_at(line, x: float) -> float:
+    """The length of the span that ``x`` (m along the line) lies in, of the last tension
+    section that begins at or before it (the first span before the line, the last after)."""
+    starts = line.section_starts()
+    k = max([i for i, x0 in enumerate(starts) if x0 <= x] or [0])
+    sec = line.sections[k]
+    spans = sec.span_lengths()
+    at = [i for i, s0 in enumerate(sec.span_starts()) if s0 <= x - starts[k]]
+    return float(spans[at[-1] if at else 0])
+
+
 def default_stretch(n_spans: int, span: float) -> tuple[float, float]:
     """The two central spans (EN 50318 practice for the 10-span model), or the whole line."""
     if n_spans < 4:
@@ -221,7 +232,7 @@ def analysed_stretch(case: Case, n_steps: int) -> tuple[float, float]:
         s0, s1 = default_stretch(line.n_spans, line.sections[0].span_length_m)
     else:
         lead = run.all_trains()[0]
-        s0 = lead.start_position_m + RUN_IN_SPANS * line.sections[0].span_lengths(1)[0]
+        s0 = lead.start_position_m + RUN_IN_SPANS * span_at(line, lead.start_position_m)
         s1 = lead.start_position_m + lead.speed_km_h / 3.6 * n_steps * run.solver.time_step_s
     an = run.analysis
     return (s0 if an.stretch_start_m is None else an.stretch_start_m,

@@ -661,6 +661,22 @@ def test_a_stretch_in_the_start_transient_is_warned_of_and_the_default_is_past_i
     assert not said(stretch_start_m=71.0)[1]  # (past the support a span on)
 
 
+def test_the_run_in_is_the_span_the_pantograph_starts_in():
+    """The default took the first section's first span and the warning the first span of the
+    section the pantograph starts in: with span patterns they disagreed (a review)."""
+    from types import SimpleNamespace
+
+    from taichi_ocl.preflight import span_at
+
+    def section(spans):
+        starts = tuple(sum(spans[:i]) for i in range(len(spans)))
+        return SimpleNamespace(span_lengths=lambda: spans, span_starts=lambda: starts)
+    line = SimpleNamespace(section_starts=lambda: (0.0, 100.0),
+                           sections=[section((40.0, 60.0, 40.0)), section((55.0, 65.0))])
+    assert [span_at(line, x) for x in (-5.0, 10.0, 50.0, 99.0, 120.0, 160.0, 999.0)] == [
+        40.0, 40.0, 60.0, 60.0, 55.0, 65.0, 65.0]
+
+
 def test_a_run_too_short_for_a_long_line_s_default_stretch_says_so():
     # it printed 'analysed section 50-0.888889 m' (a newcomer's trial)
     from taichi_ocl.model import range_warnings
