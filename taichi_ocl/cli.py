@@ -269,6 +269,17 @@ def _cmd_run(args) -> int:
     return status
 
 
+def _changed_stem(stem: str, changes: dict) -> str:
+    """The default output's stem: the run file's, and the keys changed by --set with their
+    values as a sweep names its scenarios (``en50318_250_speed_km_h=270``): a run at 270 km/h
+    was written to en50318_250.h5 (a user's trial)."""
+    if not changes:
+        return stem
+    from .sweep import scenario_names
+
+    return f"{stem}_{scenario_names(tuple(changes), (changes,))[0]}"
+
+
 def _settings(given: list[str]) -> dict:
     """``--set KEY=VALUE`` options as overrides: each value read as a TOML value (270, 1.5e3,
     true, "DC", [1, 2]), else taken as text (DC)."""
@@ -333,8 +344,9 @@ def _run_command(args) -> int:
                              f"{irr.dropper_length_std_m * 1e3:g} mm")
             stochastic = f" (seed {irr.seed})" if irr.stochastic else ""
             print(f"irregularity: {', '.join(parts)}{stochastic}")
-        out = Path(args.output) if args.output else Path(f"{config.stem}.h5")
-        check_output(args.output or out, _inputs(config, case), args.overwrite, stem=config.stem)
+        stem = _changed_stem(config.stem, changes)
+        out = Path(args.output) if args.output else Path(f"{stem}.h5")
+        check_output(args.output or out, _inputs(config, case), args.overwrite, stem=stem)
         _say_new_folder(out.parent)
         warning = disk_warning(case, out)
         if warning:
@@ -838,7 +850,8 @@ def main(argv: list[str] | None = None) -> int:
     p_run = sub.add_parser("run", help="run a case (default: EN 50318 reference at 250 km/h)")
     p_run.add_argument("config", nargs="?", help="run file (TOML), or the name of a bundled one "
                        "(default: en50318_250.toml)")
-    p_run.add_argument("-o", "--output", help="HDF5 output file (default: CONFIG-stem.h5)")
+    p_run.add_argument("-o", "--output", help="HDF5 output file (default: CONFIG-stem.h5; with "
+                       "--set, CONFIG-stem_KEY=VALUE.h5)")
     p_run.add_argument("--backend", choices=("taichi", "reference"), help="override the solver")
     p_run.add_argument("-q", "--quiet", action="store_true",
                        help="no progress bar")

@@ -22,7 +22,7 @@ import numpy as np
 import pytest
 
 from taichi_ocl import cli
-from taichi_ocl.config import load_case
+from taichi_ocl.config import InputError, load_case
 from taichi_ocl.driver import TaichiStepper, simulate
 from taichi_ocl.output import Writer
 
@@ -850,3 +850,24 @@ def test_set_changes_a_key_for_one_run(finished, tmp_path, capsys, caplog):
         assert code == 2 and text in err, err
     code, err = _cli(capsys, ["run", "--resume", str(out), "--set", "train.speed_km_h=1"])
     assert code == 2 and "expected no run file, no -o and no --set (got --set " in err
+
+
+def test_set_names_the_default_output_after_the_changes(monkeypatch):
+    """Without -o a run with --set is written to a file named after the changes, as a sweep
+    names its scenarios (a run at 200 km/h of en50318_250.toml went to en50318_250.h5, and the
+    next change was refused as that file: a user's trial); without --set, the run file's stem."""
+    from taichi_ocl import output
+
+    assert cli._changed_stem("en50318_250", {}) == "en50318_250"
+    assert cli._changed_stem("en50318_250", {"train.speed_km_h": 200,
+                                             "pantographs[0].static_force_N": 90.5}) \
+        == "en50318_250_speed_km_h=200_static_force_N=90.5"
+    seen = {}
+
+    def check(path, inputs, overwrite, stem):
+        seen["path"], seen["stem"] = str(path), stem
+        raise InputError("stop here")
+
+    monkeypatch.setattr(output, "check_output", check)
+    assert cli.main(["run", "-q", "--set", "train.speed_km_h=200"]) == 2
+    assert seen == {"path": "en50318_250_speed_km_h=200.h5", "stem": "en50318_250_speed_km_h=200"}
