@@ -7,6 +7,7 @@ The unknowns of the dynamic problem are deviations from the static equilibrium
 from __future__ import annotations
 
 import math
+import re
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -668,9 +669,12 @@ def plausibility_warnings(model: Model) -> list[str]:
         checks.append(("contact.stiffness_N_m", kc, (None, CONTACT_STIFFNESS_LOWEST, np.inf,
                        "penalty contact stiffnesses are 50 000-200 000 N/m (EN 50318: "
                        "50 000)", "kN/m")))
+    placements = case.run.placements()
     for key, value, (_, lo, hi, typical, slip) in checks:
         if not lo <= value <= hi:
-            out.append(f"key '{key}' = {value:g}: {typical} (is it in {slip}?)")
+            out.append(f"key '{key}' = {value:g}{_written_in(key, placements)}: {typical} (is it "
+                       f"in {slip}?)")
+    out += _pantograph_warnings(case)
     out += _measured_profile_warnings(irr)
     an = case.run.analysis
     s0, s1 = model.stretch
@@ -681,6 +685,55 @@ def plausibility_warnings(model: Model) -> list[str]:
         out.append(f"the analysed stretch {s0:g}-{s1:g} m is shorter than a tenth of a span "
                    f"({shortest:g} m): its statistics are of a few samples (are its ends in km?)")
     return [t for t in out if t not in said(case.line)]
+
+
+#: a pantograph level's mass (kg) outside this range is taken for a slip of unit (g, or t)
+PANTOGRAPH_MASS_RANGE = (1.0, 60.0)
+#: a spring between two levels (N/m) below this is taken for one in kN/m or N/mm (the last,
+#: the roof spring, is often a few N/m or none, and is not checked)
+PANTOGRAPH_SPRING_LOWEST = 500.0
+
+
+def _pantograph_warnings(case) -> list[str]:
+    """Pantograph masses and springs far from any pantograph's, likely a slip of unit: masses
+    in g (6000 for 6 kg ran, exit 0, with 2.6 % contact loss and no word of a unit), springs
+    between levels in kN/m or N/mm (7 for 7 kN/m: a head mode near 0.2 Hz), as only the
+    static force was checked (a pantograph maker's trial). Each pantograph file once; the
+    warning names the file the run file takes it from."""
+    out, seen = [], set()
+    placements = case.run.placements()
+    lo, hi = PANTOGRAPH_MASS_RANGE
+    for i, panto in enumerate(case.pantographs):
+        model = placements[i][1].model if i < len(placements) else ""
+        key = (model, panto.masses_kg, panto.stiffnesses_N_m)
+        if key in seen:
+            continue
+        seen.add(key)
+        where = f" (pantograph {i}, pantograph file {model})" if model else f" (pantograph {i})"
+        masses = list(panto.masses_kg)
+        if any(not lo <= m <= hi for m in masses):
+            unit = "g" if max(masses) > hi else "t"
+            out.append(f"key 'masses_kg' = {_numbers(masses)}{where}: the levels of pantographs "
+                       f"weigh 3-20 kg each (is it in {unit}?)")
+        springs = list(panto.stiffnesses_N_m)
+        if any(0.0 < k < PANTOGRAPH_SPRING_LOWEST for k in springs[:-1]):
+            out.append(f"key 'stiffnesses_N_m' = {_numbers(springs)}{where}: the springs between "
+                       "a pantograph's levels are 3-20 kN/m (the last, to the roof, may be "
+                       "small), given in N/m (is it in kN/m or N/mm?)")
+    return out
+
+
+def _written_in(key: str, placements) -> str:
+    """The pantograph file of a pantograph's key (the warning named the run file alone, and
+    the value was in the pantograph file: a pantograph maker's trial)."""
+    found = re.fullmatch(r"pantographs\[(\d+)\]\.static_force_N", key)
+    if found is None or int(found[1]) >= len(placements) or not placements[int(found[1])][1].model:
+        return ""
+    return f" (pantograph file {placements[int(found[1])][1].model})"
+
+
+def _numbers(values) -> str:
+    return "[" + ", ".join(f"{v:g}" for v in values) + "]"
 
 
 def _measured_profile_warnings(irr) -> list[str]:

@@ -511,8 +511,20 @@ def test_a_slip_of_unit_is_said_wherever_the_value_came_from(tmp_path, caplog):
         said(load_case("en50318_250.toml", {"line.system_height_m": 1200.0}))
     assert "key 'line.system_height_m' = 1300: system heights are 0.3-2 m (is it in mm?)" in \
         said(with_values(base, {"line.system_height_m": 1300.0}))
-    assert "key 'pantographs[0].static_force_N' = 0.13: pantographs press with 40-250 N (is it " \
-        "in kN?)" in said(with_values(base, {"pantographs[0].static_force_N": 0.13}))
+    assert "key 'pantographs[0].static_force_N' = 0.13 (pantograph file en50318_pantograph.toml)" \
+        ": pantographs press with 40-250 N (is it in kN?)" in said(with_values(
+            base, {"pantographs[0].static_force_N": 0.13}))
+    # the masses and the springs between levels: g for kg, kN/m or N/mm for N/m (a pantograph
+    # maker's trial: 6000 for 6 kg ran with 2.6 % contact loss and no word of a unit)
+    assert "key 'masses_kg' = [7200, 15000] (pantograph 0, pantograph file " \
+        "en50318_pantograph.toml): the levels of pantographs weigh 3-20 kg each (is it in g?)" \
+        in said(with_values(base, {"pantographs[0].masses_kg": [7200.0, 15000.0]}))
+    assert "key 'stiffnesses_N_m' = [4.2, 50] (pantograph 0, pantograph file " \
+        "en50318_pantograph.toml): the springs between a pantograph's levels are 3-20 kN/m (the " \
+        "last, to the roof, may be small), given in N/m (is it in kN/m or N/mm?)" in said(with_values(
+            base, {"pantographs[0].stiffnesses_N_m": [4.2, 50.0]}))
+    for name in ("honam_dsa380_160.toml", "en50318_2018_275.toml", "metro_6panto_91.toml"):
+        assert not [w for w in said(load_case(name)) if "pantograph" in w], name
     assert "key 'irregularity.rms_m' = 3: contact-wire height deviations are a few mm rms (is " \
         "it in mm?)" in said(with_values(load_case("en50318_300.toml"), {"irregularity.rms_m": 3.0}))
     assert "key 'contact.stiffness_N_m' = 50: penalty contact stiffnesses are 50 000-200 000 " \
