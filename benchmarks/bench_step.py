@@ -5,7 +5,11 @@ halves of the section swept at once) and on one, alternating, the plain scipy re
 one banded solve of the same system in Taichi, and scipy's banded Cholesky solve. Prints a
 table and writes benchmarks/results/bench_step.json.
 
-    python benchmarks/bench_step.py [--steps 3000] [--reference-steps 150]
+    python benchmarks/bench_step.py [--steps 3000] [--reference-steps 150] [--blocks 12]
+
+The two thread counts alternate in ``--blocks`` blocks each; the json keeps every block's µs
+per step, their means (the table's figure), medians and best: the host of this machine moves a
+block's time 1.5-2x from one second to the next, a split step's the most.
 """
 
 from __future__ import annotations
@@ -14,6 +18,7 @@ import argparse
 import json
 import os
 import platform
+import statistics
 import time
 from pathlib import Path
 
@@ -38,6 +43,7 @@ def main() -> None:
     ap.add_argument("--steps", type=int, default=3000)
     ap.add_argument("--reference-steps", type=int, default=150)
     ap.add_argument("--threads", type=int, default=None)
+    ap.add_argument("--blocks", type=int, default=12, help="timed blocks of each thread count")
     args = ap.parse_args()
 
     import scipy.linalg as sla
@@ -46,6 +52,7 @@ def main() -> None:
     from taichi_ocl import banded, reference, runtime
     from taichi_ocl.config import BUNDLED, load_case
     from taichi_ocl.model import build_model
+    from taichi_ocl.system import initial_state
     from taichi_ocl.taichi_solver import effective_matrix, make_solver
 
     runtime.init(threads=args.threads, offline_cache=False)
@@ -67,19 +74,24 @@ def main() -> None:
     t_jit = time.perf_counter() - t0
     # warm: the first steps after the start include the pantograph's initial transient
     solver.advance(200)
-    # the same run on two threads and on one, in alternating blocks (the machine is shared)
+    # the same run on two threads and on one, in alternating blocks (the machine is shared:
+    # its host moves a block's time 1.5-2x from one second to the next, two threads the most)
     block = max(args.steps // 6, 1)
     one = with_values(case, {"run.solver.threads": 1}, label="one thread")
-    times = {1: 0.0, 2: 0.0}
-    for _ in range(3):
-        for threads in (2, 1):
-            solver.bind(build_model(one) if threads == 1 else model)
+    one_model = build_model(one)
+    blocks: dict[int, list[float]] = {1: [], 2: []}
+    for i in range(args.blocks):
+        for threads in ((2, 1) if i % 2 == 0 else (1, 2)):
+            solver.bind(one_model if threads == 1 else model)
+            if solver.step_index + block > model.n_steps:  # from the start again
+                solver.load_state(initial_state(model))
+                solver.advance(200)
             t0 = time.perf_counter()
             solver.advance(block)
             ti.sync()
-            times[threads] += time.perf_counter() - t0
-    t_taichi = times[2] / (3 * block)
-    t_one = times[1] / (3 * block)
+            blocks[threads].append((time.perf_counter() - t0) / block)
+    t_taichi = sum(blocks[2]) / len(blocks[2])
+    t_one = sum(blocks[1]) / len(blocks[1])
     solver.bind(model)
     split = solver.split
 
@@ -123,6 +135,13 @@ def main() -> None:
         "model_build_s": t_model, "solver_setup_s": t_setup, "jit_s": t_jit,
         "taichi_step_us": t_taichi * 1e6, "real_time_factor": dt / t_taichi,
         "taichi_step_one_thread_us": t_one * 1e6, "two_threads_speedup": t_one / t_taichi,
+        "block_steps": block,
+        "blocks_us": {str(k): [round(t * 1e6, 2) for t in v] for k, v in blocks.items()},
+        "taichi_step_median_us": statistics.median(blocks[2]) * 1e6,
+        "taichi_step_best_us": min(blocks[2]) * 1e6,
+        "taichi_step_one_thread_median_us": statistics.median(blocks[1]) * 1e6,
+        "taichi_step_one_thread_best_us": min(blocks[1]) * 1e6,
+        "share_of_blocks_at_20x": sum(t <= dt / 20 for t in blocks[2]) / len(blocks[2]),
         "step_split_over_two_threads": split,
         "reference_step_us": t_ref * 1e6, "speedup_over_reference": t_ref / t_taichi,
         "banded_solve_us": t_solve * 1e6, "step_over_solve": t_taichi / t_solve,
@@ -137,6 +156,10 @@ def main() -> None:
     print(f"  model build {t_model:.2f} s, solver setup {t_setup:.2f} s, JIT {t_jit:.2f} s")
     print(f"  Taichi step          {t_taichi * 1e6:9.1f} us   real-time factor {dt / t_taichi:6.2f}x"
           f" (two threads; one thread {t_one * 1e6:.1f} us, {t_one / t_taichi:4.2f}x slower)")
+    print(f"  blocks of {block} steps, two threads: median {res['taichi_step_median_us']:.1f} us, "
+          f"best {res['taichi_step_best_us']:.1f} us, {res['share_of_blocks_at_20x']:.0%} of them at "
+          f">= 20x real time; one thread: median {res['taichi_step_one_thread_median_us']:.1f} us, "
+          f"best {res['taichi_step_one_thread_best_us']:.1f} us")
     print(f"  scipy reference step {t_ref * 1e6:9.1f} us   Taichi is {t_ref / t_taichi:6.1f}x faster")
     print(f"  one banded solve     {t_solve * 1e6:9.1f} us   a step costs {t_taichi / t_solve:5.2f} solves")
     print(f"  LAPACK banded solve  {t_lapack * 1e6:9.1f} us   ({t_lapack / t_solve:4.2f}x the Taichi solve)")
