@@ -580,7 +580,7 @@ def _cmd_measured(args) -> int:
     new_folder = _output_folder(args.output)
     result = compare_measured(args.csv, args.against, args.output, cutoff=args.cutoff,
                               speed=args.speed, stretch=args.stretch, pantograph=args.pantograph,
-                              supply=args.supply)
+                              supply=args.supply, shift=args.shift)
     print(result.report())
     _print_written_in(args.output, result.paths, before, new_folder)
     return 0
@@ -981,6 +981,9 @@ def main(argv: list[str] | None = None) -> int:
                        help="stretch of the statistics, m (default: the run's analysed "
                        "stretch, else the whole series)")
     p_mea.add_argument("--pantograph", type=int, help="the run's pantograph (default 0)")
+    p_mea.add_argument("--shift", type=float, default=0.0, metavar="M",
+                       help="metres added to the file's positions first: a record in the line's "
+                            "chainage onto the run's positions (default 0)")
     p_mea.add_argument("--supply", choices=[s.value for s in Supply],
                        help="supply system for the EN 50367 target (default AC; with "
                        "--against the run's)")

@@ -60,6 +60,7 @@ class MeasuredSeries:
     speed_km_h: np.ndarray | None = None
     metadata: dict[str, str] = field(default_factory=dict)
     reordered: bool = False  #: the rows were not in order of position
+    read_notes: tuple[str, ...] = ()  #: how the file was read (separator, columns with units)
 
 
 @dataclass(frozen=True)
@@ -126,7 +127,10 @@ def _metadata(path: Path, number: int, line: str, into: dict[str, str]) -> None:
     if match:
         key, value = match.groups()
         if key in METADATA_KEYS:
-            _positive(f"{path}, line {number}, comment '{key}'", value, METADATA_KEYS[key])
+            unit = METADATA_KEYS[key]  # ('250 km/h' was refused: a pantograph maker's trial)
+            if value.lower().endswith(unit.lower()):
+                value = value[: -len(unit)].strip()
+            _positive(f"{path}, line {number}, comment '{key}'", value, unit)
         into[key] = value
 
 
@@ -140,8 +144,66 @@ def _positive(where: str, text: str, unit: str) -> float:
     return value
 
 
-def _header(path: Path, number: int, cells: list[str]) -> dict[str, int]:
+#: what a column's name may call each quantity (lower case, words joined by one space), and the
+#: units it may be given in, with their factor to the column's own unit
+QUANTITY_NAMES = {
+    "position_m": ("position", "distance", "chainage", "location", "pos", "x"),
+    "contact_force_N": ("contact force", "contact_force", "force", "fc", "f"),
+    "time_s": ("time", "t"),
+    "uplift_m": ("uplift", "contact wire uplift", "wire uplift"),
+    "speed_km_h": ("speed", "velocity", "v"),
+}
+UNIT_FACTORS = {
+    "position_m": {"m": 1.0, "km": 1000.0, "mm": 1e-3},
+    "contact_force_N": {"n": 1.0, "kn": 1000.0},
+    "time_s": {"s": 1.0, "ms": 1e-3},
+    "uplift_m": {"m": 1.0, "mm": 1e-3, "cm": 1e-2},
+    "speed_km_h": {"km/h": 1.0, "kmh": 1.0, "km_h": 1.0, "m/s": 3.6, "m_s": 3.6},
+}
+_NAMED = re.compile(r"^(?P<q>[A-Za-z][A-Za-z _.-]*?)\s*(?:[\[(](?P<u>[^\])]*)[\])]|/\s*(?P<s>\S+))$")
+
+
+def _known_column(name: str) -> tuple[str, float] | None:
+    """(column, factor to its unit) of a header cell that names a quantity and its unit
+    ('Position [km]', 'Force (kN)', 'time / s', 'position_km'), or None. A test department's
+    export named them so, and was refused (a pantograph maker's trial)."""
+    if name in REQUIRED + OPTIONAL:
+        return None
+    match = _NAMED.match(name)
+    quantity, unit = (match["q"], match["u"] or match["s"]) if match else (name, None)
+    if unit is None and "_" in name:  # position_km, contact_force_kN, speed_m_s
+        suffixes = sorted({u for units in UNIT_FACTORS.values() for u in units}, key=len)
+        for u in reversed(suffixes):
+            if name.lower().endswith("_" + u):
+                quantity, unit = name[: -len(u) - 1], u
+                break
+    if unit is None:
+        return None
+    words = " ".join(re.split(r"[\s_.-]+", quantity.strip().lower()))
+    unit = unit.strip().lower().replace(" ", "")
+    for column, names in QUANTITY_NAMES.items():
+        if words in names or words.replace(" ", "_") in names:
+            factor = UNIT_FACTORS[column].get(unit)
+            return None if factor is None else (column, factor)
+    return None
+
+
+def _header(path: Path, number: int, cells: list[str], warn: bool = True
+            ) -> tuple[dict[str, int], dict[str, tuple[str, float]]]:
+    """The used columns' indices, and the columns named with their units: {column: (the
+    header's name, factor to the column's unit)}."""
     names = [c.strip() for c in cells]
+    renamed = {}  # header cell -> (column, factor): named with their units
+    for i, name in enumerate(names):
+        known = _known_column(name)
+        if known is not None and known[0] not in names:
+            renamed[i] = (name, *known)
+    if len({col for _, col, _ in renamed.values()}) < len(renamed):
+        raise InputError(f"{path}, line {number}: columns {[n for n, _, _ in renamed.values()]} "
+                         "name one quantity twice; expected each quantity once")
+    for i, (_, column, _) in renamed.items():
+        names[i] = column
+    units = {column: (name, factor) for name, column, factor in renamed.values()}
     seen: dict[str, int] = {}
     for i, name in enumerate(names):
         if name in seen:
@@ -154,10 +216,13 @@ def _header(path: Path, number: int, cells: list[str]) -> dict[str, int]:
         if any(sep in "".join(names) for sep in ";\t") and len(names) == 1:
             hint = ("; the line is one cell: the file looks separated by ';' or tabs, and "
                     "commas are expected (with a decimal point)")
-        elif not any(c in seen for c in REQUIRED + OPTIONAL):
+        elif not any(c in seen for c in REQUIRED + OPTIONAL) and len(names) == 1:
             hint = ("; a title line before the header needs a '#' in front (a comment: "
                     "'# speed_km_h = 250' and '# sampling_m = 0.25' are read, other comments "
                     "kept as text)")
+        else:
+            hint = ("; a column may also be named with its unit: 'Position [m]' or [km], "
+                    "'Force [N]' or [kN], 'Time [s]', 'Uplift [mm]', 'Speed [km/h]' or [m/s]")
         raise InputError(f"{path}, line {number}: no column {', '.join(map(repr, missing))} in "
                          f"the header {names}; expected the columns {', '.join(REQUIRED)} "
                          f"(optional: {', '.join(OPTIONAL)}){hint}")
@@ -165,10 +230,10 @@ def _header(path: Path, number: int, cells: list[str]) -> dict[str, int]:
         raise InputError(f"{path}, line {number}: both 'uplift_m' and 'uplift_mm'; expected one "
                          "uplift column")
     unused = [n for n in names if n not in REQUIRED + OPTIONAL]
-    if unused:
+    if unused and warn:
         log.warning("%s, line %d: column(s) %s not used (known: %s)", path, number,
                     ", ".join(map(repr, unused)), ", ".join(REQUIRED + OPTIONAL))
-    return {name: i for name, i in seen.items() if name in REQUIRED + OPTIONAL}
+    return {name: i for name, i in seen.items() if name in REQUIRED + OPTIONAL}, units
 
 
 def _value(path: Path, number: int, column: str, cell: str) -> float:
@@ -183,9 +248,40 @@ def _value(path: Path, number: int, column: str, cell: str) -> float:
     return value
 
 
-def _rows(path: Path, text: str) -> tuple[dict[str, int], list[tuple[int, list[str]]], dict]:
-    """The header's columns, the data rows with their line numbers, the metadata."""
-    header, rows, meta = None, [], {}
+def _separator(line: str) -> str:
+    """The header line's separator: ';' or a tab if it has one (a European export, with decimal
+    commas: it was refused, a pantograph maker's trial), else ','."""
+    for sep in (";", "\t"):
+        if sep in line:
+            return sep
+    return ","
+
+
+def _title_line(path: Path, number: int, text: str, exc: InputError) -> None:
+    """Raise ``exc``, or, if one of the next lines is a header, that line ``number`` is a title
+    line that needs a '#' ('Measurement car XY, run 12' above the header)."""
+    later = [(n, ln) for n, ln in enumerate(text.splitlines(), start=1)
+             if n > number and ln.strip() and not ln.strip().startswith("#")][:5]
+    for n, line in later:
+        sep = _separator(line)
+        cells = [c.replace(",", ".") if sep != "," else c
+                 for c in next(csv.reader([line], delimiter=sep))]
+        try:
+            _header(path, n, cells, warn=False)
+        except InputError:
+            continue
+        raise InputError(f"{path}, line {number}: {text.splitlines()[number - 1].strip()!r} "
+                         f"is not a header, and line {n} is one; a title line before the "
+                         "header needs a '#' in front (a comment: '# speed_km_h = 250' and "
+                         "'# sampling_m = 0.25' are read, other comments kept as text)") from None
+    raise exc
+
+
+def _rows(path: Path, text: str):
+    """The header's columns and those named with units (``_header``), the data rows with their
+    line numbers, the metadata. Separated by ',' or (as the header is) by ';' or tabs, then
+    with a decimal point or comma."""
+    header, rows, meta, sep = None, [], {}, ","
     for number, line in enumerate(text.splitlines(), start=1):
         stripped = line.strip()
         if not stripped:
@@ -193,9 +289,18 @@ def _rows(path: Path, text: str) -> tuple[dict[str, int], list[tuple[int, list[s
         if stripped.startswith("#"):
             _metadata(path, number, stripped, meta)
             continue
-        cells = next(csv.reader([line]))
         if header is None:
-            header = (number, len(cells), _header(path, number, cells))
+            sep = _separator(line)
+        cells = next(csv.reader([line], delimiter=sep))
+        if sep != ",":
+            cells = [c.replace(",", ".") for c in cells]
+        if header is None:
+            try:
+                header = (number, len(cells), _header(path, number, cells))
+            except InputError as exc:
+                _title_line(path, number, text, exc)
+            if sep != ",":
+                meta["_separator"] = "tabs" if sep == "\t" else "';'"
             continue
         if len(cells) != header[1]:
             raise InputError(f"{path}, line {number}: {len(cells)} cells ({line.strip()!r}); "
@@ -205,7 +310,7 @@ def _rows(path: Path, text: str) -> tuple[dict[str, int], list[tuple[int, list[s
     if header is None:
         raise InputError(f"{path}: no header row; expected a line naming the columns "
                          f"{', '.join(REQUIRED)} (optional: {', '.join(OPTIONAL)})")
-    return header[2], rows, meta
+    return (*header[2], rows, meta)
 
 
 def _check_order(path: Path, x: np.ndarray, lines: np.ndarray, t: np.ndarray | None) -> None:
@@ -237,12 +342,20 @@ def read_measured(path: str | Path) -> MeasuredSeries:
     """A measured series from its CSV file (docs/output.md), checked and sorted by position;
     InputError naming the file, the line, the column and the value otherwise."""
     path = Path(path)
-    columns, rows, meta = _rows(path, _text(path))
+    columns, units, rows, meta = _rows(path, _text(path))
+    notes = []
+    if "_separator" in meta:
+        notes.append(f"  read as separated by {meta.pop('_separator')}, with a decimal point or "
+                     "comma")
+    for column, (name, factor) in units.items():
+        notes.append(f"  column {name!r} read as {column}"
+                     + ("" if factor == 1.0 else f" (times {factor:g})"))
+    rows = _without_missing(path, rows, columns)
     if len(rows) < MIN_SAMPLES:
         raise InputError(f"{path}: {len(rows)} samples; expected at least {MIN_SAMPLES} (the "
                          "zero-phase filter pads 15 samples at each end)")
     values = {name: np.array([_value(path, n, name, cells[i]) for n, cells in rows])
-              for name, i in columns.items()}
+              * units.get(name, ("", 1.0))[1] for name, i in columns.items()}
     lines = np.array([n for n, _ in rows])
     order = np.argsort(values["position_m"], kind="stable")
     values = {name: v[order] for name, v in values.items()}
@@ -261,7 +374,28 @@ def read_measured(path: str | Path) -> MeasuredSeries:
                     "40-250 N (is it in kN?)", path, mean)
     return MeasuredSeries(path, values["position_m"], values["contact_force_N"], lines, uplift,
                           values.get("time_s"), values.get("speed_km_h"), meta,
-                          bool(np.any(order != np.arange(len(order)))))
+                          bool(np.any(order != np.arange(len(order)))), tuple(notes))
+
+
+def _without_missing(path: Path, rows: list, columns: dict[str, int]) -> list:
+    """The rows without an empty or NaN cell in a used column, the others warned of (a test
+    department's record with missing samples was refused at the first: a pantograph maker's
+    trial); they are resampled across like a gap (``uniform``)."""
+    def missing(cell: str) -> bool:
+        return cell.strip().lower() in ("", "nan")
+
+    kept, dropped = [], []
+    for number, cells in rows:
+        empty = [name for name, i in columns.items() if missing(cells[i])]
+        (dropped if empty else kept).append((number, empty[0] if empty else None))
+    if dropped:
+        shown = ", ".join(str(n) for n, _ in dropped[:5]) + (", ..." if len(dropped) > 5 else "")
+        names = sorted({name for _, name in dropped})
+        log.warning("%s: %d row(s) without a value (empty or NaN) in column(s) %s left out "
+                    "(line%s %s); the series is resampled across them", path, len(dropped),
+                    ", ".join(names), "s" if len(dropped) > 1 else "", shown)
+    keep = {n for n, _ in kept}
+    return [(n, cells) for n, cells in rows if n in keep]
 
 
 # ---- preparing -------------------------------------------------------------------------------
@@ -365,12 +499,16 @@ def _unit_hint(grid: Uniform) -> str:
 
 
 def _covered(series: MeasuredSeries, grid: Uniform, stretch: tuple[float, float],
-             what: str) -> None:
+             what: str, of_run: bool = False) -> None:
     x, tol = grid.position_m, grid.spacing_m
     if x[0] > stretch[0] + tol or x[-1] < stretch[1] - tol:
+        apart = x[0] > stretch[1] or x[-1] < stretch[0]
+        shift = (f"; positions of another origin (the line's chainage) are moved onto the "
+                 f"run's with --shift D, which adds D m to them (--shift {stretch[0] - x[0]:g} "
+                 "would start it at the stretch)") if apart and of_run else ""
         raise InputError(f"{series.source}: the series runs {x[0]:g}-{x[-1]:g} m; expected it to "
                          f"cover {what} {stretch[0]:g}-{stretch[1]:g} m (give --stretch A B "
-                         f"inside it){_unit_hint(grid)}")
+                         f"inside it){shift}{_unit_hint(grid)}")
 
 
 def _long_enough(series: MeasuredSeries, grid: Uniform, speed_km_h: float, cutoff: float
@@ -692,10 +830,14 @@ def _settings(series: MeasuredSeries, grid: Uniform, against: Path | None, cutof
         base = stretch or run.model.stretch
         what = "the stretch" if stretch else f"the analysed stretch of {against}"
         stretch = (max(base[0], travel[0]), min(base[1], travel[1]))
-        if stretch[0] >= stretch[1]:
+        if stretch[0] >= stretch[1]:  # (a stretch in the file's chainage was given, as the
+            # message above asked: a pantograph maker's trial)
+            shift = ("; a series of another origin (the line's chainage) is moved onto the "
+                     "run's positions with --shift D (D m added to the file's positions)") \
+                if stretch is not None else ""
             raise InputError(f"{against}: pantograph {pantograph} runs {travel[0]:g}-"
                              f"{travel[1]:g} m, outside {what} {base[0]:g}-{base[1]:g} m; "
-                             "expected a stretch it runs through (--stretch A B)")
+                             f"expected a stretch it runs through (--stretch A B){shift}")
         run_speed = float(run.model.panto_speed[pantograph]) * 3.6
     elif pantograph is not None:
         raise InputError(f"--pantograph {pantograph}: picks a pantograph of the run; expected "
@@ -704,7 +846,7 @@ def _settings(series: MeasuredSeries, grid: Uniform, against: Path | None, cutof
     supply = supply or Supply.AC.value
     whole = (float(grid.position_m[0]), float(grid.position_m[-1]))
     stretch = stretch or whole
-    _covered(series, grid, stretch, what)
+    _covered(series, grid, stretch, what, against is not None)
     speed_km_h, source, warnings = measured_speed(series, speed, run_speed)
     warnings += _spacing_warning(series) + _gap_warning(series, grid)
     fs = _sampling(series, grid, speed_km_h, cutoff)
@@ -753,6 +895,7 @@ def _notes(series: MeasuredSeries, grid: Uniform, against: Path | None, s: _Sett
     x = series.position_m
     notes = [f"{series.source}: {len(x)} samples, {x[0]:g}-{x[-1]:g} m"
              + (f"; beside pantograph {s.pantograph} of {against}" if against else "")]
+    notes += list(series.read_notes)
     if series.reordered:
         notes.append("  rows sorted by position (they were not in order)")
     if grid.resampled:
@@ -763,20 +906,31 @@ def _notes(series: MeasuredSeries, grid: Uniform, against: Path | None, s: _Sett
     return notes
 
 
+def _shifted(series: MeasuredSeries, shift: float) -> MeasuredSeries:
+    if not math.isfinite(shift):
+        raise InputError(f"--shift {shift:g}: expected a finite distance (m)")
+    if shift == 0.0:
+        return series
+    return dataclasses.replace(series, position_m=series.position_m + shift, read_notes=(
+        *series.read_notes, f"  positions shifted by {shift:+g} m (--shift)"))
+
+
 def compare_measured(path: str | Path, against: str | Path | None = None,
                      out_dir: str | Path = ".", *, cutoff: float | None = None,
                      speed: float | None = None, stretch: tuple[float, float] | None = None,
                      pantograph: int | None = None, supply: str | None = None,
-                     write: bool = True) -> MeasuredComparison:
+                     shift: float = 0.0, write: bool = True) -> MeasuredComparison:
     """Filter a measured series and compute its EN 50317 statistics; ``against`` a result
-    file, beside the run's pantograph ``pantograph`` (default 0) over the same stretch. Writes
+    file, beside the run's pantograph ``pantograph`` (default 0) over the same stretch;
+    ``shift`` (m) is added to the file's positions first (a record in the line's chainage onto
+    the run's positions). Writes
     ``<stem>_measured.png`` and ``<stem>_measured.csv`` into ``out_dir`` (unless ``write`` is
     false). Every input is checked before anything is written (InputError otherwise)."""
     from .output import check_output
 
     path = Path(path)
     against = None if against is None else Path(against)
-    series = read_measured(path)
+    series = _shifted(read_measured(path), shift)
     grid = uniform(series)
     s = _settings(series, grid, against, cutoff, speed, stretch, pantograph, supply)
     out_dir = Path(out_dir)

@@ -226,14 +226,15 @@ def _with(lines, at: int, text: str) -> list[str]:
 
 
 BAD = {
-    "missing column": (["# speed_km_h = 180", "position_m,force_N", *GOOD[2:]],
-                       [], ["bad.csv, line 2", "no column 'contact_force_N'", "'force_N'"]),
+    "missing column": (["# speed_km_h = 180", "position_m,load_N", *GOOD[2:]],
+                       [], ["bad.csv, line 2", "no column 'contact_force_N'", "'load_N'"]),
     "non-numeric cell": (_with(GOOD, 7, "1.25,abc"), [],
                          ["bad.csv, line 7, column contact_force_N", "'abc' is not a number"]),
-    "empty cell": (_with(GOOD, 8, ",101"), [],
-                   ["bad.csv, line 8, column position_m", "'' is not a number"]),
-    "NaN": (_with(GOOD, 9, "1.75,nan"), [],
-            ["bad.csv, line 9, column contact_force_N", "'nan'", "finite"]),
+    "unnamed units": (["# speed_km_h = 180", "Distance,Force", *GOOD[2:]], [],
+                      ["bad.csv, line 2", "no column 'position_m', 'contact_force_N'",
+                       "named with its unit: 'Position [m]' or [km], 'Force [N]'"]),
+    "a unit not known": (["# speed_km_h = 180", "Position [ft],Force [N]", *GOOD[2:]], [],
+                         ["no column 'position_m'", "'Position [ft]'"]),
     "infinity": (_with(GOOD, 9, "1.75,inf"), [], ["line 9, column contact_force_N", "'inf'"]),
     "too few samples": (GOOD[:12], [], ["bad.csv: 10 samples", f"at least {MIN_SAMPLES}"]),
     "duplicate position": (_with(GOOD, 6, "0.5,100"), [],
@@ -270,9 +271,9 @@ BAD["positions in km"] = (
      "are the positions in km? 'position_m' is in m"])
 BAD["shorter than the filter needs"] = (GOOD[:18], [], [
     "the series runs 0-3.75 m, 3.75 m; expected at least two periods of the 20 Hz cut-off"])
-BAD["separated by semicolons"] = (
-    ["position_m;contact_force_N"] + [f"{0.25 * i:g};{100 + i % 7}" for i in range(40)], [],
-    ["no column 'position_m', 'contact_force_N'", "separated by ';' or tabs"])
+BAD["separated by semicolons, data by commas"] = (
+    ["position_m;contact_force_N"] + [f"{0.25 * i:g},{100 + i % 7}" for i in range(40)], [],
+    ["bad.csv, line 2: 1 cells", "expected 2, one per column of the header"])
 BAD["a title line without #"] = (["Measurement car XY, run 12", *GOOD], [],
                                  ["bad.csv, line 1", "a title line before the header needs a '#'"])
 TIMED = ["# speed_km_h = 180", "position_m,time_s,contact_force_N"] + [
@@ -306,6 +307,75 @@ def test_bad_input_gives_one_message_and_exit_status_2(name, tmp_path, capsys):
     for text in expected:
         assert text in messages[0], (text, messages[0])
     assert not out.exists()
+
+
+def test_a_test_departments_export_is_read_as_the_plain_format(tmp_path, caplog):
+    """';'-separated with decimal commas, columns named with their units (positions in km),
+    empty and NaN cells, a speed comment with its unit: read as the plain file (a pantograph
+    maker's trial: every such file was refused and had to be converted by hand); the missing
+    rows are left out with a warning, the conversions said."""
+    import logging
+
+    rng = np.random.default_rng(3)
+    x = 100.0 + 0.05 * np.arange(400)
+    f = 120.0 + 20.0 * np.sin(x / 3.0) + rng.normal(0.0, 2.0, x.size)
+    t = x / (250.0 / 3.6)
+    plain = ["# speed_km_h = 250", "position_m,time_s,contact_force_N"] + [
+        f"{a:.2f},{b:.5f},{c:.3f}" for a, b, c in zip(x, t, f, strict=True)]
+    (tmp_path / "plain.csv").write_text("\n".join(plain) + "\n")
+    rows = [f"{b:.5f};{a / 1000:.5f};{c:.3f}".replace(".", ",")
+            for a, b, c in zip(x, t, f, strict=True)]
+    for i in (50, 51, 200):
+        rows[i] = rows[i].rsplit(";", 1)[0] + (";" if i != 200 else ";NaN")
+    export = ["# speed_km_h: 250 km/h", "Time [s];Position [km];Force [N]", *rows]
+    (tmp_path / "export.csv").write_text("\n".join(export) + "\n")
+    with caplog.at_level(logging.WARNING):
+        got = read_measured(tmp_path / "export.csv")
+    want = read_measured(tmp_path / "plain.csv")
+    keep = np.ones(x.size, dtype=bool)
+    keep[[50, 51, 200]] = False
+    np.testing.assert_allclose(got.position_m, want.position_m[keep], rtol=1e-12)
+    np.testing.assert_array_equal(got.contact_force_N, want.contact_force_N[keep])
+    np.testing.assert_allclose(got.time_s, want.time_s[keep], rtol=1e-12)
+    assert got.metadata["speed_km_h"] == "250"
+    assert "3 row(s) without a value (empty or NaN) in column(s) contact_force_N left out " \
+        "(lines 53, 54, 203)" in caplog.text
+    assert got.read_notes == ("  read as separated by ';', with a decimal point or comma",
+                              "  column 'Time [s]' read as time_s",
+                              "  column 'Position [km]' read as position_m (times 1000)",
+                              "  column 'Force [N]' read as contact_force_N")
+    # tabs, names with a unit suffix or after a slash
+    tabbed = ["speed_km_h\tposition_mm\tcontact_force_kN", "position / m\tF (kN)"]
+    from taichi_ocl.measured import _known_column
+    assert [_known_column(n) for n in tabbed[0].split("\t")] == [
+        None, ("position_m", 1e-3), ("contact_force_N", 1000.0)]
+    assert [_known_column(n) for n in tabbed[1].split("\t")] == [
+        ("position_m", 1.0), ("contact_force_N", 1000.0)]
+    assert _known_column("Speed [m/s]") == ("speed_km_h", 3.6)
+    assert _known_column("Uplift [mm]") == ("uplift_m", 1e-3)
+    assert _known_column("Position") is None  # (no unit: not guessed)
+
+
+def test_a_record_in_the_lines_chainage_is_shifted_onto_the_run(run_file, tmp_path, capsys):
+    """A record in the line's chainage (35 km on) was refused with advice (--stretch inside
+    it) that the run then refused: the messages point to --shift, which moves it onto the
+    run's positions (a pantograph maker's trial)."""
+    results, h5 = run_file
+    meas = own_force(results, tmp_path / "own.csv")
+    lines = meas.read_text().splitlines()
+    header = next(i for i, ln in enumerate(lines) if ln.startswith("position_m"))
+    moved = lines[:header + 1] + [
+        f"{float(ln.split(',')[0]) + 35000.0:.6f}," + ln.split(",", 1)[1] for ln in lines[header + 1:]]
+    (tmp_path / "chainage.csv").write_text("\n".join(moved) + "\n")
+    out = tmp_path / "out"
+    assert cli.main(["measured", str(tmp_path / "chainage.csv"), "--against", str(h5),
+                     "-o", str(out)]) == 2
+    assert "moved onto the run's with --shift D, which adds D m to them" in capsys.readouterr().err
+    base = compare_measured(meas, against=h5, write=False)
+    shifted = compare_measured(tmp_path / "chainage.csv", against=h5, shift=-35000.0, write=False)
+    assert shifted.measured.mean_N == pytest.approx(base.measured.mean_N, rel=1e-9)
+    assert shifted.measured.std_N == pytest.approx(base.measured.std_N, rel=1e-6)
+    assert "  positions shifted by -35000 m (--shift)" in shifted.notes
 
 
 def test_bad_options_against_a_run(run_file, tmp_path, capsys):
