@@ -868,7 +868,13 @@ def main(argv: list[str] | None = None) -> int:
     p_run.set_defaults(func=_cmd_run)
     p_val = sub.add_parser("validate", help="validation against a standard (EN 50318:2002; "
                            "en50318-2018: the 2018 reference cases without and with stitch wire, whose "
-                           "acceptance ranges are not known to us: a report, not a validation)")
+                           "acceptance ranges are not known to us: a report, not a validation)",
+                           description="EN 50318 validates the simulation method, with the "
+                           "standard's own reference pantograph and catenary; it takes no "
+                           "pantograph or run file. Once the method is validated, a pantograph "
+                           "of your own is simply run: taichi-ocl run RUN.toml, its train naming "
+                           "your pantograph file (compare it with the reference pantograph by "
+                           "taichi-ocl compare).")
     p_val.add_argument("standard", choices=tuple(VALIDATE_OUTPUT),
                        help="en50318: the EN 50318:2002 reference case at 250 and 300 km/h "
                        "against its acceptance ranges (exit status 0: all pass); en50318-2018: "

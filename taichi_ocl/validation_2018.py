@@ -87,6 +87,15 @@ PROVENANCE = (
     "EN 50367 target at each speed, no aerodynamic force, and 200 m between two pantographs. "
     "No value was tuned.")
 
+#: said above the summary table, which the terminal shows without the report's prose
+SUMMARY_CAVEAT = (
+    "**Not comparable with published benchmark values as they stand.** The pantograph has no "
+    "damper at all (as the one tool that gives it has it: probably placeholders) and the "
+    "stitch wire is assumed: a large standard deviation, a trailing pantograph steadier than "
+    "the leading one, or the stitched catenary's higher contact loss may be those assumptions' "
+    "effect, not the reference's (what each assumption changes: the sensitivity rows below, "
+    "in the report's file).")
+
 UPLIFT_NOTE = (
     "Uplift: the largest uplift of the contact wire at the supports of the analysed stretch; "
     "with two pantographs, each pantograph's is the largest while it is the nearer of the two "
@@ -302,7 +311,7 @@ def write_report(results: list[CaseResult], sens: dict[str, list], out_dir: Path
              f"Code version `{code_version()}`. Reference catenary without stitch wire: "
              "`configs/en50318_2018_catenary.toml`; pantograph: "
              "`configs/en50318_2018_pantograph.toml`; runs " + ", ".join(f"`{n}`" for n in runs)
-             + ".", "", PROVENANCE, "", "## Summary", "",
+             + ".", "", PROVENANCE, "", "## Summary", "", SUMMARY_CAVEAT, "",
              "| catenary | speed (km/h) | pantograph | " + " | ".join(SHORT[k] for k in QUANTITIES)
              + " | EN 50367 target Fm (N) |", "|---" * (len(QUANTITIES) + 4) + "|"]
     blank = " | ".join("—" for _ in QUANTITIES)

@@ -82,6 +82,11 @@ def test_report_2018_of_a_short_run(taichi, tmp_path):
     assert text.count(f"**{v18.SKIPPED_STITCHED}**") == 4
     assert "4 cases with stitch wire not run (--no-stitched)" in text
     assert "| pass |" not in text and "FAIL" not in text and "range |" not in text
+    # the caveat stands in the summary, which the terminal shows (a pantograph maker read the
+    # table's figures against published ones: the prose that says why is in the file alone)
+    from taichi_ocl.cli import _report_summary
+
+    assert v18.SUMMARY_CAVEAT in _report_summary(text)
     for p, s in enumerate(res.stats):
         role = "1 of 2, leading" if p == 0 else "2 of 2, trailing"
         row = next(line for line in text.splitlines() if f"| 275 | {role} |" in line)
