@@ -65,6 +65,11 @@ def case_rows(runs: list, full: bool = False) -> list[list[str]]:
                                        for r in runs)]]
     n_panto = max(r.model.n_pantographs for r in runs)
     for p in range(n_panto):
+        names = [r.model.case.pantographs[p].name or "(unnamed)" if p < r.model.n_pantographs
+                 else "-" for r in runs]  # (the columns are the files' stems: the pantographs
+        if len(set(names)) > 1:  # compared were named in the figure's legend alone, a trial)
+            rows.append([f"p{p} pantograph" if n_panto > 1 else "pantograph", "",
+                         *(n if full or len(n) <= 24 else n[:21] + "..." for n in names)])
         rows.append([f"p{p} static force" if n_panto > 1 else "static force", "N",
                      *(f"{r.model.case.pantographs[p].static_force_N:g}"
                        if p < r.model.n_pantographs else "-" for r in runs)])
@@ -127,15 +132,17 @@ def difference_rows(runs: list, full: bool = False) -> list[list[str]]:
     gone = {k for ks in absent.values() for k in ks}
     for i in sorted(absent):
         for f, r in zip(flats, runs, strict=True):
-            has = i < len(r.model.case.pantographs)
-            f[f"pantographs[{i}]"] = (r.model.case.pantographs[i].name or "(unnamed)") if has \
-                else None
-    keys = [f"pantographs[{i}]" for i in sorted(absent)] + [k for k in keys if k not in gone]
+            if i < len(r.model.case.pantographs):  # (a run without it: '-')
+                f[f"pantographs[{i}]"] = r.model.case.pantographs[i].name or "(unnamed)"
+    keys = _lists_first([f"pantographs[{i}]" for i in sorted(absent)]
+                        + [k for k in keys if k not in gone])
 
     def cell(flat: dict, key: str) -> str:
         v = flat.get(key)
         if key not in flat and any(k.startswith((f"{key}[", f"{key}.")) for k in flat):
             text = "(below)"  # (a list of points: '-' read as none given, a newcomer's trial)
+        elif v is None and key in flat:  # (left out: its default, which '-' read as 0, a
+            text = "(default)"  # roof damper down the same as up: a trial)
         else:
             text = "-" if v is None else "none" if v in ([], (), {}) else \
                 ", ".join(_text(x) for x in v) if isinstance(v, tuple) else _text(v)
@@ -150,10 +157,26 @@ def difference_rows(runs: list, full: bool = False) -> list[list[str]]:
     shown = keys if full else keys[:MAX_DIFFERENCES]
     rows = [[key.removeprefix("run."), unit(key), *(cell(f, key) for f in flats)]
             for key in shown]
-    if len(keys) > len(shown):
-        rows.append([f"and {len(keys) - MAX_DIFFERENCES} more keys that differ", "",
-                     *("" for _ in runs)])
+    if len(keys) > len(shown):  # (named: "and 1 more" left it to be found, a trial)
+        more = ", ".join(k.removeprefix("run.") for k in keys[len(shown):])
+        if len(more) > 70:
+            more = more[:67].rsplit(", ", 1)[0] + ", ..."
+        rows.append([f"and {len(keys) - len(shown)} more keys that differ ({more}; all in "
+                     "compare.csv)", "", *("" for _ in runs)])
     return rows
+
+
+def _lists_first(keys: list[str]) -> list[str]:
+    """The keys, a list's own row (a run that leaves it empty: 'none'; one that gives it:
+    '(below)') just before its items' rows, which it came after (the items of the first run
+    to give them come first): '(below)' pointed to nothing below it (a trial)."""
+    out = [k for k in keys]
+    for key in keys:
+        items = [i for i, k in enumerate(out) if k.startswith((f"{key}[", f"{key}."))]
+        if items and out.index(key) > items[0]:
+            out.remove(key)
+            out.insert(items[0], key)
+    return out
 
 
 def format_table(header: list[str], rows: list[list[str]]) -> str:

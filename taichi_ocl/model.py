@@ -691,7 +691,7 @@ def plausibility_warnings(model: Model) -> list[str]:
 PANTOGRAPH_MASS_RANGE = (1.0, 60.0)
 #: a spring between two levels (N/m) below this is taken for one in kN/m or N/mm (the last,
 #: the roof spring, is often a few N/m or none, and is not checked)
-PANTOGRAPH_SPRING_LOWEST = 500.0
+PANTOGRAPH_SPRING_LOWEST = 100.0
 
 
 def _pantograph_warnings(case) -> list[str]:

@@ -826,7 +826,8 @@ def _load_plotting() -> None:
 #: their unit), longest first; "1" for counts and flags
 _SUFFIX_UNITS = (("_N_s_m", "N s/m"), ("_N_m2", "N m^2"), ("_kg_m", "kg/m"), ("_km_h", "km/h"),
                  ("_m_s2", "m/s^2"), ("_N_m", "N/m"), ("_percent", "%"), ("_mm", "mm"),
-                 ("_kg", "kg"), ("_Hz", "Hz"), ("_N", "N"), ("_m", "m"), ("_s", "s"))
+                 ("_kg", "kg"), ("_Hz", "Hz"), ("_N", "N"), ("_m", "m"), ("_s", "s"),
+                 ("aero_coefficients", "N, N h/km, N h^2/km^2"))
 
 
 def column_unit(name: str) -> str:

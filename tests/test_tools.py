@@ -946,6 +946,25 @@ def test_the_compare_csv_has_every_key_the_runs_differ_in_in_full():
     assert all(len(c) <= 24 for r in short for c in r[2:])
     rows = {r[0]: r[2:] for r in full}
     assert rows["output.points"] == ["(below)", "none"]
+    # the list's row before its items' (it came after them: '(below)' pointed at nothing),
+    # and the keys beyond the terminal's table named in its last row (a pantograph maker's
+    # trial read 'and 1 more keys that differ')
+    names = [r[0] for r in full]
+    assert names.index("output.points") < names.index("output.points[0].wire")
+    assert short[-1][0].startswith(f"and {len(full) - compare.MAX_DIFFERENCES} more keys that "
+                                   "differ (") and short[-1][0].endswith("; all in compare.csv)")
+    assert full[compare.MAX_DIFFERENCES][0] in short[-1][0]
+    # a key left out (its default) is not '-', which read as 0; the pantographs' names differ
+    (row,) = compare.difference_rows([run({}), run({"pantographs[0].roof_damping_down_N_s_m":
+                                                   120.0})])
+    assert row == ["pantographs[0].roof_damping_down_N_s_m", "N s/m", "(default)", "120"]
+    def model(over):
+        c = load_case("en50318_250.toml", over)
+        return SimpleNamespace(model=SimpleNamespace(case=c, stretch=(240.0, 360.0),
+                                                     n_pantographs=len(c.pantographs)))
+
+    named = compare.case_rows([model({}), model({"pantographs[0].name": "ACME HS-3"})])
+    assert ["pantograph", "", "EN 50318:2002 referen...", "ACME HS-3"] in named
     assert rows["output.points[0].wire"] == ["contact", "-"]
     assert rows["output.points[11].x_m"] == ["311", "-"]
     assert rows["output.strain_points_m"] == ["300, 305", ", ".join(str(100 + k)
