@@ -116,8 +116,10 @@ class PointRequest:
 class OutputConfig:
     """What is written, and how often."""
 
-    sample_spacing_m: float = param("m", "sampling interval in distance travelled (EN 50318: 0.2)",
-                                    0.2, lo=0.0, lo_open=True)
+    sample_spacing_m: float = param("m", "sampling interval in distance travelled (EN 50318: 0.2), "
+                                    "rounded to whole time steps at the fastest train's speed "
+                                    "(0.2 m at 300 km/h and 1 ms: every 2 steps, 0.167 m; the "
+                                    "result file's sample_every_steps)", 0.2, lo=0.0, lo_open=True)
     every_step: bool = param("", "sample every time step instead", False)
     points: tuple[PointRequest, ...] = param("", "wire points: displacement, velocity, acceleration",
                                              factory=tuple)
