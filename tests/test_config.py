@@ -798,3 +798,30 @@ def test_a_span_in_km_is_asked_about_where_its_droppers_do_not_fit(tmp_path):
                                  "dropper_positions_m = [5.0,": "dropper_positions_m = [4.5,"})
     with pytest.raises(ConfigError, match=r"= 4.5: .*\(a span of 0.055 m: is it in km\?\)"):
         load_case(run)
+
+
+def test_numpy_numbers_and_a_stored_configuration_are_taken_as_given():
+    """A parameter loop over np.arange gave np.int64 values, refused as 'expected a number',
+    and an array for a list of masses as 'expected a list'; the configuration a result file
+    stores (its left-out keys as null) was refused by build_case(stored=True) (a researcher's
+    trial). A numpy boolean stays no number."""
+    import json
+
+    import numpy as np
+
+    from taichi_ocl.config import build_case
+    from taichi_ocl.variants import with_values
+
+    base = load_case("en50318_250.toml")
+    for value in (np.int64(200), np.float32(200.0), np.int32(200)):
+        c = with_values(base, {"train.speed_km_h": value})
+        assert c.run.train.speed_km_h == 200.0 and type(c.run.train.speed_km_h) is float
+    c = with_values(base, {"pantographs[0].masses_kg": np.array([7.0, 15.0]),
+                           "contact.stiffness_N_m": np.float32(60000.0)})
+    assert c.pantographs[0].masses_kg == (7.0, 15.0) and c.run.contact.stiffness_N_m == 60000.0
+    with pytest.raises(ConfigError, match=r"key 'train.speed_km_h' = np.True_: expected a number"):
+        with_values(base, {"train.speed_km_h": np.bool_(True)})
+    stored = json.loads(json.dumps(base.to_dict()))  # as the file holds it
+    assert stored["run"]["train"]["pantographs"][0]["static_force_N"] is None
+    again = build_case(stored["run"], stored["line"], stored["pantographs"], stored=True)
+    assert {**again.to_dict(), "source": ""} == {**base.to_dict(), "source": ""}

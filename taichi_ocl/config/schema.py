@@ -8,6 +8,7 @@ import difflib
 import fractions
 import logging
 import math
+import numbers
 import re
 import sys
 import typing
@@ -65,6 +66,10 @@ def _fail(ctx: str, key: str, value: Any, expected: str, unit: str = "", note: s
 
 def _check_number(ctx: str, key: str, value: Any, kind: type, meta: dict) -> float | int:
     unit = meta.get("unit", "")
+    if isinstance(value, numbers.Real) and not isinstance(value, (bool, int, float)) \
+            and type(value).__module__ == "numpy" and type(value).__name__ != "bool_":
+        value = value.item()  # (np.int64 of an np.arange loop, a float32: refused as "not a
+        # number", a researcher's trial)
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         raise _fail(ctx, key, value, f"a number ({kind.__name__})", unit)
     if kind is int and not float(value).is_integer():
@@ -98,6 +103,8 @@ def _convert(ctx: str, key: str, value: Any, tp: Any, meta: dict,
     origin = typing.get_origin(tp)
     if origin is typing.Union or (sys.version_info >= (3, 10) and origin is __import__("types").UnionType):
         args = [a for a in typing.get_args(tp) if a is not type(None)]
+        if value is None and len(args) < len(typing.get_args(tp)):  # (an optional key left
+            return None  # out, as a result file stores it: build_case(stored=True) refused it)
         return _convert(ctx, key, value, args[0], meta, root)
     if dataclasses.is_dataclass(tp):
         if not isinstance(value, dict):
@@ -105,6 +112,10 @@ def _convert(ctx: str, key: str, value: Any, tp: Any, meta: dict,
         return from_table(tp, value, ctx, key, root)
     if origin in (list, tuple):
         (item_tp, *_) = typing.get_args(tp) or (Any,)
+        if type(value).__name__ == "ndarray" and getattr(value, "ndim", 0) == 1:
+            value = value.tolist()  # (a numpy array of values, from a script)
+        elif isinstance(value, tuple):
+            value = list(value)
         if not isinstance(value, list):
             raise _fail(ctx, key, value, "a list", meta.get("unit", ""))
         items = [_convert(ctx, f"{key}[{i}]", v, item_tp, meta, root) for i, v in enumerate(value)]
