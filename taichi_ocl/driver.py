@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import logging
+import numbers
 import signal
 import threading
 from contextlib import contextmanager
@@ -14,7 +15,7 @@ import numpy as np
 
 from . import reference
 from .analysis import ContactStatistics, contact_statistics, lowpass, uplift_by_nearest
-from .config import Case, load_case, shown_source
+from .config import Case, InputError, load_case, shown_source
 from .kinds import MAX_ACTIVE, StepError
 from .model import Model, build_model, range_warnings, support_sections
 from .recording import Samples, sample_columns, sample_row, split_samples
@@ -405,12 +406,28 @@ def _checked_stretch(stretch, m: Model, positions: np.ndarray,
     """A stretch asked of ``Results.statistics``: from < to, on the line; said where the run's
     pantographs did not cover it (the statistics are of the part they ran; a stretch beyond the
     line's end was cut to the run silently: a newcomer's trial)."""
+    # InputError (a ValueError) as every refusal of the user's input (a script's 'except
+    # InputError' missed these, and strings were taken: a researcher's trial)
+    if len(stretch) != 2 or any(isinstance(v, (bool, str)) or not isinstance(v, numbers.Real)
+                                for v in stretch):
+        raise InputError(f"stretch = {tuple(stretch)!r}: expected two numbers, from and to (m)")
     lo, hi = (float(v) for v in stretch)
     if not lo < hi:
-        raise ValueError(f"stretch = ({lo:g}, {hi:g}): expected from < to (m)")
+        raise InputError(f"stretch = ({lo:g}, {hi:g}): expected from < to (m)")
     if lo < 0.0 or hi > m.length:
-        raise ValueError(f"stretch = ({lo:g}, {hi:g}): expected a stretch on the line, "
+        raise InputError(f"stretch = ({lo:g}, {hi:g}): expected a stretch on the line, "
                          f"0-{m.length:g} m")
+    for p in range(positions.shape[1] if positions.ndim == 2 else 0):
+        x = positions[:, p]
+        if x.size and not np.any((x >= lo) & (x <= hi)):  # (it said 'the part they ran',
+            # then 'no sample lies in the stretch': a trial)
+            raise InputError(f"stretch = ({lo:g}, {hi:g}): pantograph {p} ran "
+                             f"{float(x.min()):g}-{float(x.max()):g} m, not through it; expected "
+                             "a stretch every pantograph ran through")
+    shortest = min(min(sec.span_lengths()) for sec in m.case.line.sections)
+    if warn and hi - lo < 0.1 * shortest:  # (0.3-0.42 gave 'statistics' of 2 samples, a trial)
+        log.warning("stretch %g-%g m is shorter than a tenth of a span (%g m): its statistics "
+                    "are of a few samples (are its ends in km?)", lo, hi, shortest)
     ran = (float(positions.min()), float(positions.max())) if positions.size else (0.0, 0.0)
     if warn and (lo < ran[0] or hi > ran[1]):
         log.warning("stretch %g-%g m: the run's pantographs ran %g-%g m; the statistics cover "

@@ -10,7 +10,7 @@ from __future__ import annotations
 from typing import Any
 
 from .config import Case, ConfigError, build_case, case_key, flatten, set_key, shown_source
-from .config.files import _speeds, follow_speeds
+from .config.files import _speeds, changes_text, checked_changes, follow_speeds
 from .config.line import mark_said, said
 
 
@@ -49,11 +49,12 @@ def with_values(case: Case, changes: dict[str, Any], label: str = "",
     overrides: ``"train.speed_km_h"`` or ``"run.train.speed_km_h"``, ``"line.…"``,
     ``"pantographs[0].…"``; a dict value merges into the table it names). ``source`` names
     the case (default: the base case's source and the changes)."""
+    changes = checked_changes(changes, "changes")
     tree = case.to_dict()
     before = _speeds(tree["run"])
     flat = {case_key(key): value for key, value in flatten(changes).items()}
     if source is None:
-        source = f"{case.source} [{label or ', '.join(f'{k}={v}' for k, v in changes.items())}]"
+        source = f"{case.source} [{label or changes_text(changes)}]"
     for key, value in flat.items():  # (its faults named 'variant', not the case: a newcomer's
         set_key(tree, key, value, shown_source(source))  # trial)
     _static_force_follows(tree, flat, source)

@@ -162,6 +162,19 @@ def test_results_compare_and_tell_where_their_columns_are(taichi, tmp_path, capl
     with caplog.at_level(logging.WARNING):
         r.statistics(stretch=(31.0, 100.0))
     assert "the run's pantographs ran 30-43.3333 m" in caplog.text
+    # InputError as every refusal of input; strings refused; a stretch the run never reached
+    # refused (it said 'the part they ran', then 'no sample lies in it'); one in km said (a
+    # researcher's trial: 0.3-0.42 gave statistics of 2 samples without a word)
+    with pytest.raises(ocl.InputError, match=r"stretch = \('31', '40'\): expected two numbers"):
+        r.statistics(stretch=("31", "40"))
+    with pytest.raises(ocl.InputError, match=r"stretch = \(60, 100\): pantograph 0 ran "
+                       r"30-43.3333 m, not through it"):
+        r.statistics(stretch=(60.0, 100.0))
+    caplog.clear()
+    with caplog.at_level(logging.WARNING):
+        r.statistics(stretch=(31.0, 31.5))
+    assert "stretch 31-31.5 m is shorter than a tenth of a span (50 m): its statistics " \
+        "are of a few samples (are its ends in km?)" in caplog.text
 
 
 def test_uplift_by_pantograph_counts_each_support_for_the_nearest(taichi, tmp_path):

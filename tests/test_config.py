@@ -825,3 +825,22 @@ def test_numpy_numbers_and_a_stored_configuration_are_taken_as_given():
     assert stored["run"]["train"]["pantographs"][0]["static_force_N"] is None
     again = build_case(stored["run"], stored["line"], stored["pantographs"], stored=True)
     assert {**again.to_dict(), "source": ""} == {**base.to_dict(), "source": ""}
+
+
+def test_changes_are_a_dict_and_a_long_list_of_them_is_cut_in_the_source():
+    """Overrides as a list of pairs ended in an AttributeError; 30 output points made every
+    message of the case some 2 000 characters long (a researcher's trial)."""
+    from taichi_ocl.config import InputError
+    from taichi_ocl.variants import with_values
+
+    with pytest.raises(InputError, match=r"overrides = \[\('train.speed_km_h', 270.0\)\]: "
+                       r"expected a dict of dotted keys to values"):
+        load_case("en50318_250.toml", overrides=[("train.speed_km_h", 270.0)])
+    base = load_case("en50318_250.toml")
+    with pytest.raises(InputError, match=r"changes = .*: expected a dict"):
+        with_values(base, ["train.speed_km_h"])
+    c = with_values(base, {"output.points": [{"wire": "contact", "x_m": 300.0 + k}
+                                             for k in range(30)], "train.speed_km_h": 200.0})
+    label = c.source.split(" [", 1)[1]
+    assert len(label) < 220 and label.endswith("train.speed_km_h=200.0]")
+    assert "output.points=[{'wire': 'contact', 'x_m': 300.0}, {..." in label

@@ -9,6 +9,7 @@ import numbers
 import re
 import sys
 import typing
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
@@ -20,7 +21,7 @@ from .case import Case, assemble_case
 from .line import Line, TensionSection, implausible_values, mark_said
 from .pantograph import PantographConfig
 from .run import AnalysisConfig, RunConfig
-from .schema import ConfigError, _convert, _fail, _home_hint, from_table
+from .schema import ConfigError, InputError, _convert, _fail, _home_hint, from_table
 
 log = logging.getLogger(__name__)
 
@@ -36,6 +37,39 @@ def shown_source(source: str) -> str:
     except (OSError, ValueError):
         inside = False
     return (Path(path).name + bracket + label) if inside else source
+
+
+#: a change's value, and the list of changes, are cut to these lengths in a case's source
+CHANGE_VALUE_TEXT, CHANGES_TEXT = 40, 160
+
+
+def changes_text(changes: dict) -> str:
+    """The changes of a variant for its source, ``k=v, k=v``: each value to 40 characters and
+    the list to about 160, then how many more (30 output points made every message of the case
+    some 2 000 characters long, its advice at the very end: a researcher's trial)."""
+    parts = []
+    for k, v in changes.items():
+        text = f"{v}"
+        if len(text) > CHANGE_VALUE_TEXT:
+            text = text[:CHANGE_VALUE_TEXT - 3] + "..."
+        parts.append(f"{k}={text}")
+    out = ""
+    for i, part in enumerate(parts):
+        if out and len(out) + len(part) > CHANGES_TEXT:
+            return f"{out}, and {len(parts) - i} more"
+        out = f"{out}, {part}" if out else part
+    return out
+
+
+def checked_changes(changes, what: str) -> dict:
+    """``changes`` if a mapping of keys to values (a list of pairs ended in an AttributeError:
+    a researcher's trial), else InputError."""
+    if changes is None:
+        return {}
+    if not isinstance(changes, Mapping):
+        raise InputError(f"{what} = {changes!r:.80}: expected a dict of dotted keys to values, "
+                         "e.g. {'train.speed_km_h': 270.0}")
+    return dict(changes)
 
 
 def _read_toml(path: Path) -> dict:
@@ -419,11 +453,12 @@ def load_case(path: str | Path, overrides: dict | None = None) -> Case:
     (``"line.droppers.mass_kg"``) or of a pantograph (``"pantographs[0].static_force_N"``), or
     nested dicts of run-file keys (``{"train": {"speed_km_h": 300.0}}``).
     """
+    overrides = checked_changes(overrides, "overrides")
     path = find_run_file(path)
     data = _read_toml(path)
     # messages name the overrides beside the file (a mistyped override read as a fault of the
     # bundled file: a newcomer's trial)
-    changes = ", ".join(f"{k}={v}" for k, v in flatten(overrides or {}).items())
+    changes = changes_text(flatten(overrides))
     source = f"{path} [{changes}]" if changes else str(path)
     run_keys, case_keys = {}, {}
     for key, value in flatten(overrides or {}).items():
