@@ -52,7 +52,7 @@ _API = {
     "load_case": "config", "build_case": "config", "Case": "config", "ConfigError": "config",
     "with_values": "variants",
     "simulate": "driver", "simulate_batch": "driver", "Results": "driver",
-    "SimulationError": "driver",
+    "SimulationError": "driver", "Interrupted": "driver", "stop_on_signals": "driver",
     "read_results": "result_file", "InputError": "output",
     "ContactStatistics": "analysis",
     "compare_measured": "measured", "read_measured": "measured",

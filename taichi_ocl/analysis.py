@@ -42,7 +42,7 @@ class ContactStatistics:
     """
 
     mean_N: float  #: mean contact force Fm of the filtered force (N)
-    std_N: float  #: its standard deviation σ (N)
+    std_N: float  #: its standard deviation σ (N; of the population: over n, not n - 1)
     mean_plus_3std_N: float  #: Fm + 3σ (N)
     mean_minus_3std_N: float  #: Fm - 3σ (N)
     max_N: float  #: actual maximum of the filtered force (N)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import numbers
 import signal
@@ -43,12 +44,19 @@ class Interrupted(KeyboardInterrupt):
     def signal_name(self) -> str:
         return signal.Signals(self.signum).name
 
+    def __str__(self) -> str:  # (it read "2")
+        return f"interrupted by {self.signal_name}"
+
 
 @dataclass
 class StopRequest:
     """Set by a signal handler; the chunk loop stops before its next chunk."""
 
     signum: int = 0
+    #: a signal while the kernels compile ends the process at once (the command line's; a
+    #: script's run, which stops itself on Ctrl-C, acts on it once they are ready instead: a
+    #: notebook's kernel must not die of it)
+    prompt: bool = True
 
 
 @contextmanager
@@ -110,7 +118,7 @@ def _prompt_stop(stop: StopRequest | None):
         CLEAN_STOP = True
         raise Interrupted(stop.signum)
     main = threading.current_thread() is threading.main_thread()
-    if stop is not None and not PROMPT_STOP and main:
+    if stop is not None and not (PROMPT_STOP and stop.prompt) and main:
         # a warm server: every signal is a request, acted on once the kernels are ready (a
         # second one raising inside Taichi's front end would leave it half built)
         def request(signum, _frame):
@@ -626,21 +634,35 @@ def simulate(case: Case | Model | str | Path, *, output: str | Path | None = Non
     from the configuration it records and the run continues from its last checkpoint (from step
     0 if it stopped before the first). With ``keep_samples=False`` the samples go to the file
     only (memory does not grow with the line or the run: ``Results.samples`` is empty, the
-    statistics are still computed). A ``stop`` request (``stop_on_signals``) ends the run at
-    the end of a chunk with ``Interrupted``. ``Results.warnings`` holds what the run warned
-    of, as standard error showed it.
+    statistics are still computed). A ``stop`` request (``taichi_ocl.stop_on_signals``) ends
+    the run at the end of a chunk with ``Interrupted``, its file checkpointed there; a run with
+    an ``output`` in the main thread of a script that left Ctrl-C to Python does so on its own
+    (a second Ctrl-C interrupts at once). ``Results.warnings`` holds what the run warned of, as
+    standard error showed it.
     """
     said = _Said()
     ours = logging.getLogger("taichi_ocl")
     ours.addHandler(said)
     try:
-        results = _simulate(case, output=output, backend=backend, progress=progress,
-                            chunk_steps=chunk_steps, resume=resume, keep_samples=keep_samples,
-                            stop=stop, overwrite=overwrite)
+        with contextlib.ExitStack() as stack:
+            if stop is None and output is not None and _ctrl_c_is_pythons():
+                stop = stack.enter_context(stop_on_signals((signal.SIGINT,)))
+                stop.prompt = False
+            results = _simulate(case, output=output, backend=backend, progress=progress,
+                                chunk_steps=chunk_steps, resume=resume,
+                                keep_samples=keep_samples, stop=stop, overwrite=overwrite)
     finally:
         ours.removeHandler(said)
     results.warnings = tuple(said.messages)
     return results
+
+
+def _ctrl_c_is_pythons() -> bool:
+    """In the main thread, with Python's own SIGINT handler: a run with a file may stop itself
+    at a chunk's end on Ctrl-C, checkpointed there (a script's KeyboardInterrupt lost up to a
+    checkpoint interval's steps, which the command line keeps: a researcher's trial)."""
+    return threading.current_thread() is threading.main_thread() \
+        and signal.getsignal(signal.SIGINT) is signal.default_int_handler
 
 
 class _Said(logging.Handler):
@@ -700,7 +722,7 @@ def _simulate(case, *, output, backend, progress, chunk_steps, resume, keep_samp
     title = (model.case.run.name or Path(model.case.source).stem) + \
         (f" (to {output})" if output is not None else "")
     bar = _progress(model.n_steps, progress, backend,  # (as _prompt_stop acts: main thread)
-                    prompt_stop=stop is not None and PROMPT_STOP
+                    prompt_stop=stop is not None and PROMPT_STOP and stop.prompt
                     and threading.current_thread() is threading.main_thread(), title=title)
     if bar is not None and state is not None:
         bar.update(state.step)
@@ -860,11 +882,11 @@ def simulate_batch(cases: list[Case | Model | str | Path], *,
     sig = shared_signature(models[0])
     for i, m in enumerate(models[1:], 1):
         if shared_signature(m) != sig:
-            raise ValueError(f"case {i} ({m.case.source}) does not share the catenary, time step "
+            raise InputError(f"case {i} ({m.case.source}) does not share the catenary, time step "
                              f"and outputs of case 0 ({models[0].case.source}); run it apart")
     outputs = list(outputs) if outputs is not None else [None] * len(models)
     if len(outputs) != len(models):
-        raise ValueError(f"{len(outputs)} outputs for {len(models)} cases")
+        raise InputError(f"{len(outputs)} outputs for {len(models)} cases")
     for o in outputs:
         if o is not None:
             check_output(o, overwrite=overwrite, python=True)

@@ -871,3 +871,31 @@ def test_set_names_the_default_output_after_the_changes(monkeypatch):
     monkeypatch.setattr(output, "check_output", check)
     assert cli.main(["run", "-q", "--set", "train.speed_km_h=200"]) == 2
     assert seen == {"path": "en50318_250_speed_km_h=200.h5", "stem": "en50318_250_speed_km_h=200"}
+
+
+def test_a_script_s_run_with_a_file_stops_itself_on_ctrl_c(monkeypatch, tmp_path):
+    """A script's KeyboardInterrupt lost the steps since the last checkpoint (12 001 written,
+    checkpointed at 10 000), which the command line keeps: ``simulate`` with an output, in the
+    main thread with Python's own Ctrl-C, stops at a chunk's end and checkpoints there, as
+    ``stop_on_signals`` does; Python's handler is back afterwards; without a file, or with a
+    handler of the script's own, nothing changes (a researcher's trial)."""
+    import taichi_ocl as ocl
+    from taichi_ocl import driver
+
+    seen = []
+
+    def fake(case, **kw):
+        seen.append((kw["stop"], signal.getsignal(signal.SIGINT)))
+        raise ocl.Interrupted(signal.SIGINT)
+
+    monkeypatch.setattr(driver, "_simulate", fake)
+    with pytest.raises(ocl.Interrupted, match="^interrupted by SIGINT$"):
+        ocl.simulate("x.toml", output=tmp_path / "a.h5")
+    stop, handler = seen[-1]
+    assert isinstance(stop, driver.StopRequest) and handler is not signal.default_int_handler
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+    for kwargs in ({}, {"output": tmp_path / "a.h5", "stop": driver.StopRequest()}):
+        with pytest.raises(ocl.Interrupted):
+            ocl.simulate("x.toml", **kwargs)
+        assert seen[-1][1] is signal.default_int_handler
+    assert seen[-1][0] is not None and seen[-2][0] is None
