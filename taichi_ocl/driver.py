@@ -207,7 +207,9 @@ class Results:
 
     The contact force of every step is ``step_contact_force`` at ``step_time`` and
     ``step_position``; the statistics filter it (``filtered_contact_force``). Two results are
-    equal (``==``) when their case and every history are the same bit for bit.
+    equal (``==``) when their case and every history are the same bit for bit. ``model`` is
+    the model that ran, ``model.case`` its ``Case`` (of a result file: rebuilt from the
+    configuration the file stores; ``simulate(results.model.case)`` runs it again).
     """
 
     model: Model
