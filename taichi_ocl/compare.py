@@ -80,7 +80,8 @@ def case_rows(runs: list, full: bool = False) -> list[list[str]]:
 _SHOWN = re.compile(r"^(run\.name|run\.trains?(\[\d+\])?\.speed_km_h|run\.analysis\.stretch_(start|end)_m"
                     r"|pantographs\[\d+\]\.static_force_N|run\.trains?(\[\d+\])?\.pantographs\[\d+\]\."
                     r"static_force_N|line\.name|pantographs\[\d+\]\.name|source|run\.line"
-                    r"|run\.trains?(\[\d+\])?\.pantographs\[\d+\]\.model)$")  # (files: their
+                    r"|run\.trains?(\[\d+\])?\.pantographs\[\d+\]\.model"
+                    r"|.*\bprovenance\b.*)$")  # (files: their
 #: contents are the line.* and pantographs[i].* keys)
 #: a key of one pantograph: of its file, or of its placement in a train
 _PANTOGRAPH_KEY = re.compile(r"^(?:run\.trains?(?:\[\d+\])?\.)?pantographs\[(\d+)\]\.")
@@ -114,28 +115,7 @@ def difference_rows(runs: list, full: bool = False) -> list[list[str]]:
     full. A list a run leaves empty is 'none'; one it gives is in the rows of its items."""
     if len(runs) < 2:
         return []
-    flats = [_flat(r.model.case.to_dict()) for r in runs]
-    keys = [k for k in dict.fromkeys(k for f in flats for k in f)
-            if not _SHOWN.match(k) and len({repr(f.get(k)) for f in flats}) > 1]
-    # a pantograph that one run has and another has not: one row, not a row for each of its
-    # keys (a one-pantograph run against a two-pantograph run listed pantograph 1's masses,
-    # stiffnesses... as differences: a trial)
-    counts = [len(r.model.case.pantographs) for r in runs]
-    absent = {}
-    for k in keys:
-        m = _PANTOGRAPH_KEY.match(k)
-        if m and int(m.group(1)) >= min(counts):
-            i = int(m.group(1))  # (folded only where the runs that have it agree: with three
-            having = {repr(f.get(k)) for f, n in zip(flats, counts, strict=True) if i < n}
-            if len(having) == 1:  # runs a mass of pantograph 1 that two differ in vanished)
-                absent.setdefault(i, []).append(k)
-    gone = {k for ks in absent.values() for k in ks}
-    for i in sorted(absent):
-        for f, r in zip(flats, runs, strict=True):
-            if i < len(r.model.case.pantographs):  # (a run without it: '-')
-                f[f"pantographs[{i}]"] = r.model.case.pantographs[i].name or "(unnamed)"
-    keys = _lists_first([f"pantographs[{i}]" for i in sorted(absent)]
-                        + [k for k in keys if k not in gone])
+    keys, flats = _differing_keys(runs)
 
     def cell(flat: dict, key: str) -> str:
         v = flat.get(key)
@@ -157,25 +137,65 @@ def difference_rows(runs: list, full: bool = False) -> list[list[str]]:
     shown = keys if full else keys[:MAX_DIFFERENCES]
     rows = [[key.removeprefix("run."), unit(key), *(cell(f, key) for f in flats)]
             for key in shown]
-    if len(keys) > len(shown):  # (named: "and 1 more" left it to be found, a trial)
-        more = ", ".join(k.removeprefix("run.") for k in keys[len(shown):])
-        if len(more) > 70:
-            more = more[:67].rsplit(", ", 1)[0] + ", ..."
-        rows.append([f"and {len(keys) - len(shown)} more keys that differ ({more}; all in "
-                     "compare.csv)", "", *("" for _ in runs)])
+    if len(keys) > len(shown):  # (their names follow the table: ``more_keys``)
+        rows.append([f"and {len(keys) - len(shown)} more keys that differ (below)", "",
+                     *("" for _ in runs)])
     return rows
 
 
-def _lists_first(keys: list[str]) -> list[str]:
-    """The keys, a list's own row (a run that leaves it empty: 'none'; one that gives it:
-    '(below)') just before its items' rows, which it came after (the items of the first run
-    to give them come first): '(below)' pointed to nothing below it (a trial)."""
-    out = [k for k in keys]
-    for key in keys:
-        items = [i for i, k in enumerate(out) if k.startswith((f"{key}[", f"{key}."))]
-        if items and out.index(key) > items[0]:
-            out.remove(key)
-            out.insert(items[0], key)
+def more_keys(runs: list) -> list[str]:
+    """The keys the runs differ in beyond the terminal table's ``MAX_DIFFERENCES`` ("and 1 more
+    keys that differ" left it to be found: a trial)."""
+    return [k.removeprefix("run.") for k in _differing_keys(runs)[0][MAX_DIFFERENCES:]] \
+        if len(runs) > 1 else []
+
+
+def _differing_keys(runs: list) -> tuple[list[str], list[dict]]:
+    """The keys the runs differ in, in the table's order, and each run's flat configuration."""
+    flats = [_flat(r.model.case.to_dict()) for r in runs]
+    keys = [k for k in dict.fromkeys(k for f in flats for k in f)
+            if not _SHOWN.match(k) and len({repr(f.get(k)) for f in flats}) > 1]
+    # a pantograph that one run has and another has not: one row, not a row for each of its
+    # keys (a one-pantograph run against a two-pantograph run listed pantograph 1's masses,
+    # stiffnesses... as differences: a trial)
+    counts = [len(r.model.case.pantographs) for r in runs]
+    absent = {}
+    for k in keys:
+        m = _PANTOGRAPH_KEY.match(k)
+        if m and int(m.group(1)) >= min(counts):
+            i = int(m.group(1))  # (folded only where the runs that have it agree: with three
+            having = {repr(f.get(k)) for f, n in zip(flats, counts, strict=True) if i < n}
+            if len(having) == 1:  # runs a mass of pantograph 1 that two differ in vanished)
+                absent.setdefault(i, []).append(k)
+    gone = {k for ks in absent.values() for k in ks}
+    for i in sorted(absent):
+        for f, r in zip(flats, runs, strict=True):
+            if i < len(r.model.case.pantographs):  # (a run without it: '-')
+                f[f"pantographs[{i}]"] = r.model.case.pantographs[i].name or "(unnamed)"
+    keys = _items_after_their_list([f"pantographs[{i}]" for i in sorted(absent)]
+                                   + [k for k in keys if k not in gone])
+    # what is recorded after what is simulated (two pantographs' masses and springs came after
+    # a list of output points, beyond the terminal's 12 rows: a trial)
+    return sorted(keys, key=lambda k: k.startswith("run.output.")), flats
+
+
+def _items_after_their_list(keys: list[str]) -> list[str]:
+    """The keys, each list's items right after the list's own row (a run that leaves it empty:
+    'none'; one that gives it: '(below)'): its items came before it, or after other keys (the
+    first run's keys come first), and '(below)' pointed at nothing (a trial)."""
+    def owner(k: str) -> str | None:
+        return next((o for o in keys if o != k and k.startswith((f"{o}[", f"{o}."))), None)
+
+    items: dict[str, list[str]] = {}
+    for k in keys:
+        o = owner(k)
+        if o is not None:
+            items.setdefault(o, []).append(k)
+    placed = {k for ks in items.values() for k in ks}
+    out = []
+    for k in keys:
+        if k not in placed:
+            out += [k, *items.get(k, [])]
     return out
 
 
@@ -314,4 +334,11 @@ def compare_runs(paths: list[str | Path], out_dir: str | Path = ".",
     png = out_dir / "compare.png"
     fig.savefig(png, dpi=110)
     plt.close(fig)
-    return format_table(header, rows), [out_dir / "compare.csv", png]
+    table = format_table(header, rows)
+    more = more_keys(runs)
+    if more:  # (in the table, the list made its first column 110 characters wide: a trial)
+        import textwrap
+
+        table += "\n" + textwrap.fill(f"and {len(more)} more keys that differ: "
+                                       f"{', '.join(more)} (all in compare.csv)", width=100)
+    return table, [out_dir / "compare.csv", png]

@@ -118,7 +118,7 @@ def _prompt_stop(stop: StopRequest | None):
         CLEAN_STOP = True
         raise Interrupted(stop.signum)
     main = threading.current_thread() is threading.main_thread()
-    if stop is not None and not (PROMPT_STOP and stop.prompt) and main:
+    if stop is not None and not (PROMPT_STOP and getattr(stop, "prompt", True)) and main:
         # a warm server: every signal is a request, acted on once the kernels are ready (a
         # second one raising inside Taichi's front end would leave it half built)
         def request(signum, _frame):
@@ -724,7 +724,7 @@ def _simulate(case, *, output, backend, progress, chunk_steps, resume, keep_samp
     title = (model.case.run.name or Path(model.case.source).stem) + \
         (f" (to {output})" if output is not None else "")
     bar = _progress(model.n_steps, progress, backend,  # (as _prompt_stop acts: main thread)
-                    prompt_stop=stop is not None and PROMPT_STOP and stop.prompt
+                    prompt_stop=stop is not None and PROMPT_STOP and getattr(stop, "prompt", True)
                     and threading.current_thread() is threading.main_thread(), title=title)
     if bar is not None and state is not None:
         bar.update(state.step)
@@ -747,7 +747,8 @@ def _simulate(case, *, output, backend, progress, chunk_steps, resume, keep_samp
     except KeyboardInterrupt as exc:
         name = exc.signal_name if isinstance(exc, Interrupted) else "SIGINT"
         message = f"interrupted by {name}"
-        if stop is None and writer is not None and hasattr(exc, "add_note"):  # (Python 3.11+)
+        python = stop is None or not getattr(stop, "prompt", True)  # (a script's own stop)
+        if python and writer is not None and hasattr(exc, "add_note"):  # (Python 3.11+)
             exc.add_note(f"taichi-ocl: the run so far is kept in {writer.path}; continue it "
                          f"with simulate(None, output={str(writer.path)!r}, resume=True)")
         raise

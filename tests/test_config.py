@@ -844,3 +844,17 @@ def test_changes_are_a_dict_and_a_long_list_of_them_is_cut_in_the_source():
     label = c.source.split(" [", 1)[1]
     assert len(label) < 220 and label.endswith("train.speed_km_h=200.0]")
     assert "output.points=[{'wire': 'contact', 'x_m': 300.0}, {..." in label
+
+
+def test_run_keys_are_checked_against_the_line_as_changed():
+    """A stretch, a strain point on a line lengthened by an override was refused as off the
+    base file's line (0-600 m for 1 800 m), the message blaming the bundled file (a trial)."""
+    over = {"line.n_spans": 30, "analysis.stretch_start_m": 900.0,
+            "analysis.stretch_end_m": 1020.0, "output.strain_points_m": [300.0, 900.0]}
+    c = load_case("en50318_250.toml", overrides=over)
+    assert c.line.n_spans == 30 and c.run.analysis.stretch_start_m == 900.0
+    with pytest.raises(ConfigError, match=r"\[line.n_spans=30, analysis.stretch_start_m=1900.0\]: "
+                       r"key 'analysis.stretch_start_m' = 1900.0: expected a position on the "
+                       r"line \[0, 1800.0\]"):
+        load_case("en50318_250.toml", overrides={"line.n_spans": 30,
+                                                 "analysis.stretch_start_m": 1900.0})

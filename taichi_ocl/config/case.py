@@ -36,9 +36,10 @@ class Case:
 
 
 def assemble_case(run: RunConfig, line: Line, pantos: list[PantographConfig],
-                  source: str, stored: bool = False) -> Case:
+                  source: str, stored: bool = False, check: bool = True) -> Case:
     """Apply per-placement overrides and the checks that need run and line together
-    (``stored``: a case a result file recorded, not refused by checks newer than the file)."""
+    (``stored``: a case a result file recorded, not refused by checks newer than the file;
+    ``check`` False: none yet, as the line or pantographs are still to be changed)."""
     placements = run.placements()
     if len(pantos) != len(placements):
         raise ConfigError(f"{source}: {len(placements)} pantograph placements but "
@@ -54,7 +55,8 @@ def assemble_case(run: RunConfig, line: Line, pantos: list[PantographConfig],
             raise _fail(source, f"{key}.pantographs[0].offset_m", tr.pantographs[0].offset_m,
                         "0 for the leading pantograph", "m")
     case = Case(run=run, line=line, pantographs=tuple(out), source=source)
-    check_case(case, source, stored)
+    if check:
+        check_case(case, source, stored)
     return case
 
 

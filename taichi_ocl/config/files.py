@@ -498,7 +498,9 @@ def load_case(path: str | Path, overrides: dict | None = None) -> Case:
         key = "trains[0].pantographs" if run.trains else "train.pantographs"
         raise ConfigError(f"{path}: key '{key}' = []: expected at least one pantograph (a run "
                           "file with neither pantographs nor 'loads' leaves the line at rest)")
-    case = assemble_case(run, line, pantos, str(path))
+    # the run's keys checked against the line as changed (a stretch on a line of 30 spans was
+    # refused as off the bundled file's 10: a trial)
+    case = assemble_case(run, line, pantos, str(path), check=not case_keys)
     if case_keys:
         from ..variants import with_values
 
