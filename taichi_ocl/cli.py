@@ -275,9 +275,18 @@ def _changed_stem(stem: str, changes: dict) -> str:
     was written to en50318_250.h5 (a user's trial)."""
     if not changes:
         return stem
-    from .sweep import scenario_names
+    from .sweep import _short_keys, file_stem, value_text
 
-    return f"{stem}_{scenario_names(tuple(changes), (changes,))[0]}"
+    # as a sweep names its scenarios, but a pantograph's or a train's index kept
+    # ('pantographs[1].static_force_N' and [0]'s made one name, the second refused as the
+    # first's finished result: a trial) and a number to 12 digits (120.0001 and 120.0002)
+    short = _short_keys(tuple(changes))
+    parts = []
+    for k, v in changes.items():
+        indexed = re.search(r"\w+\[\d+\]\..*$", k)  # (from its first indexed table on)
+        name = indexed[0] if indexed else short[k]
+        parts.append(f"{name}={f'{v:.12g}' if isinstance(v, float) else value_text(v)}")
+    return f"{stem}_{file_stem('_'.join(parts))}"
 
 
 def _settings(given: list[str]) -> dict:

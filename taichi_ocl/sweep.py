@@ -173,7 +173,17 @@ def _short_keys(keys: tuple[str, ...]) -> dict[str, str]:
     return out
 
 
-def _value_text(value: Any) -> str:
+def file_stem(text: str) -> str:
+    """``k=v_k=v`` as a file's stem: indices without brackets, other characters than word
+    ones, '.', '=', '+' and '-' as '-', at most 120 characters (then a hash)."""
+    text = re.sub(r"\[(\d+)\]", r"\1", text)  # pantographs[0] -> pantographs0
+    text = re.sub(r"[^\w.=+-]+", "-", text).strip("-") or "base"
+    if len(text) > 120:
+        text = text[:100] + "-" + hashlib.sha1(text.encode()).hexdigest()[:8]
+    return text
+
+
+def value_text(value: Any) -> str:
     if isinstance(value, float):
         return f"{value:g}"
     if isinstance(value, (int, str, bool)):
@@ -186,14 +196,8 @@ def scenario_names(sweep_keys: tuple[str, ...], scenarios: tuple[dict[str, Any],
     """File stems named after the varied values (``speed_km_h=200_static_force_N=70``),
     stable from one start of the sweep to the next (finished files are found again)."""
     short = _short_keys(sweep_keys)
-    names = []
-    for changes in scenarios:
-        text = "_".join(f"{short.get(k, k)}={_value_text(v)}" for k, v in changes.items())
-        text = re.sub(r"\[(\d+)\]", r"\1", text)  # pantographs[0] -> pantographs0
-        text = re.sub(r"[^\w.=+-]+", "-", text).strip("-") or "base"
-        if len(text) > 120:
-            text = text[:100] + "-" + hashlib.sha1(text.encode()).hexdigest()[:8]
-        names.append(text)
+    names = [file_stem("_".join(f"{short.get(k, k)}={value_text(v)}" for k, v in changes.items()))
+             for changes in scenarios]
     seen: dict[str, int] = {}
     unique = []
     for name in names:  # equal values listed twice: number them
@@ -1140,7 +1144,7 @@ def key_label(key: str) -> str:
 def key_value_label(key: str, value: Any) -> str:
     """A legend entry: ``pantograph 0 static force = 70 N``."""
     words, unit = _key_words(key)
-    return f"{words} = {_value_text(value)}{' ' + unit if unit else ''}"
+    return f"{words} = {value_text(value)}{' ' + unit if unit else ''}"
 
 
 def _y_limits(ax, values: list[float], unit: str) -> None:

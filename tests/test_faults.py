@@ -861,7 +861,12 @@ def test_set_names_the_default_output_after_the_changes(monkeypatch):
     assert cli._changed_stem("en50318_250", {}) == "en50318_250"
     assert cli._changed_stem("en50318_250", {"train.speed_km_h": 200,
                                              "pantographs[0].static_force_N": 90.5}) \
-        == "en50318_250_speed_km_h=200_static_force_N=90.5"
+        == "en50318_250_speed_km_h=200_pantographs0.static_force_N=90.5"
+    # each pantograph and train by its index, a number to 12 digits (they made one name: a
+    # verifying trial)
+    assert cli._changed_stem("two", {"trains[1].pantographs[0].offset_m": 12.5,
+                                     "pantographs[1].static_force_N": 120.0002}) \
+        == "two_trains1.pantographs0.offset_m=12.5_pantographs1.static_force_N=120.0002"
     seen = {}
 
     def check(path, inputs, overwrite, stem):
