@@ -130,6 +130,8 @@ def _metadata(path: Path, number: int, line: str, into: dict[str, str]) -> None:
             unit = METADATA_KEYS[key]  # ('250 km/h' was refused: a pantograph maker's trial)
             if value.lower().endswith(unit.lower()):
                 value = value[: -len(unit)].strip()
+            if "," in value and "." not in value:  # (a decimal comma, as the file's cells)
+                value = value.replace(",", ".")
             _positive(f"{path}, line {number}, comment '{key}'", value, unit)
         into[key] = value
 
@@ -177,22 +179,51 @@ def _known_column(name: str) -> tuple[str, float] | None:
             if name.lower().endswith("_" + u):
                 quantity, unit = name[: -len(u) - 1], u
                 break
-    if unit is None:
-        return None
+    column, unit = _named_quantity(quantity, unit)
+    factor = UNIT_FACTORS[column].get(unit) if column and unit is not None else None
+    return None if factor is None else (column, factor)
+
+
+def _named_quantity(quantity: str, unit: str | None) -> tuple[str | None, str | None]:
+    """(the column a quantity's name stands for, or None; its unit in lower case)."""
     words = " ".join(re.split(r"[\s_.-]+", quantity.strip().lower()))
-    unit = unit.strip().lower().replace(" ", "")
-    for column, names in QUANTITY_NAMES.items():
-        if words in names or words.replace(" ", "_") in names:
-            factor = UNIT_FACTORS[column].get(unit)
-            return None if factor is None else (column, factor)
-    return None
+    unit = None if unit is None else unit.strip().lower().replace(" ", "")
+    column = next((c for c, names in QUANTITY_NAMES.items()
+                   if words in names or words.replace(" ", "_") in names), None)
+    return column, unit
+
+
+def _unknown_units(names: list[str]) -> str:
+    """'; the unit of 'Position [ft]' is not known for position_m (known: m, km, mm)': a
+    quantity named with a unit not read (it was 'no column', a trial)."""
+    out = []
+    for name in names:
+        match = _NAMED.match(name)
+        if match and (match["u"] or match["s"]):
+            column, unit = _named_quantity(match["q"], match["u"] or match["s"])
+            if column and unit not in UNIT_FACTORS[column]:
+                out.append(f"; the unit of {name!r} is not known for {column} (known: "
+                           f"{', '.join(UNIT_FACTORS[column])})")
+    return "".join(out)
+
+
+def _pantograph_prefix(path: Path, number: int, names: list[str]) -> list[str]:
+    """The names without a 'p0 ' prefix, as ``taichi-ocl export`` writes one pantograph's
+    columns ('p0 position [m]': the tool's own export was refused, a trial); columns of
+    several pantographs are refused."""
+    found = {m[1] for n in names if (m := re.match(r"^p(\d+) ", n))}
+    if len(found) > 1:
+        raise InputError(f"{path}, line {number}: columns of pantographs "
+                         f"{', '.join('p' + f for f in sorted(found))}; expected one "
+                         "pantograph's series (leave the others' columns out)")
+    return [re.sub(r"^p\d+ ", "", n) for n in names]
 
 
 def _header(path: Path, number: int, cells: list[str], warn: bool = True
             ) -> tuple[dict[str, int], dict[str, tuple[str, float]]]:
     """The used columns' indices, and the columns named with their units: {column: (the
     header's name, factor to the column's unit)}."""
-    names = [c.strip() for c in cells]
+    names = _pantograph_prefix(path, number, [c.strip() for c in cells])
     renamed = {}  # header cell -> (column, factor): named with their units
     for i, name in enumerate(names):
         known = _known_column(name)
@@ -221,8 +252,9 @@ def _header(path: Path, number: int, cells: list[str], warn: bool = True
                     "'# speed_km_h = 250' and '# sampling_m = 0.25' are read, other comments "
                     "kept as text)")
         else:
-            hint = ("; a column may also be named with its unit: 'Position [m]' or [km], "
-                    "'Force [N]' or [kN], 'Time [s]', 'Uplift [mm]', 'Speed [km/h]' or [m/s]")
+            hint = _unknown_units(names) or (
+                "; a column may also be named with its unit: 'Position [m]' or [km], "
+                "'Force [N]' or [kN], 'Time [s]', 'Uplift [mm]', 'Speed [km/h]' or [m/s]")
         raise InputError(f"{path}, line {number}: no column {', '.join(map(repr, missing))} in "
                          f"the header {names}; expected the columns {', '.join(REQUIRED)} "
                          f"(optional: {', '.join(OPTIONAL)}){hint}")
@@ -292,7 +324,7 @@ def _rows(path: Path, text: str):
         if header is None:
             sep = _separator(line)
         cells = next(csv.reader([line], delimiter=sep))
-        if sep != ",":
+        if header is None and sep != ",":
             cells = [c.replace(",", ".") for c in cells]
         if header is None:
             try:
@@ -310,7 +342,25 @@ def _rows(path: Path, text: str):
     if header is None:
         raise InputError(f"{path}: no header row; expected a line naming the columns "
                          f"{', '.join(REQUIRED)} (optional: {', '.join(OPTIONAL)})")
+    if sep != ",":
+        rows = _decimal_points(path, rows, header[2][0])
     return (*header[2], rows, meta)
+
+
+def _decimal_points(path: Path, rows: list, columns: dict[str, int]) -> list:
+    """The used cells of a ';' or tab separated file with a decimal point: its decimal commas
+    as points; a file with both marks is refused at its first '.' (1.000 for a thousand was
+    read as 1 m, in silence: a trial)."""
+    used = list(columns.values())
+    commas = any("," in cells[i] for _, cells in rows for i in used)
+    if commas:
+        for number, cells in rows:
+            for name, i in columns.items():
+                if "." in cells[i]:
+                    raise InputError(f"{path}, line {number}, column {name}: {cells[i]!r} has a "
+                                     "'.' in a file of decimal commas; expected no thousands "
+                                     "separator (1000,5, not 1.000,5)")
+    return [(n, [c.replace(",", ".") for c in cells]) for n, cells in rows]
 
 
 def _check_order(path: Path, x: np.ndarray, lines: np.ndarray, t: np.ndarray | None) -> None:

@@ -234,7 +234,16 @@ BAD = {
                       ["bad.csv, line 2", "no column 'position_m', 'contact_force_N'",
                        "named with its unit: 'Position [m]' or [km], 'Force [N]'"]),
     "a unit not known": (["# speed_km_h = 180", "Position [ft],Force [N]", *GOOD[2:]], [],
-                         ["no column 'position_m'", "'Position [ft]'"]),
+                         ["no column 'position_m'", "the unit of 'Position [ft]' is not known "
+                          "for position_m (known: m, km, mm)"]),
+    "thousands separators": (["# speed_km_h = 180", "position_m;contact_force_N"] + [
+        f"{0.25 * i:g};{100 + i % 7},5".replace(".", ",") for i in range(39)] + ["1.000;100,5"],
+        [], ["bad.csv, line 42, column position_m: '1.000' has a '.' in a file of decimal "
+             "commas; expected no thousands separator"]),
+    "two pantographs' columns": (["# speed_km_h = 180", "p0 position [m],p0 contact force [N],"
+                                  "p1 position [m],p1 contact force [N]", *GOOD[2:]], [],
+                                 ["bad.csv, line 2: columns of pantographs p0, p1; expected one "
+                                  "pantograph's series"]),
     "infinity": (_with(GOOD, 9, "1.75,inf"), [], ["line 9, column contact_force_N", "'inf'"]),
     "too few samples": (GOOD[:12], [], ["bad.csv: 10 samples", f"at least {MIN_SAMPLES}"]),
     "duplicate position": (_with(GOOD, 6, "0.5,100"), [],
@@ -354,6 +363,17 @@ def test_a_test_departments_export_is_read_as_the_plain_format(tmp_path, caplog)
     assert _known_column("Speed [m/s]") == ("speed_km_h", 3.6)
     assert _known_column("Uplift [mm]") == ("uplift_m", 1e-3)
     assert _known_column("Position") is None  # (no unit: not guessed)
+    # a decimal comma in the speed comment; the tool's own export of one pantograph
+    text = (tmp_path / "export.csv").read_text().replace("# speed_km_h: 250 km/h",
+                                                          "# speed_km_h: 250,0 km/h")
+    (tmp_path / "comma.csv").write_text(text)
+    assert read_measured(tmp_path / "comma.csv").metadata["speed_km_h"] == "250.0"
+    exported = ["time [s],p0 position [m],p0 contact force [N],p0 contact force 0-20 Hz [N]"] + [
+        f"{float(b)!r},{float(a)!r},{float(c)!r},0" for a, b, c in zip(x, t, f, strict=True)]
+    (tmp_path / "exported.csv").write_text("\n".join(exported) + "\n")
+    back = read_measured(tmp_path / "exported.csv")
+    np.testing.assert_array_equal(back.position_m, x)
+    np.testing.assert_array_equal(back.contact_force_N, f)
 
 
 def test_a_record_in_the_lines_chainage_is_shifted_onto_the_run(run_file, tmp_path, capsys):
