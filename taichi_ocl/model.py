@@ -716,7 +716,11 @@ def _pantograph_warnings(case) -> list[str]:
             out.append(f"key 'masses_kg' = {_numbers(masses)}{where}: the levels of pantographs "
                        f"weigh 3-20 kg each (is it in {unit}?)")
         springs = list(panto.stiffnesses_N_m)
-        if any(0.0 < k < PANTOGRAPH_SPRING_LOWEST for k in springs[:-1]):
+        if any(k == 0.0 for k in springs[:-1]):  # (it ran with 100 % contact loss, a trial)
+            out.append(f"key 'stiffnesses_N_m' = {_numbers(springs)}{where}: a spring of 0 "
+                       "between two levels holds the levels above it by their dampers alone "
+                       "(the last, to the roof, may be 0); expected a spring there")
+        elif any(0.0 < k < PANTOGRAPH_SPRING_LOWEST for k in springs[:-1]):
             out.append(f"key 'stiffnesses_N_m' = {_numbers(springs)}{where}: the springs between "
                        "a pantograph's levels are 3-20 kN/m (the last, to the roof, may be "
                        "small), given in N/m (is it in kN/m or N/mm?)")

@@ -523,6 +523,10 @@ def test_a_slip_of_unit_is_said_wherever_the_value_came_from(tmp_path, caplog):
         "en50318_pantograph.toml): the springs between a pantograph's levels are 3-20 kN/m (the " \
         "last, to the roof, may be small), given in N/m (is it in kN/m or N/mm?)" in said(with_values(
             base, {"pantographs[0].stiffnesses_N_m": [4.2, 50.0]}))
+    assert "a spring of 0 between two levels holds the levels above it by their dampers " \
+        "alone" in " ".join(said(with_values(base, {"pantographs[0].stiffnesses_N_m": [0.0, 50.0]})))
+    assert not [w for w in said(with_values(base, {"pantographs[0].stiffnesses_N_m": [4200.0, 0.0]}))
+                if "stiffnesses" in w]  # (the roof spring may be 0)
     for name in ("honam_dsa380_160.toml", "en50318_2018_275.toml", "metro_6panto_91.toml"):
         assert not [w for w in said(load_case(name)) if "pantograph" in w], name
     assert "key 'irregularity.rms_m' = 3: contact-wire height deviations are a few mm rms (is " \
@@ -821,6 +825,7 @@ def test_numpy_numbers_and_a_stored_configuration_are_taken_as_given():
     assert c.pantographs[0].masses_kg == (7.0, 15.0) and c.run.contact.stiffness_N_m == 60000.0
     with pytest.raises(ConfigError, match=r"key 'train.speed_km_h' = np.True_: expected a number"):
         with_values(base, {"train.speed_km_h": np.bool_(True)})
+    assert with_values(base, {"output.all_droppers": np.bool_(True)}).run.output.all_droppers is True
     stored = json.loads(json.dumps(base.to_dict()))  # as the file holds it
     assert stored["run"]["train"]["pantographs"][0]["static_force_N"] is None
     again = build_case(stored["run"], stored["line"], stored["pantographs"], stored=True)

@@ -123,6 +123,8 @@ def _convert(ctx: str, key: str, value: Any, tp: Any, meta: dict,
     if tp is float or tp is int:
         return _check_number(ctx, key, value, tp, meta)
     if tp is bool:
+        if type(value).__name__ in ("bool_", "bool") and type(value).__module__ == "numpy":
+            value = bool(value)  # (from a script's array)
         if not isinstance(value, bool):
             raise _fail(ctx, key, value, "true or false")
         return value
