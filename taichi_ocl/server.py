@@ -942,9 +942,9 @@ def stop() -> int:
     if folder is None:
         print("taichi-ocl: no server runs")
         return 0
-    pids, silent = [], 0
+    pids, silent, asked_silent = [], 0, 0
     paths = _sockets(folder)
-    for _attempt in range(2):
+    for attempt in range(2):
         found_silent = []
         for path in paths:
             found, answer = _probe(path, {"stop": True}, timeout=30.0)  # (a compile holds it)
@@ -956,12 +956,16 @@ def stop() -> int:
         # a server that closed without an answer was ending already (a test's teardown said
         # "1 that did not answer" of one that was gone a moment later): asked once more
         paths = found_silent
+        if attempt == 0:
+            asked_silent = len(found_silent)
         if not paths:
             break
         time.sleep(0.5)
     silent = len(paths)
-    if not pids and not silent:
-        print("taichi-ocl: no server runs")
+    if not pids and not silent:  # (one that took the request and closed at once, gone when
+        # asked again, was said not to run: the README's check, the log saying it was asked)
+        print("taichi-ocl: server ended (it closed as it was asked)" if asked_silent else
+              "taichi-ocl: no server runs")
         return 0
     deadline = time.perf_counter() + STOP_WAIT_S
     while time.perf_counter() < deadline and any(_alive(p) for p in pids):

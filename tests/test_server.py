@@ -713,3 +713,20 @@ def test_a_sweep_killed_or_left_by_its_cluster_on_the_kept_cluster(tmp_path):
     finally:
         _cli(folder, "server", "stop")
         shutil.rmtree(folder, ignore_errors=True)
+
+
+def test_stop_of_a_server_that_closes_as_it_is_asked_says_it_ended(monkeypatch, tmp_path, capsys):
+    """A server that took the stop request and closed before answering, gone when asked again,
+    was said not to run ('no server runs') while its log said it was asked to stop (the
+    README's check of a fresh clone)."""
+    from taichi_ocl import server
+
+    answers = iter([(server.SILENT, None), (server.NONE, None)])
+    monkeypatch.setattr(server, "_folder_or_say", lambda: tmp_path)
+    monkeypatch.setattr(server, "_sockets", lambda folder: [tmp_path / "a.sock"])
+    monkeypatch.setattr(server, "_probe", lambda path, ask, timeout: next(answers))
+    monkeypatch.setattr(server.time, "sleep", lambda s: None)
+    assert server.stop() == 0
+    assert capsys.readouterr().out == "taichi-ocl: server ended (it closed as it was asked)\n"
+    monkeypatch.setattr(server, "_sockets", lambda folder: [])
+    assert server.stop() == 0 and capsys.readouterr().out == "taichi-ocl: no server runs\n"
