@@ -418,9 +418,9 @@ def _checked_stretch(stretch, m: Model, positions: np.ndarray,
     line's end was cut to the run silently: a newcomer's trial)."""
     # InputError (a ValueError) as every refusal of the user's input (a script's 'except
     # InputError' missed these, and strings were taken: a researcher's trial)
-    if len(stretch) != 2 or any(isinstance(v, (bool, str)) or not isinstance(v, numbers.Real)
-                                for v in stretch):
-        raise InputError(f"stretch = {tuple(stretch)!r}: expected two numbers, from and to (m)")
+    if isinstance(stretch, str) or not hasattr(stretch, "__len__") or len(stretch) != 2 \
+            or any(isinstance(v, (bool, str)) or not isinstance(v, numbers.Real) for v in stretch):
+        raise InputError(f"stretch = {stretch!r}: expected two numbers, from and to (m)")
     lo, hi = (float(v) for v in stretch)
     if not lo < hi:
         raise InputError(f"stretch = ({lo:g}, {hi:g}): expected from < to (m)")
@@ -442,6 +442,14 @@ def _checked_stretch(stretch, m: Model, positions: np.ndarray,
     if warn and (lo < ran[0] or hi > ran[1]):
         log.warning("stretch %g-%g m: the run's pantographs ran %g-%g m; the statistics cover "
                     "the part of it they ran", lo, hi, *ran)
+    elif warn and positions.ndim == 2 and positions.size:  # (one of six pantographs ran over
+        # 4 % of it, unsaid, where a single pantograph's run was said: a trial)
+        part = [f"{p} ({max(lo, float(x.min())):.0f}-{min(hi, float(x.max())):.0f} m)"
+                for p, x in enumerate(positions.T) if x.min() > lo or x.max() < hi]
+        if part:
+            log.warning("stretch %g-%g m: pantograph%s %s ran over part of it only; %s "
+                        "statistics cover that part", lo, hi, "s" * (len(part) > 1),
+                        ", ".join(part), "their" if len(part) > 1 else "its")
     return lo, hi
 
 

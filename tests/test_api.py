@@ -195,6 +195,20 @@ def test_uplift_by_pantograph_counts_each_support_for_the_nearest(taichi, tmp_pa
                 best[p] = max(best[p], up * 1e3)
     assert got == pytest.approx(best, rel=0, abs=1e-12) and got[0] != got[1]
     assert got == [s.max_uplift_at_supports_mm for s in r.statistics()]
+    import logging  # each pantograph that ran over part of a stretch is said (one of six was
+    # not, where a single pantograph's run was: a trial)
+
+    log = logging.getLogger("taichi_ocl.driver")
+    said = []
+    handler = logging.Handler()
+    handler.emit = lambda record: said.append(record.getMessage())
+    log.addHandler(handler)
+    try:
+        r.statistics(stretch=(40.0, 60.0))
+    finally:
+        log.removeHandler(handler)
+    assert said == ["stretch 40-60 m: pantographs 0 (45-60 m), 1 (40-52 m) ran over part of it "
+                    "only; their statistics cover that part"]
     out = tmp_path / "two.h5"
     streamed = ocl.simulate(case(run, honam_line(3), [DSA380, DSA380]), output=out,
                             keep_samples=False)

@@ -863,3 +863,13 @@ def test_run_keys_are_checked_against_the_line_as_changed():
                        r"line \[0, 1800.0\]"):
         load_case("en50318_250.toml", overrides={"line.n_spans": 30,
                                                  "analysis.stretch_start_m": 1900.0})
+
+
+def test_build_case_takes_a_list_of_pantographs():
+    """One pantograph's table for the list read "unknown key 'pantograph.n'" (a trial)."""
+    from taichi_ocl.config import InputError, build_case
+
+    d = load_case("en50318_250.toml").to_dict()
+    with pytest.raises(InputError, match=r"pantographs = a table \(name, masses_kg, "
+                       r"stiffnesses_N_m\.\.\.\); expected a list of pantograph tables"):
+        build_case(d["run"], d["line"], d["pantographs"][0], stored=True)

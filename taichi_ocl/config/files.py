@@ -516,6 +516,9 @@ def build_case(run: dict, line: dict, pantographs: list[dict] | tuple = (),
                source: str = "<dict>", stored: bool = False) -> Case:
     """A case from plain tables (the [line] and [pantograph] contents), e.g. for tests;
     ``stored``: one a result file recorded (``assemble_case``)."""
+    if isinstance(pantographs, Mapping):  # (one table: "unknown key 'pantograph.n'", a trial)
+        raise InputError(f"{source}: pantographs = a table ({', '.join(list(pantographs)[:3])}"
+                         "...); expected a list of pantograph tables, one per placement")
     run = dict(run)
     run.setdefault("line", "<inline>")
     if "trains" not in run:
