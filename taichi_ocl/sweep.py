@@ -60,10 +60,16 @@ class Sweep:
 SEED_KEY = "run.irregularity.seed"  #: the key a Monte-Carlo sweep varies, one value per sample
 
 
-def load_sweep(path: str | Path) -> Sweep:
-    """Read and check a sweep file; every scenario is validated as a case."""
-    path = Path(path)
-    data = _read_toml(path)
+def load_sweep(path: str | Path | dict, name: str = "sweep") -> Sweep:
+    """Read and check a sweep file; every scenario is validated as a case. ``path`` may be the
+    file's tables as a dict instead (``{"base": "en50318_250.toml", "parameters":
+    {"train.speed_km_h": [200, 250]}}``): its base and output_dir are then relative to the
+    working folder, and output_dir defaults to ``name``."""
+    if isinstance(path, dict):  # (a study built in a script had to be written to a file
+        data, path = dict(path), Path(name)  # first: a researcher's trial)
+    else:
+        path = Path(path)
+        data = _read_toml(path)
     allowed = {"base", "mode", "output_dir", "parameters", "scenarios", "samples", "seed"}
     if "base" not in data and "line" in data:
         shown = path.name if path.parent == BUNDLED else path

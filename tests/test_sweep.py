@@ -624,3 +624,19 @@ def test_a_list_sweep_whose_scenarios_set_different_keys_is_summarised(taichi, t
     assert all(v == repr(float(f"{float(v):.12g}")) for r in table for k, v in r.items()
                if k.startswith("p0_"))
     assert (sweep.output_dir / "summary.png").exists()
+
+
+def test_a_sweep_from_a_dict_is_the_file_s(tmp_path, monkeypatch):
+    """A study built in a script had to be written to a sweep file first (a researcher's
+    trial): ``load_sweep`` takes the tables as a dict, with the file's checks."""
+    from taichi_ocl.config import ConfigError
+    from taichi_ocl.sweep import load_sweep
+
+    monkeypatch.chdir(tmp_path)
+    table = {"base": "en50318_250.toml", "parameters": {"train.speed_km_h": [200.0, 250.0]}}
+    (tmp_path / "study.toml").write_text('base = "en50318_250.toml"\n[parameters]\n'
+                                         '"train.speed_km_h" = [200.0, 250.0]\n')
+    assert load_sweep(table, name="study") == load_sweep(tmp_path / "study.toml")
+    with pytest.raises(ConfigError, match=r"^study: unknown key 'paramters' \(did you mean "
+                       r"'parameters'\?\)"):
+        load_sweep({"base": "en50318_250.toml", "paramters": {}}, name="study")
