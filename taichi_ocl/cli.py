@@ -860,7 +860,8 @@ def main(argv: list[str] | None = None) -> int:
     p_run.add_argument("config", nargs="?", help="run file (TOML), or the name of a bundled one "
                        "(default: en50318_250.toml)")
     p_run.add_argument("-o", "--output", help="HDF5 output file (default: CONFIG-stem.h5; with "
-                       "--set, CONFIG-stem_KEY=VALUE.h5)")
+                       "--set, CONFIG-stem_KEY=VALUE.h5, each key shortened as a sweep names "
+                       "its files)")
     p_run.add_argument("--backend", choices=("taichi", "reference"), help="override the solver")
     p_run.add_argument("-q", "--quiet", action="store_true",
                        help="no progress bar")

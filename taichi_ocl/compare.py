@@ -138,7 +138,8 @@ def difference_rows(runs: list, full: bool = False) -> list[list[str]]:
     rows = [[key.removeprefix("run."), unit(key), *(cell(f, key) for f in flats)]
             for key in shown]
     if len(keys) > len(shown):  # (their names follow the table: ``more_keys``)
-        rows.append([f"and {len(keys) - len(shown)} more keys that differ (below)", "",
+        rows.append([f"and {len(keys) - len(shown)} more keys that differ (named under the "
+                     "table)", "",
                      *("" for _ in runs)])
     return rows
 

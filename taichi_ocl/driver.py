@@ -647,7 +647,7 @@ def simulate(case: Case | Model | str | Path, *, output: str | Path | None = Non
     statistics are still computed). A ``stop`` request (``taichi_ocl.stop_on_signals``) ends
     the run at the end of a chunk with ``Interrupted``, its file checkpointed there; a run with
     an ``output`` in the main thread of a script that left Ctrl-C to Python does so on its own
-    (a second Ctrl-C interrupts at once). ``Results.warnings`` holds what the run warned of, as
+    (a second Ctrl-C while it steps interrupts at once). ``Results.warnings`` holds what the run warned of, as
     standard error showed it.
     """
     said = _Said()
@@ -875,12 +875,19 @@ def simulate_batch(cases: list[Case | Model | str | Path], *,
                    overwrite: bool = False, stop: StopRequest | None = None) -> list[Results]:
     """Run cases that share the catenary and the time step as lanes of one Taichi kernel
     (existing outputs: as ``simulate``'s ``overwrite``; ``stop``: as ``simulate``'s, for every
-    lane still stepping).
+    lane still stepping, and with outputs a script's Ctrl-C stops them as ``simulate``'s).
 
     The lanes share D0's factor and the dropper columns and run on the CPU's threads. Each
     lane has its own output file, checkpoints and end; a lane stopped by numerical trouble
     keeps what it computed (its ``Results.message`` says why) and the others go on.
     """
+    if stop is None and outputs is not None and any(o is not None for o in outputs) \
+            and _ctrl_c_is_pythons():  # (as simulate's: its lanes checkpointed where they stop)
+        with stop_on_signals((signal.SIGINT,)) as own:
+            own.prompt = False
+            return simulate_batch(cases, outputs=outputs, chunk_steps=chunk_steps,
+                                  progress=progress, keep_samples=keep_samples,
+                                  overwrite=overwrite, stop=own)
     import time
 
     from .output import Writer, check_output

@@ -904,3 +904,28 @@ def test_a_script_s_run_with_a_file_stops_itself_on_ctrl_c(monkeypatch, tmp_path
             ocl.simulate("x.toml", **kwargs)
         assert seen[-1][1] is signal.default_int_handler
     assert seen[-1][0] is not None and seen[-2][0] is None
+
+
+def test_a_script_s_batch_with_files_stops_itself_on_ctrl_c(monkeypatch, tmp_path):
+    """simulate_batch with outputs, as simulate: its lanes get a stop request on Ctrl-C (an
+    audit found its Ctrl-C still a plain KeyboardInterrupt)."""
+    import taichi_ocl as ocl
+    from taichi_ocl import driver
+
+    seen = []
+
+    def fake_run(stepper, lanes, bar, timing, stop):
+        seen.append((stop, signal.getsignal(signal.SIGINT)))
+        raise ocl.Interrupted(signal.SIGINT)
+
+    monkeypatch.setattr(driver, "TaichiStepper", lambda *a, **k: None)
+    monkeypatch.setattr(driver, "_run", fake_run)
+    with pytest.raises(ocl.Interrupted):
+        ocl.simulate_batch(["en50318_250.toml"], outputs=[tmp_path / "a.h5"])
+    stop, handler = seen[-1]
+    assert isinstance(stop, driver.StopRequest) and not stop.prompt
+    assert handler is not signal.default_int_handler
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+    with pytest.raises(ocl.Interrupted):
+        ocl.simulate_batch(["en50318_250.toml"])
+    assert seen[-1][0] is None

@@ -953,7 +953,7 @@ def test_the_compare_csv_has_every_key_the_runs_differ_in_in_full():
     first = names.index("output.points")
     assert all(n.startswith("output.points[") for n in names[first + 1:first + 1 + 2 * 12])
     assert short[-1][0] == f"and {len(full) - compare.MAX_DIFFERENCES} more keys that differ " \
-        "(below)" and compare.more_keys(runs) == names[compare.MAX_DIFFERENCES:]
+        "(named under the table)" and compare.more_keys(runs) == names[compare.MAX_DIFFERENCES:]
     # a key left out (its default) is not '-', which read as 0; the pantographs' names differ
     (row,) = compare.difference_rows([run({}), run({"pantographs[0].roof_damping_down_N_s_m":
                                                    120.0})])
