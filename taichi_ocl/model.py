@@ -626,13 +626,19 @@ def _run_in_warnings(model: Model, t_end: float) -> list[str]:
         else "train.start_position_m"
     earlier = x0 - (s0 - span)  # (the first span ends at the stretch's start)
     below = model.case.run.all_trains()[train].start_position_m - earlier
+    # past every caught pantograph's first span (the first one's alone was advised: with two
+    # trains the other's start could lie further on)
+    beyond = max(x + sp for _, x, sp in hit)
+    default = max(x + RUN_IN_SPANS * sp for _, x, sp in hit)
+    several_trains = len({model.panto_train[q] for q, _, _ in hit}) > 1
     return [f"the analysed stretch starts at {s0:g} m, {where}{also}: its statistics hold the "
             "start transient (a pantograph set moving at full speed under a wire at rest), the "
             "largest force and the uplift of the support a span on too high; expected "
-            f"'analysis.stretch_start_m' beyond {x0 + span:g} m (past the first span and its "
-            f"support; a long line's default is {RUN_IN_SPANS} spans on, "
-            f"{x0 + RUN_IN_SPANS * span:g} m)"
-            + (f", or '{start_key}' below {below:g} m" if below > 0.0 else "")
+            f"'analysis.stretch_start_m' beyond {beyond:g} m (past the first span and its "
+            f"support{' of every pantograph caught' if len(hit) > 1 else ''}; a long line's "
+            f"default is {RUN_IN_SPANS} spans on, {default:g} m)"
+            + (f", or '{start_key}' below {below:g} m" if below > 0.0 and not several_trains
+               else "")
             + " ('analysis.start_transient_expected' = true where it is meant)"]
 
 

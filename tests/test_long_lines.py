@@ -659,6 +659,16 @@ def test_a_stretch_in_the_start_transient_is_warned_of_and_the_default_is_past_i
         before and "start_position_m' below" not in before  # (-40 m: off the line)
     assert not said(stretch_start_m=70.0, start_transient_expected=True)[1]
     assert not said(stretch_start_m=71.0)[1]  # (past the support a span on)
+    # two trains caught: past every one's first span (the first one's alone was advised)
+    run = {"duration_s": 2.0, "analysis": {"stretch_start_m": 80.0},
+           "trains": [{"speed_km_h": 160.0, "start_position_m": 40.0,
+                       "pantographs": [{"model": "a"}]},
+                      {"speed_km_h": 160.0, "start_position_m": 70.0,
+                       "pantographs": [{"model": "b"}]}]}
+    m = build_model(build_case(run, sectioned_line(3, 6, 3), [DSA380, DSA380]))
+    (text,) = [w for w in range_warnings(m) if "start transient" in w]
+    assert "expected 'analysis.stretch_start_m' beyond 120 m (past the first span and its " \
+        "support of every pantograph caught; a long line's default is 2 spans on, 170 m) (" in text
 
 
 def test_the_run_in_is_the_span_the_pantograph_starts_in():
