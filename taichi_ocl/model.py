@@ -450,6 +450,8 @@ def build_model(case: Case) -> Model:
     head_base = np.zeros(len(pantos))
     deviation, deviation_slope = contact_wire_deviation(irr, stations.x, profile) if irr.any \
         else (np.zeros(stations.n), np.zeros(stations.n))
+    if profile is not None:  # a drawn sample too, as a measured profile (an rms of 3 'mm' ran
+        _below_system_height(case, stations.x, deviation)  # with 94 % loss: a trial)
     partial = _LineGeometry(stations, static, sections, deviation, deviation_slope)
     for i, p in enumerate(pantos):
         q0[i] = static_displacements(p)
@@ -681,7 +683,7 @@ def plausibility_warnings(model: Model) -> list[str]:
             out.append(f"key '{key}' = {value:g}{_written_in(key, placements)}: {typical} (is it "
                        f"in {slip}?)")
     out += _pantograph_warnings(case)
-    out += _measured_profile_warnings(irr)
+    out += _measured_profile_warnings(irr) + _profile_coverage_warnings(model)
     an = case.run.analysis
     s0, s1 = model.stretch
     shortest = min(min(sec.span_lengths()) for sec in case.line.sections)
@@ -744,6 +746,51 @@ def _written_in(key: str, placements) -> str:
 
 def _numbers(values) -> str:
     return "[" + ", ".join(f"{v:g}" for v in values) + "]"
+
+
+#: a measured profile's end value above this (m) is a step in the wire's height where it ends
+PROFILE_END_STEP_M = 1e-3
+
+
+def _profile_coverage_warnings(model: Model) -> list[str]:
+    """A measured profile that does not cover the analysed stretch, or ends on the line at a
+    deviation of more than a millimetre: outside it the wire is where drawn, so the height
+    steps there (a constant 10 mm over part of a stretch raised the largest force from 180 to
+    236 N by its step alone, unsaid: a trial)."""
+    irr = model.case.run.irregularity
+    if irr.measured_csv is None:
+        return []
+    from .irregularity import read_measured
+
+    mx, my = read_measured(irr.measured_csv)
+    s0, s1 = model.stretch
+    out = []
+    if mx[0] > s0 or mx[-1] < s1:
+        out.append(f"key 'irregularity.measured_csv' = '{irr.measured_csv}': the profile covers "
+                   f"{mx[0]:g}-{mx[-1]:g} m, not the whole analysed stretch {s0:g}-{s1:g} m; "
+                   "outside it the deviation is 0 (the wire as drawn)")
+    ends = [(x, y) for x, y in ((mx[0], my[0]), (mx[-1], my[-1]))
+            if 0.0 < x < model.length and abs(y) > PROFILE_END_STEP_M]
+    if ends:
+        where = ", ".join(f"{y * 1e3:+.3g} mm at {x:g} m" for x, y in ends)
+        out.append(f"key 'irregularity.measured_csv' = '{irr.measured_csv}': the profile ends on "
+                   f"the line away from 0 ({where}): the wire's height steps to the drawing's "
+                   "there, a step the pantograph feels (expected a profile that starts and ends "
+                   "at 0, or covers the line)")
+    return out
+
+
+def _below_system_height(case: Case, x: np.ndarray, deviation: np.ndarray) -> None:
+    """A drawn height deviation that reaches the system height (where the contact wire would
+    pass the messenger wire) is refused, as a measured profile's is on load."""
+    height = min(sec.system_height_m for sec in case.line.sections)
+    k = int(np.abs(deviation).argmax())
+    if abs(deviation[k]) >= height:
+        rms = case.run.irregularity.rms_m
+        raise ConfigError(f"{case.source}: key 'irregularity.rms_m' = {rms:g}: the drawn height "
+                          f"deviation reaches {deviation[k]:g} m (at {x[k]:g} m), the system "
+                          f"height {height:g} m, where the contact wire would pass the messenger "
+                          "wire; expected a few mm rms (is it in mm? rms_m is in m)")
 
 
 def _measured_profile_warnings(irr) -> list[str]:

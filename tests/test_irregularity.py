@@ -71,13 +71,44 @@ def test_a_measured_profile_in_mm_under_a_metre_column_is_warned_of(tmp_path):
         csv = tmp_path / f"heights_{name}.csv"
         rows = "".join(f"{x},{y}\n" for x, y in zip((60, 75, 90, 100), values.split(","), strict=True))
         csv.write_text("position_m,deviation_m\n" + rows)
-        said[name] = plausibility_warnings(build_model(case(_run({"measured_csv": str(csv)}),
-                                                            honam_line(3), [DSA380])))
+        said[name] = [w for w in plausibility_warnings(build_model(case(
+            _run({"measured_csv": str(csv)}), honam_line(3), [DSA380]))) if " rms " in w]
     assert said["m"] == []
     assert said["mm"] == [f"key 'irregularity.measured_csv' = '{tmp_path / 'heights_mm.csv'}': "
                           "its height deviations have an rms of 0.515 m (-0.9 to 0.3 m); "
                           "contact-wire height deviations are a few mm rms (are they in mm? "
                           "name the column deviation_mm)"]
+
+
+def test_a_profile_short_of_the_stretch_or_ending_off_zero_is_said_and_a_drawn_one_checked(
+        tmp_path):
+    """A profile over part of the analysed stretch, or ending on the line at 10 mm, steps the
+    wire's height where it ends (the largest force 180 -> 236 N, unsaid: a trial); a drawn
+    sample that reaches the system height ran (an rms of 3, meant in mm: 94 % contact loss) where
+    a measured one is refused."""
+    from taichi_ocl.model import plausibility_warnings
+
+    def said(rows):
+        csv = tmp_path / "heights.csv"
+        csv.write_text("position_m,deviation_m\n" + "".join(f"{x},{y}\n" for x, y in rows))
+        m = build_model(case(_run({"measured_csv": str(csv)}), honam_line(3), [DSA380]))
+        return m, [w for w in plausibility_warnings(m) if "profile" in w]
+
+    m, warned = said([(0, 0.0), (75, 0.002), (150, 0.0)])  # the whole line, ends at 0
+    assert warned == []
+    s0, s1 = m.stretch
+    m, warned = said([(s0 + 5, 0.01), (s1 - 5, 0.01)])
+    assert warned[0].endswith(f"the profile covers {s0 + 5:g}-{s1 - 5:g} m, not the whole "
+                              f"analysed stretch {s0:g}-{s1:g} m; outside it the deviation is 0 "
+                              "(the wire as drawn)")
+    assert warned[1].endswith(f"the profile ends on the line away from 0 (+10 mm at {s0 + 5:g} m, "
+                              f"+10 mm at {s1 - 5:g} m): the wire's height steps to the drawing's "
+                              "there, a step the pantograph feels (expected a profile that "
+                              "starts and ends at 0, or covers the line)")
+    with pytest.raises(ConfigError, match=r"key 'irregularity.rms_m' = 3: the drawn height "
+                       r"deviation reaches .* m \(at .* m\), the system height 1.2 m, .*"
+                       r"\(is it in mm\? rms_m is in m\)"):
+        build_model(case(_run({"rms_m": 3.0, "seed": 1}), honam_line(3), [DSA380]))
 
 
 def test_a_measured_profile_beyond_the_system_height_is_refused(tmp_path):
