@@ -676,7 +676,8 @@ def _sweep_progress(sweep) -> str:
             empty += 1
     text = [f"{finished} finished"] if finished else []
     if parts:
-        span = f"{100 * min(parts):.0f}" + ("" if len(parts) == 1 else f"-{100 * max(parts):.0f}")
+        lo, hi = f"{100 * min(parts):.0f}", f"{100 * max(parts):.0f}"
+        span = lo if lo == hi else f"{lo}-{hi}"  # ('26-26 %': a trial)
         text.append(f"{len(parts)} checkpointed at {span} % of their steps")
     if empty:
         text.append(f"{empty} stopped before {'its' if empty == 1 else 'their'} first "

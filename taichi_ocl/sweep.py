@@ -143,9 +143,11 @@ def load_sweep(path: str | Path | dict, name: str = "sweep") -> Sweep:
     if isinstance(samples, bool) or not isinstance(samples, int) or samples < 1:
         raise ConfigError(f"{path}: key 'samples' = {samples!r}: expected a whole number >= 1 "
                           "(Monte-Carlo samples of every scenario)")
-    if "seed" in data and samples == 1:
-        raise ConfigError(f"{path}: key 'seed' without 'samples': expected 'samples' = N > 1 "
-                          "(the seed starts the Monte-Carlo samples' seeds)")
+    if "seed" in data and samples == 1:  # (said 'without samples' of samples = 1: a trial)
+        given = "with 'samples' = 1" if "samples" in data else "without 'samples'"
+        raise ConfigError(f"{path}: key 'seed' {given}: expected 'samples' = N > 1 (the seed "
+                          "starts the Monte-Carlo samples' seeds; one sample is a run of "
+                          "'irregularity.seed')")
     if samples > 1:
         if SEED_KEY in keys or "irregularity.seed" in keys:
             raise ConfigError(f"{path}: 'samples' = {samples} with 'irregularity.seed' among the "
@@ -623,8 +625,8 @@ def run_sweep(sweep: Sweep, scheduler: str | None = None, n_workers: int | None 
     if finished is not None:  # a sweep run again: no cluster to start for nothing (7 s)
         from .driver import progress_log
 
-        progress_log.info("%d scenarios, every one finished before: none rerun",
-                          len(sweep.scenarios))
+        progress_log.info("%d scenario%s, every one finished before: none rerun",
+                          len(sweep.scenarios), "s" * (len(sweep.scenarios) != 1))
         finished = _every_key(sweep, finished)
         write_summary(sweep, finished)
         if sweep.samples > 1:
@@ -709,8 +711,9 @@ def _run_on(sweep: Sweep, outs: list[str], scheduler: str | None, n_workers: int
 
     from .driver import progress_log
 
-    progress_log.info("%d scenarios in %d task%s on %d worker%s%s", len(sweep.scenarios),
-                      len(tasks), "s" * (len(tasks) != 1), n_workers, "s" * (n_workers != 1),
+    progress_log.info("%d scenario%s in %d task%s on %d worker%s%s", len(sweep.scenarios),
+                      "s" * (len(sweep.scenarios) != 1), len(tasks), "s" * (len(tasks) != 1),
+                      n_workers, "s" * (n_workers != 1),
                       " (the cluster the server keeps)" if kept else "")
     t0 = time.perf_counter()
     try:

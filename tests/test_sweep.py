@@ -208,6 +208,7 @@ def test_montecarlo_distribution_is_the_student_interval():
 @pytest.mark.parametrize("text,expected", [
     ("samples = 0\n", "key 'samples' = 0: expected a whole number >= 1"),
     ("seed = 3\n", "key 'seed' without 'samples'"),
+    ("samples = 1\nseed = 3\n", "key 'seed' with 'samples' = 1: expected 'samples' = N > 1"),
     ("samples = 4\n", "scenario 1 draws no deviation"),
     ('samples = 4\nseed = -1\n[parameters]\n"irregularity.rms_m" = [0.002]\n',
      "key 'seed' = -1: expected a whole number >= 0"),
