@@ -58,6 +58,9 @@ def with_values(case: Case, changes: dict[str, Any], label: str = "",
     for key, value in flat.items():  # (its faults named 'variant', not the case: a newcomer's
         set_key(tree, key, value, shown_source(source))  # trial)
     _static_force_follows(tree, flat, source)
+    if any(k.endswith("irregularity.measured_csv") for k in flat) \
+            and not any(k.endswith("irregularity.measured_sha256") for k in flat):
+        tree["run"]["irregularity"]["measured_sha256"] = None  # (another file: hashed anew)
     follow_speeds(tree["run"], before)
     new = build_case(_strip_none(tree["run"]), _strip_none(tree["line"]),
                      [_strip_none(p) for p in tree["pantographs"]], source)

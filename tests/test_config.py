@@ -529,8 +529,12 @@ def test_a_slip_of_unit_is_said_wherever_the_value_came_from(tmp_path, caplog):
                 if "stiffnesses" in w]  # (the roof spring may be 0)
     for name in ("honam_dsa380_160.toml", "en50318_2018_275.toml", "metro_6panto_91.toml"):
         assert not [w for w in said(load_case(name)) if "pantograph" in w], name
-    assert "key 'irregularity.rms_m' = 3: contact-wire height deviations are a few mm rms (is " \
-        "it in mm?)" in said(with_values(load_case("en50318_300.toml"), {"irregularity.rms_m": 3.0}))
+    assert "key 'irregularity.rms_m' = 0.3: contact-wire height deviations are a few mm rms " \
+        "(is it in mm?)" in said(with_values(load_case("en50318_300.toml"),
+                                             {"irregularity.rms_m": 0.3}))
+    with pytest.raises(ConfigError, match=r"the drawn height deviation reaches .* the system "
+                       r"height 1.2 m"):  # (3 'mm' ran with 94 % contact loss: a trial)
+        said(with_values(load_case("en50318_300.toml"), {"irregularity.rms_m": 3.0}))
     assert "key 'contact.stiffness_N_m' = 50: penalty contact stiffnesses are 50 000-200 000 " \
         "N/m (EN 50318: 50 000) (is it in kN/m?)" in said(with_values(
             base, {"contact.stiffness_N_m": 50.0}))  # (it ran with sigma 0.6 N, without a word)

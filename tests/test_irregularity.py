@@ -260,3 +260,38 @@ def test_a_run_is_the_same_whatever_the_math_library_s_threads():
                              capture_output=True, text=True).stdout.split()[-1]
         digests.add(out)
     assert len(digests) == 1
+
+
+def test_a_measured_profile_changed_in_its_file_is_another_configuration(tmp_path, caplog):
+    """A profile corrected in its file kept the same configuration: a sweep reused the result
+    of the old one and a rerun from a result's configuration differed without a word (a
+    trial). The configuration records the file's SHA-256; a case rebuilt from one that the
+    file no longer matches says so; another file given by an override is hashed anew."""
+    import json
+    import logging
+
+    from taichi_ocl.config import build_case
+    from taichi_ocl.variants import with_values
+
+    csv = tmp_path / "heights.csv"
+    csv.write_text("position_m,deviation_m\n0,0\n75,0.002\n150,0\n")
+    first = case(_run({"measured_csv": str(csv)}), honam_line(3), [DSA380])
+    digest = first.run.irregularity.measured_sha256
+    assert digest and len(digest) == 64
+    stored = json.loads(json.dumps(first.to_dict()))
+    csv.write_text("position_m,deviation_m\n0,0\n75,0.004\n150,0\n")  # corrected
+    again = case(_run({"measured_csv": str(csv)}), honam_line(3), [DSA380])
+    assert again.run.irregularity.measured_sha256 != digest and again.to_dict() != first.to_dict()
+    with caplog.at_level(logging.WARNING):
+        rebuilt = build_case(stored["run"], stored["line"], stored["pantographs"], stored=True)
+    assert rebuilt.run.irregularity.measured_sha256 == digest
+    assert f"key 'irregularity.measured_csv' = '{csv}' has changed since this configuration " \
+        f"was recorded (its SHA-256 was {digest[:12]}..." in caplog.text
+    other = tmp_path / "other.csv"
+    other.write_text("position_m,deviation_m\n0,0\n75,0.001\n150,0\n")
+    caplog.clear()
+    with caplog.at_level(logging.WARNING):
+        moved = with_values(again, {"irregularity.measured_csv": str(other)})
+    assert "has changed" not in caplog.text
+    assert moved.run.irregularity.measured_sha256 not in (None, digest,
+                                                          again.run.irregularity.measured_sha256)

@@ -3,12 +3,16 @@
 from __future__ import annotations
 
 import dataclasses
+import logging
 from dataclasses import dataclass
+from pathlib import Path
 
 from .line import LOWEST_WAVE_SPEED_KM_H, Line
 from .pantograph import PantographConfig
 from .run import RunConfig
 from .schema import ConfigError, _fail, to_dict
+
+log = logging.getLogger(__name__)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -57,7 +61,34 @@ def assemble_case(run: RunConfig, line: Line, pantos: list[PantographConfig],
     case = Case(run=run, line=line, pantographs=tuple(out), source=source)
     if check:
         check_case(case, source, stored)
+        case = _profile_hashed(case, source)
     return case
+
+
+def _profile_hashed(case: Case, source: str) -> Case:
+    """The case with its measured profile's SHA-256 (``irregularity.measured_sha256``); one it
+    records that the file no longer has is warned of. A profile corrected in its file gave the
+    same configuration, so a sweep kept the result of the old one, and a rerun from the
+    result's configuration differed without a word (a trial)."""
+    irr = case.run.irregularity
+    if irr.measured_csv is None:
+        return case
+    import hashlib
+
+    try:
+        digest = hashlib.sha256(Path(irr.measured_csv).read_bytes()).hexdigest()
+    except OSError:
+        return case  # (a stored case whose profile is gone: its samples are in the file)
+    if irr.measured_sha256 == digest:
+        return case
+    if irr.measured_sha256 is not None:
+        log.warning("%s: key 'irregularity.measured_csv' = '%s' has changed since this "
+                    "configuration was recorded (its SHA-256 was %s..., it is %s...): a run of it "
+                    "now differs from the recorded one", source, irr.measured_csv,
+                    irr.measured_sha256[:12], digest[:12])
+        return case
+    return dataclasses.replace(case, run=dataclasses.replace(
+        case.run, irregularity=dataclasses.replace(irr, measured_sha256=digest)))
 
 
 def check_case(case: Case, ctx: str, stored: bool = False) -> None:

@@ -155,6 +155,10 @@ class IrregularityConfig:
         "", "CSV of the measured contact-wire height deviation: columns position_m and "
         "deviation_m (or deviation_mm), '#' comment lines; linear between rows, zero outside "
         "(relative to the run file)", None)
+    measured_sha256: str | None = param(
+        "", "SHA-256 of the measured profile's file as it was read (set on load: a profile "
+        "changed since makes another configuration, and a result's case rebuilt from its file "
+        "says so)", None)
     rms_m: float = param("m", "rms of a stochastic height deviation drawn from the one-sided "
                          "PSD S(k) ~ k^-psd_exponent between the two wavelengths", 0.0, lo=0.0,
                          physics="0: no stochastic deviation")
