@@ -500,7 +500,8 @@ def load_case(path: str | Path, overrides: dict | None = None) -> Case:
                           "file with neither pantographs nor 'loads' leaves the line at rest)")
     # the run's keys checked against the line as changed (a stretch on a line of 30 spans was
     # refused as off the bundled file's 10: a trial)
-    case = assemble_case(run, line, pantos, str(path), check=not case_keys)
+    case = assemble_case(run, line, pantos, source, check=not case_keys)  # (its messages name
+    # the overrides too: a stretch a short run never reaches blamed the bundled file alone)
     if case_keys:
         from ..variants import with_values
 
