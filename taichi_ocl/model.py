@@ -683,7 +683,8 @@ def plausibility_warnings(model: Model) -> list[str]:
             out.append(f"key '{key}' = {value:g}{_written_in(key, placements)}: {typical} (is it "
                        f"in {slip}?)")
     out += _pantograph_warnings(case)
-    out += _measured_profile_warnings(irr) + _profile_coverage_warnings(model)
+    out += _measured_profile_warnings(irr) + _profile_coverage_warnings(model) \
+        + _band_warnings(model)
     an = case.run.analysis
     s0, s1 = model.stretch
     shortest = min(min(sec.span_lengths()) for sec in case.line.sections)
@@ -746,6 +747,28 @@ def _written_in(key: str, placements) -> str:
 
 def _numbers(values) -> str:
     return "[" + ", ".join(f"{v:g}" for v in values) + "]"
+
+
+def _band_warnings(model: Model) -> list[str]:
+    """A drawn deviation's band beyond what the mesh and the line hold: wavelengths shorter
+    than two elements are not resolved by the stations (0.2 m on 0.5 m elements went unsaid),
+    and ones longer than the line make the sample an offset and a tilt (5 000 m on a 600 m
+    line: the force's spread as without any deviation) (a trial)."""
+    irr = model.case.run.irregularity
+    if irr.rms_m <= 0.0:
+        return []
+    h, length, out = model.case.run.solver.element_length_m, model.length, []
+    if irr.wavelength_min_m < 2.0 * h:
+        out.append(f"key 'irregularity.wavelength_min_m' = {irr.wavelength_min_m:g}: wavelengths "
+                   f"below two elements ({2.0 * h:g} m, solver.element_length_m = {h:g}) are not "
+                   "resolved by the stations; expected a band the mesh holds (or shorter "
+                   "elements)")
+    if irr.wavelength_max_m > length:
+        out.append(f"key 'irregularity.wavelength_max_m' = {irr.wavelength_max_m:g}: longer than "
+                   f"the line ({length:g} m); its long waves make the sample an offset and a tilt "
+                   "of the wire, which the pantograph hardly feels; expected a band within the "
+                   "line (a span or a few: 60 m is usual)")
+    return out
 
 
 #: a measured profile's end value above this (m) is a step in the wire's height where it ends

@@ -1015,10 +1015,13 @@ def format_montecarlo(sweep: Sweep, rows: list[dict]) -> str:
                 d = distribution(np.array([m.get(f"p{p}_{q}", np.nan) for m in members]),
                                  BOUNDS.get(q, (-np.inf, np.inf)))
                 lines.append(
-                    f"  pantograph {p} {q:<27} mean {d['mean']:9.3f} {unit:<2} (95 % CI "
+                    f"  pantograph {p} {q:<27} mean {d['mean']:9.3f} {unit:<2} (its 95 % CI "
                     f"{d['ci95_low']:.3f} to {d['ci95_high']:.3f}), std {d['std']:.3f}, "
                     f"5-95 % {d['p05']:.3f} to {d['p95']:.3f}"
                     + (f", {int(d['missing'])} missing" if d["missing"] else ""))
+        lines.append("  (CI: the Student-t 95 % confidence interval of the mean, within the "
+                     "values a quantity can take, contact loss 0-100 %; 5-95 %: the samples' "
+                     "percentiles, linear between them: the spread of the samples)")
         if len(members) < FEW_SAMPLES:
             lines.append(f"  ({len(members)} samples: the 5-95 % ranges rest on few of them; "
                          "the mean's confidence interval allows for it)")
@@ -1052,7 +1055,7 @@ def _histograms(sweep: Sweep, rows: list[dict], pantos: list[int]) -> None:
                 # the title: long labels squeezed the panels)
                 text = "; ".join(t for t in (label if len(groups) > 1 else "", who) if t)
                 ax.hist(data, bins=max(5, min(30, len(data) // 5)), alpha=0.5, color=c,
-                        label=(f"{text}: " if text else "") + f"mean {d['mean']:.4g}, 95 % CI "
+                        label=(f"{text}: " if text else "") + f"mean {d['mean']:.4g}, its 95 % CI "
                               f"±{(d['ci95_high'] - d['ci95_low']) / 2:.2g}")
                 ax.axvline(d["mean"], color=c, lw=1.2)
                 for pq in ("p05", "p95"):

@@ -295,3 +295,25 @@ def test_a_measured_profile_changed_in_its_file_is_another_configuration(tmp_pat
     assert "has changed" not in caplog.text
     assert moved.run.irregularity.measured_sha256 not in (None, digest,
                                                           again.run.irregularity.measured_sha256)
+
+
+def test_a_band_the_mesh_or_the_line_cannot_hold_is_said():
+    """0.2 m waves on 0.5 m elements and 5 000 m ones on a 600 m line went unsaid (a trial)."""
+    from taichi_ocl.model import plausibility_warnings
+    from taichi_ocl.variants import with_values
+
+    base = load_case("en50318_250.toml")
+
+    def said(**band):
+        c = with_values(base, {"irregularity.rms_m": 0.003, **{f"irregularity.{k}": v
+                                                               for k, v in band.items()}})
+        return [w for w in plausibility_warnings(build_model(c)) if "wavelength" in w]
+
+    assert said() == []
+    assert said(wavelength_min_m=0.2) == [
+        "key 'irregularity.wavelength_min_m' = 0.2: wavelengths below two elements (1 m, "
+        "solver.element_length_m = 0.5) are not resolved by the stations; expected a band the "
+        "mesh holds (or shorter elements)"]
+    (text,) = said(wavelength_max_m=5000.0)
+    assert text.startswith("key 'irregularity.wavelength_max_m' = 5000: longer than the line "
+                           "(600 m)")
