@@ -14,16 +14,26 @@ sample, and the output records the configuration and the height profile.
 
 from __future__ import annotations
 
+import csv
 import dataclasses
 import math
 from pathlib import Path
 
 import numpy as np
 
+from .columns import known_column, separator
 from .config import ConfigError, IrregularityConfig
 
 #: spectral lines of a stochastic sample per decade of wavelength (enough for a smooth PSD)
 LINES_PER_DECADE = 400
+
+
+#: what a height profile's columns may be called, and their units (``columns``)
+PROFILE_NAMES = {"position_m": ("position", "distance", "chainage", "location", "pos", "x"),
+                 "deviation_m": ("deviation", "height deviation", "deviation from design",
+                                 "height error", "dz")}
+PROFILE_UNITS = {"position_m": {"m": 1.0, "km": 1000.0, "mm": 1e-3},
+                 "deviation_m": {"m": 1.0, "mm": 1e-3, "cm": 1e-2}}
 
 
 def read_measured(path: str | Path, ctx: str = "irregularity.measured_csv"
@@ -38,18 +48,28 @@ def read_measured(path: str | Path, ctx: str = "irregularity.measured_csv"
     if not lines:
         raise ConfigError(f"{path}: no header row: expected columns position_m and deviation_m "
                           "(or deviation_mm)")
-    header = [h.strip() for h in lines[0][1].split(",")]
-    if "position_m" not in header or not {"deviation_m", "deviation_mm"} & set(header):
+    sep = separator(lines[0][1])  # (';' or tabs, then decimal commas: as measured's files)
+    header = [h.strip() for h in next(csv.reader([lines[0][1]], delimiter=sep))]
+    named = {}  # column -> (index, factor): canonical names, or names with their units
+    for i, name in enumerate(header):
+        known = {"position_m": ("position_m", 1.0), "deviation_m": ("deviation_m", 1.0),
+                 "deviation_mm": ("deviation_m", 1e-3)}.get(name) \
+            or known_column(name, PROFILE_NAMES, PROFILE_UNITS)
+        if known is not None and known[0] not in named:
+            named[known[0]] = (i, known[1])
+    if set(named) != {"position_m", "deviation_m"}:
         raise ConfigError(f"{path}: header {header}: expected columns position_m and "
-                          "deviation_m (or deviation_mm)")
-    ix = header.index("position_m")
-    col, scale = ("deviation_m", 1.0) if "deviation_m" in header else ("deviation_mm", 1e-3)
-    iy = header.index(col)
+                          "deviation_m (or deviation_mm; or named with their units: "
+                          "'Position [m]' or [km], 'Deviation [mm]' or [m])")
+    (ix, x_scale), (iy, scale) = named["position_m"], named["deviation_m"]
+    col = header[iy]
     xs, ys = [], []
     for n, line in lines[1:]:
-        cells = [c.strip() for c in line.split(",")]
+        cells = [c.strip() for c in next(csv.reader([line], delimiter=sep))]
+        if sep != ",":
+            cells = [c.replace(",", ".") for c in cells]
         try:
-            x, y = float(cells[ix]), float(cells[iy])
+            x, y = float(cells[ix]) * x_scale, float(cells[iy])
         except (ValueError, IndexError):
             raise ConfigError(f"{path}: row {n}: {line!r}: expected numbers in columns "
                               f"position_m and {col}") from None

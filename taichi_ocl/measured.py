@@ -26,6 +26,7 @@ from pathlib import Path
 import numpy as np
 
 from .analysis import ContactStatistics, contact_statistics
+from .columns import NAMED, known_column, named_quantity, separator
 from .compare import QUANTITIES, format_table
 from .config import InputError
 from .kinds import Supply
@@ -162,7 +163,6 @@ UNIT_FACTORS = {
     "uplift_m": {"m": 1.0, "mm": 1e-3, "cm": 1e-2},
     "speed_km_h": {"km/h": 1.0, "kmh": 1.0, "km_h": 1.0, "m/s": 3.6, "m_s": 3.6},
 }
-_NAMED = re.compile(r"^(?P<q>[A-Za-z][A-Za-z _.-]*?)\s*(?:[\[(](?P<u>[^\])]*)[\])]|/\s*(?P<s>\S+))$")
 
 
 def _known_column(name: str) -> tuple[str, float] | None:
@@ -171,26 +171,7 @@ def _known_column(name: str) -> tuple[str, float] | None:
     export named them so, and was refused (a pantograph maker's trial)."""
     if name in REQUIRED + OPTIONAL:
         return None
-    match = _NAMED.match(name)
-    quantity, unit = (match["q"], match["u"] or match["s"]) if match else (name, None)
-    if unit is None and "_" in name:  # position_km, contact_force_kN, speed_m_s
-        suffixes = sorted({u for units in UNIT_FACTORS.values() for u in units}, key=len)
-        for u in reversed(suffixes):
-            if name.lower().endswith("_" + u):
-                quantity, unit = name[: -len(u) - 1], u
-                break
-    column, unit = _named_quantity(quantity, unit)
-    factor = UNIT_FACTORS[column].get(unit) if column and unit is not None else None
-    return None if factor is None else (column, factor)
-
-
-def _named_quantity(quantity: str, unit: str | None) -> tuple[str | None, str | None]:
-    """(the column a quantity's name stands for, or None; its unit in lower case)."""
-    words = " ".join(re.split(r"[\s_.-]+", quantity.strip().lower()))
-    unit = None if unit is None else unit.strip().lower().replace(" ", "")
-    column = next((c for c, names in QUANTITY_NAMES.items()
-                   if words in names or words.replace(" ", "_") in names), None)
-    return column, unit
+    return known_column(name, QUANTITY_NAMES, UNIT_FACTORS)
 
 
 def _unknown_units(names: list[str]) -> str:
@@ -198,9 +179,9 @@ def _unknown_units(names: list[str]) -> str:
     quantity named with a unit not read (it was 'no column', a trial)."""
     out = []
     for name in names:
-        match = _NAMED.match(name)
+        match = NAMED.match(name)
         if match and (match["u"] or match["s"]):
-            column, unit = _named_quantity(match["q"], match["u"] or match["s"])
+            column, unit = named_quantity(match["q"], match["u"] or match["s"], QUANTITY_NAMES)
             if column and unit not in UNIT_FACTORS[column]:
                 out.append(f"; the unit of {name!r} is not known for {column} (known: "
                            f"{', '.join(UNIT_FACTORS[column])})")
@@ -280,22 +261,13 @@ def _value(path: Path, number: int, column: str, cell: str) -> float:
     return value
 
 
-def _separator(line: str) -> str:
-    """The header line's separator: ';' or a tab if it has one (a European export, with decimal
-    commas: it was refused, a pantograph maker's trial), else ','."""
-    for sep in (";", "\t"):
-        if sep in line:
-            return sep
-    return ","
-
-
 def _title_line(path: Path, number: int, text: str, exc: InputError) -> None:
     """Raise ``exc``, or, if one of the next lines is a header, that line ``number`` is a title
     line that needs a '#' ('Measurement car XY, run 12' above the header)."""
     later = [(n, ln) for n, ln in enumerate(text.splitlines(), start=1)
              if n > number and ln.strip() and not ln.strip().startswith("#")][:5]
     for n, line in later:
-        sep = _separator(line)
+        sep = separator(line)
         cells = [c.replace(",", ".") if sep != "," else c
                  for c in next(csv.reader([line], delimiter=sep))]
         try:
@@ -322,7 +294,7 @@ def _rows(path: Path, text: str):
             _metadata(path, number, stripped, meta)
             continue
         if header is None:
-            sep = _separator(line)
+            sep = separator(line)
         cells = next(csv.reader([line], delimiter=sep))
         if header is None and sep != ",":
             cells = [c.replace(",", ".") for c in cells]

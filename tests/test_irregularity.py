@@ -317,3 +317,26 @@ def test_a_band_the_mesh_or_the_line_cannot_hold_is_said():
     (text,) = said(wavelength_max_m=5000.0)
     assert text.startswith("key 'irregularity.wavelength_max_m' = 5000: longer than the line "
                            "(600 m)")
+
+
+def test_a_height_profile_is_read_with_units_and_decimal_commas(tmp_path):
+    """'Position [m],Deviation [mm]', position_km and ';' files with decimal commas were
+    refused, where the force CSV of 'measured' takes them (a trial)."""
+    from taichi_ocl.irregularity import read_measured
+
+    plain = tmp_path / "plain.csv"
+    plain.write_text("position_m,deviation_m\n0,0\n75.5,0.0025\n150,-0.001\n")
+    export = tmp_path / "export.csv"
+    export.write_text("# a measuring car\nPosition [km];Deviation [mm]\n0;0\n0,0755;2,5\n0,15;-1\n")
+    suffixed = tmp_path / "suffixed.csv"
+    suffixed.write_text("position_km,deviation_mm\n0,0\n0.0755,2.5\n0.15,-1\n")
+    want = read_measured(plain)
+    for path in (export, suffixed):
+        got = read_measured(path)
+        np.testing.assert_allclose(got[0], want[0], rtol=1e-12)
+        np.testing.assert_allclose(got[1], want[1], rtol=1e-12)
+    bad = tmp_path / "bad.csv"
+    bad.write_text("Position [ft],Deviation [mm]\n0,0\n1,1\n")
+    with pytest.raises(ConfigError, match=r"expected columns position_m and deviation_m \(or "
+                       r"deviation_mm; or named with their units"):
+        read_measured(bad)

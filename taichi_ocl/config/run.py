@@ -153,8 +153,9 @@ class IrregularityConfig:
 
     measured_csv: str | None = param(
         "", "CSV of the measured contact-wire height deviation: columns position_m and "
-        "deviation_m (or deviation_mm), '#' comment lines; linear between rows, zero outside "
-        "(relative to the run file)", None)
+        "deviation_m (or deviation_mm, or named with their units: 'Position [km]', 'Deviation "
+        "[mm]'; ';' or tab separated with decimal commas too), '#' comment lines; linear "
+        "between rows, zero outside (relative to the run file)", None)
     measured_sha256: str | None = param(
         "", "SHA-256 of the measured profile's file as it was read (set on load: a profile "
         "changed since makes another configuration, and a result's case rebuilt from its file "
