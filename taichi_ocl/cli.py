@@ -335,11 +335,17 @@ def _run_command(args) -> int:
               if first_step else "from step 0 (no checkpoint yet)"))  # said nothing: a newcomer)
         config = out
         case = None
+        rerun = False
     else:
         config = Path(args.config) if args.config else DEFAULT_CASE
         first_step = 0
         changes = _settings(args.settings)
-        case = load_case(config, overrides=changes or None)
+        rerun = _is_result_file(config)  # a result file's configuration run again
+        if rerun:
+            case, backend = _rerun_case(config, changes)
+            args.backend = args.backend or backend
+        else:
+            case = load_case(config, overrides=changes or None)
         if changes:  # (the case's name may not say it: a log of the run should)
             print("changed for this run: " + ", ".join(f"{k} = {v!r}" for k, v in changes.items()))
         irr = case.run.irregularity
@@ -353,9 +359,11 @@ def _run_command(args) -> int:
                              f"{irr.dropper_length_std_m * 1e3:g} mm")
             stochastic = f" (seed {irr.seed})" if irr.stochastic else ""
             print(f"irregularity: {', '.join(parts)}{stochastic}")
-        stem = _changed_stem(config.stem, changes)
+        stem = _changed_stem(config.stem, changes) if changes or not rerun \
+            else f"{config.stem}_rerun"  # (its own name would be the file it reruns)
         out = Path(args.output) if args.output else Path(f"{stem}.h5")
-        check_output(args.output or out, _inputs(config, case), args.overwrite, stem=stem)
+        inputs = [config] if rerun else _inputs(config, case)
+        check_output(args.output or out, inputs, args.overwrite, stem=stem)
         _say_new_folder(out.parent)
         warning = disk_warning(case, out)
         if warning:
@@ -394,7 +402,57 @@ def _run_command(args) -> int:
               f"{out.name} is gone)")
     else:
         print(f"written: {out}")
+    if not args.resume and rerun and not changes:
+        print(_rerun_verdict(config, out))
     return 0
+
+
+def _is_result_file(path: Path) -> bool:
+    """A file that starts as HDF5 files do: a result whose configuration is to run again."""
+    try:
+        with open(path, "rb") as f:
+            return f.read(8) == b"\x89HDF\r\n\x1a\n"
+    except OSError:  # (not there: the run file's lookup says so, bundled names included)
+        return False
+
+
+def _rerun_case(path: Path, changes: dict):
+    """The case a result file records, with ``--set`` changes: (case, backend). Says which
+    code wrote the file when it is not this one (its results may differ then)."""
+    from .config.files import changes_text
+    from .output import Writer
+    from .variants import with_values
+
+    case, backend = Writer.stored_case(path)
+    import h5py
+
+    with h5py.File(path, "r") as f:
+        written_by = str(f.attrs.get("code_version", "?"))
+    now = code_version()
+    print(f"running again the configuration recorded in {path} (written by taichi-ocl "
+          f"{written_by}" + ("" if written_by == now else f"; this is {now}: its results may "
+                             "differ from the file's") + ")")
+    source = f"{path} (recorded)"
+    if changes:
+        return with_values(case, changes, source=f"{source} [{changes_text(changes)}]"), backend
+    return dataclasses.replace(case, source=source), backend
+
+
+def _rerun_verdict(original: Path, rerun: Path) -> str:
+    """Whether a rerun gave the histories of the file it reran, bit for bit."""
+    from .result_file import history_differences, read_results
+
+    try:
+        before, after = read_results(original), read_results(rerun)
+    except (InputError, OSError) as exc:  # (the original changed or went meanwhile)
+        return f"not compared with {original}: {exc}"
+    over = "" if before.complete else (f" (over the {len(before.step_contact_force) - 1} steps "
+                                       f"{original} holds: it is incomplete)")
+    diffs = history_differences(before, after)
+    if not diffs:
+        return f"the same histories as {original}, bit for bit{over}"
+    shown = "; ".join(diffs[:4]) + (f"; {len(diffs) - 4} more" if len(diffs) > 4 else "")
+    return f"histories that differ from {original}{over}: {shown}"
 
 
 def _times(ratio: float) -> str:
@@ -859,10 +917,12 @@ def main(argv: list[str] | None = None) -> int:
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
     p_run = sub.add_parser("run", help="run a case (default: EN 50318 reference at 250 km/h)")
     p_run.add_argument("config", nargs="?", help="run file (TOML), or the name of a bundled one "
-                       "(default: en50318_250.toml)")
+                       "(default: en50318_250.toml); or a result file (.h5): its recorded "
+                       "configuration run again and, without --set, its histories compared "
+                       "with the file's")
     p_run.add_argument("-o", "--output", help="HDF5 output file (default: CONFIG-stem.h5; with "
                        "--set, CONFIG-stem_KEY=VALUE.h5, each key shortened as a sweep names "
-                       "its files)")
+                       "its files; a result file's rerun: RESULT-stem_rerun.h5)")
     p_run.add_argument("--backend", choices=("taichi", "reference"), help="override the solver")
     p_run.add_argument("-q", "--quiet", action="store_true",
                        help="no progress bar")

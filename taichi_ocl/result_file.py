@@ -6,10 +6,11 @@ import logging
 from pathlib import Path
 
 import h5py
+import numpy as np
 
 from .driver import Results
 from .model import build_model
-from .output import _SAMPLE_DATASETS, InputError, Writer, inspect
+from .output import _SAMPLE_DATASETS, UNITS, InputError, Writer, inspect
 
 log = logging.getLogger(__name__)
 
@@ -58,3 +59,32 @@ def _refuse_if_empty(path: str | Path, purpose: str) -> None:
         raise NoSteps(f"{path}: no time step computed yet, nothing to {purpose} (the file "
                          f"says: {info.message}); continue the run with: taichi-ocl run --resume "
                          f"{path}")
+
+
+def history_differences(original: Results, rerun: Results) -> list[str]:
+    """How the histories of a rerun differ from those of the file it reran: one line per history
+    that is not the same bit for bit over the steps and samples both hold (an interrupted
+    original is compared over what it holds), its largest difference; empty when all agree."""
+    out = []
+    pairs = [("step_contact_force", original.step_contact_force, rerun.step_contact_force)]
+    pairs += [(name, original.samples[name], rerun.samples[name]) for name in original.samples
+              if name in rerun.samples]
+    for name, a, b in pairs:
+        a, b = np.asarray(a), np.asarray(b)
+        rows = min(len(a), len(b))
+        if a.shape[1:] != b.shape[1:]:
+            out.append(f"{name}: other columns ({a.shape[1:]} against {b.shape[1:]})")
+            continue
+        a, b = a[:rows], b[:rows]
+        if np.array_equal(a, b, equal_nan=a.dtype.kind == "f"):
+            continue
+        unit = UNITS.get(_SAMPLE_DATASETS.get(name, "pantographs/step_contact_force"), "1")
+        with np.errstate(invalid="ignore"):
+            diff = np.abs(a.astype(float) - b.astype(float))
+        nan = np.isnan(a.astype(float)) != np.isnan(b.astype(float))
+        largest = np.nanmax(diff) if np.isfinite(diff).any() else float("nan")
+        where = f"largest difference {largest:.3g}" + ("" if unit == "1" else f" {unit}")
+        if nan.any():
+            where += f", NaN in one file only at {int(nan.sum())} entries"
+        out.append(f"{name}: {where}")
+    return out

@@ -180,6 +180,11 @@ def test_montecarlo_samples_run_as_lanes_and_give_distributions(tmp_path, sweep_
     assert table["std_N"]["code_version"] == code_version()
     assert table["std_N"]["base"] == str(sweep.base)
     assert "6 samples: the 5-95 % ranges rest on few of them" in out
+    # a sample, run alone from its file (one lane of six in the sweep's kernel), is the same run
+    sample = tmp_path / "mc" / "rms_m=0.004_wavelength_max_m=40_seed=12.h5"
+    assert main(["run", "-q", str(sample), "-o", str(tmp_path / "again.h5")]) == 0
+    assert capsys.readouterr().out.splitlines()[-1] == \
+        f"the same histories as {sample}, bit for bit"
     # run again: every sample finished, none rerun (no cluster), the same distribution written
     (tmp_path / "mc" / "montecarlo.csv").unlink()
     assert main(["sweep", str(mc), "--workers", "1", "-o", str(tmp_path / "mc")]) == 0

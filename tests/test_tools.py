@@ -1053,3 +1053,42 @@ def test_each_test_worker_runs_a_fixed_share_of_the_files():
     load = [sum(FILE_SECONDS.get(f.split("/")[1], 1.0) for f in share) for share in shares]
     assert abs(load[0] - load[1]) <= max(FILE_SECONDS.values())
     assert fixed_shares(files, 1) == [sorted(files)]
+
+
+def test_run_of_a_result_file_runs_its_configuration_again_and_compares(runs, tmp_path,
+                                                                        monkeypatch, capsys):
+    """``taichi-ocl run RESULT.h5``: the configuration the file records, run again, its
+    histories compared with the file's bit for bit (a user had to write a run file from the
+    stored configuration to check a result); with --set, a changed run named for its change."""
+    import shutil
+
+    _, path = runs[0]
+    original = tmp_path / path.name
+    shutil.copy(path, original)
+    monkeypatch.chdir(tmp_path)
+    assert cli.main(["run", "-q", original.name]) == 0
+    out = capsys.readouterr().out
+    assert f"running again the configuration recorded in {original.name}" in out
+    assert out.splitlines()[-1] == f"the same histories as {original.name}, bit for bit"
+    again = tmp_path / f"{original.stem}_rerun.h5"
+    with h5py.File(again) as f, h5py.File(original) as g:
+        assert np.array_equal(f["pantographs/step_contact_force"][()],
+                              g["pantographs/step_contact_force"][()])
+        assert f.attrs["backend"] == g.attrs["backend"]
+    assert cli.main(["run", "-q", original.name]) == 2  # (its rerun is there: not replaced)
+    assert "--overwrite" in capsys.readouterr().err
+    # a file whose history is not what its configuration gives is told so, with by how much
+    with h5py.File(original, "r+") as f:
+        f["pantographs/step_contact_force"][5, 1] += 0.25
+    assert cli.main(["run", "-q", original.name, "-o", "changed.h5"]) == 0
+    last = capsys.readouterr().out.splitlines()[-1]
+    assert last.startswith(f"histories that differ from {original.name}: ")
+    assert "step_contact_force: largest difference 0.25 N" in last
+    # --set: the recorded configuration changed, named as a run file's change is
+    assert cli.main(["run", "-q", original.name, "--set", "train.speed_km_h=170"]) == 0
+    out = capsys.readouterr().out
+    assert "changed for this run: train.speed_km_h = 170" in out and "histories" not in out
+    changed = tmp_path / f"{original.stem}_speed_km_h=170.h5"
+    from taichi_ocl.result_file import read_results
+
+    assert read_results(changed).model.case.run.train.speed_km_h == 170.0
