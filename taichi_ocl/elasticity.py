@@ -42,6 +42,10 @@ class StaticUplift:
         self._w = sp.csr_matrix((np.r_[np.ones(nd), -np.ones(nd)],
                                  (np.r_[np.arange(nd), np.arange(nd)],
                                   np.r_[m.dropper_mw, m.dropper_cw])), shape=(nd, m.n_catenary))
+        #: the constant loads that hold droppers slack in the static state (``balanced_loads``)
+        self._held = np.zeros(m.n_catenary)
+        first = len(m.load_dof) - m.balanced_loads
+        np.add.at(self._held, m.load_dof[first:], m.load_params[first:, 0])
 
     def stiffness(self, slack: np.ndarray) -> sp.csc_matrix:
         """Catenary stiffness with the given droppers slack (their spring taken out)."""
@@ -64,9 +68,9 @@ class StaticUplift:
         catenary displacements and the slack droppers."""
         m = self.model
         cp = contact_point(m, x, m.service_section(x))
-        f = np.zeros(m.n_catenary)
-        f[cp.dofs] = force * cp.shape
-        slack = np.zeros(m.n_droppers, dtype=bool)
+        f = self._held.copy()
+        f[cp.dofs] += force * cp.shape
+        slack = m.dropper_f0 < 0.0  # (at rest: those a sample's lengths leave slack)
         for _ in range(MAX_SLACK_ROUNDS):
             # a slack dropper no longer carries its static tension: it is released
             u = self._solve(slack, f + self._w[slack].T @ m.dropper_f0[slack])
@@ -80,8 +84,8 @@ class StaticUplift:
         """Largest out-of-balance force (N) of a solution (a check of statics)."""
         m = self.model
         cp = contact_point(m, x, m.service_section(x))
-        f = np.zeros(m.n_catenary)
-        f[cp.dofs] = force * cp.shape
+        f = self._held.copy()
+        f[cp.dofs] += force * cp.shape
         r = self.stiffness(slack) @ u - f - self._w[slack].T @ m.dropper_f0[slack]
         r[m.fixed] = 0.0
         return float(np.abs(r).max())

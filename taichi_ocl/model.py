@@ -116,7 +116,8 @@ class Model(_LineGeometry):
     dropper_mw: np.ndarray  #: MW DOF of each dropper
     dropper_kd: np.ndarray
     dropper_cd: np.ndarray
-    dropper_f0: np.ndarray  #: static tension (N)
+    dropper_f0: np.ndarray  #: the Eq. 11 law's f0 (N): the static tension; of a dropper slack
+    #: in the static state (``static.dropper_gap`` > 0), -kd gap (it pulls once stretched by gap)
     support_cw: np.ndarray  #: CW DOF of each intermediate support (uplift)
     pantographs: tuple[PantographModel, ...]
     pantograph_q0: np.ndarray  #: (P, 3) initial level displacements
@@ -144,6 +145,9 @@ class Model(_LineGeometry):
     #: DOF band_order[r]; None: their own order is, with half-bandwidth 5): stitch wires
     band_order: np.ndarray | None = None
     dof_rotation: np.ndarray | None = None  #: which catenary DOFs are rotations
+    #: the last ``balanced_loads`` point loads hold droppers slack in the static state at rest
+    #: (``_slack_offsets``): constant, balanced by the static state, so they move no section
+    balanced_loads: int = 0
     extras: dict = field(default_factory=dict)
 
     def __repr__(self) -> str:  # the matrices are not worth printing
@@ -380,7 +384,7 @@ def build_model(case: Case) -> Model:
     service = [(mids[k - 1] if k > 0 else extents[0][0],
                 mids[k] if k < len(mids) else extents[-1][1]) for k in range(len(cfgs))]
     xs, sup_st, drp_st, drp_span = [], [], [], []
-    cv, ct, mv, mt, f0, rc, rm = [], [], [], [], [], [], []
+    cv, ct, mv, mt, f0, rc, rm, gaps = [], [], [], [], [], [], [], []
     fixed, d_cw, d_mw, kd, cd, sup_cw, order = [], [], [], [], [], [], []
     sections = []
     n_st = n_dof = n_drop = n_sup = span0 = 0
@@ -398,6 +402,8 @@ def build_model(case: Case) -> Model:
         mv.append(p.static.messenger_v)
         mt.append(p.static.messenger_theta)
         f0.append(p.static.dropper_force)
+        gaps.append(np.zeros(len(st.dropper)) if p.static.dropper_gap is None
+                    else p.static.dropper_gap)
         rc.append(p.static.contact_reaction)
         rm.append(p.static.messenger_reaction)
         weight += p.static.weight
@@ -422,10 +428,12 @@ def build_model(case: Case) -> Model:
     cat = np.concatenate
     stations = Stations(cat(xs), cat(sup_st), cat(drp_st), cat(drp_span))
     stitched = [p.static.stitch_v for p in parts if p.static.stitch_v is not None]
+    gap = cat(gaps) if gaps else np.zeros(0)
     static = StaticState(cat(cv), cat(ct), cat(mv), cat(mt), cat(f0), cat(rc), cat(rm), weight,
                          max(p.static.out_of_balance_N for p in parts),
                          cat([p.static.dropper_top for p in parts]),
-                         cat(stitched) if stitched else None)
+                         cat(stitched) if stitched else None,
+                         gap if np.any(gap > 0.0) else None)
     glob = cat(numbering)  # the sections' DOFs, one after the other, in the global numbering
     mass, stiffness, damping = (_renumbered(sp.block_diag([getattr(p, a) for p in parts]), glob)
                                 for a in ("mass", "stiffness", "damping"))
@@ -485,6 +493,11 @@ def build_model(case: Case) -> Model:
             load_dof.append(d)
         load_kind.append(LOAD_KINDS.index(ld.kind))
         load_params.append([ld.amplitude_N, ld.frequency_Hz, ld.start_s, ld.duration_s])
+    law_f0, slack_loads = _slack_offsets(static, cat(kd), cat(d_cw), cat(d_mw))
+    for d, amplitude in slack_loads:
+        load_dof.append(d)
+        load_kind.append(int(LoadKind.STEP))
+        load_params.append([amplitude, 0.0, 0.0, 0.0])
 
     probes = tuple(partial.probe(CONTACT if p.wire == "contact" else MESSENGER, p.x_m)
                    for p in out.points)
@@ -496,7 +509,7 @@ def build_model(case: Case) -> Model:
         case=case, stations=stations, static=static, deviation=deviation,
         deviation_slope=deviation_slope, n_catenary=n, mass=mass, stiffness=stiffness,
         damping=damping, fixed=fixed, dropper_cw=cat(d_cw), dropper_mw=cat(d_mw),
-        dropper_kd=cat(kd), dropper_cd=cat(cd), dropper_f0=static.dropper_force,
+        dropper_kd=cat(kd), dropper_cd=cat(cd), dropper_f0=law_f0,
         support_cw=cat(sup_cw), pantographs=pantos, pantograph_q0=q0, head_base=head_base,
         speed=speed, start_position=trains[0].start_position_m, contact_stiffness=kc,
         bilateral=run.contact.bilateral, load_dof=np.array(load_dof, dtype=np.int64),
@@ -507,8 +520,27 @@ def build_model(case: Case) -> Model:
         recorded_droppers=recorded, stretch=stretch, sections=sections, panto_x0=x0s,
         panto_speed=speeds, panto_train=np.array(train_of, dtype=np.int64),
         band_order=cat(order) if any(p.static.stitch_v is not None for p in parts) else None,
-        dof_rotation=rotation,
+        dof_rotation=rotation, balanced_loads=len(slack_loads),
     )
+
+
+def _slack_offsets(static: StaticState, kd: np.ndarray, d_cw: np.ndarray, d_mw: np.ndarray):
+    """The Eq. 11 law's f0 of every dropper, and the constant loads that keep a dropper slack
+    in the static state slack at rest: (f0, [(DOF, N), ...]).
+
+    Such a dropper (``static.dropper_gap`` > 0, a sample's lengths) carries no tension at rest
+    and pulls once stretched by its gap: f = kd (stretch - gap) + cd rate, so its f0 is
+    -kd gap. The dynamics take every dropper's f0 as held by the static state (a slack one's
+    removed: ``system.internal_force``); for this one the static state holds 0, so a constant
+    load of f0 on its contact-wire DOF and -f0 on its upper DOF makes up the difference, taut
+    or slack: the static state is then at rest, and a taut dropper pulls kd (stretch - gap)."""
+    if static.dropper_gap is None:
+        return static.dropper_force, []
+    f0 = static.dropper_force - kd * static.dropper_gap
+    loads = []
+    for i in np.flatnonzero(static.dropper_gap > 0.0):
+        loads += [(int(d_cw[i]), float(f0[i])), (int(d_mw[i]), -float(f0[i]))]
+    return f0, loads
 
 
 def _global_numbering(parts: list[_Parts]) -> list[np.ndarray]:

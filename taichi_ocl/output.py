@@ -250,7 +250,8 @@ UNITS = {
     "droppers/slack": "1", "droppers/slack_count": "1",
     "strain/x": "m", "strain/upper_surface": "1", "solver/iterations": "1",
     "static/x": "m", "static/contact_height": "m", "static/messenger_height": "m",
-    "static/dropper_x": "m", "static/dropper_force": "N", "static/contact_deviation": "m",
+    "static/dropper_x": "m", "static/dropper_force": "N", "static/dropper_gap": "m",
+    "static/contact_deviation": "m",
     "static/contact_deviation_slope": "1", "static/stitch_height": "m",
     "sections/x_start": "m", "sections/x_end": "m", "sections/service_start": "m",
     "sections/service_end": "m", "sections/support_range": "1", "sections/dropper_range": "1",
@@ -339,7 +340,7 @@ class Writer:
         d = model.recorded_droppers
         f["droppers/index"] = d
         f["droppers/x"] = st.x[st.dropper[d]] if len(d) else np.zeros(0)
-        f["droppers/static_force"] = model.dropper_f0[d] if len(d) else np.zeros(0)
+        f["droppers/static_force"] = model.static.dropper_force[d] if len(d) else np.zeros(0)
         f["strain/x"] = np.array([pr.x for pr in model.strain_probes], dtype=float)
         f["static/x"] = st.x
         f["static/contact_height"] = model.static.contact_v
@@ -351,6 +352,8 @@ class Writer:
             f["static/stitch_height"] = model.static.stitch_v
         f["static/dropper_x"] = st.x[st.dropper]
         f["static/dropper_force"] = model.static.dropper_force
+        if model.static.dropper_gap is not None:  # droppers a sample's lengths leave slack
+            f["static/dropper_gap"] = model.static.dropper_gap
         secs = model.sections
         f["sections/x_start"] = np.array([sec.x0 for sec in secs])
         f["sections/x_end"] = np.array([sec.x1 for sec in secs])

@@ -42,6 +42,10 @@ class StaticState:
     out_of_balance_N: float = 0.0  #: largest force left unbalanced at a free DOF of a wire (N)
     dropper_top: np.ndarray | None = None  #: height of each dropper's upper end (MW or stitch)
     stitch_v: np.ndarray | None = None  #: height of every stitch-wire node (``stitch.layout``)
+    #: (m, one per dropper) how far the contact wire hangs above the lowest point each dropper
+    #: reaches: > 0 for a dropper a sample's lengths leave slack in the static state (its
+    #: tension 0), 0 for the taut ones; None: every dropper taut
+    dropper_gap: np.ndarray | None = None
 
 
 @dataclass(frozen=True)
@@ -135,7 +139,38 @@ def dropper_lengths(static: StaticState, st: Stations) -> np.ndarray:
     """Static length of every dropper (m): the height of its upper end (messenger or stitch
     wire) minus the contact wire's at it."""
     top = static.messenger_v[st.dropper] if static.dropper_top is None else static.dropper_top
-    return top - static.contact_v[st.dropper]
+    length = top - static.contact_v[st.dropper]
+    return length if static.dropper_gap is None else length + static.dropper_gap
+
+
+def _slack_presag_solve(k: sp.csr_matrix, f: np.ndarray, supports: list[int],
+                        heights: np.ndarray, rows: np.ndarray, target: np.ndarray):
+    """``_presag_solve`` for tension-only droppers: (forces, gaps). A dropper holds the wire
+    at its target and pulls (force > 0), or is slack (force 0) with the wire at or above its
+    target (gap >= 0): a linear complementarity problem whose matrix, the compliance of the
+    wire at the droppers, is symmetric positive definite, solved as the non-negative least
+    squares problem it is (``scipy.optimize.nnls``); the taut droppers' forces are then solved
+    exactly for their targets."""
+    from scipy.optimize import nnls
+
+    free = np.setdiff1d(np.arange(k.shape[0]), supports)
+    at = np.searchsorted(free, rows)
+    lu = spla.splu(k[free][:, free].tocsc())
+    unloaded = lu.solve(f[free] - k[free][:, supports] @ heights)[at]
+    unit = np.zeros((len(free), len(rows)))
+    unit[at, np.arange(len(rows))] = 1.0
+    compliance = lu.solve(unit)[at]
+    compliance = 0.5 * (compliance + compliance.T)
+    lower = np.linalg.cholesky(compliance)  # C = L L^T: min |L^T f - b|, L b = target - u0
+    b = np.linalg.solve(lower, target - unloaded)
+    guess, _ = nnls(lower.T, b, maxiter=50 * len(rows))
+    taut = guess > 0.0
+    forces = np.zeros(len(rows))
+    if taut.any():
+        forces[taut] = _presag_solve(k, f, supports, heights, rows[taut], target[taut])
+    wire = unloaded + compliance @ forces
+    gaps = np.where(taut, 0.0, wire - target)
+    return forces, np.maximum(gaps, 0.0), taut, float(np.min(gaps, initial=0.0))
 
 
 def _dropper_weight(mass, g: float, nd: int) -> float:
@@ -183,6 +218,9 @@ def _presag_solve(k: sp.csr_matrix, f: np.ndarray, supports: list[int], heights:
 #: lengths found until no length changes by more than this (m); the dropper weight moves the
 #: messenger wire by well under 1 % of the change of length, so a few solves do
 LENGTH_TOLERANCE_M = 1e-12
+#: m; a slack dropper's wire this far below its reach is still taken as at it (the round-off of
+#: the complementarity solve), beyond it the state is refused
+SLACK_TOLERANCE_M = 1e-9
 MAX_LENGTH_SOLVES = 50
 
 
@@ -235,6 +273,7 @@ def _solve(line: TensionSection, st: Stations, rise: OverlapRise | None,
     raised = rise.height if rise is not None else np.zeros_like
     cw_support = raised(st.x[st.support])  # the steady arms hold the raised wire
     nd = len(st.dropper)
+    gap = None  # (set where a sample's dropper lengths leave droppers slack)
     if nd:
         span_m = np.array(line.span_lengths())[st.dropper_span]
         x_in = st.x[st.dropper] - np.array(line.span_starts())[st.dropper_span]
@@ -243,6 +282,16 @@ def _solve(line: TensionSection, st: Stations, rise: OverlapRise | None,
         if dropper_lengthening is not None:
             target = target - dropper_lengthening
         f0 = _presag_solve(k_c, f_c, sup, cw_support, 2 * st.dropper, target)
+        if dropper_lengthening is not None and np.any(f0 <= 0.0):
+            # a sample's lengths a tension-only dropper cannot follow: it hangs slack (a
+            # Monte-Carlo sample was refused, and its statistics left out: the worst cases)
+            f0, gap, taut, worst = _slack_presag_solve(k_c, f_c, sup, cw_support, 2 * st.dropper,
+                                                       target)
+            if not taut.any() or np.any(f0[taut] <= 0.0) or worst < -SLACK_TOLERANCE_M:
+                raise ConfigError(
+                    "statics: no state of tension-only droppers holds the contact wire with this "
+                    f"sample's dropper lengths (a dropper {-worst:.3g} m below its reach); lower "
+                    "'irregularity.dropper_length_std_m' (or change its seed)")
     else:
         f0 = np.zeros(0)
     f_c_total = f_c.copy()
@@ -305,7 +354,9 @@ def _solve(line: TensionSection, st: Stations, rise: OverlapRise | None,
 
     for i, (s, f) in enumerate(zip(st.dropper, f0, strict=True) if check else ()):
         where = named(i)
-        if f <= 0.0:
+        if gap is not None and f == 0.0:
+            pass  # slack in the static state (a sample's dropper lengths): its tension is 0
+        elif f <= 0.0:
             lifted = rise is not None and raised(st.x[s]) > 0.0
             what = "the raised wire of the overlap" if lifted else "the pre-sag target"
             steeper = f", shorten 'overlap_level_m' (= {rise.level_m:g} m)" \
@@ -357,4 +408,4 @@ def _solve(line: TensionSection, st: Stations, rise: OverlapRise | None,
                               "7-25 kN) or 'system_height_m' (= "
                               f"{line.system_height_m:g} m)")
     return StaticState(c_v, c_t, m_v, m_t, f0, contact_reaction, messenger_reaction, weight,
-                       unbalanced, top, stitch_v)
+                       unbalanced, top, stitch_v, gap)

@@ -138,7 +138,8 @@ def internal_force(model: Model, v: np.ndarray, vd: np.ndarray, flags: Flags,
 def channel_forces(model: Model, v: np.ndarray, flags: Flags, t: float) -> np.ndarray:
     """Contact force (P, channels) on each wire a pantograph touches (N)."""
     pen, _ = penetrations(model, v, t)
-    return np.where(flags.contact, model.contact_stiffness * pen, 0.0)
+    # (a channel off every wire has an infinite penetration: 0 N/m times it warned)
+    return model.contact_stiffness * np.where(flags.contact, pen, 0.0)
 
 
 def contact_forces(model: Model, v: np.ndarray, flags: Flags, t: float) -> np.ndarray:

@@ -193,12 +193,64 @@ def test_lanes_that_differ_only_in_the_height_deviation_equal_separate_runs(taic
     assert not np.array_equal(batched[0].step_contact_force, batched[1].step_contact_force)
 
 
-def test_dropper_lengths_the_wire_cannot_follow_are_refused_with_the_key():
-    with pytest.raises(ConfigError, match="with this sample's dropper lengths cannot be held by "
-                                          "tension-only droppers; lower 'irregularity.dropper_"
-                                          "length_std_m'"):
-        build_model(case(_run({"dropper_length_std_m": 0.02, "seed": 1}), honam_line(3),
-                         [DSA380]))
+SLACK_SAMPLE = {"dropper_length_std_m": 0.02, "seed": 1}  #: leaves 10 of 30 droppers slack
+
+
+def test_droppers_a_sample_s_lengths_leave_slack_hang_slack_in_the_statics():
+    """A sample whose dropper lengths a tension-only dropper cannot follow (it would have to
+    push) was refused, so a Monte-Carlo left out its worst samples; such droppers now hang
+    slack: tension 0, the contact wire at or above their reach, the others on their targets
+    (the complementarity conditions, checked here apart from the solve), the statics in
+    balance, and the static state at rest in the dynamics."""
+    from taichi_ocl.statics import presag_target
+    from taichi_ocl.system import external_force, initial_state, internal_force
+
+    m = build_model(case(_run(SLACK_SAMPLE), honam_line(3), [DSA380]))
+    st, static = m.stations, m.static
+    slack = static.dropper_gap > 0.0
+    assert 3 <= slack.sum() < m.n_droppers
+    assert np.all(static.dropper_force[slack] == 0.0) and np.all(static.dropper_force[~slack] > 0)
+    x = st.x[st.dropper]
+    # (the sample's draw: no height profile, no positions, the lengths of its one section)
+    longer = np.random.default_rng(1).normal(0.0, 0.02, m.n_droppers)
+    reach = presag_target(x % 50.0, 50.0, 0.0005) - longer
+    height = static.contact_v[st.dropper]
+    assert np.abs(height[~slack] - reach[~slack]).max() < 1e-9  # taut: on their targets
+    assert np.allclose(height[slack] - reach[slack], static.dropper_gap[slack], atol=1e-9)
+    assert static.out_of_balance_N <= 1e-9 * static.weight
+    # the dynamics: slack at rest, pulling kd (stretch - gap) once stretched by the gap
+    assert np.array_equal(m.dropper_f0[slack], -m.dropper_kd[slack] * static.dropper_gap[slack])
+    s = initial_state(m)
+    assert np.array_equal(s.flags.slack, slack)
+    r = external_force(m, 0.0) - internal_force(m, s.v, s.vd, s.flags, 0.0)
+    r[m.fixed] = 0.0
+    contact = np.zeros(m.n_total, dtype=bool)  # (the pantograph presses on its element)
+    contact[m.n_catenary:] = True
+    e = m.locate(float(m.panto_x0[0]))[0]
+    contact[[*range(4 * e, 4 * e + 8)]] = True
+    assert np.abs(r[~contact]).max() < 1e-9
+    # the static elasticity starts from the same state: no force, no uplift, the same droppers
+    from taichi_ocl.elasticity import StaticUplift
+    uplift, _, now = StaticUplift(m).solve(75.0, 0.0)
+    assert abs(uplift) < 1e-12 and np.array_equal(now, slack)
+
+
+def test_fast_equals_reference_from_a_static_state_with_slack_droppers(taichi):
+    c = case(_run(SLACK_SAMPLE, duration=0.6), honam_line(3), [DSA380])
+    fast, ref = simulate(c, backend="taichi"), simulate(c, backend="reference")
+    assert ref.samples["slack_count"].min() >= 10
+    scale = np.abs(ref.step_contact_force).max()
+    assert np.abs(fast.step_contact_force - ref.step_contact_force).max() < 1e-9 * scale
+    assert np.abs(fast.samples["support_uplift"] - ref.samples["support_uplift"]).max() < 1e-12
+    # nothing touches the line (a load of 0 on a pantograph held off it): it stays at rest
+    from taichi_ocl.variants import with_values
+
+    rest = with_values(c, {"contact.stiffness_N_m": 0.0, "duration_s": 0.2, "loads": [
+        {"target": "pantograph", "pantograph": 0, "level": 0, "kind": "step", "amplitude_N": 0.0}]})
+    for backend in ("taichi", "reference"):
+        r = simulate(rest, backend=backend)
+        assert np.abs(r.samples["support_uplift"]).max() < 1e-15
+        assert np.all(r.samples["slack_count"] == 10)
 
 
 PROFILE_SCRIPT = """

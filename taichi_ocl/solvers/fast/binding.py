@@ -104,11 +104,17 @@ class Binding:
         up[self.sec_service_end] = np.array([sec.service[1] for sec in secs], dtype=float)
         self.sec_first = np.array([sec.rows[0] for sec in secs]) + self.pad  # first padded rows
         always = np.zeros(self.nsec, dtype=np.int32)
+        moving = len(model.load_dof) - model.balanced_loads  # (the rest hold the statics)
         load_rows = catenary_rows(model, model.load_dof)
-        for d in load_rows:
+        #: sections whose droppers a sample's lengths leave slack in the static state: stepped
+        #: on every row once reached (the loads that hold those droppers slack at rest balance
+        #: their corrections only where both are swept: a front ahead of the heads set them
+        #: moving, 70 mm of uplift in a run whose pantograph touched nothing)
+        self.sec_no_front = np.zeros(self.nsec, dtype=np.int32)
+        for i, d in enumerate(load_rows):
             for sec in secs:
                 if sec.rows[0] <= d < sec.rows[1]:
-                    always[sec.index] = 1
+                    (always if i < moving else self.sec_no_front)[sec.index] = 1
         up[self.sec_always] = always
         nd1 = max(self.nd, 1)
         d_sec = np.zeros(nd1, dtype=np.int32)

@@ -55,7 +55,7 @@ class StateTransfer:
                 own = slice(r0, r1) if order is None else order[r0:r1]  # (its DOFs)
                 if np.any(s.v[own]) or np.any(s.vd[own]) or np.any(s.a[own]):
                     up["active"][lane, sec.index] = 1
-            up["fresh"][lane] = 1 - up["active"][lane]
+            up["fresh"][lane] = (1 - up["active"][lane]) * (1 - self.sec_no_front)
             if s.schedule is not None and len(s.schedule.active) == self.nsec:
                 sch = s.schedule  # the scheduling comes with the state
                 up["active"][lane], up["fresh"][lane] = sch.active, sch.fresh
