@@ -167,6 +167,7 @@ def format_droppers_and_strain(path: Path, stretch: tuple[float, float]) -> str:
     under the statistics (only in the file before: a trial read them with h5py to find every
     dropper of the stretch slack); empty where the run records neither."""
     import h5py
+    import numpy as np
 
     lines = []
     with h5py.File(path, "r") as f:
@@ -193,6 +194,13 @@ def format_droppers_and_strain(path: Path, stretch: tuple[float, float]) -> str:
         if "droppers/slack_count" in f and len(f["droppers/slack_count"]):
             most = int(f["droppers/slack_count"][()].max())
             lines.append(f"Droppers slack at once on the whole line: at most {most}")
+        if "static/dropper_gap" in f:  # (a sample's lengths: slack before the train came)
+            gap = f["static/dropper_gap"][()]
+            slack = np.flatnonzero(gap > 0.0)
+            named = ", ".join(map(str, slack[:8])) + (", ..." if len(slack) > 8 else "")
+            lines.append(f"Droppers slack in the static state (the sample's dropper lengths): "
+                         f"{len(slack)} (dropper{'s' * (len(slack) > 1)} {named}; the contact "
+                         f"wire up to {gap.max() * 1e3:.1f} mm above their reach)")
         if "strain/upper_surface" in f and f["strain/upper_surface"].shape[1:] != (0,) \
                 and len(f["strain/upper_surface"]):
             low, high, _ = _column_extremes(f["strain/upper_surface"])
@@ -408,7 +416,10 @@ def _run_command(args) -> int:
 
 
 def _is_result_file(path: Path) -> bool:
-    """A file that starts as HDF5 files do: a result whose configuration is to run again."""
+    """A file that starts as HDF5 files do: a result whose configuration is to run again (one
+    named .toml is a run file gone wrong: its reading says what it looks like)."""
+    if path.suffix.lower() == ".toml":
+        return False
     try:
         with open(path, "rb") as f:
             return f.read(8) == b"\x89HDF\r\n\x1a\n"
@@ -423,7 +434,11 @@ def _rerun_case(path: Path, changes: dict):
     from .output import Writer
     from .variants import with_values
 
-    case, backend = Writer.stored_case(path)
+    try:
+        case, backend = Writer.stored_case(path)
+    except InputError as exc:  # (a foreign or broken HDF5 file)
+        raise InputError(f"{exc}; run takes a run file (TOML), or a result file whose "
+                         "configuration it runs again") from None
     import h5py
 
     with h5py.File(path, "r") as f:
@@ -446,8 +461,12 @@ def _rerun_verdict(original: Path, rerun: Path) -> str:
         before, after = read_results(original), read_results(rerun)
     except (InputError, OSError) as exc:  # (the original changed or went meanwhile)
         return f"not compared with {original}: {exc}"
-    over = "" if before.complete else (f" (over the {len(before.step_contact_force) - 1} steps "
-                                       f"{original} holds: it is incomplete)")
+    steps = len(before.step_contact_force) - 1  # (its first row is the state at t = 0)
+    if steps < 1 and not before.complete:  # ("bit for bit over the -1 steps": a trial)
+        return (f"not compared with {original}: it holds no time step ({before.message}); "
+                f"this run's file is {rerun}")
+    over = "" if before.complete else (f" (over the {steps} steps {original} holds: it is "
+                                       "incomplete)")
     diffs = history_differences(before, after)
     if not diffs:
         return f"the same histories as {original}, bit for bit{over}"

@@ -128,8 +128,9 @@ FAULTS = [
      ["argument --workers: '0': expected a whole number >= 1"]),
     ({"run.toml": RUN}, ["sweep", "{d}/run.toml"],
      ["{d}/run.toml: this is a run file, not a sweep file: run it with 'taichi-ocl run"]),
-    ({"r.h5": _hdf5_foreign}, ["run", "{d}/r.h5"],
-     ["{d}/r.h5: not UTF-8 text", "it looks like an HDF5 file, a result perhaps"]),
+    ({"r.h5": _hdf5_foreign}, ["run", "{d}/r.h5"],  # (a result file is run again)
+     ["{d}/r.h5: an HDF5 file but not a taichi-ocl result", "run takes a run file (TOML), or a "
+      "result file whose configuration it runs again"]),
     ({}, ["elasticity", "honm.toml"],
      ["honm.toml: file not found, nor a bundled line or run file of that name; did you mean "
       "'honam.toml'?"]),

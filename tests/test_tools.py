@@ -1084,6 +1084,19 @@ def test_run_of_a_result_file_runs_its_configuration_again_and_compares(runs, tm
     last = capsys.readouterr().out.splitlines()[-1]
     assert last.startswith(f"histories that differ from {original.name}: ")
     assert "step_contact_force: largest difference 0.25 N" in last
+    # an interrupted original is compared over what it holds, one without a step not at all
+    # ("bit for bit over the -1 steps": a trial)
+    for rows, said in ((101, "the same histories as cut.h5, bit for bit (over the 100 steps "
+                              "cut.h5 holds: it is incomplete)"),
+                       (1, "not compared with cut.h5: it holds no time step (interrupted by "
+                           "SIGINT)")):
+        shutil.copy(path, tmp_path / "cut.h5")
+        with h5py.File(tmp_path / "cut.h5", "r+") as f:
+            f.attrs["complete"], f.attrs["message"] = False, "interrupted by SIGINT"
+            for name in ("pantographs/step_contact_force", "pantographs/step_time"):
+                f[name].resize(rows, axis=0)
+        assert cli.main(["run", "-q", "cut.h5", "--overwrite"]) == 0
+        assert capsys.readouterr().out.splitlines()[-1].startswith(said)
     # --set: the recorded configuration changed, named as a run file's change is
     assert cli.main(["run", "-q", original.name, "--set", "train.speed_km_h=170"]) == 0
     out = capsys.readouterr().out
