@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import logging
 import numbers
 import signal
@@ -17,6 +18,7 @@ import numpy as np
 from . import reference
 from .analysis import ContactStatistics, contact_statistics, lowpass, uplift_by_nearest
 from .config import Case, InputError, load_case, shown_source
+from .config.run import SolverConfig
 from .kinds import MAX_ACTIVE, StepError
 from .model import Model, build_model, range_warnings, support_sections
 from .recording import Samples, sample_columns, sample_row, split_samples
@@ -439,13 +441,16 @@ def _checked_stretch(stretch, m: Model, positions: np.ndarray,
         log.warning("stretch %g-%g m is shorter than a tenth of a span (%g m): its statistics "
                     "are of a few samples (are its ends in km?)", lo, hi, shortest)
     ran = (float(positions.min()), float(positions.max())) if positions.size else (0.0, 0.0)
-    if warn and (lo < ran[0] or hi > ran[1]):
+    # (to a sample's travel: a run to 300 m samples last at 299.958 m, and its 'cover the part
+    # they ran' sat beside a coverage of 100 %: a trial)
+    gap = float(np.abs(np.diff(positions, axis=0)).max()) if len(positions) > 1 else 0.0
+    if warn and (lo < ran[0] - gap or hi > ran[1] + gap):
         log.warning("stretch %g-%g m: the run's pantographs ran %g-%g m; the statistics cover "
                     "the part of it they ran", lo, hi, *ran)
     elif warn and positions.ndim == 2 and positions.size:  # (one of six pantographs ran over
         # 4 % of it, unsaid, where a single pantograph's run was said: a trial)
         part = [f"{p} ({max(lo, float(x.min())):.0f}-{min(hi, float(x.max())):.0f} m)"
-                for p, x in enumerate(positions.T) if x.min() > lo or x.max() < hi]
+                for p, x in enumerate(positions.T) if x.min() > lo + gap or x.max() < hi - gap]
         if part:
             log.warning("stretch %g-%g m: pantograph%s %s ran over part of it only; %s "
                         "statistics cover that part", lo, hi, "s" * (len(part) > 1),
@@ -717,6 +722,10 @@ def _simulate(case, *, output, backend, progress, chunk_steps, resume, keep_samp
         log.warning("%s: %s", shown_source(model.case.source), text)
     run = model.case.run
     backend = backend or run.solver.backend
+    if backend != run.solver.backend and not resume:  # the configuration records the backend
+        # that runs it (a reference run's said 'taichi': compare showed no row for it, a trial)
+        run = dataclasses.replace(run, solver=dataclasses.replace(run.solver, backend=backend))
+        model = dataclasses.replace(model, case=dataclasses.replace(model.case, run=run))
     chunk = chunk_steps or run.solver.steps_per_launch
     writer = None
     if resume and not restart:
@@ -1137,6 +1146,11 @@ class ReferenceStepper:
                 "shared_sections": 0}
 
 
+#: the default of 'solver.max_iterations' (``config.run``)
+MAX_ITERATIONS_DEFAULT = next(f.default for f in dataclasses.fields(SolverConfig)
+                              if f.name == "max_iterations")
+
+
 def _check(model: Model, error: tuple[StepError, int], rows: np.ndarray, forces: np.ndarray,
            first_step: int = 0) -> str:
     """Message describing numerical trouble in the last chunk, or ''."""
@@ -1149,8 +1163,13 @@ def _check(model: Model, error: tuple[StepError, int], rows: np.ndarray, forces:
     if code == StepError.NOT_SETTLED:
         t = step * model.hht.dt
         x = model.pantograph_positions(t)[0]
+        default = model.max_iterations < MAX_ITERATIONS_DEFAULT  # (lowered: the key is the cause)
+        fix = (f"raise 'solver.max_iterations' (= {model.max_iterations}; the default is "
+               f"{MAX_ITERATIONS_DEFAULT}; most steps take 1 or 2)" if default else
+               f"raise 'solver.max_iterations' (= {model.max_iterations}) or reduce the time step "
+               "('solver.time_step_s')")
         return (f"dropper/contact states did not settle within {model.max_iterations} iterations "
-                f"at t = {t:.4f} s, leading pantograph at x = {x:.2f} m; reduce the time step")
+                f"at t = {t:.4f} s, leading pantograph at x = {x:.2f} m; {fix}")
     if code == StepError.UNSTEPPED_CONTACT:
         return (f"a pantograph touched the contact wire of a tension section that was not being "
                 f"stepped at t = {step * model.hht.dt:.4f} s (its head rose more than the reach "

@@ -1105,3 +1105,24 @@ def test_run_of_a_result_file_runs_its_configuration_again_and_compares(runs, tm
     from taichi_ocl.result_file import read_results
 
     assert read_results(changed).model.case.run.train.speed_km_h == 170.0
+
+
+def test_the_configuration_records_the_backend_that_ran(runs, tmp_path):
+    """A run on another backend than its file's (--backend reference) recorded 'taichi' in its
+    configuration, and compare showed no row for it (a trial)."""
+    from taichi_ocl import compare
+    from taichi_ocl.result_file import read_results
+
+    (fast, path), _ = runs
+    short = fast.model.case.to_dict()
+    short["run"]["duration_s"] = 0.05
+    from taichi_ocl.config import build_case
+
+    c = build_case(short["run"], short["line"], short["pantographs"])
+    simulate(c, backend="reference", output=tmp_path / "ref.h5")
+    ref = read_results(tmp_path / "ref.h5")
+    assert ref.model.case.run.solver.backend == "reference"
+    with h5py.File(tmp_path / "ref.h5") as f:
+        assert f.attrs["backend"] == "reference"
+    rows = {r[0]: r[2:] for r in compare.difference_rows([read_results(path), ref], full=True)}
+    assert rows["solver.backend"] == ["taichi", "reference"]
