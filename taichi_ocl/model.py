@@ -379,7 +379,14 @@ def build_model(case: Case) -> Model:
             parts_of = ([f"line {case.run.line}"] if not case.run.line.startswith("<") else []) \
                 + ([f"section {k}"] if len(cfgs) > 1 else [])
             where = f" ({', '.join(parts_of)})" if parts_of else ""
-            raise ConfigError(f"{case.source}{where}: {exc}") from None
+            # a value that looks like a slip of unit is the likelier cause than the statics' fix
+            # (EI 195000 and a tension of 2.7e6 N were told to reduce 'presag_ratio': a trial)
+            from .config.line import implausible_values
+
+            mine = "key 'line." if len(cfgs) == 1 else f"key 'line.sections[{k}]."
+            hints = [h for h in implausible_values(line) if h.startswith(mine)]
+            also = f"; but first: {'; '.join(hints)}" if hints else ""
+            raise ConfigError(f"{case.source}{where}: {exc}{also}") from None
     mids = [0.5 * (extents[k + 1][0] + extents[k][1]) for k in range(len(cfgs) - 1)]
     service = [(mids[k - 1] if k > 0 else extents[0][0],
                 mids[k] if k < len(mids) else extents[-1][1]) for k in range(len(cfgs))]
@@ -717,6 +724,7 @@ def plausibility_warnings(model: Model) -> list[str]:
     out += _pantograph_warnings(case)
     out += _measured_profile_warnings(irr) + _profile_coverage_warnings(model) \
         + _band_warnings(model)
+    out += _sampling_warnings(model)
     an = case.run.analysis
     s0, s1 = model.stretch
     shortest = min(min(sec.span_lengths()) for sec in case.line.sections)
@@ -726,6 +734,27 @@ def plausibility_warnings(model: Model) -> list[str]:
         out.append(f"the analysed stretch {s0:g}-{s1:g} m is shorter than a tenth of a span "
                    f"({shortest:g} m): its statistics are of a few samples (are its ends in km?)")
     return [t for t in out if t not in said(case.line)]
+
+
+#: m travelled between samples above which the sampled histories miss their peaks
+SAMPLE_SPACING_HIGHEST_M = 1.0
+
+
+def _sampling_warnings(model: Model) -> list[str]:
+    """A sample spacing far above EN 50318's 0.2 m: the contact-force statistics take every
+    step, but the uplift at the supports, the dropper forces and the strains are those of the
+    samples (200 typed for 0.2 m recorded two samples, and the uplift, dropper and strain lines
+    read as trustworthy as ever: a newcomer's trial)."""
+    out_cfg = model.case.run.output
+    fastest = float(model.panto_speed.max()) if model.n_pantographs else 0.0
+    spacing = fastest * model.hht.dt * model.sample_every
+    if out_cfg.every_step or spacing <= SAMPLE_SPACING_HIGHEST_M:
+        return []
+    return [f"key 'output.sample_spacing_m' = {out_cfg.sample_spacing_m:g}: a sample every "
+            f"{spacing:.3g} m of travel ({model.sample_every} steps); the contact-force "
+            "statistics take every step, but the uplift at the supports, the dropper forces and "
+            "the strains are read at the samples and miss their peaks (EN 50318 samples every "
+            "0.2 m; is it in mm?)"]
 
 
 #: a pantograph level's mass (kg) outside this range is taken for a slip of unit (g, or t)
@@ -918,8 +947,12 @@ def stiffness_warnings(case: Case) -> list[str]:
         if omega * dt > 1.0:
             out.append(f"{what} = {k:g} N/m on about {m:.3g} kg gives sqrt(k/m) = {omega:.3g} "
                        f"rad/s, above 1/dt = {1 / dt:.3g} 1/s: the time step cannot resolve it "
-                       f"(expect chatter and force spikes); lower the stiffness below "
-                       f"{m / dt**2:.3g} N/m or the time step below {1 / omega:.2g} s")
+                       "(expect chatter and force spikes); " + (
+                           f"reduce 'solver.time_step_s' (= {dt:g} s; 0.001 s is the usual "
+                           f"step) below {1 / omega:.2g} s, or lower the stiffness below "
+                           f"{m / dt**2:.3g} N/m" if dt > 0.001 + 1e-12 else
+                           f"lower the stiffness below {m / dt**2:.3g} N/m or the time step "
+                           f"below {1 / omega:.2g} s"))
     return out
 
 

@@ -544,6 +544,32 @@ def test_a_slip_of_unit_is_said_wherever_the_value_came_from(tmp_path, caplog):
             "analysis.stretch_start_m": 0.12, "analysis.stretch_end_m": 0.24}))
     assert said(with_values(base, {"analysis.stretch_start_m": 270.0,  # about a support: meant
                                    "analysis.stretch_end_m": 310.0})) == []
+    # the line's stiffnesses, masses and EI (each ran in silence, or failed in the statics
+    # with a fix that did not name it: a newcomer's trial); 0 where it means no spring is no slip
+    for key, value, text in (
+            ("supports.bracket_stiffness_N_m", 50.0, "brackets are 50 kN/m to 2 MN/m stiff (is it "
+             "in kN/m?)"),
+            ("droppers.stiffness_N_m", 100.0, "droppers are 50-500 kN/m in tension (EN 50318: 100 "
+             "kN/m) (is it in kN/m?)"),
+            ("supports.registration_arm_stiffness_N_m", 0.3, "(is it in kN/m?)"),
+            ("contact_wire.bending_stiffness_N_m2", 195000.0, "contact wires have EI = 100-250 "
+             "N m^2 (EN 50318: 195) (far out of range: is its unit the key's?)"),
+            ("contact_wire.tension_N", 2.7e6, "contact wires run at 7-35 kN (far out of range"),
+            ("droppers.mass_kg", 8.0, "droppers weigh 0.1-1 kg with their clamps (is it "
+             "in g?)")):
+        assert any(f"key 'line.{key}' = {value:g}: " in w and text in w for w in said(with_values(
+            base, {f"line.{key}": value}))), key
+    assert said(with_values(base, {"line.supports.registration_arm_stiffness_N_m": 0.0})) == []
+    # a sample spacing in mm: the sampled histories (uplift, droppers, strains) miss their peaks
+    assert any(w.startswith("key 'output.sample_spacing_m' = 200: a sample every 200 m of travel "
+                            "(2880 steps); the contact-force statistics take every step, but the "
+                            "uplift") for w in said(with_values(base, {"output.sample_spacing_m":
+                                                                        200.0})))
+    assert said(with_values(base, {"output.sample_spacing_m": 1.0})) == []
+    # where the slip stops the statics, their message names it first
+    with pytest.raises(ConfigError, match=r"the messenger wire sags .*; but first: key "
+                       r"'line.droppers.mass_kg' = 200: droppers weigh 0.1-1 kg"):
+        build_model(with_values(base, {"line.droppers.mass_kg": 200.0}))
     line = tmp_path / "tall.toml"  # in a file: said as it loads, not again
     line.write_text((BUNDLED / "en50318_catenary.toml").read_text().replace(
         "system_height_m = ", "system_height_m = 1400.0 #"))

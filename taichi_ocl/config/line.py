@@ -353,15 +353,35 @@ LOWEST_WAVE_SPEED_KM_H = 150.0
 SPAN_LOWEST_M = 5.0
 #: (key, lowest, highest, what is typical, the likely slip) of values a line file should hold
 TYPICAL = (
-    ("contact_wire.tension_N", 1000.0, 60000.0, "contact wires run at 7-35 kN", "kN"),
-    ("messenger_wire.tension_N", 1000.0, 60000.0, "messenger wires run at 7-25 kN", "kN"),
-    ("stitch_wire.tension_N", 300.0, 10000.0, "stitch wires run at 1.5-4 kN", "kN"),
+    ("contact_wire.tension_N", 1000.0, 60000.0, "contact wires run at 7-35 kN", ("kN", None)),
+    ("messenger_wire.tension_N", 1000.0, 60000.0, "messenger wires run at 7-25 kN", ("kN", None)),
+    ("stitch_wire.tension_N", 300.0, 10000.0, "stitch wires run at 1.5-4 kN", ("kN", None)),
     ("contact_wire.linear_density_kg_m", 0.1, 5.0, "contact wires weigh 0.6-1.4 kg/m", "g/m"),
     ("messenger_wire.linear_density_kg_m", 0.1, 5.0, "messenger wires weigh 0.3-1.1 kg/m", "g/m"),
     ("stitch_wire.linear_density_kg_m", 0.05, 5.0, "stitch wires weigh 0.2-0.5 kg/m", "g/m"),
     ("system_height_m", 0.1, 5.0, "system heights are 0.3-2 m", "mm"),
     ("span_length_m", SPAN_LOWEST_M, 200.0, "spans are 20-80 m", ("km", "feet")),
-)  #: (a slip's unit, or the ones below and above the range: 400 m 'in mm or feet?' read oddly)
+    # (each of these ran in silence, or failed in the statics with a fix that did not name it:
+    # a newcomer's trial; 0 is a value of its own for the stiffnesses and masses, not a slip)
+    ("contact_wire.bending_stiffness_N_m2", 10.0, 2000.0, "contact wires have EI = 100-250 "
+     "N m^2 (EN 50318: 195)", ("kN m^2", None)),
+    ("messenger_wire.bending_stiffness_N_m2", 0.0, 2000.0, "messenger wires have EI = 0-200 "
+     "N m^2", ("kN m^2", None)),
+    ("droppers.stiffness_N_m", 5000.0, 5.0e6, "droppers are 50-500 kN/m in tension (EN 50318: "
+     "100 kN/m)", ("kN/m", None)),
+    ("droppers.mass_kg", 0.0, 5.0, "droppers weigh 0.1-1 kg with their clamps", ("kg", "g")),
+    ("droppers.contact_wire_clamp_mass_kg", 0.0, 5.0, "dropper clamps weigh 0.1-0.5 kg",
+     ("kg", "g")),
+    ("droppers.messenger_wire_clamp_mass_kg", 0.0, 5.0, "dropper clamps weigh 0.1-0.5 kg",
+     ("kg", "g")),
+    ("supports.registration_arm_stiffness_N_m", 10.0, 1.0e5, "steady arms are 100-500 N/m "
+     "stiff vertically (EN 50318's reconstruction: 300 N/m)", ("kN/m", None)),
+    ("supports.registration_arm_mass_kg", 0.0, 30.0, "steady arms weigh 0.5-3 kg",
+     ("kg", "g")),
+    ("supports.bracket_stiffness_N_m", 5000.0, 1.0e8, "messenger-wire brackets are 50 kN/m to "
+     "2 MN/m stiff", ("kN/m", None)),
+)  #: (a slip's unit, or the ones below and above the range: 400 m 'in mm or feet?' read oddly;
+#: None: no unit to guess, the value is said to be far out of range)
 
 
 def mark_said(line: Line, texts: list[str]) -> None:
@@ -389,9 +409,13 @@ def implausible_values(line: Line) -> list[str]:
             if obj is None:
                 continue
             value = getattr(obj, key.split(".")[-1])
+            if value is None or value == 0.0 and lo > 0.0 and "stiffness" in key \
+                    and "bending" not in key:
+                continue  # (left out, or 0: no spring there)
             if not lo <= value <= hi:
                 unit = slip if isinstance(slip, str) else slip[value > hi]
-                out.append(f"key '{where}{key}' = {value:g}: {typical} (is it in {unit}?)")
+                ask = f"is it in {unit}?" if unit else "far out of range: is its unit the key's?"
+                out.append(f"key '{where}{key}' = {value:g}: {typical} ({ask})")
     return out
 
 
