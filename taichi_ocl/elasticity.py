@@ -11,6 +11,7 @@ support, dropper and tension data are exactly those a run uses.
 
 from __future__ import annotations
 
+import logging
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -20,6 +21,8 @@ import scipy.sparse.linalg as spla
 
 from .model import Model
 from .system import contact_point
+
+log = logging.getLogger(__name__)
 
 MAX_SLACK_ROUNDS = 50  #: active-set rounds before giving up on a position
 
@@ -184,8 +187,34 @@ def elasticity(model: Model, force_N: float = 100.0, stretch: tuple[float, float
     inner = sx[(sx > 1e-9) & (sx < model.length - 1e-9)]  # the supports but the line's anchors
     if len(inner):  # the end spans: from each end of the line to its nearest support
         counted = (xs >= inner.min() - 1e-9) & (xs <= inner.max() + 1e-9)
+    for text in _input_warnings(model, force_N, lo, hi, counted):
+        log.warning("elasticity: %s", text)
     return Elasticity(xs, up, force_N, slack, sx[(sx >= lo - 1e-9) & (sx <= hi + 1e-9)],
                       counted)
+
+
+#: a steady force above it is taken for a slip of unit (N); elasticity is quoted per 100 N
+FORCE_HIGHEST_N = 2000.0
+
+
+def _input_warnings(model: Model, force_N: float, lo: float, hi: float,
+                    counted: np.ndarray) -> list[str]:
+    """What in an elasticity's input looks like a slip (100000 N for 100 ran to 118 m of
+    uplift, a stretch in km to a few samples near the anchor, in silence: a newcomer's trial)."""
+    out = []
+    if force_N > FORCE_HIGHEST_N:
+        out.append(f"force = {force_N:g} N: elasticity is quoted under a steady force of "
+                   "about 100 N, a pantograph's (is it in another unit?); the uplift grows with "
+                   "the force, and droppers go slack")
+    shortest = min(min(sec.span_lengths()) for sec in model.case.line.sections)
+    if hi - lo < 0.1 * shortest:
+        out.append(f"the stretch {lo:g}-{hi:g} m is shorter than a tenth of a span ({shortest:g} "
+                   "m; are its ends in km?)")
+    if counted.sum() < 2:
+        out.append(f"the stretch {lo:g}-{hi:g} m lies in an end span of the line, where the "
+                   "contact wire runs down to its anchor (its elasticity falls to 0 there): its "
+                   "figures are not those of the line's spans (the default is the central span)")
+    return out
 
 
 def model_of_line(path: str | Path, element_length_m: float | None = None) -> Model:

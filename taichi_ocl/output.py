@@ -91,14 +91,38 @@ def is_sweep_summary(path: str | Path) -> bool:
         return False
 
 
+def _toml_kind(path: Path) -> str:
+    """What a TOML file given for a result is: a run, line, pantograph or sweep file (a line
+    file was called a run file: a trial)."""
+    import tomllib
+
+    from .config import BUNDLED
+
+    if not path.exists() and (BUNDLED / path.name).exists():  # (a bundled file's name)
+        path = BUNDLED / path.name
+    try:
+        data = tomllib.loads(path.read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return "run file"
+    if "base" in data:
+        return "sweep file"
+    for kind in ("line", "pantograph"):
+        if isinstance(data.get(kind), dict):
+            return f"{kind} file"
+    return "run file"
+
+
 def inspect(path: str | Path) -> ResultInfo:
     """Read the state of a result file; InputError if the path is not one."""
     path = Path(path)
     if path.is_dir():
         raise InputError(f"{path}: is a directory; expected a taichi-ocl result file (.h5)")
     if path.suffix.lower() == ".toml":  # a run file given where its result is meant
-        raise InputError(f"{path}: a run file (TOML); expected the result file (.h5) a run of it "
-                         "wrote ('taichi-ocl run FILE -o OUT.h5' writes one)")
+        kind = _toml_kind(path)
+        wrote = "the result file (.h5) a run of it wrote ('taichi-ocl run FILE -o OUT.h5' " \
+            "writes one)" if kind == "run file" else \
+            "a result file (.h5), which 'taichi-ocl run RUN.toml -o OUT.h5' writes"
+        raise InputError(f"{path}: a {kind} (TOML); expected {wrote}")
     if not path.exists():
         raise InputError(f"{path}: file not found; expected a taichi-ocl result file (.h5)")
     if path.stat().st_size == 0:

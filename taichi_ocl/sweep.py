@@ -615,13 +615,15 @@ def run_sweep(sweep: Sweep, scheduler: str | None = None, n_workers: int | None 
     """
     import os
 
-    sweep.output_dir.mkdir(parents=True, exist_ok=True)
     # (absolute: a kept or given cluster's workers run in folders of their own)
     outs = [str((sweep.output_dir / f"{name}.h5").resolve())
             for name in scenario_names(sweep.keys, sweep.scenarios)]
     if not overwrite:
         refuse_other_files(sweep, outs)
     finished = _all_finished(sweep, outs)
+    if finished is None:  # a fault of every scenario told before any cluster or folder
+        _check_first_scenario(sweep)
+    sweep.output_dir.mkdir(parents=True, exist_ok=True)
     if finished is not None:  # a sweep run again: no cluster to start for nothing (7 s)
         from .driver import progress_log
 
@@ -643,6 +645,26 @@ def run_sweep(sweep: Sweep, scheduler: str | None = None, n_workers: int | None 
             if address is not None:
                 return _run_on(sweep, outs, address, cores, lanes, kept=sweep_id)
     return _run_on(sweep, outs, scheduler, n_workers, lanes)
+
+
+def _check_first_scenario(sweep: Sweep) -> None:
+    """The first scenario's model and its checks, in the client: a slip that every scenario
+    shares (a Monte-Carlo's rms of 3 for 3 mm) was told by a worker, after the cluster's
+    start, and left an empty folder (a newcomer's trial). Its warnings are the workers' to
+    give."""
+    from .model import build_model, range_warnings
+    from .variants import with_values
+
+    if not sweep.scenarios:
+        return
+    case = with_values(load_case(sweep.base), sweep.scenarios[0])
+    root = logging.getLogger("taichi_ocl")
+    before = root.level
+    root.setLevel(logging.ERROR)  # (said once, by the scenario's own run)
+    try:
+        range_warnings(build_model(case))
+    finally:
+        root.setLevel(before)
 
 
 class ClusterLost(RuntimeError):

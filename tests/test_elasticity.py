@@ -139,6 +139,26 @@ def test_the_line_s_end_spans_are_left_out_of_the_figures(capsys):
     assert (alone.summary()["counted_from_m"], alone.summary()["counted_to_m"]) == (0.0, 50.0)
 
 
+def test_slips_of_unit_in_the_force_and_the_stretch_are_warned_of(caplog):
+    """100000 N for 100 gave 118 m of uplift, a stretch in km a few points near the anchor, in
+    silence (a newcomer's trial)."""
+    import logging
+
+    m = _catenary(honam_line(3))
+    with caplog.at_level(logging.WARNING):
+        elasticity(m, step_m=1.0)
+    assert not caplog.records  # (the central span under 100 N: nothing to say)
+    with caplog.at_level(logging.WARNING):
+        elasticity(m, force_N=1.0e5, step_m=1.0)
+        elasticity(m, stretch=(0.05, 0.1), step_m=0.01)
+    texts = [r.getMessage() for r in caplog.records]
+    assert texts[0].startswith("elasticity: force = 100000 N: elasticity is quoted under a "
+                               "steady force of about 100 N")
+    assert "the stretch 0.05-0.1 m is shorter than a tenth of a span (50 m; are its ends in " \
+        "km?)" in texts[1]
+    assert "lies in an end span of the line" in texts[2] and len(texts) == 3
+
+
 def test_the_command_writes_csv_and_png_and_refuses_bad_input(tmp_path, capsys):
     line = tmp_path / "cat.toml"
     line.write_text("""[line]

@@ -107,6 +107,9 @@ FAULTS = [
      ["{d}/run.toml: a run file (TOML); expected the result file (.h5) a run of it wrote"]),
     ({}, ["run", "--resume", "hs_10km_300.toml"],
      ["hs_10km_300.toml: a run file (TOML); expected the result file (.h5)"]),
+    ({}, ["run", "--resume", "en50318_catenary.toml"],  # (a line file was called a run file)
+     ["en50318_catenary.toml: a line file (TOML); expected a result file (.h5), which "
+      "'taichi-ocl run RUN.toml -o OUT.h5' writes"]),
     ({"dir.h5/": None}, ["run", "--resume", "{d}/dir.h5"], ["{d}/dir.h5: is a directory"]),
     ({"empty.h5": ""}, ["run", "--resume", "{d}/empty.h5"], ["{d}/empty.h5: the file is empty"]),
     ({"text.h5": "hello"}, ["run", "--resume", "{d}/text.h5"],

@@ -229,6 +229,21 @@ def test_montecarlo_sweep_file_errors(tmp_path, sweep_file, text, expected):
         load_sweep(tmp_path / "bad.toml")
 
 
+def test_a_fault_every_scenario_shares_is_told_before_a_cluster_or_a_folder(tmp_path,
+                                                                          sweep_file, capsys):
+    """An rms of 3 (for 3 mm) was refused by a worker, after '6 scenarios in 2 tasks on 2
+    workers', and left an empty folder behind (a newcomer's trial)."""
+    from taichi_ocl.cli import main
+
+    mc = tmp_path / "mm.toml"
+    mc.write_text('base = "run.toml"\noutput_dir = "mm"\nsamples = 3\n[parameters]\n'
+                  '"irregularity.rms_m" = [3.0]\n')
+    assert main(["sweep", str(mc), "--workers", "1"]) == 2
+    err = capsys.readouterr().err
+    assert "the drawn height deviation reaches" in err and "scenarios in" not in err
+    assert not (tmp_path / "mm").exists()
+
+
 def test_a_grid_sweep_says_how_far_it_is_and_tabulates_its_scenarios(tmp_path, sweep_file,
                                                                         capsys):
     # it ran 25 s in silence and then printed file names only (a newcomer's finding)
