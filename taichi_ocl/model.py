@@ -719,7 +719,8 @@ def plausibility_warnings(model: Model) -> list[str]:
     placements = case.run.placements()
     for key, value, (_, lo, hi, typical, slip) in checks:
         if not lo <= value <= hi:
-            out.append(f"key '{key}' = {value:g}{_written_in(key, placements)}: {typical} (is it "
+            out.append(f"key '{key}' = {value:g}{_written_in(key, placements, case.source)}: "
+                       f"{typical} (is it "
                        f"in {slip}?)")
     out += _pantograph_warnings(case)
     out += _measured_profile_warnings(irr) + _profile_coverage_warnings(model) \
@@ -781,6 +782,10 @@ def _pantograph_warnings(case) -> list[str]:
         seen.add(key)
         where = f" (pantograph {i}, pantograph file {model})" if model else f" (pantograph {i})"
         masses = list(panto.masses_kg)
+        given = [name for name in ("masses_kg", "stiffnesses_N_m")
+                 if _changed_here(case.source, f"pantographs[{i}].{name}")]
+        if given:  # (an override's value was blamed on the file: a trial)
+            where = f" (pantograph {i}, changed for this run)"
         if any(not lo <= m <= hi for m in masses):
             unit = "g" if max(masses) > hi else "t"
             out.append(f"key 'masses_kg' = {_numbers(masses)}{where}: the levels of pantographs "
@@ -797,12 +802,22 @@ def _pantograph_warnings(case) -> list[str]:
     return out
 
 
-def _written_in(key: str, placements) -> str:
+def _changed_here(source: str, key: str) -> bool:
+    """Whether a case's source names ``key`` among its changes (``RUN.toml [key=value, ...]``:
+    an override, a sweep's scenario), with or without the 'run.' of a run file's key."""
+    changes = source[source.find(" ["):] if " [" in source else ""
+    return re.search(rf"(^|[\[ ,])(run\.)?{re.escape(key)}=", changes) is not None
+
+
+def _written_in(key: str, placements, source: str = "") -> str:
     """The pantograph file of a pantograph's key (the warning named the run file alone, and
-    the value was in the pantograph file: a pantograph maker's trial)."""
+    the value was in the pantograph file: a pantograph maker's trial), or that the run changed
+    it (an override's value was blamed on the file: a trial)."""
     found = re.fullmatch(r"pantographs\[(\d+)\]\.static_force_N", key)
     if found is None or int(found[1]) >= len(placements) or not placements[int(found[1])][1].model:
         return ""
+    if _changed_here(source, key):
+        return " (changed for this run)"
     return f" (pantograph file {placements[int(found[1])][1].model})"
 
 

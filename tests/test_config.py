@@ -1,11 +1,12 @@
 """Configuration: bundled files load; bad input gives messages that name key, value, unit."""
 
+import dataclasses
 import logging
 from pathlib import Path
 
 import pytest
 
-from taichi_ocl.config import BUNDLED, ConfigError, DampingConfig, load_case
+from taichi_ocl.config import BUNDLED, ConfigError, DampingConfig, load_case, load_pantograph
 
 from .cases import DSA380, beam_line, case, honam_line
 
@@ -511,17 +512,22 @@ def test_a_slip_of_unit_is_said_wherever_the_value_came_from(tmp_path, caplog):
         said(load_case("en50318_250.toml", {"line.system_height_m": 1200.0}))
     assert "key 'line.system_height_m' = 1300: system heights are 0.3-2 m (is it in mm?)" in \
         said(with_values(base, {"line.system_height_m": 1300.0}))
+    assert "key 'pantographs[0].static_force_N' = 0.13 (changed for this run): pantographs " \
+        "press with 40-250 N (is it in kN?)" in said(with_values(
+            base, {"pantographs[0].static_force_N": 0.13}))  # (it named the file: a trial)
+    low = load_pantograph(BUNDLED / "en50318_pantograph.toml")  # a file's own value
+    low = dataclasses.replace(low, static_force_N=0.13)
     assert "key 'pantographs[0].static_force_N' = 0.13 (pantograph file en50318_pantograph.toml)" \
-        ": pantographs press with 40-250 N (is it in kN?)" in said(with_values(
-            base, {"pantographs[0].static_force_N": 0.13}))
+        ": pantographs press with 40-250 N (is it in kN?)" in said(dataclasses.replace(
+            base, pantographs=(low,)))
     # the masses and the springs between levels: g for kg, kN/m or N/mm for N/m (a pantograph
     # maker's trial: 6000 for 6 kg ran with 2.6 % contact loss and no word of a unit)
-    assert "key 'masses_kg' = [7200, 15000] (pantograph 0, pantograph file " \
-        "en50318_pantograph.toml): the levels of pantographs weigh 3-20 kg each (is it in g?)" \
+    assert "key 'masses_kg' = [7200, 15000] (pantograph 0, changed for this run): the levels " \
+        "of pantographs weigh 3-20 kg each (is it in g?)" \
         in said(with_values(base, {"pantographs[0].masses_kg": [7200.0, 15000.0]}))
-    assert "key 'stiffnesses_N_m' = [4.2, 50] (pantograph 0, pantograph file " \
-        "en50318_pantograph.toml): the springs between a pantograph's levels are 3-20 kN/m (the " \
-        "last, to the roof, may be small), given in N/m (is it in kN/m or N/mm?)" in said(with_values(
+    assert "key 'stiffnesses_N_m' = [4.2, 50] (pantograph 0, changed for this run): the " \
+        "springs between a pantograph's levels are 3-20 kN/m (the last, to the roof, may be " \
+        "small), given in N/m (is it in kN/m or N/mm?)" in said(with_values(
             base, {"pantographs[0].stiffnesses_N_m": [4.2, 50.0]}))
     assert "a spring of 0 between two levels holds the levels above it by their dampers " \
         "alone" in " ".join(said(with_values(base, {"pantographs[0].stiffnesses_N_m": [0.0, 50.0]})))
