@@ -160,7 +160,9 @@ OVERRIDES = (
     "(`\"grid\"`: every combination of `[parameters]`, or `\"list\"`: the `[[scenarios]]` "
     "tables) and `output_dir`; a Monte-Carlo sweep adds `samples` (N > 1: every scenario run N "
     "times with `irregularity.seed` = `seed`, `seed` + 1, ...) and optionally `seed` (the first "
-    "sample's; default: the base case's `irregularity.seed`).")
+    "sample's; default: the base case's `irregularity.seed`) and `baseline` (true: every "
+    "scenario also run once without its drawn deviations, `..._baseline.h5`, its statistics "
+    "beside the distribution).")
 
 
 @dataclass(frozen=True)

@@ -55,9 +55,20 @@ class Sweep:
     keys: tuple[str, ...]  #: the swept keys, in order
     output_dir: Path
     samples: int = 1  #: Monte-Carlo samples of every scenario (the seed is the last key)
+    #: a Monte-Carlo's scenarios also run once without their drawn deviations (``baseline``)
+    baseline: bool = False
 
 
 SEED_KEY = "run.irregularity.seed"  #: the key a Monte-Carlo sweep varies, one value per sample
+#: what a Monte-Carlo's baseline run changes: the drawn deviations off (a measured profile,
+#: which no seed draws, stays)
+BASELINE = {"run.irregularity.rms_m": 0.0, "run.irregularity.dropper_position_std_m": 0.0,
+            "run.irregularity.dropper_length_std_m": 0.0}
+
+
+def is_baseline(scenario: dict) -> bool:
+    """A Monte-Carlo's baseline run: its scenario with ``BASELINE`` and no seed."""
+    return SEED_KEY not in scenario and all(scenario.get(k) == v for k, v in BASELINE.items())
 
 
 def load_sweep(path: str | Path | dict, name: str = "sweep") -> Sweep:
@@ -70,7 +81,8 @@ def load_sweep(path: str | Path | dict, name: str = "sweep") -> Sweep:
     else:
         path = Path(path)
         data = _read_toml(path)
-    allowed = {"base", "mode", "output_dir", "parameters", "scenarios", "samples", "seed"}
+    allowed = {"base", "mode", "output_dir", "parameters", "scenarios", "samples", "seed",
+               "baseline"}
     if "base" not in data and "line" in data:
         shown = path.name if path.parent == BUNDLED else path
         raise ConfigError(f"{shown}: this is a run file, not a sweep file: run it with "
@@ -162,9 +174,24 @@ def load_sweep(path: str | Path | dict, name: str = "sweep") -> Sweep:
         seed0 = data.get("seed", case.run.irregularity.seed)
         if isinstance(seed0, bool) or not isinstance(seed0, int) or seed0 < 0:
             raise ConfigError(f"{path}: key 'seed' = {seed0!r}: expected a whole number >= 0")
+        baseline = data.get("baseline", False)
+        if not isinstance(baseline, bool):
+            raise ConfigError(f"{path}: key 'baseline' = {baseline!r}: expected true or false "
+                              "(each scenario run once more without its drawn deviations)")
+        plain = scenarios
         scenarios = tuple(dict(s, **{SEED_KEY: seed0 + k}) for s in scenarios
                           for k in range(samples))
+        if baseline:  # (a study's nominal run beside its distribution: a designer's question)
+            from .config.files import case_key
+
+            scenarios += tuple({**{k: v for k, v in s.items() if case_key(k) not in BASELINE},
+                                **BASELINE} for s in plain)
         keys = (*keys, SEED_KEY)
+        return Sweep(base, scenarios, keys, out, samples, baseline)
+    if "baseline" in data:
+        raise ConfigError(f"{path}: key 'baseline' without 'samples' = N > 1: expected it in a "
+                          "Monte-Carlo sweep (it runs each scenario once more without its drawn "
+                          "deviations)")
     return Sweep(base, scenarios, keys, out, samples)
 
 
@@ -204,7 +231,9 @@ def scenario_names(sweep_keys: tuple[str, ...], scenarios: tuple[dict[str, Any],
     """File stems named after the varied values (``speed_km_h=200_static_force_N=70``),
     stable from one start of the sweep to the next (finished files are found again)."""
     short = _short_keys(sweep_keys)
-    names = [file_stem("_".join(f"{short.get(k, k)}={value_text(v)}" for k, v in changes.items()))
+    names = [file_stem("_".join([f"{short.get(k, k)}={value_text(v)}" for k, v in changes.items()
+                                 if not (is_baseline(changes) and k in BASELINE)]
+                                + (["baseline"] if is_baseline(changes) else [])))
              for changes in scenarios]
     seen: dict[str, int] = {}
     unique = []
@@ -967,12 +996,53 @@ def distribution(values: np.ndarray, bounds: tuple[float, float] = (-np.inf, np.
 
 
 def montecarlo_groups(sweep: Sweep, rows: list[dict]) -> dict[tuple, list[dict]]:
-    """The samples of every scenario, by the scenario's values (every key but the seed)."""
+    """The samples of every scenario, by the scenario's values (every key but the seed); the
+    baseline runs are not samples (``montecarlo_baselines``)."""
     others = [k for k in sweep.keys if k != SEED_KEY]
     groups: dict[tuple, list[dict]] = {}
     for r in rows:
-        groups.setdefault(tuple(r.get(k) for k in others), []).append(r)
+        if not _baseline_row(r):
+            groups.setdefault(tuple(r.get(k) for k in others), []).append(r)
     return groups
+
+
+def _baseline_row(row: dict) -> bool:
+    """A summary row of a baseline run (named so by ``scenario_names``)."""
+    return str(row.get("scenario", "")).split("_")[-1] == "baseline"
+
+
+class Baselines:
+    """The baseline run of every scenario (``baseline = true``), found by the scenario's
+    values, as ``montecarlo_groups`` keys them (every key but the seed; those the baseline
+    sets, a swept rms, left out of the match)."""
+
+    def __init__(self, sweep: Sweep, rows: list[dict]):
+        from .config.files import case_key
+
+        others = [k for k in sweep.keys if k != SEED_KEY]
+        self._kept = [i for i, k in enumerate(others) if case_key(k) not in BASELINE]
+        self._rows = {self._key(tuple(r.get(k) for k in others)): r
+                      for r in rows if _baseline_row(r)}
+
+    def _key(self, values: tuple) -> tuple:
+        return tuple(values[i] for i in self._kept)
+
+    def __bool__(self) -> bool:
+        return bool(self._rows)
+
+    def __contains__(self, values: tuple) -> bool:
+        return self._key(values) in self._rows
+
+    def __getitem__(self, values: tuple) -> dict:
+        return self._rows[self._key(values)]
+
+    def get(self, values: tuple, default=None):
+        return self._rows.get(self._key(values), default)
+
+
+def montecarlo_baselines(sweep: Sweep, rows: list[dict]) -> Baselines:
+    """The baseline run of every scenario (``baseline = true``), by the scenario's values."""
+    return Baselines(sweep, rows)
 
 
 def write_montecarlo(sweep: Sweep, rows: list[dict]) -> list[dict]:
@@ -984,6 +1054,7 @@ def write_montecarlo(sweep: Sweep, rows: list[dict]) -> list[dict]:
     from . import code_version
 
     out = []
+    nominal = montecarlo_baselines(sweep, rows)
     for values, members in montecarlo_groups(sweep, rows).items():
         # what a sample's rerun needs: the base case, its seed, the code (a report's reader
         # has the CSV alone)
@@ -992,6 +1063,8 @@ def write_montecarlo(sweep: Sweep, rows: list[dict]) -> list[dict]:
             for q, unit in MC_QUANTITIES:
                 d = distribution(np.array([m.get(f"p{p}_{q}", np.nan) for m in members]),
                                  BOUNDS.get(q, (-np.inf, np.inf)))
+                if sweep.baseline:  # the scenario without its drawn deviations
+                    d["baseline"] = float(nominal.get(values, {}).get(f"p{p}_{q}", np.nan))
                 out.append({**dict(zip(others, values, strict=True)), "pantograph": p,
                             "quantity": q, "unit": unit, **d, "base": str(sweep.base),
                             "seeds": seeds, "code_version": code_version()})
@@ -1026,6 +1099,7 @@ def format_montecarlo(sweep: Sweep, rows: list[dict]) -> str:
     """The distributions as a terminal table: mean, 95 % CI of the mean, std, 5-95 %."""
     others = [k for k in sweep.keys if k != SEED_KEY]
     lines = []
+    nominal = montecarlo_baselines(sweep, rows)
     for values, members in montecarlo_groups(sweep, rows).items():
         label = ", ".join(key_value_label(k, v) for k, v in zip(others, values, strict=True))
         lines.append(f"Monte-Carlo, {len(members)} samples" + (f", {label}" if label else "")
@@ -1040,13 +1114,18 @@ def format_montecarlo(sweep: Sweep, rows: list[dict]) -> str:
                     f"  pantograph {p} {q:<27} mean {d['mean']:9.3f} {unit:<2} (its 95 % CI "
                     f"{d['ci95_low']:.3f} to {d['ci95_high']:.3f}), std {d['std']:.3f}, "
                     f"5-95 % {d['p05']:.3f} to {d['p95']:.3f}"
-                    + (f", {int(d['missing'])} missing" if d["missing"] else ""))
+                    + (f", {int(d['missing'])} missing" if d["missing"] else "")
+                    + (f"; baseline {nominal[values].get(f'p{p}_{q}', np.nan):.3f}"
+                       if values in nominal else ""))
         lines.append("  (CI: the Student-t 95 % confidence interval of the mean, within the "
                      "values a quantity can take, contact loss 0-100 %; 5-95 %: the samples' "
                      "percentiles, linear between them: the spread of the samples)")
         if len(members) < FEW_SAMPLES:
             lines.append(f"  ({len(members)} samples: the 5-95 % ranges rest on few of them; "
                          "the mean's confidence interval allows for it)")
+        if values in nominal:
+            lines.append(f"  (baseline: the same scenario without its drawn deviations, "
+                         f"{nominal[values]['file']})")
     return "\n".join(lines)
 
 
@@ -1062,6 +1141,7 @@ def _histograms(sweep: Sweep, rows: list[dict], pantos: list[int]) -> None:
     others = [k for k in sweep.keys if k != SEED_KEY]
     fig, axes = plt.subplots(2, 4, figsize=(17, 8))
     groups = montecarlo_groups(sweep, rows)
+    nominal = montecarlo_baselines(sweep, rows)
     for ax, (q, unit) in zip(axes.ravel(), MC_QUANTITIES, strict=True):
         for colour, (values, members) in enumerate(groups.items()):
             label = ", ".join(key_value_label(k, v) for k, v in zip(others, values, strict=True))
@@ -1082,6 +1162,10 @@ def _histograms(sweep: Sweep, rows: list[dict], pantos: list[int]) -> None:
                 ax.axvline(d["mean"], color=c, lw=1.2)
                 for pq in ("p05", "p95"):
                     ax.axvline(d[pq], color=c, lw=0.9, ls=":")
+                plain = nominal.get(values, {}).get(f"p{p}_{q}")
+                if plain is not None and np.isfinite(plain):  # the run without the deviations
+                    ax.axvline(plain, color=c, lw=1.6, ls="-.",
+                               label=f"{text + ': ' if text else ''}baseline {plain:.4g}")
                 target = [m.get(f"p{p}_target_mean_N") for m in members]
                 if q == "mean_N" and target and target[0] is not None:
                     aim = float(target[0])
@@ -1107,7 +1191,8 @@ def _histograms(sweep: Sweep, rows: list[dict], pantos: list[int]) -> None:
         values = next(iter(groups))
         only = ", ".join(key_value_label(k, v) for k, v in zip(others, values, strict=True))
     fig.suptitle(f"Monte-Carlo of {sweep.base.name}" + (f", {only}" if only else "")
-                 + f": {n} samples per scenario{few}; mean solid, 5 and 95 % dotted")
+                 + f": {n} samples per scenario{few}; mean solid, 5 and 95 % dotted"
+                 + ("; the baseline (no drawn deviation) dash-dotted" if nominal else ""))
     fig.tight_layout()
     fig.savefig(sweep.output_dir / "montecarlo.png", dpi=100)
     plt.close(fig)

@@ -143,6 +143,7 @@ MC_SWEEP = """base = "run.toml"
 output_dir = "mc"
 samples = 6
 seed = 10
+baseline = true
 [parameters]
 "irregularity.rms_m" = [0.004]
 "irregularity.wavelength_max_m" = [40.0]
@@ -156,7 +157,11 @@ def test_montecarlo_samples_run_as_lanes_and_give_distributions(tmp_path, sweep_
     mc.write_text(MC_SWEEP)
     sweep = load_sweep(mc)
     assert sweep.samples == 6 and sweep.keys[-1] == "run.irregularity.seed"
-    assert [s["run.irregularity.seed"] for s in sweep.scenarios] == list(range(10, 16))
+    assert [s["run.irregularity.seed"] for s in sweep.scenarios[:6]] == list(range(10, 16))
+    assert sweep.baseline and sweep.scenarios[6] == {  # and once without the drawn deviation
+        "irregularity.wavelength_max_m": 40.0, "run.irregularity.rms_m": 0.0,
+        "run.irregularity.dropper_position_std_m": 0.0,
+        "run.irregularity.dropper_length_std_m": 0.0}
     assert main(["sweep", str(mc), "--workers", "1", "-o", str(tmp_path / "mc")]) == 0
     out = capsys.readouterr().out
     assert "Monte-Carlo, 6 samples" in out and "95 % CI" in out
@@ -180,6 +185,14 @@ def test_montecarlo_samples_run_as_lanes_and_give_distributions(tmp_path, sweep_
     assert table["std_N"]["code_version"] == code_version()
     assert table["std_N"]["base"] == str(sweep.base)
     assert "6 samples: the 5-95 % ranges rest on few of them" in out
+    # the baseline: its own file, no deviation in it, its statistics beside the distribution
+    plain = tmp_path / "mc" / "wavelength_max_m=40_baseline.h5"
+    with h5py.File(plain) as f:
+        assert "static/contact_deviation" not in f
+        nominal = f["pantographs/statistics/0"].attrs["std_N"]
+    assert float(table["std_N"]["baseline"]) == pytest.approx(nominal, rel=1e-12)
+    assert "(baseline: the same scenario without its drawn deviations, " \
+        "wavelength_max_m=40_baseline.h5)" in out and f"; baseline {nominal:.3f}" in out
     # a sample, run alone from its file (one lane of six in the sweep's kernel), is the same run
     sample = tmp_path / "mc" / "rms_m=0.004_wavelength_max_m=40_seed=12.h5"
     assert main(["run", "-q", str(sample), "-o", str(tmp_path / "again.h5")]) == 0
@@ -188,7 +201,7 @@ def test_montecarlo_samples_run_as_lanes_and_give_distributions(tmp_path, sweep_
     # run again: every sample finished, none rerun (no cluster), the same distribution written
     (tmp_path / "mc" / "montecarlo.csv").unlink()
     assert main(["sweep", str(mc), "--workers", "1", "-o", str(tmp_path / "mc")]) == 0
-    assert "6 scenarios, every one finished before: none rerun" in capsys.readouterr().err
+    assert "7 scenarios, every one finished before: none rerun" in capsys.readouterr().err
     with open(tmp_path / "mc" / "montecarlo.csv") as fh:
         assert {r["quantity"]: r for r in csv.DictReader(fh)} == table
 
@@ -219,6 +232,10 @@ def test_montecarlo_distribution_is_the_student_interval():
      "key 'seed' = -1: expected a whole number >= 0"),
     ('samples = 4\n[parameters]\n"irregularity.seed" = [1, 2]\n"irregularity.rms_m" = [0.002]\n',
      "with 'irregularity.seed' among the swept keys"),
+    ("baseline = true\n", "key 'baseline' without 'samples' = N > 1: expected it in a "
+                          "Monte-Carlo sweep"),
+    ('samples = 4\nbaseline = 1\n[parameters]\n"irregularity.rms_m" = [0.002]\n',
+     "key 'baseline' = 1: expected true or false"),
 ])
 def test_montecarlo_sweep_file_errors(tmp_path, sweep_file, text, expected):
     body = 'base = "run.toml"\n' + text
