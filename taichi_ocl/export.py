@@ -69,8 +69,37 @@ def _places(path: Path) -> dict[str, tuple[np.ndarray, np.ndarray]]:
         return out  # the contact and the messenger wire's, unsaid: a newcomer's trial)
 
 
+def _static_csv(m, out_dir: Path, stem: str) -> list[Path]:
+    """The static state the run started from, at every station (the heights, and with an
+    [irregularity] the deviation the contact law added) and at every dropper (its force,
+    length and, where a sample's lengths leave it slack, its gap): the drawn profile and the
+    pre-sag were in the HDF5 file only (a Monte-Carlo sample's wire could not be checked from
+    the CSV files: a trial)."""
+    from .statics import dropper_lengths
+
+    st, static = m.stations, m.static
+    section = np.zeros(st.n, dtype=int)
+    for sec in m.sections:
+        section[sec.stations[0]:sec.stations[1]] = sec.index
+    header = ["x [m]", "section", "contact wire height [m]", "messenger wire height [m]"]
+    cols = [st.x, section, static.contact_v, static.messenger_v]
+    if m.case.run.irregularity.any:
+        header += ["contact wire height deviation [m]", "its slope [1]"]
+        cols += [m.deviation, m.deviation_slope]
+    out = [_write(out_dir / f"{stem}_static.csv", header, cols)]
+    if m.n_droppers:
+        gap = np.zeros(m.n_droppers) if static.dropper_gap is None else static.dropper_gap
+        header = ["dropper", "x [m]", "static force [N]", "static length [m]",
+                  "slack gap [m]"]
+        cols = [np.arange(m.n_droppers), st.x[st.dropper], static.dropper_force,
+                dropper_lengths(static, st), gap]
+        out.append(_write(out_dir / f"{stem}_static_droppers.csv", header, cols))
+    return out
+
+
 def export_csv(path: str | Path, out_dir: str | Path | None = None) -> list[Path]:
-    """Write the three CSV files of a result file; returns their paths."""
+    """Write the CSV files of a result file (every step's contact force, the samples, the
+    static state at the stations and the droppers, the statistics); returns their paths."""
     from .model import support_sections
     from .plotting import statistics_or_none
     from .result_file import read_results
@@ -111,6 +140,8 @@ def export_csv(path: str | Path, out_dir: str | Path | None = None) -> list[Path
             header += [_header(f"{where}[{','.join(map(str, i))}]", unit) for i in idx]
         cols += list(flat.T)
     written.append(_write(out_dir / f"{path.stem}_samples.csv", header, cols))
+
+    written += _static_csv(r.model, out_dir, path.stem)
 
     # an incomplete run's statistics cover what was computed (marked); none if its
     # pantographs never passed the analysed stretch (then no file, and a warning says why)

@@ -97,6 +97,19 @@ def test_export_csv_has_the_time_series_and_the_statistics(runs):
     x_dropper = results.dropper_x
     assert f"droppers/force[7] at {x_dropper[0]:g} m [N]" in header
     assert f"droppers/force[3] at {x_dropper[1]:g} m [N]" in header
+    # the static state the run started from: the heights at the stations, the droppers'
+    # forces and lengths (in the HDF5 file only: a trial)
+    m = results.model
+    with open(out / f"{path.stem}_static.csv") as fh:
+        header, *static = list(csv.reader(fh))
+    assert header == ["x [m]", "section", "contact wire height [m]", "messenger wire height [m]"]
+    assert len(static) == m.stations.n
+    assert [float(row[2]) for row in static] == m.static.contact_v.tolist()
+    with open(out / f"{path.stem}_static_droppers.csv") as fh:
+        drops = list(csv.DictReader(fh))
+    assert len(drops) == m.n_droppers
+    assert [float(d["static force [N]"]) for d in drops] == m.static.dropper_force.tolist()
+    assert {d["slack gap [m]"] for d in drops} == {"0.0"}
 
 
 def test_compare_tabulates_the_runs_side_by_side(runs, capsys, tmp_path):
