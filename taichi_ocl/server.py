@@ -737,9 +737,12 @@ def keep_cluster(workers: int, parent: int) -> None:
     answer = os.fdopen(os.dup(1), "w")  # (the address's pipe: the workers get stderr as
     os.dup2(2, 1)                       # their stdout, not a pipe no one reads after it)
     sys.stdout = os.fdopen(1, "w", closefd=False)
+    from .sweep import DaskScratch
+
+    scratch = DaskScratch()
     cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
                            dashboard_address=":0", scheduler_kwargs={"dashboard": False},
-                           silence_logs=logging.CRITICAL)
+                           silence_logs=logging.CRITICAL, local_directory=scratch.path)
     answer.write(f"{cluster.scheduler_address}\n")
     answer.close()
     done = threading.Event()
@@ -764,6 +767,7 @@ def keep_cluster(workers: int, parent: int) -> None:
         if client is not None:
             client.close()
         cluster.close(timeout=10)
+    scratch.remove()
 
 
 KEEPER_CHECK_S = 30.0  #: how often a kept cluster looks at its workers' memory

@@ -30,6 +30,7 @@ import itertools
 import json
 import logging
 import re
+import shutil
 import signal
 import threading
 import time
@@ -676,6 +677,27 @@ def run_sweep(sweep: Sweep, scheduler: str | None = None, n_workers: int | None 
     return _run_on(sweep, outs, scheduler, n_workers, lanes)
 
 
+class DaskScratch:
+    """A folder of its own for a cluster's scratch files, Dask's ``temporary-directory`` while
+    it lives (Dask's default, ``/tmp/dask-scratch-space``, kept its lock files after every
+    sweep: a trial); ``remove`` once the cluster is closed."""
+
+    def __init__(self) -> None:
+        import tempfile
+
+        import dask
+
+        self.path = tempfile.mkdtemp(prefix="taichi-ocl-dask-")
+        self._before = dask.config.get("temporary-directory", None)
+        dask.config.set({"temporary-directory": self.path})
+
+    def remove(self) -> None:
+        import dask
+
+        dask.config.set({"temporary-directory": self._before})
+        shutil.rmtree(self.path, ignore_errors=True)
+
+
 def _check_first_scenario(sweep: Sweep) -> None:
     """The first scenario's model and its checks, in the client: a slip that every scenario
     shares (a Monte-Carlo's rms of 3 for 3 mm) was told by a worker, after the cluster's
@@ -732,9 +754,11 @@ def _run_on(sweep: Sweep, outs: list[str], scheduler: str | None, n_workers: int
         n_workers = n_workers or cores
         # no dashboard, and the scheduler's HTTP server on a free port (its default 8787 warns
         # "already in use" when two sweeps run at once)
+        scratch = DaskScratch()
         cluster = LocalCluster(n_workers=n_workers, threads_per_worker=1, processes=True,
                                dashboard_address=":0", scheduler_kwargs={"dashboard": False},
-                               silence_logs=logging.CRITICAL)  # a worker stopped mid-task
+                               silence_logs=logging.CRITICAL,  # a worker stopped mid-task
+                               local_directory=scratch.path)
         # warns, and one whose scheduler closed first logs a heartbeat's CommClosedError at
         # length (after a resumed Monte-Carlo, 25 lines below its table: a newcomer's trial);
         # a task's own error reaches the client through its future
@@ -815,6 +839,7 @@ def _run_on(sweep: Sweep, outs: list[str], scheduler: str | None, n_workers: int
         client.close()
         if cluster is not None:
             cluster.close()
+            scratch.remove()
         if kept and not isinstance(exc, KeyboardInterrupt) and _lost(exc):
             raise ClusterLost("the cluster the server kept for sweeps ended under this one (the "
                               "server was stopped or ended)") from None
@@ -822,7 +847,11 @@ def _run_on(sweep: Sweep, outs: list[str], scheduler: str | None, n_workers: int
     client.close()
     closing = None
     if cluster is not None:  # the workers stop (0.3-0.5 s) while the summary is written
-        closing = threading.Thread(target=cluster.close, name="close the cluster")
+        def close() -> None:
+            cluster.close()
+            scratch.remove()
+
+        closing = threading.Thread(target=close, name="close the cluster")
         closing.start()
     try:
         by_index = {i: row for t, rows in zip(tasks, parts, strict=True)

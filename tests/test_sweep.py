@@ -262,7 +262,7 @@ def test_a_fault_every_scenario_shares_is_told_before_a_cluster_or_a_folder(tmp_
 
 
 def test_a_grid_sweep_says_how_far_it_is_and_tabulates_its_scenarios(tmp_path, sweep_file,
-                                                                        capsys):
+                                                                        capsys, monkeypatch):
     # it ran 25 s in silence and then printed file names only (a newcomer's finding)
     from taichi_ocl.cli import main
 
@@ -270,7 +270,12 @@ def test_a_grid_sweep_says_how_far_it_is_and_tabulates_its_scenarios(tmp_path, s
     grid.write_text('base = "run.toml"\noutput_dir = "g"\n[parameters]\n'
                     '"run.train.speed_km_h" = [120.0, 150.0]\n')
     out = ["-o", str(tmp_path / "g")]
+    import tempfile
+
+    (tmp_path / "tmp").mkdir()  # the workers' scratch folder: the sweep's own, removed after
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path / "tmp"))  # (Dask's default stayed)
     assert main(["sweep", str(grid), "--workers", "1", "--lanes", "1", *out]) == 0
+    assert list((tmp_path / "tmp").iterdir()) == []
     captured = capsys.readouterr()
     assert "2 scenarios in 2 tasks on 1 worker" in captured.err
     assert "1 of 2 scenarios done" in captured.err and "2 of 2 scenarios done" in captured.err
