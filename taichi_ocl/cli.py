@@ -342,7 +342,7 @@ def _run_command(args) -> int:
         print(f"resuming {out} " + (f"from its checkpoint at step {first_step}{of}{at}"  # (it
               if first_step else "from step 0 (no checkpoint yet)"))  # said nothing: a newcomer)
         config = out
-        case = None
+        case = model = None
         rerun = False
     else:
         config = Path(args.config) if args.config else DEFAULT_CASE
@@ -354,6 +354,11 @@ def _run_command(args) -> int:
             args.backend = args.backend or backend
         else:
             case = load_case(config, overrides=changes or None)
+        # the model first: a fault of the values (the statics) is said before one of the
+        # output (an existing file hid the statics' refusal until -o was changed: a trial)
+        from .model import build_model
+
+        model = build_model(case)
         if changes:  # (the case's name may not say it: a log of the run should)
             print("changed for this run: " + ", ".join(f"{k} = {v!r}" for k, v in changes.items()))
         irr = case.run.irregularity
@@ -379,8 +384,8 @@ def _run_command(args) -> int:
     # replacing a finished result (--overwrite): the run goes beside it until it completes
     written = partial_path(out) if not args.resume and is_finished(out) else out
     try:
-        with stop_on_signals() as stop:
-            results = simulate(case, output=out, backend=args.backend, progress=not args.quiet,
+        with stop_on_signals() as stop, _without_restart_note(args.resume and not first_step):
+            results = simulate(model, output=out, backend=args.backend, progress=not args.quiet,
                                resume=bool(args.resume), keep_samples=False, stop=stop,
                                overwrite=True)  # (check_output above, with --overwrite)
     except SimulationError as exc:
@@ -413,6 +418,22 @@ def _run_command(args) -> int:
     if not args.resume and rerun and not changes:
         print(_rerun_verdict(config, out))
     return 0
+
+
+@contextlib.contextmanager
+def _without_restart_note(drop: bool):
+    """The run's warning that a resume starts from step 0 left out where the command's own
+    line said it (twice: a trial)."""
+    def keep(record: logging.LogRecord) -> bool:
+        return not getattr(record, "restart_note", False)
+
+    driver = logging.getLogger("taichi_ocl.driver")
+    if drop:
+        driver.addFilter(keep)
+    try:
+        yield
+    finally:
+        driver.removeFilter(keep)
 
 
 def _is_result_file(path: Path) -> bool:

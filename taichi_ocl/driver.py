@@ -735,7 +735,8 @@ def _simulate(case, *, output, backend, progress, chunk_steps, resume, keep_samp
         if restart:
             log.warning("%s: no checkpoint yet (the run stopped before its first one): running it "
                         "again from step 0 with the configuration stored in the file", output,
-                        extra={"recall": False})  # (of the file, not of the results: not
+                        extra={"recall": False, "restart_note": True})  # (of the file, not
+            # of the results: not
             # recalled under them as one to read before using them, a newcomer's trial)
         writer = Writer(output, model, backend, replaces=info.replaces if restart else None)
     title = (model.case.run.name or Path(model.case.source).stem) + \

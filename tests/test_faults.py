@@ -242,7 +242,7 @@ def test_a_finished_result_is_not_overwritten_unless_asked(finished, tmp_path, c
 
 @pytest.mark.parametrize("interval", [0.1, 0.2], ids=["after a checkpoint", "before the first"])
 def test_overwrite_keeps_the_finished_file_until_the_new_run_is_complete(
-        finished, tmp_path, capsys, monkeypatch, interval):
+        finished, tmp_path, capsys, caplog, monkeypatch, interval):
     done = tmp_path / "done.h5"
     done.write_bytes((finished / "done.h5").read_bytes())
     run = tmp_path / "run.toml"
@@ -260,9 +260,11 @@ def test_overwrite_keeps_the_finished_file_until_the_new_run_is_complete(
     # and said so (it said "written: done.partial.h5", a file no longer there: a newcomer's trial)
     said = capsys.readouterr().out
     assert f"written: {done} (the finished result it replaces" in said
-    # where it went on from (it said nothing of it: a newcomer's trial)
+    # where it went on from (it said nothing of it: a newcomer's trial), once (from step 0 the
+    # run's warning alone: a line of its own said it twice, a trial)
     assert re.match(rf"resuming {re.escape(str(partial))} from (its checkpoint at step \d+ of "
                     r"\d+ \(t = \d\.\d\d s\)|step 0 \(no checkpoint yet\))\n", said), said
+    assert "no checkpoint yet (the run stopped" not in caplog.text  # (said twice: a trial)
     _same_files(done, finished / "done.h5")
 
 
