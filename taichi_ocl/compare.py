@@ -258,6 +258,13 @@ def compare_runs(paths: list[str | Path], out_dir: str | Path = ".",
     from .output import InputError
     from .result_file import NoSteps, read_results
 
+    if isinstance(paths, (str, Path)):  # (one path: its letters compared, 'l given more than
+        paths = [paths]  # once': a researcher's trial)
+    for p in paths:
+        if not isinstance(p, (str, Path)):
+            raise InputError(f"paths: a {type(p).__name__} object; expected result files' paths "
+                             "(compare reads the files: a Results object's is the output its "
+                             "simulate wrote)")
     paths = [Path(p) for p in paths]
     once: dict[Path, Path] = {}
     for p in paths:

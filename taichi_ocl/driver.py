@@ -358,8 +358,10 @@ class Results:
                    supports: slice | None = None, warn: bool = True) -> list[ContactStatistics]:
         """EN 50317 / EN 50367 statistics of every pantograph over the analysed stretch (or
         ``stretch``, from-to in m), uplift over the supports in it (or the ``supports``
-        range). Of an incomplete run (``complete`` False: stopped, interrupted) they cover what
-        was computed only, and say how much: ``covered_from_m``, ``covered_to_m`` and
+        range of the line's intermediate supports: ``slice(3, 5)`` or ``(3, 5)``, supports 3
+        and 4, or a list of indices). Of an incomplete run (``complete`` False: stopped,
+        interrupted) they cover what was computed only, and say how much: ``covered_from_m``,
+        ``covered_to_m`` and
         ``covered_percent`` (100 for a run that passed the stretch); ``warn`` False leaves
         unsaid that the run's pantographs covered part of ``stretch`` only."""
         m = self.model
@@ -369,8 +371,16 @@ class Results:
             stretch = _checked_stretch(stretch, m, m.pantograph_positions(t), warn)
         sup_x = m.stations.x[m.support_cw // 4]
         if supports is not None:
+            if isinstance(supports, tuple) and len(supports) in (2, 3) \
+                    and all(isinstance(v, numbers.Integral) for v in supports):
+                supports = slice(*supports)  # ((3, 5) raised 'too many indices': a trial)
             mask = np.zeros(len(sup_x), dtype=bool)
-            mask[supports] = True
+            try:
+                mask[supports] = True
+            except (IndexError, TypeError, ValueError):
+                raise InputError(f"supports = {supports!r}: expected a slice of the line's "
+                                 f"{len(sup_x)} intermediate supports (slice(3, 5), or (3, 5)), "
+                                 "or their indices") from None
             sup_x = np.where(mask, sup_x, np.nan)
         out = []
         positions = m.pantograph_positions(t)
@@ -431,11 +441,15 @@ def _checked_stretch(stretch, m: Model, positions: np.ndarray,
                          f"0-{m.length:g} m")
     for p in range(positions.shape[1] if positions.ndim == 2 else 0):
         x = positions[:, p]
-        if x.size and not np.any((x >= lo) & (x <= hi)):  # (it said 'the part they ran',
-            # then 'no sample lies in the stretch': a trial)
-            raise InputError(f"stretch = ({lo:g}, {hi:g}): pantograph {p} ran "
-                             f"{float(x.min()):g}-{float(x.max()):g} m, not through it; expected "
-                             "a stretch every pantograph ran through")
+        inside = x[(x >= lo) & (x <= hi)]
+        # (it said 'the part they ran', then 'no sample lies in the stretch'; a stretch from
+        # where the run ended gave statistics of one sample: trials)
+        if x.size and (not inside.size or float(np.ptp(inside)) < MIN_COVERED_SHARE * (hi - lo)):
+            ran = f"{float(x.min()):g}-{float(x.max()):g} m"
+            raise InputError(f"stretch = ({lo:g}, {hi:g}): pantograph {p} ran {ran}, "
+                             + ("not through it" if not inside.size else
+                                f"over {float(np.ptp(inside)):.3g} m of it only")
+                             + "; expected a stretch every pantograph ran through")
     shortest = min(min(sec.span_lengths()) for sec in m.case.line.sections)
     if warn and hi - lo < 0.1 * shortest:  # (0.3-0.42 gave 'statistics' of 2 samples, a trial)
         log.warning("stretch %g-%g m is shorter than a tenth of a span (%g m): its statistics "
@@ -456,6 +470,10 @@ def _checked_stretch(stretch, m: Model, positions: np.ndarray,
                         "statistics cover that part", lo, hi, "s" * (len(part) > 1),
                         ", ".join(part), "their" if len(part) > 1 else "its")
     return lo, hi
+
+
+#: the least share of a stretch asked of ``Results.statistics`` a pantograph must run over
+MIN_COVERED_SHARE = 0.01
 
 
 class ShortHistory(ValueError):
@@ -639,7 +657,8 @@ def simulate(case: Case | Model | str | Path, *, output: str | Path | None = Non
              chunk_steps: int | None = None, resume: bool = False,
              keep_samples: bool = True, stop: StopRequest | None = None,
              overwrite: bool = False) -> Results:
-    """Run a case; stream the histories to ``output`` (HDF5) if given.
+    """Run a case; stream the histories to ``output`` (HDF5) if given. ``backend``:
+    ``"taichi"`` (fast) or ``"reference"`` (plain scipy); None: the case's ``solver.backend``.
 
     An existing ``output`` is refused (``InputError``: a finished result, an unfinished one to
     continue with ``resume=True``, or another file) unless ``overwrite=True``; a finished
@@ -655,6 +674,7 @@ def simulate(case: Case | Model | str | Path, *, output: str | Path | None = Non
     (a second Ctrl-C while it steps interrupts at once). ``Results.warnings`` holds what the run warned of, as
     standard error showed it.
     """
+    _check_run_arguments(case, backend, resume)
     said = _Said()
     ours = logging.getLogger("taichi_ocl")
     ours.addHandler(said)
@@ -670,6 +690,30 @@ def simulate(case: Case | Model | str | Path, *, output: str | Path | None = Non
         ours.removeHandler(said)
     results.warnings = tuple(said.messages)
     return results
+
+
+#: the backends ``simulate`` takes (``solver.backend``'s choices)
+BACKENDS = next(f.metadata.get("choices") for f in dataclasses.fields(SolverConfig)
+                if f.name == "backend") or ("taichi", "reference")
+
+
+def _check_run_arguments(case, backend, resume: bool) -> None:
+    """What a script passes to ``simulate``: a case of a kind it takes, a backend by name (a
+    misspelt backend ran the reference one and wrote a file nothing could read back; a Results
+    object given for its case failed with an AttributeError: a researcher's trial)."""
+    if backend is not None and backend not in BACKENDS:
+        raise InputError(f"backend = {backend!r}: expected one of "
+                         f"{', '.join(repr(b) for b in BACKENDS)} (or None: the case's "
+                         "'solver.backend')")
+    if case is None and resume:
+        return
+    if isinstance(case, Results):
+        raise InputError("case = a Results object: expected a Case (load_case, with_values), a "
+                         "Model or a run file's path; results.model.case is the case a result "
+                         "ran, to run it again")
+    if not isinstance(case, (Case, Model, str, Path)):
+        raise InputError(f"case = {type(case).__name__} object: expected a Case (load_case, "
+                         "with_values), a Model or a run file's path")
 
 
 def _ctrl_c_is_pythons() -> bool:
@@ -903,6 +947,11 @@ def simulate_batch(cases: list[Case | Model | str | Path], *,
     from .output import Writer, check_output
     from .taichi_solver import shared_signature
 
+    if isinstance(cases, (Case, Model, str, Path, Results)):  # (a TypeError: not iterable)
+        raise InputError(f"cases = one {type(cases).__name__}: expected a list of cases (one a "
+                         "lane), e.g. [case] or [with_values(case, ...) for ...]")
+    for c in cases:
+        _check_run_arguments(c, None, False)
     models = [c if isinstance(c, Model) else build_model(load_case(c) if isinstance(c, (str, Path))
                                                           else c) for c in cases]
     if not models:

@@ -315,11 +315,12 @@ def _rows(path: Path, text: str):
         raise InputError(f"{path}: no header row; expected a line naming the columns "
                          f"{', '.join(REQUIRED)} (optional: {', '.join(OPTIONAL)})")
     if sep != ",":
-        rows = _decimal_points(path, rows, header[2][0])
+        rows, commas = _decimal_points(path, rows, header[2][0])
+        meta["_decimal"] = "decimal commas" if commas else "decimal points"
     return (*header[2], rows, meta)
 
 
-def _decimal_points(path: Path, rows: list, columns: dict[str, int]) -> list:
+def _decimal_points(path: Path, rows: list, columns: dict[str, int]) -> tuple[list, bool]:
     """The used cells of a ';' or tab separated file with a decimal point: its decimal commas
     as points; a file with both marks is refused at its first '.' (1.000 for a thousand was
     read as 1 m, in silence: a trial)."""
@@ -332,7 +333,7 @@ def _decimal_points(path: Path, rows: list, columns: dict[str, int]) -> list:
                     raise InputError(f"{path}, line {number}, column {name}: {cells[i]!r} has a "
                                      "'.' in a file of decimal commas; expected no thousands "
                                      "separator (1000,5, not 1.000,5)")
-    return [(n, [c.replace(",", ".") for c in cells]) for n, cells in rows]
+    return [(n, [c.replace(",", ".") for c in cells]) for n, cells in rows], commas
 
 
 def _check_order(path: Path, x: np.ndarray, lines: np.ndarray, t: np.ndarray | None) -> None:
@@ -367,8 +368,9 @@ def read_measured(path: str | Path) -> MeasuredSeries:
     columns, units, rows, meta = _rows(path, _text(path))
     notes = []
     if "_separator" in meta:
-        notes.append(f"  read as separated by {meta.pop('_separator')}, with a decimal point or "
-                     "comma")
+        notes.append(f"  read as separated by {meta.pop('_separator')}, with "
+                     f"{meta.pop('_decimal', 'decimal points')}")  # (it said 'a decimal point
+        # or comma', not which: a researcher's trial)
     for column, (name, factor) in units.items():
         notes.append(f"  column {name!r} read as {column}"
                      + ("" if factor == 1.0 else f" (times {factor:g})"))
@@ -578,9 +580,11 @@ def _edge_warning(series: MeasuredSeries, grid: Uniform, stretch, speed_km_h, cu
     margin = min(stretch[0] - x[0], x[-1] - stretch[1])
     if margin >= edge:
         return []
-    return [f"{series.source}: the series reaches {max(margin, 0.0):.3g} m beyond the stretch "
-            f"{stretch[0]:g}-{stretch[1]:g} m; the filter's edges (about {edge:.3g} m at this "
-            "speed) fall inside it"]
+    where = f"{stretch[0]:g}-{stretch[1]:g} m"
+    reach = f"ends where the stretch {where} does" if margin <= 0.0 else \
+        f"reaches only {margin:.3g} m beyond the stretch {where}"  # ("0 m beyond": a trial)
+    return [f"{series.source}: the series {reach}; the filter's edges (about {edge:.3g} m at "
+            "this speed) fall inside it"]
 
 
 # ---- the run ---------------------------------------------------------------------------------
@@ -842,6 +846,7 @@ def _settings(series: MeasuredSeries, grid: Uniform, against: Path | None, cutof
     if supply is not None and supply not in {s.value for s in Supply}:
         raise InputError(f"--supply {supply!r}: expected one of {[s.value for s in Supply]}")
     run, run_speed, what = None, None, "the stretch"
+    clipped: list[str] = []
     if against is not None:
         pantograph = 0 if pantograph is None else pantograph
         run, travel = _run(against, pantograph)
@@ -851,7 +856,12 @@ def _settings(series: MeasuredSeries, grid: Uniform, against: Path | None, cutof
         supply = _same("--supply", supply, Supply(an.supply).value, against, "analysis.supply")
         base = stretch or run.model.stretch
         what = "the stretch" if stretch else f"the analysed stretch of {against}"
+        given = stretch
         stretch = (max(base[0], travel[0]), min(base[1], travel[1]))
+        if given is not None and stretch != tuple(given) and stretch[0] < stretch[1]:
+            clipped = [f"--stretch {given[0]:g} {given[1]:g}: pantograph {pantograph} of "
+                       f"{against} runs {travel[0]:g}-{travel[1]:g} m, so both statistics are "
+                       f"over {stretch[0]:g}-{stretch[1]:g} m"]  # (it went unsaid: a trial)
         if stretch[0] >= stretch[1]:  # (a stretch in the file's chainage was given, as the
             # message above asked: a pantograph maker's trial)
             shift = ("; a series of another origin (the line's chainage) is moved onto the "
@@ -870,7 +880,7 @@ def _settings(series: MeasuredSeries, grid: Uniform, against: Path | None, cutof
     stretch = stretch or whole
     _covered(series, grid, stretch, what, against is not None)
     speed_km_h, source, warnings = measured_speed(series, speed, run_speed)
-    warnings += _spacing_warning(series) + _gap_warning(series, grid)
+    warnings += clipped + _spacing_warning(series) + _gap_warning(series, grid)
     fs = _sampling(series, grid, speed_km_h, cutoff)
     _long_enough(series, grid, speed_km_h, cutoff)
     if run_speed is not None and abs(speed_km_h - run_speed) > 0.01 * run_speed:
@@ -950,6 +960,11 @@ def compare_measured(path: str | Path, against: str | Path | None = None,
     false). Every input is checked before anything is written (InputError otherwise)."""
     from .output import check_output
 
+    for name, value in (("path", path), ("against", against)):
+        if value is not None and not isinstance(value, (str, Path)):
+            raise InputError(f"{name} = a {type(value).__name__} object: expected a file's path"
+                             + (" (the result file its simulate wrote)" if name == "against"
+                                else " (the measured CSV)"))
     path = Path(path)
     against = None if against is None else Path(against)
     series = _shifted(read_measured(path), shift)

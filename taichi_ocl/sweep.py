@@ -634,6 +634,7 @@ def run_sweep(sweep: Sweep, scheduler: str | None = None, n_workers: int | None 
               lanes: int | None = None, use_server: bool = False,
               overwrite: bool = False) -> list[dict]:
     """Run every scenario on Dask; write summary.csv, summary.h5 and plots; return the rows.
+    ``sweep``: a ``Sweep`` (``load_sweep``), or a sweep file's path or tables, loaded so.
 
     Scenarios that share a catenary and time step are batched: each Dask task runs up to
     ``lanes`` of them as lanes of one kernel (default: the group split evenly over the
@@ -645,6 +646,11 @@ def run_sweep(sweep: Sweep, scheduler: str | None = None, n_workers: int | None 
     """
     import os
 
+    if isinstance(sweep, (str, Path, dict)):  # ('str' object has no attribute 'keys': a trial)
+        sweep = load_sweep(sweep)
+    elif not isinstance(sweep, Sweep):
+        raise InputError(f"sweep = a {type(sweep).__name__} object: expected a Sweep "
+                         "(load_sweep), or a sweep file's path")
     # (absolute: a kept or given cluster's workers run in folders of their own)
     outs = [str((sweep.output_dir / f"{name}.h5").resolve())
             for name in scenario_names(sweep.keys, sweep.scenarios)]
@@ -1171,9 +1177,12 @@ def _histograms(sweep: Sweep, rows: list[dict], pantos: list[int]) -> None:
     fig, axes = plt.subplots(2, 4, figsize=(17, 8))
     groups = montecarlo_groups(sweep, rows)
     nominal = montecarlo_baselines(sweep, rows)
+    # the legends name the keys whose values differ between the scenarios, the title the
+    # others (every key in every legend spilled over the panels: a researcher's trial)
+    varying = [i for i in range(len(others)) if len({v[i] for v in groups}) > 1]
     for ax, (q, unit) in zip(axes.ravel(), MC_QUANTITIES, strict=True):
         for colour, (values, members) in enumerate(groups.items()):
-            label = ", ".join(key_value_label(k, v) for k, v in zip(others, values, strict=True))
+            label = ", ".join(key_value_label(others[i], values[i]) for i in varying)
             for p in pantos:
                 data = np.array([m.get(f"p{p}_{q}", np.nan) for m in members], dtype=float)
                 data = data[np.isfinite(data)]
@@ -1215,14 +1224,17 @@ def _histograms(sweep: Sweep, rows: list[dict], pantos: list[int]) -> None:
         ax.legend(fontsize=7)
     n = max(len(m) for m in groups.values())
     few = " (few: the 5-95 % percentiles, dotted, are rough)" if n < FEW_SAMPLES else ""
-    only = ""
-    if len(groups) == 1:
-        values = next(iter(groups))
-        only = ", ".join(key_value_label(k, v) for k, v in zip(others, values, strict=True))
+    values = next(iter(groups))
+    only = ", ".join(key_value_label(others[i], values[i]) for i in range(len(others))
+                     if i not in varying)
     fig.suptitle(f"Monte-Carlo of {sweep.base.name}" + (f", {only}" if only else "")
                  + f": {n} samples per scenario{few}; mean solid, 5 and 95 % dotted"
                  + ("; the baseline (no drawn deviation) dash-dotted" if nominal else ""))
-    fig.tight_layout()
+    import warnings
+
+    with warnings.catch_warnings():  # (matplotlib's "tight layout not applied" reached the
+        warnings.simplefilter("ignore", UserWarning)  # user's terminal: a trial)
+        fig.tight_layout()
     fig.savefig(sweep.output_dir / "montecarlo.png", dpi=100)
     plt.close(fig)
 

@@ -170,6 +170,10 @@ def test_results_compare_and_tell_where_their_columns_are(taichi, tmp_path, capl
     with pytest.raises(ocl.InputError, match=r"stretch = \(60, 100\): pantograph 0 ran "
                        r"30-43.3333 m, not through it"):
         r.statistics(stretch=(60.0, 100.0))
+    # one that starts where the run ended: statistics of one sample (a researcher's trial)
+    with pytest.raises(ocl.InputError, match=r"stretch = \(43.3333, 100\): pantograph 0 ran "
+                       r"30-43.3333 m, over 0 m of it only"):
+        r.statistics(stretch=(r.model.pantograph_positions(r.step_time)[-1, 0], 100.0))
     caplog.clear()
     with caplog.at_level(logging.WARNING):
         r.statistics(stretch=(31.0, 31.5))
@@ -242,3 +246,38 @@ def test_a_script_reads_what_the_run_warned_of(taichi):
     assert "= 4000" in warned and warned.endswith("(is it in kN/m?)")
     assert [w for w in ocl.simulate(case(RUN, honam_line(3), [DSA380])).warnings
             if "stiffness" in w] == []
+
+
+def test_the_wrong_kind_of_argument_is_refused_saying_what_is_expected(taichi, tmp_path):
+    """A misspelt backend ran the reference backend and wrote a file nothing could read back;
+    a Results object given for a case, a single path to compare_runs, a sweep file's path to
+    run_sweep failed with AttributeErrors and TypeErrors (a researcher's trial)."""
+    c = case(RUN, honam_line(3), [DSA380])
+    for backend in ("taich", 1):
+        with pytest.raises(ocl.InputError, match=rf"backend = {backend!r}: expected one of "
+                                                 "'taichi', 'reference'"):
+            ocl.simulate(c, backend=backend, output=tmp_path / "never.h5")
+    assert not (tmp_path / "never.h5").exists()
+    r = ocl.simulate(c, output=tmp_path / "r.h5")
+    with pytest.raises(ocl.InputError, match="case = a Results object: expected a Case .* "
+                                             "results.model.case is the case a result ran"):
+        ocl.simulate(r)
+    with pytest.raises(ocl.InputError, match="cases = one Case: expected a list of cases"):
+        ocl.simulate_batch(c)
+    with pytest.raises(ocl.InputError, match="paths: a Results object; expected result files' "
+                                             "paths"):
+        ocl.compare_runs([r, r], out_dir=tmp_path)
+    text, _ = ocl.compare_runs(str(tmp_path / "r.h5"), out_dir=tmp_path)  # one path: that run
+    assert text.splitlines()[0].split()[-1] == "r"  # (its column, not its letters)
+    with pytest.raises(ocl.InputError, match="against = a Results object: expected a file's "
+                                             "path"):
+        ocl.compare_measured(tmp_path / "m.csv", against=r)
+    from taichi_ocl.sweep import run_sweep
+
+    with pytest.raises(ocl.InputError, match="sweep = a int object: expected a Sweep"):
+        run_sweep(3)
+    # supports as a pair: a range of them (it raised 'too many indices')
+    assert r.statistics(supports=(0, 1))[0].max_uplift_at_supports_mm == \
+        r.statistics(supports=slice(0, 1))[0].max_uplift_at_supports_mm
+    with pytest.raises(ocl.InputError, match="supports = 'x': expected a slice"):
+        r.statistics(supports="x")

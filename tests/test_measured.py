@@ -154,6 +154,21 @@ def test_a_runs_own_force_gives_the_runs_statistics(run_file, tmp_path):
     assert float(rows["mean"][4]) == pytest.approx(0.0, abs=1e-4)
 
 
+def test_a_stretch_beyond_the_run_is_said_to_be_cut_to_it(run_file, tmp_path):
+    """--stretch 100 700 against a run ending at 540 m was cut to 540 without a word, and
+    the edge warning read 'the series reaches 0 m beyond the stretch' (a researcher's
+    trial)."""
+    results, h5 = run_file
+    meas = own_force(results, tmp_path / "own.csv")
+    travel = results.model.pantograph_positions(results.step_time)[[0, -1], 0]
+    out = compare_measured(meas, against=h5, stretch=(33.0, 100.0), write=False)
+    assert out.stretch == (33.0, float(travel[1]))
+    assert f"--stretch 33 100: pantograph 0 of {h5} runs {travel[0]:g}-{travel[1]:g} m, so " \
+        f"both statistics are over 33-{travel[1]:g} m" in out.warnings
+    assert any(f"the series ends where the stretch 33-{travel[1]:g} m does; the filter's edges"
+               in w for w in out.warnings)
+
+
 def test_cli_writes_the_png_and_the_csv(run_file, tmp_path, capsys):
     results, h5 = run_file
     meas = own_force(results, tmp_path / "own.csv")
@@ -349,7 +364,7 @@ def test_a_test_departments_export_is_read_as_the_plain_format(tmp_path, caplog)
     assert got.metadata["speed_km_h"] == "250"
     assert "3 row(s) without a value (empty or NaN) in column(s) contact_force_N left out " \
         "(lines 53, 54, 203)" in caplog.text
-    assert got.read_notes == ("  read as separated by ';', with a decimal point or comma",
+    assert got.read_notes == ("  read as separated by ';', with decimal commas",
                               "  column 'Time [s]' read as time_s",
                               "  column 'Position [km]' read as position_m (times 1000)",
                               "  column 'Force [N]' read as contact_force_N")
