@@ -292,7 +292,12 @@ def _changed_stem(stem: str, changes: dict) -> str:
     parts = []
     for k, v in changes.items():
         indexed = re.search(r"\w+\[\d+\]\..*$", k)  # (from its first indexed table on)
-        name = indexed[0] if indexed else short[k]
+        # a line's key with its table ('mass_kg=0.25' did not say whose: a researcher's trial)
+        line_key = k.split(".", 1)[1] if k.startswith("line.") and k.count(".") > 1 else None
+        name = indexed[0] if indexed else line_key or short[k]
+        # the file rerun with another value of a key its name has: the old value goes
+        # ('..._seed=11_seed=99': a trial)
+        stem = re.sub(rf"_{re.escape(file_stem(name))}=[^_]*(?=_|$)", "", stem)
         parts.append(f"{name}={f'{v:.12g}' if isinstance(v, float) else value_text(v)}")
     return f"{stem}_{file_stem('_'.join(parts))}"
 

@@ -385,6 +385,10 @@ def build_model(case: Case) -> Model:
 
             mine = "key 'line." if len(cfgs) == 1 else f"key 'line.sections[{k}]."
             hints = [h for h in implausible_values(line) if h.startswith(mine)]
+            for key, lo, hi, typical, slip in TYPICAL_RUN[1:]:  # (a dropper length std in mm
+                value = getattr(irr, key.split(".")[1])  # was blamed on the messenger wire)
+                if not lo <= value <= hi:
+                    hints.append(f"key '{key}' = {value:g}: {typical} (is it in {slip}?)")
             also = f"; but first: {'; '.join(hints)}" if hints else ""
             raise ConfigError(f"{case.source}{where}: {exc}{also}") from None
     mids = [0.5 * (extents[k + 1][0] + extents[k][1]) for k in range(len(cfgs) - 1)]
@@ -626,6 +630,7 @@ def range_warnings(model: Model) -> list[str]:
             partial.append(f"{p} ({lo_hi[0]:.0f}-{lo_hi[1]:.0f} m)")
     if an.stretch_start_m is not None and not an.start_transient_expected:
         out += _run_in_warnings(model, t_end)
+
     if partial and (an.stretch_start_m is not None or an.stretch_end_m is not None) \
             and not an.partial_coverage_expected:  # (a bundled train case warned on every run)
         one = len(partial) == 1  # (a stretch given; the default one is where the runs go)

@@ -572,7 +572,11 @@ def test_a_slip_of_unit_is_said_wherever_the_value_came_from(tmp_path, caplog):
                             "uplift") for w in said(with_values(base, {"output.sample_spacing_m":
                                                                         200.0})))
     assert said(with_values(base, {"output.sample_spacing_m": 1.0})) == []
-    # where the slip stops the statics, their message names it first
+    # where the slip stops the statics, their message names it first (a dropper length std
+    # in mm was blamed on the messenger wire: a researcher's trial)
+    with pytest.raises(ConfigError, match=r"but first: key 'irregularity.dropper_length_std_m' = "
+                       r"2: dropper lengths are within millimetres \(is it in mm\?\)"):
+        build_model(with_values(base, {"irregularity.dropper_length_std_m": 2.0}))
     with pytest.raises(ConfigError, match=r"the messenger wire sags .*; but first: key "
                        r"'line.droppers.mass_kg' = 200: droppers weigh 0.1-1 kg"):
         build_model(with_values(base, {"line.droppers.mass_kg": 200.0}))

@@ -873,6 +873,12 @@ def test_set_names_the_default_output_after_the_changes(monkeypatch):
     assert cli._changed_stem("two", {"trains[1].pantographs[0].offset_m": 12.5,
                                      "pantographs[1].static_force_N": 120.0002}) \
         == "two_trains1.pantographs0.offset_m=12.5_pantographs1.static_force_N=120.0002"
+    # a line's key with its table, and a rerun's new value in place of the old one
+    # ('mass_kg=0.25' said not whose, '..._seed=11_seed=99': a researcher's trial)
+    assert cli._changed_stem("en50318_250", {"line.droppers.mass_kg": 0.25}) \
+        == "en50318_250_droppers.mass_kg=0.25"
+    assert cli._changed_stem("mc_rms_m=0.002_seed=11", {"irregularity.seed": 99}) \
+        == "mc_rms_m=0.002_seed=99"
     seen = {}
 
     def check(path, inputs, overwrite, stem):

@@ -1139,3 +1139,28 @@ def test_the_configuration_records_the_backend_that_ran(runs, tmp_path):
         assert f.attrs["backend"] == "reference"
     rows = {r[0]: r[2:] for r in compare.difference_rows([read_results(path), ref], full=True)}
     assert rows["solver.backend"] == ["taichi", "reference"]
+
+
+def test_the_montecarlo_figure_names_in_its_legends_only_the_keys_that_differ(tmp_path,
+                                                                            monkeypatch):
+    """With four swept keys, two of one value, every legend repeated the whole label and
+    spilled over the panels (a researcher's trial): the legends name the keys that differ
+    between the scenarios, the title the others."""
+    from taichi_ocl import sweep as sw
+    from taichi_ocl.plotting import pyplot
+
+    keys = ("run.train.speed_km_h", "run.irregularity.rms_m", sw.SEED_KEY)
+    rows = [{"scenario": f"v{v}_s{s}", keys[0]: v, keys[1]: 0.002, keys[2]: s,
+             **{f"p0_{q}": 100.0 + v / 100 + s for q, _ in sw.MC_QUANTITIES},
+             "p0_target_mean_N": 110.0}
+            for v in (200.0, 250.0) for s in range(3)]
+    figs = []
+    plt = pyplot()
+    monkeypatch.setattr(plt, "close", lambda fig: figs.append(fig))
+    sw._histograms(Sweep(Path("base.toml"), (), keys, tmp_path, samples=3), rows, [0])
+    (fig,) = figs
+    legends = [t.get_text() for ax in fig.axes if ax.get_legend()
+               for t in ax.get_legend().get_texts()]
+    assert legends and not any("rms" in text for text in legends)
+    assert any(text.startswith("train speed = 250 km/h: mean") for text in legends)
+    assert "irregularity rms = 0.002 m" in fig._suptitle.get_text()

@@ -17,7 +17,14 @@ log = logging.getLogger(__name__)
 
 @dataclass(frozen=True, kw_only=True)
 class Case:
-    """A fully resolved case: the run plus the line and pantographs it names."""
+    """A fully resolved case: the run plus the line and pantographs it names.
+
+    ``run`` (``RunConfig``: the run file's tables, ``run.train``, ``run.solver``,
+    ``run.irregularity``...), ``line`` (``Line``: its tension sections, ``line.sections[0]``
+    the first's wires, droppers and supports), ``pantographs`` (one ``PantographConfig`` per
+    placement, in train order, a placement's static force applied), ``source`` (the run file,
+    and a variant's changes in brackets). Frozen: ``with_values(case, {"train.speed_km_h":
+    300})`` makes a changed one; ``taichi-ocl config-doc`` lists every key."""
 
     run: RunConfig
     line: Line
@@ -25,18 +32,30 @@ class Case:
     source: str = ""
 
     def to_dict(self) -> dict:
+        """The case as plain tables (``run``, ``line``, ``pantographs``, ``source``): what a
+        result file records, and what ``build_case`` builds a case from again."""
         return {"run": to_dict(self.run), "line": self.line.to_table(),
                 "pantographs": to_dict(self.pantographs), "source": self.source}
 
     def __repr__(self) -> str:
         speeds = "/".join(f"{t.speed_km_h:g}" for t in self.run.all_trains())
         line = self.line.name or "line"
-        changed = ""  # a variant's changes (with_values, load_case's overrides) are shown
-        if self.run.name and self.source.endswith("]") and " [" in self.source:
-            changed = " [" + self.source.rsplit(" [", 1)[1]
+        changed = ""  # a variant's changes (with_values, load_case's overrides) are shown,
+        if self.run.name and self.source.endswith("]") and " [" in self.source:  # all of them
+            changed = self.source[self.source.find(" ["):]  # (the last alone: a trial)
+            if len(changed) > REPR_CHANGES:
+                changed = changed[:REPR_CHANGES - 4] + "...]"
+        irr = self.run.irregularity
+        drawn = ""  # (a seed variant read as the drawn line: a trial)
+        if irr.any:
+            drawn = "; irregularity" + (f" seed {irr.seed}" if irr.stochastic else " (measured)")
         return (f"Case({self.run.name + changed if self.run.name else self.source!r}: {line}, "
                 f"{self.line.n_spans} spans, {self.line.length_m:g} m; "
-                f"{len(self.pantographs)} pantograph(s) at {speeds} km/h)")
+                f"{len(self.pantographs)} pantograph(s) at {speeds} km/h{drawn})")
+
+
+#: characters of a variant's changes a case's repr shows
+REPR_CHANGES = 120
 
 
 def assemble_case(run: RunConfig, line: Line, pantos: list[PantographConfig],
