@@ -974,7 +974,13 @@ def write_summary(sweep: Sweep, rows: list[dict]) -> None:
     with h5py.File(sweep.output_dir / "summary.h5", "w") as f:
         for c in columns:
             vals = [r.get(c) for r in rows]
-            if all(isinstance(v, (int, float, bool, np.floating)) for v in vals):
+            if all(isinstance(v, (bool, np.bool_)) for v in vals):  # flags as flags, whole
+                f[c] = np.array(vals, dtype=bool)  # numbers as whole numbers (the seeds and
+            elif all(isinstance(v, (int, np.integer)) and not isinstance(v, bool)  # 'complete'
+                     for v in vals):  # were float64: a researcher's trial)
+                f[c] = np.array(vals, dtype=np.int64)
+                f[c].attrs["unit"] = column_unit(c)
+            elif all(isinstance(v, (int, float, bool, np.floating)) for v in vals):
                 f[c] = np.array(vals, dtype=float)
                 f[c].attrs["unit"] = column_unit(c)
             else:

@@ -193,6 +193,8 @@ def test_montecarlo_samples_run_as_lanes_and_give_distributions(tmp_path, sweep_
     assert float(table["std_N"]["baseline"]) == pytest.approx(nominal, rel=1e-12)
     assert "(baseline: the same scenario without its drawn deviations, " \
         "wavelength_max_m=40_baseline.h5)" in out and f"; baseline {nominal:.3f}" in out
+    with h5py.File(tmp_path / "mc" / "summary.h5") as f:  # (seeds and flags were float64)
+        assert f["run.irregularity.seed"].dtype.kind == "i" and f["complete"].dtype == bool
     # a sample, run alone from its file (one lane of six in the sweep's kernel), is the same run
     sample = tmp_path / "mc" / "rms_m=0.004_wavelength_max_m=40_seed=12.h5"
     assert main(["run", "-q", str(sample), "-o", str(tmp_path / "again.h5")]) == 0
