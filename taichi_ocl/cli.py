@@ -178,11 +178,15 @@ def format_droppers_and_strain(path: Path, stretch: tuple[float, float]) -> str:
             static, index = f["droppers/static_force"][()], f["droppers/index"][()]
             low, high, ever_slack = _column_extremes(f["droppers/force"], f["droppers/slack"])
             # (a recorded dropper outside the stretch was left out without a word: a trial)
+            at_rest = (f["static/dropper_gap"][()][index] > 0.0) if "static/dropper_gap" in f \
+                else np.zeros(len(index), dtype=bool)  # (slack before the train came)
             for where, on in (("in the analysed stretch", inside),
                               ("outside the analysed stretch", ~inside)):
                 if not on.any():
                     continue
                 ever = index[on][ever_slack[on]]
+                resting = int((at_rest & on & ever_slack).sum())
+                also = f", {resting} of them slack in the static state" if resting else ""
                 named = ", ".join(map(str, ever[:8])) + (", ..." if len(ever) > 8 else "")
                 lo, hi = static[on].min(), static[on].max()
                 rest = f"{lo:.1f} N" if round(lo, 1) == round(hi, 1) else f"{lo:.1f}-{hi:.1f} N"
@@ -190,7 +194,7 @@ def format_droppers_and_strain(path: Path, stretch: tuple[float, float]) -> str:
                     f"Recorded droppers {where} ({int(on.sum())}), over the whole run: force "
                     f"{low[on].min():.1f} to {high[on].max():.1f} N (static {rest}); "
                     f"slack at some time: {len(ever)}"
-                    + (f" (dropper{'s' * (len(ever) > 1)} {named})" if len(ever) else ""))
+                    + (f" (dropper{'s' * (len(ever) > 1)} {named}{also})" if len(ever) else ""))
         if "droppers/slack_count" in f and len(f["droppers/slack_count"]):
             most = int(f["droppers/slack_count"][()].max())
             lines.append(f"Droppers slack at once on the whole line: at most {most}")
@@ -396,6 +400,8 @@ def _run_command(args) -> int:
     except SimulationError as exc:
         print(f"taichi-ocl: run stopped: {exc}; what was computed is in {written}",
               file=sys.stderr)
+        if rerun and not changes and written.exists():  # (reproducing a failure is a reason
+            print(_rerun_verdict(config, written))  # to rerun: it was not compared, a review)
         return 3
     except KeyboardInterrupt as exc:
         signum = exc.signum if isinstance(exc, Interrupted) else int(signal.SIGINT)

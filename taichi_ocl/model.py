@@ -504,7 +504,8 @@ def build_model(case: Case) -> Model:
             load_dof.append(d)
         load_kind.append(LOAD_KINDS.index(ld.kind))
         load_params.append([ld.amplitude_N, ld.frequency_Hz, ld.start_s, ld.duration_s])
-    law_f0, slack_loads = _slack_offsets(static, cat(kd), cat(d_cw), cat(d_mw))
+    law_f0, slack_loads = _slack_offsets(static, cat(kd), cat(d_cw), cat(d_mw),
+                                         every=irr.dropper_length_std_m > 0.0)
     for d, amplitude in slack_loads:
         load_dof.append(d)
         load_kind.append(int(LoadKind.STEP))
@@ -535,9 +536,14 @@ def build_model(case: Case) -> Model:
     )
 
 
-def _slack_offsets(static: StaticState, kd: np.ndarray, d_cw: np.ndarray, d_mw: np.ndarray):
+def _slack_offsets(static: StaticState, kd: np.ndarray, d_cw: np.ndarray, d_mw: np.ndarray,
+                   every: bool = False):
     """The Eq. 11 law's f0 of every dropper, and the constant loads that keep a dropper slack
-    in the static state slack at rest: (f0, [(DOF, N), ...]).
+    in the static state slack at rest: (f0, [(DOF, N), ...]). ``every``: a pair for every
+    dropper, 0 N for the taut ones, so that every sample of a Monte-Carlo of dropper lengths
+    has the same loads, whatever droppers it leaves slack (the fast path compiles its kernels
+    for a number of loads: each count of slack droppers compiled anew, 1-6 s and 25 MB each,
+    a review).
 
     Such a dropper (``static.dropper_gap`` > 0, a sample's lengths) carries no tension at rest
     and pulls once stretched by its gap: f = kd (stretch - gap) + cd rate, so its f0 is
@@ -545,12 +551,13 @@ def _slack_offsets(static: StaticState, kd: np.ndarray, d_cw: np.ndarray, d_mw: 
     removed: ``system.internal_force``); for this one the static state holds 0, so a constant
     load of f0 on its contact-wire DOF and -f0 on its upper DOF makes up the difference, taut
     or slack: the static state is then at rest, and a taut dropper pulls kd (stretch - gap)."""
-    if static.dropper_gap is None:
-        return static.dropper_force, []
-    f0 = static.dropper_force - kd * static.dropper_gap
+    gap = np.zeros(len(kd)) if static.dropper_gap is None else static.dropper_gap
+    f0 = static.dropper_force - kd * gap if static.dropper_gap is not None \
+        else static.dropper_force
     loads = []
-    for i in np.flatnonzero(static.dropper_gap > 0.0):
-        loads += [(int(d_cw[i]), float(f0[i])), (int(d_mw[i]), -float(f0[i]))]
+    for i in range(len(kd)) if every else np.flatnonzero(gap > 0.0):
+        offset = float(f0[i]) if gap[i] > 0.0 else 0.0
+        loads += [(int(d_cw[i]), offset), (int(d_mw[i]), -offset)]
     return f0, loads
 
 

@@ -221,6 +221,8 @@ LENGTH_TOLERANCE_M = 1e-12
 #: m; a slack dropper's wire this far below its reach is still taken as at it (the round-off of
 #: the complementarity solve), beyond it the state is refused
 SLACK_TOLERANCE_M = 1e-9
+#: m; the lengths' tolerance where droppers hang slack (``LENGTH_TOLERANCE_M`` otherwise)
+SLACK_LENGTH_TOLERANCE_M = 1e-10
 MAX_LENGTH_SOLVES = 50
 
 
@@ -245,7 +247,11 @@ def solve_statics(line: TensionSection, st: Stations, rise: OverlapRise | None =
         static = _solve(line, st, rise, dropper_lengthening, drp.mass(lengths) / 2.0, check=False)
         new = dropper_lengths(static, st)
         change = float(np.abs(new - lengths).max())
-        if change <= LENGTH_TOLERANCE_M:
+        # (droppers hanging slack leave the taut ones' forces some 3e-9 N of round-off, a
+        # soft stitch wire 2e-12 m of length: the lengths cycled there, and the sample was
+        # refused after 50 solves: a review)
+        tolerance = LENGTH_TOLERANCE_M if static.dropper_gap is None else SLACK_LENGTH_TOLERANCE_M
+        if change <= tolerance:
             # the state solved with these lengths' masses (they moved by at most the tolerance)
             return _solve(line, st, rise, dropper_lengthening, drp.mass(lengths) / 2.0)
         lengths = new
@@ -282,16 +288,23 @@ def _solve(line: TensionSection, st: Stations, rise: OverlapRise | None,
         if dropper_lengthening is not None:
             target = target - dropper_lengthening
         f0 = _presag_solve(k_c, f_c, sup, cw_support, 2 * st.dropper, target)
-        if dropper_lengthening is not None and np.any(f0 <= 0.0):
-            # a sample's lengths a tension-only dropper cannot follow: it hangs slack (a
-            # Monte-Carlo sample was refused, and its statistics left out: the worst cases)
+        lengthened = dropper_lengthening is not None and np.any(dropper_lengthening != 0.0)
+        # a sample's lengths a tension-only dropper cannot follow: it hangs slack (a
+        # Monte-Carlo sample was refused, and its statistics left out: the worst cases); but
+        # a line whose droppers cannot hold it as drawn is the design's fault, and keeps its
+        # message (a position deviation of 0.1 mm let an impossible pre-sag run: a review)
+        if lengthened and np.any(f0 <= 0.0) and np.all(_presag_solve(
+                k_c, f_c, sup, cw_support, 2 * st.dropper, target + dropper_lengthening) > 0.0):
             f0, gap, taut, worst = _slack_presag_solve(k_c, f_c, sup, cw_support, 2 * st.dropper,
                                                        target)
-            if not taut.any() or np.any(f0[taut] <= 0.0) or worst < -SLACK_TOLERANCE_M:
+            if check and (not taut.any() or np.any(f0[taut] <= 0.0)
+                          or worst < -SLACK_TOLERANCE_M):
                 raise ConfigError(
                     "statics: no state of tension-only droppers holds the contact wire with this "
-                    f"sample's dropper lengths (a dropper {-worst:.3g} m below its reach); lower "
-                    "'irregularity.dropper_length_std_m' (or change its seed)")
+                    "sample's dropper lengths ("
+                    + ("every dropper would hang slack" if not taut.any() else
+                       f"a dropper {max(-worst, 0.0):.3g} m below its reach")
+                    + "); lower 'irregularity.dropper_length_std_m' (or change its seed)")
     else:
         f0 = np.zeros(0)
     f_c_total = f_c.copy()
@@ -363,8 +376,9 @@ def _solve(line: TensionSection, st: Stations, rise: OverlapRise | None,
                 if rise is not None and rise.level_m > 0.0 else ""
             fix = f"lower 'overlap_rise_m'{steeper} or lengthen the overlap ('overlap_spans')" \
                 if lifted else "reduce 'presag_ratio' or move the droppers"
-            lengthened = dropper_lengthening is not None and np.any(dropper_lengthening)
-            if lengthened:
+            drawn_holds = lengthened and np.all(_presag_solve(
+                k_c, f_c, sup, cw_support, 2 * st.dropper, target + dropper_lengthening) > 0.0)
+            if drawn_holds:  # (the sample's fault; else the design's, said as such)
                 what += " with this sample's dropper lengths"
                 fix = "lower 'irregularity.dropper_length_std_m' (or change its seed)"
             elif not lifted and line.presag_ratio > 0.0:  # how far it may go: a designer's

@@ -392,3 +392,88 @@ def test_a_height_profile_is_read_with_units_and_decimal_commas(tmp_path):
     with pytest.raises(ConfigError, match=r"expected columns position_m and deviation_m \(or "
                        r"deviation_mm; or named with their units"):
         read_measured(bad)
+
+
+def test_a_line_the_droppers_cannot_hold_as_drawn_keeps_its_design_refusal():
+    """A pre-sag no tension-only dropper holds was run, its droppers 'slack with this sample's
+    lengths', once any dropper deviation was on (a position std of 0.1 mm: a review)."""
+    from taichi_ocl.variants import with_values
+
+    base = load_case("en50318_300.toml")
+    for irr in ({"irregularity.dropper_position_std_m": 0.0001},
+                {"irregularity.dropper_position_std_m": 0.0001,
+                 "irregularity.dropper_length_std_m": 1e-6}):
+        with pytest.raises(ConfigError, match=r"reduce 'presag_ratio' \(= 0.0045; these "
+                                              r"droppers hold at most 0.00438"):
+            build_model(with_values(base, {"line.presag_ratio": 0.0045, **irr}))
+
+
+def test_slack_droppers_of_a_stitched_line_with_droppers_by_length(taichi):
+    """The 2018 stitched line (EA / L droppers, weighing rho L): samples whose stitch droppers
+    hang slack were refused after 50 length solves, the lengths cycling at 2e-12 m on the
+    round-off of the taut ones' forces (6 of 40 seeds at 4 mm: a review). Each slack dropper's
+    stiffness, mass and law follow its length, the gap included; one hangs from the stitch
+    wire; the static state is at rest; fast equals reference through them."""
+    from taichi_ocl.statics import dropper_lengths
+    from taichi_ocl.system import external_force, initial_state, internal_force
+    from taichi_ocl.variants import with_values
+
+    base = load_case("en50318_2018_stitched_275.toml")
+    assert build_model(with_values(base, {"irregularity.dropper_length_std_m": 0.004,
+                                          "irregularity.seed": 4})).static.dropper_gap is not None
+    sample = with_values(base, {"irregularity.dropper_length_std_m": 0.006,
+                                "irregularity.seed": 3, "duration_s": 0.6,
+                                "analysis.stretch_start_m": 5.0, "analysis.stretch_end_m": 30.0,
+                                "analysis.start_transient_expected": True})
+    m = build_model(sample)
+    gap, static = m.static.dropper_gap, m.static
+    slack = gap > 0.0
+    assert slack.sum() >= 5 and static.out_of_balance_N <= 1e-9 * static.weight
+    length = dropper_lengths(static, m.stations)
+    drp = sample.line.sections[0].droppers
+    assert np.allclose(m.dropper_kd, drp.axial_stiffness_N / length, rtol=1e-12)
+    assert np.array_equal(m.dropper_f0[slack], -m.dropper_kd[slack] * gap[slack])
+    on_stitch = m.dropper_mw >= 4 * m.stations.n  # (the stitch wires' DOFs come after)
+    assert (slack & on_stitch).any()
+    s = initial_state(m)
+    r = external_force(m, 0.0) - internal_force(m, s.v, s.vd, s.flags, 0.0)
+    r[m.fixed] = 0.0
+    e = m.locate(float(m.panto_x0[0]))[0]
+    r[m.n_catenary:] = 0.0
+    r[4 * e:4 * e + 8] = 0.0  # (the pantograph presses on its element)
+    assert np.abs(r[:m.n_catenary]).max() < 1e-9
+    fast, ref = simulate(m, backend="taichi"), simulate(m, backend="reference")
+    scale = np.abs(ref.step_contact_force).max()
+    assert np.abs(fast.step_contact_force - ref.step_contact_force).max() < 1e-9 * scale
+
+
+def test_samples_leaving_other_droppers_slack_share_one_compiled_solver():
+    """Each count of slack droppers compiled the fast path's kernels anew (1-6 s, 25 MB each:
+    a review): every sample of a dropper-length Monte-Carlo has a load pair per dropper."""
+    from taichi_ocl.solvers.fast.binding import structure_key
+    from taichi_ocl.variants import with_values
+
+    base = load_case("en50318_300.toml")
+    models = [build_model(with_values(base, {"irregularity.dropper_length_std_m": 0.004,
+                                             "irregularity.seed": seed})) for seed in (1, 3)]
+    counts = [0 if m.static.dropper_gap is None else int((m.static.dropper_gap > 0).sum())
+              for m in models]
+    assert counts == [0, 4]
+    assert structure_key(models[0], 2000) == structure_key(models[1], 2000)
+
+
+@pytest.mark.slow
+def test_fast_equals_reference_entering_a_section_with_slack_droppers_from_rest(taichi):
+    """A section holding droppers slack at rest, entered by the pantograph from rest: the
+    fast path's front (rows ahead of the motion not swept) let the loads that hold them and
+    their corrections part, 51 N of dropper force off the reference (a review's mutation)."""
+    from .cases import sectioned_line
+
+    c = case(_run({"dropper_length_std_m": 0.02, "seed": 9}, duration=3.2,
+                  train={"speed_km_h": 160.0, "start_position_m": 40.0,
+                         "pantographs": [{"model": "a"}]}),
+             sectioned_line(3, 6, 3), [DSA380])
+    fast, ref = simulate(c, backend="taichi"), simulate(c, backend="reference")
+    assert len(c.line.sections) == 3 and ref.model.static.dropper_gap is not None
+    assert np.abs(fast.step_contact_force - ref.step_contact_force).max() < 1e-8
+    assert np.abs(fast.samples["dropper_force"] - ref.samples["dropper_force"]).max() < 1e-7

@@ -1110,6 +1110,14 @@ def test_run_of_a_result_file_runs_its_configuration_again_and_compares(runs, tm
                 f[name].resize(rows, axis=0)
         assert cli.main(["run", "-q", "cut.h5", "--overwrite"]) == 0
         assert capsys.readouterr().out.splitlines()[-1].startswith(said)
+    # a run that stopped (numerical trouble) is rerun to its stop and compared there (it
+    # returned before the comparison: a review)
+    assert cli.main(["run", "-q", original.name, "--set", "solver.max_iterations=1", "-o",
+                     "stops.h5"]) == 3
+    capsys.readouterr()
+    assert cli.main(["run", "-q", "stops.h5", "-o", "stops_again.h5"]) == 3
+    assert capsys.readouterr().out.splitlines()[-1].startswith(
+        "the same histories as stops.h5, bit for bit (over the ")
     # --set: the recorded configuration changed, named as a run file's change is
     assert cli.main(["run", "-q", original.name, "--set", "train.speed_km_h=170"]) == 0
     out = capsys.readouterr().out

@@ -34,7 +34,7 @@ def fig8() -> Study:
     # after the passage, off the figure: a newcomer's trial)
     back = spans[-1][1] if spans else t_pass
     after = (t > back) & (t <= t_pass + FIG8_WINDOW_S)
-    nums = {"dropper_x_m": x_drop, "static_force_N": float(r.model.dropper_f0[index]),
+    nums = {"dropper_x_m": x_drop, "static_force_N": float(r.model.static.dropper_force[index]),
             "passage_time_s": t_pass, "slack_intervals_s": spans,
             "min_force_N": float(f.min()), "peak_after_retension_N": float(f[after].max())
             if np.any(after) else float("nan"),

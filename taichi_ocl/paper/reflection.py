@@ -95,6 +95,6 @@ def fig15() -> Study:
         w = np.abs(t - t_pass) < 1.0
         nums[name] = {"range_N": float(f[w].max() - f[w].min()), "std_N": float(f[w].std()),
                       "slack_intervals": len(_intervals(slack, t)),
-                      "static_force_N": float(r.model.dropper_f0[index])}
+                      "static_force_N": float(r.model.static.dropper_force[index])}
         hist[name] = (t[w] - t_pass, f[w])
     return Study(nums, {"dropper_force_by_time": hist})

@@ -112,8 +112,9 @@ class Binding:
         #: moving, 70 mm of uplift in a run whose pantograph touched nothing)
         self.sec_no_front = np.zeros(self.nsec, dtype=np.int32)
         for i, d in enumerate(load_rows):
+            held = i >= moving and model.load_params[i, 0] != 0.0  # (0 N: a taut dropper's)
             for sec in secs:
-                if sec.rows[0] <= d < sec.rows[1]:
+                if sec.rows[0] <= d < sec.rows[1] and (i < moving or held):
                     (always if i < moving else self.sec_no_front)[sec.index] = 1
         up[self.sec_always] = always
         nd1 = max(self.nd, 1)
