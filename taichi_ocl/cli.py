@@ -463,18 +463,23 @@ def _rerun_case(path: Path, changes: dict):
     """The case a result file records, with ``--set`` changes: (case, backend). Says which
     code wrote the file when it is not this one (its results may differ then)."""
     from .config.files import changes_text
-    from .output import Writer
+    from .output import Writer, inspect
     from .variants import with_values
 
     try:
-        case, backend = Writer.stored_case(path)
+        inspect(path)
     except InputError as exc:  # (a foreign or broken HDF5 file)
         raise InputError(f"{exc}; run takes a run file (TOML), or a result file whose "
                          "configuration it runs again") from None
+    case, backend = Writer.stored_case(path)  # (its own faults: a measured profile gone...)
     import h5py
 
     with h5py.File(path, "r") as f:
         written_by = str(f.attrs.get("code_version", "?"))
+        history = f.attrs.get("backend_history")
+    if history:  # (a resumed run stepped by both: a rerun on the last differs, unsaid: a review)
+        print(f"{path} was stepped by two backends ({history}); this run steps it on "
+              f"{backend} alone, so its histories may differ from the file's")
     now = code_version()
     print(f"running again the configuration recorded in {path} (written by taichi-ocl "
           f"{written_by}" + ("" if written_by == now else f"; this is {now}: its results may "
