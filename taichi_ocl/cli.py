@@ -78,6 +78,24 @@ def _table(rows: list[tuple[str, object]]) -> list[str]:
     return lines
 
 
+def _forces_text(m) -> str:
+    """The static and aerodynamic forces each pantograph ran with (a placement's static force
+    replaced a pantograph file's in silence, and the summary said neither: a pantograph
+    maker's trial)."""
+    placements = m.case.run.placements()
+    speeds = m.panto_speed * 3.6
+    parts = []
+    for p, panto in enumerate(m.case.pantographs):
+        given = p < len(placements) and placements[p][1].static_force_N is not None
+        aero = panto.aero_force(float(speeds[p]))
+        text = f"{p}: static {panto.static_force_N:g} N" + (
+            " (the run file's placement sets it)" if given else "")
+        if any(panto.aero_coefficients):
+            text += f", aerodynamic {aero:.1f} N at {float(speeds[p]):g} km/h"
+        parts.append(text)
+    return "forces: " + "; ".join(parts)
+
+
 def format_statistics(results) -> str:
     m = results.model
     trains = m.case.run.all_trains()
@@ -108,6 +126,7 @@ def format_statistics(results) -> str:
                      f"{', '.join(parts)}")
 
     supply = m.case.run.analysis.supply
+    lines.append(_forces_text(m))
     lines.append(f"target: EN 50367's target mean contact force at the speed, 0.00097 v² + "
                  f"{SUPPLY_OFFSET_N[supply]:g} N ({getattr(supply, 'value', supply)}, v in km/h)")
     # (how far the mean is from it: the column gave it without a word, above or below: a trial)
@@ -746,17 +765,22 @@ def _cmd_sweep(args) -> int:
               f"{'' if len(strays) == 1 else 's'} of no scenario of this sweep ({names}): left as "
               "they are, outside its summary", file=sys.stderr)
 
-    losses = contact_loss_line(rows, "samples" if sweep.samples > 1 else "scenarios")
     if sweep.samples > 1:
-        from .sweep import format_montecarlo
+        from .sweep import _baseline_row, format_montecarlo
 
+        # the baseline runs are no samples (counted as ones: a pantograph maker's trial)
+        samples = [r for r in rows if not _baseline_row(r)]
+        plain = len(rows) - len(samples)
+        losses = contact_loss_line(samples, "samples")
         print(format_montecarlo(sweep, rows))
         if losses:
             print(losses)
-        print(f"{len(rows)} sample{'' if len(rows) == 1 else 's'} ({kept}); summary: "
+        also = f" and {plain} baseline run{'' if plain == 1 else 's'}" if plain else ""
+        print(f"{len(samples)} sample{'' if len(samples) == 1 else 's'}{also} ({kept}); summary: "
               f"{out / 'summary.csv'}, {out / 'summary.h5'}; distributions: "
               f"{out / 'montecarlo.csv'}, {out / 'montecarlo.png'}")
         return 0
+    losses = contact_loss_line(rows, "scenarios")
     from .sweep import format_grid
 
     print(format_grid(rows))

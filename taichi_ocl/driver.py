@@ -892,6 +892,15 @@ def _close_output(rec: _Recorder, results: Results, complete: bool, message: str
                 log.warning("%s: pantograph %d loses contact %.2f %% of the time in the "
                             "analysed stretch", shown_source(model.case.source), p,
                             s.contact_loss_percent, extra={"contact_loss": True})
+        height = min(sec.system_height_m for sec in model.case.line.sections)
+        lifted = [(p, s.max_uplift_at_supports_mm) for p, s in enumerate(stats or [])
+                  if s.max_uplift_at_supports_mm > 1e3 * UPLIFT_WARNING_SHARE * height]
+        if lifted:  # (77 m of uplift under an aerodynamic force 1000 times too large ran
+            p, up = max(lifted, key=lambda pu: pu[1])  # without a word: a pantograph maker)
+            log.warning("%s: pantograph %d lifts the contact wire %.0f mm at a support, beyond "
+                        "half the system height (%g m): the model (small motions, the "
+                        "messenger wire above) does not hold there; check its static and "
+                        "aerodynamic forces", shown_source(model.case.source), p, up, height)
     frozen = rec.extras.get("frozen_sections")
     if frozen is not None:  # when each section was last frozen (-1: stepped to the end)
         at = np.full(len(model.sections), -1.0)
@@ -1196,6 +1205,8 @@ class ReferenceStepper:
                 "shared_sections": 0}
 
 
+#: a support uplift above this share of the system height is warned of as beyond the model
+UPLIFT_WARNING_SHARE = 0.5
 #: the default of 'solver.max_iterations' (``config.run``)
 MAX_ITERATIONS_DEFAULT = next(f.default for f in dataclasses.fields(SolverConfig)
                               if f.name == "max_iterations")

@@ -89,9 +89,11 @@ def _static_csv(m, out_dir: Path, stem: str) -> list[Path]:
     out = [_write(out_dir / f"{stem}_static.csv", header, cols)]
     if m.n_droppers:
         gap = np.zeros(m.n_droppers) if static.dropper_gap is None else static.dropper_gap
-        header = ["dropper", "x [m]", "static force [N]", "static length [m]",
+        header = ["dropper", "x [m]", "hangs from", "static force [N]", "static length [m]",
                   "slack gap [m]"]
-        cols = [np.arange(m.n_droppers), st.x[st.dropper], static.dropper_force,
+        upper = np.where(m.dropper_mw >= 4 * st.n, "stitch wire", "messenger wire")  # (a
+        # stitch wire's DOFs come after the stations': which dropper hangs from it, a trial)
+        cols = [np.arange(m.n_droppers), st.x[st.dropper], upper, static.dropper_force,
                 dropper_lengths(static, st), gap]
         out.append(_write(out_dir / f"{stem}_static_droppers.csv", header, cols))
     return out

@@ -699,7 +699,7 @@ def _run_in_warnings(model: Model, t_end: float) -> list[str]:
 CONTACT_STIFFNESS_LOWEST = 5000.0
 #: (what, lowest, highest, what is typical, the likely slip) of a run's values
 TYPICAL_RUN = (
-    ("static force", 20.0, 400.0, "pantographs press with 40-250 N", "kN"),
+    ("static force", 20.0, 400.0, "pantographs press with 40-250 N", ("kN", None)),
     ("irregularity.rms_m", 0.0, 0.05, "contact-wire height deviations are a few mm rms", "mm"),
     ("irregularity.dropper_position_std_m", 0.0, 1.0, "droppers stand within centimetres of "
      "where drawn", "mm"),
@@ -731,9 +731,10 @@ def plausibility_warnings(model: Model) -> list[str]:
     placements = case.run.placements()
     for key, value, (_, lo, hi, typical, slip) in checks:
         if not lo <= value <= hi:
+            unit = slip if isinstance(slip, str) else slip[value > hi]  # (2000 N: 'in kN?')
+            ask = f"is it in {unit}?" if unit else "far out of range: is its unit the key's?"
             out.append(f"key '{key}' = {value:g}{_written_in(key, placements, case.source)}: "
-                       f"{typical} (is it "
-                       f"in {slip}?)")
+                       f"{typical} ({ask})")
     out += _pantograph_warnings(case)
     out += _measured_profile_warnings(irr) + _profile_coverage_warnings(model) \
         + _band_warnings(model)
@@ -775,6 +776,10 @@ PANTOGRAPH_MASS_RANGE = (1.0, 60.0)
 #: a spring between two levels (N/m) below this is taken for one in kN/m or N/mm (the last,
 #: the roof spring, is often a few N/m or none, and is not checked)
 PANTOGRAPH_SPRING_LOWEST = 100.0
+#: N s/m; a pantograph all of whose dampers are below it is taken for one in kN s/m or ratios
+PANTOGRAPH_DAMPER_LOWEST = 1.0
+#: N; an aerodynamic force above it at the run's speed is taken for a coefficient's slip
+PANTOGRAPH_AERO_HIGHEST_N = 300.0
 
 
 def _pantograph_warnings(case) -> list[str]:
@@ -788,13 +793,15 @@ def _pantograph_warnings(case) -> list[str]:
     lo, hi = PANTOGRAPH_MASS_RANGE
     for i, panto in enumerate(case.pantographs):
         model = placements[i][1].model if i < len(placements) else ""
-        key = (model, panto.masses_kg, panto.stiffnesses_N_m)
+        key = (model, panto.masses_kg, panto.stiffnesses_N_m, panto.dampings_N_s_m,
+               panto.aero_coefficients)
         if key in seen:
             continue
         seen.add(key)
         where = f" (pantograph {i}, pantograph file {model})" if model else f" (pantograph {i})"
         masses = list(panto.masses_kg)
-        given = [name for name in ("masses_kg", "stiffnesses_N_m")
+        given = [name for name in ("masses_kg", "stiffnesses_N_m", "dampings_N_s_m",
+                                   "aero_coefficients")
                  if _changed_here(case.source, f"pantographs[{i}].{name}")]
         if given:  # (an override's value was blamed on the file: a trial)
             where = f" (pantograph {i}, changed for this run)"
@@ -811,6 +818,19 @@ def _pantograph_warnings(case) -> list[str]:
             out.append(f"key 'stiffnesses_N_m' = {_numbers(springs)}{where}: the springs between "
                        "a pantograph's levels are 3-20 kN/m (the last, to the roof, may be "
                        "small), given in N/m (is it in kN/m or N/mm?)")
+        dampers = list(panto.dampings_N_s_m)  # (in kN s/m, or as damping ratios, they ran as
+        if dampers and 0.0 < max(dampers) < PANTOGRAPH_DAMPER_LOWEST:  # undamped: a maker's
+            # trial; all 0 is a pantograph without dampers, as EN 50318:2018's reference)
+            out.append(f"key 'dampings_N_s_m' = {_numbers(dampers)}{where}: a pantograph's "
+                       "dampers are 5-100 N s/m, given in N s/m (is it in kN s/m, or a damping "
+                       "ratio?)")
+        speeds = [t.speed_km_h for t in case.run.all_trains()]
+        aero = max(panto.aero_force(v) for v in speeds) if speeds else 0.0
+        if abs(aero) > PANTOGRAPH_AERO_HIGHEST_N:  # (0.7 for 0.0007 ran at 37 kN: a trial)
+            out.append(f"key 'aero_coefficients' = {_numbers(panto.aero_coefficients)}{where}: "
+                       f"an aerodynamic force of {aero:.5g} N at {max(speeds):g} km/h; "
+                       "pantographs' are 0-100 N at their speeds (c2 about 0.0005-0.001 N "
+                       "h^2/km^2; is a coefficient in another unit?)")
     return out
 
 

@@ -1233,9 +1233,13 @@ def _histograms(sweep: Sweep, rows: list[dict], pantos: list[int]) -> None:
     values = next(iter(groups))
     only = ", ".join(key_value_label(others[i], values[i]) for i in range(len(others))
                      if i not in varying)
-    fig.suptitle(f"Monte-Carlo of {sweep.base.name}" + (f", {only}" if only else "")
-                 + f": {n} samples per scenario{few}; mean solid, 5 and 95 % dotted"
-                 + ("; the baseline (no drawn deviation) dash-dotted" if nominal else ""))
+    import textwrap
+
+    title = (f"Monte-Carlo of {sweep.base.name}" + (f", {only}" if only else "")
+             + f": {n} samples per scenario{few}; mean solid, 5 and 95 % dotted"
+             + ("; the baseline (no drawn deviation) dash-dotted" if nominal else ""))
+    fig.suptitle("\n".join(textwrap.wrap(title, 150)))  # (a long one was cut off at both
+    # ends: a pantograph maker's trial)
     import warnings
 
     with warnings.catch_warnings():  # (matplotlib's "tight layout not applied" reached the

@@ -281,3 +281,18 @@ def test_the_wrong_kind_of_argument_is_refused_saying_what_is_expected(taichi, t
         r.statistics(supports=slice(0, 1))[0].max_uplift_at_supports_mm
     with pytest.raises(ocl.InputError, match="supports = 'x': expected a slice"):
         r.statistics(supports="x")
+
+
+def test_an_uplift_beyond_half_the_system_height_is_warned_of(taichi, tmp_path):
+    """A static force of 2000 N lifted the wire 2.3 m above a support of a 1.2 m system, and an
+    aerodynamic force 1000 times too large 77 m, without a word (a pantograph maker's trial)."""
+    run = {"duration_s": 0.5, "train": {"speed_km_h": 160.0, "start_position_m": 40.0},
+           "analysis": {"stretch_start_m": 45.0, "stretch_end_m": 60.0,
+                        "start_transient_expected": True}}
+    r = ocl.simulate(case(run, honam_line(3), [dict(DSA380, static_force_N=3000.0)]),
+                     output=tmp_path / "up.h5")
+    up = r.statistics()[0].max_uplift_at_supports_mm
+    assert any(f"pantograph 0 lifts the contact wire {up:.0f} mm at a support, beyond half the "
+               "system height" in w for w in r.warnings)
+    ok = ocl.simulate(case(run, honam_line(3), [DSA380]), output=tmp_path / "ok.h5")
+    assert not any("beyond half the system height" in w for w in ok.warnings)

@@ -566,6 +566,19 @@ def test_a_slip_of_unit_is_said_wherever_the_value_came_from(tmp_path, caplog):
         assert any(f"key 'line.{key}' = {value:g}: " in w and text in w for w in said(with_values(
             base, {f"line.{key}": value}))), key
     assert said(with_values(base, {"line.supports.registration_arm_stiffness_N_m": 0.0})) == []
+    # a pantograph's dampers in kN s/m (or as ratios), its aerodynamic force 1000 times too
+    # large, a static force far above (not 'in kN?'): they ran without a word (a maker's trial)
+    assert any("key 'dampings_N_s_m' = [0.015, 0.025] (pantograph 0, changed for this run): a "
+               "pantograph's dampers are 5-100 N s/m" in w for w in said(with_values(
+                   base, {"pantographs[0].dampings_N_s_m": [0.015, 0.025]})))
+    assert any("key 'aero_coefficients' = [0, 0, 0.7]" in w and "an aerodynamic force of "
+               "43750 N at 250 km/h" in w for w in said(with_values(
+                   base, {"pantographs[0].aero_coefficients": [0.0, 0.0, 0.7]})))
+    assert any("key 'pantographs[0].static_force_N' = 2000 (changed for this run): pantographs "
+               "press with 40-250 N (far out of range" in w for w in said(with_values(
+                   base, {"pantographs[0].static_force_N": 2000.0})))
+    for name in ("en50318_2018_275.toml", "honam_dsa380_160.toml"):  # (no dampers: meant)
+        assert not [w for w in said(load_case(name)) if "dampings" in w or "aero" in w], name
     # a sample spacing in mm: the sampled histories (uplift, droppers, strains) miss their peaks
     assert any(w.startswith("key 'output.sample_spacing_m' = 200: a sample every 200 m of travel "
                             "(2880 steps); the contact-force statistics take every step, but the "

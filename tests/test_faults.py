@@ -107,6 +107,13 @@ FAULTS = [
      ["{d}/run.toml: a run file (TOML); expected the result file (.h5) a run of it wrote"]),
     ({}, ["run", "--resume", "hs_10km_300.toml"],
      ["hs_10km_300.toml: a run file (TOML); expected the result file (.h5)"]),
+    ({}, ["run", "-q", "--set", "pantograph.static_force_N=100"],  # (it said the run file was
+     ["override 'pantograph.static_force_N': a pantograph's keys are given by its placement, "  # a
+      "'pantographs[0].static_force_N'"]),  # pantograph file: a pantograph maker's trial)
+    ({"run.toml": RUN.replace('model = "dsa380.toml"', 'model = "other.toml"'),
+      "other.toml": RUN}, ["run", "-q", "{d}/run.toml"],  # (a run file named as a pantograph's
+     ["key 'train.pantographs[0].model' = 'other.toml': ", "this is a run file, not a "  # model
+      "pantograph file"]),  # was called a line file, and who named it unsaid: a maker's trial)
     ({}, ["run", "--resume", "en50318_catenary.toml"],  # (a line file was called a run file)
      ["en50318_catenary.toml: a line file (TOML); expected a result file (.h5), which "
       "'taichi-ocl run RUN.toml -o OUT.h5' writes"]),

@@ -185,6 +185,7 @@ def test_montecarlo_samples_run_as_lanes_and_give_distributions(tmp_path, sweep_
     assert table["std_N"]["code_version"] == code_version()
     assert table["std_N"]["base"] == str(sweep.base)
     assert "6 samples: the 5-95 % ranges rest on few of them" in out
+    assert "6 samples and 1 baseline run (" in out  # (the baseline counted as a sample: a trial)
     # the baseline: its own file, no deviation in it, its statistics beside the distribution
     plain = tmp_path / "mc" / "wavelength_max_m=40_baseline.h5"
     with h5py.File(plain) as f:

@@ -110,6 +110,7 @@ def test_export_csv_has_the_time_series_and_the_statistics(runs):
     assert len(drops) == m.n_droppers
     assert [float(d["static force [N]"]) for d in drops] == m.static.dropper_force.tolist()
     assert {d["slack gap [m]"] for d in drops} == {"0.0"}
+    assert {d["hangs from"] for d in drops} == {"messenger wire"}
 
 
 def test_compare_tabulates_the_runs_side_by_side(runs, capsys, tmp_path):
@@ -755,6 +756,16 @@ def test_run_says_how_far_each_mean_is_from_the_target(runs):
     off = [100.0 * (s.mean_N - s.target_mean_N) / s.target_mean_N for s in results.statistics()]
     assert f"mean against the target: leading {off[0]:+.1f} %, trailing {off[1]:+.1f} % (a " \
         "reference, not a pass or fail" in format_statistics(results)  # ('0 -7.7 %': a trial)
+    # the forces each pantograph ran with, and who set its static force (a placement's replaced
+    # a pantograph file's in silence: a pantograph maker's trial)
+    f = [p.static_force_N for p in results.model.case.pantographs]
+    assert f"forces: 0: static {f[0]:g} N; 1: static {f[1]:g} N" in format_statistics(results)
+    from taichi_ocl.config import load_case
+    from taichi_ocl.model import build_model
+
+    placed = build_model(load_case("en50318_2018_275.toml"))  # (its placement: 143.35625 N)
+    assert cli._forces_text(placed) == "forces: 0: static 143.356 N (the run file's placement " \
+        "sets it)"
 
 
 def test_run_summarises_the_recorded_droppers_and_strains(tmp_path, runs):

@@ -157,6 +157,8 @@ def _single_table(data: dict, name: str, path: Path) -> dict:
     if set(data) != {name}:
         extra = sorted(set(data) - {name})
         kind = next((_KINDS[k] for k in data if k in _KINDS and k != name), None)
+        if "train" in data or "trains" in data or isinstance(data.get("line"), str):
+            kind = "a run file"  # (its 'line' key named it a line file: a pantograph maker's)
         this = f": this is {kind}, not a {name} file" if kind else ""
         raise ConfigError(f"{path}: expected a single [{name}] table, found "
                           f"{extra or 'nothing'}{this}")
@@ -336,6 +338,12 @@ def case_key(key: str) -> str:
     pantograph files. Returns the case key."""
     head = _PART.match(key.split(".", 1)[0])
     first = head.group(1) if head else ""
+    if first == "pantograph" and "." in key:  # (a pantograph file's own table name: read as a
+        # run-file key, it said the run file was a pantograph file: a pantograph maker's trial)
+        rest = key.split(".", 1)[1]
+        raise ConfigError(f"override '{key}': a pantograph's keys are given by its placement, "
+                          f"'pantographs[0].{rest}' (the first pantograph of the run; "
+                          "'pantographs[1]...' the second)")
     if first == "line" and "." not in key:
         return "run.line"  # the run file's line file name
     if first == "pantographs" and "." in key:
@@ -469,11 +477,12 @@ def load_case(path: str | Path, overrides: dict | None = None) -> Case:
             case_keys[full] = value
     written = data.get("output", {}) if isinstance(data.get("output"), dict) else {}
     both = bool(written.get("all_droppers")) and bool(written.get("droppers"))  # in the file
+    _not_a_run_file(data, path)  # (the file as written: an override of 'pantograph.…' made
+    # it "a pantograph file, not a run file": a pantograph maker's trial)
     before = _speeds(data)
     for key, value in run_keys.items():
         set_key(data, key, value, source)
     follow_speeds(data, before)
-    _not_a_run_file(data, path)
     run = from_table(RunConfig, data, source)
     _warn_if_the_name_says_another_speed(run, path)
     if both:  # (taken in silence: a newcomer's trial; an override of one is meant)
@@ -488,8 +497,13 @@ def load_case(path: str | Path, overrides: dict | None = None) -> Case:
     for t, train in enumerate(run.all_trains()):
         for j, pl in enumerate(train.pantographs):
             key = (f"trains[{t}]" if run.trains else "train") + f".pantographs[{j}].model"
-            pantos.append(load_pantograph(_referenced(pl.model, path.parent, str(path), key,
-                                                      "pantograph")))
+            file = _referenced(pl.model, path.parent, str(path), key, "pantograph")
+            try:
+                pantos.append(load_pantograph(file))
+            except ConfigError as exc:  # (the file's fault said without who named it: a trial)
+                if str(exc).startswith(f"{file}: expected a single"):
+                    raise ConfigError(f"{path}: key '{key}' = '{pl.model}': {exc}") from None
+                raise
     if not pantos and not run.loads:  # (a state set up in Python may still move: build_case)
         if "train" not in data and "trains" not in data:
             raise ConfigError(f"{path}: no [train] table: expected one with 'speed_km_h' and "
