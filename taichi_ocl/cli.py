@@ -321,6 +321,8 @@ def _changed_stem(stem: str, changes: dict) -> str:
         # the file rerun with another value of a key its name has: the old value goes
         # ('..._seed=11_seed=99': a trial)
         stem = re.sub(rf"_{re.escape(file_stem(name))}=[^_]*(?=_|$)", "", stem)
+        if isinstance(v, str) and v.lower().endswith(".toml"):  # a file by its stem (its path
+            v = Path(v).stem  # made the name: '...model=-tmp-work-mypanto.toml', a trial)
         parts.append(f"{name}={f'{v:.12g}' if isinstance(v, float) else value_text(v)}")
     return f"{stem}_{file_stem('_'.join(parts))}"
 
@@ -341,6 +343,10 @@ def _settings(given: list[str]) -> dict:
             parsed = tomllib.loads(f"v = {value}")["v"]
         except tomllib.TOMLDecodeError:
             parsed = value
+        if isinstance(parsed, str) and (key.endswith(".model") or key in ("line", "run.line")) \
+                and not Path(parsed).is_absolute() and Path(parsed).is_file():
+            parsed = str(Path(parsed).resolve())  # a file typed here is the current folder's
+            # (it was looked for beside the run file, a bundled one's folder: a maker's trial)
         if key in out and out[key] != parsed:  # (the first went without a word: a trial)
             logging.getLogger(__name__).warning("--set %s given twice (%r, then %r): the last is "
                                                 "used", key, out[key], parsed)
@@ -556,6 +562,15 @@ def _kept_text(path: Path) -> str:
 
 
 def _cmd_validate(args) -> int:
+    given = [args.standard, *args.files] if args.standard not in VALIDATE_OUTPUT else args.files
+    if args.standard not in VALIDATE_OUTPUT or args.files:
+        raise InputError(
+            (f"validate {' '.join(given)}: " if given else "")
+            + f"expected one of {', '.join(VALIDATE_OUTPUT)} and no file: validate checks the "
+            "simulation method with the standard's own reference pantograph and catenary; a "
+            "pantograph or line of yours is run with 'taichi-ocl run' (e.g. --set "
+            "train.pantographs[0].model=PANTOGRAPH.toml) and set beside the reference with "
+            "'taichi-ocl compare'")
     out = args.output or VALIDATE_OUTPUT[args.standard]
     if _output_folder(out):
         _say_new_folder(out)
@@ -1026,10 +1041,11 @@ def main(argv: list[str] | None = None) -> int:
                            "of your own is simply run: taichi-ocl run RUN.toml, its train naming "
                            "your pantograph file (compare it with the reference pantograph by "
                            "taichi-ocl compare).")
-    p_val.add_argument("standard", choices=tuple(VALIDATE_OUTPUT),
-                       help="en50318: the EN 50318:2002 reference case at 250 and 300 km/h "
-                       "against its acceptance ranges (exit status 0: all pass); en50318-2018: "
-                       "the 2018 cases, a report (exit status 0: all ran)")
+    p_val.add_argument("standard", help="en50318: the EN 50318:2002 reference case at 250 and "
+                       "300 km/h against its acceptance ranges (exit status 0: all pass); "
+                       "en50318-2018: the 2018 cases, a report (exit status 0: all ran)")
+    p_val.add_argument("files", nargs="*", help=argparse.SUPPRESS)  # (a pantograph given to
+    # it: a bare argparse error, the why in --help alone: a pantograph maker's trial)
     p_val.add_argument("-o", "--output", help="report folder (default: reports/en50318, "
                        "reports/en50318_2018)")
     p_val.add_argument("--no-sensitivity", action="store_true",

@@ -107,6 +107,9 @@ FAULTS = [
      ["{d}/run.toml: a run file (TOML); expected the result file (.h5) a run of it wrote"]),
     ({}, ["run", "--resume", "hs_10km_300.toml"],
      ["hs_10km_300.toml: a run file (TOML); expected the result file (.h5)"]),
+    ({}, ["validate", "en50318", "my.toml"],  # (a bare argparse error: a pantograph maker's)
+     ["validate my.toml: expected one of en50318, en50318-2018 and no file: validate checks the "
+      "simulation method"]),
     ({}, ["run", "-q", "--set", "pantograph.static_force_N=100"],  # (it said the run file was
      ["override 'pantograph.static_force_N': a pantograph's keys are given by its placement, "  # a
       "'pantographs[0].static_force_N'"]),  # pantograph file: a pantograph maker's trial)
@@ -865,7 +868,7 @@ def test_set_changes_a_key_for_one_run(finished, tmp_path, capsys, caplog):
     assert code == 2 and "expected no run file, no -o and no --set (got --set " in err
 
 
-def test_set_names_the_default_output_after_the_changes(monkeypatch):
+def test_set_names_the_default_output_after_the_changes(monkeypatch, tmp_path):
     """Without -o a run with --set is written to a file named after the changes, as a sweep
     names its scenarios (a run at 200 km/h of en50318_250.toml went to en50318_250.h5, and the
     next change was refused as that file: a user's trial); without --set, the run file's stem."""
@@ -886,6 +889,16 @@ def test_set_names_the_default_output_after_the_changes(monkeypatch):
         == "en50318_250_droppers.mass_kg=0.25"
     assert cli._changed_stem("mc_rms_m=0.002_seed=11", {"irregularity.seed": 99}) \
         == "mc_rms_m=0.002_seed=99"
+    # a file by its stem, and a file typed on the command line found in the current folder
+    # (its path made the name; it was looked for beside the run file: a pantograph maker's)
+    assert cli._changed_stem("x", {"train.pantographs[0].model": "/a/b/mypanto.toml"}) \
+        == "x_pantographs0.model=mypanto"
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "mine.toml").write_text("")
+    assert cli._settings(["train.pantographs[0].model=mine.toml"]) == {
+        "train.pantographs[0].model": str((tmp_path / "mine.toml").resolve())}
+    assert cli._settings(["train.pantographs[0].model=dsa380.toml"]) == {
+        "train.pantographs[0].model": "dsa380.toml"}  # (not here: a bundled name, as before)
     seen = {}
 
     def check(path, inputs, overwrite, stem):

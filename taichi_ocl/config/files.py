@@ -338,6 +338,12 @@ def case_key(key: str) -> str:
     pantograph files. Returns the case key."""
     head = _PART.match(key.split(".", 1)[0])
     first = head.group(1) if head else ""
+    if re.fullmatch(r"(pantographs|trains)\d+", key.split(".", 1)[0]):  # (a file name's
+        # spelling, 'pantographs0.static_force_N', was an unknown key: a pantograph maker's)
+        part = key.split(".", 1)[0]
+        name = re.sub(r"(\d+)$", r"[\1]", part)
+        raise ConfigError(f"override '{key}': '{part}' is how a file name writes it; expected "
+                          f"'{name}{key[len(part):]}'")
     if first == "pantograph" and "." in key:  # (a pantograph file's own table name: read as a
         # run-file key, it said the run file was a pantograph file: a pantograph maker's trial)
         rest = key.split(".", 1)[1]
@@ -545,7 +551,10 @@ def build_case(run: dict, line: dict, pantographs: list[dict] | tuple = (),
         run["train"] = train
     run_cfg = from_table(RunConfig, run, source)
     line_cfg = line_from_table(line, source)
-    pantos = [from_table(PantographConfig, p, source, "pantograph") for p in pantographs]
+    # each one's keys named as an override names them ('pantograph.static_force_N' for
+    # 'pantographs[0].static_force_N': a pantograph maker's trial)
+    pantos = [from_table(PantographConfig, p, source, f"pantographs[{i}]")
+              for i, p in enumerate(pantographs)]
     return assemble_case(run_cfg, line_cfg, pantos, source, stored)
 
 
