@@ -318,6 +318,14 @@ def compare_runs(paths: list[str | Path], out_dir: str | Path = ".",
                 lo, hi = r.model.stretch
                 ax.axvspan(lo, hi, color=f"C{i}", alpha=0.09, zorder=0,
                            label=f"{path.stem}: analysed stretch {lo:g}-{hi:g} m")
+        targets = {}  # EN 50367's target mean at each run's speed (the table had it, the
+        for i, st in enumerate(stats):  # figure not: a pantograph maker's trial)
+            if p < len(st) and st[p] is not None:
+                targets.setdefault(round(st[p].target_mean_N, 6), i)
+        for aim, i in targets.items():
+            ax.axhline(aim, color=f"C{i}" if len(targets) > 1 else "k", ls=":", lw=1.2,
+                       label=f"EN 50367 target {aim:.4g} N"
+                       + (f" ({paths[i].stem})" if len(targets) > 1 else ""))
         cutoff = runs[0].model.case.run.analysis.filter_cutoff_Hz
         ax.set(xlabel="position of the pantograph (m)",
                ylabel=f"contact force 0–{cutoff:g} Hz (N)", title=f"pantograph {p}")

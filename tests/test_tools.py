@@ -147,7 +147,12 @@ def test_compare_s_figure_keys_the_shading_and_keeps_its_legends_off_the_data(ru
     compare_runs([p for _, p in runs], tmp_path / "same")
     lo, hi = runs[0][0].model.stretch
     labels = [t.get_text() for t in figures[-1].axes[0].get_legend().get_texts()]
-    assert labels[0] == f"analysed stretch {lo:g}-{hi:g} m" and len(labels) == 3
+    assert labels[0] == f"analysed stretch {lo:g}-{hi:g} m" and len(labels) == 5
+    # EN 50367's target at each run's speed, as the table has it (the figure had none: a
+    # pantograph maker's trial)
+    aims = [s.target_mean_N for s in (runs[0][0].statistics()[0], runs[1][0].statistics()[0])]
+    assert [t for t in labels if t.startswith("EN 50367")] == [
+        f"EN 50367 target {a:.4g} N ({p.stem})" for a, (_, p) in zip(aims, runs, strict=True)]
     fig = figures[-1]
     fig.canvas.draw()
     for ax in fig.axes:  # (in room above the data: its lowest edge above the highest point)
