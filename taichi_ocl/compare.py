@@ -260,6 +260,9 @@ def compare_runs(paths: list[str | Path], out_dir: str | Path = ".",
 
     if isinstance(paths, (str, Path)):  # (one path: its letters compared, 'l given more than
         paths = [paths]  # once': a researcher's trial)
+    if not isinstance(paths, (list, tuple)):  # (a Results object: "not iterable", an audit)
+        raise InputError(f"paths: a {type(paths).__name__} object; expected a list of result "
+                         "files' paths (compare reads the files)")
     for p in paths:
         if not isinstance(p, (str, Path)):
             raise InputError(f"paths: a {type(p).__name__} object; expected result files' paths "

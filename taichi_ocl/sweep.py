@@ -1227,7 +1227,8 @@ def _histograms(sweep: Sweep, rows: list[dict], pantos: list[int]) -> None:
         ax.yaxis.set_major_locator(MaxNLocator(integer=True))  # whole samples
         ax.xaxis.set_major_locator(MaxNLocator(nbins=4))  # (the labels overlapped)
         ax.ticklabel_format(axis="x", useOffset=False)
-        ax.legend(fontsize=7)
+        if ax.get_legend_handles_labels()[0]:  # (a statistic NaN in every sample has none:
+            ax.legend(fontsize=7)  # matplotlib's "no artists" warning reached the terminal)
     n = max(len(m) for m in groups.values())
     few = " (few: the 5-95 % percentiles, dotted, are rough)" if n < FEW_SAMPLES else ""
     values = next(iter(groups))

@@ -267,6 +267,8 @@ def test_the_wrong_kind_of_argument_is_refused_saying_what_is_expected(taichi, t
     with pytest.raises(ocl.InputError, match="paths: a Results object; expected result files' "
                                              "paths"):
         ocl.compare_runs([r, r], out_dir=tmp_path)
+    with pytest.raises(ocl.InputError, match="paths: a Results object; expected a list"):
+        ocl.compare_runs(r, out_dir=tmp_path)
     text, _ = ocl.compare_runs(str(tmp_path / "r.h5"), out_dir=tmp_path)  # one path: that run
     assert text.splitlines()[0].split()[-1] == "r"  # (its column, not its letters)
     with pytest.raises(ocl.InputError, match="against = a Results object: expected a file's "

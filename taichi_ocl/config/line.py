@@ -74,7 +74,8 @@ class DropperConfig:
         "give it or axial_stiffness_N", None, lo=0.0, lo_open=True)
     axial_stiffness_N: float | None = param(
         "N", "axial stiffness EA: each dropper then has k = EA / L in tension, L its static "
-        "length (messenger-wire minus contact-wire height at the dropper); instead of "
+        "length (its upper end's height, messenger or stitch wire, minus the contact wire's at "
+        "it; plus its gap where a sample's lengths leave it slack); instead of "
         "stiffness_N_m", None, lo=0.0, lo_open=True)
     damping_N_s_m: float = param("N s/m", "viscous damping while taut", 0.0, lo=0.0,
                                  physics="0: undamped droppers")
