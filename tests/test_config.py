@@ -788,6 +788,10 @@ def test_an_override_past_a_lists_end_says_how_long_the_list_is():
                        r"\[1\]: 'pantographs' has 1 \(index 0 only; counted from 0; to add "
                        r"one, give the whole list as 'pantographs'\)"):
         load_case("en50318_250.toml", {"pantographs[1].static_force_N": 100.0})
+    # a list inside an element: its own key ('pantographs' was advised: a pantograph maker)
+    with pytest.raises(ConfigError, match=r"to add one, give the whole list as "
+                       r"'pantographs\[0\].masses_kg'\)"):
+        load_case("en50318_250.toml", {"pantographs[0].masses_kg[3]": 5.0})
     with pytest.raises(ConfigError, match=r"'speed_km_h' is not a list, it has no \[0\]"):
         load_case("en50318_250.toml", {"train.speed_km_h[0]": 100.0})
     with pytest.raises(ConfigError, match=r"no element \[5\]: 'pantographs' has 2 \(indices 0-1;"):

@@ -297,9 +297,11 @@ def set_key(tree: dict, key: str, value: Any, ctx: str = "override") -> None:
             if int(index) >= len(node):
                 has = f"indices 0-{len(node) - 1}" if len(node) > 1 else \
                     "index 0 only" if node else "none"
+                whole = ".".join(parts[:depth] + [name])  # the list's own key ('pantographs'
+                # was advised for 'pantographs[0].masses_kg[3]': a pantograph maker's trial)
                 raise ConfigError(f"{ctx}: key '{key}': no element [{index}]: '{name}' has "
                                   f"{len(node)} ({has}; counted from 0; to add one, give the "
-                                  f"whole list as '{key.split('[')[0]}')")
+                                  f"whole list as '{whole}')")
             if depth == len(parts) - 1:
                 node[int(index)] = value
                 return
