@@ -87,6 +87,9 @@ def _static_csv(m, out_dir: Path, stem: str) -> list[Path]:
         header += ["contact wire height deviation [m]", "its slope [1]"]
         cols += [m.deviation, m.deviation_slope]
     out = [_write(out_dir / f"{stem}_static.csv", header, cols)]
+    if static.stitch_v is not None:  # (in the HDF5 file only: a pantograph maker's trial)
+        out.append(_write(out_dir / f"{stem}_static_stitch.csv",
+                          ["x [m]", "stitch wire height [m]"], [static.stitch_x, static.stitch_v]))
     if m.n_droppers:
         gap = np.zeros(m.n_droppers) if static.dropper_gap is None else static.dropper_gap
         header = ["dropper", "x [m]", "hangs from", "static force [N]", "static length [m]",

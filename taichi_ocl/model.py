@@ -439,12 +439,15 @@ def build_model(case: Case) -> Model:
     cat = np.concatenate
     stations = Stations(cat(xs), cat(sup_st), cat(drp_st), cat(drp_span))
     stitched = [p.static.stitch_v for p in parts if p.static.stitch_v is not None]
+    stitch_x = [p.static.stitch_x + x0 for p, x0 in zip(parts, starts, strict=True)
+                if p.static.stitch_x is not None]  # (on the line: each section's from its start)
     gap = cat(gaps) if gaps else np.zeros(0)
     static = StaticState(cat(cv), cat(ct), cat(mv), cat(mt), cat(f0), cat(rc), cat(rm), weight,
                          max(p.static.out_of_balance_N for p in parts),
                          cat([p.static.dropper_top for p in parts]),
                          cat(stitched) if stitched else None,
-                         gap if np.any(gap > 0.0) else None)
+                         gap if np.any(gap > 0.0) else None,
+                         cat(stitch_x) if stitch_x else None)
     glob = cat(numbering)  # the sections' DOFs, one after the other, in the global numbering
     mass, stiffness, damping = (_renumbered(sp.block_diag([getattr(p, a) for p in parts]), glob)
                                 for a in ("mass", "stiffness", "damping"))

@@ -277,6 +277,7 @@ UNITS = {
     "static/dropper_x": "m", "static/dropper_force": "N", "static/dropper_gap": "m",
     "static/contact_deviation": "m",
     "static/contact_deviation_slope": "1", "static/stitch_height": "m",
+    "static/stitch_x": "m",
     "sections/x_start": "m", "sections/x_end": "m", "sections/service_start": "m",
     "sections/service_end": "m", "sections/support_range": "1", "sections/dropper_range": "1",
     "sections/frozen_at_s": "s",
@@ -374,6 +375,7 @@ class Writer:
         f["static/messenger_height"] = model.static.messenger_v
         if model.static.stitch_v is not None:  # every stitch-wire node, clamps included
             f["static/stitch_height"] = model.static.stitch_v
+            f["static/stitch_x"] = model.static.stitch_x
         f["static/dropper_x"] = st.x[st.dropper]
         f["static/dropper_force"] = model.static.dropper_force
         if model.static.dropper_gap is not None:  # droppers a sample's lengths leave slack

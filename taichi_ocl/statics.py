@@ -46,6 +46,7 @@ class StaticState:
     #: reaches: > 0 for a dropper a sample's lengths leave slack in the static state (its
     #: tension 0), 0 for the taut ones; None: every dropper taut
     dropper_gap: np.ndarray | None = None
+    stitch_x: np.ndarray | None = None  #: position of every stitch-wire node (m), as stitch_v
 
 
 @dataclass(frozen=True)
@@ -317,7 +318,7 @@ def _solve(line: TensionSection, st: Stations, rise: OverlapRise | None,
     unbalanced = float(np.abs(r_c[free_c]).max(initial=0.0))
 
     mw = line.messenger_wire
-    stitch_v = None
+    stitch_v = stitch_x = None
     if mw is not None:
         # the messenger wire and its stitch wires on their own DOFs: 2 per station, then the
         # stitch wires' (stitch.layout numbers them after the section's 4 per station)
@@ -353,6 +354,7 @@ def _solve(line: TensionSection, st: Stations, rise: OverlapRise | None,
         on_stitch = upper != dof(st.dropper, MESSENGER)
         if lay is not None:
             stitch_v = u_m[local[lay.node_v]]
+            stitch_x = st.x[lay.node_station]
     else:
         messenger_reaction = np.zeros(len(st.support))
         m_v = m_t = np.zeros(st.n)
@@ -422,4 +424,4 @@ def _solve(line: TensionSection, st: Stations, rise: OverlapRise | None,
                               "7-25 kN) or 'system_height_m' (= "
                               f"{line.system_height_m:g} m)")
     return StaticState(c_v, c_t, m_v, m_t, f0, contact_reaction, messenger_reaction, weight,
-                       unbalanced, top, stitch_v, gap)
+                       unbalanced, top, stitch_v, gap, stitch_x)

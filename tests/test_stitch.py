@@ -58,13 +58,28 @@ def test_statics_balance_with_the_stitch_wire_hanging_under_the_messenger():
     assert np.allclose(s.dropper_force, plain.static.dropper_force, rtol=1e-12)
 
 
-def test_a_run_through_slackening_stitch_droppers_on_the_reference_backend():
+def test_a_run_through_slackening_stitch_droppers_on_the_reference_backend(tmp_path):
     run = {"duration_s": 0.35, "solver": {"backend": "reference"},
            "train": {"speed_km_h": 200.0, "start_position_m": 88.0,
                      "pantographs": [{"model": "a", "static_force_N": 160.0}]},
            "output": {"every_step": True, "all_droppers": True}}
     c = case(run, dict(honam_line(5), stitch_wire=STITCH), [DSA380])
-    r = simulate(c)
+    r = simulate(c, output=tmp_path / "st.h5")
+    # the export has the stitch wires' static heights and the droppers that hang from them
+    # (in the HDF5 file only: a pantograph maker's trial)
+    import csv
+
+    from taichi_ocl.export import export_csv
+
+    export_csv(tmp_path / "st.h5")
+    with open(tmp_path / "st_static_stitch.csv") as fh:
+        rows = list(csv.DictReader(fh))
+    assert [float(row["stitch wire height [m]"]) for row in rows] == r.model.static.stitch_v.tolist()
+    x = np.array([float(row["x [m]"]) for row in rows])
+    assert np.all(np.abs((x + 25.0) % 50.0 - 25.0) <= 6.0 + 1e-9)  # within 6 m of a support
+    with open(tmp_path / "st_static_droppers.csv") as fh:
+        hangs = [row["hangs from"] for row in csv.DictReader(fh)]
+    assert hangs.count("stitch wire") == 8
     m = r.model
     on_stitch = m.dropper_mw >= 4 * m.stations.n
     slack = r.samples["dropper_slack"] > 0

@@ -111,6 +111,7 @@ def test_export_csv_has_the_time_series_and_the_statistics(runs):
     assert [float(d["static force [N]"]) for d in drops] == m.static.dropper_force.tolist()
     assert {d["slack gap [m]"] for d in drops} == {"0.0"}
     assert {d["hangs from"] for d in drops} == {"messenger wire"}
+    assert not (out / f"{path.stem}_static_stitch.csv").exists()  # (no stitch wire here)
 
 
 def test_compare_tabulates_the_runs_side_by_side(runs, capsys, tmp_path):
