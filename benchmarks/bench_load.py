@@ -87,7 +87,12 @@ def host_probe() -> float:
 
 
 def child_env(code: Path) -> dict:
+    """The environment of a run of ``code``, as a user's: Python writes our modules' bytecode
+    (this sandbox sets ``PYTHONDONTWRITEBYTECODE=1``, which made every measured process compile
+    them from source again: 0.07-0.1 s of a whole EN 50318 run, docs/performance.md; an
+    installed package, editable or not, has it written at its first import or by pip)."""
     env = dict(os.environ)
+    env.pop("PYTHONDONTWRITEBYTECODE", None)
     env["PYTHONPATH"] = str(code)
     return env
 

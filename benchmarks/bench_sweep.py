@@ -46,6 +46,7 @@ def whole_commands(rounds: int, sweep_file: str) -> None:
     tmp = Path(tempfile.mkdtemp(prefix="bench_sweep_whole_", dir="/tmp"))
     env = dict(os.environ, TAICHI_OCL_SERVER_DIR=str(tmp / "servers"))
     env.pop("TAICHI_OCL_SERVER", None)
+    env.pop("PYTHONDONTWRITEBYTECODE", None)  # as a user's install: bytecode written (bench_load)
     (tmp / "servers").mkdir(mode=0o700)
 
     def cli(*argv, **more):
