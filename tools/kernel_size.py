@@ -36,7 +36,7 @@ from pathlib import Path
 
 #: the step's parts that ``--each`` stubs, with the parameters and result of each (``_epilogue``
 #: is left out: without it the step count never moves and the chunk would not end)
-PARTS = {"_prologue": ("lane: ti.i32", None), "_middle": ("lane: ti.i32", None),
+PARTS = {"_prologue": ("lane: ti.i32, locate: ti.i32", None), "_middle": ("lane: ti.i32", None),
          "_forward_half": ("lane: ti.i32, half: ti.i32", None),
          "_backward_both": ("lane: ti.i32", None),
          "_backward_half": ("lane: ti.i32, half: ti.i32", None),

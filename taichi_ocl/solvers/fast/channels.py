@@ -4,8 +4,9 @@ wire height, and the contact columns."""
 
 from ... import banded
 from ..._taichi import ti
-from ...kinds import Setting, Status, Switch
+from ...kinds import Setting, Status
 from .layout import CONTACT_STIFFNESS, NCH
+from .step import LOCATE
 
 
 class Channels:
@@ -181,30 +182,7 @@ class Channels:
                         self._contact_column(lane, p, at[1 + 2 * c], at[2 + 2 * c], t1, slot)
             self.cstep[lane, step & 1] = step
 
-    @ti.kernel
-    def _locate_kernel(self):
-        for lane in range(self.lanes):
-            t = self.status[lane, Status.STEP] * self.prm[Setting.DT]
-            self.cstep[lane, 0] = -1  # no contact column stored is of this state's steps
-            self.cstep[lane, 1] = -1
-            for p in range(self.np_):
-                self.first[lane, p] = 0
-                for c in ti.static(range(NCH)):
-                    self.csec[lane, p * NCH + c] = -1
-                    self.elem[lane, p * NCH + c] = 0
-                contact0 = self.contact[lane, p * NCH]
-                contact1 = self.contact[lane, p * NCH + 1]
-                self._update_channels(lane, p, t)
-                # the stored contact flags stand where the channel is on a wire
-                if self.csec[lane, p * NCH] >= 0:
-                    self.contact[lane, p * NCH] = contact0
-                if self.csec[lane, p * NCH + 1] >= 0:
-                    self.contact[lane, p * NCH + 1] = contact1
-            for s in range(self.nsec):
-                if self.restored[lane] == 0 and (self.iprm[Switch.SCHEDULE] == 0 or self.sec_always[s] == 1
-                                                 or self._near(lane, s, t) == 1):
-                    self.active[lane, s] = 1
-                    self.fresh[lane, s] = 0
-
     def _locate_all(self) -> None:
-        self._locate_kernel()
+        """Every lane's channels found afresh where its state is (after a state is loaded;
+        a job of the step kernel: ``Stepping._prologue``)."""
+        self._job(LOCATE)

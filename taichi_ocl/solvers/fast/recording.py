@@ -10,6 +10,7 @@ from ...droppers import dropper_linear_force_ti
 from ...kinds import LaneSetting, Setting, Status
 from ...strain import surface_strain_ti
 from .layout import CONTACT_STIFFNESS, NCH
+from .step import RECORD
 
 
 class Recording:
@@ -74,31 +75,30 @@ class Recording:
         self.samples[lane, row, ti.static(self.col["slack_count"])] = count
         self.samples[lane, row, ti.static(self.col["iterations"])] = iterations
 
-    @ti.kernel
-    def _record_now(self):
-        """The sample of every lane at its current step, with the contact force the state's
-        contact flags give (the first sample of a run, and of a resumed one)."""
-        for lane in range(self.lanes):
-            t = self.status[lane, Status.STEP] * self.prm[Setting.DT]
-            for p in range(self.np_):
-                for c in ti.static(range(NCH)):
-                    ch = p * NCH + c
-                    self.fc_ch[lane, ch] = 0.0
-                    if self.contact[lane, ch] == 1 and self.csec[lane, ch] >= 0:
-                        pen = self.head_base[lane, p] + self.q[lane, p][0] \
-                            - self._wire_height(lane, ch, t, self.v)
-                        self.fc_ch[lane, ch] = contact_force_ti(
-                            pen, self.lprm[lane, CONTACT_STIFFNESS],
-                            self.liprm[lane, LaneSetting.BILATERAL])
-                self.fc_steps[lane, 0, p] = self._step_force(lane, p)
-            self._record(lane, 0, 0)
+    @ti.func
+    def _contact_now(self, lane: ti.i32):
+        """The contact force the state's contact flags give at its current step (the first
+        sample of a run, and of a resumed one: ``initial_samples``), into the first row."""
+        t = self.status[lane, Status.STEP] * self.prm[Setting.DT]
+        for p in range(self.np_):
+            for c in ti.static(range(NCH)):
+                ch = p * NCH + c
+                self.fc_ch[lane, ch] = 0.0
+                if self.contact[lane, ch] == 1 and self.csec[lane, ch] >= 0:
+                    pen = self.head_base[lane, p] + self.q[lane, p][0] \
+                        - self._wire_height(lane, ch, t, self.v)
+                    self.fc_ch[lane, ch] = contact_force_ti(
+                        pen, self.lprm[lane, CONTACT_STIFFNESS],
+                        self.liprm[lane, LaneSetting.BILATERAL])
+            self.fc_steps[lane, 0, p] = self._step_force(lane, p)
 
     def initial_sample(self, lane: int = 0) -> tuple[np.ndarray, np.ndarray]:
         return self.initial_samples()[lane]
 
     def initial_samples(self) -> list[tuple[np.ndarray, np.ndarray]]:
-        """(first sample row, contact forces) of every lane at its current step."""
-        self._record_now()
+        """(first sample row, contact forces) of every lane at its current step (a job of the
+        step kernel: ``Stepping._run``)."""
+        self._job(RECORD)
         samples, fc = self._output_io.download()
         return [(samples[lane, :1].copy(), fc[lane, :1, : self.np_].copy())
                 for lane in range(self.lanes)]

@@ -12,6 +12,12 @@ from .layout import CPU_BLOCK, NCH, SIGNAL_STRIDE
 
 WORDS_PER_STEP = 3  #: words each thread of a split step sends the other per step (``_run``)
 GIVE_UP = 1  #: entry of ``bar`` set once a wait spun too long
+# what a launch of the step kernel does (its ``what``): step, or one of two set-up jobs that
+# share the step's code instead of being kernels of their own (each kernel costs every process
+# its front end and code generation: about 0.03 s each, docs/performance.md)
+STEP, LOCATE, RECORD = 0, 1, 2
+# ``go``, thread 0's word to thread 1 for a step: not (0), step (1), give up (2); the jobs' (3, 4)
+GO_RECORD, GO_LOCATE = 3, 4
 
 
 class Stepping:
@@ -20,14 +26,46 @@ class Stepping:
     epilogue), the words the two threads of a split step send each other, and the launches."""
 
     @ti.func
-    def _prologue(self, lane: ti.i32):
+    def _prologue(self, lane: ti.i32, locate: ti.i32):
         """Sections a pantograph reaches in this step start moving now (they were at rest);
-        the step's point loads."""
-        n = self.n
-        alpha, dt = self.prm[Setting.ALPHA], self.prm[Setting.DT]
-        t1 = (self.status[lane, Status.STEP] + 1) * dt
+        the step's point loads. ``locate`` 1: instead, the channels found afresh where the
+        pantographs are at the state's own step (after a state is loaded: ``_locate``)."""
+        t1 = (self.status[lane, Status.STEP] + 1 - locate) * self.prm[Setting.DT]
         for p in range(self.np_):
-            self._update_channels(lane, p, t1)
+            contact = ti.Vector([0] * NCH, dt=ti.i32)
+            if locate == 1:
+                self.first[lane, p] = 0
+                for c in ti.static(range(NCH)):
+                    self.csec[lane, p * NCH + c] = -1
+                    self.elem[lane, p * NCH + c] = 0
+                    contact[c] = self.contact[lane, p * NCH + c]
+            self._update_channels(lane, p, t1)  # (one copy of its code for both)
+            if locate == 1:  # the stored contact flags stand where the channel is on a wire
+                for c in ti.static(range(NCH)):
+                    if self.csec[lane, p * NCH + c] >= 0:
+                        self.contact[lane, p * NCH + c] = contact[c]
+        if locate == 1:
+            self._locate(lane, t1)
+        else:
+            self._step_prologue(lane, t1)
+
+    @ti.func
+    def _locate(self, lane: ti.i32, t: ti.f64):
+        """After a state is loaded (its channels just found): no contact column stored is of
+        its steps; the sections to step, unless the state brought its scheduling."""
+        self.cstep[lane, 0] = -1
+        self.cstep[lane, 1] = -1
+        for s in range(self.nsec):
+            if self.restored[lane] == 0 and (self.iprm[Switch.SCHEDULE] == 0 or self.sec_always[s] == 1
+                                             or self._near(lane, s, t) == 1):
+                self.active[lane, s] = 1
+                self.fresh[lane, s] = 0
+
+    @ti.func
+    def _step_prologue(self, lane: ti.i32, t1: ti.f64):
+        """The prologue's part after the channels, for the step to t1."""
+        n = self.n
+        alpha = self.prm[Setting.ALPHA]
         for s in range(self.nsec):
             if self.active[lane, s] == 0 and self._reachable(lane, s, t1) == 1:
                 self.active[lane, s] = 1
@@ -158,10 +196,13 @@ class Stepping:
 
     @ti.func
     def _run(self, lane: ti.i32, me: ti.i32, split: ti.i32, k0: ti.i32, n_steps: ti.i32,
-             spin_yield: ti.i32):
+             spin_yield: ti.i32, what: ti.i32):
         """Steps k0 .. n_steps - 1 of the launch's buffer, of one lane, by thread ``me`` of 1
         (split = 0) or 2 (split = 1); two threads stop early, at a step boundary, once a wait
-        spun too long (status column 6 says so).
+        spun too long (status column 6 says so). ``what`` LOCATE or RECORD (one thread, one
+        pass of the loop): the lane's channels found afresh, or its sample at its current step
+        into the buffer's first row (``_locate_all``, ``initial_samples``), with the step's own
+        copies of that code.
 
         Split: each thread sweeps its half of every stepped section (the twisted factor); thread
         0 alone does the serial parts (loads, interfaces, the constraints, freezes, output).
@@ -182,14 +223,18 @@ class Stepping:
         for k in range(k0, n_steps):
             if me == 0:
                 go = 0
-                if self.status[lane, Status.ERROR] == StepError.NONE \
+                if what == LOCATE:
+                    go = GO_LOCATE
+                elif what == RECORD:
+                    go = GO_RECORD
+                elif self.status[lane, Status.ERROR] == StepError.NONE \
                         and self.status[lane, Status.STEP] < self.liprm[lane, LaneSetting.N_STEPS]:
                     go = 1
                     if split == 1 and self.bar[GIVE_UP] == 1:
                         go = 2
                         self.status[lane, Status.GAVE_UP] = 1
-                    else:
-                        self._prologue(lane)
+                if go == 1 or go == GO_LOCATE:
+                    self._prologue(lane, go // GO_LOCATE)
                 self.go[lane] = go
                 sent = self._signal(split, me, sent)  # 1: the step's sections, cuts, loads
             else:
@@ -223,16 +268,30 @@ class Stepping:
                     self._epilogue(lane)
                     for p in range(self.np_):
                         self.fc_steps[lane, k, p] = self._step_force(lane, p)
-                    if self.status[lane, Status.STEP] % self.liprm[lane, LaneSetting.SAMPLE_EVERY] == 0:
-                        self._record(lane, self.status[lane, Status.SAMPLES], it)
-                        self.status[lane, Status.SAMPLES] += 1
                 else:
                     sent = self._signal(split, me, sent)
+            if me == 0 and (self.go[lane] == 1 or self.go[lane] == GO_RECORD):
+                row = -1  # the output row of this step's sample (-1: none)
+                if self.go[lane] == GO_RECORD:
+                    self._contact_now(lane)
+                    row = 0
+                elif self.status[lane, Status.STEP] % self.liprm[lane, LaneSetting.SAMPLE_EVERY] == 0:
+                    row = self.status[lane, Status.SAMPLES]
+                    self.status[lane, Status.SAMPLES] += 1
+                if row >= 0:
+                    self._record(lane, row, it)  # (one copy of its code for both)
 
     @ti.kernel
-    def _advance(self, k0: ti.i32, n_steps: ti.i32, split: ti.i32, spin_yield: ti.i32):
+    def _advance(self, k0: ti.i32, n_steps: ti.i32, split: ti.i32, spin_yield: ti.i32,
+                 what: ti.i32):
         """Advance every lane by the launch buffer's steps k0 .. n_steps - 1 (a lane stops at its
-        own end or on an error); ``split``: one lane's step on two threads."""
+        own end or on an error); ``split``: one lane's step on two threads. ``what``: STEP, or
+        a set-up job of ``_run`` (split 0, k0 1, n_steps 2)."""
+        # the two threads' words start from nothing in every launch (a task of its own on
+        # the launching thread, not a parallel loop)
+        ti.loop_config(serialize=True)
+        for i in range(3 * SIGNAL_STRIDE):
+            self.bar[i] = 0
         # Taichi's CPU backend hands a parallel loop out in blocks of CPU_BLOCK iterations
         # (loop_config(block_dim) is not honoured there), so worker w is iteration w * CPU_BLOCK:
         # one per block, the blocks spread over the threads. Several lanes: a worker per lane.
@@ -244,7 +303,7 @@ class Stepping:
                 if ti.static(self.lanes == 1):
                     lane, me = 0, w
                 if me == 0 or split == 1:
-                    self._run(lane, me, split, k0, n_steps, spin_yield)
+                    self._run(lane, me, split, k0, n_steps, spin_yield, what)
 
     def advance(self, n_steps: int) -> tuple[np.ndarray, np.ndarray]:
         """Advance up to chunk_steps steps; returns lane 0's (samples, per-step contact forces)."""
@@ -259,10 +318,8 @@ class Stepping:
         choice, k = self.thread_choice, 0
         while True:  # launches on one thread or two, chosen by measured times (bit for bit alike)
             threads, m = choice.launch(n_steps - k)
-            if threads == 2:
-                self.bar.fill(0)
             t0 = time.perf_counter()
-            self._advance(k, k + m, 1 if threads == 2 else 0, self.spin_yield)
+            self._advance(k, k + m, 1 if threads == 2 else 0, self.spin_yield, STEP)
             seconds = time.perf_counter() - t0
             before, status = status, self._status_io.download()[0]
             self._status = status
@@ -281,6 +338,10 @@ class Stepping:
             out.append((samples[lane, : status[lane, Status.SAMPLES]].copy(),
                         fc[lane, :done, : self.np_].copy()))
         return out
+
+    def _job(self, what: int) -> None:
+        """Run a set-up job of the step kernel (LOCATE or RECORD) on every lane."""
+        self._advance(1, 2, 0, self.spin_yield, what)  # (status: only its GAVE_UP reset)
 
     def lane_error(self, lane: int) -> tuple[StepError, int]:
         """(why the lane stopped stepping, the step it happened in; -1: none)."""
