@@ -894,6 +894,15 @@ def _taichi_version() -> str:
         return "not installed"
 
 
+class _Version(argparse.Action):
+    """--version, its text made when asked for (git and the installed packages' metadata are
+    read then, not in every command's start: 0.01-0.04 s)."""
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        print(f"taichi-ocl {code_version()} (Taichi {_taichi_version()})")
+        parser.exit()
+
+
 class _Once(argparse.Action):
     """An option that may be given once (a second --resume would silently win)."""
 
@@ -1007,8 +1016,8 @@ def main(argv: list[str] | None = None) -> int:
         "loss, uplift, dropper forces and strains (EN 50317 / EN 50367 quantities; EN 50318 "
         "validation). 'taichi-ocl COMMAND --help' tells more of each command.")
     parser.add_argument("-v", "--verbose", action="store_true", help="debug logging")
-    parser.add_argument("--version", action="version",
-                        version=f"taichi-ocl {code_version()} (Taichi {_taichi_version()})")
+    parser.add_argument("--version", action=_Version, nargs=0,
+                        help="show the program's version number and exit")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
     p_run = sub.add_parser("run", help="run a case (default: EN 50318 reference at 250 km/h)")
     p_run.add_argument("config", nargs="?", help="run file (TOML), or the name of a bundled one "
