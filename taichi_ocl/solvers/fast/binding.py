@@ -39,17 +39,24 @@ class Binding:
         self.thread_choice = ThreadChoice(self.split, sol.adaptive_threads)
         # adaptive_threads = false: two threads whatever the waits (they never give up)
         self.spin_yield = SPIN_YIELD if sol.adaptive_threads else 2**31 - 1
-        if sig != self._catenary:  # a speed sweep, say, keeps the catenary's factor and columns
-            self._bind_catenary(model)
-            self._catenary = sig
         up = self._lane_parameters(models)
-        if self._lanes_io is None:
-            self._lanes_io = FieldTransfer(list(up))
-        self._lanes_io.upload([up[f] for f in self._lanes_io.fields])
+        if sig != self._catenary:  # a speed sweep, say, keeps the catenary's factor and columns
+            # the catenary's data and the lanes' in one launch (a copy kernel fewer for a
+            # process's first binding: each costs it 0.01-0.03 s to load)
+            up = {**self._catenary_arrays(model), **up}
+            self._catenary = sig
+            if self._bound_io is None:
+                self._bound_io = FieldTransfer(list(up))
+            io = self._bound_io
+        else:
+            if self._lanes_io is None:
+                self._lanes_io = FieldTransfer(list(up))
+            io = self._lanes_io
+        io.upload([up[f] for f in io.fields])
 
-    def _bind_catenary(self, model: Model) -> None:
-        """What the lanes share: the operators' bands and factors, the sections, the droppers
-        and their columns, the output probes and the solver settings (one launch)."""
+    def _catenary_arrays(self, model: Model) -> dict:
+        """What the lanes share, field by field: the operators' bands and factors, the
+        sections, the droppers and their columns, the output probes and the solver settings."""
         h, hb = model.hht, self.hb
         up = {}  # field -> its array, all uploaded in one launch (``transfer``)
         d0 = in_band_order(model, effective_matrix(model))
@@ -144,9 +151,7 @@ class Binding:
                     Switch.FREEZE_OUT_OF_SERVICE: sol.freeze_out_of_service}
         up[self.iprm] = np.array([int(switches[k]) for k in Switch])
         up.update(self._probes())
-        if self._catenary_io is None:
-            self._catenary_io = FieldTransfer(list(up))
-        self._catenary_io.upload([up[f] for f in self._catenary_io.fields])
+        return up
 
     def _lane_parameters(self, models: list[Model]) -> dict:
         """Per lane: pantographs, speeds, load parameters, contact stiffness, counters."""
