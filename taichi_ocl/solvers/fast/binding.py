@@ -22,8 +22,9 @@ class Binding:
     """Part of ``TaichiSolver`` (``solver``): loading a model (or a batch of lanes) into the
     fields: the shared catenary data once per catenary, the lanes' parameters every time."""
 
-    def bind(self, models: Model | list[Model]) -> None:
-        """Load the models' data into the fields (the compiled kernels are reused)."""
+    def bind(self, models: Model | list[Model], states: list | None = None) -> None:
+        """Load the models' data into the fields (the compiled kernels are reused), and the
+        lanes' states if given (``load_state``) in the same launch."""
         models = [models] if isinstance(models, Model) else list(models)
         if (structure_key(models[0], self.chunk_steps) + (len(models),)) != self.key:
             raise ValueError("models do not fit this solver's fields")
@@ -41,18 +42,21 @@ class Binding:
         self.spin_yield = SPIN_YIELD if sol.adaptive_threads else 2**31 - 1
         up = self._lane_parameters(models)
         if sig != self._catenary:  # a speed sweep, say, keeps the catenary's factor and columns
-            # the catenary's data and the lanes' in one launch (a copy kernel fewer for a
-            # process's first binding: each costs it 0.01-0.03 s to load)
             up = {**self._catenary_arrays(model), **up}
             self._catenary = sig
-            if self._bound_io is None:
-                self._bound_io = FieldTransfer(list(up))
-            io = self._bound_io
+        if states is None:
+            self._upload(up)
         else:
-            if self._lanes_io is None:
-                self._lanes_io = FieldTransfer(list(up))
-            io = self._lanes_io
-        io.upload([up[f] for f in io.fields])
+            self.load_state(states, up)
+
+    def _upload(self, arrays: dict) -> None:
+        """Set the fields from their arrays in one launch: the catenary's data, the lanes' and
+        their states together where a binding sets them all (each copy kernel costs a
+        process 0.01-0.03 s to load, so a run loads one), a transfer for each set of fields."""
+        io = self._uploads.get(tuple(arrays))
+        if io is None:
+            io = self._uploads[tuple(arrays)] = FieldTransfer(list(arrays))
+        io.upload([arrays[f] for f in io.fields])
 
     def _catenary_arrays(self, model: Model) -> dict:
         """What the lanes share, field by field: the operators' bands and factors, the

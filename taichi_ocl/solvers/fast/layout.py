@@ -222,7 +222,7 @@ class Fields:
         self.samples = ti.field(f64, shape=(nl_, chunk_steps + 1, self.layout.width))
         self.fc_steps = ti.field(f64, shape=(nl_, chunk_steps + 1, p1))
         # one launch for all set-up data, one each way for the states, one for a chunk's output
-        self._bound_io = self._lanes_io = None  # made on first use, from what they set
+        self._uploads: dict = {}  # field tuple -> its FieldTransfer (``Binding._upload``)
         self._catenary = None  # the shared_signature of the catenary data in the fields
         states = self._state_fields()
         self._state_io = FieldTransfer(list(states.values()))

@@ -27,11 +27,11 @@ own state, pantographs, speeds, loads, active set and active sections. The outer
 of the step kernel runs over the lanes, so Taichi spreads them over the CPU's threads.
     """
 
-    def __init__(self, models: Model | list[Model], chunk_steps: int):
+    def __init__(self, models: Model | list[Model], chunk_steps: int, states: list | None = None):
         models = [models] if isinstance(models, Model) else list(models)
         self.key = structure_key(models[0], chunk_steps) + (len(models),)
         self._allocate(models[0], chunk_steps, len(models))
-        self.bind(models)
+        self.bind(models, states)
 
 
 _SOLVERS: dict[tuple, TaichiSolver] = {}
@@ -46,15 +46,15 @@ def make_solver(model: Model | list[Model], chunk_steps: int,
     """
     models = [model] if isinstance(model, Model) else list(model)
     key = structure_key(models[0], chunk_steps) + (len(models),)
+    if state is None:
+        state = [initial_state(m) for m in models]
+    states = [state] if isinstance(state, State) else list(state)
     solver = _SOLVERS.get(key)
-    if solver is None:
-        solver = TaichiSolver(models, chunk_steps)
+    if solver is None:  # (the data and the states in one launch: ``Binding._upload``)
+        solver = TaichiSolver(models, chunk_steps, states)
         if len(_SOLVERS) >= _MAX_CACHED:
             _SOLVERS.pop(next(iter(_SOLVERS)))
         _SOLVERS[key] = solver
     else:
-        solver.bind(models)
-    if state is None:
-        state = [initial_state(m) for m in models]
-    solver.load_state(state)
+        solver.bind(models, states)
     return solver

@@ -24,8 +24,9 @@ class StateTransfer:
                 "frozen_at": self.frozen_at, "fx": self.fx, "x": self.x, "vt": self.vt,
                 "vdt": self.vdt, "restored": self.restored}
 
-    def load_state(self, state: State | list[State]) -> None:
-        """Set the state of every lane (one State per lane, or one for a single lane)."""
+    def load_state(self, state: State | list[State], more: dict | None = None) -> None:
+        """Set the state of every lane (one State per lane, or one for a single lane); ``more``:
+        other fields' arrays to upload in the same launch (``bind``)."""
         states = [state] if isinstance(state, State) else list(state)
         if len(states) != self.lanes:
             raise ValueError(f"{len(states)} states for {self.lanes} lanes")
@@ -65,7 +66,7 @@ class StateTransfer:
                 up["srows"][lane] = float(sch.row_steps)
                 up["restored"][lane] = 1
         up["front_next"] = up["front"].copy()
-        self._state_io.upload([up[name] for name in names])
+        self._upload({**(more or {}), **{names[name]: up[name] for name in names}})
         self._status = up["status"].copy()
         self._locate_all()
 
