@@ -40,7 +40,7 @@ from typing import Any
 
 import numpy as np
 
-from .config import BUNDLED, ConfigError, InputError, _read_toml, _resolve, load_case, to_dict
+from .config import BUNDLED, ConfigError, InputError, _read_toml, _resolve, case_key, load_case, to_dict
 from .preflight import run_steps
 
 log = logging.getLogger(__name__)
@@ -132,6 +132,7 @@ def load_sweep(path: str | Path | dict, name: str = "sweep") -> Sweep:
             raise ConfigError(f"{path}: key 'scenarios': expected [[scenarios]] tables")
         keys = tuple(dict.fromkeys(k for s in listed for k in s))
         scenarios = tuple(dict(s) for s in listed)
+    scenarios = tuple(_files_beside(s, path.parent) for s in scenarios)
     out_dir = data.get("output_dir", path.stem)
     if not isinstance(out_dir, str) or not out_dir:
         raise ConfigError(f"{path}: key 'output_dir' = {out_dir!r}: expected a directory name")
@@ -219,9 +220,29 @@ def file_stem(text: str) -> str:
     return text
 
 
+def _files_beside(changes: dict[str, Any], folder: Path) -> dict[str, Any]:
+    """A scenario's line and pantograph files (``line``, ``train.pantographs[j].model``) as
+    paths, where the sweep file's folder has them (else they are looked for beside the base
+    run file, then among the bundled ones: ``with_values``)."""
+    out = {}
+    for key, value in changes.items():
+        try:
+            full = case_key(key)
+        except ConfigError:  # (said with the scenario's other faults)
+            full = key
+        if isinstance(value, str) and (full == "run.line" or full.endswith(".model")) \
+                and not Path(value).is_absolute() and (folder / value).is_file():
+            value = str((folder / value).resolve())
+        out[key] = value
+    return out
+
+
 def value_text(value: Any) -> str:
+    """A value as a scenario's name shows it (a file by its stem)."""
     if isinstance(value, float):
         return f"{value:g}"
+    if isinstance(value, str) and value.lower().endswith(".toml"):
+        return Path(value).stem
     if isinstance(value, (int, str, bool)):
         return str(value)
     text = json.dumps(value, sort_keys=True, default=str)

@@ -686,3 +686,36 @@ def test_a_sweep_from_a_dict_is_the_file_s(tmp_path, monkeypatch):
     with pytest.raises(ConfigError, match=r"^study: unknown key 'paramters' \(did you mean "
                        r"'parameters'\?\)"):
         load_sweep({"base": "en50318_250.toml", "paramters": {}}, name="study")
+
+
+def test_a_sweep_over_line_and_pantograph_files_reads_each_file(tmp_path, sweep_file):
+    """A scenario that names another line or pantograph file runs that file's data (it ran the
+    base case's line in every scenario, under the other file's name: a designer's trial); a
+    file beside the sweep file is found there, a bundled one by its name."""
+    stiff = tmp_path / "sub" / "stiff.toml"
+    stiff.parent.mkdir()
+    stiff.write_text(LINE.replace("tension_N = 12000.0, linear_density_kg_m = 0.987",
+                                  "tension_N = 15000.0, linear_density_kg_m = 0.987"))
+    (tmp_path / "sub" / "run.toml").write_text(RUN.replace('"line.toml"', '"../line.toml"'))
+    (tmp_path / "sub" / "sweep.toml").write_text(
+        'base = "run.toml"\n[parameters]\nline = ["../line.toml", "stiff.toml"]\n'
+        '"train.pantographs[0].model" = ["dsa380.toml", "en50318_pantograph.toml"]\n')
+    sweep = load_sweep(tmp_path / "sub" / "sweep.toml")
+    from taichi_ocl.config import load_case
+    from taichi_ocl.sweep import scenario_names
+    from taichi_ocl.variants import with_values
+
+    base = load_case(sweep.base)
+    cases = [with_values(base, s) for s in sweep.scenarios]
+    tensions = [c.line.sections[0].contact_wire.tension_N for c in cases]
+    assert tensions == [12000.0, 12000.0, 15000.0, 15000.0]
+    names = [c.pantographs[0].name for c in cases]
+    assert names[0] == names[2] != names[1] == names[3]
+    assert "EN 50318:2002" in names[1]
+    assert sweep.scenarios[2]["line"] == str(stiff.resolve())  # (beside the sweep file)
+    assert scenario_names(sweep.keys, sweep.scenarios)[2] == "line=stiff_model=dsa380"
+    # a line's key changed in the same scenario applies to the file it names
+    both = with_values(base, {"line": str(stiff), "line.contact_wire.tension_N": 16000.0})
+    assert both.line.sections[0].contact_wire.tension_N == 16000.0
+    with pytest.raises(ConfigError, match=r"key 'line' = 'nowhere.toml': no such file"):
+        with_values(base, {"line": "nowhere.toml"})
