@@ -92,6 +92,11 @@ def _forces_text(m) -> str:
             " (the run file's placement sets it)" if given else "")
         if any(panto.aero_coefficients):
             text += f", aerodynamic {aero:.1f} N at {float(speeds[p]):g} km/h"
+        else:  # (said of none, it read as left out of the summary: a designer's trial)
+            text += ", no aerodynamic force"
+        if not any(panto.dampings_N_s_m) and not panto.roof_damping_down_N_s_m:
+            # (an undamped reference pantograph's wide spread read as the line's: a trial)
+            text += "; no damper at all (every damping 0 N s/m: only the contact damps its head)"
         parts.append(text)
     return "forces: " + "; ".join(parts)
 
@@ -135,6 +140,11 @@ def format_statistics(results) -> str:
         f"{n} {o}" for n, o in zip(_names(m), off, strict=True))
     lines.append(f"mean against the target: {each} (a reference, not a pass or fail: the range "
                  "the standard allows about it is not checked here)")
+    spread = [f"{s.std_N / s.mean_N:.2f}" if s.mean_N > 0 else "-" for s in stats]
+    each = spread[0] if len(spread) == 1 else ", ".join(
+        f"{n} {r}" for n, r in zip(_names(m), spread, strict=True))
+    lines.append(f"σ/Fm: {each} (EN 50367 and the TSI bound it at the line's top speed, "
+                 "0.3 as commonly quoted; not checked here)")  # (a designer's trial)
     lines.append("Largest uplift of the contact wire at the supports of the analysed stretch: "
                  f"{_uplift_text(stats, roles=_names(m))}")
     if len(m.sections) > 1:

@@ -765,13 +765,18 @@ def test_run_says_how_far_each_mean_is_from_the_target(runs):
     # the forces each pantograph ran with, and who set its static force (a placement's replaced
     # a pantograph file's in silence: a pantograph maker's trial)
     f = [p.static_force_N for p in results.model.case.pantographs]
-    assert f"forces: 0: static {f[0]:g} N; 1: static {f[1]:g} N" in format_statistics(results)
+    text = format_statistics(results)
+    assert f"forces: 0: static {f[0]:g} N, no aerodynamic force; 1: static {f[1]:g} N, no " \
+        "aerodynamic force" in text
+    spread = [s.std_N / s.mean_N for s in results.statistics()]  # (a designer's trial)
+    assert f"σ/Fm: leading {spread[0]:.2f}, trailing {spread[1]:.2f} (EN 50367" in text
     from taichi_ocl.config import load_case
     from taichi_ocl.model import build_model
 
     placed = build_model(load_case("en50318_2018_275.toml"))  # (its placement: 143.35625 N)
     assert cli._forces_text(placed) == "forces: 0: static 143.356 N (the run file's placement " \
-        "sets it)"
+        "sets it), no aerodynamic force; no damper at all (every damping 0 N s/m: only the " \
+        "contact damps its head)"  # (EN 50318:2018's reference pantograph as bundled)
 
 
 def test_run_summarises_the_recorded_droppers_and_strains(tmp_path, runs):
