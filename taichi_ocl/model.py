@@ -389,8 +389,14 @@ def build_model(case: Case) -> Model:
                 value = getattr(irr, key.split(".")[1])  # was blamed on the messenger wire)
                 if not lo <= value <= hi:
                     hints.append(f"key '{key}' = {value:g}: {typical} (is it in {slip}?)")
-            also = f"; but first: {'; '.join(hints)}" if hints else ""
-            raise ConfigError(f"{case.source}{where}: {exc}{also}") from None
+            named = re.findall(r"'([\w.\[\]]+)'", str(exc))  # (keys the statics name already)
+            hints = [h for h in hints if not any(h.startswith("key '") and
+                                                 h.split("'")[1].endswith(k) for k in named)]
+            if hints:  # the likely slip first, then what it stopped (the statics' remedy
+                # read first as the fault: a designer's trial)
+                raise ConfigError(f"{case.source}{where}: {'; '.join(hints)}; that is the "
+                                  f"likely cause of this: {exc}") from None
+            raise ConfigError(f"{case.source}{where}: {exc}") from None
     mids = [0.5 * (extents[k + 1][0] + extents[k][1]) for k in range(len(cfgs) - 1)]
     service = [(mids[k - 1] if k > 0 else extents[0][0],
                 mids[k] if k < len(mids) else extents[-1][1]) for k in range(len(cfgs))]

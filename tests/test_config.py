@@ -587,11 +587,12 @@ def test_a_slip_of_unit_is_said_wherever_the_value_came_from(tmp_path, caplog):
     assert said(with_values(base, {"output.sample_spacing_m": 1.0})) == []
     # where the slip stops the statics, their message names it first (a dropper length std
     # in mm was blamed on the messenger wire: a researcher's trial)
-    with pytest.raises(ConfigError, match=r"but first: key 'irregularity.dropper_length_std_m' = "
-                       r"2: dropper lengths are within millimetres \(is it in mm\?\)"):
+    with pytest.raises(ConfigError, match=r"\): key 'irregularity.dropper_length_std_m' = "
+                       r"2: dropper lengths are within millimetres \(is it in mm\?\); that is "
+                       r"the likely cause of this: statics: "):
         build_model(with_values(base, {"irregularity.dropper_length_std_m": 2.0}))
-    with pytest.raises(ConfigError, match=r"the messenger wire sags .*; but first: key "
-                       r"'line.droppers.mass_kg' = 200: droppers weigh 0.1-1 kg"):
+    with pytest.raises(ConfigError, match=r": key 'line.droppers.mass_kg' = 200: droppers weigh "
+                       r"0.1-1 kg.*; that is the likely cause of this: .*the messenger wire sags"):
         build_model(with_values(base, {"line.droppers.mass_kg": 200.0}))
     line = tmp_path / "tall.toml"  # in a file: said as it loads, not again
     line.write_text((BUNDLED / "en50318_catenary.toml").read_text().replace(
