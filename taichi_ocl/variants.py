@@ -96,6 +96,15 @@ def _files_named_anew(tree: dict, case: Case, source: str) -> None:
         tree["pantographs"] = tables
 
 
+def _one_section_key(key: str, tree: dict) -> str:
+    """``line.sections[0].KEY`` of a line of one tension section is ``line.KEY`` (its table
+    has the section's keys directly: ``Line.to_table``), as a file of ``[[line.sections]]``
+    and its messages name it (refused as "no list 'sections'": a designer's trial)."""
+    if key.startswith("line.sections[0].") and "sections" not in tree["line"]:
+        return "line." + key.removeprefix("line.sections[0].")
+    return key
+
+
 def with_values(case: Case, changes: dict[str, Any], label: str = "",
                 source: str | None = None) -> Case:
     """A new, validated case with the given keys changed (the syntax of ``load_case``'s
@@ -116,7 +125,7 @@ def with_values(case: Case, changes: dict[str, Any], label: str = "",
     _files_named_anew(tree, case, source)
     for key, value in flat.items():  # then the line's and the pantographs'
         if not key.startswith("run."):
-            set_key(tree, key, value, shown_source(source))
+            set_key(tree, _one_section_key(key, tree), value, shown_source(source))
     _static_force_follows(tree, flat, source)
     if any(k.endswith("irregularity.measured_csv") for k in flat) \
             and not any(k.endswith("irregularity.measured_sha256") for k in flat):

@@ -653,6 +653,12 @@ def test_a_mistyped_path_suggests_the_users_own_file_beside_it(tmp_path, monkeyp
         find_run_file("../my_lin.toml", "line or run")
     with pytest.raises(ConfigError, match=r"did you mean 'en50318_250\.toml'\?"):
         find_run_file("en50318_25.toml")  # nothing of the user's near: the bundled one
+    # a run file's line mistyped, the file one folder up (no hint: a designer's trial)
+    (tmp_path / "work" / "run.toml").write_text((BUNDLED / "en50318_250.toml").read_text()
+                                                .replace('"en50318_catenary.toml"', '"my_lne.toml"'))
+    with pytest.raises(ConfigError, match=r"key 'line' = 'my_lne.toml': no such file in .* \(did "
+                       r"you mean '\.\./my_line\.toml'\?\)"):
+        load_case(tmp_path / "work" / "run.toml")
 
 
 def test_a_key_for_what_the_model_leaves_out_says_so():
@@ -931,3 +937,18 @@ def test_build_case_takes_a_list_of_pantographs():
     with pytest.raises(InputError, match=r"pantographs = a table \(name, masses_kg, "
                        r"stiffnesses_N_m\.\.\.\); expected a list of pantograph tables"):
         build_case(d["run"], d["line"], d["pantographs"][0], stored=True)
+
+
+def test_a_one_section_line_s_keys_may_be_named_as_its_file_names_them():
+    """A line file of [[line.sections]] with one section (the bundled stitched 2018 one) names
+    its keys 'line.sections[0]....' in its messages; the same key as an override or a sweep's
+    was refused ("no list 'sections'": a designer's trial)."""
+    from taichi_ocl.variants import with_values
+
+    base = load_case("en50318_2018_stitched_275.toml")
+    for key in ("line.sections[0].stitch_wire.tension_N", "line.stitch_wire.tension_N"):
+        assert with_values(base, {key: 2000.0}).line.sections[0].stitch_wire.tension_N == 2000.0
+        assert load_case("en50318_2018_stitched_275.toml", overrides={key: 2100.0}) \
+            .line.sections[0].stitch_wire.tension_N == 2100.0
+    with pytest.raises(ConfigError, match=r"no list 'sections' to take element \[1\] of"):
+        with_values(base, {"line.sections[1].stitch_wire.tension_N": 2000.0})

@@ -138,7 +138,8 @@ def _referenced(name: str, base: Path, ctx: str, key: str, table: str,
         return path
     found = sorted(p.name for p in BUNDLED.glob("*.toml")
                    if isinstance(_read_toml(p).get(table), dict))
-    near = _nearby(Path(name), base) or _closest(Path(name).name, found)
+    near = _nearby(Path(name), base) or _closest(Path(name).name, found) \
+        or _nearby(Path("..") / name, base)  # (the file one folder up: a designer's trial)
     hint = f" (did you mean '{near[0]}'?)" if near else ""
     # (a path is read from the naming file's folder, not the working one: said, as a newcomer
     # who ran from elsewhere could not tell)
