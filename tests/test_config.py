@@ -803,9 +803,12 @@ def test_an_override_past_a_lists_end_says_how_long_the_list_is():
         load_case("en50318_250.toml", {"train.speed_km_h[0]": 100.0})
     with pytest.raises(ConfigError, match=r"no element \[5\]: 'pantographs' has 2 \(indices 0-1;"):
         load_case("en50318_2018_275_2panto.toml", {"train.pantographs[5].offset_m": 10.0})
-    with pytest.raises(ConfigError, match=r"there is no list 'sections' to take element \[0\] of "
+    with pytest.raises(ConfigError, match=r"there is no list 'sections' to take element \[1\] of "
                        r"\(a line of one tension section: 'line.contact_wire.tension_N'\)"):
-        load_case("en50318_250.toml", {"line.sections[0].contact_wire.tension_N": 2e4})
+        load_case("en50318_250.toml", {"line.sections[1].contact_wire.tension_N": 2e4})
+    # ([0] is the one section: the key as a [[line.sections]] file names it)
+    assert load_case("en50318_250.toml", {"line.sections[0].contact_wire.tension_N": 2e4}) \
+        .line.sections[0].contact_wire.tension_N == 2e4
     with pytest.raises(ConfigError, match=r"no list 'trains' .*\(a file of one \[train\]: "
                        r"'train.speed_km_h'\)"):
         load_case("en50318_250.toml", {"trains[0].speed_km_h": 200.0})
