@@ -1027,6 +1027,13 @@ MC_QUANTITIES = (("mean_N", "N"), ("std_N", "N"), ("mean_plus_3std_N", "N"),
                  ("contact_loss_percent", "%"), ("max_uplift_at_supports_mm", "mm"))
 
 
+#: how the Monte-Carlo table names each quantity ('mean_N mean 149.452 N' read oddly: a
+#: designer's trial), and the decimals it shows them with
+MC_LABELS = {"mean_N": "Fm", "std_N": "σ", "mean_plus_3std_N": "Fm+3σ",
+             "mean_minus_3std_N": "Fm-3σ", "max_N": "Fmax", "min_N": "Fmin",
+             "contact_loss_percent": "contact loss", "max_uplift_at_supports_mm": "uplift"}
+MC_DECIMALS = {"N": 1, "%": 2, "mm": 1}
+
 #: the range a quantity can take: its confidence interval is kept inside it (a contact loss
 #: of '80.975 to 116.249 %' from 2 samples: a newcomer's trial)
 BOUNDS = {"contact_loss_percent": (0.0, 100.0), "max_uplift_at_supports_mm": (0.0, np.inf)}
@@ -1172,16 +1179,19 @@ def format_montecarlo(sweep: Sweep, rows: list[dict]) -> str:
             for q, unit in MC_QUANTITIES:
                 d = distribution(np.array([m.get(f"p{p}_{q}", np.nan) for m in members]),
                                  BOUNDS.get(q, (-np.inf, np.inf)))
+                k = MC_DECIMALS.get(unit, 3)
                 lines.append(
-                    f"  pantograph {p} {q:<27} mean {d['mean']:9.3f} {unit:<2} (its 95 % CI "
-                    f"{d['ci95_low']:.3f} to {d['ci95_high']:.3f}), std {d['std']:.3f}, "
-                    f"5-95 % {d['p05']:.3f} to {d['p95']:.3f}"
+                    f"  pantograph {p} {MC_LABELS.get(q, q):<13} mean over the samples "
+                    f"{d['mean']:7.{k}f} {unit:<2} (its 95 % CI {d['ci95_low']:.{k}f} to "
+                    f"{d['ci95_high']:.{k}f}), std {d['std']:.{k}f}, 5-95 % {d['p05']:.{k}f} "
+                    f"to {d['p95']:.{k}f}"
                     + (f", {int(d['missing'])} missing" if d["missing"] else "")
-                    + (f"; baseline {nominal[values].get(f'p{p}_{q}', np.nan):.3f}"
+                    + (f"; baseline {nominal[values].get(f'p{p}_{q}', np.nan):.{k}f}"
                        if values in nominal else ""))
-        lines.append("  (CI: the Student-t 95 % confidence interval of the mean, within the "
-                     "values a quantity can take, contact loss 0-100 %; 5-95 %: the samples' "
-                     "percentiles, linear between them: the spread of the samples)")
+        lines.append("  (each run's statistic, over the samples; CI: the Student-t 95 % "
+                     "confidence interval of that mean, within the values a quantity can take, "
+                     "contact loss 0-100 %; 5-95 %: the samples' percentiles, linear between "
+                     "them: the spread of the samples; montecarlo.csv has every figure in full)")
         if len(members) < FEW_SAMPLES:
             lines.append(f"  ({len(members)} samples: the 5-95 % ranges rest on few of them; "
                          "the mean's confidence interval allows for it)")

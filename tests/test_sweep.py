@@ -167,6 +167,9 @@ def test_montecarlo_samples_run_as_lanes_and_give_distributions(tmp_path, sweep_
     assert "Monte-Carlo, 6 samples" in out and "95 % CI" in out
     with open(tmp_path / "mc" / "montecarlo.csv") as fh:
         table = {r["quantity"]: r for r in csv.DictReader(fh)}
+    # each quantity by its name, to the decimals its unit has ('mean_N mean 149.452 N': a trial)
+    mean = float(table["std_N"]["mean"])
+    assert f"pantograph 0 σ             mean over the samples {mean:7.1f} N  (its 95 % CI " in out
     means = []
     for seed in range(10, 16):
         name = f"rms_m=0.004_wavelength_max_m=40_seed={seed}.h5"
@@ -193,7 +196,7 @@ def test_montecarlo_samples_run_as_lanes_and_give_distributions(tmp_path, sweep_
         nominal = f["pantographs/statistics/0"].attrs["std_N"]
     assert float(table["std_N"]["baseline"]) == pytest.approx(nominal, rel=1e-12)
     assert "(baseline: the same scenario without its drawn deviations, " \
-        "wavelength_max_m=40_baseline.h5)" in out and f"; baseline {nominal:.3f}" in out
+        "wavelength_max_m=40_baseline.h5)" in out and f"; baseline {nominal:.1f}" in out
     with h5py.File(tmp_path / "mc" / "summary.h5") as f:  # (seeds and flags were float64)
         assert f["run.irregularity.seed"].dtype.kind == "i" and f["complete"].dtype == bool
     # a sample, run alone from its file (one lane of six in the sweep's kernel), is the same run
