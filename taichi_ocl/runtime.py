@@ -156,6 +156,42 @@ def _lean_front_end() -> None:
     kernel_impl.getsourcelines = source_lines
     _parse_once(kernel_impl)
     _position_per_statement(ast_transformer_utils)
+    _integer_limits_once()
+
+
+def _integer_limits_once() -> None:
+    """An integer literal's range test asked numpy for ``np.iinfo`` of its type at each of the
+    step kernel's 4 948 constants (Taichi 1.7, ``expr._check_in_range`` and
+    ``_clamp_unsigned_to_range``): the limits are read once per type instead, the same tests on
+    the same numbers. 0.95 of the front end's time (paired medians of eight rebuilds of the
+    EN 50318 step kernel, docs/performance.md)."""
+    import functools
+
+    import numpy as np
+    from taichi.lang import expr
+
+    if not all(hasattr(expr, n) for n in ("_check_in_range", "_clamp_unsigned_to_range")):
+        return
+
+    @functools.cache
+    def limits(npty) -> tuple[int, int, int]:
+        info = np.iinfo(npty)
+        return int(info.min), int(info.max), int(info.bits)
+
+    def check_in_range(npty, val):
+        lo, hi, _ = limits(npty)
+        return lo <= val <= hi
+
+    def clamp_unsigned_to_range(npty, val):
+        lo, hi, bits = limits(npty)
+        if lo <= val <= hi:
+            return val
+        cap = 1 << bits
+        assert 0 <= val < cap
+        return val - cap
+
+    expr._check_in_range = check_in_range
+    expr._clamp_unsigned_to_range = clamp_unsigned_to_range
 
 
 def _parse_once(kernel_impl) -> None:

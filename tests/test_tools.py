@@ -1194,3 +1194,19 @@ def test_the_montecarlo_figure_names_in_its_legends_only_the_keys_that_differ(tm
     assert legends and not any("rms" in text for text in legends)
     assert any(text.startswith("train speed = 250 km/h: mean") for text in legends)
     assert "irregularity rms = 0.002 m" in fig._suptitle.get_text()
+
+
+def test_the_integer_literals_range_tests_read_numpys_limits_once(taichi):
+    """runtime._integer_limits_once: Taichi's range test of an integer literal and its wrap of
+    an unsigned one give what numpy's iinfo gives, at and past every limit."""
+    import numpy as np
+    from taichi.lang import expr
+
+    assert expr._check_in_range.__module__ == "taichi_ocl.runtime"
+    for npty in (np.int32, np.int64, np.uint32, np.uint64, np.int8):
+        info = np.iinfo(npty)
+        for val in (int(info.min) - 1, int(info.min), 0, int(info.max), int(info.max) + 1):
+            assert expr._check_in_range(npty, val) == (info.min <= val <= info.max)
+    assert expr._clamp_unsigned_to_range(np.int64, 5) == 5
+    assert expr._clamp_unsigned_to_range(np.int64, 2**64 - 1) == -1  # (a u64 literal's bits)
+    assert expr._clamp_unsigned_to_range(np.int32, 2**31) == -2**31
