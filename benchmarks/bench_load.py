@@ -158,16 +158,21 @@ BUSY_PROCESSES = {"idle": 1, "idle-1thread": 1, "busy": 2, "pair": 2, "sweep": 3
 
 
 def whole_process(code: Path, n: int, tmp: Path, cold: bool = False) -> list[float]:
-    """Seconds of ``n`` whole ``taichi-ocl run -q`` processes; ``cold``: each with an empty
+    """Seconds of ``n`` whole ``taichi-ocl run -q`` processes, each in a process of its own
+    (no server), through the console script's entry as a user's command runs (its quick exit
+    included: measured through ``cli.main`` instead, each process paid the interpreter's and
+    Taichi's teardown, about 0.1 s, which the command skips); ``cold``: each with an empty
     offline cache of its own (every kernel compiles), as the first run after installing."""
     times = []
     for _ in range(n):
         env = child_env(code)
+        env["TAICHI_OCL_SERVER"] = "off"
         if cold:
             env["TI_OFFLINE_CACHE_FILE_PATH"] = tempfile.mkdtemp(prefix="cold_cache_", dir=tmp)
+        entry = CLIENT if (code / "taichi_ocl" / "server.py").exists() else \
+            "from taichi_ocl.cli import main; import sys; sys.exit(main(sys.argv[1:]))"
         t0 = time.perf_counter()
-        subprocess.run([sys.executable, "-c", "from taichi_ocl.cli import main; import sys; "
-                        "sys.exit(main(sys.argv[1:]))", "run", "-q", "-o",
+        subprocess.run([sys.executable, "-c", entry, "run", "-q", "-o",
                         str(tmp / f"w{time.monotonic_ns()}.h5")],
                        env=env, check=True, stdout=subprocess.DEVNULL,
                        stderr=subprocess.DEVNULL, cwd=tmp)
