@@ -113,7 +113,9 @@ def _text(path: Path) -> str:
     if not path.exists():
         raise InputError(f"{path}: file not found; expected a measured series (CSV)")
     try:
-        return path.read_text(encoding="utf-8")
+        # (utf-8-sig: a spreadsheet's "CSV UTF-8" starts with a byte-order mark, which made
+        # the first column '\ufeffPosition [m]', unknown: a verification engineer's trial)
+        return path.read_text(encoding="utf-8-sig")
     except UnicodeDecodeError as exc:
         hdf5 = path.read_bytes()[:8] == b"\x89HDF\r\n\x1a\n"  # (a result given as the series:
         # "byte 0" read as a value, and --against went unsaid, a newcomer's trial)
@@ -174,6 +176,15 @@ def _known_column(name: str) -> tuple[str, float] | None:
     return known_column(name, QUANTITY_NAMES, UNIT_FACTORS)
 
 
+def _number_like(cell: str) -> bool:
+    """A cell that reads as a number, with a decimal point or a decimal comma."""
+    try:
+        float(cell.replace(",", "."))
+    except ValueError:
+        return False
+    return True
+
+
 def _unknown_units(names: list[str]) -> str:
     """'; the unit of 'Position [ft]' is not known for position_m (known: m, km, mm)': a
     quantity named with a unit not read (it was 'no column', a trial)."""
@@ -225,6 +236,14 @@ def _header(path: Path, number: int, cells: list[str], warn: bool = True
     missing = [c for c in REQUIRED if c not in seen]
     if missing:
         hint = ""
+        written = [c.strip() for c in cells]  # (the header as the file has it, not as read:
+        # half of it was shown under the names it was read as, a verification engineer's trial)
+        if written and all(_number_like(c) for c in written):
+            raise InputError(f"{path}, line {number}: the first line is all numbers "
+                             f"({', '.join(written[:4])}{', ...' if len(written) > 4 else ''}): "
+                             f"the header row is missing; expected a first line naming the "
+                             f"columns, e.g. {', '.join(REQUIRED)} (optional: "
+                             f"{', '.join(OPTIONAL)}), or 'Position [m]', 'Force [N]'")
         if any(sep in "".join(names) for sep in ";\t") and len(names) == 1:
             hint = ("; the line is one cell: the file looks separated by ';' or tabs, and "
                     "commas are expected (with a decimal point)")
@@ -237,7 +256,7 @@ def _header(path: Path, number: int, cells: list[str], warn: bool = True
                 "; a column may also be named with its unit: 'Position [m]' or [km], "
                 "'Force [N]' or [kN], 'Time [s]', 'Uplift [mm]', 'Speed [km/h]' or [m/s]")
         raise InputError(f"{path}, line {number}: no column {', '.join(map(repr, missing))} in "
-                         f"the header {names}; expected the columns {', '.join(REQUIRED)} "
+                         f"the header {written}; expected the columns {', '.join(REQUIRED)} "
                          f"(optional: {', '.join(OPTIONAL)}){hint}")
     if "uplift_m" in seen and "uplift_mm" in seen:
         raise InputError(f"{path}, line {number}: both 'uplift_m' and 'uplift_mm'; expected one "
@@ -530,6 +549,13 @@ def _covered(series: MeasuredSeries, grid: Uniform, stretch: tuple[float, float]
         shift = (f"; positions of another origin (the line's chainage) are moved onto the "
                  f"run's with --shift D, which adds D m to them (--shift {stretch[0] - x[0]:g} "
                  "would start it at the stretch)") if apart and of_run else ""
+        if _unit_hint(grid):  # the likelier slip first (a shift was offered before the km
+            # hint: a verification engineer's trial)
+            raise InputError(f"{series.source}: the series runs {x[0]:g}-{x[-1]:g} m, "
+                             f"{x[-1] - x[0]:g} m: too short for a contact-force record: are "
+                             f"the positions in km? 'position_m' is in m (name the column "
+                             f"'Position [km]' to have them read in km); expected the series "
+                             f"to cover {what} {stretch[0]:g}-{stretch[1]:g} m")
         raise InputError(f"{series.source}: the series runs {x[0]:g}-{x[-1]:g} m; expected it to "
                          f"cover {what} {stretch[0]:g}-{stretch[1]:g} m (give --stretch A B "
                          f"inside it){shift}{_unit_hint(grid)}")

@@ -293,6 +293,18 @@ BAD["positions in km"] = (
         f"{0.00025 * i:g},{100.0 + i % 7:g}" for i in range(40)], [],
     ["the series runs 0-0.00975 m", "at least two periods of the 20 Hz cut-off at 180 km/h, 5 m",
      "are the positions in km? 'position_m' is in m"])
+# the header as written, a missing header row, and a stretch missed by a series in km (a
+# verification engineer's trial: the km hint came after a --shift that would not help)
+BAD["the header quoted as written"] = (["Position [m],Load [N]", *GOOD[2:]], [],
+                                       ["no column 'contact_force_N' in the header "
+                                        "['Position [m]', 'Load [N]']"])
+BAD["no header row"] = (GOOD[2:], [], ["bad.csv, line 1: the first line is all numbers (0, 100): "
+                                       "the header row is missing"])
+BAD["a stretch missed by positions in km"] = (
+    ["# speed_km_h = 180", "position_m,contact_force_N"] + [
+        f"{0.00025 * i:g},{100.0 + i % 7:g}" for i in range(40)], ["--stretch", "2", "5"],
+    ["bad.csv: the series runs 0-0.00975 m, 0.00975 m: too short for a contact-force record: "
+     "are the positions in km?"])
 BAD["shorter than the filter needs"] = (GOOD[:18], [], [
     "the series runs 0-3.75 m, 3.75 m; expected at least two periods of the 20 Hz cut-off"])
 BAD["separated by semicolons, data by commas"] = (
@@ -453,3 +465,14 @@ def test_a_result_given_as_the_series_points_to_against(tmp_path, capsys):
     err = capsys.readouterr().err
     assert f"{result}: not UTF-8 text (at offset 0); expected a measured series (CSV); it is an " \
         "HDF5 file, a result perhaps: give it as --against RUN.h5" in err
+
+
+def test_a_spreadsheets_utf8_csv_with_its_byte_order_mark_is_read(tmp_path):
+    """A spreadsheet's "CSV UTF-8" starts with a byte-order mark: the first column was
+    '\\ufeffPosition [m]' and refused (a verification engineer's trial)."""
+    lines = ["Position [m];Contact force [N]"] + [f"{0.25 * i:g};{100 + i % 7},5".replace(".", ",")
+                                                  for i in range(40)]
+    path = tmp_path / "excel.csv"
+    path.write_bytes(b"\xef\xbb\xbf" + ("\r\n".join(lines) + "\r\n").encode("utf-8"))
+    series = read_measured(path)
+    assert series.position_m[1] == 0.25 and series.contact_force_N[0] == 100.5
