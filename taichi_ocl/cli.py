@@ -88,7 +88,13 @@ def _forces_text(m) -> str:
     for p, panto in enumerate(m.case.pantographs):
         given = p < len(placements) and placements[p][1].static_force_N is not None
         aero = panto.aero_force(float(speeds[p]))
-        text = f"{p}: static {panto.static_force_N:g} N" + (
+        behind = ""  # where it runs in its train (a spacing changed with --set was told by
+        # the run's name alone, still the file's "200 m apart": a verification engineer's trial)
+        if p > 0 and p < len(placements) and placements[p][0] == placements[p - 1][0]:
+            first = next(q for q in range(p + 1) if placements[q][0] == placements[p][0])
+            gap = float(m.panto_x0[first] - m.panto_x0[p])
+            behind = f" ({gap:g} m behind {first})"
+        text = f"static {panto.static_force_N:g} N" + (
             " (the run file's placement sets it)" if given else "")
         if any(panto.aero_coefficients):
             text += f", aerodynamic {aero:.1f} N at {float(speeds[p]):g} km/h"
@@ -97,8 +103,10 @@ def _forces_text(m) -> str:
         if not any(panto.dampings_N_s_m) and not panto.roof_damping_down_N_s_m:
             # (an undamped reference pantograph's wide spread read as the line's: a trial)
             text += "; no damper at all (every damping 0 N s/m: only the contact damps its head)"
-        parts.append(text)
-    return "forces: " + "; ".join(parts)
+        parts.append((f"{p}{behind}", text))
+    if len(parts) > 1 and len({text for _, text in parts}) == 1:  # said once for all alike
+        return f"forces: {', '.join(who for who, _ in parts)}: each {parts[0][1]}"
+    return "forces: " + "; ".join(f"{who}: {text}" for who, text in parts)
 
 
 def format_statistics(results) -> str:

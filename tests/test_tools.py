@@ -766,13 +766,21 @@ def test_run_says_how_far_each_mean_is_from_the_target(runs):
     # a pantograph file's in silence: a pantograph maker's trial)
     f = [p.static_force_N for p in results.model.case.pantographs]
     text = format_statistics(results)
-    assert f"forces: 0: static {f[0]:g} N, no aerodynamic force; 1: static {f[1]:g} N, no " \
-        "aerodynamic force" in text
+    m = results.model  # (where each runs: a spacing changed by --set was told by the run's
+    gap = m.panto_x0[0] - m.panto_x0[1]  # name alone: a verification engineer's trial)
+    assert f[0] == f[1] and f"forces: 0, 1 ({gap:g} m behind 0): each static {f[0]:g} N, no " \
+        "aerodynamic force" in text  # (said once for pantographs alike)
     spread = [s.std_N / s.mean_N for s in results.statistics()]  # (a designer's trial)
     assert f"σ/Fm: leading {spread[0]:.2f}, trailing {spread[1]:.2f} (EN 50367" in text
     from taichi_ocl.config import load_case
     from taichi_ocl.model import build_model
 
+    two = build_model(load_case("en50318_2018_275_2panto.toml",
+                                overrides={"train.pantographs[1].offset_m": 100.0,
+                                           "pantographs[1].static_force_N": 100.0}))
+    assert cli._forces_text(two).startswith("forces: 0: static 143.356 N (the run file's ")
+    assert "; 1 (100 m behind 0): static 100 N (the run file's placement sets it)" \
+        in cli._forces_text(two)
     placed = build_model(load_case("en50318_2018_275.toml"))  # (its placement: 143.35625 N)
     assert cli._forces_text(placed) == "forces: 0: static 143.356 N (the run file's placement " \
         "sets it), no aerodynamic force; no damper at all (every damping 0 N s/m: only the " \
