@@ -355,11 +355,18 @@ def _summary_row(path: Path, changes: dict[str, Any], n_pantographs: int, skippe
         complete = bool(f.attrs.get("complete"))
         row["complete"] = complete
         row["message"] = str(f.attrs.get("message", ""))
+        try:  # each pantograph's static force, as it ran (two pantograph files swept read
+            # as dynamics what was mostly their static forces: a verification engineer's trial)
+            pantos = json.loads(f.attrs["configuration"])["pantographs"]
+        except (KeyError, TypeError, ValueError):
+            pantos = []
         for p in range(n_pantographs):
             group = f.get(f"pantographs/statistics/{p}")
             attrs = dict(group.attrs) if group is not None else {}
             for q in QUANTITIES:
                 row[f"p{p}_{q}"] = float(attrs.get(q, np.nan))
+            force = pantos[p].get("static_force_N") if p < len(pantos) else None
+            row[f"p{p}_static_force_N"] = float(force) if force is not None else np.nan
     return row
 
 
@@ -1150,17 +1157,24 @@ def format_grid(rows: list[dict]) -> str:
     cols = (("mean", "mean_N", 1), ("std", "std_N", 1), ("m+3s", "mean_plus_3std_N", 1),
             ("m-3s", "mean_minus_3std_N", 1), ("max", "max_N", 1), ("min", "min_N", 1),
             ("loss%", "contact_loss_percent", 2), ("uplift", "max_uplift_at_supports_mm", 1),
-            ("target", "target_mean_N", 1))  # (EN 50367's, as run prints it: a newcomer's trial)
+            ("target", "target_mean_N", 1),  # (EN 50367's, as run prints it: a newcomer's trial)
+            ("static", "static_force_N", 1))  # (the pantograph's, as it ran: a trial)
     pantos = sorted({int(c.split("_")[0][1:]) for r in rows for c in r
                      if c.startswith("p") and c.split("_")[0][1:].isdigit()})
     width = max([len("scenario"), *(len(r["scenario"]) for r in rows)])
     lines = [f"{'scenario':<{width}}  p" + "".join(f"{h:>8}" for h, _, _ in cols),
-             f"{'':<{width}}   " + "".join(f"{u:>8}" for u in ["N"] * 6 + ["", "mm", "N"])]
+             f"{'':<{width}}   " + "".join(f"{u:>8}" for u in ["N"] * 6 + ["", "mm", "N", "N"])]
     for r in rows:
         for p in pantos:
             cells = "".join(f"{r.get(f'p{p}_{q}', np.nan):8.{d}f}" for _, q, d in cols)
             note = "" if r.get("complete", True) else f"  (not complete: {r.get('message', '')})"
             lines.append(f"{r['scenario']:<{width}} {p:2d}{cells}{note}")
+    for p in pantos:  # pantographs pressing with other static forces: said, as it moves every
+        forces = {r.get(f"p{p}_static_force_N") for r in rows}  # statistic with it
+        forces = sorted(f for f in forces if f is not None and np.isfinite(f))
+        if len(forces) > 1:
+            lines.append(f"pantograph {p} presses with another static force in some scenarios "
+                         f"({forces[0]:g}-{forces[-1]:g} N: its mean force follows it)")
     return "\n".join(lines)
 
 

@@ -287,12 +287,13 @@ def test_a_grid_sweep_says_how_far_it_is_and_tabulates_its_scenarios(tmp_path, s
     assert "1 of 2 scenarios done" in captured.err and "2 of 2 scenarios done" in captured.err
     lines = captured.out.splitlines()
     assert lines[0].split() == ["scenario", "p", "mean", "std", "m+3s", "m-3s", "max", "min",
-                                "loss%", "uplift", "target"]
+                                "loss%", "uplift", "target", "static"]
     with open(tmp_path / "g" / "summary.csv") as fh:
         table = list(csv.DictReader(fh))
     for row, line in zip(table, lines[2:4], strict=True):
         assert line.split()[0] == row["scenario"]
         assert line.split()[2] == f"{float(row['p0_mean_N']):.1f}"  # the summary's figures
+        assert line.split()[-1] == f"{float(row['p0_static_force_N']):.1f}"  # (as it ran)
     assert main(["sweep", str(grid), "--workers", "1", "-q", *out]) == 0  # quiet: no lines
     assert "scenarios done" not in capsys.readouterr().err
 
@@ -722,3 +723,17 @@ def test_a_sweep_over_line_and_pantograph_files_reads_each_file(tmp_path, sweep_
     assert both.line.sections[0].contact_wire.tension_N == 16000.0
     with pytest.raises(ConfigError, match=r"key 'line' = 'nowhere.toml': no such file"):
         with_values(base, {"line": "nowhere.toml"})
+
+
+def test_the_grid_table_says_when_a_pantograph_presses_with_other_static_forces():
+    """Two pantograph files swept: the table showed their statistics, not that one pressed
+    with 70 N and the other with 120 N (a verification engineer's trial)."""
+    from taichi_ocl.sweep import format_grid
+
+    rows = [{"scenario": f"model={name}", "p0_mean_N": mean, "p0_static_force_N": force}
+            for name, mean, force in (("a", 118.2, 120.0), ("b", 70.2, 70.0))]
+    text = format_grid(rows)
+    assert text.splitlines()[2].split()[-1] == "120.0"
+    assert "pantograph 0 presses with another static force in some scenarios (70-120 N: its " \
+        "mean force follows it)" in text
+    assert "presses with another" not in format_grid(rows[:1])
