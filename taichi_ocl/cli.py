@@ -744,8 +744,44 @@ def _cmd_compare(args) -> int:
     new_folder = _output_folder(args.output)
     table, paths = compare_runs(args.results, args.output, stretch=args.stretch)
     print(table)
+    for line in _same_runs(args.results):
+        print(line)
     _print_written_in(args.output, paths, before, new_folder)
     return 0
+
+
+def _same_runs(results: list[str]) -> list[str]:
+    """For each file that records the first one's configuration (a resumed run beside an
+    uninterrupted one, a rerun): whether its histories are the first's, bit for bit (the
+    statistics alone, to 0.1 N, could not tell: a verification engineer's trial)."""
+    import json
+
+    import h5py
+
+    from .result_file import history_differences, read_results
+    from .sweep import _unlabelled
+
+    def configuration(path):
+        try:
+            with h5py.File(path, "r") as f:
+                return _unlabelled(json.loads(f.attrs["configuration"]))
+        except (OSError, KeyError, TypeError, ValueError):
+            return None
+
+    first = configuration(results[0])
+    out = []
+    for other in results[1:]:
+        if first is None or configuration(other) != first:
+            continue
+        a, b = read_results(results[0]), read_results(other)
+        diffs = history_differences(a, b)
+        part = [str(p) for p, r in ((results[0], a), (other, b)) if not r.complete]
+        over = f" over the steps both hold ({' and '.join(part)} incomplete)" if part else ""
+        out.append(f"{other}: the same configuration as {results[0]}{over}; " + (
+            "the same histories, bit for bit" if not diffs else
+            "histories that differ: " + "; ".join(diffs[:4])
+            + (f"; {len(diffs) - 4} more" if len(diffs) > 4 else "")))
+    return out
 
 
 def _cmd_measured(args) -> int:

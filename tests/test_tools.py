@@ -1218,3 +1218,28 @@ def test_the_integer_literals_range_tests_read_numpys_limits_once(taichi):
     assert expr._clamp_unsigned_to_range(np.int64, 5) == 5
     assert expr._clamp_unsigned_to_range(np.int64, 2**64 - 1) == -1  # (a u64 literal's bits)
     assert expr._clamp_unsigned_to_range(np.int32, 2**31) == -2**31
+
+
+def test_compare_says_whether_runs_of_one_configuration_have_the_same_histories(runs, tmp_path,
+                                                                                capsys):
+    """A resumed run beside an uninterrupted one: the statistics to 0.1 N could not tell
+    whether the histories were the same (a verification engineer's trial)."""
+    import shutil
+
+    _, path = runs[0]
+    same, other, part = (tmp_path / f"{n}.h5" for n in ("same", "other", "part"))
+    for copy in (same, other, part):
+        shutil.copy(path, copy)
+    with h5py.File(other, "a") as f:
+        f["pantographs/step_contact_force"][5, 0] += 0.5
+    with h5py.File(part, "a") as f:
+        f.attrs["complete"], f.attrs["message"] = False, "interrupted by SIGINT"
+    paths = [str(p) for p in (path, same, other, part, runs[1][1])]
+    assert cli.main(["compare", *paths, "-o", str(tmp_path / "cmp")]) == 0
+    out = capsys.readouterr().out
+    assert f"{same}: the same configuration as {path}; the same histories, bit for bit" in out
+    assert f"{other}: the same configuration as {path}; histories that differ: " \
+        "step_contact_force: largest difference 0.5 N" in out
+    assert f"{part}: the same configuration as {path} over the steps both hold ({part} " \
+        "incomplete); the same histories" in out
+    assert str(runs[1][1]) + ": the same configuration" not in out  # (another speed)
