@@ -190,10 +190,20 @@ def write_report(results: list[SpeedResult], sens: dict[float, list], out_dir: P
     lines.append(f"**Overall (the reference runs): {verdict}.**")
     outside = sum(not all(flags.values()) for rows in sens.values() for _, _, flags in rows)
     variants = sum(len(rows) for rows in sens.values())
-    if variants:  # (the sensitivity runs are not part of the verdict: they show the margins)
-        lines.append(f"Of the {variants} sensitivity variants, {outside} leave a range: the "
-                     "tables above show how far each input may move before the results leave "
-                     "the ranges; they are not part of the verdict.")
+    failing: dict[str, list[str]] = {}  # each variant that leaves a range, at which speeds
+    for speed, rows in sens.items():
+        for label, _, flags in rows:
+            if not all(flags.values()):
+                failing.setdefault(label, []).append(f"{speed:g}")
+    named = "; ".join(f"{label} (at {' and '.join(speeds)} km/h)"
+                      for label, speeds in failing.items())
+    if variants:  # (the sensitivity runs are not part of the verdict: they show the margins;
+        # which leave a range is said here, where a reader of the verdict alone looks: a
+        # verification engineer's trial)
+        lines.append(f"Of the {variants} sensitivity variants, {outside} leave a range"
+                     + (f": {named}" if named else "") + ". The tables above show how far "
+                     "each input may move before the results leave the ranges; they are not "
+                     "part of the verdict, and the verdict holds for the inputs as assumed.")
     path = out_dir / "report.md"
     path.write_text("\n".join(lines) + "\n")
     return path

@@ -271,7 +271,8 @@ def _stitch_effect(results: list[CaseResult], with_sensitivity: bool = True) -> 
         return []
     lines = ["## With and without the stitch wire", "",
              "| speed (km/h) | pantograph | σ (N), without → with | contact loss (%), without "
-             "→ with | slack droppers at a time, without → with |", "|---|---|---|---|---|"]
+             "→ with | droppers slack at once on the whole line (mean over the run), without "
+             "→ with |", "|---|---|---|---|---|"]
 
     def slack(r: CaseResult) -> str:
         counts = r.results.samples.get("slack_count", ())
@@ -280,9 +281,12 @@ def _stitch_effect(results: list[CaseResult], with_sensitivity: bool = True) -> 
     for without, with_ in pairs:
         for p in range(with_.case.n_pantographs):
             a, b = without.stats[p], with_.stats[p]
+            # (a line's count, not a pantograph's: given once, in the case's first row; it
+            # read as the trailing pantograph's too, a verification engineer's trial)
+            count = f"{slack(without)} → {slack(with_)}" if p == 0 else "(the line's: above)"
             lines.append(f"| {with_.case.speed:g} | {_role(with_, p)} | {a.std_N:.1f} → "
                          f"{b.std_N:.1f} | {a.contact_loss_percent:.2f} → "
-                         f"{b.contact_loss_percent:.2f} | {slack(without)} → {slack(with_)} |")
+                         f"{b.contact_loss_percent:.2f} | {count} |")
     pointer = SENSITIVITY_POINTER if with_sensitivity else NO_SENSITIVITY_POINTER
     lines += ["", STITCH_NOTE.format(sensitivity=pointer), ""]
     return lines

@@ -1,5 +1,7 @@
 """The EN 50318 validation report and case variants."""
 
+import dataclasses
+
 import pytest
 
 from taichi_ocl.config import BUNDLED, ConfigError, load_case
@@ -34,7 +36,8 @@ def test_validation_report(taichi, tmp_path, monkeypatch):
     ok, report = validate_en50318(tmp_path)
     text = report.read_text()
     assert ok and "**Overall (the reference runs): all quantities pass.**" in text
-    assert "Of the 4 sensitivity variants, 2 leave a range" in text
+    assert "Of the 4 sensitivity variants, 2 leave a range: input B (at 250 and 300 km/h). " \
+        "The tables" in text  # (named where the verdict is: a verification engineer's trial)
     assert "| input B | +9.0 |" in text and "they are not part of the verdict" in text
     base = validation.RANGES[250.0]["mean_N"]  # the quantity off its range, where it goes
     assert "| no: mean Fm (N) 12" in text and f", range {base[0]:g}–{base[1]:g} |" in text
@@ -183,6 +186,12 @@ def test_the_2018_report_sets_each_stitched_case_beside_the_one_without():
     text = "\n".join(v18._stitch_effect(cases))
     assert "| 320 | the pantograph | 30.0 → 66.0 | 0.97 → 5.25 | 0.50 → 3.50 |" in text
     assert "| 275 |" not in text and v18.SENSITIVITY_POINTER in text
+    assert "droppers slack at once on the whole line (mean over the run)" in text
+    two = [dataclasses.replace(c, case=next(r for r in v18.CASES if r.catenary == c.case.catenary
+                                            and r.speed == c.case.speed and r.n_pantographs == 2),
+                               stats=c.stats * 2) for c in cases[:2]]
+    rows = [ln for ln in v18._stitch_effect(two) if ln.startswith("| 320 |")]
+    assert rows[0].endswith("| 0.50 → 3.50 |") and rows[1].endswith("| (the line's: above) |")
     # without the sensitivity runs it points to where they are, not to rows it left out (a
     # newcomer's trial)
     text = "\n".join(v18._stitch_effect(cases, with_sensitivity=False))
