@@ -471,6 +471,12 @@ def _run_command(args) -> int:
         print(f"written: {out}")
     if not args.resume and rerun and not changes:
         print(_rerun_verdict(config, out))
+    elif not args.resume and rerun:  # (said of none, a reader looked for the verdict: a trial)
+        from .config.files import changes_text
+
+        print(f"not compared with {config}: the configuration was changed "
+              f"({changes_text(changes)}); 'taichi-ocl compare {config} {out}' sets them side "
+              "by side")
     return 0
 
 

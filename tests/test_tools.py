@@ -1153,6 +1153,8 @@ def test_run_of_a_result_file_runs_its_configuration_again_and_compares(runs, tm
     out = capsys.readouterr().out
     assert "changed for this run: train.speed_km_h = 170" in out and "histories" not in out
     changed = tmp_path / f"{original.stem}_speed_km_h=170.h5"
+    assert f"not compared with {original.name}: the configuration was changed " \
+        f"(train.speed_km_h=170); 'taichi-ocl compare {original.name} {changed.name}'" in out
     from taichi_ocl.result_file import read_results
 
     assert read_results(changed).model.case.run.train.speed_km_h == 170.0
