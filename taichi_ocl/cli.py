@@ -780,6 +780,8 @@ def _same_runs(results: list[str]) -> list[str]:
         if first is None or configuration(other) != first:
             continue
         a, b = read_results(results[0]), read_results(other)
+        if min(len(a.step_contact_force), len(b.step_contact_force)) < 2:
+            continue  # (no time step in one: compare left it out, said so)
         diffs = history_differences(a, b)
         part = [str(p) for p, r in ((results[0], a), (other, b)) if not r.complete]
         over = f" over the steps both hold ({' and '.join(part)} incomplete)" if part else ""
