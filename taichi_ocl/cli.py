@@ -401,8 +401,10 @@ def _run_command(args) -> int:
         first_step = 0
         changes = _settings(args.settings)
         rerun = _is_result_file(config)  # a result file's configuration run again
+        notes: list[str] = []  # what this run is, said once its output is accepted (a rerun
+        # said "running again ..." and then was refused: a verification engineer's trial)
         if rerun:
-            case, backend = _rerun_case(config, changes)
+            case, backend, notes = _rerun_case(config, changes)
             args.backend = args.backend or backend
         else:
             case = load_case(config, overrides=changes or None)
@@ -412,7 +414,8 @@ def _run_command(args) -> int:
 
         model = build_model(case)
         if changes:  # (the case's name may not say it: a log of the run should)
-            print("changed for this run: " + ", ".join(f"{k} = {v!r}" for k, v in changes.items()))
+            notes.append("changed for this run: "
+                         + ", ".join(f"{k} = {v!r}" for k, v in changes.items()))
         irr = case.run.irregularity
         if irr.any:  # a run that is not the drawing says so at once
             parts = [f"measured profile {irr.measured_csv}"] if irr.measured_csv else []
@@ -423,12 +426,14 @@ def _run_command(args) -> int:
                 parts.append(f"dropper positions/lengths std {irr.dropper_position_std_m * 1e3:g}/"
                              f"{irr.dropper_length_std_m * 1e3:g} mm")
             stochastic = f" (seed {irr.seed})" if irr.stochastic else ""
-            print(f"irregularity: {', '.join(parts)}{stochastic}")
+            notes.append(f"irregularity: {', '.join(parts)}{stochastic}")
         stem = _changed_stem(config.stem, changes) if changes or not rerun \
             else f"{config.stem}_rerun"  # (its own name would be the file it reruns)
         out = Path(args.output) if args.output else Path(f"{stem}.h5")
         inputs = [config] if rerun else _inputs(config, case)
         check_output(args.output or out, inputs, args.overwrite, stem=stem)
+        for note in notes:
+            print(note)
         _say_new_folder(out.parent)
         warning = disk_warning(case, out)
         if warning:
@@ -509,8 +514,9 @@ def _is_result_file(path: Path) -> bool:
 
 
 def _rerun_case(path: Path, changes: dict):
-    """The case a result file records, with ``--set`` changes: (case, backend). Says which
-    code wrote the file when it is not this one (its results may differ then)."""
+    """The case a result file records, with ``--set`` changes: (case, backend, notes); the
+    notes say which code wrote the file when it is not this one (its results may differ
+    then), to be printed once the run's output is accepted."""
     from .config.files import changes_text
     from .output import Writer, inspect
     from .variants import with_values
@@ -526,17 +532,19 @@ def _rerun_case(path: Path, changes: dict):
     with h5py.File(path, "r") as f:
         written_by = str(f.attrs.get("code_version", "?"))
         history = f.attrs.get("backend_history")
+    notes = []
     if history:  # (a resumed run stepped by both: a rerun on the last differs, unsaid: a review)
-        print(f"{path} was stepped by two backends ({history}); this run steps it on "
-              f"{backend} alone, so its histories may differ from the file's")
+        notes.append(f"{path} was stepped by two backends ({history}); this run steps it on "
+                     f"{backend} alone, so its histories may differ from the file's")
     now = code_version()
-    print(f"running again the configuration recorded in {path} (written by taichi-ocl "
-          f"{written_by}" + ("" if written_by == now else f"; this is {now}: its results may "
-                             "differ from the file's") + ")")
+    notes.append(f"running again the configuration recorded in {path} (written by taichi-ocl "
+                 f"{written_by}" + ("" if written_by == now else f"; this is {now}: its results "
+                                    "may differ from the file's") + ")")
     source = f"{path} (recorded)"
     if changes:
-        return with_values(case, changes, source=f"{source} [{changes_text(changes)}]"), backend
-    return dataclasses.replace(case, source=source), backend
+        return (with_values(case, changes, source=f"{source} [{changes_text(changes)}]"),
+                backend, notes)
+    return dataclasses.replace(case, source=source), backend, notes
 
 
 def _rerun_verdict(original: Path, rerun: Path) -> str:

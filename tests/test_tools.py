@@ -1119,7 +1119,8 @@ def test_run_of_a_result_file_runs_its_configuration_again_and_compares(runs, tm
                               g["pantographs/step_contact_force"][()])
         assert f.attrs["backend"] == g.attrs["backend"]
     assert cli.main(["run", "-q", original.name]) == 2  # (its rerun is there: not replaced)
-    assert "--overwrite" in capsys.readouterr().err
+    refused = capsys.readouterr()  # (refused at once, not after "running again ...": a trial)
+    assert "--overwrite" in refused.err and "running again" not in refused.out
     # a file whose history is not what its configuration gives is told so, with by how much
     with h5py.File(original, "r+") as f:
         f["pantographs/step_contact_force"][5, 1] += 0.25
