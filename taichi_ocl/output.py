@@ -514,6 +514,10 @@ class Writer:
             del self.f["pantographs/statistics"]
         self.f.attrs["complete"] = False
         self.f.attrs["message"] = f"running (resumed at step {state.step})"
+        # every step the run was resumed at (a finished file said "complete" alone, with no
+        # trace of its resumption, for an audit: a verification engineer's trial)
+        earlier = [int(x) for x in np.atleast_1d(self.f.attrs.get("resumed_at_steps", []))]
+        self.f.attrs["resumed_at_steps"] = np.array([*earlier, int(state.step)], dtype=np.int64)
         before = str(self.f.attrs.get("backend", "taichi"))
         if backend is not None and backend != before:
             history = str(self.f.attrs.get("backend_history", before))

@@ -83,6 +83,8 @@ def test_interrupted_run_resumes_bit_for_bit(taichi, tmp_path, monkeypatch):
         assert f.attrs["wall_time_s"] == pytest.approx(first_part + f.attrs["wall_time_last_s"])
         # and how its launches were stepped: every part's (the last part's alone before)
         assert f.attrs["steps_one_thread"] + f.attrs["steps_two_threads"] == 600
+        # every resumption, in order (a finished file bore no trace of one: a trial)
+        assert list(f.attrs["resumed_at_steps"]) == [300, 300]  # (the reopen, then the resume)
         names = []  # every dataset labelled, the resumed part's and its checkpoint's too
         f.visititems(lambda n, o: names.append(n) if isinstance(o, h5py.Dataset) else None)
         assert "checkpoint/v" in names and all("unit" in f[n].attrs for n in names)
