@@ -202,7 +202,9 @@ def test_killed_run_leaves_a_valid_file(tmp_path):
     script = textwrap.dedent(f"""
         from taichi_ocl.driver import simulate
         from tests.cases import DSA380, case, honam_line
-        run = {{"duration_s": 60.0, "train": {{"speed_km_h": 0.0, "start_position_m": 60.0}},
+        # (600 s: long enough to be killed mid-run on a fast host; 60 s had ended, its file
+        # complete, by the time the kill came)
+        run = {{"duration_s": 600.0, "train": {{"speed_km_h": 0.0, "start_position_m": 60.0}},
                "solver": {{"steps_per_launch": 200}}}}
         simulate(case(run, honam_line(3), [DSA380]), output={str(out)!r})
     """)
