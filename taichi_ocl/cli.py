@@ -265,7 +265,7 @@ class _Recall(logging.Handler):
     of figures that were nonsense (a newcomer's trial)."""
 
     SHOWN = 3  #: warnings recalled one by one (the rest counted)
-    WIDTH = 160  #: characters of each
+    WIDTH = 200  #: characters of each (a message with its numbers, the path named by its file)
     TAIL = 50  #: of them, the message's last (its hint: "(is it in kN/m?)" was cut off)
 
     def __init__(self) -> None:
@@ -279,7 +279,10 @@ class _Recall(logging.Handler):
     def shortened(self, message: str) -> str:
         """At most ``WIDTH`` characters of a message: cut in the middle (its end holds the
         hint), between words ('EN 50 ... and the contact force': a newcomer's trial), unless a
-        word is longer than the part kept."""
+        word is longer than the part kept. A quoted path is named by its file alone (the
+        message above gives it in full): the path had pushed out the middle of a message, the
+        profile's range ('...heights_short.csv': the ... m; outside it', a trial)."""
+        message = re.sub(r"'(?:[^'\s]*/)([^'/\s]+\.\w+)'", r"'\1'", message)
         if len(message) <= self.WIDTH:
             return message
         word = 40  # (longer, a path: cut within it)
@@ -418,7 +421,11 @@ def _run_command(args) -> int:
                          + ", ".join(f"{k} = {v!r}" for k, v in changes.items()))
         irr = case.run.irregularity
         if irr.any:  # a run that is not the drawing says so at once
-            parts = [f"measured profile {irr.measured_csv}"] if irr.measured_csv else []
+            parts = []
+            if irr.measured_csv:
+                from .irregularity import describe_measured
+
+                parts.append(f"measured profile {irr.measured_csv}: {describe_measured(irr)}")
             if irr.rms_m > 0.0:
                 parts.append(f"height rms {irr.rms_m * 1e3:g} mm over {irr.wavelength_min_m:g}-"
                              f"{irr.wavelength_max_m:g} m")

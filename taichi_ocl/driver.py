@@ -645,11 +645,19 @@ def simulate_noted(case: Case, output: str | Path | None = None) -> Results:
 
     t0 = time.perf_counter()
     results = simulate(case, output=output, overwrite=True)
-    label = case.run.name or Path(case.source).stem
-    if case.source.endswith("]") and " [" in case.source:  # a variant: with_values' label
-        label += " [" + case.source.rsplit(" [", 1)[1]
-    progress_log.info("  ran %s: %.1f s", label, time.perf_counter() - t0)
+    progress_log.info("  ran %s: %.1f s", case_label(case), time.perf_counter() - t0)
     return results
+
+
+def case_label(case: Case) -> str:
+    """The case's name (or its run file's stem), with a variant's label (``with_values``:
+    'run.toml [irregularity.measured_shift_m=-12345]' titled a run 'run.toml [irregularity',
+    the stem of a path cut at the key's dot: a trial)."""
+    source, label = case.source, ""
+    if source.endswith("]") and " [" in source:
+        source, label = source.rsplit(" [", 1)
+        label = " [" + label
+    return (case.run.name or Path(source).stem) + label
 
 
 def simulate(case: Case | Model | str | Path, *, output: str | Path | None = None,
@@ -783,8 +791,7 @@ def _simulate(case, *, output, backend, progress, chunk_steps, resume, keep_samp
             # of the results: not
             # recalled under them as one to read before using them, a newcomer's trial)
         writer = Writer(output, model, backend, replaces=info.replaces if restart else None)
-    title = (model.case.run.name or Path(model.case.source).stem) + \
-        (f" (to {output})" if output is not None else "")
+    title = case_label(model.case) + (f" (to {output})" if output is not None else "")
     bar = _progress(model.n_steps, progress, backend,  # (as _prompt_stop acts: main thread)
                     prompt_stop=stop is not None and PROMPT_STOP and getattr(stop, "prompt", True)
                     and threading.current_thread() is threading.main_thread(), title=title)

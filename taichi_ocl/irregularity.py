@@ -39,6 +39,12 @@ PROFILE_UNITS = {"position_m": {"m": 1.0, "km": 1000.0, "mm": 1e-3},
 def read_measured(path: str | Path, ctx: str = "irregularity.measured_csv"
                   ) -> tuple[np.ndarray, np.ndarray]:
     """Positions (m) and height deviations (m) of a measured profile, sorted by position."""
+    x, y, _ = _read_profile(path, ctx)
+    return x, y
+
+
+def _read_profile(path: str | Path, ctx: str) -> tuple[np.ndarray, np.ndarray, str]:
+    """``read_measured``, and how its columns were read (for ``describe_measured``)."""
     path = Path(path)
     if not path.is_file():
         raise ConfigError(f"key '{ctx}' = '{path}': file not found (a CSV of position_m and "
@@ -63,6 +69,10 @@ def read_measured(path: str | Path, ctx: str = "irregularity.measured_csv"
                           "'Position [m]' or [km], 'Deviation [mm]' or [m])")
     (ix, x_scale), (iy, scale) = named["position_m"], named["deviation_m"]
     col = header[iy]
+    units = {"m": 1.0, "km": 1000.0, "mm": 1e-3, "cm": 1e-2}
+    unit = {v: k for k, v in units.items()}
+    read = (f"'{header[ix]}' read in {unit.get(x_scale, f'{x_scale:g} m')}, "
+            f"'{col}' in {unit.get(scale, f'{scale:g} m')}")
     xs, ys = [], []
     for n, line in lines[1:]:
         cells = [c.strip() for c in next(csv.reader([line], delimiter=sep))]
@@ -86,7 +96,26 @@ def read_measured(path: str | Path, ctx: str = "irregularity.measured_csv"
         dup = float(x[np.flatnonzero(np.diff(x) <= 0.0)[0]])
         raise ConfigError(f"{path}: position {dup} m appears twice: expected one deviation per "
                           "position")
-    return x, y
+    return x, y, read
+
+
+def measured_profile(cfg: IrregularityConfig) -> tuple[np.ndarray, np.ndarray]:
+    """The measured profile of ``cfg`` on the run's positions: its positions moved by
+    ``measured_shift_m`` (m), its deviations (m)."""
+    x, y = read_measured(cfg.measured_csv)
+    return x + cfg.measured_shift_m, y
+
+
+def describe_measured(cfg: IrregularityConfig) -> str:
+    """How the measured profile was read, as a run says it before stepping: rows, positions
+    on the run's (with the shift), the columns' units, rms and extremes of the deviation (the
+    run said only the file's name; the units could be checked only in an export: a trial)."""
+    x, y, read = _read_profile(cfg.measured_csv, "irregularity.measured_csv")
+    shift = cfg.measured_shift_m
+    moved = f", moved by {shift:+g} m (irregularity.measured_shift_m)" if shift else ""
+    rms = float(np.sqrt(np.mean(y ** 2)))
+    return (f"{len(x)} rows at {x[0] + shift:g}-{x[-1] + shift:g} m{moved} ({read}); deviation "
+            f"rms {rms * 1e3:.3g} mm, {y.min() * 1e3:+.3g} to {y.max() * 1e3:+.3g} mm")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -131,7 +160,7 @@ def contact_wire_deviation(cfg: IrregularityConfig, x: np.ndarray, profile: Prof
     profile plus the stochastic one."""
     dev, slope = np.zeros_like(x), np.zeros_like(x)
     if cfg.measured_csv is not None:
-        mx, my = read_measured(cfg.measured_csv)
+        mx, my = measured_profile(cfg)
         dev += np.interp(x, mx, my, left=0.0, right=0.0)
         seg = np.clip(np.searchsorted(mx, x, side="right") - 1, 0, len(mx) - 2)
         inside = (x >= mx[0]) & (x < mx[-1])

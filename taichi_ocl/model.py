@@ -900,9 +900,9 @@ def _profile_coverage_warnings(model: Model) -> list[str]:
     irr = model.case.run.irregularity
     if irr.measured_csv is None:
         return []
-    from .irregularity import read_measured
+    from .irregularity import measured_profile
 
-    mx, my = read_measured(irr.measured_csv)
+    mx, my = measured_profile(irr)
     s0, s1 = model.stretch
     out = []
     if mx[0] > s0 or mx[-1] < s1:

@@ -477,3 +477,31 @@ def test_fast_equals_reference_entering_a_section_with_slack_droppers_from_rest(
     assert len(c.line.sections) == 3 and ref.model.static.dropper_gap is not None
     assert np.abs(fast.step_contact_force - ref.step_contact_force).max() < 1e-8
     assert np.abs(fast.samples["dropper_force"] - ref.samples["dropper_force"]).max() < 1e-7
+
+
+def test_a_profile_by_chainage_is_refused_off_the_line_and_moved_onto_it_by_its_shift(tmp_path):
+    """A profile of 12.345-12.945 km on a line of 150 m ran as the drawing under the profile's
+    name, with a warning only; the run said nothing of how the file was read (a trial)."""
+    from taichi_ocl.irregularity import describe_measured
+
+    csv = tmp_path / "chainage.csv"
+    csv.write_text("Chainage [km];Deviation [mm]\n12,345;0\n12,405;6\n12,465;-3\n12,5;0\n")
+    with pytest.raises(ConfigError, match=r"key 'irregularity.measured_csv' = '.*chainage.csv': "
+                       r"the profile covers 12345-12500 m, the line 0-150 m: it misses the line "
+                       r".*irregularity.measured_shift_m = D .*-12345 puts its first row at the "
+                       r"line's start"):
+        case(_run({"measured_csv": str(csv)}), honam_line(3), [DSA380])
+    moved = case(_run({"measured_csv": str(csv), "measured_shift_m": -12345.0}), honam_line(3),
+                 [DSA380])
+    m = build_model(moved)
+    x = m.stations.x
+    np.testing.assert_allclose(m.deviation, np.interp(x, [0, 60, 120, 155], [0, 6e-3, -3e-3, 0],
+                                                      left=0.0, right=0.0), atol=1e-15)
+    said = describe_measured(moved.run.irregularity)
+    assert said == ("4 rows at 0-155 m, moved by -12345 m (irregularity.measured_shift_m) "
+                    "('Chainage [km]' read in km, 'Deviation [mm]' in mm); deviation rms "
+                    "3.35 mm, -3 to +6 mm")
+    with pytest.raises(ConfigError, match=r"key 'irregularity.measured_shift_m' = inf: expected "
+                       r"a finite number \[m\]"):
+        case(_run({"measured_csv": str(csv), "measured_shift_m": float("inf")}),
+             honam_line(3), [DSA380])

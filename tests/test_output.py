@@ -216,3 +216,33 @@ def test_the_recall_keeps_each_warning_s_end_and_leaves_out_notes_of_the_file():
         f"{key} = true (or longer)"
     short = recall.shortened(said)
     assert short.endswith(f" ... {key} = true (or longer)") and len(short) <= cli._Recall.WIDTH
+
+
+def test_the_recall_names_a_quoted_path_by_its_file_and_keeps_the_numbers():
+    """A profile's coverage warning was recalled as "...heights_short.csv': the ... m; outside
+    it": its long path had pushed out the range it gives (a trial)."""
+    recall = cli._Recall()
+    said = ("key 'irregularity.measured_csv' = '/tmp/some/long/folder/of/a/user/heights_short.csv'"
+            ": the profile covers 100-250 m, not the whole analysed stretch 240-360 m; outside it "
+            "the deviation is 0 (the wire as drawn)")
+    short = recall.shortened(said)
+    assert short == said.replace("/tmp/some/long/folder/of/a/user/", "")
+    assert recall.shortened("speed in km/h and 'N/m' stay") == "speed in km/h and 'N/m' stay"
+
+
+def test_a_variant_s_title_keeps_its_run_file_s_stem_and_its_label():
+    """'run.toml [irregularity.measured_shift_m=-12345]' titled the run's progress 'run.toml
+    [irregularity': the stem of a path cut at the key's dot (a trial)."""
+    import dataclasses
+
+    from taichi_ocl.config import BUNDLED, load_case
+    from taichi_ocl.driver import case_label
+    from taichi_ocl.variants import with_values
+
+    base = load_case(BUNDLED / "en50318_250.toml")
+    unnamed = dataclasses.replace(base, run=dataclasses.replace(base.run, name=""))
+    moved = with_values(unnamed, {"train.speed_km_h": 260.0})
+    assert case_label(moved) == "en50318_250 [train.speed_km_h=260.0]"
+    assert case_label(unnamed) == "en50318_250"
+    named = with_values(base, {"train.speed_km_h": 260.0})
+    assert case_label(named) == f"{named.run.name} [train.speed_km_h=260.0]"

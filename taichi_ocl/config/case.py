@@ -170,6 +170,7 @@ def check_case(case: Case, ctx: str, stored: bool = False) -> None:
             xs, ys = read_measured(run.irregularity.measured_csv)
         except ConfigError as exc:
             raise ConfigError(f"{ctx}: {exc}") from None
+        _profile_on_line(run.irregularity, xs, length, ctx)
         height = min(sec.system_height_m for sec in case.line.sections)
         k = int(abs(ys).argmax())
         if abs(ys[k]) >= height:  # (8 m in mm under deviation_m ran: 100 % contact loss)
@@ -264,3 +265,20 @@ def _check_pantographs(case: Case, ctx: str) -> None:
                             f"a place of its own (pantograph {i} would run at the same position "
                             f"and speed as pantograph {places[place]})", "m")
             places[place] = i
+
+
+def _profile_on_line(irr, xs, length: float, ctx: str) -> None:
+    """A measured profile that misses the line altogether is refused: it changes nothing,
+    and a profile by the line's chainage (12 345-12 945 m on a line of 600 m) ran as the
+    drawing under the profile's name, with a warning only (a trial)."""
+    x0, x1 = float(xs[0]) + irr.measured_shift_m, float(xs[-1]) + irr.measured_shift_m
+    if x1 > 0.0 and x0 < length:
+        return
+    moved = f" (moved by irregularity.measured_shift_m = {irr.measured_shift_m:g})" \
+        if irr.measured_shift_m else ""
+    raise ConfigError(
+        f"{ctx}: key 'irregularity.measured_csv' = '{irr.measured_csv}': the profile covers "
+        f"{x0:g}-{x1:g} m{moved}, the line 0-{length:g} m: it misses the line and would change "
+        "nothing; expected positions on the line (from 0 at its start). A profile by the line's "
+        "chainage is moved onto them with irregularity.measured_shift_m = D (D m added to its "
+        f"positions: {-float(xs[0]):g} puts its first row at the line's start)")

@@ -156,6 +156,10 @@ class IrregularityConfig:
         "deviation_m (or deviation_mm, or named with their units: 'Position [km]', 'Deviation "
         "[mm]'; ';' or tab separated with decimal commas too), '#' comment lines; linear "
         "between rows, zero outside (relative to the run file)", None)
+    measured_shift_m: float = param(
+        "m", "added to the measured profile's positions: a profile recorded by the line's "
+        "chainage is moved onto the run's positions, which start at 0 at the line's start "
+        "(minus the chainage of the line's start; as taichi-ocl measured --shift)", 0.0)
     measured_sha256: str | None = param(
         "", "SHA-256 of the measured profile's file as it was read (set on load: a profile "
         "changed since makes another configuration, and a result's case rebuilt from its file "
