@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import dataclasses
+import difflib
 import logging
 import math
 import os
@@ -602,6 +603,13 @@ def _kept_text(path: Path) -> str:
 
 def _cmd_validate(args) -> int:
     given = [args.standard, *args.files] if args.standard not in VALIDATE_OUTPUT else args.files
+    near = difflib.get_close_matches(args.standard.lower().replace("_", "-").replace(" ", "-"),
+                                     list(VALIDATE_OUTPUT), n=1, cutoff=0.8) \
+        if args.standard not in VALIDATE_OUTPUT and not args.files else []
+    if near:  # a misspelt name ('en50318_2018') was told that validate takes no file of yours
+        raise InputError(f"validate {args.standard}: no such reference; did you mean "
+                         f"'taichi-ocl validate {near[0]}'? (expected one of "
+                         f"{', '.join(VALIDATE_OUTPUT)})")
     if args.standard not in VALIDATE_OUTPUT or args.files:
         raise InputError(
             (f"validate {' '.join(given)}: " if given else "")

@@ -444,9 +444,9 @@ def test_values_in_the_wrong_unit_are_named_with_their_keys(tmp_path, caplog):
     run = _own_line(tmp_path, **{"tension_N = 20000.0": "tension_N = 20.0",
                                  "system_height_m = 1.2": "system_height_m = 1200.0"})
     with caplog.at_level(logging.WARNING), pytest.raises(
-            ConfigError, match=r"wave speed sqrt\(T/rho\) = 13.9 km/h .*'line.contact_wire."
-            r"tension_N' = 20 N and 'line.contact_wire.linear_density_kg_m' = 1.35 kg/m give "
-            r"\(is the tension in kN or the density in g/m\?"):
+            ConfigError, match=r"run.toml: key 'line.contact_wire.tension_N' = 20: is it in "
+            r"kN\? \(asked for in N\) With it and 'line.contact_wire.linear_density_kg_m' = 1.35 "
+            r"kg/m the contact wire's wave speed sqrt\(T/rho\) is 13.9 km/h, below the train's "):
         load_case(run)
     said = caplog.text
     assert "key 'line.contact_wire.tension_N' = 20: contact wires run at 7-35 kN (is it in kN?)" \
@@ -955,3 +955,13 @@ def test_a_one_section_line_s_keys_may_be_named_as_its_file_names_them():
             .line.sections[0].stitch_wire.tension_N == 2100.0
     with pytest.raises(ConfigError, match=r"no list 'sections' to take element \[1\] of"):
         with_values(base, {"line.sections[1].stitch_wire.tension_N": 2000.0})
+
+
+def test_a_contact_wire_s_density_in_g_per_m_is_named_first_in_the_wave_speed_refusal(tmp_path):
+    """The refusal of a wave speed no line has led with the train's speed, which was right
+    (a trial): it names the likelier slip's key first."""
+    run = _own_line(tmp_path, **{"linear_density_kg_m = 1.35 ": "linear_density_kg_m = 1350.0 "})
+    with pytest.raises(ConfigError, match=r"run.toml: key 'line.contact_wire.linear_density_kg_m'"
+                       r" = 1350: is it in g/m\? \(asked for in kg/m\) With it and "
+                       r"'line.contact_wire.tension_N' = 20000 N the contact wire's wave speed"):
+        load_case(run)

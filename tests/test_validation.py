@@ -105,6 +105,18 @@ def test_validate_cli_knows_both_editions():
     assert set(VALIDATE_OUTPUT) == {"en50318", "en50318-2018"}
 
 
+@pytest.mark.parametrize("typed", ["en50318_2018", "EN50318-2018", "en 50318-2018"])
+def test_validate_suggests_the_reference_meant(typed, capsys):
+    """'validate en50318_2018' was told that validate takes no pantograph of the user's (a
+    trial): a near name is answered with the one meant."""
+    from taichi_ocl.cli import main
+
+    assert main(["validate", typed]) == 2
+    err = capsys.readouterr().err
+    assert f"validate {typed}: no such reference; did you mean 'taichi-ocl validate " \
+        "en50318-2018'? (expected one of en50318, en50318-2018)" in err
+
+
 @pytest.mark.slow
 def test_validation_report_2018(taichi, tmp_path):
     """The four cases without stitch wire really run; the report's numbers are those of the

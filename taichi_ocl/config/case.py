@@ -190,16 +190,35 @@ def check_case(case: Case, ctx: str, stored: bool = False) -> None:
         # supercritical: not a catenary's case (a file written before this check still opens)
         if not stored and tr.speed_km_h / 3.6 > c_wave * (1.0 + 1e-9):
             key = case.line.slowest_contact_wire_key()
-            units = " (is the tension in kN or the density in g/m? both are asked for in N and " \
-                    "kg/m)" if c_wave * 3.6 < LOWEST_WAVE_SPEED_KM_H else ""
+            if c_wave * 3.6 < LOWEST_WAVE_SPEED_KM_H:  # a slip of unit: named first (the
+                # speed was, which was right: a trial)
+                raise _wave_speed_slip(ctx, key, wire, c_wave, tr.speed_km_h)
             raise _fail(ctx, f"trains[{t}].speed_km_h" if run.trains else "train.speed_km_h",
                         tr.speed_km_h, f"a speed below the contact-wire wave speed sqrt(T/rho) = "
                         f"{c_wave * 3.6:.1f} km/h (the critical speed, at which the contact force "
                         "grows without bound; EN 50119 asks for at most 70 % of it), which the "
                         f"line's '{key}.tension_N' = {wire.tension_N:g} N and "
                         f"'{key}.linear_density_kg_m' = {wire.linear_density_kg_m:g} kg/m "
-                        f"give{units}")
+                        "give")
     preflight.check_travel(case, ctx)
+
+
+def _wave_speed_slip(ctx: str, key: str, wire, c_wave: float, speed_km_h: float) -> ConfigError:
+    """The refusal of a contact wire whose wave speed no line has, led by its likelier slip of
+    unit: a tension in kN (below 1 kN) or else a density in g/m."""
+    tension, density = f"{key}.tension_N", f"{key}.linear_density_kg_m"
+    if wire.tension_N < 1000.0 or wire.linear_density_kg_m <= 5.0:
+        first, value, unit, slip, other = tension, wire.tension_N, "N", "kN", \
+            f"'{density}' = {wire.linear_density_kg_m:g} kg/m"
+    else:
+        first, value, unit, slip, other = density, wire.linear_density_kg_m, "kg/m", "g/m", \
+            f"'{tension}' = {wire.tension_N:g} N"
+    return ConfigError(
+        f"{ctx}: key '{first}' = {value:g}: is it in {slip}? (asked for in {unit}) With it and "
+        f"{other} the contact wire's wave speed sqrt(T/rho) is {c_wave * 3.6:.1f} km/h, below "
+        f"the train's {speed_km_h:g} km/h (the critical speed, at which the contact force grows "
+        "without bound; EN 50119 asks for at most 70 % of it); contact wires run at 7-35 kN "
+        "and weigh 0.6-1.4 kg/m")
 
 
 def _check_trains_keep_apart(case: Case, ctx: str) -> None:
