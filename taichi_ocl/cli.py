@@ -926,7 +926,7 @@ def _sweep_progress(sweep) -> str:
 
 
 def _cmd_elasticity(args) -> int:
-    from .elasticity import elasticity, format_summary, model_of_line, write
+    from .elasticity import describe_line, elasticity, format_summary, model_of_line, write
 
     new_folder = _output_folder(args.output)
     model = model_of_line(args.line, args.element_length)
@@ -939,6 +939,7 @@ def _cmd_elasticity(args) -> int:
         result = elasticity(model, args.force, stretch, args.step)
     except ValueError as exc:
         raise InputError(f"elasticity: {exc}") from None
+    print(describe_line(model))
     print(format_summary(result))
     before = _files_in(args.output)
     _print_written_in(args.output, write(result, args.output, Path(args.line).stem), before,

@@ -270,8 +270,9 @@ def write(result: Elasticity, out_dir: str | Path, stem: str) -> list[Path]:
         ax.axvline(x, color="0.7", lw=0.8, ls="--")
     lo, hi = float(result.x_m[0]), float(result.x_m[-1])  # (the figure named neither the
     ax.set(xlabel="position (m)", ylabel="elasticity (mm/N)",  # line nor the stretch: a trial)
-           title=f"{stem}: static elasticity under {result.force_N:g} N, {lo:g}-{hi:g} m, "
-                 f"non-uniformity {100 * result.nonuniformity:.1f} %")
+           title=f"{stem}\nstatic elasticity under {result.force_N:g} N, {lo:g}-{hi:g} m, "
+                 f"non-uniformity {100 * result.nonuniformity:.1f} %")  # (two lines: the
+    # stitched line's name pushed the figure out of the title, '15.': a trial)
     fig.tight_layout()
     png = out / f"{stem}_elasticity.png"
     fig.savefig(png, dpi=110)
@@ -296,6 +297,34 @@ def format_summary(result: Elasticity) -> str:
         f"({s['max_mm_N'] * 100:.1f} mm per 100 N)",
         f"  mean {s['mean_mm_N']:.4f} mm/N; non-uniformity (max - min)/(max + min) = "
         f"{100 * s['nonuniformity']:.1f} %",
-        f"  droppers slack at most: {s['max_slack_droppers']}" + (
+        f"  droppers slack at most: {s['max_slack_droppers']}{_slack_where(result)}" + (
             "" if per100 == 1.0 else f" (the force is {s['force_N']:g} N, not 100 N)"),
     ])
+
+
+def _slack_where(result: Elasticity) -> str:
+    """Where the force leaves the most droppers slack ('droppers slack at most: 1' said
+    neither which nor where: a trial), as stretches of the positions it was applied at."""
+    most = int(result.slack_droppers.max())
+    if most == 0:
+        return ""
+    at = result.slack_droppers == most
+    edges = np.flatnonzero(np.diff(np.concatenate([[0], at.astype(np.int8), [0]])))
+    x = result.x_m
+    parts = [f"{x[a]:g} m" if b - a == 1 else f"{x[a]:g}-{x[b - 1]:g} m"
+             for a, b in zip(edges[::2], edges[1::2], strict=True)]
+    shown = ", ".join(parts[:4]) + (f" and {len(parts) - 4} more" if len(parts) > 4 else "")
+    return f", with the force at {shown} (the CSV's column slack_droppers)"
+
+
+def describe_line(model: Model) -> str:
+    """The line as the elasticity says it: its name, its spans, its stitch wire if any (the
+    output said nothing of a stitch wire: a trial)."""
+    sections = model.case.line.sections
+    sw = [sec.stitch_wire for sec in sections if sec.stitch_wire is not None]
+    spans = sum(len(sec.span_lengths()) for sec in sections)
+    name = model.case.line.name or Path(model.case.source).stem
+    stitch = (f"; a stitch wire at every intermediate support ({sw[0].length_m:g} m, "
+              f"{sw[0].tension_N / 1e3:g} kN)" if sw else "; no stitch wire")
+    tension = f"{len(sections)} tension sections, " if len(sections) > 1 else ""
+    return f"Line: {name}: {tension}{spans} spans{stitch}"

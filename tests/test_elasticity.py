@@ -239,5 +239,25 @@ def test_the_figure_names_the_line_and_the_stretch(tmp_path, monkeypatch):
     write(result, tmp_path, "cat")
     monkeypatch.undo()
     title = figures[0].axes[0].get_title()
-    assert title.startswith("cat: static elasticity under 100 N, 240-300 m, non-uniformity ")
+    assert title.startswith("cat\nstatic elasticity under 100 N, 240-300 m, non-uniformity ")
     plt.close(figures[0])
+
+
+def test_the_summary_names_the_line_s_stitch_wire_and_where_droppers_go_slack():
+    """The output said neither that the line has a stitch wire nor which dropper went slack
+    where ('droppers slack at most: 1': a trial)."""
+    import numpy as np
+
+    from taichi_ocl.config import BUNDLED
+    from taichi_ocl.elasticity import Elasticity, describe_line, model_of_line
+
+    stitched = model_of_line(BUNDLED / "en50318_2018_stitched_catenary.toml")
+    assert describe_line(stitched).endswith(": 20 spans; a stitch wire at every intermediate "
+                                            "support (18 m, 2.8 kN)")
+    plain = model_of_line(BUNDLED / "en50318_2018_catenary.toml")
+    assert describe_line(plain).endswith(": 20 spans; no stitch wire")
+    x = np.arange(0.0, 10.0)
+    slack = np.array([0, 1, 1, 0, 0, 2, 0, 2, 2, 1])
+    result = Elasticity(x, np.full(10, 1e-3), 100.0, slack, np.array([0.0, 9.0]))
+    assert "droppers slack at most: 2, with the force at 5 m, 7-8 m (the CSV's column " \
+        "slack_droppers)" in format_summary(result)
