@@ -370,8 +370,14 @@ def write_report(results: list[CaseResult], sens: dict[str, list], out_dir: Path
     asked = [res for res in results if res.error != SKIPPED_STITCHED]
     done = sum(res.ran for res in asked)
     skipped = len(results) - len(asked)
+    runs = [delta for rows in sens.values() for _, delta in rows]
+    stopped = sum(delta is None for delta in runs)  # (the line said only '8 of 8 cases ran',
+    # of a report that also ran 22 variants: a trial)
+    varied = (f", and {len(runs) - stopped} of {len(runs)} runs with an input varied (each "
+              "case's table of what the open assumptions change)") if runs else ""
     lines.append(f"**{done} of {len(asked)} cases ran"
                  f"{'' if done == len(asked) else ' (see above for why the others stopped)'}"
+                 f"{varied}"
                  f"{f'; {skipped} cases with stitch wire not run (--no-stitched)' if skipped else ''}"
                  ". No acceptance ranges are known to us: nothing passed or failed.**")
     path = out_dir / REPORT

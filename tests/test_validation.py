@@ -218,3 +218,16 @@ def test_the_2018_report_sets_each_stitched_case_beside_the_one_without():
         (key, value), = changes.items()
         assert with_values(case, changes, label).line.sections[0].stitch_wire.__dict__[
             key.rsplit(".", 1)[1]] == value
+
+
+def test_the_2018_report_s_last_line_counts_the_runs_with_an_input_varied(tmp_path):
+    """The closing line said '8 of 8 cases ran' of a report that also ran 22 variants (a
+    trial): it counts them, and those that stopped."""
+    from taichi_ocl import validation_2018 as v18
+
+    results = [v18.CaseResult(ref, error="not run in this test") for ref in v18.CASES]
+    sens = {"a.toml": [("pre-sag", {}), ("damping", None)], "b.toml": [("pre-sag", {})]}
+    text = v18.write_report(results, sens, tmp_path).read_text()
+    assert f"**0 of {len(v18.CASES)} cases ran (see above for why the others stopped), and 2 " \
+        "of 3 runs with an input varied (each case's table of what the open assumptions change)" \
+        in text
