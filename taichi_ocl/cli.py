@@ -95,8 +95,11 @@ def _forces_text(m) -> str:
             first = next(q for q in range(p + 1) if placements[q][0] == placements[p][0])
             gap = float(m.panto_x0[first] - m.panto_x0[p])
             behind = f" ({gap:g} m behind {first})"
-        text = f"static {panto.static_force_N:g} N" + (
+        text = f"static {panto.static_force_N:.5g} N" + (
             " (the run file's placement sets it)" if given else "")
+        if given:  # a run at another speed kept the file's force, 70 % above the speed's
+            # target, unsaid (a trial)
+            text += _target_hint(m, p, placements, float(speeds[p]), panto.static_force_N)
         if any(panto.aero_coefficients):
             text += f", aerodynamic {aero:.1f} N at {float(speeds[p]):g} km/h"
         else:  # (said of none, it read as left out of the summary: a designer's trial)
@@ -108,6 +111,26 @@ def _forces_text(m) -> str:
     if len(parts) > 1 and len({text for _, text in parts}) == 1:  # said once for all alike
         return f"forces: {', '.join(who for who, _ in parts)}: each {parts[0][1]}"
     return "forces: " + "; ".join(f"{who}: {text}" for who, text in parts)
+
+
+#: a placement's static force this far from EN 50367's target mean at the run's speed is said
+TARGET_HINT_SHARE = 0.1
+
+
+def _target_hint(m, p: int, placements, speed_km_h: float, force_N: float) -> str:
+    """', not EN 50367's target at this speed (84.0 N): ...' for a placement's static force far
+    from the target mean at the pantograph's speed (the bundled 2018 files set it to the target
+    at their own speed, which a run at another speed kept)."""
+    from .analysis import en50367_target_mean
+
+    target = en50367_target_mean(speed_km_h, m.case.run.analysis.supply)
+    if abs(force_N - target) <= TARGET_HINT_SHARE * target:
+        return ""
+    t = placements[p][0]
+    j = sum(1 for q in range(p) if placements[q][0] == t)
+    train = f"trains[{t}]" if m.case.run.trains else "train"
+    return (f", not EN 50367's target mean at {speed_km_h:g} km/h ({target:.1f} N; "
+            f"--set {train}.pantographs[{j}].static_force_N={target:.1f} to run at it)")
 
 
 def format_statistics(results) -> str:

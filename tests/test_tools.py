@@ -778,11 +778,12 @@ def test_run_says_how_far_each_mean_is_from_the_target(runs):
     two = build_model(load_case("en50318_2018_275_2panto.toml",
                                 overrides={"train.pantographs[1].offset_m": 100.0,
                                            "pantographs[1].static_force_N": 100.0}))
-    assert cli._forces_text(two).startswith("forces: 0: static 143.356 N (the run file's ")
-    assert "; 1 (100 m behind 0): static 100 N (the run file's placement sets it)" \
-        in cli._forces_text(two)
+    assert cli._forces_text(two).startswith("forces: 0: static 143.36 N (the run file's ")
+    assert "; 1 (100 m behind 0): static 100 N (the run file's placement sets it), not EN " \
+        "50367's target mean at 275 km/h (143.4 N; --set train.pantographs[1].static_force_N=" \
+        "143.4 to run at it)" in cli._forces_text(two)  # (a run at 120 km/h kept 143.4 N: a trial)
     placed = build_model(load_case("en50318_2018_275.toml"))  # (its placement: 143.35625 N)
-    assert cli._forces_text(placed) == "forces: 0: static 143.356 N (the run file's placement " \
+    assert cli._forces_text(placed) == "forces: 0: static 143.36 N (the run file's placement " \
         "sets it), no aerodynamic force; no damper at all (every damping 0 N s/m: only the " \
         "contact damps its head)"  # (EN 50318:2018's reference pantograph as bundled)
 
