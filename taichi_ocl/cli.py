@@ -113,6 +113,34 @@ def _forces_text(m) -> str:
     return "forces: " + "; ".join(f"{who}: {text}" for who, text in parts)
 
 
+def _overlap_lines(results) -> list[str]:
+    """Each overlap in the analysed stretch: where each pantograph touched both wires, where the
+    next section's wire took over, the total force's range and contact loss there."""
+    lines = []
+    names = _names(results.model)
+    for ov in results.overlap_handovers():
+        a, b = ov["sections"]
+        parts = []
+        for row in ov["pantographs"]:
+            who = f"{names[row['pantograph']]}: " if len(names) > 1 else ""
+            both = (f"on both wires {row['both_from_m']:.0f}-{row['both_to_m']:.0f} m"
+                    if row["both_from_m"] is not None else "never on both wires")
+            took = (f", section {b}'s wire carrying more from {row['handover_m']:.0f} m on"
+                    if row["handover_m"] is not None else f", section {a}'s wire carrying more "
+                    "throughout")
+            loss = (f", contact lost {row['loss_percent']:.1f} % of the samples"
+                    if row["loss_percent"] > 0 else ", no contact loss")
+            parts.append(f"{who}{both}{took}; total force {row['min_N']:.0f}-{row['max_N']:.0f} "
+                         f"N{loss}")
+        c0, c1 = ov["counted"]
+        part = "" if (c0, c1) == (ov["from_m"], ov["to_m"]) else \
+            f", {c0:.0f}-{c1:.0f} m of it in the analysed stretch"
+        if parts:
+            lines.append(f"Overlap of sections {a} and {b} ({ov['from_m']:.0f}-{ov['to_m']:.0f} "
+                         f"m{part}; raw sampled force): " + "; ".join(parts))
+    return lines
+
+
 #: a placement's static force this far from EN 50367's target mean at the run's speed is said
 TARGET_HINT_SHARE = 0.1
 
@@ -193,6 +221,7 @@ def format_statistics(results) -> str:
                 uplifts.append(f"section {k} {_uplift_text([s for _, s in present], each=False)}")
         lines += _table(rows)
         lines.append("Largest uplift at the supports per section: " + ", ".join(uplifts))
+        lines += _overlap_lines(results)
         frozen = results.extras.get("frozen_sections", {})
         steps = results.extras.get("section_steps")
         rows_stepped = results.extras.get("row_steps")

@@ -416,6 +416,51 @@ class Results:
             out.append(row)
         return out
 
+    def overlap_handovers(self) -> list[dict]:
+        """What each overlap that meets the analysed stretch did with each pantograph, from
+        the sampled (raw) forces on each wire. Per overlap of sections k and k + 1
+        (``sections``, ``from_m``, ``to_m``: both wires' extent; ``counted``: the part of it in
+        the analysed stretch, which every figure is of), per pantograph with a sample there:
+        where it touched both wires (``both_from_m``, ``both_to_m``, None if never), the
+        position from which on section k + 1's wire carries more than section k's
+        (``handover_m``: past the last sample where it carried less, a light touch of the next
+        wire early in the overlap aside; None if it never does), the largest and smallest
+        total force and the share of samples without contact (``max_N``, ``min_N``,
+        ``loss_percent``)."""
+        # (a run's summary gave per-section statistics, nothing of the handover: a trial)
+        m = self.model
+        x = np.asarray(self.samples["position"])
+        force = np.asarray(self.samples["channel_force"])
+        section = np.asarray(self.samples["channel_section"])
+        out = []
+        for k in range(len(m.sections) - 1):
+            lo, hi = m.sections[k + 1].x0, m.sections[k].x1
+            c0, c1 = max(lo, m.stretch[0]), min(hi, m.stretch[1])
+            if c1 <= c0:
+                continue
+            rows = []
+            for p in range(m.n_pantographs):
+                inside = (x[:, p] >= c0) & (x[:, p] <= c1)
+                if not inside.any():
+                    continue
+                xp = x[inside, p]
+                on = [np.where(section[inside, p] == j, force[inside, p], 0.0).sum(axis=1)
+                      for j in (k, k + 1)]
+                total = force[inside, p].sum(axis=1)
+                both = (on[0] > 0.0) & (on[1] > 0.0)
+                less = np.flatnonzero(on[1] <= on[0])
+                after = less[-1] + 1 if len(less) else 0
+                rows.append({
+                    "pantograph": p,
+                    "both_from_m": float(xp[both].min()) if both.any() else None,
+                    "both_to_m": float(xp[both].max()) if both.any() else None,
+                    "handover_m": float(xp[after]) if after < len(xp) else None,
+                    "max_N": float(total.max()), "min_N": float(total.min()),
+                    "loss_percent": 100.0 * float(np.mean(total <= 0.0))})
+            out.append({"sections": (k, k + 1), "from_m": float(lo), "to_m": float(hi),
+                        "counted": (float(c0), float(c1)), "pantographs": rows})
+        return out
+
 
 def _same_array(a, b) -> bool:
     """Equal shapes and values bit for bit (NaN where the other has NaN)."""

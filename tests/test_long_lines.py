@@ -360,6 +360,25 @@ def test_overlap_handover(through_overlap):
         assert np.all(f_ch[i][came] < small) and np.all(f_ch[i - 1][went] < small)
         assert abs(total[i] - total[i - 1]) < 0.2 * total.mean()
     assert np.abs(np.diff(total)).max() < 40.0  # N per 1 ms step: a finite rate, never a jump
+    # the summary says it (a run said nothing of the handover: a trial)
+    from taichi_ocl.cli import format_statistics
+
+    (ov,) = r.overlap_handovers()
+    (row,) = ov["pantographs"]
+    assert ov["sections"] == (0, 1) and (ov["from_m"], ov["to_m"]) == (150.0, 300.0)
+    assert ov["counted"] == (200.0, 300.0)  # (the analysed stretch's part: the start left out)
+    inside = (x >= 200.0) & (x <= 300.0)
+    both_in = both & inside
+    assert (row["both_from_m"], row["both_to_m"]) == (x[both_in].min(), x[both_in].max())
+    xi, fi = x[inside], f_ch[inside]
+    assert np.all(fi[xi >= row["handover_m"], 1] > fi[xi >= row["handover_m"], 0])
+    assert fi[xi < row["handover_m"]][-1, 1] <= fi[xi < row["handover_m"]][-1, 0]
+    assert x[both_in].min() <= row["handover_m"] <= x[both_in].max()
+    assert row["max_N"] == fi.sum(axis=1).max() and row["loss_percent"] == 0.0
+    assert (f"Overlap of sections 0 and 1 (150-300 m, 200-300 m of it in the analysed stretch; "
+            f"raw sampled force): on both wires {x[both_in].min():.0f}-{x[both_in].max():.0f} m, "
+            f"section 1's wire carrying more from {row['handover_m']:.0f} m on; total force ") \
+        in format_statistics(r)
 
 
 @pytest.mark.parametrize("sections", ["identical", "different", "stitched"])
