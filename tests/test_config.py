@@ -965,3 +965,26 @@ def test_a_contact_wire_s_density_in_g_per_m_is_named_first_in_the_wave_speed_re
                        r" = 1350: is it in g/m\? \(asked for in kg/m\) With it and "
                        r"'line.contact_wire.tension_N' = 20000 N the contact wire's wave speed"):
         load_case(run)
+
+
+def test_every_unknown_key_of_a_file_is_said_at_once(tmp_path):
+    """A run file with two slips of the pen needed two runs to find both (a trial): one refusal
+    names every unknown key, of the top table and of the tables in it, and not what followed
+    from them (a required key missing as it was misspelt)."""
+    text = (BUNDLED / "en50318_250.toml").read_text().replace(
+        '"en50318_', f'"{BUNDLED}/en50318_')
+    assert "time_step_s" in text and "speed_km_h" in text
+    run = tmp_path / "run.toml"
+    run.write_text(text.replace("speed_km_h", "sped_km_h", 1).replace("time_step_s", "time_stp_s",
+                                                                      1))
+    with pytest.raises(ConfigError) as info:
+        load_case(run)
+    lines = str(info.value).splitlines()
+    assert len(lines) == 3 and lines[0] == f"{run}: 2 unknown keys:", lines
+    assert "unknown key 'train.sped_km_h' (did you mean 'train.speed_km_h'?)" in lines[1]
+    assert "unknown key 'solver.time_stp_s' (did you mean 'solver.time_step_s'?)" in lines[2]
+    assert "missing key" not in str(info.value)
+    run.write_text(text.replace("speed_km_h", "sped_km_h", 1))  # one: said as before
+    with pytest.raises(ConfigError, match=r"run.toml: unknown key 'train.sped_km_h' \(did you "
+                                          r"mean 'train.speed_km_h'\?\); valid keys here: "):
+        load_case(run)

@@ -215,22 +215,21 @@ def _home_hint(root: tuple[type, str] | None, key: str, path: str) -> str:
 def from_table(cls: type, table: dict, ctx: str, path: str = "",
                root: tuple[type, str] | None = None) -> Any:
     """Build dataclass ``cls`` from a TOML table, validating every key. ``root``: the file's
-    top table (its class and path; default this one), where an unknown key is looked for."""
+    top table (its class and path; default this one), where an unknown key is looked for.
+
+    Several unknown keys, in the table and the tables in it, are said in one refusal (a file
+    with two slips of the pen needed a run for each: a trial)."""
+    root = root or (cls, path)
+    if root == (cls, path):  # (the file's top table: every key below it looked at once)
+        unknown = _unknown_keys(cls, table, ctx, path, root)
+        if len(unknown) > 1:
+            raise ConfigError(f"{ctx}: {len(unknown)} unknown keys:\n" + "\n".join(unknown))
     hints = typing.get_type_hints(cls)
     fields = {f.name: f for f in dataclasses.fields(cls) if f.init}
-    known = sorted(fields)
-    root = root or (cls, path)
     table = _renamed(cls, table, ctx, path) if isinstance(table, dict) else table
     for key in table:
         if key not in fields:
-            where = f"{path}.{key}" if path else key
-            hint = _home_hint(root, key, path)
-            near = difflib.get_close_matches(key, known, n=1)
-            if near and not hint:  # (the whole key, as an override or --set takes it)
-                hint = f" (did you mean '{path + '.' if path else ''}{near[0]}'?)"
-            words = set(key.lower().replace("-", "_").split("_"))  # ('window' is not 'wind')
-            hint += next((f" ({why})" for word, why in NOT_MODELLED if word in words), "")
-            raise ConfigError(f"{ctx}: unknown key '{where}'{hint}; valid keys here: {', '.join(known)}")
+            raise ConfigError(_unknown_key(cls, key, ctx, path, root))
     values = {}
     for name, f in fields.items():
         where = f"{path}.{name}" if path else name
@@ -245,6 +244,60 @@ def from_table(cls: type, table: dict, ctx: str, path: str = "",
     if check is not None:
         check(ctx, path)
     return obj
+
+
+def _unknown_key(cls: type, key: str, ctx: str, path: str, root: tuple[type, str]) -> str:
+    """The refusal of an unknown key of table ``path`` (of class ``cls``): its likely home or
+    the key meant, and the valid keys."""
+    known = sorted(f.name for f in dataclasses.fields(cls) if f.init)
+    where = f"{path}.{key}" if path else key
+    hint = _home_hint(root, key, path)
+    near = difflib.get_close_matches(key, known, n=1)
+    if near and not hint:  # (the whole key, as an override or --set takes it)
+        hint = f" (did you mean '{path + '.' if path else ''}{near[0]}'?)"
+    words = set(key.lower().replace("-", "_").split("_"))  # ('window' is not 'wind')
+    hint += next((f" ({why})" for word, why in NOT_MODELLED if word in words), "")
+    return f"{ctx}: unknown key '{where}'{hint}; valid keys here: {', '.join(known)}"
+
+
+def _table_class(tp: Any) -> tuple[type | None, bool]:
+    """The dataclass a field's value is a table of, and whether it is a list of them."""
+    origin = typing.get_origin(tp)
+    if origin is typing.Union or (sys.version_info >= (3, 10)
+                                  and origin is __import__("types").UnionType):
+        args = [a for a in typing.get_args(tp) if a is not type(None)]
+        return _table_class(args[0]) if args else (None, False)
+    if dataclasses.is_dataclass(tp):
+        return tp, False
+    if origin in (list, tuple):
+        (item, *_) = typing.get_args(tp) or (Any,)
+        return (item, True) if dataclasses.is_dataclass(item) else (None, False)
+    return None, False
+
+
+def _unknown_keys(cls: type, table: Any, ctx: str, path: str, root: tuple[type, str]
+                  ) -> list[str]:
+    """The refusals of every unknown key of ``table`` and of the tables in it (their values
+    are not read: ``from_table`` does that)."""
+    if not isinstance(table, dict):
+        return []
+    renamed = getattr(cls, "RENAMED_KEYS", {})  # (an old name: its new one, said by from_table)
+    fields = {f.name: f for f in dataclasses.fields(cls) if f.init}
+    hints = typing.get_type_hints(cls)
+    out = []
+    for key, value in table.items():
+        key = renamed.get(key, key)
+        if key not in fields:
+            out.append(_unknown_key(cls, key, ctx, path, root))
+            continue
+        sub, many = _table_class(hints[key])
+        where = f"{path}.{key}" if path else key
+        if sub is not None and many and isinstance(value, list):
+            for i, item in enumerate(value):
+                out += _unknown_keys(sub, item, ctx, f"{where}[{i}]", root)
+        elif sub is not None and not many:
+            out += _unknown_keys(sub, value, ctx, where, root)
+    return out
 
 
 def to_dict(obj: Any) -> Any:
