@@ -674,7 +674,10 @@ class LineProgress:
 
 STARTING = "compiling or loading kernels (a first run compiles: 5-30 s)"  #: before the first chunk
 #: the same on the command line, where a Ctrl-C then ends the run at once
-STARTING_STOPPABLE = "compiling or loading kernels (first run 5-30 s; Ctrl-C ends the run at once)"
+STARTING_STOPPABLE = ("compiling or loading kernels (first run 5-30 s; Ctrl-C ends the run at once, "
+                      "without a word, before its first step: run --resume then starts it)")
+# (what a stop then leaves is said before: nothing can print once it comes, and a Ctrl-C at 3 s
+# ended the command in silence, a newcomer left guessing: a trial)
 #: the reference backend's (no kernels; it steps at some 0.1x real time)
 STARTING_REFERENCE = "starting (the reference backend: plain scipy, some 100 times slower)"
 
