@@ -3,10 +3,12 @@
 from __future__ import annotations
 
 import contextlib
+import contextvars
 import dataclasses
 import logging
 import numbers
 import signal
+import sys
 import threading
 from contextlib import contextmanager
 from dataclasses import dataclass, field
@@ -731,9 +733,10 @@ def simulate(case: Case | Model | str | Path, *, output: str | Path | None = Non
     standard error showed it.
     """
     _check_run_arguments(case, backend, resume)
-    said = _Said()
     ours = logging.getLogger("taichi_ocl")
+    said = _Said(echo=not ours.hasHandlers())
     ours.addHandler(said)
+    token = _SAID.set(said)
     try:
         with contextlib.ExitStack() as stack:
             if stop is None and output is not None and _ctrl_c_is_pythons():
@@ -744,8 +747,13 @@ def simulate(case: Case | Model | str | Path, *, output: str | Path | None = Non
                                 keep_samples=keep_samples, stop=stop, overwrite=overwrite)
     finally:
         ours.removeHandler(said)
+        _SAID.reset(token)
     results.warnings = tuple(said.messages)
     return results
+
+
+#: the warnings of the run ``simulate`` runs in this context (its file stores them as it closes)
+_SAID: contextvars.ContextVar[_Said | None] = contextvars.ContextVar("run_warnings", default=None)
 
 
 #: the backends ``simulate`` takes (``solver.backend``'s choices)
@@ -781,14 +789,19 @@ def _ctrl_c_is_pythons() -> bool:
 
 
 class _Said(logging.Handler):
-    """The package's warnings while a run is simulated."""
+    """The package's warnings while a run is simulated; ``echo``: also on standard error, as
+    Python shows a warning nobody handles (this handler's presence hid them: a script's run
+    said nothing, a researcher's trial)."""
 
-    def __init__(self) -> None:
+    def __init__(self, echo: bool = False) -> None:
         super().__init__(logging.WARNING)
         self.messages: list[str] = []
+        self.echo = echo
 
     def emit(self, record: logging.LogRecord) -> None:
         self.messages.append(record.getMessage())
+        if self.echo:
+            print(record.getMessage(), file=sys.stderr)
 
 
 def _simulate(case, *, output, backend, progress, chunk_steps, resume, keep_samples, stop,
@@ -920,7 +933,31 @@ def _finish(rec: _Recorder, complete: bool, message: str, wall: float, stepping:
         except OSError as exc:  # e.g. the disk is still full: what was flushed stays valid
             log.error("%s could not be closed cleanly (%s); it holds every step up to the last "
                       "flush", writer.path, exc)
+    elif complete:  # without a file, the same warnings (a script's run with 95 % contact loss
+        try:  # said nothing of it, where the command line did: a researcher's trial)
+            _result_warnings(rec.model, results.statistics())
+        except ValueError:  # (no statistics: said when they are asked for)
+            pass
     return results
+
+
+def _result_warnings(model: Model, stats) -> None:
+    """What a finished run's statistics call for: a contact loss above
+    CONTACT_LOSS_WARNING_PERCENT, an uplift at a support beyond the model's reach."""
+    for p, s in enumerate(stats or []):
+        if s.contact_loss_percent > CONTACT_LOSS_WARNING_PERCENT:
+            log.warning("%s: pantograph %d loses contact %.2f %% of the time in the "
+                        "analysed stretch", shown_source(model.case.source), p,
+                        s.contact_loss_percent, extra={"contact_loss": True})
+    height = min(sec.system_height_m for sec in model.case.line.sections)
+    lifted = [(p, s.max_uplift_at_supports_mm) for p, s in enumerate(stats or [])
+              if s.max_uplift_at_supports_mm > 1e3 * UPLIFT_WARNING_SHARE * height]
+    if lifted:  # (77 m of uplift under an aerodynamic force 1000 times too large ran
+        p, up = max(lifted, key=lambda pu: pu[1])  # without a word: a pantograph maker)
+        log.warning("%s: pantograph %d lifts the contact wire %.0f mm at a support, beyond "
+                    "half the system height (%g m): the model (small motions, the "
+                    "messenger wire above) does not hold there; check its static and "
+                    "aerodynamic forces", shown_source(model.case.source), p, up, height)
 
 
 def _close_output(rec: _Recorder, results: Results, complete: bool, message: str, wall: float,
@@ -942,20 +979,7 @@ def _close_output(rec: _Recorder, results: Results, complete: bool, message: str
             # holds the first part's)
         except ValueError as exc:  # a history too short to filter
             log.warning("filtered contact force not stored: %s", exc)
-        for p, s in enumerate(stats or []):
-            if s.contact_loss_percent > CONTACT_LOSS_WARNING_PERCENT:
-                log.warning("%s: pantograph %d loses contact %.2f %% of the time in the "
-                            "analysed stretch", shown_source(model.case.source), p,
-                            s.contact_loss_percent, extra={"contact_loss": True})
-        height = min(sec.system_height_m for sec in model.case.line.sections)
-        lifted = [(p, s.max_uplift_at_supports_mm) for p, s in enumerate(stats or [])
-                  if s.max_uplift_at_supports_mm > 1e3 * UPLIFT_WARNING_SHARE * height]
-        if lifted:  # (77 m of uplift under an aerodynamic force 1000 times too large ran
-            p, up = max(lifted, key=lambda pu: pu[1])  # without a word: a pantograph maker)
-            log.warning("%s: pantograph %d lifts the contact wire %.0f mm at a support, beyond "
-                        "half the system height (%g m): the model (small motions, the "
-                        "messenger wire above) does not hold there; check its static and "
-                        "aerodynamic forces", shown_source(model.case.source), p, up, height)
+        _result_warnings(model, stats)
     frozen = rec.extras.get("frozen_sections")
     if frozen is not None:  # when each section was last frozen (-1: stepped to the end)
         at = np.full(len(model.sections), -1.0)
@@ -969,6 +993,12 @@ def _close_output(rec: _Recorder, results: Results, complete: bool, message: str
     for key in THREAD_COUNTS:
         if key in rec.extras:
             writer.f.attrs[key] = int(rec.extras[key]) + writer.counts_before.get(key, 0)
+    said = _SAID.get()
+    if said is not None:  # (read_results gives them back: a sweep's files read later said
+        # nothing of a 95 % contact loss, a researcher's trial)
+        import json
+
+        writer.f.attrs["warnings"] = json.dumps(said.messages)
     writer.close(complete, message, stats, wall, per_section)
 
 

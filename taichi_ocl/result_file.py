@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import logging
 from pathlib import Path
 
@@ -37,13 +38,16 @@ def read_results(path: str | Path, purpose: str | None = None) -> Results:
         if "step_threads" in attrs:
             extras["threads"] = int(attrs["step_threads"])
         complete, message = bool(attrs["complete"]), str(attrs["message"])
+        warnings = tuple(json.loads(attrs["warnings"])) if "warnings" in attrs else ()
     if not complete:  # (plot, export and compare say so too)
         log.warning("%s: an incomplete run (%s; up to step %d of %d): what it shows covers "
                     "only what was computed; continue it with: taichi-ocl run --resume %s",
                     path, message, max(len(forces) - 1, 0), model.n_steps, path)  # (the
         # forces of steps 0..n: "22001 of 116400" beside the interruption's "up to step 22000")
-    return Results(model, samples, forces, complete, message,
-                   float(attrs.get("wall_time_s", 0.0)), 0.0, extras)
+    results = Results(model, samples, forces, complete, message,
+                      float(attrs.get("wall_time_s", 0.0)), 0.0, extras)
+    results.warnings = warnings  # (what the run warned of, as simulate gave them)
+    return results
 
 
 class NoSteps(InputError):

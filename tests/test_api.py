@@ -298,3 +298,30 @@ def test_an_uplift_beyond_half_the_system_height_is_warned_of(taichi, tmp_path):
                "system height" in w for w in r.warnings)
     ok = ocl.simulate(case(run, honam_line(3), [DSA380]), output=tmp_path / "ok.h5")
     assert not any("beyond half the system height" in w for w in ok.warnings)
+
+
+def test_a_script_s_run_says_and_keeps_what_the_command_line_warns_of(taichi, tmp_path):
+    """A script's run with 95 % contact loss said nothing of it: the warning came only with an
+    output file, went to no standard error (the run's own handler hid Python's last resort),
+    and a result file read back had none (a researcher's trial)."""
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    light = ocl.with_values(case(RUN, honam_line(3), [DSA380]),
+                            {"pantographs[0].static_force_N": 0.12})
+    lost = [w for w in ocl.simulate(light).warnings if "loses contact" in w]
+    assert len(lost) == 1 and "pantograph 0 loses contact" in lost[0]
+    out = tmp_path / "light.h5"
+    r = ocl.simulate(light, output=out)
+    assert any("loses contact" in w for w in r.warnings)
+    assert ocl.read_results(out).warnings == r.warnings
+    root = Path(__file__).resolve().parents[1]
+    code = ("import taichi_ocl as o; from tests.cases import case, honam_line, DSA380; "
+            "from tests.test_api import RUN; "
+            "o.simulate(o.with_values(case(RUN, honam_line(3), [DSA380]), "
+            "{'pantographs[0].static_force_N': 0.12}))")
+    done = subprocess.run([sys.executable, "-c", code], cwd=root, capture_output=True,
+                          text=True, timeout=300)
+    assert done.returncode == 0, done.stderr
+    assert "pantograph 0 loses contact" in done.stderr and "(is it in kN?)" in done.stderr
