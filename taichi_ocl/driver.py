@@ -380,9 +380,12 @@ class Results:
             try:
                 mask[supports] = True
             except (IndexError, TypeError, ValueError):
+                mask = None
+            if mask is None or not mask.any():  # (a slice past the line's end selected no
+                # support, and the uplift came back NaN without a word: a researcher's trial)
                 raise InputError(f"supports = {supports!r}: expected a slice of the line's "
                                  f"{len(sup_x)} intermediate supports (slice(3, 5), or (3, 5)), "
-                                 "or their indices") from None
+                                 f"or their indices, 0-{len(sup_x) - 1}") from None
             sup_x = np.where(mask, sup_x, np.nan)
         out = []
         positions = m.pantograph_positions(t)
@@ -486,18 +489,26 @@ def _checked_stretch(stretch, m: Model, positions: np.ndarray,
     if lo < 0.0 or hi > m.length:
         raise InputError(f"stretch = ({lo:g}, {hi:g}): expected a stretch on the line, "
                          f"0-{m.length:g} m")
+    shortest = min(min(sec.span_lengths()) for sec in m.case.line.sections)
+    km = " (are its ends in km?)" if hi - lo < 0.1 * shortest else ""
     for p in range(positions.shape[1] if positions.ndim == 2 else 0):
         x = positions[:, p]
         inside = x[(x >= lo) & (x <= hi)]
         # (it said 'the part they ran', then 'no sample lies in the stretch'; a stretch from
-        # where the run ended gave statistics of one sample: trials)
-        if x.size and (not inside.size or float(np.ptp(inside)) < MIN_COVERED_SHARE * (hi - lo)):
+        # where the run ended gave statistics of one sample: trials); the part of it the run
+        # covers, not its samples' spread (a stretch of 0.12 m 'ran over 0 m of it only')
+        covered = min(hi, float(x.max())) - max(lo, float(x.min())) if x.size else 0.0
+        if x.size and covered < MIN_COVERED_SHARE * (hi - lo):
             ran = f"{float(x.min()):g}-{float(x.max()):g} m"
             raise InputError(f"stretch = ({lo:g}, {hi:g}): pantograph {p} ran {ran}, "
-                             + ("not through it" if not inside.size else
-                                f"over {float(np.ptp(inside)):.3g} m of it only")
-                             + "; expected a stretch every pantograph ran through")
-    shortest = min(min(sec.span_lengths()) for sec in m.case.line.sections)
+                             + ("not through it" if covered < 0.0 or not inside.size else
+                                f"over {max(covered, 0.0):.3g} m of it only")
+                             + f"; expected a stretch every pantograph ran through{km}")
+        if x.size and inside.size < 2:  # (a stretch shorter than a step's travel)
+            step = float(np.abs(np.diff(x)).max()) if len(x) > 1 else 0.0
+            raise InputError(f"stretch = ({lo:g}, {hi:g}): {inside.size} contact-force sample of "
+                             f"pantograph {p} lies in it (one every {step:.3g} m of travel); "
+                             f"expected a stretch of many{km}")
     if warn and hi - lo < 0.1 * shortest:  # (0.3-0.42 gave 'statistics' of 2 samples, a trial)
         log.warning("stretch %g-%g m is shorter than a tenth of a span (%g m): its statistics "
                     "are of a few samples (are its ends in km?)", lo, hi, shortest)

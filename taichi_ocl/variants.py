@@ -112,7 +112,16 @@ def with_values(case: Case, changes: dict[str, Any], label: str = "",
     ``"pantographs[0].…"``; a dict value merges into the table it names). ``source`` names
     the case (default: the base case's source and the changes). A changed line or pantograph
     file (``"line"``, ``"train.pantographs[0].model"``) is read, from the run file's folder
-    or the bundled ones, before the ``line.…`` and ``pantographs[i].…`` changes apply to it."""
+    or the bundled ones, before the ``line.…`` and ``pantographs[i].…`` changes apply to it.
+    ``case`` may be a run file's path (or a bundled name), as ``simulate`` takes it."""
+    from .config import Case, load_case
+    from .config.schema import InputError
+
+    if isinstance(case, (str, Path)):  # (a path failed with an AttributeError: a trial)
+        case = load_case(case)
+    elif not isinstance(case, Case):
+        raise InputError(f"case = {type(case).__name__} object: expected a Case (load_case) "
+                         "or a run file's path")
     changes = checked_changes(changes, "changes")
     tree = case.to_dict()
     before = _speeds(tree["run"])

@@ -179,6 +179,12 @@ def test_results_compare_and_tell_where_their_columns_are(taichi, tmp_path, capl
         r.statistics(stretch=(31.0, 31.5))
     assert "stretch 31-31.5 m is shorter than a tenth of a span (50 m): its statistics " \
         "are of a few samples (are its ends in km?)" in caplog.text
+    # one shorter than a step's travel: refused with the km hint (a stretch in km, 0.24-0.36,
+    # was said to be 'ran over 0 m of it only', which it had run through: a researcher's trial)
+    with pytest.raises(ocl.InputError, match=r"stretch = \(31, 31.02\): [01] contact-force "
+                       r"sample of pantograph 0 lies in it \(one every 0.0444 m of travel\); "
+                       r"expected a stretch of many \(are its ends in km\?\)"):
+        r.statistics(stretch=(31.0, 31.02))
 
 
 def test_uplift_by_pantograph_counts_each_support_for_the_nearest(taichi, tmp_path):
@@ -283,6 +289,19 @@ def test_the_wrong_kind_of_argument_is_refused_saying_what_is_expected(taichi, t
         r.statistics(supports=slice(0, 1))[0].max_uplift_at_supports_mm
     with pytest.raises(ocl.InputError, match="supports = 'x': expected a slice"):
         r.statistics(supports="x")
+    # a range past the line's supports (its uplift came back NaN without a word: a trial)
+    with pytest.raises(ocl.InputError, match=r"supports = slice\(20, 30, None\): expected a "
+                       r"slice of the line's 2 intermediate supports .*, 0-1"):
+        r.statistics(supports=slice(20, 30))
+    # a path where a case is expected, a case where a path is (an AttributeError and a
+    # TypeError from pathlib: a researcher's trial)
+    moved = ocl.with_values("en50318_250.toml", {"train.speed_km_h": 260.0})
+    assert moved.run.train.speed_km_h == 260.0
+    with pytest.raises(ocl.InputError, match="path = Case object: expected a run file's path or "
+                                             r"a bundled name; with_values\(case, changes\)"):
+        ocl.load_case(moved)
+    with pytest.raises(ocl.InputError, match="case = int object: expected a Case"):
+        ocl.with_values(3, {})
 
 
 def test_an_uplift_beyond_half_the_system_height_is_warned_of(taichi, tmp_path):

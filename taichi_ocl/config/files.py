@@ -470,6 +470,11 @@ def load_case(path: str | Path, overrides: dict | None = None) -> Case:
     (``"line.droppers.mass_kg"``) or of a pantograph (``"pantographs[0].static_force_N"``), or
     nested dicts of run-file keys (``{"train": {"speed_km_h": 300.0}}``).
     """
+    if not isinstance(path, (str, Path)):  # (a Case failed in pathlib with a TypeError: a trial)
+        hint = "; with_values(case, changes) changes a case's keys" \
+            if type(path).__name__ == "Case" else ""
+        raise InputError(f"path = {type(path).__name__} object: expected a run file's path or "
+                         f"a bundled name{hint}")
     overrides = checked_changes(overrides, "overrides")
     path = find_run_file(path)
     data = _read_toml(path)
