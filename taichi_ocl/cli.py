@@ -724,6 +724,14 @@ def _report_summary(text: str) -> str:
 
 
 def _cmd_paper(args) -> int:
+    if args.figure in (None, "list"):  # ('paper list' and 'paper' alone were argparse's
+        # errors, the list in --help only: a researcher's trial)
+        print(_study_list())
+        if args.figure is None:
+            print("taichi-ocl paper: give one of these (or all), e.g. taichi-ocl paper fig14",
+                  file=sys.stderr)
+            return 2
+        return 0
     from .paper import reproduce, summary
 
     if _output_folder(args.output):
@@ -732,7 +740,10 @@ def _cmd_paper(args) -> int:
     numbers = reproduce(args.figure, args.output)
     for name, nums in numbers.items():
         print(summary(name, nums))
-    print(f"written: {args.output}/ (PNG and the numbers in JSON)")
+    # the files themselves ('PNG and the numbers in JSON' was said of a study that writes
+    # a JSON alone: a trial)
+    for path in sorted(_files_in(args.output) - set(before)):
+        print(f"written: {path}")
     _say_replaced_in(args.output, before)
     return 0
 
@@ -1203,8 +1214,9 @@ def main(argv: list[str] | None = None) -> int:
     p_pap = sub.add_parser("paper", help="reproduce a study of the seed paper (PNG + JSON)",
                            formatter_class=argparse.RawDescriptionHelpFormatter)
     p_pap.epilog_text = _study_list  # (imports the studies only when the help is shown)
-    p_pap.add_argument("figure", choices=[*STUDY_NAMES, "all"],
-                       help="a figure or table of the seed paper (listed below), or all")
+    p_pap.add_argument("figure", nargs="?", choices=[*STUDY_NAMES, "all", "list"],
+                       help="a figure or table of the seed paper (listed below), all, or list "
+                       "(the list alone)")
     p_pap.add_argument("-o", "--output", default="reports/paper",
                        help="output folder (default: reports/paper)")
     p_pap.set_defaults(func=_cmd_paper)

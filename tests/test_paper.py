@@ -151,7 +151,23 @@ def test_paper_again_says_which_files_it_replaced(taichi, tmp_path, capsys):
 
     out = tmp_path / "paper"
     assert cli.main(["paper", "fig14", "-o", str(out)]) == 0
-    assert "replaced" not in capsys.readouterr().out
+    said = capsys.readouterr().out  # the files it wrote ('PNG and the numbers in JSON' was
+    assert "replaced" not in said  # said of a study that writes a JSON alone: a trial)
+    assert f"written: {(out / 'fig14.json').resolve()}\nwritten: {(out / 'fig14.png').resolve()}" \
+        in said
     assert cli.main(["paper", "fig14", "-o", str(out)]) == 0
     said = capsys.readouterr().out
     assert f"replaced in {out}: fig14.json, fig14.png (files of the same names were there)" in said
+
+
+def test_paper_list_and_paper_alone_show_the_studies(capsys):
+    """'paper list' and 'paper' alone were argparse's errors, the list in --help only (a
+    researcher's trial)."""
+    from taichi_ocl import cli
+
+    assert cli.main(["paper", "list"]) == 0
+    said = capsys.readouterr().out
+    assert said.startswith("studies:\n") and "  fig14 " in said
+    assert cli.main(["paper"]) == 2
+    both = capsys.readouterr()
+    assert both.out == said and "give one of these (or all), e.g. taichi-ocl paper fig14" in both.err
