@@ -367,6 +367,8 @@ def _summary_row(path: Path, changes: dict[str, Any], n_pantographs: int, skippe
                 row[f"p{p}_{q}"] = float(attrs.get(q, np.nan))
             force = pantos[p].get("static_force_N") if p < len(pantos) else None
             row[f"p{p}_static_force_N"] = float(force) if force is not None else np.nan
+            aero = pantos[p].get("aero_coefficients") if p < len(pantos) else None
+            row[f"p{p}_aerodynamic"] = bool(aero and any(aero))  # (format_grid's note)
     return row
 
 
@@ -986,15 +988,19 @@ def _every_key(sweep: Sweep, rows: list[dict]) -> list[dict]:
     return out
 
 
+#: row keys for the terminal table's notes, not columns of summary.csv or the HDF5 summary
+TABLE_ONLY = ("_aerodynamic",)
+
+
 def write_summary(sweep: Sweep, rows: list[dict]) -> None:
     import h5py
 
     from .output import SUMMARY_FORMAT
 
     rows = _every_key(sweep, rows)
-    columns = list(dict.fromkeys(k for r in rows for k in r))
+    columns = list(dict.fromkeys(k for r in rows for k in r if not k.endswith(TABLE_ONLY)))
     with open(sweep.output_dir / "summary.csv", "w", newline="") as fh:
-        w = csv.DictWriter(fh, fieldnames=columns)
+        w = csv.DictWriter(fh, fieldnames=columns, extrasaction="ignore")
         w.writeheader()
         # (floats to 12 significant digits: 140.71300000000002 for the target, a trial)
         w.writerows([{k: float(f"{v:.12g}") if isinstance(v, float) else v
@@ -1175,7 +1181,31 @@ def format_grid(rows: list[dict]) -> str:
         if len(forces) > 1:
             lines.append(f"pantograph {p} presses with another static force in some scenarios "
                          f"({forces[0]:g}-{forces[-1]:g} N: its mean force follows it)")
+        lines += _no_aero_note(rows, p)
     return "\n".join(lines)
+
+
+#: a mean this far from EN 50367's target, with no aerodynamic force, is said under the table
+AERO_NOTE_SHARE = 0.1
+
+
+def _no_aero_note(rows: list[dict], p: int) -> list[str]:
+    """A pantograph without an aerodynamic force in every scenario, over speeds whose targets
+    differ, and a mean far from the target: its mean stays at its static force while the
+    target rises (a speed sweep's flat means beside the target read as the line's: a
+    researcher's trial)."""
+    if any(r.get(f"p{p}_aerodynamic", True) for r in rows):
+        return []
+    targets = [r.get(f"p{p}_target_mean_N", np.nan) for r in rows]
+    means = [r.get(f"p{p}_mean_N", np.nan) for r in rows]
+    far = [abs(m - t) > AERO_NOTE_SHARE * t for m, t in zip(means, targets, strict=True)
+           if np.isfinite(m) and np.isfinite(t)]
+    finite = [t for t in targets if np.isfinite(t)]
+    if not any(far) or len(finite) < 2 or max(finite) - min(finite) < 1.0:
+        return []
+    return [f"pantograph {p} has no aerodynamic force in any scenario: its mean force stays near "
+            "its static force while EN 50367's target rises with the speed (its file's "
+            "aero_coefficients give the force that rises with it)"]
 
 
 def format_montecarlo(sweep: Sweep, rows: list[dict]) -> str:

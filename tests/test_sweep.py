@@ -737,3 +737,20 @@ def test_the_grid_table_says_when_a_pantograph_presses_with_other_static_forces(
     assert "pantograph 0 presses with another static force in some scenarios (70-120 N: its " \
         "mean force follows it)" in text
     assert "presses with another" not in format_grid(rows[:1])
+
+
+def test_the_grid_table_says_when_no_aerodynamic_force_keeps_the_means_off_the_target():
+    """A speed sweep's means stayed at the static force beside a target rising from 109 to
+    157 N, without a word (the pantograph had no aerodynamic force: a researcher's trial)."""
+    from taichi_ocl.sweep import format_grid
+
+    rows = [{"scenario": f"speed_km_h={v}", "p0_mean_N": 118.0, "p0_target_mean_N": target,
+             "p0_static_force_N": 120.0, "p0_aerodynamic": False}
+            for v, target in ((200, 108.8), (250, 130.6), (300, 157.3))]
+    note = "pantograph 0 has no aerodynamic force in any scenario: its mean force stays near " \
+        "its static force while EN 50367's target rises with the speed"
+    assert note in format_grid(rows)
+    assert note not in format_grid([dict(r, p0_aerodynamic=True) for r in rows])
+    assert note not in format_grid(rows[:1])  # one speed: nothing rises
+    near = [dict(r, p0_mean_N=r["p0_target_mean_N"]) for r in rows]
+    assert note not in format_grid(near)  # at the target: nothing to say
