@@ -763,6 +763,23 @@ def simulate(case: Case | Model | str | Path, *, output: str | Path | None = Non
     return results
 
 
+#: whether a run without a file says what its statistics call for (``tabulated_runs``)
+_RESULT_WARNINGS: contextvars.ContextVar[bool] = contextvars.ContextVar("result_warnings",
+                                                                        default=True)
+
+
+@contextmanager
+def tabulated_runs():
+    """Runs without a file whose statistics a table shows (the paper's studies, a validation's
+    variants) leave the contact-loss and uplift warnings unsaid: a moving mass leaving its
+    beam is the study (eleven such warnings in one figure's)."""
+    token = _RESULT_WARNINGS.set(False)
+    try:
+        yield
+    finally:
+        _RESULT_WARNINGS.reset(token)
+
+
 #: the warnings of the run ``simulate`` runs in this context (its file stores them as it closes)
 _SAID: contextvars.ContextVar[_Said | None] = contextvars.ContextVar("run_warnings", default=None)
 
@@ -944,8 +961,9 @@ def _finish(rec: _Recorder, complete: bool, message: str, wall: float, stepping:
         except OSError as exc:  # e.g. the disk is still full: what was flushed stays valid
             log.error("%s could not be closed cleanly (%s); it holds every step up to the last "
                       "flush", writer.path, exc)
-    elif complete:  # without a file, the same warnings (a script's run with 95 % contact loss
-        try:  # said nothing of it, where the command line did: a researcher's trial)
+    elif complete and _RESULT_WARNINGS.get():  # without a file, the same warnings (a script's
+        # run with 95 % contact loss said nothing of it, where the command line did: a trial)
+        try:
             _result_warnings(rec.model, results.statistics())
         except ValueError:  # (no statistics: said when they are asked for)
             pass

@@ -74,9 +74,10 @@ class SpeedResult:
 
 
 def _simulate(case: Case, output: Path | None = None):
-    from .driver import simulate_noted
+    from .driver import simulate_noted, tabulated_runs
 
-    return simulate_noted(case, output)
+    with tabulated_runs():  # (a variant runs without a file, its figures in the report's table;
+        return simulate_noted(case, output)  # a case's own run has one: its warnings said)
 
 
 def run_speed(speed: float, out_dir: Path | None = None, case: Case | None = None) -> SpeedResult:

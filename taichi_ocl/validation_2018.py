@@ -163,9 +163,10 @@ def uplift_by_pantograph(results) -> list[float]:
 
 
 def _simulate(case, output: Path | None = None):
-    from .driver import simulate_noted
+    from .driver import simulate_noted, tabulated_runs
 
-    return simulate_noted(case, output)
+    with tabulated_runs():  # (a variant runs without a file, its figures in the report's table;
+        return simulate_noted(case, output)  # a case's own run has one: its warnings said)
 
 
 def run_case(ref: ReferenceCase, out_dir: Path | None = None, case=None) -> CaseResult:

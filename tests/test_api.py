@@ -331,6 +331,10 @@ def test_a_script_s_run_says_and_keeps_what_the_command_line_warns_of(taichi, tm
                             {"pantographs[0].static_force_N": 0.12})
     lost = [w for w in ocl.simulate(light).warnings if "loses contact" in w]
     assert len(lost) == 1 and "pantograph 0 loses contact" in lost[0]
+    from taichi_ocl.driver import tabulated_runs
+
+    with tabulated_runs():  # (the paper's studies and a validation's variants: tabulated)
+        assert not any("loses contact" in w for w in ocl.simulate(light).warnings)
     out = tmp_path / "light.h5"
     r = ocl.simulate(light, output=out)
     assert any("loses contact" in w for w in r.warnings)

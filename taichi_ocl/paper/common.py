@@ -35,9 +35,10 @@ DSA380 = (7.12, 6.0, 5.8, 9430.0, 14100.0, 0.1, 70.0)  # m_u, m_m, m_l, k_u, k_m
 
 
 def _simulate(case: Case):
-    from ..driver import simulate
+    from ..driver import simulate, tabulated_runs
 
-    return simulate(case)
+    with tabulated_runs():
+        return simulate(case)
 
 
 def beam_line(length: float, damping: dict | None = None, **wire) -> dict:
