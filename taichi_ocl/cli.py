@@ -113,12 +113,37 @@ def _forces_text(m) -> str:
     return "forces: " + "; ".join(f"{who}: {text}" for who, text in parts)
 
 
-def _overlap_lines(results) -> list[str]:
+def _covered(s) -> str:
+    """', over 780-940 m (44 %)' for statistics of part of their stretch only (a trailing
+    pantograph's row gave its section's range, where it ran over less than half of it: a
+    trial)."""
+    if s.covered_percent >= 99.5:
+        return ""
+    return f", over {s.covered_from_m:.0f}-{s.covered_to_m:.0f} m ({s.covered_percent:.0f} %)"
+
+
+def _overlap_samples(path: Path, m) -> dict | None:
+    """The samples the overlap lines read, from a run's file (the command's run keeps none in
+    memory: the lines were never printed, a trial); None on a line of one section."""
+    if len(m.sections) < 2 or not path.exists():
+        return None
+    import h5py
+
+    names = {"position": "pantographs/position", "channel_force": "pantographs/channel_force",
+             "channel_section": "pantographs/channel_section"}
+    try:
+        with h5py.File(path, "r") as f:
+            return {k: f[where][()] for k, where in names.items()}
+    except (OSError, KeyError):  # (the summary goes on without them)
+        return None
+
+
+def _overlap_lines(results, samples=None) -> list[str]:
     """Each overlap in the analysed stretch: where each pantograph touched both wires, where the
     next section's wire took over, the total force's range and contact loss there."""
     lines = []
     names = _names(results.model)
-    for ov in results.overlap_handovers():
+    for ov in results.overlap_handovers(samples):
         a, b = ov["sections"]
         parts = []
         for row in ov["pantographs"]:
@@ -161,7 +186,9 @@ def _target_hint(m, p: int, placements, speed_km_h: float, force_N: float) -> st
             f"--set {train}.pantographs[{j}].static_force_N={target:.1f} to run at it)")
 
 
-def format_statistics(results) -> str:
+def format_statistics(results, samples=None) -> str:
+    """The run's summary of its statistics; ``samples``: the overlap lines' samples where the
+    run kept none (``Results.overlap_handovers``)."""
     m = results.model
     trains = m.case.run.all_trains()
     speeds = ", ".join(f"{t.speed_km_h:g}" for t in trains)
@@ -216,12 +243,12 @@ def format_statistics(results) -> str:
             lo, hi = max(sec.service[0], m.stretch[0]), min(sec.service[1], m.stretch[1])
             where = f" ({lo:.0f}-{hi:.0f} m)" if hi > lo else ""
             present = [(p, s) for p, s in enumerate(row) if s is not None]
-            rows += [(f"  section {k}{where}, pantograph {p}", s) for p, s in present]
+            rows += [(f"  section {k}{where}, pantograph {p}{_covered(s)}", s) for p, s in present]
             if present:
                 uplifts.append(f"section {k} {_uplift_text([s for _, s in present], each=False)}")
         lines += _table(rows)
         lines.append("Largest uplift at the supports per section: " + ", ".join(uplifts))
-        lines += _overlap_lines(results)
+        lines += _overlap_lines(results, samples)
         frozen = results.extras.get("frozen_sections", {})
         steps = results.extras.get("section_steps")
         rows_stepped = results.extras.get("row_steps")
@@ -524,8 +551,8 @@ def _run_command(args) -> int:
           f"{m.hht.dt * 1e3:g} ms{resumed}; stepping {results.stepping_time_s:.1f} s "
           f"({_times(stepped / max(results.stepping_time_s, 1e-9))} real time), "
           f"{results.wall_time_s:.1f} s in all with setup and compilation")
-    print(format_statistics(results))
     final = out.with_name(info.replaces) if args.resume and info.replaces else out
+    print(format_statistics(results, _overlap_samples(final, m)))
     summary = format_droppers_and_strain(final, m.stretch) if final.exists() else ""
     if summary:
         print(summary)

@@ -421,7 +421,7 @@ class Results:
             out.append(row)
         return out
 
-    def overlap_handovers(self) -> list[dict]:
+    def overlap_handovers(self, samples=None) -> list[dict]:
         """What each overlap that meets the analysed stretch did with each pantograph, from
         the sampled (raw) forces on each wire. Per overlap of sections k and k + 1
         (``sections``, ``from_m``, ``to_m``: both wires' extent; ``counted``: the part of it in
@@ -431,12 +431,16 @@ class Results:
         (``handover_m``: past the last sample where it carried less, a light touch of the next
         wire early in the overlap aside; None if it never does), the largest and smallest
         total force and the share of samples without contact (``max_N``, ``min_N``,
-        ``loss_percent``)."""
+        ``loss_percent``). ``samples``: the samples ``position``, ``channel_force`` and
+        ``channel_section`` if the run kept none (``keep_samples=False``: from its file)."""
         # (a run's summary gave per-section statistics, nothing of the handover: a trial)
         m = self.model
-        x = np.asarray(self.samples["position"])
-        force = np.asarray(self.samples["channel_force"])
-        section = np.asarray(self.samples["channel_section"])
+        samples = self.samples if samples is None else samples
+        if len(samples.get("position", ())) == 0:
+            return []
+        x = np.asarray(samples["position"])
+        force = np.asarray(samples["channel_force"])
+        section = np.asarray(samples["channel_section"])
         out = []
         for k in range(len(m.sections) - 1):
             lo, hi = m.sections[k + 1].x0, m.sections[k].x1
@@ -453,7 +457,9 @@ class Results:
                       for j in (k, k + 1)]
                 total = force[inside, p].sum(axis=1)
                 both = (on[0] > 0.0) & (on[1] > 0.0)
-                less = np.flatnonzero(on[1] <= on[0])
+                # (a sample without contact is no wire carrying more: a contact lost after
+                # the old wire's last touch put the handover 23 m late, a trial)
+                less = np.flatnonzero((on[1] <= on[0]) & (total > 0.0))
                 after = less[-1] + 1 if len(less) else 0
                 rows.append({
                     "pantograph": p,

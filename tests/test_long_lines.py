@@ -379,6 +379,26 @@ def test_overlap_handover(through_overlap):
             f"raw sampled force): on both wires {x[both_in].min():.0f}-{x[both_in].max():.0f} m, "
             f"section 1's wire carrying more from {row['handover_m']:.0f} m on; total force ") \
         in format_statistics(r)
+    # the command's run keeps no samples: its summary reads them from the file (the lines
+    # were never printed: a trial)
+    import dataclasses
+
+    from taichi_ocl import cli
+
+    bare = dataclasses.replace(r, samples={k: v for k, v in r.samples.items() if k not in (
+        "position", "channel_force", "channel_section")})
+    assert bare.overlap_handovers() == [] and "Overlap of" not in format_statistics(bare)
+    assert format_statistics(bare, cli._overlap_samples(r.extras["file"], r.model)) == \
+        format_statistics(r)
+    # a sample without contact is no wire carrying more (the handover came 23 m late, after a
+    # contact lost past the old wire's last touch: a trial)
+    lost = {k: np.array(v) for k, v in r.samples.items()
+            if k in ("position", "channel_force", "channel_section")}
+    late = np.flatnonzero((x > row["handover_m"] + 5.0) & (x < 300.0))[:3]
+    lost["channel_force"][late] = 0.0
+    (moved,) = r.overlap_handovers(lost)
+    assert moved["pantographs"][0]["handover_m"] == row["handover_m"]
+    assert moved["pantographs"][0]["loss_percent"] > 0.0
 
 
 @pytest.mark.parametrize("sections", ["identical", "different", "stitched"])

@@ -1247,3 +1247,13 @@ def test_compare_says_whether_runs_of_one_configuration_have_the_same_histories(
     assert f"{part}: the same configuration as {path} over the steps both hold ({part} " \
         "incomplete); the same histories" in out
     assert str(runs[1][1]) + ": the same configuration" not in out  # (another speed)
+
+
+def test_a_section_row_says_the_part_of_its_stretch_a_pantograph_covered():
+    """A trailing pantograph's row gave its section's range, 780-1140 m, where it ran over
+    780-940 m only (a trial)."""
+    from types import SimpleNamespace
+
+    part = SimpleNamespace(covered_percent=44.4, covered_from_m=780.0, covered_to_m=940.0)
+    assert cli._covered(part) == ", over 780-940 m (44 %)"
+    assert cli._covered(SimpleNamespace(covered_percent=100.0)) == ""
