@@ -650,12 +650,27 @@ def range_warnings(model: Model) -> list[str]:
     if partial and (an.stretch_start_m is not None or an.stretch_end_m is not None) \
             and not an.partial_coverage_expected:  # (a bundled train case warned on every run)
         one = len(partial) == 1  # (a stretch given; the default one is where the runs go)
+        reach = _farthest_reach(model)
+        short = [p for p in range(model.n_pantographs) if reach[p] < s1 - 1e-6]
+        longer = "a longer 'duration_s', or " if not short else (
+            # (a longer run, as advised, was refused: the trailing pantograph cannot get there
+            # while the leading one stays on the line, a trial)
+            "; ".join(f"pantograph {p} can reach {reach[p]:.0f} m at most, behind its train's "
+                      "first on the line" for p in short) + ": ")
         out.append(f"the run takes pantograph{'' if one else 's'} {', '.join(partial)} over part "
                    f"of the analysed stretch {s0:g}-{s1:g} m only: {'its' if one else 'their'} "
-                   f"statistics are of {'that part' if one else 'those parts'} (a longer "
-                   "'duration_s', or analysis.stretch_start_m / stretch_end_m, for the whole; "
+                   f"statistics are of {'that part' if one else 'those parts'} ({longer}"
+                   "analysis.stretch_start_m / stretch_end_m, for the whole; "
                    "analysis.partial_coverage_expected = true where it is meant)")
     return out + stiffness_warnings(model.case) + plausibility_warnings(model)
+
+
+def _farthest_reach(model: Model) -> list[float]:
+    """How far along the line each pantograph can get while its train's first stays on it (m)."""
+    trains = np.asarray(model.panto_train)
+    x0 = np.asarray(model.panto_x0, dtype=float)
+    return [float(model.length - (x0[trains == trains[p]].max() - x0[p]))
+            for p in range(model.n_pantographs)]
 
 
 def _run_in_warnings(model: Model, t_end: float) -> list[str]:

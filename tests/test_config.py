@@ -224,6 +224,14 @@ def test_range_warnings():
                       "analysis.partial_coverage_expected = true where it is meant)"]
     assert "part of the stretch only, where the run takes the pantograph: pantograph 1 over " \
         "30-80 m" in format_statistics(simulate(two))
+    # a stretch the trailing pantograph cannot reach on the line: no longer run advised (one
+    # was, and refused: a trial)
+    far = case(dict(run, analysis={"stretch_start_m": 30.0, "stretch_end_m": 145.0}),
+               honam_line(3), [DSA380, DSA380])
+    (said,) = [w for w in range_warnings(build_model(far)) if "over part of" in w]
+    assert "(pantograph 1 can reach 135 m at most, behind its train's first on the line: " \
+        "analysis.stretch_start_m / stretch_end_m, for the whole;" in said
+    assert "duration_s" not in said
     del run["analysis"]  # the default stretch, the line: where each pantograph runs, unwarned
     assert not [w for w in range_warnings(build_model(case(run, honam_line(3), [DSA380, DSA380])))
                 if "over part of" in w]
