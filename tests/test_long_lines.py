@@ -39,8 +39,10 @@ def test_sections_repeat_override_and_check():
     assert c.line.n_spans == 6 + 6 + 8 - 2 * 3
     middle = sectioned_line(3, 5, 3)  # a section between two overlaps needs twice the overlap
     with pytest.raises(ConfigError, match=r"sections\[1\].n_spans' = 5: expected at least 2 x "
-                                          "overlap_spans = 6 spans for a section between two"):
-        case(_run(20.0, duration=0.1), middle, [DSA380])
+                                          "overlap_spans = 6 spans for a section between two.* "
+                                          r"\(section 1 of the line: \[\[line.sections\]\] "
+                                          r"entry 0, repeated\)"):  # (a file of one entry,
+        case(_run(20.0, duration=0.1), middle, [DSA380])  # repeat = 3: no sections[1], a trial)
     end = sectioned_line(2, 3, 3)  # the line's ends: an overlap and a span of their own
     with pytest.raises(ConfigError, match=r"sections\[0\].n_spans' = 3: expected at least "
                                           r"overlap_spans \+ 1 = 4 spans for the line's first"):

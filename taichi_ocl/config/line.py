@@ -479,6 +479,15 @@ class Line:
         """The line of a [line] file that gives one section's keys directly."""
         return cls(name=section.name, sections=(section,), provenance=section.provenance)
 
+    def _entry_note(self, k: int) -> str:
+        """' (section 1 of the line: [[line.sections]] entry 0, repeated)' for a section that a
+        ``repeat`` made (the file has no sections[1] to edit: a trial)."""
+        sec = self.sections[k]
+        if sum(s is sec for s in self.sections) < 2:
+            return ""
+        entry = sum(1 for i in range(1, k + 1) if self.sections[i] is not self.sections[i - 1])
+        return f" (section {k} of the line: [[line.sections]] entry {entry}, repeated)"
+
     def check(self, ctx: str, path: str) -> None:
         prefix = f"{path}." if path else ""
         if len(self.sections) < 1:
@@ -491,12 +500,12 @@ class Line:
                 raise _fail(ctx, f"{prefix}sections[{k}].n_spans", sec.n_spans,
                             f"at least 2 x overlap_spans = {2 * self.overlap_spans} spans for "
                             "a section between two overlaps, so that they do not overlap "
-                            "each other")
+                            "each other", note=self._entry_note(k))
             if k in (0, last) and sec.n_spans <= self.overlap_spans:
                 raise _fail(ctx, f"{prefix}sections[{k}].n_spans", sec.n_spans,
                             f"at least overlap_spans + 1 = {self.overlap_spans + 1} spans for "
                             "the line's first or last section (one overlap and at least a "
-                            "span of its own)")
+                            "span of its own)", note=self._entry_note(k))
         pairs = set()  # repeated sections are one object: each pair of them is checked once
         for k in range(len(self.sections) - 1):
             a, b = self.sections[k], self.sections[k + 1]
