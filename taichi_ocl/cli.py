@@ -113,6 +113,20 @@ def _forces_text(m) -> str:
     return "forces: " + "; ".join(f"{who}: {text}" for who, text in parts)
 
 
+def _element_note(model) -> str:
+    """The elements' lengths where they are not the asked one: each span holds whole elements,
+    so 0.45 m asked of 50 m spans ran with 0.417-0.433 m elements, unsaid (a trial)."""
+    import numpy as np
+
+    asked = model.case.run.solver.element_length_m
+    h = np.diff(model.stations.x)
+    h = h[h > 1e-9]
+    if not len(h) or 0.97 * asked <= h.max() <= 1.01 * asked:  # (shorter ones at droppers:
+        return ""  # the bundled lines' own)
+    return (f"elements of {h.min():.3g}-{h.max():.3g} m (solver.element_length_m = {asked:g} m is "
+            "the largest: each span holds whole elements, droppers and supports at their nodes)")
+
+
 def _covered(s) -> str:
     """', over 780-940 m (44 %)' for statistics of part of their stretch only (a trailing
     pantograph's row gave its section's range, where it ran over less than half of it: a
@@ -499,6 +513,9 @@ def _run_command(args) -> int:
         if changes:  # (the case's name may not say it: a log of the run should)
             notes.append("changed for this run: "
                          + ", ".join(f"{k} = {v!r}" for k, v in changes.items()))
+        elements = _element_note(model)
+        if elements:
+            notes.append(elements)
         irr = case.run.irregularity
         if irr.any:  # a run that is not the drawing says so at once
             parts = []

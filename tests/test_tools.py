@@ -1257,3 +1257,18 @@ def test_a_section_row_says_the_part_of_its_stretch_a_pantograph_covered():
     part = SimpleNamespace(covered_percent=44.4, covered_from_m=780.0, covered_to_m=940.0)
     assert cli._covered(part) == ", over 780-940 m (44 %)"
     assert cli._covered(SimpleNamespace(covered_percent=100.0)) == ""
+
+
+def test_a_run_says_its_elements_where_the_spans_cannot_hold_the_length_asked():
+    """0.45 m asked of 60 m spans ran with 0.417-0.433 m elements, unsaid (a trial); the bundled
+    lines' shorter elements at their droppers are not said."""
+    from taichi_ocl.config import BUNDLED, load_case
+    from taichi_ocl.model import build_model
+
+    short = build_model(load_case(BUNDLED / "en50318_250.toml",
+                                  overrides={"solver.element_length_m": 0.45}))
+    assert cli._element_note(short) == (
+        "elements of 0.417-0.433 m (solver.element_length_m = 0.45 m is the largest: each span "
+        "holds whole elements, droppers and supports at their nodes)")
+    for name in ("en50318_250.toml", "en50318_2018_275.toml"):
+        assert cli._element_note(build_model(load_case(BUNDLED / name))) == ""
