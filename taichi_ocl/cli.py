@@ -256,6 +256,9 @@ def format_statistics(results, samples=None) -> str:
             sec = m.sections[k]
             lo, hi = max(sec.service[0], m.stretch[0]), min(sec.service[1], m.stretch[1])
             where = f" ({lo:.0f}-{hi:.0f} m)" if hi > lo else ""
+            span = min(m.case.line.sections[k].span_lengths())
+            if 0 < hi - lo < 0.5 * span:  # (10 m of a section gave its statistics unremarked:
+                where = f" ({lo:.0f}-{hi:.0f} m, short: few samples)"  # a trial)
             present = [(p, s) for p, s in enumerate(row) if s is not None]
             rows += [(f"  section {k}{where}, pantograph {p}{_covered(s)}", s) for p, s in present]
             if present:

@@ -294,6 +294,11 @@ def test_statistics_per_section_in_the_file_and_the_report(through_overlap):
     lo, hi = max(m.sections[1].service[0], m.stretch[0]), min(m.sections[1].service[1], m.stretch[1])
     assert hi > lo  # each row says where its statistics are from (a newcomer asked)
     assert "Per tension section" in text and f"section 1 ({lo:.0f}-{hi:.0f} m), pantograph 0" in text
+    import dataclasses  # a section's part of a few metres is said to be short (10 m of one gave
+    # its statistics unremarked: a trial)
+    narrow = dataclasses.replace(r, model=dataclasses.replace(m, stretch=(215.0, 300.0)))
+    assert "section 0 (215-225 m, short: few samples), pantograph 0" in format_statistics(narrow)
+    assert "short: few samples" not in text
     assert list(r.support_section) == [0] * 5 + [1] * 5  # (an overlap's supports: twice)
     assert np.array_equal(r.support_x[5:7], r.support_x[3:5])  # 200 and 250 m
     # and in the exported statistics (they were in the HDF5 file only: a newcomer's trial)
