@@ -64,16 +64,20 @@ def case_rows(runs: list, full: bool = False) -> list[list[str]]:
             ["analysed stretch", "m", *(f"{r.model.stretch[0]:g}-{r.model.stretch[1]:g}"
                                        for r in runs)]]
     n_panto = max(r.model.n_pantographs for r in runs)
+    named = set()
     for p in range(n_panto):
         names = [r.model.case.pantographs[p].name or "(unnamed)" if p < r.model.n_pantographs
                  else "-" for r in runs]  # (the columns are the files' stems: the pantographs
         if len(set(names)) > 1:  # compared were named in the figure's legend alone, a trial)
             rows.append([f"p{p} pantograph" if n_panto > 1 else "pantograph", "",
                          *(n if full or len(n) <= 24 else n[:21] + "..." for n in names)])
+            named.add(f"pantographs[{p}]")
         rows.append([f"p{p} static force" if n_panto > 1 else "static force", "N",
                      *(f"{r.model.case.pantographs[p].static_force_N:g}"
                        if p < r.model.n_pantographs else "-" for r in runs)])
-    return rows + difference_rows(runs, full)
+    # a pantograph one run has not is named above already: not again as 'pantographs[1]' (its
+    # row of the differences, the same names: a trial)
+    return rows + [r for r in difference_rows(runs, full) if r[0] not in named]
 
 
 #: keys the rows above show already, or that name rather than define a run

@@ -1272,3 +1272,22 @@ def test_a_run_says_its_elements_where_the_spans_cannot_hold_the_length_asked():
         "holds whole elements, droppers and supports at their nodes)")
     for name in ("en50318_250.toml", "en50318_2018_275.toml"):
         assert cli._element_note(build_model(load_case(BUNDLED / name))) == ""
+
+
+def test_compare_names_a_pantograph_one_run_has_not_once():
+    """The table named a pantograph that one run lacks twice, as 'p1 pantograph' beside its
+    static force and as the difference row 'pantographs[1]' (a trial)."""
+    from types import SimpleNamespace
+
+    from taichi_ocl import compare
+    from taichi_ocl.config import load_case
+
+    def run(name):
+        case = load_case(name)
+        return SimpleNamespace(model=SimpleNamespace(case=case, stretch=(495.0, 605.0),
+                                                     n_pantographs=len(case.pantographs)))
+    for full in (False, True):
+        rows = [r[0] for r in compare.case_rows(
+            [run("en50318_2018_275_2panto.toml"), run("en50318_2018_275.toml")], full)]
+        assert rows.count("p1 pantograph") == 1 and "pantographs[1]" not in rows
+        assert "p1 static force" in rows
