@@ -36,10 +36,12 @@ _COLUMNS = (("mean", "mean_N", 8, 1), ("std", "std_N", 8, 1), ("m+3s", "mean_plu
 _UNITS = {"loss%": ""}
 
 
-def _uplift_text(stats: list, each: bool = True, roles: list[str] | None = None) -> str:
+def _uplift_text(stats: list, each: bool = True, roles: list[str] | None = None,
+                 peak: dict | None = None) -> str:
     """The largest uplift at the supports, and with several pantographs each one's (a support's
     uplift counted for the pantograph nearest to it: the leading pantograph's 51.8 mm read as
-    63.1 mm, the trailing one's, when every pantograph was given the whole run's, a trial)."""
+    63.1 mm, the trailing one's, when every pantograph was given the whole run's, a trial);
+    with ``peak`` (``Results.uplift_peak``) the support where it was."""
     values = [s.max_uplift_at_supports_mm for s in stats]
     if not values:
         return "-"
@@ -47,6 +49,8 @@ def _uplift_text(stats: list, each: bool = True, roles: list[str] | None = None)
     if not finite:  # (it printed "nan mm": a newcomer's trial)
         return "none (no support in the stretch)"
     text = f"{max(finite):.1f} mm"
+    if peak is not None and abs(peak["uplift_mm"] - max(finite)) <= 1e-9 * max(1.0, max(finite)):
+        text += f" at {peak['x_m']:.0f} m"
     if each and len(values) > 1:
         names = roles or [str(p) for p in range(len(values))]
         parts = ", ".join(f"{n} {v:.1f} mm" if math.isfinite(v) else f"{n} none"
@@ -247,7 +251,7 @@ def format_statistics(results, samples=None) -> str:
     lines.append(f"σ/Fm: {each} (EN 50367 and the TSI bound it at the line's top speed, "
                  "0.3 as commonly quoted; not checked here)")  # (a designer's trial)
     lines.append("Largest uplift of the contact wire at the supports of the analysed stretch: "
-                 f"{_uplift_text(stats, roles=_names(m))}")
+                 f"{_uplift_text(stats, roles=_names(m), peak=results.uplift_peak())}")
     if len(m.sections) > 1:
         lines.append("Per tension section (where its contact wire is the running one, inside the "
                      "analysed stretch):")
@@ -261,8 +265,11 @@ def format_statistics(results, samples=None) -> str:
                 where = f" ({lo:.0f}-{hi:.0f} m, short: few samples)"  # a trial)
             present = [(p, s) for p, s in enumerate(row) if s is not None]
             rows += [(f"  section {k}{where}, pantograph {p}{_covered(s)}", s) for p, s in present]
-            if present:
-                uplifts.append(f"section {k} {_uplift_text([s for _, s in present], each=False)}")
+            if present:  # (with its support: which of a section's supports it was, unsaid: a
+                # trial)
+                peak = results.uplift_peak((lo, hi), slice(*sec.supports)) if hi > lo else None
+                uplifts.append(f"section {k} "
+                               f"{_uplift_text([s for _, s in present], each=False, peak=peak)}")
         lines += _table(rows)
         lines.append("Largest uplift at the supports per section: " + ", ".join(uplifts))
         lines += _overlap_lines(results, samples)

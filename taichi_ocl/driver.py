@@ -398,6 +398,33 @@ class Results:
                                           filtered=filtered[:, p]))
         return out
 
+    def uplift_peak(self, stretch: tuple[float, float] | None = None,
+                    supports: slice | None = None) -> dict | None:
+        """Where the contact wire rose most at a support of the analysed stretch (or
+        ``stretch``; of the ``supports`` range of the line's intermediate supports only, as
+        ``statistics`` takes it): ``uplift_mm``, the support's index (``support``) and position
+        (``x_m``), and the pantograph nearest to it then (``pantograph``); None without a
+        sampled support there. Its ``uplift_mm`` is the largest of ``statistics()``'s
+        ``max_uplift_at_supports_mm``."""
+        lo, hi = stretch or self.model.stretch
+        x = self.support_x
+        mask = (x >= lo) & (x <= hi)
+        if supports is not None:
+            chosen = np.zeros(len(x), dtype=bool)
+            chosen[supports] = True
+            mask &= chosen
+        best = None
+        for p in range(self.model.n_pantographs):
+            up = self._uplift_of(p)
+            if not len(up) or not mask.any():
+                continue
+            peak = np.where(mask, up.max(axis=0), -np.inf)
+            k = int(np.argmax(peak))
+            if np.isfinite(peak[k]) and (best is None or peak[k] > best["uplift_mm"] / 1e3):
+                best = {"uplift_mm": float(peak[k]) * 1e3, "support": k, "x_m": float(x[k]),
+                        "pantograph": p}
+        return best
+
     def uplift_by_pantograph(self) -> list[float]:
         """Largest contact-wire uplift (mm) at the supports of the analysed stretch, per
         pantograph: each sample of each support counts for the pantograph nearest to it (the

@@ -783,3 +783,35 @@ def test_a_stitch_wire_in_one_section_leaves_the_next_alone(taichi):
         up = want.samples["support_uplift"][:, second]
         assert np.abs(got.samples["support_uplift"][:, second] - up).max() <= 1e-9 * \
             np.abs(up).max(), backend
+
+
+def test_the_largest_uplift_says_at_which_support(through_overlap):
+    """The summary gave each section's largest uplift at its supports without saying which
+    support it was (a trial): ``uplift_peak`` names it, the summary gives its position."""
+    import re
+
+    import numpy as np
+
+    from taichi_ocl.cli import format_statistics
+    r = through_overlap
+    m = r.model
+    peak = r.uplift_peak()
+    assert peak["uplift_mm"] == pytest.approx(max(s.max_uplift_at_supports_mm
+                                                  for s in r.statistics()), rel=1e-12)
+    up = r.samples["support_uplift"]
+    inside = (r.support_x >= m.stretch[0]) & (r.support_x <= m.stretch[1])
+    k = int(np.argmax(np.where(inside, up.max(axis=0), -np.inf)))  # (one pantograph)
+    assert (peak["support"], peak["x_m"], peak["pantograph"]) == (k, r.support_x[k], 0)
+    text = format_statistics(r)
+    assert f"analysed stretch: {peak['uplift_mm']:.1f} mm at {peak['x_m']:.0f} m" in text
+    per_section = next(line for line in text.splitlines() if line.startswith("Largest uplift at "
+                                                                            "the supports per"))
+    for j, sec in enumerate(m.sections):
+        lo, hi = max(sec.service[0], m.stretch[0]), min(sec.service[1], m.stretch[1])
+        own = r.uplift_peak((lo, hi), slice(*sec.supports))
+        if own is None:
+            continue
+        assert sec.supports[0] <= own["support"] < sec.supports[1]
+        assert lo <= own["x_m"] <= hi
+        assert re.search(rf"section {j} {own['uplift_mm']:.1f} mm at {own['x_m']:.0f} m", per_section)
+    assert r.uplift_peak((m.stretch[0] + 1.0, m.stretch[0] + 2.0)) is None  # no support in it
