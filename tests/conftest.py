@@ -24,6 +24,24 @@ from taichi_ocl import runtime
 atexit.register(shutil.rmtree, os.environ["TAICHI_OCL_SERVER_DIR"], ignore_errors=True)
 
 
+def _tool_module(name: str):
+    """The script ``tools/<name>.py`` as a module (the tools are no package)."""
+    import importlib.util
+    from pathlib import Path
+
+    spec = importlib.util.spec_from_file_location(
+        name, Path(__file__).parent.parent / "tools" / f"{name}.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+@pytest.fixture(scope="session")
+def tool():
+    """``tool("perf_table")``: the script ``tools/perf_table.py`` as a module."""
+    return _tool_module
+
+
 @pytest.fixture(scope="session", autouse=True)
 def taichi():
     """Taichi on the CPU in float64, started once for the test session before any test, with

@@ -32,19 +32,10 @@ def test_readme_layout_names_every_module():
     assert not missing, f"README Layout does not name {missing}"
 
 
-def _perf_table():
-    import importlib.util
-    spec = importlib.util.spec_from_file_location(
-        "perf_table", Path(__file__).parent.parent / "tools" / "perf_table.py")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
-
-
-def test_readme_speed_table_is_the_load_benchmarks_last_run():
+def test_readme_speed_table_is_the_load_benchmarks_last_run(tool):
     """The README's speed figures are those of one bench_load run, the committed one, idle and
     loaded, with the date, commit and machine (``tools/perf_table.py`` writes them)."""
-    tool = _perf_table()
+    tool = tool("perf_table")
     assert tool.main(["--check"]) == 0, "run python tools/perf_table.py"
     import json
     res = json.loads(tool.RESULTS.read_text())
@@ -55,8 +46,8 @@ def test_readme_speed_table_is_the_load_benchmarks_last_run():
     assert res["machine"]["cpu"] in table and f"{res['machine']['cores']} cores" in table
 
 
-def test_speed_table_says_where_a_target_is_missed():
-    tool = _perf_table()
+def test_speed_table_says_where_a_target_is_missed(tool):
+    tool = tool("perf_table")
     res = {"machine": {"cpu": "cpu X", "cores": 2}, "date": "d", "commit": "c", "rounds": 1,
            "versions": {"this tree": {"whole_process_s": [3.0], "whole_process_cold_cache_s":
                                       [12.34], "situations": {
@@ -77,10 +68,10 @@ def test_speed_table_says_where_a_target_is_missed():
     assert tool.replace_table(text, table) == f"a\n{table}\nb\n"
 
 
-def test_speed_table_compares_each_run_with_the_lone_run_of_its_round():
+def test_speed_table_compares_each_run_with_the_lone_run_of_its_round(tool):
     """Where the file has each run's ratio to its own round's lone one-thread run, that ratio
     decides "met" (the host's speed moves between minutes), and the host's speed is stated."""
-    tool = _perf_table()
+    tool = tool("perf_table")
     res = {"machine": {"cpu": "cpu X", "cores": 2}, "date": "d", "commit": "c", "rounds": 2,
            "versions": {"this tree": {"whole_process_s": [3.0], "situations": {
                "idle-1thread": {"median": 6.0, "worst": 4.0, "target": 4.0,
