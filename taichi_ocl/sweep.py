@@ -148,11 +148,14 @@ def load_sweep(path: str | Path | dict, name: str = "sweep") -> Sweep:
         raise
     from .variants import with_values
     checked = []
+    faults: dict[str, list[tuple[int, dict, str]]] = {}  # each fault, with its scenarios
     for i, s in enumerate(scenarios, start=1):  # (counted from 1: a slip in the second
         try:  # [[scenarios]] table was said of scenario 1, a newcomer's trial)
             checked.append(with_values(case, s, label=f"scenario {i}"))
         except ConfigError as exc:
-            raise ConfigError(f"{path}: scenario {i} of {len(scenarios)} {s}: {exc}") from None
+            faults.setdefault(re.sub(r" \[scenario \d+\]", "", str(exc)), []).append((i, s, str(exc)))
+    if faults:
+        raise ConfigError(_scenario_faults(path, faults, len(scenarios)))
     samples = data.get("samples", 1)
     if isinstance(samples, bool) or not isinstance(samples, int) or samples < 1:
         raise ConfigError(f"{path}: key 'samples' = {samples!r}: expected a whole number >= 1 "
@@ -218,6 +221,23 @@ def file_stem(text: str) -> str:
     if len(text) > 120:
         text = text[:100] + "-" + hashlib.sha1(text.encode()).hexdigest()[:8]
     return text
+
+
+def _scenario_faults(path: Path, faults: dict, n: int) -> str:
+    """The refusal of a sweep whose scenarios fail their checks: one fault as it was said, of
+    its first scenario; several, each once with the scenarios it fails (two faults of value
+    came one run at a time, the second after the first was mended: a trial)."""
+    if len(faults) == 1:
+        (first, *_), = faults.values()
+        i, s, text = first
+        return f"{path}: scenario {i} of {n} {s}: {text}"
+    lines = [f"{path}: {len(faults)} faults in its scenarios (each of the first scenario that "
+             "has it; a scenario is checked up to its first fault):"]
+    for which in faults.values():
+        i, s, text = which[0]
+        more = f" (and {len(which) - 1} more)" if len(which) > 1 else ""
+        lines.append(f"  - scenario {i}{more} of {n} {s}: {text}")
+    return "\n".join(lines)
 
 
 def _files_beside(changes: dict[str, Any], folder: Path) -> dict[str, Any]:

@@ -118,6 +118,19 @@ def test_sweep_file_errors(tmp_path, sweep_file, caplog):
     with pytest.raises(ConfigError,
                        match=r"scenario 1 of 1 .*speed_km_h' = -5.0: expected a number >= 0.0 \[km/h\]"):
         load_sweep(bad)
+    # two faults of value: both said at once, each with the scenarios it fails (they came one
+    # run at a time: a trial)
+    bad.write_text('base = "run.toml"\n[parameters]\n"run.train.speed_km_h" = [160.0, -5.0]\n'
+                   '"line.contact_wire.tension_N" = [20000.0, -1.0]\n')
+    with pytest.raises(ConfigError) as info:
+        load_sweep(bad)
+    lines = str(info.value).splitlines()
+    assert lines[0].endswith("2 faults in its scenarios (each of the first scenario that has it; a "
+                             "scenario is checked up to its first fault):")
+    assert lines[1].startswith("  - scenario 2 of 4 ") and \
+        "tension_N' = -1.0: expected a number > 0.0 [N]" in lines[1]
+    assert lines[2].startswith("  - scenario 3 (and 1 more) of 4 ") and \
+        "speed_km_h' = -5.0: expected a number >= 0.0 [km/h]" in lines[2]
     bad.write_text('base = "run.toml"\nmode = "random"\n')
     with pytest.raises(ConfigError, match="expected 'grid' or 'list'"):
         load_sweep(bad)
