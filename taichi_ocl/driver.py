@@ -779,6 +779,9 @@ def simulate(case: Case | Model | str | Path, *, output: str | Path | None = Non
     _check_run_arguments(case, backend, resume)
     ours = logging.getLogger("taichi_ocl")
     said = _Said(echo=not ours.hasHandlers())
+    from .config.notes import load_warnings  # (said as the case loaded: the screen showed them,
+    said.messages += load_warnings(case.case if isinstance(case, Model) else case)  # the file
+    # had none, a designer's trial)
     ours.addHandler(said)
     token = _SAID.set(said)
     try:
@@ -792,7 +795,7 @@ def simulate(case: Case | Model | str | Path, *, output: str | Path | None = Non
     finally:
         ours.removeHandler(said)
         _SAID.reset(token)
-    results.warnings = tuple(said.messages)
+    results.warnings = tuple(dict.fromkeys(said.messages))
     return results
 
 
@@ -1060,7 +1063,7 @@ def _close_output(rec: _Recorder, results: Results, complete: bool, message: str
         # nothing of a 95 % contact loss, a researcher's trial)
         import json
 
-        writer.f.attrs["warnings"] = json.dumps(said.messages)
+        writer.f.attrs["warnings"] = json.dumps(list(dict.fromkeys(said.messages)))
     writer.close(complete, message, stats, wall, per_section)
 
 

@@ -223,6 +223,16 @@ def file_stem(text: str) -> str:
     return text
 
 
+def _base_case(base):
+    """The sweep's base case, loaded again: its warnings were said as the sweep file loaded
+    (``load_sweep``), so they stay unsaid here (one slip in a base file was said eight times
+    by one sweep: a designer's trial)."""
+    from .config.notes import quietly
+
+    with quietly():
+        return load_case(base)
+
+
 def _scenario_faults(path: Path, faults: dict, n: int) -> str:
     """The refusal of a sweep whose scenarios fail their checks: one fault as it was said, of
     its first scenario; several, each once with the scenarios it fails (two faults of value
@@ -478,7 +488,7 @@ def run_batch(base: str, changes: list[dict[str, Any]], outs: list[str], lanes: 
         from . import LOG_FORMAT
 
         logging.basicConfig(level=logging.WARNING, format=LOG_FORMAT)
-    base_case = load_case(base)
+    base_case = _base_case(base)
     todo, skipped, cases, resumed = [], [], [], []
     for i, (ch, out) in enumerate(zip(changes, outs, strict=True)):
         case, state = _scenario(base_case, ch, out)
@@ -616,7 +626,7 @@ def refuse_other_files(sweep: Sweep, outs: list[str]) -> None:
 
     from .output import _json_default
 
-    base_case = load_case(sweep.base)
+    base_case = _base_case(sweep.base)
     other = []
     for ch, out in zip(sweep.scenarios, outs, strict=True):
         case, state = _scenario(base_case, ch, out)
@@ -650,7 +660,7 @@ def refuse_other_files(sweep: Sweep, outs: list[str]) -> None:
 def _all_finished(sweep: Sweep, outs: list[str]) -> list[dict] | None:
     """The summary rows if every scenario's file is finished with its very configuration (as
     ``run_batch`` would find them, none rerun), else None."""
-    base_case = load_case(sweep.base)
+    base_case = _base_case(sweep.base)
     cases = []
     for ch, out in zip(sweep.scenarios, outs, strict=True):
         case, state = _scenario(base_case, ch, out)
@@ -764,7 +774,7 @@ def _check_first_scenario(sweep: Sweep) -> None:
 
     if not sweep.scenarios:
         return
-    case = with_values(load_case(sweep.base), sweep.scenarios[0])
+    case = with_values(_base_case(sweep.base), sweep.scenarios[0])
     root = logging.getLogger("taichi_ocl")
     before = root.level
     root.setLevel(logging.ERROR)  # (said once, by the scenario's own run)
@@ -826,7 +836,7 @@ def _run_on(sweep: Sweep, outs: list[str], scheduler: str | None, n_workers: int
     # (a kept cluster's workers are this machine's, one a core, as a cluster of its own's)
     threads = max(1, cores // n_workers) if scheduler is None or kept else None
     from .variants import with_values
-    base_case = load_case(sweep.base)
+    base_case = _base_case(sweep.base)
     groups: dict[str, list[int]] = {}
     steps: dict[int, int] = {}
     for i, s in enumerate(sweep.scenarios):
@@ -994,7 +1004,7 @@ def _every_key(sweep: Sweep, rows: list[dict]) -> list[dict]:
     from .config.files import case_key, get_key
     from .variants import with_values
 
-    base, out = load_case(sweep.base), []
+    base, out = _base_case(sweep.base), []
     for changes, row in zip(sweep.scenarios, rows, strict=True):
         tree = None
         keys = {}
@@ -1375,7 +1385,7 @@ def _base_said(sweep: Sweep) -> list[str]:
     from .variants import with_values
 
     try:
-        base = load_case(sweep.base)
+        base = _base_case(sweep.base)
         cases = [with_values(base, ch) for ch in sweep.scenarios] or [base]
     except (ConfigError, OSError):
         return []

@@ -140,8 +140,11 @@ def with_values(case: Case, changes: dict[str, Any], label: str = "",
             and not any(k.endswith("irregularity.measured_sha256") for k in flat):
         tree["run"]["irregularity"]["measured_sha256"] = None  # (another file: hashed anew)
     follow_speeds(tree["run"], before)
-    new = build_case(_strip_none(tree["run"]), _strip_none(tree["line"]),
-                     [_strip_none(p) for p in tree["pantographs"]], source)
+    from .config.notes import note, noting
+    with noting() as notes:  # (what its own checks warn of: noted on it, as a load's is)
+        new = build_case(_strip_none(tree["run"]), _strip_none(tree["line"]),
+                         [_strip_none(p) for p in tree["pantographs"]], source)
+    note(new, notes)
     if new.line == case.line:  # what its file said is said (a sweep's scenarios, each its own
         mark_said(new.line, said(case.line))  # case, repeated the base line's warnings)
     return new

@@ -348,3 +348,25 @@ def test_a_script_s_run_says_and_keeps_what_the_command_line_warns_of(taichi, tm
                           text=True, timeout=300)
     assert done.returncode == 0, done.stderr
     assert "pantograph 0 loses contact" in done.stderr and "(is it in kN?)" in done.stderr
+
+
+def test_what_a_file_warned_of_as_it_loaded_is_in_the_run_s_warnings(taichi, tmp_path, caplog):
+    """The screen said a copied run file's name gives another speed, as the file loaded; the
+    result file and ``Results.warnings`` had nothing of it (a designer's trial)."""
+    from pathlib import Path
+
+    from taichi_ocl.config.notes import load_warnings
+
+    src = Path(ocl.__file__).parent / "configs" / "en50318_250.toml"
+    mine = tmp_path / "mine.toml"
+    mine.write_text(src.read_text().replace("speed_km_h = 250.0", "speed_km_h = 240.0"))
+    caplog.set_level("WARNING")
+    c = ocl.load_case(mine, {"line.n_spans": 6, "analysis.stretch_start_m": 120.0,
+                             "analysis.stretch_end_m": 240.0, "output.points": [],
+                             "output.droppers": [], "output.strain_points_m": []})
+    (said,) = [w for w in load_warnings(c) if "says 250 km/h, but the train runs at 240" in w]
+    assert said in caplog.text
+    out = tmp_path / "mine.h5"
+    r = ocl.simulate(c, output=out)
+    assert r.warnings.count(said) == 1  # (once, though the run may say it again)
+    assert ocl.read_results(out).warnings == r.warnings

@@ -767,3 +767,29 @@ def test_the_grid_table_says_when_no_aerodynamic_force_keeps_the_means_off_the_t
     assert note not in format_grid(rows[:1])  # one speed: nothing rises
     near = [dict(r, p0_mean_N=r["p0_target_mean_N"]) for r in rows]
     assert note not in format_grid(near)  # at the target: nothing to say
+
+
+def test_a_sweep_says_its_base_file_s_warning_once(tmp_path, caplog):
+    """A base file whose name gives another speed than its train's was said eight times by one
+    sweep (planning, each worker, the summary each loaded it again: a designer's trial)."""
+    from pathlib import Path
+
+    import taichi_ocl
+    from taichi_ocl import sweep
+    from taichi_ocl.config.notes import load_warnings
+
+    src = Path(taichi_ocl.__file__).parent / "configs" / "en50318_250.toml"
+    (tmp_path / "mine.toml").write_text(src.read_text().replace("speed_km_h = 250.0",
+                                                                 "speed_km_h = 240.0"))
+    (tmp_path / "s.toml").write_text('base = "mine.toml"\n[parameters]\n'
+                                     '"run.train.speed_km_h" = [200.0, 220.0]\n')
+    caplog.set_level("WARNING")
+    sw = load_sweep(tmp_path / "s.toml")
+    assert caplog.text.count("says 250 km/h, but the train runs at 240") == 1
+    caplog.clear()
+    again = sweep._base_case(sw.base)  # (as the workers and the summary load it)
+    assert "says 250 km/h" not in caplog.text
+    assert any("says 250 km/h" in w for w in load_warnings(again))  # (noted, unsaid)
+    caplog.clear()
+    taichi_ocl.load_case(sw.base)  # a load of its own says it
+    assert caplog.text.count("says 250 km/h, but the train runs at 240") == 1

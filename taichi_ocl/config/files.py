@@ -19,6 +19,7 @@ else:  # pragma: no cover
     import tomli as tomllib
 from .case import Case, assemble_case
 from .line import Line, TensionSection, implausible_values, mark_said
+from .notes import note, noting
 from .pantograph import PantographConfig
 from .run import AnalysisConfig, RunConfig
 from .schema import ConfigError, InputError, _convert, _fail, _home_hint, from_table
@@ -469,7 +470,17 @@ def load_case(path: str | Path, overrides: dict | None = None) -> Case:
     run file (``"train.speed_km_h"``, same as ``"run.train.speed_km_h"``), of the line
     (``"line.droppers.mass_kg"``) or of a pantograph (``"pantographs[0].static_force_N"``), or
     nested dicts of run-file keys (``{"train": {"speed_km_h": 300.0}}``).
+
+    What the load warns of is noted on the case (``notes.load_warnings``): a run of it stores
+    it with its own warnings (``Results.warnings``).
     """
+    with noting() as notes:
+        case = _load_case(path, overrides)
+    note(case, notes)
+    return case
+
+
+def _load_case(path: str | Path, overrides: dict | None) -> Case:
     if not isinstance(path, (str, Path)):  # (a Case failed in pathlib with a TypeError: a trial)
         hint = "; with_values(case, changes) changes a case's keys" \
             if type(path).__name__ == "Case" else ""
