@@ -389,6 +389,12 @@ class _Recall(logging.Handler):
         message = re.sub(r"'(?:[^'\s]*/)([^'/\s]+\.\w+)'", r"'\1'", message)
         if len(message) <= self.WIDTH:
             return message
+        # the changes a case's name carries ('run.toml [a=1, b=2, c=3]') said by their count:
+        # three --set options had pushed out the middle, which pantograph lost contact (a trial)
+        message = re.sub(r"(\.toml) \[([^\[\]]{40,})\]",
+                         lambda m: f"{m.group(1)} [{m.group(2).count('=')} changes]", message)
+        if len(message) <= self.WIDTH:
+            return message
         word = 40  # (longer, a path: cut within it)
         start = len(message) - self.TAIL
         space = message.rfind(" ", 0, start)

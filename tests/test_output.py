@@ -246,3 +246,20 @@ def test_a_variant_s_title_keeps_its_run_file_s_stem_and_its_label():
     assert case_label(unnamed) == "en50318_250"
     named = with_values(base, {"train.speed_km_h": 260.0})
     assert case_label(named) == f"{named.run.name} [train.speed_km_h=260.0]"
+
+
+def test_the_recall_counts_a_case_s_changes_rather_than_cut_out_its_message():
+    """Three --set options in a case's name pushed the middle of its warning out of the recall,
+    where it said which pantograph lost contact (a trial): the changes are counted instead."""
+    recall = cli._Recall()
+    changes = ", ".join(f"line.stitch_wire.damping.{k}={v}" for k, v in
+                        (("model", "rayleigh"), ("mass_coefficient", 0.0125),
+                         ("stiffness_coefficient", 0.0001)))
+    said = (f"en50318_2018_stitched_320_2panto.toml [{changes}]: pantograph 0 loses contact "
+            "3.31 % of the time in the analysed stretch")
+    assert len(said) > cli._Recall.WIDTH
+    assert recall.shortened(said) == ("en50318_2018_stitched_320_2panto.toml [3 changes]: "
+                                      "pantograph 0 loses contact 3.31 % of the time in the "
+                                      "analysed stretch")
+    short = "run.toml [train.speed_km_h=300]: pantograph 0 loses contact 2 % of the time"
+    assert recall.shortened(short) == short  # (short enough: as it is)
