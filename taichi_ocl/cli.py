@@ -1039,7 +1039,8 @@ def _sweep_progress(sweep) -> str:
     if parts:
         lo, hi = f"{100 * min(parts):.0f}", f"{100 * max(parts):.0f}"
         span = lo if lo == hi else f"{lo}-{hi}"  # ('26-26 %': a trial)
-        text.append(f"{len(parts)} checkpointed at {span} % of their steps")
+        text.append(f"{len(parts)} checkpointed at {span} % of "
+                    f"{'its' if len(parts) == 1 else 'their'} steps")  # ('1 ... of their': a trial)
     if empty:
         text.append(f"{empty} stopped before {'its' if empty == 1 else 'their'} first "
                     f"checkpoint ({'it starts' if empty == 1 else 'they start'} again)")

@@ -634,7 +634,7 @@ def test_an_interrupted_sweep_says_how_far_its_scenarios_got(sweep_file, monkeyp
     # said of the 24 files a newcomer found there)
     states[names[1]] = ResultInfo(False, "interrupted by SIGINT", 0, n_steps=500)
     assert cli._sweep_progress(sweep) == (
-        "of its 4 scenarios, 1 finished, 1 checkpointed at 75 % of their steps, 1 stopped before "
+        "of its 4 scenarios, 1 finished, 1 checkpointed at 75 % of its steps, 1 stopped before "
         "its first checkpoint (it starts again), 1 not started")
 
 
