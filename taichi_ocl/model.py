@@ -393,9 +393,13 @@ def build_model(case: Case) -> Model:
             hints = [h for h in hints if not any(h.startswith("key '") and
                                                  h.split("'")[1].endswith(k) for k in named)]
             if hints:  # the likely slip first, then what it stopped (the statics' remedy
-                # read first as the fault: a designer's trial)
+                # read first as the fault: a designer's trial), its own remedy last, as one
+                # for a value that is meant (a messenger tension in kN was followed by
+                # "expected a dropper weight far below the wires'": a designer's trial)
+                failure, sep, remedy = str(exc).rpartition("; expected ")
+                told = f"{failure} (if the value is meant: expected {remedy})" if sep else str(exc)
                 raise ConfigError(f"{case.source}{where}: {'; '.join(hints)}; that is the "
-                                  f"likely cause of this: {exc}") from None
+                                  f"likely cause of this: {told}") from None
             raise ConfigError(f"{case.source}{where}: {exc}") from None
     mids = [0.5 * (extents[k + 1][0] + extents[k][1]) for k in range(len(cfgs) - 1)]
     service = [(mids[k - 1] if k > 0 else extents[0][0],

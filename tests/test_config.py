@@ -602,6 +602,17 @@ def test_a_slip_of_unit_is_said_wherever_the_value_came_from(tmp_path, caplog):
     with pytest.raises(ConfigError, match=r": key 'line.droppers.mass_kg' = 200: droppers weigh "
                        r"0.1-1 kg.*; that is the likely cause of this: .*the messenger wire sags"):
         build_model(with_values(base, {"line.droppers.mass_kg": 200.0}))
+    # the statics' own remedy comes last, as one for a value that is meant (a messenger tension
+    # in kN was followed by "expected a dropper weight far below the wires'": a trial)
+    with pytest.raises(ConfigError) as info:
+        build_model(load_case("en50318_2018_stitched_320.toml",
+                              {"line.messenger_wire.tension_N": 16.0}))
+    first, cause = str(info.value).split("; that is the likely cause of this: ")
+    assert first.endswith("key 'line.messenger_wire.tension_N' = 16: messenger wires run at "
+                          "7-25 kN (is it in kN?)")
+    assert cause.startswith("statics: the dropper lengths did not settle")
+    assert cause.endswith("(if the value is meant: expected a dropper weight far below the "
+                          "wires' (kg/m))") and "; expected" not in cause
     line = tmp_path / "tall.toml"  # in a file: said as it loads, not again
     line.write_text((BUNDLED / "en50318_catenary.toml").read_text().replace(
         "system_height_m = ", "system_height_m = 1400.0 #"))
