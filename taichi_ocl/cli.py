@@ -37,24 +37,29 @@ _UNITS = {"loss%": ""}
 
 
 def _uplift_text(stats: list, each: bool = True, roles: list[str] | None = None,
-                 peak: dict | None = None) -> str:
+                 peak: dict | None = None, peaks: list | None = None) -> str:
     """The largest uplift at the supports, and with several pantographs each one's (a support's
     uplift counted for the pantograph nearest to it: the leading pantograph's 51.8 mm read as
     63.1 mm, the trailing one's, when every pantograph was given the whole run's, a trial);
-    with ``peak`` (``Results.uplift_peak``) the support where it was."""
+    with ``peak`` (``Results.uplift_peak``) the support where it was, with ``peaks`` (each
+    pantograph's) where each one's was."""
     values = [s.max_uplift_at_supports_mm for s in stats]
     if not values:
         return "-"
     finite = [v for v in values if math.isfinite(v)]
     if not finite:  # (it printed "nan mm": a newcomer's trial)
         return "none (no support in the stretch)"
-    text = f"{max(finite):.1f} mm"
-    if peak is not None and abs(peak["uplift_mm"] - max(finite)) <= 1e-9 * max(1.0, max(finite)):
-        text += f" at {peak['x_m']:.0f} m"
+
+    def at(value: float, where: dict | None) -> str:
+        same = where is not None and abs(where["uplift_mm"] - value) <= 1e-9 * max(1.0, value)
+        return f" at {where['x_m']:.0f} m" if same else ""
+
+    text = f"{max(finite):.1f} mm{at(max(finite), peak)}"
     if each and len(values) > 1:
         names = roles or [str(p) for p in range(len(values))]
-        parts = ", ".join(f"{n} {v:.1f} mm" if math.isfinite(v) else f"{n} none"
-                          for n, v in zip(names, values, strict=True))
+        where = peaks or [None] * len(values)  # (the trailing one's place unsaid: a trial)
+        parts = ", ".join(f"{n} {v:.1f} mm{at(v, w)}" if math.isfinite(v) else f"{n} none"
+                          for n, v, w in zip(names, values, where, strict=True))
         text += f" ({parts}; a support's uplift counted for the pantograph nearest to it)"
     return text
 
@@ -250,8 +255,9 @@ def format_statistics(results, samples=None) -> str:
         f"{n} {r}" for n, r in zip(_names(m), spread, strict=True))
     lines.append(f"σ/Fm: {each} (EN 50367 and the TSI bound it at the line's top speed, "
                  "0.3 as commonly quoted; not checked here)")  # (a designer's trial)
+    peaks = [results.uplift_peak(pantograph=p) for p in range(m.n_pantographs)]
     lines.append("Largest uplift of the contact wire at the supports of the analysed stretch: "
-                 f"{_uplift_text(stats, roles=_names(m), peak=results.uplift_peak())}")
+                 f"{_uplift_text(stats, roles=_names(m), peak=results.uplift_peak(), peaks=peaks)}")
     if len(m.sections) > 1:
         lines.append("Per tension section (where its contact wire is the running one, inside the "
                      "analysed stretch):")

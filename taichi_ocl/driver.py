@@ -399,13 +399,15 @@ class Results:
         return out
 
     def uplift_peak(self, stretch: tuple[float, float] | None = None,
-                    supports: slice | None = None) -> dict | None:
+                    supports: slice | None = None, pantograph: int | None = None
+                    ) -> dict | None:
         """Where the contact wire rose most at a support of the analysed stretch (or
         ``stretch``; of the ``supports`` range of the line's intermediate supports only, as
         ``statistics`` takes it): ``uplift_mm``, the support's index (``support``) and position
         (``x_m``), and the pantograph nearest to it then (``pantograph``); None without a
         sampled support there. Its ``uplift_mm`` is the largest of ``statistics()``'s
-        ``max_uplift_at_supports_mm``."""
+        ``max_uplift_at_supports_mm``; with ``pantograph``, that pantograph's (a support's
+        uplift counted for the pantograph nearest to it, as there)."""
         lo, hi = stretch or self.model.stretch
         x = self.support_x
         mask = (x >= lo) & (x <= hi)
@@ -414,7 +416,7 @@ class Results:
             chosen[supports] = True
             mask &= chosen
         best = None
-        for p in range(self.model.n_pantographs):
+        for p in range(self.model.n_pantographs) if pantograph is None else (pantograph,):
             up = self._uplift_of(p)
             if not len(up) or not mask.any():
                 continue

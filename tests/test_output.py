@@ -263,3 +263,16 @@ def test_the_recall_counts_a_case_s_changes_rather_than_cut_out_its_message():
                                       "analysed stretch")
     short = "run.toml [train.speed_km_h=300]: pantograph 0 loses contact 2 % of the time"
     assert recall.shortened(short) == short  # (short enough: as it is)
+
+
+def test_each_pantograph_s_largest_uplift_says_where_it_was():
+    """The summary placed the largest uplift but not each pantograph's (a trial)."""
+    from types import SimpleNamespace
+
+    stats = [SimpleNamespace(max_uplift_at_supports_mm=v) for v in (47.6, 49.3)]
+    peaks = [{"uplift_mm": 47.6, "x_m": 495.0}, {"uplift_mm": 49.3, "x_m": 550.0}]
+    text = cli._uplift_text(stats, roles=["leading", "trailing"], peak=peaks[1], peaks=peaks)
+    assert text == ("49.3 mm at 550 m (leading 47.6 mm at 495 m, trailing 49.3 mm at 550 m; a "
+                    "support's uplift counted for the pantograph nearest to it)")
+    # a place that is not the figure's (another stretch's) is left unsaid
+    assert cli._uplift_text(stats[:1], peak={"uplift_mm": 40.0, "x_m": 1.0}) == "47.6 mm"
