@@ -65,8 +65,8 @@ NOT_A_VALIDATION = (
     "quantities the standard asks for (the same as the 2002 edition's), per pantograph, beside "
     "the EN 50367 target mean force for AC lines, 0.00097 v² + 70 N; whether the reference "
     "prescribes that mean is unknown to us. The stitch wire of the stitched catenary is assumed "
-    "from practice (18 m, 2.8 kN, 0.316 kg/m, the droppers 4.5 m from the support on it): its "
-    "data are not known to us.")
+    "from practice (18 m, 2.8 kN, 0.316 kg/m, damped as the other wires, the droppers 4.5 m "
+    "from the support on it): its data are not known to us.")
 
 PROVENANCE = (
     "**Data provenance** (docs/provenance.md). We do not hold the standard. Confirmed by a "

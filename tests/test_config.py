@@ -501,6 +501,13 @@ def test_wires_left_undamped_are_said(tmp_path):
     for name in ("en50318_250.toml", "honam_dsa380_160.toml", "en50318_2018_stitched_275.toml",
                  "metro_6panto_91.toml"):
         assert said(load_case(name)) == [], name
+    # a stitch wire too (the bundled one was undamped, unsaid, where the other wires' damping
+    # was: a designer's trial)
+    bare = {"line.stitch_wire.damping": {"model": "modal", "ratio": 0.0}}
+    assert said(load_case("en50318_2018_stitched_275.toml", bare)) == [
+        "'line.stitch_wire.damping' left out or zero: the stitch wire is undamped, only "
+        "HHT-alpha's numerical damping acts (the bundled lines: modal ratio 0.01-0.05, or "
+        "Rayleigh a = 0.0125 1/s, b = 1e-4 s)"]
 
 
 def test_a_slip_of_unit_is_said_wherever_the_value_came_from(tmp_path, caplog):

@@ -427,8 +427,9 @@ def undamped_wires(line: Line) -> list[str]:
     run of sections alike (a repeated section once)."""
     found = []  # (first, last section, the wires)
     for k, sec in enumerate(line.sections):
-        names = tuple(n for n in ("contact_wire", "messenger_wire")  # (a line may have no
-                      if getattr(sec, n) is not None  # messenger wire)
+        names = tuple(n for n in ("contact_wire", "messenger_wire", "stitch_wire")  # (a line
+                      if getattr(sec, n) is not None  # may have no messenger wire; a bundled
+                      # stitch wire was undamped unsaid: a designer's trial)
                       and getattr(sec, n).damping.rayleigh() == (0.0, 0.0))
         if names and found and found[-1][1] == k - 1 and found[-1][2] == names:
             found[-1] = (found[-1][0], k, names)
