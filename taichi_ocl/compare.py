@@ -27,6 +27,17 @@ def _label(path: Path, results) -> str:
     return f"{path.stem} ({title(results)})"
 
 
+def _uplift_place(results, p: int, fmt: str) -> str:
+    """Where pantograph p's largest uplift at a support of the stretch was (m), or '-'."""
+    try:
+        peak = results.uplift_peak(pantograph=p)
+    except (AttributeError, KeyError, ValueError):  # (a run without sampled supports)
+        peak = None
+    if peak is None:
+        return "-"
+    return repr(peak["x_m"]) if fmt == "r" else f"{peak['x_m']:.0f}"
+
+
 def statistics_table(paths: list[Path], runs: list, fmt: str = ".1f", stats: list | None = None
                      ) -> tuple[list[str], list[list[str]]]:
     """Header and rows: one row per quantity and pantograph, one column per run; the values
@@ -45,6 +56,11 @@ def statistics_table(paths: list[Path], runs: list, fmt: str = ".1f", stats: lis
             if fmt == "r":  # the CSV file in ASCII (a σ in a header trips spreadsheets)
                 label = label.replace("σ", "std")
             rows.append([f"p{p} {label}" if n_panto > 1 else label, unit, *cells])
+            if key == "max_uplift_at_supports_mm":  # where (at which support it was: unsaid,
+                cells = [_uplift_place(r, p, fmt) if p < len(s) else "-"  # a designer's trial)
+                         for r, s in zip(runs, stats, strict=True)]
+                label = "max uplift at support"
+                rows.append([f"p{p} {label}" if n_panto > 1 else label, "m", *cells])
         if any(p < len(s) and s[p].covered_percent < 100.0 for s in stats):  # (a stopped run)
             cells = [(repr(s[p].covered_percent) if fmt == "r" else f"{s[p].covered_percent:.1f}")
                      if p < len(s) else "-" for s in stats]

@@ -1291,3 +1291,26 @@ def test_compare_names_a_pantograph_one_run_has_not_once():
             [run("en50318_2018_275_2panto.toml"), run("en50318_2018_275.toml")], full)]
         assert rows.count("p1 pantograph") == 1 and "pantographs[1]" not in rows
         assert "p1 static force" in rows
+
+
+def test_compare_says_where_each_pantograph_s_largest_uplift_was(runs):
+    """compare gave each pantograph's largest uplift without the support it was at (a
+    designer's trial): a row of its position under it, in the terminal's table and the CSV."""
+    from taichi_ocl import compare, read_results
+
+    paths = [p for _, p in runs]
+    read = [read_results(p) for p in paths]
+    for fmt in (".1f", "r"):
+        _, rows = compare.statistics_table(paths, read, fmt)
+        by = {r[0]: r for r in rows}
+        for p in (0, 1):
+            label = f"p{p} max uplift at support"
+            assert [r[0] for r in rows].index(label) == \
+                [r[0] for r in rows].index(f"p{p} max uplift at supports") + 1
+            peaks = [r.uplift_peak(pantograph=p) for r in read]
+            assert by[label][1] == "m"
+            assert by[label][2:] == ["-" if k is None else repr(k["x_m"]) if fmt == "r"
+                                     else f"{k['x_m']:.0f}" for k in peaks]
+            x = read[0].support_x  # (a support's position)
+            assert all(any(abs(k["x_m"] - s) < 1e-9 for s in x) for k in peaks if k)
+    assert any(c != "-" for r in rows if "uplift at support " in r[0] + " " for c in r[2:])
