@@ -354,6 +354,9 @@ def compare_runs(paths: list[str | Path], out_dir: str | Path = ".",
                ylabel=f"contact force 0–{cutoff:g} Hz (N)", title=f"pantograph {p}")
         _legend_in_room(ax)
     ax = axes[n_panto, 0]
+    if same:  # the stretch the table's uplift is of (the run's uplift figure shaded it, this
+        lo, hi = runs[0].model.stretch  # one not: a designer's trial)
+        ax.axvspan(lo, hi, color="0.93", zorder=0, label=f"analysed stretch {lo:g}-{hi:g} m")
     for i, (path, r) in enumerate(zip(paths, runs, strict=True)):
         sx = support_positions(r)  # at the supports themselves (bars side by side stood
         up = r._uplift()  # metres off them, a newcomer's trial)

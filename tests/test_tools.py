@@ -149,6 +149,8 @@ def test_compare_s_figure_keys_the_shading_and_keeps_its_legends_off_the_data(ru
     lo, hi = runs[0][0].model.stretch
     labels = [t.get_text() for t in figures[-1].axes[0].get_legend().get_texts()]
     assert labels[0] == f"analysed stretch {lo:g}-{hi:g} m" and len(labels) == 5
+    uplift = [t.get_text() for t in figures[-1].axes[-1].get_legend().get_texts()]
+    assert uplift[0] == labels[0]  # the uplift's stretch shaded too (it was not: a trial)
     # EN 50367's target at each run's speed, as the table has it (the figure had none: a
     # pantograph maker's trial)
     aims = [s.target_mean_N for s in (runs[0][0].statistics()[0], runs[1][0].statistics()[0])]
