@@ -1014,3 +1014,18 @@ def test_every_unknown_key_of_a_file_is_said_at_once(tmp_path):
     with pytest.raises(ConfigError, match=r"run.toml: unknown key 'train.sped_km_h' \(did you "
                                           r"mean 'train.speed_km_h'\?\); valid keys here: "):
         load_case(run)
+
+
+def test_a_number_written_with_its_unit_is_refused_with_the_number_the_key_takes():
+    """'--set line.contact_wire.tension_N=25kN' was refused as 'expected a number' alone (a
+    designer's trial): the number in the key's unit is given."""
+    cases = {("line.contact_wire.tension_N", "25kN"): "[N] (in N: write 25000)",
+             ("line.contact_wire.tension_N", "22000 N"): "[N] (the key's own unit: write 22000)",
+             ("train.speed_km_h", "300km/h"): "[km/h] (the key's own unit: write 300)",
+             ("line.system_height_m", "120 cm"): "[m] (in m: write 1.2)",
+             ("line.contact_wire.tension_N", "3 bananas"): "[N] (a number alone, in N)",
+             ("line.contact_wire.tension_N", "strong"): "[N]"}
+    for (key, value), end in cases.items():
+        with pytest.raises(ConfigError) as info:
+            load_case("en50318_250.toml", {key: value})
+        assert str(info.value).endswith(f"= '{value}': expected a number (float) {end}"), info.value

@@ -64,6 +64,30 @@ def _fail(ctx: str, key: str, value: Any, expected: str, unit: str = "", note: s
                        f"{note}")
 
 
+#: a unit a value may be written in, and its factor to the key's own unit
+_PREFIXED = {"N": {"kN": 1e3, "MN": 1e6}, "m": {"mm": 1e-3, "cm": 1e-2, "km": 1e3},
+             "km/h": {"m/s": 3.6}, "kg/m": {"g/m": 1e-3}, "kg": {"g": 1e-3},
+             "N/m": {"kN/m": 1e3, "N/mm": 1e3}, "s": {"ms": 1e-3}, "Hz": {"kHz": 1e3},
+             "N m^2": {"kN m^2": 1e3}}
+
+
+def _unit_hint(value: Any, unit: str) -> str:
+    """For a number written with a unit ('25kN', '300 km/h'): the number the key takes ('25kN'
+    for a tension was refused as 'expected a number' alone: a designer's trial)."""
+    if not isinstance(value, str):
+        return ""
+    m = re.fullmatch(r"\s*([-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?)\s*([^\d\s].*?)\s*", value)
+    if m is None:
+        return ""
+    number, written = float(m.group(1)), m.group(2)
+    if written == unit:
+        return f" (the key's own unit: write {number:g})"
+    factor = _PREFIXED.get(unit, {}).get(written)
+    if factor is None:
+        return f" (a number alone, in {unit})" if unit else " (a number alone)"
+    return f" (in {unit}: write {number * factor:g})"
+
+
 def _check_number(ctx: str, key: str, value: Any, kind: type, meta: dict) -> float | int:
     unit = meta.get("unit", "")
     if isinstance(value, numbers.Real) and not isinstance(value, (bool, int, float)) \
@@ -71,7 +95,7 @@ def _check_number(ctx: str, key: str, value: Any, kind: type, meta: dict) -> flo
         value = value.item()  # (np.int64 of an np.arange loop, a float32: refused as "not a
         # number", a researcher's trial)
     if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise _fail(ctx, key, value, f"a number ({kind.__name__})", unit)
+        raise _fail(ctx, key, value, f"a number ({kind.__name__})", unit, _unit_hint(value, unit))
     if kind is int and not float(value).is_integer():
         raise _fail(ctx, key, value, "a whole number", unit)
     if not math.isfinite(value):
