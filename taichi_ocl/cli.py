@@ -1056,25 +1056,46 @@ def _sweep_progress(sweep) -> str:
 
 
 def _cmd_elasticity(args) -> int:
-    from .elasticity import describe_line, elasticity, format_summary, model_of_line, write
+    from .elasticity import describe_line, elasticity, format_summary, model_of_line, write, write_overlay
 
-    new_folder = _output_folder(args.output)
-    model = model_of_line(args.line, args.element_length)
+    changes = _settings(args.settings)
     stretch = (args.from_m, args.to_m) if args.from_m is not None or args.to_m is not None \
         else None
     if stretch is not None and None in stretch:
         raise InputError("elasticity: give both --from and --to (m), or neither (the central "
                          "span of the first tension section)")
-    try:
-        result = elasticity(model, args.force, stretch, args.step)
-    except ValueError as exc:
-        raise InputError(f"elasticity: {exc}") from None
-    print(describe_line(model))
-    print(format_summary(result))
+    models = [model_of_line(line, args.element_length, changes) for line in args.line]  # (all
+    # loaded first: a slip in the second said before the first is computed)
+    stems = _stems(args.line, changes)
+    new_folder = _output_folder(args.output)
     before = _files_in(args.output)
-    _print_written_in(args.output, write(result, args.output, Path(args.line).stem), before,
-                      new_folder)
+    results, written = [], []
+    for k, (model, stem) in enumerate(zip(models, stems, strict=True)):
+        try:
+            result = elasticity(model, args.force, stretch, args.step)
+        except ValueError as exc:
+            raise InputError(f"elasticity: {exc}") from None
+        if k:
+            print()
+        print(describe_line(model))
+        print(format_summary(result))
+        results.append(result)
+        written += write(result, args.output, stem)
+    if len(results) > 1:  # (two lines' curves could not be seen together: a designer's trial)
+        print()
+        print("Non-uniformity: " + ", ".join(
+            f"{stem} {100 * r.nonuniformity:.1f} %" for stem, r in zip(stems, results,
+                                                                       strict=True)))
+        written.append(write_overlay(results, stems, args.output))
+    _print_written_in(args.output, written, before, new_folder)
     return 0
+
+
+def _stems(lines: list[str], changes: dict) -> list[str]:
+    """Each line's file stem (and the changes, as a run's default output names them), made
+    distinct where two lines share one."""
+    base = [_changed_stem(Path(line).stem, changes) for line in lines]
+    return [s if base.count(s) == 1 else f"{s}_{k}" for k, s in enumerate(base)]
 
 
 def _cmd_server(args) -> int:
@@ -1303,8 +1324,8 @@ def main(argv: list[str] | None = None) -> int:
     p_sw.set_defaults(func=_cmd_sweep)
     p_el = sub.add_parser("elasticity", help="static elasticity along a span: uplift per force, "
                           "non-uniformity (CSV + PNG)")
-    p_el.add_argument("line", help="line file (or a run file: its line and mesh), or a bundled "
-                      "name")
+    p_el.add_argument("line", nargs="+", help="line file (or a run file: its line and mesh), "
+                      "or a bundled name; several: each computed, and their curves overlaid")
     p_el.add_argument("--force", type=_positive_float, default=100.0,
                       help="steady upward force on the contact wire (N, default 100)")
     p_el.add_argument("--step", type=_positive_float, default=0.5,
@@ -1315,6 +1336,9 @@ def main(argv: list[str] | None = None) -> int:
     p_el.add_argument("--to", dest="to_m", type=float, help="stretch end (m)")
     p_el.add_argument("--element-length", type=_positive_float,
                       help="element length (m; default: the run file's, else 0.5)")
+    p_el.add_argument("--set", metavar="KEY=VALUE", action="append", default=[],
+                      dest="settings", help="change a line key for this computation (repeatable; "
+                      "e.g. --set line.contact_wire.tension_N=25000), of every line given")
     p_el.add_argument("-o", "--output", default=".", help="folder for the CSV and PNG (default: "
                       "the current folder)")
     p_el.set_defaults(func=_cmd_elasticity)

@@ -133,6 +133,10 @@ class Elasticity:
                 "force_N": self.force_N, "min_mm_N": float(e.min()),
                 "max_mm_N": float(e.max()), "mean_mm_N": mean,
                 "x_min_m": float(x[np.argmin(e)]), "x_max_m": float(x[np.argmax(e)]),
+                # every position of an extreme (a span's two ends alike: the one at 499.5 m
+                # was unsaid beside 545.5 m's, a designer's trial)
+                "x_mins_m": [float(v) for v in x[e <= e.min() + 1e-9 * abs(e.min())]],
+                "x_maxs_m": [float(v) for v in x[e >= e.max() - 1e-9 * abs(e.max())]],
                 "nonuniformity": self.nonuniformity,
                 "max_slack_droppers": int(self.slack_droppers.max()),
                 "counted_from_m": float(x[0]), "counted_to_m": float(x[-1])}
@@ -217,9 +221,11 @@ def _input_warnings(model: Model, force_N: float, lo: float, hi: float,
     return out
 
 
-def model_of_line(path: str | Path, element_length_m: float | None = None) -> Model:
+def model_of_line(path: str | Path, element_length_m: float | None = None,
+                  changes: dict | None = None) -> Model:
     """The catenary model of a line file, or of the line a run file names (at the run's element
-    length unless one is given). No pantograph: the catenary alone."""
+    length unless one is given), with the line keys ``changes`` changed (``line.…``, as
+    ``with_values`` takes them). No pantograph: the catenary alone."""
     from .config import build_case, load_case, load_line
     from .config.files import _read_toml, find_run_file
     from .model import build_model
@@ -237,7 +243,17 @@ def model_of_line(path: str | Path, element_length_m: float | None = None) -> Mo
     if element_length_m is not None:
         solver["element_length_m"] = element_length_m
     run["solver"] = solver
-    return build_model(build_case(run, _line_table(line), source=str(file)))
+    case = build_case(run, _line_table(line), source=str(file))
+    if changes:
+        from .config import InputError
+        from .variants import with_values
+
+        other = [k for k in changes if not k.startswith("line.")]
+        if other:  # (no run: its keys change nothing here)
+            raise InputError(f"--set {other[0]}: the elasticity is the line's; expected a line "
+                             "key ('line.contact_wire.tension_N=25000')")
+        case = with_values(case, changes)
+    return build_model(case)
 
 
 def _line_table(line) -> dict:
@@ -280,6 +296,30 @@ def write(result: Elasticity, out_dir: str | Path, stem: str) -> list[Path]:
     return [csv, png]
 
 
+def write_overlay(results: list[Elasticity], stems: list[str], out_dir: str | Path) -> Path:
+    """``elasticity_compare.png``: the lines' elasticity curves over their stretches, each
+    against its position from its stretch's start (lines of other spans side by side)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(8, 3.8))
+    for k, (r, stem) in enumerate(zip(results, stems, strict=True)):
+        x0 = float(r.x_m[0])
+        ax.plot(r.x_m - x0, r.elasticity_mm_N, color=f"C{k}", lw=1.1,
+                label=f"{stem}: non-uniformity {100 * r.nonuniformity:.1f} %, mean "
+                      f"{r.summary()['mean_mm_N']:.3f} mm/N")
+    ax.set(xlabel="position from the stretch's start (m)", ylabel="elasticity (mm/N)",
+           title=f"static elasticity under {results[0].force_N:g} N")
+    ax.legend(fontsize=7, loc="lower center")
+    fig.tight_layout()
+    png = Path(out_dir) / "elasticity_compare.png"
+    fig.savefig(png, dpi=110)
+    plt.close(fig)
+    return png
+
+
 def format_summary(result: Elasticity) -> str:
     s = result.summary()
     per100 = 100.0 / result.force_N
@@ -291,15 +331,23 @@ def format_summary(result: Elasticity) -> str:
     return "\n".join([
         f"Static elasticity {s['from_m']:g}-{s['to_m']:g} m under {s['force_N']:g} N upward:",
         *left_out,
-        f"  min {s['min_mm_N']:.4f} mm/N at {s['x_min_m']:g} m "
+        f"  min {s['min_mm_N']:.4f} mm/N at {_places(s['x_mins_m'])} m "
         f"({s['min_mm_N'] * 100:.1f} mm per 100 N)",
-        f"  max {s['max_mm_N']:.4f} mm/N at {s['x_max_m']:g} m "
+        f"  max {s['max_mm_N']:.4f} mm/N at {_places(s['x_maxs_m'])} m "
         f"({s['max_mm_N'] * 100:.1f} mm per 100 N)",
         f"  mean {s['mean_mm_N']:.4f} mm/N; non-uniformity (max - min)/(max + min) = "
         f"{100 * s['nonuniformity']:.1f} %",
         f"  droppers slack at most: {s['max_slack_droppers']}{_slack_where(result)}" + (
             "" if per100 == 1.0 else f" (the force is {s['force_N']:g} N, not 100 N)"),
     ])
+
+
+def _places(xs: list[float]) -> str:
+    """'520', '499.5 and 545.5', or the first three of more ('...')."""
+    shown = [f"{x:g}" for x in xs[:3]]
+    if len(xs) > 3:
+        return ", ".join(shown) + f" and {len(xs) - 3} more"
+    return shown[0] if len(shown) == 1 else ", ".join(shown[:-1]) + " and " + shown[-1]
 
 
 def _slack_where(result: Elasticity) -> str:

@@ -261,3 +261,35 @@ def test_the_summary_names_the_line_s_stitch_wire_and_where_droppers_go_slack():
     result = Elasticity(x, np.full(10, 1e-3), 100.0, slack, np.array([0.0, 9.0]))
     assert "droppers slack at most: 2, with the force at 5 m, 7-8 m (the CSV's column " \
         "slack_droppers)" in format_summary(result)
+
+
+def test_two_lines_side_by_side_and_a_line_changed_with_set(tmp_path, capsys):
+    """The stitched and the plain 2018 catenaries could be computed one call each only, their
+    curves never together, and a tension variant needed a line file of its own; equal extremes
+    (both ends of a span) were given at one of their places (a designer's trial)."""
+    from taichi_ocl.elasticity import elasticity, model_of_line
+
+    plain, stitched = "en50318_2018_catenary.toml", "en50318_2018_stitched_catenary.toml"
+    assert main(["elasticity", plain, stitched, "-o", str(tmp_path), "--step", "2.5"]) == 0
+    out = capsys.readouterr().out
+    alone = [elasticity(model_of_line(n), 100.0, None, 2.5).nonuniformity for n in (plain,
+                                                                                     stitched)]
+    assert (f"Non-uniformity: en50318_2018_catenary {100 * alone[0]:.1f} %, "
+            f"en50318_2018_stitched_catenary {100 * alone[1]:.1f} %") in out
+    assert alone[1] < alone[0]  # (the stitch wire evens it)
+    for name in ("en50318_2018_catenary_elasticity.csv", "en50318_2018_stitched_catenary_"
+                 "elasticity.csv", "elasticity_compare.png"):
+        assert (tmp_path / name).stat().st_size > 0, name
+    assert "min 0.1675 mm/N at 499.5 and 545.5 m" in out  # (both ends of the span)
+    # a line key changed for every line given, and the files named for it
+    assert main(["elasticity", plain, "--set", "line.contact_wire.tension_N=25000", "-o",
+                 str(tmp_path), "--step", "2.5"]) == 0
+    out = capsys.readouterr().out
+    harder = elasticity(model_of_line(plain, None, {"line.contact_wire.tension_N": 25000.0}),
+                        100.0, None, 2.5)
+    assert harder.summary()["mean_mm_N"] < elasticity(model_of_line(plain), 100.0, None,
+                                                      2.5).summary()["mean_mm_N"]
+    assert f"mean {harder.summary()['mean_mm_N']:.4f} mm/N" in out
+    assert (tmp_path / "en50318_2018_catenary_contact_wire.tension_N=25000_elasticity.csv").exists()
+    assert main(["elasticity", plain, "--set", "train.speed_km_h=300"]) == 2  # (no run here)
+    assert "the elasticity is the line's; expected a line key" in capsys.readouterr().err
