@@ -199,6 +199,7 @@ def elasticity(model: Model, force_N: float = 100.0, stretch: tuple[float, float
 
 #: a steady force above it is taken for a slip of unit (N); elasticity is quoted per 100 N
 FORCE_HIGHEST_N = 2000.0
+FORCE_LOWEST_N = 1.0  #: N; below it a force is likely in kN
 
 
 def _input_warnings(model: Model, force_N: float, lo: float, hi: float,
@@ -206,6 +207,10 @@ def _input_warnings(model: Model, force_N: float, lo: float, hi: float,
     """What in an elasticity's input looks like a slip (100000 N for 100 ran to 118 m of
     uplift, a stretch in km to a few samples near the anchor, in silence: a newcomer's trial)."""
     out = []
+    if force_N < FORCE_LOWEST_N:  # (0.1 for 100 N, a force in kN, went unsaid: a trial)
+        out.append(f"force = {force_N:g} N: elasticity is quoted under a steady force of "
+                   "about 100 N, a pantograph's (is it in kN?); the figures are per newton, but "
+                   "so small a force leaves every dropper as it hangs")
     if force_N > FORCE_HIGHEST_N:
         out.append(f"force = {force_N:g} N: elasticity is quoted under a steady force of "
                    "about 100 N, a pantograph's (is it in another unit?); the uplift grows with "

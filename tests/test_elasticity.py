@@ -157,6 +157,12 @@ def test_slips_of_unit_in_the_force_and_the_stretch_are_warned_of(caplog):
     assert "the stretch 0.05-0.1 m is shorter than a tenth of a span (50 m; are its ends in " \
         "km?)" in texts[1]
     assert "lies in an end span of the line" in texts[2] and len(texts) == 3
+    caplog.clear()
+    with caplog.at_level(logging.WARNING):  # a force in kN (went unsaid: a designer's trial)
+        elasticity(m, force_N=0.1, step_m=1.0)
+    (said,) = [r.getMessage() for r in caplog.records]
+    assert said.startswith("elasticity: force = 0.1 N: elasticity is quoted under a steady "
+                           "force of about 100 N, a pantograph's (is it in kN?)")
 
 
 def test_the_command_writes_csv_and_png_and_refuses_bad_input(tmp_path, capsys):
