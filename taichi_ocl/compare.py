@@ -298,7 +298,14 @@ def compare_runs(paths: list[str | Path], out_dir: str | Path = ".",
         paths = list(once.values())
     summaries = [p for p in paths if is_sweep_summary(p)]
     if summaries and len(summaries) < len(paths):  # DIR/*.h5 of a sweep: its runs, said so
-        log.info("left out %s: a sweep's summary, not a run", ", ".join(map(str, summaries)))
+        given = {p.resolve() for p in paths}
+        others = [q.resolve() for sm in summaries for q in sm.parent.glob("*.h5")
+                  if q.resolve() != sm.resolve()]  # (its scenarios' files, all given: a glob)
+        globbed = bool(others) and all(q in given for q in others)
+        (log.info if globbed else log.warning)(  # (named by itself, it went missing from the
+            "left out %s: a sweep's summary (one row per scenario), not a run's result; compare "
+            "its scenarios' files (in its folder)", ", ".join(map(str, summaries)))  # table in
+        # silence, said at -v only: a researcher's trial)
         paths = [p for p in paths if p not in summaries]
     runs, kept = [], []
     for p in paths:  # a run stopped before its first step is left out, said so

@@ -117,7 +117,14 @@ def test_a_measured_profile_beyond_the_system_height_is_refused(tmp_path):
     csv = tmp_path / "heights.csv"
     csv.write_text("position_m,deviation_m\n60,0\n75,8\n90,-4\n")
     with pytest.raises(ConfigError, match=r"a height deviation of 8 m \(at 75 m\) reaches the "
-                                          r"system height 1.2 m, .*\(are they in mm\?"):
+                                          r"system height 1.2 m, where the contact wire would "
+                                          r"pass the messenger wire; .*\(are they in mm\?"):
+        case(_run({"measured_csv": str(csv)}), honam_line(3), [DSA380])
+    # downward, the wire would not pass the messenger wire (it was said so: a researcher's trial)
+    csv.write_text("position_m,deviation_m\n60,0\n75,-3\n90,1\n")
+    with pytest.raises(ConfigError, match=r"a height deviation of -3 m \(at 75 m\) reaches the "
+                                          r"system height 1.2 m, the contact wire at least as far below its "
+                                          r"drawn height as the messenger wire is above it; "):
         case(_run({"measured_csv": str(csv)}), honam_line(3), [DSA380])
 
 

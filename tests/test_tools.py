@@ -737,7 +737,7 @@ def test_validate_shows_a_long_report_s_summary_and_names_the_file():
     assert cli._report_summary(plain) == plain.rstrip("\n")
 
 
-def test_compare_of_a_sweeps_folder_leaves_its_summary_out(runs, tmp_path, capsys):
+def test_compare_of_a_sweeps_folder_leaves_its_summary_out(runs, tmp_path, capsys, caplog):
     # 'compare sweep_dir/*.h5' stopped at the sweep's own summary.h5 ("an HDF5 file but not a
     # taichi-ocl result"): it is left out; given alone, it is named for what it is
     from taichi_ocl.sweep import write_summary
@@ -750,8 +750,18 @@ def test_compare_of_a_sweeps_folder_leaves_its_summary_out(runs, tmp_path, capsy
     write_summary(sweep, rows)
     summary_h5 = tmp_path / "summary.h5"
     paths = [str(p) for _, p in runs] + [str(summary_h5)]
+    caplog.set_level("WARNING")
     assert cli.main(["compare", *paths, "-o", str(tmp_path / "cmp")]) == 0
     assert "v160" in capsys.readouterr().out
+    # named beside another run (not the folder's *.h5), it is left out with a word: it went
+    # missing from the table in silence (a researcher's trial)
+    assert "left out" in caplog.text and "a sweep's summary (one row per scenario)" in caplog.text
+    caplog.clear()
+    for _, p in runs:  # the folder's files all given: a sweep's *.h5, left out quietly
+        (tmp_path / p.name).write_bytes(p.read_bytes())
+    folder = sorted(str(q) for q in tmp_path.glob("*.h5"))
+    assert cli.main(["compare", *folder, "-o", str(tmp_path / "cmp2")]) == 0
+    assert "left out" not in caplog.text
     assert cli.main(["plot", str(summary_h5), "-o", str(tmp_path / "p")]) == 2
     assert "a sweep's summary (one row per scenario), not a run's result" in \
         capsys.readouterr().err

@@ -174,11 +174,15 @@ def check_case(case: Case, ctx: str, stored: bool = False) -> None:
         height = min(sec.system_height_m for sec in case.line.sections)
         k = int(abs(ys).argmax())
         if abs(ys[k]) >= height:  # (8 m in mm under deviation_m ran: 100 % contact loss)
+            # (upward it would pass the messenger wire; downward that was said too, of a wire
+            # that would hang below its drawing: a researcher's trial)
+            where = "where the contact wire would pass the messenger wire" if ys[k] > 0 else \
+                "the contact wire at least as far below its drawn height as the messenger wire is above it"
             raise ConfigError(
                 f"{ctx}: key 'irregularity.measured_csv' = '{run.irregularity.measured_csv}': "
                 f"a height deviation of {ys[k]:g} m (at {xs[k]:g} m) reaches the system height "
-                f"{height:g} m, where the contact wire would pass the messenger wire; expected "
-                "deviations well below it (are they in mm? name the column deviation_mm)")
+                f"{height:g} m, {where}; expected deviations well below it (are they in mm? "
+                "name the column deviation_mm)")
     nyquist = 0.5 / run.solver.time_step_s
     if run.analysis.filter_cutoff_Hz >= nyquist:
         raise _fail(ctx, "analysis.filter_cutoff_Hz", run.analysis.filter_cutoff_Hz,
