@@ -480,7 +480,8 @@ def _settings(given: list[str]) -> dict:
             parsed = tomllib.loads(f"v = {value}")["v"]
         except tomllib.TOMLDecodeError:
             parsed = value
-        if isinstance(parsed, str) and (key.endswith(".model") or key in ("line", "run.line")) \
+        if isinstance(parsed, str) and (key.endswith((".model", "measured_csv"))
+                                        or key in ("line", "run.line")) \
                 and not Path(parsed).is_absolute() and Path(parsed).is_file():
             parsed = str(Path(parsed).resolve())  # a file typed here is the current folder's
             # (it was looked for beside the run file, a bundled one's folder: a maker's trial)

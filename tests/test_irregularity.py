@@ -512,3 +512,18 @@ def test_a_profile_by_chainage_is_refused_off_the_line_and_moved_onto_it_by_its_
                        r"a finite number \[m\]"):
         case(_run({"measured_csv": str(csv), "measured_shift_m": float("inf")}),
              honam_line(3), [DSA380])
+
+
+def test_a_profile_given_as_an_override_is_read_from_the_caller_s_folder(tmp_path, monkeypatch):
+    """A profile named in an override of a bundled case was looked for in the package's
+    configs folder, where no user's file can be (a researcher's trial): an override's (and a
+    --set's) relative file is the caller's folder's; a run file's own is still beside it."""
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "prof.csv").write_text("position_m,deviation_m\n0,0\n300,0.002\n600,0\n")
+    c = load_case("en50318_300.toml", overrides={"irregularity.measured_csv": "prof.csv"})
+    assert c.run.irregularity.measured_csv == str(tmp_path / "prof.csv")
+    from taichi_ocl.cli import _settings
+    assert _settings(["irregularity.measured_csv=prof.csv"]) == {
+        "irregularity.measured_csv": str(tmp_path / "prof.csv")}
+    with pytest.raises(ConfigError, match="file not found"):  # (a file that is nowhere)
+        load_case("en50318_300.toml", overrides={"irregularity.measured_csv": "none.csv"})

@@ -506,6 +506,11 @@ def _load_case(path: str | Path, overrides: dict | None) -> Case:
     # it "a pantograph file, not a run file": a pantograph maker's trial)
     before = _speeds(data)
     for key, value in run_keys.items():
+        if key.endswith("irregularity.measured_csv") and isinstance(value, str) \
+                and not Path(value).is_absolute() and Path(value).is_file():
+            value = str(Path(value).resolve())  # an override's file is the caller's folder's
+            # (it was looked for beside the run file, a bundled one's folder: a researcher's
+            # trial)
         set_key(data, key, value, source)
     follow_speeds(data, before)
     run = from_table(RunConfig, data, source)
