@@ -43,13 +43,17 @@ class Interrupted(KeyboardInterrupt):
     def __init__(self, signum: int = signal.SIGINT):
         super().__init__(signum)
         self.signum = int(signum)
+        self.output: Path | None = None  #: the run's file (``simulate`` sets it), if it wrote one
 
     @property
     def signal_name(self) -> str:
         return signal.Signals(self.signum).name
 
-    def __str__(self) -> str:  # (it read "2")
-        return f"interrupted by {self.signal_name}"
+    def __str__(self) -> str:  # (it read "2"; and it said nothing of how to go on: a trial)
+        if self.output is None:
+            return f"interrupted by {self.signal_name}"
+        return (f"interrupted by {self.signal_name}; {self.output} keeps what was computed: "
+                f"simulate(None, output={str(self.output)!r}, resume=True) continues it")
 
 
 @dataclass
@@ -791,9 +795,14 @@ def simulate(case: Case | Model | str | Path, *, output: str | Path | None = Non
             if stop is None and output is not None and _ctrl_c_is_pythons():
                 stop = stack.enter_context(stop_on_signals((signal.SIGINT,)))
                 stop.prompt = False
-            results = _simulate(case, output=output, backend=backend, progress=progress,
-                                chunk_steps=chunk_steps, resume=resume,
-                                keep_samples=keep_samples, stop=stop, overwrite=overwrite)
+            try:
+                results = _simulate(case, output=output, backend=backend, progress=progress,
+                                    chunk_steps=chunk_steps, resume=resume,
+                                    keep_samples=keep_samples, stop=stop, overwrite=overwrite)
+            except Interrupted as exc:
+                if output is not None and exc.output is None:
+                    exc.output = Path(output)
+                raise
     finally:
         ours.removeHandler(said)
         _SAID.reset(token)

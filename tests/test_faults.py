@@ -926,8 +926,12 @@ def test_a_script_s_run_with_a_file_stops_itself_on_ctrl_c(monkeypatch, tmp_path
         raise ocl.Interrupted(signal.SIGINT)
 
     monkeypatch.setattr(driver, "_simulate", fake)
-    with pytest.raises(ocl.Interrupted, match="^interrupted by SIGINT$"):
+    with pytest.raises(ocl.Interrupted) as info:
         ocl.simulate("x.toml", output=tmp_path / "a.h5")
+    out = tmp_path / "a.h5"  # (how to go on: unsaid, a researcher's trial)
+    assert str(info.value) == (f"interrupted by SIGINT; {out} keeps what was computed: "
+                               f"simulate(None, output={str(out)!r}, resume=True) continues it")
+    assert str(ocl.Interrupted(signal.SIGINT)) == "interrupted by SIGINT"  # (without a file)
     stop, handler = seen[-1]
     assert isinstance(stop, driver.StopRequest) and handler is not signal.default_int_handler
     assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
