@@ -59,7 +59,7 @@ def statistics_table(paths: list[Path], runs: list, fmt: str = ".1f", stats: lis
             if key == "max_uplift_at_supports_mm":  # where (at which support it was: unsaid,
                 cells = [_uplift_place(r, p, fmt) if p < len(s) else "-"  # a designer's trial)
                          for r, s in zip(runs, stats, strict=True)]
-                label = "max uplift at support"
+                label = "max uplift: support at"
                 rows.append([f"p{p} {label}" if n_panto > 1 else label, "m", *cells])
         if any(p < len(s) and s[p].covered_percent < 100.0 for s in stats):  # (a stopped run)
             cells = [(repr(s[p].covered_percent) if fmt == "r" else f"{s[p].covered_percent:.1f}")

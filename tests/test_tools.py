@@ -1316,7 +1316,7 @@ def test_compare_says_where_each_pantograph_s_largest_uplift_was(runs):
         _, rows = compare.statistics_table(paths, read, fmt)
         by = {r[0]: r for r in rows}
         for p in (0, 1):
-            label = f"p{p} max uplift at support"
+            label = f"p{p} max uplift: support at"
             assert [r[0] for r in rows].index(label) == \
                 [r[0] for r in rows].index(f"p{p} max uplift at supports") + 1
             peaks = [r.uplift_peak(pantograph=p) for r in read]
@@ -1325,4 +1325,4 @@ def test_compare_says_where_each_pantograph_s_largest_uplift_was(runs):
                                      else f"{k['x_m']:.0f}" for k in peaks]
             x = read[0].support_x  # (a support's position)
             assert all(any(abs(k["x_m"] - s) < 1e-9 for s in x) for k in peaks if k)
-    assert any(c != "-" for r in rows if "uplift at support " in r[0] + " " for c in r[2:])
+    assert any(c != "-" for r in rows if r[0].endswith("support at") for c in r[2:])
