@@ -369,6 +369,11 @@ def _inputs(config: Path, case) -> list[Path]:
     return [config] + [_resolve(name, config.parent) for name in names]
 
 
+def _count(n: int, noun: str) -> str:
+    """'1 change', '3 changes'."""
+    return f"{n} {noun}{'' if n == 1 else 's'}"
+
+
 class _Recall(logging.Handler):
     """Keeps the warnings a run gives, to recall them under its results: a warning given as
     the case loads (a system height of 1400 m: 'is it in mm?') scrolled away above a full table
@@ -398,7 +403,8 @@ class _Recall(logging.Handler):
         # the changes a case's name carries ('run.toml [a=1, b=2, c=3]') said by their count:
         # three --set options had pushed out the middle, which pantograph lost contact (a trial)
         message = re.sub(r"(\.toml) \[([^\[\]]{40,})\]",
-                         lambda m: f"{m.group(1)} [{m.group(2).count('=')} changes]", message)
+                         lambda m: f"{m.group(1)} [{_count(m.group(2).count('='), 'change')}]",
+                         message)
         if len(message) <= self.WIDTH:
             return message
         word = 40  # (longer, a path: cut within it)
@@ -676,10 +682,12 @@ def _rerun_case(path: Path, changes: dict):
 
 def _rerun_verdict(original: Path, rerun: Path) -> str:
     """Whether a rerun gave the histories of the file it reran, bit for bit."""
+    from .config.notes import quietly
     from .result_file import history_differences, read_results
 
-    try:
-        before, after = read_results(original), read_results(rerun)
+    try:  # (their configurations' warnings said as the run loaded: not twice again, a trial)
+        with quietly():
+            before, after = read_results(original), read_results(rerun)
     except (InputError, OSError) as exc:  # (the original changed or went meanwhile)
         return f"not compared with {original}: {exc}"
     steps = len(before.step_contact_force) - 1  # (its first row is the state at t = 0)

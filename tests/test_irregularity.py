@@ -527,3 +527,18 @@ def test_a_profile_given_as_an_override_is_read_from_the_caller_s_folder(tmp_pat
         "irregularity.measured_csv": str(tmp_path / "prof.csv")}
     with pytest.raises(ConfigError, match="file not found"):  # (a file that is nowhere)
         load_case("en50318_300.toml", overrides={"irregularity.measured_csv": "none.csv"})
+
+
+def test_a_rerun_s_comparison_does_not_say_a_changed_profile_again(tmp_path, caplog):
+    """Rerunning a file whose profile had changed said so three times: as it loaded, then twice
+    as the comparison read the two files (a researcher's trial)."""
+    from taichi_ocl import cli, simulate
+
+    csv = tmp_path / "p.csv"
+    csv.write_text("position_m,deviation_m\n0,0\n75,0.002\n150,0\n")
+    out = tmp_path / "p.h5"
+    simulate(case(_run({"measured_csv": str(csv)}), honam_line(3), [DSA380]), output=out)
+    csv.write_text("position_m,deviation_m\n0,0\n75,0.003\n150,0\n")
+    caplog.set_level("WARNING")
+    assert cli._rerun_verdict(out, out).startswith(f"the same histories as {out}")
+    assert "has changed since" not in caplog.text
