@@ -869,6 +869,12 @@ def _settings(series: MeasuredSeries, grid: Uniform, against: Path | None, cutof
     speed = _option("--speed", speed, "km/h")
     cutoff = _option("--cutoff", cutoff, "Hz")
     stretch = _stretch(stretch)
+    if stretch is not None and stretch[1] - stretch[0] < SHORTEST_SERIES_M:  # (0.24 0.36 was
+        # offered a --shift to the chainage: a researcher's trial)
+        lo, hi = stretch
+        raise InputError(f"--stretch {lo:g} {hi:g}: {hi - lo:g} m, too short for contact-force "
+                         f"statistics: is it in km? --stretch is in m (--stretch {lo * 1e3:g} "
+                         f"{hi * 1e3:g})")
     if supply is not None and supply not in {s.value for s in Supply}:
         raise InputError(f"--supply {supply!r}: expected one of {[s.value for s in Supply]}")
     run, run_speed, what = None, None, "the stretch"

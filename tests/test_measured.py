@@ -169,6 +169,19 @@ def test_a_stretch_beyond_the_run_is_said_to_be_cut_to_it(run_file, tmp_path):
                in w for w in out.warnings)
 
 
+def test_a_stretch_in_km_is_refused_saying_so(run_file, tmp_path):
+    """--stretch 0.24 0.36 (km) was offered a --shift onto the run's chainage (a researcher's
+    trial)."""
+    from taichi_ocl.config import InputError
+
+    results, h5 = run_file
+    meas = own_force(results, tmp_path / "own.csv")
+    with pytest.raises(InputError, match=r"^--stretch 0.24 0.36: 0.12 m, too short for "
+                                         r"contact-force statistics: is it in km\? --stretch is "
+                                         r"in m \(--stretch 240 360\)$"):
+        compare_measured(meas, against=h5, stretch=(0.24, 0.36), write=False)
+
+
 def test_cli_writes_the_png_and_the_csv(run_file, tmp_path, capsys):
     results, h5 = run_file
     meas = own_force(results, tmp_path / "own.csv")
