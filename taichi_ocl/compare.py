@@ -6,6 +6,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import logging
 import re
@@ -251,6 +252,26 @@ def _legend_in_room(ax) -> None:
         ax.legend(handles, labels, fontsize=7, loc="upper right", ncol=ncol, framealpha=0.85)
 
 
+@contextlib.contextmanager
+def _said_once(logger: str):
+    """Within the block, a message the logger gave already is not given again."""
+    seen: set[str] = set()
+
+    class Once(logging.Filter):
+        def filter(self, record: logging.LogRecord) -> bool:
+            text = record.getMessage()
+            fresh = text not in seen
+            seen.add(text)
+            return fresh
+
+    once = Once()
+    logging.getLogger(logger).addFilter(once)
+    try:
+        yield
+    finally:
+        logging.getLogger(logger).removeFilter(once)
+
+
 def _analysed_over(results, stretch: tuple[float, float]) -> None:
     """The run's results analysed over ``stretch`` (m) instead of its own stretch, in the table,
     the shading and the statistics alike (a stretch refused as ``Results.statistics`` refuses
@@ -320,9 +341,10 @@ def compare_runs(paths: list[str | Path], out_dir: str | Path = ".",
         raise InputError(f"nothing to compare: none of {', '.join(map(str, paths))} holds a "
                          "time step")
     paths = kept
-    if stretch is not None:
-        for r in runs:
-            _analysed_over(r, stretch)
+    if stretch is not None:  # (a warning of the stretch, alike for every run, said once: a
+        with _said_once("taichi_ocl.driver"):  # km stretch was warned of twice, a trial)
+            for r in runs:
+                _analysed_over(r, stretch)
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     stats = [statistics_or_none(r) or [] for r in runs]  # (once: a warning of each said once)

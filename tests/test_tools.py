@@ -979,6 +979,23 @@ def test_compare_analyses_finished_runs_over_another_stretch(runs, tmp_path, cap
     assert "--stretch: (9, 3): expected from < to (m)" in capsys.readouterr().err
 
 
+def test_compare_says_a_stretch_s_warning_once_for_its_runs(caplog):
+    """A stretch in km was warned of once a run: the same words twice (a researcher's trial);
+    compare analyses its runs over a stretch within ``_said_once``."""
+    import logging
+
+    from taichi_ocl import compare
+
+    caplog.set_level("WARNING")
+    log = logging.getLogger("taichi_ocl.driver")
+    with compare._said_once("taichi_ocl.driver"):
+        for _ in range(2):
+            log.warning("stretch 0.24-0.36 m is shorter than a tenth of a span")
+        log.warning("another")
+    log.warning("another")  # (after the block: said again)
+    assert caplog.text.count("shorter than a tenth") == 1 and caplog.text.count("another") == 2
+
+
 def test_the_compare_csv_has_every_key_the_runs_differ_in_in_full():
     """The CSV file shortened its list of differing keys as the terminal does ('and 4 more
     keys that differ') and cut a path to 21 characters; a list of output points showed '-' for
