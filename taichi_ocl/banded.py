@@ -634,24 +634,71 @@ def coded_row(f: ti.template(), code: ti.i32, w: ti.template(), g: ti.template()
     """Row of ``F w`` (plus ``G x`` if ``two``) from row tables F and G (``full_rows``) and
     register windows w, x, for the row of table code ``code`` (``pattern_codes``): the pattern
     its kind for the tables of ``group`` names, from ``patterns`` (the solver's
-    ``row_patterns`` of this half-bandwidth), or the row in full."""
-    hb = ti.static((w.n - 1) // 2)
+    ``row_patterns`` of this half-bandwidth), or the row in full.
+
+    Up to two patterns, a chain of tests (a kind compared with each); more (the wide rows of a
+    stitched band have four), a tree of tests on the kind's bits. LLVM turns a chain of four
+    or more into a jump table: an indirect jump a row, whose prediction depended on where the
+    code landed (the stitched step 1.2-1.6x the time of the same step compiled with another
+    constant elsewhere in the kernel: docs/performance.md)."""
     o = row(code >> (PATTERN_BITS * PATTERN_GROUPS))
     kind = (code >> (PATTERN_BITS * group)) & ((1 << PATTERN_BITS) - 1)
     out = 0.0
-    done = 0
-    for j in ti.static(range(len(patterns))):  # (each pattern's product called directly:
-        if done == 0 and kind == j + 1:           # full_row around it is 3 % of the front end)
-            product = ti.static(row_product(hb, patterns[j]))
-            out = product(f, o, w)
-            if ti.static(two):
-                out += product(g, o, x)
-            done = 1
-    if done == 0:
-        product = ti.static(row_product(hb, full_pattern(hb)))
-        out = product(f, o, w)
-        if ti.static(two):
-            out += product(g, o, x)
+    if ti.static(len(patterns) <= 2):
+        done = 0
+        for j in ti.static(range(len(patterns))):  # (each pattern's product called directly:
+            if done == 0 and kind == j + 1:           # full_row around it is 3 % of the front end)
+                out = _kind_product(f, o, w, g, x, two, patterns, j + 1)
+                done = 1
+        if done == 0:
+            out = _kind_product(f, o, w, g, x, two, patterns, 0)
+    else:
+        if kind & 4 == 0:
+            out = _four_kinds(f, o, w, g, x, two, patterns, kind, 0)
+        else:
+            if ti.static(len(patterns) <= 4):
+                out = _kind_product(f, o, w, g, x, two, patterns, 4)
+            else:
+                out = _four_kinds(f, o, w, g, x, two, patterns, kind, 4)
+    return out
+
+
+@ti.func
+def _four_kinds(f: ti.template(), o: ti.i32, w: ti.template(), g: ti.template(),
+                x: ti.template(), two: ti.template(), patterns: ti.template(), kind: ti.i32,
+                first: ti.template()) -> ti.f64:
+    """``coded_row``'s tree for the kinds first .. first + 3: the kind's two low bits."""
+    out = 0.0
+    if kind & 2 == 0:
+        if kind & 1 == 0:
+            out = _kind_product(f, o, w, g, x, two, patterns, first)
+        else:
+            out = _kind_product(f, o, w, g, x, two, patterns, first + 1)
+    else:
+        if kind & 1 == 0:
+            out = _kind_product(f, o, w, g, x, two, patterns, first + 2)
+        else:
+            out = _kind_product(f, o, w, g, x, two, patterns, first + 3)
+    return out
+
+
+def kind_pattern(patterns: tuple[tuple[int, ...], ...], kind: int, hb: int) -> tuple[int, ...]:
+    """The pattern a row of ``kind`` is read with (``coded_row``): pattern kind - 1, or the row
+    in full (kind 0, or past the patterns)."""
+    return patterns[kind - 1] if 0 < kind <= len(patterns) else full_pattern(hb)
+
+
+@ti.func
+def _kind_product(f: ti.template(), o: ti.i32, w: ti.template(), g: ti.template(),
+                  x: ti.template(), two: ti.template(), patterns: ti.template(),
+                  kind: ti.template()) -> ti.f64:
+    """``coded_row``'s product for the rows of one kind: 0, or one past the patterns, the row
+    in full; k, pattern k - 1."""
+    hb = ti.static((w.n - 1) // 2)
+    product = ti.static(row_product(hb, kind_pattern(patterns, kind, hb)))
+    out = product(f, o, w)
+    if ti.static(two):
+        out += product(g, o, x)
     return out
 
 

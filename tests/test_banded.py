@@ -220,6 +220,53 @@ def test_products_read_the_row_patterns_and_equal_the_rows_in_full(taichi, hb):
     assert set(wrong) == coupled
 
 
+@pytest.mark.parametrize("count", [2, 3, 4, 5, 7])
+def test_coded_rows_read_the_pattern_of_their_kind(taichi, count):
+    """``banded.coded_row`` with 2 to 7 patterns (a chain of tests up to two, a tree of tests
+    on the kind's bits beyond: LLVM made a jump table of a longer chain, see its docstring):
+    each row's product reads the pattern its kind names, the row in full for kind 0. The
+    patterns here leave out entries that are not zero, so a kind read with another's pattern
+    gives another value."""
+    hb, n = STITCHED_HB, 64
+    pad = hb + 1
+    rng = np.random.default_rng(count)
+    mats = []
+    for _ in range(2):
+        a = sp.diags([rng.uniform(-1, 1, size=n - abs(k)) for k in range(-hb, hb + 1)],
+                     list(range(-hb, hb + 1)), shape=(n, n)).tolil()
+        mats.append(sp.csr_matrix(sp.triu(a, 1) + sp.triu(a, 1).T + sp.diags(a.diagonal()) * 10))
+    row_hb = np.zeros(n + 2 * pad, dtype=np.int64)
+    row_hb[pad:pad + n] = hb
+    tables, offsets = banded.full_rows([banded.sym_band(m, hb) for m in mats], row_hb, hb)
+    patterns = []
+    while len(patterns) < count:
+        pat = tuple(sorted({0} | set(int(k) for k in rng.choice(np.arange(-hb, hb + 1), 6))))
+        if pat not in patterns:
+            patterns.append(pat)
+    patterns = tuple(patterns)
+    kinds = np.arange(n + 2 * pad) % (count + 1)
+    codes = ((offsets << (banded.PATTERN_BITS * banded.PATTERN_GROUPS)) | kinds).astype(np.int32)
+    fields = {}
+    for name, arr in (("f", tables[0]), ("g", tables[1]), ("code", codes)):
+        fields[name] = ti.field(ti.f64 if name != "code" else ti.i32, shape=len(arr))
+        fields[name].from_numpy(arr)
+    x, y, y1, y2 = (ti.field(ti.f64, shape=n + 2 * pad) for _ in range(4))
+    xv, yv = rng.normal(size=n + 2 * pad), rng.normal(size=n + 2 * pad)
+    xv[:pad] = xv[pad + n:] = yv[:pad] = yv[pad + n:] = 0.0
+    x.from_numpy(xv)
+    y.from_numpy(yv)
+    _coded_and_full_products(fields["f"], fields["g"], fields["code"], x, y, y1, y2, n, hb,
+                             patterns, 0)
+    a, b = (m.toarray() for m in mats)
+    got = y1.to_numpy()
+    for i in range(n):
+        k = kinds[pad + i]
+        pat = banded.full_pattern(hb) if k == 0 else patterns[k - 1]
+        cols = [i + o for o in pat if 0 <= i + o < n]
+        want = a[i, cols] @ xv[pad:pad + n][cols] + b[i, cols] @ yv[pad:pad + n][cols]
+        assert got[pad + i] == pytest.approx(want, rel=1e-12, abs=1e-12), (i, k)
+
+
 def test_row_patterns_of_the_bundled_catenaries():
     """The bundled cases' products read 5-6 of the 11 entries of a row (about 5 of the 15 inside
     a stitch wire's runs), and the patterns are part of the step's structure key."""
