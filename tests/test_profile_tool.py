@@ -1,7 +1,15 @@
 """tools/profile_step.py: the grouping of a profile's samples into regions of hot code (the
-sampling itself needs perf, run by hand: docs/performance.md)."""
+sampling itself needs perf, run by hand: docs/performance.md), and the JIT code's indirect
+jumps (none in the step kernels)."""
 
 import collections
+import platform
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
 
 
 def test_samples_group_into_the_regions_of_hot_code(tool):
@@ -24,3 +32,27 @@ def test_samples_group_into_the_regions_of_hot_code(tool):
     first = regions[0]
     assert (first["instructions"], first["divisions"], first["stores"]) == (3, 1, ["0x647d50x2"])
     assert regions[1]["stores"] == [] and regions[1]["instructions"] == 1
+
+
+def test_indirect_jumps_are_the_jump_tables_ones(tool):
+    """``indirect_jumps``: a jump through a table (``jmp *``), not a direct jump or a call."""
+    tool = tool("profile_step")
+    code = [(1, "jmp    *(%rax,%rcx,8)"), (2, "jmp    0x7fadfc672f10"), (3, "call   *%rax"),
+            (4, "notrack jmp *%rdx"), (5, "jne    0x7fadfc672ca0"), (6, "jmpq   *0x8(%rax)")]
+    assert [a for a, _ in tool.indirect_jumps(code)] == [1, 4, 6]
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(shutil.which("objdump") is None or platform.machine() != "x86_64"
+                    or not sys.platform.startswith("linux"),
+                    reason="reads the JIT code with objdump (x86-64 Linux)")
+def test_the_step_kernels_have_no_jump_table():
+    """The step kernels of the 2018 cases, without and with stitch wire, have no indirect jump:
+    a chain of tests of the row products' pattern kinds became one (a jump a row), and the
+    stitched step took 1.2-1.6x as long from one compile to the next (``banded.coded_row``)."""
+    root = Path(__file__).parent.parent
+    out = subprocess.run([sys.executable, str(root / "tools" / "profile_step.py"), "--jumps",
+                          "en50318_2018_275.toml", "en50318_2018_stitched_275.toml"],
+                         capture_output=True, text=True, timeout=600)
+    assert out.returncode == 0, out.stdout + out.stderr
+    assert out.stdout.count(": 0 indirect jump(s)") == 2, out.stdout

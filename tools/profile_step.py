@@ -5,6 +5,7 @@ hot regions.
 
     python tools/profile_step.py en50318_2018_275.toml en50318_2018_stitched_275.toml
         [--threads 1] [--seconds 7] [--min-share 0.4]
+    python tools/profile_step.py --jumps [CASES]   # the JIT code's indirect jumps (none)
 
 Each case steps on its own in a child process (blocks of 1 000 steps, from the start again when
 the run ends) while ``perf record -e cpu-clock`` samples it; the child then copies its
@@ -74,6 +75,14 @@ def child(case: str, seconds: float, threads: int, folder: Path) -> None:
         s.advance(1000)
         ti.sync()
         steps += 1000
+    (folder / "child.json").write_text(json.dumps(
+        {"us_per_step": (time.perf_counter() - t0) / steps * 1e6, "steps": steps,
+         "rows": int(m.n_catenary), "regions": dump_code(folder)}))
+
+
+def dump_code(folder: Path) -> list:
+    """Copy this process's executable anonymous memory (Taichi's JIT code) to files in
+    ``folder``; returns [first address, end, file] of each region."""
     regions = []
     for line in Path("/proc/self/maps").read_text().splitlines():
         parts = line.split()
@@ -83,9 +92,50 @@ def child(case: str, seconds: float, threads: int, folder: Path) -> None:
             name = folder / f"code_{lo:x}.bin"
             name.write_bytes(ctypes.string_at(lo, hi - lo))
             regions.append([lo, hi, str(name)])
-    (folder / "child.json").write_text(json.dumps(
-        {"us_per_step": (time.perf_counter() - t0) / steps * 1e6, "steps": steps,
-         "rows": int(m.n_catenary), "regions": regions}))
+    return regions
+
+
+def indirect_jumps(code: list[tuple[int, str]]) -> list[tuple[int, str]]:
+    """The indirect jumps (``jmp *...``: a jump table's) among disassembled instructions.
+
+    The step kernel has none: LLVM made one of a chain of four or more tests of one value (the
+    row products' pattern kinds, before ``banded.coded_row`` tested their bits), and the
+    prediction of that jump, taken once a row, depended on where the code landed: the same
+    stitched step took 1.2-1.6x as long from one compile to the next (docs/performance.md)."""
+    return [(a, t) for a, t in code if re.match(r"(notrack )?jmpq? +\*", t)]
+
+
+def jumps_child(case: str, folder: Path) -> None:
+    """Compile ``case``'s step kernel (a few steps, one thread) and dump the JIT code."""
+    from taichi_ocl import runtime
+    from taichi_ocl.config import load_case
+    from taichi_ocl.model import build_model
+    from taichi_ocl.solvers.fast import make_solver
+    from taichi_ocl.variants import with_values
+
+    runtime.init(threads=1)
+    c = with_values(load_case(case), {"run.solver.adaptive_threads": False,
+                                      "run.solver.threads": 1}, label="jumps")
+    m = build_model(c)
+    s = make_solver(m, 16)
+    s.bind(m)
+    s.advance(16)
+    (folder / "child.json").write_text(json.dumps({"regions": dump_code(folder)}))
+
+
+def jumps(case: str) -> int:
+    """Print the indirect jumps in the JIT code of a process that stepped ``case``; returns
+    their count."""
+    folder = Path(tempfile.mkdtemp(prefix="profile_step_"))
+    env = dict(os.environ)
+    subprocess.run([sys.executable, __file__, "--jumps-child", case, "--folder", str(folder)],
+                   env=env, check=True)
+    info = json.loads((folder / "child.json").read_text())
+    found = indirect_jumps(instructions(folder, info["regions"]))
+    print(f"{case}: {len(found)} indirect jump(s) in the JIT code"
+          + "".join(f"\n  {a:#x}: {t}" for a, t in found))
+    shutil.rmtree(folder, ignore_errors=True)
+    return len(found)
 
 
 def instructions(folder: Path, regions: list) -> list[tuple[int, str]]:
@@ -174,16 +224,24 @@ def main() -> None:
     ap.add_argument("--seconds", type=float, default=7.0, help="stepping time of each case")
     ap.add_argument("--min-share", type=float, default=0.4,
                     help="regions with less of the samples (%%) are left out")
+    ap.add_argument("--jumps", action="store_true",
+                    help="only count the indirect jumps in each case's JIT code (none expected)")
     ap.add_argument("--child", action="store_true", help=argparse.SUPPRESS)
+    ap.add_argument("--jumps-child", action="store_true", help=argparse.SUPPRESS)
     ap.add_argument("--folder", help=argparse.SUPPRESS)
     args = ap.parse_args()
     if args.child:
         child(args.cases[0], args.seconds, args.threads, Path(args.folder))
         return
+    if args.jumps_child:
+        jumps_child(args.cases[0], Path(args.folder))
+        return
     missing = [t for t in ("perf", "objdump") if shutil.which(t) is None]
     if missing:
         raise SystemExit(f"profile_step needs {' and '.join(missing)} (perf: linux-tools; "
                          "objdump: binutils)")
+    if args.jumps:
+        raise SystemExit(1 if sum(jumps(case) for case in args.cases) else 0)
     for case in args.cases:
         profile(case, args.threads, args.seconds + 3.0, args.min_share)
 
