@@ -4,6 +4,7 @@ jumps (none in the step kernels)."""
 
 import collections
 import platform
+import re
 import shutil
 import subprocess
 import sys
@@ -56,3 +57,19 @@ def test_the_step_kernels_have_no_jump_table():
                          capture_output=True, text=True, timeout=600)
     assert out.returncode == 0, out.stdout + out.stderr
     assert out.stdout.count(": 0 indirect jump(s)") == 2, out.stdout
+
+
+@pytest.mark.slow
+def test_the_waits_of_a_split_step_are_counted_per_thread():
+    """``--waits``: a case stepped on two threads with its waits counted; one line per case with
+    its µs a step and what each thread waited for, in µs a step (a thread of a split step waits
+    three times a step)."""
+    root = Path(__file__).parent.parent
+    out = subprocess.run([sys.executable, str(root / "tools" / "profile_step.py"), "--waits",
+                          "--seconds", "0", "en50318_250.toml"],
+                         capture_output=True, text=True, timeout=600)
+    assert out.returncode == 0, out.stdout + out.stderr
+    line = next(t for t in out.stdout.splitlines() if t.startswith("en50318_250.toml:"))
+    assert "µs a step (" in line and "blocks); waited: thread 0 forward " in line, line
+    assert "; thread 1 start " in line and ", interfaces " in line and ", solution " in line
+    assert re.search(r"one poll \d+\.\d ns", out.stdout), out.stdout

@@ -174,3 +174,24 @@ def test_the_unit_factors_twisted_solve_matches_a_dense_solve(hb):
         x = banded.solve_twisted_unit_numpy(u, twisted, blocks, rhs, cut, hb)
         assert np.allclose(x, np.linalg.solve(a.toarray(), rhs), rtol=0, atol=1e-13), share
 
+
+
+def test_counted_waits_change_nothing(taichi):
+    """A step kernel that also counts the split step's waits (``make_solver(count_waits=True)``,
+    the diagnostic of ``tools/profile_step.py --waits``) steps bit for bit as the one that does
+    not, and counts: polls of both threads at three waits a step; none without counting."""
+    run = {"train": {"speed_km_h": 200.0, "start_position_m": 120.0,
+                     "pantographs": [{"model": "a", "static_force_N": 120.0}]},
+           "duration_s": 0.6, "solver": {"threads": 2, "adaptive_threads": False}}
+    m = build_model(case(run, sectioned_line(2, 6, 3, rise=0.15), [DSA380]))
+    forces = []
+    for count in (False, True):
+        solver = make_solver(m, 100, count_waits=count)
+        fc = [solver.advance(min(100, m.n_steps - solver.step_index))[1]
+              for _ in range(-(-m.n_steps // 100))]
+        forces.append(np.concatenate(fc))
+        waits = solver.waits()
+        assert waits.shape == (2, 3) and (waits >= 0).all()
+        assert (waits.sum() > 0) == count
+    assert solver.step_index == m.n_steps
+    assert np.array_equal(forces[0], forces[1]) and (forces[0] > 0).any()

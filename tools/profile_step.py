@@ -6,6 +6,7 @@ hot regions.
     python tools/profile_step.py en50318_2018_275.toml en50318_2018_stitched_275.toml
         [--threads 1] [--seconds 7] [--min-share 0.4]
     python tools/profile_step.py --jumps [CASES]   # the JIT code's indirect jumps (none)
+    python tools/profile_step.py --waits [CASES]   # where the two threads of a step wait
 
 Each case steps on its own in a child process (blocks of 1 000 steps, from the start again when
 the run ends) while ``perf record -e cpu-clock`` samples it; the child then copies its
@@ -21,9 +22,20 @@ side, sweep; the top and bottom halves) are the largest two; the backward passes
 storing to the solution's field in several places (its rows interleaved). Compare two cases'
 shares pass by pass: a case that costs more per row in one pass shows it there.
 
-Requires ``perf`` and ``objdump`` (binutils); two threads under ``perf`` are disturbed by perf
-itself (its own process shares the two cores: a stitched case's split step ran at half speed
-under it), so profile one thread. Writes its files to a temporary folder; prints the tables.
+``--waits`` needs neither: the cases step on two threads in one process, in alternating blocks
+of 200 steps, with a step kernel that counts each thread's polls at each of its three waits of a
+step (``make_solver(count_waits=True)``; the results are the same bit for bit). The polls are
+turned into µs by the time of one poll, measured alone first (the other thread's word does not
+change while a thread waits, so its polls hit its own cache). Per case, the medians over the
+blocks: µs a step, then what the first thread waited for (the second thread's forward passes,
+its backward passes and contact columns, its update) and what the second waited for (the
+step's start, the interfaces, the corrected solution), in µs a step. A thread that waits long
+at one point is the faster one there.
+
+Requires ``perf`` and ``objdump`` (binutils), but not for ``--waits``; two threads under
+``perf`` are disturbed by perf itself (its own process shares the two cores: a stitched case's
+split step ran at half speed under it), so profile one thread. Writes its files to a
+temporary folder; prints the tables.
 """
 
 from __future__ import annotations
@@ -216,6 +228,87 @@ def profile(case: str, threads: int, seconds: float, min_share: float) -> None:
     shutil.rmtree(folder, ignore_errors=True)
 
 
+WAIT_NAMES = (("thread 0", ("forward", "backward", "update")),
+              ("thread 1", ("start", "interfaces", "solution")))  #: what each wait is for
+
+
+def poll_seconds(polls: int = 5_000_000) -> float:
+    """Seconds one poll of a split step's wait takes (an atomic read of a word no other thread
+    writes, tested before the next: ``Stepping._wait``'s loop), timed in a kernel of its own."""
+    import taichi as ti
+
+    word = ti.field(ti.i32, shape=2)  # [0] the word, [1] the polls (this module's annotations
+    # are strings, which a kernel's arguments may not be)
+
+    @ti.kernel
+    def spin():
+        for _ in range(1):  # (serial) the wait's loop: each poll's test waits for its result
+            k = 0
+            while k < word[1]:
+                if ti.atomic_add(word[0], 0) > 0:
+                    break
+                k += 1
+
+    word[1] = 10
+    spin()
+    word[1] = polls
+    t0 = time.perf_counter()
+    spin()
+    return (time.perf_counter() - t0) / polls
+
+
+def waits(cases: list[str], seconds: float, block: int = 200) -> dict:
+    """Each case stepped on two threads in blocks of ``block`` steps, the cases in turn, about
+    ``seconds`` each: medians over the blocks of µs a step and of the µs a step each thread
+    waited at each of its waits (``WAIT_NAMES``). Prints a line per case; returns the figures."""
+    import statistics
+
+    import taichi as ti
+
+    from taichi_ocl import runtime
+    from taichi_ocl.config import load_case
+    from taichi_ocl.model import build_model
+    from taichi_ocl.solvers.fast import make_solver
+    from taichi_ocl.system import initial_state
+    from taichi_ocl.variants import with_values
+
+    runtime.init(threads=2)
+    per_poll = poll_seconds()
+    solvers = []
+    for case in cases:
+        c = with_values(load_case(case), {"run.solver.adaptive_threads": False,
+                                          "run.solver.threads": 2}, label="waits")
+        m = build_model(c)
+        s = make_solver(m, block, count_waits=True)
+        s.advance(min(block, m.n_steps - 1))
+        solvers.append((case, m, s))
+    blocks: dict[str, list] = {case: [] for case in cases}
+    t_end = time.perf_counter() + seconds * len(cases)
+    while time.perf_counter() < t_end or min(len(v) for v in blocks.values()) < 5:
+        for case, m, s in solvers:
+            if s.step_index + block > m.n_steps:
+                s.bind(m)
+                s.load_state(initial_state(m))
+                s.advance(min(block, m.n_steps - 1))
+            before = s.waits()
+            t0 = time.perf_counter()
+            s.advance(block)
+            ti.sync()
+            us = (time.perf_counter() - t0) / block * 1e6
+            blocks[case].append([us, *((s.waits() - before).ravel() / block * per_poll * 1e6)])
+    out = {"poll_ns": per_poll * 1e9, "block_steps": block, "cases": {}}
+    print(f"one poll {per_poll * 1e9:.1f} ns; medians over blocks of {block} steps, µs a step")
+    for case, rows in blocks.items():
+        med = [statistics.median(col) for col in zip(*rows, strict=True)]
+        waited = {who: dict(zip(names, med[1 + 3 * t: 4 + 3 * t], strict=True))
+                  for t, (who, names) in enumerate(WAIT_NAMES)}
+        out["cases"][case] = {"us_per_step": med[0], "blocks": len(rows), "waited_us": waited}
+        print(f"{Path(case).name}: {med[0]:.1f} µs a step ({len(rows)} blocks); waited: "
+              + "; ".join(f"{who} " + ", ".join(f"{k} {v:.1f}" for k, v in w.items())
+                          for who, w in waited.items()))
+    return out
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("cases", nargs="*", default=["en50318_2018_275.toml",
@@ -226,6 +319,9 @@ def main() -> None:
                     help="regions with less of the samples (%%) are left out")
     ap.add_argument("--jumps", action="store_true",
                     help="only count the indirect jumps in each case's JIT code (none expected)")
+    ap.add_argument("--waits", action="store_true",
+                    help="how long each thread of a two-thread step waits for the other, where "
+                         "(no perf needed)")
     ap.add_argument("--child", action="store_true", help=argparse.SUPPRESS)
     ap.add_argument("--jumps-child", action="store_true", help=argparse.SUPPRESS)
     ap.add_argument("--folder", help=argparse.SUPPRESS)
@@ -235,6 +331,9 @@ def main() -> None:
         return
     if args.jumps_child:
         jumps_child(args.cases[0], Path(args.folder))
+        return
+    if args.waits:
+        waits(args.cases, args.seconds)
         return
     missing = [t for t in ("perf", "objdump") if shutil.which(t) is None]
     if missing:

@@ -202,6 +202,9 @@ class Fields:
         #            section-steps done, the launch ended early: two threads gave up]
         self.status = livec(STATUS_COLUMNS)
         self.go = ivec(lanes)  # thread 0's word to thread 1: step (1), not (0), give up (2)
+        # polls each thread of a split step spun at each of its waits, summed (``count_waits``)
+        # (no field unless counted: the step's fields keep their places)
+        self.polls = ti.field(f64, shape=(2, SIGNAL_STRIDE)) if self.count_waits else None
         self.bar = ivec(3 * SIGNAL_STRIDE)  # the give-up flag (1: a wait spun too long) and the
         # words of the two threads of a split step, on cache lines of their own (``step``)
         # shared settings (indexed by kinds.Setting and kinds.Switch), per lane ones (the

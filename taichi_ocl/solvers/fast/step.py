@@ -172,6 +172,8 @@ class Stepping:
                 if polls == spin_yield and seen >= WORDS_PER_STEP:  # (the first step: the
                     self.bar[GIVE_UP] = 1  # other thread's wake-up, 10-20 ms after a pause)
             out = target
+            if ti.static(self.count_waits):  # the waits of a step in turn (WORDS_PER_STEP)
+                self.polls[me, seen % WORDS_PER_STEP] += ti.cast(polls, ti.f64)
         return out
 
     @ti.func
@@ -338,6 +340,16 @@ class Stepping:
             out.append((samples[lane, : status[lane, Status.SAMPLES]].copy(),
                         fc[lane, :done, : self.np_].copy()))
         return out
+
+    def waits(self) -> np.ndarray:
+        """Polls each thread of a split step has spun at each of its three waits of a step,
+        summed over the steps since the solver was made (``count_waits``; zeros otherwise):
+        row 0, the first thread's waits for the bottom halves' forward passes, their backward
+        passes and contact columns, their update; row 1, the second thread's waits for the
+        step's start (sections, loads), the interfaces, the corrected solution."""
+        if not self.count_waits:
+            return np.zeros((2, WORDS_PER_STEP))
+        return self.polls.to_numpy()[:, :WORDS_PER_STEP].copy()
 
     def _job(self, what: int) -> None:
         """Run a set-up job of the step kernel (LOCATE or RECORD) on every lane."""
