@@ -37,6 +37,8 @@ the threads when the second one also sweeps an entering section's rows).
 """
 
 
+import re
+
 import numpy as np
 import scipy.linalg as sla
 import scipy.sparse as sp
@@ -555,7 +557,18 @@ def full_row(f: ti.template(), o: ti.i32, w: ti.template(), pattern: ti.template
 _ROW_PRODUCTS: dict = {}  #: (hb, pattern) -> its ti.func, made once per process
 
 
-def row_product(hb: int, pattern: tuple[int, ...]):
+PAIRED = 2  #: ``coded_row``'s ``two`` for two tables interleaved in one field (``paired``)
+
+
+def paired(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Tables a and b of the same layout in one array, entry by entry (a's entry e at 2 e, b's
+    at 2 e + 1), for the products of both with two windows at once (``coded_row``'s PAIRED)."""
+    out = np.empty(2 * len(a))
+    out[0::2], out[1::2] = a, b
+    return out
+
+
+def row_product(hb: int, pattern: tuple[int, ...], pair: bool = False):
     """The ``ti.func`` ``(f, o, w) -> f64`` of one pattern's row product (``full_row``).
 
     The sums are ``window_row``'s, in its order (four chains for a wide band, the two-wire
@@ -566,25 +579,41 @@ def row_product(hb: int, pattern: tuple[int, ...]):
     is written as source with the pattern's terms only: the front end, which runs in every
     process, had 11 static tests and 11 locals to build at each of the 51 calls in the step
     kernel (30 % of its syntax tree, measured), for the same LLVM code.
+
+    ``pair``: ``(f, o, w, x) -> f64``, the products of two tables at once, ``F w + G x`` with F
+    and G interleaved in f (``paired``): each term of F's sum written beside G's, then F's sum
+    plus G's, each in the order above, so the result is ``F w`` plus ``G x`` bit for bit. Written
+    so, LLVM keeps each pair of terms (and the windows' pairs of rows) in one vector register
+    and loads each pair of entries at once: the step of the 2018 cases took 0.85-0.90 of its
+    time, one thread and two (docs/performance.md); with the tables apart, the windows of a
+    stitched band's wide rows no longer fitted the registers.
     """
-    key = (hb, pattern)
+    key = (hb, pattern, pair)
     func = _ROW_PRODUCTS.get(key)
     if func is None:
-        func = _ROW_PRODUCTS[key] = _made_row_product(hb, pattern)
+        func = _ROW_PRODUCTS[key] = _made_row_product(hb, pattern, pair)
     return func
 
 
-def _row_sum(hb: int, pattern: tuple[int, ...]) -> list[str]:
+def _row_sum(hb: int, pattern: tuple[int, ...], pair: bool = False) -> list[str]:
     """The statements of ``row_product``'s body (Taichi source): the terms, then the sums, in the
     order the general form computes them (the order LLVM receives them in matters to the step's
-    speed: measured, written as one nested expression the step was 11-16 % slower)."""
+    speed: measured, written as one nested expression the step was 11-16 % slower). ``pair``:
+    each statement twice, for the first table (``w``) and then the second (``x``, its names
+    with a trailing underscore)."""
     lines: list[str] = []
+
+    def entry(k: int) -> str:
+        return "f[c]" if k == 0 else f"f[c + {k}]" if k > 0 else f"f[c - {-k}]"
 
     def term(name: str, k: int) -> str | None:
         if k not in pattern:
             return None
-        entry = "f[c]" if k == 0 else f"f[c + {k}]" if k > 0 else f"f[c - {-k}]"
-        lines.append(f"{name} = {entry} * w[{hb + k}]")
+        if pair:  # the first table's term, then the second's beside it (``paired``)
+            lines.append(f"{name} = {entry(2 * k)} * w[{hb + k}]")
+            lines.append(f"{name}_ = {entry(2 * k + 1)} * x[{hb + k}]")
+        else:
+            lines.append(f"{name} = {entry(k)} * w[{hb + k}]")
         return name
 
     def add(a: str | None, b: str | None) -> str | None:
@@ -594,6 +623,8 @@ def _row_sum(hb: int, pattern: tuple[int, ...]) -> list[str]:
         if value is None or value.isidentifier():  # nothing, or one term: no sum to name
             return value
         lines.append(f"{name} = {value}")
+        if pair:  # the second table's sum, of the same terms
+            lines.append(f"{name}_ = " + re.sub(r"\b([a-z]\w*)\b", r"\1_", value))
         return name
 
     if hb == HB:  # s0 = (p0 + p1) + (p2 + p3), s1 = (p4 + p5) + (m1 + m2), s2 = (m3 + m4) + m5
@@ -611,15 +642,25 @@ def _row_sum(hb: int, pattern: tuple[int, ...]) -> list[str]:
             if t is not None:
                 chains[j] = let(f"a{j}", add(chains[j], t))
         out = add(add(chains[0], chains[1]), add(chains[2], chains[3]))
+    if pair:
+        second = None if out is None else re.sub(r"\b([a-z]\w*)\b", r"\1_", out)
+        return [*lines, f"return {'-0.0' if out is None else out} + "
+                        f"{'-0.0' if second is None else second}"]
     return [*lines, f"return {'-0.0' if out is None else out}"]
 
 
-def _made_row_product(hb: int, pattern: tuple[int, ...]):
+def _made_row_product(hb: int, pattern: tuple[int, ...], pair: bool):
     import linecache
 
-    name = f"row_product_{hb}_" + "_".join(str(k).replace("-", "m") for k in pattern)
-    source = (f"@ti.func\ndef {name}(f: ti.template(), o: ti.i32, w: ti.template()) -> ti.f64:\n"
-              f"    c = o + {hb}\n" + "".join(f"    {line}\n" for line in _row_sum(hb, pattern)))
+    name = f"row_product_{hb}_" + "_".join(str(k).replace("-", "m") for k in pattern) \
+        + ("_paired" if pair else "")
+    if pair:  # (the entries of the row's tables interleaved: ``paired``)
+        head = (f"@ti.func\ndef {name}(f: ti.template(), o: ti.i32, w: ti.template(), "
+                f"x: ti.template()) -> ti.f64:\n    c = 2 * (o + {hb})\n")
+    else:
+        head = (f"@ti.func\ndef {name}(f: ti.template(), o: ti.i32, w: ti.template()) -> ti.f64:\n"
+                f"    c = o + {hb}\n")
+    source = head + "".join(f"    {line}\n" for line in _row_sum(hb, pattern, pair))
     filename = f"<taichi_ocl.banded.{name}>"  # Taichi's front end reads the source by its file
     linecache.cache[filename] = (len(source), None, source.splitlines(True), filename)
     namespace = {"ti": ti, "__name__": __name__}
@@ -634,7 +675,8 @@ def coded_row(f: ti.template(), code: ti.i32, w: ti.template(), g: ti.template()
     """Row of ``F w`` (plus ``G x`` if ``two``) from row tables F and G (``full_rows``) and
     register windows w, x, for the row of table code ``code`` (``pattern_codes``): the pattern
     its kind for the tables of ``group`` names, from ``patterns`` (the solver's
-    ``row_patterns`` of this half-bandwidth), or the row in full.
+    ``row_patterns`` of this half-bandwidth), or the row in full. ``two`` PAIRED: F holds both
+    tables, entry by entry (``paired``; g is not read), for the same sums.
 
     Up to two patterns, a chain of tests (a kind compared with each); more (the wide rows of a
     stitched band have four), a tree of tests on the kind's bits. LLVM turns a chain of four
@@ -695,10 +737,14 @@ def _kind_product(f: ti.template(), o: ti.i32, w: ti.template(), g: ti.template(
     """``coded_row``'s product for the rows of one kind: 0, or one past the patterns, the row
     in full; k, pattern k - 1."""
     hb = ti.static((w.n - 1) // 2)
-    product = ti.static(row_product(hb, kind_pattern(patterns, kind, hb)))
-    out = product(f, o, w)
-    if ti.static(two):
-        out += product(g, o, x)
+    out = 0.0
+    if ti.static(two == PAIRED):  # f holds both tables (``paired``)
+        out = ti.static(row_product(hb, kind_pattern(patterns, kind, hb), True))(f, o, w, x)
+    else:
+        product = ti.static(row_product(hb, kind_pattern(patterns, kind, hb)))
+        out = product(f, o, w)
+        if ti.static(two):
+            out += product(g, o, x)
     return out
 
 

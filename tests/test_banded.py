@@ -144,6 +144,49 @@ def _coded_and_full_products(f: ti.template(), g: ti.template(), code: ti.templa
         y_full[i] = banded.full_row(f, o, w, full) + banded.full_row(g, o, v, full)
 
 
+@ti.kernel
+def _paired_and_apart(fg: ti.template(), f: ti.template(), g: ti.template(),
+                      code: ti.template(), x: ti.template(), y: ti.template(),
+                      y_pair: ti.template(), y_apart: ti.template(), n: ti.i32,
+                      hb: ti.template(), patterns: ti.template()):
+    for i in range(hb + 1, hb + 1 + n):
+        w = ti.Vector([x[i - hb + k] for k in ti.static(range(2 * hb + 1))], dt=ti.f64)
+        v = ti.Vector([y[i - hb + k] for k in ti.static(range(2 * hb + 1))], dt=ti.f64)
+        y_pair[i] = banded.coded_row(fg, code[i], w, fg, v, banded.PAIRED, patterns, 0)
+        y_apart[i] = banded.coded_row(f, code[i], w, g, v, True, patterns, 0)
+
+
+@pytest.mark.parametrize("hb", [HB, STITCHED_HB])
+def test_paired_tables_give_the_products_of_the_tables_apart_bit_for_bit(taichi, hb):
+    """K and C interleaved in one field (``banded.paired``, the right-hand side's products): each
+    row's ``K w + C v``, in full and with patterns, is the sum of the two products read from the
+    tables apart, bit for bit (the same terms in the same order)."""
+    n, pad = 48, hb + 1
+    rng = np.random.default_rng(hb)
+    mats = []
+    for _ in range(2):
+        a = sp.diags([rng.uniform(-1, 1, size=n - abs(k)) for k in range(-hb, hb + 1)],
+                     list(range(-hb, hb + 1)), shape=(n, n))
+        mats.append(sp.csr_matrix(sp.triu(a, 1) + sp.triu(a, 1).T + sp.diags(a.diagonal()) * 9))
+    row_hb = np.zeros(n + 2 * pad, dtype=np.int64)
+    row_hb[pad:pad + n] = hb
+    (t0, t1), offsets = banded.full_rows([banded.sym_band(m, hb) for m in mats], row_hb, hb)
+    patterns = ((-hb, -1, 0, 1, hb), (-2, 0, 2), (0,))
+    kinds = np.arange(n + 2 * pad) % (len(patterns) + 1)
+    codes = ((offsets << (banded.PATTERN_BITS * banded.PATTERN_GROUPS)) | kinds).astype(np.int32)
+    arrays = {"fg": banded.paired(t0, t1), "f": t0, "g": t1, "code": codes,
+              "x": rng.normal(size=n + 2 * pad), "y": rng.normal(size=n + 2 * pad),
+              "y_pair": np.zeros(n + 2 * pad), "y_apart": np.zeros(n + 2 * pad)}
+    fields = {}
+    for name, arr in arrays.items():
+        fields[name] = ti.field(ti.i32 if name == "code" else ti.f64, shape=len(arr))
+        fields[name].from_numpy(arr)
+    _paired_and_apart(*fields.values(), n, hb, patterns)
+    pair, apart = fields["y_pair"].to_numpy(), fields["y_apart"].to_numpy()
+    assert np.array_equal(pair, apart) and np.count_nonzero(pair) == n
+    assert np.array_equal(banded.paired(t0, t1)[1::2], t1)
+
+
 def test_a_row_product_is_written_with_its_patterns_terms_only():
     """``banded.row_product``: the source the front end reads has a term per entry of the
     pattern and no test of the others (it had 11 static tests at each of 51 call sites); one
@@ -154,6 +197,9 @@ def test_a_row_product_is_written_with_its_patterns_terms_only():
     wide = "\n".join(banded._row_sum(STITCHED_HB, banded.full_pattern(STITCHED_HB)))
     assert wide.count(" * w[") == 15 and wide.splitlines()[-1] == "return ((a0 + a1) + (a2 + a3))"
     assert banded._row_sum(HB, ()) == ["return -0.0"]
+    two = banded._row_sum(HB, (-4, -3, 0, 4, 5), pair=True)  # each statement for both tables
+    assert two[:2] == ["p0 = f[c] * w[5]", "p0_ = f[c + 1] * x[5]"]
+    assert two[-1] == "return ((p0 + s1) + s2) + ((p0_ + s1_) + s2_)"
     assert banded.row_product(HB, (0, 4)) is banded.row_product(HB, (0, 4))
 
 

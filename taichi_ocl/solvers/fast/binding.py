@@ -91,8 +91,8 @@ class Binding:
         tables, offsets = banded.full_rows(bands[:3], row_hb, hb)
         up[self.mrow] = banded.pattern_codes(tables, offsets, row_hb, self.patterns,
                                              PRODUCT_GROUPS)
-        for field, arr in zip((self.mfull, self.kfull, self.cfull), tables, strict=True):
-            up[field] = padded(arr, field.shape)
+        up[self.mfull] = padded(tables[0], self.mfull.shape)
+        up[self.kcfull] = padded(banded.paired(tables[1], tables[2]), self.kcfull.shape)
         up[self.mshift] = shifts
         first = shifts + np.array([r0 for r0, _ in blocks])  # packed first row of each section
         self.shared_sections = len(blocks) - len(np.unique(first))  # read another's rows

@@ -111,7 +111,7 @@ class Fields:
                              "it on the reference backend (solver.backend = 'reference')")
         # M, K and C: their distinct rows in full and where each row's starts (``full_rows``)
         table = row_table_capacity(n, self.hb)  # (every row distinct)
-        self.mfull, self.kfull, self.cfull = vec(table), vec(table), vec(table)
+        self.mfull, self.kcfull = vec(table), vec(2 * table)  # K and C: ``banded.paired``
         self.mrow = ivec(npad)  # each row's table code (``banded.pattern_codes``)
         self.patterns = dict(self.key[0])  # the products' row patterns (``_products``)
         # the factors: scaled (forward, backward; ``banded._scaled``) or, in a stitched band,

@@ -19,10 +19,11 @@ class Sweeps:
     def _products(self, i: ti.i32, f: ti.template(), w: ti.template(), g: ti.template(),
                   x: ti.template(), two: ti.template(), group: ti.template()) -> ti.f64:
         """Padded row i of ``F w`` (plus ``G x`` if ``two``), F and G row tables of M, K or C
-        (``banded.full_rows``) and w, x register windows: the row's code (``mrow``,
-        ``banded.pattern_codes``) gives its table offset and the pattern of its non-zero
-        entries, so a product reads about half the entries of the row in full (the rows of
-        each pattern alternate along the line: the branch is predicted)."""
+        (``banded.full_rows``; K and C interleaved in one, ``two`` PAIRED) and w, x register
+        windows: the row's code (``mrow``, ``banded.pattern_codes``) gives its table offset and
+        the pattern of its non-zero entries, so a product reads about half the entries of the
+        row in full (the rows of each pattern alternate along the line: the branch is
+        predicted)."""
         hb = ti.static((w.n - 1) // 2)
         return banded.coded_row(f, self.mrow[i], w, g, x, two,
                                 ti.static(self.patterns.get(hb, ())), group)
@@ -39,7 +40,7 @@ class Sweeps:
         """Base right-hand side r = alpha g - (1 + alpha)(K v~ + C vd~ - f_ext) of row i."""
         alpha = self.prm[Setting.ALPHA]
         r = alpha * self.g[lane, i] - (1.0 + alpha) * self._products(
-            i, self.kfull, wv, self.cfull, wd, True, PRODUCT_KC)
+            i, self.kcfull, wv, self.kcfull, wd, banded.PAIRED, PRODUCT_KC)
         if ti.static(self.nl > 0):  # point loads (a line without them reads no load vector)
             r += self.fx[lane, i]
         return r
