@@ -53,11 +53,15 @@ def band(case: str) -> dict:
     return info
 
 
-def side_by_side(threads: int, block: int = 1500, rounds: int = 6) -> dict:
+def side_by_side(threads: int, block: int = 500, rounds: int = 24) -> dict:
     """Both cases in one process, stepped in alternating blocks of ``block`` steps (two fixed
-    threads or one): µs per step of each block and the ratio of the medians and of the minima.
-    Blocks adjacent in time share the host's state, which moves 1.6-2x between minutes
-    (docs/performance.md), so this is the steadier figure."""
+    threads or one; each round in the other order than the one before): µs per step of each
+    block, the median of the rounds' ratios (each round's two blocks, adjacent in time), and
+    the ratios of the medians and of the minima. Blocks adjacent in time share the host's
+    state, which moves 1.6-2x between minutes (docs/performance.md), so this is the steadier
+    figure, and the rounds' median the steadiest of its three: on 2026-12-24 the ratio of the
+    medians of six blocks of 1 500 steps moved between 0.74 and 0.89 in three runs a minute
+    apart."""
     import time
 
     import taichi as ti
@@ -80,8 +84,8 @@ def side_by_side(threads: int, block: int = 1500, rounds: int = 6) -> dict:
         s.advance(300)  # past the pantograph's start
         solvers[label] = (s, m)
     us: dict[str, list[float]] = {label: [] for label in CASES}
-    for _ in range(rounds):
-        for label, (s, m) in solvers.items():
+    for r in range(rounds):
+        for label, (s, m) in (list(solvers.items()) if r % 2 == 0 else list(solvers.items())[::-1]):
             if s.step_index + block > m.n_steps:  # from the start again
                 s.bind(m)
                 s.load_state(initial_state(m))
@@ -91,7 +95,9 @@ def side_by_side(threads: int, block: int = 1500, rounds: int = 6) -> dict:
             ti.sync()
             us[label].append((time.perf_counter() - t0) / block * 1e6)
     med = {k: statistics.median(v) for k, v in us.items()}
-    return {"threads": threads, "block_steps": block, "us_per_step": us,
+    paired = statistics.median(a / b for a, b in zip(us["unstitched"], us["stitched"], strict=True))
+    return {"threads": threads, "block_steps": block, "rounds": rounds, "us_per_step": us,
+            "paired_median_ratio": paired,
             "ratio_of_medians": med["unstitched"] / med["stitched"],
             "ratio_of_minima": min(us["unstitched"]) / min(us["stitched"]), "target": TARGET}
 
@@ -194,6 +200,7 @@ def main() -> None:
                "side_by_side": [side_by_side(t) for t in (2, 1)]}
         for r in res["side_by_side"]:
             print(f"{r['threads']} thread(s): ratio stitched/unstitched speed "
+                  f"{r['paired_median_ratio']:.2f} (median of {r['rounds']} rounds), "
                   f"{r['ratio_of_medians']:.2f} (medians), {r['ratio_of_minima']:.2f} (minima); "
                   "us/step: " + "; ".join(f"{k} " + ", ".join(f"{x:.0f}" for x in v)
                                          for k, v in r["us_per_step"].items()))
