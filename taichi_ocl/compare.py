@@ -74,6 +74,8 @@ def case_rows(runs: list, full: bool = False) -> list[list[str]]:
     """The rows that say what each run is: its speed, analysed stretch and every pantograph's
     static force (the figures below them depend on all three), and the keys they differ in
     (``difference_rows``)."""
+    from .model import pantograph_role
+
     def speeds(r) -> str:
         return "/".join(f"{t.speed_km_h:g}" for t in r.model.case.run.all_trains())
 
@@ -92,14 +94,36 @@ def case_rows(runs: list, full: bool = False) -> list[list[str]]:
         rows.append([f"p{p} static force" if n_panto > 1 else "static force", "N",
                      *(f"{r.model.case.pantographs[p].static_force_N:g}"
                        if p < r.model.n_pantographs else "-" for r in runs)])
+        # its dampers (an undamped pantograph explains much of a run's spread, and the runs
+        # of one pantograph differ in no key that would say so: a trial)
+        rows.append([f"p{p} dampers" if n_panto > 1 else "dampers", "N s/m",
+                     *(_dampers(r.model.case.pantographs[p]) if p < r.model.n_pantographs
+                       else "-" for r in runs)])
+        roles = [pantograph_role(r.model, p) if p < r.model.n_pantographs else "-" for r in runs]
+        if any(role not in ("", "-") for role in roles):  # (p0, p1 alone: which leads? a trial)
+            rows.append([f"p{p} in its train", "", *(role or "alone" for role in roles)])
     # a pantograph one run has not is named above already: not again as 'pantographs[1]' (its
     # row of the differences, the same names: a trial)
     return rows + [r for r in difference_rows(runs, full) if r[0] not in named]
 
 
+def _dampers(pantograph) -> str:
+    """A pantograph's dampers for ``case_rows``: each level's, head first, and the roof
+    damper's moving down where it differs; "none" for a pantograph without any."""
+    values = list(pantograph.dampings_N_s_m)
+    down = pantograph.roof_damping_down_N_s_m
+    if not any(values) and not down:
+        return "none"
+    text = "/".join(f"{c:g}" for c in values)
+    if down is not None and down != values[-1]:
+        text += f" (roof down {down:g})"
+    return text
+
+
 #: keys the rows above show already, or that name rather than define a run
 _SHOWN = re.compile(r"^(run\.name|run\.trains?(\[\d+\])?\.speed_km_h|run\.analysis\.stretch_(start|end)_m"
-                    r"|pantographs\[\d+\]\.static_force_N|run\.trains?(\[\d+\])?\.pantographs\[\d+\]\."
+                    r"|pantographs\[\d+\]\.static_force_N"
+                    r"|run\.trains?(\[\d+\])?\.pantographs\[\d+\]\."
                     r"static_force_N|line\.name|pantographs\[\d+\]\.name|source|run\.line"
                     r"|run\.trains?(\[\d+\])?\.pantographs\[\d+\]\.model"
                     r"|.*\bprovenance\b.*)$")  # (files: their

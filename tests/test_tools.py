@@ -129,7 +129,16 @@ def test_compare_tabulates_the_runs_side_by_side(runs, capsys, tmp_path):
     assert table[1] == ["speed", "km/h", "160", "180"]
     lo, hi = runs[0][0].model.stretch
     assert table[2] == ["analysed stretch", "m", f"{lo:g}-{hi:g}", f"{lo:g}-{hi:g}"]
-    assert table[3][:2] == ["p0 static force", "N"] and table[4][0] == "p1 static force"
+    assert table[3][:2] == ["p0 static force", "N"]
+    rows = {r[0]: r[1:] for r in table}
+    assert "p1 static force" in rows
+    # each pantograph's dampers and its place in its train (an undamped pantograph, and
+    # which of p0 and p1 leads, were unsaid: a trial)
+    pc = runs[0][0].model.case.pantographs[0]
+    want = "/".join(f"{c:g}" for c in pc.dampings_N_s_m) if any(pc.dampings_N_s_m) else "none"
+    assert rows["p0 dampers"][:2] == ["N s/m", want] and rows["p1 dampers"][0] == "N s/m"
+    assert rows["p0 in its train"] == ["", "leading", "leading"]
+    assert rows["p1 in its train"] == ["", "trailing", "trailing"]
 
 
 def test_compare_s_figure_keys_the_shading_and_keeps_its_legends_off_the_data(runs, tmp_path,
@@ -1034,7 +1043,8 @@ def test_the_compare_csv_has_every_key_the_runs_differ_in_in_full():
     def model(over):
         c = load_case("en50318_250.toml", over)
         return SimpleNamespace(model=SimpleNamespace(case=c, stretch=(240.0, 360.0),
-                                                     n_pantographs=len(c.pantographs)))
+                                                     n_pantographs=len(c.pantographs),
+                                                     panto_train=[0] * len(c.pantographs)))
 
     named = compare.case_rows([model({}), model({"pantographs[0].name": "ACME HS-3"})])
     assert ["pantograph", "", "EN 50318:2002 referen...", "ACME HS-3"] in named
@@ -1314,12 +1324,19 @@ def test_compare_names_a_pantograph_one_run_has_not_once():
     def run(name):
         case = load_case(name)
         return SimpleNamespace(model=SimpleNamespace(case=case, stretch=(495.0, 605.0),
-                                                     n_pantographs=len(case.pantographs)))
+                                                     n_pantographs=len(case.pantographs),
+                                                     panto_train=[0] * len(case.pantographs)))
     for full in (False, True):
         rows = [r[0] for r in compare.case_rows(
             [run("en50318_2018_275_2panto.toml"), run("en50318_2018_275.toml")], full)]
         assert rows.count("p1 pantograph") == 1 and "pantographs[1]" not in rows
         assert "p1 static force" in rows
+    table = {r[0]: r[2:] for r in compare.case_rows(
+        [run("en50318_2018_275_2panto.toml"), run("en50318_2018_275.toml")])}
+    # the bundled 2018 pantograph has no damper, and that is said (a trial)
+    assert table["p0 dampers"] == ["none", "none"] and table["p1 dampers"] == ["none", "-"]
+    assert table["p0 in its train"] == ["leading", "alone"]
+    assert table["p1 in its train"] == ["trailing", "-"]
 
 
 def test_compare_says_where_each_pantograph_s_largest_uplift_was(runs):
